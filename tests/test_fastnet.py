@@ -1,0 +1,110 @@
+"""The fast path equals the readable reference: positions, served counts, rewards, SINR.
+
+The stated tolerance: served counts and positions identical; rewards to 1e-12 absolute; SINR to a
+relative 1e-9 (the two differ only in the order of floating-point operations).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uavrl.config import preset
+from uavrl.simulator import Simulator
+
+SINR_RTOL = 1e-9
+
+
+def _pair(cfg, scenario_seed):
+    fast = Simulator(cfg, scenario_seed, backend="fast", record_trajectory=False)
+    ref = Simulator(
+        scenario=fast.scenario, deployment=fast.deployment, backend="reference", record_trajectory=False
+    )
+    return fast, ref
+
+
+def _compare_sinr(fast: Simulator, ref: Simulator) -> None:
+    owner, sinr = fast.fast_target_sinr()
+    state = ref.network_state()
+    targets = ref.deployment.target_users
+    assert np.array_equal(np.where(owner >= 0, owner, -1), state.serving[targets])
+    np.testing.assert_allclose(sinr, state.sinr[targets], rtol=SINR_RTOL, atol=0)
+
+
+def _run_both(fast: Simulator, ref: Simulator, seed: int, steps: int) -> None:
+    a, b = fast.reset(seed=seed), ref.reset(seed=seed)
+    assert np.array_equal(fast.positions, ref.positions)
+    assert np.array_equal(a.served, b.served)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        act = rng.integers(0, 7, fast.n_uavs)
+        a, b = fast.step(act), ref.step(act)
+        assert np.array_equal(fast.positions, ref.positions)
+        assert np.array_equal(a.moved, b.moved)
+        assert np.array_equal(a.served, b.served)
+        assert np.array_equal(a.associated, b.associated)
+        np.testing.assert_allclose(a.rewards, b.rewards, atol=1e-12, rtol=0)
+        assert a.terminated == b.terminated and a.truncated == b.truncated
+        if fast.done:
+            break
+    _compare_sinr(fast, ref)
+    assert fast.stats.steps == ref.stats.steps
+    assert fast.stats.coverage == ref.stats.coverage
+    assert fast.stats.best_coverage == ref.stats.best_coverage
+    assert fast.stats.system_return == pytest.approx(ref.stats.system_return, abs=1e-9)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    preset_name=st.sampled_from(["paper", "suburban", "urban", "dense-urban", "highrise-urban"]),
+    n_users=st.integers(20, 300),
+    states=st.sampled_from([(0, 1, 1, 0), (0, 0, 1, 1), (0, 0, 0, 0), (1, 1, 1, 0)]),
+    rate=st.sampled_from([100.0, 1000.0, 5000.0]),
+    method=st.sampled_from(["birch", "region"]),
+    on_grid=st.booleans(),
+    g2g=st.sampled_from(["two_ray", "two_ray_crossover"]),
+    seed=st.integers(0, 10_000),
+)
+def test_fast_equals_reference_on_random_scenarios(
+    preset_name, n_users, states, rate, method, on_grid, g2g, seed
+):
+    cfg = preset(preset_name).with_overrides(
+        {
+            "users.n_users": n_users,
+            "tbs.states": list(states),
+            "channel.rate_threshold_bps": rate,
+            "channel.g2g_model": g2g,
+            "clustering.method": method,
+            "users.on_grid": on_grid,
+            "uav.battery_steps": 60,
+        }
+    )
+    fast, ref = _pair(cfg, seed)
+    assert fast.model.params[13] == float(on_grid)  # the table is used exactly when on grid
+    _run_both(fast, ref, seed, 60)
+
+
+def test_fast_equals_reference_over_a_whole_paper_episode():
+    fast, ref = _pair(preset("paper"), 0)
+    _run_both(fast, ref, 7, 300)
+
+
+def test_power_table_equals_direct_computation():
+    cfg = preset("urban")
+    on = Simulator(cfg, 3, record_trajectory=False)
+    off = Simulator(scenario=on.scenario, deployment=on.deployment, record_trajectory=False)
+    from uavrl import fastnet
+
+    direct = on.model._replace(params=on.model.params.copy())
+    direct.params[fastnet.P_USE_TABLE] = 0.0
+    off.model = direct
+    rng = np.random.default_rng(0)
+    on.reset(seed=1)
+    off.reset(seed=1)
+    for _ in range(100):
+        act = rng.integers(0, 7, on.n_uavs)
+        a, b = on.step(act), off.step(act)
+        assert np.array_equal(a.served, b.served)
+        np.testing.assert_allclose(on._power, off._power, rtol=1e-13)

@@ -1,0 +1,32 @@
+"""uavrl: UAV aerial base stations restoring coverage after a disaster, as an RL benchmark.
+
+Importing the package registers the gymnasium environments (idempotently). The simulator needs
+only numpy, numba and scikit-learn; torch is imported only by the SB3 face and the agents.
+"""
+
+from __future__ import annotations
+
+from uavrl.config import Config, preset
+from uavrl.errors import ConfigError, UavrlError
+
+__version__ = "0.1.0"
+
+ENV_IDS = {
+    "uavrl/UAVBS-v0": {},
+    "uavrl/UAVBS-Rich-v0": {"observation": "rich"},
+    "uavrl/UAVBS-Urban-v0": {"preset": "urban"},
+}
+
+
+def register_envs() -> None:
+    """Register the gymnasium ids (string entry points; a no-op when already registered)."""
+    import gymnasium
+
+    for env_id, kwargs in ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point="uavrl.envs.gym_env:UAVBSEnv", kwargs=dict(kwargs))
+
+
+register_envs()
+
+__all__ = ["Config", "ConfigError", "ENV_IDS", "UavrlError", "preset", "register_envs"]

@@ -1,0 +1,461 @@
+"""Configuration: frozen dataclasses, named presets, YAML load/save and validation.
+
+Every field carries its allowed range in its metadata; :func:`validate` checks all of them and the
+relations between fields, raising :class:`~uavrl.errors.ConfigError` naming the field, the value
+and the allowed range. Units are in the field names (``_m`` metres, ``_hz`` Hz, ``_db`` dB,
+``_dbm_per_hz`` dBm/Hz, ``_w`` watts, ``_bps`` bit/s, ``_mps`` m/s).
+
+The ``paper`` preset follows Zhao, Ota and Dong (the interpretations taken where the paper is
+unclear are listed in ``docs/fidelity.md``); ``suburban``, ``urban``, ``dense-urban`` and
+``highrise-urban`` take the A2G parameters (a, b, eta_LoS, eta_NLoS) of Al-Hourani, Kandeepan and
+Lardner, "Optimal LAP altitude for maximum coverage", IEEE Wireless Commun. Lett. 3(6), 2014, and
+are otherwise equal to ``paper``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from uavrl.errors import ConfigError, did_you_mean, unknown_key_error
+
+
+# ----------------------------------------------------------------------------- field checks
+@dataclass(frozen=True)
+class Number:
+    """A real number (or integer when ``integer``) in a range; ``None`` allowed when ``optional``."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    high_open: bool = False
+    integer: bool = False
+    optional: bool = False
+
+    def describe(self) -> str:
+        kind = "an integer" if self.integer else "a finite number"
+        parts = []
+        if self.low > -math.inf:
+            parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+        if self.high < math.inf:
+            parts.append(f"{'<' if self.high_open else '<='} {self.high:g}")
+        text = kind + (" " + " and ".join(parts) if parts else "")
+        return text + (", or null" if self.optional else "")
+
+    def check(self, name: str, value: Any) -> Any:
+        if value is None and self.optional:
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(name, value, self.describe())
+        if self.integer:
+            if isinstance(value, float):
+                if not value.is_integer():
+                    raise ConfigError(name, value, self.describe())
+                value = int(value)
+        else:
+            value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(name, value, self.describe())
+        too_low = value <= self.low if self.low_open else value < self.low
+        too_high = value >= self.high if self.high_open else value > self.high
+        if too_low or too_high:
+            raise ConfigError(name, value, self.describe())
+        return value
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One of a fixed set of strings."""
+
+    options: tuple[str, ...]
+
+    def describe(self) -> str:
+        return "one of: " + ", ".join(self.options)
+
+    def check(self, name: str, value: Any) -> Any:
+        if value not in self.options:
+            hint = did_you_mean(value, self.options) if isinstance(value, str) else ""
+            raise ConfigError(name, value, self.describe() + hint)
+        return value
+
+
+@dataclass(frozen=True)
+class Flag:
+    """A boolean."""
+
+    def describe(self) -> str:
+        return "true or false"
+
+    def check(self, name: str, value: Any) -> Any:
+        if not isinstance(value, bool):
+            raise ConfigError(name, value, self.describe())
+        return value
+
+
+@dataclass(frozen=True)
+class BinaryVector:
+    """A non-empty sequence of 0/1 integers (TBS working states)."""
+
+    def describe(self) -> str:
+        return "a non-empty list of 0 (crashed) and 1 (working)"
+
+    def check(self, name: str, value: Any) -> Any:
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+            raise ConfigError(name, value, self.describe())
+        items = list(value)
+        if not items or any(isinstance(v, bool) or v not in (0, 1) for v in items):
+            raise ConfigError(name, value, self.describe())
+        return tuple(int(v) for v in items)
+
+
+def _f(default: Any, check: Any, doc: str) -> Any:
+    return field(default=default, metadata={"check": check, "doc": doc})
+
+
+POSITIVE = Number(low=0.0, low_open=True)
+NONNEGATIVE = Number(low=0.0)
+
+
+# ----------------------------------------------------------------------------- sections
+@dataclass(frozen=True)
+class ChannelConfig:
+    """Radio parameters shared by the A2G and G2G links (paper Table I)."""
+
+    carrier_frequency_hz: float = _f(2.0e9, POSITIVE, "carrier frequency f_c (text: 2 GHz)")
+    bandwidth_hz: float = _f(0.18e6, POSITIVE, "bandwidth B_b of every transmitter")
+    noise_psd_dbm_per_hz: float = _f(-174.0, Number(-250.0, 0.0), "noise power spectral density N_0")
+    los_a: float = _f(1.0, POSITIVE, "environment constant a (alpha) of P_LoS")
+    los_b: float = _f(1.0, POSITIVE, "environment constant b (beta) of P_LoS")
+    eta_los_db: float = _f(3.0, NONNEGATIVE, "excess loss of the LoS link (mu_LoS)")
+    eta_nlos_db: float = _f(23.0, NONNEGATIVE, "excess loss of the NLoS link (mu_NLoS)")
+    tx_gain: float = _f(1.0, POSITIVE, "transmit antenna gain G_t (linear)")
+    rx_gain: float = _f(1.0, POSITIVE, "receive antenna gain G_r (linear)")
+    g2g_model: str = _f(
+        "two_ray",
+        Choice(("two_ray", "two_ray_crossover")),
+        "two_ray: eq. 6-7 at every distance; two_ray_crossover: free space below the crossover",
+    )
+    rate_threshold_bps: float = _f(1000.0, POSITIVE, "rate_th: a served UE gets at least this")
+    min_distance_m: float = _f(1.0, POSITIVE, "distances are floored here (far-field guard)")
+
+
+@dataclass(frozen=True)
+class TBSConfig:
+    """Terrestrial base stations on a rows x cols grid of square cells, one TBS at each centre."""
+
+    rows: int = _f(2, Number(1, 64, integer=True), "TBS grid rows")
+    cols: int = _f(2, Number(1, 64, integer=True), "TBS grid columns")
+    cell_size_m: float = _f(5200.0, POSITIVE, "side of one TBS cell")
+    states: tuple[int, ...] = _f((0, 1, 1, 0), BinaryVector(), "1 working, 0 crashed, row-major")
+    height_m: float = _f(100.0, POSITIVE, "TBS antenna height h_t")
+    tx_power_w: float = _f(4000.0, POSITIVE, "TBS transmit power P_t")
+    coverage_m: float = _f(2400.0, POSITIVE, "d_thrbs: the largest TBS-UE distance (3D)")
+
+
+@dataclass(frozen=True)
+class UserConfig:
+    """User equipments scattered around every TBS (within its coverage) before the disaster."""
+
+    n_users: int = _f(400, Number(1, 10_000_000, integer=True), "expected number of UEs")
+    count_mode: str = _f(
+        "fixed",
+        Choice(("fixed", "poisson")),
+        "fixed: n_users split evenly over the TBSs; poisson: a Poisson count per TBS",
+    )
+    height_m: float = _f(1.5, NONNEGATIVE, "UE antenna height h_m")
+    on_grid: bool = _f(True, Flag(), "UEs stand on nodes of the flight grid (the paper's grid world)")
+
+
+@dataclass(frozen=True)
+class UAVConfig:
+    """Aerial base stations: radio, the flight grid and the battery."""
+
+    tx_power_w: float = _f(4000.0, POSITIVE, "UAV transmit power (the paper's P_t)")
+    coverage_m: float = _f(1200.0, POSITIVE, "d_thruav: the largest UAV-UE distance (3D)")
+    grid_cell_m: float = _f(20.0, POSITIVE, "grid step in x, y and z (the paper's 1:20 m scale)")
+    altitude_min_m: float = _f(100.0, POSITIVE, "lowest flight altitude")
+    altitude_max_m: float = _f(500.0, POSITIVE, "highest flight altitude")
+    battery_steps: int = _f(300, Number(1, 1_000_000, integer=True), "steps per battery")
+    speed_mps: float = _f(20.0, POSITIVE, "cruise speed, for the sweep's flight time")
+    sweep_altitude_m: float | None = _f(
+        None, Number(0.0, low_open=True, optional=True), "zigzag sweep altitude; null: lowest"
+    )
+
+
+@dataclass(frozen=True)
+class ClusteringConfig:
+    """How the discovered UEs are split among UAVs."""
+
+    method: str = _f(
+        "birch",
+        Choice(("birch", "region")),
+        "birch: the paper; region: no clustering (the Fig. 10 ablation)",
+    )
+    threshold_m: float | None = _f(
+        None, Number(0.0, low_open=True, optional=True), "BIRCH radius threshold; null: coverage"
+    )
+    branching_factor: int = _f(50, Number(2, 10_000, integer=True), "BIRCH branching factor")
+    split_oversized: bool = _f(
+        False, Flag(), "split clusters that no UAV position can cover whole (off in the paper)"
+    )
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration of one scenario and episode."""
+
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    tbs: TBSConfig = field(default_factory=TBSConfig)
+    users: UserConfig = field(default_factory=UserConfig)
+    uav: UAVConfig = field(default_factory=UAVConfig)
+    clustering: ClusteringConfig = field(default_factory=ClusteringConfig)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    # -- conveniences ------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """A plain nested dict (tuples as lists) suitable for YAML or JSON."""
+        return _plain(dataclasses.asdict(self))
+
+    def with_overrides(self, overrides: Mapping[str, Any] | None = None, **leaf: Any) -> Config:
+        """A copy with fields replaced.
+
+        ``overrides`` maps dotted names (``"channel.rate_threshold_bps"``) or nested dicts
+        (``{"channel": {...}}``); keyword arguments name a field by its unique leaf name
+        (``rate_threshold_bps=1000``).
+        """
+        data = self.to_dict()
+        for key, value in _flatten(overrides or {}).items():
+            _set_dotted(data, key, value)
+        for name, value in leaf.items():
+            _set_dotted(data, leaf_path(name), value)
+        return from_dict(data)
+
+
+SECTIONS: dict[str, type] = {
+    "channel": ChannelConfig,
+    "tbs": TBSConfig,
+    "users": UserConfig,
+    "uav": UAVConfig,
+    "clustering": ClusteringConfig,
+}
+
+
+def field_docs() -> dict[str, tuple[str, str, str]]:
+    """``{dotted name: (default, allowed, description)}`` for every field, for docs and --help."""
+    out = {}
+    for section, cls in SECTIONS.items():
+        for f in fields(cls):
+            default = f.default if f.default is not dataclasses.MISSING else None
+            out[f"{section}.{f.name}"] = (
+                repr(default),
+                f.metadata["check"].describe(),
+                f.metadata["doc"],
+            )
+    return out
+
+
+def leaf_path(name: str) -> str:
+    """The dotted path of the field whose leaf name is ``name`` (leaf names are unique)."""
+    for section, cls in SECTIONS.items():
+        if name in {f.name for f in fields(cls)}:
+            return f"{section}.{name}"
+    every = [f.name for cls in SECTIONS.values() for f in fields(cls)]
+    raise unknown_key_error("config", name, every)
+
+
+# ----------------------------------------------------------------------------- validation
+def validate(cfg: Config) -> None:
+    """Check every field and the relations between fields; raise ConfigError on the first fault."""
+    for section in SECTIONS:
+        sub = getattr(cfg, section)
+        for f in fields(sub):
+            checked = f.metadata["check"].check(f"{section}.{f.name}", getattr(sub, f.name))
+            object.__setattr__(sub, f.name, checked)
+    tbs, uav, users = cfg.tbs, cfg.uav, cfg.users
+    n_tbs = tbs.rows * tbs.cols
+    if len(tbs.states) != n_tbs:
+        raise ConfigError("tbs.states", list(tbs.states), f"exactly rows*cols = {n_tbs} entries of 0/1")
+    if uav.altitude_max_m < uav.altitude_min_m:
+        raise ConfigError(
+            "uav.altitude_max_m", uav.altitude_max_m, f">= uav.altitude_min_m = {uav.altitude_min_m:g}"
+        )
+    if uav.altitude_min_m <= users.height_m:
+        raise ConfigError("uav.altitude_min_m", uav.altitude_min_m, f"> users.height_m = {users.height_m:g}")
+    if uav.altitude_max_m - users.height_m >= uav.coverage_m:
+        raise ConfigError(
+            "uav.altitude_max_m",
+            uav.altitude_max_m,
+            f"< uav.coverage_m + users.height_m = {uav.coverage_m + users.height_m:g}"
+            " (a UAV must reach the ground)",
+        )
+    if tbs.height_m <= users.height_m:
+        raise ConfigError("tbs.height_m", tbs.height_m, f"> users.height_m = {users.height_m:g}")
+    if tbs.coverage_m <= tbs.height_m - users.height_m:
+        raise ConfigError(
+            "tbs.coverage_m",
+            tbs.coverage_m,
+            f"> tbs.height_m - users.height_m = {tbs.height_m - users.height_m:g}",
+        )
+    if uav.grid_cell_m > uav.coverage_m:
+        raise ConfigError("uav.grid_cell_m", uav.grid_cell_m, f"<= uav.coverage_m = {uav.coverage_m:g}")
+    if uav.sweep_altitude_m is not None and uav.sweep_altitude_m - users.height_m >= uav.coverage_m:
+        raise ConfigError(
+            "uav.sweep_altitude_m",
+            uav.sweep_altitude_m,
+            f"< uav.coverage_m + users.height_m = {uav.coverage_m + users.height_m:g}",
+        )
+    cells_per_side = tbs.cell_size_m / uav.grid_cell_m
+    if max(tbs.rows, tbs.cols) * cells_per_side > 200_000:
+        raise ConfigError("uav.grid_cell_m", uav.grid_cell_m, "a grid of at most 200000 cells a side")
+
+
+# ----------------------------------------------------------------------------- dict / YAML
+def from_dict(data: Mapping[str, Any] | None) -> Config:
+    """Build a Config from a nested mapping; unknown keys raise ConfigError with a did-you-mean."""
+    data = dict(data or {})
+    kwargs = {}
+    for key, value in data.items():
+        if key not in SECTIONS:
+            raise unknown_key_error("config", key, SECTIONS)
+        if value is None:
+            continue
+        if not isinstance(value, Mapping):
+            raise ConfigError(key, value, "a mapping of field names to values")
+        cls = SECTIONS[key]
+        names = {f.name for f in fields(cls)}
+        for name in value:
+            if name not in names:
+                raise unknown_key_error(key, name, names)
+        kwargs[key] = cls(**dict(value))
+    return Config(**kwargs)
+
+
+def load_yaml(path: str | Path) -> Config:
+    """Read a Config from a YAML file (a mapping of sections, optionally with ``preset:``)."""
+    data = read_yaml_mapping(path, "config file")
+    preset_name = data.pop("preset", None)
+    base = preset(preset_name) if preset_name is not None else Config()
+    return base.with_overrides(data)
+
+
+def read_yaml_mapping(path: str | Path, what: str) -> dict[str, Any]:
+    """Parse a YAML file that must hold a mapping; errors name the file and the line."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(what, str(path), f"a readable file ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1} column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise ConfigError(what, str(path), f"valid YAML (error at{where}: {problem})") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(what, str(path), "a YAML mapping at the top level")
+    return data
+
+
+def save_yaml(cfg: Config, path: str | Path) -> None:
+    """Write the full resolved config as YAML (atomically)."""
+    from uavrl.io import atomic_write_text
+
+    atomic_write_text(path, yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+
+
+def _plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def _flatten(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    if len(parts) != 2:
+        raise ConfigError(dotted, value, "a field named section.field (e.g. channel.los_a)")
+    section, name = parts
+    if section not in SECTIONS:
+        raise unknown_key_error("config", section, SECTIONS)
+    names = {f.name for f in fields(SECTIONS[section])}
+    if name not in names:
+        raise unknown_key_error(section, name, names)
+    data[section][name] = list(value) if isinstance(value, tuple) else value
+
+
+# ----------------------------------------------------------------------------- presets
+def _al_hourani(a: float, b: float, eta_los: float, eta_nlos: float) -> Config:
+    return Config(channel=ChannelConfig(los_a=a, los_b=b, eta_los_db=eta_los, eta_nlos_db=eta_nlos))
+
+
+PRESETS: dict[str, Config] = {
+    "paper": Config(),
+    "suburban": _al_hourani(4.88, 0.43, 0.1, 21.0),
+    "urban": _al_hourani(9.61, 0.16, 1.0, 20.0),
+    "dense-urban": _al_hourani(12.08, 0.11, 1.6, 23.0),
+    "highrise-urban": _al_hourani(27.23, 0.08, 2.3, 34.0),
+}
+
+
+def preset(name: str) -> Config:
+    """The named preset (``paper``, ``suburban``, ``urban``, ``dense-urban``, ``highrise-urban``)."""
+    if name not in PRESETS:
+        raise ConfigError("preset", name, "one of: " + ", ".join(PRESETS) + did_you_mean(str(name), PRESETS))
+    return PRESETS[name]
+
+
+def resolve(
+    preset_name: str = "paper",
+    overrides: Mapping[str, Any] | None = None,
+    config: Config | Mapping[str, Any] | None = None,
+) -> Config:
+    """A preset (or an explicit ``config``) with ``overrides`` applied."""
+    if isinstance(config, Config):
+        base = config
+    elif config is not None:
+        base = preset(preset_name).with_overrides(config)
+    else:
+        base = preset(preset_name)
+    return base.with_overrides(overrides or {})
+
+
+__all__ = [
+    "ChannelConfig",
+    "ClusteringConfig",
+    "Config",
+    "PRESETS",
+    "TBSConfig",
+    "UAVConfig",
+    "UserConfig",
+    "field_docs",
+    "from_dict",
+    "leaf_path",
+    "load_yaml",
+    "preset",
+    "resolve",
+    "save_yaml",
+    "validate",
+]

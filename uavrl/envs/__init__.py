@@ -1,0 +1,1 @@
+"""Faces over the one simulator: gymnasium (joint), PettingZoo (parallel), SB3 (one sub-env per UAV)."""

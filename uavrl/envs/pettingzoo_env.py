@@ -1,0 +1,107 @@
+"""The PettingZoo face: a ``ParallelEnv`` with one ``Discrete(7)`` agent per UAV and its own r_n."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from uavrl.envs.common import build_simulator
+from uavrl.observation import FEATURES, check_mode, observation_bounds, observe
+from uavrl.simulator import N_ACTIONS, Simulator
+
+
+def agent_name(n: int) -> str:
+    """The PettingZoo name of UAV n."""
+    return f"uav_{n}"
+
+
+class UAVBSParallelEnv(ParallelEnv):
+    """UAV base stations as a PettingZoo parallel environment.
+
+    Agents are ``uav_0 .. uav_{N-1}``; each observes its own row of :func:`observe` and earns
+    its own r_n. All agents terminate together (every discovered UE served) or are truncated
+    together (battery spent); afterwards ``agents`` is empty until ``reset``. Keyword arguments
+    are those of :class:`uavrl.envs.gym_env.UAVBSEnv`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "name": "uavrl_uavbs_v0", "is_parallelizable": True}
+
+    def __init__(
+        self,
+        preset: str = "paper",
+        config: Any = None,
+        overrides: dict[str, Any] | None = None,
+        scenario_seed: int = 0,
+        scenario_path: str | None = None,
+        observation: str = "position",
+        render_mode: str | None = None,
+        backend: str = "fast",
+        simulator: Simulator | None = None,
+        **leaf_overrides: Any,
+    ) -> None:
+        self.sim = simulator or build_simulator(
+            preset, config, overrides, scenario_seed, scenario_path, backend, **leaf_overrides
+        )
+        self.observation_mode = check_mode(observation)
+        self.render_mode = render_mode
+        self.possible_agents = [agent_name(n) for n in range(self.sim.n_uavs)]
+        self.agents: list[str] = []
+        low, high = observation_bounds(self.observation_mode)
+        box = gym.spaces.Box(low=low, high=high, shape=(FEATURES[self.observation_mode],), dtype=np.float32)
+        self.observation_spaces = {a: box for a in self.possible_agents}
+        self.action_spaces = {a: gym.spaces.Discrete(N_ACTIONS) for a in self.possible_agents}
+
+    def observation_space(self, agent: str) -> gym.spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gym.spaces.Space:
+        return self.action_spaces[agent]
+
+    def _observations(self) -> dict[str, NDArray[np.float32]]:
+        obs = observe(self.sim, self.observation_mode)
+        return {a: obs[n] for n, a in enumerate(self.possible_agents)}
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
+        self.sim.reset(seed=seed)
+        self.agents = list(self.possible_agents)
+        return self._observations(), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> tuple[dict, dict, dict, dict, dict]:
+        joint = np.full(self.sim.n_uavs, 6, dtype=np.int64)  # an agent without an action hovers
+        for n, a in enumerate(self.possible_agents):
+            if a in actions:
+                joint[n] = int(actions[a])
+        result = self.sim.step(joint)
+        obs = self._observations()
+        names = self.possible_agents
+        rewards = {a: float(result.rewards[n]) for n, a in enumerate(names)}
+        terminations = {a: result.terminated for a in names}
+        truncations = {a: result.truncated for a in names}
+        infos = {
+            a: {"served": int(result.served[n]), "m_total": float(self.sim.m_total[n])}
+            for n, a in enumerate(names)
+        }
+        if result.terminated or result.truncated:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from uavrl.render import render_rgb
+
+        return render_rgb(self.sim)
+
+    def close(self) -> None:
+        pass
+
+
+def parallel_env(**kwargs: Any) -> UAVBSParallelEnv:
+    """PettingZoo-style constructor."""
+    return UAVBSParallelEnv(**kwargs)

@@ -1,0 +1,402 @@
+"""The fast path: the simulator step (moves, bounds, collisions, network, reward) in compiled loops.
+
+What makes it fast, against :mod:`uavrl.network` (the readable reference):
+
+- only the discovered UEs enter the reward, so only they are evaluated every step (the TBS-served
+  UEs' rates are computed by the reference when a metric asks for them);
+- the working TBSs never move, so their power at every target is summed once;
+- a UAV's power at every target is kept in a row that is recomputed only when the UAV moves (a
+  hovering or blocked UAV costs nothing);
+- when the UEs stand on grid nodes (``users.on_grid``, the paper's grid world), a UAV's power at
+  a UE depends only on their offset in nodes (|dix|, |diy|) and the UAV's altitude level, so it is
+  tabulated once per deployment (``power_table``, exact: the same expression evaluated once per
+  offset) and a moved UAV's row is a gather from that table;
+- the rate test ``B / M_b log2(1 + SINR) >= rate_th`` is done as ``SINR >= 2^(rate_th M_b / B) - 1``,
+  one power per UAV instead of one logarithm per UE;
+- the A2G power is computed in linear units, P = P_t G_t G_r (c / 4 pi f d)^2 10^(-excess / 10),
+  the same expression as eq. (13)-(14) without the round trips through dB.
+
+Everything is float64; the results agree with the reference to rounding (tests compare served
+counts exactly and SINR to a relative 1e-9 on random scenarios).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from uavrl import channel
+from uavrl.deployment import Deployment
+from uavrl.grid import ACTION_DELTAS, HOVER, AreaMasks, FlightGrid
+from uavrl.network import tbs_power_w
+
+# Indices into FastModel.params (numba reads module-level integers as constants).
+P_COVERAGE2 = 0  # d_thruav^2 (m^2)
+P_UE_HEIGHT = 1  # h_m (m)
+P_CELL = 2  # grid cell (m)
+P_FRIIS = 3  # P_t G_t G_r (c / 4 pi f)^2: free-space power = friis / d^2 (W m^2)
+P_LOS_A = 4
+P_LOS_B = 5
+P_ETA_LOS = 6  # dB
+P_ETA_NLOS = 7  # dB
+P_MIN_DISTANCE = 8  # m
+P_NOISE = 9  # W
+P_BANDWIDTH = 10  # Hz
+P_RATE_THRESHOLD = 11  # bit/s
+P_NEAREST = 12  # 1: association by the nearest UAV in range (the ablation)
+P_USE_TABLE = 13  # 1: rows are gathered from power_table
+N_PARAMS = 14
+
+
+class FastModel(NamedTuple):
+    """Static arrays of one deployment, in the form the compiled kernels take.
+
+    Few fields on purpose: every field costs time each time Python calls a kernel.
+    """
+
+    params: NDArray[np.float64]  # (N_PARAMS,) the scalars above
+    targets_xy: NDArray[np.float64]  # (T, 2) m
+    targets_ij: NDArray[np.int64]  # (T, 2) grid node of each target (meaningful when on grid)
+    target_owner: NDArray[np.int64]  # (T,) UAV of each target's cluster, -1 in "nearest" mode
+    tbs_interference_w: NDArray[np.float64]  # (T,) sum of the working TBSs' power at each target
+    m_total: NDArray[np.float64]  # (N,) M_total_n
+    z_levels_m: NDArray[np.float64]  # (L,)
+    area_box: NDArray[np.int64]  # (N, 4) origin x, origin y, size x, size y of each area mask
+    area_mask: NDArray[np.bool_]  # (N, BX, BY)
+    power_table: NDArray[np.float64]  # (L, DX + 1, DY + 1) power (W) at node offset |dix|, |diy|
+
+
+TABLE_BUDGET_BYTES = 512 * 2**20
+"""Largest power table built; above it (very fine grids) rows are computed directly."""
+
+
+def build_fast_model(
+    deployment: Deployment,
+    grid: FlightGrid,
+    masks: AreaMasks,
+    table_budget_bytes: int = TABLE_BUDGET_BYTES,
+) -> FastModel:
+    """Precompute the static part of the network for ``deployment``."""
+    cfg = deployment.scenario.config
+    ch = cfg.channel
+    targets = deployment.targets_xy_m
+    tbs = tbs_power_w(deployment)[:, deployment.target_users]
+    lam = float(channel.wavelength_m(ch.carrier_frequency_hz))
+    noise_dbm = channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)
+    node = targets / grid.cell_m
+    on_grid = bool(np.all(np.abs(node - np.round(node)) < 1e-9))
+    ij = np.round(node).astype(np.int64)
+    lo, hi = masks.origin, masks.origin + masks.size - 1
+    reach = [
+        int(max(np.abs(ij[:, None, k] - lo[None, :, k]).max(), np.abs(ij[:, None, k] - hi[None, :, k]).max()))
+        for k in (0, 1)
+    ]
+    table_bytes = 8 * grid.n_levels * (reach[0] + 1) * (reach[1] + 1)
+    use_table = on_grid and table_bytes <= table_budget_bytes
+    params = np.zeros(N_PARAMS)
+    params[P_COVERAGE2] = float(cfg.uav.coverage_m) ** 2
+    params[P_UE_HEIGHT] = cfg.users.height_m
+    params[P_CELL] = grid.cell_m
+    params[P_FRIIS] = cfg.uav.tx_power_w * ch.tx_gain * ch.rx_gain * (lam / (4.0 * math.pi)) ** 2
+    params[P_LOS_A] = ch.los_a
+    params[P_LOS_B] = ch.los_b
+    params[P_ETA_LOS] = ch.eta_los_db
+    params[P_ETA_NLOS] = ch.eta_nlos_db
+    params[P_MIN_DISTANCE] = ch.min_distance_m
+    params[P_NOISE] = float(channel.dbm_to_watt(noise_dbm))
+    params[P_BANDWIDTH] = ch.bandwidth_hz
+    params[P_RATE_THRESHOLD] = ch.rate_threshold_bps
+    params[P_NEAREST] = float(deployment.association == "nearest")
+    params[P_USE_TABLE] = float(use_table)
+    model = FastModel(
+        params=params,
+        targets_xy=np.ascontiguousarray(targets, dtype=np.float64),
+        targets_ij=ij,
+        target_owner=deployment.target_owner.astype(np.int64),
+        tbs_interference_w=tbs.sum(axis=0),
+        m_total=deployment.m_total.astype(np.float64),
+        z_levels_m=grid.z_levels_m.astype(np.float64),
+        area_box=np.concatenate([masks.origin, masks.size], axis=1).astype(np.int64),
+        area_mask=masks.mask,
+        power_table=np.zeros((1, 1, 1)),
+    )
+    if use_table:
+        table = np.empty((grid.n_levels, reach[0] + 1, reach[1] + 1))
+        fill_power_table(model, table)
+        model = model._replace(power_table=table)
+    return model
+
+
+_LN10_OVER_10 = math.log(10.0) / 10.0
+_RAD_TO_DEG = 180.0 / math.pi
+_DELTAS = ACTION_DELTAS
+_HOVER = HOVER
+
+
+@numba.njit(cache=True, nogil=True)
+def a2g_power_w(params, d2, dz):
+    """A2G power (W) at squared 3D distance ``d2`` (m^2) and height difference ``dz`` (m)."""
+    d = math.sqrt(d2)
+    if d < params[P_MIN_DISTANCE]:
+        d = params[P_MIN_DISTANCE]
+    ratio = dz / d
+    if ratio > 1.0:
+        ratio = 1.0
+    theta = math.asin(ratio) * _RAD_TO_DEG
+    a = params[P_LOS_A]
+    p_los = 1.0 / (1.0 + a * math.exp(-params[P_LOS_B] * (theta - a)))
+    excess_db = params[P_ETA_NLOS] + p_los * (params[P_ETA_LOS] - params[P_ETA_NLOS])
+    return params[P_FRIIS] / (d * d) * math.exp(-_LN10_OVER_10 * excess_db)
+
+
+@numba.njit(cache=True, nogil=True)
+def fill_power_table(model, table):
+    """table[iz, i, j] = power at node offset (i, j) from a UAV on altitude level iz."""
+    p = model.params
+    cell = p[P_CELL]
+    for iz in range(table.shape[0]):
+        dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+        for i in range(table.shape[1]):
+            dx = i * cell
+            for j in range(table.shape[2]):
+                dy = j * cell
+                table[iz, i, j] = a2g_power_w(p, dx * dx + dy * dy + dz * dz, dz)
+
+
+@numba.njit(cache=True, nogil=True)
+def power_row(model, ix, iy, iz, out_power, out_dist2):
+    """A2G power (W) and squared 3D distance (m^2) from a UAV at node (ix, iy, iz) to every target."""
+    p = model.params
+    ux = ix * p[P_CELL]
+    uy = iy * p[P_CELL]
+    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    dz2 = dz * dz
+    table = p[P_USE_TABLE] != 0.0
+    xy = model.targets_xy
+    ij = model.targets_ij
+    for t in range(xy.shape[0]):
+        dx = xy[t, 0] - ux
+        dy = xy[t, 1] - uy
+        d2 = dx * dx + dy * dy + dz2
+        out_dist2[t] = d2
+        if table:
+            out_power[t] = model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+        else:
+            out_power[t] = a2g_power_w(p, d2, dz)
+
+
+@numba.njit(cache=True, nogil=True)
+def in_area(model, n, ix, iy):
+    """Whether horizontal node (ix, iy) lies in UAV n's area."""
+    box = model.area_box
+    lx = ix - box[n, 0]
+    ly = iy - box[n, 1]
+    if lx < 0 or ly < 0 or lx >= box[n, 2] or ly >= box[n, 3]:
+        return False
+    return model.area_mask[n, lx, ly]
+
+
+@numba.njit(cache=True, nogil=True)
+def apply_moves(model, pos, actions, moved):
+    """Move every UAV one node by its action, in index order, in place.
+
+    A move that leaves the UAV's area or the altitude bounds is replaced by hovering. A UAV whose
+    target node is held by a UAV that has already moved this step, or by one still to move,
+    hovers (the later UAV stays: the paper's collision rule). ``moved[n]`` tells who moved.
+    """
+    n_uav = pos.shape[0]
+    n_levels = model.z_levels_m.shape[0]
+    for n in range(n_uav):
+        a = actions[n]
+        nx = pos[n, 0] + _DELTAS[a, 0]
+        ny = pos[n, 1] + _DELTAS[a, 1]
+        nz = pos[n, 2] + _DELTAS[a, 2]
+        moved[n] = 0
+        if a == _HOVER or nz < 0 or nz >= n_levels or not in_area(model, n, nx, ny):
+            continue
+        blocked = False
+        for k in range(n_uav):
+            if k != n and pos[k, 0] == nx and pos[k, 1] == ny and pos[k, 2] == nz:
+                blocked = True
+                break
+        if blocked:
+            continue
+        pos[n, 0] = nx
+        pos[n, 1] = ny
+        pos[n, 2] = nz
+        moved[n] = 1
+
+
+@numba.njit(cache=True, nogil=True)
+def associate_targets(model, dist2, owner, associated):
+    """Serving UAV of every target (-1: none in range) and every UAV's load M_b."""
+    n_uav = dist2.shape[0]
+    p = model.params
+    nearest = p[P_NEAREST] != 0.0
+    coverage2 = p[P_COVERAGE2]
+    for n in range(n_uav):
+        associated[n] = 0
+    for t in range(dist2.shape[1]):
+        o = -1
+        if nearest:  # the nearest UAV in range; ties go to the lowest index, as np.argmin
+            best = coverage2
+            for k in range(n_uav):
+                if dist2[k, t] <= best and (o < 0 or dist2[k, t] < best):
+                    best = dist2[k, t]
+                    o = k
+        else:
+            o = model.target_owner[t]
+            if dist2[o, t] > coverage2:
+                o = -1
+        owner[t] = o
+        if o >= 0:
+            associated[o] += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def target_sinr(model, power, t, o):
+    """SINR of target t served by UAV o: every other UAV and every working TBS interferes."""
+    interference = model.tbs_interference_w[t]
+    for k in range(power.shape[0]):
+        if k != o:
+            interference += power[k, t]
+    return power[o, t] / (interference + model.params[P_NOISE])
+
+
+@numba.njit(cache=True, nogil=True)
+def evaluate(model, power, dist2, served, associated, rewards):
+    """Served and associated UEs per UAV (M_n and load) and the paper's rewards; returns r_sys."""
+    n_uav = power.shape[0]
+    owner = np.empty(power.shape[1], dtype=np.int64)
+    associate_targets(model, dist2, owner, associated)
+    p = model.params
+    gamma = np.empty(n_uav)
+    for n in range(n_uav):
+        served[n] = 0
+        gamma[n] = 2.0 ** (p[P_RATE_THRESHOLD] * max(associated[n], 1) / p[P_BANDWIDTH]) - 1.0
+    for t in range(power.shape[1]):
+        o = owner[t]
+        if o >= 0 and target_sinr(model, power, t, o) >= gamma[o]:
+            served[o] += 1
+    r_sys = 0.0
+    for n in range(n_uav):
+        if served[n] >= model.m_total[n]:
+            rewards[n] = 0.0
+        else:
+            rewards[n] = served[n] / model.m_total[n] - 1.0
+        r_sys += rewards[n]
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def targets_sinr(model, power, dist2, out_owner, out_sinr):
+    """Per-target serving UAV and SINR (0 when not associated), for tests and diagnostics."""
+    associated = np.empty(power.shape[0], dtype=np.int64)
+    associate_targets(model, dist2, out_owner, associated)
+    for t in range(power.shape[1]):
+        o = out_owner[t]
+        out_sinr[t] = target_sinr(model, power, t, o) if o >= 0 else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def refresh_rows(model, pos, power, dist2):
+    """Recompute every UAV's power and distance row (after a reset)."""
+    for n in range(pos.shape[0]):
+        power_row(model, pos[n, 0], pos[n, 1], pos[n, 2], power[n], dist2[n])
+
+
+@numba.njit(cache=True, nogil=True)
+def step(model, pos, power, dist2, actions, moved, served, associated, rewards):
+    """One joint step in place: moves, collisions, rows of the moved UAVs, evaluation; r_sys."""
+    apply_moves(model, pos, actions, moved)
+    for n in range(pos.shape[0]):
+        if moved[n]:
+            power_row(model, pos[n, 0], pos[n, 1], pos[n, 2], power[n], dist2[n])
+    return evaluate(model, power, dist2, served, associated, rewards)
+
+
+# Indices into the episode accumulator ``acc`` (float64, N_ACC).
+ACC_STEPS = 0
+ACC_SYSTEM_RETURN = 1
+ACC_COVERAGE = 2  # fraction of targets served now
+ACC_BEST_COVERAGE = 3
+ACC_TERMINATED = 4  # 1.0 once every target is served
+N_ACC = 5
+
+
+@numba.njit(cache=True, nogil=True)
+def record(n_targets, served, rewards, r_sys, acc, uav_returns, count_step):
+    """Update the episode accumulator after an evaluation (``count_step``: after a step)."""
+    total = 0
+    for n in range(served.shape[0]):
+        total += served[n]
+        if count_step:
+            uav_returns[n] += rewards[n]
+    coverage = total / n_targets
+    if count_step:
+        acc[ACC_STEPS] += 1.0
+        acc[ACC_SYSTEM_RETURN] += r_sys
+    acc[ACC_COVERAGE] = coverage
+    if coverage > acc[ACC_BEST_COVERAGE]:
+        acc[ACC_BEST_COVERAGE] = coverage
+    acc[ACC_TERMINATED] = 1.0 if total >= n_targets else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def step_and_record(model, pos, power, dist2, actions, ints, floats):
+    """:func:`step`, then :func:`record`; returns r_sys.
+
+    The small per-UAV arrays travel packed (each argument costs time at every call from Python):
+    ``ints`` rows are moved, served, associated; ``floats`` is rewards (N), the UAV returns (N)
+    and the accumulator (N_ACC), see :func:`unpack`.
+    """
+    moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
+    r_sys = step(model, pos, power, dist2, actions, moved, served, associated, rewards)
+    record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, True)
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def unpack(ints, floats):
+    """Views (moved, served, associated, rewards, uav_returns, acc) of the packed buffers."""
+    n = ints.shape[1]
+    return ints[0], ints[1], ints[2], floats[:n], floats[n : 2 * n], floats[2 * n :]
+
+
+def packed_buffers(n_uavs: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Zeroed ``ints`` (3, N) and ``floats`` (2 N + N_ACC) for :func:`step_and_record`."""
+    return np.zeros((3, n_uavs), dtype=np.int64), np.zeros(2 * n_uavs + N_ACC)
+
+
+@numba.njit(cache=True, nogil=True)
+def served_after_each_action(model, pos, power, dist2, n, out):
+    """``out[a]`` = M_n if UAV n alone took action a (others hold); for the greedy baseline."""
+    n_uav = pos.shape[0]
+    saved_p = power[n].copy()
+    saved_d = dist2[n].copy()
+    x, y, z = pos[n, 0], pos[n, 1], pos[n, 2]
+    served = np.empty(n_uav, dtype=np.int64)
+    associated = np.empty(n_uav, dtype=np.int64)
+    rewards = np.empty(n_uav)
+    n_levels = model.z_levels_m.shape[0]
+    for a in range(7):
+        nx = x + _DELTAS[a, 0]
+        ny = y + _DELTAS[a, 1]
+        nz = z + _DELTAS[a, 2]
+        ok = a == _HOVER or (0 <= nz < n_levels and in_area(model, n, nx, ny))
+        if ok and a != _HOVER:
+            for k in range(n_uav):
+                if k != n and pos[k, 0] == nx and pos[k, 1] == ny and pos[k, 2] == nz:
+                    ok = False
+        if not ok:
+            out[a] = -1
+            continue
+        power_row(model, nx, ny, nz, power[n], dist2[n])
+        evaluate(model, power, dist2, served, associated, rewards)
+        out[a] = served[n]
+    power[n] = saved_p
+    dist2[n] = saved_d
