@@ -108,3 +108,15 @@ def test_power_table_equals_direct_computation():
         a, b = on.step(act), off.step(act)
         assert np.array_equal(a.served, b.served)
         np.testing.assert_allclose(on._power, off._power, rtol=1e-13)
+
+
+@pytest.mark.parametrize("name", ["paper", "urban"])
+def test_fast_tbs_rate_loss_equals_reference(name):
+    fast, ref = _pair(preset(name), 2)
+    for seed in range(3):
+        fast.reset(seed=seed)
+        ref.reset(seed=seed)
+        a, b = fast.tbs_rate_loss(), ref.tbs_rate_loss()
+        assert a["mean_loss_fraction"] == pytest.approx(b["mean_loss_fraction"], rel=1e-9)
+        assert a["sum_rate_loss_bps"] == pytest.approx(b["sum_rate_loss_bps"], rel=1e-9)
+        assert a["served_lost"] == b["served_lost"]

@@ -186,6 +186,13 @@ class UAVConfig:
     sweep_altitude_m: float | None = _f(
         None, Number(0.0, low_open=True, optional=True), "zigzag sweep altitude; null: lowest"
     )
+    start_mode: str = _f(
+        "fixed",
+        Choice(("fixed", "random")),
+        "fixed: one random start per deployment, every episode begins there (the paper); "
+        "random: a new random start every episode",
+    )
+    start_seed: int = _f(0, Number(0, 2**63 - 1, integer=True), "seed of the fixed start")
 
 
 @dataclass(frozen=True)

@@ -400,3 +400,71 @@ def served_after_each_action(model, pos, power, dist2, n, out):
         out[a] = served[n]
     power[n] = saved_p
     dist2[n] = saved_d
+
+
+# ----------------------------------------------------------------------------- TBS-served UEs
+class TbsUsersModel(NamedTuple):
+    """The UEs that working TBSs serve, for the rate loss the UAVs cause them.
+
+    Their association never changes and the TBSs never move, so everything but the UAVs'
+    interference is computed once.
+    """
+
+    xy: NDArray[np.float64]  # (U, 2) m
+    signal_w: NDArray[np.float64]  # (U,) power of the serving TBS
+    tbs_interference_w: NDArray[np.float64]  # (U,) power of the other working TBSs
+    load: NDArray[np.float64]  # (U,) M_b of the serving TBS
+    rate_without_bps: NDArray[np.float64]  # (U,) rate with every UAV off
+
+
+def build_tbs_users_model(deployment: Deployment) -> TbsUsersModel:
+    """Precompute the static part of the TBS-served UEs' rates."""
+    sc = deployment.scenario
+    ch = sc.config.channel
+    serving = sc.serving_tbs()
+    users = np.flatnonzero(serving >= 0)
+    power = tbs_power_w(deployment)[:, users]  # (J, U)
+    j = serving[users]
+    signal = power[j, np.arange(len(users))]
+    others = power.sum(axis=0) - signal
+    load = np.bincount(j, minlength=sc.n_tbs)[j].astype(float)
+    noise = float(channel.dbm_to_watt(channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)))
+    rate0 = channel.shannon_rate_bps(ch.bandwidth_hz, load, signal / (others + noise))
+    return TbsUsersModel(
+        xy=np.ascontiguousarray(sc.users_xy_m[users]),
+        signal_w=signal,
+        tbs_interference_w=others,
+        load=load,
+        rate_without_bps=rate0,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def tbs_rate_loss(model, users, pos, out):
+    """Rate loss of the TBS-served UEs with the UAVs at ``pos``.
+
+    ``out`` gets (mean of 1 - rate / rate_without, sum of rate_without - rate in bit/s, number of
+    UEs pushed below rate_th).
+    """
+    p = model.params
+    n_u = users.xy.shape[0]
+    mean_loss = 0.0
+    sum_loss = 0.0
+    lost = 0.0
+    for u in range(n_u):
+        interference = users.tbs_interference_w[u]
+        for n in range(pos.shape[0]):
+            dx = users.xy[u, 0] - pos[n, 0] * p[P_CELL]
+            dy = users.xy[u, 1] - pos[n, 1] * p[P_CELL]
+            dz = model.z_levels_m[pos[n, 2]] - p[P_UE_HEIGHT]
+            interference += a2g_power_w(p, dx * dx + dy * dy + dz * dz, dz)
+        sinr = users.signal_w[u] / (interference + p[P_NOISE])
+        rate = p[P_BANDWIDTH] / users.load[u] * math.log2(1.0 + sinr)
+        r0 = users.rate_without_bps[u]
+        mean_loss += 1.0 - rate / max(r0, 1e-300)
+        sum_loss += r0 - rate
+        if r0 >= p[P_RATE_THRESHOLD] and rate < p[P_RATE_THRESHOLD]:
+            lost += 1.0
+    out[0] = mean_loss / n_u if n_u else 0.0
+    out[1] = sum_loss
+    out[2] = lost

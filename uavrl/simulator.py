@@ -1,9 +1,12 @@
 """The multi-UAV simulator: one implementation under every face (gymnasium, PettingZoo, SB3, agents).
 
-``reset(seed)`` places every UAV uniformly at random on a node of its area (distinct nodes), at a
-uniformly random altitude level, and refills the battery. ``step(actions)`` applies the 7 grid
-actions (one node per step; leaving the area or the altitude bounds means hovering), the collision
-rule, evaluates the network and returns the paper's per-UAV rewards.
+``reset(seed)`` places every UAV on a node of its area, uniformly at random (distinct nodes, a
+uniformly random altitude level), and refills the battery. With ``uav.start_mode = "fixed"``
+(the paper: UAVs are deployed once at random in their areas and every episode starts from that
+deployment) the draw is made once, from ``uav.start_seed``; with ``"random"`` at every reset.
+``step(actions)`` applies the 7 grid actions (one node per step; leaving the area or the altitude
+bounds means hovering), the collision rule, evaluates the network and returns the paper's per-UAV
+rewards.
 
 Episode end, and why it is split this way (the gymnasium convention):
 
@@ -146,6 +149,7 @@ class Simulator:
         self.backend = backend
         self.record_trajectory = record_trajectory
         self.model = fastnet.build_fast_model(self.deployment, self.grid, self.masks)
+        self.tbs_users = fastnet.build_tbs_users_model(self.deployment)
         n, t = self.n_uavs, self.deployment.n_targets
         self.positions = np.zeros((n, 3), dtype=np.int64)
         self._power = np.zeros((n, t))
@@ -164,6 +168,7 @@ class Simulator:
         self.battery = 0
         self.trajectory: list[NDArray[np.int64]] = []
         self._cells = [self.masks.cells(k) for k in range(n)]
+        self.fixed_start = self.sample_start(np.random.default_rng(self.config.uav.start_seed))
         self._needs_reset = True
 
     # -- properties ---------------------------------------------------------------------------
@@ -188,12 +193,37 @@ class Simulator:
         """Start an episode; ``seed`` reseeds the simulator's generator (as gymnasium does)."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
-        self.positions = self.sample_start(self.rng)
+        return self.start_episode(self.episode_start(self.rng))
+
+    def episode_start(self, rng: np.random.Generator) -> NDArray[np.int64]:
+        """The start of the next episode: the fixed start, or a new draw from ``rng``."""
+        if self.config.uav.start_mode == "fixed":
+            return self.fixed_start.copy()
+        return self.sample_start(rng)
+
+    def start_episode(self, positions: NDArray[np.int64]) -> StepResult:
+        """Start an episode from given start nodes (``reset`` draws them)."""
+        self.positions = np.asarray(positions, dtype=np.int64).reshape(self.n_uavs, 3).copy()
         self.battery = self.config.uav.battery_steps
         self.trajectory = [self.positions.copy()] if self.record_trajectory else []
         self._needs_reset = False
         self._floats[:] = 0.0
         return self._evaluate(np.ones(self.n_uavs, dtype=bool))
+
+    def kernel_buffers(self) -> tuple:
+        """(model, positions, power, dist2, ints, floats): the state the compiled kernels drive.
+
+        For agents whose whole episode loop is compiled (the tabular agent); call
+        :meth:`start_episode` before and :meth:`finish_external_episode` after.
+        """
+        if self.backend != "fast":
+            raise RuntimeError("compiled episode loops need the fast backend")
+        return self.model, self.positions, self._power, self._dist2, self._ints, self._floats
+
+    def finish_external_episode(self, steps: int) -> None:
+        """Account for ``steps`` taken by a compiled loop on :meth:`kernel_buffers`."""
+        self.battery -= steps
+        self._needs_reset = True
 
     def sample_start(self, rng: np.random.Generator) -> NDArray[np.int64]:
         """Distinct start nodes, uniform over each UAV's area and altitude levels."""
@@ -308,8 +338,16 @@ class Simulator:
         return evaluate_network(self.deployment, self.positions_m(), self._tbs_power)
 
     def tbs_rate_loss(self) -> dict[str, float]:
-        """The rate loss UAV interference causes to TBS-served UEs at the current position."""
-        return tbs_rate_loss(self.deployment, self.positions_m())
+        """The rate loss UAV interference causes to TBS-served UEs at the current position.
+
+        ``mean_loss_fraction``: mean over those UEs of 1 - rate / rate without UAVs;
+        ``sum_rate_loss_bps``; ``served_lost``: UEs the UAVs push below rate_th.
+        """
+        if self.backend == "reference":
+            return tbs_rate_loss(self.deployment, self.positions_m())
+        out = np.zeros(3)
+        fastnet.tbs_rate_loss(self.model, self.tbs_users, self.positions, out)
+        return {"mean_loss_fraction": out[0], "sum_rate_loss_bps": out[1], "served_lost": out[2]}
 
     def fast_target_sinr(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """(T,) serving UAV and SINR of every target, from the fast path (for tests)."""

@@ -1,0 +1,129 @@
+"""Non-learning baselines: they tell whether learning adds anything.
+
+- ``mec_hover``: the geometric answer. Each UAV flies (one node per step, the same 7 actions) to
+  the node nearest its area's centre (the centre of its cluster's minimal enclosing circle) at the
+  best altitude, then hovers. The best altitude is found once per deployment by trying every level
+  for every UAV with the others at their centres (coordinate ascent on the served count).
+- ``random_walk``: a uniformly random action for every UAV at every step.
+- ``greedy``: hill-climbing on the served count: every UAV, in index order, takes the action that
+  maximises its own M_n with the others where they are (ties: hover when already full, otherwise
+  at random among the best).
+
+They read the simulator (positions, areas, served counts): privileged information, on purpose.
+``learn`` only plays episodes (so that every agent has training curves), it changes nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.base import Agent, EpisodeRecord, OnEpisode
+from uavrl.grid import ACTION_DELTAS, HOVER
+from uavrl.simulator import N_ACTIONS, Simulator
+
+
+class _PlayingAgent(Agent):
+    """An agent whose ``learn`` plays its own policy (with nothing to learn)."""
+
+    def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
+        super().__init__(simulator, params, seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.episode = 0
+        self.env_steps = 0
+
+    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
+        sim = self.simulator
+        t0 = time.perf_counter()
+        while self.episode < episodes:
+            sim.reset(seed=int(self.rng.integers(2**63 - 1)))
+            self.reset_episode(sim)
+            while not sim.done:
+                sim.step(self.act(self.observe(sim), sim))
+            self.episode += 1
+            self.env_steps += sim.stats.steps
+            record = EpisodeRecord.from_simulator(sim, self.episode, self.env_steps, t0)
+            if on_episode is not None and on_episode(record) is False:
+                break
+
+
+class RandomWalkAgent(_PlayingAgent):
+    """Uniformly random actions."""
+
+    name = "random_walk"
+
+    def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        return self.rng.integers(0, N_ACTIONS, simulator.n_uavs)
+
+
+def step_towards(position: NDArray[np.int64], target: NDArray[np.int64]) -> int:
+    """The action that closes the largest remaining gap (x, then y, then z on ties); hover at target."""
+    gap = target - position
+    if not gap.any():
+        return HOVER
+    axis = int(np.argmax(np.abs(gap)))
+    delta = np.zeros(3, dtype=np.int64)
+    delta[axis] = np.sign(gap[axis])
+    return int(np.flatnonzero((delta == ACTION_DELTAS).all(axis=1))[0])
+
+
+class MECHoverAgent(_PlayingAgent):
+    """Fly to the enclosing circle's centre at the best altitude and hover (the geometric answer)."""
+
+    name = "mec_hover"
+
+    def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
+        super().__init__(simulator, params, seed)
+        self.targets = self.plan_targets(simulator)
+
+    @staticmethod
+    def centre_nodes(sim: Simulator) -> NDArray[np.int64]:
+        """(N, 2) the allowed node nearest each area's centre."""
+        out = np.zeros((sim.n_uavs, 2), dtype=np.int64)
+        for n in range(sim.n_uavs):
+            cells = sim.masks.cells(n)
+            d = np.hypot(*(cells * sim.grid.cell_m - sim.deployment.area_xy_m[n]).T)
+            out[n] = cells[np.argmin(d)]
+        return out
+
+    @classmethod
+    def plan_targets(cls, sim: Simulator) -> NDArray[np.int64]:
+        """(N, 3) target nodes: the centres, each at the level maximising its M_n."""
+        planner = Simulator(scenario=sim.scenario, deployment=sim.deployment, record_trajectory=False)
+        targets = np.zeros((sim.n_uavs, 3), dtype=np.int64)
+        targets[:, :2] = cls.centre_nodes(sim)
+        for _ in range(2):  # two rounds of coordinate ascent are enough to settle
+            for n in range(sim.n_uavs):
+                best, best_level = -1, 0
+                for level in range(sim.grid.n_levels):
+                    trial = targets.copy()
+                    trial[n, 2] = level
+                    served = planner.set_positions(trial).served[n]
+                    if served > best:
+                        best, best_level = served, level
+                targets[n, 2] = best_level
+        return targets
+
+    def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        return np.array(
+            [step_towards(p, t) for p, t in zip(simulator.positions, self.targets)], dtype=np.int64
+        )
+
+
+class GreedyAgent(_PlayingAgent):
+    """Hill-climbing on each UAV's own served count."""
+
+    name = "greedy"
+
+    def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        actions = np.full(simulator.n_uavs, HOVER, dtype=np.int64)
+        for n in range(simulator.n_uavs):
+            served = simulator.served_after_each_action(n)
+            best = served.max()
+            if served[HOVER] == best and best >= simulator.m_total[n]:
+                continue
+            actions[n] = int(self.rng.choice(np.flatnonzero(served == best)))
+        return actions

@@ -1,0 +1,67 @@
+"""Agents by name: the built-in ones, and any a package adds through the ``uavrl.agents``
+entry-point group (``[project.entry-points."uavrl.agents"] my_agent = "my_pkg:MyAgent"``), so a
+new agent needs no change to the harness. See ``docs/extending.md``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from importlib.metadata import entry_points
+from typing import Any
+
+from uavrl.errors import ConfigError, did_you_mean
+
+ENTRY_POINT_GROUP = "uavrl.agents"
+
+_BUILTIN = {
+    "tabular": "agents.tabular:TabularQAgent",
+    "dqn": "agents.sb3_agents:DQNAgent",
+    "ppo": "agents.sb3_agents:PPOAgent",
+    "mec_hover": "agents.baselines:MECHoverAgent",
+    "random_walk": "agents.baselines:RandomWalkAgent",
+    "greedy": "agents.baselines:GreedyAgent",
+}
+_registered: dict[str, Callable[..., Any] | str] = {}
+
+
+def register(name: str, factory: Callable[..., Any] | str) -> None:
+    """Add an agent: ``factory(simulator, params, seed)`` or a ``"module:attr"`` string."""
+    _registered[name] = factory
+
+
+def _entry_points() -> dict[str, str]:
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def available() -> list[str]:
+    """Every agent name: built in, registered at run time, and from entry points."""
+    return sorted({*_BUILTIN, *_entry_points(), *_registered})
+
+
+def _resolve(target: Callable[..., Any] | str) -> Callable[..., Any]:
+    if not isinstance(target, str):
+        return target
+    module, _, attr = target.partition(":")
+    obj = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def get(name: str) -> Callable[..., Any]:
+    """The factory of agent ``name``; an unknown name is a ConfigError with a did-you-mean."""
+    if name in _registered:
+        return _resolve(_registered[name])
+    if name in _BUILTIN:
+        return _resolve(_BUILTIN[name])
+    eps = _entry_points()
+    if name in eps:
+        return _resolve(eps[name])
+    names = available()
+    raise ConfigError("agent", name, "one of: " + ", ".join(names) + did_you_mean(name, names))
+
+
+def make(name: str, simulator: Any, params: dict[str, Any] | None = None, seed: int = 0) -> Any:
+    """Build agent ``name`` for ``simulator``."""
+    return get(name)(simulator, params or {}, seed)

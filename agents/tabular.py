@@ -1,0 +1,250 @@
+"""Tabular Q-learning, faithful to the paper (section IV, Algorithm 2, Table II).
+
+One independent Q-table per UAV over its own grid node (x, y, z) and the 7 actions. Each step
+every UAV picks an action epsilon-greedily (eq. 23: probability 1 - eps + eps / k for the greedy
+action, ties broken at random), the simulator applies the moves and the collision rule, and every
+UAV updates its own table with the standard Q-learning rule
+
+    Q(s, a) <- Q(s, a) + lr [r + gamma max_a' Q(s', a') - Q(s, a)]
+
+(the paper prints ``Q + lr {r + gamma max[Q(s', a') - Q(s, a)]}``, a misplaced bracket). A
+successful episode ends in a terminal state (no bootstrap); a battery-out is a time limit
+(bootstrap), because the battery is not in the state. Epsilon decays by ``decay`` per episode (the
+text; ``decay_per: step`` follows Algorithm 2) down to ``epsilon_min``.
+
+The episode loop is compiled (numba) and drives the simulator's own fast step, so one training
+episode costs one call from Python. Random numbers come from a ``numpy.random.Generator`` seeded
+by the agent's seed, drawn per episode, so training is bit-identical for a seed and can be resumed
+exactly from a checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.base import Agent, EpisodeRecord, OnEpisode, check_range
+from uavrl import fastnet
+from uavrl.errors import ConfigError
+from uavrl.io import atomic_write_with
+from uavrl.simulator import N_ACTIONS, Simulator
+
+# columns of the per-UAV table layout ``qbox``
+_OFF, _OX, _OY, _SY, _L = 0, 1, 2, 3, 4
+# hyperparameters as passed to the kernel
+_LR, _GAMMA, _DECAY, _EPS_MIN, _PER_STEP = 0, 1, 2, 3, 4
+
+
+@numba.njit(cache=True, nogil=True)
+def state_index(qbox, n, ix, iy, iz):
+    """Row of UAV n's node (ix, iy, iz) in the stacked Q-table."""
+    return qbox[n, _OFF] + ((ix - qbox[n, _OX]) * qbox[n, _SY] + (iy - qbox[n, _OY])) * qbox[n, _L] + iz
+
+
+@numba.njit(cache=True, nogil=True)
+def greedy_action(q, s, u):
+    """argmax_a Q(s, a), ties broken by the uniform number ``u`` in [0, 1)."""
+    best = q[s, 0]
+    count = 1
+    for a in range(1, q.shape[1]):
+        v = q[s, a]
+        if v > best:
+            best = v
+            count = 1
+        elif v == best:
+            count += 1
+    k = int(u * count)
+    for a in range(q.shape[1]):
+        if q[s, a] == best:
+            if k == 0:
+                return a
+            k -= 1
+    return q.shape[1] - 1  # unreachable
+
+
+@numba.njit(cache=True, nogil=True)
+def q_learning_episode(model, pos, power, dist2, ints, floats, q, qbox, uniforms, hp, epsilon):
+    """One training episode from the start already in ``pos``; returns (steps, epsilon).
+
+    ``uniforms[t, n]`` holds UAV n's three random numbers for step t: explore?, which random
+    action, greedy tie-break.
+    """
+    moved, served, associated, rewards, uav_returns, acc = fastnet.unpack(ints, floats)
+    n_uav = pos.shape[0]
+    n_t = model.targets_xy.shape[0]
+    states = np.empty(n_uav, dtype=np.int64)
+    actions = np.empty(n_uav, dtype=np.int64)
+    lr, gamma = hp[_LR], hp[_GAMMA]
+    steps = 0
+    for t in range(uniforms.shape[0]):
+        for n in range(n_uav):
+            s = state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2])
+            states[n] = s
+            if uniforms[t, n, 0] < epsilon:
+                actions[n] = int(uniforms[t, n, 1] * N_ACTIONS)
+            else:
+                actions[n] = greedy_action(q, s, uniforms[t, n, 2])
+        r_sys = fastnet.step(model, pos, power, dist2, actions, moved, served, associated, rewards)
+        fastnet.record(n_t, served, rewards, r_sys, acc, uav_returns, True)
+        terminal = acc[fastnet.ACC_TERMINATED] != 0.0
+        for n in range(n_uav):
+            s, a = states[n], actions[n]
+            target = rewards[n]
+            if not terminal:
+                s2 = state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2])
+                best = q[s2, 0]
+                for b in range(1, q.shape[1]):
+                    if q[s2, b] > best:
+                        best = q[s2, b]
+                target += gamma * best
+            q[s, a] += lr * (target - q[s, a])
+        steps += 1
+        if hp[_PER_STEP] != 0.0:
+            epsilon = max(epsilon * hp[_DECAY], hp[_EPS_MIN])
+        if terminal:
+            break
+    return steps, epsilon
+
+
+@numba.njit(cache=True, nogil=True)
+def greedy_joint_action(q, qbox, pos, uniforms, out):
+    """Greedy action of every UAV (ties broken by ``uniforms``)."""
+    for n in range(pos.shape[0]):
+        out[n] = greedy_action(q, state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2]), uniforms[n])
+
+
+def table_layout(sim: Simulator) -> NDArray[np.int64]:
+    """(N, 5) per-UAV layout of the stacked Q-table: row offset, box origin x, y, box size y, levels.
+
+    UAV n's table covers the bounding box of its area (sx * sy nodes) times the altitude levels.
+    """
+    box = sim.model.area_box
+    levels = sim.grid.n_levels
+    sizes = box[:, 2] * box[:, 3] * levels
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    return np.stack([offsets, box[:, 0], box[:, 1], box[:, 3], np.full(len(box), levels)], 1).astype(np.int64)
+
+
+class TabularQAgent(Agent):
+    """Independent tabular Q-learners, one per UAV (the paper's agent).
+
+    Hyperparameters (Table II): ``learning_rate`` 0.5, ``gamma`` 0.9, ``epsilon`` 0.9,
+    ``decay`` 0.999, ``epsilon_min`` 0.01, ``decay_per`` "episode" (or "step").
+    """
+
+    name = "tabular"
+    observation_mode = "position"
+    defaults = {
+        "learning_rate": 0.5,
+        "gamma": 0.9,
+        "epsilon": 0.9,
+        "decay": 0.999,
+        "epsilon_min": 0.01,
+        "decay_per": "episode",
+        "q_init": 0.0,
+    }
+
+    def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
+        super().__init__(simulator, params, seed)
+        p = self.params
+        check_range(self.name, p, "learning_rate", 0.0, 1.0, low_open=True)
+        check_range(self.name, p, "gamma", 0.0, 1.0)
+        check_range(self.name, p, "epsilon", 0.0, 1.0)
+        check_range(self.name, p, "decay", 0.0, 1.0, low_open=True)
+        check_range(self.name, p, "epsilon_min", 0.0, 1.0)
+        if p["decay_per"] not in ("episode", "step"):
+            raise ConfigError(f"agents.{self.name}.decay_per", p["decay_per"], "one of: episode, step")
+        self.qbox = table_layout(simulator)
+        n_states = int((simulator.model.area_box[:, 2] * simulator.model.area_box[:, 3]).sum())
+        check_range(self.name, p, "q_init", -1e6, 1e6)
+        self.q = np.full((n_states * simulator.grid.n_levels, N_ACTIONS), p["q_init"], dtype=np.float32)
+        self.rng = np.random.default_rng(self.seed)
+        self.epsilon = float(p["epsilon"])
+        self.episode = 0
+        self.env_steps = 0
+        self._hp = np.array(
+            [p["learning_rate"], p["gamma"], p["decay"], p["epsilon_min"], float(p["decay_per"] == "step")]
+        )
+        self._act_rng = np.random.default_rng([self.seed, 1])
+        self._act_buf = np.zeros(simulator.n_uavs, dtype=np.int64)
+
+    @property
+    def table_bytes(self) -> int:
+        """Memory of all the Q-tables (bytes)."""
+        return int(self.q.nbytes)
+
+    # -- training -----------------------------------------------------------------------------
+    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
+        sim = self.simulator
+        battery = sim.config.uav.battery_steps
+        t0 = time.perf_counter() - getattr(self, "_elapsed", 0.0)
+        while self.episode < episodes:
+            sim.start_episode(sim.episode_start(self.rng))
+            uniforms = self.rng.random((battery, sim.n_uavs, 3))
+            steps, eps = q_learning_episode(
+                *sim.kernel_buffers(), self.q, self.qbox, uniforms, self._hp, self.epsilon
+            )
+            sim.finish_external_episode(steps)
+            if self.params["decay_per"] == "episode":
+                eps = max(eps * self.params["decay"], self.params["epsilon_min"])
+            self.epsilon = float(eps)
+            self.episode += 1
+            self.env_steps += int(steps)
+            self._elapsed = time.perf_counter() - t0
+            record = EpisodeRecord.from_simulator(sim, self.episode, self.env_steps, t0, self.epsilon)
+            if on_episode is not None and on_episode(record) is False:
+                break
+
+    # -- acting -------------------------------------------------------------------------------
+    def reset_episode(self, simulator: Simulator) -> None:
+        pass
+
+    def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        greedy_joint_action(
+            self.q, self.qbox, simulator.positions, self._act_rng.random(simulator.n_uavs), self._act_buf
+        )
+        return self._act_buf.copy()
+
+    # -- files --------------------------------------------------------------------------------
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {"q": self.q, "qbox": self.qbox}
+
+    def save(self, path: str | Path) -> None:
+        """The Q-tables and their layout, compressed (mostly zeros away from visited nodes)."""
+        atomic_write_with(path, lambda fh: np.savez_compressed(fh, **self._arrays()))
+
+    def load(self, path: str | Path) -> None:
+        with np.load(path) as data:
+            if data["q"].shape != self.q.shape or not np.array_equal(data["qbox"], self.qbox):
+                raise ConfigError(
+                    "agent file", str(path), f"Q-tables of shape {self.q.shape} for this deployment"
+                )
+            self.q[:] = data["q"]
+
+    def checkpoint(self, path: str | Path) -> None:
+        """Everything to resume exactly: tables, epsilon, counters, the RNG state."""
+        extra = {
+            "epsilon": np.array(self.epsilon),
+            "episode": np.array(self.episode),
+            "env_steps": np.array(self.env_steps),
+            "elapsed": np.array(getattr(self, "_elapsed", 0.0)),
+            "rng": np.array(json.dumps(self.rng.bit_generator.state)),
+            "act_rng": np.array(json.dumps(self._act_rng.bit_generator.state)),
+        }
+        atomic_write_with(path, lambda fh: np.savez_compressed(fh, **self._arrays(), **extra))
+
+    def restore(self, path: str | Path) -> None:
+        self.load(path)
+        with np.load(path) as data:
+            self.epsilon = float(data["epsilon"])
+            self.episode = int(data["episode"])
+            self.env_steps = int(data["env_steps"])
+            self._elapsed = float(data["elapsed"])
+            self.rng.bit_generator.state = json.loads(str(data["rng"]))
+            self._act_rng.bit_generator.state = json.loads(str(data["act_rng"]))

@@ -1,0 +1,1 @@
+"""The experiment harness: CLI, YAML experiments, run directories, TensorBoard, summaries."""

@@ -1,0 +1,447 @@
+"""The ``uavrl`` command line.
+
+Bad input (a config field, an argument, a file) prints one line naming what was wrong, the value
+and what is allowed, and exits with status 2, without a traceback and before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from uavrl.errors import ConfigError, UavrlError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors on one line (exit status 2, as argparse's own)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _int_at_least(low: int, name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r}; allowed: an integer >= {low}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{name} = {value}; allowed: an integer >= {low}")
+        return value
+
+    return parse
+
+
+def _key_value(name: str):
+    def parse(text: str) -> tuple[str, Any]:
+        key, sep, value = text.partition("=")
+        if not sep or not key:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r}; allowed: KEY=VALUE")
+        try:
+            return key, yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise argparse.ArgumentTypeError(
+                f"{name} = {text!r}; allowed: KEY=VALUE, VALUE in YAML"
+            ) from None
+
+    return parse
+
+
+def _seed_list(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip() != ""]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--seeds = {text!r}; allowed: integers >= 0 separated by commas"
+        ) from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(
+            f"--seeds = {text!r}; allowed: distinct integers >= 0 separated by commas"
+        )
+    return seeds
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--preset",
+        default="paper",
+        help="config preset: paper, suburban, urban, dense-urban, highrise-urban (default paper)",
+    )
+    p.add_argument("--config", type=Path, help="a YAML config file (may name a preset)")
+    p.add_argument(
+        "--override",
+        "-o",
+        action="append",
+        default=[],
+        type=_key_value("--override"),
+        metavar="SECTION.FIELD=VALUE",
+        help="change one config field, e.g. -o channel.rate_threshold_bps=2400 (repeatable)",
+    )
+
+
+def _resolve_config(args: argparse.Namespace):
+    from uavrl.config import load_yaml, preset
+
+    base = load_yaml(args.config) if args.config else preset(args.preset)
+    return base.with_overrides(dict(args.override))
+
+
+# ----------------------------------------------------------------------------- commands
+def cmd_scenario(args: argparse.Namespace) -> int:
+    from uavrl.deployment import plan_deployment
+    from uavrl.render import save_map
+    from uavrl.scenario import load_scenario, make_scenario
+
+    scenario = load_scenario(args.load) if args.load else make_scenario(_resolve_config(args), args.seed)
+    dep = plan_deployment(scenario)
+    cs = scenario.connection_state()
+    print(
+        f"UEs: {scenario.n_users}; served by a working TBS: {int(cs.sum())}; unserved (cs_m = 0): "
+        f"{int((cs == 0).sum())}; discovered by the sweep: {dep.n_targets}"
+    )
+    sw = dep.sweep
+    print(
+        f"zigzag sweep at {sw.altitude_m:.0f} m: swath half-width {sw.swath_half_width_m:.0f} m, line "
+        f"spacing {sw.line_spacing_m:.0f} m, length {sw.length_m / 1000:.2f} km, flight time "
+        f"{sw.flight_time_s / 60:.1f} min at {scenario.config.uav.speed_mps:g} m/s"
+    )
+    threshold = scenario.config.clustering.threshold_m or scenario.config.uav.coverage_m
+    print(
+        f"BIRCH clusters (threshold {threshold:g} m): "
+        f"{len(dep.circles)} -> {dep.n_uavs} UAVs ({dep.association} association)"
+    )
+    print("cluster  UEs  centre_x_m  centre_y_m  enclosing_radius_m  coverable")
+    sizes = [int((dep.target_group == c).sum()) for c in range(len(dep.circles))]
+    for c, ((x, y, r), k) in enumerate(zip(dep.circles, sizes)):
+        ok = "no (wider than the reach)" if c in set(dep.oversized.tolist()) else "yes"
+        print(f"{c:7d} {k:4d} {x:11.0f} {y:11.0f} {r:19.0f}  {ok}")
+    print(
+        f"reach of a UAV at its lowest altitude: {dep.reach_m:.0f} m; clusters wider than it: "
+        f"{len(dep.oversized)}"
+    )
+    if args.out:
+        save_map(dep, args.out, title=f"{args.preset} seed {args.seed}: {len(dep.circles)} clusters")
+        print(f"map written to {args.out}")
+    if args.save:
+        scenario.save(args.save)
+        print(f"scenario written to {args.save}")
+    return 0
+
+
+def _budget_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--episodes",
+        type=_int_at_least(1, "--episodes"),
+        default=1000,
+        help="training episodes (default 1000; the paper: 10000)",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=_int_at_least(0, "--eval-episodes"),
+        default=10,
+        help="greedy evaluation episodes (default 10)",
+    )
+    p.add_argument(
+        "--eval-every",
+        type=_int_at_least(0, "--eval-every"),
+        default=0,
+        help="evaluate every N training episodes (default 0: at the end only)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=_int_at_least(0, "--checkpoint-every"),
+        default=500,
+        help="checkpoint every N episodes, for --resume (default 500; 0 never)",
+    )
+
+
+def _dir_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--resume", action="store_true", help="continue unfinished runs from their checkpoint")
+    g.add_argument("--overwrite", action="store_true", help="replace existing run directories")
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from experiments.runner import run_one
+    from experiments.spec import AgentSpec, RunSpec, ScenarioSpec, parse_agent, parse_budget
+
+    cfg = _resolve_config(args)
+    agent = parse_agent({"name": args.agent, "params": dict(args.param)}, "--agent")
+    budget = parse_budget(
+        {
+            "episodes": args.episodes,
+            "eval_episodes": args.eval_episodes,
+            "eval_every": args.eval_every,
+            "checkpoint_every": args.checkpoint_every,
+        }
+    )
+    out = Path(args.out)
+    overrides = {f"{s}.{k}": v for s, d in cfg.to_dict().items() for k, v in d.items()}
+    if "uav.start_seed" not in dict(args.override):  # as in 'uavrl run': the seed deploys the UAVs
+        overrides.pop("uav.start_seed")
+    scenario = ScenarioSpec(
+        name="scenario", preset="paper", overrides=overrides, scenario_seed=args.scenario_seed
+    )
+    spec = RunSpec(
+        "train",
+        str(out),
+        scenario,
+        AgentSpec(agent.name, agent.name, agent.params),
+        args.seed,
+        budget,
+        args.resume,
+        args.overwrite,
+        directory=str(out),
+    )
+    status = run_one(spec, show_progress=True)
+    print(
+        f"{status.get('status')}: {status.get('episodes_done')} episodes in "
+        f"{status.get('wall_time_s', 0):.1f} s -> {out}"
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from agents import registry
+    from experiments.runner import evaluate
+    from experiments.stats import iqm
+    from uavrl.config import load_yaml
+    from uavrl.scenario import make_scenario
+    from uavrl.simulator import Simulator
+
+    run = Path(args.run_dir)
+    spec_file = run / "run_spec.json"
+    if not spec_file.exists():
+        raise ConfigError("run directory", str(run), "a directory written by 'uavrl train' or 'uavrl run'")
+    spec = json.loads(spec_file.read_text())
+    cfg = load_yaml(run / "config.yaml")
+    sim = Simulator(scenario=make_scenario(cfg, spec["scenario"]["scenario_seed"]), record_trajectory=False)
+    agent = registry.make(spec["agent"]["name"], sim, spec["agent"]["params"], spec["seed"])
+    saved = [p for p in (run / "agent.npz", run / "agent.zip") if p.exists()]
+    if saved:
+        agent.load(saved[0])
+    rows = evaluate(agent, sim, args.episodes, train_episode=-1)
+    print("episode  steps  system_reward  success  coverage_final  tbs_rate_loss")
+    for r in rows:
+        print(
+            f"{r['eval_episode']:7d} {r['steps']:6d} {r['system_reward']:14.2f} {r['success']:8d} "
+            f"{r['coverage_final']:15.3f} {r['tbs_rate_loss']:14.3f}"
+        )
+    print(
+        f"IQM final coverage {iqm([r['coverage_final'] for r in rows]):.3f}, "
+        f"mean steps {sum(r['steps'] for r in rows) / max(len(rows), 1):.1f}"
+    )
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from experiments.launch import launch
+    from experiments.spec import load_experiment
+    from experiments.summary import summarize
+
+    exp = load_experiment(args.experiment)
+    if args.output:
+        import dataclasses
+
+        exp = dataclasses.replace(exp, output=str(args.output))
+    runs = exp.runs(resume=args.resume, overwrite=args.overwrite)
+    print(
+        f"{exp.name}: {len(runs)} runs ({len(exp.scenarios)} scenarios x {len(exp.agents)} agents x "
+        f"{len(exp.seeds)} seeds) -> {exp.output}"
+    )
+    launch(runs, jobs=args.jobs, launcher=args.launcher, address=args.address)
+    if not args.no_summary:
+        result = summarize(exp.output, agent_order=[a.label for a in exp.agents])
+        print(result["markdown"])
+    return 0
+
+
+def cmd_summarize(args: argparse.Namespace) -> int:
+    from experiments.summary import summarize
+
+    result = summarize(args.directory, args.out)
+    print(result["markdown"])
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from experiments.reproduce import reproduce
+
+    reproduce(
+        mode=args.mode,
+        out=args.out,
+        jobs=args.jobs,
+        seeds=args.seeds,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        docs=args.docs,
+    )
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from experiments.bench import run_bench
+
+    run_bench(quick=args.quick, out=args.out)
+    return 0
+
+
+def cmd_agents(args: argparse.Namespace) -> int:
+    from agents import registry
+
+    for name in registry.available():
+        factory = registry.get(name)
+        doc = (factory.__doc__ or "").strip().splitlines()
+        print(f"{name:12s} {doc[0] if doc else ''}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="uavrl", description="UAV base stations after a disaster: simulator and RL benchmark."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser(
+        "scenario",
+        help="build a scenario, print its clusters and sweep, draw its map",
+        description="Place TBSs and UEs, sweep, cluster; print the unserved UEs, the "
+        "clusters (sizes, enclosing radii) and the sweep length (the paper's Fig. 7).",
+    )
+    _add_config_args(p)
+    p.add_argument("--seed", type=_int_at_least(0, "--seed"), default=0, help="UE layout seed (default 0)")
+    p.add_argument("--load", type=Path, help="a scenario file (.npz) instead of generating one")
+    p.add_argument("--out", type=Path, help="write the map to this PNG")
+    p.add_argument("--save", type=Path, help="save the scenario to this .npz")
+    p.set_defaults(func=cmd_scenario)
+
+    p = sub.add_parser(
+        "train",
+        help="train one agent on one scenario into a run directory",
+        description="Train, evaluate and log one run (CSV, TensorBoard, checkpoints).",
+    )
+    _add_config_args(p)
+    p.add_argument("--agent", required=True, help="agent name (see 'uavrl agents')")
+    p.add_argument(
+        "--param",
+        "-p",
+        action="append",
+        default=[],
+        type=_key_value("--param"),
+        metavar="KEY=VALUE",
+        help="agent hyperparameter (repeatable)",
+    )
+    p.add_argument("--seed", type=_int_at_least(0, "--seed"), default=0, help="run seed (default 0)")
+    p.add_argument(
+        "--scenario-seed",
+        type=_int_at_least(0, "--scenario-seed"),
+        default=0,
+        help="UE layout seed (default 0)",
+    )
+    p.add_argument("--out", required=True, type=Path, help="the run directory")
+    _budget_args(p)
+    _dir_args(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate the agent saved in a run directory",
+        description="Greedy evaluation of a trained run on the shared evaluation seeds.",
+    )
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--episodes", type=_int_at_least(1, "--episodes"), default=10)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser(
+        "run",
+        help="run an experiment file (scenarios x agents x seeds) and summarize it",
+        description="Run every (scenario, agent, seed) of a YAML experiment, then write "
+        "its summary (IQM, bootstrap CIs, probability of improvement, plots).",
+    )
+    p.add_argument("experiment", type=Path)
+    p.add_argument(
+        "--jobs", "-j", type=_int_at_least(1, "--jobs"), default=1, help="parallel runs (default 1)"
+    )
+    p.add_argument(
+        "--launcher",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool (default) or Ray (pip install 'uavrl[ray]')",
+    )
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
+    p.add_argument("--output", type=Path, help="override the experiment's output directory")
+    p.add_argument("--no-summary", action="store_true", help="do not summarize afterwards")
+    _dir_args(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "summarize",
+        help="summarize an experiment directory",
+        description="IQM and 95%% stratified-bootstrap CIs over seeds, probability of "
+        "improvement, convergence, wall-clock; Markdown, CSV and PNG plots.",
+    )
+    p.add_argument("directory", type=Path)
+    p.add_argument("--out", type=Path, help="where to write (default <directory>/summary)")
+    p.set_defaults(func=cmd_summarize)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="regenerate the paper's figures and table",
+        description="Fig. 7 (clusters), Fig. 8 (reward per UAV), Fig. 9 (steps per "
+        "episode), Fig. 10 (system reward with and without BIRCH) and a table.",
+    )
+    p.add_argument(
+        "--mode",
+        choices=["quick", "full"],
+        default="quick",
+        help="quick: minutes on 2 cores (default); full: the paper's 10000 episodes, 5 seeds",
+    )
+    p.add_argument("--out", type=Path, help="run directories (default runs/reproduce-<mode>)")
+    p.add_argument(
+        "--docs",
+        type=Path,
+        help="folder for results.md and the figures (default: <out>/report for quick, docs/ for full)",
+    )
+    p.add_argument("--jobs", "-j", type=_int_at_least(1, "--jobs"), default=2)
+    p.add_argument("--seeds", type=_seed_list, help="seeds, e.g. 0,1,2 (default: by mode)")
+    _dir_args(p)
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser(
+        "bench",
+        help="time the fast path against the reference; write docs/benchmarks.md",
+        description="Network evaluation and simulator step, fast vs reference in the "
+        "same run; full tabular training; SB3 env share; scaling in UEs and UAVs.",
+    )
+    p.add_argument("--quick", action="store_true", help="smaller measurements (for a smoke test)")
+    p.add_argument("--out", type=Path, default=Path("docs/benchmarks.md"))
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("agents", help="list the available agents")
+    p.set_defaults(func=cmd_agents)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``uavrl`` command; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UavrlError as exc:
+        print(f"uavrl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""Launchers: run many RunSpecs on a local process pool (default) or on Ray (optional extra).
+
+Before anything runs, every run directory is checked (new, resumable, or to overwrite), so a
+refused directory stops the whole launch with nothing written. Each run is independent and
+seeded by its spec alone, so the results do not depend on the launcher or on ``--jobs``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from experiments.runner import check_run_dir, run_one
+from experiments.spec import RunSpec
+from uavrl.deployment import plan_deployment
+from uavrl.errors import ConfigError
+from uavrl.scenario import make_scenario
+
+LAUNCHERS = ("local", "ray")
+
+
+def precheck(runs: Sequence[RunSpec]) -> None:
+    """Raise ConfigError for the first run whose directory may not be used or whose scenario has
+    nothing to serve, before any run starts."""
+    seen = set()
+    for spec in runs:
+        check_run_dir(spec)
+        key = (spec.scenario.name, spec.scenario.scenario_seed)
+        if key not in seen:
+            seen.add(key)
+            plan_deployment(make_scenario(spec.scenario.config(spec.seed), spec.scenario.scenario_seed))
+
+
+def _worker_init() -> None:
+    # one thread per process: runs use the cores side by side, and timings stay comparable
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def run_local(runs: Sequence[RunSpec], jobs: int = 1, show_progress: bool = True) -> list[dict[str, Any]]:
+    """Run on this machine, ``jobs`` processes at a time (1: in this process)."""
+    if jobs == 1:
+        return [run_one(r, show_progress=show_progress) for r in runs]
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init) as pool:
+        return list(pool.map(run_one, runs))
+
+
+def run_ray(runs: Sequence[RunSpec], jobs: int = 1, address: str | None = None) -> list[dict[str, Any]]:
+    """Run as Ray tasks: on the cluster at ``address``, or on a local Ray instance of ``jobs`` CPUs."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--launcher", "ray", "installed Ray: pip install 'uavrl[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(run_one)
+        return ray.get([task.remote(r) for r in runs])
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def launch(
+    runs: Sequence[RunSpec],
+    jobs: int = 1,
+    launcher: str = "local",
+    address: str | None = None,
+    show_progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Check, then run, every spec."""
+    if launcher not in LAUNCHERS:
+        raise ConfigError("--launcher", launcher, "one of: " + ", ".join(LAUNCHERS))
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ConfigError("--jobs", jobs, "an integer >= 1")
+    precheck(runs)
+    if launcher == "ray":
+        return run_ray(runs, jobs, address)
+    return run_local(runs, jobs, show_progress)

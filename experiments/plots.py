@@ -1,0 +1,101 @@
+"""Plots of the summaries: learning curves with CI bands, final coverage per agent."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from experiments.stats import curve_band, moving_average  # noqa: E402
+from uavrl.io import atomic_path  # noqa: E402
+
+CURVES = (
+    ("system_reward", "system reward per episode"),
+    ("coverage_final", "final coverage per episode"),
+    ("steps", "steps per episode"),
+)
+MAX_POINTS = 200
+
+
+def save_figure(fig: plt.Figure, path: Path) -> None:
+    """Write a figure to PNG atomically and close it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def smoothed_matrix(curves: Sequence[np.ndarray], window: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x, (seeds, points)) of moving-averaged curves cut to the shortest, at most MAX_POINTS."""
+    n = min(len(c) for c in curves)
+    mat = np.stack([moving_average(c[:n], window) for c in curves])
+    idx = np.unique(np.linspace(0, n - 1, min(n, MAX_POINTS)).astype(int))
+    return idx + 1, mat[:, idx]
+
+
+def band(ax: plt.Axes, curves: Sequence[np.ndarray], label: str, window: int) -> None:
+    """IQM of the smoothed curves with its 95% bootstrap band."""
+    if not curves or min(len(c) for c in curves) == 0:
+        return
+    x, mat = smoothed_matrix(curves, window)
+    mid, lo, hi = curve_band(mat)
+    (line,) = ax.plot(x, mid, label=f"{label} (n={len(curves)})", lw=1.3)
+    ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+
+
+def plot_curves(runs: Sequence[Any], agents: Sequence[str], path: Path, title: str) -> None:
+    """Training curves of every agent of one scenario (three panels)."""
+    fig, axes = plt.subplots(1, len(CURVES), figsize=(5 * len(CURVES), 3.6))
+    for ax, (key, name) in zip(axes, CURVES):
+        for ag in agents:
+            curves = [r.curves[key] for r in runs if r.agent == ag and key in r.curves]
+            if curves:
+                window = max(1, min(len(c) for c in curves) // 50)
+                band(ax, curves, ag, window)
+        ax.set_xlabel("training episode")
+        ax.set_title(name, fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{title}: IQM over seeds, 95% bootstrap band", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_final(rows: Sequence[dict[str, Any]], path: Path, order: Sequence[str] | None = None) -> None:
+    """Final evaluation coverage per scenario and agent, IQM with CI bars."""
+    rows = [r for r in rows if r["metric"] == "eval_coverage" and math.isfinite(r["iqm"])]
+    if not rows:
+        return
+    scenarios = sorted({r["scenario"] for r in rows})
+    agents = sorted(
+        {r["agent"] for r in rows}, key=lambda a: (order or []).index(a) if a in (order or []) else 99
+    )
+    fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(agents) * len(scenarios), 3.6))
+    width = 0.8 / len(scenarios)
+    for k, sc in enumerate(scenarios):
+        xs, ys, err = [], [], []
+        for i, ag in enumerate(agents):
+            r = next((r for r in rows if r["scenario"] == sc and r["agent"] == ag), None)
+            if r is None:
+                continue
+            xs.append(i + k * width)
+            ys.append(r["iqm"])
+            lo = r["ci_low"] if math.isfinite(r["ci_low"]) else r["iqm"]
+            hi = r["ci_high"] if math.isfinite(r["ci_high"]) else r["iqm"]
+            err.append((r["iqm"] - lo, hi - r["iqm"]))
+        ax.bar(xs, ys, width=width, label=sc, yerr=np.array(err).T, capsize=3)
+    ax.set_xticks(np.arange(len(agents)) + width * (len(scenarios) - 1) / 2)
+    ax.set_xticklabels(agents, rotation=20)
+    ax.set_ylabel("final coverage (eval), IQM")
+    ax.set_ylim(0, 1.05)
+    ax.legend(fontsize=7)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, path)

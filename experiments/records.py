@@ -1,0 +1,177 @@
+"""Run-directory files: per-episode and evaluation CSVs, the status file, TensorBoard tags.
+
+Every file is written atomically (temporary file + rename). The CSVs are rewritten at every
+checkpoint and at the end, so that what is on disk always matches the last checkpoint: a run
+killed in between resumes from that checkpoint and writes the same rows again, no row lost and
+none doubled.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.base import EpisodeRecord
+from uavrl.io import atomic_write_text
+
+EPISODE_COLUMNS = (
+    "episode",
+    "env_steps",
+    "steps",
+    "system_reward",
+    "success",
+    "coverage_final",
+    "coverage_best",
+    "tbs_rate_loss",
+    "epsilon",
+    "wall_time_s",
+)
+EVAL_COLUMNS = (
+    "train_episode",
+    "eval_episode",
+    "seed",
+    "steps",
+    "system_reward",
+    "success",
+    "coverage_final",
+    "coverage_best",
+    "tbs_rate_loss",
+)
+# The TensorBoard tags every agent writes (x axis: training episode).
+EPISODE_TAGS = {
+    "system_reward": "episode/system_reward",
+    "steps": "episode/steps",
+    "coverage_final": "episode/coverage_final",
+    "coverage_best": "episode/coverage_best",
+    "success": "episode/success",
+    "tbs_rate_loss": "episode/tbs_rate_loss",
+}
+EVAL_TAGS = {k: v.replace("episode/", "eval/") for k, v in EPISODE_TAGS.items()}
+UAV_TAG = "episode/uav_reward/uav{n}"
+
+STATUS_FILE = "run.json"
+EPISODES_FILE = "episodes.csv"
+EVAL_FILE = "eval.csv"
+
+
+def episode_row(record: EpisodeRecord) -> dict[str, Any]:
+    """A CSV row of a training episode (one column per UAV reward at the end)."""
+    row = {k: getattr(record, k) for k in EPISODE_COLUMNS}
+    row["success"] = int(record.success)
+    for n, r in enumerate(record.uav_rewards):
+        row[f"uav_reward_{n}"] = float(r)
+    return row
+
+
+def eval_row(train_episode: int, k: int, seed: int, record: EpisodeRecord) -> dict[str, Any]:
+    """A CSV row of one evaluation episode."""
+    return {
+        "train_episode": train_episode,
+        "eval_episode": k,
+        "seed": seed,
+        "steps": record.steps,
+        "system_reward": record.system_reward,
+        "success": int(record.success),
+        "coverage_final": record.coverage_final,
+        "coverage_best": record.coverage_best,
+        "tbs_rate_loss": record.tbs_rate_loss,
+    }
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> None:
+    """Write ``rows`` (all keys of the first row, ``columns`` first) atomically."""
+    names = list(columns)
+    if rows:
+        names += [k for k in rows[0] if k not in names]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=names, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _fmt(v) for k, v in row.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else repr(v)
+    return v
+
+
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    """Rows of a CSV written by :func:`write_csv`, numbers parsed."""
+    if not path.exists():
+        return []
+    with open(path, newline="") as fh:
+        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def _parse(v: str) -> Any:
+    try:
+        return int(v)
+    except ValueError:
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+
+def read_columns(path: Path) -> dict[str, np.ndarray]:
+    """A CSV as a dict of float arrays (for the summaries)."""
+    rows = read_csv(path)
+    if not rows:
+        return {}
+    return {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
+
+
+def write_status(run_dir: Path, **status: Any) -> None:
+    """Write (merge into) the run's status file atomically."""
+    path = run_dir / STATUS_FILE
+    old = read_status(run_dir)
+    old.update(status)
+    atomic_write_text(path, json.dumps(old, indent=2, sort_keys=True))
+
+
+def read_status(run_dir: Path) -> dict[str, Any]:
+    """The run's status (empty when there is none)."""
+    path = Path(run_dir) / STATUS_FILE
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return {"status": "corrupt"}
+
+
+class TensorBoardLog:
+    """The common tags of every agent, written with torch's SummaryWriter."""
+
+    def __init__(self, log_dir: Path, purge_step: int | None = None) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(str(log_dir), purge_step=purge_step)
+
+    def episode(self, record: EpisodeRecord) -> None:
+        step = record.episode
+        for key, tag in EPISODE_TAGS.items():
+            self.writer.add_scalar(tag, float(getattr(record, key)), step)
+        for n, r in enumerate(record.uav_rewards):
+            self.writer.add_scalar(UAV_TAG.format(n=n), float(r), step)
+        if not math.isnan(record.epsilon):
+            self.writer.add_scalar("agent/epsilon", record.epsilon, step)
+
+    def evaluation(self, train_episode: int, rows: Sequence[dict[str, Any]]) -> None:
+        for key, tag in EVAL_TAGS.items():
+            self.writer.add_scalar(tag, float(np.mean([r[key] for r in rows])), train_episode)
+
+    def flush(self) -> None:
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.close()

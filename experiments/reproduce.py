@@ -1,0 +1,329 @@
+"""The paper reproduction: Fig. 7, 8, 9, 10 and a table, regenerated from runs.
+
+Three scenarios, all the ``paper`` preset:
+
+- ``paper``: the paper as read in docs/fidelity.md (BIRCH areas, fixed random deployment);
+- ``paper-no-birch``: the Fig. 10 ablation, ``clustering.method: region`` (the same UAVs per
+  crashed TBS roam its whole area, UEs take the nearest UAV);
+- ``paper-split``: ``clustering.split_oversized: true``, the one change that makes every cluster
+  coverable, so that full coverage (and Fig. 9's steps below the battery) is possible at all.
+
+Agents: the tabular Q-learner (Table II) and, as yardsticks, random walk and the enclosing-circle
+baseline (they learn nothing, so they play ``BASELINE_EPISODES`` training episodes).
+
+``quick`` (the default) trains 2000 episodes on 3 seeds and finishes in minutes on 2 cores;
+``full`` trains the paper's 10000 episodes on 5 seeds. The report (``results.md`` and the
+figures) states, from the measured numbers, where the reproduction agrees with the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from experiments import records  # noqa: E402
+from experiments.launch import launch  # noqa: E402
+from experiments.plots import band, save_figure  # noqa: E402
+from experiments.spec import parse_experiment  # noqa: E402
+from experiments.stats import iqm_ci, poi_ci  # noqa: E402
+from experiments.summary import RunResult, find_runs  # noqa: E402
+from uavrl.config import preset  # noqa: E402
+from uavrl.deployment import plan_deployment  # noqa: E402
+from uavrl.io import atomic_write_text  # noqa: E402
+from uavrl.render import save_map  # noqa: E402
+from uavrl.scenario import make_scenario  # noqa: E402
+
+MODES = {
+    "quick": {"episodes": 2000, "seeds": [0, 1, 2]},
+    "full": {"episodes": 10000, "seeds": [0, 1, 2, 3, 4]},
+}
+BASELINE_EPISODES = 50
+EVAL_EPISODES = 5
+SCENARIOS = [
+    {"name": "paper", "preset": "paper"},
+    {"name": "paper-no-birch", "preset": "paper", "overrides": {"clustering.method": "region"}},
+    {"name": "paper-split", "preset": "paper", "overrides": {"clustering.split_oversized": True}},
+]
+AGENTS = ["tabular", "random_walk", "mec_hover"]
+
+
+def experiment(mode: str, out: Path, seeds: list[int] | None = None) -> dict[str, Any]:
+    """The experiment mapping of a mode."""
+    m = MODES[mode]
+    episodes = m["episodes"]
+    return {
+        "name": f"reproduce-{mode}",
+        "output": str(out),
+        "seeds": seeds or m["seeds"],
+        "budget": {
+            "episodes": episodes,
+            "eval_episodes": EVAL_EPISODES,
+            "eval_every": 0,
+            "checkpoint_every": max(episodes // 4, 1),
+        },
+        "scenarios": SCENARIOS,
+        "agents": [{"name": "tabular"}]
+        + [{"name": a, "episodes": min(BASELINE_EPISODES, episodes)} for a in AGENTS[1:]],
+    }
+
+
+def reproduce(
+    mode: str = "quick",
+    out: Path | None = None,
+    jobs: int = 2,
+    seeds: list[int] | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    docs: Path | None = None,
+) -> Path:
+    """Run (or resume) the reproduction and write the report; returns the report's path.
+
+    Defaults: runs under ``runs/reproduce-<mode>``; the report at ``<runs>/report/results.md``
+    (quick) or ``docs/results.md`` with its figures in ``docs/results/`` (full).
+    """
+    out = Path(out) if out else Path(f"runs/reproduce-{mode}")
+    if docs is None:
+        report = out / "report" / "results.md" if mode == "quick" else Path("docs/results.md")
+    else:
+        report = Path(docs) / "results.md"
+    exp = parse_experiment(experiment(mode, out, seeds))
+    print(f"reproduce ({mode}): {len(exp.runs())} runs -> {out}; report -> {report}")
+    launch(exp.runs(resume=resume, overwrite=overwrite), jobs=jobs)
+    return write_report(out, report, mode, exp.budget.episodes, list(exp.seeds))
+
+
+# ----------------------------------------------------------------------------- figures
+def _runs(all_runs: list[RunResult], scenario: str, agent: str) -> list[RunResult]:
+    return [r for r in all_runs if r.scenario == scenario and r.agent == agent and r.finished]
+
+
+def _uav_curves(run: RunResult) -> dict[int, np.ndarray]:
+    cols = records.read_columns(run.path / records.EPISODES_FILE)
+    return {int(k.rsplit("_", 1)[1]): v for k, v in cols.items() if k.startswith("uav_reward_")}
+
+
+def fig7(docs: Path) -> dict[str, Any]:
+    dep = plan_deployment(make_scenario(preset("paper"), 0))
+    save_map(
+        dep, docs / "fig7_clusters.png", title=f"Fig. 7: {len(dep.circles)} BIRCH clusters (paper, seed 0)"
+    )
+    return {
+        "clusters": len(dep.circles),
+        "oversized": len(dep.oversized),
+        "targets": dep.n_targets,
+        "radii": dep.area_radius_m.round(0).tolist(),
+        "reach": dep.reach_m,
+    }
+
+
+def fig8(runs: list[RunResult], docs: Path) -> dict[str, Any]:
+    tab = _runs(runs, "paper", "tabular")
+    per_uav = [_uav_curves(r) for r in tab]
+    n_uav = max((max(c) + 1 for c in per_uav if c), default=0)
+    cols = 4
+    rows = max(1, math.ceil(n_uav / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.4 * rows), squeeze=False)
+    zero_at_start = 0
+    for n in range(rows * cols):
+        ax = axes[n // cols][n % cols]
+        if n >= n_uav:
+            ax.axis("off")
+            continue
+        curves = [c[n] for c in per_uav if n in c]
+        window = max(1, min(len(c) for c in curves) // 50)
+        band(ax, curves, f"UAV{n}", window)
+        ax.set_title(f"agent {n}", fontsize=9)
+        ax.set_ylim(top=1)
+        ax.grid(alpha=0.3)
+        zero_at_start += int(np.median([c[0] for c in curves]) == 0.0)
+    fig.suptitle("Fig. 8: reward per UAV per episode (tabular, paper; IQM over seeds, 95% band)", fontsize=10)
+    fig.supxlabel("training episode", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, docs / "fig8_reward_per_uav.png")
+    first = [float(np.mean([c[n][0] for c in per_uav])) for n in range(n_uav)]
+    last = [float(np.mean([c[n][-max(1, len(c[n]) // 10) :].mean() for c in per_uav])) for n in range(n_uav)]
+    return {"n_uav": n_uav, "zero_at_start": zero_at_start, "first": first, "last": last}
+
+
+def _curve_figure(
+    series: list[tuple[str, list[np.ndarray]]],
+    path: Path,
+    title: str,
+    ylabel: str,
+    hline: float | None = None,
+) -> None:
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    for label, curves in series:
+        if curves:
+            band(ax, curves, label, max(1, min(len(c) for c in curves) // 50))
+    if hline is not None:
+        ax.axhline(hline, color="grey", ls="--", lw=0.8, label="battery")
+    ax.set_xlabel("training episode")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def fig10(runs: list[RunResult], docs: Path) -> None:
+    _curve_figure(
+        [
+            ("with BIRCH (paper)", [r.curves["system_reward"] for r in _runs(runs, "paper", "tabular")]),
+            (
+                "without BIRCH (region ablation)",
+                [r.curves["system_reward"] for r in _runs(runs, "paper-no-birch", "tabular")],
+            ),
+            (
+                "with BIRCH, oversized clusters split",
+                [r.curves["system_reward"] for r in _runs(runs, "paper-split", "tabular")],
+            ),
+        ],
+        docs / "fig10_system_reward.png",
+        "Fig. 10: system reward per episode (tabular)",
+        "r_sys summed over the episode",
+    )
+
+
+def fig9(runs: list[RunResult], docs: Path, battery: int) -> None:
+    _curve_figure(
+        [
+            (sc, [r.curves["steps"] for r in _runs(runs, sc, "tabular")])
+            for sc in ("paper", "paper-no-birch", "paper-split")
+        ],
+        docs / "fig9_steps.png",
+        "Fig. 9: steps per episode (tabular)",
+        "steps",
+        hline=battery,
+    )
+
+
+# ----------------------------------------------------------------------------- report
+def _tail_mean(x: np.ndarray) -> float:
+    return float(np.mean(x[-max(1, len(x) // 10) :]))
+
+
+def _fmt(t: tuple[float, float, float], f: str = "{:.3f}") -> str:
+    p, lo, hi = t
+    if not math.isfinite(p):
+        return "n/a"
+    return f.format(p) + (f" [{f.format(lo)}, {f.format(hi)}]" if math.isfinite(lo) else "")
+
+
+def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[int]) -> Path:
+    """The report ``report`` (Markdown) and its figures from the runs under ``out``.
+
+    The figures go beside the report, in a folder named after it when it is ``docs/results.md``.
+    """
+    docs = (
+        report.parent / "results"
+        if report.name == "results.md" and report.parent.name == "docs"
+        else report.parent
+    )
+    rel = "" if docs == report.parent else f"{docs.name}/"
+    docs.mkdir(parents=True, exist_ok=True)
+    runs = find_runs(out)
+    battery = preset("paper").uav.battery_steps
+    f7 = fig7(docs)
+    f8 = fig8(runs, docs)
+    fig10(runs, docs)
+    fig9(runs, docs, battery)
+
+    table = [
+        "| scenario | agent | runs | final coverage (eval) | steps (eval) | success (eval) | "
+        "system reward, last 10% of training | training episodes with success, last 10% |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    cov: dict[tuple[str, str], list[float]] = {}
+    for sc in [s["name"] for s in SCENARIOS]:
+        for ag in AGENTS:
+            rs = _runs(runs, sc, ag)
+            cov[(sc, ag)] = [r.metrics.get("eval_coverage", math.nan) for r in rs]
+            succ_tail = [
+                _tail_mean(records.read_columns(r.path / records.EPISODES_FILE)["success"]) for r in rs
+            ]
+            table.append(
+                f"| {sc} | {ag} | {len(rs)} | {_fmt(iqm_ci([cov[(sc, ag)]]))} | "
+                f"{_fmt(iqm_ci([[r.metrics.get('eval_steps', math.nan) for r in rs]]), '{:.0f}')} | "
+                f"{_fmt(iqm_ci([[r.metrics.get('eval_success', math.nan) for r in rs]]), '{:.2f}')} | "
+                f"{_fmt(iqm_ci([[r.metrics.get('train_system_reward', math.nan) for r in rs]]), '{:.0f}')} | "
+                f"{_fmt(iqm_ci([succ_tail]), '{:.2f}')} |"
+            )
+
+    def tail(sc: str, key: str) -> list[float]:
+        return [_tail_mean(r.curves[key]) for r in _runs(runs, sc, "tabular")]
+
+    birch, region = tail("paper", "system_reward"), tail("paper-no-birch", "system_reward")
+    p_birch = poi_ci([birch], [region])
+    steps_split = tail("paper-split", "steps")
+    steps_paper = tail("paper", "steps")
+    p_tab_rw = poi_ci([cov[("paper", "tabular")]], [cov[("paper", "random_walk")]])
+    p_tab_rw_split = poi_ci([cov[("paper-split", "tabular")]], [cov[("paper-split", "random_walk")]])
+
+    def verdict(ok: bool) -> str:
+        return "**agrees**" if ok else "**does not agree**"
+
+    lines = [
+        f"# Reproduction of Zhao, Ota and Dong ({mode} mode)",
+        "",
+        f"Generated by `uavrl reproduce --mode {mode}`: tabular Q-learning (Table II) for {episodes} "
+        f"training episodes on seeds {seeds}; random walk and the enclosing-circle baseline as "
+        f"yardsticks ({min(BASELINE_EPISODES, episodes)} episodes each, they learn nothing); "
+        f"{EVAL_EPISODES} greedy evaluation episodes per run. Numbers are IQM over seeds with 95% "
+        "stratified-bootstrap intervals. The interpretations behind every number are in `docs/fidelity.md`.",
+        "",
+        "## What the paper says, and what we measure",
+        "",
+        f"- **Fig. 7, eight clusters.** The paper's BIRCH gives 8 clusters; on the `paper` preset "
+        f"(UE seed 0) we get {f7['clusters']} {verdict(f7['clusters'] == 8)}. But {f7['oversized']} of them "
+        f"have an enclosing radius above a UAV's reach ({f7['reach']:.0f} m at the lowest altitude; "
+        f"radii {f7['radii']} m): scikit-learn's threshold bounds a cluster's RMS radius, not its "
+        "extent, so no position of their UAV can serve all their UEs.",
+        f"- **Fig. 8, some UAVs cover their UEs from the start.** {f8['zero_at_start']} of {f8['n_uav']} "
+        f"UAVs earn reward 0 in the first episode (median over seeds) "
+        f"{verdict(f8['zero_at_start'] > 0)}; per-UAV return first episode -> last 10%: "
+        + ", ".join(f"UAV{n} {a:.0f} -> {b:.0f}" for n, (a, b) in enumerate(zip(f8["first"], f8["last"])))
+        + ".",
+        f"- **Fig. 10, BIRCH above no BIRCH.** System reward in the last 10% of training, with BIRCH "
+        f"{_fmt(iqm_ci([birch]), '{:.0f}')} vs without {_fmt(iqm_ci([region]), '{:.0f}')}; "
+        f"P(with > without) = {_fmt(p_birch, '{:.2f}')} {verdict(p_birch[0] > 0.5)}. The two are "
+        "not on one scale: without clusters a UAV's M_total_n is an equal share of its region, so its "
+        "reward reaches 0 more easily.",
+        f"- **Fig. 9, steps fall below the battery ({battery}).** Mean steps per episode in the last 10% "
+        f"of training: `paper` {_fmt(iqm_ci([steps_paper]), '{:.0f}')} "
+        f"{verdict(bool(steps_paper) and min(steps_paper) < battery)}, `paper-split` "
+        f"{_fmt(iqm_ci([steps_split]), '{:.0f}')} "
+        f"{verdict(bool(steps_split) and min(steps_split) < battery)}. "
+        "On the paper's own clusters full coverage is impossible (oversized clusters), so every "
+        "episode runs the battery out; with them split it is possible, and an episode ends early "
+        "once the UAVs find a covering position.",
+        f"- **Learning beats not learning.** P(tabular > random walk) on final coverage: `paper` "
+        f"{_fmt(p_tab_rw, '{:.2f}')}, `paper-split` {_fmt(p_tab_rw_split, '{:.2f}')}. The "
+        "enclosing-circle baseline, which needs no training, is the bar to clear.",
+        "",
+        "## Table",
+        "",
+        *table,
+        "",
+        "## Figures",
+        "",
+        f"![Fig. 7]({rel}fig7_clusters.png)",
+        "",
+        f"![Fig. 8]({rel}fig8_reward_per_uav.png)",
+        "",
+        f"![Fig. 10]({rel}fig10_system_reward.png)",
+        "",
+        f"![Fig. 9]({rel}fig9_steps.png)",
+        "",
+    ]
+    atomic_write_text(report, "\n".join(lines))
+    print(f"report written to {report}")
+    return report

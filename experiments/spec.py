@@ -1,0 +1,229 @@
+"""Experiment specifications: scenarios x agents x seeds x budgets, from YAML.
+
+A spec file looks like::
+
+    name: comparison
+    output: runs/comparison          # optional; default runs/<name>
+    seeds: [0, 1, 2, 3, 4]
+    budget: {episodes: 500, eval_episodes: 10, eval_every: 100, checkpoint_every: 100}
+    scenarios:
+      - {name: paper, preset: paper, overrides: {clustering.split_oversized: true}}
+    agents:
+      - {name: tabular}
+      - {name: dqn, params: {learning_rate: 5.0e-4}, episodes: 200}
+
+Every run is one (scenario, agent, seed). The seed seeds the agent and the evaluation episodes;
+with ``uav.start_mode: fixed`` it is also the fixed start's seed (``uav.start_seed``) unless the
+scenario sets one, so that seeds differ in where the UAVs are deployed, as the paper's random
+deployment does. The UE layout is set by the scenario's ``scenario_seed`` (default 0) and is the
+same for every run of a scenario: a scenario is a task, seeds are repetitions on it.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents import registry
+from agents.base import merge_params
+from uavrl.config import Config, preset, read_yaml_mapping
+from uavrl.errors import ConfigError, unknown_key_error
+
+_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long every run trains and how it is evaluated.
+
+    Attributes:
+        episodes: training episodes (an agent entry may override it).
+        eval_episodes: greedy evaluation episodes at each evaluation.
+        eval_every: evaluate every this many training episodes (0: only at the end).
+        checkpoint_every: checkpoint every this many training episodes (0: never).
+    """
+
+    episodes: int = 1000
+    eval_episodes: int = 10
+    eval_every: int = 0
+    checkpoint_every: int = 0
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """A named task: a preset with overrides and the seed of its UE layout."""
+
+    name: str
+    preset: str = "paper"
+    overrides: dict[str, Any] = field(default_factory=dict)
+    scenario_seed: int = 0
+
+    def config(self, run_seed: int) -> Config:
+        """The resolved config of a run with ``run_seed``."""
+        cfg = preset(self.preset).with_overrides(self.overrides)
+        if "uav.start_seed" not in self.overrides and cfg.uav.start_mode == "fixed":
+            cfg = cfg.with_overrides({"uav.start_seed": run_seed})
+        return cfg
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """An agent of the registry with hyperparameters and, optionally, its own episode budget."""
+
+    name: str
+    label: str
+    params: dict[str, Any] = field(default_factory=dict)
+    episodes: int | None = None
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: everything a worker needs (picklable, for process pools and Ray)."""
+
+    experiment: str
+    output: str
+    scenario: ScenarioSpec
+    agent: AgentSpec
+    seed: int
+    budget: Budget
+    resume: bool = False
+    overwrite: bool = False
+    directory: str | None = None  # the run directory itself, when not <output>/<scenario>/<agent>/seed<k>
+
+    @property
+    def episodes(self) -> int:
+        return self.agent.episodes if self.agent.episodes is not None else self.budget.episodes
+
+    @property
+    def run_dir(self) -> Path:
+        if self.directory is not None:
+            return Path(self.directory)
+        return Path(self.output) / self.scenario.name / self.agent.label / f"seed{self.seed}"
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """A whole experiment."""
+
+    name: str
+    output: str
+    seeds: tuple[int, ...]
+    budget: Budget
+    scenarios: tuple[ScenarioSpec, ...]
+    agents: tuple[AgentSpec, ...]
+
+    def runs(self, resume: bool = False, overwrite: bool = False) -> list[RunSpec]:
+        """Every (scenario, agent, seed), scenarios outermost."""
+        return [
+            RunSpec(self.name, self.output, sc, ag, seed, self.budget, resume, overwrite)
+            for sc in self.scenarios
+            for ag in self.agents
+            for seed in self.seeds
+        ]
+
+
+def _int(where: str, value: Any, low: int, high: int = 10**9) -> int:
+    ok = isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+    if not ok:
+        raise ConfigError(where, value, f"an integer in [{low}, {high}]")
+    return value
+
+
+def _name(where: str, value: Any) -> str:
+    if not isinstance(value, str) or not _NAME.match(value):
+        raise ConfigError(where, value, "a name of letters, digits, '_', '-' and '.'")
+    return value
+
+
+def _mapping(where: str, value: Any, keys: set[str] | None = None) -> dict[str, Any]:
+    """``value`` must be a mapping; with ``keys``, of those keys only."""
+    if not isinstance(value, dict):
+        raise ConfigError(where, value, "a mapping")
+    for key in value:
+        if keys is not None and key not in keys:
+            raise unknown_key_error(where, key, keys)
+    return value
+
+
+def parse_budget(data: Any, where: str = "budget") -> Budget:
+    """A Budget from a mapping (missing keys take the defaults)."""
+    data = _mapping(where, data or {}, {"episodes", "eval_episodes", "eval_every", "checkpoint_every"})
+    b = Budget()
+    return Budget(
+        episodes=_int(f"{where}.episodes", data.get("episodes", b.episodes), 1),
+        eval_episodes=_int(f"{where}.eval_episodes", data.get("eval_episodes", b.eval_episodes), 0),
+        eval_every=_int(f"{where}.eval_every", data.get("eval_every", b.eval_every), 0),
+        checkpoint_every=_int(
+            f"{where}.checkpoint_every", data.get("checkpoint_every", b.checkpoint_every), 0
+        ),
+    )
+
+
+def parse_scenario(data: Any, where: str) -> ScenarioSpec:
+    """A ScenarioSpec from a mapping; its config is resolved once to validate it."""
+    data = _mapping(where, data, {"name", "preset", "overrides", "scenario_seed"})
+    if "name" not in data:
+        raise ConfigError(f"{where}.name", None, "a scenario name")
+    spec = ScenarioSpec(
+        name=_name(f"{where}.name", data["name"]),
+        preset=data.get("preset", "paper"),
+        overrides=dict(_mapping(f"{where}.overrides", data.get("overrides") or {})),
+        scenario_seed=_int(f"{where}.scenario_seed", data.get("scenario_seed", 0), 0, 2**63 - 1),
+    )
+    spec.config(0)  # raises ConfigError for a bad preset or override
+    return spec
+
+
+def parse_agent(data: Any, where: str) -> AgentSpec:
+    """An AgentSpec from a mapping (or a bare agent name)."""
+    if isinstance(data, str):
+        data = {"name": data}
+    data = _mapping(where, data, {"name", "label", "params", "episodes"})
+    if "name" not in data:
+        raise ConfigError(f"{where}.name", None, "an agent name")
+    factory = registry.get(data["name"])  # unknown agent: ConfigError with did-you-mean
+    params = dict(_mapping(f"{where}.params", data.get("params") or {}))
+    defaults = getattr(factory, "defaults", None)
+    if isinstance(defaults, dict):
+        merge_params(data["name"], defaults, params)  # unknown hyperparameter: ConfigError
+    episodes = data.get("episodes")
+    return AgentSpec(
+        name=data["name"],
+        label=_name(f"{where}.label", data.get("label", data["name"])),
+        params=params,
+        episodes=None if episodes is None else _int(f"{where}.episodes", episodes, 1),
+    )
+
+
+def parse_experiment(data: dict[str, Any], default_name: str = "experiment") -> ExperimentSpec:
+    """An ExperimentSpec from the mapping of a YAML file."""
+    data = _mapping("experiment", data, {"name", "output", "seeds", "budget", "scenarios", "agents"})
+    name = _name("name", data.get("name", default_name))
+    seeds = data.get("seeds", [0])
+    if not isinstance(seeds, list) or not seeds:
+        raise ConfigError("seeds", seeds, "a non-empty list of integers >= 0")
+    seeds = tuple(_int(f"seeds[{i}]", s, 0, 2**31 - 1) for i, s in enumerate(seeds))
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError("seeds", list(seeds), "distinct integers")
+    scenarios = data.get("scenarios")
+    if not isinstance(scenarios, list) or not scenarios:
+        raise ConfigError("scenarios", scenarios, "a non-empty list of scenarios")
+    agents = data.get("agents")
+    if not isinstance(agents, list) or not agents:
+        raise ConfigError("agents", agents, "a non-empty list of agents")
+    sc = tuple(parse_scenario(s, f"scenarios[{i}]") for i, s in enumerate(scenarios))
+    ag = tuple(parse_agent(a, f"agents[{i}]") for i, a in enumerate(agents))
+    for what, items in (("scenarios", [s.name for s in sc]), ("agents", [a.label for a in ag])):
+        if len(set(items)) != len(items):
+            raise ConfigError(what, items, "distinct names (labels)")
+    output = data.get("output", str(Path("runs") / name))
+    if not isinstance(output, str) or not output:
+        raise ConfigError("output", output, "a directory path")
+    return ExperimentSpec(name, output, seeds, parse_budget(data.get("budget")), sc, ag)
+
+
+def load_experiment(path: str | Path) -> ExperimentSpec:
+    """Read and validate an experiment file."""
+    return parse_experiment(read_yaml_mapping(path, "experiment file"), Path(path).stem)

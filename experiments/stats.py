@@ -1,0 +1,172 @@
+"""Statistics across seeds, the rliable way (Agarwal et al., NeurIPS 2021), with scipy.
+
+- IQM: the interquartile mean, ``scipy.stats.trim_mean(x, 0.25)`` (rliable's ``aggregate_iqm``).
+- 95% confidence intervals by the stratified percentile bootstrap: ``scipy.stats.bootstrap`` with
+  one sample per task, each resampled on its own (that is what "stratified" means).
+- Probability of improvement P(X > Y): the Mann-Whitney U statistic over the runs of two agents,
+  averaged over tasks, with a stratified bootstrap CI over both agents' runs.
+
+The ``rliable`` package is not used: its dependency chain (``arch``) does not import with pandas 3
+at the time of writing; scipy gives the same estimators.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import stats
+
+N_RESAMPLES = 2000
+
+
+def iqm(x: ArrayLike) -> float:
+    """Interquartile mean (mean of the middle 50%)."""
+    x = np.asarray(x, dtype=float).ravel()
+    return float(stats.trim_mean(x, 0.25)) if len(x) else float("nan")
+
+
+def _iqm_of_concat(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+    return stats.trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis)
+
+
+def iqm_ci(tasks: Sequence[ArrayLike], confidence: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """(IQM, low, high) over the runs of several tasks, stratified bootstrap per task.
+
+    ``tasks`` is a list of per-task arrays of run scores (one array for a single task). With fewer
+    than two runs in every task the interval is NaN; with identical scores it collapses to them.
+    """
+    samples = [np.asarray(t, dtype=float).ravel() for t in tasks]
+    samples = [s[np.isfinite(s)] for s in samples]
+    samples = [s for s in samples if len(s)]
+    if not samples:
+        return float("nan"), float("nan"), float("nan")
+    point = iqm(np.concatenate(samples))
+    if all(len(s) < 2 for s in samples):
+        return point, float("nan"), float("nan")
+    if np.ptp(np.concatenate(samples)) == 0:
+        return point, point, point
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = stats.bootstrap(
+            tuple(samples),
+            _iqm_of_concat,
+            n_resamples=N_RESAMPLES,
+            confidence_level=confidence,
+            method="percentile",
+            vectorized=True,
+            random_state=np.random.default_rng(seed),
+        )
+    return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def probability_of_improvement(x: ArrayLike, y: ArrayLike) -> float:
+    """P(X > Y) for one task: the Mann-Whitney U of x over y, / (n m) (ties count 1/2)."""
+    x = np.asarray(x, dtype=float).ravel()
+    y = np.asarray(y, dtype=float).ravel()
+    if not len(x) or not len(y):
+        return float("nan")
+    return float(stats.mannwhitneyu(x, y, alternative="two-sided").statistic / (len(x) * len(y)))
+
+
+def _poi_statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Mean over tasks of P(X > Y); samples are (x_1, y_1, x_2, y_2, ...), runs on ``axis``."""
+    vals = []
+    for a, b in zip(samples[::2], samples[1::2]):
+        a = np.moveaxis(a, axis, -1)[..., :, None]
+        b = np.moveaxis(b, axis, -1)[..., None, :]
+        vals.append((a > b).mean(axis=(-1, -2)) + 0.5 * (a == b).mean(axis=(-1, -2)))
+    return np.mean(vals, axis=0)
+
+
+def poi_ci(
+    x_tasks: Sequence[ArrayLike], y_tasks: Sequence[ArrayLike], confidence: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """(P(X > Y) averaged over tasks, low, high), bootstrapping every task's x and y runs."""
+    xs = [np.asarray(t, dtype=float).ravel() for t in x_tasks]
+    ys = [np.asarray(t, dtype=float).ravel() for t in y_tasks]
+    point = float(np.mean([probability_of_improvement(a, b) for a, b in zip(xs, ys)]))
+    if all(len(a) < 2 or len(b) < 2 for a, b in zip(xs, ys)):
+        return point, float("nan"), float("nan")
+    samples = tuple(v for pair in zip(xs, ys) for v in pair)
+    if np.ptp(np.concatenate(samples)) == 0:
+        return point, point, point
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = stats.bootstrap(
+            samples,
+            _poi_statistic,
+            n_resamples=N_RESAMPLES,
+            confidence_level=confidence,
+            method="percentile",
+            vectorized=True,
+            random_state=np.random.default_rng(seed),
+        )
+    return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def curve_band(
+    curves: ArrayLike, confidence: float = 0.95, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pointwise IQM over seeds (rows) of a (seeds, points) array and its bootstrap CI band."""
+    curves = np.asarray(curves, dtype=float)
+    point = stats.trim_mean(curves, 0.25, axis=0)
+    if curves.shape[0] < 2:
+        return point, point.copy(), point.copy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = stats.bootstrap(
+            (curves,),
+            lambda x, axis: stats.trim_mean(x, 0.25, axis=axis),
+            axis=0,
+            n_resamples=500,
+            confidence_level=confidence,
+            method="percentile",
+            vectorized=True,
+            random_state=np.random.default_rng(seed),
+        )
+    low = np.where(np.isfinite(res.confidence_interval.low), res.confidence_interval.low, point)
+    high = np.where(np.isfinite(res.confidence_interval.high), res.confidence_interval.high, point)
+    return point, low, high
+
+
+def moving_average(x: ArrayLike, window: int) -> np.ndarray:
+    """Trailing moving average (the first window-1 points average what is there)."""
+    x = np.asarray(x, dtype=float)
+    if window <= 1 or len(x) == 0:
+        return x.copy()
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    out = np.empty(len(x))
+    k = np.arange(1, len(x) + 1)
+    lo = np.maximum(0, k - window)
+    out[:] = (c[k] - c[lo]) / (k - lo)
+    return out
+
+
+def convergence_episode(curve: ArrayLike, fraction: float = 0.95, window: int | None = None) -> float:
+    """Episodes to convergence of a training curve (higher is better).
+
+    The curve is smoothed by a trailing moving average of ``window`` episodes (default 2% of the
+    run, at least 10). Its start is the first full window's value, its plateau the mean of the
+    last 10% of episodes. Convergence is the first episode whose smoothed value reaches
+    start + ``fraction`` (plateau - start). NaN when the plateau is not above the start by more
+    than 1% of the curve's range and three standard errors of a window mean (nothing learned).
+    """
+    x = np.asarray(curve, dtype=float)
+    n = len(x)
+    if n < 2:
+        return float("nan")
+    w = window or max(10, n // 50)
+    w = min(w, n)
+    ma = moving_average(x, w)
+    start = ma[w - 1]
+    tail = x[-max(1, n // 10) :]
+    plateau = float(np.mean(tail))
+    spread = float(np.ptp(x)) or 1.0
+    noise = 3.0 * float(np.std(tail)) / np.sqrt(w)  # three standard errors of a window's mean
+    if plateau - start <= max(0.01 * spread, noise):
+        return float("nan")
+    hit = np.flatnonzero(ma[w - 1 :] >= start + fraction * (plateau - start))
+    return float(hit[0] + w) if len(hit) else float("nan")

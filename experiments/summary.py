@@ -1,0 +1,235 @@
+"""Summaries of an experiment directory: per scenario and agent, IQM and 95% CIs over seeds.
+
+Per run, the numbers taken are:
+
+- from the last evaluation (greedy, the same ``eval_episodes`` seeds for every agent): mean final
+  coverage, mean steps, success rate, mean system reward, mean TBS rate loss;
+- from training: the mean system reward of the last 10% of episodes, episodes and environment
+  steps to convergence (:func:`experiments.stats.convergence_episode` on the system reward;
+  runs that never improve count as not converged and are left out of those two columns, whose
+  ``conv`` column says how many converged), total environment steps and wall-clock.
+
+Runs whose ``run.json`` does not say ``finished`` are listed and left out of every number.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments import records
+from experiments.stats import convergence_episode, iqm_ci, poi_ci
+from uavrl.errors import ConfigError
+from uavrl.io import atomic_write_text
+
+METRICS = {
+    "eval_coverage": ("final coverage (eval)", "{:.3f}"),
+    "eval_steps": ("steps per episode (eval)", "{:.1f}"),
+    "eval_success": ("success rate (eval)", "{:.2f}"),
+    "eval_system_reward": ("system reward (eval)", "{:.1f}"),
+    "eval_tbs_rate_loss": ("TBS UE rate loss (eval)", "{:.3f}"),
+    "train_system_reward": ("system reward, last 10% of training", "{:.1f}"),
+    "conv_episodes": ("episodes to convergence", "{:.0f}"),
+    "conv_env_steps": ("joint steps to convergence", "{:.0f}"),
+    "env_steps": ("joint steps trained", "{:.0f}"),
+    "wall_time_s": ("wall-clock per run (s)", "{:.1f}"),
+}
+TABLE_METRICS = (
+    "eval_coverage",
+    "eval_steps",
+    "eval_success",
+    "train_system_reward",
+    "conv_episodes",
+    "conv_env_steps",
+    "wall_time_s",
+)
+
+
+@dataclass
+class RunResult:
+    """The numbers of one run directory."""
+
+    path: Path
+    scenario: str
+    agent: str
+    seed: int
+    finished: bool
+    metrics: dict[str, float] = field(default_factory=dict)
+    curves: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def load_run(run_dir: Path) -> RunResult:
+    """Read one run directory."""
+    status = records.read_status(run_dir)
+    res = RunResult(
+        path=run_dir,
+        scenario=str(status.get("scenario", run_dir.parent.parent.name)),
+        agent=str(status.get("agent", run_dir.parent.name)),
+        seed=int(status.get("seed", -1)),
+        finished=status.get("status") == "finished",
+    )
+    ep = records.read_columns(run_dir / records.EPISODES_FILE)
+    ev = records.read_columns(run_dir / records.EVAL_FILE)
+    m = res.metrics
+    if ev:
+        last = ev["train_episode"] == ev["train_episode"].max()
+        for key, col in (
+            ("eval_coverage", "coverage_final"),
+            ("eval_steps", "steps"),
+            ("eval_success", "success"),
+            ("eval_system_reward", "system_reward"),
+            ("eval_tbs_rate_loss", "tbs_rate_loss"),
+        ):
+            m[key] = float(ev[col][last].mean())
+    if ep:
+        res.curves = {k: ep[k] for k in ("system_reward", "coverage_final", "steps", "env_steps")}
+        n = len(ep["episode"])
+        m["train_system_reward"] = float(ep["system_reward"][-max(1, n // 10) :].mean())
+        conv = convergence_episode(ep["system_reward"])
+        m["conv_episodes"] = conv
+        m["conv_env_steps"] = float(ep["env_steps"][int(conv) - 1]) if math.isfinite(conv) else math.nan
+        m["env_steps"] = float(ep["env_steps"][-1])
+    m["wall_time_s"] = float(status.get("wall_time_s", math.nan))
+    return res
+
+
+def find_runs(root: Path) -> list[RunResult]:
+    """Every run directory (one with a ``run.json``) under ``root``."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ConfigError("experiment directory", str(root), "an existing directory of runs")
+    runs = [load_run(p.parent) for p in sorted(root.rglob(records.STATUS_FILE))]
+    if not runs:
+        raise ConfigError("experiment directory", str(root), "a directory holding run directories")
+    return runs
+
+
+def _order(names: list[str], preferred: list[str] | None) -> list[str]:
+    preferred = preferred or []
+    return [n for n in preferred if n in names] + sorted(n for n in names if n not in preferred)
+
+
+def summarize(
+    root: str | Path,
+    out_dir: str | Path | None = None,
+    agent_order: list[str] | None = None,
+    poi_metric: str = "eval_coverage",
+    plots: bool = True,
+) -> dict[str, Any]:
+    """Write ``summary.md``, ``summary.csv``, ``poi.csv`` and plots; return the tables."""
+    root = Path(root)
+    out = Path(out_dir) if out_dir else root / "summary"
+    runs = find_runs(root)
+    scenarios = sorted({r.scenario for r in runs})
+    unfinished = [r for r in runs if not r.finished]
+    done = [r for r in runs if r.finished]
+    rows: list[dict[str, Any]] = []
+    poi_rows: list[dict[str, Any]] = []
+    md = [f"# Summary of `{root}`", ""]
+    md += [
+        f"{len(done)} finished runs of {len(runs)}. IQM over seeds with [95% stratified-bootstrap "
+        "CI] (percentile, 2000 resamples). Evaluation: greedy policy, the same evaluation episodes "
+        "for every agent. Convergence: first episode whose moving-average system reward reaches "
+        "95% of its improvement (conv = runs that converged).",
+        "",
+    ]
+    if unfinished:
+        md += ["**Runs not finished (left out of every number):**", ""]
+        md += [f"- `{r.path}`" for r in unfinished] + [""]
+    for sc in scenarios:
+        sc_runs = [r for r in done if r.scenario == sc]
+        agents = _order(sorted({r.agent for r in runs if r.scenario == sc}), agent_order)
+        md += [f"## Scenario `{sc}`", ""]
+        head = ["agent", "runs"] + [METRICS[k][0] for k in TABLE_METRICS] + ["conv"]
+        md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for ag in agents:
+            ag_runs = [r for r in sc_runs if r.agent == ag]
+            total = sum(1 for r in runs if r.scenario == sc and r.agent == ag)
+            cells = [ag, f"{len(ag_runs)}/{total}"]
+            for key in METRICS:
+                vals = [r.metrics.get(key, math.nan) for r in ag_runs]
+                point, lo, hi = iqm_ci([vals])
+                rows.append(
+                    {
+                        "scenario": sc,
+                        "agent": ag,
+                        "metric": key,
+                        "iqm": point,
+                        "ci_low": lo,
+                        "ci_high": hi,
+                        "n": int(np.isfinite(vals).sum()) if vals else 0,
+                    }
+                )
+                if key in TABLE_METRICS:
+                    cells.append(_cell(point, lo, hi, METRICS[key][1]))
+            conv = sum(math.isfinite(r.metrics.get("conv_episodes", math.nan)) for r in ag_runs)
+            cells.append(f"{conv}/{len(ag_runs)}")
+            md.append("| " + " | ".join(cells) + " |")
+        md += ["", f"Probability of improvement on {METRICS[poi_metric][0]}, P(row > column):", ""]
+        md += ["| | " + " | ".join(agents) + " |", "|" + "---|" * (len(agents) + 1)]
+        for a in agents:
+            cells = [a]
+            xa = [r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == a]
+            for b in agents:
+                xb = [r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == b]
+                if a == b or not xa or not xb:
+                    cells.append("")
+                    continue
+                p, lo, hi = poi_ci([xa], [xb])
+                poi_rows.append(
+                    {
+                        "scenario": sc,
+                        "metric": poi_metric,
+                        "x": a,
+                        "y": b,
+                        "p": p,
+                        "ci_low": lo,
+                        "ci_high": hi,
+                    }
+                )
+                cells.append(_cell(p, lo, hi, "{:.2f}"))
+            md.append("| " + " | ".join(cells) + " |")
+        md.append("")
+        if plots:
+            from experiments.plots import plot_curves, plot_final
+
+            plot_curves([r for r in sc_runs], agents, out / f"curves_{sc}.png", sc)
+            md += [f"![learning curves]({f'curves_{sc}.png'})", ""]
+    if plots and done:
+        from experiments.plots import plot_final
+
+        plot_final(rows, out / "final_coverage.png", agent_order)
+        md += ["![final coverage](final_coverage.png)", ""]
+    _write_rows(out / "summary.csv", rows)
+    _write_rows(out / "poi.csv", poi_rows)
+    atomic_write_text(out / "summary.md", "\n".join(md) + "\n")
+    return {
+        "rows": rows,
+        "poi": poi_rows,
+        "unfinished": [str(r.path) for r in unfinished],
+        "markdown": "\n".join(md),
+    }
+
+
+def _cell(point: float, lo: float, hi: float, fmt: str) -> str:
+    if not math.isfinite(point):
+        return "n/a"
+    text = fmt.format(point)
+    if math.isfinite(lo) and math.isfinite(hi):
+        text += f" [{fmt.format(lo)}, {fmt.format(hi)}]"
+    return text
+
+
+def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
