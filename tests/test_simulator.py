@@ -116,7 +116,8 @@ def test_success_terminates_and_is_not_truncated():
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_same_seed_same_trajectory(backend):
     def run(seed):
-        sim = Simulator(preset("paper"), 0, backend=backend)
+        cfg = preset("paper").with_overrides({"uav.start_mode": "random"})
+        sim = Simulator(cfg, 0, backend=backend)
         sim.reset(seed=seed)
         rng = np.random.default_rng(99)
         rewards = []
@@ -132,11 +133,26 @@ def test_same_seed_same_trajectory(backend):
     assert t1.shape == (41, t1.shape[1], 3)
 
 
-def test_starts_are_distinct_and_inside_the_areas(paper_sim):
+def test_random_starts_are_distinct_and_inside_the_areas():
+    sim = Simulator(preset("paper").with_overrides({"uav.start_mode": "random"}), 0)
+    starts = set()
     for seed in range(20):
-        paper_sim.reset(seed=seed)
-        _inside_area(paper_sim)
-        assert len({tuple(p) for p in paper_sim.positions}) == paper_sim.n_uavs
+        sim.reset(seed=seed)
+        _inside_area(sim)
+        assert len({tuple(p) for p in sim.positions}) == sim.n_uavs
+        starts.add(sim.positions.tobytes())
+    assert len(starts) == 20
+
+
+def test_fixed_start_is_the_same_every_episode_and_set_by_start_seed(paper_sim):
+    paper_sim.reset(seed=1)
+    first = paper_sim.positions.copy()
+    paper_sim.reset(seed=2)
+    assert np.array_equal(paper_sim.positions, first)
+    other = Simulator(preset("paper").with_overrides({"uav.start_seed": 5}), 0)
+    other.reset(seed=1)
+    assert not np.array_equal(other.positions, first)
+    _inside_area(other)
 
 
 def test_bad_actions_are_rejected(paper_sim):
