@@ -422,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
         "same run; full tabular training; SB3 env share; scaling in UEs and UAVs.",
     )
     p.add_argument("--quick", action="store_true", help="smaller measurements (for a smoke test)")
-    p.add_argument("--out", type=Path, default=Path("docs/benchmarks.md"))
+    p.add_argument("--out", type=Path, help="default docs/benchmarks.md (runs/bench-quick.md with --quick)")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("agents", help="list the available agents")

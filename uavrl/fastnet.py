@@ -175,18 +175,19 @@ def power_row(model, ix, iy, iz, out_power, out_dist2):
     uy = iy * p[P_CELL]
     dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
     dz2 = dz * dz
-    table = p[P_USE_TABLE] != 0.0
     xy = model.targets_xy
     ij = model.targets_ij
     for t in range(xy.shape[0]):
         dx = xy[t, 0] - ux
         dy = xy[t, 1] - uy
-        d2 = dx * dx + dy * dy + dz2
-        out_dist2[t] = d2
-        if table:
-            out_power[t] = model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
-        else:
-            out_power[t] = a2g_power_w(p, d2, dz)
+        out_dist2[t] = dx * dx + dy * dy + dz2
+    if p[P_USE_TABLE] != 0.0:
+        plane = model.power_table[iz]
+        for t in range(xy.shape[0]):
+            out_power[t] = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+    else:
+        for t in range(xy.shape[0]):
+            out_power[t] = a2g_power_w(p, out_dist2[t], dz)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -348,12 +349,17 @@ def record(n_targets, served, rewards, r_sys, acc, uav_returns, count_step):
 
 @numba.njit(cache=True, nogil=True)
 def step_and_record(model, pos, power, dist2, actions, ints, floats):
-    """:func:`step`, then :func:`record`; returns r_sys.
+    """:func:`step`, then :func:`record`; returns r_sys (NaN, changing nothing, for bad actions).
 
     The small per-UAV arrays travel packed (each argument costs time at every call from Python):
     ``ints`` rows are moved, served, associated; ``floats`` is rewards (N), the UAV returns (N)
     and the accumulator (N_ACC), see :func:`unpack`.
     """
+    if actions.shape[0] != pos.shape[0]:
+        return np.nan  # the caller reports the bad action; nothing has changed
+    for a in actions:
+        if a < 0 or a >= _DELTAS.shape[0]:
+            return np.nan
     moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
     r_sys = step(model, pos, power, dist2, actions, moved, served, associated, rewards)
     record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, True)
@@ -400,6 +406,17 @@ def served_after_each_action(model, pos, power, dist2, n, out):
         out[a] = served[n]
     power[n] = saved_p
     dist2[n] = saved_d
+
+
+def entry_point(kernel, *example_args):
+    """The compiled entry of ``kernel`` for the types of ``example_args``.
+
+    Calling it skips numba's dispatcher, whose type resolution of a FastModel (a tuple of arrays)
+    costs about 2 us a call, as much as a sixth of a step. Arguments must keep those types.
+    """
+    sig = tuple(numba.typeof(a) for a in example_args)
+    kernel.compile(sig)
+    return kernel.overloads[sig].entry_point
 
 
 # ----------------------------------------------------------------------------- TBS-served UEs

@@ -169,6 +169,16 @@ class Simulator:
         self.trajectory: list[NDArray[np.int64]] = []
         self._cells = [self.masks.cells(k) for k in range(n)]
         self.fixed_start = self.sample_start(np.random.default_rng(self.config.uav.start_seed))
+        self._step_kernel = fastnet.entry_point(
+            fastnet.step_and_record,
+            self.model,
+            self.positions,
+            self._power,
+            self._dist2,
+            np.zeros(n, dtype=np.int64),
+            self._ints,
+            self._floats,
+        )
         self._needs_reset = True
 
     # -- properties ---------------------------------------------------------------------------
@@ -250,11 +260,10 @@ class Simulator:
         """Apply one action per UAV (0 front, 1 back, 2 left, 3 right, 4 up, 5 down, 6 hover)."""
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        actions = np.asarray(actions, dtype=np.int64).reshape(-1)
-        if actions.shape != (self.n_uavs,) or not _actions_valid(actions):
-            raise ConfigError("actions", actions.tolist(), f"{self.n_uavs} integers in 0..{N_ACTIONS - 1}")
+        if not (isinstance(actions, np.ndarray) and actions.dtype == np.int64 and actions.ndim == 1):
+            actions = np.ascontiguousarray(actions, dtype=np.int64).reshape(-1)
         if self.backend == "fast":
-            r_sys = fastnet.step_and_record(
+            r_sys = self._step_kernel(
                 self.model,
                 self.positions,
                 self._power,
@@ -263,8 +272,12 @@ class Simulator:
                 self._ints,
                 self._floats,
             )
-            result = self._result(r_sys, self._moved.astype(bool))
+            if r_sys != r_sys:  # NaN: the kernel refused the actions
+                raise self._bad_actions(actions)
+            result = self._result(r_sys, self._moved)
         else:
+            if actions.shape != (self.n_uavs,) or not _actions_valid(actions):
+                raise self._bad_actions(actions)
             self.positions, moved = reference_moves(self.positions, actions, self.masks, self.grid.n_levels)
             result = self._evaluate(moved, count_step=True)
         self.battery -= 1
@@ -273,6 +286,9 @@ class Simulator:
         result.truncated = self.battery <= 0 and not result.terminated
         self._needs_reset = result.terminated or result.truncated
         return result
+
+    def _bad_actions(self, actions: NDArray) -> ConfigError:
+        return ConfigError("actions", actions.tolist(), f"{self.n_uavs} integers in 0..{N_ACTIONS - 1}")
 
     @property
     def stats(self) -> EpisodeStats:
@@ -322,15 +338,16 @@ class Simulator:
         )
         return self._result(r_sys, moved)
 
-    def _result(self, r_sys: float, moved: NDArray[np.bool_]) -> StepResult:
+    def _result(self, r_sys: float, moved: NDArray) -> StepResult:
+        ints = self._ints[1:].copy()  # one copy for served and associated
         return StepResult(
             rewards=self._rewards.copy(),
             system_reward=float(r_sys),
-            served=self._served.copy(),
-            associated=self._associated.copy(),
+            served=ints[0],
+            associated=ints[1],
             terminated=bool(self._acc[fastnet.ACC_TERMINATED]),
             truncated=False,
-            moved=moved,
+            moved=moved.astype(bool),
         )
 
     def network_state(self) -> NetworkState:
