@@ -103,6 +103,7 @@ class Agent(ABC):
     name: ClassVar[str] = "agent"
     observation_mode: ClassVar[str] = "position"
     defaults: ClassVar[dict[str, Any]] = {}
+    file_suffix: ClassVar[str] = ".npz"  # of the file save() writes
 
     def __init__(self, simulator: Simulator, params: Mapping[str, Any] | None = None, seed: int = 0) -> None:
         self.simulator = simulator

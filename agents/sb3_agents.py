@@ -41,6 +41,7 @@ class SB3Agent(Agent):
     """Common part of the SB3 agents."""
 
     algorithm: ClassVar[type]
+    file_suffix = ".zip"
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)

@@ -224,9 +224,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     cfg = load_yaml(run / "config.yaml")
     sim = Simulator(scenario=make_scenario(cfg, spec["scenario"]["scenario_seed"]), record_trajectory=False)
     agent = registry.make(spec["agent"]["name"], sim, spec["agent"]["params"], spec["seed"])
-    saved = [p for p in (run / "agent.npz", run / "agent.zip") if p.exists()]
-    if saved:
-        agent.load(saved[0])
+    saved = run / f"agent{agent.file_suffix}"
+    if saved.exists():
+        agent.load(saved)
     rows = evaluate(agent, sim, args.episodes, train_episode=-1)
     print("episode  steps  system_reward  success  coverage_final  tbs_rate_loss")
     for r in rows:

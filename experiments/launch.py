@@ -13,25 +13,32 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
+from agents import registry
 from experiments.runner import check_run_dir, run_one
 from experiments.spec import RunSpec
-from uavrl.deployment import plan_deployment
 from uavrl.errors import ConfigError
 from uavrl.scenario import make_scenario
+from uavrl.simulator import Simulator
 
 LAUNCHERS = ("local", "ray")
 
 
 def precheck(runs: Sequence[RunSpec]) -> None:
-    """Raise ConfigError for the first run whose directory may not be used or whose scenario has
-    nothing to serve, before any run starts."""
-    seen = set()
+    """Raise ConfigError for the first run whose directory may not be used, whose scenario has
+    nothing to serve or whose agent refuses its hyperparameters, before any run starts."""
+    sims: dict[tuple[str, int], Simulator] = {}
+    agents_seen = set()
     for spec in runs:
         check_run_dir(spec)
         key = (spec.scenario.name, spec.scenario.scenario_seed)
-        if key not in seen:
-            seen.add(key)
-            plan_deployment(make_scenario(spec.scenario.config(spec.seed), spec.scenario.scenario_seed))
+        if key not in sims:
+            cfg = spec.scenario.config(spec.seed)
+            sims[key] = Simulator(
+                scenario=make_scenario(cfg, spec.scenario.scenario_seed), record_trajectory=False
+            )
+        if (key, spec.agent.label) not in agents_seen:
+            agents_seen.add((key, spec.agent.label))
+            registry.make(spec.agent.name, sims[key], spec.agent.params, spec.seed)
 
 
 def _worker_init() -> None:

@@ -77,20 +77,21 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     run_dir = spec.run_dir
     if action == "skip":
         return records.read_status(run_dir)
-    if action == "overwrite":
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    # build everything first: a bad config or hyperparameter fails before anything is written
     cfg = spec.scenario.config(spec.seed)
-    save_yaml(cfg, run_dir / "config.yaml")
-    atomic_write_text(run_dir / "run_spec.json", json.dumps(dataclasses.asdict(spec), indent=2, default=str))
-    if not (run_dir / "command.txt").exists() or action != "resume":
-        atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
-
     scenario = make_scenario(cfg, spec.scenario.scenario_seed)
     train_sim = Simulator(scenario=scenario, record_trajectory=False)
     eval_sim = Simulator(scenario=scenario, deployment=train_sim.deployment, record_trajectory=False)
     agent = registry.make(spec.agent.name, train_sim, spec.agent.params, spec.seed)
     agent.plan(spec.episodes)
+    if action == "overwrite":
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_yaml(cfg, run_dir / "config.yaml")
+    atomic_write_text(run_dir / "run_spec.json", json.dumps(dataclasses.asdict(spec), indent=2, default=str))
+    if not (run_dir / "command.txt").exists() or action != "resume":
+        atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
+
     ckpt = run_dir / "checkpoint"
     episode_rows: list[dict[str, Any]] = []
     eval_rows: list[dict[str, Any]] = []
@@ -154,15 +155,11 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
         if done < stop:  # the agent stopped early
             break
     bar.close()
-    agent.save(run_dir / f"agent{_suffix(agent)}")
+    agent.save(run_dir / f"agent{agent.file_suffix}")
     save_progress(done)
     tb.close()
     records.write_status(run_dir, status="finished", finished_at=time.time())
     return records.read_status(run_dir)
-
-
-def _suffix(agent: Agent) -> str:
-    return ".zip" if hasattr(agent, "model") else ".npz"
 
 
 def _progress(spec: RunSpec, done: int, show: bool) -> Any:

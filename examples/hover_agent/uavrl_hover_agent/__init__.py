@@ -1,0 +1,69 @@
+"""A worked example of a third-party agent (see docs/extending.md).
+
+It learns one number per UAV: the altitude level at which that UAV served the most UEs during
+training, trying each level in turn; it then acts by flying straight to that level and hovering.
+Simple on purpose: it shows every hook of the protocol without an algorithm in the way.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from agents.base import Agent, EpisodeRecord
+from uavrl.grid import HOVER
+from uavrl.io import atomic_write_with
+
+UP, DOWN = 4, 5
+
+
+class HoverThenClimbAgent(Agent):
+    """Per UAV, the best altitude level found by trying them all; then climb to it and hover."""
+
+    name = "hover"
+    observation_mode = "position"
+    defaults = {"settle_steps": 5}
+
+    def __init__(self, simulator, params=None, seed=0):
+        super().__init__(simulator, params, seed)
+        n = simulator.n_uavs
+        self.best_level = np.zeros(n, dtype=np.int64)
+        self.best_served = np.full(n, -1, dtype=np.int64)
+        self.episode = 0
+        self.env_steps = 0
+
+    def learn(self, episodes, on_episode=None):
+        sim = self.simulator
+        t0 = time.perf_counter()
+        while self.episode < episodes:
+            level = self.episode % sim.grid.n_levels  # the level this episode tries
+            sim.reset(seed=self.seed + self.episode)
+            while not sim.done:
+                z = sim.positions[:, 2]
+                actions = np.where(z < level, UP, np.where(z > level, DOWN, HOVER))
+                result = sim.step(actions)
+                better = (sim.positions[:, 2] == level) & (result.served > self.best_served)
+                self.best_served[better] = result.served[better]
+                self.best_level[better] = level
+            self.episode += 1
+            self.env_steps += sim.stats.steps
+            record = EpisodeRecord.from_simulator(sim, self.episode, self.env_steps, t0)
+            if on_episode is not None and on_episode(record) is False:
+                break
+
+    def act(self, observation, simulator):
+        z = simulator.positions[:, 2]
+        return np.where(z < self.best_level, UP, np.where(z > self.best_level, DOWN, HOVER))
+
+    def save(self, path):
+        # written to a temporary file and renamed, like every results file
+        atomic_write_with(
+            path, lambda fh: np.savez(fh, best_level=self.best_level, best_served=self.best_served)
+        )
+
+    def load(self, path):
+        with np.load(Path(path)) as data:
+            self.best_level = data["best_level"]
+            self.best_served = data["best_served"]
