@@ -10,7 +10,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 from agents import registry
@@ -54,11 +54,20 @@ def _worker_init() -> None:
 
 def run_local(runs: Sequence[RunSpec], jobs: int = 1, show_progress: bool = True) -> list[dict[str, Any]]:
     """Run on this machine, ``jobs`` processes at a time (1: in this process)."""
+    from tqdm import tqdm
+
     if jobs == 1:
         return [run_one(r, show_progress=show_progress) for r in runs]
     ctx = multiprocessing.get_context("spawn")
+    results: list[dict[str, Any]] = [{} for _ in runs]
+    bar = tqdm(total=len(runs), unit="run", desc="runs", disable=None if show_progress else True)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init) as pool:
-        return list(pool.map(run_one, runs))
+        futures = {pool.submit(run_one, r): k for k, r in enumerate(runs)}
+        for fut in as_completed(futures):
+            results[futures[fut]] = fut.result()
+            bar.update(1)
+    bar.close()
+    return results
 
 
 def run_ray(runs: Sequence[RunSpec], jobs: int = 1, address: str | None = None) -> list[dict[str, Any]]:
