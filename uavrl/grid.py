@@ -8,6 +8,7 @@ has a node to stand on. Every UAV's area is stored as a boolean mask over its bo
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -53,6 +54,11 @@ class FlightGrid:
     @property
     def n_levels(self) -> int:
         return len(self.z_levels_m)
+
+    @functools.cached_property
+    def unit_scale(self) -> NDArray[np.float64]:
+        """(3,) factors that map a node (ix, iy, iz) into [0, 1]^3."""
+        return 1.0 / np.array([max(self.nx - 1, 1), max(self.ny - 1, 1), max(self.n_levels - 1, 1)], float)
 
     def position_m(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
         """(..., 3) metres of (..., 3) grid nodes."""

@@ -40,8 +40,7 @@ def observe(sim: Simulator, mode: str) -> NDArray[np.float32]:
     """(N, F) observation of every UAV."""
     g = sim.grid
     pos = sim.positions
-    scale = np.array([max(g.nx - 1, 1), max(g.ny - 1, 1), max(g.n_levels - 1, 1)], dtype=float)
-    position = pos / scale
+    position = pos * sim.grid.unit_scale
     if mode == "position":
         return position.astype(np.float32)
     check_mode(mode)
