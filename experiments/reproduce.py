@@ -32,7 +32,7 @@ from experiments import records  # noqa: E402
 from experiments.launch import launch  # noqa: E402
 from experiments.plots import band, save_figure  # noqa: E402
 from experiments.spec import parse_experiment  # noqa: E402
-from experiments.stats import iqm_ci, poi_ci  # noqa: E402
+from experiments.stats import iqm_ci, paired_difference, poi_ci  # noqa: E402
 from experiments.summary import RunResult, find_runs  # noqa: E402
 from uavrl.config import preset  # noqa: E402
 from uavrl.deployment import plan_deployment  # noqa: E402
@@ -265,8 +265,21 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
     p_birch = poi_ci([birch], [region])
     steps_split = tail("paper-split", "steps")
     steps_paper = tail("paper", "steps")
-    p_tab_rw = poi_ci([cov[("paper", "tabular")]], [cov[("paper", "random_walk")]])
-    p_tab_rw_split = poi_ci([cov[("paper-split", "tabular")]], [cov[("paper-split", "random_walk")]])
+
+    def paired(sc: str, a: str, b: str) -> dict[str, Any]:
+        xa = {r.seed: r.metrics.get("eval_coverage", math.nan) for r in _runs(runs, sc, a)}
+        xb = {r.seed: r.metrics.get("eval_coverage", math.nan) for r in _runs(runs, sc, b)}
+        common = sorted(set(xa) & set(xb))
+        return paired_difference([xa[k] for k in common], [xb[k] for k in common])
+
+    def paired_text(sc: str, a: str, b: str) -> str:
+        d = paired(sc, a, b)
+        return (
+            f"`{sc}` {_fmt((d['mean'], d['low'], d['high']), '{:+.3f}')} "
+            f"(better on {d['wins']} of {d['n']} seeds)"
+        )
+
+    beats = {sc: paired(sc, "tabular", "random_walk") for sc in ("paper", "paper-split")}
 
     def verdict(ok: bool) -> str:
         return "**agrees**" if ok else "**does not agree**"
@@ -305,9 +318,24 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         "On the paper's own clusters full coverage is impossible (oversized clusters), so every "
         "episode runs the battery out; with them split it is possible, and an episode ends early "
         "once the UAVs find a covering position.",
-        f"- **Learning beats not learning.** P(tabular > random walk) on final coverage: `paper` "
-        f"{_fmt(p_tab_rw, '{:.2f}')}, `paper-split` {_fmt(p_tab_rw_split, '{:.2f}')}. The "
-        "enclosing-circle baseline, which needs no training, is the bar to clear.",
+        "- **Learning beats not learning** (not a claim of the paper; the first check of any learner). "
+        "Greedy tabular minus random walk, final coverage, paired by seed (the same deployment "
+        "and evaluation episodes): "
+        + paired_text("paper", "tabular", "random_walk")
+        + "; "
+        + paired_text("paper-split", "tabular", "random_walk")
+        + ". "
+        + (
+            "The tabular agent beats random walk on every seed. "
+            if all(d["n"] and d["wins"] == d["n"] for d in beats.values())
+            else ""
+        )
+        + "Minus the enclosing-circle baseline: "
+        + paired_text("paper", "tabular", "mec_hover")
+        + "; "
+        + paired_text("paper-split", "tabular", "mec_hover")
+        + ": the geometric answer, which "
+        "needs no training, is far ahead (why: docs/analysis.md).",
         "",
         "## Table",
         "",

@@ -107,6 +107,38 @@ def poi_ci(
     return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
+def paired_difference(x: ArrayLike, y: ArrayLike, confidence: float = 0.95, seed: int = 0) -> dict:
+    """Mean of x - y over paired runs (the same seed) with a bootstrap CI, and how often x > y.
+
+    Use it when the runs of two agents share their seeds (here: the same UAV deployment and the
+    same evaluation episodes), so that the seed-to-seed spread cancels out.
+    """
+    d = np.asarray(x, dtype=float) - np.asarray(y, dtype=float)
+    d = d[np.isfinite(d)]
+    out = {
+        "mean": float(d.mean()) if len(d) else float("nan"),
+        "low": float("nan"),
+        "high": float("nan"),
+        "wins": int((d > 0).sum()),
+        "n": int(len(d)),
+    }
+    if len(d) >= 2 and np.ptp(d) > 0:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = stats.bootstrap(
+                (d,),
+                np.mean,
+                n_resamples=N_RESAMPLES,
+                confidence_level=confidence,
+                method="percentile",
+                random_state=np.random.default_rng(seed),
+            )
+        out["low"], out["high"] = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    elif len(d) >= 2:
+        out["low"] = out["high"] = out["mean"]
+    return out
+
+
 def curve_band(
     curves: ArrayLike, confidence: float = 0.95, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

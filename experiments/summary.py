@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from experiments import records
-from experiments.stats import convergence_episode, iqm_ci, poi_ci
+from experiments.stats import convergence_episode, iqm_ci, paired_difference, poi_ci
 from uavrl.errors import ConfigError
 from uavrl.io import atomic_write_text
 
@@ -131,6 +131,7 @@ def summarize(
     done = [r for r in runs if r.finished]
     rows: list[dict[str, Any]] = []
     poi_rows: list[dict[str, Any]] = []
+    paired_rows: list[dict[str, Any]] = []
     md = [f"# Summary of `{root}`", ""]
     md += [
         f"{len(done)} finished runs of {len(runs)}. IQM over seeds with [95% stratified-bootstrap "
@@ -195,6 +196,28 @@ def summarize(
                 )
                 cells.append(_cell(p, lo, hi, "{:.2f}"))
             md.append("| " + " | ".join(cells) + " |")
+        md += [
+            "",
+            f"Paired by seed (same deployment, same evaluation episodes): mean difference in "
+            f"{METRICS[poi_metric][0]}, row - column, [95% bootstrap CI], seeds where row > column:",
+            "",
+        ]
+        md += ["| | " + " | ".join(agents) + " |", "|" + "---|" * (len(agents) + 1)]
+        for a in agents:
+            cells = [a]
+            by_seed_a = {r.seed: r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == a}
+            for b in agents:
+                by_seed_b = {r.seed: r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == b}
+                common = sorted(set(by_seed_a) & set(by_seed_b))
+                if a == b or not common:
+                    cells.append("")
+                    continue
+                pd = paired_difference([by_seed_a[k] for k in common], [by_seed_b[k] for k in common])
+                paired_rows.append({"scenario": sc, "metric": poi_metric, "x": a, "y": b, **pd})
+                cells.append(
+                    _cell(pd["mean"], pd["low"], pd["high"], "{:+.3f}") + f" ({pd['wins']}/{pd['n']})"
+                )
+            md.append("| " + " | ".join(cells) + " |")
         md.append("")
         if plots:
             from experiments.plots import plot_curves, plot_final
@@ -208,6 +231,7 @@ def summarize(
         md += ["![final coverage](final_coverage.png)", ""]
     _write_rows(out / "summary.csv", rows)
     _write_rows(out / "poi.csv", poi_rows)
+    _write_rows(out / "paired.csv", paired_rows)
     atomic_write_text(out / "summary.md", "\n".join(md) + "\n")
     return {
         "rows": rows,
