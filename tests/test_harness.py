@@ -19,6 +19,7 @@ from experiments.stats import (
     iqm,
     iqm_ci,
     moving_average,
+    paired_difference,
     poi_ci,
     probability_of_improvement,
 )
@@ -81,6 +82,16 @@ def test_probability_of_improvement():
     assert probability_of_improvement([1, 2], [1, 2]) == 0.5
     p, lo, hi = poi_ci([[5, 6, 7]], [[1, 2, 3]])
     assert p == 1.0 and hi == 1.0
+
+
+def test_paired_difference_cancels_the_seed_spread():
+    # huge spread across seeds, a constant +0.05 edge within each seed
+    base = np.array([0.1, 0.5, 0.9, 0.3, 0.7])
+    d = paired_difference(base + 0.05, base)
+    assert d["mean"] == pytest.approx(0.05) and d["wins"] == 5 and d["n"] == 5
+    assert d["low"] == pytest.approx(0.05) and d["high"] == pytest.approx(0.05)
+    noisy = paired_difference(base + np.array([0.1, -0.1, 0.05, -0.05, 0.0]), base)
+    assert noisy["low"] < 0 < noisy["high"] and noisy["wins"] == 2
 
 
 def test_convergence_episode_of_a_known_curve():
