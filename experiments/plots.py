@@ -53,13 +53,17 @@ def band(ax: plt.Axes, curves: Sequence[np.ndarray], label: str, window: int) ->
 def plot_curves(runs: Sequence[Any], agents: Sequence[str], path: Path, title: str) -> None:
     """Training curves of every agent of one scenario (three panels)."""
     fig, axes = plt.subplots(1, len(CURVES), figsize=(5 * len(CURVES), 3.6))
+    lengths = [len(r.curves["steps"]) for r in runs if "steps" in r.curves]
+    log_x = bool(lengths) and max(lengths) > 5 * min(lengths)  # budgets far apart: a log axis
     for ax, (key, name) in zip(axes, CURVES):
         for ag in agents:
             curves = [r.curves[key] for r in runs if r.agent == ag and key in r.curves]
             if curves:
                 window = max(1, min(len(c) for c in curves) // 50)
                 band(ax, curves, ag, window)
-        ax.set_xlabel("training episode")
+        if log_x:
+            ax.set_xscale("log")
+        ax.set_xlabel("training episode" + (" (log scale)" if log_x else ""))
         ax.set_title(name, fontsize=10)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
