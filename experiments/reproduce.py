@@ -39,6 +39,7 @@ from uavrl.deployment import plan_deployment  # noqa: E402
 from uavrl.io import atomic_write_text  # noqa: E402
 from uavrl.render import save_map  # noqa: E402
 from uavrl.scenario import make_scenario  # noqa: E402
+from uavrl.simulator import Simulator  # noqa: E402
 
 MODES = {
     "quick": {"episodes": 2000, "seeds": [0, 1, 2]},
@@ -123,6 +124,16 @@ def fig7(docs: Path) -> dict[str, Any]:
     }
 
 
+def covered_at_deployment(seeds: list[int]) -> list[int]:
+    """Per seed, how many UAVs serve all their UEs right at their random deployment."""
+    out = []
+    for seed in seeds:
+        sim = Simulator(preset("paper").with_overrides({"uav.start_seed": seed}), 0, record_trajectory=False)
+        start = sim.reset()
+        out.append(int((start.served >= sim.m_total).sum()))
+    return out
+
+
 def fig8(runs: list[RunResult], docs: Path) -> dict[str, Any]:
     tab = _runs(runs, "paper", "tabular")
     per_uav = [_uav_curves(r) for r in tab]
@@ -149,7 +160,8 @@ def fig8(runs: list[RunResult], docs: Path) -> dict[str, Any]:
     save_figure(fig, docs / "fig8_reward_per_uav.png")
     first = [float(np.mean([c[n][0] for c in per_uav])) for n in range(n_uav)]
     last = [float(np.mean([c[n][-max(1, len(c[n]) // 10) :].mean() for c in per_uav])) for n in range(n_uav)]
-    return {"n_uav": n_uav, "zero_at_start": zero_at_start, "first": first, "last": last}
+    covered = covered_at_deployment(sorted(r.seed for r in tab))
+    return {"n_uav": n_uav, "zero_at_start": zero_at_start, "first": first, "last": last, "covered": covered}
 
 
 def _curve_figure(
@@ -300,11 +312,14 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         f"have an enclosing radius above a UAV's reach ({f7['reach']:.0f} m at the lowest altitude; "
         f"radii {f7['radii']} m): scikit-learn's threshold bounds a cluster's RMS radius, not its "
         "extent, so no position of their UAV can serve all their UEs.",
-        f"- **Fig. 8, some UAVs cover their UEs from the start.** {f8['zero_at_start']} of {f8['n_uav']} "
-        f"UAVs earn reward 0 in the first episode (median over seeds) "
-        f"{verdict(f8['zero_at_start'] > 0)}; per-UAV return first episode -> last 10%: "
+        f"- **Fig. 8, some UAVs cover all their UEs from their random deployment, the others learn to.** "
+        f"UAVs serving all their UEs at the deployment, per seed: {f8['covered']} of {f8['n_uav']} "
+        f"{verdict(max(f8['covered'], default=0) > 0)}: only the {f8['n_uav'] - f7['oversized']} "
+        "clusters that fit a UAV's reach can be covered at all. Per-UAV return, first episode -> "
+        "last 10% (mean over seeds): "
         + ", ".join(f"UAV{n} {a:.0f} -> {b:.0f}" for n, (a, b) in enumerate(zip(f8["first"], f8["last"])))
-        + ".",
+        + f"; it rises for every UAV {verdict(all(b > a for a, b in zip(f8['first'], f8['last'])))}, "
+        "but no curve reaches 0, which needs every UE of the cluster served.",
         f"- **Fig. 10, BIRCH above no BIRCH.** System reward in the last 10% of training, with BIRCH "
         f"{_fmt(iqm_ci([birch]), '{:.0f}')} vs without {_fmt(iqm_ci([region]), '{:.0f}')}; "
         f"P(with > without) = {_fmt(p_birch, '{:.2f}')} {verdict(p_birch[0] > 0.5)}. The two are "
