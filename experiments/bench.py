@@ -348,8 +348,10 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         f"moves and collisions {brk['moves_us']:.2f}, power rows of the moved UAVs "
         f"{brk['rows_us']:.2f}, evaluation (association, SINR, served, reward) {brk['evaluate_us']:.2f}; "
         f"total {brk['total_us']:.2f}. The rows are gathers from the power table (tens of MB), bound by "
-        "memory latency; before the table, computing them (asin and two exp per UAV-UE pair) took "
-        "about 35 ns a pair, 5 times the gather.",
+        "memory latency. Computing the same rows from the channel formula (asin and two exp per "
+        f"UAV-UE pair), as the fast path did before the table, takes {brk['rows_direct_us']:.2f} us "
+        f"per step ({brk['rows_direct_us'] / brk['rows_us']:.1f}x the gathers); the fast path still "
+        "does that when the UEs are not on grid nodes.",
         "",
         "## The paper's full tabular training",
         "",
