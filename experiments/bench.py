@@ -155,7 +155,22 @@ def bench_breakdown(sim: Simulator, steps: int) -> dict[str, float]:
     total = run(
         _loop_steps, sim._power, sim._dist2, actions, moved, sim._served, sim._associated, sim._rewards
     )
-    return {"moves_us": moves, "rows_us": rows - moves, "evaluate_us": total - rows, "total_us": total}
+    # the same rows computed from the channel formula instead of gathered from the table
+    table_model = sim.model
+    direct = table_model._replace(params=table_model.params.copy())
+    direct.params[fastnet.P_USE_TABLE] = 0.0
+    sim.model = direct
+    try:
+        rows_direct = run(_loop_moves_rows, sim._power, sim._dist2, actions, moved)
+    finally:
+        sim.model = table_model
+    return {
+        "moves_us": moves,
+        "rows_us": rows - moves,
+        "evaluate_us": total - rows,
+        "total_us": total,
+        "rows_direct_us": rows_direct - moves,
+    }
 
 
 # ----------------------------------------------------------------------------- 4
