@@ -32,6 +32,24 @@ def _iqm_of_concat(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
     return stats.trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis)
 
 
+def percentile_ci(
+    samples: tuple[np.ndarray, ...], statistic, confidence: float = 0.95, seed: int = 0
+) -> tuple[float, float]:
+    """(low, high) of scipy's percentile bootstrap, each sample resampled on its own (stratified)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # scipy warns on degenerate resamples of tiny samples
+        res = stats.bootstrap(
+            samples,
+            statistic,
+            n_resamples=N_RESAMPLES,
+            confidence_level=confidence,
+            method="percentile",
+            vectorized=True,
+            random_state=np.random.default_rng(seed),
+        )
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
 def iqm_ci(tasks: Sequence[ArrayLike], confidence: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
     """(IQM, low, high) over the runs of several tasks, stratified bootstrap per task.
 
@@ -48,18 +66,7 @@ def iqm_ci(tasks: Sequence[ArrayLike], confidence: float = 0.95, seed: int = 0) 
         return point, float("nan"), float("nan")
     if np.ptp(np.concatenate(samples)) == 0:
         return point, point, point
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = stats.bootstrap(
-            tuple(samples),
-            _iqm_of_concat,
-            n_resamples=N_RESAMPLES,
-            confidence_level=confidence,
-            method="percentile",
-            vectorized=True,
-            random_state=np.random.default_rng(seed),
-        )
-    return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
+    return (point, *percentile_ci(tuple(samples), _iqm_of_concat, confidence, seed))
 
 
 def probability_of_improvement(x: ArrayLike, y: ArrayLike) -> float:
@@ -93,18 +100,7 @@ def poi_ci(
     samples = tuple(v for pair in zip(xs, ys) for v in pair)
     if np.ptp(np.concatenate(samples)) == 0:
         return point, point, point
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = stats.bootstrap(
-            samples,
-            _poi_statistic,
-            n_resamples=N_RESAMPLES,
-            confidence_level=confidence,
-            method="percentile",
-            vectorized=True,
-            random_state=np.random.default_rng(seed),
-        )
-    return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
+    return (point, *percentile_ci(samples, _poi_statistic, confidence, seed))
 
 
 def paired_difference(x: ArrayLike, y: ArrayLike, confidence: float = 0.95, seed: int = 0) -> dict:
@@ -123,17 +119,7 @@ def paired_difference(x: ArrayLike, y: ArrayLike, confidence: float = 0.95, seed
         "n": int(len(d)),
     }
     if len(d) >= 2 and np.ptp(d) > 0:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res = stats.bootstrap(
-                (d,),
-                np.mean,
-                n_resamples=N_RESAMPLES,
-                confidence_level=confidence,
-                method="percentile",
-                random_state=np.random.default_rng(seed),
-            )
-        out["low"], out["high"] = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        out["low"], out["high"] = percentile_ci((d,), np.mean, confidence, seed)
     elif len(d) >= 2:
         out["low"] = out["high"] = out["mean"]
     return out
