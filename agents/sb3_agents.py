@@ -40,7 +40,7 @@ def load_defaults(name: str) -> dict[str, Any]:
 class SB3Agent(Agent):
     """Common part of the SB3 agents."""
 
-    algorithm: ClassVar[type]
+    algorithm_name: ClassVar[str]  # the SB3 class, imported on first use (SB3 pulls in torch)
     file_suffix = ".zip"
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
@@ -75,6 +75,12 @@ class SB3Agent(Agent):
 
     def plan(self, total_episodes: int) -> None:
         self._total_episodes = int(total_episodes)
+
+    @property
+    def algorithm(self) -> type:
+        import stable_baselines3
+
+        return getattr(stable_baselines3, self.algorithm_name)
 
     def set_log_dir(self, path: str | Path) -> None:
         """Send SB3's own TensorBoard tags to ``path/sb3``."""
@@ -174,11 +180,7 @@ class DQNAgent(SB3Agent):
     name = "dqn"
     defaults = load_defaults("dqn")
 
-    @property
-    def algorithm(self) -> type:  # type: ignore[override]
-        from stable_baselines3 import DQN
-
-        return DQN
+    algorithm_name = "DQN"
 
 
 class PPOAgent(SB3Agent):
@@ -187,8 +189,4 @@ class PPOAgent(SB3Agent):
     name = "ppo"
     defaults = load_defaults("ppo")
 
-    @property
-    def algorithm(self) -> type:  # type: ignore[override]
-        from stable_baselines3 import PPO
-
-        return PPO
+    algorithm_name = "PPO"

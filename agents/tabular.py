@@ -202,9 +202,6 @@ class TabularQAgent(Agent):
                 break
 
     # -- acting -------------------------------------------------------------------------------
-    def reset_episode(self, simulator: Simulator) -> None:
-        pass
-
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
         greedy_joint_action(
             self.q, self.qbox, simulator.positions, self._act_rng.random(simulator.n_uavs), self._act_buf

@@ -122,7 +122,9 @@ def summarize(
     poi_metric: str = "eval_coverage",
     plots: bool = True,
 ) -> dict[str, Any]:
-    """Write ``summary.md``, ``summary.csv``, ``poi.csv`` and plots; return the tables."""
+    """Write ``summary.md``, ``summary.csv``, ``poi.csv``, ``paired.csv`` and plots; return the tables."""
+    from experiments.plots import plot_curves, plot_final  # matplotlib only when plotting
+
     root = Path(root)
     out = Path(out_dir) if out_dir else root / "summary"
     runs = find_runs(root)
@@ -220,13 +222,9 @@ def summarize(
             md.append("| " + " | ".join(cells) + " |")
         md.append("")
         if plots:
-            from experiments.plots import plot_curves, plot_final
-
             plot_curves([r for r in sc_runs], agents, out / f"curves_{sc}.png", sc)
             md += [f"![learning curves]({f'curves_{sc}.png'})", ""]
     if plots and done:
-        from experiments.plots import plot_final
-
         plot_final(rows, out / "final_coverage.png", agent_order)
         md += ["![final coverage](final_coverage.png)", ""]
     _write_rows(out / "summary.csv", rows)

@@ -111,3 +111,14 @@ def test_importing_uavrl_does_not_import_torch():
     code = "import uavrl, uavrl.simulator, uavrl.envs.gym_env, sys; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_both_faces_refuse_an_unknown_render_mode():
+    from uavrl.envs.gym_env import UAVBSEnv
+    from uavrl.errors import ConfigError
+
+    # (gym.make itself turns "human" into rgb_array + its HumanRendering wrapper)
+    with pytest.raises(ConfigError, match="render_mode"):
+        UAVBSEnv(render_mode="ansi")
+    with pytest.raises(ConfigError, match="render_mode"):
+        UAVBSParallelEnv(render_mode="human")

@@ -7,8 +7,18 @@ from pathlib import Path
 from typing import Any
 
 from uavrl.config import Config, resolve
+from uavrl.errors import ConfigError
 from uavrl.scenario import load_scenario, make_scenario
 from uavrl.simulator import Simulator
+
+RENDER_MODES = (None, "rgb_array")
+
+
+def check_render_mode(render_mode: str | None) -> str | None:
+    """Validate a render mode (every face renders the same map)."""
+    if render_mode not in RENDER_MODES:
+        raise ConfigError("render_mode", render_mode, "None or 'rgb_array'")
+    return render_mode
 
 
 def build_simulator(

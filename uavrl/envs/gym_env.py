@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl.envs.common import build_simulator
+from uavrl.envs.common import build_simulator, check_render_mode
 from uavrl.observation import FEATURES, check_mode, observation_bounds, observe
 from uavrl.simulator import N_ACTIONS, Simulator, StepResult
 
@@ -50,18 +50,13 @@ class UAVBSEnv(gym.Env):
             preset, config, overrides, scenario_seed, scenario_path, backend, **leaf_overrides
         )
         self.observation_mode = check_mode(observation)
-        if render_mode not in (None, "rgb_array"):
-            from uavrl.errors import ConfigError
-
-            raise ConfigError("render_mode", render_mode, "None or 'rgb_array'")
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode)
         n = self.sim.n_uavs
         low, high = observation_bounds(self.observation_mode)
         self.observation_space = gym.spaces.Box(
             low=low, high=high, shape=(n, FEATURES[self.observation_mode]), dtype=np.float32
         )
         self.action_space = gym.spaces.MultiDiscrete([N_ACTIONS] * n)
-        self._last: StepResult | None = None
 
     @property
     def n_uavs(self) -> int:
@@ -84,14 +79,12 @@ class UAVBSEnv(gym.Env):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         result = self.sim.reset(seed=seed)
-        self._last = result
         return observe(self.sim, self.observation_mode), self._info(result)
 
     def step(
         self, action: NDArray[np.int64]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         result = self.sim.step(np.asarray(action, dtype=np.int64))
-        self._last = result
         obs = observe(self.sim, self.observation_mode)
         return obs, result.system_reward, result.terminated, result.truncated, self._info(result)
 

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from uavrl.envs.common import build_simulator
+from uavrl.envs.common import build_simulator, check_render_mode
 from uavrl.observation import FEATURES, check_mode, observation_bounds, observe
 from uavrl.simulator import N_ACTIONS, Simulator
 
@@ -47,7 +47,7 @@ class UAVBSParallelEnv(ParallelEnv):
             preset, config, overrides, scenario_seed, scenario_path, backend, **leaf_overrides
         )
         self.observation_mode = check_mode(observation)
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode)
         self.possible_agents = [agent_name(n) for n in range(self.sim.n_uavs)]
         self.agents: list[str] = []
         low, high = observation_bounds(self.observation_mode)
