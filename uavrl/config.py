@@ -114,6 +114,25 @@ class BinaryVector:
         return tuple(int(v) for v in items)
 
 
+@dataclass(frozen=True)
+class NumberVector:
+    """A sequence (possibly empty) of numbers, each checked by ``item``."""
+
+    item: Number
+
+    def describe(self) -> str:
+        return f"a list of numbers, each {self.item.describe()}"
+
+    def check(self, name: str, value: Any) -> Any:
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+            raise ConfigError(name, value, self.describe())
+        items = list(value)
+        try:
+            return tuple(self.item.check(name, v) for v in items)
+        except ConfigError:
+            raise ConfigError(name, items, self.describe()) from None
+
+
 def _f(default: Any, check: Any, doc: str) -> Any:
     return field(default=default, metadata={"check": check, "doc": doc})
 
@@ -214,6 +233,92 @@ class ClusteringConfig:
 
 
 @dataclass(frozen=True)
+class WorldConfig:
+    """Simulated time and what changes between and within episodes (docs/dynamics.md)."""
+
+    step_duration_s: float | None = _f(
+        None,
+        Number(0.0, 3600.0, low_open=True, optional=True),
+        "simulated time of one step; null: one grid cell at the cruise speed (20 m / 20 m/s = 1 s)",
+    )
+    layout_mode: str = _f(
+        "fixed",
+        Choice(("fixed", "per_episode")),
+        "fixed: one UE layout (the scenario seed); per_episode: a new layout drawn at every reset",
+    )
+    layout_seeds: tuple[int, ...] = _f(
+        (),
+        NumberVector(Number(0, 2**63 - 1, integer=True)),
+        "per_episode: the UE seeds drawn from (uniformly, by the simulator's generator); empty: any",
+    )
+
+
+@dataclass(frozen=True)
+class EnergyConfig:
+    """The UAV battery in joules: rotary-wing propulsion power of Zeng, Xu and Zhang, IEEE TWC
+    18(4), 2019, Table I (defaults), plus the work of climbing and a constant communication power."""
+
+    battery_model: str = _f(
+        "steps",
+        Choice(("steps", "rotary_wing")),
+        "steps: uav.battery_steps steps, hovering included (the paper); rotary_wing: energy in joules",
+    )
+    battery_j: float = _f(50_000.0, POSITIVE, "usable battery energy per UAV (rotary_wing)")
+    comm_power_w: float = _f(5.0, NONNEGATIVE, "power drawn by the radio payload, any motion")
+    weight_n: float = _f(20.0, POSITIVE, "aircraft weight W")
+    air_density_kg_m3: float = _f(1.225, POSITIVE, "air density rho")
+    rotor_radius_m: float = _f(0.4, POSITIVE, "rotor radius R")
+    rotor_disc_area_m2: float = _f(0.503, POSITIVE, "rotor disc area A")
+    blade_angular_velocity_rad_s: float = _f(300.0, POSITIVE, "blade angular velocity Omega")
+    rotor_solidity: float = _f(0.05, Number(0.0, 1.0, low_open=True), "rotor solidity s")
+    fuselage_drag_ratio: float = _f(0.6, NONNEGATIVE, "fuselage drag ratio d0")
+    induced_power_correction: float = _f(0.1, NONNEGATIVE, "incremental correction factor k")
+    profile_drag_coefficient: float = _f(0.012, NONNEGATIVE, "profile drag coefficient delta")
+    gravity_mps2: float = _f(9.81, POSITIVE, "g, for the work of climbing m g dh = W dh")
+
+
+@dataclass(frozen=True)
+class MobilityConfig:
+    """How the discovered unserved UEs (survivors) move during an episode."""
+
+    user_model: str = _f(
+        "static",
+        Choice(("static", "random_waypoint", "group")),
+        "static: the paper; random_waypoint: each UE walks to random waypoints in its TBS cell; "
+        "group: survivor groups walk to shelters, rescue teams patrol between them",
+    )
+    speed_min_mps: float = _f(0.5, POSITIVE, "lowest walking speed (> 0: Yoon, Liu and Noble 2003)")
+    speed_max_mps: float = _f(1.5, POSITIVE, "highest walking speed")
+    pause_max_s: float = _f(30.0, NONNEGATIVE, "random waypoint: pause at a waypoint, uniform in [0, max]")
+    n_groups: int = _f(8, Number(1, 100_000, integer=True), "group: number of groups (k-means of the UEs)")
+    n_shelters: int = _f(4, Number(1, 100_000, integer=True), "group: assembly points per crashed TBS cell")
+    group_radius_m: float = _f(60.0, NONNEGATIVE, "group: largest member offset change from its start")
+    team_fraction: float = _f(0.25, Number(0.0, 1.0), "group: fraction of groups that are rescue teams")
+
+
+@dataclass(frozen=True)
+class AftershockConfig:
+    """TBS failures during an episode (docs/dynamics.md: what the system knows and does)."""
+
+    aftershock_mode: str = _f(
+        "none",
+        Choice(("none", "schedule", "poisson")),
+        "none: the paper; schedule: failures at given times; poisson: failures at a Poisson rate",
+    )
+    schedule_s: tuple[float, ...] = _f((), NumberVector(NONNEGATIVE), "schedule: failure times")
+    schedule_tbs: tuple[int, ...] = _f(
+        (), NumberVector(Number(0, 4095, integer=True)), "schedule: the TBS failing at each time"
+    )
+    rate_per_s: float = _f(0.01, POSITIVE, "poisson: failures per second (each takes a random working TBS)")
+    response: str = _f(
+        "extend",
+        Choice(("extend", "recluster")),
+        "extend: areas kept, the failed TBS's UEs join the nearest UAV whose area grows to reach "
+        "them; recluster: BIRCH into the same number of UAVs again, UAVs matched to new areas",
+    )
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration of one scenario and episode."""
 
@@ -222,6 +327,10 @@ class Config:
     users: UserConfig = field(default_factory=UserConfig)
     uav: UAVConfig = field(default_factory=UAVConfig)
     clustering: ClusteringConfig = field(default_factory=ClusteringConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    energy: EnergyConfig = field(default_factory=EnergyConfig)
+    mobility: MobilityConfig = field(default_factory=MobilityConfig)
+    aftershock: AftershockConfig = field(default_factory=AftershockConfig)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -252,6 +361,10 @@ SECTIONS: dict[str, type] = {
     "users": UserConfig,
     "uav": UAVConfig,
     "clustering": ClusteringConfig,
+    "world": WorldConfig,
+    "energy": EnergyConfig,
+    "mobility": MobilityConfig,
+    "aftershock": AftershockConfig,
 }
 
 
@@ -319,9 +432,29 @@ def validate(cfg: Config) -> None:
             uav.sweep_altitude_m,
             f"< uav.coverage_m + users.height_m = {uav.coverage_m + users.height_m:g}",
         )
+    _validate_dynamics(cfg, n_tbs)
     cells_per_side = tbs.cell_size_m / uav.grid_cell_m
     if max(tbs.rows, tbs.cols) * cells_per_side > 200_000:
         raise ConfigError("uav.grid_cell_m", uav.grid_cell_m, "a grid of at most 200000 cells a side")
+
+
+def _validate_dynamics(cfg: Config, n_tbs: int) -> None:
+    mob, shock = cfg.mobility, cfg.aftershock
+    if mob.speed_max_mps < mob.speed_min_mps:
+        raise ConfigError(
+            "mobility.speed_max_mps", mob.speed_max_mps, f">= mobility.speed_min_mps = {mob.speed_min_mps:g}"
+        )
+    if len(shock.schedule_tbs) != len(shock.schedule_s):
+        raise ConfigError(
+            "aftershock.schedule_tbs",
+            list(shock.schedule_tbs),
+            f"one TBS per entry of aftershock.schedule_s ({len(shock.schedule_s)} entries)",
+        )
+    for j in shock.schedule_tbs:
+        if j >= n_tbs:
+            raise ConfigError(
+                "aftershock.schedule_tbs", list(shock.schedule_tbs), f"TBS indices in 0..{n_tbs - 1}"
+            )
 
 
 # ----------------------------------------------------------------------------- dict / YAML
@@ -451,12 +584,16 @@ def resolve(
 
 __all__ = [
     "ChannelConfig",
+    "AftershockConfig",
     "ClusteringConfig",
     "Config",
+    "EnergyConfig",
+    "MobilityConfig",
     "PRESETS",
     "TBSConfig",
     "UAVConfig",
     "UserConfig",
+    "WorldConfig",
     "field_docs",
     "from_dict",
     "leaf_path",
