@@ -22,8 +22,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.base import Agent, EpisodeRecord, OnEpisode
-from uavrl.grid import ACTION_DELTAS, HOVER
-from uavrl.simulator import N_ACTIONS, Simulator
+from uavrl import fastnet
+from uavrl.grid import ACTION_DELTAS, HOVER, N_ACTIONS
+from uavrl.simulator import Simulator
 
 
 class _PlayingAgent(Agent):
@@ -121,9 +122,33 @@ class GreedyAgent(_PlayingAgent):
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
         actions = np.full(simulator.n_uavs, HOVER, dtype=np.int64)
         for n in range(simulator.n_uavs):
-            served = simulator.served_after_each_action(n)
+            served = served_after_each_action(simulator, n)
             best = served.max()
             if served[HOVER] == best and best >= simulator.m_total[n]:
                 continue
             actions[n] = int(self.rng.choice(np.flatnonzero(served == best)))
         return actions
+
+
+def served_after_each_action(sim: Simulator, n: int) -> NDArray[np.int64]:
+    """(7,) M_n if UAV n alone took each action now, the others holding (-1: move not allowed).
+
+    On the fast backend one compiled call that recomputes only UAV n's row; on any other
+    backend, one what-if evaluation per allowed action.
+    """
+    if isinstance(sim.backend, fastnet.FastBackend):
+        return fastnet.served_if_alone(sim.backend.state, n)
+    out = np.full(N_ACTIONS, -1, dtype=np.int64)
+    pos = sim.positions
+    for a in range(N_ACTIONS):
+        target = pos[n] + ACTION_DELTAS[a]
+        allowed = a == HOVER or (
+            0 <= target[2] < sim.grid.n_levels
+            and sim.masks.allowed(n, int(target[0]), int(target[1]))
+            and not (np.delete(pos, n, axis=0) == target).all(axis=1).any()
+        )
+        if allowed:
+            trial = pos.copy()
+            trial[n] = target
+            out[a] = sim.evaluate_at(trial)[n]
+    return out

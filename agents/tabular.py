@@ -69,20 +69,21 @@ def greedy_action(q, s, u):
 
 
 @numba.njit(cache=True, nogil=True)
-def q_learning_episode(model, pos, power, dist2, ints, floats, q, qbox, uniforms, hp, epsilon):
-    """One training episode from the start already in ``pos``; returns (steps, epsilon).
+def q_learning_episode(state, q, qbox, uniforms, hp, epsilon):
+    """One training episode of the fast backend's ``state`` (its start already set).
 
-    ``uniforms[t, n]`` holds UAV n's three random numbers for step t: explore?, which random
-    action, greedy tie-break.
+    Steps until the episode rules end the episode (:func:`uavrl.fastnet.state_over`); returns
+    (steps, epsilon). ``uniforms[t, n]`` holds UAV n's three random numbers for step t
+    (explore?, which random action, greedy tie-break); it has one row per unit of battery.
     """
-    moved, served, associated, rewards, uav_returns, acc = fastnet.unpack(ints, floats)
+    pos = state.positions
     n_uav = pos.shape[0]
-    n_t = model.targets_xy.shape[0]
     states = np.empty(n_uav, dtype=np.int64)
     actions = np.empty(n_uav, dtype=np.int64)
     lr, gamma = hp[_LR], hp[_GAMMA]
     steps = 0
-    for t in range(uniforms.shape[0]):
+    while steps < uniforms.shape[0]:
+        t = steps
         for n in range(n_uav):
             s = state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2])
             states[n] = s
@@ -90,9 +91,9 @@ def q_learning_episode(model, pos, power, dist2, ints, floats, q, qbox, uniforms
                 actions[n] = int(uniforms[t, n, 1] * N_ACTIONS)
             else:
                 actions[n] = greedy_action(q, s, uniforms[t, n, 2])
-        r_sys = fastnet.step(model, pos, power, dist2, actions, moved, served, associated, rewards)
-        fastnet.record(n_t, served, rewards, r_sys, acc, uav_returns, True)
-        terminal = acc[fastnet.ACC_TERMINATED] != 0.0
+        fastnet.step_state(state, actions)
+        rewards = fastnet.state_rewards(state)
+        terminal = fastnet.state_terminated(state)
         for n in range(n_uav):
             s, a = states[n], actions[n]
             target = rewards[n]
@@ -107,7 +108,7 @@ def q_learning_episode(model, pos, power, dist2, ints, floats, q, qbox, uniforms
         steps += 1
         if hp[_PER_STEP] != 0.0:
             epsilon = max(epsilon * hp[_DECAY], hp[_EPS_MIN])
-        if terminal:
+        if fastnet.state_over(state):
             break
     return steps, epsilon
 
@@ -124,11 +125,13 @@ def table_layout(sim: Simulator) -> NDArray[np.int64]:
 
     UAV n's table covers the bounding box of its area (sx * sy nodes) times the altitude levels.
     """
-    box = sim.model.area_box
+    origin, size = sim.masks.origin, sim.masks.size
     levels = sim.grid.n_levels
-    sizes = box[:, 2] * box[:, 3] * levels
+    sizes = size[:, 0] * size[:, 1] * levels
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    return np.stack([offsets, box[:, 0], box[:, 1], box[:, 3], np.full(len(box), levels)], 1).astype(np.int64)
+    return np.stack([offsets, origin[:, 0], origin[:, 1], size[:, 1], np.full(len(size), levels)], 1).astype(
+        np.int64
+    )
 
 
 class TabularQAgent(Agent):
@@ -161,7 +164,7 @@ class TabularQAgent(Agent):
         if p["decay_per"] not in ("episode", "step"):
             raise ConfigError(f"agents.{self.name}.decay_per", p["decay_per"], "one of: episode, step")
         self.qbox = table_layout(simulator)
-        n_states = int((simulator.model.area_box[:, 2] * simulator.model.area_box[:, 3]).sum())
+        n_states = int((simulator.masks.size[:, 0] * simulator.masks.size[:, 1]).sum())
         check_range(self.name, p, "q_init", -1e6, 1e6)
         self.q = np.full((n_states * simulator.grid.n_levels, N_ACTIONS), p["q_init"], dtype=np.float32)
         self.rng = np.random.default_rng(self.seed)
@@ -185,12 +188,9 @@ class TabularQAgent(Agent):
         battery = sim.config.uav.battery_steps
         t0 = time.perf_counter() - getattr(self, "_elapsed", 0.0)
         while self.episode < episodes:
-            sim.start_episode(sim.episode_start(self.rng))
+            state = sim.start_compiled_episode(sim.episode_start(self.rng))
             uniforms = self.rng.random((battery, sim.n_uavs, 3))
-            steps, eps = q_learning_episode(
-                *sim.kernel_buffers(), self.q, self.qbox, uniforms, self._hp, self.epsilon
-            )
-            sim.finish_external_episode(steps)
+            steps, eps = q_learning_episode(state, self.q, self.qbox, uniforms, self._hp, self.epsilon)
             if self.params["decay_per"] == "episode":
                 eps = max(eps * self.params["decay"], self.params["epsilon_min"])
             self.epsilon = float(eps)

@@ -77,10 +77,14 @@ def bench_network(sim: Simulator, repeats: int) -> dict[str, float]:
     def reference() -> None:
         evaluate_network(sim.deployment, sim.positions_m(positions[next(it) % 64]))
 
+    st = _fast_state(sim)
+    n = sim.n_uavs
+    served, associated, rewards = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
+
     def fast() -> None:
-        sim.positions[:] = positions[next(it) % 64]
-        fastnet.refresh_rows(sim.model, sim.positions, sim._power, sim._dist2)
-        fastnet.evaluate(sim.model, sim._power, sim._dist2, sim._served, sim._associated, sim._rewards)
+        st.positions[:] = positions[next(it) % 64]
+        fastnet.refresh_rows(st.model, st.positions, st.power, st.dist2)
+        fastnet.evaluate(st.model, st.power, st.dist2, served, associated, rewards)
 
     ref = median_time(reference, repeats, 50)
     fst = median_time(fast, repeats, 2000)
@@ -104,11 +108,11 @@ def bench_step(sim: Simulator, ref_sim: Simulator, steps: int) -> dict[str, floa
     fast = float(np.median([_step_rate(sim, actions) for _ in range(3)]))
     ref = float(np.median([_step_rate(ref_sim, actions[: max(steps // 50, 200)]) for _ in range(3)]))
     sim.reset(seed=0)
-    model, pos, power, dist2, ints, floats = sim.kernel_buffers()
+    model, pos, power, dist2, ints, floats = _fast_state(sim)
 
     def kernel_loop() -> None:
         for a in actions:
-            fastnet.step_and_record(model, pos, power, dist2, a, ints, floats)
+            fastnet.episode_step(model, pos, power, dist2, a, ints, floats)
 
     kernel = steps / median_time(kernel_loop, 3)
     return {"reference_steps_per_s": ref, "fast_steps_per_s": fast, "kernel_steps_per_s": kernel}
@@ -141,29 +145,24 @@ def bench_breakdown(sim: Simulator, steps: int) -> dict[str, float]:
     actions = rng.integers(0, 7, (steps, sim.n_uavs))
     sim.reset(seed=0)
     start = sim.positions.copy()
-    moved = np.zeros(sim.n_uavs, dtype=np.int64)
+    n = sim.n_uavs
+    moved, served, associated = (np.zeros(n, dtype=np.int64) for _ in range(3))
+    rewards = np.zeros(n)
 
-    def run(fn, *args):
+    def run(st: fastnet.FastState, fn, *args):
         def call():
-            sim.positions[:] = start
-            fn(sim.model, sim.positions, *args)
+            st.positions[:] = start
+            fn(st.model, st.positions, *args)
 
         return median_time(call, 3) / steps * 1e6
 
-    moves = run(_loop_moves, actions, moved)
-    rows = run(_loop_moves_rows, sim._power, sim._dist2, actions, moved)
-    total = run(
-        _loop_steps, sim._power, sim._dist2, actions, moved, sim._served, sim._associated, sim._rewards
-    )
+    st = _fast_state(sim)
+    moves = run(st, _loop_moves, actions, moved)
+    rows = run(st, _loop_moves_rows, st.power, st.dist2, actions, moved)
+    total = run(st, _loop_steps, st.power, st.dist2, actions, moved, served, associated, rewards)
     # the same rows computed from the channel formula instead of gathered from the table
-    table_model = sim.model
-    direct = table_model._replace(params=table_model.params.copy())
-    direct.params[fastnet.P_USE_TABLE] = 0.0
-    sim.model = direct
-    try:
-        rows_direct = run(_loop_moves_rows, sim._power, sim._dist2, actions, moved)
-    finally:
-        sim.model = table_model
+    direct = fastnet.FastBackend(sim.deployment, sim.grid, sim.masks, table_budget_bytes=0).state
+    rows_direct = run(direct, _loop_moves_rows, direct.power, direct.dist2, actions, moved)
     return {
         "moves_us": moves,
         "rows_us": rows - moves,
@@ -272,8 +271,16 @@ def kmeans_deployment(n_users: int, n_uavs: int) -> Deployment:
     )
 
 
+def _fast_state(sim: Simulator) -> fastnet.FastState:
+    """The fast backend's state, for timing its kernels directly."""
+    if not isinstance(sim.backend, fastnet.FastBackend):
+        raise TypeError("the kernels are timed on the fast backend")
+    return sim.backend.state
+
+
 def _model_bytes(sim: Simulator) -> int:
-    arrays = [*sim.model, *sim.tbs_users, sim._power, sim._dist2]
+    st = _fast_state(sim)
+    arrays = [*st.model, *sim.backend.tbs_users, st.power, st.dist2]
     return int(sum(a.nbytes for a in arrays if isinstance(a, np.ndarray)))
 
 

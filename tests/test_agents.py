@@ -16,7 +16,7 @@ import pytest
 import agents
 from agents import registry
 from agents.base import run_episode
-from agents.baselines import GreedyAgent, MECHoverAgent, step_towards
+from agents.baselines import GreedyAgent, MECHoverAgent, served_after_each_action, step_towards
 from agents.tabular import TabularQAgent, state_index
 from uavrl.config import preset
 from uavrl.errors import ConfigError
@@ -147,8 +147,8 @@ def test_tabular_checkpoint_resumes_exactly(tmp_path):
 def test_q_table_size_is_boxes_times_levels_times_actions():
     sim = Simulator(preset("paper"), 0, record_trajectory=False)
     agent = TabularQAgent(sim)
-    box = sim.model.area_box
-    assert agent.table_bytes == int((box[:, 2] * box[:, 3]).sum()) * sim.grid.n_levels * 7 * 4
+    size = sim.masks.size  # each area's bounding box, in nodes
+    assert agent.table_bytes == int((size[:, 0] * size[:, 1]).sum()) * sim.grid.n_levels * 7 * 4
 
 
 def test_step_towards_closes_the_largest_gap():
@@ -174,8 +174,20 @@ def test_greedy_takes_a_best_action():
     sim.reset(seed=0)
     actions = agent.act(agent.observe(sim), sim)
     for n in range(sim.n_uavs):
-        served = sim.served_after_each_action(n)
+        served = served_after_each_action(sim, n)
         assert served[actions[n]] == served.max()
+
+
+def test_served_after_each_action_is_the_same_on_both_backends():
+    sim = small_sim()
+    ref = Simulator(deployment=sim.deployment, backend="reference", record_trajectory=False)
+    sim.reset(seed=2)
+    ref.reset(seed=2)
+    for n in range(sim.n_uavs):
+        fast_served = served_after_each_action(sim, n)
+        assert np.array_equal(fast_served, served_after_each_action(ref, n))
+        assert (fast_served >= 0).any()  # hovering is always allowed
+    assert np.array_equal(sim.positions, ref.positions)  # a what-if changes nothing
 
 
 def test_sb3_runs_repeat_exactly_for_a_seed():

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from uavrl import fastnet
 from uavrl.config import preset
 from uavrl.deployment import NothingToServeError, plan_deployment
 from uavrl.scenario import Scenario, make_scenario
@@ -41,7 +42,7 @@ def test_every_tbs_working_is_a_clear_message_not_a_crash():
 def test_every_tbs_crashed():
     sim = Simulator(preset("paper").with_overrides({"tbs.states": [0, 0, 0, 0]}), 0)
     assert sim.n_targets == 400 and sim.n_uavs >= 4
-    assert (sim.model.tbs_interference_w == 0).all()  # no TBS transmits
+    assert (sim.backend.model.tbs_interference_w == 0).all()  # no TBS transmits
     res = sim.reset(seed=0)
     assert np.isfinite(res.rewards).all()
     assert sim.tbs_rate_loss()["mean_loss_fraction"] == 0.0  # nobody is TBS-served
@@ -72,7 +73,7 @@ def test_coincident_ues():
     state = ref.network_state()
     # coincident UEs get the same SINR and share the bandwidth
     assert len(set(np.round(state.sinr[:5], 12))) == 1
-    owner, sinr = fast.fast_target_sinr()
+    owner, sinr = fastnet.target_sinr_now(fast.backend.state)
     np.testing.assert_allclose(sinr, state.sinr[fast.deployment.target_users], rtol=1e-9)
 
 
@@ -87,7 +88,7 @@ def test_a_ue_straight_under_a_uav_and_one_at_a_tbs_foot():
     assert np.isfinite(state.sinr).all() and np.isfinite(state.rate_bps).all()
     assert state.serving[2] == fast.n_uavs + 1  # the UE at the TBS's foot keeps its TBS
     assert state.sinr[2] > 0
-    owner, sinr = fast.fast_target_sinr()
+    owner, sinr = fastnet.target_sinr_now(fast.backend.state)
     np.testing.assert_allclose(sinr, state.sinr[fast.deployment.target_users], rtol=1e-9)
     # a loss of 1 - rate / rate_without ~ 0.2% cancels digits: compare to a relative 1e-6
     assert fast.tbs_rate_loss()["mean_loss_fraction"] == pytest.approx(
@@ -98,7 +99,7 @@ def test_a_ue_straight_under_a_uav_and_one_at_a_tbs_foot():
 def test_a_scenario_with_ues_off_the_grid_uses_the_direct_power_path():
     sc = custom_scenario([[2601.3, 2599.7], [2900.1, 2100.9], [7800.0, 2600.0]], [0, 0, 1])
     fast, ref = pair(sc)
-    assert fast.model.params[13] == 0.0  # no table: the UEs are not on grid nodes
+    assert not fast.backend.uses_power_table  # no table: the UEs are not on grid nodes
     a, b = fast.reset(seed=0), ref.reset(seed=0)
     assert np.array_equal(a.served, b.served)
     plan_deployment(sc)

@@ -6,11 +6,14 @@ relative 1e-9 (the two differ only in the order of floating-point operations).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from uavrl import fastnet
 from uavrl.config import preset
 from uavrl.simulator import Simulator
 
@@ -26,7 +29,7 @@ def _pair(cfg, scenario_seed):
 
 
 def _compare_sinr(fast: Simulator, ref: Simulator) -> None:
-    owner, sinr = fast.fast_target_sinr()
+    owner, sinr = fastnet.target_sinr_now(fast.backend.state)
     state = ref.network_state()
     targets = ref.deployment.target_users
     assert np.array_equal(np.where(owner >= 0, owner, -1), state.serving[targets])
@@ -82,7 +85,7 @@ def test_fast_equals_reference_on_random_scenarios(
         }
     )
     fast, ref = _pair(cfg, seed)
-    assert fast.model.params[13] == float(on_grid)  # the table is used exactly when on grid
+    assert fast.backend.uses_power_table == on_grid  # the table is used exactly when on grid
     _run_both(fast, ref, seed, 60)
 
 
@@ -94,12 +97,9 @@ def test_fast_equals_reference_over_a_whole_paper_episode():
 def test_power_table_equals_direct_computation():
     cfg = preset("urban")
     on = Simulator(cfg, 3, record_trajectory=False)
-    off = Simulator(scenario=on.scenario, deployment=on.deployment, record_trajectory=False)
-    from uavrl import fastnet
-
-    direct = on.model._replace(params=on.model.params.copy())
-    direct.params[fastnet.P_USE_TABLE] = 0.0
-    off.model = direct
+    direct = functools.partial(fastnet.FastBackend, table_budget_bytes=0)
+    off = Simulator(deployment=on.deployment, backend=direct, record_trajectory=False)
+    assert on.backend.uses_power_table and not off.backend.uses_power_table
     rng = np.random.default_rng(0)
     on.reset(seed=1)
     off.reset(seed=1)
@@ -107,7 +107,7 @@ def test_power_table_equals_direct_computation():
         act = rng.integers(0, 7, on.n_uavs)
         a, b = on.step(act), off.step(act)
         assert np.array_equal(a.served, b.served)
-        np.testing.assert_allclose(on._power, off._power, rtol=1e-13)
+        np.testing.assert_allclose(on.backend.power, off.backend.power, rtol=1e-13)
 
 
 @pytest.mark.parametrize("name", ["paper", "urban"])

@@ -29,7 +29,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl import channel
+from uavrl import channel, episode
+from uavrl.backend import NetworkBackend, read_only
 from uavrl.deployment import Deployment
 from uavrl.grid import ACTION_DELTAS, HOVER, AreaMasks, FlightGrid
 from uavrl.network import tbs_power_w
@@ -312,7 +313,8 @@ def refresh_rows(model, pos, power, dist2):
 
 @numba.njit(cache=True, nogil=True)
 def step(model, pos, power, dist2, actions, moved, served, associated, rewards):
-    """One joint step in place: moves, collisions, rows of the moved UAVs, evaluation; r_sys."""
+    """One joint step of the network in place: moves, collisions, rows of the moved UAVs,
+    evaluation; returns r_sys. The episode rules are :func:`episode_step`'s."""
     apply_moves(model, pos, actions, moved)
     for n in range(pos.shape[0]):
         if moved[n]:
@@ -320,52 +322,7 @@ def step(model, pos, power, dist2, actions, moved, served, associated, rewards):
     return evaluate(model, power, dist2, served, associated, rewards)
 
 
-# Indices into the episode accumulator ``acc`` (float64, N_ACC).
-ACC_STEPS = 0
-ACC_SYSTEM_RETURN = 1
-ACC_COVERAGE = 2  # fraction of targets served now
-ACC_BEST_COVERAGE = 3
-ACC_TERMINATED = 4  # 1.0 once every target is served
-N_ACC = 5
-
-
-@numba.njit(cache=True, nogil=True)
-def record(n_targets, served, rewards, r_sys, acc, uav_returns, count_step):
-    """Update the episode accumulator after an evaluation (``count_step``: after a step)."""
-    total = 0
-    for n in range(served.shape[0]):
-        total += served[n]
-        if count_step:
-            uav_returns[n] += rewards[n]
-    coverage = total / n_targets
-    if count_step:
-        acc[ACC_STEPS] += 1.0
-        acc[ACC_SYSTEM_RETURN] += r_sys
-    acc[ACC_COVERAGE] = coverage
-    if coverage > acc[ACC_BEST_COVERAGE]:
-        acc[ACC_BEST_COVERAGE] = coverage
-    acc[ACC_TERMINATED] = 1.0 if total >= n_targets else 0.0
-
-
-@numba.njit(cache=True, nogil=True)
-def step_and_record(model, pos, power, dist2, actions, ints, floats):
-    """:func:`step`, then :func:`record`; returns r_sys (NaN, changing nothing, for bad actions).
-
-    The small per-UAV arrays travel packed (each argument costs time at every call from Python):
-    ``ints`` rows are moved, served, associated; ``floats`` is rewards (N), the UAV returns (N)
-    and the accumulator (N_ACC), see :func:`unpack`.
-    """
-    if actions.shape[0] != pos.shape[0]:
-        return np.nan  # the caller reports the bad action; nothing has changed
-    for a in actions:
-        if a < 0 or a >= _DELTAS.shape[0]:
-            return np.nan
-    moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
-    r_sys = step(model, pos, power, dist2, actions, moved, served, associated, rewards)
-    record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, True)
-    return r_sys
-
-
+# ----------------------------------------------------------------------------- the episode step
 @numba.njit(cache=True, nogil=True)
 def unpack(ints, floats):
     """Views (moved, served, associated, rewards, uav_returns, acc) of the packed buffers."""
@@ -374,13 +331,87 @@ def unpack(ints, floats):
 
 
 def packed_buffers(n_uavs: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """Zeroed ``ints`` (3, N) and ``floats`` (2 N + N_ACC) for :func:`step_and_record`."""
-    return np.zeros((3, n_uavs), dtype=np.int64), np.zeros(2 * n_uavs + N_ACC)
+    """Zeroed ``ints`` (3, N) and ``floats`` (2 N + N_ACC) for :func:`episode_step`."""
+    return np.zeros((3, n_uavs), dtype=np.int64), np.zeros(2 * n_uavs + episode.N_ACC)
+
+
+@numba.njit(cache=True, nogil=True)
+def episode_step(model, pos, power, dist2, actions, ints, floats):
+    """:func:`step`, then the episode rules (:func:`uavrl.episode.record`); returns r_sys.
+
+    NaN, changing nothing, for bad actions. The small per-UAV arrays travel packed (each
+    argument costs time at every call from Python): ``ints`` rows are moved, served, associated;
+    ``floats`` is rewards (N), the UAV returns (N) and the episode accumulator (N_ACC), see
+    :func:`unpack`. Whether the step ended the episode is in the accumulator.
+    """
+    if actions.shape[0] != pos.shape[0]:
+        return np.nan  # the caller reports the bad action; nothing has changed
+    for a in actions:
+        if a < 0 or a >= _DELTAS.shape[0]:
+            return np.nan
+    moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
+    r_sys = step(model, pos, power, dist2, actions, moved, served, associated, rewards)
+    episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, True)
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def episode_place(model, pos, power, dist2, ints, floats):
+    """Recompute every row at ``pos``, evaluate and update the episode (no step); returns r_sys."""
+    moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
+    for n in range(pos.shape[0]):
+        moved[n] = 1
+    refresh_rows(model, pos, power, dist2)
+    r_sys = evaluate(model, power, dist2, served, associated, rewards)
+    episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, False)
+    return r_sys
+
+
+class FastState(NamedTuple):
+    """The mutable state of the fast backend, in the form compiled loops take.
+
+    A compiled agent loop (the tabular learner) steps it with :func:`step_state` and reads it
+    with :func:`state_rewards` and :func:`state_over`; the fields are the kernels' arguments.
+    With a batch of B deployments every field but ``model`` gains a leading axis B.
+    """
+
+    model: FastModel
+    positions: NDArray[np.int64]  # (N, 3)
+    power: NDArray[np.float64]  # (N, T) W
+    dist2: NDArray[np.float64]  # (N, T) m^2
+    ints: NDArray[np.int64]  # (3, N) moved, served, associated
+    floats: NDArray[np.float64]  # (2 N + N_ACC,) rewards, uav_returns, accumulator
+
+
+@numba.njit(cache=True, nogil=True)
+def step_state(state, actions):
+    """:func:`episode_step` on a :class:`FastState`; returns r_sys."""
+    return episode_step(
+        state.model, state.positions, state.power, state.dist2, actions, state.ints, state.floats
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def state_rewards(state):
+    """(N,) r_n of the last step of ``state``."""
+    return state.floats[: state.ints.shape[1]]
+
+
+@numba.njit(cache=True, nogil=True)
+def state_terminated(state):
+    """Whether every discovered UE is served (the episode of ``state`` terminated)."""
+    return state.floats[2 * state.ints.shape[1] + episode.ACC_TERMINATED] != 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def state_over(state):
+    """Whether the episode of ``state`` has ended (terminated or truncated)."""
+    return episode.is_over(state.floats[2 * state.ints.shape[1] :])
 
 
 @numba.njit(cache=True, nogil=True)
 def served_after_each_action(model, pos, power, dist2, n, out):
-    """``out[a]`` = M_n if UAV n alone took action a (others hold); for the greedy baseline."""
+    """``out[a]`` = M_n if UAV n alone took action a (others hold), -1 where a is not allowed."""
     n_uav = pos.shape[0]
     saved_p = power[n].copy()
     saved_d = dist2[n].copy()
@@ -389,7 +420,7 @@ def served_after_each_action(model, pos, power, dist2, n, out):
     associated = np.empty(n_uav, dtype=np.int64)
     rewards = np.empty(n_uav)
     n_levels = model.z_levels_m.shape[0]
-    for a in range(7):
+    for a in range(_DELTAS.shape[0]):
         nx = x + _DELTAS[a, 0]
         ny = y + _DELTAS[a, 1]
         nz = z + _DELTAS[a, 2]
@@ -485,3 +516,105 @@ def tbs_rate_loss(model, users, pos, out):
     out[0] = mean_loss / n_u if n_u else 0.0
     out[1] = sum_loss
     out[2] = lost
+
+
+# ----------------------------------------------------------------------------- the backend
+class FastBackend(NetworkBackend):
+    """The compiled backend (see the module's docstring for what makes it fast).
+
+    Args:
+        deployment, grid, masks: what the simulator plans.
+        table_budget_bytes: largest power table built (0: always compute rows from the formula).
+    """
+
+    name = "fast"
+
+    def __init__(
+        self,
+        deployment: Deployment,
+        grid: FlightGrid,
+        masks: AreaMasks,
+        table_budget_bytes: int = TABLE_BUDGET_BYTES,
+    ) -> None:
+        n, t = deployment.n_uavs, deployment.n_targets
+        self.model = build_fast_model(deployment, grid, masks, table_budget_bytes)
+        self.tbs_users = build_tbs_users_model(deployment)
+        ints, floats = packed_buffers(n)
+        self._state = FastState(
+            model=self.model,
+            positions=np.zeros((n, 3), dtype=np.int64),
+            power=np.zeros((n, t)),
+            dist2=np.zeros((n, t)),
+            ints=ints,
+            floats=floats,
+        )
+        s = self._state
+        moved, served, associated, rewards, uav_returns, acc = unpack.py_func(ints, floats)
+        self.positions = read_only(s.positions)
+        self.moved = read_only(moved)
+        self.served = read_only(served)
+        self.associated = read_only(associated)
+        self.rewards = read_only(rewards)
+        self.power = read_only(s.power)
+        self.accumulator = read_only(acc)
+        self.uav_returns = read_only(uav_returns)
+        self._acc = acc
+        self._uav_returns = uav_returns
+        self._step = entry_point(
+            episode_step, self.model, s.positions, s.power, s.dist2, np.zeros(n, dtype=np.int64), ints, floats
+        )
+
+    @property
+    def uses_power_table(self) -> bool:
+        """Whether power rows are gathered from the power table (UEs on grid nodes, table in budget)."""
+        return bool(self.model.params[P_USE_TABLE])
+
+    @property
+    def state(self) -> FastState:
+        """The state compiled loops step (:func:`step_state`); the simulator's episode is in it."""
+        return self._state
+
+    def reset(self, positions: NDArray[np.int64], battery_steps: int) -> float:
+        episode.begin(self._acc, self._uav_returns, battery_steps)
+        return self.place(positions)
+
+    def place(self, positions: NDArray[np.int64]) -> float:
+        s = self._state
+        s.positions[:] = positions
+        return episode_place(s.model, s.positions, s.power, s.dist2, s.ints, s.floats)
+
+    def step(self, actions: NDArray[np.int64]) -> float:
+        s = self._state
+        return self._step(s.model, s.positions, s.power, s.dist2, actions, s.ints, s.floats)
+
+    def evaluate(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
+        n, t = self.power.shape
+        power, dist2 = np.zeros((n, t)), np.zeros((n, t))
+        served, associated, rewards = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
+        pos = np.ascontiguousarray(positions, dtype=np.int64)
+        refresh_rows(self.model, pos, power, dist2)
+        evaluate(self.model, power, dist2, served, associated, rewards)
+        return served
+
+    def tbs_rate_loss(self) -> dict[str, float]:
+        out = np.zeros(3)
+        tbs_rate_loss(self.model, self.tbs_users, self._state.positions, out)
+        return {"mean_loss_fraction": out[0], "sum_rate_loss_bps": out[1], "served_lost": out[2]}
+
+
+def served_if_alone(state: FastState, n: int) -> NDArray[np.int64]:
+    """(7,) M_n if UAV n alone took each action now (-1 where the move is not allowed).
+
+    For the greedy baseline; ``state`` is left as it was.
+    """
+    out = np.zeros(ACTION_DELTAS.shape[0], dtype=np.int64)
+    served_after_each_action(state.model, state.positions, state.power, state.dist2, n, out)
+    return out
+
+
+def target_sinr_now(state: FastState) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """(T,) serving UAV (-1: none) and SINR of every target at the current positions (for tests)."""
+    t = state.power.shape[1]
+    owner, sinr = np.zeros(t, dtype=np.int64), np.zeros(t)
+    targets_sinr(state.model, state.power, state.dist2, owner, sinr)
+    return owner, sinr

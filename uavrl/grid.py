@@ -24,7 +24,9 @@ ACTION_DELTAS = np.array(
     dtype=np.int64,
 )
 """(7, 3) grid displacement of each action: front = +y, right = +x, up = +z."""
-HOVER = 6
+FRONT, BACK, LEFT, RIGHT, UP, DOWN, HOVER = range(7)
+"""The actions by name (indices into ``ACTIONS`` and ``ACTION_DELTAS``)."""
+N_ACTIONS = len(ACTIONS)
 
 
 @dataclass(frozen=True)
@@ -124,3 +126,27 @@ def area_masks(
         mask=padded,
         size=np.asarray(sizes, dtype=np.int64),
     )
+
+
+def reference_moves(
+    positions: NDArray[np.int64], actions: NDArray[np.int64], masks: AreaMasks, n_levels: int
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """The move rule, readable: new positions and who moved.
+
+    Every UAV moves one node by its action, in index order. A move that leaves the UAV's area or
+    the altitude bounds is replaced by hovering. A UAV whose target node is held by a UAV that
+    has already moved this step, or by one still to move, hovers (the paper's collision rule).
+    :func:`uavrl.fastnet.apply_moves` is the compiled copy, tested equal.
+    """
+    pos = positions.copy()
+    moved = np.zeros(len(pos), dtype=bool)
+    for n, a in enumerate(actions):
+        target = pos[n] + ACTION_DELTAS[a]
+        if a == HOVER or not 0 <= target[2] < n_levels or not masks.allowed(n, target[0], target[1]):
+            continue
+        others = np.delete(pos, n, axis=0)  # earlier UAVs: already moved; later: not yet
+        if (others == target).all(axis=1).any():
+            continue
+        pos[n] = target
+        moved[n] = True
+    return pos, moved

@@ -14,7 +14,8 @@ M_n (UEs served by UAV n) counts its associated UEs at rate >= rate_th; the per-
 paper's r_n = 0 if M_n >= M_total_n else M_n / M_total_n - 1 (eq. 22).
 
 This module is written for reading, not for speed; :mod:`uavrl.fastnet` is the fast path and is
-tested equal to it.
+tested equal to it. :class:`ReferenceBackend` is this evaluation behind the backend interface
+(:mod:`uavrl.backend`): it builds and calls nothing of the fast path.
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl import channel
+from uavrl import channel, episode
+from uavrl.backend import NetworkBackend, read_only
 from uavrl.deployment import Deployment
+from uavrl.grid import N_ACTIONS, AreaMasks, FlightGrid, reference_moves
 
 
 @dataclass(frozen=True)
@@ -217,3 +220,69 @@ def tbs_rate_loss(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> dic
         "sum_rate_loss_bps": float((r0 - r1).sum()),
         "served_lost": float((without.served[tbs_users] & ~with_uav.served[tbs_users]).sum()),
     }
+
+
+class ReferenceBackend(NetworkBackend):
+    """The readable backend: every evaluation is :func:`evaluate_network` over every UE."""
+
+    name = "reference"
+
+    def __init__(self, deployment: Deployment, grid: FlightGrid, masks: AreaMasks) -> None:
+        self.deployment = deployment
+        self.grid = grid
+        self.masks = masks
+        n, t = deployment.n_uavs, deployment.n_targets
+        self._tbs_power = tbs_power_w(deployment)
+        self._positions = np.zeros((n, 3), dtype=np.int64)
+        self._moved = np.zeros(n, dtype=np.int64)
+        self._served = np.zeros(n, dtype=np.int64)
+        self._associated = np.zeros(n, dtype=np.int64)
+        self._rewards = np.zeros(n)
+        self._power = np.zeros((n, t))
+        self._acc = episode.new_accumulator()
+        self._uav_returns = np.zeros(n)
+        self.positions = read_only(self._positions)
+        self.moved = read_only(self._moved)
+        self.served = read_only(self._served)
+        self.associated = read_only(self._associated)
+        self.rewards = read_only(self._rewards)
+        self.power = read_only(self._power)
+        self.accumulator = read_only(self._acc)
+        self.uav_returns = read_only(self._uav_returns)
+
+    def reset(self, positions: NDArray[np.int64], battery_steps: int) -> float:
+        episode.begin(self._acc, self._uav_returns, battery_steps)
+        return self.place(positions)
+
+    def place(self, positions: NDArray[np.int64]) -> float:
+        self._positions[:] = positions
+        self._moved[:] = 1
+        return self._evaluate(count_step=False)
+
+    def step(self, actions: NDArray[np.int64]) -> float:
+        n = self.deployment.n_uavs
+        if actions.shape != (n,) or not ((actions >= 0) & (actions < N_ACTIONS)).all():
+            return float("nan")
+        new, moved = reference_moves(self._positions, actions, self.masks, self.grid.n_levels)
+        self._positions[:] = new
+        self._moved[:] = moved
+        return self._evaluate(count_step=True)
+
+    def evaluate(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
+        return evaluate_network(self.deployment, self.grid.position_m(positions), self._tbs_power).uav_served
+
+    def tbs_rate_loss(self) -> dict[str, float]:
+        return tbs_rate_loss(self.deployment, self.grid.position_m(self._positions))
+
+    def _evaluate(self, count_step: bool) -> float:
+        dep = self.deployment
+        n = dep.n_uavs
+        state = evaluate_network(dep, self.grid.position_m(self._positions), self._tbs_power)
+        self._served[:] = state.uav_served
+        self._associated[:] = state.load[:n]
+        self._rewards[:] = state.rewards
+        self._power[:] = state.power_w[:n][:, dep.target_users]
+        r_sys = state.system_reward
+        acc, returns = self._acc, self._uav_returns
+        episode.record(dep.n_targets, self._served, self._rewards, r_sys, acc, returns, count_step)
+        return r_sys

@@ -49,9 +49,9 @@ def observe(sim: Simulator, mode: str) -> NDArray[np.float32]:
     radius = np.maximum(dep.area_radius_m, g.cell_m)
     offset = (xy - dep.area_xy_m) / radius[:, None]
     n = sim.n_uavs
-    served = sim._served / dep.m_total
-    associated = sim._associated / dep.m_total
+    served = sim.served / dep.m_total
+    associated = sim.associated / dep.m_total
     battery = np.full(n, sim.battery / sim.config.uav.battery_steps)
-    coverage = np.full(n, sim.coverage(sim._served))
+    coverage = np.full(n, sim.coverage(sim.served))
     feats = np.column_stack([position, offset, served, associated, battery, coverage])
     return np.clip(feats, -1.0, 1.0).astype(np.float32)

@@ -21,28 +21,41 @@ Episode end, and why it is split this way (the gymnasium convention):
 Randomness comes only from ``reset(seed=...)``: a ``numpy.random.Generator`` owned by the
 simulator; nothing touches a global RNG.
 
-Two backends give the same results: ``"fast"`` (default, :mod:`uavrl.fastnet`) and
-``"reference"`` (plain numpy, :mod:`uavrl.network`, readable).
+The network lives behind a backend (:mod:`uavrl.backend`); two give the same results:
+``"fast"`` (default, :mod:`uavrl.fastnet`) and ``"reference"`` (plain numpy, :mod:`uavrl.network`,
+readable). The episode rules (battery, termination, truncation, the totals) are
+:mod:`uavrl.episode`'s, applied inside every backend's step; the simulator holds the episode
+(start, trajectory, stats, whether a reset is due) and reads the outcome from the backend.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl import fastnet
+from uavrl import episode
+from uavrl.backend import BACKENDS, BackendFactory, NetworkBackend, make_backend
 from uavrl.config import Config
 from uavrl.deployment import Deployment, plan_deployment
 from uavrl.errors import ConfigError
-from uavrl.grid import ACTION_DELTAS, HOVER, AreaMasks, FlightGrid, area_masks
-from uavrl.network import NetworkState, evaluate_network, tbs_power_w, tbs_rate_loss
+from uavrl.grid import N_ACTIONS, FlightGrid, area_masks, reference_moves
+from uavrl.network import NetworkState, evaluate_network, tbs_power_w
 from uavrl.scenario import Scenario, make_scenario
 
-N_ACTIONS = 7
-BACKENDS = ("fast", "reference")
+if TYPE_CHECKING:
+    from uavrl.fastnet import FastState
+
+__all__ = [
+    "BACKENDS",
+    "N_ACTIONS",
+    "EpisodeStats",
+    "Simulator",
+    "StepResult",
+    "reference_moves",
+]
 
 
 @dataclass(slots=True)
@@ -89,32 +102,6 @@ class EpisodeStats:
     success: bool
 
 
-@numba.njit(cache=True)
-def _actions_valid(actions: NDArray[np.int64]) -> bool:
-    for a in actions:
-        if a < 0 or a >= N_ACTIONS:
-            return False
-    return True
-
-
-def reference_moves(
-    positions: NDArray[np.int64], actions: NDArray[np.int64], masks: AreaMasks, n_levels: int
-) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-    """The readable move rule (same as :func:`uavrl.fastnet.apply_moves`): new positions, moved."""
-    pos = positions.copy()
-    moved = np.zeros(len(pos), dtype=bool)
-    for n, a in enumerate(actions):
-        target = pos[n] + ACTION_DELTAS[a]
-        if a == HOVER or not 0 <= target[2] < n_levels or not masks.allowed(n, target[0], target[1]):
-            continue
-        others = np.delete(pos, n, axis=0)  # earlier UAVs: already moved; later: not yet
-        if (others == target).all(axis=1).any():
-            continue
-        pos[n] = target
-        moved[n] = True
-    return pos, moved
-
-
 class Simulator:
     """The multi-UAV simulator over one deployment.
 
@@ -122,8 +109,10 @@ class Simulator:
         config: the configuration (the scenario's, when ``scenario`` is given).
         scenario_seed: seed of the UE point process (ignored when ``scenario`` is given).
         scenario: a prebuilt (e.g. loaded) scenario.
-        backend: ``"fast"`` or ``"reference"``.
+        backend: ``"fast"`` or ``"reference"``, or a factory ``(deployment, grid, masks) ->
+            NetworkBackend``.
         record_trajectory: keep every visited joint position (for rendering).
+        deployment: a prebuilt deployment (its scenario is used).
     """
 
     def __init__(
@@ -131,11 +120,11 @@ class Simulator:
         config: Config | None = None,
         scenario_seed: int = 0,
         scenario: Scenario | None = None,
-        backend: str = "fast",
+        backend: str | BackendFactory = "fast",
         record_trajectory: bool = True,
         deployment: Deployment | None = None,
     ) -> None:
-        if backend not in BACKENDS:
+        if not callable(backend) and backend not in BACKENDS:
             raise ConfigError("backend", backend, "one of: " + ", ".join(BACKENDS))
         if deployment is not None:
             scenario = deployment.scenario
@@ -146,39 +135,14 @@ class Simulator:
         self.deployment = deployment if deployment is not None else plan_deployment(scenario)
         self.grid = FlightGrid.from_config(self.config)
         self.masks = area_masks(self.grid, self.deployment.area_xy_m, self.deployment.area_radius_m)
-        self.backend = backend
+        self.backend: NetworkBackend = make_backend(backend, self.deployment, self.grid, self.masks)
         self.record_trajectory = record_trajectory
-        self.model = fastnet.build_fast_model(self.deployment, self.grid, self.masks)
-        self.tbs_users = fastnet.build_tbs_users_model(self.deployment)
-        n, t = self.n_uavs, self.deployment.n_targets
-        self.positions = np.zeros((n, 3), dtype=np.int64)
-        self._power = np.zeros((n, t))
-        self._dist2 = np.zeros((n, t))
-        self._ints, self._floats = fastnet.packed_buffers(n)
-        (
-            self._moved,
-            self._served,
-            self._associated,
-            self._rewards,
-            self._uav_returns,
-            self._acc,
-        ) = fastnet.unpack.py_func(self._ints, self._floats)  # numpy views of the buffers
-        self._tbs_power = tbs_power_w(self.deployment) if backend == "reference" else None
         self.rng = np.random.default_rng()
-        self.battery = 0
         self.trajectory: list[NDArray[np.int64]] = []
-        self._cells = [self.masks.cells(k) for k in range(n)]
+        self._cells = [self.masks.cells(k) for k in range(self.n_uavs)]
         self.fixed_start = self.sample_start(np.random.default_rng(self.config.uav.start_seed))
-        self._step_kernel = fastnet.entry_point(
-            fastnet.step_and_record,
-            self.model,
-            self.positions,
-            self._power,
-            self._dist2,
-            np.zeros(n, dtype=np.int64),
-            self._ints,
-            self._floats,
-        )
+        self._backend_step = self.backend.step
+        self._acc = self.backend.accumulator
         self._needs_reset = True
 
     # -- properties ---------------------------------------------------------------------------
@@ -193,6 +157,31 @@ class Simulator:
     @property
     def n_targets(self) -> int:
         return self.deployment.n_targets
+
+    @property
+    def positions(self) -> NDArray[np.int64]:
+        """(N, 3) the UAVs' grid nodes now (read-only; :meth:`set_positions` moves them)."""
+        return self.backend.positions
+
+    @property
+    def served(self) -> NDArray[np.int64]:
+        """(N,) M_n now (read-only)."""
+        return self.backend.served
+
+    @property
+    def associated(self) -> NDArray[np.int64]:
+        """(N,) the UEs associated with each UAV now, its load (read-only)."""
+        return self.backend.associated
+
+    @property
+    def rewards(self) -> NDArray[np.float64]:
+        """(N,) r_n of the last evaluation (read-only)."""
+        return self.backend.rewards
+
+    @property
+    def battery(self) -> int:
+        """Steps of battery left in this episode."""
+        return int(self._acc[episode.ACC_BATTERY])
 
     def positions_m(self, positions: NDArray[np.int64] | None = None) -> NDArray[np.float64]:
         """(N, 3) UAV positions in metres (the current ones by default)."""
@@ -213,27 +202,27 @@ class Simulator:
 
     def start_episode(self, positions: NDArray[np.int64]) -> StepResult:
         """Start an episode from given start nodes (``reset`` draws them)."""
-        self.positions = np.asarray(positions, dtype=np.int64).reshape(self.n_uavs, 3).copy()
-        self.battery = self.config.uav.battery_steps
-        self.trajectory = [self.positions.copy()] if self.record_trajectory else []
+        positions = self._as_positions(positions)
+        r_sys = self.backend.reset(positions, self.config.uav.battery_steps)
+        self.trajectory = [positions.copy()] if self.record_trajectory else []
         self._needs_reset = False
-        self._floats[:] = 0.0
-        return self._evaluate(np.ones(self.n_uavs, dtype=bool))
+        return self._result(r_sys)
 
-    def kernel_buffers(self) -> tuple:
-        """(model, positions, power, dist2, ints, floats): the state the compiled kernels drive.
+    def start_compiled_episode(self, positions: NDArray[np.int64]) -> FastState:
+        """Start an episode whose steps a compiled loop takes; returns the fast backend's state.
 
-        For agents whose whole episode loop is compiled (the tabular agent); call
-        :meth:`start_episode` before and :meth:`finish_external_episode` after.
+        The loop steps it with :func:`uavrl.fastnet.step_state` until :func:`uavrl.fastnet.state_over`
+        (the same episode rules as :meth:`step`); afterwards :attr:`stats`, :attr:`positions` and
+        :meth:`tbs_rate_loss` describe the episode it played, and :meth:`step` refuses until the
+        next reset. The trajectory holds the start only.
         """
-        if self.backend != "fast":
-            raise RuntimeError("compiled episode loops need the fast backend")
-        return self.model, self.positions, self._power, self._dist2, self._ints, self._floats
+        from uavrl.fastnet import FastBackend
 
-    def finish_external_episode(self, steps: int) -> None:
-        """Account for ``steps`` taken by a compiled loop on :meth:`kernel_buffers`."""
-        self.battery -= steps
+        if not isinstance(self.backend, FastBackend):
+            raise RuntimeError("compiled episode loops need the fast backend")
+        self.start_episode(positions)
         self._needs_reset = True
+        return self.backend.state
 
     def sample_start(self, rng: np.random.Generator) -> NDArray[np.int64]:
         """Distinct start nodes, uniform over each UAV's area and altitude levels."""
@@ -253,8 +242,11 @@ class Simulator:
 
     def set_positions(self, positions: NDArray[np.int64]) -> StepResult:
         """Put the UAVs on given nodes (for baselines, tests and replays) and evaluate."""
-        self.positions = np.asarray(positions, dtype=np.int64).reshape(self.n_uavs, 3).copy()
-        return self._evaluate(np.ones(self.n_uavs, dtype=bool))
+        return self._result(self.backend.place(self._as_positions(positions)))
+
+    def evaluate_at(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
+        """(N,) M_n with the UAVs on ``positions``, changing nothing (what-if questions)."""
+        return self.backend.evaluate(self._as_positions(positions))
 
     def step(self, actions: NDArray[np.int64]) -> StepResult:
         """Apply one action per UAV (0 front, 1 back, 2 left, 3 right, 4 up, 5 down, 6 hover)."""
@@ -262,45 +254,26 @@ class Simulator:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
         if not (isinstance(actions, np.ndarray) and actions.dtype == np.int64 and actions.ndim == 1):
             actions = np.ascontiguousarray(actions, dtype=np.int64).reshape(-1)
-        if self.backend == "fast":
-            r_sys = self._step_kernel(
-                self.model,
-                self.positions,
-                self._power,
-                self._dist2,
-                actions,
-                self._ints,
-                self._floats,
-            )
-            if r_sys != r_sys:  # NaN: the kernel refused the actions
-                raise self._bad_actions(actions)
-            result = self._result(r_sys, self._moved)
-        else:
-            if actions.shape != (self.n_uavs,) or not _actions_valid(actions):
-                raise self._bad_actions(actions)
-            self.positions, moved = reference_moves(self.positions, actions, self.masks, self.grid.n_levels)
-            result = self._evaluate(moved, count_step=True)
-        self.battery -= 1
+        r_sys = self._backend_step(actions)
+        if r_sys != r_sys:  # NaN: the backend refused the actions
+            raise ConfigError("actions", actions.tolist(), f"{self.n_uavs} integers in 0..{N_ACTIONS - 1}")
         if self.record_trajectory:
             self.trajectory.append(self.positions.copy())
-        result.truncated = self.battery <= 0 and not result.terminated
+        result = self._result(r_sys)
         self._needs_reset = result.terminated or result.truncated
         return result
-
-    def _bad_actions(self, actions: NDArray) -> ConfigError:
-        return ConfigError("actions", actions.tolist(), f"{self.n_uavs} integers in 0..{N_ACTIONS - 1}")
 
     @property
     def stats(self) -> EpisodeStats:
         """The current episode's totals."""
         acc = self._acc
         return EpisodeStats(
-            steps=int(acc[fastnet.ACC_STEPS]),
-            system_return=float(acc[fastnet.ACC_SYSTEM_RETURN]),
-            uav_returns=self._uav_returns.copy(),
-            coverage=float(acc[fastnet.ACC_COVERAGE]),
-            best_coverage=float(acc[fastnet.ACC_BEST_COVERAGE]),
-            success=bool(acc[fastnet.ACC_TERMINATED]),
+            steps=int(acc[episode.ACC_STEPS]),
+            system_return=float(acc[episode.ACC_SYSTEM_RETURN]),
+            uav_returns=self.backend.uav_returns.copy(),
+            coverage=float(acc[episode.ACC_COVERAGE]),
+            best_coverage=float(acc[episode.ACC_BEST_COVERAGE]),
+            success=bool(acc[episode.ACC_TERMINATED]),
         )
 
     @property
@@ -313,46 +286,25 @@ class Simulator:
         return float(served.sum()) / self.n_targets
 
     # -- evaluation ---------------------------------------------------------------------------
-    def _evaluate(self, moved: NDArray[np.bool_], count_step: bool = False) -> StepResult:
-        if self.backend == "fast":
-            fastnet.refresh_rows(self.model, self.positions, self._power, self._dist2)
-            r_sys = fastnet.evaluate(
-                self.model, self._power, self._dist2, self._served, self._associated, self._rewards
-            )
-        else:
-            state = evaluate_network(self.deployment, self.positions_m(), self._tbs_power)
-            n = self.n_uavs
-            serving = state.serving
-            self._served[:] = state.uav_served
-            self._associated[:] = np.bincount(serving[(serving >= 0) & (serving < n)], minlength=n)
-            self._rewards[:] = state.rewards
-            r_sys = state.system_reward
-        fastnet.record(
-            self.n_targets,
-            self._served,
-            self._rewards,
-            r_sys,
-            self._acc,
-            self._uav_returns,
-            count_step,
-        )
-        return self._result(r_sys, moved)
+    def _as_positions(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
+        return np.asarray(positions, dtype=np.int64).reshape(self.n_uavs, 3).copy()
 
-    def _result(self, r_sys: float, moved: NDArray) -> StepResult:
-        ints = self._ints[1:].copy()  # one copy for served and associated
+    def _result(self, r_sys: float) -> StepResult:
+        b = self.backend
+        acc = self._acc
         return StepResult(
-            rewards=self._rewards.copy(),
+            rewards=b.rewards.copy(),
             system_reward=float(r_sys),
-            served=ints[0],
-            associated=ints[1],
-            terminated=bool(self._acc[fastnet.ACC_TERMINATED]),
-            truncated=False,
-            moved=moved.astype(bool),
+            served=b.served.copy(),
+            associated=b.associated.copy(),
+            terminated=bool(acc[episode.ACC_TERMINATED]),
+            truncated=bool(acc[episode.ACC_TRUNCATED]),
+            moved=b.moved.astype(bool),
         )
 
     def network_state(self) -> NetworkState:
         """The full reference evaluation (every UE, every transmitter) at the current position."""
-        return evaluate_network(self.deployment, self.positions_m(), self._tbs_power)
+        return evaluate_network(self.deployment, self.positions_m(), tbs_power_w(self.deployment))
 
     def tbs_rate_loss(self) -> dict[str, float]:
         """The rate loss UAV interference causes to TBS-served UEs at the current position.
@@ -360,24 +312,4 @@ class Simulator:
         ``mean_loss_fraction``: mean over those UEs of 1 - rate / rate without UAVs;
         ``sum_rate_loss_bps``; ``served_lost``: UEs the UAVs push below rate_th.
         """
-        if self.backend == "reference":
-            return tbs_rate_loss(self.deployment, self.positions_m())
-        out = np.zeros(3)
-        fastnet.tbs_rate_loss(self.model, self.tbs_users, self.positions, out)
-        return {"mean_loss_fraction": out[0], "sum_rate_loss_bps": out[1], "served_lost": out[2]}
-
-    def fast_target_sinr(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        """(T,) serving UAV and SINR of every target, from the fast path (for tests)."""
-        fastnet.refresh_rows(self.model, self.positions, self._power, self._dist2)
-        owner = np.zeros(self.n_targets, dtype=np.int64)
-        sinr = np.zeros(self.n_targets)
-        fastnet.targets_sinr(self.model, self._power, self._dist2, owner, sinr)
-        return owner, sinr
-
-    def served_after_each_action(self, n: int) -> NDArray[np.int64]:
-        """(7,) M_n if UAV n alone took each action now (-1 where the move is not allowed)."""
-        out = np.zeros(N_ACTIONS, dtype=np.int64)
-        if self.backend != "fast":
-            fastnet.refresh_rows(self.model, self.positions, self._power, self._dist2)
-        fastnet.served_after_each_action(self.model, self.positions, self._power, self._dist2, n, out)
-        return out
+        return self.backend.tbs_rate_loss()
