@@ -17,13 +17,14 @@ Two models, both vectorised over the UEs and driven by the simulator's own gener
   assembly point (a shelter, ``n_shelters`` drawn uniformly in every crashed TBS cell) at a group
   speed; survivor groups go to their nearest shelter and stay; rescue teams (``team_fraction`` of
   the groups) patrol from shelter to shelter, pausing at each. A member is its reference point plus
-  an offset that wanders (a bounded random walk) at most ``group_radius_m`` from where it began.
+  an offset that wanders (a bounded random walk) at most ``group_radius_m`` from where it began,
+  held in its TBS cell.
 
 A step advances the clock by ``dt`` seconds; a UE covers at most speed_max * dt in it (at most one
 waypoint is reached per step; time left after reaching it counts towards the pause). Positions
-stay in the world rectangle. In the grid world (``users.on_grid``) the network sees each UE on its
-nearest grid node (:func:`network_xy_m`), as the paper places UEs on nodes; the walk itself is
-continuous.
+stay in the TBS cell where each UE began (so in the world rectangle). In the grid world
+(``users.on_grid``) the network sees each UE on its nearest grid node (:func:`network_xy_m`), as
+the paper places UEs on nodes; the walk itself is continuous.
 """
 
 from __future__ import annotations
@@ -109,6 +110,17 @@ class RandomWaypoint:
             self.speed_mps[arrived] = rng.uniform(self.cfg.speed_min_mps, self.cfg.speed_max_mps, k)
         return self.xy_m
 
+    def add(self, xy_m: NDArray[np.float64], bounds_m: NDArray[np.float64], rng: np.random.Generator) -> None:
+        """New walkers (UEs that became targets mid-episode) at ``xy_m``, walking at once."""
+        k = len(xy_m)
+        self.xy_m = np.vstack([self.xy_m, xy_m])
+        self.bounds_m = np.vstack([self.bounds_m, bounds_m])
+        self.dest_m = np.vstack([self.dest_m, _uniform_in(bounds_m, rng)])
+        self.speed_mps = np.concatenate(
+            [self.speed_mps, rng.uniform(self.cfg.speed_min_mps, self.cfg.speed_max_mps, k)]
+        )
+        self.pause_s = np.concatenate([self.pause_s, np.zeros(k)])
+
 
 @dataclass
 class GroupMobility:
@@ -124,7 +136,7 @@ class GroupMobility:
         speed_mps: (G,) group speeds.
         pause_s: (G,) pause left at a shelter (teams).
         offset_m: (M, 2) member offsets from their reference point; offset0_m where they began.
-        world_m: (width, height) of the world.
+        bounds_m: (M, 4) the TBS cell each member stays in (x0, y0, x1, y1).
     """
 
     cfg: MobilityConfig
@@ -132,7 +144,7 @@ class GroupMobility:
     group: NDArray[np.int64]
     shelters_m: NDArray[np.float64]
     team: NDArray[np.bool_]
-    world_m: tuple[float, float]
+    bounds_m: NDArray[np.float64]
     ref_m: NDArray[np.float64] = field(init=False)
     goal: NDArray[np.int64] = field(init=False)
     speed_mps: NDArray[np.float64] = field(init=False)
@@ -181,8 +193,7 @@ class GroupMobility:
             offset,
         )
         target = self.ref_m[self.group] + offset
-        target[:, 0] = np.clip(target[:, 0], 0.0, self.world_m[0])
-        target[:, 1] = np.clip(target[:, 1], 0.0, self.world_m[1])
+        target = np.clip(target, self.bounds_m[:, :2], self.bounds_m[:, 2:])
         # no member outruns the fastest pedestrian
         move = target - self.xy_m
         length = np.hypot(move[:, 0], move[:, 1])
@@ -191,6 +202,17 @@ class GroupMobility:
         self.xy_m = self.xy_m + move * scale[:, None]
         self.offset_m = self.xy_m - self.ref_m[self.group]
         return self.xy_m
+
+    def add(self, xy_m: NDArray[np.float64], bounds_m: NDArray[np.float64], rng: np.random.Generator) -> None:
+        """New members (UEs that became targets mid-episode): each joins the nearest group."""
+        d = np.hypot(*(xy_m[:, None, :] - self.ref_m[None, :, :]).transpose(2, 0, 1))
+        group = np.argmin(d, axis=1).astype(np.int64)
+        offset = xy_m - self.ref_m[group]
+        self.xy_m = np.vstack([self.xy_m, xy_m])
+        self.group = np.concatenate([self.group, group])
+        self.bounds_m = np.vstack([self.bounds_m, bounds_m])
+        self.offset_m = np.vstack([self.offset_m, offset])
+        self.offset0_m = np.vstack([self.offset0_m, offset])
 
 
 def shelters_m(
@@ -226,14 +248,13 @@ def make_mobility(
         labels = KMeans(n_clusters=g, n_init=1, random_state=int(rng.integers(2**31 - 1))).fit_predict(xy_m)
         team = np.zeros(g, dtype=bool)
         team[rng.permutation(g)[: int(round(cfg.team_fraction * g))]] = True
-        t = config.tbs
         model = GroupMobility(
             cfg,
             xy_m,
             labels.astype(np.int64),
             shelters_m(config, crashed_tbs, rng),
             team,
-            (t.cols * t.cell_size_m, t.rows * t.cell_size_m),
+            cell_bounds_m(config, xy_m),
         )
     model.start(rng)
     return model
