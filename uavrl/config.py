@@ -234,22 +234,12 @@ class ClusteringConfig:
 
 @dataclass(frozen=True)
 class WorldConfig:
-    """Simulated time and what changes between and within episodes (docs/dynamics.md)."""
+    """Simulated time (docs/dynamics.md)."""
 
     step_duration_s: float | None = _f(
         None,
         Number(0.0, 3600.0, low_open=True, optional=True),
         "simulated time of one step; null: one grid cell at the cruise speed (20 m / 20 m/s = 1 s)",
-    )
-    layout_mode: str = _f(
-        "fixed",
-        Choice(("fixed", "per_episode")),
-        "fixed: one UE layout (the scenario seed); per_episode: a new layout drawn at every reset",
-    )
-    layout_seeds: tuple[int, ...] = _f(
-        (),
-        NumberVector(Number(0, 2**63 - 1, integer=True)),
-        "per_episode: the UE seeds drawn from (uniformly, by the simulator's generator); empty: any",
     )
 
 
