@@ -1,37 +1,53 @@
-# Every target sets itself up on a fresh machine: a virtual environment in .venv, torch first
-# (the CPU wheel; override with `make test TORCH_SPEC='torch==2.x'`), then the project.
+# Every target sets itself up on a fresh machine: a virtual environment in .venv, torch first,
+# then the project with the extras that target needs.
+#   TORCH_SPEC   the torch requirement (default the CPU build of 2.13.0 where a local wheel has it)
+#   TORCH_INDEX  an index for torch alone, e.g. https://download.pytorch.org/whl/cpu (torch's
+#                CPU-only build on a machine without a local wheel; no CUDA download)
+#   EXTRAS       extras of setup/lint/test (default dev,ray: the tools and the Ray launcher test)
+#   RUN_EXTRAS   extras of reproduce/bench (default none: no Ray, no test tools)
+# e.g. make test TORCH_SPEC='torch==2.5.1' TORCH_INDEX=https://download.pytorch.org/whl/cpu
 PYTHON ?= python3
 VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
+TORCH_INDEX ?=
 EXTRAS ?= dev,ray
+RUN_EXTRAS ?=
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.uavrl-installed
 
 .PHONY: setup test lint reproduce reproduce-full bench clean
 
-$(STAMP): pyproject.toml
+# $(call install,EXTRAS,STAMP): the venv, torch, then the project with EXTRAS
+define install
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q "$(TORCH_SPEC)"
-	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
-	touch $(STAMP)
+	$(BIN)/python -m pip install -q $(if $(strip $(TORCH_INDEX)),--index-url $(TORCH_INDEX)) "$(TORCH_SPEC)"
+	$(BIN)/python -m pip install -q -e "$(if $(strip $(1)),.[$(strip $(1))],.)"
+	touch $(2) $(STAMP)
+endef
 
-setup: $(STAMP)
+$(VENV)/.uavrl-extras-dev: pyproject.toml
+	$(call install,$(EXTRAS),$@)
 
-lint: $(STAMP)
+$(VENV)/.uavrl-extras-run: pyproject.toml
+	$(call install,$(RUN_EXTRAS),$@)
+
+setup: $(VENV)/.uavrl-extras-dev
+
+lint: $(VENV)/.uavrl-extras-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
 test: lint
 	$(BIN)/python -m pytest -q -n 2
 
-reproduce: $(STAMP)
+reproduce: $(VENV)/.uavrl-extras-run
 	$(BIN)/uavrl reproduce --mode quick
 
-reproduce-full: $(STAMP)
+reproduce-full: $(VENV)/.uavrl-extras-run
 	$(BIN)/uavrl reproduce --mode full
 
-bench: $(STAMP)
+bench: $(VENV)/.uavrl-extras-run
 	$(BIN)/uavrl bench
 
 clean:

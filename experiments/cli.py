@@ -7,6 +7,7 @@ and what is allowed, and exits with status 2, without a traceback and before any
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -43,11 +44,15 @@ def _key_value(name: str):
         if not sep or not key:
             raise argparse.ArgumentTypeError(f"{name} = {text!r}; allowed: KEY=VALUE")
         try:
-            return key, yaml.safe_load(value)
+            parsed = yaml.safe_load(value)
         except yaml.YAMLError:
             raise argparse.ArgumentTypeError(
                 f"{name} = {text!r}; allowed: KEY=VALUE, VALUE in YAML"
             ) from None
+        if isinstance(parsed, str):  # YAML 1.1 reads 3e5 as a string; a number was meant
+            with contextlib.suppress(ValueError):
+                parsed = float(parsed)
+        return key, parsed
 
     return parse
 
@@ -92,8 +97,13 @@ def _resolve_config(args: argparse.Namespace):
 
 
 # ----------------------------------------------------------------------------- commands
+def _metres(value: float) -> str:
+    return "unbounded" if value == float("inf") else f"{value:.0f}"
+
+
 def cmd_scenario(args: argparse.Namespace) -> int:
     from uavrl.deployment import plan_deployment
+    from uavrl.reach import channel_lines, uav_reach
     from uavrl.render import save_map
     from uavrl.scenario import load_scenario, make_scenario
 
@@ -110,16 +120,45 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         f"spacing {sw.line_spacing_m:.0f} m, length {sw.length_m / 1000:.2f} km, flight time "
         f"{sw.flight_time_s / 60:.1f} min at {scenario.config.uav.speed_mps:g} m/s"
     )
-    threshold = scenario.config.clustering.threshold_m or scenario.config.uav.coverage_m
+    cfg = scenario.config
+    threshold = cfg.clustering.threshold_m or cfg.uav.coverage_m
+    count = ""
+    if cfg.clustering.n_uavs and cfg.clustering.method == "birch":
+        from uavrl.clustering import birch_fit
+
+        _, used = birch_fit(
+            dep.targets_xy_m, threshold, cfg.clustering.branching_factor, cfg.clustering.n_uavs
+        )
+        count = f", final clustering to n_uavs = {cfg.clustering.n_uavs}"
+        if used != threshold:
+            count += f"; threshold lowered to {used:g} m for enough subclusters"
     print(
-        f"BIRCH clusters (threshold {threshold:g} m): "
+        f"BIRCH clusters (threshold {threshold:g} m{count}): "
         f"{len(dep.circles)} -> {dep.n_uavs} UAVs ({dep.association} association)"
     )
-    print("cluster  UEs  centre_x_m  centre_y_m  enclosing_radius_m  coverable")
+    for line in channel_lines(cfg):
+        print(line)
+    low, high = cfg.uav.altitude_min_m, cfg.uav.altitude_max_m
+    print(
+        "UAV reach (horizontal, no interference): altitude_m  geometric_m  edge_path_loss_db  "
+        "edge_snr_db  rate_limit_m (1 UE)"
+    )
+    for h in sorted({low, (low + high) / 2, high}):
+        r = uav_reach(cfg, h)
+        print(
+            f"{'':41s}{h:10.0f} {r.geometric_m:12.0f} {r.edge_path_loss_db:18.1f} {r.edge_snr_db:12.1f}  "
+            f"{_metres(r.rate_limited_m):>12s}"
+        )
+    print(
+        f"cluster  UEs  centre_x_m  centre_y_m  enclosing_radius_m  uav_reach_m  coverable   "
+        f"(reach at {low:g} m with the cluster's UEs sharing the UAV)"
+    )
     sizes = [int((dep.target_group == c).sum()) for c in range(len(dep.circles))]
+    oversized = set(dep.oversized.tolist())
     for c, ((x, y, r), k) in enumerate(zip(dep.circles, sizes)):
-        ok = "no (wider than the reach)" if c in set(dep.oversized.tolist()) else "yes"
-        print(f"{c:7d} {k:4d} {x:11.0f} {y:11.0f} {r:19.0f}  {ok}")
+        reach = uav_reach(cfg, low, users_sharing=max(k, 1)).reach_m
+        ok = "no (wider than the reach)" if c in oversized else "yes"
+        print(f"{'C' + str(c):>7s} {k:4d} {x:11.0f} {y:11.0f} {r:19.0f} {_metres(reach):>12s}  {ok}")
     print(
         f"reach of a UAV at its lowest altitude: {dep.reach_m:.0f} m; clusters wider than it: "
         f"{len(dep.oversized)}"
@@ -203,59 +242,109 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"{status.get('status')}: {status.get('episodes_done')} episodes in "
         f"{status.get('wall_time_s', 0):.1f} s -> {out}"
     )
+    if not args.no_summary:
+        from experiments.outcome import train_summary
+
+        print("\n".join(train_summary(out)))
     return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    import json
-
-    from agents import registry
+    from experiments.outcome import evaluation_lines, load_run
     from experiments.runner import evaluate
-    from experiments.stats import iqm
-    from uavrl.config import load_yaml
-    from uavrl.scenario import make_scenario
-    from uavrl.simulator import Simulator
 
-    run = Path(args.run_dir)
-    spec_file = run / "run_spec.json"
-    if not spec_file.exists():
-        raise ConfigError("run directory", str(run), "a directory written by 'uavrl train' or 'uavrl run'")
-    spec = json.loads(spec_file.read_text())
-    cfg = load_yaml(run / "config.yaml")
-    sim = Simulator(scenario=make_scenario(cfg, spec["scenario"]["scenario_seed"]), record_trajectory=False)
-    agent = registry.make(spec["agent"]["name"], sim, spec["agent"]["params"], spec["seed"])
-    saved = run / f"agent{agent.file_suffix}"
-    if saved.exists():
-        agent.load(saved)
-    rows = evaluate(agent, sim, args.episodes, train_episode=-1)
-    print("episode  steps  system_reward  success  coverage_final  tbs_rate_loss")
-    for r in rows:
-        print(
-            f"{r['eval_episode']:7d} {r['steps']:6d} {r['system_reward']:14.2f} {r['success']:8d} "
-            f"{r['coverage_final']:15.3f} {r['tbs_rate_loss']:14.3f}"
-        )
-    print(
-        f"IQM final coverage {iqm([r['coverage_final'] for r in rows]):.3f}, "
-        f"mean steps {sum(r['steps'] for r in rows) / max(len(rows), 1):.1f}"
-    )
+    run = load_run(args.run_dir)
+    rows = evaluate(run.agent, run.simulator, args.episodes, train_episode=-1)
+    print("\n".join(evaluation_lines(rows)))
+    print(f"mean steps {sum(r['steps'] for r in rows) / max(len(rows), 1):.1f}")
+    if args.render is not None:
+        png, gif = _render_episode(run, args.render, args.fps, args.overwrite)
+        print(f"trajectory of evaluation episode 0 written to {png} and {gif}")
     return 0
 
 
+def _render_episode(run: Any, prefix: Path | str, fps: int, overwrite: bool) -> tuple[Path, Path]:
+    """Write evaluation episode 0 of a loaded run as ``<prefix>.png`` and ``<prefix>.gif``."""
+    from experiments.runner import eval_seed
+    from uavrl.render import record_episode, save_episode_animation, save_episode_png
+
+    prefix = Path(prefix) if prefix else run.path / "render" / "eval0"
+    png, gif = prefix.with_name(prefix.name + ".png"), prefix.with_name(prefix.name + ".gif")
+    for path in (png, gif):
+        if path.exists() and not overwrite:
+            raise ConfigError("--render", str(path), "a file that does not exist yet (or pass --overwrite)")
+    trace = record_episode(run.agent, run.simulator, seed=eval_seed(0))
+    title = f"{run.spec['agent']['label']}, seed {run.spec['seed']}"
+    save_episode_png(run.simulator.deployment, trace, png, title=title)
+    save_episode_animation(run.simulator.deployment, trace, gif, fps=fps, title=title)
+    return png, gif
+
+
+def _names(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: names separated by commas")
+    return names
+
+
+def _pick(what: str, wanted: list[str] | None, items: tuple, label) -> tuple:
+    """The items whose label is in ``wanted`` (all when None), in the file's order."""
+    if wanted is None:
+        return items
+    labels = [label(i) for i in items]
+    for name in wanted:
+        if name not in labels:
+            raise ConfigError(f"--{what}", name, "one of the experiment's: " + ", ".join(labels))
+    return tuple(i for i in items if label(i) in wanted)
+
+
+def reduce_experiment(exp: Any, args: argparse.Namespace) -> Any:
+    """The experiment with the command line's --episodes, --seeds, --agents, --scenarios applied."""
+    import dataclasses
+
+    changes: dict[str, Any] = {}
+    if getattr(args, "output", None):
+        changes["output"] = str(args.output)
+    if args.seeds is not None:
+        changes["seeds"] = tuple(args.seeds)
+    changes["scenarios"] = _pick("scenarios", args.scenarios, exp.scenarios, lambda s: s.name)
+    agents = _pick("agents", args.agents, exp.agents, lambda a: a.label)
+    if args.episodes is not None:
+        changes["budget"] = dataclasses.replace(exp.budget, episodes=args.episodes)
+        agents = tuple(
+            dataclasses.replace(a, episodes=None if a.episodes is None else min(a.episodes, args.episodes))
+            for a in agents
+        )
+    changes["agents"] = agents
+    return dataclasses.replace(exp, **changes)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    from experiments.launch import launch
     from experiments.spec import load_experiment
-    from experiments.summary import summarize
 
-    exp = load_experiment(args.experiment)
-    if args.output:
-        import dataclasses
-
-        exp = dataclasses.replace(exp, output=str(args.output))
+    exp = reduce_experiment(load_experiment(args.experiment), args)
     runs = exp.runs(resume=args.resume, overwrite=args.overwrite)
     print(
         f"{exp.name}: {len(runs)} runs ({len(exp.scenarios)} scenarios x {len(exp.agents)} agents x "
         f"{len(exp.seeds)} seeds) -> {exp.output}"
     )
+    if args.dry_run:
+        from experiments.runner import check_run_dir
+
+        print("scenario             agent            seed  episodes  directory  (would be)")
+        for r in runs:
+            try:
+                action = check_run_dir(r)
+            except ConfigError:
+                action = "refused: exists (use --resume or --overwrite)"
+            print(
+                f"{r.scenario.name:20s} {r.agent.label:16s} {r.seed:4d} {r.episodes:9d}  "
+                f"{r.run_dir}  ({action})"
+            )
+        return 0
+    from experiments.launch import launch
+    from experiments.summary import summarize
+
     launch(runs, jobs=args.jobs, launcher=args.launcher, address=args.address)
     if not args.no_summary:
         result = summarize(exp.output, agent_order=[a.label for a in exp.agents])
@@ -303,11 +392,41 @@ def cmd_agents(args: argparse.Namespace) -> int:
     return 0
 
 
+def config_table(preset_name: str | None = None, markdown: bool = False) -> list[str]:
+    """Every config field with its default, allowed values and meaning (and a preset's value)."""
+    from uavrl.config import field_docs, preset
+
+    other = preset(preset_name).to_dict() if preset_name else None
+    head = ["field", "default"] + ([preset_name] if other else []) + ["allowed", "meaning"]
+    rows = []
+    for name, (default, allowed, doc) in field_docs().items():
+        row = [name, default]
+        if other is not None:
+            section, leaf = name.split(".")
+            value = other[section][leaf]
+            row.append(repr(tuple(value) if isinstance(value, list) else value))
+        rows.append(row + [allowed, doc])
+    if markdown:
+        return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + [
+            "| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows
+        ]
+    widths = [max(len(r[k]) for r in [head, *rows]) for k in range(len(head) - 1)]
+    return ["  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1] for r in [head, *rows]]
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    print("\n".join(config_table(args.preset, args.markdown)))
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
+    import uavrl
+
     parser = _Parser(
         prog="uavrl", description="UAV base stations after a disaster: simulator and RL benchmark."
     )
+    parser.add_argument("--version", action="version", version=f"uavrl {uavrl.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser(
@@ -349,6 +468,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="the run directory")
     _budget_args(p)
     _dir_args(p)
+    p.add_argument(
+        "--no-summary",
+        action="store_true",
+        help="skip the closing summary (training coverage, evaluation CI, baselines on the same layout)",
+    )
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser(
@@ -356,8 +480,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="evaluate the agent saved in a run directory",
         description="Greedy evaluation of a trained run on the shared evaluation seeds.",
     )
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--episodes", type=_int_at_least(1, "--episodes"), default=10)
+    p.add_argument("run_dir", type=Path, help="a run directory written by 'uavrl train' or 'uavrl run'")
+    p.add_argument(
+        "--episodes",
+        type=_int_at_least(1, "--episodes"),
+        default=10,
+        help="evaluation episodes (default 10; identical episodes are shown once)",
+    )
+    p.add_argument(
+        "--render",
+        nargs="?",
+        const="",
+        type=str,
+        metavar="PREFIX",
+        help="draw evaluation episode 0: PREFIX.png (trajectories) and PREFIX.gif (animation); "
+        "default PREFIX <run_dir>/render/eval0",
+    )
+    p.add_argument(
+        "--fps", type=_int_at_least(1, "--fps"), default=10, help="frames per second of the GIF (default 10)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace existing --render files")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser(
@@ -366,9 +508,20 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every (scenario, agent, seed) of a YAML experiment, then write "
         "its summary (IQM, bootstrap CIs, probability of improvement, plots).",
     )
-    p.add_argument("experiment", type=Path)
+    p.add_argument("experiment", type=Path, help="the experiment's YAML file (experiments/configs/*.yaml)")
     p.add_argument(
         "--jobs", "-j", type=_int_at_least(1, "--jobs"), default=1, help="parallel runs (default 1)"
+    )
+    p.add_argument(
+        "--episodes",
+        type=_int_at_least(1, "--episodes"),
+        help="train every run this many episodes (an agent's own smaller budget is kept)",
+    )
+    p.add_argument("--seeds", type=_seed_list, help="run these seeds instead of the file's, e.g. 0,1")
+    p.add_argument("--agents", type=_names, help="run only these agents (labels), e.g. tabular,ppo")
+    p.add_argument("--scenarios", type=_names, help="run only these scenarios (names), e.g. paper")
+    p.add_argument(
+        "--dry-run", action="store_true", help="list the runs and what would happen to each; run nothing"
     )
     p.add_argument(
         "--launcher",
@@ -385,10 +538,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "summarize",
         help="summarize an experiment directory",
-        description="IQM and 95%% stratified-bootstrap CIs over seeds, probability of "
+        description="IQM and 95 percent stratified-bootstrap CIs over seeds, probability of "
         "improvement, convergence, wall-clock; Markdown, CSV and PNG plots.",
     )
-    p.add_argument("directory", type=Path)
+    p.add_argument("directory", type=Path, help="an experiment's output directory (runs below it)")
     p.add_argument("--out", type=Path, help="where to write (default <directory>/summary)")
     p.set_defaults(func=cmd_summarize)
 
@@ -410,7 +563,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="folder for results.md and the figures (default: <out>/report for quick, docs/ for full)",
     )
-    p.add_argument("--jobs", "-j", type=_int_at_least(1, "--jobs"), default=2)
+    p.add_argument(
+        "--jobs", "-j", type=_int_at_least(1, "--jobs"), default=2, help="parallel runs (default 2)"
+    )
     p.add_argument("--seeds", type=_seed_list, help="seeds, e.g. 0,1,2 (default: by mode)")
     _dir_args(p)
     p.set_defaults(func=cmd_reproduce)
@@ -425,8 +580,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="default docs/benchmarks.md (runs/bench-quick.md with --quick)")
     p.set_defaults(func=cmd_bench)
 
-    p = sub.add_parser("agents", help="list the available agents")
+    p = sub.add_parser(
+        "agents",
+        help="list the available agents",
+        description="Every agent name (built in and from entry points) with the first line of its "
+        "class docstring.",
+    )
     p.set_defaults(func=cmd_agents)
+
+    p = sub.add_parser(
+        "config",
+        help="every config field: default, allowed range, meaning",
+        description="A table of every config field (section.field, as -o and YAML name it) with "
+        "its default, allowed values and meaning; units are in the names.",
+    )
+    p.add_argument(
+        "--preset", help="add a column with this preset's values (paper, suburban, urban, dense-urban, ...)"
+    )
+    p.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    p.set_defaults(func=cmd_config)
     return parser
 
 

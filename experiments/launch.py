@@ -10,10 +10,11 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 from agents import registry
+from experiments.progress import Progress
 from experiments.runner import check_run_dir, run_one
 from experiments.spec import RunSpec
 from uavrl.errors import ConfigError
@@ -53,19 +54,33 @@ def _worker_init() -> None:
 
 
 def run_local(runs: Sequence[RunSpec], jobs: int = 1, show_progress: bool = True) -> list[dict[str, Any]]:
-    """Run on this machine, ``jobs`` processes at a time (1: in this process)."""
-    from tqdm import tqdm
+    """Run on this machine, ``jobs`` processes at a time (1: in this process).
 
+    Progress: runs done / total with an ETA (a bar on a terminal; otherwise a line per finished
+    run and, while runs are going, one every ``UAVRL_PROGRESS_EVERY_S`` seconds).
+    """
+    bar = Progress(len(runs), "runs", unit="run", enabled=show_progress)
     if jobs == 1:
-        return [run_one(r, show_progress=show_progress) for r in runs]
+        results = []
+        for r in runs:
+            results.append(run_one(r, show_progress=show_progress))
+            bar.update(1)
+            if not bar.tty:
+                bar.log()
+        bar.close()
+        return results
     ctx = multiprocessing.get_context("spawn")
     results: list[dict[str, Any]] = [{} for _ in runs]
-    bar = tqdm(total=len(runs), unit="run", desc="runs", disable=None if show_progress else True)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init) as pool:
         futures = {pool.submit(run_one, r): k for k, r in enumerate(runs)}
-        for fut in as_completed(futures):
-            results[futures[fut]] = fut.result()
-            bar.update(1)
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=bar.every_s or None, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+            if show_progress and not bar.tty:
+                bar.log()
     bar.close()
     return results
 

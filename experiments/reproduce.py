@@ -96,7 +96,9 @@ def reproduce(
         report = Path(docs) / "results.md"
     exp = parse_experiment(experiment(mode, out, seeds))
     print(f"reproduce ({mode}): {len(exp.runs())} runs -> {out}; report -> {report}")
+    print(f"stage 1/2: training {len(exp.runs())} runs, {jobs} at a time", flush=True)
     launch(exp.runs(resume=resume, overwrite=overwrite), jobs=jobs)
+    print("stage 2/2: figures and the report", flush=True)
     return write_report(out, report, mode, exp.budget.episodes, list(exp.seeds))
 
 
@@ -156,6 +158,7 @@ def fig8(runs: list[RunResult], docs: Path) -> dict[str, Any]:
         zero_at_start += int(np.median([c[0] for c in curves]) == 0.0)
     fig.suptitle("Fig. 8: reward per UAV per episode (tabular, paper; IQM over seeds, 95% band)", fontsize=10)
     fig.supxlabel("training episode", fontsize=9)
+    fig.supylabel("r_n summed over the episode", fontsize=9)
     fig.tight_layout()
     save_figure(fig, docs / "fig8_reward_per_uav.png")
     first = [float(np.mean([c[n][0] for c in per_uav])) for n in range(n_uav)]
@@ -362,9 +365,9 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         "",
         f"![Fig. 8]({rel}fig8_reward_per_uav.png)",
         "",
-        f"![Fig. 10]({rel}fig10_system_reward.png)",
-        "",
         f"![Fig. 9]({rel}fig9_steps.png)",
+        "",
+        f"![Fig. 10]({rel}fig10_system_reward.png)",
         "",
     ]
     atomic_write_text(report, "\n".join(lines))

@@ -21,6 +21,7 @@ from typing import Any
 from agents import registry
 from agents.base import Agent, EpisodeRecord, run_episode
 from experiments import records
+from experiments.progress import Progress, RunningMean
 from experiments.spec import RunSpec
 from uavrl.config import save_yaml
 from uavrl.errors import ConfigError
@@ -119,9 +120,14 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     t_start = time.perf_counter()
     wall_before = float(records.read_status(run_dir).get("wall_time_s", 0.0)) if done else 0.0
 
+    bar = _progress(spec, done, show_progress)
+    recent = RunningMean(50)
+
     def on_episode(record: EpisodeRecord) -> None:
         episode_rows.append(records.episode_row(record))
         tb.episode(record)
+        means = recent.add(coverage=record.coverage_final, reward=record.system_reward)
+        bar.update(1, **{f"{k} (mean of last 50)": v for k, v in means.items()})
 
     def save_progress(episodes: int) -> None:
         if hasattr(agent, "checkpoint"):
@@ -139,13 +145,12 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
         {spec.episodes}
         | {e for e in range(done + 1, spec.episodes) if _due(e, b.eval_every) or _due(e, b.checkpoint_every)}
     )
-    bar = _progress(spec, done, show_progress)
     for stop in stops:
         if stop <= done:
             continue
         agent.learn(stop, on_episode)
         done = len(episode_rows)
-        bar.update(done - bar.n)
+        bar.set_to(done)
         if (_due(done, b.eval_every) or done >= spec.episodes) and b.eval_episodes:
             rows = evaluate(agent, eval_sim, b.eval_episodes, done)
             eval_rows.extend(rows)
@@ -162,14 +167,12 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     return records.read_status(run_dir)
 
 
-def _progress(spec: RunSpec, done: int, show: bool) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(
-        total=spec.episodes,
-        initial=done,
-        desc=f"{spec.scenario.name}/{spec.agent.label}/seed{spec.seed}",
+def _progress(spec: RunSpec, done: int, show: bool) -> Progress:
+    """Per-episode progress: a bar on a terminal, a periodic line otherwise."""
+    return Progress(
+        spec.episodes,
+        f"{spec.scenario.name}/{spec.agent.label}/seed{spec.seed}",
         unit="ep",
-        disable=None if show else True,
-        leave=False,
+        initial=done,
+        enabled=show,
     )

@@ -41,7 +41,7 @@ def test_train_then_evaluate_then_summarize(tmp_path, capsys):
     assert main(argv + ["--overwrite"]) == 0
     capsys.readouterr()
     assert main(["evaluate", str(run), "--episodes", "2"]) == 0
-    assert "IQM final coverage" in capsys.readouterr().out
+    assert "mean final coverage over 2 evaluation episodes" in capsys.readouterr().out
     assert main(["summarize", str(tmp_path / "runs")]) == 0
     assert "| tabular | 1/1 |" in capsys.readouterr().out
 

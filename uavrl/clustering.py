@@ -1,10 +1,16 @@
 """Clustering of the discovered UEs (Algorithm 1): BIRCH, minimal enclosing circles, UAV areas.
 
-BIRCH is scikit-learn's, with the UAV coverage d_thruav as its threshold and no fixed cluster
-count (``n_clusters=None``): each leaf subcluster is a cluster, so the number of UAVs follows from
-the data. scikit-learn's threshold bounds a subcluster's RMS radius, not its extent, so a
-cluster's minimal enclosing circle can be wider than a UAV can reach; such clusters are reported
-(:func:`oversized_clusters`) and, when asked, split (:func:`split_oversized_clusters`).
+BIRCH is scikit-learn's, with the UAV coverage d_thruav as its threshold and, by default, no fixed
+cluster count (``n_clusters=None``): each leaf subcluster is a cluster, so the number of UAVs
+follows from the data (the paper). With a count (``clustering.n_uavs``) BIRCH's own final step
+merges the leaf subclusters into exactly that many clusters (scikit-learn's ``n_clusters``, an
+agglomerative clustering of the subcluster centroids); when the threshold leaves fewer
+subclusters than the count, the threshold is halved until it does not.
+
+scikit-learn's threshold bounds a subcluster's RMS radius, not its extent, so a cluster's minimal
+enclosing circle can be wider than a UAV can reach; such clusters are reported
+(:func:`oversized_clusters`) and, when asked, split (:func:`split_oversized_clusters`; with a
+count as well, the splitting comes after, so it can add UAVs beyond the count).
 """
 
 from __future__ import annotations
@@ -26,19 +32,48 @@ def relabel_in_order(labels: NDArray[np.int64]) -> NDArray[np.int64]:
     return np.array([mapping[int(v)] for v in labels], dtype=np.int64)
 
 
-def birch_clusters(
-    points_xy_m: NDArray[np.float64], threshold_m: float, branching_factor: int = 50
-) -> NDArray[np.int64]:
-    """BIRCH labels (0..K-1) for the points, K chosen by the threshold (m) alone."""
+def birch_fit(
+    points_xy_m: NDArray[np.float64],
+    threshold_m: float,
+    branching_factor: int = 50,
+    n_clusters: int | None = None,
+) -> tuple[NDArray[np.int64], float]:
+    """BIRCH labels (0..K-1) and the threshold used (m).
+
+    ``n_clusters=None``: K is set by the threshold alone. An integer: K = ``n_clusters`` (BIRCH's
+    final global clustering), the threshold halved (at most 30 times) until the CF-tree has at
+    least that many leaf subclusters.
+    """
+    if n_clusters is not None and not 1 <= n_clusters <= len(points_xy_m):
+        raise ValueError(f"n_clusters = {n_clusters}; allowed: 1..{len(points_xy_m)} (the points)")
     if len(points_xy_m) == 0:
-        return np.empty(0, dtype=np.int64)
+        return np.empty(0, dtype=np.int64), threshold_m
     if len(points_xy_m) == 1:
-        return np.zeros(1, dtype=np.int64)
-    model = Birch(threshold=threshold_m, branching_factor=branching_factor, n_clusters=None)
+        return np.zeros(1, dtype=np.int64), threshold_m
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # ConvergenceWarning for coincident points
-        labels = model.fit_predict(points_xy_m)
-    return relabel_in_order(labels.astype(np.int64))
+        if n_clusters is None:
+            model = Birch(threshold=threshold_m, branching_factor=branching_factor, n_clusters=None)
+            return relabel_in_order(model.fit_predict(points_xy_m).astype(np.int64)), threshold_m
+        for _ in range(30):
+            tree = Birch(threshold=threshold_m, branching_factor=branching_factor, n_clusters=None)
+            tree.fit(points_xy_m)
+            if len(tree.subcluster_centers_) >= n_clusters:
+                break
+            threshold_m /= 2.0
+        model = Birch(threshold=threshold_m, branching_factor=branching_factor, n_clusters=n_clusters)
+        labels = model.fit_predict(points_xy_m).astype(np.int64)
+    return relabel_in_order(labels), threshold_m
+
+
+def birch_clusters(
+    points_xy_m: NDArray[np.float64],
+    threshold_m: float,
+    branching_factor: int = 50,
+    n_clusters: int | None = None,
+) -> NDArray[np.int64]:
+    """BIRCH labels (0..K-1) for the points: K chosen by the threshold (m), or ``n_clusters``."""
+    return birch_fit(points_xy_m, threshold_m, branching_factor, n_clusters)[0]
 
 
 def enclosing_circles(points_xy_m: NDArray[np.float64], labels: NDArray[np.int64]) -> NDArray[np.float64]:

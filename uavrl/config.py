@@ -226,6 +226,12 @@ class ClusteringConfig:
     threshold_m: float | None = _f(
         None, Number(0.0, low_open=True, optional=True), "BIRCH radius threshold; null: coverage"
     )
+    n_uavs: int | None = _f(
+        None,
+        Number(1, 10_000, integer=True, optional=True),
+        "number of UAVs: BIRCH's final clustering to this many clusters (scikit-learn's n_clusters; "
+        "the threshold is halved while too few subclusters); null: as many as the threshold gives",
+    )
     branching_factor: int = _f(50, Number(2, 10_000, integer=True), "BIRCH branching factor")
     split_oversized: bool = _f(
         False, Flag(), "split clusters that no UAV position can cover whole (off in the paper)"

@@ -24,7 +24,7 @@ from uavrl.clustering import (
     split_oversized_clusters,
 )
 from uavrl.discovery import Sweep, swath_half_width_m, zigzag_sweep
-from uavrl.errors import UavrlError
+from uavrl.errors import ConfigError, UavrlError
 from uavrl.geometry import minimal_enclosing_circle
 from uavrl.scenario import Scenario
 
@@ -101,7 +101,13 @@ def plan_deployment(scenario: Scenario) -> Deployment:
     xy = scenario.users_xy_m[targets]
     reach = swath_half_width_m(cfg.uav.coverage_m, cfg.uav.altitude_min_m, cfg.users.height_m)
     threshold = cfg.clustering.threshold_m or cfg.uav.coverage_m
-    labels = birch_clusters(xy, threshold, cfg.clustering.branching_factor)
+    if cfg.clustering.n_uavs is not None and cfg.clustering.n_uavs > len(targets):
+        raise ConfigError(
+            "clustering.n_uavs",
+            cfg.clustering.n_uavs,
+            f"an integer <= {len(targets)}, the UEs the sweep discovered (one UAV per cluster)",
+        )
+    labels = birch_clusters(xy, threshold, cfg.clustering.branching_factor, cfg.clustering.n_uavs)
     if cfg.clustering.split_oversized:
         labels = split_oversized_clusters(xy, labels, reach)
     circles = enclosing_circles(xy, labels)

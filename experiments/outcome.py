@@ -1,0 +1,195 @@
+"""What a run learned, in a few lines: training coverage first vs last, the evaluation with its
+confidence interval, and what needs no learning on the same layout beside it.
+
+The yardsticks, on the run's own scenario, deployment and evaluation episodes:
+
+- ``hover``: every UAV stays where it starts (the coverage of the start itself);
+- ``mec_hover``: every UAV flies to its cluster's enclosing-circle centre at the best altitude
+  (:class:`agents.baselines.MECHoverAgent`);
+
+With the paper's fixed start and a greedy policy every evaluation episode is the same episode;
+identical episodes are shown once, with how many there were (:func:`collapse_episodes`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments import records
+from experiments.stats import percentile_ci
+from uavrl.errors import ConfigError
+
+EPISODE_KEYS = ("steps", "system_reward", "success", "coverage_final", "coverage_best", "tbs_rate_loss")
+
+
+@dataclass
+class LoadedRun:
+    """A run directory read back: its spec, config, simulator and trained agent."""
+
+    path: Path
+    spec: dict[str, Any]
+    config: Any
+    simulator: Any
+    agent: Any
+
+
+def load_run(run_dir: str | Path, load_agent: bool = True) -> LoadedRun:
+    """Read ``run_spec.json`` and ``config.yaml``, rebuild the simulator and the saved agent."""
+    from agents import registry
+    from uavrl.config import load_yaml
+    from uavrl.scenario import make_scenario
+    from uavrl.simulator import Simulator
+
+    run = Path(run_dir)
+    spec_file = run / "run_spec.json"
+    if not spec_file.exists():
+        raise ConfigError("run directory", str(run), "a directory written by 'uavrl train' or 'uavrl run'")
+    spec = json.loads(spec_file.read_text())
+    cfg = load_yaml(run / "config.yaml")
+    sim = Simulator(scenario=make_scenario(cfg, spec["scenario"]["scenario_seed"]), record_trajectory=False)
+    agent = None
+    if load_agent:
+        agent = registry.make(spec["agent"]["name"], sim, spec["agent"]["params"], spec["seed"])
+        saved = run / f"agent{agent.file_suffix}"
+        if saved.exists():
+            agent.load(saved)
+    return LoadedRun(run, spec, cfg, sim, agent)
+
+
+def collapse_episodes(rows: Sequence[dict[str, Any]]) -> list[tuple[dict[str, Any], list[int]]]:
+    """Evaluation rows grouped by identical outcome: ``[(first row, [episode indices]), ...]``."""
+    groups: dict[tuple, tuple[dict[str, Any], list[int]]] = {}
+    for r in rows:
+        key = tuple(round(float(r[k]), 9) for k in EPISODE_KEYS)
+        if key not in groups:
+            groups[key] = (r, [])
+        groups[key][1].append(int(r["eval_episode"]))
+    return list(groups.values())
+
+
+def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): a percentile bootstrap CI of the mean (NaN bounds for fewer than 2)."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return math.nan, math.nan, math.nan
+    m = float(x.mean())
+    if len(x) < 2:
+        return m, math.nan, math.nan
+    if np.ptp(x) == 0:
+        return m, m, m
+    return (m, *percentile_ci((x,), np.mean, confidence))
+
+
+def format_ci(stat: tuple[float, float, float], fmt: str = "{:.3f}") -> str:
+    """``"0.612 [0.580, 0.641]"`` (95% CI), or the point alone when there is no interval."""
+    m, lo, hi = stat
+    if not math.isfinite(m):
+        return "n/a"
+    if not math.isfinite(lo) or lo == hi:
+        return fmt.format(m)
+    return f"{fmt.format(m)} [{fmt.format(lo)}, {fmt.format(hi)}]"
+
+
+def evaluation_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The evaluation episodes as a table, identical episodes on one line, and the mean with its CI."""
+    lines = ["episodes      n  steps  system_reward  success  coverage_final  tbs_rate_loss"]
+    for row, eps in collapse_episodes(rows):
+        label = _ranges(eps)
+        lines.append(
+            f"{label:11s} {len(eps):3d} {int(row['steps']):6d} {float(row['system_reward']):14.2f} "
+            f"{int(row['success']):8d} {float(row['coverage_final']):15.3f} "
+            f"{float(row['tbs_rate_loss']):14.3f}"
+        )
+    cov = [float(r["coverage_final"]) for r in rows]
+    groups = len(collapse_episodes(rows))
+    if len(rows) > 1 and groups == 1:
+        why = (
+            f"all {len(rows)} evaluation episodes are the same episode (a fixed start and a greedy "
+            f"policy): coverage {cov[0]:.3f}"
+        )
+    else:
+        why = f"mean final coverage over {len(rows)} evaluation episodes: {format_ci(mean_ci(cov))} (95% CI)"
+    lines.append(why)
+    return lines
+
+
+def _ranges(indices: Sequence[int]) -> str:
+    """``[0, 1, 2, 5]`` -> ``"0-2,5"``."""
+    out: list[str] = []
+    idx = sorted(indices)
+    start = prev = idx[0]
+    for i in idx[1:] + [None]:
+        if i is not None and i == prev + 1:
+            prev = i
+            continue
+        out.append(str(start) if start == prev else f"{start}-{prev}")
+        if i is not None:
+            start = prev = i
+    text = ",".join(out)
+    return text if len(text) <= 11 else f"{idx[0]}..{idx[-1]}"
+
+
+def yardsticks(run: LoadedRun, episodes: int) -> dict[str, float]:
+    """Mean final coverage of the no-learning answers on the run's layout and evaluation episodes."""
+    from agents.baselines import MECHoverAgent, _PlayingAgent
+    from experiments.runner import evaluate
+    from uavrl.grid import HOVER
+    from uavrl.simulator import Simulator
+
+    class _Hover(_PlayingAgent):
+        name = "hover"
+
+        def act(self, observation, simulator):  # noqa: ANN001, ANN201
+            return np.full(simulator.n_uavs, HOVER, dtype=np.int64)
+
+    sim = Simulator(
+        scenario=run.simulator.scenario, deployment=run.simulator.deployment, record_trajectory=False
+    )
+    episodes = max(int(episodes), 1)
+    out = {}
+    for name, agent in (("hover", _Hover(sim)), ("mec_hover", MECHoverAgent(sim))):
+        rows = evaluate(agent, sim, episodes, train_episode=-1)
+        out[name] = float(np.mean([r["coverage_final"] for r in rows]))
+    return out
+
+
+YARDSTICK_NAMES = {
+    "hover": "hover at the start",
+    "mec_hover": "enclosing-circle centres (mec_hover)",
+}
+
+
+def train_summary(run_dir: str | Path) -> list[str]:
+    """The lines ``uavrl train`` ends with: what the run learned, against what needs no learning."""
+    run_dir = Path(run_dir)
+    episodes = records.read_csv(run_dir / records.EPISODES_FILE)
+    evals = records.read_csv(run_dir / records.EVAL_FILE)
+    lines = []
+    if episodes:
+        cov = np.array([float(r["coverage_final"]) for r in episodes])
+        k = max(1, len(cov) // 10)
+        lines.append(
+            f"training final coverage: first {k} episodes {cov[:k].mean():.3f} -> last {k} "
+            f"{cov[-k:].mean():.3f} (episodes {len(cov)})"
+        )
+    if evals:
+        last = max(int(r["train_episode"]) for r in evals)
+        final = [r for r in evals if int(r["train_episode"]) == last]
+        lines.append(f"evaluation after {last} training episodes (greedy):")
+        lines += ["  " + line for line in evaluation_lines(final)]
+        run = load_run(run_dir, load_agent=False)
+        sticks = yardsticks(run, len(final))
+        learned = float(np.mean([float(r["coverage_final"]) for r in final]))
+        lines.append("on the same layout and evaluation episodes, mean final coverage:")
+        lines.append(f"  {'this agent (' + run.spec['agent']['label'] + ')':40s} {learned:.3f}")
+        for name, value in sticks.items():
+            lines.append(f"  {YARDSTICK_NAMES[name]:40s} {value:.3f}")
+    return lines
