@@ -3,12 +3,15 @@
 A backend holds the state of one deployment's network (the UAVs' nodes and whatever it caches)
 and the episode's accumulator, and does four things:
 
-- ``reset(positions, battery_steps)``: put the UAVs on nodes, evaluate, start an episode;
+- ``reset(positions, battery, step_cost)``: put the UAVs on nodes, evaluate, start an episode;
 - ``step(actions)``: move every UAV one node (bounds, collisions), evaluate, apply the episode
   rules of :mod:`uavrl.episode`; returns r_sys, or NaN (changing nothing) for invalid actions;
 - ``place(positions)``: put the UAVs on nodes and evaluate, within the current episode (for
   baselines, tests and replays; no step is counted);
-- ``evaluate(positions)``: served counts at other nodes, changing nothing (what-if questions).
+- ``evaluate(positions)``: served counts at other nodes, changing nothing (what-if questions);
+- ``update_world(change, masks)``: take a changed world (:mod:`uavrl.world`) and invalidate
+  exactly the caches the change names; the next step or evaluation sees it;
+- ``charge(units)``: spend more battery this step (a world whose steps cost more than a unit).
 
 and shows its state as read-only named views, updated in place: ``positions``, ``moved``,
 ``served``, ``associated``, ``rewards``, ``power``, ``accumulator``, ``uav_returns``.
@@ -23,13 +26,18 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from uavrl import episode
 from uavrl.deployment import Deployment
 from uavrl.errors import ConfigError
 from uavrl.grid import AreaMasks, FlightGrid
+
+if TYPE_CHECKING:
+    from uavrl.world import WorldChange
 
 BACKENDS = ("fast", "reference")
 
@@ -44,7 +52,8 @@ def read_only(array: np.ndarray) -> np.ndarray:
 class NetworkBackend(ABC):
     """The network state of one deployment, and the step that changes it.
 
-    Subclasses set ``name`` and fill the views in ``__init__``.
+    Subclasses set ``name``, fill the views in ``__init__`` and keep the writable accumulator
+    as ``_acc`` (for :meth:`charge`).
 
     Attributes (read-only (N, ...) arrays, updated in place by every call):
         positions: (N, 3) the UAVs' grid nodes (ix, iy, iz).
@@ -66,10 +75,15 @@ class NetworkBackend(ABC):
     power: NDArray[np.float64]
     accumulator: NDArray[np.float64]
     uav_returns: NDArray[np.float64]
+    _acc: NDArray[np.float64]
 
     @abstractmethod
-    def reset(self, positions: NDArray[np.int64], battery_steps: int) -> float:
-        """Start an episode with the UAVs on ``positions`` (N, 3); returns r_sys there."""
+    def reset(self, positions: NDArray[np.int64], battery: float, step_cost: float = 1.0) -> float:
+        """Start an episode with the UAVs on ``positions`` (N, 3); returns r_sys there.
+
+        ``battery``: the full battery; ``step_cost``: what the rules charge per step (see
+        :func:`uavrl.episode.begin`).
+        """
 
     @abstractmethod
     def step(self, actions: NDArray[np.int64]) -> float:
@@ -82,6 +96,17 @@ class NetworkBackend(ABC):
     @abstractmethod
     def evaluate(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
         """(N,) M_n with the UAVs on ``positions``; the state is left as it was."""
+
+    @abstractmethod
+    def update_world(self, change: WorldChange, masks: AreaMasks) -> None:
+        """Take the world of ``change`` (with the UAVs' ``masks``), recomputing what it invalidates.
+
+        The UAVs stay where they are; nothing is evaluated or counted (the next step is).
+        """
+
+    def charge(self, units: float) -> None:
+        """Spend ``units`` more battery in this step (see :func:`uavrl.episode.spend`)."""
+        episode.spend(self._acc, float(units))
 
     @abstractmethod
     def tbs_rate_loss(self) -> dict[str, float]:

@@ -31,17 +31,19 @@ ACC_BEST_COVERAGE = 3  # the largest coverage seen this episode, the start inclu
 ACC_TERMINATED = 4  # 1.0 once every target is served
 ACC_BATTERY = 5  # battery left (steps)
 ACC_TRUNCATED = 6  # 1.0 when the battery ran out without success
-N_ACC = 7
+ACC_STEP_COST = 7  # battery a step spends by the rules (1; 0 when a world prices steps itself)
+N_ACC = 8
 
 
 @numba.njit(cache=True, nogil=True)
-def begin(acc, uav_returns, battery_steps):
-    """Zero the episode's totals and fill the battery (``battery_steps`` steps)."""
+def begin(acc, uav_returns, battery, step_cost):
+    """Zero the episode's totals, fill the battery and set what a step costs (both in one unit)."""
     for i in range(acc.shape[0]):
         acc[i] = 0.0
     for n in range(uav_returns.shape[0]):
         uav_returns[n] = 0.0
-    acc[ACC_BATTERY] = battery_steps
+    acc[ACC_BATTERY] = battery
+    acc[ACC_STEP_COST] = step_cost
 
 
 @numba.njit(cache=True, nogil=True)
@@ -64,11 +66,21 @@ def record(n_targets, served, rewards, r_sys, acc, uav_returns, count_step):
     acc[ACC_COVERAGE] = coverage
     if coverage > acc[ACC_BEST_COVERAGE]:
         acc[ACC_BEST_COVERAGE] = coverage
-    terminated = total >= n_targets
-    acc[ACC_TERMINATED] = 1.0 if terminated else 0.0
+    acc[ACC_TERMINATED] = 1.0 if total >= n_targets else 0.0
     if count_step:
-        acc[ACC_BATTERY] -= 1.0
-        acc[ACC_TRUNCATED] = 1.0 if acc[ACC_BATTERY] <= 0.0 and not terminated else 0.0
+        spend(acc, acc[ACC_STEP_COST])
+
+
+@numba.njit(cache=True, nogil=True)
+def spend(acc, units):
+    """Take ``units`` of battery; the episode is truncated when none is left without success.
+
+    :func:`record` spends ``acc[ACC_STEP_COST]`` per step (one unit); a world that prices its
+    steps (an energy model) sets that to 0 and spends each step's cost after it
+    (:meth:`uavrl.backend.NetworkBackend.charge`).
+    """
+    acc[ACC_BATTERY] -= units
+    acc[ACC_TRUNCATED] = 1.0 if acc[ACC_BATTERY] <= 0.0 and acc[ACC_TERMINATED] == 0.0 else 0.0
 
 
 @numba.njit(cache=True, nogil=True)

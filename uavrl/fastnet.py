@@ -23,7 +23,7 @@ counts exactly and SINR to a relative 1e-9 on random scenarios).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
@@ -34,6 +34,9 @@ from uavrl.backend import NetworkBackend, read_only
 from uavrl.deployment import Deployment
 from uavrl.grid import ACTION_DELTAS, HOVER, AreaMasks, FlightGrid
 from uavrl.network import tbs_power_w
+
+if TYPE_CHECKING:
+    from uavrl.world import WorldChange
 
 # Indices into FastModel.params (numba reads module-level integers as constants).
 P_COVERAGE2 = 0  # d_thruav^2 (m^2)
@@ -88,14 +91,8 @@ def build_fast_model(
     tbs = tbs_power_w(deployment)[:, deployment.target_users]
     lam = float(channel.wavelength_m(ch.carrier_frequency_hz))
     noise_dbm = channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)
-    node = targets / grid.cell_m
-    on_grid = bool(np.all(np.abs(node - np.round(node)) < 1e-9))
-    ij = np.round(node).astype(np.int64)
-    lo, hi = masks.origin, masks.origin + masks.size - 1
-    reach = [
-        int(max(np.abs(ij[:, None, k] - lo[None, :, k]).max(), np.abs(ij[:, None, k] - hi[None, :, k]).max()))
-        for k in (0, 1)
-    ]
+    on_grid, ij = target_nodes(targets, grid)
+    reach = table_reach(ij, masks)
     table_bytes = 8 * grid.n_levels * (reach[0] + 1) * (reach[1] + 1)
     use_table = on_grid and table_bytes <= table_budget_bytes
     params = np.zeros(N_PARAMS)
@@ -130,6 +127,59 @@ def build_fast_model(
         fill_power_table(model, table)
         model = model._replace(power_table=table)
     return model
+
+
+def target_nodes(targets_xy_m: NDArray[np.float64], grid: FlightGrid) -> tuple[bool, NDArray[np.int64]]:
+    """Whether every target stands on a grid node, and each target's nearest node (T, 2)."""
+    node = targets_xy_m / grid.cell_m
+    on_grid = bool(np.all(np.abs(node - np.round(node)) < 1e-9))
+    return on_grid, np.round(node).astype(np.int64).reshape(-1, 2)
+
+
+def table_reach(ij: NDArray[np.int64], masks: AreaMasks) -> list[int]:
+    """The largest |dix| and |diy| between a target node and a node of any UAV's area box."""
+    if len(ij) == 0:
+        return [0, 0]
+    lo, hi = masks.origin, masks.origin + masks.size - 1
+    return [
+        int(max(np.abs(ij[:, None, k] - lo[None, :, k]).max(), np.abs(ij[:, None, k] - hi[None, :, k]).max()))
+        for k in (0, 1)
+    ]
+
+
+def updated_model(
+    model: FastModel, deployment: Deployment, grid: FlightGrid, masks: AreaMasks, change: WorldChange
+) -> FastModel:
+    """``model`` for a changed world: only the fields the change invalidates are recomputed.
+
+    The power table depends on the channel and the grid only, so it is kept; it stays in use
+    while every target stands on a node within its offsets, else rows come from the formula.
+    """
+    fields = {}
+    params = model.params.copy()
+    if change.users_moved or change.targets_changed or change.areas_changed:
+        targets = np.ascontiguousarray(deployment.targets_xy_m, dtype=np.float64).reshape(-1, 2)
+        on_grid, ij = target_nodes(targets, grid)
+        reach = table_reach(ij, masks)
+        table = model.power_table
+        fits = table.shape[1] > reach[0] and table.shape[2] > reach[1] and table.shape[0] == grid.n_levels
+        params[P_USE_TABLE] = float(on_grid and fits and table.size > 1)
+        fields.update(targets_xy=targets, targets_ij=ij)
+    if change.users_moved or change.targets_changed or change.tbs_changed:
+        tbs = tbs_power_w(deployment)[:, deployment.target_users]
+        fields["tbs_interference_w"] = tbs.sum(axis=0)
+    if change.targets_changed:
+        fields.update(
+            target_owner=deployment.target_owner.astype(np.int64),
+            m_total=deployment.m_total.astype(np.float64),
+        )
+        params[P_NEAREST] = float(deployment.association == "nearest")
+    if change.areas_changed:
+        fields.update(
+            area_box=np.concatenate([masks.origin, masks.size], axis=1).astype(np.int64),
+            area_mask=masks.mask,
+        )
+    return model._replace(params=params, **fields)
 
 
 _LN10_OVER_10 = math.log(10.0) / 10.0
@@ -537,6 +587,7 @@ class FastBackend(NetworkBackend):
         table_budget_bytes: int = TABLE_BUDGET_BYTES,
     ) -> None:
         n, t = deployment.n_uavs, deployment.n_targets
+        self._grid = grid
         self.model = build_fast_model(deployment, grid, masks, table_budget_bytes)
         self.tbs_users = build_tbs_users_model(deployment)
         ints, floats = packed_buffers(n)
@@ -574,8 +625,8 @@ class FastBackend(NetworkBackend):
         """The state compiled loops step (:func:`step_state`); the simulator's episode is in it."""
         return self._state
 
-    def reset(self, positions: NDArray[np.int64], battery_steps: int) -> float:
-        episode.begin(self._acc, self._uav_returns, battery_steps)
+    def reset(self, positions: NDArray[np.int64], battery: float, step_cost: float = 1.0) -> float:
+        episode.begin(self._acc, self._uav_returns, float(battery), float(step_cost))
         return self.place(positions)
 
     def place(self, positions: NDArray[np.int64]) -> float:
@@ -595,6 +646,20 @@ class FastBackend(NetworkBackend):
         refresh_rows(self.model, pos, power, dist2)
         evaluate(self.model, power, dist2, served, associated, rewards)
         return served
+
+    def update_world(self, change: WorldChange, masks: AreaMasks) -> None:
+        dep = change.deployment
+        s = self._state
+        self.model = updated_model(s.model, dep, self._grid, masks, change)
+        if change.users_moved or change.tbs_changed:
+            self.tbs_users = build_tbs_users_model(dep)
+        power, dist2 = s.power, s.dist2
+        if change.targets_changed and power.shape[1] != dep.n_targets:
+            power, dist2 = np.zeros((dep.n_uavs, dep.n_targets)), np.zeros((dep.n_uavs, dep.n_targets))
+            self.power = read_only(power)
+        self._state = s._replace(model=self.model, power=power, dist2=dist2)
+        if change.users_moved or change.targets_changed:  # a UAV's row is its power at the targets
+            refresh_rows(self.model, s.positions, power, dist2)
 
     def tbs_rate_loss(self) -> dict[str, float]:
         out = np.zeros(3)

@@ -21,6 +21,7 @@ tested equal to it. :class:`ReferenceBackend` is this evaluation behind the back
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +30,9 @@ from uavrl import channel, episode
 from uavrl.backend import NetworkBackend, read_only
 from uavrl.deployment import Deployment
 from uavrl.grid import N_ACTIONS, AreaMasks, FlightGrid, reference_moves
+
+if TYPE_CHECKING:
+    from uavrl.world import WorldChange
 
 
 @dataclass(frozen=True)
@@ -250,8 +254,8 @@ class ReferenceBackend(NetworkBackend):
         self.accumulator = read_only(self._acc)
         self.uav_returns = read_only(self._uav_returns)
 
-    def reset(self, positions: NDArray[np.int64], battery_steps: int) -> float:
-        episode.begin(self._acc, self._uav_returns, battery_steps)
+    def reset(self, positions: NDArray[np.int64], battery: float, step_cost: float = 1.0) -> float:
+        episode.begin(self._acc, self._uav_returns, float(battery), float(step_cost))
         return self.place(positions)
 
     def place(self, positions: NDArray[np.int64]) -> float:
@@ -270,6 +274,15 @@ class ReferenceBackend(NetworkBackend):
 
     def evaluate(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
         return evaluate_network(self.deployment, self.grid.position_m(positions), self._tbs_power).uav_served
+
+    def update_world(self, change: WorldChange, masks: AreaMasks) -> None:
+        # the reference caches only the TBSs' power (every evaluation starts from scratch)
+        self.deployment = change.deployment
+        self.masks = masks
+        self._tbs_power = tbs_power_w(change.deployment)
+        if change.targets_changed:
+            self._power = np.zeros((change.deployment.n_uavs, change.deployment.n_targets))
+            self.power = read_only(self._power)
 
     def tbs_rate_loss(self) -> dict[str, float]:
         return tbs_rate_loss(self.deployment, self.grid.position_m(self._positions))

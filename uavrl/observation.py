@@ -51,7 +51,7 @@ def observe(sim: Simulator, mode: str) -> NDArray[np.float32]:
     n = sim.n_uavs
     served = sim.served / dep.m_total
     associated = sim.associated / dep.m_total
-    battery = np.full(n, sim.battery / sim.config.uav.battery_steps)
+    battery = np.full(n, sim.battery / sim.battery_capacity)
     coverage = np.full(n, sim.coverage(sim.served))
     feats = np.column_stack([position, offset, served, associated, battery, coverage])
     return np.clip(feats, -1.0, 1.0).astype(np.float32)

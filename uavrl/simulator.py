@@ -44,6 +44,7 @@ from uavrl.errors import ConfigError
 from uavrl.grid import N_ACTIONS, FlightGrid, area_masks, reference_moves
 from uavrl.network import NetworkState, evaluate_network, tbs_power_w
 from uavrl.scenario import Scenario, make_scenario
+from uavrl.world import STATIC, World, WorldChange
 
 if TYPE_CHECKING:
     from uavrl.fastnet import FastState
@@ -113,6 +114,7 @@ class Simulator:
             NetworkBackend``.
         record_trajectory: keep every visited joint position (for rendering).
         deployment: a prebuilt deployment (its scenario is used).
+        world: the world's dynamics (:mod:`uavrl.world`); default the static world.
     """
 
     def __init__(
@@ -123,6 +125,7 @@ class Simulator:
         backend: str | BackendFactory = "fast",
         record_trajectory: bool = True,
         deployment: Deployment | None = None,
+        world: World | None = None,
     ) -> None:
         if not callable(backend) and backend not in BACKENDS:
             raise ConfigError("backend", backend, "one of: " + ", ".join(BACKENDS))
@@ -141,6 +144,9 @@ class Simulator:
         self.trajectory: list[NDArray[np.int64]] = []
         self._cells = [self.masks.cells(k) for k in range(self.n_uavs)]
         self.fixed_start = self.sample_start(np.random.default_rng(self.config.uav.start_seed))
+        self.world = world if world is not None else STATIC
+        self._dynamic = not self.world.static
+        self._prices_steps = self._dynamic and self.world.prices_steps
         self._backend_step = self.backend.step
         self._acc = self.backend.accumulator
         self._needs_reset = True
@@ -179,9 +185,16 @@ class Simulator:
         return self.backend.rewards
 
     @property
-    def battery(self) -> int:
-        """Steps of battery left in this episode."""
-        return int(self._acc[episode.ACC_BATTERY])
+    def battery(self) -> float:
+        """Battery left in this episode, in the unit of :attr:`battery_capacity` (steps by default)."""
+        return float(self._acc[episode.ACC_BATTERY])
+
+    @property
+    def battery_capacity(self) -> float:
+        """The full battery (``uav.battery_steps`` steps, or what the world says, e.g. joules)."""
+        if self._dynamic:
+            return self.world.battery_capacity(self)
+        return float(self.config.uav.battery_steps)
 
     def positions_m(self, positions: NDArray[np.int64] | None = None) -> NDArray[np.float64]:
         """(N, 3) UAV positions in metres (the current ones by default)."""
@@ -195,7 +208,12 @@ class Simulator:
         return self.start_episode(self.episode_start(self.rng))
 
     def episode_start(self, rng: np.random.Generator) -> NDArray[np.int64]:
-        """The start of the next episode: the fixed start, or a new draw from ``rng``."""
+        """The start of the next episode: the fixed start, or a new draw from ``rng``.
+
+        With a dynamic world, the world's ``on_reset`` first sets the world to start from.
+        """
+        if self._dynamic:
+            self.apply_world_change(self.world.on_reset(self, rng))
         if self.config.uav.start_mode == "fixed":
             return self.fixed_start.copy()
         return self.sample_start(rng)
@@ -203,7 +221,8 @@ class Simulator:
     def start_episode(self, positions: NDArray[np.int64]) -> StepResult:
         """Start an episode from given start nodes (``reset`` draws them)."""
         positions = self._as_positions(positions)
-        r_sys = self.backend.reset(positions, self.config.uav.battery_steps)
+        step_cost = 0.0 if self._prices_steps else 1.0  # such a world charges after each step
+        r_sys = self.backend.reset(positions, self.battery_capacity, step_cost)
         self.trajectory = [positions.copy()] if self.record_trajectory else []
         self._needs_reset = False
         return self._result(r_sys)
@@ -220,6 +239,8 @@ class Simulator:
 
         if not isinstance(self.backend, FastBackend):
             raise RuntimeError("compiled episode loops need the fast backend")
+        if self._dynamic:
+            raise RuntimeError("compiled episode loops need the static world (step a dynamic one)")
         self.start_episode(positions)
         self._needs_reset = True
         return self.backend.state
@@ -254,14 +275,52 @@ class Simulator:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
         if not (isinstance(actions, np.ndarray) and actions.dtype == np.int64 and actions.ndim == 1):
             actions = np.ascontiguousarray(actions, dtype=np.int64).reshape(-1)
+        if self._dynamic:
+            return self._dynamic_step(actions)
         r_sys = self._backend_step(actions)
         if r_sys != r_sys:  # NaN: the backend refused the actions
-            raise ConfigError("actions", actions.tolist(), f"{self.n_uavs} integers in 0..{N_ACTIONS - 1}")
+            raise self._bad_actions(actions)
+        return self._finish_step(r_sys)
+
+    def _dynamic_step(self, actions: NDArray[np.int64]) -> StepResult:
+        """:meth:`step` with the world's hooks: change the world, step, price the step."""
+        if actions.shape != (self.n_uavs,) or ((actions < 0) | (actions >= N_ACTIONS)).any():
+            raise self._bad_actions(actions)  # before the world changes
+        self.apply_world_change(self.world.before_step(self, actions))
+        r_sys = self._backend_step(actions)
+        if self._prices_steps:
+            self.backend.charge(self.world.step_cost(self))
+        return self._finish_step(r_sys)
+
+    def _finish_step(self, r_sys: float) -> StepResult:
         if self.record_trajectory:
             self.trajectory.append(self.positions.copy())
         result = self._result(r_sys)
         self._needs_reset = result.terminated or result.truncated
         return result
+
+    def apply_world_change(self, change: WorldChange | None) -> None:
+        """Take a changed world (``None``: nothing changed); the next step or evaluation sees it.
+
+        The deployment (and scenario) become the change's; the UAVs' areas are rebuilt when they
+        changed; the backend invalidates what the change names (see :mod:`uavrl.world`).
+        """
+        if change is None or not change.any:
+            return
+        dep = change.deployment
+        if dep.n_uavs != self.n_uavs:
+            raise ValueError(f"a world change cannot change the number of UAVs ({self.n_uavs})")
+        self.deployment = dep
+        self.scenario = dep.scenario
+        if change.areas_changed:
+            self.masks = area_masks(self.grid, dep.area_xy_m, dep.area_radius_m)
+            self._cells = [self.masks.cells(k) for k in range(self.n_uavs)]
+        self.backend.update_world(change, self.masks)
+
+    def _bad_actions(self, actions: NDArray[np.int64]) -> ConfigError:
+        return ConfigError(
+            "actions", np.asarray(actions).tolist(), f"{self.n_uavs} integers in 0..{N_ACTIONS - 1}"
+        )
 
     @property
     def stats(self) -> EpisodeStats:
