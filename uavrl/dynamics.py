@@ -1,11 +1,12 @@
 """The world's changes during an episode: walking targets, aftershocks, the energy battery.
 
-:class:`WorldDynamics` holds the state that the static simulator does not: the episode clock
-(``steps x step_s`` seconds), the mobility model of the targets, the planned aftershocks and each
-UAV's energy. After every step it advances the clock, walks the targets, fires the aftershocks
-that are due and charges each UAV the energy of its move, and says what changed
-(:class:`WorldStep`): the deployment (UE positions, TBS states, targets, areas, M_total_n), and
-whether the targets only moved or their set changed.
+:class:`DisasterWorld` (and :class:`EnergyWorld`, with the battery in joules) plug into the
+simulator's world hook (:mod:`uavrl.world`) and hold the state the static simulator does not: the
+episode clock (``steps x step_s`` seconds), the mobility model of the targets, the planned
+aftershocks and each UAV's energy. Before every step they advance the clock, walk the targets and
+fire the aftershocks that are due, and hand the simulator the changed deployment (UE positions,
+TBS states, targets, areas, M_total_n) with flags naming what changed; after it they charge each
+UAV the energy of the move it made. :func:`world_for` picks the world a config asks for.
 
 Cluster membership follows the UEs: a target whose grid node leaves its UAV's area for another
 UAV's area joins that UAV (both M_total_n change); one that walks out of every area stays with
@@ -18,7 +19,7 @@ Randomness comes only from the generator passed in (the simulator's).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,27 +29,10 @@ from uavrl.config import Config
 from uavrl.deployment import Deployment
 from uavrl.energy import EnergyModel, step_duration_s
 from uavrl.mobility import GroupMobility, RandomWaypoint, cell_bounds_m, make_mobility, network_xy_m
+from uavrl.world import World, WorldChange
 
-
-@dataclass
-class WorldStep:
-    """What one step of the world changed.
-
-    Attributes:
-        deployment: the deployment after the step (the same object when nothing changed).
-        targets_moved: some target's network position changed (same target set).
-        targets_changed: the target set, owners, areas, M_total_n or TBS states changed.
-        energy_j: (N,) energy each UAV spent this step (J); zeros with the step battery.
-        depleted: some UAV's energy is spent (the episode ends).
-        failed_tbs: TBSs that failed this step.
-    """
-
-    deployment: Deployment
-    targets_moved: bool = False
-    targets_changed: bool = False
-    energy_j: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    depleted: bool = False
-    failed_tbs: list[int] = field(default_factory=list)
+if TYPE_CHECKING:
+    from uavrl.simulator import Simulator
 
 
 def has_dynamics(config: Config) -> bool:
@@ -70,19 +54,24 @@ def with_user_positions(
     return dataclasses.replace(deployment, scenario=dataclasses.replace(sc, users_xy_m=xy))
 
 
-def follow_membership(deployment: Deployment) -> Deployment:
-    """Targets that left their UAV's area for another's join the nearest such area's UAV."""
+def follow_membership(deployment: Deployment, which: NDArray[np.int64] | None = None) -> Deployment:
+    """Targets that left their UAV's area for another's join the nearest such area's UAV.
+
+    ``which``: indices (into the targets) of those that moved; default all.
+    """
     if deployment.association != "cluster":
         return deployment
-    xy = deployment.targets_xy_m
-    d = np.hypot(*(xy[:, None, :] - deployment.area_xy_m[None, :, :]).transpose(2, 0, 1))  # (T, N)
-    inside = d <= deployment.area_radius_m[None, :] * (1 + 1e-12)
     owner = deployment.target_owner
-    keep = inside[np.arange(len(owner)), owner] | ~inside.any(axis=1)
+    which = np.arange(len(owner)) if which is None else np.asarray(which, dtype=np.int64)
+    xy = deployment.targets_xy_m[which]
+    d = np.hypot(*(xy[:, None, :] - deployment.area_xy_m[None, :, :]).transpose(2, 0, 1))  # (K, N)
+    inside = d <= deployment.area_radius_m[None, :] * (1 + 1e-12)
+    keep = inside[np.arange(len(which)), owner[which]] | ~inside.any(axis=1)
     if keep.all():
         return deployment
     nearest = np.argmin(np.where(inside, d, np.inf), axis=1)
-    new_owner = np.where(keep, owner, nearest).astype(np.int64)
+    new_owner = owner.copy()
+    new_owner[which] = np.where(keep, owner[which], nearest)
     return dataclasses.replace(
         deployment,
         target_owner=new_owner,
@@ -91,84 +80,125 @@ def follow_membership(deployment: Deployment) -> Deployment:
     )
 
 
-class WorldDynamics:
-    """Time, mobility, aftershocks and energy of one simulator's episodes.
+class DisasterWorld(World):
+    """Walking targets and aftershocks (the engine's world hook, :mod:`uavrl.world`).
+
+    At every reset the world goes back to the episode's first state (the deployment the simulator
+    was built on: every UE at its start, the TBSs as configured), the mobility model starts anew
+    and the aftershocks are planned, all from the simulator's generator. Before every step the
+    clock advances by ``step_s``, the targets walk, membership follows them and the due
+    aftershocks fire; the step's moves and reward then see the changed world.
 
     Args:
-        config: the configuration (its ``world``, ``energy``, ``mobility`` and ``aftershock``).
-        horizon_steps: the episode's step limit (``uav.battery_steps``), for planning aftershocks.
+        config: the configuration (its ``world``, ``mobility``, ``aftershock`` and ``energy``).
     """
 
-    def __init__(self, config: Config, horizon_steps: int) -> None:
+    def __init__(self, config: Config) -> None:
         self.config = config
         self.step_s = step_duration_s(config)
-        self.horizon_s = horizon_steps * self.step_s
-        self.energy = (
-            EnergyModel.from_config(config) if config.energy.battery_model == "rotary_wing" else None
-        )
+        self.horizon_steps = config.uav.battery_steps
+        self.horizon_s = self.horizon_steps * self.step_s
         self.cell_m = config.uav.grid_cell_m if config.users.on_grid else None
+        self.initial: Deployment | None = None
         self.time_s = 0.0
+        self.steps = 0
         self.mobility: RandomWaypoint | GroupMobility | None = None
         self.events: list[AftershockEvent] = []
-        self.energy_left_j = np.zeros(0)
-        self.energy_spent_j = np.zeros(0)
         self.failures: list[tuple[float, int]] = []
 
-    @property
-    def active(self) -> bool:
-        return has_dynamics(self.config)
-
-    def begin(self, deployment: Deployment, rng: np.random.Generator) -> None:
-        """Start an episode on ``deployment`` (the episode's first, static state)."""
+    def on_reset(self, sim: Simulator, rng: np.random.Generator) -> WorldChange | None:
+        if self.initial is None:
+            self.initial = sim.deployment
+        change = None
+        if sim.deployment is not self.initial:
+            change = WorldChange(
+                self.initial, users_moved=True, tbs_changed=True, targets_changed=True, areas_changed=True
+            )
         self.time_s = 0.0
-        crashed = np.flatnonzero(~deployment.scenario.tbs_working)
-        self.mobility = make_mobility(self.config, deployment.targets_xy_m, crashed, rng)
+        self.steps = 0
+        crashed = np.flatnonzero(~self.initial.scenario.tbs_working)
+        self.mobility = make_mobility(self.config, self.initial.targets_xy_m, crashed, rng)
         self.events = plan_events(self.config, rng, self.horizon_s)
-        n = deployment.n_uavs
-        full = self.energy.battery_j if self.energy is not None else 0.0
-        self.energy_left_j = np.full(n, full)
-        self.energy_spent_j = np.zeros(n)
         self.failures = []
+        self.begin_energy(self.initial.n_uavs)
+        return change
 
-    def advance(
-        self,
-        deployment: Deployment,
-        actions: NDArray[np.int64],
-        moved: NDArray[np.bool_],
-        uav_xyz_m: NDArray[np.float64],
-        rng: np.random.Generator,
-    ) -> WorldStep:
-        """One step of the world after the UAVs' move; the step's UAV positions ``uav_xyz_m`` (m)."""
-        self.time_s += self.step_s
-        out = WorldStep(deployment=deployment, energy_j=np.zeros(deployment.n_uavs))
-        if self.energy is not None:
-            spent = self.energy.step_energy_j(actions, moved)
-            self.energy_left_j -= spent
-            self.energy_spent_j += spent
-            out.energy_j = spent
-            out.depleted = bool((self.energy_left_j <= 0.0).any())
+    def begin_energy(self, n_uavs: int) -> None:
+        """Start an episode's energy accounting (nothing without an energy battery)."""
+
+    def before_step(self, sim: Simulator, actions: NDArray[np.int64]) -> WorldChange | None:
+        self.time_s = (self.steps + 1) * self.step_s  # the end of the step about to be taken
+        self.steps += 1
+        self.last_actions = actions.copy()
+        dep = sim.deployment
+        moved = targets = tbs = False
         if self.mobility is not None:
-            dep = out.deployment
             before = network_xy_m(self.mobility.xy_m, self.cell_m)
-            after = network_xy_m(self.mobility.step(self.step_s, rng), self.cell_m)
-            changed = (after != before).any(axis=1)
-            if changed.any():
+            after = network_xy_m(self.mobility.step(self.step_s, sim.rng), self.cell_m)
+            changed = np.flatnonzero((after != before).any(axis=1))
+            if len(changed):
                 dep = with_user_positions(dep, dep.target_users, after)
-                member = follow_membership(dep)
-                out.targets_changed |= member is not dep
-                out.deployment, out.targets_moved = member, True
+                member = follow_membership(dep, changed)
+                targets, moved, dep = member is not dep, True, member
+        areas = False
         while self.events and self.events[0].time_s <= self.time_s + 1e-9:
             event = self.events.pop(0)
-            tbs = pick_tbs(event, out.deployment.scenario.tbs_working, rng)
-            if tbs < 0:
+            tbs_index = pick_tbs(event, dep.scenario.tbs_working, sim.rng)
+            if tbs_index < 0:
                 continue
-            dep, new_users = apply_failure(out.deployment, tbs, uav_xyz_m)
-            if dep is out.deployment:
+            failed, new_users = apply_failure(dep, tbs_index, sim.positions_m())
+            if failed is dep:
                 continue
-            self.failures.append((self.time_s, tbs))
-            out.failed_tbs.append(tbs)
-            out.deployment, out.targets_changed = dep, True
+            self.failures.append((self.time_s, tbs_index))
+            dep, targets, tbs, areas = failed, True, True, True
             if self.mobility is not None and len(new_users):
                 xy = dep.scenario.users_xy_m[new_users]
-                self.mobility.add(xy, cell_bounds_m(self.config, xy), rng)
-        return out
+                self.mobility.add(xy, cell_bounds_m(self.config, xy), sim.rng)
+        if not (moved or targets or tbs):
+            return None
+        return WorldChange(
+            dep, users_moved=moved, tbs_changed=tbs, targets_changed=targets, areas_changed=areas
+        )
+
+
+class EnergyWorld(DisasterWorld):
+    """:class:`DisasterWorld` with the battery in joules (:mod:`uavrl.energy`).
+
+    Every UAV has its own battery; the simulator's one battery is the fullest-drained UAV's
+    energy left (J), so the episode ends (truncated) when the first UAV's energy is spent, or
+    at the mission's horizon of ``uav.battery_steps`` steps, whichever comes first.
+    """
+
+    def __init__(self, config: Config) -> None:
+        super().__init__(config)
+        self.energy = EnergyModel.from_config(config)
+        self.energy_left_j = np.zeros(0)
+        self.energy_spent_j = np.zeros(0)
+
+    def begin_energy(self, n_uavs: int) -> None:
+        self.energy_left_j = np.full(n_uavs, self.energy.battery_j)
+        self.energy_spent_j = np.zeros(n_uavs)
+
+    @property
+    def depleted(self) -> bool:
+        """Some UAV's energy is spent."""
+        return bool((self.energy_left_j <= 0.0).any())
+
+    def battery_capacity(self, sim: Simulator) -> float:
+        return self.energy.battery_j
+
+    def step_cost(self, sim: Simulator) -> float:
+        spent = self.energy.step_energy_j(self.last_actions, sim.backend.moved.astype(bool))
+        before = float(self.energy_left_j.min())
+        self.energy_left_j -= spent
+        self.energy_spent_j += spent
+        if self.steps >= self.horizon_steps:
+            return before  # the mission's time is up: the rest of the battery goes with it
+        return before - float(self.energy_left_j.min())
+
+
+def world_for(config: Config) -> World | None:
+    """The world of ``config``: None (the static world) when nothing changes during an episode."""
+    if not has_dynamics(config):
+        return None
+    return EnergyWorld(config) if config.energy.battery_model == "rotary_wing" else DisasterWorld(config)

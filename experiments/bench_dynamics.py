@@ -1,0 +1,111 @@
+"""Speed of the step with each world dynamic on, the fast path beside the reference in one run.
+
+Part of ``uavrl bench`` (:func:`experiments.bench.run_bench` adds :func:`dynamics_section`).
+Every row is the paper preset, UE seed 0, with one dynamic switched on as in the dynamic tasks
+(:mod:`uavrl.dynamic_tasks`: 4 s steps), random actions; steps per second of ``Simulator.step``
+(episodes reset when they end, the resets included).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from uavrl.config import preset
+from uavrl.dynamic_tasks import BATTERY_J, STEP_S
+from uavrl.simulator import Simulator
+
+_BASE = {"world.step_duration_s": STEP_S}
+DYNAMICS: dict[str, dict[str, Any]] = {
+    "static (the paper)": {},
+    "random waypoint": {"mobility.user_model": "random_waypoint"},
+    "group mobility": {"mobility.user_model": "group"},
+    "aftershocks (TBS 1 at 300 s, TBS 2 at 700 s)": {
+        "aftershock.aftershock_mode": "schedule",
+        "aftershock.schedule_s": [300.0, 700.0],
+        "aftershock.schedule_tbs": [1, 2],
+    },
+    "energy battery": {"energy.battery_model": "rotary_wing", "energy.battery_j": BATTERY_J},
+    "all (group, Poisson aftershocks, energy)": {
+        "mobility.user_model": "group",
+        "aftershock.aftershock_mode": "poisson",
+        "aftershock.rate_per_s": 1.0 / 600.0,
+        "energy.battery_model": "rotary_wing",
+        "energy.battery_j": BATTERY_J,
+    },
+}
+
+
+def _rate(sim: Simulator, actions: np.ndarray) -> float:
+    sim.reset(seed=0)
+    t0 = time.perf_counter()
+    for a in actions:
+        sim.step(a)
+        if sim.done:
+            sim.reset()
+    return len(actions) / (time.perf_counter() - t0)
+
+
+def bench_dynamics(steps: int, repeats: int = 3) -> list[dict[str, Any]]:
+    """Steps per second of the fast and the reference ``Simulator.step`` with each dynamic on."""
+    rows = []
+    for name, over in DYNAMICS.items():
+        cfg = preset("paper").with_overrides({**_BASE, **over} if over else {})
+        fast = Simulator(cfg, 0, record_trajectory=False)
+        ref = Simulator(deployment=fast.deployment, backend="reference", record_trajectory=False)
+        actions = np.random.default_rng(1).integers(0, 7, (steps, fast.n_uavs))
+        _rate(fast, actions[: min(steps, 600)])  # warm up (compilation, caches)
+        f = float(np.median([_rate(fast, actions) for _ in range(repeats)]))
+        r = float(np.median([_rate(ref, actions[: max(steps // 20, 300)]) for _ in range(repeats)]))
+        rows.append({"dynamic": name, "fast_steps_per_s": f, "reference_steps_per_s": r})
+    return rows
+
+
+def bench_layout_switch(layouts: tuple[int, ...] = (0, 4, 11, 13), repeats: int = 3) -> dict[str, float]:
+    """Seconds to build a new layout's deployment, and to rebuild a simulator on a built one."""
+    from uavrl.deployment import plan_deployment
+    from uavrl.scenario import make_scenario
+
+    cfg = preset("paper")
+    Simulator(cfg, 0, record_trajectory=False)  # compile once
+    plan, build = [], []
+    for seed in layouts:
+        t0 = time.perf_counter()
+        dep = plan_deployment(make_scenario(cfg, seed))
+        plan.append(time.perf_counter() - t0)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            Simulator(deployment=dep, record_trajectory=False)
+            build.append(time.perf_counter() - t0)
+    return {"plan_s": float(np.median(plan)), "simulator_s": float(np.median(build))}
+
+
+def dynamics_section(quick: bool) -> list[str]:
+    """The benchmark report's lines for the dynamics."""
+    rows = bench_dynamics(3_000 if quick else 20_000)
+    switch = bench_layout_switch()
+    base = rows[0]["fast_steps_per_s"]
+    lines = [
+        "## The step with each world dynamic on",
+        "",
+        f"Paper preset, UE seed 0, {STEP_S:g} s steps (the dynamic tasks), random actions; "
+        "`Simulator.step` with resets, fast and reference timed in the same run (docs/dynamics.md).",
+        "",
+        "| dynamic | fast steps/s | reference steps/s | fast vs static |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['dynamic']} | {r['fast_steps_per_s']:,.0f} | {r['reference_steps_per_s']:,.0f} | "
+            f"{r['fast_steps_per_s'] / base:.2f}x |"
+        )
+    lines += [
+        "",
+        "A new UE layout (the `per-episode` tasks): building its deployment (sweep, BIRCH, areas) "
+        f"takes {switch['plan_s'] * 1e3:.0f} ms; a simulator on an already built deployment "
+        f"{switch['simulator_s'] * 1e3:.0f} ms (medians over 4 layouts).",
+        "",
+    ]
+    return lines
