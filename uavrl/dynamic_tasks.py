@@ -62,6 +62,11 @@ DYNAMIC_TASKS: dict[str, tuple[str, dict[str, Any], str]] = {
 """name -> (description, overrides on top of the base, metric)."""
 
 
+def dynamic_overrides(name: str) -> dict[str, Any]:
+    """The dotted config overrides (on the ``paper`` preset) of dynamic task ``name``."""
+    return {**_BASE, **DYNAMIC_TASKS[name][1]}
+
+
 def register(register_task: Callable[[Any], Any], metrics: tuple[str, ...] = ("coverage_final",)) -> None:
     """Register the dynamic tasks (version 1) with ``register_task``.
 
@@ -70,13 +75,13 @@ def register(register_task: Callable[[Any], Any], metrics: tuple[str, ...] = ("c
     """
     from uavrl.tasks import TaskSpec
 
-    for name, (description, overrides, metric) in DYNAMIC_TASKS.items():
+    for name, (description, _, metric) in DYNAMIC_TASKS.items():
         register_task(
             TaskSpec(
                 name,
                 1,
                 description,
-                overrides={**_BASE, **overrides},
+                overrides=dynamic_overrides(name),
                 metric=metric if metric in metrics else "coverage_final",
             )
         )
