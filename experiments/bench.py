@@ -29,6 +29,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from experiments.bench_dynamics import dynamics_section
 from uavrl import fastnet
 from uavrl.config import preset
 from uavrl.deployment import Deployment, plan_deployment
@@ -340,6 +341,8 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
     users = [400, 4000] if quick else [400, 4000, 40000]
     uavs = [8, 32] if quick else [8, 32, 128]
     scale = bench_scaling(users, uavs, 2000 if quick else 5000)
+    print("world dynamics ...", flush=True)
+    dynamics = dynamics_section(quick)
 
     one = tab["one"]
     lines = [
@@ -434,6 +437,7 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         "independent of N and M) plus two UAVs x targets rows.",
         "",
     ]
+    lines += dynamics
     text = "\n".join(lines)
     print(text)
     if out is not None:

@@ -114,7 +114,8 @@ class Simulator:
             NetworkBackend``.
         record_trajectory: keep every visited joint position (for rendering).
         deployment: a prebuilt deployment (its scenario is used).
-        world: the world's dynamics (:mod:`uavrl.world`); default the static world.
+        world: the world's dynamics (:mod:`uavrl.world`); default the one the config asks for
+            (:func:`uavrl.dynamics.world_for`: the static world unless a dynamic is on).
     """
 
     def __init__(
@@ -144,6 +145,10 @@ class Simulator:
         self.trajectory: list[NDArray[np.int64]] = []
         self._cells = [self.masks.cells(k) for k in range(self.n_uavs)]
         self.fixed_start = self.sample_start(np.random.default_rng(self.config.uav.start_seed))
+        if world is None:  # the dynamics the config asks for (docs/dynamics.md); None: static
+            from uavrl.dynamics import world_for
+
+            world = world_for(self.config)
         self.world = world if world is not None else STATIC
         self._dynamic = not self.world.static
         self._prices_steps = self._dynamic and self.world.prices_steps
