@@ -22,6 +22,7 @@ counts exactly and SINR to a relative 1e-9 on random scenarios).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -166,7 +167,10 @@ def updated_model(
         params[P_USE_TABLE] = float(on_grid and fits and table.size > 1)
         fields.update(targets_xy=targets, targets_ij=ij)
     if change.users_moved or change.targets_changed or change.tbs_changed:
-        tbs = tbs_power_w(deployment)[:, deployment.target_users]
+        # the TBSs' power at the targets only (a scenario holding just them), not at every UE
+        sc = deployment.scenario
+        only = dataclasses.replace(sc, users_xy_m=sc.users_xy_m[deployment.target_users])
+        tbs = tbs_power_w(dataclasses.replace(deployment, scenario=only))
         fields["tbs_interference_w"] = tbs.sum(axis=0)
     if change.targets_changed:
         fields.update(
@@ -590,6 +594,7 @@ class FastBackend(NetworkBackend):
         self._grid = grid
         self.model = build_fast_model(deployment, grid, masks, table_budget_bytes)
         self.tbs_users = build_tbs_users_model(deployment)
+        self._tbs_users_of: Deployment | None = None  # a changed world whose model is not built yet
         ints, floats = packed_buffers(n)
         self._state = FastState(
             model=self.model,
@@ -652,7 +657,7 @@ class FastBackend(NetworkBackend):
         s = self._state
         self.model = updated_model(s.model, dep, self._grid, masks, change)
         if change.users_moved or change.tbs_changed:
-            self.tbs_users = build_tbs_users_model(dep)
+            self._tbs_users_of = dep  # rebuilt when a rate loss is asked for (rarely: once an episode)
         power, dist2 = s.power, s.dist2
         if change.targets_changed and power.shape[1] != dep.n_targets:
             power, dist2 = np.zeros((dep.n_uavs, dep.n_targets)), np.zeros((dep.n_uavs, dep.n_targets))
@@ -662,6 +667,9 @@ class FastBackend(NetworkBackend):
             refresh_rows(self.model, s.positions, power, dist2)
 
     def tbs_rate_loss(self) -> dict[str, float]:
+        if self._tbs_users_of is not None:
+            self.tbs_users = build_tbs_users_model(self._tbs_users_of)
+            self._tbs_users_of = None
         out = np.zeros(3)
         tbs_rate_loss(self.model, self.tbs_users, self._state.positions, out)
         return {"mean_loss_fraction": out[0], "sum_rate_loss_bps": out[1], "served_lost": out[2]}
