@@ -21,6 +21,7 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from numpy.typing import NDArray
 
 from uavrl.deployment import Deployment
+from uavrl.energy import step_duration_s
 from uavrl.io import atomic_path
 from uavrl.render import draw_map
 
@@ -71,7 +72,7 @@ def record_frames(
 ) -> list[Frame]:
     """One episode from ``reset(seed)`` under ``policy(sim) -> actions``; a frame every ``every`` steps."""
     sim.reset(seed=seed)
-    step_s = getattr(sim, "step_s", 1.0)
+    step_s = step_duration_s(sim.config)
     trail = [sim.positions_m()]
     frames = [snapshot(sim, np.array(trail), 0.0)]
     steps = 0
@@ -89,8 +90,17 @@ def _title(frame: Frame) -> str:
     return f"t = {frame.time_s:.0f} s (step {frame.step}), coverage {frame.coverage:.0%}, {down} TBS down"
 
 
-def _draw(ax: plt.Axes, frame: Frame) -> None:
-    draw_map(ax, frame.deployment, frame.uav_xyz_m, frame.trail_m, frame.served, title=_title(frame))
+def _draw(ax: plt.Axes, frame: Frame, legend: bool = False) -> None:
+    draw_map(
+        ax,
+        frame.deployment,
+        frame.uav_xyz_m,
+        frame.trail_m,
+        frame.served,
+        title=_title(frame),
+        sweep=False,
+        legend=legend,
+    )
 
 
 def write_gif(frames: Sequence[Frame], path: str | Path, fps: float = 4.0, size_in: float = 6.0) -> None:
@@ -124,8 +134,8 @@ def write_strip(frames: Sequence[Frame], path: str | Path, panels: int = 4, size
     pick = np.unique(np.linspace(0, len(frames) - 1, min(panels, len(frames))).round().astype(int))
     fig, axes = plt.subplots(1, len(pick), figsize=(size_in * len(pick), size_in), dpi=90, squeeze=False)
     try:
-        for ax, k in zip(axes[0], pick):
-            _draw(ax, frames[k])
+        for i, (ax, k) in enumerate(zip(axes[0], pick)):
+            _draw(ax, frames[k], legend=i == len(pick) - 1)
         fig.tight_layout()
         with atomic_path(path) as tmp:
             fig.savefig(tmp, format="png")
