@@ -134,8 +134,12 @@ def run(
     params: dict[str, Any],
     train_episodes: int,
     episodes: int,
+    after_task: Any = None,
 ) -> dict[str, Any]:
-    """Every agent on every task and seed; per-seed means of each metric."""
+    """Every agent on every task and seed; per-seed means of each metric.
+
+    ``after_task(results)`` is called as each task finishes (to write the report so far).
+    """
     results: dict[str, Any] = {}
     for task in tasks:
         per: dict[str, dict[str, list[float]]] = {}
@@ -155,6 +159,8 @@ def run(
                 flush=True,
             )
         results[task] = per
+        if after_task is not None:
+            after_task(results)
     return results
 
 
@@ -201,11 +207,17 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.seeds))
     params = {"observation": "rich"} if args.agent in ("ppo", "dqn") else {}
     t0 = time.perf_counter()
-    results = run(args.tasks, seeds, args.layout, args.agent, params, args.episodes, args.eval_episodes)
-    text = report(results, args.agent, seeds, args.episodes, time.perf_counter() - t0)
-    print(text)
-    atomic_write_text(args.out, text + "\n")
-    atomic_write_text(args.out.with_suffix(".json"), json.dumps(results, indent=1))
+
+    def write(results: dict[str, Any]) -> str:
+        text = report(results, args.agent, seeds, args.episodes, time.perf_counter() - t0)
+        atomic_write_text(args.out, text + "\n")
+        atomic_write_text(args.out.with_suffix(".json"), json.dumps(results, indent=1))
+        return text
+
+    results = run(
+        args.tasks, seeds, args.layout, args.agent, params, args.episodes, args.eval_episodes, write
+    )
+    print(write(results))
     return 0
 
 
