@@ -79,6 +79,7 @@ class MECHoverAgent(_PlayingAgent):
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)
         self.targets = self.plan_targets(simulator)
+        self._planned_for = simulator.deployment
 
     @staticmethod
     def centre_nodes(sim: Simulator) -> NDArray[np.int64]:
@@ -107,6 +108,12 @@ class MECHoverAgent(_PlayingAgent):
                         best, best_level = served, level
                 targets[n, 2] = best_level
         return targets
+
+    def reset_episode(self, simulator: Simulator) -> None:
+        """Plan again when the deployment has changed (a new layout every episode)."""
+        if simulator.deployment is not self._planned_for:
+            self.targets = self.plan_targets(simulator)
+            self._planned_for = simulator.deployment
 
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
         return np.array(

@@ -209,7 +209,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     from experiments.runner import run_one
     from experiments.spec import AgentSpec, RunSpec, ScenarioSpec, parse_agent, parse_budget
 
-    cfg = _resolve_config(args)
     agent = parse_agent({"name": args.agent, "params": dict(args.param)}, "--agent")
     budget = parse_budget(
         {
@@ -220,12 +219,23 @@ def cmd_train(args: argparse.Namespace) -> int:
         }
     )
     out = Path(args.out)
-    overrides = {f"{s}.{k}": v for s, d in cfg.to_dict().items() for k, v in d.items()}
-    if "uav.start_seed" not in dict(args.override):  # as in 'uavrl run': the seed deploys the UAVs
-        overrides.pop("uav.start_seed")
-    scenario = ScenarioSpec(
-        name="scenario", preset="paper", overrides=overrides, scenario_seed=args.scenario_seed
-    )
+    if args.task is not None:
+        from experiments.spec import task_scenario
+
+        if args.override or args.config:
+            raise ConfigError("--task", args.task, "no --override or --config with a task (a task is frozen)")
+        scenario = task_scenario(args.task, args.scenario_seed, where="--task")
+    else:
+        cfg = _resolve_config(args)
+        overrides = {f"{s}.{k}": v for s, d in cfg.to_dict().items() for k, v in d.items()}
+        if "uav.start_seed" not in dict(args.override):  # as in 'uavrl run': the seed deploys the UAVs
+            overrides.pop("uav.start_seed")
+        scenario = ScenarioSpec(
+            name="scenario",
+            preset="paper",
+            overrides=overrides,
+            scenario_seed=0 if args.scenario_seed is None else args.scenario_seed,
+        )
     spec = RunSpec(
         "train",
         str(out),
@@ -382,6 +392,36 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tasks(args: argparse.Namespace) -> int:
+    from uavrl.tasks import get_task, tasks
+
+    if args.name:
+        import json
+
+        task = get_task(args.name)
+        print(json.dumps({**task.to_dict(), "id": task.id, "spec_hash": task.spec_hash()}, indent=2))
+        return 0
+    print(f"{'task':24s} {'hash':16s}  {'protocol':11s} {'start':6s} layouts, budget  description")
+    for task in tasks().values():
+        print(task.summary_line())
+    return 0
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    from experiments.leaderboard import run_leaderboard
+
+    run_leaderboard(
+        tasks=args.tasks,
+        agents=args.agents,
+        out=args.out,
+        docs=args.docs,
+        layouts=args.layouts,
+        resume=args.resume,
+        sensitivity=not args.no_sensitivity,
+    )
+    return 0
+
+
 def cmd_agents(args: argparse.Namespace) -> int:
     from agents import registry
 
@@ -462,9 +502,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scenario-seed",
         type=_int_at_least(0, "--scenario-seed"),
-        default=0,
-        help="UE layout seed (default 0)",
+        default=None,
+        help="UE layout seed (default 0; with --task its first training layout)",
     )
+    p.add_argument("--task", help="a task of 'uavrl tasks' (e.g. paper-voice) instead of a config")
     p.add_argument("--out", required=True, type=Path, help="the run directory")
     _budget_args(p)
     _dir_args(p)
@@ -579,6 +620,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="smaller measurements (for a smoke test)")
     p.add_argument("--out", type=Path, help="default docs/benchmarks.md (runs/bench-quick.md with --quick)")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser(
+        "tasks",
+        help="list the benchmark tasks (one line each), or print one task's frozen spec",
+        description="Named, versioned tasks: config, training and held-out evaluation layouts, "
+        "start mode, budget, evaluation protocol, and the spec hash every run records.",
+    )
+    p.add_argument("name", nargs="?", help="a task id or name: print its whole spec as JSON")
+    p.set_defaults(func=cmd_tasks)
+
+    p = sub.add_parser(
+        "leaderboard",
+        help="score every agent on every task; write docs/leaderboard.md and a marl-eval JSON",
+        description="Per task: the reference planner on every evaluation layout, every agent "
+        "trained and evaluated with the task's budget, normalised scores (0 = hovering at the "
+        "deployment, 1 = the planner), IQM and 95%% stratified-bootstrap CIs over layouts x "
+        "seeds, probability of improvement, optimality gap; the sensitivity table.",
+    )
+    p.add_argument(
+        "--tasks", type=lambda t: [x for x in t.split(",") if x], help="comma-separated task names"
+    )
+    p.add_argument(
+        "--agents", type=lambda t: [x for x in t.split(",") if x], help="comma-separated agent names"
+    )
+    p.add_argument(
+        "--layouts", type=_int_at_least(1, "--layouts"), help="use only the first K evaluation layouts"
+    )
+    p.add_argument("--out", type=Path, default=Path("runs/leaderboard"), help="run directory")
+    p.add_argument("--docs", type=Path, default=Path("docs"), help="where leaderboard.md goes")
+    p.add_argument("--resume", action="store_true", help="reuse finished runs and cached plans")
+    p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity table")
+    p.set_defaults(func=cmd_leaderboard)
 
     p = sub.add_parser(
         "agents",

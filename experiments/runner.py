@@ -116,6 +116,9 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
         episodes_planned=spec.episodes,
         episodes_done=done,
         n_uavs=train_sim.n_uavs,
+        task=spec.scenario.task,
+        task_hash=spec.scenario.task_hash,
+        layout=spec.scenario.scenario_seed,
     )
     t_start = time.perf_counter()
     wall_before = float(records.read_status(run_dir).get("wall_time_s", 0.0)) if done else 0.0

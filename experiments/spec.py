@@ -59,6 +59,8 @@ class ScenarioSpec:
     preset: str = "paper"
     overrides: dict[str, Any] = field(default_factory=dict)
     scenario_seed: int = 0
+    task: str | None = None  # the task id (uavrl.tasks) this scenario is a layout of
+    task_hash: str | None = None  # that task's spec hash
 
     def config(self, run_seed: int) -> Config:
         """The resolved config of a run with ``run_seed``."""
@@ -163,9 +165,13 @@ def parse_budget(data: Any, where: str = "budget") -> Budget:
 
 def parse_scenario(data: Any, where: str) -> ScenarioSpec:
     """A ScenarioSpec from a mapping; its config is resolved once to validate it."""
-    data = _mapping(where, data, {"name", "preset", "overrides", "scenario_seed"})
+    data = _mapping(where, data, {"name", "preset", "overrides", "scenario_seed", "task"})
     if "name" not in data:
         raise ConfigError(f"{where}.name", None, "a scenario name")
+    if "task" in data:
+        return task_scenario(
+            data["task"], data.get("scenario_seed"), _name(f"{where}.name", data["name"]), where
+        )
     spec = ScenarioSpec(
         name=_name(f"{where}.name", data["name"]),
         preset=data.get("preset", "paper"),
@@ -174,6 +180,32 @@ def parse_scenario(data: Any, where: str) -> ScenarioSpec:
     )
     spec.config(0)  # raises ConfigError for a bad preset or override
     return spec
+
+
+def task_scenario(task: Any, layout: Any, name: str | None = None, where: str = "task") -> ScenarioSpec:
+    """The ScenarioSpec of one layout of a registered task (``uavrl.tasks``), its hash attached.
+
+    ``layout`` defaults to the task's first training layout and must be one of its training or
+    evaluation layouts. A task's config cannot be overridden (that would be another task).
+    """
+    from uavrl.tasks import get_task
+
+    t = get_task(task) if not hasattr(task, "spec_hash") else task
+    if t.protocol != "per-layout":
+        raise ConfigError(
+            f"{where}.task", t.id, "a per-layout task (per-episode tasks run with 'uavrl leaderboard')"
+        )
+    seed = t.train_layouts[0] if layout is None else _int(f"{where}.scenario_seed", layout, 0, 2**63 - 1)
+    if seed not in t.train_layouts and seed not in t.eval_layouts:
+        raise ConfigError(f"{where}.scenario_seed", seed, f"a training or evaluation layout of {t.id}")
+    return ScenarioSpec(
+        name=name or t.id,
+        preset=t.preset,
+        overrides={**t.overrides, "uav.start_mode": t.start_mode},
+        scenario_seed=seed,
+        task=t.id,
+        task_hash=t.spec_hash(),
+    )
 
 
 def parse_agent(data: Any, where: str) -> AgentSpec:

@@ -25,6 +25,9 @@ def register_envs() -> None:
     for env_id, kwargs in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="uavrl.envs.gym_env:UAVBSEnv", kwargs=dict(kwargs))
+    from uavrl.tasks import register_gym_ids
+
+    register_gym_ids()  # uavrl/<task id>, e.g. gym.make("uavrl/paper-voice-v1")
 
 
 register_envs()

@@ -1,0 +1,471 @@
+"""The leaderboard: every agent on every task, scored against the reference planner.
+
+For each task and each of its held-out evaluation layouts:
+
+- the references: the coverage of the reference planner (:mod:`uavrl.planner`, score 1), of the
+  UAVs hovering where they were deployed (score 0; per seed, the fixed start of that seed), of
+  the circle centres, and the interference-free upper bound. Plans are cached by task hash,
+  layout and planner version in ``<docs>/leaderboard/references.json`` (the planner is slow on a
+  loaded machine and deterministic, so the cache is committed);
+- every agent: ``per-layout`` tasks train it from scratch on the layout (``uavrl.tasks``) with
+  the task's budget (non-learning agents: one episode, they learn nothing) through the harness
+  (:func:`experiments.runner.run_one`, so every run directory records the task id and hash);
+  ``per-episode`` tasks train it on the training pool (a new layout every episode) and evaluate
+  it on each evaluation layout.
+
+Scores: normalised score (coverage - hover) / (planner - hover) per (layout, seed); per task the
+IQM with a 95% stratified-bootstrap CI over layouts x seeds (:mod:`experiments.stats`), the
+probability of improvement over the circle-centre baseline (``mec_hover``), the optimality gap
+(rliable's: mean of max(0, 1 - score)) and the mean coverage gap to the planner. Output:
+``docs/leaderboard.md`` and ``docs/leaderboard/marl_eval.json`` (the raw-data layout marl-eval's
+``data_process_pipeline`` reads: environment -> task -> algorithm -> run -> step / absolute
+metrics).
+
+Agents are taken from the registry by name (``--agents``; default: every registered agent), so
+agents added later appear without a change here; tasks from the task registry (default: the
+core tasks plus every task registered later).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents import registry
+from uavrl import planner
+from uavrl.io import atomic_write_text
+from uavrl.tasks import TaskSpec, get_task, latest
+
+PLANNER_VERSION = 1
+"""Bumped whenever the planner's search changes (invalidates the cached references)."""
+
+CORE_TASKS = ("paper", "paper-1500", "paper-rate", "paper-voice", "urban-voice", "generalize")
+_BUILTIN_TASKS = (
+    *CORE_TASKS,
+    "paper-1level",
+    "suburban-voice",
+    "dense-urban-voice",
+    "highrise-urban-voice",
+)
+NON_LEARNING = {"mec_hover", "random_walk", "greedy"}
+"""Agents that learn nothing: one training episode (an agent class may also say ``learns = False``)."""
+LAYOUT_BOUND = {"tabular"}
+"""Agents whose state is tied to one deployment (cannot run ``per-episode`` tasks); an agent
+class may also say ``layout_bound = True``."""
+BASELINE = "mec_hover"
+REFERENCE_ROWS = ("planner", "bound")
+
+
+# ----------------------------------------------------------------------------- references
+def _cache_path(docs: Path) -> Path:
+    return Path(docs) / "leaderboard" / "references.json"
+
+
+def load_references(docs: Path) -> dict[str, Any]:
+    path = _cache_path(docs)
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int = 3) -> dict[str, Any]:
+    """Planner, circle-centre and bound coverage of one evaluation layout (cached)."""
+    key = f"{task.id}/{task.spec_hash()}/planner{PLANNER_VERSION}/{layout}"
+    if key in cache:
+        return cache[key]
+    sim = single_layout_sim(task, layout)
+    t0 = time.perf_counter()
+    plan = planner.plan(sim, restarts=restarts)
+    entry = {
+        "planner": plan.coverage,
+        "circle": plan.start_coverage,
+        "bound": planner.interference_free_bound(sim),
+        "positions": plan.positions.tolist(),
+        "n_uavs": sim.n_uavs,
+        "levels_used": sorted({int(z) for z in plan.positions[:, 2]}),
+        "seconds": time.perf_counter() - t0,
+    }
+    cache[key] = entry
+    return entry
+
+
+def single_layout_sim(task: TaskSpec, layout: int, seed: int = 0) -> Any:
+    """A plain simulator of one layout of ``task`` (any split; per-episode tasks included)."""
+    from uavrl.scenario import make_scenario
+    from uavrl.simulator import Simulator
+
+    return Simulator(scenario=make_scenario(task.config(seed), layout), record_trajectory=False)
+
+
+def hover_coverage(task: TaskSpec, layout: int, seed: int) -> float:
+    """Coverage with the UAVs hovering at the deployment of ``seed`` (score 0)."""
+    sim = single_layout_sim(task, layout, seed)
+    return sim.coverage(sim.set_positions(sim.fixed_start).served)
+
+
+# ----------------------------------------------------------------------------- runs
+def _learns(name: str) -> bool:
+    return name not in NON_LEARNING and getattr(registry.get(name), "learns", True)
+
+
+def _layout_bound(name: str) -> bool:
+    return name in LAYOUT_BOUND or bool(getattr(registry.get(name), "layout_bound", False))
+
+
+def per_layout_run(task: TaskSpec, agent: str, layout: int, seed: int, out: Path, resume: bool) -> dict:
+    """Train and evaluate one agent on one layout through the harness; returns its scores."""
+    from experiments import records
+    from experiments.runner import run_one
+    from experiments.spec import AgentSpec, Budget, RunSpec, task_scenario
+
+    scenario = task_scenario(task, layout, name=task.id)
+    episodes = task.train_episodes if _learns(agent) else 1
+    budget = Budget(episodes=episodes, eval_episodes=task.eval_episodes, eval_every=0, checkpoint_every=0)
+    run_dir = out / task.id / agent / f"layout{layout}-seed{seed}"
+    spec = RunSpec(
+        "leaderboard",
+        str(out),
+        scenario,
+        AgentSpec(agent, agent, {}),
+        seed,
+        budget,
+        resume=resume,
+        overwrite=not resume,
+        directory=str(run_dir),
+    )
+    status = run_one(spec)
+    rows = [r for r in records.read_csv(run_dir / records.EVAL_FILE) if r["train_episode"] == episodes]
+    return {
+        "coverage": [float(r[task.metric]) for r in rows],
+        "steps": [int(r["steps"]) for r in rows],
+        "wall_time_s": float(status.get("wall_time_s", 0.0)),
+        "env_steps": episodes * task.config().uav.battery_steps,
+    }
+
+
+def per_episode_runs(task: TaskSpec, agent: str, seed: int, layouts: Sequence[int], out: Path) -> dict:
+    """Train on the task's training pool (a new layout every episode), evaluate on each layout."""
+    from agents.base import EpisodeRecord, run_episode
+    from experiments.runner import eval_seed
+    from uavrl.task_layouts import LayoutPerEpisode
+
+    t0 = time.perf_counter()
+    train_sim = LayoutPerEpisode(task.config(seed), task.train_layouts)
+    model = registry.make(agent, train_sim, {}, seed)
+    episodes = task.train_episodes if _learns(agent) else 1
+    model.plan(episodes)
+    seen: set[int] = set()
+
+    def on_episode(record: EpisodeRecord) -> None:
+        seen.add(train_sim.layout)
+
+    model.learn(episodes, on_episode)
+    if seen & set(task.eval_layouts):  # pragma: no cover - the pool is the training split
+        raise RuntimeError(
+            f"{task.id}: training saw evaluation layouts {sorted(seen & set(task.eval_layouts))}"
+        )
+    results = {}
+    for layout in layouts:
+        sim = single_layout_sim(task, layout, seed)
+        cov, steps = [], []
+        for k in range(task.eval_episodes):
+            run_episode(model, sim, seed=eval_seed(k))
+            cov.append(sim.stats.coverage if task.metric == "coverage_final" else sim.stats.best_coverage)
+            steps.append(sim.stats.steps)
+        results[layout] = {"coverage": cov, "steps": steps}
+    wall = time.perf_counter() - t0
+    run_dir = out / task.id / agent / f"seed{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    meta = {
+        **task.metadata(),
+        "agent": agent,
+        "seed": seed,
+        "train_episodes": episodes,
+        "train_layouts_seen": sorted(seen),
+        "wall_time_s": wall,
+        "results": {str(k): v for k, v in results.items()},
+    }
+    atomic_write_text(run_dir / "run.json", json.dumps(meta, indent=2))
+    for v in results.values():
+        v["wall_time_s"] = wall / max(len(results), 1)
+        v["env_steps"] = episodes * task.config().uav.battery_steps
+    return results
+
+
+# ----------------------------------------------------------------------------- scores
+def normalised(coverage: float, hover: float, best: float) -> float:
+    """(coverage - hover) / (best - hover); NaN when the planner does not beat hovering."""
+    span = best - hover
+    return (coverage - hover) / span if span > 1e-12 else float("nan")
+
+
+def summarize_task(results: dict[str, list[dict]]) -> dict[str, dict[str, float]]:
+    """Per agent: IQM [CI] of the normalised score, P(improvement over mec_hover), gaps."""
+    from experiments import stats
+
+    base = [r["score"] for r in results.get(BASELINE, [])]
+    out = {}
+    for agent, rows in results.items():
+        scores = np.array([r["score"] for r in rows], dtype=float)
+        cov = np.array([r["coverage"] for r in rows], dtype=float)
+        gap_cov = np.array([r["planner"] - r["coverage"] for r in rows], dtype=float)
+        point, low, high = stats.iqm_ci([scores])
+        poi = stats.poi_ci([scores], [base]) if base and agent != BASELINE else (math.nan,) * 3
+        finite = scores[np.isfinite(scores)]
+        out[agent] = {
+            "iqm": point,
+            "low": low,
+            "high": high,
+            "coverage_iqm": stats.iqm(cov),
+            "optimality_gap": float(np.mean(np.maximum(0.0, 1.0 - finite))) if len(finite) else math.nan,
+            "coverage_gap": float(np.mean(gap_cov)) if len(gap_cov) else math.nan,
+            "poi": poi[0],
+            "poi_low": poi[1],
+            "poi_high": poi[2],
+            "runs": len(rows),
+            "wall_time_s": float(sum(r.get("wall_time_s", 0.0) for r in rows)),
+        }
+    return out
+
+
+def _fmt(x: float, digits: int = 2) -> str:
+    return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _cell(s: dict[str, float] | None) -> str:
+    if s is None:
+        return "n/a"
+    ci = f" [{_fmt(s['low'])}, {_fmt(s['high'])}]" if np.isfinite(s["low"]) else ""
+    return f"{_fmt(s['iqm'])}{ci}"
+
+
+def marl_eval_export(all_results: dict[str, dict[str, list[dict]]]) -> dict[str, Any]:
+    """The raw-data layout of marl-eval: env -> task -> algorithm -> run_k -> step_0 / absolute."""
+    env: dict[str, Any] = {}
+    for task_id, agents in all_results.items():
+        env[task_id] = {}
+        for agent, rows in agents.items():
+            runs = {}
+            for k, r in enumerate(rows):
+                metrics = {"coverage": r["episodes"], "normalised_score": [r["score"]] * len(r["episodes"])}
+                runs[f"run_{k}"] = {
+                    "step_0": {"step_count": int(r.get("env_steps", 0)), **metrics},
+                    "absolute_metrics": metrics,
+                }
+            env[task_id][agent] = runs
+    return {"uavrl": env}
+
+
+# ----------------------------------------------------------------------------- the command
+def _default_tasks() -> list[str]:
+    later = [name for name in latest() if name not in _BUILTIN_TASKS]
+    return [*CORE_TASKS, *later]
+
+
+def _default_agents() -> list[str]:
+    return registry.available()
+
+
+def run_leaderboard(
+    tasks: Sequence[str] | None = None,
+    agents: Sequence[str] | None = None,
+    out: str | Path = "runs/leaderboard",
+    docs: str | Path = "docs",
+    layouts: int | None = None,
+    resume: bool = False,
+    sensitivity: bool = True,
+) -> dict[str, Any]:
+    """Run the leaderboard; write ``<docs>/leaderboard.md`` and the marl-eval JSON."""
+    t_start = time.perf_counter()
+    task_names = list(tasks or _default_tasks())
+    if task_names == ["all"]:
+        task_names = list(latest())
+    task_specs = [get_task(t) for t in task_names]  # unknown names fail before anything runs
+    agent_names = list(agents or _default_agents())
+    for a in agent_names:
+        registry.get(a)
+    out, docs = Path(out), Path(docs)
+    cache = load_references(docs)
+    all_results: dict[str, dict[str, list[dict]]] = {}
+    refs_of: dict[str, dict[int, dict]] = {}
+    for task in task_specs:
+        eval_layouts = list(task.eval_layouts[: layouts or len(task.eval_layouts)])
+        refs = {}
+        for layout in eval_layouts:
+            refs[layout] = reference(task, layout, cache)
+            _save_cache(docs, cache)
+            print(f"{task.id} layout {layout}: planner {refs[layout]['planner']:.3f}", flush=True)
+        refs_of[task.id] = refs
+        hover = {(L, s): hover_coverage(task, L, s) for L in eval_layouts for s in task.seeds}
+        results: dict[str, list[dict]] = {}
+        for agent in agent_names:
+            if task.protocol == "per-episode" and _layout_bound(agent):
+                print(f"{task.id}: {agent} skipped (its state is tied to one deployment)", flush=True)
+                continue
+            rows = []
+            t0 = time.perf_counter()
+            for seed in task.seeds:
+                if task.protocol == "per-layout":
+                    per = {L: per_layout_run(task, agent, L, seed, out, resume) for L in eval_layouts}
+                else:
+                    per = per_episode_runs(task, agent, seed, eval_layouts, out)
+                for L, r in per.items():
+                    cov = float(np.mean(r["coverage"]))
+                    rows.append(
+                        {
+                            "layout": L,
+                            "seed": seed,
+                            "coverage": cov,
+                            "episodes": r["coverage"],
+                            "planner": refs[L]["planner"],
+                            "hover": hover[(L, seed)],
+                            "score": normalised(cov, hover[(L, seed)], refs[L]["planner"]),
+                            "wall_time_s": r.get("wall_time_s", 0.0),
+                            "env_steps": r.get("env_steps", 0),
+                        }
+                    )
+            results[agent] = rows
+            print(f"{task.id}: {agent} done in {time.perf_counter() - t0:.0f} s", flush=True)
+        for ref in REFERENCE_ROWS:
+            results[ref] = [
+                {
+                    "layout": L,
+                    "seed": s,
+                    "coverage": refs[L][ref],
+                    "episodes": [refs[L][ref]],
+                    "planner": refs[L]["planner"],
+                    "hover": hover[(L, s)],
+                    "score": normalised(refs[L][ref], hover[(L, s)], refs[L]["planner"]),
+                }
+                for L in eval_layouts
+                for s in task.seeds
+            ]
+        all_results[task.id] = results
+    sens = None
+    if sensitivity:
+        from experiments.sensitivity import sensitivity_table
+
+        sens = sensitivity_table(task_specs, cache=cache, docs=docs)
+        _save_cache(docs, cache)
+    wall = time.perf_counter() - t_start
+    summaries = {t: summarize_task(r) for t, r in all_results.items()}
+    md = render_markdown(task_specs, agent_names, summaries, refs_of, wall, layouts, sens)
+    (docs / "leaderboard").mkdir(parents=True, exist_ok=True)
+    atomic_write_text(docs / "leaderboard.md", md)
+    atomic_write_text(
+        docs / "leaderboard" / "marl_eval.json", json.dumps(marl_eval_export(all_results), indent=1)
+    )
+    atomic_write_text(
+        docs / "leaderboard" / "scores.json",
+        json.dumps(
+            {"summaries": summaries, "wall_time_s": wall, "tasks": [t.metadata() for t in task_specs]},
+            indent=1,
+        ),
+    )
+    print(md)
+    return {"summaries": summaries, "wall_time_s": wall, "results": all_results}
+
+
+def _save_cache(docs: Path, cache: dict[str, Any]) -> None:
+    path = _cache_path(docs)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(cache, indent=1, sort_keys=True))
+
+
+def render_markdown(
+    task_specs: Sequence[TaskSpec],
+    agent_names: Sequence[str],
+    summaries: dict[str, dict[str, dict[str, float]]],
+    refs_of: dict[str, dict[int, dict]],
+    wall: float,
+    layouts: int | None,
+    sens: str | None,
+) -> str:
+    """The leaderboard page."""
+    n_layouts = {t.id: len(refs_of[t.id]) for t in task_specs}
+    cols = [*agent_names, *REFERENCE_ROWS]
+    lines = [
+        "# Leaderboard",
+        "",
+        "Generated by `uavrl leaderboard"
+        + (f" --layouts {layouts}" if layouts else "")
+        + f"` in {wall / 60:.1f} min wall-clock on a shared 2-core machine (loaded by other jobs; "
+        "timings are not comparable across rows).",
+        "",
+        "**Score**: normalised coverage, 0 = the UAVs hovering where they were deployed, 1 = the "
+        "reference planner (`uavrl.planner`: coordinate ascent from the circle centres with "
+        "restarts, never below them); IQM over evaluation layouts x seeds with a 95% "
+        "stratified-bootstrap CI. `bound` is the interference-free upper bound in the same units "
+        "(above 1 where the planner may be short of the optimum). **Budgets**: learners train "
+        + ", ".join(
+            sorted(
+                {
+                    f"{t.train_episodes} episodes ({t.train_episodes * t.config().uav.battery_steps} "
+                    "joint steps)"
+                    for t in task_specs
+                }
+            )
+        )
+        + " per run, from scratch, on each held-out layout (`per-layout` tasks) or on the training "
+        "pool (`generalize`); non-learning agents play 1 episode; "
+        + ", ".join(sorted({f"{t.eval_episodes} greedy evaluation episodes" for t in task_specs}))
+        + " per run. These are small budgets chosen to fit the machine: they rank sample "
+        "efficiency, not what an agent reaches when trained to convergence (docs/analysis.md: "
+        "the tabular agent needs ~5600 episodes on a 50 m grid).",
+        "",
+        "| task | layouts x seeds | " + " | ".join(cols) + " |",
+        "|---|---|" + "---|" * len(cols),
+    ]
+    for t in task_specs:
+        s = summaries[t.id]
+        cells = [_cell(s.get(a)) for a in cols]
+        lines.append(f"| `{t.id}` | {n_layouts[t.id]} x {len(t.seeds)} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Coverage, optimality gap and probability of improvement",
+        "",
+        "Per task and agent: IQM of the final coverage (fraction of the discovered UEs served), the "
+        "optimality gap (rliable's: mean of max(0, 1 - score)), the mean coverage gap to the "
+        f"planner, and P(agent > `{BASELINE}`) on the normalised score with its 95% CI.",
+        "",
+        "| task | agent | coverage (IQM) | optimality gap | coverage gap to planner | P(> mec_hover) "
+        "| runs | wall-clock (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for t in task_specs:
+        for a in cols:
+            s = summaries[t.id].get(a)
+            if s is None:
+                lines.append(f"| `{t.id}` | {a} | n/a (cannot run this task) | | | | 0 | |")
+                continue
+            poi = (
+                f"{_fmt(s['poi'])} [{_fmt(s['poi_low'])}, {_fmt(s['poi_high'])}]"
+                if np.isfinite(s["poi"])
+                else ""
+            )
+            lines.append(
+                f"| `{t.id}` | {a} | {_fmt(s['coverage_iqm'], 3)} | {_fmt(s['optimality_gap'])} | "
+                f"{_fmt(s['coverage_gap'], 3)} | {poi} | {s['runs']} | {s['wall_time_s']:.0f} |"
+            )
+    lines += ["", "## The tasks", ""]
+    lines += ["| task | spec hash | protocol | altitude | description |", "|---|---|---|---|---|"]
+    for t in task_specs:
+        levels = sorted({z for r in refs_of[t.id].values() for z in r["levels_used"]})
+        alt = f"{t.altitude} (planner uses levels {levels})"
+        if t.one_level:
+            alt += f"; one-level variant `{t.one_level}`"
+        lines.append(f"| `{t.id}` | `{t.spec_hash()}` | {t.protocol} | {alt} | {t.description} |")
+    if sens:
+        lines += ["", sens]
+    lines += [
+        "",
+        "Raw scores in the layout marl-eval reads: `docs/leaderboard/marl_eval.json` "
+        "(`marl_eval.utils.data_processing_utils.data_process_pipeline`); per-run metadata (task id "
+        "and spec hash) in each run directory's `run.json`.",
+        "",
+    ]
+    return "\n".join(lines)

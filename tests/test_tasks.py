@@ -1,0 +1,140 @@
+"""The task registry: frozen specs, hashes, held-out layouts, the faces that accept a task name."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uavrl  # noqa: F401 - registers the gym ids
+from experiments.cli import main
+from experiments.spec import parse_scenario
+from uavrl import tasks
+from uavrl.errors import ConfigError
+from uavrl.tasks import TaskSpec, get_task
+
+BASE = TaskSpec("t", 1, "a test task")
+
+# one different, valid value for every field of TaskSpec
+CHANGED = {
+    "name": "t2",
+    "version": 2,
+    "description": "another description",
+    "preset": "urban",
+    "overrides": {"channel.rate_threshold_bps": 2000.0},
+    "train_layouts": (0, 1, 2),
+    "eval_layouts": tuple(range(2000, 2010)),
+    "protocol": "per-episode",
+    "start_mode": "random",
+    "train_episodes": 101,
+    "eval_episodes": 3,
+    "seeds": (0, 1),
+    "metric": "coverage_best",
+    "altitude": "idle",
+    "one_level": "t-1level",
+}
+
+
+def test_every_field_is_covered_by_the_hash_test():
+    assert set(CHANGED) == {f.name for f in dataclasses.fields(TaskSpec)}
+
+
+@pytest.mark.parametrize("field", sorted(CHANGED))
+def test_spec_hash_changes_with_every_field(field):
+    changed = dataclasses.replace(BASE, **{field: CHANGED[field]})
+    assert changed.spec_hash() != BASE.spec_hash()
+
+
+def test_spec_hash_is_stable_and_changes_with_an_override_value():
+    assert TaskSpec("t", 1, "a test task").spec_hash() == BASE.spec_hash()
+    a = dataclasses.replace(BASE, overrides={"uav.coverage_m": 1500.0})
+    b = dataclasses.replace(BASE, overrides={"uav.coverage_m": 1400.0})
+    assert a.spec_hash() != b.spec_hash()
+
+
+def test_registry_has_the_required_tasks_with_disjoint_held_out_layouts():
+    names = set(tasks.latest())
+    for need in ("paper", "paper-1500", "paper-rate", "generalize", "paper-voice", "urban-voice"):
+        assert need in names
+    for t in tasks.tasks().values():
+        assert len(t.eval_layouts) >= 10
+        assert not set(t.train_layouts) & set(t.eval_layouts)
+        assert t.spec_hash() == get_task(t.id).spec_hash()
+
+
+def test_a_task_with_shared_layouts_or_too_few_is_refused():
+    with pytest.raises(ConfigError, match="eval_layouts"):
+        TaskSpec("x", 1, "d", train_layouts=(0, 1000), eval_layouts=tuple(range(1000, 1010)))
+    with pytest.raises(ConfigError, match="eval_layouts"):
+        TaskSpec("x", 1, "d", eval_layouts=tuple(range(1000, 1005)))
+    with pytest.raises(ConfigError, match="new id"):
+        tasks.register_task(dataclasses.replace(get_task("paper"), description="changed in place"))
+
+
+def test_task_configs_read_as_described():
+    assert get_task("paper-1500").config().uav.coverage_m == 1500.0
+    assert get_task("paper-1500").config().clustering.threshold_m == 1200.0
+    assert get_task("paper-voice").config().channel.rate_threshold_bps == tasks.VOICE_RATE_BPS
+    assert get_task("paper-rate").config().uav.coverage_m > 14_000  # beyond the world's diagonal
+    assert get_task("paper-1level").config().uav.altitude_max_m == 100.0
+    assert get_task("urban-voice").config().channel.los_a == 9.61
+
+
+def test_training_never_sees_an_evaluation_layout():
+    t = get_task("paper-voice")
+    assert tasks.make_simulator(t).scenario.seed == t.train_layouts[0]
+    with pytest.raises(ConfigError, match="layout"):
+        tasks.make_simulator(t, layout=t.eval_layouts[0])  # split defaults to train
+    with pytest.raises(ConfigError, match="scenario_seed"):
+        parse_scenario({"name": "s", "task": "paper", "scenario_seed": 5000}, "scenarios[0]")
+    g = get_task("generalize")
+    sim = tasks.make_simulator(g)
+    seen = set()
+    for k in range(6):
+        sim.reset(seed=k)
+        seen.add(sim.layout)
+        assert sim.scenario.seed == sim.layout
+        sim.step(np.zeros(sim.n_uavs, dtype=np.int64))
+    assert seen <= set(g.train_layouts) and len(seen) > 1
+    assert not seen & set(g.eval_layouts)
+
+
+def test_generalize_pools_give_eight_uavs():
+    g = get_task("generalize")
+    sim = tasks.make_simulator(g, split="eval")
+    for layout in g.eval_layouts[:3] + g.train_layouts[:1]:
+        assert sim.deployment_of(layout).n_uavs == 8
+
+
+def test_gym_make_and_the_experiment_spec_accept_a_task():
+    env = gym.make("uavrl/paper-voice-v1")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape[1] == 3
+    assert env.unwrapped.sim.config.channel.rate_threshold_bps == tasks.VOICE_RATE_BPS
+    sc = parse_scenario({"name": "s", "task": "paper-1500"}, "scenarios[0]")
+    assert sc.task == "paper-1500-v1" and sc.task_hash == get_task("paper-1500").spec_hash()
+    assert sc.config(3).uav.start_seed == 3 and sc.config(3).uav.coverage_m == 1500.0
+
+
+def test_cli_lists_tasks_and_prints_a_spec(capsys):
+    assert main(["tasks"]) == 0
+    out = capsys.readouterr().out
+    assert get_task("paper").spec_hash() in out and "generalize-v1" in out
+    assert main(["tasks", "paper-rate"]) == 0
+    spec = json.loads(capsys.readouterr().out)
+    assert spec["spec_hash"] == get_task("paper-rate").spec_hash()
+    assert main(["tasks", "papr"]) == 2
+
+
+def test_train_with_a_task_records_its_hash(tmp_path):
+    out = tmp_path / "run"
+    rc = main(["train", "--task", "paper-1level", "--agent", "random_walk", "--episodes", "1",
+               "--eval-episodes", "1", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    status = json.loads((out / "run.json").read_text())
+    assert status["task"] == "paper-1level-v1"
+    assert status["task_hash"] == get_task("paper-1level").spec_hash()
+    assert status["layout"] == get_task("paper-1level").train_layouts[0]
