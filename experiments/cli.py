@@ -418,6 +418,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
         layouts=args.layouts,
         resume=args.resume,
         sensitivity=not args.no_sensitivity,
+        agent_episodes=dict(args.agent_episodes),
     )
     return 0
 
@@ -594,9 +595,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--mode",
-        choices=["quick", "full"],
+        choices=["quick", "full", "planner"],
         default="quick",
-        help="quick: minutes on 2 cores (default); full: the paper's 10000 episodes, 5 seeds",
+        help="quick: minutes on 2 cores (default); full: the paper's 10000 episodes, 5 seeds; "
+        "planner: what each reading of the paper makes reachable, by the reference planner",
     )
     p.add_argument("--out", type=Path, help="run directories (default runs/reproduce-<mode>)")
     p.add_argument(
@@ -651,6 +653,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--docs", type=Path, default=Path("docs"), help="where leaderboard.md goes")
     p.add_argument("--resume", action="store_true", help="reuse finished runs and cached plans")
     p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity table")
+    p.add_argument(
+        "--agent-episodes",
+        action="append",
+        default=[],
+        type=_key_value("--agent-episodes"),
+        metavar="AGENT=EPISODES",
+        help="another training budget for one agent, stated in the page (repeatable)",
+    )
     p.set_defaults(func=cmd_leaderboard)
 
     p = sub.add_parser(

@@ -39,6 +39,7 @@ import numpy as np
 
 from agents import registry
 from uavrl import planner
+from uavrl.errors import ConfigError
 from uavrl.io import atomic_write_text
 from uavrl.tasks import TaskSpec, get_task, latest
 
@@ -116,14 +117,22 @@ def _layout_bound(name: str) -> bool:
     return name in LAYOUT_BOUND or bool(getattr(registry.get(name), "layout_bound", False))
 
 
-def per_layout_run(task: TaskSpec, agent: str, layout: int, seed: int, out: Path, resume: bool) -> dict:
+def train_episodes(task: TaskSpec, agent: str, agent_episodes: dict[str, int] | None = None) -> int:
+    """The training budget of ``agent`` on ``task``: the task's, 1 for non-learners, or an override."""
+    if agent_episodes and agent in agent_episodes:
+        return int(agent_episodes[agent])
+    return task.train_episodes if _learns(agent) else 1
+
+
+def per_layout_run(
+    task: TaskSpec, agent: str, layout: int, seed: int, out: Path, resume: bool, episodes: int
+) -> dict:
     """Train and evaluate one agent on one layout through the harness; returns its scores."""
     from experiments import records
     from experiments.runner import run_one
     from experiments.spec import AgentSpec, Budget, RunSpec, task_scenario
 
     scenario = task_scenario(task, layout, name=task.id)
-    episodes = task.train_episodes if _learns(agent) else 1
     budget = Budget(episodes=episodes, eval_episodes=task.eval_episodes, eval_every=0, checkpoint_every=0)
     run_dir = out / task.id / agent / f"layout{layout}-seed{seed}"
     spec = RunSpec(
@@ -147,7 +156,9 @@ def per_layout_run(task: TaskSpec, agent: str, layout: int, seed: int, out: Path
     }
 
 
-def per_episode_runs(task: TaskSpec, agent: str, seed: int, layouts: Sequence[int], out: Path) -> dict:
+def per_episode_runs(
+    task: TaskSpec, agent: str, seed: int, layouts: Sequence[int], out: Path, episodes: int
+) -> dict:
     """Train on the task's training pool (a new layout every episode), evaluate on each layout."""
     from agents.base import EpisodeRecord, run_episode
     from experiments.runner import eval_seed
@@ -156,7 +167,6 @@ def per_episode_runs(task: TaskSpec, agent: str, seed: int, layouts: Sequence[in
     t0 = time.perf_counter()
     train_sim = LayoutPerEpisode(task.config(seed), task.train_layouts)
     model = registry.make(agent, train_sim, {}, seed)
-    episodes = task.train_episodes if _learns(agent) else 1
     model.plan(episodes)
     seen: set[int] = set()
 
@@ -278,6 +288,7 @@ def run_leaderboard(
     layouts: int | None = None,
     resume: bool = False,
     sensitivity: bool = True,
+    agent_episodes: dict[str, int] | None = None,
 ) -> dict[str, Any]:
     """Run the leaderboard; write ``<docs>/leaderboard.md`` and the marl-eval JSON."""
     t_start = time.perf_counter()
@@ -288,10 +299,15 @@ def run_leaderboard(
     agent_names = list(agents or _default_agents())
     for a in agent_names:
         registry.get(a)
+    for a, e in (agent_episodes or {}).items():
+        registry.get(a)
+        if isinstance(e, bool) or not isinstance(e, int) or e < 1:
+            raise ConfigError(f"--agent-episodes {a}", e, "an integer >= 1")
     out, docs = Path(out), Path(docs)
     cache = load_references(docs)
     all_results: dict[str, dict[str, list[dict]]] = {}
     refs_of: dict[str, dict[int, dict]] = {}
+    budgets: dict[str, set[int]] = {}
     for task in task_specs:
         eval_layouts = list(task.eval_layouts[: layouts or len(task.eval_layouts)])
         refs = {}
@@ -308,11 +324,15 @@ def run_leaderboard(
                 continue
             rows = []
             t0 = time.perf_counter()
+            episodes = train_episodes(task, agent, agent_episodes)
+            budgets.setdefault(agent, set()).add(episodes)
             for seed in task.seeds:
                 if task.protocol == "per-layout":
-                    per = {L: per_layout_run(task, agent, L, seed, out, resume) for L in eval_layouts}
+                    per = {
+                        L: per_layout_run(task, agent, L, seed, out, resume, episodes) for L in eval_layouts
+                    }
                 else:
-                    per = per_episode_runs(task, agent, seed, eval_layouts, out)
+                    per = per_episode_runs(task, agent, seed, eval_layouts, out, episodes)
                 for L, r in per.items():
                     cov = float(np.mean(r["coverage"]))
                     rows.append(
@@ -353,7 +373,7 @@ def run_leaderboard(
         _save_cache(docs, cache)
     wall = time.perf_counter() - t_start
     summaries = {t: summarize_task(r) for t, r in all_results.items()}
-    md = render_markdown(task_specs, agent_names, summaries, refs_of, wall, layouts, sens)
+    md = render_markdown(task_specs, agent_names, summaries, refs_of, wall, layouts, sens, budgets)
     (docs / "leaderboard").mkdir(parents=True, exist_ok=True)
     atomic_write_text(docs / "leaderboard.md", md)
     atomic_write_text(
@@ -384,8 +404,12 @@ def render_markdown(
     wall: float,
     layouts: int | None,
     sens: str | None,
+    budgets: dict[str, set[int]] | None = None,
 ) -> str:
     """The leaderboard page."""
+    budget_text = "; ".join(
+        f"{a} {'/'.join(str(e) for e in sorted(b))}" for a, b in sorted((budgets or {}).items())
+    )
     n_layouts = {t.id: len(refs_of[t.id]) for t in task_specs}
     cols = [*agent_names, *REFERENCE_ROWS]
     lines = [
@@ -413,7 +437,8 @@ def render_markdown(
         + " per run, from scratch, on each held-out layout (`per-layout` tasks) or on the training "
         "pool (`generalize`); non-learning agents play 1 episode; "
         + ", ".join(sorted({f"{t.eval_episodes} greedy evaluation episodes" for t in task_specs}))
-        + " per run. These are small budgets chosen to fit the machine: they rank sample "
+        + f" per run. Training episodes per agent: {budget_text}. These are small budgets chosen to "
+        "fit the machine: they rank sample "
         "efficiency, not what an agent reaches when trained to convergence (docs/analysis.md: "
         "the tabular agent needs ~5600 episodes on a 50 m grid).",
         "",

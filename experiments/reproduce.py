@@ -12,7 +12,9 @@ Agents: the tabular Q-learner (Table II) and, as yardsticks, random walk and the
 baseline (they learn nothing, so they play ``BASELINE_EPISODES`` training episodes).
 
 ``quick`` (the default) trains 2000 episodes on 3 seeds and finishes in minutes on 2 cores;
-``full`` trains the paper's 10000 episodes on 5 seeds. The report (``results.md`` and the
+``full`` trains the paper's 10000 episodes on 5 seeds; ``planner`` trains nothing: it checks,
+with the reference planner, what each open reading of the paper makes reachable (Fig. 7-10), on
+UE seeds 0 and 4, and splits Fig. 10's ablation into its three changes. The report (``results.md`` and the
 figures) states, from the measured numbers, where the reproduction agrees with the paper.
 """
 
@@ -89,6 +91,8 @@ def reproduce(
     Defaults: runs under ``runs/reproduce-<mode>``; the report at ``<runs>/report/results.md``
     (quick) or ``docs/results.md`` with its figures in ``docs/results/`` (full).
     """
+    if mode == "planner":  # the placement checks per reading: no training, no run directories
+        return write_planner_checks(Path(docs) if docs else Path("docs"))
     out = Path(out) if out else Path(f"runs/reproduce-{mode}")
     if docs is None:
         report = out / "report" / "results.md" if mode == "quick" else Path("docs/results.md")
@@ -222,6 +226,15 @@ def fig9(runs: list[RunResult], docs: Path, battery: int) -> None:
 
 
 # ----------------------------------------------------------------------------- report
+def uav_counts(ue_seed: int = 0) -> dict[str, int]:
+    """UAVs each reproduction scenario deploys on UE seed ``ue_seed``."""
+    out = {}
+    for sc in SCENARIOS:
+        cfg = preset(sc["preset"]).with_overrides(sc.get("overrides", {}))
+        out[sc["name"]] = plan_deployment(make_scenario(cfg, ue_seed)).n_uavs
+    return out
+
+
 def _tail_mean(x: np.ndarray) -> float:
     return float(np.mean(x[-max(1, len(x) // 10) :]))
 
@@ -252,10 +265,11 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
     fig10(runs, docs)
     fig9(runs, docs, battery)
 
+    n_uavs = uav_counts()
     table = [
-        "| scenario | agent | runs | final coverage (eval) | steps (eval) | success (eval) | "
+        "| scenario | UAVs | agent | runs | final coverage (eval) | steps (eval) | success (eval) | "
         "system reward, last 10% of training | training episodes with success, last 10% |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     cov: dict[tuple[str, str], list[float]] = {}
     for sc in [s["name"] for s in SCENARIOS]:
@@ -266,7 +280,7 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
                 _tail_mean(records.read_columns(r.path / records.EPISODES_FILE)["success"]) for r in rs
             ]
             table.append(
-                f"| {sc} | {ag} | {len(rs)} | {_fmt(iqm_ci([cov[(sc, ag)]]))} | "
+                f"| {sc} | {n_uavs[sc]} | {ag} | {len(rs)} | {_fmt(iqm_ci([cov[(sc, ag)]]))} | "
                 f"{_fmt(iqm_ci([[r.metrics.get('eval_steps', math.nan) for r in rs]]), '{:.0f}')} | "
                 f"{_fmt(iqm_ci([[r.metrics.get('eval_success', math.nan) for r in rs]]), '{:.2f}')} | "
                 f"{_fmt(iqm_ci([[r.metrics.get('train_system_reward', math.nan) for r in rs]]), '{:.0f}')} | "
@@ -277,7 +291,16 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         return [_tail_mean(r.curves[key]) for r in _runs(runs, sc, "tabular")]
 
     birch, region = tail("paper", "system_reward"), tail("paper-no-birch", "system_reward")
-    p_birch = poi_ci([birch], [region])
+    # verdicts are decided by the greedy evaluation, never by a training tail
+    p_birch = poi_ci([cov[("paper", "tabular")]], [cov[("paper-no-birch", "tabular")]])
+
+    def eval_success(sc: str) -> list[float]:
+        return [r.metrics.get("eval_success", math.nan) for r in _runs(runs, sc, "tabular")]
+
+    def fig9_ok(sc: str) -> bool:  # the greedy policy ends before the battery on most seeds
+        succ = eval_success(sc)
+        return bool(succ) and sum(x > 0.5 for x in succ) * 2 > len(succ)
+
     steps_split = tail("paper-split", "steps")
     steps_paper = tail("paper", "steps")
 
@@ -323,19 +346,24 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         + ", ".join(f"UAV{n} {a:.0f} -> {b:.0f}" for n, (a, b) in enumerate(zip(f8["first"], f8["last"])))
         + f"; it rises for every UAV {verdict(all(b > a for a, b in zip(f8['first'], f8['last'])))}, "
         "but no curve reaches 0, which needs every UE of the cluster served.",
-        f"- **Fig. 10, BIRCH above no BIRCH.** System reward in the last 10% of training, with BIRCH "
-        f"{_fmt(iqm_ci([birch]), '{:.0f}')} vs without {_fmt(iqm_ci([region]), '{:.0f}')}; "
-        f"P(with > without) = {_fmt(p_birch, '{:.2f}')} {verdict(p_birch[0] > 0.5)}. The two are "
-        "not on one scale: without clusters a UAV's M_total_n is an equal share of its region, so its "
-        "reward reaches 0 more easily.",
-        f"- **Fig. 9, steps fall below the battery ({battery}).** Mean steps per episode in the last 10% "
-        f"of training: `paper` {_fmt(iqm_ci([steps_paper]), '{:.0f}')} "
-        f"{verdict(bool(steps_paper) and min(steps_paper) < battery)}, `paper-split` "
-        f"{_fmt(iqm_ci([steps_split]), '{:.0f}')} "
-        f"{verdict(bool(steps_split) and min(steps_split) < battery)}. "
+        f"- **Fig. 10, BIRCH above no BIRCH.** Rule: with BIRCH above without when the greedy "
+        "evaluation's final coverage of the tabular agent is higher with BIRCH, P(with > without) > 0.5 "
+        f"over seeds. P = {_fmt(p_birch, '{:.2f}')} {verdict(p_birch[0] > 0.5)} (final coverage "
+        f"{_fmt(iqm_ci([cov[('paper', 'tabular')]]))} with, "
+        f"{_fmt(iqm_ci([cov[('paper-no-birch', 'tabular')]]))} without; both {n_uavs['paper']} UAVs). "
+        f"The system reward in the last 10% of training, with {_fmt(iqm_ci([birch]), '{:.0f}')} vs "
+        f"without {_fmt(iqm_ci([region]), '{:.0f}')}, is not on one scale: without clusters a "
+        "UAV's M_total_n is an equal share of its region. The ablation changes three things at "
+        "once; `uavrl reproduce --mode planner` splits it into its arms.",
+        f"- **Fig. 9, steps fall below the battery ({battery}).** Rule: agrees when the greedy policy "
+        "serves every UE before the battery runs out (success) on more than half of the seeds. Greedy "
+        f"evaluation success: `paper` {_fmt(iqm_ci([eval_success('paper')]), '{:.2f}')} "
+        f"{verdict(fig9_ok('paper'))}, `paper-split` ({n_uavs['paper-split']} UAVs, not the paper's "
+        f"8) {_fmt(iqm_ci([eval_success('paper-split')]), '{:.2f}')} {verdict(fig9_ok('paper-split'))}. "
+        f"Training steps in the last 10% (not the verdict): `paper` {_fmt(iqm_ci([steps_paper]), '{:.0f}')}, "
+        f"`paper-split` {_fmt(iqm_ci([steps_split]), '{:.0f}')}. "
         "On the paper's own clusters full coverage is impossible (oversized clusters), so every "
-        "episode runs the battery out; with them split it is possible, and an episode ends early "
-        "once the UAVs find a covering position.",
+        "episode runs the battery out.",
         "- **Learning beats not learning** (not a claim of the paper; the first check of any learner). "
         "Greedy tabular minus random walk, final coverage, paired by seed (the same deployment "
         "and evaluation episodes): "
@@ -373,3 +401,201 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
     atomic_write_text(report, "\n".join(lines))
     print(f"report written to {report}")
     return report
+
+
+# ----------------------------------------------------------------------------- planner checks
+# What the paper's figures claim about placements can be checked without training: whether a
+# placement exists that serves every UE (Fig. 9 can only fall below the battery then), whether
+# UAVs serve their whole cluster at a random deployment (Fig. 8), and whether BIRCH's best
+# placement beats the ablation's (Fig. 10). The reference planner answers each, per reading.
+
+READINGS_CHECKED: dict[str, dict[str, Any]] = {
+    "as read (docs/fidelity.md)": {},
+    "range 1500 m, BIRCH 1200 m": {"uav.coverage_m": 1500.0, "clustering.threshold_m": 1200.0},
+    "P_LoS in radians": {"channel.los_angle_unit": "radians"},
+    "far UAVs silent": {"channel.out_of_range_uavs": "silent"},
+    "two-ray crossover": {"channel.g2g_model": "two_ray_crossover"},
+    "rate_th 4.75 kbit/s": {"channel.rate_threshold_bps": 4750.0},
+}
+UE_SEEDS = (0, 4)
+"""The two of the first ten UE layouts on which BIRCH gives the paper's 8 clusters."""
+START_SEEDS = tuple(range(5))
+RANDOM_STARTS = 2000
+
+
+def fig10_arms(scenario: Any) -> dict[str, Any]:
+    """The Fig. 10 ablation split into its three changes, each alone, and all three together.
+
+    ``with BIRCH``: cluster areas, cluster association, M_total_n = cluster size. ``area only``:
+    every UAV roams its crashed TBS's whole region; ``association only``: every UE takes the
+    nearest UAV in range; ``M_total only``: M_total_n is an equal share of the region's UEs;
+    ``all three``: ``clustering.method = region`` (the ablation as the code reads it).
+    """
+    import dataclasses
+
+    birch = plan_deployment(scenario)
+    region = plan_deployment(
+        dataclasses.replace(scenario, config=scenario.config.with_overrides({"clustering.method": "region"}))
+    )
+    circle = {int(j): (region.area_xy_m[k], region.area_radius_m[k]) for k, j in enumerate(region.uav_region)}
+    share = {int(j): region.m_total[k] for k, j in enumerate(region.uav_region)}
+    j = birch.uav_region
+    return {
+        "with BIRCH": birch,
+        "area only": dataclasses.replace(
+            birch,
+            area_xy_m=np.array([circle[int(r)][0] for r in j]),
+            area_radius_m=np.array([circle[int(r)][1] for r in j]),
+        ),
+        "association only": dataclasses.replace(
+            birch, association="nearest", target_owner=np.full(birch.n_targets, -1, dtype=np.int64)
+        ),
+        "M_total only": dataclasses.replace(birch, m_total=np.array([share[int(r)] for r in j])),
+        "all three (no BIRCH)": region,
+    }
+
+
+def random_start_cover_probability(
+    sim: Simulator, starts: int = RANDOM_STARTS, seed: int = 0
+) -> dict[str, float]:
+    """Monte Carlo over random deployments: P(a given UAV serves its whole cluster), P(any does)."""
+    rng = np.random.default_rng(seed)
+    whole = np.zeros(sim.n_uavs)
+    any_whole = 0
+    for _ in range(starts):
+        served = sim.set_positions(sim.sample_start(rng)).served
+        full = served >= sim.m_total
+        whole += full
+        any_whole += bool(full.any())
+    return {"per_uav_mean": float(whole.mean() / starts), "any": any_whole / starts}
+
+
+def planner_checks(restarts: int = 1) -> dict[str, Any]:
+    """Every reading x UE seed: clusters, coverable clusters, deployment cover, planner, arms."""
+    from uavrl import planner
+
+    out: dict[str, Any] = {"readings": {}, "arms": {}, "random_start": {}}
+    for name, overrides in READINGS_CHECKED.items():
+        cfg = preset("paper").with_overrides(overrides)
+        for ue in UE_SEEDS:
+            scenario = make_scenario(cfg, ue)
+            sim = Simulator(scenario=scenario, record_trajectory=False)
+            plan = planner.plan(sim, restarts=restarts)
+            covered = []
+            for s in START_SEEDS:
+                sim_s = Simulator(
+                    scenario=make_scenario(cfg.with_overrides({"uav.start_seed": s}), ue),
+                    record_trajectory=False,
+                )
+                covered.append(int((sim_s.set_positions(sim_s.fixed_start).served >= sim_s.m_total).sum()))
+            arms = {}
+            for arm, dep in fig10_arms(scenario).items():
+                asim = Simulator(deployment=dep, record_trajectory=False)
+                ap = planner.plan(asim, restarts=restarts)
+                arms[arm] = {
+                    "n_uavs": asim.n_uavs,
+                    "coverage": ap.coverage,
+                    "mean_r": ap.system_reward / asim.n_uavs,
+                }
+            out["readings"][f"{name}|{ue}"] = {
+                "clusters": len(sim.deployment.circles),
+                "n_uavs": sim.n_uavs,
+                "oversized": len(sim.deployment.oversized),
+                "circle": plan.start_coverage,
+                "planner": plan.coverage,
+                "bound": planner.interference_free_bound(sim),
+                "covered_at_deployment": covered,
+                "arms": arms,
+            }
+            print(f"planner checks: {name} seed {ue}: planner {plan.coverage:.3f}", flush=True)
+    for ue in UE_SEEDS:
+        sim = Simulator(scenario=make_scenario(preset("paper"), ue), record_trajectory=False)
+        out["random_start"][str(ue)] = random_start_cover_probability(sim)
+    out["uav_counts"] = uav_counts()
+    return out
+
+
+def render_planner_checks(checks: dict[str, Any]) -> str:
+    """The report section of :func:`planner_checks`, with the verdict rules stated."""
+    r = checks["readings"]
+
+    def ok(x: bool) -> str:
+        return "yes" if x else "no"
+
+    lines = [
+        "## Which reading reproduces which figure (reference planner, no training)",
+        "",
+        "Generated by `uavrl reproduce --mode planner`. Each reading changes one open choice of the "
+        "paper (docs/fidelity.md); UE seeds 0 and 4 are the two of the first ten layouts on which "
+        "BIRCH gives the paper's 8 clusters. Rules: **Fig. 7** reproduces when BIRCH gives 8 "
+        "clusters. **Fig. 8** (some UAVs serve all their UEs at their random deployment) when at least "
+        f"one UAV does at the fixed deployment of some start seed in {list(START_SEEDS)}. **Fig. 9** "
+        "(steps fall below the battery) needs a placement serving every UE: it is *reachable* when the "
+        "planner serves all of them (necessary, not sufficient: a learner must still find it). "
+        "**Fig. 10** (BIRCH above no BIRCH) when the planner's best placement with BIRCH serves more "
+        "UEs than the best without (the same 8 UAVs, so coverage and the mean r_n are on one scale).",
+        "",
+        "| reading | UE seed | clusters (Fig. 7) | UAVs covering their cluster at the deployment, "
+        "start seeds 0-4 (Fig. 8) | circle centres | planner | bound | Fig. 9 reachable | "
+        "BIRCH vs no BIRCH, planner coverage (Fig. 10) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, v in r.items():
+        name, ue = key.split("|")
+        a = v["arms"]
+        b, nb = a["with BIRCH"]["coverage"], a["all three (no BIRCH)"]["coverage"]
+        lines.append(
+            f"| {name} | {ue} | {v['clusters']} ({ok(v['clusters'] == 8)}) | {v['covered_at_deployment']} "
+            f"({ok(max(v['covered_at_deployment']) > 0)}) | {v['circle']:.3f} | {v['planner']:.3f} | "
+            f"{v['bound']:.3f} | {ok(v['planner'] >= 1.0)} | {b:.3f} vs {nb:.3f} ({ok(b > nb)}) |"
+        )
+    lines += [
+        "",
+        "### Fig. 10 split into its three changes",
+        "",
+        "The ablation changes three things at once. Each arm changes one (planner coverage / mean "
+        "r_n at the planner's placement; 8 UAVs in every arm):",
+        "",
+        "| reading | UE seed | " + " | ".join(next(iter(r.values()))["arms"]) + " |",
+        "|---|---|" + "---|" * len(next(iter(r.values()))["arms"]),
+    ]
+    for key, v in r.items():
+        name, ue = key.split("|")
+        cells = [f"{x['coverage']:.3f} / {x['mean_r']:+.3f}" for x in v["arms"].values()]
+        lines.append(f"| {name} | {ue} | " + " | ".join(cells) + " |")
+    rs = checks["random_start"]
+    lines += [
+        "",
+        "### The fixed start, revisited",
+        "",
+        f"Over {RANDOM_STARTS} random deployments (`paper`), the chance that a given UAV serves its "
+        "whole cluster from where it is dropped: "
+        + "; ".join(
+            f"UE seed {k}: {x['per_uav_mean']:.4f} per UAV, {x['any']:.3f} that any does"
+            for k, x in rs.items()
+        )
+        + ". So a random deployment almost never covers a whole cluster: neither a fixed nor a fresh "
+        "random start explains Fig. 8's UAVs whose reward is 0 from the first episode. The fixed "
+        "start is kept because it is what makes the tabular learner's task learnable "
+        "(docs/analysis.md), not because it reproduces Fig. 8.",
+        "",
+        "UAV counts: "
+        + ", ".join(f"`{k}` {n}" for k, n in checks["uav_counts"].items())
+        + " (splitting the oversized clusters gives more UAVs than the paper's 8).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_planner_checks(docs: Path = Path("docs"), restarts: int = 1) -> Path:
+    """Run :func:`planner_checks`; write ``<docs>/results/planner_checks.{json,md}``."""
+    import json
+
+    checks = planner_checks(restarts)
+    folder = Path(docs) / "results"
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(folder / "planner_checks.json", json.dumps(checks, indent=1))
+    md = render_planner_checks(checks)
+    atomic_write_text(folder / "planner_checks.md", md)
+    print(md)
+    return folder / "planner_checks.md"

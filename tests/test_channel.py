@@ -61,6 +61,18 @@ def test_a2g_received_power_by_hand():
     assert channel.watt_to_dbm(p) == pytest.approx(expected_dbm, abs=1e-3)
 
 
+def test_los_angle_in_radians_by_hand():
+    # straight above: theta = pi/2 rad; urban a = 9.61, b = 0.16: P_LoS = 1 / (1 + a e^(-b (pi/2 - a)))
+    p_los = 1.0 / (1.0 + 9.61 * math.exp(-0.16 * (math.pi / 2 - 9.61)))
+    fspl = 20 * math.log10(4 * math.pi * 2e9 * 100 / 299_792_458.0)
+    expected_dbm = 10 * math.log10(4000.0) + 30 - (fspl + p_los * 1.0 + (1 - p_los) * 20.0)
+    p = channel.a2g_received_power_w(
+        0.0, 0.0, 100.0, 4000.0, 2e9, 9.61, 0.16, 1.0, 20.0, los_angle_unit="radians"
+    )
+    assert channel.watt_to_dbm(p) == pytest.approx(expected_dbm, abs=1e-9)
+    assert p_los < 0.3  # in radians the urban link is mostly NLoS even straight above
+
+
 def test_two_ray_equals_the_textbook_d4_closed_form():
     # Rappaport eq. (4.52): P_r = P_t G_t G_r h_t^2 h_r^2 / d^4
     for d in [500.0, 2400.0, 7000.0]:

@@ -13,11 +13,14 @@ import pytest
 import uavrl
 from uavrl.envs.pettingzoo_env import UAVBSParallelEnv
 
-IDS = sorted(i for i in gym.registry if i.startswith("uavrl/"))
+IDS = sorted(uavrl.ENV_IDS)  # the task ids (uavrl/<task>-v<k>) are checked in tests/test_tasks.py
 
 
 def test_every_package_id_is_registered():
-    assert set(IDS) == set(uavrl.ENV_IDS)
+    from uavrl.tasks import tasks
+
+    registered = {i for i in gym.registry if i.startswith("uavrl/")}
+    assert registered == set(uavrl.ENV_IDS) | {f"uavrl/{t}" for t in tasks()}
 
 
 def test_registration_is_idempotent():

@@ -68,10 +68,12 @@ def _run_both(fast: Simulator, ref: Simulator, seed: int, steps: int) -> None:
     method=st.sampled_from(["birch", "region"]),
     on_grid=st.booleans(),
     g2g=st.sampled_from(["two_ray", "two_ray_crossover"]),
+    angle=st.sampled_from(["degrees", "radians"]),
+    far=st.sampled_from(["interfere", "silent"]),
     seed=st.integers(0, 10_000),
 )
 def test_fast_equals_reference_on_random_scenarios(
-    preset_name, n_users, states, rate, method, on_grid, g2g, seed
+    preset_name, n_users, states, rate, method, on_grid, g2g, angle, far, seed
 ):
     cfg = preset(preset_name).with_overrides(
         {
@@ -79,6 +81,8 @@ def test_fast_equals_reference_on_random_scenarios(
             "tbs.states": list(states),
             "channel.rate_threshold_bps": rate,
             "channel.g2g_model": g2g,
+            "channel.los_angle_unit": angle,
+            "channel.out_of_range_uavs": far,
             "clustering.method": method,
             "users.on_grid": on_grid,
             "uav.battery_steps": 60,
@@ -110,9 +114,14 @@ def test_power_table_equals_direct_computation():
         np.testing.assert_allclose(on.backend.power, off.backend.power, rtol=1e-13)
 
 
-@pytest.mark.parametrize("name", ["paper", "urban"])
+@pytest.mark.parametrize("name", ["paper", "urban", "silent"])
 def test_fast_tbs_rate_loss_equals_reference(name):
-    fast, ref = _pair(preset(name), 2)
+    cfg = (
+        preset("paper").with_overrides({"channel.out_of_range_uavs": "silent"})
+        if name == "silent"
+        else preset(name)
+    )
+    fast, ref = _pair(cfg, 2)
     for seed in range(3):
         fast.reset(seed=seed)
         ref.reset(seed=seed)
@@ -120,3 +129,17 @@ def test_fast_tbs_rate_loss_equals_reference(name):
         assert a["mean_loss_fraction"] == pytest.approx(b["mean_loss_fraction"], rel=1e-9)
         assert a["sum_rate_loss_bps"] == pytest.approx(b["sum_rate_loss_bps"], rel=1e-9)
         assert a["served_lost"] == b["served_lost"]
+
+
+def test_silent_uavs_beyond_range_add_no_interference():
+    cfg = preset("paper").with_overrides({"channel.out_of_range_uavs": "silent"})
+    loud = Simulator(preset("paper"), 0, record_trajectory=False)
+    quiet = Simulator(cfg, 0, record_trajectory=False)
+    pos = loud.fixed_start
+    loud.set_positions(pos)
+    quiet.set_positions(pos)
+    d2 = loud._dist2
+    far = d2 > cfg.uav.coverage_m**2
+    assert far.any() and (~far).any()
+    assert (quiet._power[far] == 0).all()
+    np.testing.assert_array_equal(quiet._power[~far], loud._power[~far])

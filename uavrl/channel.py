@@ -194,9 +194,18 @@ def a2g_received_power_w(
     tx_gain: float = 1.0,
     rx_gain: float = 1.0,
     min_distance_m: float = DEFAULT_MIN_DISTANCE_M,
+    los_angle_unit: str = "degrees",
 ) -> Array:
-    """Received A2G power (W) for offsets (dx, dy) and height difference dz: eq. (4), (11)-(14)."""
+    """Received A2G power (W) for offsets (dx, dy) and height difference dz: eq. (4), (11)-(14).
+
+    ``los_angle_unit="radians"`` puts theta into eq. (11) in radians (a reading of the paper,
+    which does not say; the Al-Hourani constants are fitted for degrees).
+    """
     d = distance_3d_m(dx_m, dy_m, dz_m, min_distance_m)
     theta = elevation_angle_deg(dz_m, d)
+    if los_angle_unit == "radians":
+        theta = np.radians(theta)
+    elif los_angle_unit != "degrees":
+        raise ValueError(f"los_angle_unit {los_angle_unit!r}; allowed: degrees, radians")
     loss = a2g_path_loss_db(d, theta, frequency_hz, a, b, eta_los_db, eta_nlos_db, min_distance_m)
     return dbm_to_watt(received_power_dbm(watt_to_dbm(tx_power_w), loss, tx_gain, rx_gain))

@@ -161,6 +161,16 @@ class ChannelConfig:
         "two_ray: eq. 6-7 at every distance; two_ray_crossover: free space below the crossover",
     )
     rate_threshold_bps: float = _f(1000.0, POSITIVE, "rate_th: a served UE gets at least this")
+    los_angle_unit: str = _f(
+        "degrees",
+        Choice(("degrees", "radians")),
+        "unit of the elevation angle theta in eq. 11's P_LoS (Al-Hourani's a, b are for degrees)",
+    )
+    out_of_range_uavs: str = _f(
+        "interfere",
+        Choice(("interfere", "silent")),
+        "interfere: every UAV interferes at every UE; silent: not beyond d_thruav of the UE",
+    )
     min_distance_m: float = _f(1.0, POSITIVE, "distances are floored here (far-field guard)")
 
 

@@ -54,7 +54,9 @@ P_BANDWIDTH = 10  # Hz
 P_RATE_THRESHOLD = 11  # bit/s
 P_NEAREST = 12  # 1: association by the nearest UAV in range (the ablation)
 P_USE_TABLE = 13  # 1: rows are gathered from power_table
-N_PARAMS = 14
+P_LOS_RADIANS = 14  # 1: theta enters P_LoS in radians (channel.los_angle_unit)
+P_SILENT_FAR = 15  # 1: a UAV is silent beyond d_thruav (channel.out_of_range_uavs)
+N_PARAMS = 16
 
 
 class FastModel(NamedTuple):
@@ -111,6 +113,8 @@ def build_fast_model(
     params[P_RATE_THRESHOLD] = ch.rate_threshold_bps
     params[P_NEAREST] = float(deployment.association == "nearest")
     params[P_USE_TABLE] = float(use_table)
+    params[P_LOS_RADIANS] = float(ch.los_angle_unit == "radians")
+    params[P_SILENT_FAR] = float(ch.out_of_range_uavs == "silent")
     model = FastModel(
         params=params,
         targets_xy=np.ascontiguousarray(targets, dtype=np.float64),
@@ -201,7 +205,9 @@ def a2g_power_w(params, d2, dz):
     ratio = dz / d
     if ratio > 1.0:
         ratio = 1.0
-    theta = math.asin(ratio) * _RAD_TO_DEG
+    theta = math.asin(ratio)
+    if params[P_LOS_RADIANS] == 0.0:
+        theta *= _RAD_TO_DEG
     a = params[P_LOS_A]
     p_los = 1.0 / (1.0 + a * math.exp(-params[P_LOS_B] * (theta - a)))
     excess_db = params[P_ETA_NLOS] + p_los * (params[P_ETA_LOS] - params[P_ETA_NLOS])
@@ -243,6 +249,10 @@ def power_row(model, ix, iy, iz, out_power, out_dist2):
     else:
         for t in range(xy.shape[0]):
             out_power[t] = a2g_power_w(p, out_dist2[t], dz)
+    if p[P_SILENT_FAR] != 0.0:  # beyond d_thruav a UAV neither serves nor interferes
+        for t in range(xy.shape[0]):
+            if out_dist2[t] > p[P_COVERAGE2]:
+                out_power[t] = 0.0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -559,7 +569,9 @@ def tbs_rate_loss(model, users, pos, out):
             dx = users.xy[u, 0] - pos[n, 0] * p[P_CELL]
             dy = users.xy[u, 1] - pos[n, 1] * p[P_CELL]
             dz = model.z_levels_m[pos[n, 2]] - p[P_UE_HEIGHT]
-            interference += a2g_power_w(p, dx * dx + dy * dy + dz * dz, dz)
+            d2 = dx * dx + dy * dy + dz * dz
+            if p[P_SILENT_FAR] == 0.0 or d2 <= p[P_COVERAGE2]:
+                interference += a2g_power_w(p, d2, dz)
         sinr = users.signal_w[u] / (interference + p[P_NOISE])
         rate = p[P_BANDWIDTH] / users.load[u] * math.log2(1.0 + sinr)
         r0 = users.rate_without_bps[u]

@@ -80,7 +80,8 @@ def paper_reward(m_served: NDArray, m_total: NDArray) -> NDArray[np.float64]:
 
 
 def uav_power_w(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(N, M) A2G power of every UAV at every UE (W), eq. (4), (11)-(14)."""
+    """(N, M) A2G power of every UAV at every UE (W), eq. (4), (11)-(14); 0 beyond d_thruav when
+    ``channel.out_of_range_uavs`` is ``silent``."""
     cfg = deployment.scenario.config
     ch = cfg.channel
     users = deployment.scenario.users_xy_m
@@ -88,7 +89,7 @@ def uav_power_w(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArr
     dx = users[None, :, 0] - uav[:, None, 0]
     dy = users[None, :, 1] - uav[:, None, 1]
     dz = uav[:, None, 2] - cfg.users.height_m
-    return channel.a2g_received_power_w(
+    power = channel.a2g_received_power_w(
         dx,
         dy,
         dz,
@@ -101,7 +102,11 @@ def uav_power_w(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArr
         ch.tx_gain,
         ch.rx_gain,
         ch.min_distance_m,
+        ch.los_angle_unit,
     )
+    if ch.out_of_range_uavs == "silent":  # a UAV is heard only within d_thruav
+        power = np.where(np.sqrt(dx * dx + dy * dy + dz * dz) <= cfg.uav.coverage_m, power, 0.0)
+    return power
 
 
 def tbs_power_w(deployment: Deployment) -> NDArray[np.float64]:

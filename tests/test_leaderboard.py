@@ -1,0 +1,74 @@
+"""The leaderboard: normalised scores, summaries, the marl-eval export, one tiny end-to-end run."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from experiments import leaderboard
+from experiments.sensitivity import READINGS, reading_task
+from uavrl.tasks import get_task
+
+
+def test_normalised_score_is_zero_at_hover_one_at_the_planner():
+    assert leaderboard.normalised(0.7, 0.7, 0.9) == 0.0
+    assert leaderboard.normalised(0.9, 0.7, 0.9) == 1.0
+    assert leaderboard.normalised(0.8, 0.7, 0.9) == pytest.approx(0.5)
+    assert math.isnan(leaderboard.normalised(0.8, 0.9, 0.9))
+
+
+def test_summary_reports_iqm_gap_and_improvement():
+    rows = lambda scores: [  # noqa: E731
+        {"score": s, "coverage": 0.5 + 0.1 * s, "planner": 0.6} for s in scores
+    ]
+    out = leaderboard.summarize_task(
+        {"mec_hover": rows([0.2, 0.3, 0.4, 0.5]), "x": rows([0.6, 0.7, 0.8, 1.2])}
+    )
+    x = out["x"]
+    assert x["iqm"] == pytest.approx(0.75)  # the middle two of four
+    assert x["low"] <= x["iqm"] <= x["high"]
+    assert x["optimality_gap"] == pytest.approx((0.4 + 0.3 + 0.2 + 0.0) / 4)
+    assert x["poi"] == 1.0  # every x run beats every baseline run
+    assert math.isnan(out["mec_hover"]["poi"])
+
+
+def test_readings_change_the_task_and_skip_its_own():
+    paper = get_task("paper")
+    assert reading_task(paper, "P_LoS degrees") is None
+    radians = reading_task(paper, "P_LoS radians")
+    assert radians.config().channel.los_angle_unit == "radians"
+    assert radians.spec_hash() != paper.spec_hash()
+    assert reading_task(get_task("paper-1500"), "range 1500 m") is None
+    assert all(reading_task(paper, r) is None or reading_task(paper, r) != paper for r in READINGS)
+
+
+def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path):
+    docs = tmp_path / "docs"
+    result = leaderboard.run_leaderboard(
+        tasks=["paper-1level"],
+        agents=["mec_hover", "random_walk"],
+        out=tmp_path / "runs",
+        docs=docs,
+        layouts=1,
+        sensitivity=False,
+    )
+    tid = get_task("paper-1level").id
+    s = result["summaries"][tid]
+    assert s["planner"]["iqm"] == 1.0
+    assert s["mec_hover"]["coverage_iqm"] <= s["planner"]["coverage_iqm"]
+    assert s["bound"]["coverage_iqm"] >= s["planner"]["coverage_iqm"]
+    md = (docs / "leaderboard.md").read_text()
+    assert tid in md and "mec_hover" in md and get_task("paper-1level").spec_hash() in md
+    data = json.loads((docs / "leaderboard" / "marl_eval.json").read_text())
+    run = data["uavrl"][tid]["mec_hover"]["run_0"]
+    assert set(run) == {"step_0", "absolute_metrics"}
+    assert isinstance(run["step_0"]["step_count"], int) and len(run["absolute_metrics"]["coverage"]) >= 1
+    # every run directory records the task and its hash
+    status = [json.loads(p.read_text()) for p in (tmp_path / "runs").rglob("run.json")]
+    assert status and all(st["task_hash"] == get_task("paper-1level").spec_hash() for st in status)
+    # the planner's cache is reused: a second run plans nothing
+    cache = leaderboard.load_references(docs)
+    assert len(cache) == 1 and np.isfinite(next(iter(cache.values()))["planner"])
