@@ -138,8 +138,8 @@ def test_silent_uavs_beyond_range_add_no_interference():
     pos = loud.fixed_start
     loud.set_positions(pos)
     quiet.set_positions(pos)
-    d2 = loud._dist2
+    d2 = loud.backend.state.dist2
     far = d2 > cfg.uav.coverage_m**2
     assert far.any() and (~far).any()
-    assert (quiet._power[far] == 0).all()
-    np.testing.assert_array_equal(quiet._power[~far], loud._power[~far])
+    assert (quiet.backend.power[far] == 0).all()
+    np.testing.assert_array_equal(quiet.backend.power[~far], loud.backend.power[~far])

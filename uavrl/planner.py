@@ -229,6 +229,14 @@ def best_alone(model, n, targets, candidates, dz_of_level):
     return best
 
 
+def fast_model(sim: Simulator) -> fastnet.FastModel:
+    """The compiled model of ``sim``'s deployment (built anew when ``sim`` runs another backend)."""
+    model = getattr(sim.backend, "model", None)
+    if isinstance(model, fastnet.FastModel):
+        return model
+    return fastnet.build_fast_model(sim.deployment, sim.grid, sim.masks)
+
+
 def _nodes(cells: NDArray[np.int64], levels: NDArray[np.int64]) -> NDArray[np.int64]:
     """(K * L, 3) every (cell, level) pair."""
     k, n_lev = len(cells), len(levels)
@@ -243,7 +251,7 @@ class _Search:
 
     def __init__(self, sim: Simulator, coarse: int | None, coarse_levels: int, window: int):
         self.sim = sim
-        self.model = sim.model
+        self.model = fast_model(sim)
         n, t = sim.n_uavs, sim.n_targets
         self.power = np.zeros((n, t))
         self.dist2 = np.zeros((n, t))
@@ -377,5 +385,5 @@ def interference_free_bound(sim: Simulator) -> float:
         if len(targets) == 0:
             continue
         cands = _nodes(sim.masks.cells(n), levels)
-        total += int(best_alone(sim.model, n, targets, cands, dz))
+        total += int(best_alone(fast_model(sim), n, targets, cands, dz))
     return min(total, sim.n_targets) / sim.n_targets
