@@ -4,9 +4,9 @@ For each task and each of its held-out evaluation layouts:
 
 - the references: the coverage of the reference planner (:mod:`uavrl.planner`, score 1), of the
   UAVs hovering where they were deployed (score 0; per seed, the fixed start of that seed), of
-  the circle centres, and the interference-free upper bound. Plans are cached by task hash,
-  layout and planner version in ``<docs>/leaderboard/references.json`` (the planner is slow on a
-  loaded machine and deterministic, so the cache is committed);
+  the circle centres, and the interference-free upper bound. Plans are cached by the hash of the
+  resolved config, the planner's version and the layout in ``<docs>/leaderboard/references.json``
+  (the planner is slow on a loaded machine and deterministic, so the cache is committed);
 - every agent: ``per-layout`` tasks train it from scratch on the layout (``uavrl.tasks``) with
   the task's budget (non-learning agents: one episode, they learn nothing) through the harness
   (:func:`experiments.runner.run_one`, so every run directory records the task id and hash);
@@ -28,6 +28,7 @@ core tasks plus every task registered later).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import time
@@ -73,9 +74,20 @@ def load_references(docs: Path) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+def config_hash(task: TaskSpec) -> str:
+    """16 hex digits of SHA-256 over the task's resolved config: all a plan depends on."""
+    text = json.dumps(task.config(0).to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def reference_key(task: TaskSpec, layout: int) -> str:
+    """The cache key of a plan: the config's hash, the planner's version, the layout."""
+    return f"{config_hash(task)}/planner{PLANNER_VERSION}/{layout}"
+
+
 def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int = 3) -> dict[str, Any]:
     """Planner, circle-centre and bound coverage of one evaluation layout (cached)."""
-    key = f"{task.id}/{task.spec_hash()}/planner{PLANNER_VERSION}/{layout}"
+    key = reference_key(task, layout)
     if key in cache:
         return cache[key]
     sim = single_layout_sim(task, layout)
@@ -280,6 +292,15 @@ def _default_agents() -> list[str]:
     return registry.available()
 
 
+def _one_torch_thread() -> None:
+    """One intra-op thread for torch agents: the runs are many and small, the cores few."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a core dependency
+        return
+    torch.set_num_threads(1)
+
+
 def run_leaderboard(
     tasks: Sequence[str] | None = None,
     agents: Sequence[str] | None = None,
@@ -292,6 +313,7 @@ def run_leaderboard(
 ) -> dict[str, Any]:
     """Run the leaderboard; write ``<docs>/leaderboard.md`` and the marl-eval JSON."""
     t_start = time.perf_counter()
+    _one_torch_thread()
     task_names = list(tasks or _default_tasks())
     if task_names == ["all"]:
         task_names = list(latest())

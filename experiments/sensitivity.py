@@ -38,8 +38,8 @@ READINGS: dict[str, dict[str, Any]] = {
     "rate_th 1 kbit/s": {"channel.rate_threshold_bps": 1000.0},
     "rate_th 4.75 kbit/s": {"channel.rate_threshold_bps": VOICE_RATE_BPS},
 }
-SENSITIVITY_LAYOUTS = 3
-SENSITIVITY_RESTARTS = 1
+SENSITIVITY_LAYOUTS = 2
+SENSITIVITY_RESTARTS = 0
 
 
 def reading_task(task: TaskSpec, reading: str) -> TaskSpec | None:

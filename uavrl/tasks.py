@@ -87,8 +87,8 @@ class TaskSpec:
     eval_layouts: tuple[int, ...] = tuple(range(1000, 1012))
     protocol: str = "per-layout"
     start_mode: str = "fixed"
-    train_episodes: int = 100
-    eval_episodes: int = 2
+    train_episodes: int = 10
+    eval_episodes: int = 1
     seeds: tuple[int, ...] = (0,)
     metric: str = "coverage_final"
     altitude: str = "matters"
@@ -239,7 +239,6 @@ def _builtin() -> None:
             train_layouts=EIGHT_UAV_TRAIN_LAYOUTS,
             eval_layouts=EIGHT_UAV_EVAL_LAYOUTS,
             protocol="per-episode",
-            train_episodes=100,
         )
     )
 
