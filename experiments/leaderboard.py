@@ -147,6 +147,13 @@ def per_layout_run(
     scenario = task_scenario(task, layout, name=task.id)
     budget = Budget(episodes=episodes, eval_episodes=task.eval_episodes, eval_every=0, checkpoint_every=0)
     run_dir = out / task.id / agent / f"layout{layout}-seed{seed}"
+    old = records.read_status(run_dir) if run_dir.exists() else {}
+    if (
+        resume
+        and old
+        and (old.get("task_hash") != task.spec_hash() or old.get("episodes_planned") != episodes)
+    ):
+        resume = False  # another task version or budget: run it again
     spec = RunSpec(
         "leaderboard",
         str(out),

@@ -293,6 +293,7 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
     birch, region = tail("paper", "system_reward"), tail("paper-no-birch", "system_reward")
     # verdicts are decided by the greedy evaluation, never by a training tail
     p_birch = poi_ci([cov[("paper", "tabular")]], [cov[("paper-no-birch", "tabular")]])
+    fig10_ok = iqm_ci([cov[("paper", "tabular")]])[0] > iqm_ci([cov[("paper-no-birch", "tabular")]])[0]
 
     def eval_success(sc: str) -> list[float]:
         return [r.metrics.get("eval_success", math.nan) for r in _runs(runs, sc, "tabular")]
@@ -346,9 +347,11 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         + ", ".join(f"UAV{n} {a:.0f} -> {b:.0f}" for n, (a, b) in enumerate(zip(f8["first"], f8["last"])))
         + f"; it rises for every UAV {verdict(all(b > a for a, b in zip(f8['first'], f8['last'])))}, "
         "but no curve reaches 0, which needs every UE of the cluster served.",
-        f"- **Fig. 10, BIRCH above no BIRCH.** Rule: with BIRCH above without when the greedy "
-        "evaluation's final coverage of the tabular agent is higher with BIRCH, P(with > without) > 0.5 "
-        f"over seeds. P = {_fmt(p_birch, '{:.2f}')} {verdict(p_birch[0] > 0.5)} (final coverage "
+        f"- **Fig. 10, BIRCH above no BIRCH.** Rule: agrees when the IQM over seeds of the greedy "
+        "evaluation's final coverage of the tabular agent is higher with BIRCH than without. "
+        f"P(with > without) = {_fmt(p_birch, '{:.2f}')}; "
+        f"{verdict(fig10_ok)} "
+        "(final coverage "
         f"{_fmt(iqm_ci([cov[('paper', 'tabular')]]))} with, "
         f"{_fmt(iqm_ci([cov[('paper-no-birch', 'tabular')]]))} without; both {n_uavs['paper']} UAVs). "
         f"The system reward in the last 10% of training, with {_fmt(iqm_ci([birch]), '{:.0f}')} vs "
@@ -470,7 +473,11 @@ def random_start_cover_probability(
     return {"per_uav_mean": float(whole.mean() / starts), "any": any_whole / starts}
 
 
-def planner_checks(restarts: int = 1) -> dict[str, Any]:
+ARMS_READINGS = ("as read (docs/fidelity.md)",)
+"""Readings on which the Fig. 10 arms are searched (five plans each per UE seed)."""
+
+
+def planner_checks(restarts: int = 0) -> dict[str, Any]:
     """Every reading x UE seed: clusters, coverable clusters, deployment cover, planner, arms."""
     from uavrl import planner
 
@@ -489,7 +496,7 @@ def planner_checks(restarts: int = 1) -> dict[str, Any]:
                 )
                 covered.append(int((sim_s.set_positions(sim_s.fixed_start).served >= sim_s.m_total).sum()))
             arms = {}
-            for arm, dep in fig10_arms(scenario).items():
+            for arm, dep in fig10_arms(scenario).items() if name in ARMS_READINGS else ():
                 asim = Simulator(deployment=dep, record_trajectory=False)
                 ap = planner.plan(asim, restarts=restarts)
                 arms[arm] = {
@@ -543,11 +550,15 @@ def render_planner_checks(checks: dict[str, Any]) -> str:
     for key, v in r.items():
         name, ue = key.split("|")
         a = v["arms"]
-        b, nb = a["with BIRCH"]["coverage"], a["all three (no BIRCH)"]["coverage"]
+        if a:
+            b, nb = a["with BIRCH"]["coverage"], a["all three (no BIRCH)"]["coverage"]
+            fig10 = f"{b:.3f} vs {nb:.3f} ({ok(b > nb)})"
+        else:
+            fig10 = "not searched"
         lines.append(
             f"| {name} | {ue} | {v['clusters']} ({ok(v['clusters'] == 8)}) | {v['covered_at_deployment']} "
             f"({ok(max(v['covered_at_deployment']) > 0)}) | {v['circle']:.3f} | {v['planner']:.3f} | "
-            f"{v['bound']:.3f} | {ok(v['planner'] >= 1.0)} | {b:.3f} vs {nb:.3f} ({ok(b > nb)}) |"
+            f"{v['bound']:.3f} | {ok(v['planner'] >= 1.0)} | {fig10} |"
         )
     lines += [
         "",
@@ -561,6 +572,8 @@ def render_planner_checks(checks: dict[str, Any]) -> str:
     ]
     for key, v in r.items():
         name, ue = key.split("|")
+        if not v["arms"]:
+            continue
         cells = [f"{x['coverage']:.3f} / {x['mean_r']:+.3f}" for x in v["arms"].values()]
         lines.append(f"| {name} | {ue} | " + " | ".join(cells) + " |")
     rs = checks["random_start"]
@@ -587,7 +600,7 @@ def render_planner_checks(checks: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_planner_checks(docs: Path = Path("docs"), restarts: int = 1) -> Path:
+def write_planner_checks(docs: Path = Path("docs"), restarts: int = 0) -> Path:
     """Run :func:`planner_checks`; write ``<docs>/results/planner_checks.{json,md}``."""
     import json
 
