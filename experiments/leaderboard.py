@@ -75,8 +75,18 @@ def load_references(docs: Path) -> dict[str, Any]:
 
 
 def config_hash(task: TaskSpec) -> str:
-    """16 hex digits of SHA-256 over the task's resolved config: all a plan depends on."""
-    text = json.dumps(task.config(0).to_dict(), sort_keys=True, separators=(",", ":"))
+    """16 hex digits of SHA-256 over the fields of the task's resolved config that differ from
+    the defaults: all a plan depends on, and unchanged when a new field is added with a default."""
+    from uavrl.config import Config
+
+    cfg, default = task.config(0).to_dict(), Config().to_dict()
+    changed = {
+        f"{section}.{name}": value
+        for section, fields in cfg.items()
+        for name, value in fields.items()
+        if default.get(section, {}).get(name) != value
+    }
+    text = json.dumps(changed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -114,10 +124,39 @@ def single_layout_sim(task: TaskSpec, layout: int, seed: int = 0) -> Any:
     return Simulator(scenario=make_scenario(task.config(seed), layout), record_trajectory=False)
 
 
+def static_score(sim: Any, positions: Any, metric: str) -> float:
+    """The task's metric of a placement held for the whole horizon (the initial world).
+
+    ``coverage_*``: the coverage there; ``service_time``: the mean over the UAVs of
+    min(M_n / M_total_n, 1) there.
+    """
+    served = sim.set_positions(np.asarray(positions, dtype=np.int64)).served
+    if metric == "service_time":
+        return float(np.mean(np.minimum(served / sim.m_total, 1.0)))
+    return sim.coverage(served)
+
+
 def hover_coverage(task: TaskSpec, layout: int, seed: int) -> float:
-    """Coverage with the UAVs hovering at the deployment of ``seed`` (score 0)."""
+    """The metric with the UAVs hovering at the deployment of ``seed`` (score 0)."""
     sim = single_layout_sim(task, layout, seed)
-    return sim.coverage(sim.set_positions(sim.fixed_start).served)
+    return static_score(sim, sim.fixed_start, task.metric)
+
+
+def planner_score(task: TaskSpec, layout: int, ref: dict[str, Any]) -> float:
+    """The planner's placement in the task's metric (score 1)."""
+    if task.metric != "service_time":
+        return ref["planner"]
+    if "planner_service" not in ref:
+        ref["planner_service"] = static_score(single_layout_sim(task, layout), ref["positions"], task.metric)
+    return ref["planner_service"]
+
+
+def metric_value(task: TaskSpec, row: dict[str, Any], n_uavs: int) -> float:
+    """The task's metric of one evaluation episode (a row of eval.csv)."""
+    if task.metric == "service_time":
+        battery = task.config().uav.battery_steps
+        return (float(row["system_reward"]) + n_uavs * int(row["steps"])) / (n_uavs * battery)
+    return float(row[task.metric])
 
 
 # ----------------------------------------------------------------------------- runs
@@ -168,7 +207,7 @@ def per_layout_run(
     status = run_one(spec)
     rows = [r for r in records.read_csv(run_dir / records.EVAL_FILE) if r["train_episode"] == episodes]
     return {
-        "coverage": [float(r[task.metric]) for r in rows],
+        "coverage": [metric_value(task, r, int(status["n_uavs"])) for r in rows],
         "steps": [int(r["steps"]) for r in rows],
         "wall_time_s": float(status.get("wall_time_s", 0.0)),
         "env_steps": episodes * task.config().uav.battery_steps,
@@ -203,7 +242,10 @@ def per_episode_runs(
         cov, steps = [], []
         for k in range(task.eval_episodes):
             run_episode(model, sim, seed=eval_seed(k))
-            cov.append(sim.stats.coverage if task.metric == "coverage_final" else sim.stats.best_coverage)
+            st = sim.stats
+            row = {"coverage_final": st.coverage, "coverage_best": st.best_coverage}
+            row.update(system_reward=st.system_return, steps=st.steps)
+            cov.append(metric_value(task, row, sim.n_uavs))
             steps.append(sim.stats.steps)
         results[layout] = {"coverage": cov, "steps": steps}
     wall = time.perf_counter() - t0
@@ -364,31 +406,36 @@ def run_leaderboard(
                     per = per_episode_runs(task, agent, seed, eval_layouts, out, episodes)
                 for L, r in per.items():
                     cov = float(np.mean(r["coverage"]))
+                    best = planner_score(task, L, refs[L])
                     rows.append(
                         {
                             "layout": L,
                             "seed": seed,
                             "coverage": cov,
                             "episodes": r["coverage"],
-                            "planner": refs[L]["planner"],
+                            "planner": best,
                             "hover": hover[(L, seed)],
-                            "score": normalised(cov, hover[(L, seed)], refs[L]["planner"]),
+                            "score": normalised(cov, hover[(L, seed)], best),
                             "wall_time_s": r.get("wall_time_s", 0.0),
                             "env_steps": r.get("env_steps", 0),
                         }
                     )
             results[agent] = rows
             print(f"{task.id}: {agent} done in {time.perf_counter() - t0:.0f} s", flush=True)
-        for ref in REFERENCE_ROWS:
+        for ref in REFERENCE_ROWS if task.metric != "service_time" else ("planner",):
             results[ref] = [
                 {
                     "layout": L,
                     "seed": s,
-                    "coverage": refs[L][ref],
-                    "episodes": [refs[L][ref]],
-                    "planner": refs[L]["planner"],
+                    "coverage": planner_score(task, L, refs[L]) if ref == "planner" else refs[L][ref],
+                    "episodes": [planner_score(task, L, refs[L]) if ref == "planner" else refs[L][ref]],
+                    "planner": planner_score(task, L, refs[L]),
                     "hover": hover[(L, s)],
-                    "score": normalised(refs[L][ref], hover[(L, s)], refs[L]["planner"]),
+                    "score": normalised(
+                        planner_score(task, L, refs[L]) if ref == "planner" else refs[L][ref],
+                        hover[(L, s)],
+                        planner_score(task, L, refs[L]),
+                    ),
                 }
                 for L in eval_layouts
                 for s in task.seeds
@@ -449,11 +496,14 @@ def render_markdown(
         + f"` in {wall / 60:.1f} min wall-clock on a shared 2-core machine (loaded by other jobs; "
         "timings are not comparable across rows).",
         "",
-        "**Score**: normalised coverage, 0 = the UAVs hovering where they were deployed, 1 = the "
+        "**Score**: the task's metric normalised, 0 = the UAVs hovering where they were deployed, 1 = the "
         "reference planner (`uavrl.planner`: coordinate ascent from the circle centres with "
         "restarts, never below them); IQM over evaluation layouts x seeds with a 95% "
         "stratified-bootstrap CI. `bound` is the interference-free upper bound in the same units "
-        "(above 1 where the planner may be short of the optimum). **Budgets**: learners train "
+        "(above 1 where the planner may be short of the optimum). The metric is the final coverage, "
+        "except `service_time` tasks (mean served fraction per UAV over the horizon); on the dynamic "
+        "tasks the references are static placements on the initial world, held for the horizon. "
+        "**Budgets**: learners train "
         + ", ".join(
             sorted(
                 {

@@ -32,7 +32,7 @@ CHANGED = {
     "train_episodes": 101,
     "eval_episodes": 3,
     "seeds": (0, 1),
-    "metric": "coverage_best",
+    "metric": "service_time",
     "altitude": "idle",
     "one_level": "t-1level",
 }

@@ -50,6 +50,11 @@ VOICE_RATE_BPS = 4750.0
 """The lowest AMR codec mode (3GPP TS 26.071): the least a voice call needs (bit/s)."""
 
 PROTOCOLS = ("per-layout", "per-episode")
+METRICS = ("coverage_final", "coverage_best", "service_time")
+"""Per-run scores: the fraction of the discovered UEs served at the end (``coverage_final``) or at
+best (``coverage_best``) of a greedy evaluation episode; ``service_time``: the mean over the UAVs
+and over the whole horizon (``uav.battery_steps`` steps) of M_n / M_total_n (capped at 1), 0
+after an episode that ends early (for tasks whose battery or world can end an episode)."""
 START_MODES = ("fixed", "random")
 
 
@@ -157,6 +162,8 @@ def check_task(task: TaskSpec) -> None:
         raise ConfigError(f"{where}.eval_layouts", shared, "seeds not in train_layouts")
     if task.train_episodes < 1 or task.eval_episodes < 1 or not task.seeds:
         raise ConfigError(f"{where}.budget", task.train_episodes, ">= 1 episode, >= 1 seed")
+    if task.metric not in METRICS:
+        raise ConfigError(f"{where}.metric", task.metric, "one of: " + ", ".join(METRICS))
     if task.altitude not in ("matters", "idle"):
         raise ConfigError(f"{where}.altitude", task.altitude, "matters or idle")
     task.config(0)  # a bad preset or override raises here
@@ -241,6 +248,9 @@ def _builtin() -> None:
             protocol="per-episode",
         )
     )
+    from uavrl import dynamic_tasks
+
+    dynamic_tasks.register(register_task, METRICS)
 
 
 _builtin()
