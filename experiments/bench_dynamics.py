@@ -84,7 +84,7 @@ def bench_layout_switch(layouts: tuple[int, ...] = (0, 4, 11, 13), repeats: int 
 
 def dynamics_section(quick: bool) -> list[str]:
     """The benchmark report's lines for the dynamics."""
-    rows = bench_dynamics(3_000 if quick else 20_000)
+    rows = bench_dynamics(1_200 if quick else 20_000, 1 if quick else 3)
     switch = bench_layout_switch()
     base = rows[0]["fast_steps_per_s"]
     lines = [
@@ -109,3 +109,9 @@ def dynamics_section(quick: bool) -> list[str]:
         "",
     ]
     return lines
+
+
+if __name__ == "__main__":
+    import sys
+
+    print("\n".join(dynamics_section(quick="--quick" in sys.argv)))
