@@ -29,7 +29,7 @@ from uavrl.observation import check_mode
 from uavrl.simulator import Simulator
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-_OWN_KEYS = ("observation", "policy", "net_arch", "torch_threads")
+_OWN_KEYS = ("observation", "policy", "net_arch", "torch_threads", "device")
 
 
 def load_defaults(name: str) -> dict[str, Any]:
@@ -51,7 +51,11 @@ class SB3Agent(Agent):
         from uavrl.envs.sb3_vecenv import UAVVecEnv
 
         self.observation_mode = check_mode(self.params["observation"])
-        torch.set_num_threads(int(self.params["torch_threads"]))
+        from agents.devices import resolve_device
+
+        if self.params["torch_threads"] is not None:
+            torch.set_num_threads(int(self.params["torch_threads"]))
+        self.device = resolve_device(str(self.params["device"]))
         self.venv = VecMonitor(UAVVecEnv(simulator, self.observation_mode))
         self.venv.seed(self.seed)
         kwargs = {k: v for k, v in self.params.items() if k not in _OWN_KEYS}
@@ -60,7 +64,7 @@ class SB3Agent(Agent):
                 self.params["policy"],
                 self.venv,
                 seed=self.seed,
-                device="cpu",
+                device=self.device,
                 verbose=0,
                 policy_kwargs={"net_arch": list(self.params["net_arch"])},
                 **kwargs,
@@ -143,7 +147,7 @@ class SB3Agent(Agent):
             Path(str(tmp) + ".zip").replace(tmp)
 
     def load(self, path: str | Path) -> None:
-        self.model = self.algorithm.load(str(path), env=self.venv, device="cpu")
+        self.model = self.algorithm.load(str(path), env=self.venv, device=self.device)
         if self._log_dir is not None:
             self.set_log_dir(self._log_dir)
 

@@ -199,6 +199,29 @@ def _budget_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _torch_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--device",
+        choices=["cpu", "cuda", "auto"],
+        default="cpu",
+        help="torch device of torch agents (dqn, ppo, custom ones that declare 'device'); auto: cuda "
+        "when available (default cpu; recorded in run.json)",
+    )
+    p.add_argument(
+        "--torch-threads",
+        type=_int_at_least(1, "--torch-threads"),
+        help="torch.set_num_threads for the run, any agent (default: torch's own in this process, 1 "
+        "in --jobs workers; recorded in run.json)",
+    )
+
+
+def _check_device(device: str) -> None:
+    """Refuse --device cuda where torch sees no GPU, before anything is written."""
+    from agents.devices import resolve_device
+
+    resolve_device(device)
+
+
 def _dir_args(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue unfinished runs from their checkpoint")
@@ -246,7 +269,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         args.resume,
         args.overwrite,
         directory=str(out),
+        device=args.device,
+        torch_threads=args.torch_threads,
     )
+    _check_device(args.device)
     status = run_one(spec, show_progress=True)
     print(
         f"{status.get('status')}: {status.get('episodes_done')} episodes in "
@@ -330,10 +356,17 @@ def reduce_experiment(exp: Any, args: argparse.Namespace) -> Any:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from experiments.spec import load_experiment
 
     exp = reduce_experiment(load_experiment(args.experiment), args)
-    runs = exp.runs(resume=args.resume, overwrite=args.overwrite)
+    runs = [
+        dataclasses.replace(r, device=args.device, torch_threads=args.torch_threads)
+        for r in exp.runs(resume=args.resume, overwrite=args.overwrite)
+    ]
+    if args.launcher == "local":
+        _check_device(args.device)
     print(
         f"{exp.name}: {len(runs)} runs ({len(exp.scenarios)} scenarios x {len(exp.agents)} agents x "
         f"{len(exp.seeds)} seeds) -> {exp.output}"
@@ -509,6 +542,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", help="a task of 'uavrl tasks' (e.g. paper-voice) instead of a config")
     p.add_argument("--out", required=True, type=Path, help="the run directory")
     _budget_args(p)
+    _torch_args(p)
     _dir_args(p)
     p.add_argument(
         "--no-summary",
@@ -565,6 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--dry-run", action="store_true", help="list the runs and what would happen to each; run nothing"
     )
+    _torch_args(p)
     p.add_argument(
         "--launcher",
         choices=["local", "ray"],

@@ -20,6 +20,7 @@ from typing import Any
 
 from agents import registry
 from agents.base import Agent, EpisodeRecord, run_episode
+from agents.devices import agent_params, apply_torch
 from experiments import records
 from experiments.progress import Progress, RunningMean
 from experiments.spec import RunSpec
@@ -83,7 +84,11 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     scenario = make_scenario(cfg, spec.scenario.scenario_seed)
     train_sim = Simulator(scenario=scenario, record_trajectory=False)
     eval_sim = Simulator(scenario=scenario, deployment=train_sim.deployment, record_trajectory=False)
-    agent = registry.make(spec.agent.name, train_sim, spec.agent.params, spec.seed)
+    torch_meta = apply_torch(spec.device, spec.torch_threads)
+    params = agent_params(
+        registry.get(spec.agent.name), spec.agent.params, torch_meta["device"], spec.torch_threads
+    )
+    agent = registry.make(spec.agent.name, train_sim, params, spec.seed)
     agent.plan(spec.episodes)
     if action == "overwrite":
         shutil.rmtree(run_dir)
@@ -119,6 +124,7 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
         task=spec.scenario.task,
         task_hash=spec.scenario.task_hash,
         layout=spec.scenario.scenario_seed,
+        **torch_meta,
     )
     t_start = time.perf_counter()
     wall_before = float(records.read_status(run_dir).get("wall_time_s", 0.0)) if done else 0.0

@@ -93,6 +93,8 @@ class RunSpec:
     resume: bool = False
     overwrite: bool = False
     directory: str | None = None  # the run directory itself, when not <output>/<scenario>/<agent>/seed<k>
+    device: str = "cpu"  # torch device of the agent: cpu, cuda, cuda:K or auto (experiments/devices.py)
+    torch_threads: int | None = None  # torch.set_num_threads before the agent is built; None: as is
 
     @property
     def episodes(self) -> int:

@@ -260,3 +260,47 @@ def test_n_uavs_more_than_the_discovered_ues_is_refused(capsys):
     assert main(["scenario", "-o", "clustering.n_uavs=201"]) == 2
     err = capsys.readouterr().err
     assert "clustering.n_uavs = 201" in err and "<= 200" in err
+
+
+def test_device_and_threads_are_recorded_and_cuda_is_refused_without_a_gpu(tmp_path, capsys):
+    import json
+
+    import torch
+
+    run = tmp_path / "ppo"
+    argv = ["train", "--agent", "ppo", "--episodes", "1", "--eval-episodes", "1", *TINY, "--no-summary"]
+    assert main(argv + ["--out", str(run), "--device", "auto", "--torch-threads", "1"]) == 0
+    status = json.loads((run / "run.json").read_text())
+    assert status["device"] == ("cuda" if torch.cuda.is_available() else "cpu")
+    assert status["torch_threads"] == 1
+    spec = json.loads((run / "run_spec.json").read_text())
+    assert spec["device"] == "auto" and spec["torch_threads"] == 1
+    if not torch.cuda.is_available():
+        for extra in (["--device", "cuda"], ["-p", "device=cuda"]):
+            out = tmp_path / f"cuda{len(extra[1])}"
+            assert main(argv + ["--out", str(out), *extra]) == 2
+            assert "torch.cuda.is_available() is False" in capsys.readouterr().err
+            assert not out.exists()
+
+
+def test_the_harness_passes_the_device_to_agents_that_declare_it():
+    from agents.devices import agent_params
+
+    class Declares:
+        defaults = {"device": "cpu", "torch_threads": 1, "lr": 0.1}
+
+    class DoesNot:
+        defaults = {"lr": 0.1}
+
+    assert agent_params(Declares, {"lr": 0.2}, "cuda", 3) == {"lr": 0.2, "device": "cuda", "torch_threads": 3}
+    assert agent_params(Declares, {"device": "cpu"}, "cuda") == {"device": "cpu"}  # the run's own wins
+    assert agent_params(DoesNot, {}, "cuda", 3) == {}
+
+
+def test_sb3_agents_accept_a_device_parameter(paper_sim):
+    from agents import registry
+
+    agent = registry.make("dqn", paper_sim, {"device": "auto", "learning_starts": 10}, 0)
+    assert str(agent.model.device).split(":")[0] == agent.device.split(":")[0]
+    with pytest.raises(uavrl.ConfigError, match="device"):
+        registry.make("dqn", paper_sim, {"device": "tpu"}, 0)

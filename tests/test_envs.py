@@ -20,7 +20,7 @@ def test_every_package_id_is_registered():
     from uavrl.tasks import tasks
 
     registered = {i for i in gym.registry if i.startswith("uavrl/")}
-    assert registered == set(uavrl.ENV_IDS) | {f"uavrl/{t}" for t in tasks()}
+    assert registered == set(uavrl.ENV_IDS) | {f"uavrl/{t}" for t in tasks()} | {uavrl.PER_UAV_ENV_ID}
 
 
 def test_registration_is_idempotent():

@@ -16,6 +16,8 @@ ENV_IDS = {
     "uavrl/UAVBS-Rich-v0": {"observation": "rich"},
     "uavrl/UAVBS-Urban-v0": {"preset": "urban"},
 }
+PER_UAV_ENV_ID = "uavrl/UAVBS-PerUAV-v0"
+"""One UAV, ``Discrete(7)`` actions, the others hovering (:class:`uavrl.envs.per_uav.PerUAVEnv`)."""
 
 
 def register_envs() -> None:
@@ -25,6 +27,8 @@ def register_envs() -> None:
     for env_id, kwargs in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="uavrl.envs.gym_env:UAVBSEnv", kwargs=dict(kwargs))
+    if PER_UAV_ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=PER_UAV_ENV_ID, entry_point="uavrl.envs.per_uav:PerUAVEnv")
     from uavrl.tasks import register_gym_ids
 
     register_gym_ids()  # uavrl/<task id>, e.g. gym.make("uavrl/paper-voice-v1")
@@ -32,4 +36,4 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["Config", "ConfigError", "ENV_IDS", "UavrlError", "preset", "register_envs"]
+__all__ = ["Config", "ConfigError", "ENV_IDS", "PER_UAV_ENV_ID", "UavrlError", "preset", "register_envs"]

@@ -17,4 +17,5 @@ exploration_fraction: 0.1
 exploration_initial_eps: 1.0
 exploration_final_eps: 0.05
 max_grad_norm: 10.0
-torch_threads: 1
+torch_threads: 1   # torch.set_num_threads; `uavrl train --torch-threads N` sets it when not given here
+device: cpu        # cpu, cuda, cuda:K or auto; `uavrl train --device` sets it when not given here

@@ -14,4 +14,5 @@ clip_range: 0.2
 ent_coef: 0.0
 vf_coef: 0.5
 max_grad_norm: 0.5
-torch_threads: 1
+torch_threads: 1   # torch.set_num_threads; `uavrl train --torch-threads N` sets it when not given here
+device: cpu        # cpu, cuda, cuda:K or auto; `uavrl train --device` sets it when not given here
