@@ -11,17 +11,36 @@ scikit-learn's threshold bounds a subcluster's RMS radius, not its extent, so a 
 enclosing circle can be wider than a UAV can reach; such clusters are reported
 (:func:`oversized_clusters`) and, when asked, split (:func:`split_oversized_clusters`; with a
 count as well, the splitting comes after, so it can add UAVs beyond the count).
+
+Both run scikit-learn's OpenMP code (BIRCH's nearest-subcluster search, k-means' Lloyd loop) on
+one thread (:func:`single_threaded`). GNU OpenMP keeps its worker pool alive after a parallel
+region and is not fork-safe: a process forked after a multi-threaded region inherits the pool's
+state but not its threads, and its next parallel region waits forever at a barrier (gymnasium's
+``AsyncVectorEnv`` with the default fork context hung that way in every child's constructor).
+A one-thread region starts no pool, so none is alive across a fork, and a child that inherits
+someone else's pool does not wait on it. The clusterings are of at most a few thousand points;
+threads bought nothing.
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 from numpy.typing import NDArray
 from sklearn.cluster import Birch, KMeans
+from threadpoolctl import threadpool_limits
 
 from uavrl.geometry import minimal_enclosing_circle
+
+
+@contextmanager
+def single_threaded() -> Iterator[None]:
+    """Run the enclosed scikit-learn calls with one OpenMP thread (no pool to survive a fork)."""
+    with threadpool_limits(limits=1, user_api="openmp"):
+        yield
 
 
 def relabel_in_order(labels: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -50,7 +69,7 @@ def birch_fit(
         return np.empty(0, dtype=np.int64), threshold_m
     if len(points_xy_m) == 1:
         return np.zeros(1, dtype=np.int64), threshold_m
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), single_threaded():
         warnings.simplefilter("ignore")  # ConvergenceWarning for coincident points
         if n_clusters is None:
             model = Birch(threshold=threshold_m, branching_factor=branching_factor, n_clusters=None)
@@ -103,7 +122,8 @@ def split_oversized_clusters(
             continue
         if minimal_enclosing_circle(points_xy_m[members])[2] <= reach_m:
             continue
-        halves = KMeans(n_clusters=2, n_init=10, random_state=0).fit_predict(points_xy_m[members])
+        with single_threaded():
+            halves = KMeans(n_clusters=2, n_init=10, random_state=0).fit_predict(points_xy_m[members])
         labels[members[halves == 1]] = next_label
         queue += [c, next_label]
         next_label += 1
