@@ -1,0 +1,162 @@
+"""The batched simulator equals B independent simulators step for step; its vector and SB3 faces."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uavrl.batched import BatchedSimulator, rich_features
+from uavrl.config import preset
+from uavrl.errors import ConfigError
+from uavrl.observation import observe
+from uavrl.simulator import Simulator
+
+B = 3
+
+
+@pytest.fixture(scope="module")
+def quick_config():
+    """120 UEs, a 9-step battery (episodes end often), random starts (the generators matter)."""
+    return preset("paper").with_overrides(
+        {"users.n_users": 120, "uav.battery_steps": 9, "uav.start_mode": "random"}
+    )
+
+
+def assert_lockstep(batch: BatchedSimulator, sims: list[Simulator], steps: int, seed: int) -> int:
+    """Step ``batch`` and ``sims`` with the same actions; every output equal. Returns episodes ended."""
+    rng = np.random.default_rng(seed)
+    obs = batch.reset(seed=seed)
+    for b, sim in enumerate(sims):
+        sim.reset(seed=seed + b)
+        n = sim.n_uavs
+        np.testing.assert_array_equal(obs[b, :n], observe(sim, "position"))
+        assert not obs[b, n:].any()  # padding
+    ended = 0
+    for _ in range(steps):
+        actions = rng.integers(0, 7, (batch.n_envs, batch.n_uavs))
+        res = batch.step(actions)
+        obs = batch.observations()
+        for b, sim in enumerate(sims):
+            n = sim.n_uavs
+            one = sim.step(actions[b, :n])
+            np.testing.assert_array_equal(res.rewards[b, :n], one.rewards)
+            assert res.system_rewards[b] == one.system_reward
+            assert res.terminated[b] == one.terminated and res.truncated[b] == one.truncated
+            assert res.coverage[b] == sim.stats.coverage
+            if one.terminated or one.truncated:
+                ended += 1
+                stats = sim.stats
+                np.testing.assert_array_equal(res.final_positions[b, :n], sim.positions)
+                np.testing.assert_array_equal(res.final_served[b, :n], sim.served)
+                np.testing.assert_array_equal(res.final_uav_returns[b, :n], stats.uav_returns)
+                assert res.episode_steps[b] == stats.steps
+                assert res.episode_returns[b] == pytest.approx(stats.system_return, rel=0, abs=0)
+                sim.reset()  # the independent simulator restarts by hand; the batch did it itself
+            np.testing.assert_array_equal(obs[b, :n], observe(sim, "position"))
+            np.testing.assert_array_equal(batch.simulators[b].positions, sim.positions)
+            np.testing.assert_array_equal(batch.simulators[b].served, sim.served)
+    return ended
+
+
+def test_copies_equal_independent_simulators_step_for_step(quick_config):
+    batch = BatchedSimulator.copies(B, quick_config)
+    assert batch.shares_model
+    sims = [Simulator(quick_config, 0, record_trajectory=False) for _ in range(B)]
+    ended = assert_lockstep(batch, sims, steps=30, seed=7)
+    assert ended >= B * 3  # the auto-reset was exercised in every deployment
+
+
+def test_different_layouts_padded_equal_independent_simulators(quick_config):
+    seeds = [0, 1, 2]
+    batch = BatchedSimulator.layouts(seeds, quick_config)
+    sims = [Simulator(quick_config, s, record_trajectory=False) for s in seeds]
+    counts = [s.n_uavs for s in sims]
+    assert batch.n_uavs == max(counts)
+    np.testing.assert_array_equal(batch.mask.sum(axis=1), counts)
+    assert_lockstep(batch, sims, steps=20, seed=3)
+
+
+def test_fixed_start_copies_restart_where_the_paper_starts():
+    cfg = preset("paper").with_overrides({"users.n_users": 120, "uav.battery_steps": 4})
+    batch = BatchedSimulator.copies(2, cfg)
+    batch.reset(seed=0)
+    start = batch.simulators[0].fixed_start
+    for _ in range(4):
+        res = batch.step(np.random.default_rng(0).integers(0, 7, (2, batch.n_uavs)))
+    assert res.done.all()
+    for sim in batch.simulators:
+        np.testing.assert_array_equal(sim.positions, start)
+
+
+def test_bad_actions_are_refused_naming_the_field(quick_config):
+    batch = BatchedSimulator.copies(2, quick_config)
+    batch.reset(seed=0)
+    with pytest.raises(ConfigError, match="actions"):
+        batch.step(np.full((2, batch.n_uavs), 7))
+    with pytest.raises(ConfigError, match="actions"):
+        batch.step(np.zeros((3, batch.n_uavs), dtype=np.int64))
+
+
+def test_rich_features_are_the_observation_modules(quick_config):
+    sim = Simulator(quick_config, 0, record_trajectory=False)
+    sim.reset(seed=0)
+    sim.step(np.random.default_rng(0).integers(0, 7, sim.n_uavs))
+    got = rich_features(sim, sim.positions, sim.served, sim.associated, sim.battery)
+    np.testing.assert_array_equal(got, observe(sim, "rich"))
+
+
+def test_vector_env_matches_the_joint_env(quick_config):
+    from gymnasium.vector import AutoresetMode
+
+    from uavrl.envs.gym_env import UAVBSEnv
+    from uavrl.envs.vector_env import UAVBSVectorEnv
+
+    envs = UAVBSVectorEnv(num_envs=2, config=quick_config, observation="rich")
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    singles = [UAVBSEnv(config=quick_config, observation="rich") for _ in range(2)]
+    obs, _ = envs.reset(seed=5)
+    assert obs.shape == envs.observation_space.shape
+    for b, env in enumerate(singles):
+        o, _ = env.reset(seed=5 + b)
+        np.testing.assert_allclose(obs[b], o)
+    rng = np.random.default_rng(0)
+    finals = 0
+    for _ in range(12):
+        actions = rng.integers(0, 7, envs.action_space.shape)
+        obs, reward, term, trunc, info = envs.step(actions)
+        assert envs.observation_space.contains(obs)
+        for b, env in enumerate(singles):
+            o, r, te, tr, _ = env.step(actions[b])
+            assert reward[b] == r and term[b] == te and trunc[b] == tr
+            if te or tr:
+                finals += 1
+                assert info["_final_obs"][b]
+                np.testing.assert_allclose(info["final_obs"][b], o)
+                assert info["episode"]["l"][b] == env.sim.stats.steps
+                o, _ = env.reset()
+            np.testing.assert_allclose(obs[b], o)
+    assert finals >= 2
+
+
+def test_sb3_face_over_b_times_n_uavs_trains(quick_config):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from uavrl.envs.sb3_batched import BatchedUAVVecEnv
+
+    batch = BatchedSimulator.layouts([0, 1], quick_config)
+    venv = BatchedUAVVecEnv(batch)
+    assert venv.num_envs == int(batch.mask.sum())
+    venv.seed(0)
+    obs = venv.reset()
+    assert obs.shape == (venv.num_envs, 3)
+    dones_seen = 0
+    for _ in range(9):
+        obs, rewards, dones, infos = venv.step(np.zeros(venv.num_envs, dtype=np.int64))
+        dones_seen += int(dones.sum())
+    assert dones_seen == venv.num_envs  # the 9-step battery ends every deployment's episode once
+    assert sum("uavrl_episode" in i for i in infos) == 2
+    assert all("terminal_observation" in i for i in infos)
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=52, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=2 * 8 * venv.num_envs)
+    assert model.num_timesteps >= 2 * 8 * venv.num_envs

@@ -1,0 +1,419 @@
+"""Many deployments per call: B simulators stepped by one compiled call, the B axis over the cores.
+
+A :class:`BatchedSimulator` holds B :class:`~uavrl.simulator.Simulator` objects on the fast
+backend (copies of one deployment sharing one :class:`~uavrl.fastnet.FastModel` and its power
+table, or different layouts) and steps them all with :func:`step_batch`: a numba ``prange`` over
+B around the per-deployment kernel :func:`uavrl.fastnet.episode_step` (moves, collisions,
+network, reward, the episode rules of :mod:`uavrl.episode`). Nothing of the model is written a
+second time, so deployment b of the batch steps exactly as a lone simulator would.
+
+Per-deployment auto-reset (gymnasium's "same step" convention): when deployment b's episode
+ends (terminated or truncated) inside a batched step, the kernel records its final positions and
+returns, and restarts it from its next start (the fixed start, or the next draw of that
+simulator's generator, drawn ahead in Python), so the observation returned for b is the first of
+its next episode.
+
+Different layouts are padded only at the faces: the kernel steps every deployment with its own
+N and T; actions, rewards and observations travel as (B, N_max, ...) arrays, and ``mask``
+(B, N_max) tells the real UAVs.
+
+Threads: ``numba.set_num_threads`` sets how many cores share the B axis. Unless
+``NUMBA_THREADING_LAYER`` says otherwise, importing this module selects numba's ``workqueue``
+threading layer (before the first parallel call; the choice is the process's): it is fork-safe,
+where GNU OpenMP (numba's default on Linux) stops any forked child that runs a parallel kernel,
+and on a loaded machine it was several times faster than OpenMP, whose waiting threads spin
+(``uavrl bench`` times the batched step). It is not thread-safe: step batches from one Python
+thread at a time.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numba.typed import List
+from numpy.typing import NDArray
+
+from uavrl import episode, fastnet
+from uavrl.config import Config
+from uavrl.deployment import Deployment
+from uavrl.errors import ConfigError
+from uavrl.fastnet import FastBackend
+from uavrl.observation import FEATURES, check_mode, observe
+from uavrl.scenario import Scenario
+from uavrl.simulator import N_ACTIONS, Simulator
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
+
+# Columns of the per-deployment outcome ``out`` (B, N_OUT) of step_batch: the step's r_sys and
+# end flags, and the episode's totals after the step (before an auto-reset).
+OUT_R_SYS = 0
+OUT_TERMINATED = 1
+OUT_TRUNCATED = 2
+OUT_STEPS = 3
+OUT_SYSTEM_RETURN = 4
+OUT_COVERAGE = 5
+OUT_BEST_COVERAGE = 6
+OUT_BATTERY = 7
+N_OUT = 8
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def step_batch(
+    models,
+    model_of,
+    positions,
+    power,
+    dist2,
+    ints,
+    floats,
+    actions,
+    starts,
+    battery_steps,
+    auto_reset,
+    scale,
+    rewards,
+    final_positions,
+    final_returns,
+    final_counts,
+    obs,
+    out,
+):
+    """One joint step of every deployment b (in parallel over b), with per-deployment auto-reset.
+
+    ``models`` (typed list) and ``model_of`` (B,): deployment b's model is ``models[model_of[b]]``.
+    ``positions``, ``power``, ``dist2``, ``ints``, ``floats`` (typed lists, one array per b): the
+    fast backend's state of each deployment (see :class:`uavrl.fastnet.FastState`).
+    ``actions`` (B, N_max) int64, validated by the caller; ``starts`` (B, N_max, 3) the next
+    episode's start of each b; ``battery_steps`` (B,); ``auto_reset``: restart ended episodes.
+    ``scale`` (B, 3): node -> position observation. Written: ``rewards`` (B, N_max) r_n of the
+    step; ``final_positions`` (B, N_max, 3), ``final_returns`` (B, N_max) and ``final_counts``
+    (B, 2, N_max: served, associated) of the b whose episode ended; ``obs`` (B, N_max, 3) the position observation after the step (after the
+    reset where one happened); ``out`` (B, N_OUT).
+    """
+    n_env = model_of.shape[0]
+    for b in numba.prange(n_env):
+        model = models[model_of[b]]
+        pos = positions[b]
+        fl = floats[b]
+        n = pos.shape[0]
+        r_sys = fastnet.episode_step(model, pos, power[b], dist2[b], actions[b, :n], ints[b], fl)
+        acc = fl[2 * n :]
+        for k in range(n):
+            rewards[b, k] = fl[k]
+        terminated = acc[episode.ACC_TERMINATED] != 0.0
+        truncated = acc[episode.ACC_TRUNCATED] != 0.0
+        out[b, OUT_R_SYS] = r_sys
+        out[b, OUT_TERMINATED] = 1.0 if terminated else 0.0
+        out[b, OUT_TRUNCATED] = 1.0 if truncated else 0.0
+        out[b, OUT_STEPS] = acc[episode.ACC_STEPS]
+        out[b, OUT_SYSTEM_RETURN] = acc[episode.ACC_SYSTEM_RETURN]
+        out[b, OUT_COVERAGE] = acc[episode.ACC_COVERAGE]
+        out[b, OUT_BEST_COVERAGE] = acc[episode.ACC_BEST_COVERAGE]
+        out[b, OUT_BATTERY] = acc[episode.ACC_BATTERY]
+        if auto_reset and (terminated or truncated):
+            counts = ints[b]
+            for k in range(n):
+                final_returns[b, k] = fl[n + k]
+                final_counts[b, 0, k] = counts[1, k]
+                final_counts[b, 1, k] = counts[2, k]
+                for j in range(3):
+                    final_positions[b, k, j] = pos[k, j]
+                    pos[k, j] = starts[b, k, j]
+            episode.begin(acc, fl[n : 2 * n], battery_steps[b])
+            fastnet.episode_place(model, pos, power[b], dist2[b], ints[b], fl)
+        for k in range(n):
+            for j in range(3):
+                obs[b, k, j] = pos[k, j] * scale[b, j]
+
+
+@dataclass(frozen=True)
+class BatchStep:
+    """What one batched step returns (arrays owned by the caller).
+
+    Attributes:
+        rewards: (B, N_max) r_n of the step (0 for padding).
+        system_rewards: (B,) r_sys.
+        terminated: (B,) every discovered UE of deployment b served.
+        truncated: (B,) deployment b's battery spent without success.
+        episode_steps: (B,) steps of b's episode so far (of the episode that ended, where one did).
+        episode_returns: (B,) its sum of r_sys.
+        coverage: (B,) fraction of b's discovered UEs served after the step.
+        best_coverage: (B,) the largest coverage of b's episode.
+        final_positions: (B, N_max, 3) where b's episode ended, the UAVs' last nodes (valid where
+            ``terminated | truncated``; with auto-reset the simulators have restarted).
+        final_uav_returns: (B, N_max) the ended episodes' per-UAV returns (same validity).
+        final_served: (B, N_max) M_n at the ended episodes' last step (same validity).
+        final_associated: (B, N_max) the UAVs' loads there (same validity).
+        battery: (B,) battery left after the step (of the episode that ended, where one did).
+    """
+
+    rewards: NDArray[np.float64]
+    system_rewards: NDArray[np.float64]
+    terminated: NDArray[np.bool_]
+    truncated: NDArray[np.bool_]
+    episode_steps: NDArray[np.int64]
+    episode_returns: NDArray[np.float64]
+    coverage: NDArray[np.float64]
+    best_coverage: NDArray[np.float64]
+    final_positions: NDArray[np.int64]
+    final_uav_returns: NDArray[np.float64]
+    final_served: NDArray[np.int64]
+    final_associated: NDArray[np.int64]
+    battery: NDArray[np.int64]
+
+    @property
+    def done(self) -> NDArray[np.bool_]:
+        """(B,) deployment b's episode ended at this step."""
+        return self.terminated | self.truncated
+
+
+class BatchedSimulator:
+    """B deployments stepped in one compiled call.
+
+    Args:
+        simulators: the B simulators (fast backend); they belong to the batch from now on (step
+            them through it, not one by one).
+        auto_reset: restart a deployment whose episode ended within the same step (otherwise
+            :meth:`reset` restarts all of them).
+
+    Build with :meth:`copies` (one deployment, B copies sharing its model) or :meth:`layouts`
+    (one deployment per scenario seed).
+    """
+
+    def __init__(self, simulators: Sequence[Simulator], auto_reset: bool = True) -> None:
+        if len(simulators) == 0:
+            raise ConfigError("n_envs", 0, "at least 1")
+        for b, sim in enumerate(simulators):
+            if not isinstance(sim.backend, FastBackend):
+                raise ConfigError(f"simulators[{b}].backend", sim.backend.name, "'fast'")
+        self.simulators = list(simulators)
+        self.auto_reset = bool(auto_reset)
+        b_count = len(simulators)
+        self.n_uavs_each = np.array([s.n_uavs for s in simulators], dtype=np.int64)
+        self.n_uavs = int(self.n_uavs_each.max())
+        self.mask = np.arange(self.n_uavs)[None, :] < self.n_uavs_each[:, None]
+        models: list[fastnet.FastModel] = []
+        model_of = np.zeros(b_count, dtype=np.int64)
+        for b, sim in enumerate(simulators):
+            model = sim.backend.model
+            for i, known in enumerate(models):
+                if known is model:
+                    model_of[b] = i
+                    break
+            else:
+                model_of[b] = len(models)
+                models.append(model)
+        self._models = List(models)
+        self._model_of = model_of
+        states = [sim.backend.state for sim in simulators]
+        self._positions = List([s.positions for s in states])
+        self._power = List([s.power for s in states])
+        self._dist2 = List([s.dist2 for s in states])
+        self._ints = List([s.ints for s in states])
+        self._floats = List([s.floats for s in states])
+        n = self.n_uavs
+        self._starts = np.zeros((b_count, n, 3), dtype=np.int64)
+        self._battery = np.array([s.config.uav.battery_steps for s in simulators], dtype=np.float64)
+        self._scale = np.stack([np.asarray(s.grid.unit_scale, dtype=np.float64) for s in simulators])
+        self._rewards = np.zeros((b_count, n))
+        self._final_positions = np.zeros((b_count, n, 3), dtype=np.int64)
+        self._final_returns = np.zeros((b_count, n))
+        self._final_counts = np.zeros((b_count, 2, n), dtype=np.int64)
+        self._obs = np.zeros((b_count, n, 3), dtype=np.float32)
+        self._out = np.zeros((b_count, N_OUT))
+        self._random_start = np.array([s.config.uav.start_mode != "fixed" for s in simulators])
+        self._started = False
+        self._step = fastnet.entry_point(step_batch, *self._kernel_args(np.zeros((b_count, n), np.int64)))
+
+    def _kernel_args(self, actions: NDArray[np.int64]) -> tuple:
+        return (
+            self._models,
+            self._model_of,
+            self._positions,
+            self._power,
+            self._dist2,
+            self._ints,
+            self._floats,
+            actions,
+            self._starts,
+            self._battery,
+            self.auto_reset,
+            self._scale,
+            self._rewards,
+            self._final_positions,
+            self._final_returns,
+            self._final_counts,
+            self._obs,
+            self._out,
+        )
+
+    # -- construction -------------------------------------------------------------------------
+    @classmethod
+    def copies(
+        cls,
+        n_envs: int,
+        config: Config | None = None,
+        scenario_seed: int = 0,
+        scenario: Scenario | None = None,
+        deployment: Deployment | None = None,
+        auto_reset: bool = True,
+    ) -> BatchedSimulator:
+        """``n_envs`` copies of one deployment; one model (power table) is shared by all."""
+        if int(n_envs) < 1:
+            raise ConfigError("n_envs", n_envs, "an integer >= 1")
+        first = Simulator(config, scenario_seed, scenario, record_trajectory=False, deployment=deployment)
+        model = first.backend.model
+
+        def shared(dep, grid, masks):
+            return FastBackend(dep, grid, masks, model=model)
+
+        sims = [first] + [
+            Simulator(deployment=first.deployment, backend=shared, record_trajectory=False)
+            for _ in range(int(n_envs) - 1)
+        ]
+        return cls(sims, auto_reset=auto_reset)
+
+    @classmethod
+    def layouts(
+        cls, scenario_seeds: Sequence[int], config: Config | None = None, auto_reset: bool = True
+    ) -> BatchedSimulator:
+        """One deployment per UE seed of ``config`` (different layouts, padded to the largest N)."""
+        if len(scenario_seeds) == 0:
+            raise ConfigError("scenario_seeds", list(scenario_seeds), "at least one seed")
+        sims = [Simulator(config, int(s), record_trajectory=False) for s in scenario_seeds]
+        return cls(sims, auto_reset=auto_reset)
+
+    # -- properties ---------------------------------------------------------------------------
+    @property
+    def n_envs(self) -> int:
+        """B, the number of deployments."""
+        return len(self.simulators)
+
+    @property
+    def shares_model(self) -> bool:
+        """Whether every deployment shares one model (copies of one deployment)."""
+        return len(self._models) == 1
+
+    # -- episode ------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
+        """Start every deployment's episode; ``seed`` seeds deployment b's generator with seed + b.
+
+        Returns the (B, N_max, 3) position observations (see :mod:`uavrl.observation`).
+        """
+        for b, sim in enumerate(self.simulators):
+            sim.reset(seed=None if seed is None else int(seed) + b)
+            self._draw_next_start(b)
+            n = sim.n_uavs
+            self._obs[b, :n] = sim.positions * self._scale[b]
+        self._started = True
+        return self._obs.copy()
+
+    def _draw_next_start(self, b: int) -> None:
+        sim = self.simulators[b]
+        self._starts[b, : sim.n_uavs] = sim.episode_start(sim.rng)
+
+    def check_actions(self, actions: NDArray) -> NDArray[np.int64]:
+        """``actions`` as a (B, N_max) int64 array; ConfigError if a real UAV's action is not 0..6."""
+        a = np.asarray(actions)
+        shape = (self.n_envs, self.n_uavs)
+        if a.shape != shape or not np.issubdtype(a.dtype, np.integer):
+            raise ConfigError("actions", f"shape {a.shape} dtype {a.dtype}", f"integers of shape {shape}")
+        a = np.ascontiguousarray(a, dtype=np.int64)
+        real = a[self.mask]
+        if real.size and (real.min() < 0 or real.max() >= N_ACTIONS):
+            bad = real[(real < 0) | (real >= N_ACTIONS)]
+            raise ConfigError("actions", bad[:5].tolist(), f"integers in 0..{N_ACTIONS - 1}")
+        return a
+
+    def step(self, actions: NDArray) -> BatchStep:
+        """One joint step of every deployment; (B, N_max) actions (padding is ignored)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = self.check_actions(actions)
+        if not self.auto_reset and self._out[:, OUT_TERMINATED:OUT_STEPS].any():
+            raise RuntimeError("an episode has ended: call reset() (or build with auto_reset=True)")
+        self._step(*self._kernel_args(a))
+        out = self._out
+        terminated = out[:, OUT_TERMINATED] != 0.0
+        truncated = out[:, OUT_TRUNCATED] != 0.0
+        done = terminated | truncated
+        if self.auto_reset:
+            for b in np.flatnonzero(done & self._random_start):
+                self._draw_next_start(int(b))
+        return BatchStep(
+            rewards=self._rewards.copy(),
+            system_rewards=out[:, OUT_R_SYS].copy(),
+            terminated=terminated,
+            truncated=truncated,
+            episode_steps=out[:, OUT_STEPS].astype(np.int64),
+            episode_returns=out[:, OUT_SYSTEM_RETURN].copy(),
+            coverage=out[:, OUT_COVERAGE].copy(),
+            best_coverage=out[:, OUT_BEST_COVERAGE].copy(),
+            final_positions=self._final_positions.copy(),
+            final_uav_returns=self._final_returns.copy(),
+            final_served=self._final_counts[:, 0].copy(),
+            final_associated=self._final_counts[:, 1].copy(),
+            battery=out[:, OUT_BATTERY].astype(np.int64),
+        )
+
+    # -- observations -------------------------------------------------------------------------
+    def observations(self, mode: str = "position") -> NDArray[np.float32]:
+        """(B, N_max, F) observations now (zeros for padding); ``position`` comes from the kernel."""
+        if check_mode(mode) == "position":
+            return self._obs.copy()
+        obs = np.zeros((self.n_envs, self.n_uavs, FEATURES[mode]), dtype=np.float32)
+        for b, sim in enumerate(self.simulators):
+            obs[b, : sim.n_uavs] = observe(sim, mode)
+        return obs
+
+    def final_observations(self, step: BatchStep, mode: str = "position") -> NDArray[np.float32]:
+        """(B, N_max, F) the last observation of every episode that ended at ``step``.
+
+        Rows of deployments whose episode did not end are zeros; the features are those of
+        :func:`uavrl.observation.observe` at the ended episode's last step.
+        """
+        obs = np.zeros((self.n_envs, self.n_uavs, FEATURES[check_mode(mode)]), dtype=np.float32)
+        for b in np.flatnonzero(step.done):
+            n = int(self.n_uavs_each[b])
+            pos = step.final_positions[b, :n]
+            if mode == "position":
+                obs[b, :n] = pos * self._scale[b]
+            else:
+                obs[b, :n] = rich_features(
+                    self.simulators[b],
+                    pos,
+                    step.final_served[b, :n],
+                    step.final_associated[b, :n],
+                    int(step.battery[b]),
+                )
+        return obs
+
+
+def rich_features(
+    sim: Simulator,
+    pos: NDArray[np.int64],
+    served: NDArray[np.int64],
+    associated: NDArray[np.int64],
+    battery: int,
+) -> NDArray[np.float32]:
+    """The ``rich`` observation of :mod:`uavrl.observation` for given nodes, counts and battery."""
+    g, dep = sim.grid, sim.deployment
+    xy = pos[:, :2] * g.cell_m
+    radius = np.maximum(dep.area_radius_m, g.cell_m)
+    n = len(pos)
+    feats = np.column_stack(
+        [
+            pos * g.unit_scale,
+            (xy - dep.area_xy_m) / radius[:, None],
+            served / dep.m_total,
+            associated / dep.m_total,
+            np.full(n, battery / sim.config.uav.battery_steps),
+            np.full(n, served.sum() / sim.n_targets),
+        ]
+    )
+    return np.clip(feats, -1.0, 1.0).astype(np.float32)
