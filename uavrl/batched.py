@@ -92,8 +92,8 @@ def step_batch(
     episode's start of each b; ``battery_steps`` (B,); ``auto_reset``: restart ended episodes.
     ``scale`` (B, 3): node -> position observation. Written: ``rewards`` (B, N_max) r_n of the
     step; ``final_positions`` (B, N_max, 3), ``final_returns`` (B, N_max) and ``final_counts``
-    (B, 2, N_max: served, associated) of the b whose episode ended; ``obs`` (B, N_max, 3) the position observation after the step (after the
-    reset where one happened); ``out`` (B, N_OUT).
+    (B, 2, N_max: served, associated) of the b whose episode ended; ``obs`` (B, N_max, 3) the
+    position observation after the step (after the reset where one happened); ``out`` (B, N_OUT).
     """
     n_env = model_of.shape[0]
     for b in numba.prange(n_env):

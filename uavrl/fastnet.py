@@ -591,6 +591,8 @@ class FastBackend(NetworkBackend):
     Args:
         deployment, grid, masks: what the simulator plans.
         table_budget_bytes: largest power table built (0: always compute rows from the formula).
+        model: the static model of this same deployment, shared instead of built (copies of one
+            deployment in a batch share its power table).
     """
 
     name = "fast"
@@ -601,10 +603,13 @@ class FastBackend(NetworkBackend):
         grid: FlightGrid,
         masks: AreaMasks,
         table_budget_bytes: int = TABLE_BUDGET_BYTES,
+        model: FastModel | None = None,
     ) -> None:
         n, t = deployment.n_uavs, deployment.n_targets
         self._grid = grid
-        self.model = build_fast_model(deployment, grid, masks, table_budget_bytes)
+        if model is None:
+            model = build_fast_model(deployment, grid, masks, table_budget_bytes)
+        self.model = model
         self.tbs_users = build_tbs_users_model(deployment)
         self._tbs_users_of: Deployment | None = None  # a changed world whose model is not built yet
         ints, floats = packed_buffers(n)
