@@ -39,7 +39,7 @@ from uavrl.grid import AreaMasks, FlightGrid
 if TYPE_CHECKING:
     from uavrl.world import WorldChange
 
-BACKENDS = ("fast", "reference")
+BACKENDS = ("fast", "reference", "spatial")
 
 
 def read_only(array: np.ndarray) -> np.ndarray:
@@ -123,9 +123,20 @@ BackendFactory = Callable[[Deployment, FlightGrid, AreaMasks], NetworkBackend]
 def make_backend(
     backend: str | BackendFactory, deployment: Deployment, grid: FlightGrid, masks: AreaMasks
 ) -> NetworkBackend:
-    """The backend named ``backend`` (``"fast"`` or ``"reference"``), or built by a factory."""
+    """The backend named ``backend`` (``"fast"``, ``"reference"``, ``"spatial"``), or built by a factory.
+
+    The interference cutoff (``channel.interference_range_m``) is the spatial backend's alone;
+    the others refuse a config that sets it rather than ignore it.
+    """
     if callable(backend):
         return backend(deployment, grid, masks)
+    cutoff = deployment.scenario.config.channel.interference_range_m
+    if cutoff is not None and backend != "spatial":
+        raise ConfigError("channel.interference_range_m", cutoff, "null unless backend is 'spatial'")
+    if backend == "spatial":
+        from uavrl.spatial import SpatialBackend
+
+        return SpatialBackend(deployment, grid, masks)
     if backend == "fast":
         from uavrl.fastnet import FastBackend
 

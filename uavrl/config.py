@@ -172,6 +172,12 @@ class ChannelConfig:
         "interfere: every UAV interferes at every UE; silent: not beyond d_thruav of the UE",
     )
     min_distance_m: float = _f(1.0, POSITIVE, "distances are floored here (far-field guard)")
+    interference_range_m: float | None = _f(
+        None,
+        Number(0.0, low_open=True, optional=True),
+        "interference cutoff: UAVs farther (horizontally) from a UE do not interfere there; "
+        "backend 'spatial' only, >= uav.coverage_m; null: every UAV interferes (the paper)",
+    )
 
 
 @dataclass(frozen=True)

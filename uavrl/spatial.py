@@ -1,0 +1,430 @@
+"""A step that scales with density: a spatial index and interference kept incrementally.
+
+:class:`SpatialBackend` is a third :class:`~uavrl.backend.NetworkBackend` (``backend="spatial"``)
+for large deployments. Where the fast backend keeps every UAV's power at every target (N x T)
+and sums N powers per target at every step, this one keeps, per target,
+
+- ``total``: the power of every transmitter at it (the working TBSs' and the UAVs'), updated
+  when a UAV moves by subtracting its power from its old node and adding it from its new one;
+- ``signal`` and ``in_range``: its serving UAV's power and whether it lies within d_thruav,
+  refreshed only for the targets of UAVs that moved (a UAV's targets are its cluster's: an index
+  by owner);
+
+and decides served as ``signal / (total - signal + noise) >= gamma(load)``. A step costs the
+moved UAVs' power updates plus one pass over the targets, not N powers per target.
+
+Exactness. Without a cutoff the interference is the exact sum; incremental updates drift by
+rounding only, and wherever a target's SINR lies within a relative 1e-6 of its threshold the
+interference is summed afresh from every UAV in the fast path's order, so the served decision is
+the fast path's (tests compare served counts with the reference exactly). ``total`` is rebuilt
+from scratch at every episode start and every :data:`REBUILD_EVERY` steps.
+
+The cutoff. With ``channel.interference_range_m = R`` (off by default: the paper's model), a
+UAV interferes only at targets within horizontal distance R of it; far UAVs' interference, which
+falls under the noise, is dropped. The spatial index (targets bucketed in square cells of side R,
+sorted by cell) then finds the targets a moved UAV touches in the 3 x 3 cells around its node,
+so a step costs O(moved UAVs x targets within R + targets). R must be at least d_thruav (the
+serving link is never cut). ``uavrl bench`` reports the SINR and served-count error it costs.
+
+Targets are held in the index's order (sorted by cell, then node), which also keeps the
+power-table gathers of one UAV close in memory; results are per UAV, so the order never shows.
+Association must be the paper's (by cluster); the "nearest" ablation needs every UAV per target.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from uavrl import episode, fastnet
+from uavrl.backend import NetworkBackend, read_only
+from uavrl.deployment import Deployment
+from uavrl.errors import ConfigError
+from uavrl.fastnet import P_CELL, P_COVERAGE2, P_NOISE, P_UE_HEIGHT, P_USE_TABLE, FastModel
+from uavrl.grid import N_ACTIONS, AreaMasks, FlightGrid
+
+REBUILD_EVERY = 1000
+"""Steps between two rebuilds of the incremental interference from scratch."""
+
+NEAR_THRESHOLD = 1e-6
+"""Relative distance of SINR to its threshold below which the interference is summed afresh."""
+
+
+class SpatialIndex(NamedTuple):
+    """Targets in cell order, each UAV's targets, and the interference cutoff."""
+
+    order: NDArray[np.int64]  # (T,) deployment index of the target at each position
+    cell_start: NDArray[np.int64]  # (CX * CY + 1,) CSR: targets of cell c at cell_start[c]:[c+1]
+    n_cells: NDArray[np.int64]  # (2,) CX, CY
+    origin_m: NDArray[np.float64]  # (2,) lower corner of cell (0, 0)
+    owned_start: NDArray[np.int64]  # (N + 1,) CSR over owned: targets of UAV k
+    owned: NDArray[np.int64]  # (T,) target positions grouped by owner
+    params: NDArray[np.float64]  # (2,) cell side (m), cutoff R (m; inf: none)
+
+
+class SpatialState(NamedTuple):
+    """The mutable state (every per-target array in the index's order)."""
+
+    positions: NDArray[np.int64]  # (N, 3)
+    previous: NDArray[np.int64]  # (N, 3) nodes before the step
+    total: NDArray[np.float64]  # (T,) W, every transmitter's power at the target
+    signal: NDArray[np.float64]  # (T,) W, the serving UAV's power
+    in_range: NDArray[np.bool_]  # (T,) within d_thruav of the serving UAV
+    ints: NDArray[np.int64]  # (3, N) moved, served, associated
+    floats: NDArray[np.float64]  # (2 N + N_ACC,) rewards, uav_returns, accumulator
+    counter: NDArray[np.int64]  # (1,) steps since the last rebuild
+
+
+def build_index(model: FastModel, n_uavs: int, cell_m: float, cutoff_m: float) -> SpatialIndex:
+    """Bucket the targets of ``model`` in square cells of ``cell_m`` metres; sort them by cell."""
+    xy = model.targets_xy
+    origin = xy.min(axis=0) if len(xy) else np.zeros(2)
+    cells = np.floor((xy - origin) / cell_m).astype(np.int64)
+    n_cells = cells.max(axis=0) + 1 if len(xy) else np.ones(2, dtype=np.int64)
+    flat = cells[:, 0] * n_cells[1] + cells[:, 1]
+    order = np.lexsort((model.targets_ij[:, 1], model.targets_ij[:, 0], flat))
+    counts = np.bincount(flat, minlength=int(n_cells[0] * n_cells[1]))
+    owner = model.target_owner[order]
+    owned = np.argsort(owner, kind="stable")
+    return SpatialIndex(
+        order=order.astype(np.int64),
+        cell_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+        n_cells=n_cells.astype(np.int64),
+        origin_m=origin.astype(np.float64),
+        owned_start=np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n_uavs))]).astype(np.int64),
+        owned=owned.astype(np.int64),
+        params=np.array([cell_m, cutoff_m]),
+    )
+
+
+def cutoff_model(deployment: Deployment, grid: FlightGrid, masks: AreaMasks, cutoff_m: float) -> FastModel:
+    """The fast model with a power table only as wide as the cutoff (UEs on grid nodes).
+
+    With a cutoff R every power this backend evaluates is at a horizontal offset within R (the
+    serving link is within d_thruav <= R), so the table needs offsets up to R / cell only: a few
+    MB that stay in cache, whatever the size of the world.
+    """
+    model = fastnet.build_fast_model(deployment, grid, masks, table_budget_bytes=0)
+    node = model.targets_xy / grid.cell_m
+    if not np.all(np.abs(node - np.round(node)) < 1e-9):
+        return model  # UEs off the grid: the formula
+    reach = int(math.ceil(cutoff_m / grid.cell_m)) + 1
+    if 8 * grid.n_levels * (reach + 1) ** 2 > fastnet.TABLE_BUDGET_BYTES:
+        return fastnet.build_fast_model(deployment, grid, masks)  # a cutoff wider than the world
+    table = np.empty((grid.n_levels, reach + 1, reach + 1))
+    fastnet.fill_power_table(model, table)
+    params = model.params.copy()
+    params[P_USE_TABLE] = 1.0
+    return model._replace(params=params, power_table=table)
+
+
+def permuted_model(model: FastModel, order: NDArray[np.int64]) -> FastModel:
+    """``model`` with its targets in ``order``."""
+    return model._replace(
+        targets_xy=np.ascontiguousarray(model.targets_xy[order]),
+        targets_ij=np.ascontiguousarray(model.targets_ij[order]),
+        target_owner=np.ascontiguousarray(model.target_owner[order]),
+        tbs_interference_w=np.ascontiguousarray(model.tbs_interference_w[order]),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def power_at(model, ix, iy, iz, t):
+    """Power (W) of a UAV at node (ix, iy, iz) at target t (the fast path's value, bit for bit)."""
+    p = model.params
+    if p[P_USE_TABLE] != 0.0:
+        ij = model.targets_ij
+        return model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+    dx = model.targets_xy[t, 0] - ix * p[P_CELL]
+    dy = model.targets_xy[t, 1] - iy * p[P_CELL]
+    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    return fastnet.a2g_power_w(p, dx * dx + dy * dy + dz * dz, dz)
+
+
+@numba.njit(cache=True, nogil=True)
+def interferes(model, index, ix, iy, t):
+    """Whether a UAV at horizontal node (ix, iy) counts in target t's interference (the cutoff)."""
+    r = index.params[1]
+    if r == np.inf:
+        return True
+    dx = model.targets_xy[t, 0] - ix * model.params[P_CELL]
+    dy = model.targets_xy[t, 1] - iy * model.params[P_CELL]
+    return dx * dx + dy * dy <= r * r
+
+
+@numba.njit(cache=True, nogil=True)
+def add_power(model, index, ix, iy, iz, sign, total):
+    """Add ``sign`` x the power of a UAV at (ix, iy, iz) to ``total`` at every target it reaches."""
+    if index.params[1] == np.inf:
+        for t in range(total.shape[0]):
+            total[t] += sign * power_at(model, ix, iy, iz, t)
+        return
+    cell = index.params[0]
+    cx_n, cy_n = index.n_cells[0], index.n_cells[1]
+    cx = int(math.floor((ix * model.params[P_CELL] - index.origin_m[0]) / cell))
+    cy = int(math.floor((iy * model.params[P_CELL] - index.origin_m[1]) / cell))
+    for i in range(max(cx - 1, 0), min(cx + 2, cx_n)):
+        for j in range(max(cy - 1, 0), min(cy + 2, cy_n)):
+            c = i * cy_n + j
+            for t in range(index.cell_start[c], index.cell_start[c + 1]):
+                if interferes(model, index, ix, iy, t):
+                    total[t] += sign * power_at(model, ix, iy, iz, t)
+
+
+@numba.njit(cache=True, nogil=True)
+def refresh_owned(model, index, pos, k, signal, in_range):
+    """Signal and range of UAV k's targets at its node; returns its load (targets in range)."""
+    p = model.params
+    ix, iy, iz = pos[k, 0], pos[k, 1], pos[k, 2]
+    ux = ix * p[P_CELL]
+    uy = iy * p[P_CELL]
+    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    load = 0
+    for s in range(index.owned_start[k], index.owned_start[k + 1]):
+        t = index.owned[s]
+        dx = model.targets_xy[t, 0] - ux
+        dy = model.targets_xy[t, 1] - uy
+        inside = dx * dx + dy * dy + dz * dz <= p[P_COVERAGE2]
+        in_range[t] = inside
+        if inside:
+            signal[t] = power_at(model, ix, iy, iz, t)
+            load += 1
+        else:
+            signal[t] = 0.0  # not associated: its signal is never read
+    return load
+
+
+@numba.njit(cache=True, nogil=True)
+def fresh_interference(model, index, pos, t, o):
+    """Target t's interference (W) summed afresh: TBSs, then every other UAV within the cutoff."""
+    interference = model.tbs_interference_w[t]
+    for k in range(pos.shape[0]):
+        if k != o and interferes(model, index, pos[k, 0], pos[k, 1], t):
+            interference += power_at(model, pos[k, 0], pos[k, 1], pos[k, 2], t)
+    return interference
+
+
+@numba.njit(cache=True, nogil=True)
+def rebuild(model, index, state):
+    """Recompute ``total``, ``signal``, ``in_range`` and the loads from scratch."""
+    pos = state.positions
+    total = state.total
+    for t in range(total.shape[0]):
+        total[t] = model.tbs_interference_w[t]
+    associated = state.ints[2]
+    for k in range(pos.shape[0]):
+        add_power(model, index, pos[k, 0], pos[k, 1], pos[k, 2], 1.0, total)
+        associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
+    state.counter[0] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def evaluate_served(model, index, state):
+    """M_n and the paper's rewards from the kept sums; returns r_sys."""
+    pos = state.positions
+    n_uav = pos.shape[0]
+    served = state.ints[1]
+    associated = state.ints[2]
+    rewards = state.floats[:n_uav]
+    p = model.params
+    noise = p[P_NOISE]
+    gamma = np.empty(n_uav)
+    for n in range(n_uav):
+        served[n] = 0
+        gamma[n] = 2.0 ** (p[fastnet.P_RATE_THRESHOLD] * max(associated[n], 1) / p[fastnet.P_BANDWIDTH]) - 1.0
+    owner = model.target_owner
+    for t in range(state.total.shape[0]):
+        if not state.in_range[t]:
+            continue
+        o = owner[t]
+        sig = state.signal[t]
+        g = gamma[o]
+        sinr = sig / (state.total[t] - sig + noise)
+        if abs(sinr - g) <= NEAR_THRESHOLD * g:
+            sinr = sig / (fresh_interference(model, index, pos, t, o) + noise)
+        if sinr >= g:
+            served[o] += 1
+    r_sys = 0.0
+    for n in range(n_uav):  # the paper's reward, as fastnet.evaluate
+        if served[n] >= model.m_total[n]:
+            rewards[n] = 0.0
+        else:
+            rewards[n] = served[n] / model.m_total[n] - 1.0
+        r_sys += rewards[n]
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def spatial_place(model, index, state):
+    """Rebuild at ``state.positions``, evaluate and update the episode (no step); returns r_sys."""
+    n = state.positions.shape[0]
+    for k in range(n):
+        state.ints[0, k] = 1
+    rebuild(model, index, state)
+    r_sys = evaluate_served(model, index, state)
+    fl = state.floats
+    episode.record(state.total.shape[0], state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], False)
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def spatial_step(model, index, state, actions):
+    """One joint step: moves, the moved UAVs' power updates, evaluation, the episode rules.
+
+    Returns r_sys, or NaN (changing nothing) for invalid actions.
+    """
+    pos = state.positions
+    n = pos.shape[0]
+    if actions.shape[0] != n:
+        return np.nan
+    for a in actions:
+        if a < 0 or a >= N_ACTIONS:
+            return np.nan
+    prev = state.previous
+    for k in range(n):
+        for j in range(3):
+            prev[k, j] = pos[k, j]
+    moved = state.ints[0]
+    fastnet.apply_moves(model, pos, actions, moved)
+    state.counter[0] += 1
+    if state.counter[0] >= REBUILD_EVERY:
+        rebuild(model, index, state)
+    else:
+        associated = state.ints[2]
+        for k in range(n):
+            if moved[k]:
+                add_power(model, index, prev[k, 0], prev[k, 1], prev[k, 2], -1.0, state.total)
+                add_power(model, index, pos[k, 0], pos[k, 1], pos[k, 2], 1.0, state.total)
+                associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
+    r_sys = evaluate_served(model, index, state)
+    fl = state.floats
+    episode.record(state.total.shape[0], state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], True)
+    return r_sys
+
+
+class SpatialBackend(NetworkBackend):
+    """The spatial-index backend (see the module's docstring).
+
+    Args:
+        deployment, grid, masks: what the simulator plans.
+        interference_range_m: the cutoff R (m); default: ``channel.interference_range_m`` of the
+            deployment's config (None: the exact sum).
+    """
+
+    name = "spatial"
+
+    def __init__(
+        self,
+        deployment: Deployment,
+        grid: FlightGrid,
+        masks: AreaMasks,
+        interference_range_m: float | None = None,
+    ) -> None:
+        cfg = deployment.scenario.config
+        if deployment.association != "cluster":
+            raise ConfigError("association", deployment.association, "'cluster' for the spatial backend")
+        cutoff = (
+            interference_range_m if interference_range_m is not None else cfg.channel.interference_range_m
+        )
+        if cutoff is not None and cutoff < cfg.uav.coverage_m:
+            raise ConfigError(
+                "channel.interference_range_m", cutoff, f">= uav.coverage_m ({cfg.uav.coverage_m} m) or null"
+            )
+        self.interference_range_m = cutoff
+        n, t = deployment.n_uavs, deployment.n_targets
+        if cutoff is None:
+            base = fastnet.build_fast_model(deployment, grid, masks)
+        else:
+            base = cutoff_model(deployment, grid, masks, float(cutoff))
+        cell = float(cutoff) if cutoff is not None else float(cfg.uav.coverage_m)
+        self.index = build_index(base, n, cell, np.inf if cutoff is None else float(cutoff))
+        self.model = permuted_model(base, self.index.order)
+        self.tbs_users = fastnet.build_tbs_users_model(deployment)
+        ints, floats = fastnet.packed_buffers(n)
+        self._state = SpatialState(
+            positions=np.zeros((n, 3), dtype=np.int64),
+            previous=np.zeros((n, 3), dtype=np.int64),
+            total=np.zeros(t),
+            signal=np.zeros(t),
+            in_range=np.zeros(t, dtype=np.bool_),
+            ints=ints,
+            floats=floats,
+            counter=np.zeros(1, dtype=np.int64),
+        )
+        s = self._state
+        moved, served, associated, rewards, uav_returns, acc = fastnet.unpack.py_func(ints, floats)
+        self.positions = read_only(s.positions)
+        self.moved = read_only(moved)
+        self.served = read_only(served)
+        self.associated = read_only(associated)
+        self.rewards = read_only(rewards)
+        self.accumulator = read_only(acc)
+        self.uav_returns = read_only(uav_returns)
+        self._acc, self._uav_returns = acc, uav_returns
+        self._step = fastnet.entry_point(spatial_step, self.model, self.index, s, np.zeros(n, dtype=np.int64))
+
+    @property
+    def power(self) -> NDArray[np.float64]:  # type: ignore[override]
+        """(N, T) every UAV's power (W) at every target, in the deployment's order (computed now)."""
+        n, t = self._state.positions.shape[0], self._state.total.shape[0]
+        power, dist2 = np.zeros((n, t)), np.zeros((n, t))
+        params = self.model.params.copy()
+        params[P_USE_TABLE] = 0.0  # every offset (the table may stop at the cutoff)
+        fastnet.refresh_rows(self.model._replace(params=params), self._state.positions, power, dist2)
+        out = np.empty_like(power)
+        out[:, self.index.order] = power
+        return read_only(out)
+
+    @property
+    def state(self) -> SpatialState:
+        """The mutable state (for benchmarks and compiled loops)."""
+        return self._state
+
+    def reset(self, positions: NDArray[np.int64], battery_steps: int) -> float:
+        episode.begin(self._acc, self._uav_returns, battery_steps)
+        return self.place(positions)
+
+    def place(self, positions: NDArray[np.int64]) -> float:
+        self._state.positions[:] = positions
+        return spatial_place(self.model, self.index, self._state)
+
+    def step(self, actions: NDArray[np.int64]) -> float:
+        return self._step(self.model, self.index, self._state, actions)
+
+    def evaluate(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
+        s = self._state
+        n = s.positions.shape[0]
+        ints, floats = fastnet.packed_buffers(n)
+        tmp = s._replace(
+            positions=np.ascontiguousarray(positions, dtype=np.int64).copy(),
+            total=np.zeros_like(s.total),
+            signal=np.zeros_like(s.signal),
+            in_range=np.zeros_like(s.in_range),
+            ints=ints,
+            floats=floats,
+            counter=np.zeros(1, dtype=np.int64),
+        )
+        rebuild(self.model, self.index, tmp)
+        evaluate_served(self.model, self.index, tmp)
+        return tmp.ints[1].copy()
+
+    def tbs_rate_loss(self) -> dict[str, float]:
+        """The TBS-served UEs' rate loss (every UAV interferes here, cutoff or not)."""
+        out = np.zeros(3)
+        fastnet.tbs_rate_loss(self.model, self.tbs_users, self._state.positions, out)
+        return {"mean_loss_fraction": out[0], "sum_rate_loss_bps": out[1], "served_lost": out[2]}
+
+    def target_sinr(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """(T,) serving UAV (-1: out of range) and SINR (0 there) of every target, deployment order."""
+        s = self._state
+        sig = s.signal
+        sinr = np.where(s.in_range, sig / (s.total - sig + self.model.params[P_NOISE]), 0.0)
+        owner = np.where(s.in_range, self.model.target_owner, -1)
+        out_sinr, out_owner = np.empty_like(sinr), np.empty_like(owner)
+        out_sinr[self.index.order] = sinr
+        out_owner[self.index.order] = owner
+        return out_owner, out_sinr
