@@ -419,6 +419,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.batched:
+        from experiments.bench_batched import run_batched_bench
+
+        run_batched_bench(quick=args.quick, out=args.out)
+        return 0
     from experiments.bench import run_bench
 
     run_bench(quick=args.quick, out=args.out)
@@ -656,6 +661,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quick", action="store_true", help="smaller measurements (for a smoke test)")
     p.add_argument("--out", type=Path, help="default docs/benchmarks.md (runs/bench-quick.md with --quick)")
+    p.add_argument(
+        "--batched",
+        action="store_true",
+        help="instead: the batched simulator and the spatial backend, each beside its baseline "
+        "(docs/benchmarks-batched.md)",
+    )
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser(

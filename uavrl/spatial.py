@@ -157,22 +157,54 @@ def interferes(model, index, ix, iy, t):
 
 
 @numba.njit(cache=True, nogil=True)
+def add_range(model, lo, hi, ix, iy, iz, sign, r2, total):
+    """Add ``sign`` x the power of a UAV at (ix, iy, iz) to ``total[lo:hi]`` where within sqrt(r2).
+
+    The loop body is written out (no call per target): the table gather, or the formula.
+    """
+    p = model.params
+    xy = model.targets_xy
+    ux = ix * p[P_CELL]
+    uy = iy * p[P_CELL]
+    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    dz2 = dz * dz
+    check = r2 != np.inf
+    if p[P_USE_TABLE] != 0.0:
+        plane = model.power_table[iz]
+        ij = model.targets_ij
+        for t in range(lo, hi):
+            if check:
+                dx = xy[t, 0] - ux
+                dy = xy[t, 1] - uy
+                if dx * dx + dy * dy > r2:
+                    continue
+            total[t] += sign * plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+    else:
+        for t in range(lo, hi):
+            dx = xy[t, 0] - ux
+            dy = xy[t, 1] - uy
+            h2 = dx * dx + dy * dy
+            if check and h2 > r2:
+                continue
+            total[t] += sign * fastnet.a2g_power_w(p, h2 + dz2, dz)
+
+
+@numba.njit(cache=True, nogil=True)
 def add_power(model, index, ix, iy, iz, sign, total):
     """Add ``sign`` x the power of a UAV at (ix, iy, iz) to ``total`` at every target it reaches."""
-    if index.params[1] == np.inf:
-        for t in range(total.shape[0]):
-            total[t] += sign * power_at(model, ix, iy, iz, t)
+    r = index.params[1]
+    if r == np.inf:
+        add_range(model, 0, total.shape[0], ix, iy, iz, sign, np.inf, total)
         return
     cell = index.params[0]
     cx_n, cy_n = index.n_cells[0], index.n_cells[1]
     cx = int(math.floor((ix * model.params[P_CELL] - index.origin_m[0]) / cell))
     cy = int(math.floor((iy * model.params[P_CELL] - index.origin_m[1]) / cell))
     for i in range(max(cx - 1, 0), min(cx + 2, cx_n)):
-        for j in range(max(cy - 1, 0), min(cy + 2, cy_n)):
-            c = i * cy_n + j
-            for t in range(index.cell_start[c], index.cell_start[c + 1]):
-                if interferes(model, index, ix, iy, t):
-                    total[t] += sign * power_at(model, ix, iy, iz, t)
+        c0 = i * cy_n + max(cy - 1, 0)
+        c1 = i * cy_n + min(cy + 2, cy_n)
+        if c1 > c0:  # cells of one row are contiguous in the index
+            add_range(model, index.cell_start[c0], index.cell_start[c1], ix, iy, iz, sign, r * r, total)
 
 
 @numba.njit(cache=True, nogil=True)

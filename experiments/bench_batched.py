@@ -1,0 +1,317 @@
+"""``uavrl bench --batched``: the batched simulator and the spatial backend, each beside its baseline.
+
+Sections (the baseline is always timed in the same run, so ratios hold on a loaded machine):
+
+1. paper scale: one deployment per call (``Simulator.step``) against the batch (B deployments in
+   one compiled call) on 1 and 2 threads, and B = 1 against the plain numpy reference;
+2. 40,000 UEs x 128 UAVs: the fast backend against the spatial backend, exact and with the
+   interference cutoff, with the SINR and served-count error the cutoff costs;
+3. fixed density (UEs, TBS cells and UAVs grown together): the spatial backend with the cutoff,
+   time per UAV-step from 8 to 512 UAVs and its fitted growth exponent;
+4. SB3 PPO's transitions per second on the one-deployment VecEnv and on the batched VecEnv.
+
+Written to ``docs/benchmarks-batched.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+from experiments.bench import fit_exponent, kmeans_deployment, machine
+from uavrl.batched import BatchedSimulator
+from uavrl.config import preset
+from uavrl.deployment import plan_deployment
+from uavrl.io import atomic_write_text
+from uavrl.scenario import make_scenario
+from uavrl.simulator import Simulator
+
+CUTOFF_M = 4000.0
+"""The interference cutoff of the fixed-density scaling (m)."""
+
+CUTOFFS_M = [2000.0, 4000.0, 6000.0]
+"""The cutoffs timed at 40,000 UEs x 128 UAVs, each with the error it costs."""
+
+
+def _rate(fn, units: float, repeats: int = 3) -> float:
+    """Median over ``repeats`` of units / s of ``fn()`` (after one warm-up call)."""
+    fn()
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        rates.append(units / (time.perf_counter() - t0))
+    return float(np.median(rates))
+
+
+def _sim_loop(sim: Simulator, actions: np.ndarray):
+    def run() -> None:
+        sim.reset(seed=0)
+        for a in actions:
+            sim.step(a)
+            if sim.done:
+                sim.reset()
+
+    return run
+
+
+# ----------------------------------------------------------------------------- 1
+def bench_paper_batch(n_envs: int, steps: int) -> dict[str, float]:
+    """UAV-steps/s: one deployment per call, the batch on 1 and 2 threads, B = 1, the reference."""
+    cfg = preset("paper")
+    rng = np.random.default_rng(0)
+    single = Simulator(cfg, 0, record_trajectory=False)
+    n = single.n_uavs
+    one_actions = rng.integers(0, 7, (steps, n))
+    single_rate = _rate(_sim_loop(single, one_actions), steps * n)
+    ref = Simulator(deployment=single.deployment, backend="reference", record_trajectory=False)
+    ref_steps = max(steps // 40, 100)
+    ref_rate = _rate(_sim_loop(ref, one_actions[:ref_steps]), ref_steps * n)
+
+    batch = BatchedSimulator.copies(n_envs, cfg)
+    k = max(steps // n_envs, 20)
+    batch_actions = rng.integers(0, 7, (k, n_envs, n))
+
+    def batched() -> None:
+        for a in batch_actions:
+            batch.step(a)
+
+    batch.reset(seed=0)
+    threads = numba.get_num_threads()
+    rates = {}
+    for t in sorted({1, min(2, threads)}):
+        numba.set_num_threads(t)
+        rates[t] = _rate(batched, k * n_envs * n)
+    numba.set_num_threads(threads)
+
+    b1 = BatchedSimulator.copies(1, cfg)
+    b1.reset(seed=0)
+    b1_actions = rng.integers(0, 7, (steps, 1, n))
+    numba.set_num_threads(1)
+
+    def one_batch() -> None:
+        for a in b1_actions:
+            b1.step(a)
+
+    b1_rate = _rate(one_batch, steps * n)
+    numba.set_num_threads(threads)
+    two = rates.get(2, float("nan"))
+    return {
+        "n_envs": n_envs,
+        "uavs": n,
+        "single_uav_steps_per_s": single_rate,
+        "reference_uav_steps_per_s": ref_rate,
+        "batch_1_thread": rates[1],
+        "batch_2_threads": two,
+        "efficiency": two / (2 * rates[1]),
+        "b1_uav_steps_per_s": b1_rate,
+    }
+
+
+# ----------------------------------------------------------------------------- 2
+def cutoff_error(exact: Simulator, cut: Simulator, positions: list[np.ndarray]) -> dict[str, float]:
+    """SINR and served-count error of ``cut`` (cutoff) against ``exact`` at the same positions."""
+    rel, served_exact, served_diff = [], 0, 0
+    for pos in positions:
+        exact.set_positions(pos)
+        cut.set_positions(pos)
+        owner, sinr_exact = exact.backend.target_sinr()
+        _, sinr_cut = cut.backend.target_sinr()
+        ok = owner >= 0
+        rel.append((sinr_cut[ok] - sinr_exact[ok]) / sinr_exact[ok])
+        served_exact += int(exact.served.sum())
+        served_diff += int(np.abs(cut.served - exact.served).sum())
+    r = np.concatenate(rel) if rel else np.zeros(1)
+    return {
+        "sinr_rel_median": float(np.median(r)),
+        "sinr_rel_p99": float(np.quantile(r, 0.99)),
+        "sinr_rel_max": float(r.max()),
+        "served_error": served_diff / max(served_exact, 1),
+        "served_exact": served_exact,
+        "served_diff": served_diff,
+    }
+
+
+def bench_large(n_users: int, n_uavs: int, steps: int, cutoffs: list[float]) -> dict[str, Any]:
+    """Steps/s at ``n_users`` x ``n_uavs``: fast, spatial exact, spatial with each cutoff; its error."""
+    dep = kmeans_deployment(n_users, n_uavs)
+    sims = {
+        "fast": Simulator(deployment=dep, record_trajectory=False),
+        "spatial_exact": Simulator(deployment=dep, backend="spatial", record_trajectory=False),
+    }
+    for r in cutoffs:
+        cfg = dep.scenario.config.with_overrides({"channel.interference_range_m": r})
+        cut = dataclasses.replace(dep, scenario=dataclasses.replace(dep.scenario, config=cfg))
+        sims[f"cutoff_{r:.0f}"] = Simulator(deployment=cut, backend="spatial", record_trajectory=False)
+    rng = np.random.default_rng(0)
+    out: dict[str, Any] = {"users": n_users, "targets": dep.n_targets, "uavs": n_uavs, "errors": {}}
+    for name, sim in sims.items():
+        k = steps if name.startswith("cutoff") else max(steps // 10, 20)
+        actions = rng.integers(0, 7, (k, n_uavs))
+        out[name] = _rate(_sim_loop(sim, actions), k, repeats=3)
+    positions = [sims["fast"].sample_start(rng) for _ in range(10)]
+    for r in cutoffs:
+        out["errors"][r] = cutoff_error(sims["spatial_exact"], sims[f"cutoff_{r:.0f}"], positions)
+    return out
+
+
+# ----------------------------------------------------------------------------- 3
+def density_config(n_cells_side: int, cutoff_m: float):
+    """The paper's density on an n x n grid of TBS cells: 100 UEs per TBS, a checkerboard crashed."""
+    states = tuple(int((i + j) % 2 == 1) for i in range(n_cells_side) for j in range(n_cells_side))
+    return preset("paper").with_overrides(
+        {
+            "tbs.rows": n_cells_side,
+            "tbs.cols": n_cells_side,
+            "tbs.states": states,
+            "users.n_users": 100 * n_cells_side**2,
+            "channel.interference_range_m": cutoff_m,
+        }
+    )
+
+
+def bench_density(sides: list[int], steps: int) -> list[dict[str, Any]]:
+    """Time per UAV-step of the spatial backend with the cutoff at fixed density."""
+    rows = []
+    for side in sides:
+        cfg = density_config(side, CUTOFF_M)
+        dep = plan_deployment(make_scenario(cfg, 0))
+        sim = Simulator(deployment=dep, backend="spatial", record_trajectory=False)
+        n = sim.n_uavs
+        k = max(steps // max(n // 8, 1), 50)
+        actions = np.random.default_rng(0).integers(0, 7, (k, n))
+        rate = _rate(_sim_loop(sim, actions), k)
+        rows.append(
+            {
+                "side": side,
+                "users": sim.scenario.n_users,
+                "targets": sim.n_targets,
+                "uavs": n,
+                "steps_per_s": rate,
+                "us_per_uav_step": 1e6 / (rate * n),
+            }
+        )
+    return rows
+
+
+# ----------------------------------------------------------------------------- 4
+def bench_sb3_ppo(n_envs: int, timesteps: int) -> dict[str, float]:
+    """SB3 PPO transitions/s on the one-deployment VecEnv and on the batched VecEnv (same PPO)."""
+    from stable_baselines3 import PPO
+
+    from uavrl.envs.sb3_batched import BatchedUAVVecEnv
+    from uavrl.envs.sb3_vecenv import UAVVecEnv
+
+    cfg = preset("paper")
+    out = {}
+    for name, venv in (
+        ("one", UAVVecEnv(Simulator(cfg, 0, record_trajectory=False))),
+        ("batched", BatchedUAVVecEnv(BatchedSimulator.copies(n_envs, cfg))),
+    ):
+        n_steps = max(timesteps // venv.num_envs, 16)
+        model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=1, seed=0, device="cpu")
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=n_steps * venv.num_envs)
+        out[name] = model.num_timesteps / (time.perf_counter() - t0)
+    return out
+
+
+# ----------------------------------------------------------------------------- report
+def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
+    """Run the sections, print the report and write it to ``out``."""
+    if out is None:
+        out = Path("runs/bench-batched-quick.md") if quick else Path("docs/benchmarks-batched.md")
+    n_envs = 64
+    print("paper scale, batched ...", flush=True)
+    paper = bench_paper_batch(n_envs, 5_000 if quick else 40_000)
+    print("40,000 UEs x 128 UAVs ...", flush=True)
+    big = bench_large(4_000 if quick else 40_000, 32 if quick else 128, 100 if quick else 400, CUTOFFS_M)
+    print("fixed density ...", flush=True)
+    sides = [2, 4] if quick else [2, 4, 8, 16]
+    dens = bench_density(sides, 200 if quick else 1000)
+    print("SB3 PPO ...", flush=True)
+    ppo = bench_sb3_ppo(n_envs, 2_048 if quick else 16_384)
+
+    n_axis = [r["uavs"] for r in dens]
+    exponent = fit_exponent(n_axis, [r["us_per_uav_step"] for r in dens]) if len(dens) > 1 else float("nan")
+    lines = [
+        "# Benchmarks: batched simulation and the spatial backend",
+        "",
+        f"Written by `uavrl bench --batched{' --quick' if quick else ''}` on {time.strftime('%Y-%m-%d')}. "
+        f"Machine: {machine()}; numba threading layer {numba.threading_layer()}.",
+        "Every baseline is timed in the same run as what it is compared with; the machine is shared, "
+        "so absolute rates move between runs and the ratios are what to read.",
+        "",
+        f"## Paper scale ({paper['uavs']} UAVs, 200 targets): one deployment per call against a batch "
+        f"of B = {paper['n_envs']}",
+        "",
+        "| how | UAV-steps/s | vs one deployment per call |",
+        "|---|---|---|",
+        f"| `Simulator.step`, one deployment per call | {paper['single_uav_steps_per_s']:,.0f} | 1.0x |",
+        f"| batch B = {paper['n_envs']}, 1 thread | {paper['batch_1_thread']:,.0f} | "
+        f"{paper['batch_1_thread'] / paper['single_uav_steps_per_s']:.1f}x |",
+        f"| batch B = {paper['n_envs']}, 2 threads | {paper['batch_2_threads']:,.0f} | "
+        f"{paper['batch_2_threads'] / paper['single_uav_steps_per_s']:.1f}x |",
+        f"| batch B = 1 (1 thread) | {paper['b1_uav_steps_per_s']:,.0f} | "
+        f"{paper['b1_uav_steps_per_s'] / paper['single_uav_steps_per_s']:.1f}x |",
+        f"| reference backend (plain numpy), one per call | {paper['reference_uav_steps_per_s']:,.0f} | "
+        f"{paper['reference_uav_steps_per_s'] / paper['single_uav_steps_per_s']:.2f}x |",
+        "",
+        f"Parallel efficiency 1 -> 2 threads: {paper['efficiency']:.0%}. B = 1 against the plain numpy "
+        f"reference: {paper['b1_uav_steps_per_s'] / paper['reference_uav_steps_per_s']:.0f}x.",
+        "",
+        f"## {big['users']:,} UEs ({big['targets']:,} targets) x {big['uavs']} UAVs",
+        "",
+        "| backend | steps/s | vs fast |",
+        "|---|---|---|",
+        f"| fast (every UAV x target, today's path) | {big['fast']:,.1f} | 1.0x |",
+        f"| spatial, exact interference | {big['spatial_exact']:,.1f} | "
+        f"{big['spatial_exact'] / big['fast']:.1f}x |",
+        *[
+            f"| spatial, cutoff {r:.0f} m | {big[f'cutoff_{r:.0f}']:,.1f} | "
+            f"{big[f'cutoff_{r:.0f}'] / big['fast']:.1f}x |"
+            for r in CUTOFFS_M
+        ],
+        "",
+        "What each cutoff costs, over 10 random joint positions (dropping interference only raises SINR):",
+        "",
+        "| cutoff | SINR rel. error, median | 99th pct | max | served counts that differ |",
+        "|---|---|---|---|---|",
+        *[
+            f"| {r:.0f} m | {e['sinr_rel_median']:.2e} | {e['sinr_rel_p99']:.2e} | {e['sinr_rel_max']:.2e} | "
+            f"{e['served_diff']} of {e['served_exact']} ({e['served_error']:.2%}) |"
+            for r, e in big["errors"].items()
+        ],
+        "",
+        f"## Fixed density, cutoff {CUTOFF_M:.0f} m (spatial backend)",
+        "",
+        "TBS grid n x n cells of 5200 m, 100 UEs per TBS, a checkerboard of crashed TBSs; UAVs from "
+        "the paper's clustering.",
+        "",
+        "| cells | UEs | targets | UAVs | steps/s | us per UAV-step |",
+        "|---|---|---|---|---|---|",
+        *[
+            f"| {r['side']}x{r['side']} | {r['users']:,} | {r['targets']:,} | {r['uavs']} | "
+            f"{r['steps_per_s']:,.1f} | {r['us_per_uav_step']:.2f} |"
+            for r in dens
+        ],
+        "",
+        f"Fitted growth of the time per UAV-step: ~ UAVs^{exponent:.2f}.",
+        "",
+        "## SB3 PPO on the paper task (n_epochs = 1, batch 256), transitions/s",
+        "",
+        f"- one deployment per call (`UAVVecEnv`, 8 sub-envs): {ppo['one']:,.0f}",
+        f"- batched (`BatchedUAVVecEnv`, {n_envs} x 8 sub-envs): {ppo['batched']:,.0f} "
+        f"({ppo['batched'] / ppo['one']:.1f}x)",
+        "",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    atomic_write_text(out, text + "\n")
+    print(f"written to {out}")
+    return text
