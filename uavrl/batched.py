@@ -89,7 +89,8 @@ def step_batch(
     ``positions``, ``power``, ``dist2``, ``ints``, ``floats`` (typed lists, one array per b): the
     fast backend's state of each deployment (see :class:`uavrl.fastnet.FastState`).
     ``actions`` (B, N_max) int64, validated by the caller; ``starts`` (B, N_max, 3) the next
-    episode's start of each b; ``battery_steps`` (B,); ``auto_reset``: restart ended episodes.
+    episode's start of each b; ``battery_steps`` (B,) full batteries (one unit a step);
+    ``auto_reset``: restart ended episodes.
     ``scale`` (B, 3): node -> position observation. Written: ``rewards`` (B, N_max) r_n of the
     step; ``final_positions`` (B, N_max, 3), ``final_returns`` (B, N_max) and ``final_counts``
     (B, 2, N_max: served, associated) of the b whose episode ended; ``obs`` (B, N_max, 3) the
@@ -124,7 +125,7 @@ def step_batch(
                 for j in range(3):
                     final_positions[b, k, j] = pos[k, j]
                     pos[k, j] = starts[b, k, j]
-            episode.begin(acc, fl[n : 2 * n], battery_steps[b])
+            episode.begin(acc, fl[n : 2 * n], battery_steps[b], 1.0)
             fastnet.episode_place(model, pos, power[b], dist2[b], ints[b], fl)
         for k in range(n):
             for j in range(3):
@@ -191,6 +192,8 @@ class BatchedSimulator:
         for b, sim in enumerate(simulators):
             if not isinstance(sim.backend, FastBackend):
                 raise ConfigError(f"simulators[{b}].backend", sim.backend.name, "'fast'")
+            if not sim.world.static:
+                raise ConfigError(f"simulators[{b}].world", type(sim.world).__name__, "the static world")
         self.simulators = list(simulators)
         self.auto_reset = bool(auto_reset)
         b_count = len(simulators)
@@ -218,7 +221,7 @@ class BatchedSimulator:
         self._floats = List([s.floats for s in states])
         n = self.n_uavs
         self._starts = np.zeros((b_count, n, 3), dtype=np.int64)
-        self._battery = np.array([s.config.uav.battery_steps for s in simulators], dtype=np.float64)
+        self._battery = np.array([s.battery_capacity for s in simulators], dtype=np.float64)
         self._scale = np.stack([np.asarray(s.grid.unit_scale, dtype=np.float64) for s in simulators])
         self._rewards = np.zeros((b_count, n))
         self._final_positions = np.zeros((b_count, n, 3), dtype=np.int64)

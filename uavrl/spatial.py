@@ -34,7 +34,7 @@ Association must be the paper's (by cluster); the "nearest" ablation needs every
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
@@ -46,6 +46,9 @@ from uavrl.deployment import Deployment
 from uavrl.errors import ConfigError
 from uavrl.fastnet import P_CELL, P_COVERAGE2, P_NOISE, P_UE_HEIGHT, P_USE_TABLE, FastModel
 from uavrl.grid import N_ACTIONS, AreaMasks, FlightGrid
+
+if TYPE_CHECKING:
+    from uavrl.world import WorldChange
 
 REBUILD_EVERY = 1000
 """Steps between two rebuilds of the incremental interference from scratch."""
@@ -367,26 +370,20 @@ class SpatialBackend(NetworkBackend):
                 "channel.interference_range_m", cutoff, f">= uav.coverage_m ({cfg.uav.coverage_m} m) or null"
             )
         self.interference_range_m = cutoff
-        n, t = deployment.n_uavs, deployment.n_targets
-        if cutoff is None:
-            base = fastnet.build_fast_model(deployment, grid, masks)
-        else:
-            base = cutoff_model(deployment, grid, masks, float(cutoff))
-        cell = float(cutoff) if cutoff is not None else float(cfg.uav.coverage_m)
-        self.index = build_index(base, n, cell, np.inf if cutoff is None else float(cutoff))
-        self.model = permuted_model(base, self.index.order)
-        self.tbs_users = fastnet.build_tbs_users_model(deployment)
+        n = deployment.n_uavs
+        self._grid = grid
         ints, floats = fastnet.packed_buffers(n)
         self._state = SpatialState(
             positions=np.zeros((n, 3), dtype=np.int64),
             previous=np.zeros((n, 3), dtype=np.int64),
-            total=np.zeros(t),
-            signal=np.zeros(t),
-            in_range=np.zeros(t, dtype=np.bool_),
+            total=np.zeros(0),
+            signal=np.zeros(0),
+            in_range=np.zeros(0, dtype=np.bool_),
             ints=ints,
             floats=floats,
             counter=np.zeros(1, dtype=np.int64),
         )
+        self._build(deployment, grid, masks)
         s = self._state
         moved, served, associated, rewards, uav_returns, acc = fastnet.unpack.py_func(ints, floats)
         self.positions = read_only(s.positions)
@@ -398,6 +395,23 @@ class SpatialBackend(NetworkBackend):
         self.uav_returns = read_only(uav_returns)
         self._acc, self._uav_returns = acc, uav_returns
         self._step = fastnet.entry_point(spatial_step, self.model, self.index, s, np.zeros(n, dtype=np.int64))
+
+    def _build(self, deployment: Deployment, grid: FlightGrid, masks: AreaMasks) -> None:
+        """The model (targets in the index's order), the index and the per-target state."""
+        cutoff = self.interference_range_m
+        if cutoff is None:
+            base = fastnet.build_fast_model(deployment, grid, masks)
+        else:
+            base = cutoff_model(deployment, grid, masks, float(cutoff))
+        cell = float(cutoff) if cutoff is not None else float(deployment.scenario.config.uav.coverage_m)
+        self.index = build_index(base, deployment.n_uavs, cell, np.inf if cutoff is None else float(cutoff))
+        self.model = permuted_model(base, self.index.order)
+        self.tbs_users = fastnet.build_tbs_users_model(deployment)
+        t = deployment.n_targets
+        if self._state.total.shape[0] != t:
+            self._state = self._state._replace(
+                total=np.zeros(t), signal=np.zeros(t), in_range=np.zeros(t, dtype=np.bool_)
+            )
 
     @property
     def power(self) -> NDArray[np.float64]:  # type: ignore[override]
@@ -416,9 +430,14 @@ class SpatialBackend(NetworkBackend):
         """The mutable state (for benchmarks and compiled loops)."""
         return self._state
 
-    def reset(self, positions: NDArray[np.int64], battery_steps: int) -> float:
-        episode.begin(self._acc, self._uav_returns, battery_steps)
+    def reset(self, positions: NDArray[np.int64], battery: float, step_cost: float = 1.0) -> float:
+        episode.begin(self._acc, self._uav_returns, float(battery), float(step_cost))
         return self.place(positions)
+
+    def update_world(self, change: WorldChange, masks: AreaMasks) -> None:
+        """Rebuild the model and the index for the changed world (the UAVs stay where they are)."""
+        self._build(change.deployment, self._grid, masks)
+        rebuild(self.model, self.index, self._state)
 
     def place(self, positions: NDArray[np.int64]) -> float:
         self._state.positions[:] = positions
