@@ -14,6 +14,7 @@ CASES = [
     ({}, 0),  # the paper: UEs on grid nodes, the power table
     ({"users.n_users": 300, "uav.start_mode": "random"}, 1),
     ({"users.on_grid": False, "users.n_users": 200}, 2),  # off the grid: the formula
+    ({"channel.out_of_range_uavs": "silent"}, 3),  # UAVs silent beyond d_thruav
 ]
 
 

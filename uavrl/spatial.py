@@ -44,7 +44,7 @@ from uavrl import episode, fastnet
 from uavrl.backend import NetworkBackend, read_only
 from uavrl.deployment import Deployment
 from uavrl.errors import ConfigError
-from uavrl.fastnet import P_CELL, P_COVERAGE2, P_NOISE, P_UE_HEIGHT, P_USE_TABLE, FastModel
+from uavrl.fastnet import P_CELL, P_COVERAGE2, P_NOISE, P_SILENT_FAR, P_UE_HEIGHT, P_USE_TABLE, FastModel
 from uavrl.grid import N_ACTIONS, AreaMasks, FlightGrid
 
 if TYPE_CHECKING:
@@ -139,13 +139,16 @@ def permuted_model(model: FastModel, order: NDArray[np.int64]) -> FastModel:
 def power_at(model, ix, iy, iz, t):
     """Power (W) of a UAV at node (ix, iy, iz) at target t (the fast path's value, bit for bit)."""
     p = model.params
-    if p[P_USE_TABLE] != 0.0:
-        ij = model.targets_ij
-        return model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
     dx = model.targets_xy[t, 0] - ix * p[P_CELL]
     dy = model.targets_xy[t, 1] - iy * p[P_CELL]
     dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
-    return fastnet.a2g_power_w(p, dx * dx + dy * dy + dz * dz, dz)
+    d2 = dx * dx + dy * dy + dz * dz
+    if p[P_SILENT_FAR] != 0.0 and d2 > p[P_COVERAGE2]:
+        return 0.0  # channel.out_of_range_uavs = "silent"
+    if p[P_USE_TABLE] != 0.0:
+        ij = model.targets_ij
+        return model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+    return fastnet.a2g_power_w(p, d2, dz)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -171,6 +174,9 @@ def add_range(model, lo, hi, ix, iy, iz, sign, r2, total):
     uy = iy * p[P_CELL]
     dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
     dz2 = dz * dz
+    silent = p[P_SILENT_FAR] != 0.0  # channel.out_of_range_uavs = "silent": none beyond d_thruav
+    if silent and p[P_COVERAGE2] - dz2 < r2:
+        r2 = p[P_COVERAGE2] - dz2  # horizontal reach of a UAV silent beyond d_thruav (3D)
     check = r2 != np.inf
     if p[P_USE_TABLE] != 0.0:
         plane = model.power_table[iz]
