@@ -40,7 +40,7 @@ import numpy as np
 
 from agents import registry
 from uavrl import planner
-from uavrl.errors import ConfigError
+from uavrl.errors import ConfigError, UavrlError
 from uavrl.io import atomic_write_text
 from uavrl.tasks import TaskSpec, get_task, latest
 
@@ -175,6 +175,33 @@ def train_episodes(task: TaskSpec, agent: str, agent_episodes: dict[str, int] | 
     return task.train_episodes if _learns(agent) else 1
 
 
+def same_run(run_dir: Path, task: TaskSpec, episodes: int) -> bool:
+    """Whether ``run_dir`` holds a run of ``task``'s id, effective config and budget.
+
+    The spec hash also covers config fields added later with their defaults; a run recorded
+    before such an addition is still the same run, so the recorded config is compared field by
+    field instead (a field it lacks must be at its default; fields since removed are ignored).
+    """
+    from experiments import records
+    from uavrl.config import Config, read_yaml_mapping
+
+    status = records.read_status(run_dir) if run_dir.exists() else {}
+    if not status or status.get("task") != task.id or status.get("episodes_planned") != episodes:
+        return False
+    if status.get("task_hash") == task.spec_hash():
+        return True
+    try:
+        recorded = read_yaml_mapping(run_dir / "config.yaml", "config file")
+    except UavrlError:
+        return False
+    now, default = task.config(int(status.get("seed", 0))).to_dict(), Config().to_dict()
+    for section, fields in now.items():  # fields the record lacks must be at their defaults
+        for name, value in fields.items():
+            if (recorded.get(section) or {}).get(name, default[section][name]) != value:
+                return False
+    return True
+
+
 def per_layout_run(
     task: TaskSpec, agent: str, layout: int, seed: int, out: Path, resume: bool, episodes: int
 ) -> dict:
@@ -186,13 +213,8 @@ def per_layout_run(
     scenario = task_scenario(task, layout, name=task.id)
     budget = Budget(episodes=episodes, eval_episodes=task.eval_episodes, eval_every=0, checkpoint_every=0)
     run_dir = out / task.id / agent / f"layout{layout}-seed{seed}"
-    old = records.read_status(run_dir) if run_dir.exists() else {}
-    if (
-        resume
-        and old
-        and (old.get("task_hash") != task.spec_hash() or old.get("episodes_planned") != episodes)
-    ):
-        resume = False  # another task version or budget: run it again
+    if resume and not same_run(run_dir, task, episodes):
+        resume = False  # another task, config or budget: run it again
     spec = RunSpec(
         "leaderboard",
         str(out),

@@ -69,6 +69,11 @@ def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path):
     # every run directory records the task and its hash
     status = [json.loads(p.read_text()) for p in (tmp_path / "runs").rglob("run.json")]
     assert status and all(st["task_hash"] == get_task("paper-1level").spec_hash() for st in status)
+    # a finished run is recognised as the same run only for its own task and budget
+    run_dir = next((tmp_path / "runs").rglob("run.json")).parent
+    assert leaderboard.same_run(run_dir, get_task("paper-1level"), 1)
+    assert not leaderboard.same_run(run_dir, get_task("paper"), 1)
+    assert not leaderboard.same_run(run_dir, get_task("paper-1level"), 2)
     # the planner's cache is reused: a second run plans nothing
     cache = leaderboard.load_references(docs)
     assert len(cache) == 1 and np.isfinite(next(iter(cache.values()))["planner"])
