@@ -31,7 +31,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl.errors import ConfigError, unknown_key_error
+from uavrl.errors import unknown_key_error
 from uavrl.observation import observe
 from uavrl.simulator import Simulator
 
@@ -103,11 +103,13 @@ class Agent(ABC):
     name: ClassVar[str] = "agent"
     observation_mode: ClassVar[str] = "position"
     defaults: ClassVar[dict[str, Any]] = {}
+    # the type and range of every hyperparameter (uavrl.config's Number, Choice, Flag, ListOf)
+    param_checks: ClassVar[dict[str, Any]] = {}
     file_suffix: ClassVar[str] = ".npz"  # of the file save() writes
 
     def __init__(self, simulator: Simulator, params: Mapping[str, Any] | None = None, seed: int = 0) -> None:
         self.simulator = simulator
-        self.params = merge_params(self.name, self.defaults, params)
+        self.params = merge_params(self.name, self.defaults, params, self.param_checks)
         self.seed = int(seed)
 
     @abstractmethod
@@ -136,13 +138,29 @@ class Agent(ABC):
         the harness may call ``learn`` in chunks between evaluations and checkpoints."""
 
 
-def merge_params(agent: str, defaults: Mapping[str, Any], params: Mapping[str, Any] | None) -> dict:
-    """``defaults`` updated with ``params``; unknown keys raise ConfigError with a did-you-mean."""
+def merge_params(
+    agent: str,
+    defaults: Mapping[str, Any],
+    params: Mapping[str, Any] | None,
+    checks: Mapping[str, Any] | None = None,
+) -> dict:
+    """``defaults`` updated with ``params``; unknown keys raise ConfigError with a did-you-mean.
+
+    With ``checks`` (``{name: Number | Choice | Flag | ListOf}``, the config's own field checks),
+    every value is type- and range-checked, so that a bad hyperparameter fails before a run
+    directory exists.
+    """
+    from uavrl.config import check_fields
+
     merged = dict(defaults)
     for key, value in (params or {}).items():
         if key not in defaults:
             raise unknown_key_error(f"agents.{agent}", key, defaults)
         merged[key] = value
+    if checks:
+        merged.update(
+            check_fields(f"agents.{agent}", checks, {k: v for k, v in merged.items() if k in checks})
+        )
     return merged
 
 
@@ -156,14 +174,9 @@ def check_range(
     low_open: bool = False,
 ) -> None:
     """Raise ConfigError unless ``params[name]`` is a number in [low, high] (or (low, high])."""
-    value = params[name]
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
-    ok = ok and (value > low if low_open else value >= low) and value <= high
-    ok = ok and (not integer or float(value).is_integer())
-    if not ok:
-        bracket = "(" if low_open else "["
-        kind = "an integer" if integer else "a number"
-        raise ConfigError(f"agents.{agent}.{name}", value, f"{kind} in {bracket}{low:g}, {high:g}]")
+    from uavrl.config import Number
+
+    Number(low, high, low_open=low_open, integer=integer).check(f"agents.{agent}.{name}", params[name])
 
 
 def run_episode(agent: Agent, sim: Simulator, seed: int | None = None) -> None:

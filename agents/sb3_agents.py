@@ -4,11 +4,21 @@ Every UAV is a sub-env of one :class:`~uavrl.envs.sb3_vecenv.UAVVecEnv`, so one 
 shared by all UAVs (parameter sharing, SB3's idiom for many agents) and each UAV acts in
 ``Discrete(7)`` on its own observation with its own reward r_n. With ``observation: position``
 the network sees exactly the tabular agent's state. Hyperparameters come from
-``agents/configs/{dqn,ppo}.yaml`` and can be overridden key by key.
+``agents/configs/{dqn,ppo}.yaml`` and can be overridden key by key; every one is type- and
+range-checked (``param_checks``) before SB3 sees it.
 
 Training length is counted in episodes like every other agent: ``learn(episodes)`` stops SB3 at
 the end of the requested episode (``total_timesteps`` is only an upper bound, used by SB3's
-schedules). SB3's own TensorBoard tags are written under ``<log_dir>/sb3``.
+schedules). SB3's own TensorBoard tags are written under ``<log_dir>/sb3`` (x axis: SB3's
+``num_timesteps``, continued across resumes: a resumed run purges what a killed one wrote after
+its checkpoint).
+
+Nothing is unpickled. SB3's own ``save``/``load`` (a zip holding cloudpickle payloads) and
+``save_replay_buffer`` (a pickle) would run code from a tampered run directory, so the agent is
+saved as tensors and JSON only: ``agent.pt`` is the policy's ``state_dict`` (read back with
+``torch.load(weights_only=True)``), and the hyperparameters come from the run's own spec; a
+checkpoint adds the optimizer's state, the RNG states and the replay buffer as arrays
+(``replay.npz``, read with ``allow_pickle=False``).
 """
 
 from __future__ import annotations
@@ -19,13 +29,13 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from agents.base import Agent, EpisodeRecord, OnEpisode
-from uavrl.errors import ConfigError
-from uavrl.io import atomic_path, atomic_write_text
-from uavrl.observation import check_mode
+from uavrl.config import Choice, ListOf, Number
+from uavrl.errors import ConfigError, FileError, short_repr
+from uavrl.io import atomic_write_text, atomic_write_with
+from uavrl.observation import OBSERVATION_MODES, check_mode
 from uavrl.simulator import Simulator
 
 CONFIG_DIR = Path(__file__).parent / "configs"
@@ -34,14 +44,52 @@ _OWN_KEYS = ("observation", "policy", "net_arch", "torch_threads", "device")
 
 def load_defaults(name: str) -> dict[str, Any]:
     """The shipped hyperparameters of ``name`` (``dqn`` or ``ppo``)."""
-    return yaml.safe_load((CONFIG_DIR / f"{name}.yaml").read_text())
+    from uavrl.safe_yaml import read_mapping
+
+    return read_mapping(CONFIG_DIR / f"{name}.yaml", f"{name} hyperparameter file")
+
+
+_UNIT = Number(0.0, 1.0)
+_COMMON_CHECKS: dict[str, Any] = {
+    "observation": Choice(OBSERVATION_MODES),
+    "policy": Choice(("MlpPolicy",)),
+    "net_arch": ListOf(Number(1, 4096, integer=True), 0, 16),
+    "torch_threads": Number(1, 1024, integer=True),
+    "learning_rate": Number(0.0, 1.0, low_open=True),
+    "gamma": _UNIT,
+    "max_grad_norm": Number(0.0, 1e6, low_open=True),
+}
+DQN_CHECKS: dict[str, Any] = {
+    **_COMMON_CHECKS,
+    "buffer_size": Number(1, 2_000_000, integer=True),
+    "learning_starts": Number(0, 10**9, integer=True),
+    "batch_size": Number(1, 65_536, integer=True),
+    "tau": Number(0.0, 1.0, low_open=True),
+    "train_freq": Number(1, 10**6, integer=True),
+    "gradient_steps": Number(1, 10_000, integer=True),
+    "target_update_interval": Number(1, 10**9, integer=True),
+    "exploration_fraction": _UNIT,
+    "exploration_initial_eps": _UNIT,
+    "exploration_final_eps": _UNIT,
+}
+PPO_CHECKS: dict[str, Any] = {
+    **_COMMON_CHECKS,
+    "n_steps": Number(2, 10**6, integer=True),
+    "batch_size": Number(2, 10**6, integer=True),
+    "n_epochs": Number(1, 1000, integer=True),
+    "gae_lambda": _UNIT,
+    "clip_range": Number(0.0, 1.0, low_open=True),
+    "ent_coef": Number(0.0, 1.0),
+    "vf_coef": Number(0.0, 1000.0),
+}
+AGENT_FILE_FORMAT = "uavrl-sb3-policy-1"
 
 
 class SB3Agent(Agent):
     """Common part of the SB3 agents."""
 
     algorithm_name: ClassVar[str]  # the SB3 class, imported on first use (SB3 pulls in torch)
-    file_suffix = ".zip"
+    file_suffix = ".pt"
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)
@@ -70,7 +118,8 @@ class SB3Agent(Agent):
                 **kwargs,
             )
         except (TypeError, ValueError, AssertionError) as exc:
-            raise ConfigError(f"agents.{self.name}", kwargs, f"valid {self.name} arguments ({exc})") from None
+            why = short_repr(str(exc), 100)
+            raise ConfigError(f"agents.{self.name}", kwargs, f"valid {self.name} arguments ({why})") from None
         self.episode = 0
         self.env_steps = 0
         self._elapsed = 0.0
@@ -87,11 +136,20 @@ class SB3Agent(Agent):
         return getattr(stable_baselines3, self.algorithm_name)
 
     def set_log_dir(self, path: str | Path) -> None:
-        """Send SB3's own TensorBoard tags to ``path/sb3``."""
-        from stable_baselines3.common.logger import configure
+        """Send SB3's own TensorBoard tags to ``path/sb3``, purging any step after the current one
+        (what a killed run wrote after its last checkpoint)."""
+        from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+        from torch.utils.tensorboard import SummaryWriter
+
+        class _Purging(TensorBoardOutputFormat):
+            def __init__(self, folder: str, purge_step: int | None) -> None:  # noqa: D107
+                self.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
+                self._is_closed = False
 
         self._log_dir = Path(path)
-        self.model.set_logger(configure(str(self._log_dir / "sb3"), ["tensorboard"]))
+        folder = str(self._log_dir / "sb3")
+        steps = int(self.model.num_timesteps)
+        self.model.set_logger(Logger(folder, [_Purging(folder, steps + 1 if steps else None)]))
 
     def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
         from stable_baselines3.common.callbacks import BaseCallback
@@ -141,41 +199,169 @@ class SB3Agent(Agent):
         return np.asarray(action, dtype=np.int64).reshape(simulator.n_uavs)
 
     def save(self, path: str | Path) -> None:
-        """An SB3 zip (written to a temporary name and renamed)."""
-        with atomic_path(path) as tmp:
-            self.model.save(str(tmp) + ".zip")
-            Path(str(tmp) + ".zip").replace(tmp)
+        """The policy's tensors (``state_dict``), written atomically with ``torch.save``."""
+        import torch
+
+        payload = {"format": AGENT_FILE_FORMAT, "policy": self.model.policy.state_dict()}
+        atomic_write_with(path, lambda fh: torch.save(payload, fh))
 
     def load(self, path: str | Path) -> None:
-        self.model = self.algorithm.load(str(path), env=self.venv, device=self.device)
-        if self._log_dir is not None:
-            self.set_log_dir(self._log_dir)
+        """Read :meth:`save`'s file: tensors only (``weights_only=True``), every one checked."""
+        state = _load_tensors(path, "agent file")
+        policy = state.get("policy")
+        _check_state_dict(path, "agent file", policy, self.model.policy.state_dict())
+        self.model.policy.load_state_dict(policy)
 
     def checkpoint(self, path: str | Path) -> None:
-        """Model, replay buffer (DQN) and counters, in the directory ``path``."""
+        """Policy, optimizer, RNG states and counters (tensors and JSON), and the replay buffer
+        (DQN) as arrays, in the directory ``path``."""
+        import torch
+
         path = Path(path)
         path.mkdir(parents=True, exist_ok=True)
-        self.save(path / "model.zip")
-        if hasattr(self.model, "replay_buffer") and self.model.replay_buffer is not None:
-            with atomic_path(path / "replay.pkl") as tmp:
-                self.model.save_replay_buffer(str(tmp))
+        m = self.model
+        payload = {
+            "format": AGENT_FILE_FORMAT,
+            "policy": m.policy.state_dict(),
+            "optimizer": m.policy.optimizer.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+        }
+        atomic_write_with(path / "state.pt", lambda fh: torch.save(payload, fh))
+        np_state = np.random.get_state()
+        rng = {
+            "np_keys": np.asarray(np_state[1], dtype=np.uint32),
+            "np_pos": np.array(np_state[2]),
+            "np_gauss": np.array([np_state[3], np_state[4]], dtype=np.float64),
+        }
+        arrays = dict(rng)
+        buffer = getattr(m, "replay_buffer", None)
+        if buffer is not None:
+            for key in _BUFFER_ARRAYS:
+                value = getattr(buffer, key, None)
+                if value is not None:
+                    arrays[f"buffer_{key}"] = value
+            arrays["buffer_pos"] = np.array(buffer.pos)
+            arrays["buffer_full"] = np.array(bool(buffer.full))
+        atomic_write_with(path / "arrays.npz", lambda fh: np.savez(fh, **arrays))
         state = {
             "episode": self.episode,
             "env_steps": self.env_steps,
             "elapsed": self._elapsed,
-            "num_timesteps": int(self.model.num_timesteps),
+            "num_timesteps": int(m.num_timesteps),
+            "n_updates": int(getattr(m, "_n_updates", 0)),
+            "n_calls": int(getattr(m, "_n_calls", 0)),
+            "episode_num": int(getattr(m, "_episode_num", 0)),
+            "exploration_rate": float(getattr(m, "exploration_rate", 0.0)),
+            "action_space_rng": m.action_space.np_random.bit_generator.state,
         }
         atomic_write_text(path / "counters.json", json.dumps(state))
 
     def restore(self, path: str | Path) -> None:
+        """Read :meth:`checkpoint`'s directory; nothing in it is unpickled."""
+        import torch
+
+        from uavrl.loaders import read_json, read_npz
+
         path = Path(path)
-        self.load(path / "model.zip")
-        if hasattr(self.model, "load_replay_buffer") and (path / "replay.pkl").exists():
-            self.model.load_replay_buffer(str(path / "replay.pkl"))
-        state = json.loads((path / "counters.json").read_text())
-        self.episode, self.env_steps = int(state["episode"]), int(state["env_steps"])
-        self._elapsed = float(state["elapsed"])
-        self.model.num_timesteps = int(state["num_timesteps"])
+        m = self.model
+        state = _load_tensors(path / "state.pt", "checkpoint file")
+        _check_state_dict(path / "state.pt", "checkpoint file", state.get("policy"), m.policy.state_dict())
+        m.policy.load_state_dict(state["policy"])
+        try:
+            m.policy.optimizer.load_state_dict(state["optimizer"])
+            torch.set_rng_state(state["torch_rng"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise FileError(
+                "checkpoint file",
+                path / "state.pt",
+                f"optimizer or RNG state unreadable ({type(exc).__name__})",
+                "a checkpoint written by this agent",
+            ) from None
+        arrays = read_npz(path / "arrays.npz", "checkpoint file")
+        counters = read_json(path / "counters.json", "checkpoint file", dict)
+        try:
+            np.random.set_state(
+                (
+                    "MT19937",
+                    arrays["np_keys"],
+                    int(arrays["np_pos"]),
+                    int(arrays["np_gauss"][0]),
+                    float(arrays["np_gauss"][1]),
+                )
+            )
+            buffer = getattr(m, "replay_buffer", None)
+            if buffer is not None:
+                for key in _BUFFER_ARRAYS:
+                    own = getattr(buffer, key, None)
+                    if own is None:
+                        continue
+                    saved = arrays[f"buffer_{key}"]
+                    if saved.shape != own.shape or saved.dtype != own.dtype or not np.isfinite(saved).all():
+                        raise ValueError(f"buffer_{key} has shape {saved.shape} and dtype {saved.dtype}")
+                    own[...] = saved
+                pos = int(arrays["buffer_pos"])
+                if not 0 <= pos <= buffer.buffer_size:
+                    raise ValueError("buffer_pos out of range")
+                buffer.pos, buffer.full = pos, bool(arrays["buffer_full"])
+            self.episode, self.env_steps = int(counters["episode"]), int(counters["env_steps"])
+            self._elapsed = float(counters["elapsed"])
+            m.num_timesteps = int(counters["num_timesteps"])
+            m._n_updates = int(counters["n_updates"])
+            if hasattr(m, "_n_calls"):
+                m._n_calls = int(counters["n_calls"])
+            m._episode_num = int(counters["episode_num"])
+            if hasattr(m, "exploration_rate"):
+                m.exploration_rate = float(counters["exploration_rate"])
+            m.action_space.np_random.bit_generator.state = counters["action_space_rng"]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FileError(
+                "checkpoint",
+                path,
+                f"inconsistent ({short_repr(str(exc), 80)})",
+                "a checkpoint written by this agent for this run",
+            ) from None
+        if self._log_dir is not None:
+            self.set_log_dir(self._log_dir)
+
+
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _load_tensors(path: str | Path, what: str) -> dict[str, Any]:
+    """``torch.load(weights_only=True)`` of a file written by the agent; one-line errors."""
+    import pickle
+    import zipfile
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileError(what, path, "missing", "a file written by 'uavrl train'")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
+        why = "holds objects other than tensors" if isinstance(exc, pickle.UnpicklingError) else "unreadable"
+        raise FileError(
+            what, path, f"{why} ({type(exc).__name__})", "tensors written by torch.save"
+        ) from None
+    if not isinstance(state, dict) or state.get("format") != AGENT_FILE_FORMAT:
+        raise FileError(what, path, "not a uavrl SB3 policy file", f"format {AGENT_FILE_FORMAT!r}")
+    return state
+
+
+def _check_state_dict(path: str | Path, what: str, saved: Any, own: dict[str, Any]) -> None:
+    import torch
+
+    if not isinstance(saved, dict) or set(saved) != set(own):
+        raise FileError(
+            what, path, "tensors of another network", "the policy of this agent's hyperparameters"
+        )
+    for key, tensor in own.items():
+        value = saved[key]
+        if not isinstance(value, torch.Tensor) or value.shape != tensor.shape or value.dtype != tensor.dtype:
+            raise FileError(what, path, f"{key} has the wrong shape or type", f"shape {tuple(tensor.shape)}")
+        if value.is_floating_point() and not torch.isfinite(value).all():
+            raise FileError(what, path, f"{key} holds NaN or infinity", "finite weights")
 
 
 class DQNAgent(SB3Agent):
@@ -183,6 +369,7 @@ class DQNAgent(SB3Agent):
 
     name = "dqn"
     defaults = load_defaults("dqn")
+    param_checks = DQN_CHECKS
 
     algorithm_name = "DQN"
 
@@ -192,5 +379,6 @@ class PPOAgent(SB3Agent):
 
     name = "ppo"
     defaults = load_defaults("ppo")
+    param_checks = PPO_CHECKS
 
     algorithm_name = "PPO"

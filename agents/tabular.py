@@ -29,10 +29,12 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import Agent, EpisodeRecord, OnEpisode, check_range
+from agents.base import Agent, EpisodeRecord, OnEpisode
 from uavrl import fastnet
-from uavrl.errors import ConfigError
+from uavrl.config import Choice, Number
+from uavrl.errors import FileError
 from uavrl.io import atomic_write_with
+from uavrl.loaders import read_npz
 from uavrl.simulator import N_ACTIONS, Simulator
 
 # columns of the per-UAV table layout ``qbox``
@@ -153,19 +155,21 @@ class TabularQAgent(Agent):
         "q_init": 0.0,
     }
 
+    param_checks = {
+        "learning_rate": Number(0.0, 1.0, low_open=True),
+        "gamma": Number(0.0, 1.0),
+        "epsilon": Number(0.0, 1.0),
+        "decay": Number(0.0, 1.0, low_open=True),
+        "epsilon_min": Number(0.0, 1.0),
+        "decay_per": Choice(("episode", "step")),
+        "q_init": Number(-1e6, 1e6),
+    }
+
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
-        super().__init__(simulator, params, seed)
+        super().__init__(simulator, params, seed)  # checks every hyperparameter (param_checks)
         p = self.params
-        check_range(self.name, p, "learning_rate", 0.0, 1.0, low_open=True)
-        check_range(self.name, p, "gamma", 0.0, 1.0)
-        check_range(self.name, p, "epsilon", 0.0, 1.0)
-        check_range(self.name, p, "decay", 0.0, 1.0, low_open=True)
-        check_range(self.name, p, "epsilon_min", 0.0, 1.0)
-        if p["decay_per"] not in ("episode", "step"):
-            raise ConfigError(f"agents.{self.name}.decay_per", p["decay_per"], "one of: episode, step")
         self.qbox = table_layout(simulator)
         n_states = int((simulator.masks.size[:, 0] * simulator.masks.size[:, 1]).sum())
-        check_range(self.name, p, "q_init", -1e6, 1e6)
         self.q = np.full((n_states * simulator.grid.n_levels, N_ACTIONS), p["q_init"], dtype=np.float32)
         self.rng = np.random.default_rng(self.seed)
         self.epsilon = float(p["epsilon"])
@@ -217,12 +221,16 @@ class TabularQAgent(Agent):
         atomic_write_with(path, lambda fh: np.savez_compressed(fh, **self._arrays()))
 
     def load(self, path: str | Path) -> None:
-        with np.load(path) as data:
-            if data["q"].shape != self.q.shape or not np.array_equal(data["qbox"], self.qbox):
-                raise ConfigError(
-                    "agent file", str(path), f"Q-tables of shape {self.q.shape} for this deployment"
-                )
-            self.q[:] = data["q"]
+        """Read :meth:`save`'s file (no pickles); a missing, corrupt or foreign file is one line."""
+        self._load_tables(read_npz(path, "agent file"), path)
+
+    def _load_tables(self, data: dict[str, np.ndarray], path: str | Path) -> None:
+        q, qbox = data.get("q"), data.get("qbox")
+        if q is None or qbox is None or q.shape != self.q.shape or not np.array_equal(qbox, self.qbox):
+            raise FileError("agent file", path, "Q-tables of another deployment", f"shape {self.q.shape}")
+        if not np.issubdtype(q.dtype, np.floating) or not np.isfinite(q).all():
+            raise FileError("agent file", path, "Q-tables with NaN, infinity or no numbers", "finite floats")
+        self.q[:] = q
 
     def checkpoint(self, path: str | Path) -> None:
         """Everything to resume exactly: tables, epsilon, counters, the RNG state."""
@@ -237,11 +245,16 @@ class TabularQAgent(Agent):
         atomic_write_with(path, lambda fh: np.savez_compressed(fh, **self._arrays(), **extra))
 
     def restore(self, path: str | Path) -> None:
-        self.load(path)
-        with np.load(path) as data:
+        data = read_npz(path, "checkpoint file")
+        self._load_tables(data, path)
+        try:
             self.epsilon = float(data["epsilon"])
             self.episode = int(data["episode"])
             self.env_steps = int(data["env_steps"])
             self._elapsed = float(data["elapsed"])
             self.rng.bit_generator.state = json.loads(str(data["rng"]))
             self._act_rng.bit_generator.state = json.loads(str(data["act_rng"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FileError(
+                "checkpoint file", path, f"incomplete ({type(exc).__name__})", "a tabular checkpoint"
+            ) from None

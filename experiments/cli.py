@@ -13,8 +13,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from uavrl.errors import ConfigError, UavrlError
 
 
@@ -43,11 +41,15 @@ def _key_value(name: str):
         key, sep, value = text.partition("=")
         if not sep or not key:
             raise argparse.ArgumentTypeError(f"{name} = {text!r}; allowed: KEY=VALUE")
+        from uavrl.errors import short_repr
+        from uavrl.safe_yaml import load_text
+
         try:
-            parsed = yaml.safe_load(value)
-        except yaml.YAMLError:
+            parsed = load_text(value, name, key)
+        except ConfigError:
             raise argparse.ArgumentTypeError(
-                f"{name} = {text!r}; allowed: KEY=VALUE, VALUE in YAML"
+                f"{name} = {short_repr(text)}; allowed: KEY=VALUE, VALUE in YAML (no aliases beyond a "
+                "small bound, no duplicate keys)"
             ) from None
         if isinstance(parsed, str):  # YAML 1.1 reads 3e5 as a string; a number was meant
             with contextlib.suppress(ValueError):
@@ -74,7 +76,6 @@ def _seed_list(text: str) -> list[int]:
 def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--preset",
-        default="paper",
         help="config preset: paper, suburban, urban, dense-urban, highrise-urban (default paper)",
     )
     p.add_argument("--config", type=Path, help="a YAML config file (may name a preset)")
@@ -92,7 +93,7 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
 def _resolve_config(args: argparse.Namespace):
     from uavrl.config import load_yaml, preset
 
-    base = load_yaml(args.config) if args.config else preset(args.preset)
+    base = load_yaml(args.config) if args.config else preset(args.preset or "paper")
     return base.with_overrides(dict(args.override))
 
 
@@ -103,10 +104,16 @@ def _metres(value: float) -> str:
 
 def cmd_scenario(args: argparse.Namespace) -> int:
     from uavrl.deployment import plan_deployment
+    from uavrl.io import check_output_file
     from uavrl.reach import channel_lines, uav_reach
     from uavrl.render import save_map
     from uavrl.scenario import load_scenario, make_scenario
 
+    # output paths are checked before any work, so a bad one costs nothing and replaces nothing
+    if args.out:
+        check_output_file("--out", args.out)
+    if args.save:
+        check_output_file("--save", args.save)
     scenario = load_scenario(args.load) if args.load else make_scenario(_resolve_config(args), args.seed)
     dep = plan_deployment(scenario)
     cs = scenario.connection_state()
@@ -164,7 +171,9 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         f"{len(dep.oversized)}"
     )
     if args.out:
-        save_map(dep, args.out, title=f"{args.preset} seed {args.seed}: {len(dep.circles)} clusters")
+        save_map(
+            dep, args.out, title=f"{args.preset or 'paper'} seed {args.seed}: {len(dep.circles)} clusters"
+        )
         print(f"map written to {args.out}")
     if args.save:
         scenario.save(args.save)
@@ -172,29 +181,29 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-def _budget_args(p: argparse.ArgumentParser) -> None:
+def _budget_args(p: argparse.ArgumentParser, defaults: bool = True) -> None:
     p.add_argument(
         "--episodes",
         type=_int_at_least(1, "--episodes"),
-        default=1000,
+        default=1000 if defaults else None,
         help="training episodes (default 1000; the paper: 10000)",
     )
     p.add_argument(
         "--eval-episodes",
         type=_int_at_least(0, "--eval-episodes"),
-        default=10,
+        default=10 if defaults else None,
         help="greedy evaluation episodes (default 10)",
     )
     p.add_argument(
         "--eval-every",
         type=_int_at_least(0, "--eval-every"),
-        default=0,
+        default=0 if defaults else None,
         help="evaluate every N training episodes (default 0: at the end only)",
     )
     p.add_argument(
         "--checkpoint-every",
         type=_int_at_least(0, "--checkpoint-every"),
-        default=500,
+        default=500 if defaults else None,
         help="checkpoint every N episodes, for --resume (default 500; 0 never)",
     )
 
@@ -222,27 +231,69 @@ def _check_device(device: str) -> None:
     resolve_device(device)
 
 
-def _dir_args(p: argparse.ArgumentParser) -> None:
+def _dir_args(p: argparse.ArgumentParser, what: str = "runs") -> None:
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--resume", action="store_true", help="continue unfinished runs from their checkpoint")
+    g.add_argument(
+        "--resume",
+        nargs="?",
+        const=True,
+        default=False,
+        type=Path,
+        metavar="DIR",
+        help=f"continue unfinished {what} from their last checkpoint; with DIR, everything is read from "
+        "the runs' own run_spec.json (arguments also given must agree with it)",
+    )
     g.add_argument("--overwrite", action="store_true", help="replace existing run directories")
+    p.add_argument(
+        "--extend",
+        type=_int_at_least(1, "--extend"),
+        metavar="N",
+        help="with --resume: continue finished runs to N training episodes in total",
+    )
 
 
-def cmd_train(args: argparse.Namespace) -> int:
-    from experiments.runner import run_one
+def _train_spec(args: argparse.Namespace):
+    """The RunSpec of ``uavrl train``: from the arguments, or (``--resume DIR``) from the run's own
+    ``run_spec.json`` with any argument also given checked against it."""
+    from experiments.resume import config_overrides, resume_train_spec
     from experiments.spec import AgentSpec, RunSpec, ScenarioSpec, parse_agent, parse_budget
 
+    budget_args = {
+        "episodes": args.episodes,
+        "eval_episodes": args.eval_episodes,
+        "eval_every": args.eval_every,
+        "checkpoint_every": args.checkpoint_every,
+    }
+    resume_dir = args.resume if isinstance(args.resume, Path) else (args.out if args.resume else None)
+    if args.extend is not None and resume_dir is None:
+        raise ConfigError("--extend", args.extend, "with --resume DIR (it continues a finished run)")
+    if resume_dir is not None:
+        if args.out is not None and isinstance(args.resume, Path) and args.out != args.resume:
+            raise ConfigError("--out", str(args.out), f"the run being resumed, {args.resume} (or left out)")
+        base = None
+        if args.config or args.preset is not None:
+            from uavrl.config import load_yaml, preset
+
+            base = load_yaml(args.config) if args.config else preset(args.preset or "paper")
+        return resume_train_spec(
+            resume_dir,
+            agent=args.agent,
+            params=args.param,
+            seed=args.seed,
+            scenario_seed=args.scenario_seed,
+            config=base,
+            overrides=dict(args.override),
+            budget=budget_args,
+            extend=args.extend,
+        )
+    if args.agent is None:
+        raise ConfigError("--agent", None, "an agent name (see 'uavrl agents'), or --resume DIR")
+    if args.out is None:
+        raise ConfigError("--out", None, "the run directory to write")
     agent = parse_agent({"name": args.agent, "params": dict(args.param)}, "--agent")
-    budget = parse_budget(
-        {
-            "episodes": args.episodes,
-            "eval_episodes": args.eval_episodes,
-            "eval_every": args.eval_every,
-            "checkpoint_every": args.checkpoint_every,
-        }
-    )
-    out = Path(args.out)
-    if args.task is not None:
+    defaults = {"episodes": 1000, "eval_episodes": 10, "eval_every": 0, "checkpoint_every": 500}
+    budget = parse_budget({k: defaults[k] if v is None else v for k, v in budget_args.items()})
+    if getattr(args, "task", None) is not None:
         from experiments.spec import task_scenario
 
         if args.override or args.config:
@@ -250,38 +301,41 @@ def cmd_train(args: argparse.Namespace) -> int:
         scenario = task_scenario(args.task, args.scenario_seed, where="--task")
     else:
         cfg = _resolve_config(args)
-        overrides = {f"{s}.{k}": v for s, d in cfg.to_dict().items() for k, v in d.items()}
-        if "uav.start_seed" not in dict(args.override):  # as in 'uavrl run': the seed deploys the UAVs
-            overrides.pop("uav.start_seed")
+        # as in 'uavrl run': the seed deploys the UAVs unless the start seed is set
+        overrides = config_overrides(cfg, keep_start_seed="uav.start_seed" in dict(args.override))
         scenario = ScenarioSpec(
-            name="scenario",
-            preset="paper",
-            overrides=overrides,
-            scenario_seed=0 if args.scenario_seed is None else args.scenario_seed,
+            name="scenario", preset="paper", overrides=overrides, scenario_seed=args.scenario_seed or 0
         )
-    spec = RunSpec(
+    return RunSpec(
         "train",
-        str(out),
+        str(args.out),
         scenario,
         AgentSpec(agent.name, agent.name, agent.params),
-        args.seed,
+        args.seed or 0,
         budget,
-        args.resume,
+        False,
         args.overwrite,
-        directory=str(out),
-        device=args.device,
-        torch_threads=args.torch_threads,
+        directory=str(args.out),
     )
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from experiments.runner import run_one
+
+    spec = _train_spec(args)
+    spec = dataclasses.replace(spec, device=args.device, torch_threads=args.torch_threads)
     _check_device(args.device)
     status = run_one(spec, show_progress=True)
     print(
         f"{status.get('status')}: {status.get('episodes_done')} episodes in "
-        f"{status.get('wall_time_s', 0):.1f} s -> {out}"
+        f"{status.get('wall_time_s', 0):.1f} s -> {spec.run_dir}"
     )
     if not args.no_summary:
         from experiments.outcome import train_summary
 
-        print("\n".join(train_summary(out)))
+        print("\n".join(train_summary(spec.run_dir)))
     return 0
 
 
@@ -359,14 +413,48 @@ def cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from experiments.spec import load_experiment
+    from uavrl.io import check_output_dir
 
+    if isinstance(args.resume, Path) and args.experiment is None and args.resume.suffix in (".yaml", ".yml"):
+        args.experiment, args.resume = args.resume, True  # 'uavrl run --resume exp.yaml'
+    if isinstance(args.resume, Path):  # 'uavrl run --resume OUTPUT': every run from its own spec
+        from experiments.launch import launch as _launch
+        from experiments.resume import resume_experiment_runs
+        from experiments.summary import summarize as _summarize
+
+        if args.experiment is not None:
+            raise ConfigError(
+                "--resume", str(args.resume), "an output directory, or a flag with an experiment"
+            )
+        runs = resume_experiment_runs(args.resume, args.extend)
+        print(f"resuming {len(runs)} runs -> {args.resume}")
+        _launch(runs, jobs=args.jobs, launcher=args.launcher, address=args.address)
+        if not args.no_summary:
+            print(_summarize(args.resume)["markdown"])
+        return 0
+    if args.experiment is None:
+        raise ConfigError("experiment", None, "an experiment file (or --resume OUTPUT_DIR)")
+    if args.output:
+        check_output_dir("--output", args.output)
     exp = reduce_experiment(load_experiment(args.experiment), args)
     runs = [
         dataclasses.replace(r, device=args.device, torch_threads=args.torch_threads)
-        for r in exp.runs(resume=args.resume, overwrite=args.overwrite)
+        for r in exp.runs(resume=bool(args.resume), overwrite=args.overwrite)
     ]
     if args.launcher == "local":
         _check_device(args.device)
+    if args.extend is not None:
+        if not args.resume:
+            raise ConfigError("--extend", args.extend, "with --resume (it continues finished runs)")
+        runs = [
+            dataclasses.replace(
+                r,
+                agent=dataclasses.replace(r.agent, episodes=None),
+                budget=dataclasses.replace(r.budget, episodes=args.extend),
+                extend=True,
+            )
+            for r in runs
+        ]
     print(
         f"{exp.name}: {len(runs)} runs ({len(exp.scenarios)} scenarios x {len(exp.agents)} agents x "
         f"{len(exp.seeds)} seeds) -> {exp.output}"
@@ -397,7 +485,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_summarize(args: argparse.Namespace) -> int:
     from experiments.summary import summarize
+    from uavrl.io import check_output_dir
 
+    if args.out:
+        check_output_dir("--out", args.out)
     result = summarize(args.directory, args.out)
     print(result["markdown"])
     return 0
@@ -405,13 +496,22 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from experiments.reproduce import reproduce
+    from uavrl.io import check_output_dir
 
+    if isinstance(args.resume, Path):
+        raise ConfigError("--resume", str(args.resume), "a flag here (the directory is --out)")
+    if args.extend is not None:
+        raise ConfigError("--extend", args.extend, "not with reproduce (its budgets are the paper's)")
+
+    for name, path in (("--out", args.out), ("--docs", args.docs)):
+        if path:
+            check_output_dir(name, path)
     reproduce(
         mode=args.mode,
         out=args.out,
         jobs=args.jobs,
         seeds=args.seeds,
-        resume=args.resume,
+        resume=bool(args.resume),
         overwrite=args.overwrite,
         docs=args.docs,
     )
@@ -425,7 +525,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         run_batched_bench(quick=args.quick, out=args.out)
         return 0
     from experiments.bench import run_bench
+    from uavrl.io import check_output_file
 
+    if args.out:
+        check_output_file("--out", args.out)
     run_bench(quick=args.quick, out=args.out)
     return 0
 
@@ -527,7 +630,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train, evaluate and log one run (CSV, TensorBoard, checkpoints).",
     )
     _add_config_args(p)
-    p.add_argument("--agent", required=True, help="agent name (see 'uavrl agents')")
+    p.add_argument("--agent", help="agent name (see 'uavrl agents'); not needed with --resume DIR")
     p.add_argument(
         "--param",
         "-p",
@@ -537,7 +640,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="agent hyperparameter (repeatable)",
     )
-    p.add_argument("--seed", type=_int_at_least(0, "--seed"), default=0, help="run seed (default 0)")
+    p.add_argument("--seed", type=_int_at_least(0, "--seed"), help="run seed (default 0)")
     p.add_argument(
         "--scenario-seed",
         type=_int_at_least(0, "--scenario-seed"),
@@ -545,10 +648,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="UE layout seed (default 0; with --task its first training layout)",
     )
     p.add_argument("--task", help="a task of 'uavrl tasks' (e.g. paper-voice) instead of a config")
-    p.add_argument("--out", required=True, type=Path, help="the run directory")
-    _budget_args(p)
+    p.add_argument("--out", type=Path, help="the run directory (a new or empty directory)")
+    _budget_args(p, defaults=False)
     _torch_args(p)
-    _dir_args(p)
+    _dir_args(p, "run")
     p.add_argument(
         "--no-summary",
         action="store_true",
@@ -589,7 +692,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every (scenario, agent, seed) of a YAML experiment, then write "
         "its summary (IQM, bootstrap CIs, probability of improvement, plots).",
     )
-    p.add_argument("experiment", type=Path, help="the experiment's YAML file (experiments/configs/*.yaml)")
+    p.add_argument(
+        "experiment",
+        type=Path,
+        nargs="?",
+        help="the experiment's YAML file (experiments/configs/*.yaml); leave out with --resume OUTPUT_DIR",
+    )
     p.add_argument(
         "--jobs", "-j", type=_int_at_least(1, "--jobs"), default=1, help="parallel runs (default 1)"
     )
@@ -739,8 +847,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UavrlError as exc:
-        print(f"uavrl {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        message = " ".join(str(exc).split())  # one line, whatever the message holds
+        print(f"uavrl {args.command}: error: {message}", file=sys.stderr)
+        return exc.exit_status
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

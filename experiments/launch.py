@@ -3,12 +3,18 @@
 Before anything runs, every run directory is checked (new, resumable, or to overwrite), so a
 refused directory stops the whole launch with nothing written. Each run is independent and
 seeded by its spec alone, so the results do not depend on the launcher or on ``--jobs``.
+
+Pool workers die with their parent: each asks the kernel for SIGKILL when the parent dies
+(``PR_SET_PDEATHSIG`` on Linux) and a watchdog thread checks the parent PID twice a second
+elsewhere, so killing ``uavrl run`` never leaves workers writing beside a later ``--resume``
+(which would be refused anyway: every run holds its directory's lock).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -42,7 +48,35 @@ def precheck(runs: Sequence[RunSpec]) -> None:
             registry.make(spec.agent.name, sims[key], spec.agent.params, spec.seed)
 
 
-def _worker_init() -> None:
+def die_with_parent(parent_pid: int) -> None:
+    """Make this process end when ``parent_pid`` does (kernel signal where there is one, and a
+    watchdog thread in any case)."""
+    import signal
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # pragma: no cover
+            pass
+    if os.getppid() != parent_pid:  # the parent died before the request
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent_pid:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="uavrl-parent-watch", daemon=True).start()
+
+
+def _worker_init(parent_pid: int) -> None:
+    die_with_parent(parent_pid)
     # one thread per process: runs use the cores side by side, and timings stay comparable
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
@@ -71,7 +105,9 @@ def run_local(runs: Sequence[RunSpec], jobs: int = 1, show_progress: bool = True
         return results
     ctx = multiprocessing.get_context("spawn")
     results: list[dict[str, Any]] = [{} for _ in runs]
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init) as pool:
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+    ) as pool:
         futures = {pool.submit(run_one, r): k for k, r in enumerate(runs)}
         pending = set(futures)
         while pending:

@@ -13,7 +13,6 @@ identical episodes are shown once, with how many there were (:func:`collapse_epi
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,7 +23,6 @@ import numpy as np
 
 from experiments import records
 from experiments.stats import percentile_ci
-from uavrl.errors import ConfigError
 
 EPISODE_KEYS = ("steps", "system_reward", "success", "coverage_final", "coverage_best", "tbs_rate_loss")
 
@@ -41,24 +39,36 @@ class LoadedRun:
 
 
 def load_run(run_dir: str | Path, load_agent: bool = True) -> LoadedRun:
-    """Read ``run_spec.json`` and ``config.yaml``, rebuild the simulator and the saved agent."""
+    """Read ``run_spec.json`` (validated like input), rebuild the simulator and the saved agent.
+
+    The agent file holds tensors or arrays only (nothing is unpickled); an agent that learns
+    something must have its file (a missing, truncated or NaN file is a one-line FileError).
+    """
     from agents import registry
-    from uavrl.config import load_yaml
+    from agents.base import Agent
+    from experiments.resume import SPEC_FILE, stored_spec
+    from uavrl.errors import FileError
+    from uavrl.loaders import read_json
     from uavrl.scenario import make_scenario
     from uavrl.simulator import Simulator
 
     run = Path(run_dir)
-    spec_file = run / "run_spec.json"
-    if not spec_file.exists():
-        raise ConfigError("run directory", str(run), "a directory written by 'uavrl train' or 'uavrl run'")
-    spec = json.loads(spec_file.read_text())
-    cfg = load_yaml(run / "config.yaml")
-    sim = Simulator(scenario=make_scenario(cfg, spec["scenario"]["scenario_seed"]), record_trajectory=False)
+    stored = stored_spec(run, "run directory")
+    spec = read_json(run / SPEC_FILE, SPEC_FILE, dict)
+    cfg = stored.scenario.config(stored.seed)
+    sim = Simulator(scenario=make_scenario(cfg, stored.scenario.scenario_seed), record_trajectory=False)
     agent = None
     if load_agent:
-        agent = registry.make(spec["agent"]["name"], sim, spec["agent"]["params"], spec["seed"])
+        agent = registry.make(stored.agent.name, sim, stored.agent.params, stored.seed)
         saved = run / f"agent{agent.file_suffix}"
-        if saved.exists():
+        if type(agent).save is not Agent.save:  # the agent learns something: its file must be there
+            if not saved.is_file():
+                raise FileError(
+                    "agent file",
+                    saved,
+                    "missing (the run is unfinished or was moved)",
+                    "a finished run's agent",
+                )
             agent.load(saved)
     return LoadedRun(run, spec, cfg, sim, agent)
 

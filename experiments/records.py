@@ -19,7 +19,9 @@ from typing import Any
 import numpy as np
 
 from agents.base import EpisodeRecord
+from uavrl.errors import FileError, short_repr
 from uavrl.io import atomic_write_text
+from uavrl.loaders import read_json
 
 EPISODE_COLUMNS = (
     "episode",
@@ -105,11 +107,40 @@ def _fmt(v: Any) -> Any:
 
 
 def read_csv(path: Path) -> list[dict[str, Any]]:
-    """Rows of a CSV written by :func:`write_csv`, numbers parsed."""
+    """Rows of a CSV written by :func:`write_csv`, numbers parsed (no file: no rows).
+
+    A truncated or corrupt file (a row with too few or too many fields, a header missing the
+    required columns, bytes that are not UTF-8) raises a one-line FileError naming the file and
+    the line.
+    """
+    path = Path(path)
     if not path.exists():
         return []
-    with open(path, newline="") as fh:
-        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header is None:
+                raise FileError("CSV file", path, "empty (no header)", "a CSV written by uavrl")
+            if len(set(header)) != len(header) or any(h == "" for h in header):
+                raise FileError("CSV file", path, "a header with empty or repeated names", "unique names")
+            rows = []
+            for row in reader:
+                if len(row) != len(header):
+                    raise FileError(
+                        "CSV file",
+                        path,
+                        f"line {reader.line_num} has {len(row)} fields, the header {len(header)}",
+                        "complete rows (the file looks truncated or edited)",
+                    )
+                rows.append({k: _parse(v) for k, v in zip(header, row)})
+            return rows
+    except UnicodeDecodeError:
+        raise FileError("CSV file", path, "not UTF-8", "a CSV written by uavrl") from None
+    except csv.Error as exc:
+        raise FileError("CSV file", path, f"malformed ({short_repr(str(exc), 60)})", "a CSV") from None
+    except OSError as exc:
+        raise FileError("CSV file", path, f"unreadable ({exc.strerror})", "a readable file") from None
 
 
 def _parse(v: str) -> Any:
@@ -119,15 +150,31 @@ def _parse(v: str) -> Any:
         try:
             return float(v)
         except ValueError:
-            return v
+            return v  # not a number: read_columns refuses it, read_csv keeps the text
 
 
-def read_columns(path: Path) -> dict[str, np.ndarray]:
-    """A CSV as a dict of float arrays (for the summaries)."""
+def read_columns(path: Path, required: Sequence[str] = ()) -> dict[str, np.ndarray]:
+    """A CSV as a dict of float arrays (for the summaries); every value must be a number.
+
+    ``required`` columns must be present (a FileError otherwise), so that a summary never
+    reads a half-written or foreign file as if it were a run's.
+    """
     rows = read_csv(path)
     if not rows:
         return {}
-    return {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
+    missing = [c for c in required if c not in rows[0]]
+    if missing:
+        raise FileError("CSV file", path, f"missing columns {missing}", "a CSV written by uavrl")
+    out = {}
+    for k in rows[0]:
+        values = [r[k] for r in rows]
+        bad = next((n for n, v in enumerate(values) if isinstance(v, str)), None)
+        if bad is not None:
+            raise FileError(
+                "CSV file", path, f"{k} = {short_repr(values[bad], 40)} on line {bad + 2}", "numbers"
+            )
+        out[k] = np.array(values, dtype=float)
+    return out
 
 
 def write_status(run_dir: Path, **status: Any) -> None:
@@ -139,13 +186,13 @@ def write_status(run_dir: Path, **status: Any) -> None:
 
 
 def read_status(run_dir: Path) -> dict[str, Any]:
-    """The run's status (empty when there is none)."""
+    """The run's status (empty when there is none; ``{"status": "corrupt"}`` when unreadable)."""
     path = Path(run_dir) / STATUS_FILE
     if not path.exists():
         return {}
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError:
+        return read_json(path, "status file", dict)
+    except FileError:
         return {"status": "corrupt"}
 
 

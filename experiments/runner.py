@@ -5,57 +5,128 @@ A run directory holds:
 - ``config.yaml`` (the resolved config), ``run_spec.json`` and ``command.txt`` (how to redo it);
 - ``episodes.csv`` (one row per training episode) and ``eval.csv`` (one row per evaluation episode);
 - ``tb/`` (TensorBoard events; SB3's own tags in ``tb/sb3``);
-- ``checkpoint/`` (everything to resume), ``agent.*`` (the trained agent);
-- ``run.json``: status (``running`` / ``finished``), episodes done, wall-clock.
+- ``checkpoint/<episodes>/`` (the agent's state to resume) and ``checkpoint/commit.json``;
+- ``agent.*`` (the trained agent), ``run.json`` (status, episodes done, wall-clock), ``.lock``.
+
+**One commit point per checkpoint.** A checkpoint writes the CSVs (every row so far), then the
+agent's state (tables or tensors, RNG states, counters) into a new ``checkpoint/<episodes>/``
+directory, flushes TensorBoard, and only then replaces ``checkpoint/commit.json`` (fsynced,
+renamed). That file names the checkpoint, its episode count, the number of CSV rows that belong
+to it and the wall-clock so far: it is the commit. ``--resume`` restores the last commit and drops
+any row, TensorBoard step or checkpoint written after it, so a run killed at any moment
+(between the agent's write and the commit included) resumes with every episode recorded exactly
+once. A run is ``finished`` only when the commit says so, which is written after every planned
+episode, the final evaluation and the agent file are on disk. A failed write stops the run with
+:class:`~uavrl.errors.RunError` (exit status 1), its last commit intact.
+
+**One writer per run directory**: the whole run holds an OS lock (:mod:`experiments.lock`); a
+second writer is refused naming the PID that holds it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import os
 import shutil
+import signal
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from agents import registry
 from agents.base import Agent, EpisodeRecord, run_episode
 from agents.devices import agent_params, apply_torch
 from experiments import records
+from experiments.lock import LOCK_FILE, RunLock, holder
 from experiments.progress import Progress, RunningMean
-from experiments.spec import RunSpec
+from experiments.spec import RunSpec, compare_runs, spec_from_json
 from uavrl.config import save_yaml
-from uavrl.errors import ConfigError
-from uavrl.io import atomic_write_text
+from uavrl.errors import ConfigError, FileError, RunError, UavrlError
+from uavrl.io import atomic_write_text, check_output_dir, fsync_dir
+from uavrl.loaders import read_json
 from uavrl.scenario import make_scenario
 from uavrl.simulator import Simulator
 
 EVAL_SEED_BASE = 1_000_000
 """Evaluation episode k of every run and agent uses seed EVAL_SEED_BASE + k: the same episodes."""
+CHECKPOINT_DIR = "checkpoint"
+COMMIT_FILE = "commit.json"
+SPEC_FILE = "run_spec.json"
+FAULT_ENV = "UAVRL_TEST_FAULT"
+"""Test-only fault injection: ``kill-in-checkpoint-gap:E`` (SIGKILL between the agent's checkpoint
+at episode E and its commit), ``pause-in-checkpoint-gap:E`` (SIGSTOP there, the lock held) or
+``fail-write:E`` (the checkpoint at episode E fails to write, as on a full disk)."""
 
 
 def eval_seed(k: int) -> int:
     return EVAL_SEED_BASE + k
 
 
+def read_commit(run_dir: Path) -> dict[str, Any] | None:
+    """The run's last commit (None when nothing was committed); a corrupt one is a FileError."""
+    path = Path(run_dir) / CHECKPOINT_DIR / COMMIT_FILE
+    if not path.exists():
+        return None
+    data = read_json(path, "checkpoint commit", dict)
+    ints = ("episodes", "episode_rows", "eval_rows")
+    ok = all(
+        isinstance(data.get(k), int) and not isinstance(data.get(k), bool) and data[k] >= 0 for k in ints
+    )
+    ok = ok and isinstance(data.get("finished"), bool) and data["episode_rows"] == data["episodes"]
+    ok = ok and (data.get("checkpoint") is None or _safe_name(data.get("checkpoint")))
+    wall = data.get("wall_time_s")
+    ok = ok and isinstance(wall, (int, float)) and not isinstance(wall, bool) and math.isfinite(wall)
+    if not ok:
+        raise FileError("checkpoint commit", path, "fields of the wrong type or range", "a commit by uavrl")
+    return data
+
+
+def _safe_name(name: Any) -> bool:
+    return isinstance(name, str) and name.isdigit() and len(name) <= 12
+
+
+def _has_run(run_dir: Path) -> bool:
+    return run_dir.exists() and any(p.name != LOCK_FILE for p in run_dir.iterdir())
+
+
 def check_run_dir(spec: RunSpec) -> str:
     """What to do with the run's directory: ``"new"``, ``"resume"``, ``"skip"`` or ``"overwrite"``.
 
-    Raises ConfigError when the directory holds a run and neither resume nor overwrite was asked,
-    so that nothing already written is changed.
+    Raises ConfigError when the path cannot be a run directory, when another process holds the
+    run's lock, when the directory holds a run and neither resume nor overwrite was asked, and
+    when ``--resume`` names a run of another config, agent, parameters or seed (naming the first
+    field that differs). Writes nothing.
     """
     run_dir = spec.run_dir
-    if not run_dir.exists() or not any(run_dir.iterdir()):
+    check_output_dir("run directory", run_dir)
+    if not _has_run(run_dir):
         return "new"
+    pid = holder(run_dir)
+    if pid is not None:
+        raise ConfigError(
+            "run directory",
+            str(run_dir),
+            f"a directory no other process is writing (process {pid} holds its lock)",
+        )
     if spec.overwrite:
         return "overwrite"
-    if spec.resume:
-        return "skip" if records.read_status(run_dir).get("status") == "finished" else "resume"
-    raise ConfigError(
-        "run directory",
-        str(run_dir),
-        "a directory that does not exist yet (pass --resume to continue it, --overwrite to replace it)",
-    )
+    if not spec.resume:
+        raise ConfigError(
+            "run directory",
+            str(run_dir),
+            "a directory that does not exist yet (pass --resume to continue it, --overwrite to replace it)",
+        )
+    spec_file = run_dir / SPEC_FILE
+    if spec_file.exists():
+        stored = spec_from_json(read_json(spec_file, SPEC_FILE, dict), str(spec_file))
+        compare_runs(stored, spec)
+    commit = read_commit(run_dir)
+    if commit is not None and commit["finished"] and commit["episodes"] >= spec.episodes:
+        return "skip"
+    return "resume"
 
 
 def evaluate(agent: Agent, sim: Simulator, episodes: int, train_episode: int) -> list[dict[str, Any]]:
@@ -73,8 +144,36 @@ def _due(episode: int, every: int) -> bool:
     return every > 0 and episode % every == 0
 
 
+def _fault(point: str, episodes: int) -> None:
+    """The test-only fault hook (see FAULT_ENV)."""
+    want = os.environ.get(FAULT_ENV)
+    if not want or want != f"{point}:{episodes}":
+        return
+    if point == "kill-in-checkpoint-gap":
+        os.kill(os.getpid(), signal.SIGKILL)
+    if point == "pause-in-checkpoint-gap":
+        os.kill(os.getpid(), signal.SIGSTOP)  # holds the lock until SIGCONT
+    if point == "fail-write":
+        raise OSError(28, "No space left on device (injected)", "episodes.csv")
+
+
+def _clear(run_dir: Path) -> None:
+    """Remove everything in ``run_dir`` but its lock file."""
+    for p in run_dir.iterdir():
+        if p.name == LOCK_FILE:
+            continue
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+
+
 def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
-    """Do one run (or resume it); returns its final status."""
+    """Do one run (or resume it); returns its final status.
+
+    Raises ConfigError (bad input, nothing written), FileError (a corrupt run directory) or
+    RunError (a write failed while running; the last commit is intact).
+    """
     action = check_run_dir(spec)
     run_dir = spec.run_dir
     if action == "skip":
@@ -90,26 +189,81 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     )
     agent = registry.make(spec.agent.name, train_sim, params, spec.seed)
     agent.plan(spec.episodes)
-    if action == "overwrite":
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    save_yaml(cfg, run_dir / "config.yaml")
-    atomic_write_text(run_dir / "run_spec.json", json.dumps(dataclasses.asdict(spec), indent=2, default=str))
-    if not (run_dir / "command.txt").exists() or action != "resume":
-        atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
+    created = not run_dir.exists()
+    lock = RunLock(run_dir).acquire()  # refused (naming the holder's PID) while another writes
+    try:
+        action = check_run_dir(spec)  # again, under the lock: another writer may have been first
+        if action == "skip":
+            if records.read_status(run_dir).get("status") != "finished":
+                records.write_status(run_dir, status="finished")
+            return records.read_status(run_dir)
+        return _train(spec, action, cfg, train_sim, eval_sim, agent, show_progress, torch_meta)
+    except OSError as exc:
+        with _suppress_os():
+            records.write_status(run_dir, status="failed")
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        raise RunError(run_dir, f"a write failed: {exc.strerror or exc}{where}") from None
+    except UavrlError:
+        if created and not _has_run(run_dir):
+            with _suppress_os():
+                shutil.rmtree(run_dir)
+        raise
+    finally:
+        lock.release()
 
-    ckpt = run_dir / "checkpoint"
+
+class _suppress_os:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: Any, *rest: Any) -> bool:
+        return kind is not None and issubclass(kind, OSError)
+
+
+def _train(
+    spec: RunSpec,
+    action: str,
+    cfg: Any,
+    train_sim: Simulator,
+    eval_sim: Simulator,
+    agent: Agent,
+    show_progress: bool,
+    torch_meta: dict[str, Any],
+) -> dict[str, Any]:
+    run_dir = spec.run_dir
+    ckpt = run_dir / CHECKPOINT_DIR
+    commit = read_commit(run_dir) if action == "resume" else None
+    can_checkpoint = hasattr(agent, "checkpoint") and hasattr(agent, "restore")
+    if commit is not None and commit["checkpoint"] is None:
+        commit = None  # an agent without checkpoints restarts from zero
     episode_rows: list[dict[str, Any]] = []
     eval_rows: list[dict[str, Any]] = []
     done = 0
-    if action == "resume" and ckpt.exists() and hasattr(agent, "restore"):
-        agent.restore(ckpt / "agent")
-        done = int(json.loads((ckpt / "progress.json").read_text())["episodes"])
+    wall_before = 0.0
+    if commit is not None:
+        agent.restore(ckpt / commit["checkpoint"] / "agent")
+        done = commit["episodes"]
         episode_rows = records.read_csv(run_dir / records.EPISODES_FILE)[:done]
-        eval_rows = [r for r in records.read_csv(run_dir / records.EVAL_FILE) if r["train_episode"] <= done]
+        eval_rows = records.read_csv(run_dir / records.EVAL_FILE)[: commit["eval_rows"]]
+        if len(episode_rows) != done or len(eval_rows) != commit["eval_rows"]:
+            raise FileError(
+                "run directory", run_dir, "CSVs shorter than their checkpoint commit", "an untouched run"
+            )
+        wall_before = float(commit["wall_time_s"])
+    else:
+        _clear(run_dir)  # a new run, an overwrite, or a resume with nothing committed
+    save_yaml(cfg, run_dir / "config.yaml")
+    atomic_write_text(run_dir / SPEC_FILE, json.dumps(dataclasses.asdict(spec), indent=2, default=str))
+    if not (run_dir / "command.txt").exists() or commit is None:
+        atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
     if hasattr(agent, "set_log_dir"):
         agent.set_log_dir(run_dir / "tb")
-    tb = records.TensorBoardLog(run_dir / "tb", purge_step=done + 1 if done else None)
+    # on a resume, TensorBoard drops every step after the commit (what the killed run wrote)
+    tb = records.TensorBoardLog(run_dir / "tb", purge_step=done + 1)
+    status = records.read_status(run_dir) if commit is not None else {}
+    extended = list(status.get("extended_from", []))
+    if commit is not None and commit["finished"] and spec.episodes > done:
+        extended.append(done)
     records.write_status(
         run_dir,
         status="running",
@@ -125,52 +279,83 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
         task_hash=spec.scenario.task_hash,
         layout=spec.scenario.scenario_seed,
         **torch_meta,
+        extended_from=extended,
+        wall_time_s=wall_before,
     )
     t_start = time.perf_counter()
-    wall_before = float(records.read_status(run_dir).get("wall_time_s", 0.0)) if done else 0.0
+
+    def wall() -> float:
+        return wall_before + time.perf_counter() - t_start
 
     bar = _progress(spec, done, show_progress)
     recent = RunningMean(50)
 
     def on_episode(record: EpisodeRecord) -> None:
+        record.wall_time_s = wall()  # the run's clock: continues across chunks and resumes
         episode_rows.append(records.episode_row(record))
         tb.episode(record)
         means = recent.add(coverage=record.coverage_final, reward=record.system_reward)
         bar.update(1, **{f"{k} (mean of last 50)": v for k, v in means.items()})
 
-    def save_progress(episodes: int) -> None:
-        if hasattr(agent, "checkpoint"):
-            agent.checkpoint(ckpt / "agent")
-            atomic_write_text(ckpt / "progress.json", json.dumps({"episodes": episodes}))
+    def save_commit(episodes: int, finished: bool) -> None:
+        _fault("fail-write", episodes)
         records.write_csv(run_dir / records.EPISODES_FILE, episode_rows, records.EPISODE_COLUMNS)
         records.write_csv(run_dir / records.EVAL_FILE, eval_rows, records.EVAL_COLUMNS)
+        name = None
+        if can_checkpoint:
+            name = f"{episodes:09d}"
+            target = ckpt / name
+            if target.exists():  # left by a run killed before its commit
+                shutil.rmtree(target)
+            target.mkdir(parents=True)
+            agent.checkpoint(target / "agent")
+            fsync_dir(target)
         tb.flush()
-        records.write_status(
-            run_dir, episodes_done=episodes, wall_time_s=wall_before + time.perf_counter() - t_start
-        )
+        _fault("kill-in-checkpoint-gap", episodes)
+        _fault("pause-in-checkpoint-gap", episodes)
+        state = {
+            "checkpoint": name,
+            "episodes": episodes,
+            "episode_rows": len(episode_rows),
+            "eval_rows": len(eval_rows),
+            "finished": finished,
+            "wall_time_s": wall(),
+        }
+        atomic_write_text(ckpt / COMMIT_FILE, json.dumps(state, indent=2))  # the commit
+        for old in ckpt.iterdir():
+            if old.is_dir() and old.name != name:
+                shutil.rmtree(old, ignore_errors=True)
+        records.write_status(run_dir, episodes_done=episodes, wall_time_s=state["wall_time_s"])
 
     b = spec.budget
     stops = sorted(
         {spec.episodes}
         | {e for e in range(done + 1, spec.episodes) if _due(e, b.eval_every) or _due(e, b.checkpoint_every)}
     )
-    for stop in stops:
-        if stop <= done:
-            continue
-        agent.learn(stop, on_episode)
-        done = len(episode_rows)
-        bar.set_to(done)
-        if (_due(done, b.eval_every) or done >= spec.episodes) and b.eval_episodes:
-            rows = evaluate(agent, eval_sim, b.eval_episodes, done)
-            eval_rows.extend(rows)
-            tb.evaluation(done, rows)
-        if _due(done, b.checkpoint_every) or done >= spec.episodes:
-            save_progress(done)
-        if done < stop:  # the agent stopped early
-            break
-    bar.close()
+    try:
+        for stop in stops:
+            if stop <= done:
+                continue
+            agent.learn(stop, on_episode)
+            done = len(episode_rows)
+            bar.set_to(done)
+            if (_due(done, b.eval_every) or done >= spec.episodes) and b.eval_episodes:
+                rows = evaluate(agent, eval_sim, b.eval_episodes, done)
+                eval_rows.extend(rows)
+                tb.evaluation(done, rows)
+            if done < stop:  # the agent stopped early
+                break
+            if _due(done, b.checkpoint_every) and done < spec.episodes:
+                save_commit(done, finished=False)
+    finally:
+        bar.close()
+    if done < spec.episodes:
+        save_commit(done, finished=False)
+        tb.close()
+        records.write_status(run_dir, status="stopped")
+        raise RunError(run_dir, f"the agent stopped after {done} of {spec.episodes} episodes")
     agent.save(run_dir / f"agent{agent.file_suffix}")
-    save_progress(done)
+    save_commit(done, finished=True)
     tb.close()
     records.write_status(run_dir, status="finished", finished_at=time.time())
     return records.read_status(run_dir)

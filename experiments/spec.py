@@ -29,9 +29,13 @@ from typing import Any
 from agents import registry
 from agents.base import merge_params
 from uavrl.config import Config, preset, read_yaml_mapping
-from uavrl.errors import ConfigError, unknown_key_error
+from uavrl.errors import ConfigError, FileError, unknown_key_error
+from uavrl.io import check_output_dir
 
-_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}$")
+NAME_RULE = (
+    "a name of 1 to 100 letters, digits, '_', '-' and '.', not starting with '.' or '-' (one path component)"
+)
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,7 @@ class RunSpec:
     directory: str | None = None  # the run directory itself, when not <output>/<scenario>/<agent>/seed<k>
     device: str = "cpu"  # torch device of the agent: cpu, cuda, cuda:K or auto (experiments/devices.py)
     torch_threads: int | None = None  # torch.set_num_threads before the agent is built; None: as is
+    extend: bool = False  # --extend: a resume may raise the episode budget of a finished run
 
     @property
     def episodes(self) -> int:
@@ -136,8 +141,9 @@ def _int(where: str, value: Any, low: int, high: int = 10**9) -> int:
 
 
 def _name(where: str, value: Any) -> str:
-    if not isinstance(value, str) or not _NAME.match(value):
-        raise ConfigError(where, value, "a name of letters, digits, '_', '-' and '.'")
+    """A run, scenario or agent name: one safe path component (no ``.``, ``..``, separators)."""
+    if not isinstance(value, str) or not _NAME.fullmatch(value):
+        raise ConfigError(where, value, NAME_RULE)
     return value
 
 
@@ -241,6 +247,8 @@ def parse_experiment(data: dict[str, Any], default_name: str = "experiment") -> 
     seeds = tuple(_int(f"seeds[{i}]", s, 0, 2**31 - 1) for i, s in enumerate(seeds))
     if len(set(seeds)) != len(seeds):
         raise ConfigError("seeds", list(seeds), "distinct integers")
+    if isinstance(seeds, list) and len(seeds) > 10_000:
+        raise ConfigError("seeds", seeds, "at most 10000 seeds")
     scenarios = data.get("scenarios")
     if not isinstance(scenarios, list) or not scenarios:
         raise ConfigError("scenarios", scenarios, "a non-empty list of scenarios")
@@ -253,11 +261,96 @@ def parse_experiment(data: dict[str, Any], default_name: str = "experiment") -> 
         if len(set(items)) != len(items):
             raise ConfigError(what, items, "distinct names (labels)")
     output = data.get("output", str(Path("runs") / name))
-    if not isinstance(output, str) or not output:
+    if not isinstance(output, str) or not output or "\x00" in output:
         raise ConfigError("output", output, "a directory path")
+    check_output_dir("output", output)
     return ExperimentSpec(name, output, seeds, parse_budget(data.get("budget")), sc, ag)
 
 
 def load_experiment(path: str | Path) -> ExperimentSpec:
     """Read and validate an experiment file."""
     return parse_experiment(read_yaml_mapping(path, "experiment file"), Path(path).stem)
+
+
+def spec_from_json(data: dict[str, Any], source: str) -> RunSpec:
+    """The RunSpec a run directory's ``run_spec.json`` holds, every field validated again.
+
+    A tampered or corrupt file is a one-line FileError naming ``source`` and the field.
+    """
+    try:
+        _mapping(source, data)
+        scenario = parse_scenario(data.get("scenario"), "scenario")
+        agent_data = _mapping("agent", data.get("agent"), {"name", "label", "params", "episodes"})
+        agent = parse_agent(agent_data, "agent")
+        budget = parse_budget(data.get("budget"), "budget")
+        seed = _int("seed", data.get("seed"), 0, 2**31 - 1)
+        experiment = _name("experiment", data.get("experiment"))
+        output = data.get("output")
+        if not isinstance(output, str):
+            raise ConfigError("output", output, "a directory path")
+        directory = data.get("directory")
+        if directory is not None and not isinstance(directory, str):
+            raise ConfigError("directory", directory, "a directory path or null")
+    except ConfigError as exc:
+        raise FileError("run spec", source, f"{exc.field} is invalid", exc.allowed) from None
+    return RunSpec(experiment, output, scenario, agent, seed, budget, directory=directory)
+
+
+def _first_difference(old: Any, new: Any, where: str) -> tuple[str, Any, Any] | None:
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new), key=str):
+            diff = _first_difference(old.get(key), new.get(key), f"{where}.{key}" if where else str(key))
+            if diff is not None:
+                return diff
+        return None
+    if isinstance(old, (list, tuple)) and isinstance(new, (list, tuple)):
+        old, new = list(old), list(new)
+    return None if old == new else (where, old, new)
+
+
+def compare_runs(stored: RunSpec, spec: RunSpec) -> None:
+    """Raise ConfigError unless ``spec`` is the same run as ``stored`` (a resume continues a run).
+
+    Compared: the resolved config (every field), the agent and its full hyperparameters (defaults
+    included), the run seed, the UE layout seed and the budget; the episode budget may only grow,
+    and only with ``spec.extend``. The error names the first field that differs.
+    """
+    checks: list[tuple[str, Any, Any]] = [
+        ("seed", stored.seed, spec.seed),
+        ("scenario_seed", stored.scenario.scenario_seed, spec.scenario.scenario_seed),
+        ("agent", stored.agent.name, spec.agent.name),
+    ]
+    for field_name, old, new in checks:
+        if old != new:
+            raise _differs(field_name, new, old)
+    diff = _first_difference(
+        stored.scenario.config(stored.seed).to_dict(), spec.scenario.config(spec.seed).to_dict(), ""
+    )
+    if diff is not None:
+        raise _differs(diff[0], diff[2], diff[1])
+    factory = registry.get(spec.agent.name)
+    defaults = getattr(factory, "defaults", None) or {}
+    old_params = {**defaults, **stored.agent.params}
+    new_params = {**defaults, **spec.agent.params}
+    diff = _first_difference(old_params, new_params, f"agents.{spec.agent.name}")
+    if diff is not None:
+        raise _differs(diff[0], diff[2], diff[1])
+    for key in ("eval_episodes", "eval_every", "checkpoint_every"):
+        old, new = getattr(stored.budget, key), getattr(spec.budget, key)
+        if old != new:
+            raise _differs(f"budget.{key}", new, old)
+    if spec.episodes != stored.episodes:
+        if not spec.extend:
+            raise _differs(
+                "episodes", spec.episodes, stored.episodes, " (--extend N continues a finished run)"
+            )
+        if spec.episodes < stored.episodes:
+            raise ConfigError("--extend", spec.episodes, f"more than the run's {stored.episodes} episodes")
+
+
+def _differs(field_name: str, new: Any, old: Any, hint: str = "") -> ConfigError:
+    return ConfigError(
+        field_name,
+        new,
+        f"the run's own {old!r} (--resume continues the same run; use a new directory for another){hint}",
+    )

@@ -74,8 +74,8 @@ def load_run(run_dir: Path) -> RunResult:
         seed=int(status.get("seed", -1)),
         finished=status.get("status") == "finished",
     )
-    ep = records.read_columns(run_dir / records.EPISODES_FILE)
-    ev = records.read_columns(run_dir / records.EVAL_FILE)
+    ep = records.read_columns(run_dir / records.EPISODES_FILE, records.EPISODE_COLUMNS[:4])
+    ev = records.read_columns(run_dir / records.EVAL_FILE, records.EVAL_COLUMNS)
     m = res.metrics
     if ev:
         last = ev["train_episode"] == ev["train_episode"].max()

@@ -133,6 +133,39 @@ class NumberVector:
             raise ConfigError(name, items, self.describe()) from None
 
 
+@dataclass(frozen=True)
+class ListOf:
+    """A list of ``min_len`` to ``max_len`` items, each checked by ``item`` (network widths)."""
+
+    item: Any
+    min_len: int = 0
+    max_len: int = 64
+
+    def describe(self) -> str:
+        return f"a list of {self.min_len} to {self.max_len} items, each {self.item.describe()}"
+
+    def check(self, name: str, value: Any) -> Any:
+        if isinstance(value, (str, bytes, dict)) or not isinstance(value, (list, tuple)):
+            raise ConfigError(name, value, self.describe())
+        if not self.min_len <= len(value) <= self.max_len:
+            raise ConfigError(name, value, self.describe())
+        return [self.item.check(f"{name}[{k}]", v) for k, v in enumerate(value)]
+
+
+def check_fields(where: str, checks: Mapping[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` with every key checked by its entry of ``checks`` (Number, Choice, Flag, ListOf).
+
+    Raises ConfigError naming ``where.key`` for an unknown key (with a did-you-mean) or a value
+    outside its range. The agents' hyperparameters and the config's fields share this mechanism.
+    """
+    out = {}
+    for key, value in values.items():
+        if key not in checks:
+            raise unknown_key_error(where, key, checks)
+        out[key] = checks[key].check(f"{where}.{key}", value)
+    return out
+
+
 def _f(default: Any, check: Any, doc: str) -> Any:
     return field(default=default, metadata={"check": check, "doc": doc})
 
@@ -395,11 +428,19 @@ def field_docs() -> dict[str, tuple[str, str, str]]:
 
 
 def leaf_path(name: str) -> str:
-    """The dotted path of the field whose leaf name is ``name`` (leaf names are unique)."""
-    for section, cls in SECTIONS.items():
-        if name in {f.name for f in fields(cls)}:
-            return f"{section}.{name}"
-    every = [f.name for cls in SECTIONS.values() for f in fields(cls)]
+    """The dotted path of the field whose leaf name is ``name``.
+
+    A leaf name found in more than one section (``height_m``, ``tx_power_w``, ``coverage_m``) is
+    an error listing the dotted names it could mean: it is never guessed.
+    """
+    matches = [
+        f"{section}.{name}" for section, cls in SECTIONS.items() if name in {f.name for f in fields(cls)}
+    ]
+    if len(matches) == 1:
+        return matches[0]
+    if matches:
+        raise ConfigError(name, name, "a unique field name; it could mean " + " or ".join(matches))
+    every = sorted({f.name for cls in SECTIONS.values() for f in fields(cls)})
     raise unknown_key_error("config", name, every)
 
 
@@ -499,24 +540,14 @@ def load_yaml(path: str | Path) -> Config:
 
 
 def read_yaml_mapping(path: str | Path, what: str) -> dict[str, Any]:
-    """Parse a YAML file that must hold a mapping; errors name the file and the line."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(what, str(path), f"a readable file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1} column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ConfigError(what, str(path), f"valid YAML (error at{where}: {problem})") from None
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(what, str(path), "a YAML mapping at the top level")
-    return data
+    """Parse a YAML file that must hold a mapping; errors name the file and the line.
+
+    The file must be UTF-8 and may not repeat a key or expand aliases beyond a small bound (see
+    :mod:`uavrl.safe_yaml`).
+    """
+    from uavrl.safe_yaml import read_mapping
+
+    return read_mapping(path, what)
 
 
 def save_yaml(cfg: Config, path: str | Path) -> None:
@@ -597,6 +628,11 @@ def resolve(
 __all__ = [
     "ChannelConfig",
     "AftershockConfig",
+    "Choice",
+    "Flag",
+    "ListOf",
+    "Number",
+    "check_fields",
     "ClusteringConfig",
     "Config",
     "EnergyConfig",

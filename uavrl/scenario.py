@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl.config import Config, from_dict
-from uavrl.errors import ConfigError, ScenarioFileError, UavrlError
+from uavrl.errors import ConfigError, ScenarioFileError, UavrlError, short_repr
 from uavrl.io import atomic_write_bytes
 
 SCENARIO_FORMAT = "uavrl-scenario-1"
@@ -206,14 +206,32 @@ def load_scenario(path: str | Path) -> Scenario:
             f"scenario file {path}: unreadable ({type(exc).__name__}); allowed: a complete .npz "
             "written by 'uavrl scenario --save'"
         ) from None
+    for key in ("format", "config_json"):
+        if arrays[key].shape != () or arrays[key].dtype.kind != "U":
+            raise ScenarioFileError(
+                f"scenario file {path}: {key} is a {arrays[key].dtype} array of shape "
+                f"{arrays[key].shape}; allowed: one string"
+            )
     if str(arrays["format"]) != SCENARIO_FORMAT:
         raise ScenarioFileError(
-            f"scenario file {path}: format = {str(arrays['format'])!r}; allowed: {SCENARIO_FORMAT!r}"
+            f"scenario file {path}: format = {short_repr(str(arrays['format']), 60)}; "
+            f"allowed: {SCENARIO_FORMAT!r}"
+        )
+    if arrays["seed"].shape != () or arrays["seed"].dtype.kind not in "iu":
+        raise ScenarioFileError(
+            f"scenario file {path}: seed is a {arrays['seed'].dtype} array of shape "
+            f"{arrays['seed'].shape}; allowed: one integer"
         )
     try:
-        config = from_dict(json.loads(str(arrays["config_json"])))
-    except json.JSONDecodeError:
+        config_data = json.loads(str(arrays["config_json"]))
+    except (json.JSONDecodeError, RecursionError):
         raise ScenarioFileError(f"scenario file {path}: config_json is not valid JSON") from None
+    if not isinstance(config_data, dict):
+        raise ScenarioFileError(f"scenario file {path}: config_json is not a JSON mapping of sections")
+    try:
+        config = from_dict(config_data)
+    except ConfigError as exc:
+        raise ScenarioFileError(f"scenario file {path}: config_json: {exc}") from None
     n_tbs = config.tbs.rows * config.tbs.cols
     _check_array(path, "tbs_xy_m", arrays["tbs_xy_m"], (n_tbs, 2), np.floating)
     _check_array(path, "tbs_working", arrays["tbs_working"], (n_tbs,), np.bool_)
