@@ -124,6 +124,7 @@ class SB3Agent(Agent):
         self.env_steps = 0
         self._elapsed = 0.0
         self._log_dir: Path | None = None
+        self._tb_format: Any = None
         self._total_episodes: int | None = None
 
     def plan(self, total_episodes: int) -> None:
@@ -149,7 +150,8 @@ class SB3Agent(Agent):
         self._log_dir = Path(path)
         folder = str(self._log_dir / "sb3")
         steps = int(self.model.num_timesteps)
-        self.model.set_logger(Logger(folder, [_Purging(folder, steps + 1 if steps else None)]))
+        self._tb_format = _Purging(folder, steps + 1)
+        self.model.set_logger(Logger(folder, [self._tb_format]))
 
     def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
         from stable_baselines3.common.callbacks import BaseCallback
@@ -220,6 +222,8 @@ class SB3Agent(Agent):
         path = Path(path)
         path.mkdir(parents=True, exist_ok=True)
         m = self.model
+        if self._tb_format is not None:  # SB3's steps so far are on disk before the commit
+            self._tb_format.writer.flush()
         payload = {
             "format": AGENT_FILE_FORMAT,
             "policy": m.policy.state_dict(),

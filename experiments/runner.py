@@ -92,19 +92,19 @@ def _has_run(run_dir: Path) -> bool:
     return run_dir.exists() and any(p.name != LOCK_FILE for p in run_dir.iterdir())
 
 
-def check_run_dir(spec: RunSpec) -> str:
+def check_run_dir(spec: RunSpec, locked: bool = False) -> str:
     """What to do with the run's directory: ``"new"``, ``"resume"``, ``"skip"`` or ``"overwrite"``.
 
     Raises ConfigError when the path cannot be a run directory, when another process holds the
     run's lock, when the directory holds a run and neither resume nor overwrite was asked, and
     when ``--resume`` names a run of another config, agent, parameters or seed (naming the first
-    field that differs). Writes nothing.
+    field that differs). Writes nothing. ``locked``: this process holds the run's lock already.
     """
     run_dir = spec.run_dir
     check_output_dir("run directory", run_dir)
     if not _has_run(run_dir):
         return "new"
-    pid = holder(run_dir)
+    pid = None if locked else holder(run_dir)
     if pid is not None:
         raise ConfigError(
             "run directory",
@@ -192,7 +192,7 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     created = not run_dir.exists()
     lock = RunLock(run_dir).acquire()  # refused (naming the holder's PID) while another writes
     try:
-        action = check_run_dir(spec)  # again, under the lock: another writer may have been first
+        action = check_run_dir(spec, locked=True)  # again: another writer may have been first
         if action == "skip":
             if records.read_status(run_dir).get("status") != "finished":
                 records.write_status(run_dir, status="finished")

@@ -21,6 +21,7 @@ same for every run of a scenario: a scenario is a task, seeds are repetitions on
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -171,6 +172,9 @@ def parse_budget(data: Any, where: str = "budget") -> Budget:
     )
 
 
+_SCENARIO_KEYS = ("name", "preset", "overrides", "scenario_seed")
+
+
 def parse_scenario(data: Any, where: str) -> ScenarioSpec:
     """A ScenarioSpec from a mapping; its config is resolved once to validate it."""
     data = _mapping(where, data, {"name", "preset", "overrides", "scenario_seed", "task"})
@@ -244,11 +248,11 @@ def parse_experiment(data: dict[str, Any], default_name: str = "experiment") -> 
     seeds = data.get("seeds", [0])
     if not isinstance(seeds, list) or not seeds:
         raise ConfigError("seeds", seeds, "a non-empty list of integers >= 0")
+    if len(seeds) > 10_000:
+        raise ConfigError("seeds", seeds, "at most 10000 seeds")
     seeds = tuple(_int(f"seeds[{i}]", s, 0, 2**31 - 1) for i, s in enumerate(seeds))
     if len(set(seeds)) != len(seeds):
         raise ConfigError("seeds", list(seeds), "distinct integers")
-    if isinstance(seeds, list) and len(seeds) > 10_000:
-        raise ConfigError("seeds", seeds, "at most 10000 seeds")
     scenarios = data.get("scenarios")
     if not isinstance(scenarios, list) or not scenarios:
         raise ConfigError("scenarios", scenarios, "a non-empty list of scenarios")
@@ -279,7 +283,14 @@ def spec_from_json(data: dict[str, Any], source: str) -> RunSpec:
     """
     try:
         _mapping(source, data)
-        scenario = parse_scenario(data.get("scenario"), "scenario")
+        scenario_data = dict(_mapping("scenario", data.get("scenario")))
+        # fields beyond the YAML keys (a task's id and hash) are kept as written, if ScenarioSpec has them
+        own = {f.name for f in dataclasses.fields(ScenarioSpec)}
+        extra = {k: scenario_data.pop(k) for k in list(scenario_data) if k not in _SCENARIO_KEYS}
+        for key, value in extra.items():
+            if key not in own or not (value is None or isinstance(value, str)):
+                raise unknown_key_error("scenario", key, sorted(own))
+        scenario = dataclasses.replace(parse_scenario(scenario_data, "scenario"), **extra)
         agent_data = _mapping("agent", data.get("agent"), {"name", "label", "params", "episodes"})
         agent = parse_agent(agent_data, "agent")
         budget = parse_budget(data.get("budget"), "budget")
@@ -346,6 +357,12 @@ def compare_runs(stored: RunSpec, spec: RunSpec) -> None:
             )
         if spec.episodes < stored.episodes:
             raise ConfigError("--extend", spec.episodes, f"more than the run's {stored.episodes} episodes")
+        if not (hasattr(factory, "checkpoint") and hasattr(factory, "restore")):
+            raise ConfigError(
+                "--extend",
+                spec.episodes,
+                f"a run of an agent that checkpoints ({spec.agent.name} would restart from zero)",
+            )
 
 
 def _differs(field_name: str, new: Any, old: Any, hint: str = "") -> ConfigError:

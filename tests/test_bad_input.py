@@ -100,7 +100,7 @@ CASES = [
     (["run", "{d}/exp_good.yaml", "--resume", "--overwrite"], ["--overwrite", "--resume"]),
     (
         ["train", "--agent", "tabular", "-p", "learning_rate=2", "--out", "{d}/o6"],
-        ["learning_rate", "(0, 1]"],
+        ["learning_rate", "> 0 and <= 1"],
     ),
     (
         ["train", "--agent", "tabular", "-p", "decay_per=month", "--out", "{d}/o7"],

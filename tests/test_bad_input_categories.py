@@ -8,7 +8,6 @@ leave every file of the fixture directory (and the device nodes it points at) as
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import os
@@ -159,7 +158,6 @@ def d(tmp_path_factory) -> Path:
     # --- finished runs, and corrupt copies of them
     _train(d / "runs/tab", "tabular")
     _train(d / "runs/dqn", "dqn")
-    _train(d / "runs/hover", "mec_hover")
 
     def copy(src: str, name: str) -> Path:
         dst = d / "runs" / name
@@ -251,11 +249,13 @@ def _case(cat: str, argv: list[str], *words: str):
 
 
 def _exp(name: str, *words: str):
-    return _case(
-        "yaml" if not name.startswith(("scen_name", "label", "expname")) else "names",
-        ["run", f"{{d}}/exp/{name}.yaml", "--no-summary"],
-        *words,
-    )
+    if name.startswith(("scen_name", "label", "expname")):
+        cat = "names"
+    elif name.startswith("out_"):
+        cat = "paths"
+    else:
+        cat = "yaml"
+    return _case(cat, ["run", f"{{d}}/exp/{name}.yaml", "--no-summary"], *words)
 
 
 YAML = [
@@ -297,7 +297,7 @@ YAML = [
     _case("yaml", ["scenario", "--config", "{d}/cfg/bomb.yaml"], "aliases"),
     _case("yaml", ["scenario", "--config", "{d}/cfg/pytag.yaml"], "python/object"),
     _case("yaml", ["scenario", "--config", "{d}/cfg/nonstr.yaml"], "config.1", "one of"),
-    _case("yaml", ["scenario", "--config", "{d}/cfg/section_list.yaml"], "channel", "mapping"),
+    _case("yaml", ["scenario", "--config", "{d}/cfg/section_list.yaml"], "channel", "section.field"),
     _case("yaml", ["scenario", "--config", "{d}/cfg"], "config file", "not a regular file"),
     _case("yaml", ["scenario", "-o", "tbs.states=&a [*a]"], "--override", "aliases"),
     _case("yaml", ["scenario", "-o", "channel={los_a: 1, los_a: 2}"], "--override", "duplicate"),
@@ -502,7 +502,8 @@ def snapshot(root: Path) -> dict[str, object]:
     for p in sorted(root.rglob("*")):
         st = p.lstat()
         key = str(p.relative_to(root))
-        out[key] = hashlib.sha256(p.read_bytes()).hexdigest() if stat.S_ISREG(st.st_mode) else st.st_mode
+        # an atomic rewrite is a new inode and a new mtime, an edit in place a new mtime
+        out[key] = (st.st_mode, st.st_size, st.st_ino, st.st_mtime_ns)
     for dev in DEVICES:
         out[dev] = os.stat(dev).st_mode  # still a character device, never replaced
     return out

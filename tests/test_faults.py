@@ -191,3 +191,38 @@ def test_killing_run_jobs_2_kills_its_workers_and_the_resume_records_every_episo
         assert status(r)["status"] == "finished" and commit(r)["finished"]
         assert [int(x["episode"]) for x in rows(r / "episodes.csv")] == list(range(1, 401))
         assert sorted({int(x["train_episode"]) for x in rows(r / "eval.csv")}) == [100, 200, 300, 400]
+
+
+def tensorboard_steps(log_dir: Path) -> tuple[dict[str, list[int]], int]:
+    """Steps per tag as TensorBoard shows them (a SessionLog START at step s drops every step >= s
+    written before it), and how many raw duplicates the files hold."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+
+    shown: dict[str, list[int]] = {}
+    raw: dict[str, list[int]] = {}
+    for path in sorted(log_dir.glob("events.out.tfevents.*")):
+        for event in EventFileLoader(str(path)).Load():
+            if event.HasField("session_log") and event.session_log.status == event.session_log.START:
+                shown = {t: [s for s in steps if s < event.step] for t, steps in shown.items()}
+            for value in event.summary.value:
+                shown.setdefault(value.tag, []).append(event.step)
+                raw.setdefault(value.tag, []).append(event.step)
+    duplicates = sum(len(s) - len(set(s)) for s in raw.values())
+    return shown, duplicates
+
+
+def test_tensorboard_axes_continue_without_duplicates_after_a_kill_sb3s_own_included(tmp_path):
+    run = tmp_path / "dqn"
+    args = ["train", "--agent", "dqn", "--out", str(run), "--episodes", "6", "--checkpoint-every", "2"]
+    args += ["--eval-every", "2", "--eval-episodes", "1", "-o", "uav.battery_steps=10"]
+    assert cli(*args, fault="kill-in-checkpoint-gap:4").returncode == -signal.SIGKILL
+    cli(*args, "--resume", check=True)
+    assert [int(r["episode"]) for r in rows(run / "episodes.csv")] == list(range(1, 7))
+    for log_dir, tag in ((run / "tb", "episode/system_reward"), (run / "tb" / "sb3", None)):
+        shown, duplicates = tensorboard_steps(log_dir)
+        assert duplicates > 0  # the killed run wrote steps that the resume wrote again ...
+        assert shown, log_dir
+        for name, steps in shown.items():  # ... and TensorBoard shows each step once
+            assert steps == sorted(set(steps)), (log_dir, name, steps)
+        if tag:
+            assert shown[tag] == list(range(1, 7))

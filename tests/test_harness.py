@@ -151,7 +151,7 @@ def test_a_run_directory_holds_everything(tmp_path):
     assert [int(r["episode"]) for r in rows] == list(range(1, 7))
     evals = read_rows(d / "eval.csv")
     assert sorted({int(r["train_episode"]) for r in evals}) == [3, 6]
-    assert (d / "checkpoint" / "progress.json").exists()
+    assert (d / "checkpoint" / "commit.json").exists()
 
 
 def test_an_existing_run_directory_is_never_overwritten_unless_asked(tmp_path):
