@@ -4,7 +4,7 @@ On a terminal (``sys.stderr.isatty()``) a tqdm bar moves every item (episode, ru
 running numbers given to :meth:`Progress.update` (for training: coverage and reward over the last
 episodes). Without a terminal (CI, ``nohup``, a pipe) tqdm would print nothing, so a line like::
 
-    paper/tabular/seed0: 250/1000 ep (25%), 41.3 ep/s, elapsed 6s, ETA 18s,
+    paper/tabular/seed0: 250/1000 ep (25%), elapsed 6s, 41.3 ep/s, ETA 18s,
         coverage (mean of last 50) 0.412, reward (mean of last 50) -1805
 
 (one line, broken here)
@@ -127,10 +127,10 @@ class Progress:
         done_here = self.n - self._initial
         rate = done_here / elapsed if elapsed > 0 else 0.0
         share = f" ({100 * self.n / self.total:.0f}%)" if self.total else ""
-        text = f"{self.desc}: {self.n}/{self.total} {self.unit}{share}"
+        text = f"{self.desc}: {self.n}/{self.total} {self.unit}{share}, elapsed {format_duration(elapsed)}"
         if done_here > 0:
             left = max(self.total - self.n, 0)
-            text += f", {rate:.3g} {self.unit}/s, elapsed {format_duration(elapsed)}"
+            text += f", {rate:.3g} {self.unit}/s"
             if left:
                 text += f", ETA {format_duration(left / rate) if rate > 0 else '?'}"
         for key, value in self.postfix.items():
