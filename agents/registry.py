@@ -21,6 +21,7 @@ _BUILTIN = {
     "mec_hover": "agents.baselines:MECHoverAgent",
     "random_walk": "agents.baselines:RandomWalkAgent",
     "greedy": "agents.baselines:GreedyAgent",
+    "mappo": "agents.mappo:MAPPOAgent",
 }
 _registered: dict[str, Callable[..., Any] | str] = {}
 

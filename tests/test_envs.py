@@ -50,7 +50,7 @@ def test_sb3_check_env(env_id):
     check_env(gym.make(env_id).unwrapped, warn=True)
 
 
-@pytest.mark.parametrize("observation", ["position", "rich"])
+@pytest.mark.parametrize("observation", ["position", "rich", "local"])
 def test_pettingzoo_api_and_seed_tests(observation):
     from pettingzoo.test import parallel_api_test, parallel_seed_test
 

@@ -14,6 +14,7 @@ __version__ = "0.1.0"
 ENV_IDS = {
     "uavrl/UAVBS-v0": {},
     "uavrl/UAVBS-Rich-v0": {"observation": "rich"},
+    "uavrl/UAVBS-Local-v0": {"observation": "local"},
     "uavrl/UAVBS-Urban-v0": {"preset": "urban"},
 }
 PER_UAV_ENV_ID = "uavrl/UAVBS-PerUAV-v0"

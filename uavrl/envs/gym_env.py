@@ -26,7 +26,7 @@ class UAVBSEnv(gym.Env):
         config / overrides / **leaf_overrides: config changes (see :func:`build_simulator`).
         scenario_seed: seed of the UE point process.
         scenario_path: a saved scenario (``.npz``) instead of a generated one.
-        observation: ``"position"`` or ``"rich"``.
+        observation: ``"position"``, ``"rich"`` or ``"local"`` (see :mod:`uavrl.observation`).
         render_mode: ``None`` or ``"rgb_array"``.
         backend: ``"fast"`` or ``"reference"``.
     """

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from uavrl.envs.common import build_simulator, check_render_mode
-from uavrl.observation import FEATURES, check_mode, observation_bounds, observe
+from uavrl.observation import FEATURES, check_mode, global_state, observation_bounds, observe, state_size
 from uavrl.simulator import N_ACTIONS, Simulator
 
 
@@ -24,8 +24,10 @@ class UAVBSParallelEnv(ParallelEnv):
 
     Agents are ``uav_0 .. uav_{N-1}``; each observes its own row of :func:`observe` and earns
     its own r_n. All agents terminate together (every discovered UE served) or are truncated
-    together (battery spent); afterwards ``agents`` is empty until ``reset``. Keyword arguments
-    are those of :class:`uavrl.envs.gym_env.UAVBSEnv`.
+    together (battery spent); afterwards ``agents`` is empty until ``reset``. ``state()`` is the
+    global state a centralised critic sees, ``(5 N + 2,)`` float32 in [0, 1] (see
+    :func:`uavrl.observation.global_state`). Keyword arguments are those of
+    :class:`uavrl.envs.gym_env.UAVBSEnv`.
     """
 
     metadata = {"render_modes": ["rgb_array"], "name": "uavrl_uavbs_v0", "is_parallelizable": True}
@@ -54,12 +56,18 @@ class UAVBSParallelEnv(ParallelEnv):
         box = gym.spaces.Box(low=low, high=high, shape=(FEATURES[self.observation_mode],), dtype=np.float32)
         self.observation_spaces = {a: box for a in self.possible_agents}
         self.action_spaces = {a: gym.spaces.Discrete(N_ACTIONS) for a in self.possible_agents}
+        self.state_space = gym.spaces.Box(0.0, 1.0, shape=(state_size(self.sim.n_uavs),), dtype=np.float32)
 
     def observation_space(self, agent: str) -> gym.spaces.Space:
         return self.observation_spaces[agent]
 
     def action_space(self, agent: str) -> gym.spaces.Space:
         return self.action_spaces[agent]
+
+    def state(self) -> NDArray[np.float32]:
+        """The global state (every UAV's position, served and associated fractions, battery,
+        coverage), for centralised critics."""
+        return global_state(self.sim)
 
     def _observations(self) -> dict[str, NDArray[np.float32]]:
         obs = observe(self.sim, self.observation_mode)

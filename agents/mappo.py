@@ -1,0 +1,342 @@
+"""MAPPO in PyTorch, written the CleanRL way: one file, the algorithm top to bottom.
+
+Multi-agent PPO (Yu et al., 2022, "The Surprising Effectiveness of PPO in Cooperative Multi-Agent
+Games") for the N UAVs of one simulator:
+
+- **one actor shared by every UAV** (parameter sharing): ``pi(a_n | o_n, id_n)``, where ``o_n`` is
+  the UAV's own observation (``local`` by default, see :mod:`uavrl.observation`) and ``id_n`` its
+  one-hot index, so that one network can still act differently for different UAVs;
+- **a centralised critic** ``V(s, id_n)`` over the global state ``s`` (every UAV's position,
+  served and associated fractions, the battery, the coverage: :func:`uavrl.observation.global_state`,
+  which the PettingZoo face also exposes as ``state()``). It is used only in training; acting
+  needs the actor alone (centralised training, decentralised execution);
+- each UAV's reward is its own r_n (``reward: own``, the paper's) or the system reward r_sys
+  (``reward: team``, a fully cooperative reading).
+
+One rollout is one episode (battery_steps joint steps, N transitions each), followed by
+``update_epochs`` epochs of clipped-PPO minibatch updates, with GAE(lambda) advantages. A
+successful episode ends in a terminal state (no bootstrap); a battery-out is a time limit (the
+battery is in the critic's state, but not in the paper's), so the last value is bootstrapped.
+
+Reproducibility: every random number (the episode seeds, the action samples, the minibatch
+permutations) comes from one ``torch.Generator`` seeded by the agent's seed; nothing touches a
+global RNG. With ``device: cpu`` and ``torch_threads: 1`` two runs with one seed are bit-identical,
+and a run resumed from a checkpoint equals the uninterrupted run. Checkpoints hold state_dicts
+and tensors only (``torch.save``, read back with ``weights_only=True``: no pickled objects) and
+a JSON file of counters.
+
+Losses and diagnostics are written under ``<log_dir>/mappo`` with CleanRL's tag names
+(``losses/value_loss``, ``losses/policy_loss``, ``losses/entropy``, ``losses/approx_kl``,
+``losses/clipfrac``, ``charts/learning_rate``); the harness writes the tags every agent shares.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from agents.base import Agent, EpisodeRecord, OnEpisode, check_range
+from uavrl.errors import ConfigError
+from uavrl.io import atomic_path, atomic_write_text
+from uavrl.observation import FEATURES, check_mode, global_state, observe, state_size
+from uavrl.simulator import N_ACTIONS, Simulator
+
+
+def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0.0) -> nn.Linear:
+    """Orthogonal weights and constant bias (CleanRL's initialisation)."""
+    nn.init.orthogonal_(layer.weight, std)
+    nn.init.constant_(layer.bias, bias)
+    return layer
+
+
+def mlp(inputs: int, hidden: int, outputs: int, out_std: float) -> nn.Sequential:
+    """Two tanh hidden layers of ``hidden`` units."""
+    return nn.Sequential(
+        layer_init(nn.Linear(inputs, hidden)),
+        nn.Tanh(),
+        layer_init(nn.Linear(hidden, hidden)),
+        nn.Tanh(),
+        layer_init(nn.Linear(hidden, outputs), std=out_std),
+    )
+
+
+class MAPPOAgent(Agent):
+    """MAPPO: a shared actor over each UAV's observation, a centralised critic over the state."""
+
+    name = "mappo"
+    observation_mode = "local"
+    file_suffix = ".pt"
+    defaults = {
+        "observation": "local",
+        "hidden": 128,
+        "learning_rate": 3.0e-4,
+        "anneal_lr": True,
+        "gamma": 0.95,
+        "gae_lambda": 0.95,
+        "update_epochs": 4,
+        "minibatches": 4,
+        "clip_coef": 0.2,
+        "ent_coef": 0.01,
+        "vf_coef": 0.5,
+        "max_grad_norm": 0.5,
+        "reward": "own",
+        "device": "cpu",
+        "torch_threads": 1,
+    }
+
+    def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
+        super().__init__(simulator, params, seed)
+        p = self.params
+        self._check(p)
+        self.observation_mode = check_mode(p["observation"])
+        torch.set_num_threads(int(p["torch_threads"]))
+        self.device = torch.device(p["device"])
+        self.n = simulator.n_uavs
+        self.ids = torch.eye(self.n, device=self.device)  # one-hot UAV index, appended to inputs
+        torch.manual_seed(self.seed)  # only the initial weights below draw from the global RNG
+        obs_dim, state_dim = FEATURES[self.observation_mode], state_size(self.n)
+        self.actor = mlp(obs_dim + self.n, int(p["hidden"]), N_ACTIONS, out_std=0.01).to(self.device)
+        self.critic = mlp(state_dim + self.n, int(p["hidden"]), 1, out_std=1.0).to(self.device)
+        self.optimizer = torch.optim.Adam(
+            [*self.actor.parameters(), *self.critic.parameters()], lr=float(p["learning_rate"]), eps=1e-5
+        )
+        self.generator = torch.Generator(device="cpu").manual_seed(self.seed)
+        self.episode = 0
+        self.env_steps = 0
+        self._elapsed = 0.0
+        self._total_episodes: int | None = None
+        self._writer: Any = None
+
+    def _check(self, p: dict[str, Any]) -> None:
+        check_range(self.name, p, "hidden", 1, 4096, integer=True)
+        check_range(self.name, p, "learning_rate", 0.0, 1.0, low_open=True)
+        for key in ("gamma", "gae_lambda"):
+            check_range(self.name, p, key, 0.0, 1.0)
+        check_range(self.name, p, "update_epochs", 1, 1000, integer=True)
+        check_range(self.name, p, "minibatches", 1, 1000, integer=True)
+        check_range(self.name, p, "clip_coef", 0.0, 10.0, low_open=True)
+        for key in ("ent_coef", "vf_coef"):
+            check_range(self.name, p, key, 0.0, 100.0)
+        check_range(self.name, p, "max_grad_norm", 0.0, 1e6, low_open=True)
+        check_range(self.name, p, "torch_threads", 1, 256, integer=True)
+        if p["reward"] not in ("own", "team"):
+            raise ConfigError(f"agents.{self.name}.reward", p["reward"], "'own' or 'team'")
+        if not isinstance(p["anneal_lr"], bool):
+            raise ConfigError(f"agents.{self.name}.anneal_lr", p["anneal_lr"], "true or false")
+        if p["device"] not in ("cpu", "cuda") and not str(p["device"]).startswith("cuda:"):
+            raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu', 'cuda' or 'cuda:<index>'")
+        if str(p["device"]).startswith("cuda") and not torch.cuda.is_available():
+            raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu' (no CUDA device is visible)")
+
+    # -- the hooks the harness calls ------------------------------------------------------------
+    def plan(self, total_episodes: int) -> None:
+        """The whole budget, for the learning-rate schedule."""
+        self._total_episodes = int(total_episodes)
+
+    def set_log_dir(self, path: str | Path) -> None:
+        """Write the losses under ``path/mappo``."""
+        from torch.utils.tensorboard import SummaryWriter
+
+        self._writer = SummaryWriter(str(Path(path) / "mappo"), purge_step=self.episode + 1)
+
+    # -- acting ---------------------------------------------------------------------------------
+    def _actor_input(self, obs: NDArray[np.float32]) -> torch.Tensor:
+        return torch.cat([torch.as_tensor(obs, device=self.device), self.ids], dim=1)
+
+    def _critic_input(self, states: torch.Tensor) -> torch.Tensor:
+        """(T, S) states -> (T, N, S + N): one critic input per UAV."""
+        t = states.shape[0]
+        return torch.cat([states[:, None, :].expand(t, self.n, -1), self.ids.expand(t, -1, -1)], dim=2)
+
+    def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        """The greedy joint action: each UAV's most probable action."""
+        with torch.no_grad():
+            logits = self.actor(self._actor_input(observation))
+        return logits.argmax(dim=1).cpu().numpy().astype(np.int64)
+
+    # -- learning -------------------------------------------------------------------------------
+    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
+        """Train until ``episodes`` episodes are done: one rollout and one PPO update each."""
+        t0 = time.perf_counter() - self._elapsed
+        while self.episode < episodes:
+            if self.params["anneal_lr"]:
+                total = max(self._total_episodes or episodes, episodes)
+                lr = float(self.params["learning_rate"]) * (1.0 - self.episode / total)
+                self.optimizer.param_groups[0]["lr"] = lr
+            batch = self._rollout()
+            losses = self._update(*batch)
+            self.episode += 1
+            self.env_steps += self.simulator.stats.steps
+            self._elapsed = time.perf_counter() - t0
+            self._log(losses)
+            record = EpisodeRecord.from_simulator(self.simulator, self.episode, self.env_steps, t0)
+            record.wall_time_s = self._elapsed
+            if on_episode is not None and on_episode(record) is False:
+                break
+
+    def _rollout(self) -> tuple[torch.Tensor, ...]:
+        """Play one episode with sampled actions; returns the flat batch of N x steps samples."""
+        sim, dev = self.simulator, self.device
+        seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
+        sim.reset(seed=seed)
+        obs_buf, state_buf, act_buf, logp_buf, rew_buf = [], [], [], [], []
+        obs, state = observe(sim, self.observation_mode), global_state(sim)
+        terminated = False
+        while True:
+            x = self._actor_input(obs)
+            with torch.no_grad():
+                logits = self.actor(x)
+                probs = torch.softmax(logits, dim=1).cpu()
+            action = torch.multinomial(probs, 1, generator=self.generator).squeeze(1)
+            logp = torch.log_softmax(logits, dim=1).cpu().gather(1, action[:, None]).squeeze(1)
+            result = sim.step(action.numpy().astype(np.int64))
+            own = self.params["reward"] == "own"
+            reward = result.rewards if own else np.full(self.n, result.system_reward)
+            obs_buf.append(x)
+            state_buf.append(torch.as_tensor(state))
+            act_buf.append(action)
+            logp_buf.append(logp)
+            rew_buf.append(torch.as_tensor(reward, dtype=torch.float32))
+            obs, state = observe(sim, self.observation_mode), global_state(sim)
+            if result.terminated or result.truncated:
+                terminated = result.terminated
+                break
+        states = torch.stack(state_buf).to(dev)
+        rewards = torch.stack(rew_buf).to(dev)  # (T, N)
+        with torch.no_grad():
+            values = self.critic(self._critic_input(states)).squeeze(2)  # (T, N)
+            last = self.critic(self._critic_input(torch.as_tensor(state, device=dev)[None])).squeeze(2)[0]
+        if terminated:
+            last = torch.zeros_like(last)  # nothing follows success: no bootstrap
+        advantages = self._gae(rewards, values, last)
+        returns = advantages + values
+        return (
+            torch.stack(obs_buf).reshape(-1, obs_buf[0].shape[1]),  # (T * N, F + N)
+            self._critic_input(states).reshape(-1, states.shape[1] + self.n),
+            torch.stack(act_buf).to(dev).reshape(-1),
+            torch.stack(logp_buf).to(dev).reshape(-1),
+            advantages.reshape(-1),
+            returns.reshape(-1),
+            values.reshape(-1),
+        )
+
+    def _gae(self, rewards: torch.Tensor, values: torch.Tensor, last: torch.Tensor) -> torch.Tensor:
+        """GAE(lambda) advantages (T, N) of one episode; ``last`` is V after its last step."""
+        gamma, lam = float(self.params["gamma"]), float(self.params["gae_lambda"])
+        advantages = torch.zeros_like(rewards)
+        running = torch.zeros_like(last)
+        next_value = last
+        for t in reversed(range(rewards.shape[0])):
+            delta = rewards[t] + gamma * next_value - values[t]
+            running = delta + gamma * lam * running
+            advantages[t] = running
+            next_value = values[t]
+        return advantages
+
+    def _update(
+        self,
+        obs: torch.Tensor,
+        critic_in: torch.Tensor,
+        actions: torch.Tensor,
+        old_logp: torch.Tensor,
+        advantages: torch.Tensor,
+        returns: torch.Tensor,
+        old_values: torch.Tensor,
+    ) -> dict[str, float]:
+        """``update_epochs`` epochs of clipped PPO over minibatches of the rollout."""
+        p = self.params
+        size = obs.shape[0]
+        mb = max(size // int(p["minibatches"]), 1)
+        clip = float(p["clip_coef"])
+        keys = ("value_loss", "policy_loss", "entropy", "approx_kl", "clipfrac")
+        stats: dict[str, list[float]] = {k: [] for k in keys}
+        for _ in range(int(p["update_epochs"])):
+            order = torch.randperm(size, generator=self.generator).to(self.device)
+            for start in range(0, size, mb):
+                idx = order[start : start + mb]
+                logits = self.actor(obs[idx])
+                logp_all = torch.log_softmax(logits, dim=1)
+                logp = logp_all.gather(1, actions[idx, None]).squeeze(1)
+                entropy = -(logp_all.exp() * logp_all).sum(dim=1).mean()
+                log_ratio = logp - old_logp[idx]
+                ratio = log_ratio.exp()
+                adv = advantages[idx]
+                if len(idx) > 1:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                policy_loss = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - clip, 1 + clip)).mean()
+                value = self.critic(critic_in[idx]).squeeze(1)
+                v_clipped = old_values[idx] + torch.clamp(value - old_values[idx], -clip, clip)
+                value_loss = torch.max((value - returns[idx]) ** 2, (v_clipped - returns[idx]) ** 2)
+                value_loss = 0.5 * value_loss.mean()
+                loss = policy_loss - float(p["ent_coef"]) * entropy + float(p["vf_coef"]) * value_loss
+                self.optimizer.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(
+                    [*self.actor.parameters(), *self.critic.parameters()], float(p["max_grad_norm"])
+                )
+                self.optimizer.step()
+                with torch.no_grad():
+                    stats["value_loss"].append(float(value_loss))
+                    stats["policy_loss"].append(float(policy_loss))
+                    stats["entropy"].append(float(entropy))
+                    stats["approx_kl"].append(float(((ratio - 1) - log_ratio).mean()))
+                    stats["clipfrac"].append(float(((ratio - 1).abs() > clip).float().mean()))
+        return {k: float(np.mean(v)) for k, v in stats.items()}
+
+    def _log(self, losses: dict[str, float]) -> None:
+        if self._writer is None:
+            return
+        for key, value in losses.items():
+            self._writer.add_scalar(f"losses/{key}", value, self.episode)
+        self._writer.add_scalar("charts/learning_rate", self.optimizer.param_groups[0]["lr"], self.episode)
+
+    # -- files ----------------------------------------------------------------------------------
+    def _meta(self) -> dict[str, Any]:
+        return {"observation": self.observation_mode, "n_uavs": self.n, "hidden": int(self.params["hidden"])}
+
+    def save(self, path: str | Path) -> None:
+        """The actor's state_dict and what it was built for (``torch.save``, no pickled objects)."""
+        with atomic_path(path) as tmp:
+            torch.save({"actor": self.actor.state_dict(), "meta": self._meta()}, tmp)
+
+    def load(self, path: str | Path) -> None:
+        """Read what :meth:`save` wrote (``weights_only=True``)."""
+        data = torch.load(path, map_location=self.device, weights_only=True)
+        if data["meta"] != self._meta():
+            expected = f"a MAPPO actor for {self._meta()} (it holds {data['meta']})"
+            raise ConfigError("agent file", str(path), expected)
+        self.actor.load_state_dict(data["actor"])
+
+    def checkpoint(self, path: str | Path) -> None:
+        """Networks, optimiser, generator state and counters, in the directory ``path``."""
+        path = Path(path)
+        path.mkdir(parents=True, exist_ok=True)
+        state = {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+        }
+        with atomic_path(path / "state.pt") as tmp:
+            torch.save(state, tmp)
+        counters = {"episode": self.episode, "env_steps": self.env_steps, "elapsed": self._elapsed}
+        atomic_write_text(path / "counters.json", json.dumps({**counters, "meta": self._meta()}))
+
+    def restore(self, path: str | Path) -> None:
+        """Read what :meth:`checkpoint` wrote; training then continues exactly."""
+        path = Path(path)
+        state = torch.load(path / "state.pt", map_location=self.device, weights_only=True)
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        counters = json.loads((path / "counters.json").read_text())
+        self.episode, self.env_steps = int(counters["episode"]), int(counters["env_steps"])
+        self._elapsed = float(counters["elapsed"])
