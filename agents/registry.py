@@ -22,6 +22,8 @@ _BUILTIN = {
     "random_walk": "agents.baselines:RandomWalkAgent",
     "greedy": "agents.baselines:GreedyAgent",
     "mappo": "agents.mappo:MAPPOAgent",
+    "tabular_coarse": "agents.coarse_tabular:CoarseTabularAgent",
+    "tabular_50m": "agents.coarse_tabular:Coarse50Agent",
 }
 _registered: dict[str, Callable[..., Any] | str] = {}
 

@@ -777,6 +777,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_bench)
 
+    from experiments.tune import add_parser as add_tune_parser
+
+    add_tune_parser(sub, _int_at_least)
+
     p = sub.add_parser(
         "tasks",
         help="list the benchmark tasks (one line each), or print one task's frozen spec",

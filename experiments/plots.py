@@ -103,3 +103,30 @@ def plot_final(rows: Sequence[dict[str, Any]], path: Path, order: Sequence[str] 
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def plot_eval_curves(
+    runs: Sequence[Any], agents: Sequence[str], path: Path, title: str, baseline: str
+) -> None:
+    """Evaluation coverage against joint env steps and against wall-clock (one line per run), with
+    the baseline's coverage as a dashed line: the time-to-score picture."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    base = [r.metrics.get("eval_coverage", math.nan) for r in runs if r.agent == baseline]
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, key, name in zip(axes, ("env_steps", "wall_time_s"), ("joint env steps", "wall-clock (s)")):
+        for k, ag in enumerate(a for a in agents if a != baseline):
+            mine = [r for r in runs if r.agent == ag and r.eval_curve]
+            for i, r in enumerate(mine):
+                c = r.eval_curve
+                label = f"{ag} (n={len(mine)})" if i == 0 else None
+                ax.plot(c[key], c["coverage"], color=colours[k % len(colours)], lw=1, alpha=0.8, label=label)
+        if base and np.isfinite(base).any():
+            ax.axhline(float(np.nanmedian(base)), color="k", ls="--", lw=1, label=f"{baseline}")
+        ax.set_xscale("log")
+        ax.set_xlabel(name + " (log scale)")
+        ax.set_ylabel("final coverage (eval)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{title}: evaluation coverage against steps and wall-clock", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path)

@@ -9,6 +9,11 @@ Per run, the numbers taken are:
   runs that never improve count as not converged and are left out of those two columns, whose
   ``conv`` column says how many converged), total environment steps and wall-clock.
 
+Time-to-score: for every learner, the training episode, the environment steps and the wall-clock
+of its first evaluation whose mean final coverage reaches the enclosing-circle baseline's
+(``mec_hover``, the same seed's run where there is one, else the IQM of its runs); the resolution
+is the run's ``eval_every``. Runs that never reach it are counted, not timed.
+
 Runs whose ``run.json`` does not say ``finished`` are listed and left out of every number.
 """
 
@@ -62,6 +67,7 @@ class RunResult:
     finished: bool
     metrics: dict[str, float] = field(default_factory=dict)
     curves: dict[str, np.ndarray] = field(default_factory=dict)
+    eval_curve: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def load_run(run_dir: Path) -> RunResult:
@@ -89,6 +95,8 @@ def load_run(run_dir: Path) -> RunResult:
             m[key] = float(ev[col][last].mean())
     if ep:
         res.curves = {k: ep[k] for k in ("system_reward", "coverage_final", "steps", "env_steps")}
+        if "wall_time_s" in ep:
+            res.curves["wall_time_s"] = ep["wall_time_s"]
         n = len(ep["episode"])
         m["train_system_reward"] = float(ep["system_reward"][-max(1, n // 10) :].mean())
         conv = convergence_episode(ep["system_reward"])
@@ -96,7 +104,86 @@ def load_run(run_dir: Path) -> RunResult:
         m["conv_env_steps"] = float(ep["env_steps"][int(conv) - 1]) if math.isfinite(conv) else math.nan
         m["env_steps"] = float(ep["env_steps"][-1])
     m["wall_time_s"] = float(status.get("wall_time_s", math.nan))
+    if ev and ep:
+        res.eval_curve = eval_curve(ev, ep)
     return res
+
+
+def eval_curve(ev: dict[str, np.ndarray], ep: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Mean evaluation coverage at every evaluation, with the training episode, environment steps
+    and wall-clock (s) at which it was taken."""
+    points = np.unique(ev["train_episode"])
+    points = points[(points >= 1) & (points <= len(ep["episode"]))]
+    index = points.astype(int) - 1
+    wall = ep["wall_time_s"][index] if "wall_time_s" in ep else np.full(len(points), math.nan)
+    return {
+        "episode": points,
+        "coverage": np.array([ev["coverage_final"][ev["train_episode"] == k].mean() for k in points]),
+        "env_steps": ep["env_steps"][index],
+        "wall_time_s": wall,
+    }
+
+
+BASELINE = "mec_hover"
+"""The enclosing-circle baseline whose coverage time-to-score is measured against."""
+
+
+def time_to_score(run: RunResult, target: float) -> dict[str, float]:
+    """Episode, env steps and wall-clock (s) of ``run``'s first evaluation with mean coverage
+    >= ``target`` (NaN when it never gets there)."""
+    curve = run.eval_curve
+    out = {"episode": math.nan, "env_steps": math.nan, "wall_time_s": math.nan}
+    if not curve or not math.isfinite(target):
+        return out
+    hit = np.flatnonzero(curve["coverage"] >= target - 1e-12)
+    if len(hit):
+        k = int(hit[0])
+        out = {key: float(curve[key][k]) for key in out}
+    return out
+
+
+def time_to_score_rows(runs: list[RunResult], baseline: str = BASELINE) -> list[dict[str, Any]]:
+    """One row per learner run (every agent but the baseline) of a set of finished runs."""
+    rows = []
+    for sc in sorted({r.scenario for r in runs}):
+        base = [r for r in runs if r.scenario == sc and r.agent == baseline]
+        by_seed = {r.seed: r.metrics.get("eval_coverage", math.nan) for r in base}
+        pooled = iqm_ci([list(by_seed.values())])[0] if by_seed else math.nan
+        for r in runs:
+            if r.scenario != sc or r.agent == baseline or not r.eval_curve:
+                continue
+            target = by_seed.get(r.seed, pooled)
+            rows.append(
+                {
+                    "scenario": sc,
+                    "agent": r.agent,
+                    "seed": r.seed,
+                    "target": target,
+                    **time_to_score(r, target),
+                }
+            )
+    return rows
+
+
+def time_to_score_markdown(rows: list[dict[str, Any]], agents: list[str], scenario: str) -> list[str]:
+    """The time-to-score table of one scenario: median over the runs that reached the baseline."""
+    md = [
+        f"Time to score: the first evaluation whose coverage reaches `{BASELINE}`'s (median over the "
+        "runs that reached it; resolution: the runs' evaluation interval):",
+        "",
+        "| agent | reached | training episodes | joint env steps | wall-clock (s) |",
+        "|---|---|---|---|---|",
+    ]
+    for ag in agents:
+        mine = [r for r in rows if r["scenario"] == scenario and r["agent"] == ag]
+        if not mine:
+            continue
+        hit = [r for r in mine if math.isfinite(r["episode"])]
+        cells = [ag, f"{len(hit)}/{len(mine)}"]
+        for key, fmt in (("episode", "{:.0f}"), ("env_steps", "{:.0f}"), ("wall_time_s", "{:.1f}")):
+            cells.append(fmt.format(float(np.median([r[key] for r in hit]))) if hit else "not reached")
+        md.append("| " + " | ".join(cells) + " |")
+    return md + [""]
 
 
 def find_runs(root: Path) -> list[RunResult]:
@@ -122,8 +209,9 @@ def summarize(
     poi_metric: str = "eval_coverage",
     plots: bool = True,
 ) -> dict[str, Any]:
-    """Write ``summary.md``, ``summary.csv``, ``poi.csv``, ``paired.csv`` and plots; return the tables."""
-    from experiments.plots import plot_curves, plot_final  # matplotlib only when plotting
+    """Write ``summary.md``, ``summary.csv``, ``poi.csv``, ``paired.csv``, ``time_to_score.csv`` and
+    plots; return the tables."""
+    from experiments.plots import plot_curves, plot_eval_curves, plot_final  # matplotlib only when plotting
 
     root = Path(root)
     out = Path(out_dir) if out_dir else root / "summary"
@@ -134,6 +222,7 @@ def summarize(
     rows: list[dict[str, Any]] = []
     poi_rows: list[dict[str, Any]] = []
     paired_rows: list[dict[str, Any]] = []
+    tts_rows = time_to_score_rows(done)
     md = [f"# Summary of `{root}`", ""]
     md += [
         f"{len(done)} finished runs of {len(runs)}. IQM over seeds with [95% stratified-bootstrap "
@@ -221,19 +310,26 @@ def summarize(
                 )
             md.append("| " + " | ".join(cells) + " |")
         md.append("")
+        if any(r["scenario"] == sc for r in tts_rows):
+            md += time_to_score_markdown(tts_rows, agents, sc)
         if plots:
             plot_curves([r for r in sc_runs], agents, out / f"curves_{sc}.png", sc)
             md += [f"![learning curves]({f'curves_{sc}.png'})", ""]
+            if any(r.eval_curve for r in sc_runs):
+                plot_eval_curves(sc_runs, agents, out / f"eval_curves_{sc}.png", sc, BASELINE)
+                md += [f"![evaluation coverage against steps and wall-clock](eval_curves_{sc}.png)", ""]
     if plots and done:
         plot_final(rows, out / "final_coverage.png", agent_order)
         md += ["![final coverage](final_coverage.png)", ""]
     _write_rows(out / "summary.csv", rows)
     _write_rows(out / "poi.csv", poi_rows)
     _write_rows(out / "paired.csv", paired_rows)
+    _write_rows(out / "time_to_score.csv", tts_rows)
     atomic_write_text(out / "summary.md", "\n".join(md) + "\n")
     return {
         "rows": rows,
         "poi": poi_rows,
+        "time_to_score": tts_rows,
         "unfinished": [str(r.path) for r in unfinished],
         "markdown": "\n".join(md),
     }

@@ -188,3 +188,77 @@ def test_mappo_saves_and_loads_the_greedy_actor(tmp_path):
 def test_mappo_bad_hyperparameters_name_the_field(params, field):
     with pytest.raises(ConfigError, match=f"agents.mappo.{field}"):
         registry.make("mappo", small_sim(), params, 0)
+
+
+# -- the coarse tabular agent --------------------------------------------------------------------
+def test_coarse_tabular_learns_on_coarse_cells_and_flies_on_the_task_grid(tmp_path):
+    sim = small_sim(steps=40)
+    agent = registry.make("tabular_coarse", sim, {}, 0)
+    assert agent.coarse.grid.cell_m == 100.0 and sim.grid.cell_m == 20.0
+    assert agent.coarse.n_uavs == sim.n_uavs and agent.coarse.config.uav.battery_steps == 40
+    # the coarse start is the fine deployment's start, moved to a coarse node of the same area
+    fine, coarse = sim.positions_m(sim.fixed_start), agent.coarse.positions_m(agent.coarse.fixed_start)
+    assert np.all(np.hypot(*(coarse - fine)[:, :2].T) <= 100.0)
+    records = []
+    agent.learn(3, records.append)
+    assert [r.episode for r in records] == [1, 2, 3]
+    run_episode(agent, sim, seed=1)
+    for n in range(sim.n_uavs):  # every target is a node of the UAV's own area on the task grid
+        assert sim.masks.allowed(n, *agent.targets[n, :2])
+    agent.save(tmp_path / "agent.npz")
+    other = registry.make("tabular_coarse", small_sim(steps=40), {}, 0)
+    other.load(tmp_path / "agent.npz")
+    np.testing.assert_array_equal(other.learner.q, agent.learner.q)
+    assert registry.make("tabular_50m", small_sim(steps=40), {}, 0).coarse.grid.cell_m == 50.0
+    with pytest.raises(ConfigError, match="agents.tabular_coarse.cell_m"):
+        registry.make("tabular_coarse", sim, {"cell_m": 5.0}, 0)
+
+
+# -- tuning --------------------------------------------------------------------------------------
+def test_a_tiny_study_runs_prunes_and_resumes(tmp_path):
+    import optuna
+
+    from experiments.tune import objective_factory
+
+    cfg = small_sim().config
+    objective = objective_factory(
+        "mappo", lambda seed: cfg, [0], [0], 2, 1, 2, {"hidden": 8, "update_epochs": 1}
+    )
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    study = optuna.create_study(
+        storage=storage,
+        study_name="s",
+        direction="maximize",
+        sampler=optuna.samplers.TPESampler(seed=0),
+        pruner=optuna.pruners.MedianPruner(),
+    )
+    study.optimize(objective, n_trials=2)
+    again = optuna.load_study(study_name="s", storage=storage)
+    assert len(again.trials) == 2
+    assert all(0.0 <= t.value <= 1.0 for t in again.trials if t.value is not None)
+    assert all(len(t.intermediate_values) >= 1 for t in again.trials)
+
+
+# -- time to score -------------------------------------------------------------------------------
+def test_time_to_score_is_the_first_evaluation_at_the_baseline():
+    from pathlib import Path
+
+    from experiments.summary import RunResult, time_to_score, time_to_score_rows
+
+    def run(agent, seed, coverage, curve=None):
+        r = RunResult(Path("."), "paper", agent, seed, True, {"eval_coverage": coverage})
+        if curve is not None:
+            r.eval_curve = {k: np.asarray(v, dtype=float) for k, v in curve.items()}
+        return r
+
+    curve = {
+        "episode": [10, 20, 30],
+        "coverage": [0.5, 0.84, 0.9],
+        "env_steps": [3000, 6000, 9000],
+        "wall_time_s": [1.0, 2.5, 4.0],
+    }
+    learner = run("mappo", 0, 0.9, curve)
+    assert time_to_score(learner, 0.84) == {"episode": 20.0, "env_steps": 6000.0, "wall_time_s": 2.5}
+    assert math.isnan(time_to_score(learner, 0.95)["episode"])
+    rows = time_to_score_rows([learner, run("mec_hover", 0, 0.85), run("mec_hover", 1, 0.80)])
+    assert [(r["agent"], r["target"], r["episode"]) for r in rows] == [("mappo", 0.85, 30.0)]

@@ -1,0 +1,112 @@
+"""The paper's tabular Q-learner on a coarse grid, flown on the task's grid.
+
+At the paper's 20 m grid the Q-tables hold 210000-580000 reachable states per UAV and 10000
+episodes visit each state-action about once (``docs/analysis.md``); on 50 m or 100 m cells the same
+learner, with Table II's hyperparameters, converges and beats the enclosing circles. This agent is
+that finding as a named, registered configuration, so it runs on any task unchanged:
+
+- **training**: the tabular agent (:class:`agents.tabular.TabularQAgent`, the same update, the same
+  hyperparameters) learns on a copy of the task's simulator whose only change is
+  ``uav.grid_cell_m = cell_m`` (same UEs, same clusters, same areas, same battery of
+  ``battery_steps`` moves, each one node of the coarse grid). The fine deployment's start is mapped
+  to the nearest coarse node of each area, so both grids start from the same place. The training
+  records (curves, env steps) are the coarse simulator's;
+- **acting**: at the start of every episode on the task's grid, the greedy coarse policy is rolled
+  out on the coarse copy from the (mapped) start, and the joint position where that rollout's
+  coverage was best becomes each UAV's target; the UAV then flies to the nearest node of its
+  area on the task's grid (one node per step, like ``mec_hover``) and hovers there.
+
+Registered as ``tabular_coarse`` (100 m cells, 5 altitude levels) and ``tabular_50m`` (50 m, 9
+levels). The coarse plan is scored on the task's own grid and network, like every agent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.base import Agent, OnEpisode, check_range
+from agents.baselines import step_towards
+from agents.tabular import TabularQAgent
+from uavrl.simulator import Simulator
+
+
+def nearest_nodes(sim: Simulator, positions_m: NDArray[np.float64]) -> NDArray[np.int64]:
+    """(N, 3) for each UAV n, the node of its area on ``sim``'s grid nearest ``positions_m[n]``
+    (horizontal distance, then the nearest altitude level)."""
+    out = np.zeros((sim.n_uavs, 3), dtype=np.int64)
+    for n in range(sim.n_uavs):
+        cells = sim.masks.cells(n)
+        d = np.hypot(*(cells * sim.grid.cell_m - positions_m[n, :2]).T)
+        out[n, :2] = cells[np.argmin(d)]
+        out[n, 2] = int(np.argmin(np.abs(sim.grid.z_levels_m - positions_m[n, 2])))
+    return out
+
+
+class CoarseTabularAgent(Agent):
+    """The paper's tabular Q-learner trained on a coarse grid (``cell_m``), flown on the task's."""
+
+    name = "tabular_coarse"
+    observation_mode = "position"
+    file_suffix = ".npz"
+    defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "cell_m": 100.0}
+
+    def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
+        super().__init__(simulator, params, seed)
+        check_range(self.name, self.params, "cell_m", simulator.grid.cell_m, 1000.0)
+        cfg = simulator.config.with_overrides({"uav.grid_cell_m": float(self.params["cell_m"])})
+        deployment = dataclasses.replace(
+            simulator.deployment, scenario=dataclasses.replace(simulator.scenario, config=cfg)
+        )
+        self.coarse = Simulator(deployment=deployment, record_trajectory=False)
+        self.coarse.fixed_start = nearest_nodes(self.coarse, simulator.positions_m(simulator.fixed_start))
+        tabular = {k: v for k, v in self.params.items() if k != "cell_m"}
+        self.learner = TabularQAgent(self.coarse, tabular, seed)
+        self.targets = np.zeros((simulator.n_uavs, 3), dtype=np.int64)
+
+    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
+        """Train the coarse learner (its records are the coarse simulator's episodes)."""
+        self.learner.learn(episodes, on_episode)
+
+    def plan_targets(self, simulator: Simulator) -> NDArray[np.int64]:
+        """(N, 3) nodes of ``simulator``'s grid: where the greedy coarse rollout from its current
+        position served the most UEs."""
+        coarse = self.coarse
+        coarse.start_episode(nearest_nodes(coarse, simulator.positions_m()))
+        best, best_pos = coarse.stats.coverage, coarse.positions.copy()
+        while not coarse.done:
+            coarse.step(self.learner.act(None, coarse))  # type: ignore[arg-type]
+            if coarse.stats.coverage > best:
+                best, best_pos = coarse.stats.coverage, coarse.positions.copy()
+        return nearest_nodes(simulator, coarse.positions_m(best_pos))
+
+    def reset_episode(self, simulator: Simulator) -> None:
+        self.targets = self.plan_targets(simulator)
+
+    def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        return np.array(
+            [step_towards(p, t) for p, t in zip(simulator.positions, self.targets)], dtype=np.int64
+        )
+
+    def save(self, path: str | Path) -> None:
+        self.learner.save(path)
+
+    def load(self, path: str | Path) -> None:
+        self.learner.load(path)
+
+    def checkpoint(self, path: str | Path) -> None:
+        self.learner.checkpoint(path)
+
+    def restore(self, path: str | Path) -> None:
+        self.learner.restore(path)
+
+
+class Coarse50Agent(CoarseTabularAgent):
+    """The paper's tabular Q-learner trained on 50 m cells, flown on the task's grid."""
+
+    name = "tabular_50m"
+    defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "cell_m": 50.0}

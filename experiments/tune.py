@@ -1,0 +1,302 @@
+"""``uavrl tune``: hyperparameter search with Optuna, on a task's training layouts only.
+
+A study is one (agent, task) pair. Every trial samples hyperparameters from the agent's search
+space (:data:`SEARCH_SPACES`, TPE sampler seeded by ``--sampler-seed``), trains the agent for
+``--episodes`` episodes on each training layout x seed, and scores the mean greedy evaluation
+coverage over them (evaluation episodes on the same training layouts: the held-out layouts are
+never seen while tuning). Training runs in ``--rungs`` chunks; after each chunk the trial reports
+its mean coverage so far and the median pruner may stop it.
+
+The study lives in its directory: ``study.db`` (SQLite; ``--storage`` takes any Optuna storage
+URL, e.g. a shared database, or ``journal:<file>`` for a journal file that several workers on
+one file system share), ``trials.csv`` (every trial, rewritten after each), ``command.txt``
+(every command that worked on it) and ``best.yaml`` (the best trial's full parameters). Running
+the same command again resumes the study until it holds ``--trials`` finished trials.
+``--ship FILE`` writes the best parameters as an agent config with a header stating the budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from uavrl.errors import ConfigError
+from uavrl.io import atomic_write_text
+
+Sampler = Callable[[Any], dict[str, Any]]
+
+
+def _ppo(trial: Any) -> dict[str, Any]:
+    arch = trial.suggest_categorical("net_arch", ["64x64", "128x128"])
+    return {
+        "observation": trial.suggest_categorical("observation", ["position", "rich", "local"]),
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
+        "n_steps": trial.suggest_categorical("n_steps", [64, 128, 256]),
+        "batch_size": trial.suggest_categorical("batch_size", [64, 128, 256]),
+        "n_epochs": trial.suggest_categorical("n_epochs", [4, 10]),
+        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.99]),
+        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95]),
+        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
+        "net_arch": [int(u) for u in arch.split("x")],
+    }
+
+
+def _dqn(trial: Any) -> dict[str, Any]:
+    arch = trial.suggest_categorical("net_arch", ["64x64", "128x128"])
+    return {
+        "observation": trial.suggest_categorical("observation", ["position", "rich", "local"]),
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
+        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.99]),
+        "exploration_fraction": trial.suggest_float("exploration_fraction", 0.1, 0.6),
+        "exploration_final_eps": trial.suggest_float("exploration_final_eps", 0.01, 0.1),
+        "target_update_interval": trial.suggest_categorical("target_update_interval", [500, 2000, 10000]),
+        "train_freq": trial.suggest_categorical("train_freq", [1, 4, 8]),
+        "batch_size": trial.suggest_categorical("batch_size", [32, 64, 128]),
+        "learning_starts": trial.suggest_categorical("learning_starts", [100, 1000]),
+        "net_arch": [int(u) for u in arch.split("x")],
+    }
+
+
+def _mappo(trial: Any) -> dict[str, Any]:
+    return {
+        "observation": trial.suggest_categorical("observation", ["rich", "local"]),
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
+        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.99]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
+        "update_epochs": trial.suggest_categorical("update_epochs", [4, 10]),
+        "hidden": trial.suggest_categorical("hidden", [64, 128]),
+        "reward": trial.suggest_categorical("reward", ["own", "team"]),
+    }
+
+
+SEARCH_SPACES: dict[str, Sampler] = {"ppo": _ppo, "dqn": _dqn, "mappo": _mappo}
+"""The search space of every tunable agent (as Optuna ``suggest_*`` calls)."""
+
+
+def training_target(
+    task: str | None, preset_name: str, layouts: list[int] | None
+) -> tuple[str, Any, list[int]]:
+    """(name, config of a run seed, training UE layouts) of what is tuned on.
+
+    ``task`` names a task of the registry (its training layouts; ``layouts`` may pick a subset of
+    them); without one, ``preset_name`` on ``layouts`` (default ``[0]``).
+    """
+    if task is not None:
+        from uavrl import tasks
+
+        spec = tasks.get_task(task)
+        train = list(spec.train_layouts)
+        chosen = train if layouts is None else layouts
+        bad = [k for k in chosen if k not in train]
+        if bad:
+            raise ConfigError("--layouts", bad, f"training layouts of task {task}: {train}")
+        return spec.id, spec.config, chosen
+    from experiments.spec import ScenarioSpec
+
+    scenario = ScenarioSpec(name=preset_name, preset=preset_name)
+    scenario.config(0)  # a bad preset fails here
+    return preset_name, scenario.config, layouts or [0]
+
+
+def objective_factory(
+    agent: str,
+    config_of: Callable[[int], Any],
+    layouts: list[int],
+    seeds: list[int],
+    episodes: int,
+    eval_episodes: int,
+    rungs: int,
+    fixed: dict[str, Any],
+) -> Callable[[Any], float]:
+    """The trial function: mean greedy coverage over layouts x seeds after ``episodes``."""
+    import optuna
+
+    from agents import registry
+    from experiments.runner import evaluate
+    from uavrl.scenario import make_scenario
+    from uavrl.simulator import Simulator
+
+    sample = SEARCH_SPACES[agent]
+    stops = sorted({max(1, round(episodes * (k + 1) / rungs)) for k in range(rungs)})
+
+    def objective(trial: Any) -> float:
+        params = {**fixed, **sample(trial)}
+        runs = []
+        for layout in layouts:
+            for seed in seeds:
+                scenario = make_scenario(config_of(seed), layout)
+                sim = Simulator(scenario=scenario, record_trajectory=False)
+                ev = Simulator(scenario=scenario, deployment=sim.deployment, record_trajectory=False)
+                learner = registry.make(agent, sim, params, seed)
+                learner.plan(episodes)
+                runs.append((learner, ev))
+        t0 = time.perf_counter()
+        score = 0.0
+        for rung, stop in enumerate(stops):
+            scores = []
+            for learner, ev in runs:
+                learner.learn(stop)
+                scores.append(
+                    np.mean([r["coverage_final"] for r in evaluate(learner, ev, eval_episodes, stop)])
+                )
+            score = float(np.mean(scores))
+            trial.report(score, stop)
+            trial.set_user_attr("wall_s", time.perf_counter() - t0)
+            if rung < len(stops) - 1 and trial.should_prune():
+                raise optuna.TrialPruned()
+        return score
+
+    return objective
+
+
+def _storage(url: str | None, study_dir: Path) -> Any:
+    import optuna
+
+    if url is None:
+        return f"sqlite:///{study_dir / 'study.db'}"
+    if url.startswith("journal:"):
+        from optuna.storages import JournalStorage
+        from optuna.storages.journal import JournalFileBackend
+
+        return JournalStorage(JournalFileBackend(url.removeprefix("journal:")))
+    return optuna.storages.RDBStorage(url)
+
+
+def _finished(study: Any) -> int:
+    import optuna
+
+    states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    return sum(t.state in states for t in study.trials)
+
+
+def _header(args: argparse.Namespace, target: str, layouts: list[int], study: Any, command: str) -> str:
+    best = study.best_trial
+    n_pruned = len(study.trials) - sum(t.state.name == "COMPLETE" for t in study.trials)
+    return (
+        f"# {args.agent} tuned with Optuna on task '{target}' (training layouts {layouts} only).\n"
+        f"# Budget per trial: {args.episodes} training episodes x {len(layouts)} layout(s) x "
+        f"{len(args.seeds)} seed(s) {args.seeds}, scored by {args.eval_episodes} greedy evaluation "
+        f"episode(s) each.\n"
+        f"# Trials: {len(study.trials)} ({n_pruned} pruned or failed); TPE sampler (seed "
+        f"{args.sampler_seed}), median pruner over {args.rungs} rungs.\n"
+        f"# Best trial {best.number}: mean evaluation coverage {best.value:.3f}. A tiny budget on a "
+        f"shared 2-core machine:\n# these are the best of a few short trials, not converged values.\n"
+        f"# Date: {datetime.date.today().isoformat()}. Study: {args.study_dir} (study.db, trials.csv).\n"
+        f"# Command: {command}\n"
+    )
+
+
+def run_tune(args: argparse.Namespace) -> int:
+    """Create or resume the study, run trials until it holds ``--trials``, write its files."""
+    import optuna
+
+    if args.agent not in SEARCH_SPACES:
+        raise ConfigError("--agent", args.agent, "one of: " + ", ".join(sorted(SEARCH_SPACES)))
+    target, config_of, layouts = training_target(args.task, args.preset, args.layouts)
+    study_dir = Path(args.study_dir)
+    study_dir.mkdir(parents=True, exist_ok=True)
+    command = "uavrl tune " + " ".join(sys.argv[sys.argv.index("tune") + 1 :] if "tune" in sys.argv else [])
+    with open(study_dir / "command.txt", "a") as fh:
+        fh.write(command + "\n")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        study_name=f"{args.agent}-{target}",
+        storage=_storage(args.storage, study_dir),
+        load_if_exists=True,
+        direction="maximize",
+        sampler=optuna.samplers.TPESampler(seed=args.sampler_seed, n_startup_trials=args.startup_trials),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=args.startup_trials, n_warmup_steps=0),
+    )
+    objective = objective_factory(
+        args.agent,
+        config_of,
+        layouts,
+        args.seeds,
+        args.episodes,
+        args.eval_episodes,
+        args.rungs,
+        {"torch_threads": 1},
+    )
+
+    def write_files(study: Any, _trial: Any = None) -> None:
+        frame = study.trials_dataframe()
+        atomic_write_text(study_dir / "trials.csv", frame.to_csv(index=False))
+        done = [t for t in study.trials if t.state.name == "COMPLETE"]
+        if done:
+            best = {
+                **{"torch_threads": 1},
+                **SEARCH_SPACES[args.agent](optuna.trial.FixedTrial(study.best_params)),
+            }
+            atomic_write_text(study_dir / "best.yaml", yaml.safe_dump(best, sort_keys=False))
+
+    left = args.trials - _finished(study)
+    t0 = time.perf_counter()
+    if left > 0:
+        study.optimize(objective, n_trials=left, timeout=args.timeout, callbacks=[write_files])
+    write_files(study)
+    wall = time.perf_counter() - t0
+    print(f"study {study.study_name}: {len(study.trials)} trials in {study_dir} ({wall:.0f} s this time)")
+    done = [t for t in study.trials if t.state.name == "COMPLETE"]
+    if not done:
+        print("no trial finished yet")
+        return 0
+    print(f"best trial {study.best_trial.number}: coverage {study.best_value:.3f} with {study.best_params}")
+    if args.ship:
+        best = yaml.safe_load((study_dir / "best.yaml").read_text())
+        header = _header(args, target, layouts, study, command)
+        atomic_write_text(args.ship, header + yaml.safe_dump(best, sort_keys=False))
+        print(f"shipped {args.ship}")
+    return 0
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: integers >= 0 separated by commas") from None
+    if not values or min(values) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: integers >= 0 separated by commas")
+    return values
+
+
+def add_parser(sub: Any, int_at_least: Callable[[int, str], Callable[[str], int]]) -> None:
+    """Add the ``tune`` subcommand to the CLI's subparsers."""
+    p = sub.add_parser(
+        "tune",
+        help="tune an agent's hyperparameters with Optuna on a task's training layouts",
+        description="Optuna study (TPE sampler, median pruner, SQLite or journal storage): resumable, "
+        "shareable by several workers; trials.csv, best.yaml and the command in its directory.",
+    )
+    p.add_argument("--agent", required=True, help="one of: " + ", ".join(sorted(SEARCH_SPACES)))
+    p.add_argument("--task", help="a task of the registry (its training layouts)")
+    p.add_argument("--preset", default="paper", help="without --task: a config preset (default paper)")
+    p.add_argument(
+        "--layouts", type=_ints, help="UE layouts to train on (default: the task's training layouts)"
+    )
+    p.add_argument("--seeds", type=_ints, default=[0], help="run seeds per layout (default 0)")
+    p.add_argument(
+        "--trials", type=int_at_least(1, "--trials"), default=10, help="trials in the study (default 10)"
+    )
+    p.add_argument(
+        "--episodes", type=int_at_least(1, "--episodes"), default=40, help="training episodes per run"
+    )
+    p.add_argument("--eval-episodes", type=int_at_least(1, "--eval-episodes"), default=2)
+    p.add_argument(
+        "--rungs", type=int_at_least(1, "--rungs"), default=3, help="pruning checkpoints per trial"
+    )
+    p.add_argument("--startup-trials", type=int_at_least(0, "--startup-trials"), default=4)
+    p.add_argument("--sampler-seed", type=int_at_least(0, "--sampler-seed"), default=0)
+    p.add_argument("--timeout", type=float, help="stop starting trials after this many seconds")
+    p.add_argument("--storage", help="an Optuna storage URL, or journal:<file> (default <dir>/study.db)")
+    p.add_argument("--study-dir", required=True, type=Path, help="the study's directory")
+    p.add_argument("--ship", type=Path, help="write the best parameters (with a header) to this YAML file")
+    p.set_defaults(func=run_tune)
