@@ -178,6 +178,26 @@ def _finished(study: Any) -> int:
     return sum(t.state in states for t in study.trials)
 
 
+def trials_csv(study: Any) -> str:
+    """Every trial of ``study`` as CSV: number, state, value, duration, parameters, the
+    intermediate values (``rung_<episodes>``) and the wall-clock it took."""
+    import csv
+    import io
+
+    params = sorted({k for t in study.trials for k in t.params})
+    rungs = sorted({k for t in study.trials for k in t.intermediate_values})
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["number", "state", "value", "wall_s", *params, *(f"rung_{k}" for k in rungs)])
+    for t in study.trials:
+        writer.writerow(
+            [t.number, t.state.name, t.value, t.user_attrs.get("wall_s")]
+            + [t.params.get(k) for k in params]
+            + [t.intermediate_values.get(k) for k in rungs]
+        )
+    return buf.getvalue()
+
+
 def _header(args: argparse.Namespace, target: str, layouts: list[int], study: Any, command: str) -> str:
     best = study.best_trial
     n_pruned = len(study.trials) - sum(t.state.name == "COMPLETE" for t in study.trials)
@@ -228,8 +248,7 @@ def run_tune(args: argparse.Namespace) -> int:
     )
 
     def write_files(study: Any, _trial: Any = None) -> None:
-        frame = study.trials_dataframe()
-        atomic_write_text(study_dir / "trials.csv", frame.to_csv(index=False))
+        atomic_write_text(study_dir / "trials.csv", trials_csv(study))
         done = [t for t in study.trials if t.state.name == "COMPLETE"]
         if done:
             best = {
