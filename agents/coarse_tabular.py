@@ -16,8 +16,17 @@ that finding as a named, registered configuration, so it runs on any task unchan
   coverage was best becomes each UAV's target; the UAV then flies to the nearest node of its
   area on the task's grid (one node per step, like ``mec_hover``) and hovers there.
 
-Registered as ``tabular_coarse`` (100 m cells, 5 altitude levels) and ``tabular_50m`` (50 m, 9
-levels). The coarse plan is scored on the task's own grid and network, like every agent.
+Three registered configurations (the coarse plan is scored on the task's own grid and network,
+like every agent):
+
+- ``tabular_50m``: 50 m cells (9 altitude levels on ``paper``), Table II's hyperparameters; it
+  needs ~5600 episodes to converge (``docs/analysis.md``);
+- ``tabular_100m``: 100 m cells (5 levels), Table II's hyperparameters; ~1760 episodes;
+- ``tabular_coarse``: 200 m cells (3 levels) and an epsilon decay of 0.98 per episode instead of
+  0.999 (epsilon reaches its minimum of 0.01 after ~220 episodes instead of ~4500), the paper's
+  learner otherwise: the configuration for a budget of a few hundred episodes. Measured on
+  ``paper`` layout 0 (seeds 0 and 1, one greedy evaluation): 0.885 on both seeds after 400
+  episodes, the enclosing circles 0.840; after 100 episodes 0.81 and 0.64.
 """
 
 from __future__ import annotations
@@ -48,12 +57,12 @@ def nearest_nodes(sim: Simulator, positions_m: NDArray[np.float64]) -> NDArray[n
 
 
 class CoarseTabularAgent(Agent):
-    """The paper's tabular Q-learner trained on a coarse grid (``cell_m``), flown on the task's."""
+    """The paper's tabular Q-learner on 200 m cells with a fast epsilon decay, flown on the task's grid."""
 
     name = "tabular_coarse"
     observation_mode = "position"
     file_suffix = ".npz"
-    defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "cell_m": 100.0}
+    defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "decay": 0.98, "cell_m": 200.0}
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)
@@ -103,6 +112,13 @@ class CoarseTabularAgent(Agent):
 
     def restore(self, path: str | Path) -> None:
         self.learner.restore(path)
+
+
+class Coarse100Agent(CoarseTabularAgent):
+    """The paper's tabular Q-learner (Table II) trained on 100 m cells, flown on the task's grid."""
+
+    name = "tabular_100m"
+    defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "cell_m": 100.0}
 
 
 class Coarse50Agent(CoarseTabularAgent):

@@ -23,6 +23,7 @@ _BUILTIN = {
     "greedy": "agents.baselines:GreedyAgent",
     "mappo": "agents.mappo:MAPPOAgent",
     "tabular_coarse": "agents.coarse_tabular:CoarseTabularAgent",
+    "tabular_100m": "agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "agents.coarse_tabular:Coarse50Agent",
 }
 _registered: dict[str, Callable[..., Any] | str] = {}

@@ -194,11 +194,12 @@ def test_mappo_bad_hyperparameters_name_the_field(params, field):
 def test_coarse_tabular_learns_on_coarse_cells_and_flies_on_the_task_grid(tmp_path):
     sim = small_sim(steps=40)
     agent = registry.make("tabular_coarse", sim, {}, 0)
-    assert agent.coarse.grid.cell_m == 100.0 and sim.grid.cell_m == 20.0
+    assert agent.coarse.grid.cell_m == 200.0 and sim.grid.cell_m == 20.0
+    assert agent.learner.params["decay"] == 0.98
     assert agent.coarse.n_uavs == sim.n_uavs and agent.coarse.config.uav.battery_steps == 40
     # the coarse start is the fine deployment's start, moved to a coarse node of the same area
     fine, coarse = sim.positions_m(sim.fixed_start), agent.coarse.positions_m(agent.coarse.fixed_start)
-    assert np.all(np.hypot(*(coarse - fine)[:, :2].T) <= 100.0)
+    assert np.all(np.hypot(*(coarse - fine)[:, :2].T) <= 200.0)
     records = []
     agent.learn(3, records.append)
     assert [r.episode for r in records] == [1, 2, 3]
@@ -210,6 +211,7 @@ def test_coarse_tabular_learns_on_coarse_cells_and_flies_on_the_task_grid(tmp_pa
     other.load(tmp_path / "agent.npz")
     np.testing.assert_array_equal(other.learner.q, agent.learner.q)
     assert registry.make("tabular_50m", small_sim(steps=40), {}, 0).coarse.grid.cell_m == 50.0
+    assert registry.make("tabular_100m", small_sim(steps=40), {}, 0).learner.params["decay"] == 0.999
     with pytest.raises(ConfigError, match="agents.tabular_coarse.cell_m"):
         registry.make("tabular_coarse", sim, {"cell_m": 5.0}, 0)
 
