@@ -22,6 +22,7 @@ _BUILTIN = {
     "random_walk": "agents.baselines:RandomWalkAgent",
     "greedy": "agents.baselines:GreedyAgent",
     "mappo": "agents.mappo:MAPPOAgent",
+    "ppo_tuned": "agents.tuned:PPOTunedAgent",
     "tabular_coarse": "agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "agents.coarse_tabular:Coarse50Agent",

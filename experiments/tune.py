@@ -198,8 +198,11 @@ def trials_csv(study: Any) -> str:
     return buf.getvalue()
 
 
-def _header(args: argparse.Namespace, target: str, layouts: list[int], study: Any, command: str) -> str:
+def _header(
+    args: argparse.Namespace, target: str, layouts: list[int], study: Any, commands: list[str]
+) -> str:
     best = study.best_trial
+    wall = sum(float(t.user_attrs.get("wall_s", 0.0)) for t in study.trials)
     n_pruned = len(study.trials) - sum(t.state.name == "COMPLETE" for t in study.trials)
     return (
         f"# {args.agent} tuned with Optuna on task '{target}' (training layouts {layouts} only).\n"
@@ -211,7 +214,8 @@ def _header(args: argparse.Namespace, target: str, layouts: list[int], study: An
         f"# Best trial {best.number}: mean evaluation coverage {best.value:.3f}. A tiny budget on a "
         f"shared 2-core machine:\n# these are the best of a few short trials, not converged values.\n"
         f"# Date: {datetime.date.today().isoformat()}. Study: {args.study_dir} (study.db, trials.csv).\n"
-        f"# Command: {command}\n"
+        f"# Wall-clock of the trials: {wall:.0f} s in all, on a shared 2-core machine (nice -n 10).\n"
+        + "".join(f"# Command: {c}\n" for c in commands)
     )
 
 
@@ -271,7 +275,8 @@ def run_tune(args: argparse.Namespace) -> int:
     print(f"best trial {study.best_trial.number}: coverage {study.best_value:.3f} with {study.best_params}")
     if args.ship:
         best = yaml.safe_load((study_dir / "best.yaml").read_text())
-        header = _header(args, target, layouts, study, command)
+        commands = (study_dir / "command.txt").read_text().splitlines()
+        header = _header(args, target, layouts, study, commands)
         atomic_write_text(args.ship, header + yaml.safe_dump(best, sort_keys=False))
         print(f"shipped {args.ship}")
     return 0

@@ -264,3 +264,17 @@ def test_time_to_score_is_the_first_evaluation_at_the_baseline():
     assert math.isnan(time_to_score(learner, 0.95)["episode"])
     rows = time_to_score_rows([learner, run("mec_hover", 0, 0.85), run("mec_hover", 1, 0.80)])
     assert [(r["agent"], r["target"], r["episode"]) for r in rows] == [("mappo", 0.85, 30.0)]
+
+
+def test_the_shipped_tuned_config_states_its_budget_and_is_what_ppo_tuned_uses():
+    from pathlib import Path
+
+    import yaml
+
+    path = Path(__file__).resolve().parents[1] / "agents" / "configs" / "ppo_tuned.yaml"
+    text = path.read_text()
+    for words in ("Budget per trial", "Trials:", "Date:", "Command: uavrl tune", "training layouts"):
+        assert words in text
+    agent = registry.make("ppo_tuned", small_sim(steps=5), {}, 0)
+    for key, value in yaml.safe_load(text).items():
+        assert agent.params[key] == value

@@ -1,0 +1,17 @@
+"""Agents with tuned hyperparameters: the shipped Optuna results as named, registered agents.
+
+Each one is an existing agent whose defaults are its untuned defaults updated with a file of
+``agents/configs/`` written by ``uavrl tune --ship`` (the file's header states the tuning budget:
+trials, episodes per trial, layouts, seeds, date, command). Any key can still be overridden.
+"""
+
+from __future__ import annotations
+
+from agents.sb3_agents import PPOAgent, load_defaults
+
+
+class PPOTunedAgent(PPOAgent):
+    """SB3 PPO with the hyperparameters of ``agents/configs/ppo_tuned.yaml`` (tuned on ``paper``)."""
+
+    name = "ppo_tuned"
+    defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned")}
