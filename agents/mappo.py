@@ -25,6 +25,11 @@ and a run resumed from a checkpoint equals the uninterrupted run. Checkpoints ho
 and tensors only (``torch.save``, read back with ``weights_only=True``: no pickled objects) and
 a JSON file of counters.
 
+Defaults: CleanRL's PPO values except a learning rate of 1e-3, 8 update epochs and gamma 0.99,
+chosen from two probe runs on ``paper`` (training layout 0, seed 0; greedy evaluation coverage
+0.67 after 80 episodes with lr 3e-4, 4 epochs, gamma 0.95; 0.765 after 40 and 0.725 after 60
+with these), not from a tuning study.
+
 Losses and diagnostics are written under ``<log_dir>/mappo`` with CleanRL's tag names
 (``losses/value_loss``, ``losses/policy_loss``, ``losses/entropy``, ``losses/approx_kl``,
 ``losses/clipfrac``, ``charts/learning_rate``); the harness writes the tags every agent shares.
@@ -76,11 +81,11 @@ class MAPPOAgent(Agent):
     defaults = {
         "observation": "local",
         "hidden": 128,
-        "learning_rate": 3.0e-4,
+        "learning_rate": 1.0e-3,
         "anneal_lr": True,
-        "gamma": 0.95,
+        "gamma": 0.99,
         "gae_lambda": 0.95,
-        "update_epochs": 4,
+        "update_epochs": 8,
         "minibatches": 4,
         "clip_coef": 0.2,
         "ent_coef": 0.01,
