@@ -278,3 +278,14 @@ def test_the_shipped_tuned_config_states_its_budget_and_is_what_ppo_tuned_uses()
     agent = registry.make("ppo_tuned", small_sim(steps=5), {}, 0)
     for key, value in yaml.safe_load(text).items():
         assert agent.params[key] == value
+
+
+def test_the_local_map_is_the_same_on_both_backends(moved_sim):
+    cfg = moved_sim.config
+    ref = Simulator(scenario=moved_sim.scenario, backend="reference", record_trajectory=False)
+    ref.reset(seed=0)
+    ref.set_positions(moved_sim.positions)
+    np.testing.assert_array_equal(local_map(ref), local_map(moved_sim))
+    a, b = global_state(ref), global_state(moved_sim)
+    np.testing.assert_allclose(np.delete(a, -2), np.delete(b, -2), atol=1e-6)  # all but the battery
+    assert a[-2] == 1.0 and b[-2] == pytest.approx(moved_sim.battery / cfg.uav.battery_steps)

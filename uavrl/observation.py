@@ -83,9 +83,22 @@ def observe(sim: Simulator, mode: str) -> NDArray[np.float32]:
 def target_service(sim: Simulator) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
     """(T,) the UAV each discovered UE associates with (-1: none in range) and whether it is
     served now (its SINR passes the rate test ``B / M_b log2(1 + SINR) >= rate_th``, as the
-    simulator counts M_n)."""
-    owner, sinr = sim.fast_target_sinr()
+    simulator counts M_n).
+
+    On the compiled backend this reads its per-target SINR diagnostic of the current state
+    (:func:`uavrl.fastnet.target_sinr_now`); on the reference backend, the full reference
+    evaluation (:meth:`Simulator.network_state`).
+    """
     n = sim.n_uavs
+    state = getattr(sim.backend, "state", None)
+    if state is None:
+        network = sim.network_state()
+        serving = network.serving[sim.deployment.target_users]
+        owner = np.where((serving >= 0) & (serving < n), serving, -1)
+        return owner, network.served[sim.deployment.target_users] & (owner >= 0)
+    from uavrl.fastnet import target_sinr_now
+
+    owner, sinr = target_sinr_now(state)
     load = np.bincount(owner[owner >= 0], minlength=n)
     ch = sim.config.channel
     gamma = 2.0 ** (ch.rate_threshold_bps * np.maximum(load, 1) / ch.bandwidth_hz) - 1.0
