@@ -313,12 +313,24 @@ def add_parser(sub: Any, int_at_least: Callable[[int, str], Callable[[str], int]
     p.add_argument(
         "--episodes", type=int_at_least(1, "--episodes"), default=40, help="training episodes per run"
     )
-    p.add_argument("--eval-episodes", type=int_at_least(1, "--eval-episodes"), default=2)
+    p.add_argument(
+        "--eval-episodes",
+        type=int_at_least(1, "--eval-episodes"),
+        default=2,
+        help="greedy evaluation episodes per run and rung (default 2)",
+    )
     p.add_argument(
         "--rungs", type=int_at_least(1, "--rungs"), default=3, help="pruning checkpoints per trial"
     )
-    p.add_argument("--startup-trials", type=int_at_least(0, "--startup-trials"), default=4)
-    p.add_argument("--sampler-seed", type=int_at_least(0, "--sampler-seed"), default=0)
+    p.add_argument(
+        "--startup-trials",
+        type=int_at_least(0, "--startup-trials"),
+        default=4,
+        help="random trials before TPE, and trials before the pruner acts (default 4)",
+    )
+    p.add_argument(
+        "--sampler-seed", type=int_at_least(0, "--sampler-seed"), default=0, help="TPE's seed (default 0)"
+    )
     p.add_argument("--timeout", type=float, help="stop starting trials after this many seconds")
     p.add_argument("--storage", help="an Optuna storage URL, or journal:<file> (default <dir>/study.db)")
     p.add_argument("--study-dir", required=True, type=Path, help="the study's directory")
