@@ -128,10 +128,42 @@ def build_fast_model(
         power_table=np.zeros((1, 1, 1)),
     )
     if use_table:
-        table = np.empty((grid.n_levels, reach[0] + 1, reach[1] + 1))
-        fill_power_table(model, table)
-        model = model._replace(power_table=table)
+        model = model._replace(power_table=shared_power_table(model, grid, reach, table_budget_bytes))
     return model
+
+
+_TABLES: dict[bytes, NDArray[np.float64]] = {}
+_TABLES_KEPT = 4
+
+
+def shared_power_table(
+    model: FastModel, grid: FlightGrid, reach: list[int], budget_bytes: int
+) -> NDArray[np.float64]:
+    """The power table for ``model``'s channel and grid, built once and shared (read-only).
+
+    A table depends only on the parameters and the altitude levels, not on the layout, so every
+    simulator with the same ones (a new UE layout per episode, a world whose areas grow) uses the
+    same array (never written after it is filled). It is built for the whole world's offsets when
+    that fits ``budget_bytes``, else for ``reach``; the last few are kept.
+    """
+    key = model.params.copy()
+    key[P_USE_TABLE] = key[P_NEAREST] = 0.0
+    key_bytes = key.tobytes() + model.z_levels_m.tobytes()
+    table = _TABLES.get(key_bytes)
+    if table is not None and table.shape[1] > reach[0] and table.shape[2] > reach[1]:
+        return table
+    world = (grid.nx, grid.ny)
+    if 8 * grid.n_levels * world[0] * world[1] <= budget_bytes:
+        shape = (grid.n_levels, max(world[0], reach[0] + 1), max(world[1], reach[1] + 1))
+    else:
+        shape = (grid.n_levels, reach[0] + 1, reach[1] + 1)
+    table = np.empty(shape)
+    fill_power_table(model, table)
+    _TABLES.pop(key_bytes, None)
+    _TABLES[key_bytes] = table
+    while len(_TABLES) > _TABLES_KEPT:
+        _TABLES.pop(next(iter(_TABLES)))
+    return table
 
 
 def target_nodes(targets_xy_m: NDArray[np.float64], grid: FlightGrid) -> tuple[bool, NDArray[np.int64]]:
