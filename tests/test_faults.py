@@ -61,7 +61,8 @@ def commit(run: Path) -> dict:
 
 
 def one_line_error(proc: subprocess.CompletedProcess) -> str:
-    lines = proc.stderr.strip().splitlines()
+    """The one error line (progress lines, written to stderr off a terminal, are not errors)."""
+    lines = [x for x in proc.stderr.strip().splitlines() if ": error: " in x]
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     return lines[0]
 
