@@ -55,6 +55,7 @@ _COMMON_CHECKS: dict[str, Any] = {
     "policy": Choice(("MlpPolicy",)),
     "net_arch": ListOf(Number(1, 4096, integer=True), 0, 16),
     "torch_threads": Number(1, 1024, integer=True),
+    "device": Choice(("cpu", "cuda", "auto")),  # resolved by agents.devices.resolve_device
     "learning_rate": Number(0.0, 1.0, low_open=True),
     "gamma": _UNIT,
     "max_grad_norm": Number(0.0, 1e6, low_open=True),
