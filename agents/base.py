@@ -1,18 +1,30 @@
-"""The agent protocol: what every agent (built in or third-party) provides to the harness.
+"""The agent template: the base class owns the episode loop, the counters, the records and the hooks.
 
-An agent is built by the registry as ``factory(simulator, params, seed)`` and then:
+An agent is built by the registry as ``factory(simulator, params, seed)``. The harness then calls
+the base class's methods; an agent writes only what is its own:
 
-- ``learn(episodes, on_episode)`` trains for at most ``episodes`` episodes of ``simulator``,
-  calling ``on_episode(record)`` after each one with an :class:`EpisodeRecord` (the harness logs
-  it to CSV and TensorBoard; returning ``False`` stops training early);
-- ``act(observation, simulator)`` gives the greedy (evaluation) joint action, one per UAV;
-- ``save(path)`` / ``load(path)`` write and read everything ``act`` needs;
-- ``checkpoint(path)`` / ``restore(path)`` (optional) write and read everything needed to resume
-  training exactly; agents without them restart training on resume;
-- ``plan(total_episodes)`` (optional) learns the whole budget before training starts, since the
-  harness calls ``learn`` in chunks (``learn(k)`` means "train until k episodes are done");
-- ``set_log_dir(path)`` (optional) is given the run's TensorBoard directory for the agent's own
-  tags.
+- ``train_episode(simulator)``: play one training episode and learn from it (its update);
+  returns the exploration rate after it (NaN where none). An agent whose library owns the
+  training loop (SB3) overrides ``train()`` instead and calls :meth:`Agent.end_episode` after
+  each episode;
+- ``act(observation, simulator)``: the greedy (evaluation) joint action, one per UAV;
+- ``save(path)`` / ``load(path)``: everything ``act`` needs;
+- optionally ``checkpoint(path)`` / ``restore(path)``: everything to resume training exactly
+  (:meth:`Agent.counters` and :meth:`Agent.restore_counters` carry the base class's part);
+  agents without them restart training on resume (:attr:`Agent.resumable` tells).
+
+What the base class does:
+
+- ``learn(episodes, on_episode)`` trains until ``episodes`` episodes are done in total (the
+  harness calls it in chunks between evaluations and checkpoints), calling ``on_episode(record)``
+  after each one with an :class:`EpisodeRecord` (returning ``False`` stops training);
+- the counters ``episode``, ``env_steps`` and ``elapsed_s`` (training wall-clock, summed over
+  every ``learn`` call, not restarted at each chunk);
+- one record factory, :meth:`EpisodeRecord.from_stats`, so every agent reports the same metrics;
+- the hooks, declared here with their defaults: ``plan(total_episodes)`` (the whole budget,
+  before training; kept as ``total_episodes``), ``reset_episode(simulator)`` (after every reset,
+  for planning baselines), ``set_log_dir(path)`` (the run's TensorBoard directory, kept as
+  ``log_dir``), ``checkpoint`` / ``restore``.
 
 ``observation_mode`` names the observation ``act`` wants (see :mod:`uavrl.observation`); the
 non-learning baselines also read the simulator itself (privileged information, which is the
@@ -33,7 +45,7 @@ from numpy.typing import NDArray
 
 from uavrl.errors import unknown_key_error
 from uavrl.observation import observe
-from uavrl.simulator import Simulator
+from uavrl.simulator import EpisodeStats, Simulator
 
 
 @dataclass
@@ -68,31 +80,44 @@ class EpisodeRecord:
     wall_time_s: float = 0.0
 
     @classmethod
-    def from_simulator(
-        cls, sim: Simulator, episode: int, env_steps: int, t0: float, epsilon: float = float("nan")
+    def from_stats(
+        cls,
+        stats: EpisodeStats,
+        episode: int,
+        env_steps: int,
+        tbs_rate_loss: float,
+        epsilon: float = float("nan"),
+        wall_time_s: float = 0.0,
     ) -> EpisodeRecord:
-        """The record of the episode ``sim`` has just finished."""
-        s = sim.stats
+        """The record of an episode from its totals: the one place a record is built."""
         return cls(
             episode=episode,
             env_steps=env_steps,
-            steps=s.steps,
-            system_reward=s.system_return,
-            uav_rewards=s.uav_returns,
-            success=s.success,
-            coverage_final=s.coverage,
-            coverage_best=s.best_coverage,
-            tbs_rate_loss=float(sim.tbs_rate_loss()["mean_loss_fraction"]),
-            epsilon=epsilon,
-            wall_time_s=time.perf_counter() - t0,
+            steps=stats.steps,
+            system_reward=stats.system_return,
+            uav_rewards=stats.uav_returns,
+            success=stats.success,
+            coverage_final=stats.coverage,
+            coverage_best=stats.best_coverage,
+            tbs_rate_loss=float(tbs_rate_loss),
+            epsilon=float(epsilon),
+            wall_time_s=wall_time_s,
         )
+
+    @classmethod
+    def from_simulator(
+        cls, sim: Simulator, episode: int, env_steps: int, t0: float, epsilon: float = float("nan")
+    ) -> EpisodeRecord:
+        """The record of the episode ``sim`` has just finished (wall time since ``t0``)."""
+        loss = sim.tbs_rate_loss()["mean_loss_fraction"]
+        return cls.from_stats(sim.stats, episode, env_steps, loss, epsilon, time.perf_counter() - t0)
 
 
 OnEpisode = Callable[[EpisodeRecord], "bool | None"]
 
 
 class Agent(ABC):
-    """Base class of the agents.
+    """Base class of the agents (see the module's docstring for the template).
 
     Args:
         simulator: the training simulator (the agent may keep it).
@@ -111,10 +136,68 @@ class Agent(ABC):
         self.simulator = simulator
         self.params = merge_params(self.name, self.defaults, params, self.param_checks)
         self.seed = int(seed)
+        self.episode = 0  # training episodes done
+        self.env_steps = 0  # joint steps taken in them
+        self.elapsed_s = 0.0  # training wall-clock over every learn() call (s)
+        self.total_episodes: int | None = None  # the budget, from plan()
+        self.log_dir: Path | None = None  # from set_log_dir()
+        self._target = 0
+        self._on_episode: OnEpisode | None = None
+        self._clock = 0.0
 
-    @abstractmethod
+    # -- the template: the base class's -------------------------------------------------------
     def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
-        """Train for at most ``episodes`` episodes."""
+        """Train until ``episodes`` episodes are done in total, ``on_episode(record)`` after each."""
+        if self.episode >= episodes:
+            return
+        self._target = int(episodes)
+        self._on_episode = on_episode
+        self._clock = time.perf_counter() - self.elapsed_s  # the clock goes on from the last chunk
+        self.train()
+
+    def train(self) -> None:
+        """The episode loop: :meth:`train_episode`, then :meth:`end_episode`, until the target.
+
+        Override only when a library owns the loop (call :meth:`end_episode` after each episode).
+        """
+        sim = self.simulator
+        while self.episode < self._target:
+            epsilon = self.train_episode(sim)
+            if not self.end_episode(sim.stats, sim.tbs_rate_loss()["mean_loss_fraction"], epsilon):
+                break
+
+    def end_episode(self, stats: EpisodeStats, tbs_rate_loss: float, epsilon: float = float("nan")) -> bool:
+        """Count the episode just played, hand its record to the harness; False: stop training."""
+        self.episode += 1
+        self.env_steps += stats.steps
+        self.elapsed_s = time.perf_counter() - self._clock
+        record = EpisodeRecord.from_stats(
+            stats, self.episode, self.env_steps, tbs_rate_loss, epsilon, self.elapsed_s
+        )
+        keep = self._on_episode(record) if self._on_episode is not None else None
+        return keep is not False and self.episode < self._target
+
+    def counters(self) -> dict[str, float]:
+        """The base class's part of a checkpoint: episode, env_steps, elapsed (s)."""
+        return {"episode": self.episode, "env_steps": self.env_steps, "elapsed": self.elapsed_s}
+
+    def restore_counters(self, state: Mapping[str, Any]) -> None:
+        """Set the counters from what :meth:`counters` returned."""
+        self.episode = int(state["episode"])
+        self.env_steps = int(state["env_steps"])
+        self.elapsed_s = float(state["elapsed"])
+
+    def observe(self, simulator: Simulator) -> NDArray[np.float32]:
+        """The observation this agent acts on."""
+        return observe(simulator, self.observation_mode)
+
+    # -- what an agent writes -----------------------------------------------------------------
+    def train_episode(self, simulator: Simulator) -> float:
+        """Play one training episode of ``simulator`` and learn from it; the exploration rate after.
+
+        Every agent that does not override :meth:`train` writes this.
+        """
+        raise NotImplementedError(f"agent {self.name!r} writes train_episode() or train()")
 
     @abstractmethod
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
@@ -126,16 +209,32 @@ class Agent(ABC):
     def load(self, path: str | Path) -> None:  # noqa: B027
         """Read what :meth:`save` wrote."""
 
-    def observe(self, simulator: Simulator) -> NDArray[np.float32]:
-        """The observation this agent acts on."""
-        return observe(simulator, self.observation_mode)
+    # -- hooks, with their defaults -----------------------------------------------------------
+    def plan(self, total_episodes: int) -> None:
+        """Told the whole training budget before ``learn`` is first called (for schedules), since
+        the harness may call ``learn`` in chunks between evaluations and checkpoints."""
+        self.total_episodes = int(total_episodes)
 
     def reset_episode(self, simulator: Simulator) -> None:  # noqa: B027 - optional hook
         """Called after every reset of ``simulator`` (planning baselines use it)."""
 
-    def plan(self, total_episodes: int) -> None:  # noqa: B027 - optional hook
-        """Told the whole training budget before ``learn`` is first called (for schedules), since
-        the harness may call ``learn`` in chunks between evaluations and checkpoints."""
+    def set_log_dir(self, path: str | Path) -> None:
+        """The run's TensorBoard directory, for the agent's own tags."""
+        self.log_dir = Path(path)
+
+    def checkpoint(self, path: str | Path) -> None:
+        """Write everything to resume training exactly (agents that can override it)."""
+        raise NotImplementedError(f"agent {self.name!r} cannot be resumed")
+
+    def restore(self, path: str | Path) -> None:
+        """Read what :meth:`checkpoint` wrote."""
+        raise NotImplementedError(f"agent {self.name!r} cannot be resumed")
+
+    @property
+    def resumable(self) -> bool:
+        """Whether the agent writes checkpoints (overrides :meth:`checkpoint` and :meth:`restore`)."""
+        cls = type(self)
+        return cls.checkpoint is not Agent.checkpoint and cls.restore is not Agent.restore
 
 
 def merge_params(

@@ -15,40 +15,27 @@ They read the simulator (positions, areas, served counts): privileged informatio
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import Agent, EpisodeRecord, OnEpisode
+from agents.base import Agent, run_episode
 from uavrl import fastnet
 from uavrl.grid import ACTION_DELTAS, HOVER, N_ACTIONS
 from uavrl.simulator import Simulator
 
 
 class _PlayingAgent(Agent):
-    """An agent whose ``learn`` plays its own policy (with nothing to learn)."""
+    """An agent whose training episodes play its own policy (with nothing to learn)."""
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)
         self.rng = np.random.default_rng(self.seed)
-        self.episode = 0
-        self.env_steps = 0
 
-    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
-        sim = self.simulator
-        t0 = time.perf_counter()
-        while self.episode < episodes:
-            sim.reset(seed=int(self.rng.integers(2**63 - 1)))
-            self.reset_episode(sim)
-            while not sim.done:
-                sim.step(self.act(self.observe(sim), sim))
-            self.episode += 1
-            self.env_steps += sim.stats.steps
-            record = EpisodeRecord.from_simulator(sim, self.episode, self.env_steps, t0)
-            if on_episode is not None and on_episode(record) is False:
-                break
+    def train_episode(self, simulator: Simulator) -> float:
+        run_episode(self, simulator, seed=int(self.rng.integers(2**63 - 1)))
+        return float("nan")
 
 
 class RandomWalkAgent(_PlayingAgent):

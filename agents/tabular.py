@@ -13,15 +13,15 @@ successful episode ends in a terminal state (no bootstrap); a battery-out is a t
 text; ``decay_per: step`` follows Algorithm 2) down to ``epsilon_min``.
 
 The episode loop is compiled (numba) and drives the simulator's own fast step, so one training
-episode costs one call from Python. Random numbers come from a ``numpy.random.Generator`` seeded
-by the agent's seed, drawn per episode, so training is bit-identical for a seed and can be resumed
-exactly from a checkpoint.
+episode costs one call from Python. In a dynamic world (:mod:`uavrl.world`) the same compiled
+action choice and update run around :meth:`Simulator.step` instead. Random numbers come from a
+``numpy.random.Generator`` seeded by the agent's seed, drawn per episode, so training is
+bit-identical for a seed and can be resumed exactly from a checkpoint.
 """
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +29,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import Agent, EpisodeRecord, OnEpisode
+from agents.base import Agent
 from uavrl import fastnet
 from uavrl.config import Choice, Number
-from uavrl.errors import FileError
+from uavrl.errors import ConfigError, FileError
 from uavrl.io import atomic_write_with
 from uavrl.loaders import read_npz
 from uavrl.simulator import N_ACTIONS, Simulator
@@ -71,12 +71,43 @@ def greedy_action(q, s, u):
 
 
 @numba.njit(cache=True, nogil=True)
+def choose_actions(q, qbox, pos, u, epsilon, states, actions):
+    """Every UAV's epsilon-greedy action at ``pos``; its state row into ``states``.
+
+    ``u[n]`` holds UAV n's three uniform numbers: explore?, which random action, greedy tie-break.
+    """
+    for n in range(pos.shape[0]):
+        s = state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2])
+        states[n] = s
+        if u[n, 0] < epsilon:
+            actions[n] = int(u[n, 1] * N_ACTIONS)
+        else:
+            actions[n] = greedy_action(q, s, u[n, 2])
+
+
+@numba.njit(cache=True, nogil=True)
+def q_update(q, qbox, pos, states, actions, rewards, terminal, lr, gamma):
+    """Q(s, a) += lr [r + gamma max_a' Q(s', a') - Q(s, a)] for every UAV; no bootstrap if terminal."""
+    for n in range(pos.shape[0]):
+        s, a = states[n], actions[n]
+        target = rewards[n]
+        if not terminal:
+            s2 = state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2])
+            best = q[s2, 0]
+            for b in range(1, q.shape[1]):
+                if q[s2, b] > best:
+                    best = q[s2, b]
+            target += gamma * best
+        q[s, a] += lr * (target - q[s, a])
+
+
+@numba.njit(cache=True, nogil=True)
 def q_learning_episode(state, q, qbox, uniforms, hp, epsilon):
     """One training episode of the fast backend's ``state`` (its start already set).
 
     Steps until the episode rules end the episode (:func:`uavrl.fastnet.state_over`); returns
-    (steps, epsilon). ``uniforms[t, n]`` holds UAV n's three random numbers for step t
-    (explore?, which random action, greedy tie-break); it has one row per unit of battery.
+    (steps, epsilon). ``uniforms[t]`` holds the numbers of :func:`choose_actions` for step t;
+    it has one row per unit of battery.
     """
     pos = state.positions
     n_uav = pos.shape[0]
@@ -85,28 +116,19 @@ def q_learning_episode(state, q, qbox, uniforms, hp, epsilon):
     lr, gamma = hp[_LR], hp[_GAMMA]
     steps = 0
     while steps < uniforms.shape[0]:
-        t = steps
-        for n in range(n_uav):
-            s = state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2])
-            states[n] = s
-            if uniforms[t, n, 0] < epsilon:
-                actions[n] = int(uniforms[t, n, 1] * N_ACTIONS)
-            else:
-                actions[n] = greedy_action(q, s, uniforms[t, n, 2])
+        choose_actions(q, qbox, pos, uniforms[steps], epsilon, states, actions)
         fastnet.step_state(state, actions)
-        rewards = fastnet.state_rewards(state)
-        terminal = fastnet.state_terminated(state)
-        for n in range(n_uav):
-            s, a = states[n], actions[n]
-            target = rewards[n]
-            if not terminal:
-                s2 = state_index(qbox, n, pos[n, 0], pos[n, 1], pos[n, 2])
-                best = q[s2, 0]
-                for b in range(1, q.shape[1]):
-                    if q[s2, b] > best:
-                        best = q[s2, b]
-                target += gamma * best
-            q[s, a] += lr * (target - q[s, a])
+        q_update(
+            q,
+            qbox,
+            pos,
+            states,
+            actions,
+            fastnet.state_rewards(state),
+            fastnet.state_terminated(state),
+            lr,
+            gamma,
+        )
         steps += 1
         if hp[_PER_STEP] != 0.0:
             epsilon = max(epsilon * hp[_DECAY], hp[_EPS_MIN])
@@ -173,8 +195,6 @@ class TabularQAgent(Agent):
         self.q = np.full((n_states * simulator.grid.n_levels, N_ACTIONS), p["q_init"], dtype=np.float32)
         self.rng = np.random.default_rng(self.seed)
         self.epsilon = float(p["epsilon"])
-        self.episode = 0
-        self.env_steps = 0
         self._hp = np.array(
             [p["learning_rate"], p["gamma"], p["decay"], p["epsilon_min"], float(p["decay_per"] == "step")]
         )
@@ -187,23 +207,47 @@ class TabularQAgent(Agent):
         return int(self.q.nbytes)
 
     # -- training -----------------------------------------------------------------------------
-    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
-        sim = self.simulator
-        battery = sim.config.uav.battery_steps
-        t0 = time.perf_counter() - getattr(self, "_elapsed", 0.0)
-        while self.episode < episodes:
-            state = sim.start_compiled_episode(sim.episode_start(self.rng))
-            uniforms = self.rng.random((battery, sim.n_uavs, 3))
-            steps, eps = q_learning_episode(state, self.q, self.qbox, uniforms, self._hp, self.epsilon)
-            if self.params["decay_per"] == "episode":
-                eps = max(eps * self.params["decay"], self.params["epsilon_min"])
-            self.epsilon = float(eps)
-            self.episode += 1
-            self.env_steps += int(steps)
-            self._elapsed = time.perf_counter() - t0
-            record = EpisodeRecord.from_simulator(sim, self.episode, self.env_steps, t0, self.epsilon)
-            if on_episode is not None and on_episode(record) is False:
-                break
+    def train_episode(self, simulator: Simulator) -> float:
+        """One episode of Q-learning (compiled whole in the static world); epsilon after it."""
+        if simulator.world.static:
+            state = simulator.start_compiled_episode(simulator.episode_start(self.rng))
+            uniforms = self.rng.random((simulator.config.uav.battery_steps, simulator.n_uavs, 3))
+            _, eps = q_learning_episode(state, self.q, self.qbox, uniforms, self._hp, self.epsilon)
+        else:
+            eps = self._stepped_episode(simulator)
+        if self.params["decay_per"] == "episode":
+            eps = max(eps * self.params["decay"], self.params["epsilon_min"])
+        self.epsilon = float(eps)
+        return self.epsilon
+
+    def _stepped_episode(self, sim: Simulator) -> float:
+        """The episode through :meth:`Simulator.step` (a dynamic world); returns epsilon."""
+        sim.start_episode(sim.episode_start(self.rng))
+        if not np.array_equal(table_layout(sim), self.qbox):
+            raise ConfigError(
+                "world", type(sim.world).__name__, "a world that keeps the UAVs' areas (tabular)"
+            )
+        n = sim.n_uavs
+        states, actions = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        lr, gamma = self._hp[_LR], self._hp[_GAMMA]
+        eps = self.epsilon
+        while not sim.done:
+            choose_actions(self.q, self.qbox, sim.positions, self.rng.random((n, 3)), eps, states, actions)
+            result = sim.step(actions)
+            q_update(
+                self.q,
+                self.qbox,
+                sim.positions,
+                states,
+                actions,
+                result.rewards,
+                result.terminated,
+                lr,
+                gamma,
+            )
+            if self._hp[_PER_STEP] != 0.0:
+                eps = max(eps * self._hp[_DECAY], self._hp[_EPS_MIN])
+        return eps
 
     # -- acting -------------------------------------------------------------------------------
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
@@ -236,9 +280,7 @@ class TabularQAgent(Agent):
         """Everything to resume exactly: tables, epsilon, counters, the RNG state."""
         extra = {
             "epsilon": np.array(self.epsilon),
-            "episode": np.array(self.episode),
-            "env_steps": np.array(self.env_steps),
-            "elapsed": np.array(getattr(self, "_elapsed", 0.0)),
+            **{k: np.array(v) for k, v in self.counters().items()},
             "rng": np.array(json.dumps(self.rng.bit_generator.state)),
             "act_rng": np.array(json.dumps(self._act_rng.bit_generator.state)),
         }
@@ -249,9 +291,7 @@ class TabularQAgent(Agent):
         self._load_tables(data, path)
         try:
             self.epsilon = float(data["epsilon"])
-            self.episode = int(data["episode"])
-            self.env_steps = int(data["env_steps"])
-            self._elapsed = float(data["elapsed"])
+            self.restore_counters({k: data[k] for k in self.counters()})
             self.rng.bit_generator.state = json.loads(str(data["rng"]))
             self._act_rng.bit_generator.state = json.loads(str(data["act_rng"]))
         except (KeyError, TypeError, ValueError) as exc:

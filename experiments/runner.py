@@ -233,7 +233,7 @@ def _train(
     run_dir = spec.run_dir
     ckpt = run_dir / CHECKPOINT_DIR
     commit = read_commit(run_dir) if action == "resume" else None
-    can_checkpoint = hasattr(agent, "checkpoint") and hasattr(agent, "restore")
+    can_checkpoint = agent.resumable
     if commit is not None and commit["checkpoint"] is None:
         commit = None  # an agent without checkpoints restarts from zero
     episode_rows: list[dict[str, Any]] = []
@@ -256,8 +256,7 @@ def _train(
     atomic_write_text(run_dir / SPEC_FILE, json.dumps(dataclasses.asdict(spec), indent=2, default=str))
     if not (run_dir / "command.txt").exists() or commit is None:
         atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
-    if hasattr(agent, "set_log_dir"):
-        agent.set_log_dir(run_dir / "tb")
+    agent.set_log_dir(run_dir / "tb")
     # on a resume, TensorBoard drops every step after the commit (what the killed run wrote)
     tb = records.TensorBoardLog(run_dir / "tb", purge_step=done + 1)
     status = records.read_status(run_dir) if commit is not None else {}

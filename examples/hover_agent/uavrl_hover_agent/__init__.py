@@ -2,21 +2,20 @@
 
 It learns one number per UAV: the altitude level at which that UAV served the most UEs during
 training, trying each level in turn; it then acts by flying straight to that level and hovering.
-Simple on purpose: it shows every hook of the protocol without an algorithm in the way.
+Simple on purpose: it shows what an agent writes (``train_episode``, ``act``, ``save``, ``load``)
+without an algorithm in the way; the base class ``agents.base.Agent`` owns the episode loop, the
+counters and the records.
 """
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
-from agents.base import Agent, EpisodeRecord
-from uavrl.grid import HOVER
+from agents.base import Agent
+from uavrl.grid import DOWN, HOVER, UP
 from uavrl.io import atomic_write_with
-
-UP, DOWN = 4, 5
 
 
 class HoverThenClimbAgent(Agent):
@@ -31,27 +30,19 @@ class HoverThenClimbAgent(Agent):
         n = simulator.n_uavs
         self.best_level = np.zeros(n, dtype=np.int64)
         self.best_served = np.full(n, -1, dtype=np.int64)
-        self.episode = 0
-        self.env_steps = 0
 
-    def learn(self, episodes, on_episode=None):
-        sim = self.simulator
-        t0 = time.perf_counter()
-        while self.episode < episodes:
-            level = self.episode % sim.grid.n_levels  # the level this episode tries
-            sim.reset(seed=self.seed + self.episode)
-            while not sim.done:
-                z = sim.positions[:, 2]
-                actions = np.where(z < level, UP, np.where(z > level, DOWN, HOVER))
-                result = sim.step(actions)
-                better = (sim.positions[:, 2] == level) & (result.served > self.best_served)
-                self.best_served[better] = result.served[better]
-                self.best_level[better] = level
-            self.episode += 1
-            self.env_steps += sim.stats.steps
-            record = EpisodeRecord.from_simulator(sim, self.episode, self.env_steps, t0)
-            if on_episode is not None and on_episode(record) is False:
-                break
+    def train_episode(self, simulator):
+        """One episode at one altitude level (``self.episode`` counts the episodes done)."""
+        level = self.episode % simulator.grid.n_levels  # the level this episode tries
+        simulator.reset(seed=self.seed + self.episode)
+        while not simulator.done:
+            z = simulator.positions[:, 2]
+            actions = np.where(z < level, UP, np.where(z > level, DOWN, HOVER))
+            result = simulator.step(actions)
+            better = (simulator.positions[:, 2] == level) & (result.served > self.best_served)
+            self.best_served[better] = result.served[better]
+            self.best_level[better] = level
+        return float("nan")  # no exploration rate
 
     def act(self, observation, simulator):
         z = simulator.positions[:, 2]
