@@ -1,6 +1,6 @@
 """Agents: the paper's tabular Q-learning, SB3 DQN and PPO, non-learning baselines, a registry."""
 
-from agents.base import Agent, EpisodeRecord, run_episode
-from agents.registry import available, get, make, register
+from uavrl.agents.base import Agent, EpisodeRecord, run_episode
+from uavrl.agents.registry import available, get, make, register
 
 __all__ = ["Agent", "EpisodeRecord", "available", "get", "make", "register", "run_episode"]

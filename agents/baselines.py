@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from uavrl.agents.base import Agent, run_episode
 
-from agents.base import Agent, run_episode
 from uavrl import fastnet
 from uavrl.grid import ACTION_DELTAS, HOVER, N_ACTIONS
 from uavrl.simulator import Simulator

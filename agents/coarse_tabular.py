@@ -5,7 +5,7 @@ episodes visit each state-action about once (``docs/analysis.md``); on 50 m or 1
 learner, with Table II's hyperparameters, converges and beats the enclosing circles. This agent is
 that finding as a named, registered configuration, so it runs on any task unchanged:
 
-- **training**: the tabular agent (:class:`agents.tabular.TabularQAgent`, the same update, the same
+- **training**: the tabular agent (:class:`uavrl.agents.tabular.TabularQAgent`, the same update, the same
   hyperparameters) learns on a copy of the task's simulator whose only change is
   ``uav.grid_cell_m = cell_m`` (same UEs, same clusters, same areas, same battery of
   ``battery_steps`` moves, each one node of the coarse grid). The fine deployment's start is mapped
@@ -37,10 +37,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
+from uavrl.agents.base import Agent, OnEpisode, check_range
+from uavrl.agents.baselines import step_towards
+from uavrl.agents.tabular import TabularQAgent
 
-from agents.base import Agent, OnEpisode, check_range
-from agents.baselines import step_towards
-from agents.tabular import TabularQAgent
 from uavrl.simulator import Simulator
 
 

@@ -46,8 +46,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 from torch import nn
+from uavrl.agents.base import Agent, EpisodeRecord, OnEpisode, check_range
 
-from agents.base import Agent, EpisodeRecord, OnEpisode, check_range
 from uavrl.errors import ConfigError
 from uavrl.io import atomic_path, atomic_write_text
 from uavrl.observation import FEATURES, check_mode, global_state, observe, state_size

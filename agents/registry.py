@@ -15,17 +15,17 @@ from uavrl.errors import ConfigError, did_you_mean
 ENTRY_POINT_GROUP = "uavrl.agents"
 
 _BUILTIN = {
-    "tabular": "agents.tabular:TabularQAgent",
-    "dqn": "agents.sb3_agents:DQNAgent",
-    "ppo": "agents.sb3_agents:PPOAgent",
-    "mec_hover": "agents.baselines:MECHoverAgent",
-    "random_walk": "agents.baselines:RandomWalkAgent",
-    "greedy": "agents.baselines:GreedyAgent",
-    "mappo": "agents.mappo:MAPPOAgent",
-    "ppo_tuned": "agents.tuned:PPOTunedAgent",
-    "tabular_coarse": "agents.coarse_tabular:CoarseTabularAgent",
-    "tabular_100m": "agents.coarse_tabular:Coarse100Agent",
-    "tabular_50m": "agents.coarse_tabular:Coarse50Agent",
+    "tabular": "uavrl.agents.tabular:TabularQAgent",
+    "dqn": "uavrl.agents.sb3_agents:DQNAgent",
+    "ppo": "uavrl.agents.sb3_agents:PPOAgent",
+    "mec_hover": "uavrl.agents.baselines:MECHoverAgent",
+    "random_walk": "uavrl.agents.baselines:RandomWalkAgent",
+    "greedy": "uavrl.agents.baselines:GreedyAgent",
+    "mappo": "uavrl.agents.mappo:MAPPOAgent",
+    "ppo_tuned": "uavrl.agents.tuned:PPOTunedAgent",
+    "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
+    "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
+    "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",
 }
 _registered: dict[str, Callable[..., Any] | str] = {}
 

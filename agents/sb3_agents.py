@@ -30,8 +30,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
+from uavrl.agents.base import Agent, EpisodeRecord, OnEpisode
 
-from agents.base import Agent, EpisodeRecord, OnEpisode
 from uavrl.config import Choice, ListOf, Number
 from uavrl.errors import ConfigError, FileError, short_repr
 from uavrl.io import atomic_write_text, atomic_write_with
@@ -100,7 +100,7 @@ class SB3Agent(Agent):
         from uavrl.envs.sb3_vecenv import UAVVecEnv
 
         self.observation_mode = check_mode(self.params["observation"])
-        from agents.devices import resolve_device
+        from uavrl.agents.devices import resolve_device
 
         if self.params["torch_threads"] is not None:
             torch.set_num_threads(int(self.params["torch_threads"]))

@@ -28,8 +28,8 @@ from typing import Any
 import numba
 import numpy as np
 from numpy.typing import NDArray
+from uavrl.agents.base import Agent
 
-from agents.base import Agent
 from uavrl import fastnet
 from uavrl.config import Choice, Number
 from uavrl.errors import ConfigError, FileError

@@ -7,7 +7,7 @@ trials, episodes per trial, layouts, seeds, date, command). Any key can still be
 
 from __future__ import annotations
 
-from agents.sb3_agents import PPOAgent, load_defaults
+from uavrl.agents.sb3_agents import PPOAgent, load_defaults
 
 
 class PPOTunedAgent(PPOAgent):

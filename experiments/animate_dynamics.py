@@ -1,6 +1,6 @@
 """Pictures of a dynamic task over one episode: a GIF and a strip of frames.
 
-    python -m experiments.animate_dynamics --task disaster --policy greedy --out docs/dynamics
+    python -m uavrl.experiments.animate_dynamics --task disaster --policy greedy --out docs/dynamics
 
 writes ``<out>/<task>-<policy>.gif`` (matplotlib's ``pillow`` writer) and ``<task>-<policy>.png``
 (four frames side by side): the walking UEs (filled when served), the TBSs (dashed when down),
@@ -13,9 +13,9 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from uavrl.agents import registry
+from uavrl.experiments.dynamics_compare import PlacementAgent, task_config
 
-from agents import registry
-from experiments.dynamics_compare import PlacementAgent, task_config
 from uavrl.animate import record_frames, write_gif, write_strip
 from uavrl.dynamic_tasks import DYNAMIC_TASKS
 from uavrl.simulator import Simulator
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         def policy(s: Simulator) -> np.ndarray:
             return agent.act(agent.observe(s), s)
     elif args.policy == "mec_hover":
-        from agents.baselines import MECHoverAgent
+        from uavrl.agents.baselines import MECHoverAgent
 
         policy = PlacementAgent(MECHoverAgent.plan_targets(sim)).act
     else:

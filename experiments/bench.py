@@ -28,8 +28,8 @@ from typing import Any
 
 import numba
 import numpy as np
+from uavrl.experiments.bench_dynamics import dynamics_section
 
-from experiments.bench_dynamics import dynamics_section
 from uavrl import fastnet
 from uavrl.config import preset
 from uavrl.deployment import Deployment, plan_deployment
@@ -178,7 +178,7 @@ _TRAIN_SCRIPT = """
 import json, resource, sys, time
 from uavrl.config import preset
 from uavrl.simulator import Simulator
-from agents.tabular import TabularQAgent
+from uavrl.agents.tabular import TabularQAgent
 episodes, seed = int(sys.argv[1]), int(sys.argv[2])
 sim = Simulator(preset("paper").with_overrides({"uav.start_seed": seed}), 0, record_trajectory=False)
 agent = TabularQAgent(sim, seed=seed)
@@ -221,7 +221,8 @@ def _timed(fn: Callable[[], Any], spent: list[float]) -> Callable[[], Any]:
 
 
 def bench_sb3(sim: Simulator, episodes: int) -> dict[str, dict[str, float]]:
-    from agents.sb3_agents import DQNAgent, PPOAgent
+    from uavrl.agents.sb3_agents import DQNAgent, PPOAgent
+
     from uavrl.envs.sb3_vecenv import UAVVecEnv
 
     out = {}

@@ -22,8 +22,8 @@ from typing import Any
 
 import numba
 import numpy as np
+from uavrl.experiments.bench import fit_exponent, kmeans_deployment, machine
 
-from experiments.bench import fit_exponent, kmeans_deployment, machine
 from uavrl.batched import BatchedSimulator
 from uavrl.config import preset
 from uavrl.deployment import plan_deployment

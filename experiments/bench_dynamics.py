@@ -1,6 +1,6 @@
 """Speed of the step with each world dynamic on, the fast path beside the reference in one run.
 
-Part of ``uavrl bench`` (:func:`experiments.bench.run_bench` adds :func:`dynamics_section`).
+Part of ``uavrl bench`` (:func:`uavrl.experiments.bench.run_bench` adds :func:`dynamics_section`).
 Every row is the paper preset, UE seed 0, with one dynamic switched on as in the dynamic tasks
 (:mod:`uavrl.dynamic_tasks`: 4 s steps), random actions; steps per second of ``Simulator.step``
 (episodes reset when they end, the resets included).

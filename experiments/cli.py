@@ -226,7 +226,7 @@ def _torch_args(p: argparse.ArgumentParser) -> None:
 
 def _check_device(device: str) -> None:
     """Refuse --device cuda where torch sees no GPU, before anything is written."""
-    from agents.devices import resolve_device
+    from uavrl.agents.devices import resolve_device
 
     resolve_device(device)
 
@@ -255,8 +255,8 @@ def _dir_args(p: argparse.ArgumentParser, what: str = "runs") -> None:
 def _train_spec(args: argparse.Namespace):
     """The RunSpec of ``uavrl train``: from the arguments, or (``--resume DIR``) from the run's own
     ``run_spec.json`` with any argument also given checked against it."""
-    from experiments.resume import config_overrides, resume_train_spec
-    from experiments.spec import AgentSpec, RunSpec, ScenarioSpec, parse_agent, parse_budget
+    from uavrl.experiments.resume import config_overrides, resume_train_spec
+    from uavrl.experiments.spec import AgentSpec, RunSpec, ScenarioSpec, parse_agent, parse_budget
 
     budget_args = {
         "episodes": args.episodes,
@@ -294,7 +294,7 @@ def _train_spec(args: argparse.Namespace):
     defaults = {"episodes": 1000, "eval_episodes": 10, "eval_every": 0, "checkpoint_every": 500}
     budget = parse_budget({k: defaults[k] if v is None else v for k, v in budget_args.items()})
     if getattr(args, "task", None) is not None:
-        from experiments.spec import task_scenario
+        from uavrl.experiments.spec import task_scenario
 
         if args.override or args.config:
             raise ConfigError("--task", args.task, "no --override or --config with a task (a task is frozen)")
@@ -322,7 +322,7 @@ def _train_spec(args: argparse.Namespace):
 def cmd_train(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from experiments.runner import run_one
+    from uavrl.experiments.runner import run_one
 
     spec = _train_spec(args)
     spec = dataclasses.replace(spec, device=args.device, torch_threads=args.torch_threads)
@@ -333,15 +333,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"{status.get('wall_time_s', 0):.1f} s -> {spec.run_dir}"
     )
     if not args.no_summary:
-        from experiments.outcome import train_summary
+        from uavrl.experiments.outcome import train_summary
 
         print("\n".join(train_summary(spec.run_dir)))
     return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from experiments.outcome import evaluation_lines, load_run
-    from experiments.runner import evaluate
+    from uavrl.experiments.outcome import evaluation_lines, load_run
+    from uavrl.experiments.runner import evaluate
 
     run = load_run(args.run_dir)
     rows = evaluate(run.agent, run.simulator, args.episodes, train_episode=-1)
@@ -355,7 +355,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def _render_episode(run: Any, prefix: Path | str, fps: int, overwrite: bool) -> tuple[Path, Path]:
     """Write evaluation episode 0 of a loaded run as ``<prefix>.png`` and ``<prefix>.gif``."""
-    from experiments.runner import eval_seed
+    from uavrl.experiments.runner import eval_seed
+
     from uavrl.render import record_episode, save_episode_animation, save_episode_png
 
     prefix = Path(prefix) if prefix else run.path / "render" / "eval0"
@@ -412,15 +413,16 @@ def reduce_experiment(exp: Any, args: argparse.Namespace) -> Any:
 def cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from experiments.spec import load_experiment
+    from uavrl.experiments.spec import load_experiment
+
     from uavrl.io import check_output_dir
 
     if isinstance(args.resume, Path) and args.experiment is None and args.resume.suffix in (".yaml", ".yml"):
         args.experiment, args.resume = args.resume, True  # 'uavrl run --resume exp.yaml'
     if isinstance(args.resume, Path):  # 'uavrl run --resume OUTPUT': every run from its own spec
-        from experiments.launch import launch as _launch
-        from experiments.resume import resume_experiment_runs
-        from experiments.summary import summarize as _summarize
+        from uavrl.experiments.launch import launch as _launch
+        from uavrl.experiments.resume import resume_experiment_runs
+        from uavrl.experiments.summary import summarize as _summarize
 
         if args.experiment is not None:
             raise ConfigError(
@@ -460,7 +462,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{len(exp.seeds)} seeds) -> {exp.output}"
     )
     if args.dry_run:
-        from experiments.runner import check_run_dir
+        from uavrl.experiments.runner import check_run_dir
 
         print("scenario             agent            seed  episodes  directory  (would be)")
         for r in runs:
@@ -473,8 +475,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 f"{r.run_dir}  ({action})"
             )
         return 0
-    from experiments.launch import launch
-    from experiments.summary import summarize
+    from uavrl.experiments.launch import launch
+    from uavrl.experiments.summary import summarize
 
     launch(runs, jobs=args.jobs, launcher=args.launcher, address=args.address)
     if not args.no_summary:
@@ -484,7 +486,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_summarize(args: argparse.Namespace) -> int:
-    from experiments.summary import summarize
+    from uavrl.experiments.summary import summarize
+
     from uavrl.io import check_output_dir
 
     if args.out:
@@ -495,7 +498,8 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from experiments.reproduce import reproduce
+    from uavrl.experiments.reproduce import reproduce
+
     from uavrl.io import check_output_dir
 
     if isinstance(args.resume, Path):
@@ -520,11 +524,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.batched:
-        from experiments.bench_batched import run_batched_bench
+        from uavrl.experiments.bench_batched import run_batched_bench
 
         run_batched_bench(quick=args.quick, out=args.out)
         return 0
-    from experiments.bench import run_bench
+    from uavrl.experiments.bench import run_bench
+
     from uavrl.io import check_output_file
 
     if args.out:
@@ -549,7 +554,7 @@ def cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
-    from experiments.leaderboard import run_leaderboard
+    from uavrl.experiments.leaderboard import run_leaderboard
 
     run_leaderboard(
         tasks=args.tasks,
@@ -565,7 +570,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 
 
 def cmd_agents(args: argparse.Namespace) -> int:
-    from agents import registry
+    from uavrl.agents import registry
 
     for name in registry.available():
         factory = registry.get(name)
@@ -777,7 +782,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_bench)
 
-    from experiments.tune import add_parser as add_tune_parser
+    from uavrl.experiments.tune import add_parser as add_tune_parser
 
     add_tune_parser(sub, _int_at_least)
 

@@ -13,9 +13,9 @@ Metrics per evaluation episode: ``coverage_final`` (fraction of the targets serv
 step) and ``service_time`` (mean over the UAVs and the 300-step horizon of min(1, M_n/M_total_n),
 0 after an early end: (system return + N steps) / (N horizon)). The report gives each agent's mean
 and, per task, the learner minus the better fixed placement, paired by seed, with a 95% bootstrap
-CI (``experiments.stats.paired_difference``).
+CI (``uavrl.experiments.stats.paired_difference``).
 
-    python -m experiments.dynamics_compare --seeds 3 --episodes 60 --out docs/dynamics/compare.md
+    python -m uavrl.experiments.dynamics_compare --seeds 3 --episodes 60 --out docs/dynamics/compare.md
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from uavrl.agents import registry
+from uavrl.agents.base import run_episode
+from uavrl.experiments.stats import paired_difference
 
-from agents import registry
-from agents.base import run_episode
-from experiments.stats import paired_difference
 from uavrl.config import Config, preset
 from uavrl.dynamic_tasks import DYNAMIC_TASKS, dynamic_overrides
 from uavrl.grid import HOVER
@@ -56,7 +56,7 @@ class PlacementAgent:
     """Fly to fixed nodes (one axis at a time) and hover there."""
 
     def __init__(self, targets: np.ndarray) -> None:
-        from agents.baselines import step_towards
+        from uavrl.agents.baselines import step_towards
 
         self.targets = targets
         self._towards = step_towards
@@ -74,7 +74,7 @@ def _play(sim: Simulator, policy, seed: int) -> dict[str, float]:  # noqa: ANN00
 
 def evaluate_fixed(task: str, seed: int, layout: int, episodes: int) -> dict[str, list[dict[str, float]]]:
     """The non-learning agents' evaluation episodes."""
-    from agents.baselines import MECHoverAgent
+    from uavrl.agents.baselines import MECHoverAgent
 
     sim = Simulator(task_config(task, seed), layout, record_trajectory=False)
     out: dict[str, list[dict[str, float]]] = {}
@@ -169,8 +169,9 @@ def report(results: dict[str, Any], agent: str, seeds: list[int], train_episodes
     lines = [
         "# Learning against the best fixed placement on the dynamic tasks",
         "",
-        f"Written by `python -m experiments.dynamics_compare`; {len(seeds)} seeds (fixed start and agent "
-        f"seed), {agent} trained {train_episodes} episodes per seed; wall-clock {wall_s / 60:.1f} min on "
+        f"Written by `python -m uavrl.experiments.dynamics_compare`; {len(seeds)} seeds "
+        f"(fixed start and agent seed), {agent} trained {train_episodes} episodes per seed; "
+        f"wall-clock {wall_s / 60:.1f} min on "
         "a shared, loaded 2-core machine. Cells: service time / final coverage, mean over seeds.",
         "",
     ]

@@ -19,10 +19,11 @@ from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
-from agents import registry
-from experiments.progress import Progress
-from experiments.runner import check_run_dir, run_one
-from experiments.spec import RunSpec
+from uavrl.agents import registry
+from uavrl.experiments.progress import Progress
+from uavrl.experiments.runner import check_run_dir, run_one
+from uavrl.experiments.spec import RunSpec
+
 from uavrl.errors import ConfigError
 from uavrl.scenario import make_scenario
 from uavrl.simulator import Simulator

@@ -9,12 +9,12 @@ For each task and each of its held-out evaluation layouts:
   (the planner is slow on a loaded machine and deterministic, so the cache is committed);
 - every agent: ``per-layout`` tasks train it from scratch on the layout (``uavrl.tasks``) with
   the task's budget (non-learning agents: one episode, they learn nothing) through the harness
-  (:func:`experiments.runner.run_one`, so every run directory records the task id and hash);
+  (:func:`uavrl.experiments.runner.run_one`, so every run directory records the task id and hash);
   ``per-episode`` tasks train it on the training pool (a new layout every episode) and evaluate
   it on each evaluation layout.
 
 Scores: normalised score (coverage - hover) / (planner - hover) per (layout, seed); per task the
-IQM with a 95% stratified-bootstrap CI over layouts x seeds (:mod:`experiments.stats`), the
+IQM with a 95% stratified-bootstrap CI over layouts x seeds (:mod:`uavrl.experiments.stats`), the
 probability of improvement over the circle-centre baseline (``mec_hover``), the optimality gap
 (rliable's: mean of max(0, 1 - score)) and the mean coverage gap to the planner. Output:
 ``docs/leaderboard.md`` and ``docs/leaderboard/marl_eval.json`` (the raw-data layout marl-eval's
@@ -37,8 +37,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from uavrl.agents import registry
 
-from agents import registry
 from uavrl import planner
 from uavrl.errors import ConfigError, UavrlError
 from uavrl.io import atomic_write_text
@@ -182,7 +182,8 @@ def same_run(run_dir: Path, task: TaskSpec, episodes: int) -> bool:
     before such an addition is still the same run, so the recorded config is compared field by
     field instead (a field it lacks must be at its default; fields since removed are ignored).
     """
-    from experiments import records
+    from uavrl.experiments import records
+
     from uavrl.config import Config, read_yaml_mapping
 
     status = records.read_status(run_dir) if run_dir.exists() else {}
@@ -206,9 +207,9 @@ def per_layout_run(
     task: TaskSpec, agent: str, layout: int, seed: int, out: Path, resume: bool, episodes: int
 ) -> dict:
     """Train and evaluate one agent on one layout through the harness; returns its scores."""
-    from experiments import records
-    from experiments.runner import run_one
-    from experiments.spec import AgentSpec, Budget, RunSpec, task_scenario
+    from uavrl.experiments import records
+    from uavrl.experiments.runner import run_one
+    from uavrl.experiments.spec import AgentSpec, Budget, RunSpec, task_scenario
 
     scenario = task_scenario(task, layout, name=task.id)
     budget = Budget(episodes=episodes, eval_episodes=task.eval_episodes, eval_every=0, checkpoint_every=0)
@@ -240,8 +241,9 @@ def per_episode_runs(
     task: TaskSpec, agent: str, seed: int, layouts: Sequence[int], out: Path, episodes: int
 ) -> dict:
     """Train on the task's training pool (a new layout every episode), evaluate on each layout."""
-    from agents.base import EpisodeRecord, run_episode
-    from experiments.runner import eval_seed
+    from uavrl.agents.base import EpisodeRecord, run_episode
+    from uavrl.experiments.runner import eval_seed
+
     from uavrl.task_layouts import LayoutPerEpisode
 
     t0 = time.perf_counter()
@@ -298,7 +300,7 @@ def normalised(coverage: float, hover: float, best: float) -> float:
 
 def summarize_task(results: dict[str, list[dict]]) -> dict[str, dict[str, float]]:
     """Per agent: IQM [CI] of the normalised score, P(improvement over mec_hover), gaps."""
-    from experiments import stats
+    from uavrl.experiments import stats
 
     base = [r["score"] for r in results.get(BASELINE, [])]
     out = {}
@@ -465,7 +467,7 @@ def run_leaderboard(
         all_results[task.id] = results
     sens = None
     if sensitivity:
-        from experiments.sensitivity import sensitivity_table
+        from uavrl.experiments.sensitivity import sensitivity_table
 
         sens = sensitivity_table(task_specs, cache=cache, docs=docs)
         _save_cache(docs, cache)

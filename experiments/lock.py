@@ -2,7 +2,9 @@
 
 The lock is held for the whole run and released by the kernel when the process ends, however it
 ends (a SIGKILL included), so a stale lock file never blocks a resume. The file holds the PID of
-the writer, which a refused second writer names.
+the writer, which a refused second writer names; it is written once, when the lock file is
+created, and never rewritten (a refused command must leave the run directory as it was), so the
+holder's PID is read from the kernel's lock table (``/proc/locks``) where there is one.
 """
 
 from __future__ import annotations
@@ -38,9 +40,9 @@ class RunLock:
                 str(self.run_dir),
                 f"a directory no other process is writing (PID {holder} holds its lock)",
             ) from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        os.fsync(fd)
+        if os.fstat(fd).st_size == 0:  # a new lock file: name its first writer
+            os.write(fd, f"{os.getpid()}\n".encode())
+            os.fsync(fd)
         self.fd = fd
         return self
 
@@ -59,6 +61,20 @@ class RunLock:
 
 
 def _read_pid(fd: int) -> str:
+    """The PID holding the flock on ``fd``'s file: from /proc/locks, else the file's own record."""
+    inode = os.fstat(fd).st_ino
+    try:
+        with open("/proc/locks", encoding="ascii", errors="replace") as locks:
+            for line in locks:
+                fields = line.split()
+                # "1: FLOCK  ADVISORY  WRITE 1234 08:01:5678 0 EOF"
+                ours = (
+                    len(fields) >= 6 and fields[1] == "FLOCK" and fields[5].rsplit(":", 1)[-1] == str(inode)
+                )
+                if ours and fields[4].isdigit():
+                    return fields[4]
+    except OSError:
+        pass
     try:
         text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
     except OSError:

@@ -5,7 +5,7 @@ The yardsticks, on the run's own scenario, deployment and evaluation episodes:
 
 - ``hover``: every UAV stays where it starts (the coverage of the start itself);
 - ``mec_hover``: every UAV flies to its cluster's enclosing-circle centre at the best altitude
-  (:class:`agents.baselines.MECHoverAgent`);
+  (:class:`uavrl.agents.baselines.MECHoverAgent`);
 
 With the paper's fixed start and a greedy policy every evaluation episode is the same episode;
 identical episodes are shown once, with how many there were (:func:`collapse_episodes`).
@@ -20,9 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from experiments import records
-from experiments.stats import percentile_ci
+from uavrl.experiments import records
+from uavrl.experiments.stats import percentile_ci
 
 EPISODE_KEYS = ("steps", "system_reward", "success", "coverage_final", "coverage_best", "tbs_rate_loss")
 
@@ -44,9 +43,10 @@ def load_run(run_dir: str | Path, load_agent: bool = True) -> LoadedRun:
     The agent file holds tensors or arrays only (nothing is unpickled); an agent that learns
     something must have its file (a missing, truncated or NaN file is a one-line FileError).
     """
-    from agents import registry
-    from agents.base import Agent
-    from experiments.resume import SPEC_FILE, stored_spec
+    from uavrl.agents import registry
+    from uavrl.agents.base import Agent
+    from uavrl.experiments.resume import SPEC_FILE, stored_spec
+
     from uavrl.errors import FileError
     from uavrl.loaders import read_json
     from uavrl.scenario import make_scenario
@@ -149,8 +149,9 @@ def _ranges(indices: Sequence[int]) -> str:
 
 def yardsticks(run: LoadedRun, episodes: int) -> dict[str, float]:
     """Mean final coverage of the no-learning answers on the run's layout and evaluation episodes."""
-    from agents.baselines import MECHoverAgent, _PlayingAgent
-    from experiments.runner import evaluate
+    from uavrl.agents.baselines import MECHoverAgent, _PlayingAgent
+    from uavrl.experiments.runner import evaluate
+
     from uavrl.grid import HOVER
     from uavrl.simulator import Simulator
 

@@ -12,8 +12,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from uavrl.experiments.stats import curve_band, moving_average  # noqa: E402
 
-from experiments.stats import curve_band, moving_average  # noqa: E402
 from uavrl.io import atomic_path  # noqa: E402
 
 CURVES = (

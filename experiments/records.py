@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from uavrl.agents.base import EpisodeRecord
 
-from agents.base import EpisodeRecord
 from uavrl.errors import FileError, short_repr
 from uavrl.io import atomic_write_text
 from uavrl.loaders import read_json

@@ -29,13 +29,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from uavrl.experiments import records  # noqa: E402
+from uavrl.experiments.launch import launch  # noqa: E402
+from uavrl.experiments.plots import band, save_figure  # noqa: E402
+from uavrl.experiments.spec import parse_experiment  # noqa: E402
+from uavrl.experiments.stats import iqm_ci, paired_difference, poi_ci  # noqa: E402
+from uavrl.experiments.summary import RunResult, find_runs  # noqa: E402
 
-from experiments import records  # noqa: E402
-from experiments.launch import launch  # noqa: E402
-from experiments.plots import band, save_figure  # noqa: E402
-from experiments.spec import parse_experiment  # noqa: E402
-from experiments.stats import iqm_ci, paired_difference, poi_ci  # noqa: E402
-from experiments.summary import RunResult, find_runs  # noqa: E402
 from uavrl.config import preset  # noqa: E402
 from uavrl.deployment import plan_deployment  # noqa: E402
 from uavrl.io import atomic_write_text  # noqa: E402

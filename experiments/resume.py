@@ -2,7 +2,7 @@
 
 ``uavrl train --resume DIR`` needs nothing but the directory: the agent, its hyperparameters,
 the config and the seeds come from the run's own ``run_spec.json``. Anything also given on the
-command line must agree with it (checked by :func:`experiments.spec.compare_runs`, which names
+command line must agree with it (checked by :func:`uavrl.experiments.spec.compare_runs`, which names
 the first field that differs), except ``--extend N``, which continues a finished run to ``N``
 episodes in total.
 """
@@ -14,7 +14,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from experiments.spec import AgentSpec, RunSpec, parse_budget, spec_from_json
+from uavrl.experiments.spec import AgentSpec, RunSpec, parse_budget, spec_from_json
+
 from uavrl.config import Config
 from uavrl.errors import ConfigError
 from uavrl.loaders import read_json

@@ -19,7 +19,7 @@ once. A run is ``finished`` only when the commit says so, which is written after
 episode, the final evaluation and the agent file are on disk. A failed write stops the run with
 :class:`~uavrl.errors.RunError` (exit status 1), its last commit intact.
 
-**One writer per run directory**: the whole run holds an OS lock (:mod:`experiments.lock`); a
+**One writer per run directory**: the whole run holds an OS lock (:mod:`uavrl.experiments.lock`); a
 second writer is refused naming the PID that holds it.
 """
 
@@ -36,13 +36,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents import registry
-from agents.base import Agent, EpisodeRecord, run_episode
-from agents.devices import agent_params, apply_torch
-from experiments import records
-from experiments.lock import LOCK_FILE, RunLock, holder
-from experiments.progress import Progress, RunningMean
-from experiments.spec import RunSpec, compare_runs, spec_from_json
+from uavrl.agents import registry
+from uavrl.agents.base import Agent, EpisodeRecord, run_episode
+from uavrl.agents.devices import agent_params, apply_torch
+from uavrl.experiments import records
+from uavrl.experiments.lock import LOCK_FILE, RunLock, holder
+from uavrl.experiments.progress import Progress, RunningMean
+from uavrl.experiments.spec import RunSpec, compare_runs, spec_from_json
+
 from uavrl.config import save_yaml
 from uavrl.errors import ConfigError, FileError, RunError, UavrlError
 from uavrl.io import atomic_write_text, check_output_dir, fsync_dir
@@ -109,7 +110,7 @@ def check_run_dir(spec: RunSpec, locked: bool = False) -> str:
         raise ConfigError(
             "run directory",
             str(run_dir),
-            f"a directory no other process is writing (process {pid} holds its lock)",
+            f"a directory no other process is writing (PID {pid} holds its lock)",
         )
     if spec.overwrite:
         return "overwrite"

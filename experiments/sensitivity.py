@@ -60,7 +60,7 @@ def sensitivity_rows(
     task_specs: Sequence[TaskSpec], cache: dict[str, Any], layouts: int = SENSITIVITY_LAYOUTS
 ) -> dict[str, dict[str, float]]:
     """``{task id: {reading: mean planner coverage}}``; the task's own reading under ``as is``."""
-    from experiments.leaderboard import reference
+    from uavrl.experiments.leaderboard import reference
 
     out: dict[str, dict[str, float]] = {}
     for task in task_specs:

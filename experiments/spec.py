@@ -27,8 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents import registry
-from agents.base import merge_params
+from uavrl.agents import registry
+from uavrl.agents.base import merge_params
+
 from uavrl.config import Config, preset, read_yaml_mapping
 from uavrl.errors import ConfigError, FileError, unknown_key_error
 from uavrl.io import check_output_dir

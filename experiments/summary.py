@@ -5,7 +5,7 @@ Per run, the numbers taken are:
 - from the last evaluation (greedy, the same ``eval_episodes`` seeds for every agent): mean final
   coverage, mean steps, success rate, mean system reward, mean TBS rate loss;
 - from training: the mean system reward of the last 10% of episodes, episodes and environment
-  steps to convergence (:func:`experiments.stats.convergence_episode` on the system reward;
+  steps to convergence (:func:`uavrl.experiments.stats.convergence_episode` on the system reward;
   runs that never improve count as not converged and are left out of those two columns, whose
   ``conv`` column says how many converged), total environment steps and wall-clock.
 
@@ -27,9 +27,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from uavrl.experiments import records
+from uavrl.experiments.stats import convergence_episode, iqm_ci, paired_difference, poi_ci
 
-from experiments import records
-from experiments.stats import convergence_episode, iqm_ci, paired_difference, poi_ci
 from uavrl.errors import ConfigError
 from uavrl.io import atomic_write_text
 
@@ -211,7 +211,11 @@ def summarize(
 ) -> dict[str, Any]:
     """Write ``summary.md``, ``summary.csv``, ``poi.csv``, ``paired.csv``, ``time_to_score.csv`` and
     plots; return the tables."""
-    from experiments.plots import plot_curves, plot_eval_curves, plot_final  # matplotlib only when plotting
+    from uavrl.experiments.plots import (
+        plot_curves,
+        plot_eval_curves,
+        plot_final,
+    )  # matplotlib only when plotting
 
     root = Path(root)
     out = Path(out_dir) if out_dir else root / "summary"

@@ -100,7 +100,7 @@ def training_target(
         if bad:
             raise ConfigError("--layouts", bad, f"training layouts of task {task}: {train}")
         return spec.id, spec.config, chosen
-    from experiments.spec import ScenarioSpec
+    from uavrl.experiments.spec import ScenarioSpec
 
     scenario = ScenarioSpec(name=preset_name, preset=preset_name)
     scenario.config(0)  # a bad preset fails here
@@ -119,9 +119,9 @@ def objective_factory(
 ) -> Callable[[Any], float]:
     """The trial function: mean greedy coverage over layouts x seeds after ``episodes``."""
     import optuna
+    from uavrl.agents import registry
+    from uavrl.experiments.runner import evaluate
 
-    from agents import registry
-    from experiments.runner import evaluate
     from uavrl.scenario import make_scenario
     from uavrl.simulator import Simulator
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from uavrl.agents.base import Agent, EpisodeRecord
+from uavrl.agents.baselines import RandomWalkAgent
+from uavrl.agents.tabular import TabularQAgent
 
-from agents.base import Agent, EpisodeRecord
-from agents.baselines import RandomWalkAgent
-from agents.tabular import TabularQAgent
 from uavrl.config import preset
 from uavrl.grid import HOVER
 from uavrl.simulator import Simulator

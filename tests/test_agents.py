@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from uavrl.agents import registry
+from uavrl.agents.base import run_episode
+from uavrl.agents.baselines import GreedyAgent, MECHoverAgent, served_after_each_action, step_towards
+from uavrl.agents.tabular import TabularQAgent, state_index
 
-import agents
-from agents import registry
-from agents.base import run_episode
-from agents.baselines import GreedyAgent, MECHoverAgent, served_after_each_action, step_towards
-from agents.tabular import TabularQAgent, state_index
+from uavrl import agents
 from uavrl.config import preset
 from uavrl.errors import ConfigError
 from uavrl.grid import HOVER
@@ -203,9 +203,10 @@ def test_sb3_runs_repeat_exactly_for_a_seed():
 EXTERNAL = """
 import json, sys
 from pathlib import Path
-from agents import registry
-from experiments.spec import parse_experiment
-from experiments.launch import launch
+from uavrl import agents
+from uavrl.agents import registry
+from uavrl.experiments.spec import parse_experiment
+from uavrl.experiments.launch import launch
 out = Path(sys.argv[1])
 assert "hover" in registry.available(), registry.available()
 spec = parse_experiment({"name": "ext", "output": str(out), "seeds": [0],

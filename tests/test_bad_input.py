@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from uavrl.experiments.cli import main
 
-from experiments.cli import main
 from uavrl.config import preset
 from uavrl.scenario import make_scenario
 
@@ -145,7 +145,7 @@ def test_at_least_25_bad_inputs_are_covered():
 
 def test_the_console_script_prints_no_traceback(files):
     proc = subprocess.run(
-        [sys.executable, "-m", "experiments.cli", "scenario", "-o", "users.n_users=-3"],
+        [sys.executable, "-m", "uavrl.experiments.cli", "scenario", "-o", "users.n_users=-3"],
         capture_output=True,
         text=True,
     )

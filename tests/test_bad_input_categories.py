@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from uavrl.agents import registry
+from uavrl.experiments.cli import main
 
-from agents import registry
-from experiments.cli import main
 from uavrl.config import preset
 from uavrl.scenario import make_scenario
 

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import pytest
-
-from experiments.cli import build_parser, main
+from uavrl.experiments.cli import build_parser, main
 
 
 def test_scenario_prints_clusters_and_writes_the_map(tmp_path, capsys):

@@ -11,10 +11,10 @@ import math
 import numpy as np
 import pytest
 import yaml
+from uavrl.experiments.cli import build_parser, main
+from uavrl.experiments.progress import Progress, format_duration
 
 import uavrl
-from experiments.cli import build_parser, main
-from experiments.progress import Progress, format_duration
 from uavrl.config import field_docs
 
 TINY = ["-o", "uav.battery_steps=12", "-o", "users.n_users=120"]
@@ -284,7 +284,7 @@ def test_device_and_threads_are_recorded_and_cuda_is_refused_without_a_gpu(tmp_p
 
 
 def test_the_harness_passes_the_device_to_agents_that_declare_it():
-    from agents.devices import agent_params
+    from uavrl.agents.devices import agent_params
 
     class Declares:
         defaults = {"device": "cpu", "torch_threads": 1, "lr": 0.1}
@@ -298,7 +298,7 @@ def test_the_harness_passes_the_device_to_agents_that_declare_it():
 
 
 def test_sb3_agents_accept_a_device_parameter(paper_sim):
-    from agents import registry
+    from uavrl.agents import registry
 
     agent = registry.make("dqn", paper_sim, {"device": "auto", "learning_starts": 10}, 0)
     assert str(agent.model.device).split(":")[0] == agent.device.split(":")[0]

@@ -8,12 +8,11 @@ import math
 
 import numpy as np
 import pytest
-
-from experiments import records
-from experiments.launch import launch
-from experiments.runner import run_one
-from experiments.spec import parse_experiment
-from experiments.stats import (
+from uavrl.experiments import records
+from uavrl.experiments.launch import launch
+from uavrl.experiments.runner import run_one
+from uavrl.experiments.spec import parse_experiment
+from uavrl.experiments.stats import (
     convergence_episode,
     curve_band,
     iqm,
@@ -23,7 +22,8 @@ from experiments.stats import (
     poi_ci,
     probability_of_improvement,
 )
-from experiments.summary import summarize
+from uavrl.experiments.summary import summarize
+
 from uavrl.config import load_yaml
 from uavrl.errors import ConfigError
 

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from uavrl.experiments import leaderboard
+from uavrl.experiments.sensitivity import READINGS, reading_task
 
-from experiments import leaderboard
-from experiments.sensitivity import READINGS, reading_task
 from uavrl.tasks import get_task
 
 

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 import torch
+from uavrl.agents import registry
+from uavrl.agents.base import run_episode
 
-from agents import registry
-from agents.base import run_episode
 from uavrl.config import preset
 from uavrl.envs.pettingzoo_env import UAVBSParallelEnv
 from uavrl.errors import ConfigError
@@ -219,8 +219,7 @@ def test_coarse_tabular_learns_on_coarse_cells_and_flies_on_the_task_grid(tmp_pa
 # -- tuning --------------------------------------------------------------------------------------
 def test_a_tiny_study_runs_prunes_and_resumes(tmp_path):
     import optuna
-
-    from experiments.tune import objective_factory
+    from uavrl.experiments.tune import objective_factory
 
     cfg = small_sim().config
     objective = objective_factory(
@@ -245,7 +244,7 @@ def test_a_tiny_study_runs_prunes_and_resumes(tmp_path):
 def test_time_to_score_is_the_first_evaluation_at_the_baseline():
     from pathlib import Path
 
-    from experiments.summary import RunResult, time_to_score, time_to_score_rows
+    from uavrl.experiments.summary import RunResult, time_to_score, time_to_score_rows
 
     def run(agent, seed, coverage, curve=None):
         r = RunResult(Path("."), "paper", agent, seed, True, {"eval_coverage": coverage})

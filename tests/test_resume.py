@@ -23,7 +23,7 @@ def train_cmd(out: Path, agent: str, episodes: int, every: int, *extra: str) -> 
     return [
         sys.executable,
         "-m",
-        "experiments.cli",
+        "uavrl.experiments.cli",
         "train",
         "--agent",
         agent,

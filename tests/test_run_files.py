@@ -12,9 +12,9 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 
 import pytest
+from uavrl.experiments.cli import main
+from uavrl.experiments.lock import RunLock, holder
 
-from experiments.cli import main
-from experiments.lock import RunLock, holder
 from uavrl.config import preset
 from uavrl.errors import ConfigError, FileError, RunError, short_repr
 from uavrl.io import atomic_write_text
@@ -127,8 +127,11 @@ def test_run_resume_of_an_output_directory_reads_every_runs_own_spec(tmp_path, c
     exp = tmp_path / "e.yaml"
     exp.write_text(EXPERIMENT.format(out=tmp_path / "out"))
     assert main(["run", str(exp), "--no-summary"]) == 0
-    assert main(["run", "--resume", str(tmp_path / "out"), "--extend", "9", "--no-summary"]) == 2
-    assert "--extend" in capsys.readouterr().err  # random_walk has no checkpoint to extend from
+    # every agent on the template checkpoints its counters, the baselines included: all extend
+    assert main(["run", "--resume", str(tmp_path / "out"), "--extend", "9", "--no-summary"]) == 0
+    extended = sorted((tmp_path / "out").rglob("episodes.csv"))
+    assert len(extended) == 4
+    assert all(len(rows(f)) == 9 for f in extended)
     exp.write_text(EXPERIMENT.format(out=tmp_path / "out").replace("tabular, random_walk", "tabular"))
     out2 = tmp_path / "out2"
     assert main(["run", str(exp), "--output", str(out2), "--no-summary"]) == 0

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from experiments.cli import main
+from uavrl.experiments.cli import main
 
 
 class Payload:

@@ -8,10 +8,10 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+from uavrl.experiments.cli import main
+from uavrl.experiments.spec import parse_scenario
 
 import uavrl  # noqa: F401 - registers the gym ids
-from experiments.cli import main
-from experiments.spec import parse_scenario
 from uavrl import tasks
 from uavrl.errors import ConfigError
 from uavrl.tasks import TaskSpec, get_task

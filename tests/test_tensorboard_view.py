@@ -19,9 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
-from experiments.cli import main
-from experiments.records import EPISODE_TAGS
+from uavrl.experiments.cli import main
+from uavrl.experiments.records import EPISODE_TAGS
 
 BROWSER = next((b for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
 pytestmark = [

@@ -318,7 +318,7 @@ class _Search:
 
 def circle_centres(sim: Simulator) -> NDArray[np.int64]:
     """(N, 3) the circle-centre placement: the ``mec_hover`` baseline's targets."""
-    from agents.baselines import MECHoverAgent
+    from uavrl.agents.baselines import MECHoverAgent
 
     return MECHoverAgent.plan_targets(sim)
 

@@ -3,7 +3,7 @@
 It learns one number per UAV: the altitude level at which that UAV served the most UEs during
 training, trying each level in turn; it then acts by flying straight to that level and hovering.
 Simple on purpose: it shows what an agent writes (``train_episode``, ``act``, ``save``, ``load``)
-without an algorithm in the way; the base class ``agents.base.Agent`` owns the episode loop, the
+without an algorithm in the way; the base class ``uavrl.agents.base.Agent`` owns the episode loop, the
 counters and the records.
 """
 
@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from uavrl.agents.base import Agent
 
-from agents.base import Agent
 from uavrl.grid import DOWN, HOVER, UP
 from uavrl.io import atomic_write_with
 
