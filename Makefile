@@ -3,14 +3,14 @@
 #   TORCH_SPEC   the torch requirement (default the CPU build of 2.13.0 where a local wheel has it)
 #   TORCH_INDEX  an index for torch alone, e.g. https://download.pytorch.org/whl/cpu (torch's
 #                CPU-only build on a machine without a local wheel; no CUDA download)
-#   EXTRAS       extras of setup/lint/test (default dev,ray: the tools and the Ray launcher test)
+#   EXTRAS       extras of setup/lint/test (default dev,ray,tune: the tools, the Ray launcher and Optuna tests)
 #   RUN_EXTRAS   extras of reproduce/bench (default none: no Ray, no test tools)
 # e.g. make test TORCH_SPEC='torch==2.5.1' TORCH_INDEX=https://download.pytorch.org/whl/cpu
 PYTHON ?= python3
 VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
 TORCH_INDEX ?=
-EXTRAS ?= dev,ray
+EXTRAS ?= dev,ray,tune
 RUN_EXTRAS ?=
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.uavrl-installed
