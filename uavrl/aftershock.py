@@ -120,19 +120,7 @@ def extend(deployment: Deployment, scenario: Scenario, new_users: NDArray[np.int
         circle = np.array([area_xy[n, 0], area_xy[n, 1], area_r[n]])
         cx, cy, r = _grown_area(circle, xy_new[owner_new == n])
         area_xy[n], area_r[n] = (cx, cy), r
-    n_uavs = deployment.n_uavs
-    return dataclasses.replace(
-        deployment,
-        scenario=scenario,
-        target_users=targets,
-        target_owner=owner,
-        target_group=owner.copy(),
-        area_xy_m=area_xy,
-        area_radius_m=area_r,
-        m_total=np.bincount(owner, minlength=n_uavs).astype(float),
-        circles=np.concatenate([area_xy, area_r[:, None]], axis=1),
-        oversized=oversized_clusters(np.concatenate([area_xy, area_r[:, None]], axis=1), deployment.reach_m),
-    )
+    return _with_targets(deployment, scenario, targets, owner, area_xy, area_r)
 
 
 def _extend_nearest(deployment: Deployment, scenario: Scenario, new_users: NDArray[np.int64]) -> Deployment:
@@ -206,18 +194,7 @@ def recluster(
     owner = owner_of_cluster[labels]
     if (owner < 0).any():  # more clusters than UAVs cannot happen with n_clusters = N
         raise RuntimeError("re-clustering left a cluster without a UAV")
-    return dataclasses.replace(
-        deployment,
-        scenario=scenario,
-        target_users=targets,
-        target_owner=owner,
-        target_group=owner.copy(),
-        area_xy_m=area_xy,
-        area_radius_m=area_r,
-        m_total=np.bincount(owner, minlength=n).astype(float),
-        circles=np.concatenate([area_xy, area_r[:, None]], axis=1),
-        oversized=oversized_clusters(np.concatenate([area_xy, area_r[:, None]], axis=1), deployment.reach_m),
-    )
+    return _with_targets(deployment, scenario, targets, owner, area_xy, area_r)
 
 
 def apply_failure(
@@ -235,3 +212,21 @@ def apply_failure(
     if before.config.aftershock.response == "recluster":
         return recluster(deployment, after, new_users, np.asarray(uav_xy_m, dtype=float)), new_users
     return extend(deployment, after, new_users), new_users
+
+
+def _with_targets(deployment, scenario, targets, owner, area_xy, area_r):
+    """``deployment`` with new targets, their owners and the UAV areas (centres m, radii m);
+    M_total_n is each UAV's new target count."""
+    circles = np.concatenate([area_xy, area_r[:, None]], axis=1)
+    return dataclasses.replace(
+        deployment,
+        scenario=scenario,
+        target_users=targets,
+        target_owner=owner,
+        target_group=owner.copy(),
+        area_xy_m=area_xy,
+        area_radius_m=area_r,
+        m_total=np.bincount(owner, minlength=deployment.n_uavs).astype(float),
+        circles=circles,
+        oversized=oversized_clusters(circles, deployment.reach_m),
+    )

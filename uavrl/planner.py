@@ -66,6 +66,15 @@ class Plan:
 
 
 @numba.njit(cache=True, nogil=True)
+def _occupied(pos, n, x, y, z):
+    """Whether a UAV other than n stands on node (x, y, z)."""
+    for m in range(pos.shape[0]):
+        if m != n and pos[m, 0] == x and pos[m, 1] == y and pos[m, 2] == z:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
 def _evaluate_total(model, power, dist2, served, associated, rewards):
     r_sys = fastnet.evaluate(model, power, dist2, served, associated, rewards)
     total = 0
@@ -108,12 +117,7 @@ def _scan_cluster(model, pos, power, dist2, n, candidates, served):
         x = candidates[c, 0]
         y = candidates[c, 1]
         z = candidates[c, 2]
-        clash = False
-        for m in range(n_uav):
-            if m != n and pos[m, 0] == x and pos[m, 1] == y and pos[m, 2] == z:
-                clash = True
-                break
-        if clash:
+        if _occupied(pos, n, x, y, z):
             continue
         fastnet.power_row(model, x, y, z, row_p, row_d)
         load = 0
@@ -156,7 +160,6 @@ def scan_candidates(model, pos, power, dist2, n, candidates, served, associated,
     """
     if model.params[fastnet.P_NEAREST] == 0.0:
         return _scan_cluster(model, pos, power, dist2, n, candidates, served)
-    n_uav = pos.shape[0]
     saved_p = power[n].copy()
     saved_d = dist2[n].copy()
     best_k = -1
@@ -166,12 +169,7 @@ def scan_candidates(model, pos, power, dist2, n, candidates, served, associated,
         x = candidates[k, 0]
         y = candidates[k, 1]
         z = candidates[k, 2]
-        clash = False
-        for m in range(n_uav):
-            if m != n and pos[m, 0] == x and pos[m, 1] == y and pos[m, 2] == z:
-                clash = True
-                break
-        if clash:
+        if _occupied(pos, n, x, y, z):
             continue
         fastnet.power_row(model, x, y, z, power[n], dist2[n])
         s, r = _evaluate_total(model, power, dist2, served, associated, rewards)
