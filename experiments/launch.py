@@ -101,7 +101,7 @@ def run_local(runs: Sequence[RunSpec], jobs: int = 1, show_progress: bool = True
             results.append(run_one(r, show_progress=show_progress))
             bar.update(1)
             if not bar.tty:
-                bar.log()
+                bar.log(only_if_changed=True)
         bar.close()
         return results
     ctx = multiprocessing.get_context("spawn")
@@ -116,8 +116,8 @@ def run_local(runs: Sequence[RunSpec], jobs: int = 1, show_progress: bool = True
             for fut in finished:
                 results[futures[fut]] = fut.result()
                 bar.update(1)
-            if show_progress and not bar.tty:
-                bar.log()
+            if show_progress and not bar.tty:  # a line per finished run, a heartbeat on a timeout
+                bar.log(only_if_changed=bool(finished))
     bar.close()
     return results
 

@@ -137,9 +137,13 @@ class Progress:
             text += f", {key} {_fmt(value)}"
         return text
 
-    def log(self) -> None:
-        """Write :meth:`line` now (off a terminal)."""
+    def log(self, only_if_changed: bool = False) -> None:
+        """Write :meth:`line` now (off a terminal); with ``only_if_changed``, only when the count
+        moved since the last line (so a line written by :meth:`update` is not written twice)."""
+        if only_if_changed and self._logged_n == self.n:
+            return
         self._logged_n = self.n
+        self._last_log = time.perf_counter()
         print(self.line(), file=self.stream, flush=True)
 
     def close(self) -> None:

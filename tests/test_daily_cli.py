@@ -304,3 +304,19 @@ def test_sb3_agents_accept_a_device_parameter(paper_sim):
     assert str(agent.model.device).split(":")[0] == agent.device.split(":")[0]
     with pytest.raises(uavrl.ConfigError, match="device"):
         registry.make("dqn", paper_sim, {"device": "tpu"}, 0)
+
+
+def test_a_finished_run_is_logged_once_not_once_by_update_and_again_by_the_pool_loop():
+    buf = io.StringIO()
+    bar = Progress(3, "runs", unit="run", stream=buf, tty=False, every_s=0)
+    bar.update(1)  # every_s = 0: update writes the line itself ...
+    bar.log(only_if_changed=True)  # ... so the pool loop's line for the same count is not written again
+    bar.log()  # a heartbeat (no run finished) is always written
+    bar.update(1)
+    bar.log(only_if_changed=True)
+    lines = buf.getvalue().splitlines()
+    assert [line.split(",")[0] for line in lines] == [
+        "runs: 1/3 run (33%)",
+        "runs: 1/3 run (33%)",
+        "runs: 2/3 run (67%)",
+    ]
