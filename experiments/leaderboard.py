@@ -7,6 +7,12 @@ For each task and each of its held-out evaluation layouts:
   the circle centres, and the interference-free upper bound. Plans are cached by the hash of the
   resolved config, the planner's version and the layout in ``<docs>/leaderboard/references.json``
   (the planner is slow on a loaded machine and deterministic, so the cache is committed);
+- on the dynamic tasks (the world changes during an episode) the references are episodes played
+  in that world, with the agents' evaluation seeds (:func:`dynamic_reference`): score 1 is the
+  privileged re-planning planner (:mod:`uavrl.replan`, warm-started from the first state's plan,
+  which the dynamic tasks of one first state share), score 0 the UAVs hovering at the seed's
+  deployment, and ``planner_static`` (the first state's plan flown and hovered) is reported beside
+  them; cached per (layout, seed);
 - every agent: ``per-layout`` tasks train it from scratch on the layout (``uavrl.tasks``) with
   the task's budget (non-learning agents: one episode, they learn nothing) through the harness
   (:func:`uavrl.experiments.runner.run_one`, so every run directory records the task id and hash);
@@ -39,7 +45,7 @@ from typing import Any
 import numpy as np
 from uavrl.agents import registry
 
-from uavrl import planner
+from uavrl import planner, replan
 from uavrl.errors import ConfigError, UavrlError
 from uavrl.io import atomic_write_text
 from uavrl.tasks import TaskSpec, get_task, latest
@@ -62,6 +68,9 @@ LAYOUT_BOUND = {"tabular"}
 class may also say ``layout_bound = True``."""
 BASELINE = "mec_hover"
 REFERENCE_ROWS = ("planner", "bound")
+DYNAMIC_REFERENCE_ROWS = ("planner", "planner_static")
+"""The reference rows of a dynamic task: the re-planning reference (score 1) and the static plan of
+the first state flown and hovered, both rolled out in the dynamic world (:mod:`uavrl.replan`)."""
 
 
 # ----------------------------------------------------------------------------- references
@@ -74,9 +83,18 @@ def load_references(docs: Path) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-def config_hash(task: TaskSpec) -> str:
+DYNAMIC_SECTIONS = ("world", "energy", "mobility", "aftershock")
+"""Config sections that change the world during an episode, not its first state (or its plan)."""
+
+
+def config_hash(task: TaskSpec, first_state: bool = False) -> str:
     """16 hex digits of SHA-256 over the fields of the task's resolved config that differ from
-    the defaults: all a plan depends on, and unchanged when a new field is added with a default."""
+    the defaults: all a plan depends on, and unchanged when a new field is added with a default.
+
+    ``first_state``: leave out the sections of the world's dynamics (``DYNAMIC_SECTIONS``), so
+    the dynamic tasks of one first state share its static plan; a static task's hash is the same
+    either way (those sections are at their defaults).
+    """
     from uavrl.config import Config
 
     cfg, default = task.config(0).to_dict(), Config().to_dict()
@@ -84,15 +102,15 @@ def config_hash(task: TaskSpec) -> str:
         f"{section}.{name}": value
         for section, fields in cfg.items()
         for name, value in fields.items()
-        if default.get(section, {}).get(name) != value
+        if default.get(section, {}).get(name) != value and not (first_state and section in DYNAMIC_SECTIONS)
     }
     text = json.dumps(changed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def reference_key(task: TaskSpec, layout: int) -> str:
-    """The cache key of a plan: the config's hash, the planner's version, the layout."""
-    return f"{config_hash(task)}/planner{PLANNER_VERSION}/{layout}"
+    """The cache key of a plan: the first state's config hash, the planner's version, the layout."""
+    return f"{config_hash(task, first_state=True)}/planner{PLANNER_VERSION}/{layout}"
 
 
 def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int = 3) -> dict[str, Any]:
@@ -114,6 +132,85 @@ def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int 
     }
     cache[key] = entry
     return entry
+
+
+def is_dynamic(task: TaskSpec) -> bool:
+    """Whether ``task``'s world changes during an episode (walkers, aftershocks, an energy battery)."""
+    from uavrl.dynamics import has_dynamics
+
+    return has_dynamics(task.config())
+
+
+def dynamic_reference_key(task: TaskSpec, layout: int, seed: int) -> str:
+    """The cache key of a dynamic task's rollouts: config, planner and re-planner versions, layout,
+    seed and the number of evaluation episodes."""
+    return (
+        f"{config_hash(task)}/planner{PLANNER_VERSION}-replan{replan.REPLAN_VERSION}/{layout}/"
+        f"seed{seed}/eval{task.eval_episodes}"
+    )
+
+
+def dynamic_reference(
+    task: TaskSpec, layout: int, seed: int, ref: dict[str, Any], cache: dict[str, Any]
+) -> dict[str, Any]:
+    """The references of a dynamic task, rolled out in its world (cached).
+
+    The same simulator, start and episode seeds (``eval_seed(k)``) as an agent's evaluation:
+
+    - ``planner`` (score 1): :class:`uavrl.replan.ReplanningPlanner`, warm-started from the cached
+      static plan ``ref["positions"]``, re-planning at every aftershock and every 10 steps of
+      mobility, holding by hovering or (an energy battery where moving is cheaper) dithering;
+    - ``planner_static``: that static plan flown and hovered, never re-planned;
+    - ``hover`` (score 0): every UAV hovering at the seed's deployment.
+
+    Each value is the task's metric, the mean over the evaluation episodes; the episodes, the
+    re-plans and their wall-clock (s) are kept beside them.
+    """
+    from uavrl.experiments.runner import eval_seed
+
+    from uavrl.grid import HOVER
+
+    key = dynamic_reference_key(task, layout, seed)
+    if key in cache:
+        return cache[key]
+    sim = single_layout_sim(task, layout, seed)
+    entry: dict[str, Any] = {"episodes": {}, "replans": [], "plan_seconds": [], "seconds": []}
+    t0 = time.perf_counter()
+    policies = {
+        "planner": replan.ReplanningPlanner(sim, initial=np.asarray(ref["positions"]), replan=True),
+        "planner_static": replan.ReplanningPlanner(
+            sim, initial=np.asarray(ref["positions"]), replan=False, hold="hover"
+        ),
+    }
+    for name, policy in policies.items():
+        values = []
+        for k in range(task.eval_episodes):
+            r = replan.rollout(policy, sim, eval_seed(k))
+            values.append(_stats_metric(task, r.stats, sim.n_uavs))
+            if name == "planner":
+                entry["replans"].append(r.replans)
+                entry["plan_seconds"].append(r.plan_seconds)
+                entry["seconds"].append(r.seconds)
+        entry["episodes"][name] = values
+        entry[name] = float(np.mean(values))
+    values = []
+    for k in range(task.eval_episodes):
+        sim.reset(seed=eval_seed(k))
+        hold = np.full(sim.n_uavs, HOVER, dtype=np.int64)
+        while not sim.done:
+            sim.step(hold)
+        values.append(_stats_metric(task, sim.stats, sim.n_uavs))
+    entry["episodes"]["hover"] = values
+    entry["hover"] = float(np.mean(values))
+    entry["total_seconds"] = time.perf_counter() - t0
+    cache[key] = entry
+    return entry
+
+
+def _stats_metric(task: TaskSpec, st: Any, n_uavs: int) -> float:
+    row = {"coverage_final": st.coverage, "coverage_best": st.best_coverage}
+    row.update(system_reward=st.system_return, steps=st.steps)
+    return metric_value(task, row, n_uavs)
 
 
 def single_layout_sim(task: TaskSpec, layout: int, seed: int = 0) -> Any:
@@ -266,10 +363,7 @@ def per_episode_runs(
         cov, steps = [], []
         for k in range(task.eval_episodes):
             run_episode(model, sim, seed=eval_seed(k))
-            st = sim.stats
-            row = {"coverage_final": st.coverage, "coverage_best": st.best_coverage}
-            row.update(system_reward=st.system_return, steps=st.steps)
-            cov.append(metric_value(task, row, sim.n_uavs))
+            cov.append(_stats_metric(task, sim.stats, sim.n_uavs))
             steps.append(sim.stats.steps)
         results[layout] = {"coverage": cov, "steps": steps}
     wall = time.perf_counter() - t0
@@ -411,7 +505,25 @@ def run_leaderboard(
             _save_cache(docs, cache)
             print(f"{task.id} layout {layout}: planner {refs[layout]['planner']:.3f}", flush=True)
         refs_of[task.id] = refs
-        hover = {(L, s): hover_coverage(task, L, s) for L in eval_layouts for s in task.seeds}
+        pairs = [(L, s) for L in eval_layouts for s in task.seeds]
+        dynamic = is_dynamic(task)
+        if dynamic:  # references rolled out in the changing world (uavrl.replan)
+            dyn = {}
+            for L, s in pairs:
+                dyn[(L, s)] = dynamic_reference(task, L, s, refs[L], cache)
+                _save_cache(docs, cache)
+                d = dyn[(L, s)]
+                print(
+                    f"{task.id} layout {L} seed {s}: re-planning planner {d['planner']:.3f} "
+                    f"(static plan {d['planner_static']:.3f}, hover {d['hover']:.3f}; "
+                    f"{np.mean(d['replans']):.0f} re-plans, {np.mean(d['plan_seconds']):.1f} s planning)",
+                    flush=True,
+                )
+            hover = {p: dyn[p]["hover"] for p in pairs}
+            best = {p: dyn[p]["planner"] for p in pairs}
+        else:
+            hover = {(L, s): hover_coverage(task, L, s) for L, s in pairs}
+            best = {(L, s): planner_score(task, L, refs[L]) for L, s in pairs}
         results: dict[str, list[dict]] = {}
         for agent in agent_names:
             if task.protocol == "per-episode" and _layout_bound(agent):
@@ -430,23 +542,37 @@ def run_leaderboard(
                     per = per_episode_runs(task, agent, seed, eval_layouts, out, episodes)
                 for L, r in per.items():
                     cov = float(np.mean(r["coverage"]))
-                    best = planner_score(task, L, refs[L])
                     rows.append(
                         {
                             "layout": L,
                             "seed": seed,
                             "coverage": cov,
                             "episodes": r["coverage"],
-                            "planner": best,
+                            "planner": best[(L, seed)],
                             "hover": hover[(L, seed)],
-                            "score": normalised(cov, hover[(L, seed)], best),
+                            "score": normalised(cov, hover[(L, seed)], best[(L, seed)]),
                             "wall_time_s": r.get("wall_time_s", 0.0),
                             "env_steps": r.get("env_steps", 0),
                         }
                     )
             results[agent] = rows
             print(f"{task.id}: {agent} done in {time.perf_counter() - t0:.0f} s", flush=True)
-        for ref in REFERENCE_ROWS if task.metric != "service_time" else ("planner",):
+        if dynamic:
+            for ref in DYNAMIC_REFERENCE_ROWS:
+                results[ref] = [
+                    {
+                        "layout": L,
+                        "seed": s,
+                        "coverage": dyn[(L, s)][ref],
+                        "episodes": dyn[(L, s)]["episodes"][ref],
+                        "planner": best[(L, s)],
+                        "hover": hover[(L, s)],
+                        "score": normalised(dyn[(L, s)][ref], hover[(L, s)], best[(L, s)]),
+                        "wall_time_s": float(np.sum(dyn[(L, s)]["seconds"])) if ref == "planner" else 0.0,
+                    }
+                    for L, s in pairs
+                ]
+        for ref in () if dynamic else REFERENCE_ROWS if task.metric != "service_time" else ("planner",):
             results[ref] = [
                 {
                     "layout": L,
@@ -512,6 +638,8 @@ def render_markdown(
     )
     n_layouts = {t.id: len(refs_of[t.id]) for t in task_specs}
     cols = [*agent_names, *REFERENCE_ROWS]
+    if any(summaries[t.id].get("planner_static") for t in task_specs):
+        cols.append("planner_static")
     lines = [
         "# Leaderboard",
         "",
@@ -525,8 +653,13 @@ def render_markdown(
         "restarts, never below them); IQM over evaluation layouts x seeds with a 95% "
         "stratified-bootstrap CI. `bound` is the interference-free upper bound in the same units "
         "(above 1 where the planner may be short of the optimum). The metric is the final coverage, "
-        "except `service_time` tasks (mean served fraction per UAV over the horizon); on the dynamic "
-        "tasks the references are static placements on the initial world, held for the horizon. "
+        "except `service_time` tasks (mean served fraction per UAV over the horizon). On the dynamic "
+        "tasks (the world changes during the episode) the references are rolled out in that world "
+        "with the agents' evaluation seeds (`uavrl.replan`): 1 = the privileged re-planning planner "
+        "(re-plans at every aftershock and every 10 steps while users walk, flies there within the "
+        "action constraints, holds by hovering or, where moving costs less energy than hovering, "
+        "by moving back and forth), 0 = hovering at the deployment; `planner_static` is the first "
+        "state's plan flown and hovered, never re-planned. "
         "**Budgets**: learners train "
         + ", ".join(
             sorted(
@@ -568,7 +701,8 @@ def render_markdown(
         for a in cols:
             s = summaries[t.id].get(a)
             if s is None:
-                lines.append(f"| `{t.id}` | {a} | n/a (cannot run this task) | | | | 0 | |")
+                why = "not a reference of this task" if a in (*REFERENCE_ROWS, "planner_static") else ""
+                lines.append(f"| `{t.id}` | {a} | n/a ({why or 'cannot run this task'}) | | | | 0 | |")
                 continue
             poi = (
                 f"{_fmt(s['poi'])} [{_fmt(s['poi_low'])}, {_fmt(s['poi_high'])}]"

@@ -77,3 +77,66 @@ def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path):
     # the planner's cache is reused: a second run plans nothing
     cache = leaderboard.load_references(docs)
     assert len(cache) == 1 and np.isfinite(next(iter(cache.values()))["planner"])
+
+
+def _tiny_dynamic_task():
+    from uavrl.tasks import TaskSpec
+
+    small = {
+        "tbs.cell_size_m": 1200.0,
+        "tbs.coverage_m": 700.0,
+        "users.n_users": 60,
+        "uav.coverage_m": 500.0,
+        "uav.grid_cell_m": 100.0,
+        "uav.altitude_max_m": 300.0,
+        "channel.rate_threshold_bps": 8000.0,
+        "uav.battery_steps": 40,
+        "mobility.user_model": "random_waypoint",
+        "users.on_grid": False,
+        "world.step_duration_s": 30.0,
+        "aftershock.aftershock_mode": "schedule",
+        "aftershock.schedule_s": [300.0],
+        "aftershock.schedule_tbs": [1],
+    }
+    return TaskSpec("tiny-dynamic", 1, "a small world that walks and shakes", preset="urban", overrides=small)
+
+
+def test_dynamic_tasks_references_are_rolled_out_in_their_world(tmp_path, monkeypatch):
+    from uavrl.experiments.runner import eval_seed
+
+    from uavrl import replan, tasks
+    from uavrl.grid import HOVER
+
+    task = _tiny_dynamic_task()
+    assert leaderboard.is_dynamic(task) and not leaderboard.is_dynamic(get_task("paper"))
+    layout = task.eval_layouts[0]
+    cache: dict = {}
+    ref = leaderboard.reference(task, layout, cache, restarts=0)
+    dyn = leaderboard.dynamic_reference(task, layout, 0, ref, cache)
+    # each value is the episode played by hand on a fresh simulator of the same layout and seed
+    sim = leaderboard.single_layout_sim(task, layout, 0)
+    sim.reset(seed=eval_seed(0))
+    while not sim.done:
+        sim.step(np.full(sim.n_uavs, HOVER))
+    assert dyn["hover"] == sim.stats.coverage
+    for name, kw in (("planner", {}), ("planner_static", {"replan": False, "hold": "hover"})):
+        policy = replan.ReplanningPlanner(sim, initial=np.asarray(ref["positions"]), **kw)
+        assert dyn[name] == replan.rollout(policy, sim, eval_seed(0)).stats.coverage
+    assert dyn["replans"][0] >= 1  # the aftershock at least
+    assert leaderboard.dynamic_reference(task, layout, 0, ref, cache) is dyn  # cached
+    # the page: re-planning planner at 1, the static plan beside it, no interference-free bound
+    monkeypatch.setitem(tasks._TASKS, task.id, task)
+    docs = tmp_path / "docs"
+    result = leaderboard.run_leaderboard(
+        tasks=[task.id], agents=["mec_hover"], out=tmp_path / "runs", docs=docs, layouts=1, sensitivity=False
+    )
+    s = result["summaries"][task.id]
+    assert s["planner"]["iqm"] == 1.0 and "planner_static" in s and "bound" not in s
+    row = result["results"][task.id]["planner_static"][0]
+    assert (
+        row["coverage"]
+        == leaderboard.load_references(docs)[leaderboard.dynamic_reference_key(task, layout, 0)][
+            "planner_static"
+        ]
+    )
+    assert "planner_static" in (docs / "leaderboard.md").read_text()

@@ -293,15 +293,21 @@ class _Search:
         near = (np.abs(c[:, 0] - centre[0]) <= self.window) & (np.abs(c[:, 1] - centre[1]) <= self.window)
         return _nodes(c[near], self.all_levels)
 
-    def ascend(self, pos: NDArray[np.int64], max_sweeps: int = 20) -> tuple[NDArray[np.int64], int, float]:
+    def ascend(
+        self, pos: NDArray[np.int64], max_sweeps: int = 20, local_only: bool = False
+    ) -> tuple[NDArray[np.int64], int, float]:
+        """Coordinate ascent from ``pos``; ``local_only``: the window scans alone (no lattice)."""
         pos = pos.copy()
         best_s, best_r = self.evaluate(pos)
         for _ in range(max_sweeps):
             improved = False
             for n in range(len(pos)):
-                k, s, r = self._scan(pos, n, self.coarse[n])
-                centre = self.coarse[n][k] if k >= 0 else pos[n]
-                for around in (centre, pos[n]):
+                if local_only:
+                    arounds: tuple[NDArray[np.int64], ...] = (pos[n].copy(),)
+                else:
+                    k, s, r = self._scan(pos, n, self.coarse[n])
+                    arounds = (self.coarse[n][k] if k >= 0 else pos[n], pos[n])
+                for around in arounds:
                     cands = self.local(n, around)
                     k2, s2, r2 = self._scan(pos, n, cands)
                     if k2 >= 0 and (s2 > best_s or (s2 == best_s and r2 > best_r + 1e-9)):
