@@ -8,6 +8,20 @@ import numpy as np
 import pytest
 
 from uavrl import channel
+from uavrl.channel_models import AL_HOURANI, TWO_RAY_CROSSOVER, TwoRayRecord, al_hourani_record
+
+
+def a2g_w(dx, dy, dz, a, b, eta_los, eta_nlos, **kw):
+    """The paper's A2G power (W) of a 4 kW, 2 GHz UAV, through the model object."""
+    record = al_hourani_record(
+        tx_power_w=4000.0, frequency_hz=2e9, los_a=a, los_b=b, eta_los_db=eta_los, eta_nlos_db=eta_nlos, **kw
+    )
+    return AL_HOURANI.power_w(record, dx, dy, dz)
+
+
+def crossover_w(d):
+    record = TwoRayRecord(4000.0, 1.0, 1.0, 100.0, 1.5, 2e9, 1.0)
+    return channel.dbm_to_watt(TWO_RAY_CROSSOVER.received_power_dbm(record, d))
 
 
 def test_wavelength_at_2ghz():
@@ -56,7 +70,7 @@ def test_power_conversions():
 def test_a2g_received_power_by_hand():
     # 4 kW, 2 GHz, UAV 100 m straight above: d = 100 m, theta = 90 deg, P_LoS = 1/(1 + e^-89) ~ 1
     # P = 66.0206 dBm - (20 log10(4 pi 2e9 100 / c) + 3) = 66.0206 - 78.4768 - 3 dB
-    p = channel.a2g_received_power_w(0.0, 0.0, 100.0, 4000.0, 2e9, 1.0, 1.0, 3.0, 23.0)
+    p = a2g_w(0.0, 0.0, 100.0, 1.0, 1.0, 3.0, 23.0)
     expected_dbm = 66.0206 - (20 * math.log10(4 * math.pi * 2e9 * 100 / 299_792_458.0) + 3.0)
     assert channel.watt_to_dbm(p) == pytest.approx(expected_dbm, abs=1e-3)
 
@@ -66,9 +80,7 @@ def test_los_angle_in_radians_by_hand():
     p_los = 1.0 / (1.0 + 9.61 * math.exp(-0.16 * (math.pi / 2 - 9.61)))
     fspl = 20 * math.log10(4 * math.pi * 2e9 * 100 / 299_792_458.0)
     expected_dbm = 10 * math.log10(4000.0) + 30 - (fspl + p_los * 1.0 + (1 - p_los) * 20.0)
-    p = channel.a2g_received_power_w(
-        0.0, 0.0, 100.0, 4000.0, 2e9, 9.61, 0.16, 1.0, 20.0, los_angle_unit="radians"
-    )
+    p = a2g_w(0.0, 0.0, 100.0, 9.61, 0.16, 1.0, 20.0, los_angle_unit="radians")
     assert channel.watt_to_dbm(p) == pytest.approx(expected_dbm, abs=1e-9)
     assert p_los < 0.3  # in radians the urban link is mostly NLoS even straight above
 
@@ -77,7 +89,7 @@ def test_two_ray_equals_the_textbook_d4_closed_form():
     # Rappaport eq. (4.52): P_r = P_t G_t G_r h_t^2 h_r^2 / d^4
     for d in [500.0, 2400.0, 7000.0]:
         closed = 4000.0 * 1.0 * 1.0 * 100.0**2 * 1.5**2 / d**4
-        got = channel.dbm_to_watt(channel.two_ray_received_power_dbm(4000.0, 1.0, 1.0, 100.0, 1.5, 2e9, d))
+        got = channel.two_ray_received_power_w(4000.0, 1.0, 1.0, 100.0, 1.5, 2e9, d)
         assert got == pytest.approx(closed, rel=1e-9)
 
 
@@ -94,14 +106,10 @@ def test_two_ray_crossover_uses_friis_below_and_two_ray_above():
     lam = 0.149896229
     near = 1000.0
     friis = 4000.0 * (lam / (4 * math.pi * near)) ** 2
-    got = channel.dbm_to_watt(
-        channel.two_ray_received_power_dbm(4000.0, 1, 1, 100.0, 1.5, 2e9, near, "two_ray_crossover")
-    )
+    got = crossover_w(near)
     assert got == pytest.approx(friis, rel=1e-6)
     far = 20_000.0
-    got_far = channel.dbm_to_watt(
-        channel.two_ray_received_power_dbm(4000.0, 1, 1, 100.0, 1.5, 2e9, far, "two_ray_crossover")
-    )
+    got_far = crossover_w(far)
     assert got_far == pytest.approx(4000.0 * 100.0**2 * 1.5**2 / far**4, rel=1e-9)
 
 
@@ -120,14 +128,12 @@ def test_every_function_is_finite_at_zero_distance():
     d = channel.distance_3d_m(0.0, 0.0, 0.0)
     assert d == channel.DEFAULT_MIN_DISTANCE_M
     assert np.isfinite(channel.free_space_path_loss_db(0.0, 2e9))
-    assert np.isfinite(channel.a2g_received_power_w(0.0, 0.0, 0.0, 4000.0, 2e9, 1, 1, 3, 23))
-    assert np.isfinite(channel.two_ray_received_power_dbm(4000.0, 1, 1, 100.0, 1.5, 2e9, 0.0))
+    assert np.isfinite(a2g_w(0.0, 0.0, 0.0, 1, 1, 3, 23))
+    assert np.isfinite(channel.two_ray_received_power_w(4000.0, 1, 1, 100.0, 1.5, 2e9, 0.0))
 
 
 def test_vectorised_broadcasting():
     dx = np.linspace(0, 3000, 7)
-    p = channel.a2g_received_power_w(
-        dx[:, None], 0.0, np.array([100.0, 300.0])[None, :], 4000.0, 2e9, 9.61, 0.16, 1.0, 20.0
-    )
+    p = a2g_w(dx[:, None], 0.0, np.array([100.0, 300.0])[None, :], 9.61, 0.16, 1.0, 20.0)
     assert p.shape == (7, 2)
     assert np.all(np.diff(p, axis=0) < 0)  # power falls with distance at fixed altitude

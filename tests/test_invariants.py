@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uavrl import channel
+from uavrl.channel_models import AL_HOURANI, al_hourani_record
 from uavrl.config import preset
 from uavrl.simulator import Simulator
 
@@ -19,9 +20,12 @@ etas = st.tuples(st.floats(0.0, 10.0), st.floats(0.0, 40.0))
 @settings(max_examples=200, deadline=None)
 @given(dx=finite, dy=finite, dz=heights, ab=env_ab, eta=etas)
 def test_channel_outputs_are_finite(dx, dy, dz, ab, eta):
-    p = channel.a2g_received_power_w(dx, dy, dz, 4000.0, 2e9, ab[0], ab[1], eta[0], eta[1])
+    record = al_hourani_record(
+        tx_power_w=4000.0, frequency_hz=2e9, los_a=ab[0], los_b=ab[1], eta_los_db=eta[0], eta_nlos_db=eta[1]
+    )
+    p = AL_HOURANI.power_w(record, dx, dy, dz)
     assert np.isfinite(p) and p > 0
-    g = channel.two_ray_received_power_dbm(4000.0, 1.0, 1.0, 100.0, 1.5, 2e9, np.hypot(dx, dy))
+    g = channel.two_ray_received_power_w(4000.0, 1.0, 1.0, 100.0, 1.5, 2e9, np.hypot(dx, dy))
     assert np.isfinite(g)
 
 

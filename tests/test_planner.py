@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from uavrl import channel, planner, tasks
+from uavrl.channel_models import AL_HOURANI
 from uavrl.config import preset
 from uavrl.network import tbs_power_w
 from uavrl.scenario import make_scenario
@@ -69,10 +70,7 @@ def test_bound_equals_brute_force_alone_and_bounds_every_joint_placement():
                 dy = targets[:, 1] - iy * sim.grid.cell_m
                 dz = z - cfg.users.height_m
                 in_range = own & (np.sqrt(dx * dx + dy * dy + dz * dz) <= cfg.uav.coverage_m)
-                p = channel.a2g_received_power_w(
-                    dx, dy, dz, cfg.uav.tx_power_w, ch.carrier_frequency_hz, ch.los_a, ch.los_b,
-                    ch.eta_los_db, ch.eta_nlos_db,
-                )  # fmt: skip
+                p = AL_HOURANI.power_w(AL_HOURANI.record(cfg), dx, dy, dz)
                 rate = channel.shannon_rate_bps(ch.bandwidth_hz, in_range.sum(), p / (tbs_int + noise))
                 best = max(best, int((in_range & (rate >= ch.rate_threshold_bps)).sum()))
         alone_best.append(best)

@@ -5,8 +5,9 @@ Every function takes numpy arrays or scalars and broadcasts. Units are in the ar
 bit/s. Distances are floored at ``min_distance_m`` (a far-field guard) so that every valid input
 gives a finite output, a UAV straight above a UE and a UE at a TBS's foot included.
 
-These are the formulas of the readable reference (:mod:`uavrl.network`); the fast path
-(:mod:`uavrl.fastnet`) evaluates the same expressions in compiled loops and is tested equal.
+These are the equations, one function each; the channel models built from them (the paper's
+A2G model, the two-ray G2G model), each with its parameter record and, for A2G, its compiled
+formula for the fast path, are in :mod:`uavrl.channel_models`.
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def two_ray_field_strength_v_per_m(
     return 4.0 * np.pi * ht * hr * np.sqrt(30.0 * tx_power_w * tx_gain) / (wavelength * d * d)
 
 
-def two_ray_received_power_dbm(
+def two_ray_received_power_w(
     tx_power_w: float,
     tx_gain: float,
     rx_gain: float,
@@ -136,28 +137,32 @@ def two_ray_received_power_dbm(
     rx_height_m: ArrayLike,
     frequency_hz: float,
     distance_m: ArrayLike,
-    model: str = "two_ray",
     min_distance_m: float = DEFAULT_MIN_DISTANCE_M,
 ) -> Array:
-    """Eq. (6): P_r = 10 log10(|E|^2 / eta * A_r) (dBm), the G2G link of a TBS.
+    """Eq. (6): P_r = |E|^2 / eta * A_r (W), the two-ray ground power of a TBS link.
 
-    With ``model="two_ray"`` the paper's formula holds at every distance; it equals the textbook
-    closed form P_t G_t G_r h_t^2 h_r^2 / d^4. With ``model="two_ray_crossover"`` the free-space
-    (Friis) power is used below the crossover distance 4 pi h_t h_r / lambda, where the d^-4 law
-    is not valid and would exceed free space (ns-2 ``TwoRayGround``).
+    It equals the textbook closed form P_t G_t G_r h_t^2 h_r^2 / d^4 at every distance (below the
+    crossover distance it exceeds free space; ``channel.g2g_model = two_ray_crossover`` caps it).
     """
     lam = float(wavelength_m(frequency_hz))
     field = two_ray_field_strength_v_per_m(
         tx_power_w, tx_gain, tx_height_m, rx_height_m, lam, distance_m, min_distance_m
     )
-    power_w = field * field / FREE_SPACE_IMPEDANCE_OHM * effective_aperture_m2(lam, rx_gain)
-    if model == "two_ray_crossover":
-        d = np.maximum(np.asarray(distance_m, dtype=float), min_distance_m)
-        friis_w = tx_power_w * tx_gain * rx_gain * (lam / (4.0 * np.pi * d)) ** 2
-        power_w = np.minimum(power_w, friis_w)
-    elif model != "two_ray":
-        raise ValueError(f"g2g model {model!r}; allowed: two_ray, two_ray_crossover")
-    return watt_to_dbm(power_w)
+    return field * field / FREE_SPACE_IMPEDANCE_OHM * effective_aperture_m2(lam, rx_gain)
+
+
+def free_space_received_power_w(
+    tx_power_w: float,
+    tx_gain: float,
+    rx_gain: float,
+    frequency_hz: float,
+    distance_m: ArrayLike,
+    min_distance_m: float = DEFAULT_MIN_DISTANCE_M,
+) -> Array:
+    """Friis: P_r = P_t G_t G_r (lambda / 4 pi d)^2 (W)."""
+    lam = float(wavelength_m(frequency_hz))
+    d = np.maximum(np.asarray(distance_m, dtype=float), min_distance_m)
+    return tx_power_w * tx_gain * rx_gain * (lam / (4.0 * np.pi * d)) ** 2
 
 
 def crossover_distance_m(tx_height_m: float, rx_height_m: float, frequency_hz: float) -> float:
@@ -179,33 +184,3 @@ def shannon_rate_bps(bandwidth_hz: float, users_sharing: ArrayLike, sinr: ArrayL
     """Eq. (16): rate = B_b / M_b log2(1 + SINR) (bit/s); ``users_sharing`` is M_b >= 1."""
     m = np.maximum(np.asarray(users_sharing, dtype=float), 1.0)
     return bandwidth_hz / m * np.log2(1.0 + np.asarray(sinr, dtype=float))
-
-
-def a2g_received_power_w(
-    dx_m: ArrayLike,
-    dy_m: ArrayLike,
-    dz_m: ArrayLike,
-    tx_power_w: float,
-    frequency_hz: float,
-    a: float,
-    b: float,
-    eta_los_db: float,
-    eta_nlos_db: float,
-    tx_gain: float = 1.0,
-    rx_gain: float = 1.0,
-    min_distance_m: float = DEFAULT_MIN_DISTANCE_M,
-    los_angle_unit: str = "degrees",
-) -> Array:
-    """Received A2G power (W) for offsets (dx, dy) and height difference dz: eq. (4), (11)-(14).
-
-    ``los_angle_unit="radians"`` puts theta into eq. (11) in radians (a reading of the paper,
-    which does not say; the Al-Hourani constants are fitted for degrees).
-    """
-    d = distance_3d_m(dx_m, dy_m, dz_m, min_distance_m)
-    theta = elevation_angle_deg(dz_m, d)
-    if los_angle_unit == "radians":
-        theta = np.radians(theta)
-    elif los_angle_unit != "degrees":
-        raise ValueError(f"los_angle_unit {los_angle_unit!r}; allowed: degrees, radians")
-    loss = a2g_path_loss_db(d, theta, frequency_hz, a, b, eta_los_db, eta_nlos_db, min_distance_m)
-    return dbm_to_watt(received_power_dbm(watt_to_dbm(tx_power_w), loss, tx_gain, rx_gain))

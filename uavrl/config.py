@@ -86,6 +86,29 @@ class Choice:
 
 
 @dataclass(frozen=True)
+class Registered:
+    """One of the names of a registry in :mod:`uavrl.channel_models`, read when checked (adding an
+    entry there is all a new name needs)."""
+
+    registry: str
+
+    def options(self) -> tuple[str, ...]:
+        from uavrl import channel_models
+
+        return tuple(getattr(channel_models, self.registry))
+
+    def describe(self) -> str:
+        return "one of: " + ", ".join(self.options())
+
+    def check(self, name: str, value: Any) -> Any:
+        options = self.options()
+        if value not in options:
+            hint = did_you_mean(value, options) if isinstance(value, str) else ""
+            raise ConfigError(name, value, self.describe() + hint)
+        return value
+
+
+@dataclass(frozen=True)
 class Flag:
     """A boolean."""
 
@@ -188,9 +211,14 @@ class ChannelConfig:
     eta_nlos_db: float = _f(23.0, NONNEGATIVE, "excess loss of the NLoS link (mu_NLoS)")
     tx_gain: float = _f(1.0, POSITIVE, "transmit antenna gain G_t (linear)")
     rx_gain: float = _f(1.0, POSITIVE, "receive antenna gain G_r (linear)")
+    a2g_model: str = _f(
+        "al_hourani",
+        Registered("A2G_MODELS"),
+        "A2G channel model (uavrl.channel_models); al_hourani: the paper's eq. 11-13",
+    )
     g2g_model: str = _f(
         "two_ray",
-        Choice(("two_ray", "two_ray_crossover")),
+        Registered("G2G_MODELS"),
         "two_ray: eq. 6-7 at every distance; two_ray_crossover: free space below the crossover",
     )
     rate_threshold_bps: float = _f(1000.0, POSITIVE, "rate_th: a served UE gets at least this")

@@ -13,8 +13,10 @@ What makes it fast, against :mod:`uavrl.network` (the readable reference):
   offset) and a moved UAV's row is a gather from that table;
 - the rate test ``B / M_b log2(1 + SINR) >= rate_th`` is done as ``SINR >= 2^(rate_th M_b / B) - 1``,
   one power per UAV instead of one logarithm per UE;
-- the A2G power is computed in linear units, P = P_t G_t G_r (c / 4 pi f d)^2 10^(-excess / 10),
-  the same expression as eq. (13)-(14) without the round trips through dB.
+- the A2G power is the channel model's compiled formula (:func:`uavrl.channel_models.a2g_power_w`,
+  picked by the type of ``FastModel.params.a2g`` when a kernel compiles); the paper's computes
+  it in linear units, P = P_t G_t G_r (c / 4 pi f d)^2 10^(-excess / 10), the same expression as
+  eq. (13)-(14) without the round trips through dB.
 
 Everything is float64; the results agree with the reference to rounding (tests compare served
 counts exactly and SINR to a relative 1e-9 on random scenarios).
@@ -24,14 +26,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl import channel, episode
+from uavrl import channel, channel_models, episode
 from uavrl.backend import NetworkBackend, read_only
+from uavrl.channel_models import a2g_power_w
 from uavrl.deployment import Deployment
 from uavrl.grid import ACTION_DELTAS, HOVER, AreaMasks, FlightGrid
 from uavrl.network import tbs_power_w
@@ -39,24 +42,20 @@ from uavrl.network import tbs_power_w
 if TYPE_CHECKING:
     from uavrl.world import WorldChange
 
-# Indices into FastModel.params (numba reads module-level integers as constants).
-P_COVERAGE2 = 0  # d_thruav^2 (m^2)
-P_UE_HEIGHT = 1  # h_m (m)
-P_CELL = 2  # grid cell (m)
-P_FRIIS = 3  # P_t G_t G_r (c / 4 pi f)^2: free-space power = friis / d^2 (W m^2)
-P_LOS_A = 4
-P_LOS_B = 5
-P_ETA_LOS = 6  # dB
-P_ETA_NLOS = 7  # dB
-P_MIN_DISTANCE = 8  # m
-P_NOISE = 9  # W
-P_BANDWIDTH = 10  # Hz
-P_RATE_THRESHOLD = 11  # bit/s
-P_NEAREST = 12  # 1: association by the nearest UAV in range (the ablation)
-P_USE_TABLE = 13  # 1: rows are gathered from power_table
-P_LOS_RADIANS = 14  # 1: theta enters P_LoS in radians (channel.los_angle_unit)
-P_SILENT_FAR = 15  # 1: a UAV is silent beyond d_thruav (channel.out_of_range_uavs)
-N_PARAMS = 16
+
+class FastParams(NamedTuple):
+    """The scalars of one deployment that the kernels read, by name (numba types each field)."""
+
+    coverage2_m2: float  # d_thruav^2 (m^2)
+    ue_height_m: float  # h_m (m)
+    cell_m: float  # grid cell (m)
+    noise_w: float  # noise power (W)
+    bandwidth_hz: float  # B_b (Hz)
+    rate_threshold_bps: float  # rate_th (bit/s)
+    nearest: bool  # association by the nearest UAV in range (the ablation)
+    use_table: bool  # rows are gathered from power_table
+    silent_far: bool  # a UAV is silent beyond d_thruav (channel.out_of_range_uavs)
+    a2g: Any  # the A2G model's parameter record (uavrl.channel_models), e.g. AlHouraniRecord
 
 
 class FastModel(NamedTuple):
@@ -65,7 +64,7 @@ class FastModel(NamedTuple):
     Few fields on purpose: every field costs time each time Python calls a kernel.
     """
 
-    params: NDArray[np.float64]  # (N_PARAMS,) the scalars above
+    params: FastParams  # the scalars, by name
     targets_xy: NDArray[np.float64]  # (T, 2) m
     targets_ij: NDArray[np.int64]  # (T, 2) grid node of each target (meaningful when on grid)
     target_owner: NDArray[np.int64]  # (T,) UAV of each target's cluster, -1 in "nearest" mode
@@ -92,29 +91,23 @@ def build_fast_model(
     ch = cfg.channel
     targets = deployment.targets_xy_m
     tbs = tbs_power_w(deployment)[:, deployment.target_users]
-    lam = float(channel.wavelength_m(ch.carrier_frequency_hz))
     noise_dbm = channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)
     on_grid, ij = target_nodes(targets, grid)
     reach = table_reach(ij, masks)
     table_bytes = 8 * grid.n_levels * (reach[0] + 1) * (reach[1] + 1)
     use_table = on_grid and table_bytes <= table_budget_bytes
-    params = np.zeros(N_PARAMS)
-    params[P_COVERAGE2] = float(cfg.uav.coverage_m) ** 2
-    params[P_UE_HEIGHT] = cfg.users.height_m
-    params[P_CELL] = grid.cell_m
-    params[P_FRIIS] = cfg.uav.tx_power_w * ch.tx_gain * ch.rx_gain * (lam / (4.0 * math.pi)) ** 2
-    params[P_LOS_A] = ch.los_a
-    params[P_LOS_B] = ch.los_b
-    params[P_ETA_LOS] = ch.eta_los_db
-    params[P_ETA_NLOS] = ch.eta_nlos_db
-    params[P_MIN_DISTANCE] = ch.min_distance_m
-    params[P_NOISE] = float(channel.dbm_to_watt(noise_dbm))
-    params[P_BANDWIDTH] = ch.bandwidth_hz
-    params[P_RATE_THRESHOLD] = ch.rate_threshold_bps
-    params[P_NEAREST] = float(deployment.association == "nearest")
-    params[P_USE_TABLE] = float(use_table)
-    params[P_LOS_RADIANS] = float(ch.los_angle_unit == "radians")
-    params[P_SILENT_FAR] = float(ch.out_of_range_uavs == "silent")
+    params = FastParams(
+        coverage2_m2=float(cfg.uav.coverage_m) ** 2,
+        ue_height_m=float(cfg.users.height_m),
+        cell_m=float(grid.cell_m),
+        noise_w=float(channel.dbm_to_watt(noise_dbm)),
+        bandwidth_hz=float(ch.bandwidth_hz),
+        rate_threshold_bps=float(ch.rate_threshold_bps),
+        nearest=deployment.association == "nearest",
+        use_table=bool(use_table),
+        silent_far=ch.out_of_range_uavs == "silent",
+        a2g=channel_models.a2g_model(cfg).record(cfg),
+    )
     model = FastModel(
         params=params,
         targets_xy=np.ascontiguousarray(targets, dtype=np.float64),
@@ -146,9 +139,9 @@ def shared_power_table(
     same array (never written after it is filled). It is built for the whole world's offsets when
     that fits ``budget_bytes``, else for ``reach``; the last few are kept.
     """
-    key = model.params.copy()
-    key[P_USE_TABLE] = key[P_NEAREST] = 0.0
-    key_bytes = key.tobytes() + model.z_levels_m.tobytes()
+    p = model.params
+    key = (type(p.a2g).__name__, tuple(p.a2g), p.cell_m, p.ue_height_m)
+    key_bytes = repr(key).encode() + model.z_levels_m.tobytes()
     table = _TABLES.get(key_bytes)
     if table is not None and table.shape[1] > reach[0] and table.shape[2] > reach[1]:
         return table
@@ -193,14 +186,14 @@ def updated_model(
     while every target stands on a node within its offsets, else rows come from the formula.
     """
     fields = {}
-    params = model.params.copy()
+    params = model.params
     if change.users_moved or change.targets_changed or change.areas_changed:
         targets = np.ascontiguousarray(deployment.targets_xy_m, dtype=np.float64).reshape(-1, 2)
         on_grid, ij = target_nodes(targets, grid)
         reach = table_reach(ij, masks)
         table = model.power_table
         fits = table.shape[1] > reach[0] and table.shape[2] > reach[1] and table.shape[0] == grid.n_levels
-        params[P_USE_TABLE] = float(on_grid and fits and table.size > 1)
+        params = params._replace(use_table=bool(on_grid and fits and table.size > 1))
         fields.update(targets_xy=targets, targets_ij=ij)
     if change.users_moved or change.targets_changed or change.tbs_changed:
         # the TBSs' power at the targets only (a scenario holding just them), not at every UE
@@ -213,7 +206,7 @@ def updated_model(
             target_owner=deployment.target_owner.astype(np.int64),
             m_total=deployment.m_total.astype(np.float64),
         )
-        params[P_NEAREST] = float(deployment.association == "nearest")
+        params = params._replace(nearest=deployment.association == "nearest")
     if change.areas_changed:
         fields.update(
             area_box=np.concatenate([masks.origin, masks.size], axis=1).astype(np.int64),
@@ -222,51 +215,31 @@ def updated_model(
     return model._replace(params=params, **fields)
 
 
-_LN10_OVER_10 = math.log(10.0) / 10.0
-_RAD_TO_DEG = 180.0 / math.pi
 _DELTAS = ACTION_DELTAS
 _HOVER = HOVER
-
-
-@numba.njit(cache=True, nogil=True)
-def a2g_power_w(params, d2, dz):
-    """A2G power (W) at squared 3D distance ``d2`` (m^2) and height difference ``dz`` (m)."""
-    d = math.sqrt(d2)
-    if d < params[P_MIN_DISTANCE]:
-        d = params[P_MIN_DISTANCE]
-    ratio = dz / d
-    if ratio > 1.0:
-        ratio = 1.0
-    theta = math.asin(ratio)
-    if params[P_LOS_RADIANS] == 0.0:
-        theta *= _RAD_TO_DEG
-    a = params[P_LOS_A]
-    p_los = 1.0 / (1.0 + a * math.exp(-params[P_LOS_B] * (theta - a)))
-    excess_db = params[P_ETA_NLOS] + p_los * (params[P_ETA_LOS] - params[P_ETA_NLOS])
-    return params[P_FRIIS] / (d * d) * math.exp(-_LN10_OVER_10 * excess_db)
 
 
 @numba.njit(cache=True, nogil=True)
 def fill_power_table(model, table):
     """table[iz, i, j] = power at node offset (i, j) from a UAV on altitude level iz."""
     p = model.params
-    cell = p[P_CELL]
+    cell = p.cell_m
     for iz in range(table.shape[0]):
-        dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+        dz = model.z_levels_m[iz] - p.ue_height_m
         for i in range(table.shape[1]):
             dx = i * cell
             for j in range(table.shape[2]):
                 dy = j * cell
-                table[iz, i, j] = a2g_power_w(p, dx * dx + dy * dy + dz * dz, dz)
+                table[iz, i, j] = a2g_power_w(p.a2g, dx * dx + dy * dy + dz * dz, dz)
 
 
 @numba.njit(cache=True, nogil=True)
 def power_row(model, ix, iy, iz, out_power, out_dist2):
     """A2G power (W) and squared 3D distance (m^2) from a UAV at node (ix, iy, iz) to every target."""
     p = model.params
-    ux = ix * p[P_CELL]
-    uy = iy * p[P_CELL]
-    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    ux = ix * p.cell_m
+    uy = iy * p.cell_m
+    dz = model.z_levels_m[iz] - p.ue_height_m
     dz2 = dz * dz
     xy = model.targets_xy
     ij = model.targets_ij
@@ -274,16 +247,16 @@ def power_row(model, ix, iy, iz, out_power, out_dist2):
         dx = xy[t, 0] - ux
         dy = xy[t, 1] - uy
         out_dist2[t] = dx * dx + dy * dy + dz2
-    if p[P_USE_TABLE] != 0.0:
+    if p.use_table:
         plane = model.power_table[iz]
         for t in range(xy.shape[0]):
             out_power[t] = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
     else:
         for t in range(xy.shape[0]):
-            out_power[t] = a2g_power_w(p, out_dist2[t], dz)
-    if p[P_SILENT_FAR] != 0.0:  # beyond d_thruav a UAV neither serves nor interferes
+            out_power[t] = a2g_power_w(p.a2g, out_dist2[t], dz)
+    if p.silent_far:  # beyond d_thruav a UAV neither serves nor interferes
         for t in range(xy.shape[0]):
-            if out_dist2[t] > p[P_COVERAGE2]:
+            if out_dist2[t] > p.coverage2_m2:
                 out_power[t] = 0.0
 
 
@@ -334,8 +307,8 @@ def associate_targets(model, dist2, owner, associated):
     """Serving UAV of every target (-1: none in range) and every UAV's load M_b."""
     n_uav = dist2.shape[0]
     p = model.params
-    nearest = p[P_NEAREST] != 0.0
-    coverage2 = p[P_COVERAGE2]
+    nearest = p.nearest
+    coverage2 = p.coverage2_m2
     for n in range(n_uav):
         associated[n] = 0
     for t in range(dist2.shape[1]):
@@ -362,7 +335,7 @@ def target_sinr(model, power, t, o):
     for k in range(power.shape[0]):
         if k != o:
             interference += power[k, t]
-    return power[o, t] / (interference + model.params[P_NOISE])
+    return power[o, t] / (interference + model.params.noise_w)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -375,7 +348,7 @@ def evaluate(model, power, dist2, served, associated, rewards):
     gamma = np.empty(n_uav)
     for n in range(n_uav):
         served[n] = 0
-        gamma[n] = 2.0 ** (p[P_RATE_THRESHOLD] * max(associated[n], 1) / p[P_BANDWIDTH]) - 1.0
+        gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
     for t in range(power.shape[1]):
         o = owner[t]
         if o >= 0 and target_sinr(model, power, t, o) >= gamma[o]:
@@ -598,18 +571,18 @@ def tbs_rate_loss(model, users, pos, out):
     for u in range(n_u):
         interference = users.tbs_interference_w[u]
         for n in range(pos.shape[0]):
-            dx = users.xy[u, 0] - pos[n, 0] * p[P_CELL]
-            dy = users.xy[u, 1] - pos[n, 1] * p[P_CELL]
-            dz = model.z_levels_m[pos[n, 2]] - p[P_UE_HEIGHT]
+            dx = users.xy[u, 0] - pos[n, 0] * p.cell_m
+            dy = users.xy[u, 1] - pos[n, 1] * p.cell_m
+            dz = model.z_levels_m[pos[n, 2]] - p.ue_height_m
             d2 = dx * dx + dy * dy + dz * dz
-            if p[P_SILENT_FAR] == 0.0 or d2 <= p[P_COVERAGE2]:
-                interference += a2g_power_w(p, d2, dz)
-        sinr = users.signal_w[u] / (interference + p[P_NOISE])
-        rate = p[P_BANDWIDTH] / users.load[u] * math.log2(1.0 + sinr)
+            if not p.silent_far or d2 <= p.coverage2_m2:
+                interference += a2g_power_w(p.a2g, d2, dz)
+        sinr = users.signal_w[u] / (interference + p.noise_w)
+        rate = p.bandwidth_hz / users.load[u] * math.log2(1.0 + sinr)
         r0 = users.rate_without_bps[u]
         mean_loss += 1.0 - rate / max(r0, 1e-300)
         sum_loss += r0 - rate
-        if r0 >= p[P_RATE_THRESHOLD] and rate < p[P_RATE_THRESHOLD]:
+        if r0 >= p.rate_threshold_bps and rate < p.rate_threshold_bps:
             lost += 1.0
     out[0] = mean_loss / n_u if n_u else 0.0
     out[1] = sum_loss
@@ -672,7 +645,7 @@ class FastBackend(NetworkBackend):
     @property
     def uses_power_table(self) -> bool:
         """Whether power rows are gathered from the power table (UEs on grid nodes, table in budget)."""
-        return bool(self.model.params[P_USE_TABLE])
+        return bool(self.model.params.use_table)
 
     @property
     def state(self) -> FastState:

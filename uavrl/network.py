@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl import channel, episode
+from uavrl import channel, channel_models, episode
 from uavrl.backend import NetworkBackend, read_only
 from uavrl.deployment import Deployment
 from uavrl.grid import N_ACTIONS, AreaMasks, FlightGrid, reference_moves
@@ -80,7 +80,7 @@ def paper_reward(m_served: NDArray, m_total: NDArray) -> NDArray[np.float64]:
 
 
 def uav_power_w(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(N, M) A2G power of every UAV at every UE (W), eq. (4), (11)-(14); 0 beyond d_thruav when
+    """(N, M) A2G power of every UAV at every UE (W) by ``channel.a2g_model``; 0 beyond d_thruav when
     ``channel.out_of_range_uavs`` is ``silent``."""
     cfg = deployment.scenario.config
     ch = cfg.channel
@@ -89,42 +89,19 @@ def uav_power_w(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArr
     dx = users[None, :, 0] - uav[:, None, 0]
     dy = users[None, :, 1] - uav[:, None, 1]
     dz = uav[:, None, 2] - cfg.users.height_m
-    power = channel.a2g_received_power_w(
-        dx,
-        dy,
-        dz,
-        cfg.uav.tx_power_w,
-        ch.carrier_frequency_hz,
-        ch.los_a,
-        ch.los_b,
-        ch.eta_los_db,
-        ch.eta_nlos_db,
-        ch.tx_gain,
-        ch.rx_gain,
-        ch.min_distance_m,
-        ch.los_angle_unit,
-    )
+    model = channel_models.a2g_model(cfg)
+    power = model.power_w(model.record(cfg), dx, dy, dz)
     if ch.out_of_range_uavs == "silent":  # a UAV is heard only within d_thruav
         power = np.where(np.sqrt(dx * dx + dy * dy + dz * dz) <= cfg.uav.coverage_m, power, 0.0)
     return power
 
 
 def tbs_power_w(deployment: Deployment) -> NDArray[np.float64]:
-    """(J, M) G2G two-ray power of every TBS at every UE (W), eq. (6)-(7); crashed TBSs give 0."""
+    """(J, M) G2G power of every TBS at every UE (W) by ``channel.g2g_model``; crashed TBSs give 0."""
     scenario = deployment.scenario
     cfg = scenario.config
-    ch = cfg.channel
-    dbm = channel.two_ray_received_power_dbm(
-        cfg.tbs.tx_power_w,
-        ch.tx_gain,
-        ch.rx_gain,
-        cfg.tbs.height_m,
-        cfg.users.height_m,
-        ch.carrier_frequency_hz,
-        scenario.tbs_distance_m(),
-        ch.g2g_model,
-        ch.min_distance_m,
-    )
+    g2g = channel_models.g2g_model(cfg)
+    dbm = g2g.received_power_dbm(g2g.record(cfg), scenario.tbs_distance_m())
     return np.where(scenario.tbs_working[:, None], channel.dbm_to_watt(dbm), 0.0)
 
 

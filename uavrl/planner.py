@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl import fastnet
+from uavrl.channel_models import a2g_power_w
 from uavrl.simulator import Simulator
 
 COARSE_BUDGET = 20_000
@@ -104,10 +105,10 @@ def _scan_cluster(model, pos, power, dist2, n, candidates, served):
         load = 0
         if k != n:
             for t in range(n_t):
-                if owner[t] == k and dist2[k, t] <= p[fastnet.P_COVERAGE2]:
+                if owner[t] == k and dist2[k, t] <= p.coverage2_m2:
                     load += 1
                     in_range[t] = True
-            gamma[k] = 2.0 ** (p[fastnet.P_RATE_THRESHOLD] * max(load, 1) / p[fastnet.P_BANDWIDTH]) - 1.0
+            gamma[k] = 2.0 ** (p.rate_threshold_bps * max(load, 1) / p.bandwidth_hz) - 1.0
     row_p = np.empty(n_t)
     row_d = np.empty(n_t)
     best_k = -1
@@ -122,21 +123,21 @@ def _scan_cluster(model, pos, power, dist2, n, candidates, served):
         fastnet.power_row(model, x, y, z, row_p, row_d)
         load = 0
         for t in range(n_t):
-            if owner[t] == n and row_d[t] <= p[fastnet.P_COVERAGE2]:
+            if owner[t] == n and row_d[t] <= p.coverage2_m2:
                 load += 1
-        gamma[n] = 2.0 ** (p[fastnet.P_RATE_THRESHOLD] * max(load, 1) / p[fastnet.P_BANDWIDTH]) - 1.0
+        gamma[n] = 2.0 ** (p.rate_threshold_bps * max(load, 1) / p.bandwidth_hz) - 1.0
         for k in range(n_uav):
             served[k] = 0
         for t in range(n_t):
             o = owner[t]
             if o == n:
-                if row_d[t] <= p[fastnet.P_COVERAGE2]:
-                    sinr = row_p[t] / (model.tbs_interference_w[t] + others[t] + p[fastnet.P_NOISE])
+                if row_d[t] <= p.coverage2_m2:
+                    sinr = row_p[t] / (model.tbs_interference_w[t] + others[t] + p.noise_w)
                     if sinr >= gamma[n]:
                         served[n] += 1
             elif in_range[t]:
                 interference = model.tbs_interference_w[t] + others[t] - power[o, t] + row_p[t]
-                if power[o, t] / (interference + p[fastnet.P_NOISE]) >= gamma[o]:
+                if power[o, t] / (interference + p.noise_w) >= gamma[o]:
                     served[o] += 1
         total = 0
         r_sys = 0.0
@@ -158,7 +159,7 @@ def scan_candidates(model, pos, power, dist2, n, candidates, served, associated,
     Returns (index of the best candidate, its total served, its r_sys); -1 when every candidate
     collides with another UAV. ``power``/``dist2`` row n is restored before returning.
     """
-    if model.params[fastnet.P_NEAREST] == 0.0:
+    if not model.params.nearest:
         return _scan_cluster(model, pos, power, dist2, n, candidates, served)
     saved_p = power[n].copy()
     saved_d = dist2[n].copy()
@@ -189,7 +190,7 @@ def best_alone(model, n, targets, candidates, dz_of_level):
     Alone: no other UAV interferes; the working TBSs' interference and the noise are kept.
     """
     p = model.params
-    cell = p[fastnet.P_CELL]
+    cell = p.cell_m
     best = 0
     for k in range(candidates.shape[0]):
         ix = candidates[k, 0]
@@ -201,26 +202,26 @@ def best_alone(model, n, targets, candidates, dz_of_level):
             t = targets[i]
             dx = model.targets_xy[t, 0] - ix * cell
             dy = model.targets_xy[t, 1] - iy * cell
-            if dx * dx + dy * dy + dz * dz <= p[fastnet.P_COVERAGE2]:
+            if dx * dx + dy * dy + dz * dz <= p.coverage2_m2:
                 load += 1
         if load <= best:
             continue
-        gamma = 2.0 ** (p[fastnet.P_RATE_THRESHOLD] * load / p[fastnet.P_BANDWIDTH]) - 1.0
+        gamma = 2.0 ** (p.rate_threshold_bps * load / p.bandwidth_hz) - 1.0
         count = 0
         for i in range(targets.shape[0]):
             t = targets[i]
             dx = model.targets_xy[t, 0] - ix * cell
             dy = model.targets_xy[t, 1] - iy * cell
             d2 = dx * dx + dy * dy + dz * dz
-            if d2 > p[fastnet.P_COVERAGE2]:
+            if d2 > p.coverage2_m2:
                 continue
-            if p[fastnet.P_USE_TABLE] != 0.0:
+            if p.use_table:
                 power = model.power_table[
                     iz, abs(model.targets_ij[t, 0] - ix), abs(model.targets_ij[t, 1] - iy)
                 ]
             else:
-                power = fastnet.a2g_power_w(p, d2, dz)
-            if power / (model.tbs_interference_w[t] + p[fastnet.P_NOISE]) >= gamma:
+                power = a2g_power_w(p.a2g, d2, dz)
+            if power / (model.tbs_interference_w[t] + p.noise_w) >= gamma:
                 count += 1
         if count > best:
             best = count

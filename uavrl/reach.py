@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavrl import channel
+from uavrl import channel, channel_models
 from uavrl.config import Config
 
 
@@ -52,20 +52,8 @@ class Reach:
 
 def _snr(cfg: Config, horizontal_m: np.ndarray, dz_m: float) -> np.ndarray:
     ch = cfg.channel
-    p = channel.a2g_received_power_w(
-        horizontal_m,
-        np.zeros_like(horizontal_m),
-        dz_m,
-        cfg.uav.tx_power_w,
-        ch.carrier_frequency_hz,
-        ch.los_a,
-        ch.los_b,
-        ch.eta_los_db,
-        ch.eta_nlos_db,
-        ch.tx_gain,
-        ch.rx_gain,
-        ch.min_distance_m,
-    )
+    model = channel_models.a2g_model(cfg)
+    p = model.power_w(model.record(cfg), horizontal_m, np.zeros_like(horizontal_m), dz_m)
     noise_w = channel.dbm_to_watt(channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz))
     return p / noise_w
 
@@ -76,17 +64,8 @@ def uav_reach(cfg: Config, altitude_m: float, users_sharing: int = 1, resolution
     dz = altitude_m - cfg.users.height_m
     geometric = float(np.sqrt(max(cfg.uav.coverage_m**2 - dz**2, 0.0)))
     edge = np.array([geometric])
-    d_edge = channel.distance_3d_m(edge, 0.0, dz, ch.min_distance_m)
-    loss = channel.a2g_path_loss_db(
-        d_edge,
-        channel.elevation_angle_deg(dz, d_edge),
-        ch.carrier_frequency_hz,
-        ch.los_a,
-        ch.los_b,
-        ch.eta_los_db,
-        ch.eta_nlos_db,
-        ch.min_distance_m,
-    )
+    model = channel_models.a2g_model(cfg)
+    loss = model.path_loss_db(model.record(cfg), edge, 0.0, dz)
     snr_edge = _snr(cfg, edge, dz)
     rate_edge = channel.shannon_rate_bps(ch.bandwidth_hz, 1, snr_edge)
     # the rate limit, searched out to well past the geometric edge
@@ -113,7 +92,8 @@ def channel_lines(cfg: Config) -> list[str]:
     ch = cfg.channel
     noise_dbm = channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)
     return [
-        f"A2G channel: P_LoS a = {ch.los_a:g}, b = {ch.los_b:g}; excess loss eta_LoS = {ch.eta_los_db:g} dB, "
+        f"A2G channel {ch.a2g_model}: P_LoS a = {ch.los_a:g}, b = {ch.los_b:g}; "
+        f"excess loss eta_LoS = {ch.eta_los_db:g} dB, "
         f"eta_NLoS = {ch.eta_nlos_db:g} dB",
         f"radio: f_c = {ch.carrier_frequency_hz / 1e9:g} GHz, B = {ch.bandwidth_hz / 1e3:g} kHz, N_0 = "
         f"{ch.noise_psd_dbm_per_hz:g} dBm/Hz (noise {noise_dbm:.1f} dBm), UAV P_t = "

@@ -42,9 +42,10 @@ from numpy.typing import NDArray
 
 from uavrl import episode, fastnet
 from uavrl.backend import NetworkBackend, read_only
+from uavrl.channel_models import a2g_power_w
 from uavrl.deployment import Deployment
 from uavrl.errors import ConfigError
-from uavrl.fastnet import P_CELL, P_COVERAGE2, P_NOISE, P_SILENT_FAR, P_UE_HEIGHT, P_USE_TABLE, FastModel
+from uavrl.fastnet import FastModel
 from uavrl.grid import N_ACTIONS, AreaMasks, FlightGrid
 
 if TYPE_CHECKING:
@@ -120,9 +121,7 @@ def cutoff_model(deployment: Deployment, grid: FlightGrid, masks: AreaMasks, cut
         return fastnet.build_fast_model(deployment, grid, masks)  # a cutoff wider than the world
     table = np.empty((grid.n_levels, reach + 1, reach + 1))
     fastnet.fill_power_table(model, table)
-    params = model.params.copy()
-    params[P_USE_TABLE] = 1.0
-    return model._replace(params=params, power_table=table)
+    return model._replace(params=model.params._replace(use_table=True), power_table=table)
 
 
 def permuted_model(model: FastModel, order: NDArray[np.int64]) -> FastModel:
@@ -139,16 +138,16 @@ def permuted_model(model: FastModel, order: NDArray[np.int64]) -> FastModel:
 def power_at(model, ix, iy, iz, t):
     """Power (W) of a UAV at node (ix, iy, iz) at target t (the fast path's value, bit for bit)."""
     p = model.params
-    dx = model.targets_xy[t, 0] - ix * p[P_CELL]
-    dy = model.targets_xy[t, 1] - iy * p[P_CELL]
-    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    dx = model.targets_xy[t, 0] - ix * p.cell_m
+    dy = model.targets_xy[t, 1] - iy * p.cell_m
+    dz = model.z_levels_m[iz] - p.ue_height_m
     d2 = dx * dx + dy * dy + dz * dz
-    if p[P_SILENT_FAR] != 0.0 and d2 > p[P_COVERAGE2]:
+    if p.silent_far and d2 > p.coverage2_m2:
         return 0.0  # channel.out_of_range_uavs = "silent"
-    if p[P_USE_TABLE] != 0.0:
+    if p.use_table:
         ij = model.targets_ij
         return model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
-    return fastnet.a2g_power_w(p, d2, dz)
+    return a2g_power_w(p.a2g, d2, dz)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -157,8 +156,8 @@ def interferes(model, index, ix, iy, t):
     r = index.params[1]
     if r == np.inf:
         return True
-    dx = model.targets_xy[t, 0] - ix * model.params[P_CELL]
-    dy = model.targets_xy[t, 1] - iy * model.params[P_CELL]
+    dx = model.targets_xy[t, 0] - ix * model.params.cell_m
+    dy = model.targets_xy[t, 1] - iy * model.params.cell_m
     return dx * dx + dy * dy <= r * r
 
 
@@ -170,15 +169,15 @@ def add_range(model, lo, hi, ix, iy, iz, sign, r2, total):
     """
     p = model.params
     xy = model.targets_xy
-    ux = ix * p[P_CELL]
-    uy = iy * p[P_CELL]
-    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    ux = ix * p.cell_m
+    uy = iy * p.cell_m
+    dz = model.z_levels_m[iz] - p.ue_height_m
     dz2 = dz * dz
-    silent = p[P_SILENT_FAR] != 0.0  # channel.out_of_range_uavs = "silent": none beyond d_thruav
-    if silent and p[P_COVERAGE2] - dz2 < r2:
-        r2 = p[P_COVERAGE2] - dz2  # horizontal reach of a UAV silent beyond d_thruav (3D)
+    silent = p.silent_far  # channel.out_of_range_uavs = "silent": none beyond d_thruav
+    if silent and p.coverage2_m2 - dz2 < r2:
+        r2 = p.coverage2_m2 - dz2  # horizontal reach of a UAV silent beyond d_thruav (3D)
     check = r2 != np.inf
-    if p[P_USE_TABLE] != 0.0:
+    if p.use_table:
         plane = model.power_table[iz]
         ij = model.targets_ij
         for t in range(lo, hi):
@@ -195,7 +194,7 @@ def add_range(model, lo, hi, ix, iy, iz, sign, r2, total):
             h2 = dx * dx + dy * dy
             if check and h2 > r2:
                 continue
-            total[t] += sign * fastnet.a2g_power_w(p, h2 + dz2, dz)
+            total[t] += sign * a2g_power_w(p.a2g, h2 + dz2, dz)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -207,8 +206,8 @@ def add_power(model, index, ix, iy, iz, sign, total):
         return
     cell = index.params[0]
     cx_n, cy_n = index.n_cells[0], index.n_cells[1]
-    cx = int(math.floor((ix * model.params[P_CELL] - index.origin_m[0]) / cell))
-    cy = int(math.floor((iy * model.params[P_CELL] - index.origin_m[1]) / cell))
+    cx = int(math.floor((ix * model.params.cell_m - index.origin_m[0]) / cell))
+    cy = int(math.floor((iy * model.params.cell_m - index.origin_m[1]) / cell))
     for i in range(max(cx - 1, 0), min(cx + 2, cx_n)):
         c0 = i * cy_n + max(cy - 1, 0)
         c1 = i * cy_n + min(cy + 2, cy_n)
@@ -221,15 +220,15 @@ def refresh_owned(model, index, pos, k, signal, in_range):
     """Signal and range of UAV k's targets at its node; returns its load (targets in range)."""
     p = model.params
     ix, iy, iz = pos[k, 0], pos[k, 1], pos[k, 2]
-    ux = ix * p[P_CELL]
-    uy = iy * p[P_CELL]
-    dz = model.z_levels_m[iz] - p[P_UE_HEIGHT]
+    ux = ix * p.cell_m
+    uy = iy * p.cell_m
+    dz = model.z_levels_m[iz] - p.ue_height_m
     load = 0
     for s in range(index.owned_start[k], index.owned_start[k + 1]):
         t = index.owned[s]
         dx = model.targets_xy[t, 0] - ux
         dy = model.targets_xy[t, 1] - uy
-        inside = dx * dx + dy * dy + dz * dz <= p[P_COVERAGE2]
+        inside = dx * dx + dy * dy + dz * dz <= p.coverage2_m2
         in_range[t] = inside
         if inside:
             signal[t] = power_at(model, ix, iy, iz, t)
@@ -272,11 +271,11 @@ def evaluate_served(model, index, state):
     associated = state.ints[2]
     rewards = state.floats[:n_uav]
     p = model.params
-    noise = p[P_NOISE]
+    noise = p.noise_w
     gamma = np.empty(n_uav)
     for n in range(n_uav):
         served[n] = 0
-        gamma[n] = 2.0 ** (p[fastnet.P_RATE_THRESHOLD] * max(associated[n], 1) / p[fastnet.P_BANDWIDTH]) - 1.0
+        gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
     owner = model.target_owner
     for t in range(state.total.shape[0]):
         if not state.in_range[t]:
@@ -424,8 +423,7 @@ class SpatialBackend(NetworkBackend):
         """(N, T) every UAV's power (W) at every target, in the deployment's order (computed now)."""
         n, t = self._state.positions.shape[0], self._state.total.shape[0]
         power, dist2 = np.zeros((n, t)), np.zeros((n, t))
-        params = self.model.params.copy()
-        params[P_USE_TABLE] = 0.0  # every offset (the table may stop at the cutoff)
+        params = self.model.params._replace(use_table=False)  # every offset (the table may stop at R)
         fastnet.refresh_rows(self.model._replace(params=params), self._state.positions, power, dist2)
         out = np.empty_like(power)
         out[:, self.index.order] = power
@@ -479,7 +477,7 @@ class SpatialBackend(NetworkBackend):
         """(T,) serving UAV (-1: out of range) and SINR (0 there) of every target, deployment order."""
         s = self._state
         sig = s.signal
-        sinr = np.where(s.in_range, sig / (s.total - sig + self.model.params[P_NOISE]), 0.0)
+        sinr = np.where(s.in_range, sig / (s.total - sig + self.model.params.noise_w), 0.0)
         owner = np.where(s.in_range, self.model.target_owner, -1)
         out_sinr, out_owner = np.empty_like(sinr), np.empty_like(owner)
         out_sinr[self.index.order] = sinr
