@@ -304,7 +304,10 @@ def _train_spec(args: argparse.Namespace):
         # as in 'uavrl run': the seed deploys the UAVs unless the start seed is set
         overrides = config_overrides(cfg, keep_start_seed="uav.start_seed" in dict(args.override))
         scenario = ScenarioSpec(
-            name="scenario", preset="paper", overrides=overrides, scenario_seed=args.scenario_seed or 0
+            name=_scenario_name(args),
+            preset="paper",
+            overrides=overrides,
+            scenario_seed=args.scenario_seed or 0,
         )
     return RunSpec(
         "train",
@@ -317,6 +320,17 @@ def _train_spec(args: argparse.Namespace):
         args.overwrite,
         directory=str(args.out),
     )
+
+
+def _scenario_name(args: argparse.Namespace) -> str:
+    """What a train run's scenario is called (its progress label and ``run.json``): the config
+    file's stem or the preset, ``-with-overrides`` when ``--override`` changed it (a valid
+    scenario name: letters, digits, ``_``, ``-`` and ``.``)."""
+    import re
+
+    name = Path(args.config).stem if args.config else (args.preset or "paper")
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", name).lstrip(".-")[:80] or "config"
+    return name + ("-with-overrides" if args.override else "")
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -335,7 +349,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if not args.no_summary:
         from uavrl.experiments.outcome import train_summary
 
-        print("\n".join(train_summary(spec.run_dir)))
+        print("\n".join(train_summary(spec.run_dir, planner=not args.no_planner)))
     return 0
 
 
@@ -661,6 +675,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-summary",
         action="store_true",
         help="skip the closing summary (training coverage, evaluation CI, baselines on the same layout)",
+    )
+    p.add_argument(
+        "--no-planner",
+        action="store_true",
+        help="leave the reference planner out of the summary (it takes a few seconds per new layout; "
+        "its results are cached by config hash and layout, see 'Plan cache' in the README)",
     )
     p.set_defaults(func=cmd_train)
 

@@ -74,8 +74,40 @@ the first state flown and hovered, both rolled out in the dynamic world (:mod:`u
 
 
 # ----------------------------------------------------------------------------- references
+CACHE_DIR_ENV = "UAVRL_CACHE_DIR"
+"""Environment variable naming the user's cache folder (default ``$XDG_CACHE_HOME/uavrl``, else
+``~/.cache/uavrl``), where ``uavrl train`` keeps the plans it computed."""
+
+
 def _cache_path(docs: Path) -> Path:
     return Path(docs) / "leaderboard" / "references.json"
+
+
+def user_references_path() -> Path:
+    """The user's plan cache: ``<cache folder>/references.json`` (see :data:`CACHE_DIR_ENV`)."""
+    import os
+
+    root = os.environ.get(CACHE_DIR_ENV)
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        root = str(Path(xdg) / "uavrl") if xdg else str(Path.home() / ".cache" / "uavrl")
+    return Path(root) / "references.json"
+
+
+def read_references(path: Path) -> dict[str, Any]:
+    """A plan cache file read back ({} when absent or unreadable: a cache is never required)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def write_references(path: Path, cache: dict[str, Any]) -> None:
+    """Write a plan cache file atomically (its folder created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(cache, indent=1, sort_keys=True))
 
 
 def load_references(docs: Path) -> dict[str, Any]:
@@ -95,9 +127,17 @@ def config_hash(task: TaskSpec, first_state: bool = False) -> str:
     the dynamic tasks of one first state share its static plan; a static task's hash is the same
     either way (those sections are at their defaults).
     """
+    return config_hash_of(task.config(0), first_state)
+
+
+def config_hash_of(config: Any, first_state: bool = False) -> str:
+    """:func:`config_hash` of any resolved config, with the start seed set to 0 (a plan does not
+    depend on where the UAVs start), so a run of a task's layout finds the plan the leaderboard
+    cached for it."""
     from uavrl.config import Config
 
-    cfg, default = task.config(0).to_dict(), Config().to_dict()
+    cfg = config.with_overrides({"uav.start_seed": 0}).to_dict()
+    default = Config().to_dict()
     changed = {
         f"{section}.{name}": value
         for section, fields in cfg.items()
@@ -110,7 +150,12 @@ def config_hash(task: TaskSpec, first_state: bool = False) -> str:
 
 def reference_key(task: TaskSpec, layout: int) -> str:
     """The cache key of a plan: the first state's config hash, the planner's version, the layout."""
-    return f"{config_hash(task, first_state=True)}/planner{PLANNER_VERSION}/{layout}"
+    return plan_key(config_hash(task, first_state=True), layout)
+
+
+def plan_key(config_digest: str, layout: int) -> str:
+    """The cache key of a plan from a config hash (:func:`config_hash_of`) and a layout seed."""
+    return f"{config_digest}/planner{PLANNER_VERSION}/{int(layout)}"
 
 
 def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int = 3) -> dict[str, Any]:
@@ -118,7 +163,12 @@ def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int 
     key = reference_key(task, layout)
     if key in cache:
         return cache[key]
-    sim = single_layout_sim(task, layout)
+    cache[key] = plan_entry(single_layout_sim(task, layout), restarts)
+    return cache[key]
+
+
+def plan_entry(sim: Any, restarts: int = 3) -> dict[str, Any]:
+    """Run the planner and the bound on ``sim``'s layout: the cache entry (``seconds``: wall-clock)."""
     t0 = time.perf_counter()
     plan = planner.plan(sim, restarts=restarts)
     entry = {
@@ -130,7 +180,6 @@ def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int 
         "levels_used": sorted({int(z) for z in plan.positions[:, 2]}),
         "seconds": time.perf_counter() - t0,
     }
-    cache[key] = entry
     return entry
 
 
@@ -617,9 +666,7 @@ def run_leaderboard(
 
 
 def _save_cache(docs: Path, cache: dict[str, Any]) -> None:
-    path = _cache_path(docs)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(cache, indent=1, sort_keys=True))
+    write_references(_cache_path(docs), cache)
 
 
 def render_markdown(

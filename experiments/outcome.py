@@ -6,6 +6,9 @@ The yardsticks, on the run's own scenario, deployment and evaluation episodes:
 - ``hover``: every UAV stays where it starts (the coverage of the start itself);
 - ``mec_hover``: every UAV flies to its cluster's enclosing-circle centre at the best altitude
   (:class:`uavrl.agents.baselines.MECHoverAgent`);
+- the reference planner (:mod:`uavrl.planner`, the leaderboard's score 1): the coverage of the best
+  joint placement its offline search found, and the interference-free upper bound; cached by
+  config hash, planner version and layout (:func:`planner_reference`).
 
 With the paper's fixed start and a greedy policy every evaluation episode is the same episode;
 identical episodes are shown once, with how many there were (:func:`collapse_episodes`).
@@ -175,11 +178,62 @@ def yardsticks(run: LoadedRun, episodes: int) -> dict[str, float]:
 YARDSTICK_NAMES = {
     "hover": "hover at the start",
     "mec_hover": "enclosing-circle centres (mec_hover)",
+    "planner": "reference planner (offline search)",
+    "bound": "interference-free upper bound",
 }
 
 
-def train_summary(run_dir: str | Path) -> list[str]:
-    """The lines ``uavrl train`` ends with: what the run learned, against what needs no learning."""
+@dataclass
+class PlannerReference:
+    """The reference planner's result on a run's layout and where it came from.
+
+    Attributes:
+        planner: coverage of the best placement found (:func:`uavrl.planner.plan`, restarts 3,
+            the leaderboard's setting), held in the initial world.
+        bound: the interference-free upper bound on any placement's coverage (NaN where undefined).
+        source: ``"computed in 4.3 s"``, ``"cached (<file>)"`` or ``"skipped (--no-planner)"``.
+    """
+
+    planner: float
+    bound: float
+    source: str
+
+
+def planner_reference(run: LoadedRun, use_cache: bool = True) -> PlannerReference:
+    """The planner's coverage on the run's layout: from the leaderboard's committed cache or the
+    user's cache (:func:`uavrl.experiments.leaderboard.user_references_path`) when a plan of the
+    same resolved config, planner version and layout is there, else computed (a few seconds on
+    the paper layout) and added to the user's cache (a cache that cannot be written is skipped)."""
+    from uavrl.experiments import leaderboard
+
+    key = leaderboard.plan_key(leaderboard.config_hash_of(run.config, first_state=True), run.simulator.scenario.seed)
+    user = leaderboard.user_references_path()
+    if use_cache:
+        committed = Path(__file__).resolve().parents[1] / "docs"
+        for path in (leaderboard._cache_path(committed), user):
+            entry = leaderboard.read_references(path).get(key)
+            if entry is not None:
+                return PlannerReference(entry["planner"], _nan(entry.get("bound")), f"cached ({path})")
+    entry = leaderboard.plan_entry(run.simulator)
+    source = f"computed in {entry['seconds']:.1f} s"
+    if use_cache:
+        cache = leaderboard.read_references(user)
+        cache[key] = entry
+        try:
+            leaderboard.write_references(user, cache)
+            source += f", cached in {user}"
+        except OSError as exc:
+            source += f", not cached ({exc.strerror or exc})"
+    return PlannerReference(entry["planner"], _nan(entry.get("bound")), source)
+
+
+def _nan(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def train_summary(run_dir: str | Path, planner: bool = True) -> list[str]:
+    """The lines ``uavrl train`` ends with: what the run learned, against what needs no learning
+    and against the reference planner (``planner=False``: the planner is skipped, and says so)."""
     run_dir = Path(run_dir)
     episodes = records.read_csv(run_dir / records.EPISODES_FILE)
     evals = records.read_csv(run_dir / records.EVAL_FILE)
@@ -203,4 +257,18 @@ def train_summary(run_dir: str | Path) -> list[str]:
         lines.append(f"  {'this agent (' + run.spec['agent']['label'] + ')':40s} {learned:.3f}")
         for name, value in sticks.items():
             lines.append(f"  {YARDSTICK_NAMES[name]:40s} {value:.3f}")
+        lines += planner_lines(run if planner else None)
+    return lines
+
+
+def planner_lines(run: LoadedRun | None) -> list[str]:
+    """The planner's and the bound's lines of a summary (``None``: skipped, and said so)."""
+    if run is None:
+        return [f"  {YARDSTICK_NAMES['planner']:40s}   -    skipped (--no-planner)"]
+    ref = planner_reference(run)
+    lines = [
+        f"  {YARDSTICK_NAMES['planner']:40s} {ref.planner:.3f}  its placement held; {ref.source}",
+    ]
+    if math.isfinite(ref.bound):
+        lines.append(f"  {YARDSTICK_NAMES['bound']:40s} {ref.bound:.3f}")
     return lines

@@ -168,6 +168,49 @@ def test_train_logs_every_episode_off_a_terminal_and_ends_with_a_summary(tmp_pat
     assert "hover at the start" in out and "enclosing-circle centres (mec_hover)" in out
 
 
+def test_train_summary_shows_the_planner_computed_then_cached_or_skipped(tmp_path, capsys, monkeypatch):
+    from uavrl import planner
+    from uavrl.config import preset
+    from uavrl.scenario import make_scenario
+    from uavrl.simulator import Simulator
+
+    monkeypatch.setenv("UAVRL_CACHE_DIR", str(tmp_path / "cache"))
+    run = tmp_path / "mec"
+    argv = ["train", "--agent", "mec_hover", "--episodes", "1", "--eval-episodes", "1", "--out", str(run)]
+    small = ["-o", "uav.battery_steps=12", "-o", "users.n_users=120"]
+    assert main(argv + small) == 0
+    first = capsys.readouterr().out
+    line = next(x for x in first.splitlines() if "reference planner (offline search)" in x)
+    # the planner run independently on the same layout (scenario seed 0, the same overrides)
+    cfg = preset("paper").with_overrides({"uav.battery_steps": 12, "users.n_users": 120})
+    sim = Simulator(scenario=make_scenario(cfg, 0), record_trajectory=False)
+    expected = planner.plan(sim, restarts=3).coverage
+    assert float(line.split()[4]) == pytest.approx(expected, abs=5e-4)
+    assert "computed in" in line and "cached in" in line
+    assert (tmp_path / "cache" / "references.json").is_file()
+    assert "interference-free upper bound" in first
+    # a second run of the same config and layout reads the plan back
+    assert main(argv + small + ["--overwrite"]) == 0
+    second = capsys.readouterr().out
+    line2 = next(x for x in second.splitlines() if "reference planner (offline search)" in x)
+    assert "cached (" in line2 and line2.split()[4] == line.split()[4]
+    # another layout is another plan
+    assert main(argv + small + ["--overwrite", "--scenario-seed", "1"]) == 0
+    assert "computed in" in capsys.readouterr().out
+    assert main(argv + small + ["--overwrite", "--no-planner"]) == 0
+    skipped = capsys.readouterr().out
+    assert "skipped (--no-planner)" in skipped and "interference-free" not in skipped
+
+
+def test_train_progress_is_labelled_by_the_preset_or_task(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("UAVRL_PROGRESS_EVERY_S", "0")
+    base = ["train", "--agent", "random_walk", "--episodes", "1", "--eval-episodes", "0", "--no-summary"]
+    assert main(base + ["--preset", "urban", "--out", str(tmp_path / "u")] + TINY) == 0
+    assert "urban-with-overrides/random_walk/seed0: 1/1" in capsys.readouterr().err
+    assert main(base + ["--task", "paper", "--out", str(tmp_path / "t")]) == 0
+    assert "paper-v1/random_walk/seed0: 1/1" in capsys.readouterr().err
+
+
 def test_evaluate_collapses_identical_episodes_and_renders(tmp_path, capsys):
     run = tmp_path / "mec"
     argv = ["train", "--agent", "mec_hover", "--episodes", "1", "--eval-episodes", "1", "--out", str(run)]
