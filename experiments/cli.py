@@ -357,10 +357,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from uavrl.experiments.outcome import evaluation_lines, load_run
     from uavrl.experiments.runner import evaluate
 
-    run = load_run(args.run_dir)
-    rows = evaluate(run.agent, run.simulator, args.episodes, train_episode=-1)
-    print("\n".join(evaluation_lines(rows)))
-    print(f"mean steps {sum(r['steps'] for r in rows) / max(len(rows), 1):.1f}")
+    if args.task is None and (args.layouts is not None or args.no_planner):
+        flag = "--layouts" if args.layouts is not None else "--no-planner"
+        raise ConfigError(flag, args.layouts if args.layouts is not None else True, "only with --task")
+    if args.task is not None:
+        from uavrl.experiments.task_eval import evaluate_on_task, resolve_task, task_lines
+
+        task = resolve_task(args.task)  # before the run is read: a typo costs nothing
+        run = load_run(args.run_dir)
+        result = evaluate_on_task(run, task, args.layouts, args.episodes, planner=not args.no_planner)
+        print("\n".join(task_lines(result, run.spec["agent"]["label"])))
+    else:
+        run = load_run(args.run_dir)
+        rows = evaluate(run.agent, run.simulator, args.episodes or 10, train_episode=-1)
+        print("\n".join(evaluation_lines(rows)))
+        print(f"mean steps {sum(r['steps'] for r in rows) / max(len(rows), 1):.1f}")
     if args.render is not None:
         png, gif = _render_episode(run, args.render, args.fps, args.overwrite)
         print(f"trajectory of evaluation episode 0 written to {png} and {gif}")
@@ -687,14 +698,32 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "evaluate",
         help="evaluate the agent saved in a run directory",
-        description="Greedy evaluation of a trained run on the shared evaluation seeds.",
+        description="Greedy evaluation of a trained run on the shared evaluation seeds, on the run's "
+        "own layout or (--task) on a task's held-out evaluation layouts.",
     )
     p.add_argument("run_dir", type=Path, help="a run directory written by 'uavrl train' or 'uavrl run'")
     p.add_argument(
         "--episodes",
         type=_int_at_least(1, "--episodes"),
-        default=10,
-        help="evaluation episodes (default 10; identical episodes are shown once)",
+        default=None,
+        help="evaluation episodes (default 10, with --task the task's eval_episodes per layout; "
+        "identical episodes are shown once)",
+    )
+    p.add_argument(
+        "--task",
+        help="evaluate on this task's held-out evaluation layouts (see 'uavrl tasks'), beside hover, "
+        "mec_hover and the reference planner; the run must have the task's config",
+    )
+    p.add_argument(
+        "--layouts",
+        type=_int_at_least(1, "--layouts"),
+        help="with --task: only its first K evaluation layouts (default all)",
+    )
+    p.add_argument(
+        "--no-planner",
+        action="store_true",
+        help="with --task: leave the reference planner out (no planner column, no normalised score; "
+        "plans not cached take a few seconds per layout)",
     )
     p.add_argument(
         "--render",

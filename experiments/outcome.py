@@ -38,6 +38,7 @@ class LoadedRun:
     config: Any
     simulator: Any
     agent: Any
+    stored: Any = None  # the validated RunSpec
 
 
 def load_run(run_dir: str | Path, load_agent: bool = True) -> LoadedRun:
@@ -46,11 +47,8 @@ def load_run(run_dir: str | Path, load_agent: bool = True) -> LoadedRun:
     The agent file holds tensors or arrays only (nothing is unpickled); an agent that learns
     something must have its file (a missing, truncated or NaN file is a one-line FileError).
     """
-    from uavrl.agents import registry
-    from uavrl.agents.base import Agent
     from uavrl.experiments.resume import SPEC_FILE, stored_spec
 
-    from uavrl.errors import FileError
     from uavrl.loaders import read_json
     from uavrl.scenario import make_scenario
     from uavrl.simulator import Simulator
@@ -60,20 +58,32 @@ def load_run(run_dir: str | Path, load_agent: bool = True) -> LoadedRun:
     spec = read_json(run / SPEC_FILE, SPEC_FILE, dict)
     cfg = stored.scenario.config(stored.seed)
     sim = Simulator(scenario=make_scenario(cfg, stored.scenario.scenario_seed), record_trajectory=False)
-    agent = None
+    loaded = LoadedRun(run, spec, cfg, sim, None, stored)
     if load_agent:
-        agent = registry.make(stored.agent.name, sim, stored.agent.params, stored.seed)
-        saved = run / f"agent{agent.file_suffix}"
-        if type(agent).save is not Agent.save:  # the agent learns something: its file must be there
-            if not saved.is_file():
-                raise FileError(
-                    "agent file",
-                    saved,
-                    "missing (the run is unfinished or was moved)",
-                    "a finished run's agent",
-                )
-            agent.load(saved)
-    return LoadedRun(run, spec, cfg, sim, agent)
+        loaded.agent = saved_agent(loaded, sim)
+    return loaded
+
+
+def saved_agent(run: LoadedRun, sim: Any) -> Any:
+    """The run's agent built for ``sim`` (the run's own or another layout's) with its saved state."""
+    from uavrl.agents import registry
+    from uavrl.agents.base import Agent
+
+    from uavrl.errors import FileError
+
+    stored = run.stored
+    agent = registry.make(stored.agent.name, sim, stored.agent.params, stored.seed)
+    saved = run.path / f"agent{agent.file_suffix}"
+    if type(agent).save is not Agent.save:  # the agent learns something: its file must be there
+        if not saved.is_file():
+            raise FileError(
+                "agent file",
+                saved,
+                "missing (the run is unfinished or was moved)",
+                "a finished run's agent",
+            )
+        agent.load(saved)
+    return agent
 
 
 def collapse_episodes(rows: Sequence[dict[str, Any]]) -> list[tuple[dict[str, Any], list[int]]]:

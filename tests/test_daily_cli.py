@@ -211,6 +211,60 @@ def test_train_progress_is_labelled_by_the_preset_or_task(tmp_path, capsys, monk
     assert "paper-v1/random_walk/seed0: 1/1" in capsys.readouterr().err
 
 
+def test_evaluate_on_a_tasks_held_out_layouts_beside_the_yardsticks(tmp_path, capsys):
+    from uavrl.experiments import leaderboard
+
+    from uavrl.tasks import get_task
+
+    run = tmp_path / "walk"
+    argv = ["train", "--task", "paper", "--agent", "random_walk", "--episodes", "1", "--eval-episodes", "1"]
+    assert main(argv + ["--out", str(run), "--no-summary"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--task", "paper-v1", "--layouts", "2"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("task paper-v1 (coverage_final): 2 of 2 held-out evaluation layouts")
+    task = get_task("paper")
+    cache = leaderboard.load_references(leaderboard.Path("docs"))
+    for line, layout in zip(out[2:4], (1000, 1001)):
+        cells = line.split()
+        assert int(cells[0]) == layout
+        agent, hover, planner, score = float(cells[1]), float(cells[2]), float(cells[4]), float(cells[5])
+        # hover: the UAVs held at the run's seed-0 start on that layout, counted here directly
+        sim = leaderboard.single_layout_sim(task, layout, 0)
+        served = sim.set_positions(sim.fixed_start).served
+        assert hover == pytest.approx(sim.coverage(served), abs=5e-4)
+        if leaderboard.reference_key(task, layout) in cache:
+            assert planner == pytest.approx(
+                cache[leaderboard.reference_key(task, layout)]["planner"], abs=5e-4
+            )
+        assert score == pytest.approx((agent - hover) / (planner - hover), abs=0.01)
+    assert out[4].startswith("IQM [95% CI] over the 2 layouts:")
+    assert "this agent (random_walk)" in out[5] and "normalised score" in out[-2]
+    assert out[-1].startswith("planner references: ")
+    assert main(["evaluate", str(run), "--task", "paper", "--layouts", "1", "--no-planner"]) == 0
+    skipped = capsys.readouterr().out
+    assert "skipped (--no-planner)" in skipped and "reference planner" not in skipped
+
+
+def test_evaluate_on_a_task_refuses_an_unknown_task_another_config_or_a_layout_bound_agent(tmp_path, capsys):
+    walk, tab = tmp_path / "walk", tmp_path / "tab"
+    base = ["train", "--episodes", "1", "--eval-episodes", "0", "--no-summary"]
+    assert main(base + ["--agent", "random_walk", "--out", str(walk)] + TINY) == 0
+    assert main(base + ["--agent", "tabular", "--task", "paper", "--out", str(tab)]) == 0
+    capsys.readouterr()
+    for argv, words in (
+        (["evaluate", str(walk), "--task", "papr"], ["--task", "papr", "did you mean 'paper'"]),
+        (["evaluate", str(walk), "--task", "paper"], ["--task paper-v1: uav.battery_steps", "12", "300"]),
+        (["evaluate", str(tab), "--task", "paper"], ["--task", "tabular", "uavrl leaderboard"]),
+        (["evaluate", str(tab), "--task", "paper", "--layouts", "13"], ["--layouts", "13", "1 to 12"]),
+        (["evaluate", str(walk), "--layouts", "2"], ["--layouts", "only with --task"]),
+    ):
+        assert _status(argv) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert all(w in err for w in words), (argv, err)
+
+
 def test_evaluate_collapses_identical_episodes_and_renders(tmp_path, capsys):
     run = tmp_path / "mec"
     argv = ["train", "--agent", "mec_hover", "--episodes", "1", "--eval-episodes", "1", "--out", str(run)]
