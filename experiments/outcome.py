@@ -160,13 +160,11 @@ def _ranges(indices: Sequence[int]) -> str:
     return text if len(text) <= 11 else f"{idx[0]}..{idx[-1]}"
 
 
-def yardsticks(run: LoadedRun, episodes: int) -> dict[str, float]:
-    """Mean final coverage of the no-learning answers on the run's layout and evaluation episodes."""
-    from uavrl.agents.baselines import MECHoverAgent, _PlayingAgent
-    from uavrl.experiments.runner import evaluate
+def hover_agent(sim: Any) -> Any:
+    """An agent whose every UAV hovers where it is, every step."""
+    from uavrl.agents.baselines import _PlayingAgent
 
     from uavrl.grid import HOVER
-    from uavrl.simulator import Simulator
 
     class _Hover(_PlayingAgent):
         name = "hover"
@@ -174,12 +172,22 @@ def yardsticks(run: LoadedRun, episodes: int) -> dict[str, float]:
         def act(self, observation, simulator):  # noqa: ANN001, ANN201
             return np.full(simulator.n_uavs, HOVER, dtype=np.int64)
 
+    return _Hover(sim)
+
+
+def yardsticks(run: LoadedRun, episodes: int) -> dict[str, float]:
+    """Mean final coverage of the no-learning answers on the run's layout and evaluation episodes."""
+    from uavrl.agents.baselines import MECHoverAgent
+    from uavrl.experiments.runner import evaluate
+
+    from uavrl.simulator import Simulator
+
     sim = Simulator(
         scenario=run.simulator.scenario, deployment=run.simulator.deployment, record_trajectory=False
     )
     episodes = max(int(episodes), 1)
     out = {}
-    for name, agent in (("hover", _Hover(sim)), ("mec_hover", MECHoverAgent(sim))):
+    for name, agent in (("hover", hover_agent(sim)), ("mec_hover", MECHoverAgent(sim))):
         rows = evaluate(agent, sim, episodes, train_episode=-1)
         out[name] = float(np.mean([r["coverage_final"] for r in rows]))
     return out
@@ -216,7 +224,9 @@ def planner_reference(run: LoadedRun, use_cache: bool = True) -> PlannerReferenc
     the paper layout) and added to the user's cache (a cache that cannot be written is skipped)."""
     from uavrl.experiments import leaderboard
 
-    key = leaderboard.plan_key(leaderboard.config_hash_of(run.config, first_state=True), run.simulator.scenario.seed)
+    key = leaderboard.plan_key(
+        leaderboard.config_hash_of(run.config, first_state=True), run.simulator.scenario.seed
+    )
     user = leaderboard.user_references_path()
     if use_cache:
         committed = Path(__file__).resolve().parents[1] / "docs"

@@ -11,6 +11,10 @@ layouts and in the task's metric, the leaderboard's yardsticks
 - ``planner``: the reference planner's placement (score 1), from the leaderboard's committed
   cache or the user's plan cache, computed (and cached) where neither has it.
 
+In a task whose world changes (walkers, aftershocks, an energy battery), hover and the planner are
+rolled out in that world with the same episode seeds, the planner re-planning
+(:func:`uavrl.experiments.leaderboard.dynamic_reference`), as the leaderboard scores them.
+
 Per layout the normalised score is (agent - hover) / (planner - hover); over layouts the IQM
 with a 95% percentile-bootstrap CI (:func:`uavrl.experiments.stats.iqm_ci`).
 
@@ -130,8 +134,7 @@ def evaluate_on_task(
             continue
         agent = _metric(task, evaluate(saved_agent(run, sim), sim, episodes, -1), sim.n_uavs)
         circle = _metric(task, evaluate(MECHoverAgent(sim), sim, episodes, -1), sim.n_uavs)
-        hover = leaderboard.static_score(sim, sim.fixed_start, task.metric)
-        best = _planner(task, layout, committed, user, out) if planner else math.nan
+        hover, best = _references(task, layout, seed, sim, episodes, committed, user, out, planner)
         mean = float(np.mean(agent))
         out.layouts.append(
             LayoutResult(
@@ -160,20 +163,56 @@ def evaluate_on_task(
     return out
 
 
-def _planner(
-    task: TaskSpec, layout: int, committed: dict[str, Any], user: dict[str, Any], out: TaskEvaluation
-) -> float:
-    """The planner's value of the task's metric on ``layout``: cached, or computed into ``user``."""
+def _references(
+    task: TaskSpec,
+    layout: int,
+    seed: int,
+    sim: Any,
+    episodes: int,
+    committed: dict[str, Any],
+    user: dict[str, Any],
+    out: TaskEvaluation,
+    planner: bool,
+) -> tuple[float, float]:
+    """(hover, planner) in the task's metric on ``layout``, as the leaderboard scores them.
+
+    Static tasks: hovering at the seed's start and the planner's placement, both held in the
+    first state. Tasks whose world changes: both rolled out in the world
+    (:func:`uavrl.experiments.leaderboard.dynamic_reference`, the re-planning planner).
+    Plans come from the committed or the user's cache, else are computed into ``user``.
+    """
+    from uavrl.experiments.outcome import hover_agent
+    from uavrl.experiments.runner import evaluate
+
+    dynamic = leaderboard.is_dynamic(task)
+    if not planner:
+        if dynamic:
+            return float(
+                np.mean(_metric(task, evaluate(hover_agent(sim), sim, episodes, -1), sim.n_uavs))
+            ), math.nan
+        return leaderboard.static_score(sim, sim.fixed_start, task.metric), math.nan
+    t0 = time.perf_counter()
     key = leaderboard.reference_key(task, layout)
-    if key in committed or key in user:
-        ref = committed.get(key) or user[key]
-        out.planner_cached += 1
-    else:
-        t0 = time.perf_counter()
+    ref = committed.get(key) or user.get(key)
+    computed = ref is None
+    if computed:
         ref = user[key] = leaderboard.plan_entry(leaderboard.single_layout_sim(task, layout))
-        out.planner_seconds += time.perf_counter() - t0
+    if dynamic:
+        dyn_key = leaderboard.dynamic_reference_key(task, layout, seed)
+        dyn = committed.get(dyn_key) or user.get(dyn_key)
+        if dyn is None:
+            dyn = leaderboard.dynamic_reference(task, layout, seed, ref, user)
+            computed = True
+        hover, best = float(dyn["hover"]), float(dyn["planner"])
+    else:
+        hover = leaderboard.static_score(sim, sim.fixed_start, task.metric)
+        best = leaderboard.planner_score(task, layout, dict(ref))
+    if computed:
         out.planner_computed += 1
-    return leaderboard.planner_score(task, layout, dict(ref))
+        out.planner_seconds += time.perf_counter() - t0
+    else:
+        out.planner_cached += 1
+    return hover, best
 
 
 def _learns(run: LoadedRun) -> bool:
@@ -214,7 +253,8 @@ def task_lines(result: TaskEvaluation, label: str) -> list[str]:
         ("enclosing-circle centres (mec_hover)", [r.mec_hover for r in result.layouts]),
     ]
     if not result.skipped_planner:
-        rows.append(("reference planner (offline search)", [r.planner for r in result.layouts]))
+        kind = "re-planning in the world" if leaderboard.is_dynamic(task) else "offline search"
+        rows.append((f"reference planner ({kind})", [r.planner for r in result.layouts]))
     for name, values in rows:
         lines.append(f"  {name:40s} {format_ci(iqm_ci([np.asarray(values)]))}")
     scores = np.array([r.score for r in result.layouts], dtype=float)
