@@ -160,3 +160,23 @@ def test_sb3_face_over_b_times_n_uavs_trains(quick_config):
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=52, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=2 * 8 * venv.num_envs)
     assert model.num_timesteps >= 2 * 8 * venv.num_envs
+
+
+def test_local_observations_read_rows_brought_up_to_date(quick_config):
+    """The batched step keeps no power rows; what reads them (``local``) sees them synced."""
+    batch = BatchedSimulator.copies(2, quick_config)
+    sims = [Simulator(quick_config, 0, record_trajectory=False) for _ in range(2)]
+    batch.reset(seed=11)
+    for b, sim in enumerate(sims):
+        sim.reset(seed=11 + b)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        actions = rng.integers(0, 7, (2, batch.n_uavs))
+        res = batch.step(actions)
+        for b, sim in enumerate(sims):
+            sim.step(actions[b])
+            if res.done[b]:
+                sim.reset()
+        got = batch.observations("local")
+        for b, sim in enumerate(sims):
+            np.testing.assert_array_equal(got[b], observe(sim, "local"))

@@ -143,3 +143,39 @@ def test_silent_uavs_beyond_range_add_no_interference():
     assert far.any() and (~far).any()
     assert (quiet.backend.power[far] == 0).all()
     np.testing.assert_array_equal(quiet.backend.power[~far], loud.backend.power[~far])
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    n_users=st.integers(20, 250),
+    method=st.sampled_from(["birch", "region"]),
+    on_grid=st.booleans(),
+    far=st.sampled_from(["interfere", "silent"]),
+    seed=st.integers(0, 10_000),
+)
+def test_row_free_evaluation_equals_rows_and_reference(n_users, method, on_grid, far, seed):
+    """evaluate_at (the batched step's evaluation, no power rows) gives the rows' exact outcome."""
+    cfg = preset("paper").with_overrides(
+        {
+            "users.n_users": n_users,
+            "clustering.method": method,
+            "users.on_grid": on_grid,
+            "channel.out_of_range_uavs": far,
+        }
+    )
+    fast, ref = _pair(cfg, seed)
+    st_ = fast.backend.state
+    n, t = st_.power.shape
+    rng = np.random.default_rng(seed)
+    for _ in range(8):
+        pos = np.ascontiguousarray(fast.sample_start(rng), dtype=np.int64)
+        served, assoc, rewards = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
+        r_sys = fastnet.evaluate_at(st_.model, pos, np.full((n, t), np.nan), served, assoc, rewards)
+        power, dist2 = np.zeros((n, t)), np.zeros((n, t))
+        fastnet.refresh_rows(st_.model, pos, power, dist2)
+        s2, a2, r2 = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
+        r_rows = fastnet.evaluate(st_.model, power, dist2, s2, a2, r2)
+        assert np.array_equal(served, s2) and np.array_equal(assoc, a2)
+        assert np.array_equal(rewards, r2) and r_sys == r_rows
+        ref.set_positions(pos)
+        assert np.array_equal(served, ref.served)  # the readable reference, independently

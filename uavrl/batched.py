@@ -5,7 +5,11 @@ backend (copies of one deployment sharing one :class:`~uavrl.fastnet.FastModel` 
 table, or different layouts) and steps them all with :func:`step_batch`: a numba ``prange`` over
 B around the per-deployment kernel :func:`uavrl.fastnet.episode_step` (moves, collisions,
 network, reward, the episode rules of :mod:`uavrl.episode`). Nothing of the model is written a
-second time, so deployment b of the batch steps exactly as a lone simulator would.
+second time, so deployment b of the batch steps exactly as a lone simulator would. The batch
+evaluates with :func:`uavrl.fastnet.evaluate_at` (power gathered only at associated targets, no
+rows kept; the same served counts bit for bit), so the simulators' power rows are stale while
+the batch steps them: :meth:`BatchedSimulator.sync_rows` brings them back (the observations that
+read them call it).
 
 Per-deployment auto-reset (gymnasium's "same step" convention): when deployment b's episode
 ends (terminated or truncated) inside a batched step, the kernel records its final positions and
@@ -17,7 +21,9 @@ Different layouts are padded only at the faces: the kernel steps every deploymen
 N and T; actions, rewards and observations travel as (B, N_max, ...) arrays, and ``mask``
 (B, N_max) tells the real UAVs.
 
-Threads: ``numba.set_num_threads`` sets how many cores share the B axis. Unless
+Threads: ``numba.set_num_threads`` sets how many cores share the B axis, cut into one contiguous
+share per thread; with one thread (or B = 1) a serial twin of the kernel runs on the calling
+thread, so a small batch pays no parallel launch. Unless
 ``NUMBA_THREADING_LAYER`` says otherwise, importing this module selects numba's ``workqueue``
 threading layer (before the first parallel call; the choice is the process's): it is fork-safe,
 where GNU OpenMP (numba's default on Linux) stops any forked child that runs a parallel kernel,
@@ -62,13 +68,13 @@ OUT_BATTERY = 7
 N_OUT = 8
 
 
-@numba.njit(parallel=True, cache=True, nogil=True)
-def step_batch(
+@numba.njit(cache=True, nogil=True)
+def step_one(
+    b,
     models,
     model_of,
     positions,
     power,
-    dist2,
     ints,
     floats,
     actions,
@@ -83,53 +89,165 @@ def step_batch(
     obs,
     out,
 ):
-    """One joint step of every deployment b (in parallel over b), with per-deployment auto-reset.
+    """One joint step of deployment b with its auto-reset (the arguments are :func:`step_batch`'s)."""
+    model = models[model_of[b]]
+    pos = positions[b]
+    fl = floats[b]
+    n = pos.shape[0]
+    r_sys = fastnet.episode_step_at(model, pos, power[b], actions[b, :n], ints[b], fl)
+    acc = fl[2 * n :]
+    for k in range(n):
+        rewards[b, k] = fl[k]
+    terminated = acc[episode.ACC_TERMINATED] != 0.0
+    truncated = acc[episode.ACC_TRUNCATED] != 0.0
+    out[b, OUT_R_SYS] = r_sys
+    out[b, OUT_TERMINATED] = 1.0 if terminated else 0.0
+    out[b, OUT_TRUNCATED] = 1.0 if truncated else 0.0
+    out[b, OUT_STEPS] = acc[episode.ACC_STEPS]
+    out[b, OUT_SYSTEM_RETURN] = acc[episode.ACC_SYSTEM_RETURN]
+    out[b, OUT_COVERAGE] = acc[episode.ACC_COVERAGE]
+    out[b, OUT_BEST_COVERAGE] = acc[episode.ACC_BEST_COVERAGE]
+    out[b, OUT_BATTERY] = acc[episode.ACC_BATTERY]
+    if auto_reset and (terminated or truncated):
+        counts = ints[b]
+        for k in range(n):
+            final_returns[b, k] = fl[n + k]
+            final_counts[b, 0, k] = counts[1, k]
+            final_counts[b, 1, k] = counts[2, k]
+            for j in range(3):
+                final_positions[b, k, j] = pos[k, j]
+                pos[k, j] = starts[b, k, j]
+        episode.begin(acc, fl[n : 2 * n], battery_steps[b], 1.0)
+        fastnet.episode_place_at(model, pos, power[b], ints[b], fl)
+    for k in range(n):
+        for j in range(3):
+            obs[b, k, j] = pos[k, j] * scale[b, j]
+
+
+@numba.njit(cache=True, nogil=True)
+def bad_actions(positions, actions):
+    """Whether a real UAV's action lies outside 0..N_ACTIONS - 1 (checked before anything moves)."""
+    for b in range(actions.shape[0]):
+        for k in range(positions[b].shape[0]):
+            if actions[b, k] < 0 or actions[b, k] >= N_ACTIONS:
+                return True
+    return False
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def step_batch(
+    models,
+    model_of,
+    positions,
+    power,
+    ints,
+    floats,
+    actions,
+    starts,
+    battery_steps,
+    auto_reset,
+    scale,
+    rewards,
+    final_positions,
+    final_returns,
+    final_counts,
+    obs,
+    out,
+    n_chunks,
+):
+    """One joint step of every deployment b, in parallel over b, with per-deployment auto-reset.
+
+    Returns False, changing nothing, if an action is out of range.
 
     ``models`` (typed list) and ``model_of`` (B,): deployment b's model is ``models[model_of[b]]``.
-    ``positions``, ``power``, ``dist2``, ``ints``, ``floats`` (typed lists, one array per b): the
-    fast backend's state of each deployment (see :class:`uavrl.fastnet.FastState`).
-    ``actions`` (B, N_max) int64, validated by the caller; ``starts`` (B, N_max, 3) the next
-    episode's start of each b; ``battery_steps`` (B,) full batteries (one unit a step);
-    ``auto_reset``: restart ended episodes.
+    ``positions``, ``power``, ``ints``, ``floats`` (typed lists, one array per b): the fast
+    backend's state of each deployment (see :class:`uavrl.fastnet.FastState`; its power rows are
+    scratch here, see :func:`uavrl.fastnet.episode_step_at`). ``actions`` (B, N_max) int64;
+    ``starts`` (B, N_max, 3) the next episode's start of each b; ``battery_steps`` (B,) full
+    batteries (one unit a step); ``auto_reset``: restart ended episodes.
     ``scale`` (B, 3): node -> position observation. Written: ``rewards`` (B, N_max) r_n of the
     step; ``final_positions`` (B, N_max, 3), ``final_returns`` (B, N_max) and ``final_counts``
     (B, 2, N_max: served, associated) of the b whose episode ended; ``obs`` (B, N_max, 3) the
     position observation after the step (after the reset where one happened); ``out`` (B, N_OUT).
+
+    The B axis is cut into ``n_chunks`` contiguous shares (numba's thread count: one parallel
+    iteration per thread), so the scheduler hands out as few chunks as there are threads.
     """
+    if bad_actions(positions, actions):
+        return False
     n_env = model_of.shape[0]
-    for b in numba.prange(n_env):
-        model = models[model_of[b]]
-        pos = positions[b]
-        fl = floats[b]
-        n = pos.shape[0]
-        r_sys = fastnet.episode_step(model, pos, power[b], dist2[b], actions[b, :n], ints[b], fl)
-        acc = fl[2 * n :]
-        for k in range(n):
-            rewards[b, k] = fl[k]
-        terminated = acc[episode.ACC_TERMINATED] != 0.0
-        truncated = acc[episode.ACC_TRUNCATED] != 0.0
-        out[b, OUT_R_SYS] = r_sys
-        out[b, OUT_TERMINATED] = 1.0 if terminated else 0.0
-        out[b, OUT_TRUNCATED] = 1.0 if truncated else 0.0
-        out[b, OUT_STEPS] = acc[episode.ACC_STEPS]
-        out[b, OUT_SYSTEM_RETURN] = acc[episode.ACC_SYSTEM_RETURN]
-        out[b, OUT_COVERAGE] = acc[episode.ACC_COVERAGE]
-        out[b, OUT_BEST_COVERAGE] = acc[episode.ACC_BEST_COVERAGE]
-        out[b, OUT_BATTERY] = acc[episode.ACC_BATTERY]
-        if auto_reset and (terminated or truncated):
-            counts = ints[b]
-            for k in range(n):
-                final_returns[b, k] = fl[n + k]
-                final_counts[b, 0, k] = counts[1, k]
-                final_counts[b, 1, k] = counts[2, k]
-                for j in range(3):
-                    final_positions[b, k, j] = pos[k, j]
-                    pos[k, j] = starts[b, k, j]
-            episode.begin(acc, fl[n : 2 * n], battery_steps[b], 1.0)
-            fastnet.episode_place(model, pos, power[b], dist2[b], ints[b], fl)
-        for k in range(n):
-            for j in range(3):
-                obs[b, k, j] = pos[k, j] * scale[b, j]
+    n_chunks = max(1, min(n_chunks, n_env))
+    for c in numba.prange(n_chunks):
+        for b in range(c * n_env // n_chunks, (c + 1) * n_env // n_chunks):
+            step_one(
+                b,
+                models,
+                model_of,
+                positions,
+                power,
+                ints,
+                floats,
+                actions,
+                starts,
+                battery_steps,
+                auto_reset,
+                scale,
+                rewards,
+                final_positions,
+                final_returns,
+                final_counts,
+                obs,
+                out,
+            )
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def step_batch_serial(
+    models,
+    model_of,
+    positions,
+    power,
+    ints,
+    floats,
+    actions,
+    starts,
+    battery_steps,
+    auto_reset,
+    scale,
+    rewards,
+    final_positions,
+    final_returns,
+    final_counts,
+    obs,
+    out,
+    n_chunks,
+):
+    """:func:`step_batch` on the calling thread (B = 1 or one thread: no parallel launch to pay)."""
+    if bad_actions(positions, actions):
+        return False
+    for b in range(model_of.shape[0]):
+        step_one(
+            b,
+            models,
+            model_of,
+            positions,
+            power,
+            ints,
+            floats,
+            actions,
+            starts,
+            battery_steps,
+            auto_reset,
+            scale,
+            rewards,
+            final_positions,
+            final_returns,
+            final_counts,
+            obs,
+            out,
+        )
+    return True
 
 
 @dataclass(frozen=True)
@@ -216,7 +334,6 @@ class BatchedSimulator:
         states = [sim.backend.state for sim in simulators]
         self._positions = List([s.positions for s in states])
         self._power = List([s.power for s in states])
-        self._dist2 = List([s.dist2 for s in states])
         self._ints = List([s.ints for s in states])
         self._floats = List([s.floats for s in states])
         n = self.n_uavs
@@ -231,7 +348,10 @@ class BatchedSimulator:
         self._out = np.zeros((b_count, N_OUT))
         self._random_start = np.array([s.config.uav.start_mode != "fixed" for s in simulators])
         self._started = False
-        self._step = fastnet.entry_point(step_batch, *self._kernel_args(np.zeros((b_count, n), np.int64)))
+        self._rows_stale = False
+        example = self._kernel_args(np.zeros((b_count, n), np.int64))
+        self._step_parallel = fastnet.entry_point(step_batch, *example)
+        self._step_serial = fastnet.entry_point(step_batch_serial, *example)
 
     def _kernel_args(self, actions: NDArray[np.int64]) -> tuple:
         return (
@@ -239,7 +359,6 @@ class BatchedSimulator:
             self._model_of,
             self._positions,
             self._power,
-            self._dist2,
             self._ints,
             self._floats,
             actions,
@@ -253,6 +372,7 @@ class BatchedSimulator:
             self._final_counts,
             self._obs,
             self._out,
+            numba.get_num_threads(),
         )
 
     # -- construction -------------------------------------------------------------------------
@@ -303,11 +423,26 @@ class BatchedSimulator:
         return len(self._models) == 1
 
     # -- episode ------------------------------------------------------------------------------
+    def sync_rows(self) -> None:
+        """Bring every simulator's power rows up to date with its UAVs.
+
+        The batched step evaluates without them (:func:`uavrl.fastnet.evaluate_at`), so they are
+        stale after it; what reads them (the ``rich`` observations' per-target service, a
+        simulator's SINR diagnostics, the greedy baseline) needs this first. Served counts,
+        positions, rewards and the episode's totals are always current.
+        """
+        if self._rows_stale:
+            for sim in self.simulators:
+                s = sim.backend.state
+                fastnet.refresh_rows(s.model, s.positions, s.power, s.dist2)
+            self._rows_stale = False
+
     def reset(self, seed: int | None = None) -> NDArray[np.float32]:
         """Start every deployment's episode; ``seed`` seeds deployment b's generator with seed + b.
 
         Returns the (B, N_max, 3) position observations (see :mod:`uavrl.observation`).
         """
+        self._rows_stale = False  # each simulator's reset refreshes its rows
         for b, sim in enumerate(self.simulators):
             sim.reset(seed=None if seed is None else int(seed) + b)
             self._draw_next_start(b)
@@ -322,25 +457,38 @@ class BatchedSimulator:
 
     def check_actions(self, actions: NDArray) -> NDArray[np.int64]:
         """``actions`` as a (B, N_max) int64 array; ConfigError if a real UAV's action is not 0..6."""
-        a = np.asarray(actions)
-        shape = (self.n_envs, self.n_uavs)
-        if a.shape != shape or not np.issubdtype(a.dtype, np.integer):
-            raise ConfigError("actions", f"shape {a.shape} dtype {a.dtype}", f"integers of shape {shape}")
-        a = np.ascontiguousarray(a, dtype=np.int64)
-        real = a[self.mask]
-        if real.size and (real.min() < 0 or real.max() >= N_ACTIONS):
-            bad = real[(real < 0) | (real >= N_ACTIONS)]
-            raise ConfigError("actions", bad[:5].tolist(), f"integers in 0..{N_ACTIONS - 1}")
+        a = self._as_actions(actions)
+        if bad_actions(self._positions, a):
+            self._refuse(a)
         return a
 
+    def _as_actions(self, actions: NDArray) -> NDArray[np.int64]:
+        a = np.asarray(actions)
+        if a.shape != self._obs.shape[:2] or a.dtype.kind not in "iu":
+            shape = (self.n_envs, self.n_uavs)
+            raise ConfigError("actions", f"shape {a.shape} dtype {a.dtype}", f"integers of shape {shape}")
+        return a if a.dtype == np.int64 and a.flags.c_contiguous else np.ascontiguousarray(a, dtype=np.int64)
+
+    def _refuse(self, a: NDArray[np.int64]) -> None:
+        real = a[self.mask]
+        bad = real[(real < 0) | (real >= N_ACTIONS)]
+        raise ConfigError("actions", bad[:5].tolist(), f"integers in 0..{N_ACTIONS - 1}")
+
     def step(self, actions: NDArray) -> BatchStep:
-        """One joint step of every deployment; (B, N_max) actions (padding is ignored)."""
+        """One joint step of every deployment; (B, N_max) actions (padding is ignored).
+
+        One compiled call: on the calling thread when B = 1 or numba has one thread, else the B
+        axis over numba's threads. The actions are checked inside it before anything moves.
+        """
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        a = self.check_actions(actions)
+        a = self._as_actions(actions)
         if not self.auto_reset and self._out[:, OUT_TERMINATED:OUT_STEPS].any():
             raise RuntimeError("an episode has ended: call reset() (or build with auto_reset=True)")
-        self._step(*self._kernel_args(a))
+        serial = self.n_envs == 1 or numba.get_num_threads() == 1
+        if not (self._step_serial if serial else self._step_parallel)(*self._kernel_args(a)):
+            self._refuse(a)
+        self._rows_stale = True
         out = self._out
         terminated = out[:, OUT_TERMINATED] != 0.0
         truncated = out[:, OUT_TRUNCATED] != 0.0
@@ -369,6 +517,7 @@ class BatchedSimulator:
         """(B, N_max, F) observations now (zeros for padding); ``position`` comes from the kernel."""
         if check_mode(mode) == "position":
             return self._obs.copy()
+        self.sync_rows()
         obs = np.zeros((self.n_envs, self.n_uavs, FEATURES[mode]), dtype=np.float32)
         for b, sim in enumerate(self.simulators):
             obs[b, : sim.n_uavs] = observe(sim, mode)

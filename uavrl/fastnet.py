@@ -374,6 +374,111 @@ def targets_sinr(model, power, dist2, out_owner, out_sinr):
 
 
 @numba.njit(cache=True, nogil=True)
+def evaluate_at(model, pos, scratch, served, associated, rewards):
+    """:func:`evaluate` straight from the UAVs' nodes ``pos`` (N, 3), without power rows; returns r_sys.
+
+    The same expressions in the same order as :func:`power_row` and :func:`evaluate` on fresh
+    rows, so M_n, the loads and the rewards are bit-identical. What it saves: the batched step's
+    cost is memory latency, one table gather per UAV x target, and a UAV's power is gathered only
+    at the associated targets (an unassociated one needs none; about 40% of the paper's targets
+    on a random walk). The gathers stay UAV by UAV (one altitude plane of the table at a time),
+    which keeps them near each other in memory.
+
+    ``scratch`` (N, T) float64 is overwritten (the associated targets' powers, packed); pass the
+    state's ``power``, whose rows are then stale (:func:`refresh_rows` restores them).
+    """
+    n_uav = pos.shape[0]
+    n_t = model.targets_xy.shape[0]
+    p = model.params
+    cell = p[P_CELL]
+    coverage2 = p[P_COVERAGE2]
+    nearest = p[P_NEAREST] != 0.0
+    silent = p[P_SILENT_FAR] != 0.0
+    use_table = p[P_USE_TABLE] != 0.0
+    noise = p[P_NOISE]
+    xy = model.targets_xy
+    ij = model.targets_ij
+    ux = np.empty(n_uav)
+    uy = np.empty(n_uav)
+    dzs = np.empty(n_uav)
+    dz2s = np.empty(n_uav)
+    for n in range(n_uav):
+        ux[n] = pos[n, 0] * cell
+        uy[n] = pos[n, 1] * cell
+        dz = model.z_levels_m[pos[n, 2]] - p[P_UE_HEIGHT]
+        dzs[n] = dz
+        dz2s[n] = dz * dz
+        associated[n] = 0
+        served[n] = 0
+    # association, as associate_targets on the rows' distances; the associated targets packed
+    which = np.empty(n_t, dtype=np.int64)
+    owner = np.empty(n_t, dtype=np.int64)
+    m = 0
+    for t in range(n_t):
+        o = -1
+        if nearest:
+            best = coverage2
+            for k in range(n_uav):
+                dx = xy[t, 0] - ux[k]
+                dy = xy[t, 1] - uy[k]
+                d2 = dx * dx + dy * dy + dz2s[k]
+                if d2 <= best and (o < 0 or d2 < best):
+                    best = d2
+                    o = k
+        else:
+            o = model.target_owner[t]
+            dx = xy[t, 0] - ux[o]
+            dy = xy[t, 1] - uy[o]
+            if dx * dx + dy * dy + dz2s[o] > coverage2:
+                o = -1
+        if o >= 0:
+            associated[o] += 1
+            which[m] = t
+            owner[m] = o
+            m += 1
+    # every UAV's power at the associated targets, as power_row writes it
+    for k in range(n_uav):
+        row = scratch[k]
+        ix, iy = pos[k, 0], pos[k, 1]
+        if use_table and not silent:
+            plane = model.power_table[pos[k, 2]]
+            for j in range(m):
+                t = which[j]
+                row[j] = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+        else:
+            for j in range(m):
+                t = which[j]
+                dx = xy[t, 0] - ux[k]
+                dy = xy[t, 1] - uy[k]
+                d2 = dx * dx + dy * dy + dz2s[k]
+                if silent and d2 > coverage2:
+                    row[j] = 0.0
+                elif use_table:
+                    row[j] = model.power_table[pos[k, 2], abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+                else:
+                    row[j] = a2g_power_w(p, d2, dzs[k])
+    gamma = np.empty(n_uav)
+    for n in range(n_uav):
+        gamma[n] = 2.0 ** (p[P_RATE_THRESHOLD] * max(associated[n], 1) / p[P_BANDWIDTH]) - 1.0
+    for j in range(m):  # the SINR test, as target_sinr
+        o = owner[j]
+        interference = model.tbs_interference_w[which[j]]
+        for k in range(n_uav):
+            if k != o:
+                interference += scratch[k, j]
+        if scratch[o, j] / (interference + noise) >= gamma[o]:
+            served[o] += 1
+    r_sys = 0.0
+    for n in range(n_uav):
+        if served[n] >= model.m_total[n]:
+            rewards[n] = 0.0
+        else:
+            rewards[n] = served[n] / model.m_total[n] - 1.0
+        r_sys += rewards[n]
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
 def refresh_rows(model, pos, power, dist2):
     """Recompute every UAV's power and distance row (after a reset)."""
     for n in range(pos.shape[0]):
@@ -432,6 +537,32 @@ def episode_place(model, pos, power, dist2, ints, floats):
         moved[n] = 1
     refresh_rows(model, pos, power, dist2)
     r_sys = evaluate(model, power, dist2, served, associated, rewards)
+    episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, False)
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def episode_step_at(model, pos, power, actions, ints, floats):
+    """:func:`episode_step` with :func:`evaluate_at`: the same outcome, no power rows kept.
+
+    For the batched step, whose cost is the rows' table gathers; after it the state's rows are
+    stale (``power`` is its scratch; :func:`refresh_rows` brings them back for diagnostics).
+    Actions must be valid.
+    """
+    moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
+    apply_moves(model, pos, actions, moved)
+    r_sys = evaluate_at(model, pos, power, served, associated, rewards)
+    episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, True)
+    return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def episode_place_at(model, pos, power, ints, floats):
+    """:func:`episode_place` with :func:`evaluate_at` (the rows are not refreshed); returns r_sys."""
+    moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
+    for n in range(pos.shape[0]):
+        moved[n] = 1
+    r_sys = evaluate_at(model, pos, power, served, associated, rewards)
     episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, False)
     return r_sys
 
