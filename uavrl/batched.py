@@ -73,10 +73,7 @@ def step_one(
     b,
     models,
     model_of,
-    positions,
-    power,
-    ints,
-    floats,
+    states,
     actions,
     starts,
     battery_steps,
@@ -91,10 +88,9 @@ def step_one(
 ):
     """One joint step of deployment b with its auto-reset (the arguments are :func:`step_batch`'s)."""
     model = models[model_of[b]]
-    pos = positions[b]
-    fl = floats[b]
+    pos, power, counts, fl = states[b]
     n = pos.shape[0]
-    r_sys = fastnet.episode_step_at(model, pos, power[b], actions[b, :n], ints[b], fl)
+    r_sys = fastnet.episode_step_at(model, pos, power, actions[b, :n], counts, fl)
     acc = fl[2 * n :]
     for k in range(n):
         rewards[b, k] = fl[k]
@@ -109,7 +105,6 @@ def step_one(
     out[b, OUT_BEST_COVERAGE] = acc[episode.ACC_BEST_COVERAGE]
     out[b, OUT_BATTERY] = acc[episode.ACC_BATTERY]
     if auto_reset and (terminated or truncated):
-        counts = ints[b]
         for k in range(n):
             final_returns[b, k] = fl[n + k]
             final_counts[b, 0, k] = counts[1, k]
@@ -118,17 +113,17 @@ def step_one(
                 final_positions[b, k, j] = pos[k, j]
                 pos[k, j] = starts[b, k, j]
         episode.begin(acc, fl[n : 2 * n], battery_steps[b], 1.0)
-        fastnet.episode_place_at(model, pos, power[b], ints[b], fl)
+        fastnet.episode_place_at(model, pos, power, counts, fl)
     for k in range(n):
         for j in range(3):
             obs[b, k, j] = pos[k, j] * scale[b, j]
 
 
 @numba.njit(cache=True, nogil=True)
-def bad_actions(positions, actions):
+def bad_actions(states, actions):
     """Whether a real UAV's action lies outside 0..N_ACTIONS - 1 (checked before anything moves)."""
     for b in range(actions.shape[0]):
-        for k in range(positions[b].shape[0]):
+        for k in range(states[b][0].shape[0]):
             if actions[b, k] < 0 or actions[b, k] >= N_ACTIONS:
                 return True
     return False
@@ -138,10 +133,7 @@ def bad_actions(positions, actions):
 def step_batch(
     models,
     model_of,
-    positions,
-    power,
-    ints,
-    floats,
+    states,
     actions,
     starts,
     battery_steps,
@@ -160,8 +152,8 @@ def step_batch(
     Returns False, changing nothing, if an action is out of range.
 
     ``models`` (typed list) and ``model_of`` (B,): deployment b's model is ``models[model_of[b]]``.
-    ``positions``, ``power``, ``ints``, ``floats`` (typed lists, one array per b): the fast
-    backend's state of each deployment (see :class:`uavrl.fastnet.FastState`; its power rows are
+    ``states`` (typed list, one tuple (positions, power, ints, floats) per b): the fast backend's
+    state of each deployment (see :class:`uavrl.fastnet.FastState`; its power rows are
     scratch here, see :func:`uavrl.fastnet.episode_step_at`). ``actions`` (B, N_max) int64;
     ``starts`` (B, N_max, 3) the next episode's start of each b; ``battery_steps`` (B,) full
     batteries (one unit a step); ``auto_reset``: restart ended episodes.
@@ -173,7 +165,7 @@ def step_batch(
     The B axis is cut into ``n_chunks`` contiguous shares (numba's thread count: one parallel
     iteration per thread), so the scheduler hands out as few chunks as there are threads.
     """
-    if bad_actions(positions, actions):
+    if bad_actions(states, actions):
         return False
     n_env = model_of.shape[0]
     n_chunks = max(1, min(n_chunks, n_env))
@@ -183,10 +175,7 @@ def step_batch(
                 b,
                 models,
                 model_of,
-                positions,
-                power,
-                ints,
-                floats,
+                states,
                 actions,
                 starts,
                 battery_steps,
@@ -206,10 +195,7 @@ def step_batch(
 def step_batch_serial(
     models,
     model_of,
-    positions,
-    power,
-    ints,
-    floats,
+    states,
     actions,
     starts,
     battery_steps,
@@ -224,17 +210,14 @@ def step_batch_serial(
     n_chunks,
 ):
     """:func:`step_batch` on the calling thread (B = 1 or one thread: no parallel launch to pay)."""
-    if bad_actions(positions, actions):
+    if bad_actions(states, actions):
         return False
     for b in range(model_of.shape[0]):
         step_one(
             b,
             models,
             model_of,
-            positions,
-            power,
-            ints,
-            floats,
+            states,
             actions,
             starts,
             battery_steps,
@@ -250,7 +233,7 @@ def step_batch_serial(
     return True
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class BatchStep:
     """What one batched step returns (arrays owned by the caller).
 
@@ -332,10 +315,8 @@ class BatchedSimulator:
         self._models = List(models)
         self._model_of = model_of
         states = [sim.backend.state for sim in simulators]
-        self._positions = List([s.positions for s in states])
-        self._power = List([s.power for s in states])
-        self._ints = List([s.ints for s in states])
-        self._floats = List([s.floats for s in states])
+        # one typed list (each argument costs time at every call): positions, power, ints, floats
+        self._states = List([(s.positions, s.power, s.ints, s.floats) for s in states])
         n = self.n_uavs
         self._starts = np.zeros((b_count, n, 3), dtype=np.int64)
         self._battery = np.array([s.battery_capacity for s in simulators], dtype=np.float64)
@@ -347,6 +328,7 @@ class BatchedSimulator:
         self._obs = np.zeros((b_count, n, 3), dtype=np.float32)
         self._out = np.zeros((b_count, N_OUT))
         self._random_start = np.array([s.config.uav.start_mode != "fixed" for s in simulators])
+        self._any_random = bool(self._random_start.any())
         self._started = False
         self._rows_stale = False
         example = self._kernel_args(np.zeros((b_count, n), np.int64))
@@ -357,10 +339,7 @@ class BatchedSimulator:
         return (
             self._models,
             self._model_of,
-            self._positions,
-            self._power,
-            self._ints,
-            self._floats,
+            self._states,
             actions,
             self._starts,
             self._battery,
@@ -458,7 +437,7 @@ class BatchedSimulator:
     def check_actions(self, actions: NDArray) -> NDArray[np.int64]:
         """``actions`` as a (B, N_max) int64 array; ConfigError if a real UAV's action is not 0..6."""
         a = self._as_actions(actions)
-        if bad_actions(self._positions, a):
+        if bad_actions(self._states, a):
             self._refuse(a)
         return a
 
@@ -489,27 +468,28 @@ class BatchedSimulator:
         if not (self._step_serial if serial else self._step_parallel)(*self._kernel_args(a)):
             self._refuse(a)
         self._rows_stale = True
-        out = self._out
-        terminated = out[:, OUT_TERMINATED] != 0.0
-        truncated = out[:, OUT_TRUNCATED] != 0.0
-        done = terminated | truncated
-        if self.auto_reset:
-            for b in np.flatnonzero(done & self._random_start):
+        out = self._out.T.copy()  # one copy; the per-deployment columns are rows of it
+        ints = out[[OUT_STEPS, OUT_BATTERY]].astype(np.int64)
+        terminated = out[OUT_TERMINATED] != 0.0
+        truncated = out[OUT_TRUNCATED] != 0.0
+        if self.auto_reset and self._any_random:
+            for b in np.flatnonzero((terminated | truncated) & self._random_start):
                 self._draw_next_start(int(b))
+        counts = self._final_counts.copy()
         return BatchStep(
             rewards=self._rewards.copy(),
-            system_rewards=out[:, OUT_R_SYS].copy(),
+            system_rewards=out[OUT_R_SYS],
             terminated=terminated,
             truncated=truncated,
-            episode_steps=out[:, OUT_STEPS].astype(np.int64),
-            episode_returns=out[:, OUT_SYSTEM_RETURN].copy(),
-            coverage=out[:, OUT_COVERAGE].copy(),
-            best_coverage=out[:, OUT_BEST_COVERAGE].copy(),
+            episode_steps=ints[0],
+            episode_returns=out[OUT_SYSTEM_RETURN],
+            coverage=out[OUT_COVERAGE],
+            best_coverage=out[OUT_BEST_COVERAGE],
             final_positions=self._final_positions.copy(),
             final_uav_returns=self._final_returns.copy(),
-            final_served=self._final_counts[:, 0].copy(),
-            final_associated=self._final_counts[:, 1].copy(),
-            battery=out[:, OUT_BATTERY].astype(np.int64),
+            final_served=counts[:, 0],
+            final_associated=counts[:, 1],
+            battery=ints[1],
         )
 
     # -- observations -------------------------------------------------------------------------
