@@ -390,12 +390,12 @@ def evaluate_at(model, pos, scratch, served, associated, rewards):
     n_uav = pos.shape[0]
     n_t = model.targets_xy.shape[0]
     p = model.params
-    cell = p[P_CELL]
-    coverage2 = p[P_COVERAGE2]
-    nearest = p[P_NEAREST] != 0.0
-    silent = p[P_SILENT_FAR] != 0.0
-    use_table = p[P_USE_TABLE] != 0.0
-    noise = p[P_NOISE]
+    cell = p.cell_m
+    coverage2 = p.coverage2_m2
+    nearest = p.nearest
+    silent = p.silent_far
+    use_table = p.use_table
+    noise = p.noise_w
     xy = model.targets_xy
     ij = model.targets_ij
     ux = np.empty(n_uav)
@@ -405,7 +405,7 @@ def evaluate_at(model, pos, scratch, served, associated, rewards):
     for n in range(n_uav):
         ux[n] = pos[n, 0] * cell
         uy[n] = pos[n, 1] * cell
-        dz = model.z_levels_m[pos[n, 2]] - p[P_UE_HEIGHT]
+        dz = model.z_levels_m[pos[n, 2]] - p.ue_height_m
         dzs[n] = dz
         dz2s[n] = dz * dz
         associated[n] = 0
@@ -456,10 +456,10 @@ def evaluate_at(model, pos, scratch, served, associated, rewards):
                 elif use_table:
                     row[j] = model.power_table[pos[k, 2], abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
                 else:
-                    row[j] = a2g_power_w(p, d2, dzs[k])
+                    row[j] = a2g_power_w(p.a2g, d2, dzs[k])
     gamma = np.empty(n_uav)
     for n in range(n_uav):
-        gamma[n] = 2.0 ** (p[P_RATE_THRESHOLD] * max(associated[n], 1) / p[P_BANDWIDTH]) - 1.0
+        gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
     for j in range(m):  # the SINR test, as target_sinr
         o = owner[j]
         interference = model.tbs_interference_w[which[j]]
