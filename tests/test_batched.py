@@ -8,7 +8,7 @@ import pytest
 from uavrl.batched import BatchedSimulator, rich_features
 from uavrl.config import preset
 from uavrl.errors import ConfigError
-from uavrl.observation import observe
+from uavrl.observation import global_state, observe
 from uavrl.simulator import Simulator
 
 B = 3
@@ -36,9 +36,11 @@ def assert_lockstep(batch: BatchedSimulator, sims: list[Simulator], steps: int, 
         actions = rng.integers(0, 7, (batch.n_envs, batch.n_uavs))
         res = batch.step(actions)
         obs = batch.observations()
+        states, finals = batch.global_states(), batch.final_global_states(res)
         for b, sim in enumerate(sims):
             n = sim.n_uavs
             one = sim.step(actions[b, :n])
+            full = n == batch.n_uavs  # the global state's layout is the padded one
             np.testing.assert_array_equal(res.rewards[b, :n], one.rewards)
             assert res.system_rewards[b] == one.system_reward
             assert res.terminated[b] == one.terminated and res.truncated[b] == one.truncated
@@ -51,8 +53,12 @@ def assert_lockstep(batch: BatchedSimulator, sims: list[Simulator], steps: int, 
                 np.testing.assert_array_equal(res.final_uav_returns[b, :n], stats.uav_returns)
                 assert res.episode_steps[b] == stats.steps
                 assert res.episode_returns[b] == pytest.approx(stats.system_return, rel=0, abs=0)
+                if full:
+                    np.testing.assert_array_equal(finals[b], global_state(sim))
                 sim.reset()  # the independent simulator restarts by hand; the batch did it itself
             np.testing.assert_array_equal(obs[b, :n], observe(sim, "position"))
+            if full:
+                np.testing.assert_array_equal(states[b], global_state(sim))
             np.testing.assert_array_equal(batch.simulators[b].positions, sim.positions)
             np.testing.assert_array_equal(batch.simulators[b].served, sim.served)
     return ended

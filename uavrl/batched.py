@@ -85,6 +85,7 @@ def step_one(
     final_counts,
     obs,
     out,
+    now,
 ):
     """One joint step of deployment b with its auto-reset (the arguments are :func:`step_batch`'s)."""
     model = models[model_of[b]]
@@ -117,6 +118,18 @@ def step_one(
     for k in range(n):
         for j in range(3):
             obs[b, k, j] = pos[k, j] * scale[b, j]
+    write_now(b, counts, acc, now)
+
+
+@numba.njit(cache=True, nogil=True)
+def write_now(b, counts, acc, now):
+    """Row b of ``now``: battery left, coverage, then M_n and the loads (N_max each) of the state."""
+    n_max = (now.shape[1] - 2) // 2
+    now[b, 0] = acc[episode.ACC_BATTERY]
+    now[b, 1] = acc[episode.ACC_COVERAGE]
+    for k in range(counts.shape[1]):
+        now[b, 2 + k] = counts[1, k]
+        now[b, 2 + n_max + k] = counts[2, k]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -145,6 +158,7 @@ def step_batch(
     final_counts,
     obs,
     out,
+    now,
     n_chunks,
 ):
     """One joint step of every deployment b, in parallel over b, with per-deployment auto-reset.
@@ -160,7 +174,8 @@ def step_batch(
     ``scale`` (B, 3): node -> position observation. Written: ``rewards`` (B, N_max) r_n of the
     step; ``final_positions`` (B, N_max, 3), ``final_returns`` (B, N_max) and ``final_counts``
     (B, 2, N_max: served, associated) of the b whose episode ended; ``obs`` (B, N_max, 3) the
-    position observation after the step (after the reset where one happened); ``out`` (B, N_OUT).
+    position observation after the step (after the reset where one happened); ``out`` (B, N_OUT);
+    ``now`` (B, 2 + 2 N_max) battery, coverage, M_n and loads after it (see :func:`write_now`).
 
     The B axis is cut into ``n_chunks`` contiguous shares (numba's thread count: one parallel
     iteration per thread), so the scheduler hands out as few chunks as there are threads.
@@ -187,6 +202,7 @@ def step_batch(
                 final_counts,
                 obs,
                 out,
+                now,
             )
     return True
 
@@ -207,6 +223,7 @@ def step_batch_serial(
     final_counts,
     obs,
     out,
+    now,
     n_chunks,
 ):
     """:func:`step_batch` on the calling thread (B = 1 or one thread: no parallel launch to pay)."""
@@ -229,6 +246,7 @@ def step_batch_serial(
             final_counts,
             obs,
             out,
+            now,
         )
     return True
 
@@ -327,6 +345,11 @@ class BatchedSimulator:
         self._final_counts = np.zeros((b_count, 2, n), dtype=np.int64)
         self._obs = np.zeros((b_count, n, 3), dtype=np.float32)
         self._out = np.zeros((b_count, N_OUT))
+        self._now = np.zeros((b_count, 2 + 2 * n))
+        self._m_total = np.ones((b_count, n))
+        for b, sim in enumerate(simulators):
+            self._m_total[b, : sim.n_uavs] = np.maximum(sim.m_total, 1.0)
+        self._battery_steps = np.array([s.config.uav.battery_steps for s in simulators], dtype=np.float64)
         self._random_start = np.array([s.config.uav.start_mode != "fixed" for s in simulators])
         self._any_random = bool(self._random_start.any())
         self._started = False
@@ -351,6 +374,7 @@ class BatchedSimulator:
             self._final_counts,
             self._obs,
             self._out,
+            self._now,
             numba.get_num_threads(),
         )
 
@@ -427,6 +451,8 @@ class BatchedSimulator:
             self._draw_next_start(b)
             n = sim.n_uavs
             self._obs[b, :n] = sim.positions * self._scale[b]
+            s = sim.backend.state
+            write_now(b, s.ints, s.floats[2 * n :], self._now)
         self._started = True
         return self._obs.copy()
 
@@ -502,6 +528,34 @@ class BatchedSimulator:
         for b, sim in enumerate(self.simulators):
             obs[b, : sim.n_uavs] = observe(sim, mode)
         return obs
+
+    def global_states(self) -> NDArray[np.float32]:
+        """(B, 5 N_max + 2) every deployment's global state now, as :func:`uavrl.observation.global_state`.
+
+        Built from the batch's own arrays (no per-target diagnostics), equal to it for every
+        deployment with N_max UAVs (padding is zeros).
+        """
+        n = self.n_uavs
+        now = self._now
+        return self._states_of(self._obs, now[:, 2 : 2 + n], now[:, 2 + n :], now[:, 0], now[:, 1])
+
+    def final_global_states(self, step: BatchStep) -> NDArray[np.float32]:
+        """(B, 5 N_max + 2) the global state at the last step of the episodes that ended at ``step``.
+
+        Rows of the deployments whose episode did not end are not meaningful.
+        """
+        pos = step.final_positions * self._scale[:, None, :]
+        return self._states_of(pos, step.final_served, step.final_associated, step.battery, step.coverage)
+
+    def _states_of(self, pos, served, associated, battery, coverage) -> NDArray[np.float32]:
+        b_count, n = self.n_envs, self.n_uavs
+        out = np.empty((b_count, 5 * n + 2))
+        out[:, : 3 * n] = pos.reshape(b_count, 3 * n)
+        out[:, 3 * n : 4 * n] = np.minimum(served / self._m_total, 1.0)
+        out[:, 4 * n : 5 * n] = np.minimum(associated / self._m_total, 1.0)
+        out[:, 5 * n] = battery / self._battery_steps
+        out[:, 5 * n + 1] = coverage
+        return out.astype(np.float32)
 
     def final_observations(self, step: BatchStep, mode: str = "position") -> NDArray[np.float32]:
         """(B, N_max, F) the last observation of every episode that ended at ``step``.
