@@ -14,7 +14,14 @@ Games") for the N UAVs of one simulator:
   (``reward: team``, a fully cooperative reading).
 
 One rollout is one episode (battery_steps joint steps, N transitions each), followed by
-``update_epochs`` epochs of clipped-PPO minibatch updates, with GAE(lambda) advantages. A
+``update_epochs`` epochs of clipped-PPO minibatch updates, with GAE(lambda) advantages.
+
+With ``n_envs: B > 1`` a rollout is battery_steps joint steps of B copies of the training
+deployment stepped together by :class:`uavrl.batched.BatchedSimulator` (one compiled call a
+step, B x N actions from one actor call), B x N x battery_steps transitions per update. Each
+copy restarts by itself when its episode ends (no step is wasted), so episodes straddle
+rollouts; the episode counter counts the episodes finished, and one ``learn`` call may finish a
+few more than it was asked for (the rollout in which the target is crossed is completed). A
 successful episode ends in a terminal state (no bootstrap); a battery-out is a time limit (the
 battery is in the critic's state, but not in the paper's), so the last value is bootstrapped.
 
@@ -94,6 +101,7 @@ class MAPPOAgent(Agent):
         "reward": "own",
         "device": "cpu",
         "torch_threads": 1,
+        "n_envs": 1,
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
@@ -118,6 +126,12 @@ class MAPPOAgent(Agent):
         self._elapsed = 0.0
         self._total_episodes: int | None = None
         self._writer: Any = None
+        self.batch: Any = None
+        if int(p["n_envs"]) > 1:
+            from uavrl.batched import BatchedSimulator
+
+            self.batch = BatchedSimulator.copies(int(p["n_envs"]), deployment=simulator.deployment)
+        self._batch_obs: NDArray[np.float32] | None = None
 
     def _check(self, p: dict[str, Any]) -> None:
         check_range(self.name, p, "hidden", 1, 4096, integer=True)
@@ -131,6 +145,7 @@ class MAPPOAgent(Agent):
             check_range(self.name, p, key, 0.0, 100.0)
         check_range(self.name, p, "max_grad_norm", 0.0, 1e6, low_open=True)
         check_range(self.name, p, "torch_threads", 1, 256, integer=True)
+        check_range(self.name, p, "n_envs", 1, 4096, integer=True)
         if p["reward"] not in ("own", "team"):
             raise ConfigError(f"agents.{self.name}.reward", p["reward"], "'own' or 'team'")
         if not isinstance(p["anneal_lr"], bool):
@@ -175,6 +190,14 @@ class MAPPOAgent(Agent):
                 total = max(self._total_episodes or episodes, episodes)
                 lr = float(self.params["learning_rate"]) * (1.0 - self.episode / total)
                 self.optimizer.param_groups[0]["lr"] = lr
+            if self.batch is not None:
+                batch, finished = self._rollout_batched()
+                losses = self._update(*batch)
+                self._elapsed = time.perf_counter() - t0
+                self._log(losses)
+                if not self._report(finished, on_episode):
+                    break
+                continue
             batch = self._rollout()
             losses = self._update(*batch)
             self.episode += 1
@@ -185,6 +208,16 @@ class MAPPOAgent(Agent):
             record.wall_time_s = self._elapsed
             if on_episode is not None and on_episode(record) is False:
                 break
+
+    def _report(self, finished: list[EpisodeRecord], on_episode: OnEpisode | None) -> bool:
+        """Number the batched rollout's finished episodes and hand them on; False: stop."""
+        keep_going = True
+        for record in finished:
+            self.episode += 1
+            record.episode, record.wall_time_s = self.episode, self._elapsed
+            if on_episode is not None and on_episode(record) is False:
+                keep_going = False
+        return keep_going
 
     def _rollout(self) -> tuple[torch.Tensor, ...]:
         """Play one episode with sampled actions; returns the flat batch of N x steps samples."""
@@ -230,6 +263,106 @@ class MAPPOAgent(Agent):
             advantages.reshape(-1),
             returns.reshape(-1),
             values.reshape(-1),
+        )
+
+    def _rollout_batched(self) -> tuple[tuple[torch.Tensor, ...], list[EpisodeRecord]]:
+        """battery_steps joint steps of the B copies; the flat batch and the episodes that ended."""
+        sim, batch, dev, n = self.simulator, self.batch, self.device, self.n
+        b_count = batch.n_envs
+        if self._batch_obs is None:
+            seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
+            batch.reset(seed=seed)
+            self._batch_obs = batch.observations(self.observation_mode)
+        own = self.params["reward"] == "own"
+        obs, state = self._batch_obs, batch.global_states()
+        obs_buf, state_buf, act_buf, logp_buf, rew_buf = [], [], [], [], []
+        term_buf, trunc_buf, final_buf, finished = [], [], [], []
+        for _ in range(int(sim.config.uav.battery_steps)):
+            x = torch.cat([torch.as_tensor(obs, device=dev), self.ids.expand(b_count, -1, -1)], dim=2)
+            with torch.no_grad():
+                logits = self.actor(x).reshape(b_count * n, N_ACTIONS)
+                probs = torch.softmax(logits, dim=1).cpu()
+            action = torch.multinomial(probs, 1, generator=self.generator).squeeze(1)
+            logp = torch.log_softmax(logits, dim=1).cpu().gather(1, action[:, None]).squeeze(1)
+            res = batch.step(action.numpy().astype(np.int64).reshape(b_count, n))
+            reward = res.rewards if own else np.repeat(res.system_rewards[:, None], n, axis=1)
+            obs_buf.append(x)
+            state_buf.append(torch.as_tensor(state))
+            act_buf.append(action.reshape(b_count, n))
+            logp_buf.append(logp.reshape(b_count, n))
+            rew_buf.append(torch.as_tensor(reward, dtype=torch.float32))
+            term_buf.append(torch.as_tensor(res.terminated))
+            trunc_buf.append(torch.as_tensor(res.truncated))
+            final_buf.append(torch.as_tensor(batch.final_global_states(res)))
+            self.env_steps += b_count
+            finished += [self._batched_record(res, b) for b in np.flatnonzero(res.done)]
+            obs, state = batch.observations(self.observation_mode), batch.global_states()
+        self._batch_obs = obs
+        states = torch.stack(state_buf).to(dev)  # (T, B, S)
+        with torch.no_grad():
+            values = self._values(states)  # (T, B, N)
+            last = self._values(torch.as_tensor(state, device=dev)[None])[0]
+            finals = self._values(torch.stack(final_buf).to(dev))
+        # what follows step t: nothing after success, V(last state) after a battery-out, else V(t + 1)
+        terminated = torch.stack(term_buf).to(dev)[:, :, None]
+        done = terminated | torch.stack(trunc_buf).to(dev)[:, :, None]
+        following = torch.cat([values[1:], last[None]])
+        next_values = torch.where(terminated, 0.0, torch.where(done, finals, following))
+        advantages = self._gae_masked(torch.stack(rew_buf).to(dev), values, next_values, done)
+        returns = advantages + values
+        s = states.shape[2]
+        critic_in = torch.cat(
+            [states[:, :, None, :].expand(-1, -1, n, -1), self.ids.expand(*states.shape[:2], -1, -1)], 3
+        )
+        flat = (
+            torch.stack(obs_buf).reshape(-1, obs_buf[0].shape[2]),
+            critic_in.reshape(-1, s + n),
+            torch.stack(act_buf).to(dev).reshape(-1),
+            torch.stack(logp_buf).to(dev).reshape(-1),
+            advantages.reshape(-1),
+            returns.reshape(-1),
+            values.reshape(-1),
+        )
+        return flat, finished
+
+    def _values(self, states: torch.Tensor) -> torch.Tensor:
+        """(T, B, S) states -> (T, B, N) every UAV's value."""
+        t, b = states.shape[:2]
+        ids = self.ids.expand(t, b, -1, -1)
+        return self.critic(torch.cat([states[:, :, None, :].expand(-1, -1, self.n, -1), ids], dim=3)).squeeze(
+            3
+        )
+
+    def _gae_masked(
+        self, rewards: torch.Tensor, values: torch.Tensor, next_values: torch.Tensor, done: torch.Tensor
+    ) -> torch.Tensor:
+        """GAE(lambda) over (T, B, N) with episode ends: the advantage does not run across ``done``."""
+        gamma, lam = float(self.params["gamma"]), float(self.params["gae_lambda"])
+        advantages = torch.zeros_like(rewards)
+        running = torch.zeros_like(rewards[0])
+        for t in reversed(range(rewards.shape[0])):
+            delta = rewards[t] + gamma * next_values[t] - values[t]
+            running = delta + gamma * lam * torch.where(done[t], 0.0, running)
+            advantages[t] = running
+        return advantages
+
+    def _batched_record(self, res: Any, b: int) -> EpisodeRecord:
+        """The record of copy b's episode that ended at ``res`` (numbered by :meth:`_report`)."""
+        from uavrl import fastnet
+
+        backend = self.batch.simulators[b].backend
+        loss = np.zeros(3)
+        fastnet.tbs_rate_loss(backend.model, backend.tbs_users, res.final_positions[b], loss)
+        return EpisodeRecord(
+            episode=0,
+            env_steps=self.env_steps,
+            steps=int(res.episode_steps[b]),
+            system_reward=float(res.episode_returns[b]),
+            uav_rewards=res.final_uav_returns[b].copy(),
+            success=bool(res.terminated[b]),
+            coverage_final=float(res.coverage[b]),
+            coverage_best=float(res.best_coverage[b]),
+            tbs_rate_loss=float(loss[0]),
         )
 
     def _gae(self, rewards: torch.Tensor, values: torch.Tensor, last: torch.Tensor) -> torch.Tensor:

@@ -288,3 +288,42 @@ def test_the_local_map_is_the_same_on_both_backends(moved_sim):
     a, b = global_state(ref), global_state(moved_sim)
     np.testing.assert_allclose(np.delete(a, -2), np.delete(b, -2), atol=1e-6)  # all but the battery
     assert a[-2] == 1.0 and b[-2] == pytest.approx(moved_sim.battery / cfg.uav.battery_steps)
+
+
+# -- MAPPO on the batched simulator -------------------------------------------------------------
+def test_mappo_trains_on_b_copies_at_once():
+    agent, records = _train(5, seed=3, n_envs=3, observation="position")
+    assert agent.batch.n_envs == 3
+    steps = agent.simulator.config.uav.battery_steps
+    assert agent.env_steps > 0 and agent.env_steps % (3 * steps) == 0  # whole rollouts of 3 copies
+    assert len(records) >= 5 and [r.episode for r in records] == list(range(1, len(records) + 1))
+    assert all(1 <= r.steps <= steps and 0.0 <= r.coverage_final <= 1.0 for r in records)
+    again, records2 = _train(5, seed=3, n_envs=3, observation="position")
+    assert [r.system_reward for r in records] == [r.system_reward for r in records2]
+    for x, y in zip(_weights(agent), _weights(again)):
+        np.testing.assert_array_equal(x, y)
+    fresh = registry.make("mappo", small_sim(), {**FAST, "n_envs": 3, "observation": "position"}, 3)
+    assert any(not np.array_equal(x, y) for x, y in zip(_weights(agent), _weights(fresh)))
+
+
+def test_mappo_masked_gae_equals_the_definition_per_episode():
+    """A_t = sum_l (gamma lambda)^l delta_{t+l} within t's episode (brute force)."""
+    agent = registry.make("mappo", small_sim(), {**FAST, "gamma": 0.9, "gae_lambda": 0.8}, 0)
+    g = torch.Generator().manual_seed(0)
+    t_len, b, n = 7, 3, 2
+    rewards, values, next_values = (torch.rand(t_len, b, n, generator=g) for _ in range(3))
+    done = torch.zeros(t_len, b, 1, dtype=torch.bool)
+    done[2, 0] = done[6, 1] = done[3, 2] = done[4, 2] = True
+    got = agent._gae_masked(rewards, values, next_values, done)
+    delta = rewards + 0.9 * next_values - values
+    want = torch.zeros_like(rewards)
+    for j in range(b):
+        for t in range(t_len):
+            acc, w = torch.zeros(n), 1.0
+            for s in range(t, t_len):
+                acc = acc + w * delta[s, j]
+                if done[s, j, 0]:
+                    break
+                w *= 0.9 * 0.8
+            want[t, j] = acc
+    torch.testing.assert_close(got, want)
