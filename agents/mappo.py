@@ -293,7 +293,8 @@ class MAPPOAgent(Agent):
             rew_buf.append(torch.as_tensor(reward, dtype=torch.float32))
             term_buf.append(torch.as_tensor(res.terminated))
             trunc_buf.append(torch.as_tensor(res.truncated))
-            final_buf.append(torch.as_tensor(batch.final_global_states(res)))
+            ended = np.flatnonzero(res.truncated)  # their last state is bootstrapped
+            final_buf.append(torch.as_tensor(batch.final_global_states(res)[ended]))
             self.env_steps += b_count
             finished += [self._batched_record(res, b) for b in np.flatnonzero(res.done)]
             obs, state = batch.observations(self.observation_mode), batch.global_states()
@@ -302,10 +303,12 @@ class MAPPOAgent(Agent):
         with torch.no_grad():
             values = self._values(states)  # (T, B, N)
             last = self._values(torch.as_tensor(state, device=dev)[None])[0]
-            finals = self._values(torch.stack(final_buf).to(dev))
+            truncated = torch.stack(trunc_buf).to(dev)  # (T, B)
+            finals = torch.zeros_like(values)
+            finals[truncated] = self._values(torch.cat(final_buf).to(dev)[None])[0]
         # what follows step t: nothing after success, V(last state) after a battery-out, else V(t + 1)
         terminated = torch.stack(term_buf).to(dev)[:, :, None]
-        done = terminated | torch.stack(trunc_buf).to(dev)[:, :, None]
+        done = terminated | truncated[:, :, None]
         following = torch.cat([values[1:], last[None]])
         next_values = torch.where(terminated, 0.0, torch.where(done, finals, following))
         advantages = self._gae_masked(torch.stack(rew_buf).to(dev), values, next_values, done)

@@ -8,7 +8,8 @@ Sections (the baseline is always timed in the same run, so ratios hold on a load
    interference cutoff, with the SINR and served-count error the cutoff costs;
 3. fixed density (UEs, TBS cells and UAVs grown together): the spatial backend with the cutoff,
    time per UAV-step from 8 to 512 UAVs and its fitted growth exponent;
-4. SB3 PPO's transitions per second on the one-deployment VecEnv and on the batched VecEnv.
+4. SB3 PPO's transitions per second on the one-deployment VecEnv and on the batched VecEnv, and
+   the native MAPPO (``agents/mappo.py``) on the batched simulator, timed in the same run.
 
 Written to ``docs/benchmarks-batched.md``.
 """
@@ -221,6 +222,23 @@ def bench_sb3_ppo(n_envs: int, timesteps: int) -> dict[str, float]:
     return out
 
 
+MAPPO_PARAMS = {"observation": "position", "update_epochs": 1, "minibatches": 4, "anneal_lr": False}
+"""MAPPO's settings in the side-by-side timing (one update epoch, as SB3 PPO's n_epochs = 1 here)."""
+
+
+def bench_mappo(n_envs: int, rollouts: int) -> dict[str, float]:
+    """MAPPO transitions/s (UAV-steps, rollout and update) on ``n_envs`` batched copies of paper."""
+    from uavrl.agents import registry
+
+    sim = Simulator(preset("paper"), 0, record_trajectory=False)
+    agent = registry.make("mappo", sim, {**MAPPO_PARAMS, "n_envs": n_envs}, 0)
+    agent.learn(1)  # the first rollout starts the copies; timed from the next one
+    before, t0 = agent.env_steps, time.perf_counter()
+    while agent.env_steps - before < rollouts * n_envs * sim.config.uav.battery_steps:
+        agent.learn(agent.episode + 1)
+    return {"transitions_per_s": (agent.env_steps - before) * sim.n_uavs / (time.perf_counter() - t0)}
+
+
 # ----------------------------------------------------------------------------- report
 def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
     """Run the sections, print the report and write it to ``out``."""
@@ -234,8 +252,9 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
     print("fixed density ...", flush=True)
     sides = [2, 4] if quick else [2, 4, 8, 16]
     dens = bench_density(sides, 200 if quick else 1000)
-    print("SB3 PPO ...", flush=True)
+    print("SB3 PPO and MAPPO ...", flush=True)
     ppo = bench_sb3_ppo(n_envs, 2_048 if quick else 16_384)
+    mappo = bench_mappo(8 if quick else n_envs, 1 if quick else 2)
 
     n_axis = [r["uavs"] for r in dens]
     exponent = fit_exponent(n_axis, [r["us_per_uav_step"] for r in dens]) if len(dens) > 1 else float("nan")
@@ -303,11 +322,43 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         "",
         f"Fitted growth of the time per UAV-step: ~ UAVs^{exponent:.2f}.",
         "",
-        "## SB3 PPO on the paper task (n_epochs = 1, batch 256), transitions/s",
+        "## Training on the paper task, transitions (UAV-steps) per second",
         "",
-        f"- one deployment per call (`UAVVecEnv`, 8 sub-envs): {ppo['one']:,.0f}",
-        f"- batched (`BatchedUAVVecEnv`, {n_envs} x 8 sub-envs): {ppo['batched']:,.0f} "
-        f"({ppo['batched'] / ppo['one']:.1f}x)",
+        "SB3 PPO: n_epochs = 1, batch 256, position observations. MAPPO (`agents/mappo.py`): "
+        f"`{MAPPO_PARAMS}`, a rollout of battery_steps joint steps per update.",
+        "",
+        "| learner | transitions/s | vs SB3 PPO, one deployment per call |",
+        "|---|---|---|",
+        f"| SB3 PPO, one deployment per call (`UAVVecEnv`, 8 sub-envs) | {ppo['one']:,.0f} | 1.0x |",
+        f"| SB3 PPO, batched (`BatchedUAVVecEnv`, {n_envs} x 8 sub-envs) | {ppo['batched']:,.0f} | "
+        f"{ppo['batched'] / ppo['one']:.1f}x |",
+        f"| MAPPO on the batched simulator (B = {8 if quick else n_envs}) | "
+        f"{mappo['transitions_per_s']:,.0f} | {mappo['transitions_per_s'] / ppo['one']:.1f}x |",
+        "",
+        f"MAPPO against SB3 PPO on the batched VecEnv: {mappo['transitions_per_s'] / ppo['batched']:.1f}x.",
+        "",
+        "## The floors of this run (each figure beside its baseline, from the tables above)",
+        "",
+        "| floor | measured | baseline in the same run |",
+        "|---|---|---|",
+        f"| batch B = {paper['n_envs']}, 2 threads >= 1,000,000 UAV-steps/s | "
+        f"{paper['batch_2_threads']:,.0f} | one per call {paper['single_uav_steps_per_s']:,.0f} |",
+        f"| parallel efficiency 1 -> 2 threads >= 80% | {paper['efficiency']:.0%} | "
+        f"1 thread {paper['batch_1_thread']:,.0f}, 2 threads {paper['batch_2_threads']:,.0f} |",
+        f"| B = 1 >= 10x plain numpy | "
+        f"{paper['b1_uav_steps_per_s'] / paper['reference_uav_steps_per_s']:.1f}x | "
+        f"reference {paper['reference_uav_steps_per_s']:,.0f} UAV-steps/s |",
+        f"| {big['users']:,} x {big['uavs']} exact >= 5x the fast path | "
+        f"{big['spatial_exact'] / big['fast']:.1f}x ({big['spatial_exact']:,.1f} steps/s) | "
+        f"fast {big['fast']:,.1f} steps/s |",
+        f"| {big['users']:,} x {big['uavs']} with the cutoff >= 2,000 steps/s | "
+        + ", ".join(f"{r:.0f} m: {big[f'cutoff_{r:.0f}']:,.1f}" for r in CUTOFFS_M)
+        + f" | fast {big['fast']:,.1f} steps/s |",
+        f"| fixed density: time per UAV-step <= UAVs^0.2 | UAVs^{exponent:.2f} | "
+        f"{dens[0]['us_per_uav_step']:.2f} us at {dens[0]['uavs']} UAVs |",
+        f"| MAPPO >= 5x SB3 PPO | {mappo['transitions_per_s'] / ppo['one']:.1f}x (one per call), "
+        f"{mappo['transitions_per_s'] / ppo['batched']:.1f}x (batched VecEnv) | "
+        f"SB3 {ppo['one']:,.0f} / {ppo['batched']:,.0f} transitions/s |",
         "",
     ]
     text = "\n".join(lines)
