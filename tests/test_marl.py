@@ -46,14 +46,20 @@ def test_torchrl_env_steps_as_the_pettingzoo_face():
         td = td["next"]
 
 
+ALGORITHMS = ["MappoConfig", "IppoConfig", "VdnConfig", "QmixConfig"]
+"""BenchMARL's on-policy (MAPPO, IPPO) and off-policy value-factorisation (VDN, QMIX) learners."""
+
+
 @pytest.mark.slow
-def test_benchmarl_mappo_runs_a_few_iterations(tmp_path):
-    from benchmarl.algorithms import MappoConfig
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_benchmarl_algorithm_runs_a_few_iterations(tmp_path, algorithm):
+    import benchmarl.algorithms
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
 
     from uavrl.envs.benchmarl_task import UavrlTask
 
+    algorithm_config = getattr(benchmarl.algorithms, algorithm).get_from_yaml()
     task = UavrlTask.PAPER.get_task({"preset": "paper", "overrides": SMALL, "scenario_seed": 0})
     cfg = ExperimentConfig.get_from_yaml()
     cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
@@ -62,21 +68,27 @@ def test_benchmarl_mappo_runs_a_few_iterations(tmp_path):
     cfg.on_policy_n_envs_per_worker = 2
     cfg.on_policy_n_minibatch_iters = 1
     cfg.on_policy_minibatch_size = 24
+    cfg.off_policy_collected_frames_per_batch = 48
+    cfg.off_policy_n_envs_per_worker = 2
+    cfg.off_policy_n_optimizer_steps = 2
+    cfg.off_policy_train_batch_size = 24
+    cfg.off_policy_memory_size = 1000
+    cfg.off_policy_init_random_frames = 0
     cfg.evaluation = cfg.render = cfg.create_json = False
     cfg.loggers = []
     cfg.checkpoint_interval = 0
     cfg.save_folder = str(tmp_path)
     experiment = Experiment(
         task=task,
-        algorithm_config=MappoConfig.get_from_yaml(),
+        algorithm_config=algorithm_config,
         model_config=MlpConfig.get_from_yaml(),
         critic_model_config=MlpConfig.get_from_yaml(),
         seed=0,
         config=cfg,
     )
-    before = [p.detach().clone() for p in experiment.policy.parameters()]
+    learned = [p for loss in experiment.losses.values() for p in loss.parameters()]
+    before = [p.detach().clone() for p in learned]
     experiment.run()
     assert experiment.n_iters_performed == 2
     assert experiment.total_frames == 96
-    after = list(experiment.policy.parameters())
-    assert any(not torch.equal(a, b) for a, b in zip(before, after))  # the policy was trained
+    assert any(not torch.equal(a, b) for a, b in zip(before, learned))  # something was trained
