@@ -14,7 +14,11 @@ text; ``decay_per: step`` follows Algorithm 2) down to ``epsilon_min``.
 
 The episode loop is compiled (numba) and drives the simulator's own fast step, so one training
 episode costs one call from Python. In a dynamic world (:mod:`uavrl.world`) the same compiled
-action choice and update run around :meth:`Simulator.step` instead. Random numbers come from a
+action choice and update run around :meth:`Simulator.step` instead. Where the world changes a
+UAV's area (an aftershock's ``extend`` or ``recluster``, docs/dynamics.md), its table grows to
+the bounding box of every area it has had (:func:`grown_layout`): the learned values stay at their
+nodes, the new nodes start at ``q_init``, and the grown table is kept across episodes (an episode
+starts in the first state's areas, inside it), saved and loaded with it. Random numbers come from a
 ``numpy.random.Generator`` seeded by the agent's seed, drawn per episode, so training is
 bit-identical for a seed and can be resumed exactly from a checkpoint.
 """
@@ -32,7 +36,7 @@ from uavrl.agents.base import Agent
 
 from uavrl import fastnet
 from uavrl.config import Choice, Number
-from uavrl.errors import ConfigError, FileError
+from uavrl.errors import FileError
 from uavrl.io import atomic_write_with
 from uavrl.loaders import read_npz
 from uavrl.simulator import N_ACTIONS, Simulator
@@ -158,6 +162,51 @@ def table_layout(sim: Simulator) -> NDArray[np.int64]:
     )
 
 
+def table_boxes(qbox: NDArray[np.int64], n_rows: int) -> NDArray[np.int64]:
+    """(N, 4) each UAV's table box: origin x, y, size x, y (``n_rows``: rows of the whole table)."""
+    ends = np.append(qbox[1:, _OFF], n_rows)
+    sx = (ends - qbox[:, _OFF]) // (qbox[:, _SY] * qbox[:, _L])
+    return np.stack([qbox[:, _OX], qbox[:, _OY], sx, qbox[:, _SY]], 1).astype(np.int64)
+
+
+def grown_layout(qbox: NDArray[np.int64], n_rows: int, sim: Simulator) -> tuple[NDArray[np.int64], int]:
+    """The table layout (and its row count) covering ``qbox``'s boxes and ``sim``'s area boxes."""
+    box = table_boxes(qbox, n_rows)
+    lo = np.minimum(box[:, :2], sim.masks.origin)
+    hi = np.maximum(box[:, :2] + box[:, 2:], sim.masks.origin + sim.masks.size)
+    size = hi - lo
+    levels = qbox[:, _L]
+    sizes = size[:, 0] * size[:, 1] * levels
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    layout = np.stack([offsets, lo[:, 0], lo[:, 1], size[:, 1], levels], 1).astype(np.int64)
+    return layout, int(sizes.sum())
+
+
+def regrid_table(
+    q: NDArray[np.float32], qbox: NDArray[np.int64], new: NDArray[np.int64], n_rows: int, fill: float
+) -> NDArray[np.float32]:
+    """``q`` (layout ``qbox``) in layout ``new`` of ``n_rows`` rows (its boxes contain ``qbox``'s):
+    every value at its node, ``fill`` at the nodes ``qbox`` lacks."""
+    old_box, new_box = table_boxes(qbox, q.shape[0]), table_boxes(new, n_rows)
+    out = np.full((n_rows, q.shape[1]), fill, dtype=q.dtype)
+    for n in range(len(new)):
+        lv = int(qbox[n, _L])
+        ox, oy, sx, sy = (int(v) for v in old_box[n])
+        nx_, ny_, nsx, nsy = (int(v) for v in new_box[n])
+        block = q[qbox[n, _OFF] : qbox[n, _OFF] + sx * sy * lv].reshape(sx, sy, lv, q.shape[1])
+        target = out[new[n, _OFF] : new[n, _OFF] + nsx * nsy * lv].reshape(nsx, nsy, lv, q.shape[1])
+        target[ox - nx_ : ox - nx_ + sx, oy - ny_ : oy - ny_ + sy] = block
+    return out
+
+
+def covers(outer: NDArray[np.int64], inner: NDArray[np.int64]) -> bool:
+    """Whether every box of ``outer`` ((N, 4) origin, size) contains the same UAV's box of ``inner``."""
+    return bool(
+        (outer[:, :2] <= inner[:, :2]).all()
+        and (outer[:, :2] + outer[:, 2:] >= inner[:, :2] + inner[:, 2:]).all()
+    )
+
+
 class TabularQAgent(Agent):
     """Independent tabular Q-learners, one per UAV (the paper's agent).
 
@@ -200,6 +249,20 @@ class TabularQAgent(Agent):
         )
         self._act_rng = np.random.default_rng([self.seed, 1])
         self._act_buf = np.zeros(simulator.n_uavs, dtype=np.int64)
+        self._masks_seen = simulator.masks
+
+    def cover_areas(self, sim: Simulator) -> bool:
+        """Grow the tables to cover ``sim``'s areas now (a world that changed them); True if grown."""
+        if sim.masks is self._masks_seen:
+            return False
+        self._masks_seen = sim.masks
+        areas = np.concatenate([sim.masks.origin, sim.masks.size], axis=1).astype(np.int64)
+        if covers(table_boxes(self.qbox, self.q.shape[0]), areas):
+            return False
+        layout, rows = grown_layout(self.qbox, self.q.shape[0], sim)
+        self.q = regrid_table(self.q, self.qbox, layout, rows, self.params["q_init"])
+        self.qbox = layout
+        return True
 
     @property
     def table_bytes(self) -> int:
@@ -223,17 +286,18 @@ class TabularQAgent(Agent):
     def _stepped_episode(self, sim: Simulator) -> float:
         """The episode through :meth:`Simulator.step` (a dynamic world); returns epsilon."""
         sim.start_episode(sim.episode_start(self.rng))
-        if not np.array_equal(table_layout(sim), self.qbox):
-            raise ConfigError(
-                "world", type(sim.world).__name__, "a world that keeps the UAVs' areas (tabular)"
-            )
+        self.cover_areas(sim)
         n = sim.n_uavs
         states, actions = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
         lr, gamma = self._hp[_LR], self._hp[_GAMMA]
         eps = self.epsilon
         while not sim.done:
-            choose_actions(self.q, self.qbox, sim.positions, self.rng.random((n, 3)), eps, states, actions)
+            before = sim.positions.copy()
+            choose_actions(self.q, self.qbox, before, self.rng.random((n, 3)), eps, states, actions)
             result = sim.step(actions)
+            if self.cover_areas(sim):  # the table grew: the states' rows moved
+                for k in range(n):
+                    states[k] = state_index(self.qbox, k, before[k, 0], before[k, 1], before[k, 2])
             q_update(
                 self.q,
                 self.qbox,
@@ -251,6 +315,7 @@ class TabularQAgent(Agent):
 
     # -- acting -------------------------------------------------------------------------------
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        self.cover_areas(simulator)
         greedy_joint_action(
             self.q, self.qbox, simulator.positions, self._act_rng.random(simulator.n_uavs), self._act_buf
         )
@@ -270,11 +335,31 @@ class TabularQAgent(Agent):
 
     def _load_tables(self, data: dict[str, np.ndarray], path: str | Path) -> None:
         q, qbox = data.get("q"), data.get("qbox")
-        if q is None or qbox is None or q.shape != self.q.shape or not np.array_equal(qbox, self.qbox):
+        if q is None or qbox is None or q.shape[1:] != self.q.shape[1:] or not self._same_or_grown(q, qbox):
             raise FileError("agent file", path, "Q-tables of another deployment", f"shape {self.q.shape}")
         if not np.issubdtype(q.dtype, np.floating) or not np.isfinite(q).all():
             raise FileError("agent file", path, "Q-tables with NaN, infinity or no numbers", "finite floats")
-        self.q[:] = q
+        if q.shape == self.q.shape and np.array_equal(qbox, self.qbox):
+            self.q[:] = q
+        else:  # tables grown by a world that changed the areas
+            self.q = np.array(q, dtype=self.q.dtype)
+            self.qbox = np.array(qbox, dtype=np.int64)
+
+    def _same_or_grown(self, q: np.ndarray, qbox: np.ndarray) -> bool:
+        """Whether a saved layout is this one, or one grown from it (every box containing this one's)."""
+        if q.shape == self.q.shape and np.array_equal(qbox, self.qbox):
+            return True
+        if qbox.shape != self.qbox.shape or not np.array_equal(qbox[:, _L], self.qbox[:, _L]):
+            return False
+        qbox = qbox.astype(np.int64)
+        if (qbox[:, _SY] <= 0).any():
+            return False
+        box = table_boxes(qbox, q.shape[0])
+        if (box[:, 2:] <= 0).any() or int(qbox[-1, _OFF] + box[-1, 2] * box[-1, 3] * qbox[-1, _L]) != q.shape[
+            0
+        ]:
+            return False
+        return covers(box, table_boxes(self.qbox, self.q.shape[0]))
 
     def checkpoint(self, path: str | Path) -> None:
         """Everything to resume exactly: tables, epsilon, counters, the RNG state."""
