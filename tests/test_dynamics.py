@@ -84,12 +84,42 @@ def test_random_waypoint_users_stay_in_the_world_and_walk_at_most_speed_times_st
     assert np.array_equal(sim.served, state.uav_served)
 
 
-def test_an_aftershock_makes_exactly_its_tbs_served_users_unserved():
+def test_tbs_served_users_walk_within_their_tbs_coverage_at_most_speed_times_step():
+    cfg = Config().with_overrides(
+        {"mobility.tbs_user_model": "random_waypoint", "world.step_duration_s": 60.0, "users.on_grid": False}
+    )
+    sim = Simulator(cfg, backend="reference", record_trajectory=False)
+    sim.reset(seed=4)
+    sc0 = sim.scenario
+    walkers = np.flatnonzero(sc0.serving_tbs() >= 0)
+    targets0 = sim.deployment.target_users.copy()
+    width, height = sc0.world_size_m
+    vmax_step = cfg.mobility.speed_max_mps * 60.0
+    prev = sc0.users_xy_m.copy()
+    for _ in range(30):
+        sim.step(np.full(sim.n_uavs, 6))
+        sc = sim.scenario
+        xy = sc.users_xy_m
+        assert (np.hypot(*(xy - prev).T) <= vmax_step * (1 + 1e-9)).all()
+        assert (xy >= 0).all() and (xy[:, 0] <= width).all() and (xy[:, 1] <= height).all()
+        # the walkers stay with the TBS that served them (3D distance within its coverage)
+        assert np.array_equal(sc.serving_tbs()[walkers], sc0.serving_tbs()[walkers])
+        prev = xy.copy()
+    assert (np.hypot(*(sim.scenario.users_xy_m[walkers] - sc0.users_xy_m[walkers]).T) > 1.0).mean() > 0.9
+    # the targets stand still (their model is static) and the rest never moved
+    still = np.setdiff1d(np.arange(sc0.n_users), walkers)
+    assert np.array_equal(sim.scenario.users_xy_m[still], sc0.users_xy_m[still])
+    assert np.array_equal(sim.deployment.target_users, targets0)
+
+
+@pytest.mark.parametrize("tbs_users", ["static", "random_waypoint"])
+def test_an_aftershock_makes_exactly_its_tbs_served_users_unserved(tbs_users):
     cfg = Config().with_overrides(
         {
             "aftershock.aftershock_mode": "schedule",
             "aftershock.schedule_s": [3.0],
             "aftershock.schedule_tbs": [1],
+            "mobility.tbs_user_model": tbs_users,
         }
     )
     sim = Simulator(cfg, backend="reference", record_trajectory=False)
@@ -107,6 +137,42 @@ def test_an_aftershock_makes_exactly_its_tbs_served_users_unserved():
     assert np.array_equal(np.flatnonzero(before.served & ~after.served), np.setdiff1d(its, picked_up))
     assert sim.n_targets == n_targets + len(np.flatnonzero(before.serving == sim.n_uavs + 1))
     assert sim.world.failures == [(3.0, 1)]
+    assert sim.m_total.sum() == sim.n_targets
+
+
+@pytest.mark.parametrize("tbs_users", ["static", "random_waypoint"])
+def test_recovery_restores_exactly_the_users_the_failure_took(tbs_users):
+    cfg = Config().with_overrides(
+        {
+            "aftershock.aftershock_mode": "schedule",
+            "aftershock.schedule_s": [3.0],
+            "aftershock.schedule_tbs": [1],
+            "aftershock.repair_s": 4.0,
+            "mobility.tbs_user_model": tbs_users,
+            "world.step_duration_s": 1.0,
+        }
+    )
+    sim = Simulator(cfg, backend="reference", record_trajectory=False)
+    sim.reset(seed=0)
+    hover = np.full(sim.n_uavs, 6)
+    first = sim.deployment
+    sim.step(hover)
+    sim.step(hover)
+    its = np.flatnonzero(sim.network_state().serving == sim.n_uavs + 1)  # TBS 1's UEs before
+    sim.step(hover)  # t = 3 s: TBS 1 fails
+    assert sim.world.failures == [(3.0, 1)] and not sim.scenario.tbs_working[1]
+    taken = np.setdiff1d(sim.deployment.target_users, first.target_users)
+    assert len(taken) > 0 and np.isin(taken, its).all()
+    for _ in range(3):  # t = 4, 5, 6 s: still down
+        sim.step(hover)
+        assert not sim.scenario.tbs_working[1]
+    sim.step(hover)  # t = 7 s: repaired
+    assert sim.world.recoveries == [(7.0, 1)] and sim.scenario.tbs_working[1]
+    after = sim.network_state()
+    # TBS 1 serves exactly the UEs it served before it failed, and the targets are the first ones
+    assert np.array_equal(np.flatnonzero(after.serving == sim.n_uavs + 1), its)
+    assert np.array_equal(sim.deployment.target_users, first.target_users)
+    np.testing.assert_array_equal(sim.m_total, first.m_total)
     assert sim.m_total.sum() == sim.n_targets
 
 
@@ -136,6 +202,9 @@ def _compare(fast: Simulator, ref: Simulator, seed: int, steps: int) -> None:
         if fast.done:
             break
     assert fast.world.failures == ref.world.failures
+    assert fast.world.recoveries == ref.world.recoveries
+    assert np.array_equal(fast.scenario.users_xy_m, ref.scenario.users_xy_m)
+    assert np.array_equal(fast.scenario.tbs_working, ref.scenario.tbs_working)
     np.testing.assert_allclose(fast.world.energy_spent_j, ref.world.energy_spent_j, rtol=1e-12)
     assert fast.stats.steps == ref.stats.steps and fast.stats.coverage == ref.stats.coverage
 
@@ -147,18 +216,22 @@ def _compare(fast: Simulator, ref: Simulator, seed: int, steps: int) -> None:
     states=st.sampled_from([(0, 1, 1, 0), (0, 1, 1, 1), (1, 1, 1, 0)]),
     user_model=st.sampled_from(["random_waypoint", "group"]),
     response=st.sampled_from(["extend", "recluster"]),
+    tbs_users=st.sampled_from(["static", "random_waypoint"]),
+    repair_s=st.sampled_from([0.0, 30.0]),
     rate=st.sampled_from([1000.0, 4750.0]),
     on_grid=st.booleans(),
     seed=st.integers(0, 10_000),
 )
 def test_fast_equals_reference_with_every_dynamic_on(
-    preset_name, n_users, states, user_model, response, rate, on_grid, seed
+    preset_name, n_users, states, user_model, response, tbs_users, repair_s, rate, on_grid, seed
 ):
     cfg = preset(preset_name).with_overrides(
         {
             **ALL_ON,
             "mobility.user_model": user_model,
             "aftershock.response": response,
+            "mobility.tbs_user_model": tbs_users,
+            "aftershock.repair_s": repair_s,
             "users.n_users": n_users,
             "tbs.states": list(states),
             "channel.rate_threshold_bps": rate,

@@ -29,6 +29,12 @@ What the system knows and does at the event (the choice made here, and why):
 
 In both, sum_n M_total_n (the targets) grows by the number of UEs the failure left unserved, and
 coverage is over the larger target set.
+
+Recovery (``aftershock.repair_s`` > 0, off by default): a TBS an aftershock took down works again
+``repair_s`` seconds after it failed; every target a working TBS then serves (at its position
+then) leaves the target set and its UAV's M_total_n drops by one; the areas are kept, so no UAV
+loses a node it could fly to (:func:`apply_recovery`). Without walking, exactly the UEs the
+failure left unserved are served by the TBS again.
 """
 
 from __future__ import annotations
@@ -208,10 +214,56 @@ def apply_failure(
     if not before.tbs_working[tbs]:
         return deployment, np.empty(0, dtype=np.int64)
     after = fail_tbs(before, tbs)
-    new_users = newly_unserved(before, after)
+    new_users = np.setdiff1d(newly_unserved(before, after), deployment.target_users)  # never twice
     if before.config.aftershock.response == "recluster":
         return recluster(deployment, after, new_users, np.asarray(uav_xy_m, dtype=float)), new_users
     return extend(deployment, after, new_users), new_users
+
+
+def restore_tbs(scenario: Scenario, tbs: int) -> Scenario:
+    """The scenario with TBS ``tbs`` working again (its config's ``tbs.states`` updated to match)."""
+    working = scenario.tbs_working.copy()
+    working[tbs] = True
+    config = scenario.config.with_overrides({"tbs.states": [int(w) for w in working]})
+    return dataclasses.replace(scenario, config=config, tbs_working=working)
+
+
+def apply_recovery(deployment: Deployment, tbs: int) -> tuple[Deployment, NDArray[np.int64]]:
+    """The deployment after TBS ``tbs`` works again, and the UEs it took back (user indices).
+
+    Every target a working TBS now serves (eq. 5-6 at its current position) leaves the target
+    set; its UAV's M_total_n drops by one (the ``nearest`` ablation: its region's UAVs share the
+    drop). The areas are kept (no UAV loses a node it could fly to).
+    """
+    before = deployment.scenario
+    if before.tbs_working[tbs]:
+        return deployment, np.empty(0, dtype=np.int64)
+    after = restore_tbs(before, tbs)
+    served = after.serving_tbs()[deployment.target_users] >= 0
+    back = deployment.target_users[served]
+    keep = ~served
+    if deployment.association == "cluster":
+        owner = deployment.target_owner[keep]
+        m_total = np.bincount(owner, minlength=deployment.n_uavs).astype(float)
+    else:  # as extend's "nearest" ablation added them: to the region of the nearest area centre
+        owner = deployment.target_owner[keep]
+        m_total = deployment.m_total.copy()
+        region = deployment.uav_region
+        xy = after.users_xy_m[back]
+        d = np.hypot(*(xy[:, None, :] - deployment.area_xy_m[None, :, :]).transpose(2, 0, 1))
+        for uav in np.argmin(d, axis=1):
+            mates = np.flatnonzero(region == region[uav])
+            m_total[mates] -= 1.0 / len(mates)
+        m_total = np.maximum(m_total, 0.0)
+    dep = dataclasses.replace(
+        deployment,
+        scenario=after,
+        target_users=deployment.target_users[keep],
+        target_owner=owner,
+        target_group=deployment.target_group[keep],
+        m_total=m_total,
+    )
+    return dep, back
 
 
 def _with_targets(deployment, scenario, targets, owner, area_xy, area_r):

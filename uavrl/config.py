@@ -367,6 +367,12 @@ class MobilityConfig:
     n_shelters: int = _f(4, Number(1, 100_000, integer=True), "group: assembly points per crashed TBS cell")
     group_radius_m: float = _f(60.0, NONNEGATIVE, "group: largest member offset change from its start")
     team_fraction: float = _f(0.25, Number(0.0, 1.0), "group: fraction of groups that are rescue teams")
+    tbs_user_model: str = _f(
+        "static",
+        Choice(("static", "random_waypoint")),
+        "static: UEs a working TBS serves stand still; random_waypoint: they walk to random "
+        "waypoints within their serving TBS's coverage (so a walk never takes them out of service)",
+    )
 
 
 @dataclass(frozen=True)
@@ -383,6 +389,11 @@ class AftershockConfig:
         (), NumberVector(Number(0, 4095, integer=True)), "schedule: the TBS failing at each time"
     )
     rate_per_s: float = _f(0.01, POSITIVE, "poisson: failures per second (each takes a random working TBS)")
+    repair_s: float = _f(
+        0.0,
+        NONNEGATIVE,
+        "a TBS an aftershock took down works again this long after (s); 0: it never recovers",
+    )
     response: str = _f(
         "extend",
         Choice(("extend", "recluster")),

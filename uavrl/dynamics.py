@@ -24,11 +24,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl.aftershock import AftershockEvent, apply_failure, pick_tbs, plan_events
+from uavrl.aftershock import AftershockEvent, apply_failure, apply_recovery, pick_tbs, plan_events
 from uavrl.config import Config
 from uavrl.deployment import Deployment
 from uavrl.energy import EnergyModel, step_duration_s
 from uavrl.mobility import GroupMobility, RandomWaypoint, cell_bounds_m, make_mobility, network_xy_m
+from uavrl.scenario import Scenario
 from uavrl.world import World, WorldChange
 
 if TYPE_CHECKING:
@@ -39,6 +40,7 @@ def has_dynamics(config: Config) -> bool:
     """Whether anything in the world changes during an episode under ``config``."""
     return (
         config.mobility.user_model != "static"
+        or config.mobility.tbs_user_model != "static"
         or config.aftershock.aftershock_mode != "none"
         or config.energy.battery_model != "steps"
     )
@@ -52,6 +54,83 @@ def with_user_positions(
     xy = sc.users_xy_m.copy()
     xy[users] = xy_m
     return dataclasses.replace(deployment, scenario=dataclasses.replace(sc, users_xy_m=xy))
+
+
+def coverage_discs(scenario: Scenario, serving: NDArray[np.int64]) -> NDArray[np.float64]:
+    """(M, 3) cx, cy, r (m) of the horizontal disc within which TBS ``serving[i]`` serves a UE
+    (eq. 5-6: the 3D distance at most ``tbs.coverage_m``)."""
+    t = scenario.config.tbs
+    dh = t.height_m - scenario.config.users.height_m
+    r = np.sqrt(max(t.coverage_m**2 - dh * dh, 0.0)) * (1.0 - 1e-9)
+    xy = scenario.tbs_xy_m[serving]
+    return np.concatenate([xy, np.full((len(serving), 1), r)], axis=1)
+
+
+class TBSUsersWalk:
+    """The UEs working TBSs serve, walking (random waypoint) within their serving TBS's coverage.
+
+    Their region is the intersection of their TBS cell and the disc their serving TBS covers, so a
+    walk never takes one out of service; only an aftershock does. In the grid world a UE is seen on
+    its nearest node, and stays on its last node where that node would be out of coverage.
+
+    Attributes:
+        users: (K,) user indices of the walkers (in the walk's row order).
+    """
+
+    def __init__(self, config: Config, scenario: Scenario, rng: np.random.Generator) -> None:
+        self.config = config
+        serving = scenario.serving_tbs()
+        self.users = np.flatnonzero(serving >= 0).astype(np.int64)
+        xy = scenario.users_xy_m[self.users]
+        self.walk = RandomWaypoint(
+            config.mobility, xy, cell_bounds_m(config, xy), coverage_discs(scenario, serving[self.users])
+        )
+        self.walk.start(rng)
+
+    def step(
+        self, scenario: Scenario, dt_s: float, cell_m: float | None, rng: np.random.Generator
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Walk ``dt_s`` seconds: the walkers whose network position changed, and those positions."""
+        if not len(self.users):
+            return self.users, np.zeros((0, 2))
+        now = scenario.users_xy_m[self.users]
+        xy = network_xy_m(self.walk.step(dt_s, rng), cell_m)
+        if cell_m is not None:  # a node out of coverage: stay on the last one
+            disc = self.walk.disc_m
+            assert disc is not None
+            dh = self.config.tbs.height_m - self.config.users.height_m
+            d2 = ((xy - disc[:, :2]) ** 2).sum(axis=1) + dh * dh
+            xy = np.where((d2 <= self.config.tbs.coverage_m**2)[:, None], xy, now)
+        changed = (xy != now).any(axis=1)
+        return self.users[changed], xy[changed]
+
+    def remove(self, users: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Stop ``users`` walking here; returns their walk positions (in ``users``' order) (m)."""
+        rows = np.array([int(np.flatnonzero(self.users == u)[0]) for u in users], dtype=np.int64)
+        xy = self.walk.xy_m[rows].copy()
+        keep = np.ones(len(self.users), dtype=bool)
+        keep[rows] = False
+        self.walk.keep(keep)
+        self.users = self.users[keep]
+        return xy
+
+    def add(self, scenario: Scenario, users: NDArray[np.int64], xy_m: NDArray[np.float64], rng) -> None:
+        """``users`` (served again, at walk positions ``xy_m``) walk here from now on."""
+        serving = scenario.serving_tbs()[users]
+        self.walk.add(xy_m, cell_bounds_m(self.config, xy_m), rng, coverage_discs(scenario, serving))
+        self.users = np.concatenate([self.users, users]).astype(np.int64)
+
+    def follow_service(self, scenario: Scenario) -> None:
+        """After a TBS change: every walker's disc is its serving TBS's now (a walker whose TBS
+        changed ends its leg where it stands)."""
+        if not len(self.users):
+            return
+        serving = scenario.serving_tbs()[self.users]
+        disc = coverage_discs(scenario, np.maximum(serving, 0))
+        assert self.walk.disc_m is not None
+        moved = (disc != self.walk.disc_m).any(axis=1) & (serving >= 0)
+        self.walk.disc_m[moved] = disc[moved]
+        self.walk.dest_m[moved] = self.walk.xy_m[moved]
 
 
 def follow_membership(deployment: Deployment, which: NDArray[np.int64] | None = None) -> Deployment:
@@ -105,6 +184,9 @@ class DisasterWorld(World):
         self.mobility: RandomWaypoint | GroupMobility | None = None
         self.events: list[AftershockEvent] = []
         self.failures: list[tuple[float, int]] = []
+        self.recoveries: list[tuple[float, int]] = []
+        self.repairs: list[tuple[float, int]] = []
+        self.tbs_walk: TBSUsersWalk | None = None
 
     def on_reset(self, sim: Simulator, rng: np.random.Generator) -> WorldChange | None:
         if self.initial is None:
@@ -120,6 +202,11 @@ class DisasterWorld(World):
         self.mobility = make_mobility(self.config, self.initial.targets_xy_m, crashed, rng)
         self.events = plan_events(self.config, rng, self.horizon_s)
         self.failures = []
+        self.recoveries = []
+        self.repairs = []
+        self.tbs_walk = None
+        if self.config.mobility.tbs_user_model != "static":
+            self.tbs_walk = TBSUsersWalk(self.config, self.initial.scenario, rng)
         self.begin_energy(self.initial.n_uavs)
         return change
 
@@ -140,6 +227,26 @@ class DisasterWorld(World):
                 dep = with_user_positions(dep, dep.target_users, after)
                 member = follow_membership(dep, changed)
                 targets, moved, dep = member is not dep, True, member
+        if self.tbs_walk is not None:
+            walked, xy = self.tbs_walk.step(dep.scenario, self.step_s, self.cell_m, sim.rng)
+            if len(walked):
+                dep, moved = with_user_positions(dep, walked, xy), True
+        while self.repairs and self.repairs[0][0] <= self.time_s + 1e-9:
+            _, tbs_index = self.repairs.pop(0)
+            restored, back = apply_recovery(dep, tbs_index)
+            if restored is dep:
+                continue
+            self.recoveries.append((self.time_s, tbs_index))
+            leaving = np.isin(dep.target_users, back)
+            xy = dep.scenario.users_xy_m[back]
+            if self.mobility is not None:  # its rows are the targets', in order
+                xy = self.mobility.xy_m[leaving].copy()
+                self.mobility.keep(~leaving)
+            dep, targets, tbs = restored, True, True
+            if self.tbs_walk is not None:
+                self.tbs_walk.follow_service(dep.scenario)
+                if len(back):
+                    self.tbs_walk.add(dep.scenario, back, xy, sim.rng)
         areas = False
         while self.events and self.events[0].time_s <= self.time_s + 1e-9:
             event = self.events.pop(0)
@@ -150,9 +257,18 @@ class DisasterWorld(World):
             if failed is dep:
                 continue
             self.failures.append((self.time_s, tbs_index))
+            if self.config.aftershock.repair_s > 0:
+                self.repairs.append((self.time_s + self.config.aftershock.repair_s, tbs_index))
+                self.repairs.sort()
             dep, targets, tbs, areas = failed, True, True, True
+            walk_xy = None
+            if self.tbs_walk is not None:
+                walk_xy = self.tbs_walk.remove(np.intersect1d(new_users, self.tbs_walk.users))
+                self.tbs_walk.follow_service(dep.scenario)
             if self.mobility is not None and len(new_users):
                 xy = dep.scenario.users_xy_m[new_users]
+                if walk_xy is not None and len(walk_xy) == len(new_users):
+                    xy = walk_xy  # where they were walking (the network saw their node)
                 self.mobility.add(xy, cell_bounds_m(self.config, xy), sim.rng)
         if not (moved or targets or tbs):
             return None

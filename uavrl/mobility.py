@@ -58,6 +58,25 @@ def _uniform_in(bounds: NDArray[np.float64], rng: np.random.Generator) -> NDArra
     return bounds[:, :2] + u * (bounds[:, 2:] - bounds[:, :2])
 
 
+def _uniform_in_region(
+    bounds: NDArray[np.float64], disc: NDArray[np.float64] | None, rng: np.random.Generator
+) -> NDArray[np.float64]:
+    """Points uniform in each rectangle (x0, y0, x1, y1), or in its intersection with the disc
+    (cx, cy, r) where ``disc`` is given (rejection sampling; the rectangle where the disc holds
+    too little of it to sample, its clipped centre)."""
+    out = _uniform_in(bounds, rng)
+    if disc is None:
+        return out
+    todo = np.hypot(*(out - disc[:, :2]).T) > disc[:, 2]
+    for _ in range(64):
+        if not todo.any():
+            return out
+        out[todo] = _uniform_in(bounds[todo], rng)
+        todo[todo] = np.hypot(*(out[todo] - disc[todo, :2]).T) > disc[todo, 2]
+    out[todo] = np.clip(disc[todo, :2], bounds[todo, :2], bounds[todo, 2:])
+    return out
+
+
 def _walk(
     xy: NDArray[np.float64], dest: NDArray[np.float64], dist_m: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
@@ -72,11 +91,15 @@ def _walk(
 
 @dataclass
 class RandomWaypoint:
-    """Random-waypoint walkers, each inside its own rectangle.
+    """Random-waypoint walkers, each inside its own rectangle (and disc, where given).
+
+    The region (rectangle, or rectangle and disc) is convex and every waypoint is drawn in it, so
+    a walker that starts inside never leaves it.
 
     Attributes:
         xy_m: (M, 2) positions.
         bounds_m: (M, 4) x0, y0, x1, y1 of each UE's region.
+        disc_m: (M, 3) cx, cy, r of a disc each UE also stays in, or None.
         dest_m: (M, 2) current waypoints.
         speed_mps: (M,) current leg's speed.
         pause_s: (M,) pause left before the current leg starts.
@@ -85,6 +108,7 @@ class RandomWaypoint:
     cfg: MobilityConfig
     xy_m: NDArray[np.float64]
     bounds_m: NDArray[np.float64]
+    disc_m: NDArray[np.float64] | None = None
     dest_m: NDArray[np.float64] = field(init=False)
     speed_mps: NDArray[np.float64] = field(init=False)
     pause_s: NDArray[np.float64] = field(init=False)
@@ -93,7 +117,7 @@ class RandomWaypoint:
         """Draw the first legs (every UE starts walking)."""
         self.xy_m = np.array(self.xy_m, dtype=float)
         m = len(self.xy_m)
-        self.dest_m = _uniform_in(self.bounds_m, rng)
+        self.dest_m = _uniform_in_region(self.bounds_m, self.disc_m, rng)
         self.speed_mps = rng.uniform(self.cfg.speed_min_mps, self.cfg.speed_max_mps, m)
         self.pause_s = np.zeros(m)
 
@@ -106,20 +130,42 @@ class RandomWaypoint:
         if k:
             left_s = left_m[arrived] / self.speed_mps[arrived]
             self.pause_s[arrived] = np.maximum(rng.uniform(0.0, self.cfg.pause_max_s, k) - left_s, 0.0)
-            self.dest_m[arrived] = _uniform_in(self.bounds_m[arrived], rng)
+            disc = None if self.disc_m is None else self.disc_m[arrived]
+            self.dest_m[arrived] = _uniform_in_region(self.bounds_m[arrived], disc, rng)
             self.speed_mps[arrived] = rng.uniform(self.cfg.speed_min_mps, self.cfg.speed_max_mps, k)
         return self.xy_m
 
-    def add(self, xy_m: NDArray[np.float64], bounds_m: NDArray[np.float64], rng: np.random.Generator) -> None:
-        """New walkers (UEs that became targets mid-episode) at ``xy_m``, walking at once."""
+    def add(
+        self,
+        xy_m: NDArray[np.float64],
+        bounds_m: NDArray[np.float64],
+        rng: np.random.Generator,
+        disc_m: NDArray[np.float64] | None = None,
+    ) -> None:
+        """New walkers (UEs that became targets mid-episode) at ``xy_m``, walking at once.
+
+        ``disc_m``: (K, 3) their discs, required (and only allowed) when the walkers have discs.
+        """
         k = len(xy_m)
+        if (disc_m is None) != (self.disc_m is None):
+            raise ValueError("discs for every walker or for none")
         self.xy_m = np.vstack([self.xy_m, xy_m])
         self.bounds_m = np.vstack([self.bounds_m, bounds_m])
-        self.dest_m = np.vstack([self.dest_m, _uniform_in(bounds_m, rng)])
+        if disc_m is not None and self.disc_m is not None:
+            self.disc_m = np.vstack([self.disc_m, disc_m])
+        self.dest_m = np.vstack([self.dest_m, _uniform_in_region(bounds_m, disc_m, rng)])
         self.speed_mps = np.concatenate(
             [self.speed_mps, rng.uniform(self.cfg.speed_min_mps, self.cfg.speed_max_mps, k)]
         )
         self.pause_s = np.concatenate([self.pause_s, np.zeros(k)])
+
+    def keep(self, mask: NDArray[np.bool_]) -> None:
+        """Keep only the walkers where ``mask`` is True (the others stop being walkers here)."""
+        self.xy_m, self.bounds_m = self.xy_m[mask], self.bounds_m[mask]
+        if self.disc_m is not None:
+            self.disc_m = self.disc_m[mask]
+        self.dest_m, self.speed_mps = self.dest_m[mask], self.speed_mps[mask]
+        self.pause_s = self.pause_s[mask]
 
 
 @dataclass
@@ -213,6 +259,11 @@ class GroupMobility:
         self.bounds_m = np.vstack([self.bounds_m, bounds_m])
         self.offset_m = np.vstack([self.offset_m, offset])
         self.offset0_m = np.vstack([self.offset0_m, offset])
+
+    def keep(self, mask: NDArray[np.bool_]) -> None:
+        """Keep only the members where ``mask`` is True (groups stay, perhaps empty)."""
+        self.xy_m, self.group, self.bounds_m = self.xy_m[mask], self.group[mask], self.bounds_m[mask]
+        self.offset_m, self.offset0_m = self.offset_m[mask], self.offset0_m[mask]
 
 
 def shelters_m(
