@@ -3,11 +3,14 @@
 Part of ``uavrl bench`` (:func:`uavrl.experiments.bench.run_bench` adds :func:`dynamics_section`).
 Every row is the paper preset, UE seed 0, with one dynamic switched on as in the dynamic tasks
 (:mod:`uavrl.dynamic_tasks`: 4 s steps), random actions; steps per second of ``Simulator.step``
-(episodes reset when they end, the resets included).
+(episodes reset when they end, the resets included). Rows where users walk are timed a third
+time with every change refreshing every target's entries (``full refresh``: the world's changes
+stripped of ``moved_targets``), the cost the per-target refresh saves, in the same run.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -15,6 +18,7 @@ import numpy as np
 
 from uavrl.config import preset
 from uavrl.dynamic_tasks import BATTERY_J, STEP_S
+from uavrl.dynamics import world_for
 from uavrl.simulator import Simulator
 
 _BASE = {"world.step_duration_s": STEP_S}
@@ -28,6 +32,13 @@ DYNAMICS: dict[str, dict[str, Any]] = {
         "aftershock.schedule_tbs": [1, 2],
     },
     "energy battery": {"energy.battery_model": "rotary_wing", "energy.battery_j": BATTERY_J},
+    "TBS-served users walk": {"mobility.tbs_user_model": "random_waypoint"},
+    "aftershocks, each TBS repaired after 200 s": {
+        "aftershock.aftershock_mode": "schedule",
+        "aftershock.schedule_s": [300.0, 700.0],
+        "aftershock.schedule_tbs": [1, 2],
+        "aftershock.repair_s": 200.0,
+    },
     "all (group, Poisson aftershocks, energy)": {
         "mobility.user_model": "group",
         "aftershock.aftershock_mode": "poisson",
@@ -35,7 +46,33 @@ DYNAMICS: dict[str, dict[str, Any]] = {
         "energy.battery_model": "rotary_wing",
         "energy.battery_j": BATTERY_J,
     },
+    "every dynamic (all + TBS users walk + repairs)": {
+        "mobility.user_model": "group",
+        "mobility.tbs_user_model": "random_waypoint",
+        "aftershock.aftershock_mode": "poisson",
+        "aftershock.rate_per_s": 1.0 / 600.0,
+        "aftershock.repair_s": 200.0,
+        "energy.battery_model": "rotary_wing",
+        "energy.battery_j": BATTERY_J,
+    },
 }
+
+
+def _full_refresh_world(cfg: Any) -> Any:
+    """The world ``cfg`` asks for, its changes naming no moved targets (every entry refreshed)."""
+    world = world_for(cfg)
+    base = type(world)
+
+    class FullRefresh(base):  # type: ignore[misc, valid-type]
+        def before_step(self, sim: Simulator, actions: np.ndarray) -> Any:
+            change = base.before_step(self, sim, actions)
+            return None if change is None else dataclasses.replace(change, moved_targets=None)
+
+    return FullRefresh(cfg)
+
+
+def _walks(over: dict[str, Any]) -> bool:
+    return any(k.startswith("mobility.") and v != "static" for k, v in over.items())
 
 
 def _rate(sim: Simulator, actions: np.ndarray) -> float:
@@ -59,7 +96,21 @@ def bench_dynamics(steps: int, repeats: int = 3) -> list[dict[str, Any]]:
         _rate(fast, actions[: min(steps, 600)])  # warm up (compilation, caches)
         f = float(np.median([_rate(fast, actions) for _ in range(repeats)]))
         r = float(np.median([_rate(ref, actions[: max(steps // 20, 300)]) for _ in range(repeats)]))
-        rows.append({"dynamic": name, "fast_steps_per_s": f, "reference_steps_per_s": r})
+        full = float("nan")
+        if _walks(over):
+            slow = Simulator(
+                deployment=fast.deployment, record_trajectory=False, world=_full_refresh_world(cfg)
+            )
+            _rate(slow, actions[: min(steps, 300)])
+            full = float(np.median([_rate(slow, actions[: max(steps // 4, 300)]) for _ in range(repeats)]))
+        rows.append(
+            {
+                "dynamic": name,
+                "fast_steps_per_s": f,
+                "reference_steps_per_s": r,
+                "full_refresh_steps_per_s": full,
+            }
+        )
     return rows
 
 
@@ -93,13 +144,15 @@ def dynamics_section(quick: bool) -> list[str]:
         f"Paper preset, UE seed 0, {STEP_S:g} s steps (the dynamic tasks), random actions; "
         "`Simulator.step` with resets, fast and reference timed in the same run (docs/dynamics.md).",
         "",
-        "| dynamic | fast steps/s | reference steps/s | fast vs static |",
-        "|---|---|---|---|",
+        "| dynamic | fast steps/s | fast vs static | fast, full refresh steps/s | reference steps/s |",
+        "|---|---|---|---|---|",
     ]
     for r in rows:
+        full = r["full_refresh_steps_per_s"]
+        full_text = "" if full != full else f"{full:,.0f}"
         lines.append(
-            f"| {r['dynamic']} | {r['fast_steps_per_s']:,.0f} | {r['reference_steps_per_s']:,.0f} | "
-            f"{r['fast_steps_per_s'] / base:.2f}x |"
+            f"| {r['dynamic']} | {r['fast_steps_per_s']:,.0f} | {r['fast_steps_per_s'] / base:.2f}x | "
+            f"{full_text} | {r['reference_steps_per_s']:,.0f} |"
         )
     lines += [
         "",

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from uavrl import fastnet
 from uavrl.config import Config, preset
 from uavrl.grid import ACTION_DELTAS
 from uavrl.simulator import Simulator
@@ -257,3 +258,62 @@ def test_a_reset_restores_the_first_state_and_the_paper_stays_static():
     assert sim.deployment is first and sim.world.failures == [] and sim.stats.steps == 0
     assert np.array_equal(sim.world.energy_left_j, np.full(sim.n_uavs, cfg.energy.battery_j))
     assert Simulator(preset("paper"), 0, record_trajectory=False).world.static
+
+
+@pytest.mark.parametrize("on_grid", [True, False])
+def test_refreshing_only_the_moved_targets_gives_the_floats_of_a_full_refresh(on_grid):
+    import dataclasses
+
+    from uavrl.dynamics import DisasterWorld
+
+    class FullRefresh(DisasterWorld):  # the same world, its changes naming no moved targets
+        def before_step(self, sim, actions):
+            change = super().before_step(sim, actions)
+            return None if change is None else dataclasses.replace(change, moved_targets=None)
+
+    class Counting(DisasterWorld):
+        partial = 0
+
+        def before_step(self, sim, actions):
+            change = super().before_step(sim, actions)
+            self.partial += change is not None and change.moved_targets is not None
+            return change
+
+    # 3 x 3 TBSs: sums over 9 TBSs are where a reduction's order shows in the last bits
+    cfg = preset("urban").with_overrides(
+        {
+            "tbs.rows": 3,
+            "tbs.cols": 3,
+            "tbs.states": [0, 1, 1, 1, 0, 1, 1, 1, 0],
+            "tbs.cell_size_m": 1200.0,
+            "tbs.coverage_m": 700.0,
+            "users.n_users": 150,
+            "users.on_grid": on_grid,
+            "uav.coverage_m": 500.0,
+            "uav.grid_cell_m": 100.0,
+            "uav.altitude_max_m": 300.0,
+            "uav.battery_steps": 50,
+            "world.step_duration_s": 40.0,
+            "mobility.user_model": "random_waypoint",
+            "mobility.tbs_user_model": "random_waypoint",
+            "aftershock.aftershock_mode": "schedule",
+            "aftershock.schedule_s": [600.0],
+            "aftershock.schedule_tbs": [5],
+            "aftershock.repair_s": 400.0,
+        }
+    )
+    part = Simulator(cfg, 2, record_trajectory=False, world=Counting(cfg))
+    full = Simulator(deployment=part.deployment, record_trajectory=False, world=FullRefresh(cfg))
+    part.reset(seed=7)
+    full.reset(seed=7)
+    rng = np.random.default_rng(7)
+    while not part.done:
+        act = rng.integers(0, 7, part.n_uavs)
+        a, b = part.step(act), full.step(act)
+        pa, pb = part.backend, full.backend
+        assert np.array_equal(pa.power, pb.power) and np.array_equal(pa.state.dist2, pb.state.dist2)
+        assert np.array_equal(pa.model.tbs_interference_w, pb.model.tbs_interference_w)
+        assert np.array_equal(pa.model.targets_ij, pb.model.targets_ij)
+        assert pa.model.params[fastnet.P_USE_TABLE] == pb.model.params[fastnet.P_USE_TABLE]
+        assert np.array_equal(a.served, b.served) and np.array_equal(a.rewards, b.rewards)
+    assert part.world.failures and part.world.recoveries and part.world.partial > 20

@@ -219,12 +219,15 @@ class DisasterWorld(World):
         self.last_actions = actions.copy()
         dep = sim.deployment
         moved = targets = tbs = False
+        walked_targets = np.empty(0, dtype=np.int64)
+        same_set = True  # the same targets (walks and membership); repairs and failures change it
         if self.mobility is not None:
-            before = network_xy_m(self.mobility.xy_m, self.cell_m)
+            before = dep.targets_xy_m  # where the network sees them now
             after = network_xy_m(self.mobility.step(self.step_s, sim.rng), self.cell_m)
             changed = np.flatnonzero((after != before).any(axis=1))
             if len(changed):
-                dep = with_user_positions(dep, dep.target_users, after)
+                walked_targets = changed.astype(np.int64)
+                dep = with_user_positions(dep, dep.target_users[changed], after[changed])
                 member = follow_membership(dep, changed)
                 targets, moved, dep = member is not dep, True, member
         if self.tbs_walk is not None:
@@ -237,6 +240,7 @@ class DisasterWorld(World):
             if restored is dep:
                 continue
             self.recoveries.append((self.time_s, tbs_index))
+            same_set = False
             leaving = np.isin(dep.target_users, back)
             xy = dep.scenario.users_xy_m[back]
             if self.mobility is not None:  # its rows are the targets', in order
@@ -261,6 +265,7 @@ class DisasterWorld(World):
                 self.repairs.append((self.time_s + self.config.aftershock.repair_s, tbs_index))
                 self.repairs.sort()
             dep, targets, tbs, areas = failed, True, True, True
+            same_set = False
             walk_xy = None
             if self.tbs_walk is not None:
                 walk_xy = self.tbs_walk.remove(np.intersect1d(new_users, self.tbs_walk.users))
@@ -273,7 +278,12 @@ class DisasterWorld(World):
         if not (moved or targets or tbs):
             return None
         return WorldChange(
-            dep, users_moved=moved, tbs_changed=tbs, targets_changed=targets, areas_changed=areas
+            dep,
+            users_moved=moved,
+            tbs_changed=tbs,
+            targets_changed=targets,
+            areas_changed=areas,
+            moved_targets=walked_targets if moved and same_set else None,
         )
 
 

@@ -748,6 +748,7 @@ class FastBackend(NetworkBackend):
         self.model = model
         self.tbs_users = build_tbs_users_model(deployment)
         self._tbs_users_of: Deployment | None = None  # a changed world whose model is not built yet
+        self._moved: Any = None  # uavrl.moved_targets.MovedTargets, made at the first walk
         ints, floats = packed_buffers(n)
         self._state = FastState(
             model=self.model,
@@ -808,15 +809,29 @@ class FastBackend(NetworkBackend):
     def update_world(self, change: WorldChange, masks: AreaMasks) -> None:
         dep = change.deployment
         s = self._state
-        self.model = updated_model(s.model, dep, self._grid, masks, change)
+        from uavrl import moved_targets
+
+        moved = moved_targets.moved_only(change)
+        if moved is not None:  # only these targets' entries change (uavrl/moved_targets.py)
+            if self._moved is None:
+                self._moved = moved_targets.MovedTargets(self._grid)
+            model = self._moved.model(s.model, dep, masks, change, moved)
+        else:
+            if self._moved is not None:
+                self._moved.forget(change)
+            model = updated_model(s.model, dep, self._grid, masks, change)
+        self.model = model
         if change.users_moved or change.tbs_changed:
             self._tbs_users_of = dep  # rebuilt when a rate loss is asked for (rarely: once an episode)
         power, dist2 = s.power, s.dist2
-        if change.targets_changed and power.shape[1] != dep.n_targets:
+        if moved is None and change.targets_changed and power.shape[1] != dep.n_targets:
             power, dist2 = np.zeros((dep.n_uavs, dep.n_targets)), np.zeros((dep.n_uavs, dep.n_targets))
             self.power = read_only(power)
         self._state = s._replace(model=self.model, power=power, dist2=dist2)
-        if change.users_moved or change.targets_changed:  # a UAV's row is its power at the targets
+        if moved is not None:  # only the moved targets' columns
+            if len(moved):
+                moved_targets.refresh_columns(self.model, s.positions, power, dist2, moved)
+        elif change.users_moved or change.targets_changed:  # a UAV's row is its power at the targets
             refresh_rows(self.model, s.positions, power, dist2)
 
     def tbs_rate_loss(self) -> dict[str, float]:

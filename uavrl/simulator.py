@@ -144,6 +144,7 @@ class Simulator:
         self.rng = np.random.default_rng()
         self.trajectory: list[NDArray[np.int64]] = []
         self._cells = [self.masks.cells(k) for k in range(self.n_uavs)]
+        self._first_areas = (self.deployment, self.masks, self._cells)  # what a reset goes back to
         self.fixed_start = self.sample_start(np.random.default_rng(self.config.uav.start_seed))
         if world is None:  # the dynamics the config asks for (docs/dynamics.md); None: static
             from uavrl.dynamics import world_for
@@ -254,6 +255,8 @@ class Simulator:
         """Distinct start nodes, uniform over each UAV's area and altitude levels."""
         pos = np.zeros((self.n_uavs, 3), dtype=np.int64)
         taken: set[tuple[int, int, int]] = set()
+        if self._cells is None:
+            self._cells = [self.masks.cells(k) for k in range(self.n_uavs)]
         for n, cells in enumerate(self._cells):
             for _ in range(10_000):
                 ix, iy = cells[rng.integers(len(cells))]
@@ -318,8 +321,15 @@ class Simulator:
         self.deployment = dep
         self.scenario = dep.scenario
         if change.areas_changed:
-            self.masks = area_masks(self.grid, dep.area_xy_m, dep.area_radius_m)
-            self._cells = [self.masks.cells(k) for k in range(self.n_uavs)]
+            first, masks, cells = self._first_areas
+            if dep is first or (  # the first state's areas again (a reset): its masks
+                np.array_equal(dep.area_xy_m, first.area_xy_m)
+                and np.array_equal(dep.area_radius_m, first.area_radius_m)
+            ):
+                self.masks, self._cells = masks, cells
+            else:
+                self.masks = area_masks(self.grid, dep.area_xy_m, dep.area_radius_m)
+                self._cells = None  # built when a start is drawn
         self.backend.update_world(change, self.masks)
 
     def _bad_actions(self, actions: NDArray[np.int64]) -> ConfigError:

@@ -15,6 +15,10 @@ changed. The backend then invalidates exactly the caches the flags name:
 - ``users_moved``: the fast backend recomputes the targets' positions and grid nodes, the TBSs'
   interference at them, every UAV's power row and the TBS-served UEs' model; its power table is
   kept while the targets stand on nodes within its offsets, else rows come from the formula.
+  Where the change also names ``moved_targets`` (the targets that moved; the target set and the
+  areas unchanged, the owners and M_total perhaps not), only those targets' entries are
+  recomputed: their positions and nodes, the TBSs' interference at them and their column of every
+  UAV's power and distance rows (and the owners and M_total where ``targets_changed``).
 - ``tbs_changed``: the TBSs' interference at the targets and the TBS-served UEs' model (the
   UAVs' power rows stay).
 - ``targets_changed``: everything per target: positions, owners, M_total, the power and distance
@@ -58,6 +62,10 @@ class WorldChange:
         targets_changed: the set of discovered UEs, their owners or M_total changed
             (``target_users``, ``target_owner``, ``m_total``).
         areas_changed: the UAVs' areas changed (``area_xy_m``, ``area_radius_m``).
+        moved_targets: with ``users_moved``, the indices (into the targets) of every target that
+            moved (empty: only UEs that are not targets moved), the target set itself the same
+            UEs in the same order (their owners and M_total may change, with
+            ``targets_changed``); None: any may have, or the set changed.
     """
 
     deployment: Deployment
@@ -65,6 +73,7 @@ class WorldChange:
     tbs_changed: bool = False
     targets_changed: bool = False
     areas_changed: bool = False
+    moved_targets: NDArray[np.int64] | None = None
 
     @property
     def any(self) -> bool:
