@@ -9,7 +9,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from uavrl import fastnet
 from uavrl.config import Config, preset
 from uavrl.grid import ACTION_DELTAS
 from uavrl.simulator import Simulator
@@ -314,6 +313,6 @@ def test_refreshing_only_the_moved_targets_gives_the_floats_of_a_full_refresh(on
         assert np.array_equal(pa.power, pb.power) and np.array_equal(pa.state.dist2, pb.state.dist2)
         assert np.array_equal(pa.model.tbs_interference_w, pb.model.tbs_interference_w)
         assert np.array_equal(pa.model.targets_ij, pb.model.targets_ij)
-        assert pa.model.params[fastnet.P_USE_TABLE] == pb.model.params[fastnet.P_USE_TABLE]
+        assert pa.model.params == pb.model.params
         assert np.array_equal(a.served, b.served) and np.array_equal(a.rewards, b.rewards)
     assert part.world.failures and part.world.recoveries and part.world.partial > 20

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl import fastnet
+from uavrl.channel_models import a2g_power_w
 from uavrl.deployment import Deployment
 from uavrl.grid import AreaMasks, FlightGrid
 from uavrl.network import tbs_power_w
@@ -68,7 +69,7 @@ class MovedTargets:
     ) -> fastnet.FastModel:
         """:func:`uavrl.fastnet.updated_model` where only the targets ``moved`` moved."""
         fields: dict[str, Any] = {}
-        params = model.params.copy()
+        params = model.params
         if self.columns is None or self.columns.shape[1] != deployment.n_targets:
             self.columns = tbs_power_at_targets(deployment)
         if len(moved):
@@ -78,7 +79,7 @@ class MovedTargets:
             ij = model.targets_ij.copy()
             ij[moved] = ij_moved
             table = model.power_table
-            if params[fastnet.P_USE_TABLE] != 0.0:  # every other target is on a node within the table
+            if params.use_table:  # every other target is on a node within the table
                 lo, hi = masks.origin, masks.origin + masks.size - 1  # table_reach's, in O(K + N)
                 reach = [
                     int(max(ij_moved[:, k].max() - lo[:, k].min(), hi[:, k].max() - ij_moved[:, k].min()))
@@ -93,7 +94,7 @@ class MovedTargets:
                     and table.shape[2] > reach[1]
                     and table.shape[0] == self.grid.n_levels
                 )
-            params[fastnet.P_USE_TABLE] = float(on_grid and fits and table.size > 1)
+            params = params._replace(use_table=bool(on_grid and fits and table.size > 1))
             fields.update(targets_xy=targets, targets_ij=ij)
             self.columns[:, moved] = tbs_power_at_targets(deployment, moved)
             fields["tbs_interference_w"] = self.columns.sum(axis=0)
@@ -114,9 +115,9 @@ def refresh_columns(model, pos, power, dist2, targets):
     ij = model.targets_ij
     for n in range(pos.shape[0]):
         ix, iy, iz = pos[n, 0], pos[n, 1], pos[n, 2]
-        ux = ix * p[fastnet.P_CELL]
-        uy = iy * p[fastnet.P_CELL]
-        dz = model.z_levels_m[iz] - p[fastnet.P_UE_HEIGHT]
+        ux = ix * p.cell_m
+        uy = iy * p.cell_m
+        dz = model.z_levels_m[iz] - p.ue_height_m
         dz2 = dz * dz
         for k in range(targets.shape[0]):
             t = targets[k]
@@ -124,9 +125,9 @@ def refresh_columns(model, pos, power, dist2, targets):
             dy = xy[t, 1] - uy
             d2 = dx * dx + dy * dy + dz2
             dist2[n, t] = d2
-            if p[fastnet.P_USE_TABLE] != 0.0:
+            if p.use_table:
                 power[n, t] = model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
             else:
-                power[n, t] = fastnet.a2g_power_w(p, d2, dz)
-            if p[fastnet.P_SILENT_FAR] != 0.0 and d2 > p[fastnet.P_COVERAGE2]:
+                power[n, t] = a2g_power_w(p.a2g, d2, dz)
+            if p.silent_far and d2 > p.coverage2_m2:
                 power[n, t] = 0.0
