@@ -6,7 +6,10 @@ Three scenarios, all the ``paper`` preset:
 - ``paper-no-birch``: the Fig. 10 ablation, ``clustering.method: region`` (the same UAVs per
   crashed TBS roam its whole area, UEs take the nearest UAV);
 - ``paper-split``: ``clustering.split_oversized: true``, the one change that makes every cluster
-  coverable, so that full coverage (and Fig. 9's steps below the battery) is possible at all.
+  coverable, so that full coverage (and Fig. 9's steps below the battery) is possible at all;
+- ``paper-1500``: the text's other range (a UAV serves within 1500 m, BIRCH at 1200 m) on UE
+  layout 4, where BIRCH gives the paper's 8 clusters and every one is coverable: Fig. 9 with the
+  paper's 8 UAVs. The paper's learner also runs there on 100 m cells (``tabular_100m``).
 
 Agents: the tabular Q-learner (Table II) and, as yardsticks, random walk and the enclosing-circle
 baseline (they learn nothing, so they play ``BASELINE_EPISODES`` training episodes).
@@ -55,14 +58,31 @@ SCENARIOS = [
     {"name": "paper-split", "preset": "paper", "overrides": {"clustering.split_oversized": True}},
 ]
 AGENTS = ["tabular", "random_walk", "mec_hover"]
+FIG9_SCENARIO = {
+    "name": "paper-1500",
+    "preset": "paper",
+    "overrides": {"uav.coverage_m": 1500.0, "clustering.threshold_m": 1200.0},
+    "scenario_seed": 4,
+}
+"""The reading on which Fig. 9 is reachable with 8 UAVs (``uavrl reproduce --mode planner``)."""
+FIG9_AGENTS = ["tabular", "tabular_100m", "mec_hover"]
+ALL_SCENARIOS = [*SCENARIOS, FIG9_SCENARIO]
 
 
-def experiment(mode: str, out: Path, seeds: list[int] | None = None) -> dict[str, Any]:
-    """The experiment mapping of a mode."""
+def _agents(names: list[str], episodes: int) -> list[dict[str, Any]]:
+    learners = {"tabular", "tabular_100m"}
+    return [
+        {"name": a} if a in learners else {"name": a, "episodes": min(BASELINE_EPISODES, episodes)}
+        for a in names
+    ]
+
+
+def experiment(mode: str, out: Path, seeds: list[int] | None = None, fig9: bool = False) -> dict[str, Any]:
+    """The experiment mapping of a mode (``fig9``: the 1500 m reading's runs instead)."""
     m = MODES[mode]
     episodes = m["episodes"]
     return {
-        "name": f"reproduce-{mode}",
+        "name": f"reproduce-{mode}" + ("-fig9" if fig9 else ""),
         "output": str(out),
         "seeds": seeds or m["seeds"],
         "budget": {
@@ -71,9 +91,8 @@ def experiment(mode: str, out: Path, seeds: list[int] | None = None) -> dict[str
             "eval_every": 0,
             "checkpoint_every": max(episodes // 4, 1),
         },
-        "scenarios": SCENARIOS,
-        "agents": [{"name": "tabular"}]
-        + [{"name": a, "episodes": min(BASELINE_EPISODES, episodes)} for a in AGENTS[1:]],
+        "scenarios": [FIG9_SCENARIO] if fig9 else SCENARIOS,
+        "agents": _agents(FIG9_AGENTS if fig9 else AGENTS, episodes),
     }
 
 
@@ -98,10 +117,12 @@ def reproduce(
         report = out / "report" / "results.md" if mode == "quick" else Path("docs/results.md")
     else:
         report = Path(docs) / "results.md"
-    exp = parse_experiment(experiment(mode, out, seeds))
-    print(f"reproduce ({mode}): {len(exp.runs())} runs -> {out}; report -> {report}")
-    print(f"stage 1/2: training {len(exp.runs())} runs, {jobs} at a time", flush=True)
-    launch(exp.runs(resume=resume, overwrite=overwrite), jobs=jobs)
+    exps = [parse_experiment(experiment(mode, out, seeds, fig9)) for fig9 in (False, True)]
+    runs = [r for exp in exps for r in exp.runs(resume=resume, overwrite=overwrite)]
+    exp = exps[0]
+    print(f"reproduce ({mode}): {len(runs)} runs -> {out}; report -> {report}")
+    print(f"stage 1/2: training {len(runs)} runs, {jobs} at a time", flush=True)
+    launch(runs, jobs=jobs)
     print("stage 2/2: figures and the report", flush=True)
     return write_report(out, report, mode, exp.budget.episodes, list(exp.seeds))
 
@@ -215,23 +236,29 @@ def fig10(runs: list[RunResult], docs: Path) -> None:
 def fig9(runs: list[RunResult], docs: Path, battery: int) -> None:
     _curve_figure(
         [
-            (sc, [r.curves["steps"] for r in _runs(runs, sc, "tabular")])
-            for sc in ("paper", "paper-no-birch", "paper-split")
+            (f"{sc} ({agent})", [r.curves["steps"] for r in _runs(runs, sc, agent)])
+            for sc, agent in (
+                ("paper", "tabular"),
+                ("paper-no-birch", "tabular"),
+                ("paper-split", "tabular"),
+                ("paper-1500", "tabular"),
+                ("paper-1500", "tabular_100m"),
+            )
         ],
         docs / "fig9_steps.png",
-        "Fig. 9: steps per episode (tabular)",
+        "Fig. 9: steps per episode",
         "steps",
         hline=battery,
     )
 
 
 # ----------------------------------------------------------------------------- report
-def uav_counts(ue_seed: int = 0) -> dict[str, int]:
-    """UAVs each reproduction scenario deploys on UE seed ``ue_seed``."""
+def uav_counts() -> dict[str, int]:
+    """UAVs each reproduction scenario deploys on its own UE layout."""
     out = {}
-    for sc in SCENARIOS:
+    for sc in ALL_SCENARIOS:
         cfg = preset(sc["preset"]).with_overrides(sc.get("overrides", {}))
-        out[sc["name"]] = plan_deployment(make_scenario(cfg, ue_seed)).n_uavs
+        out[sc["name"]] = plan_deployment(make_scenario(cfg, sc.get("scenario_seed", 0))).n_uavs
     return out
 
 
@@ -272,8 +299,8 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         "|---|---|---|---|---|---|---|---|---|",
     ]
     cov: dict[tuple[str, str], list[float]] = {}
-    for sc in [s["name"] for s in SCENARIOS]:
-        for ag in AGENTS:
+    for sc, agents in [*((s["name"], AGENTS) for s in SCENARIOS), (FIG9_SCENARIO["name"], FIG9_AGENTS)]:
+        for ag in agents:
             rs = _runs(runs, sc, ag)
             cov[(sc, ag)] = [r.metrics.get("eval_coverage", math.nan) for r in rs]
             succ_tail = [
@@ -287,19 +314,19 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
                 f"{_fmt(iqm_ci([succ_tail]), '{:.2f}')} |"
             )
 
-    def tail(sc: str, key: str) -> list[float]:
-        return [_tail_mean(r.curves[key]) for r in _runs(runs, sc, "tabular")]
+    def tail(sc: str, key: str, agent: str = "tabular") -> list[float]:
+        return [_tail_mean(r.curves[key]) for r in _runs(runs, sc, agent)]
 
     birch, region = tail("paper", "system_reward"), tail("paper-no-birch", "system_reward")
     # verdicts are decided by the greedy evaluation, never by a training tail
     p_birch = poi_ci([cov[("paper", "tabular")]], [cov[("paper-no-birch", "tabular")]])
     fig10_ok = iqm_ci([cov[("paper", "tabular")]])[0] > iqm_ci([cov[("paper-no-birch", "tabular")]])[0]
 
-    def eval_success(sc: str) -> list[float]:
-        return [r.metrics.get("eval_success", math.nan) for r in _runs(runs, sc, "tabular")]
+    def eval_success(sc: str, agent: str = "tabular") -> list[float]:
+        return [r.metrics.get("eval_success", math.nan) for r in _runs(runs, sc, agent)]
 
-    def fig9_ok(sc: str) -> bool:  # the greedy policy ends before the battery on most seeds
-        succ = eval_success(sc)
+    def fig9_ok(sc: str, agent: str = "tabular") -> bool:  # ends before the battery on most seeds
+        succ = eval_success(sc, agent)
         return bool(succ) and sum(x > 0.5 for x in succ) * 2 > len(succ)
 
     steps_split = tail("paper-split", "steps")
@@ -366,7 +393,16 @@ def write_report(out: Path, report: Path, mode: str, episodes: int, seeds: list[
         f"Training steps in the last 10% (not the verdict): `paper` {_fmt(iqm_ci([steps_paper]), '{:.0f}')}, "
         f"`paper-split` {_fmt(iqm_ci([steps_split]), '{:.0f}')}. "
         "On the paper's own clusters full coverage is impossible (oversized clusters), so every "
-        "episode runs the battery out.",
+        "episode runs the battery out. On the text's other range, `paper-1500` (a UAV serves "
+        f"within 1500 m, BIRCH at 1200 m, UE layout 4: {n_uavs['paper-1500']} UAVs, every cluster "
+        "coverable), greedy evaluation success: tabular on the paper's 20 m cells "
+        f"{_fmt(iqm_ci([eval_success('paper-1500')]), '{:.2f}')} {verdict(fig9_ok('paper-1500'))}, "
+        "the same learner on 100 m cells (`tabular_100m`) "
+        f"{_fmt(iqm_ci([eval_success('paper-1500', 'tabular_100m')]), '{:.2f}')} "
+        f"{verdict(fig9_ok('paper-1500', 'tabular_100m'))}; training steps in the last 10%: "
+        f"{_fmt(iqm_ci([tail('paper-1500', 'steps')]), '{:.0f}')} (20 m), "
+        f"{_fmt(iqm_ci([tail('paper-1500', 'steps', 'tabular_100m')]), '{:.0f}')} "
+        "(100 m).",
         "- **Learning beats not learning** (not a claim of the paper; the first check of any learner). "
         "Greedy tabular minus random walk, final coverage, paired by seed (the same deployment "
         "and evaluation episodes): "
