@@ -383,15 +383,69 @@ def per_layout_run(
     }
 
 
+def finished_per_episode_run(
+    run_dir: Path, task: TaskSpec, agent: str, seed: int, layouts: Sequence[int], episodes: int
+) -> dict | None:
+    """The results a finished per-episode run in ``run_dir`` recorded, if it is this very run.
+
+    It is when its ``run.json`` names the task's id and spec hash, the agent, the seed and the
+    budget, and holds every layout asked for; anything else (no file, another run, a file that
+    does not parse) means the run is trained again.
+    """
+    try:
+        meta = json.loads((run_dir / "run.json").read_text())
+        same = (
+            meta["task"] == task.id
+            and meta["task_hash"] == task.spec_hash()
+            and meta["agent"] == agent
+            and int(meta["seed"]) == seed
+            and int(meta["train_episodes"]) == episodes
+        )
+        results = {int(k): v for k, v in meta["results"].items()}
+        if not same or not set(layouts) <= set(results):
+            return None
+        wall = float(meta["wall_time_s"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    out = {}
+    for layout in layouts:
+        cov, steps = results[layout]["coverage"], results[layout]["steps"]
+        if not isinstance(cov, list) or not all(isinstance(c, (int, float)) for c in cov):
+            return None
+        out[layout] = {
+            "coverage": [float(c) for c in cov],
+            "steps": steps,
+            "wall_time_s": wall / max(len(results), 1),
+            "env_steps": episodes * task.config().uav.battery_steps,
+        }
+    return out
+
+
 def per_episode_runs(
-    task: TaskSpec, agent: str, seed: int, layouts: Sequence[int], out: Path, episodes: int
+    task: TaskSpec,
+    agent: str,
+    seed: int,
+    layouts: Sequence[int],
+    out: Path,
+    episodes: int,
+    resume: bool = False,
 ) -> dict:
-    """Train on the task's training pool (a new layout every episode), evaluate on each layout."""
+    """Train on the task's training pool (a new layout every episode), evaluate on each layout.
+
+    With ``resume``, a finished run of the same task, agent, seed and budget is read back instead
+    (:func:`finished_per_episode_run`); the run is trained again otherwise.
+    """
     from uavrl.agents.base import EpisodeRecord, run_episode
     from uavrl.experiments.runner import eval_seed
 
     from uavrl.task_layouts import LayoutPerEpisode
 
+    if resume:
+        done = finished_per_episode_run(
+            out / task.id / agent / f"seed{seed}", task, agent, seed, layouts, episodes
+        )
+        if done is not None:
+            return done
     t0 = time.perf_counter()
     train_sim = LayoutPerEpisode(task.config(seed), task.train_layouts)
     model = registry.make(agent, train_sim, {}, seed)
@@ -588,7 +642,7 @@ def run_leaderboard(
                         L: per_layout_run(task, agent, L, seed, out, resume, episodes) for L in eval_layouts
                     }
                 else:
-                    per = per_episode_runs(task, agent, seed, eval_layouts, out, episodes)
+                    per = per_episode_runs(task, agent, seed, eval_layouts, out, episodes, resume)
                 for L, r in per.items():
                     cov = float(np.mean(r["coverage"]))
                     rows.append(

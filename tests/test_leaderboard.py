@@ -140,3 +140,29 @@ def test_dynamic_tasks_references_are_rolled_out_in_their_world(tmp_path, monkey
         ]
     )
     assert "planner_static" in (docs / "leaderboard.md").read_text()
+
+
+def test_a_finished_per_episode_run_is_read_back_only_when_it_is_the_same_run(tmp_path):
+    task = get_task("generalize")
+    run_dir = tmp_path / task.id / "mec_hover" / "seed0"
+    run_dir.mkdir(parents=True)
+    meta = {
+        **task.metadata(),
+        "agent": "mec_hover",
+        "seed": 0,
+        "train_episodes": 1,
+        "wall_time_s": 4.0,
+        "results": {"1000": {"coverage": [0.5], "steps": [300]}, "1001": {"coverage": [0.7], "steps": [300]}},
+    }
+    (run_dir / "run.json").write_text(json.dumps(meta))
+    got = leaderboard.finished_per_episode_run(run_dir, task, "mec_hover", 0, [1000, 1001], 1)
+    assert got is not None and got[1001]["coverage"] == [0.7] and got[1000]["wall_time_s"] == 2.0
+    # another agent, seed, budget, a layout it lacks, another task: trained again
+    assert leaderboard.finished_per_episode_run(run_dir, task, "greedy", 0, [1000], 1) is None
+    assert leaderboard.finished_per_episode_run(run_dir, task, "mec_hover", 1, [1000], 1) is None
+    assert leaderboard.finished_per_episode_run(run_dir, task, "mec_hover", 0, [1000], 2) is None
+    assert leaderboard.finished_per_episode_run(run_dir, task, "mec_hover", 0, [1000, 1002], 1) is None
+    assert leaderboard.finished_per_episode_run(run_dir, get_task("paper"), "mec_hover", 0, [1000], 1) is None
+    for broken in ("{", json.dumps({**meta, "results": {"1000": {"coverage": ["x"], "steps": []}}})):
+        (run_dir / "run.json").write_text(broken)
+        assert leaderboard.finished_per_episode_run(run_dir, task, "mec_hover", 0, [1000], 1) is None
