@@ -139,6 +139,20 @@ def test_run_with_episodes_and_seeds_runs_only_those(tmp_path, capsys):
     assert len(rows) == 1 + 3
 
 
+def test_run_with_two_jobs_counts_every_finished_run(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("UAVRL_PROGRESS_EVERY_S", "0")
+    path = _experiment(tmp_path)
+    argv = ["run", str(path), "--episodes", "2", "--seeds", "0,1,2", "--agents", "random_walk"]
+    assert main(argv + ["--scenarios", "a", "--jobs", "2", "--no-summary"]) == 0
+    err = capsys.readouterr().err
+    counts = [line.split(",")[0] for line in err.splitlines() if line.startswith("runs: ")]
+    # one line per finished run, in order, each count once (two workers, one of them runs two)
+    assert counts == [f"runs: {k}/3 run ({100 * k / 3:.0f}%)" for k in range(1, 4)]
+    for seed in (0, 1, 2):
+        status = (tmp_path / "exp" / "a" / "random_walk" / f"seed{seed}" / "run.json").read_text()
+        assert '"status": "finished"' in status
+
+
 def test_progress_off_a_terminal_logs_lines_with_eta_and_numbers():
     buf = io.StringIO()
     bar = Progress(4, "x/tabular/seed0", unit="ep", stream=buf, tty=False, every_s=0)
