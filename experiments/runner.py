@@ -221,6 +221,17 @@ class _suppress_os:
         return kind is not None and issubclass(kind, OSError)
 
 
+@dataclasses.dataclass
+class _RunState:
+    """Where a run stands: the last commit (None: a fresh start), its rows and its clock."""
+
+    commit: dict[str, Any] | None
+    done: int = 0
+    episode_rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    eval_rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    wall_before: float = 0.0
+
+
 def _train(
     spec: RunSpec,
     action: str,
@@ -231,41 +242,65 @@ def _train(
     show_progress: bool,
     torch_meta: dict[str, Any],
 ) -> dict[str, Any]:
+    """Train (from the last commit on a resume), evaluate, commit; the run's final status."""
+    state = _restore(spec, action, agent)
+    _write_run_files(spec, cfg, state.commit)
+    agent.set_log_dir(spec.run_dir / "tb")
+    # on a resume, TensorBoard drops every step after the commit (what the killed run wrote)
+    tb = records.TensorBoardLog(spec.run_dir / "tb", purge_step=state.done + 1)
+    _write_start_status(spec, train_sim, torch_meta, state)
+    log = _RunLog(spec, agent, tb, state, _progress(spec, state.done, show_progress))
+    done = _learn(spec, agent, eval_sim, log)
+    if done < spec.episodes:
+        log.save_commit(done, finished=False)
+        tb.close()
+        records.write_status(spec.run_dir, status="stopped")
+        raise RunError(spec.run_dir, f"the agent stopped after {done} of {spec.episodes} episodes")
+    agent.save(spec.run_dir / f"agent{agent.file_suffix}")
+    log.save_commit(done, finished=True)
+    tb.close()
+    records.write_status(spec.run_dir, status="finished", finished_at=time.time())
+    return records.read_status(spec.run_dir)
+
+
+def _restore(spec: RunSpec, action: str, agent: Agent) -> _RunState:
+    """The last commit restored into ``agent`` on a resume; otherwise an emptied run directory."""
     run_dir = spec.run_dir
-    ckpt = run_dir / CHECKPOINT_DIR
     commit = read_commit(run_dir) if action == "resume" else None
-    can_checkpoint = agent.resumable
     if commit is not None and commit["checkpoint"] is None:
         commit = None  # an agent without checkpoints restarts from zero
-    episode_rows: list[dict[str, Any]] = []
-    eval_rows: list[dict[str, Any]] = []
-    done = 0
-    wall_before = 0.0
-    if commit is not None:
-        agent.restore(ckpt / commit["checkpoint"] / "agent")
-        done = commit["episodes"]
-        episode_rows = records.read_csv(run_dir / records.EPISODES_FILE)[:done]
-        eval_rows = records.read_csv(run_dir / records.EVAL_FILE)[: commit["eval_rows"]]
-        if len(episode_rows) != done or len(eval_rows) != commit["eval_rows"]:
-            raise FileError(
-                "run directory", run_dir, "CSVs shorter than their checkpoint commit", "an untouched run"
-            )
-        wall_before = float(commit["wall_time_s"])
-    else:
+    if commit is None:
         _clear(run_dir)  # a new run, an overwrite, or a resume with nothing committed
+        return _RunState(None)
+    agent.restore(run_dir / CHECKPOINT_DIR / commit["checkpoint"] / "agent")
+    done = commit["episodes"]
+    episode_rows = records.read_csv(run_dir / records.EPISODES_FILE)[:done]
+    eval_rows = records.read_csv(run_dir / records.EVAL_FILE)[: commit["eval_rows"]]
+    if len(episode_rows) != done or len(eval_rows) != commit["eval_rows"]:
+        raise FileError(
+            "run directory", run_dir, "CSVs shorter than their checkpoint commit", "an untouched run"
+        )
+    return _RunState(commit, done, episode_rows, eval_rows, float(commit["wall_time_s"]))
+
+
+def _write_run_files(spec: RunSpec, cfg: Any, commit: dict[str, Any] | None) -> None:
+    """``config.yaml``, ``run_spec.json`` and (a new run's) ``command.txt``."""
+    run_dir = spec.run_dir
     save_yaml(cfg, run_dir / "config.yaml")
     atomic_write_text(run_dir / SPEC_FILE, json.dumps(dataclasses.asdict(spec), indent=2, default=str))
     if not (run_dir / "command.txt").exists() or commit is None:
         atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
-    agent.set_log_dir(run_dir / "tb")
-    # on a resume, TensorBoard drops every step after the commit (what the killed run wrote)
-    tb = records.TensorBoardLog(run_dir / "tb", purge_step=done + 1)
-    status = records.read_status(run_dir) if commit is not None else {}
+
+
+def _write_start_status(spec: RunSpec, sim: Simulator, torch_meta: dict[str, Any], state: _RunState) -> None:
+    """``run.json`` says ``running``, with everything that identifies the run."""
+    commit = state.commit
+    status = records.read_status(spec.run_dir) if commit is not None else {}
     extended = list(status.get("extended_from", []))
-    if commit is not None and commit["finished"] and spec.episodes > done:
-        extended.append(done)
+    if commit is not None and commit["finished"] and spec.episodes > state.done:
+        extended.append(state.done)
     records.write_status(
-        run_dir,
+        spec.run_dir,
         status="running",
         experiment=spec.experiment,
         scenario=spec.scenario.name,
@@ -273,53 +308,69 @@ def _train(
         agent_name=spec.agent.name,
         seed=spec.seed,
         episodes_planned=spec.episodes,
-        episodes_done=done,
-        n_uavs=train_sim.n_uavs,
+        episodes_done=state.done,
+        n_uavs=sim.n_uavs,
         task=spec.scenario.task,
         task_hash=spec.scenario.task_hash,
         layout=spec.scenario.scenario_seed,
         **torch_meta,
         extended_from=extended,
-        wall_time_s=wall_before,
+        wall_time_s=state.wall_before,
     )
-    t_start = time.perf_counter()
 
-    def wall() -> float:
-        return wall_before + time.perf_counter() - t_start
 
-    bar = _progress(spec, done, show_progress)
-    recent = RunningMean(50)
+class _RunLog:
+    """The run's records while it trains: a row, a TensorBoard step and a progress tick per
+    episode, and the commit (CSVs, checkpoint, ``commit.json``) at each checkpoint."""
 
-    def on_episode(record: EpisodeRecord) -> None:
-        record.wall_time_s = wall()  # the run's clock: continues across chunks and resumes
-        episode_rows.append(records.episode_row(record))
-        tb.episode(record)
-        means = recent.add(coverage=record.coverage_final, reward=record.system_reward)
-        bar.update(1, **{f"{k} (mean of last 50)": v for k, v in means.items()})
+    def __init__(self, spec: RunSpec, agent: Agent, tb: Any, state: _RunState, bar: Progress) -> None:
+        self.spec, self.agent, self.tb, self.bar = spec, agent, tb, bar
+        self.episode_rows, self.eval_rows = state.episode_rows, state.eval_rows
+        self.wall_before = state.wall_before
+        self.t_start = time.perf_counter()
+        self.recent = RunningMean(50)
 
-    def save_commit(episodes: int, finished: bool) -> None:
+    def wall(self) -> float:
+        """The run's clock (s): continues across chunks and resumes."""
+        return self.wall_before + time.perf_counter() - self.t_start
+
+    def on_episode(self, record: EpisodeRecord) -> None:
+        record.wall_time_s = self.wall()
+        self.episode_rows.append(records.episode_row(record))
+        self.tb.episode(record)
+        means = self.recent.add(coverage=record.coverage_final, reward=record.system_reward)
+        self.bar.update(1, **{f"{k} (mean of last 50)": v for k, v in means.items()})
+
+    def evaluation(self, rows: list[dict[str, Any]], done: int) -> None:
+        self.eval_rows.extend(rows)
+        self.tb.evaluation(done, rows)
+
+    def save_commit(self, episodes: int, finished: bool) -> None:
+        """Write every row so far and the agent's checkpoint, then the commit that names them."""
+        run_dir = self.spec.run_dir
+        ckpt = run_dir / CHECKPOINT_DIR
         _fault("fail-write", episodes)
-        records.write_csv(run_dir / records.EPISODES_FILE, episode_rows, records.EPISODE_COLUMNS)
-        records.write_csv(run_dir / records.EVAL_FILE, eval_rows, records.EVAL_COLUMNS)
+        records.write_csv(run_dir / records.EPISODES_FILE, self.episode_rows, records.EPISODE_COLUMNS)
+        records.write_csv(run_dir / records.EVAL_FILE, self.eval_rows, records.EVAL_COLUMNS)
         name = None
-        if can_checkpoint:
+        if self.agent.resumable:
             name = f"{episodes:09d}"
             target = ckpt / name
             if target.exists():  # left by a run killed before its commit
                 shutil.rmtree(target)
             target.mkdir(parents=True)
-            agent.checkpoint(target / "agent")
+            self.agent.checkpoint(target / "agent")
             fsync_dir(target)
-        tb.flush()
+        self.tb.flush()
         _fault("kill-in-checkpoint-gap", episodes)
         _fault("pause-in-checkpoint-gap", episodes)
         state = {
             "checkpoint": name,
             "episodes": episodes,
-            "episode_rows": len(episode_rows),
-            "eval_rows": len(eval_rows),
+            "episode_rows": len(self.episode_rows),
+            "eval_rows": len(self.eval_rows),
             "finished": finished,
-            "wall_time_s": wall(),
+            "wall_time_s": self.wall(),
         }
         atomic_write_text(ckpt / COMMIT_FILE, json.dumps(state, indent=2))  # the commit
         for old in ckpt.iterdir():
@@ -327,7 +378,11 @@ def _train(
                 shutil.rmtree(old, ignore_errors=True)
         records.write_status(run_dir, episodes_done=episodes, wall_time_s=state["wall_time_s"])
 
+
+def _learn(spec: RunSpec, agent: Agent, eval_sim: Simulator, log: _RunLog) -> int:
+    """Learn in chunks up to each evaluation and checkpoint; the episodes done at the end."""
     b = spec.budget
+    done = len(log.episode_rows)
     stops = sorted(
         {spec.episodes}
         | {e for e in range(done + 1, spec.episodes) if _due(e, b.eval_every) or _due(e, b.checkpoint_every)}
@@ -336,29 +391,18 @@ def _train(
         for stop in stops:
             if stop <= done:
                 continue
-            agent.learn(stop, on_episode)
-            done = len(episode_rows)
-            bar.set_to(done)
+            agent.learn(stop, log.on_episode)
+            done = len(log.episode_rows)
+            log.bar.set_to(done)
             if (_due(done, b.eval_every) or done >= spec.episodes) and b.eval_episodes:
-                rows = evaluate(agent, eval_sim, b.eval_episodes, done)
-                eval_rows.extend(rows)
-                tb.evaluation(done, rows)
+                log.evaluation(evaluate(agent, eval_sim, b.eval_episodes, done), done)
             if done < stop:  # the agent stopped early
                 break
             if _due(done, b.checkpoint_every) and done < spec.episodes:
-                save_commit(done, finished=False)
+                log.save_commit(done, finished=False)
     finally:
-        bar.close()
-    if done < spec.episodes:
-        save_commit(done, finished=False)
-        tb.close()
-        records.write_status(run_dir, status="stopped")
-        raise RunError(run_dir, f"the agent stopped after {done} of {spec.episodes} episodes")
-    agent.save(run_dir / f"agent{agent.file_suffix}")
-    save_commit(done, finished=True)
-    tb.close()
-    records.write_status(run_dir, status="finished", finished_at=time.time())
-    return records.read_status(run_dir)
+        log.bar.close()
+    return done
 
 
 def _progress(spec: RunSpec, done: int, show: bool) -> Progress:

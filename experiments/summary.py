@@ -211,118 +211,31 @@ def summarize(
 ) -> dict[str, Any]:
     """Write ``summary.md``, ``summary.csv``, ``poi.csv``, ``paired.csv``, ``time_to_score.csv`` and
     plots; return the tables."""
-    from uavrl.experiments.plots import (
-        plot_curves,
-        plot_eval_curves,
-        plot_final,
-    )  # matplotlib only when plotting
-
     root = Path(root)
     out = Path(out_dir) if out_dir else root / "summary"
     runs = find_runs(root)
-    scenarios = sorted({r.scenario for r in runs})
-    unfinished = [r for r in runs if not r.finished]
     done = [r for r in runs if r.finished]
+    unfinished = [r for r in runs if not r.finished]
+    tts_rows = time_to_score_rows(done)
+    md = _header(root, len(runs), done, unfinished)
     rows: list[dict[str, Any]] = []
     poi_rows: list[dict[str, Any]] = []
     paired_rows: list[dict[str, Any]] = []
-    tts_rows = time_to_score_rows(done)
-    md = [f"# Summary of `{root}`", ""]
-    md += [
-        f"{len(done)} finished runs of {len(runs)}. IQM over seeds with [95% stratified-bootstrap "
-        "CI] (percentile, 2000 resamples). Evaluation: greedy policy, the same evaluation episodes "
-        "for every agent. Convergence: first episode whose moving-average system reward reaches "
-        "95% of its improvement (conv = runs that converged).",
-        "",
-    ]
-    if unfinished:
-        md += ["**Runs not finished (left out of every number):**", ""]
-        md += [f"- `{r.path}`" for r in unfinished] + [""]
-    for sc in scenarios:
+    for sc in sorted({r.scenario for r in runs}):
         sc_runs = [r for r in done if r.scenario == sc]
         agents = _order(sorted({r.agent for r in runs if r.scenario == sc}), agent_order)
         md += [f"## Scenario `{sc}`", ""]
-        head = ["agent", "runs"] + [METRICS[k][0] for k in TABLE_METRICS] + ["conv"]
-        md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for ag in agents:
-            ag_runs = [r for r in sc_runs if r.agent == ag]
-            total = sum(1 for r in runs if r.scenario == sc and r.agent == ag)
-            cells = [ag, f"{len(ag_runs)}/{total}"]
-            for key in METRICS:
-                vals = [r.metrics.get(key, math.nan) for r in ag_runs]
-                point, lo, hi = iqm_ci([vals])
-                rows.append(
-                    {
-                        "scenario": sc,
-                        "agent": ag,
-                        "metric": key,
-                        "iqm": point,
-                        "ci_low": lo,
-                        "ci_high": hi,
-                        "n": int(np.isfinite(vals).sum()) if vals else 0,
-                    }
-                )
-                if key in TABLE_METRICS:
-                    cells.append(_cell(point, lo, hi, METRICS[key][1]))
-            conv = sum(math.isfinite(r.metrics.get("conv_episodes", math.nan)) for r in ag_runs)
-            cells.append(f"{conv}/{len(ag_runs)}")
-            md.append("| " + " | ".join(cells) + " |")
-        md += ["", f"Probability of improvement on {METRICS[poi_metric][0]}, P(row > column):", ""]
-        md += ["| | " + " | ".join(agents) + " |", "|" + "---|" * (len(agents) + 1)]
-        for a in agents:
-            cells = [a]
-            xa = [r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == a]
-            for b in agents:
-                xb = [r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == b]
-                if a == b or not xa or not xb:
-                    cells.append("")
-                    continue
-                p, lo, hi = poi_ci([xa], [xb])
-                poi_rows.append(
-                    {
-                        "scenario": sc,
-                        "metric": poi_metric,
-                        "x": a,
-                        "y": b,
-                        "p": p,
-                        "ci_low": lo,
-                        "ci_high": hi,
-                    }
-                )
-                cells.append(_cell(p, lo, hi, "{:.2f}"))
-            md.append("| " + " | ".join(cells) + " |")
-        md += [
-            "",
-            f"Paired by seed (same deployment, same evaluation episodes): mean difference in "
-            f"{METRICS[poi_metric][0]}, row - column, [95% bootstrap CI], seeds where row > column:",
-            "",
-        ]
-        md += ["| | " + " | ".join(agents) + " |", "|" + "---|" * (len(agents) + 1)]
-        for a in agents:
-            cells = [a]
-            by_seed_a = {r.seed: r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == a}
-            for b in agents:
-                by_seed_b = {r.seed: r.metrics.get(poi_metric, math.nan) for r in sc_runs if r.agent == b}
-                common = sorted(set(by_seed_a) & set(by_seed_b))
-                if a == b or not common:
-                    cells.append("")
-                    continue
-                pd = paired_difference([by_seed_a[k] for k in common], [by_seed_b[k] for k in common])
-                paired_rows.append({"scenario": sc, "metric": poi_metric, "x": a, "y": b, **pd})
-                cells.append(
-                    _cell(pd["mean"], pd["low"], pd["high"], "{:+.3f}") + f" ({pd['wins']}/{pd['n']})"
-                )
-            md.append("| " + " | ".join(cells) + " |")
+        md += _metric_table(sc, agents, sc_runs, runs, rows)
+        md += _poi_table(sc, agents, sc_runs, poi_metric, poi_rows)
+        md += _paired_table(sc, agents, sc_runs, poi_metric, paired_rows)
         md.append("")
         if any(r["scenario"] == sc for r in tts_rows):
             md += time_to_score_markdown(tts_rows, agents, sc)
         if plots:
-            plot_curves([r for r in sc_runs], agents, out / f"curves_{sc}.png", sc)
-            md += [f"![learning curves]({f'curves_{sc}.png'})", ""]
-            if any(r.eval_curve for r in sc_runs):
-                plot_eval_curves(sc_runs, agents, out / f"eval_curves_{sc}.png", sc, BASELINE)
-                md += [f"![evaluation coverage against steps and wall-clock](eval_curves_{sc}.png)", ""]
+            md += _scenario_plots(sc, agents, sc_runs, out)
     if plots and done:
+        from uavrl.experiments.plots import plot_final  # matplotlib only when plotting
+
         plot_final(rows, out / "final_coverage.png", agent_order)
         md += ["![final coverage](final_coverage.png)", ""]
     _write_rows(out / "summary.csv", rows)
@@ -337,6 +250,118 @@ def summarize(
         "unfinished": [str(r.path) for r in unfinished],
         "markdown": "\n".join(md),
     }
+
+
+def _header(root: Path, n_runs: int, done: list[RunResult], unfinished: list[RunResult]) -> list[str]:
+    """The summary's title, what its numbers are, and the runs left out."""
+    md = [f"# Summary of `{root}`", ""]
+    md += [
+        f"{len(done)} finished runs of {n_runs}. IQM over seeds with [95% stratified-bootstrap "
+        "CI] (percentile, 2000 resamples). Evaluation: greedy policy, the same evaluation episodes "
+        "for every agent. Convergence: first episode whose moving-average system reward reaches "
+        "95% of its improvement (conv = runs that converged).",
+        "",
+    ]
+    if unfinished:
+        md += ["**Runs not finished (left out of every number):**", ""]
+        md += [f"- `{r.path}`" for r in unfinished] + [""]
+    return md
+
+
+def _metric_table(
+    sc: str, agents: list[str], sc_runs: list[RunResult], runs: list[RunResult], rows: list[dict[str, Any]]
+) -> list[str]:
+    """One scenario's table (an agent a line, IQM [CI] of each metric); every metric's row is
+    appended to ``rows``, shown or not."""
+    head = ["agent", "runs"] + [METRICS[k][0] for k in TABLE_METRICS] + ["conv"]
+    md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for ag in agents:
+        ag_runs = [r for r in sc_runs if r.agent == ag]
+        total = sum(1 for r in runs if r.scenario == sc and r.agent == ag)
+        cells = [ag, f"{len(ag_runs)}/{total}"]
+        for key in METRICS:
+            vals = [r.metrics.get(key, math.nan) for r in ag_runs]
+            point, lo, hi = iqm_ci([vals])
+            n = int(np.isfinite(vals).sum()) if vals else 0
+            rows.append(
+                {
+                    "scenario": sc,
+                    "agent": ag,
+                    "metric": key,
+                    "iqm": point,
+                    "ci_low": lo,
+                    "ci_high": hi,
+                    "n": n,
+                }
+            )
+            if key in TABLE_METRICS:
+                cells.append(_cell(point, lo, hi, METRICS[key][1]))
+        conv = sum(math.isfinite(r.metrics.get("conv_episodes", math.nan)) for r in ag_runs)
+        cells.append(f"{conv}/{len(ag_runs)}")
+        md.append("| " + " | ".join(cells) + " |")
+    return md
+
+
+def _poi_table(
+    sc: str, agents: list[str], sc_runs: list[RunResult], metric: str, poi_rows: list[dict[str, Any]]
+) -> list[str]:
+    """P(row > column) on ``metric`` with its CI, every pair of agents (rows appended to ``poi_rows``)."""
+    md = ["", f"Probability of improvement on {METRICS[metric][0]}, P(row > column):", ""]
+    md += ["| | " + " | ".join(agents) + " |", "|" + "---|" * (len(agents) + 1)]
+    for a in agents:
+        cells = [a]
+        xa = [r.metrics.get(metric, math.nan) for r in sc_runs if r.agent == a]
+        for b in agents:
+            xb = [r.metrics.get(metric, math.nan) for r in sc_runs if r.agent == b]
+            if a == b or not xa or not xb:
+                cells.append("")
+                continue
+            p, lo, hi = poi_ci([xa], [xb])
+            poi_rows.append(
+                {"scenario": sc, "metric": metric, "x": a, "y": b, "p": p, "ci_low": lo, "ci_high": hi}
+            )
+            cells.append(_cell(p, lo, hi, "{:.2f}"))
+        md.append("| " + " | ".join(cells) + " |")
+    return md
+
+
+def _paired_table(
+    sc: str, agents: list[str], sc_runs: list[RunResult], metric: str, paired_rows: list[dict[str, Any]]
+) -> list[str]:
+    """Row - column on ``metric`` paired by seed, every pair of agents (rows to ``paired_rows``)."""
+    md = [
+        "",
+        f"Paired by seed (same deployment, same evaluation episodes): mean difference in "
+        f"{METRICS[metric][0]}, row - column, [95% bootstrap CI], seeds where row > column:",
+        "",
+    ]
+    md += ["| | " + " | ".join(agents) + " |", "|" + "---|" * (len(agents) + 1)]
+    for a in agents:
+        cells = [a]
+        by_seed_a = {r.seed: r.metrics.get(metric, math.nan) for r in sc_runs if r.agent == a}
+        for b in agents:
+            by_seed_b = {r.seed: r.metrics.get(metric, math.nan) for r in sc_runs if r.agent == b}
+            common = sorted(set(by_seed_a) & set(by_seed_b))
+            if a == b or not common:
+                cells.append("")
+                continue
+            pd = paired_difference([by_seed_a[k] for k in common], [by_seed_b[k] for k in common])
+            paired_rows.append({"scenario": sc, "metric": metric, "x": a, "y": b, **pd})
+            cells.append(_cell(pd["mean"], pd["low"], pd["high"], "{:+.3f}") + f" ({pd['wins']}/{pd['n']})")
+        md.append("| " + " | ".join(cells) + " |")
+    return md
+
+
+def _scenario_plots(sc: str, agents: list[str], sc_runs: list[RunResult], out: Path) -> list[str]:
+    """One scenario's learning curves (and evaluation curves where there are some); their links."""
+    from uavrl.experiments.plots import plot_curves, plot_eval_curves  # matplotlib only when plotting
+
+    plot_curves(list(sc_runs), agents, out / f"curves_{sc}.png", sc)
+    md = [f"![learning curves]({f'curves_{sc}.png'})", ""]
+    if any(r.eval_curve for r in sc_runs):
+        plot_eval_curves(sc_runs, agents, out / f"eval_curves_{sc}.png", sc, BASELINE)
+        md += [f"![evaluation coverage against steps and wall-clock](eval_curves_{sc}.png)", ""]
+    return md
 
 
 def _cell(point: float, lo: float, hi: float, fmt: str) -> str:
