@@ -24,13 +24,12 @@ checkpoint adds the optimizer's state, the RNG states and the replay buffer as a
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
-from uavrl.agents.base import Agent, EpisodeRecord, OnEpisode
+from uavrl.agents.base import Agent
 
 from uavrl.config import Choice, ListOf, Number
 from uavrl.errors import ConfigError, FileError, short_repr
@@ -121,15 +120,7 @@ class SB3Agent(Agent):
         except (TypeError, ValueError, AssertionError) as exc:
             why = short_repr(str(exc), 100)
             raise ConfigError(f"agents.{self.name}", kwargs, f"valid {self.name} arguments ({why})") from None
-        self.episode = 0
-        self.env_steps = 0
-        self._elapsed = 0.0
-        self._log_dir: Path | None = None
         self._tb_format: Any = None
-        self._total_episodes: int | None = None
-
-    def plan(self, total_episodes: int) -> None:
-        self._total_episodes = int(total_episodes)
 
     @property
     def algorithm(self) -> type:
@@ -148,54 +139,41 @@ class SB3Agent(Agent):
                 self.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
                 self._is_closed = False
 
-        self._log_dir = Path(path)
-        folder = str(self._log_dir / "sb3")
+        super().set_log_dir(path)
+        folder = str(Path(path) / "sb3")
         steps = int(self.model.num_timesteps)
         self._tb_format = _Purging(folder, steps + 1)
         self.model.set_logger(Logger(folder, [self._tb_format]))
 
-    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
+    def train(self) -> None:
+        """SB3 owns the loop: its callback ends each of the template's episodes
+        (:meth:`Agent.end_episode`) and stops SB3 at the end of the requested one."""
         from stable_baselines3.common.callbacks import BaseCallback
 
         agent = self
-        t0 = time.perf_counter() - self._elapsed
 
         class _Episodes(BaseCallback):
             def _on_step(self) -> bool:
                 info = self.locals["infos"][0]
                 if "uavrl_episode" not in info:
                     return True
-                stats = info["uavrl_episode"]
-                agent.episode += 1
-                agent.env_steps += stats.steps
-                agent._elapsed = time.perf_counter() - t0
-                record = EpisodeRecord(
-                    episode=agent.episode,
-                    env_steps=agent.env_steps,
-                    steps=stats.steps,
-                    system_reward=stats.system_return,
-                    uav_rewards=stats.uav_returns,
-                    success=stats.success,
-                    coverage_final=stats.coverage,
-                    coverage_best=stats.best_coverage,
-                    tbs_rate_loss=float(info["uavrl_tbs_rate_loss"]["mean_loss_fraction"]),
-                    epsilon=float(getattr(self.model, "exploration_rate", float("nan"))),
-                    wall_time_s=agent._elapsed,
-                )
-                keep = on_episode(record) if on_episode is not None else None
-                return keep is not False and agent.episode < episodes
+                loss = float(info["uavrl_tbs_rate_loss"]["mean_loss_fraction"])
+                epsilon = float(getattr(self.model, "exploration_rate", float("nan")))
+                return agent.end_episode(info["uavrl_episode"], loss, epsilon)
 
-        if self.episode >= episodes:
-            return
         battery = self.simulator.config.uav.battery_steps
         # SB3's schedules run over total_timesteps: give it the whole budget's upper bound
-        budget = max(self._total_episodes or episodes, episodes) * battery * self.simulator.n_uavs
+        budget = max(self.total_episodes or self._target, self._target) * battery * self.simulator.n_uavs
         self.model.learn(
             total_timesteps=max(budget - self.model.num_timesteps, 1),
             callback=_Episodes(),
             reset_num_timesteps=self.model.num_timesteps == 0,
             progress_bar=False,
+            **self._learn_kwargs(),
         )
+
+    def _learn_kwargs(self) -> dict[str, Any]:
+        return {}
 
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
         action, _ = self.model.predict(observation, deterministic=True)
@@ -249,9 +227,7 @@ class SB3Agent(Agent):
             arrays["buffer_full"] = np.array(bool(buffer.full))
         atomic_write_with(path / "arrays.npz", lambda fh: np.savez(fh, **arrays))
         state = {
-            "episode": self.episode,
-            "env_steps": self.env_steps,
-            "elapsed": self._elapsed,
+            **self.counters(),
             "num_timesteps": int(m.num_timesteps),
             "n_updates": int(getattr(m, "_n_updates", 0)),
             "n_calls": int(getattr(m, "_n_calls", 0)),
@@ -308,8 +284,7 @@ class SB3Agent(Agent):
                 if not 0 <= pos <= buffer.buffer_size:
                     raise ValueError("buffer_pos out of range")
                 buffer.pos, buffer.full = pos, bool(arrays["buffer_full"])
-            self.episode, self.env_steps = int(counters["episode"]), int(counters["env_steps"])
-            self._elapsed = float(counters["elapsed"])
+            self.restore_counters(counters)
             m.num_timesteps = int(counters["num_timesteps"])
             m._n_updates = int(counters["n_updates"])
             if hasattr(m, "_n_calls"):
@@ -325,8 +300,8 @@ class SB3Agent(Agent):
                 f"inconsistent ({short_repr(str(exc), 80)})",
                 "a checkpoint written by this agent for this run",
             ) from None
-        if self._log_dir is not None:
-            self.set_log_dir(self._log_dir)
+        if self.log_dir is not None:
+            self.set_log_dir(self.log_dir)
 
 
 _BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -377,6 +352,13 @@ class DQNAgent(SB3Agent):
     param_checks = DQN_CHECKS
 
     algorithm_name = "DQN"
+
+    def _learn_kwargs(self) -> dict[str, Any]:
+        # SB3's off-policy loop writes its rollout tags every log_interval finished sub-env
+        # episodes, counted inside one step: the N UAVs' episodes end at the same step, so any
+        # other interval than N writes the same step 0 or several times (TensorBoard showed
+        # each logged step twice with its default 4 and 8 UAVs)
+        return {"log_interval": self.simulator.n_uavs}
 
 
 class PPOAgent(SB3Agent):

@@ -215,11 +215,6 @@ def tensorboard_steps(log_dir: Path) -> tuple[dict[str, list[int]], int]:
     return shown, duplicates
 
 
-@pytest.mark.xfail(
-    reason="known bug: after a resume SB3's own tb/sb3 events show each rollout step twice "
-    "(the template's and the reliability changes met at the last landing; not yet found)",
-    strict=False,
-)
 def test_tensorboard_axes_continue_without_duplicates_after_a_kill_sb3s_own_included(tmp_path):
     run = tmp_path / "dqn"
     args = ["train", "--agent", "dqn", "--out", str(run), "--episodes", "6", "--checkpoint-every", "2"]
