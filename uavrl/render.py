@@ -23,23 +23,35 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle
+from numpy.typing import NDArray
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
-
-from uavrl.deployment import Deployment  # noqa: E402
+from uavrl.deployment import Deployment
 
 CLUSTER_CMAP = "tab10"
 _PALETTE = [i for i in range(10) if i != 7]  # tab10 without its grey (grey means "crashed")
 UNCOVERABLE_LS = (0, (5, 3))
 
 
+def _new_figure(size_in: tuple[float, float], dpi: float) -> Figure:
+    """A figure drawn by Agg, outside pyplot: no global backend switch, no figure registry."""
+    fig = Figure(figsize=size_in, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _figure_and_axes(size_in: tuple[float, float], dpi: float) -> tuple[Figure, Axes]:
+    fig = _new_figure(size_in, dpi)
+    return fig, fig.subplots()
+
+
 def _colour(k: int) -> Any:
-    return plt.get_cmap(CLUSTER_CMAP)(_PALETTE[int(k) % len(_PALETTE)])
+    return matplotlib.colormaps[CLUSTER_CMAP](_PALETTE[int(k) % len(_PALETTE)])
 
 
 def map_extent_m(deployment: Deployment, margin_m: float = 150.0) -> tuple[float, float, float, float]:
@@ -61,7 +73,7 @@ def map_extent_m(deployment: Deployment, margin_m: float = 150.0) -> tuple[float
 
 
 def draw_map(
-    ax: plt.Axes,
+    ax: Axes,
     deployment: Deployment,
     uav_positions_m: NDArray[np.float64] | None = None,
     trajectories_m: NDArray[np.float64] | None = None,
@@ -237,28 +249,25 @@ def draw_map(
 
 def render_rgb(sim: Any, size_px: int = 640) -> NDArray[np.uint8]:
     """An (H, W, 3) uint8 image of the simulator's current state and trajectories."""
-    fig, ax = plt.subplots(figsize=(size_px / 100, size_px / 100), dpi=100)
-    try:
-        traj = sim.grid.position_m(np.asarray(sim.trajectory)) if sim.trajectory else None
-        state = sim.network_state()
-        draw_map(
-            ax,
-            sim.deployment,
-            sim.positions_m(),
-            traj,
-            state.served,
-            title=f"step {sim.stats.steps}, coverage {sim.stats.coverage:.0%}",
-            sweep=False,
-            legend=False,
-        )
-        fig.tight_layout()
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-    finally:
-        plt.close(fig)
+    fig, ax = _figure_and_axes((size_px / 100, size_px / 100), 100)
+    traj = sim.grid.position_m(np.asarray(sim.trajectory)) if sim.trajectory else None
+    state = sim.network_state()
+    draw_map(
+        ax,
+        sim.deployment,
+        sim.positions_m(),
+        traj,
+        state.served,
+        title=f"step {sim.stats.steps}, coverage {sim.stats.coverage:.0%}",
+        sweep=False,
+        legend=False,
+    )
+    fig.tight_layout()
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
-def _save_png(fig: plt.Figure, path: str | Path) -> None:
+def _save_png(fig: Figure, path: str | Path) -> None:
     from uavrl.io import atomic_path
 
     with atomic_path(path) as tmp:
@@ -267,12 +276,9 @@ def _save_png(fig: plt.Figure, path: str | Path) -> None:
 
 def save_map(deployment: Deployment, path: str | Path, title: str | None = None) -> None:
     """Write the cluster map (the paper's Fig. 7) to a PNG, atomically."""
-    fig, ax = plt.subplots(figsize=(10.5, 7), dpi=110)
-    try:
-        draw_map(ax, deployment, title=title)
-        _save_png(fig, path)
-    finally:
-        plt.close(fig)
+    fig, ax = _figure_and_axes((10.5, 7), 110)
+    draw_map(ax, deployment, title=title)
+    _save_png(fig, path)
 
 
 # ----------------------------------------------------------------------------- episodes
@@ -320,22 +326,19 @@ def record_episode(agent: Any, simulator: Any, seed: int | None = None) -> Episo
 
 def save_episode_png(deployment: Deployment, trace: EpisodeTrace, path: str | Path, title: str = "") -> None:
     """The whole episode on one map: trajectories, the final positions and who is served at the end."""
-    fig, ax = plt.subplots(figsize=(10.5, 7), dpi=110)
-    try:
-        head = f"{title}: " if title else ""
-        draw_map(
-            ax,
-            deployment,
-            trace.positions_m[-1],
-            trace.positions_m,
-            trace.served[-1],
-            title=f"{head}{trace.steps} steps, final coverage {trace.coverage[-1]:.0%} "
-            f"(start {trace.coverage[0]:.0%}, best {trace.coverage.max():.0%})",
-            sweep=False,
-        )
-        _save_png(fig, path)
-    finally:
-        plt.close(fig)
+    fig, ax = _figure_and_axes((10.5, 7), 110)
+    head = f"{title}: " if title else ""
+    draw_map(
+        ax,
+        deployment,
+        trace.positions_m[-1],
+        trace.positions_m,
+        trace.served[-1],
+        title=f"{head}{trace.steps} steps, final coverage {trace.coverage[-1]:.0%} "
+        f"(start {trace.coverage[0]:.0%}, best {trace.coverage.max():.0%})",
+        sweep=False,
+    )
+    _save_png(fig, path)
 
 
 def save_episode_animation(
@@ -366,60 +369,54 @@ def save_episode_animation(
     colours = np.array([_colour(g) for g in deployment.target_group]).reshape(-1, 4)
     size, dpi = (10.5, 6.5), 80
     # the static map is drawn once, to an image; each frame draws only what moves on top of it
-    fig, ax = plt.subplots(figsize=size, dpi=dpi)
-    try:
-        fig.subplots_adjust(left=0.07, right=0.62, bottom=0.08, top=0.93)
-        draw_map(  # empty UAV positions and paths: their legend entries, nothing drawn
-            ax,
-            deployment,
-            np.zeros((0, 3)),
-            np.zeros((2, 0, 3)),
-            served=np.zeros(sc.n_users, dtype=bool),
-            sweep=False,
+    fig, ax = _figure_and_axes(size, dpi)
+    fig.subplots_adjust(left=0.07, right=0.62, bottom=0.08, top=0.93)
+    draw_map(  # empty UAV positions and paths: their legend entries, nothing drawn
+        ax,
+        deployment,
+        np.zeros((0, 3)),
+        np.zeros((2, 0, 3)),
+        served=np.zeros(sc.n_users, dtype=bool),
+        sweep=False,
+    )
+    fig.canvas.draw()
+    background = np.asarray(fig.canvas.buffer_rgba()).copy()
+    box, xlim, ylim = ax.get_position(), ax.get_xlim(), ax.get_ylim()
+    fig = _new_figure(size, dpi)
+    fig.figimage(background, origin="upper", zorder=-10)  # pixel for pixel, no resampling
+    ax = fig.add_axes((box.x0, box.y0, box.width, box.height))
+    ax.set_xlim(xlim)
+    ax.set_ylim(ylim)
+    ax.axis("off")
+    ax.patch.set_alpha(0.0)
+    ax.set_zorder(5)
+    ues = ax.scatter(*sc.users_xy_m[targets].T, s=12, facecolors=colours, edgecolors=colours, lw=0.8)
+    n = trace.positions_m.shape[1]
+    lines = [ax.plot([], [], lw=1.2, c=_colour(u))[0] for u in range(n)]
+    stars = ax.scatter(*trace.positions_m[0, :, :2].T, s=140, c="blue", edgecolors="white", marker="*")
+    head = f"{title}: " if title else ""
+    caption = fig.text(0.07, 0.95, "", fontsize=9)
+
+    def update(t: int) -> list[Any]:
+        ok = trace.served[t][targets]
+        face = colours.copy()
+        face[~ok] = (1.0, 1.0, 1.0, 0.0)
+        ues.set_facecolors(face)
+        stars.set_offsets(trace.positions_m[t, :, :2])
+        for u, line in enumerate(lines):
+            line.set_data(trace.positions_m[: t + 1, u, 0], trace.positions_m[: t + 1, u, 1])
+        caption.set_text(
+            f"{head}step {t}/{trace.steps}, coverage {trace.coverage[t]:.0%} "
+            "(filled: served, hollow: unserved)"
         )
-        fig.canvas.draw()
-        background = np.asarray(fig.canvas.buffer_rgba()).copy()
-        box, xlim, ylim = ax.get_position(), ax.get_xlim(), ax.get_ylim()
-    finally:
-        plt.close(fig)
-    fig = plt.figure(figsize=size, dpi=dpi)
-    try:
-        fig.figimage(background, origin="upper", zorder=-10)  # pixel for pixel, no resampling
-        ax = fig.add_axes((box.x0, box.y0, box.width, box.height))
-        ax.set_xlim(xlim)
-        ax.set_ylim(ylim)
-        ax.axis("off")
-        ax.patch.set_alpha(0.0)
-        ax.set_zorder(5)
-        ues = ax.scatter(*sc.users_xy_m[targets].T, s=12, facecolors=colours, edgecolors=colours, lw=0.8)
-        n = trace.positions_m.shape[1]
-        lines = [ax.plot([], [], lw=1.2, c=_colour(u))[0] for u in range(n)]
-        stars = ax.scatter(*trace.positions_m[0, :, :2].T, s=140, c="blue", edgecolors="white", marker="*")
-        head = f"{title}: " if title else ""
-        caption = fig.text(0.07, 0.95, "", fontsize=9)
+        return [ues, stars, caption, *lines]
 
-        def update(t: int) -> list[Any]:
-            ok = trace.served[t][targets]
-            face = colours.copy()
-            face[~ok] = (1.0, 1.0, 1.0, 0.0)
-            ues.set_facecolors(face)
-            stars.set_offsets(trace.positions_m[t, :, :2])
-            for u, line in enumerate(lines):
-                line.set_data(trace.positions_m[: t + 1, u, 0], trace.positions_m[: t + 1, u, 1])
-            caption.set_text(
-                f"{head}step {t}/{trace.steps}, coverage {trace.coverage[t]:.0%} "
-                "(filled: served, hollow: unserved)"
-            )
-            return [ues, stars, caption, *lines]
-
-        writer = PillowWriter(fps=fps)
-        with atomic_path(path) as tmp:
-            gif = str(tmp) + ".gif"  # the writer picks the format from the suffix
-            with writer.saving(fig, gif, dpi):
-                for t in frames:
-                    update(t)
-                    writer.grab_frame()
-            os.replace(gif, tmp)
-    finally:
-        plt.close(fig)
+    writer = PillowWriter(fps=fps)
+    with atomic_path(path) as tmp:
+        gif = str(tmp) + ".gif"  # the writer picks the format from the suffix
+        with writer.saving(fig, gif, dpi):
+            for t in frames:
+                update(t)
+                writer.grab_frame()
+        os.replace(gif, tmp)
     return len(frames)
