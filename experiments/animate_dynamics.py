@@ -18,6 +18,7 @@ from uavrl.experiments.dynamics_compare import PlacementAgent, task_config
 
 from uavrl.animate import record_frames, write_gif, write_strip
 from uavrl.dynamic_tasks import DYNAMIC_TASKS
+from uavrl.grid import HOVER
 from uavrl.simulator import Simulator
 
 
@@ -42,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
 
         def policy(s: Simulator) -> np.ndarray:
-            return np.full(s.n_uavs, 6, dtype=np.int64)
+            return np.full(s.n_uavs, HOVER, dtype=np.int64)
 
     frames = record_frames(sim, policy, seed=args.seed, every=args.every)
     stem = args.out / f"{args.task}-{args.policy}"

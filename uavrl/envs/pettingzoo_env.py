@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from uavrl.envs.common import build_simulator, check_render_mode
+from uavrl.grid import HOVER
 from uavrl.observation import FEATURES, check_mode, global_state, observation_bounds, observe, state_size
 from uavrl.simulator import N_ACTIONS, Simulator
 
@@ -81,7 +82,7 @@ class UAVBSParallelEnv(ParallelEnv):
         return self._observations(), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, int]) -> tuple[dict, dict, dict, dict, dict]:
-        joint = np.full(self.sim.n_uavs, 6, dtype=np.int64)  # an agent without an action hovers
+        joint = np.full(self.sim.n_uavs, HOVER, dtype=np.int64)  # an agent without an action hovers
         for n, a in enumerate(self.possible_agents):
             if a in actions:
                 joint[n] = int(actions[a])

@@ -22,6 +22,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from uavrl.batched import BatchedSimulator
+from uavrl.grid import HOVER
 from uavrl.observation import FEATURES, check_mode, observation_bounds
 from uavrl.simulator import N_ACTIONS
 
@@ -41,7 +42,7 @@ class BatchedUAVVecEnv(VecEnv):
         self.env_of, self.uav_of = np.nonzero(batch.mask)
         self.render_mode = None
         super().__init__(len(self.env_of), obs_space, gym.spaces.Discrete(N_ACTIONS))
-        self._joint = np.full((batch.n_envs, batch.n_uavs), 6, dtype=np.int64)  # padding hovers
+        self._joint = np.full((batch.n_envs, batch.n_uavs), HOVER, dtype=np.int64)  # padding hovers
         self._first = np.flatnonzero(self.uav_of == 0)  # sub-env of each deployment's first UAV
 
     def _flat(self, per_uav: np.ndarray) -> np.ndarray:

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
+from uavrl.grid import HOVER
 from uavrl.observation import FEATURES, check_mode, observation_bounds, observe
 from uavrl.simulator import N_ACTIONS, Simulator
 
@@ -38,7 +39,7 @@ class UAVVecEnv(VecEnv):
         )
         self.render_mode = None
         super().__init__(simulator.n_uavs, obs_space, gym.spaces.Discrete(N_ACTIONS))
-        self._actions = np.full(simulator.n_uavs, 6, dtype=np.int64)
+        self._actions = np.full(simulator.n_uavs, HOVER, dtype=np.int64)
         self._started = False
 
     def reset(self) -> np.ndarray:
