@@ -16,6 +16,7 @@ The table is printed and written, with the machine's description, to ``docs/benc
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -256,11 +257,9 @@ def kmeans_deployment(n_users: int, n_uavs: int) -> Deployment:
     xy = dep.targets_xy_m
     labels = KMeans(n_clusters=n_uavs, n_init=1, random_state=0).fit_predict(xy).astype(np.int64)
     circles = np.array([minimal_enclosing_circle(xy[labels == c]) for c in range(n_uavs)])
-    return Deployment(
-        scenario=dep.scenario,
-        sweep=dep.sweep,
+    return dataclasses.replace(
+        dep,
         association="cluster",
-        target_users=dep.target_users,
         target_owner=labels,
         target_group=labels,
         area_xy_m=circles[:, :2],
@@ -269,7 +268,6 @@ def kmeans_deployment(n_users: int, n_uavs: int) -> Deployment:
         uav_region=np.zeros(n_uavs, dtype=np.int64),
         circles=circles,
         oversized=np.empty(0, dtype=np.int64),
-        reach_m=dep.reach_m,
     )
 
 
@@ -325,28 +323,50 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
     """
     if out is None:
         out = Path("runs/bench-quick.md") if quick else Path("docs/benchmarks.md")
-    repeats = 3 if quick else 7
     sim = Simulator(preset("paper"), 0, record_trajectory=False)
+    m = measure(sim, quick)
+    lines = (
+        header_lines(sim, quick)
+        + step_lines(m["network"], m["step"], m["breakdown"])
+        + tabular_lines(m["tabular"], sim)
+        + sb3_lines(m["sb3"])
+        + growth_lines(m["scaling"], m["users"], m["uavs"])
+        + m["dynamics"]
+    )
+    text = "\n".join(lines)
+    print(text)
+    if out is not None:
+        atomic_write_text(out, text + "\n")
+        print(f"written to {out}")
+    return text
+
+
+def measure(sim: Simulator, quick: bool) -> dict[str, Any]:
+    """Every measurement of the report, in its order (``sim``: the paper preset's fast simulator)."""
+    repeats = 3 if quick else 7
     ref = Simulator(deployment=sim.deployment, backend="reference", record_trajectory=False)
+    out: dict[str, Any] = {}
     print("network evaluation ...", flush=True)
-    net = bench_network(sim, repeats)
+    out["network"] = bench_network(sim, repeats)
     print("simulator step ...", flush=True)
-    stp = bench_step(sim, ref, 20_000 if quick else 100_000)
-    brk = bench_breakdown(sim, 20_000 if quick else 100_000)
+    out["step"] = bench_step(sim, ref, 20_000 if quick else 100_000)
+    out["breakdown"] = bench_breakdown(sim, 20_000 if quick else 100_000)
     print("tabular training ...", flush=True)
-    tab = bench_tabular(500 if quick else 10_000)
+    out["tabular"] = bench_tabular(500 if quick else 10_000)
     print("SB3 env share ...", flush=True)
     sb3_sim = Simulator(preset("paper"), 0, record_trajectory=False)
-    sb3 = bench_sb3(sb3_sim, 3 if quick else 20)
+    out["sb3"] = bench_sb3(sb3_sim, 3 if quick else 20)
     print("scaling ...", flush=True)
-    users = [400, 4000] if quick else [400, 4000, 40000]
-    uavs = [8, 32] if quick else [8, 32, 128]
-    scale = bench_scaling(users, uavs, 2000 if quick else 5000)
+    out["users"] = [400, 4000] if quick else [400, 4000, 40000]
+    out["uavs"] = [8, 32] if quick else [8, 32, 128]
+    out["scaling"] = bench_scaling(out["users"], out["uavs"], 2000 if quick else 5000)
     print("world dynamics ...", flush=True)
-    dynamics = dynamics_section(quick)
+    out["dynamics"] = dynamics_section(quick)
+    return out
 
-    one = tab["one"]
-    lines = [
+
+def header_lines(sim: Simulator, quick: bool) -> list[str]:
+    return [
         "# Benchmarks",
         "",
         f"Written by `uavrl bench{' --quick' if quick else ''}` on {time.strftime('%Y-%m-%d')}. "
@@ -355,6 +375,11 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         f"Scenario: the `paper` preset, UE seed 0: {sim.scenario.n_users} UEs, {sim.n_targets} of them "
         f"unserved, {sim.n_uavs} UAVs, 2 working TBSs.",
         "",
+    ]
+
+
+def step_lines(net: dict[str, float], stp: dict[str, float], brk: dict[str, float]) -> list[str]:
+    return [
         "## Network evaluation and simulator step (paper scale)",
         "",
         "| measurement | reference | fast | speed-up |",
@@ -379,6 +404,12 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         f"per step ({brk['rows_direct_us'] / brk['rows_us']:.1f}x the gathers); the fast path still "
         "does that when the UEs are not on grid nodes.",
         "",
+    ]
+
+
+def tabular_lines(tab: dict[str, Any], sim: Simulator) -> list[str]:
+    one = tab["one"]
+    return [
         "## The paper's full tabular training",
         "",
         f"- one seed, {tab['one']['env_steps']:,} joint steps: **{one['seconds']:.1f} s** "
@@ -389,6 +420,11 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         f"bounding box x {sim.grid.n_levels} altitude levels x 7 actions); peak resident memory of the "
         f"whole run {one['peak_rss_bytes'] / 2**20:.0f} MiB",
         "",
+    ]
+
+
+def sb3_lines(sb3: dict[str, dict[str, float]]) -> list[str]:
+    lines = [
         "## SB3: the environment's share of `learn()`",
         "",
         "| agent | transitions | learn() s | env s | env share |",
@@ -398,7 +434,11 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         lines.append(
             f"| {name} | {r['transitions']:,} | {r['learn_s']:.1f} | {r['env_s']:.2f} | {r['share']:.1%} |"
         )
-    lines += [
+    return lines
+
+
+def growth_lines(scale: list[dict[str, Any]], users: list[int], uavs: list[int]) -> list[str]:
+    lines = [
         "",
         "## Growth",
         "",
@@ -438,13 +478,7 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         "independent of N and M) plus two UAVs x targets rows.",
         "",
     ]
-    lines += dynamics
-    text = "\n".join(lines)
-    print(text)
-    if out is not None:
-        atomic_write_text(out, text + "\n")
-        print(f"written to {out}")
-    return text
+    return lines
 
 
 if __name__ == "__main__":
