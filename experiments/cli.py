@@ -590,6 +590,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
         resume=args.resume,
         sensitivity=not args.no_sensitivity,
         agent_episodes=dict(args.agent_episodes),
+        sensitivity_tasks=args.sensitivity_tasks,
     )
     return 0
 
@@ -865,6 +866,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--docs", type=Path, default=Path("docs"), help="where leaderboard.md goes")
     p.add_argument("--resume", action="store_true", help="reuse finished runs and cached plans")
     p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity table")
+    p.add_argument(
+        "--sensitivity-tasks",
+        type=lambda t: [x for x in t.split(",") if x],
+        help="comma-separated tasks of the sensitivity table (default: every task run)",
+    )
     p.add_argument(
         "--agent-episodes",
         action="append",

@@ -166,3 +166,18 @@ def test_a_finished_per_episode_run_is_read_back_only_when_it_is_the_same_run(tm
     for broken in ("{", json.dumps({**meta, "results": {"1000": {"coverage": ["x"], "steps": []}}})):
         (run_dir / "run.json").write_text(broken)
         assert leaderboard.finished_per_episode_run(run_dir, task, "mec_hover", 0, [1000], 1) is None
+
+
+def test_an_unknown_sensitivity_task_is_refused_before_anything_runs(tmp_path):
+    from uavrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="nosuch"):
+        leaderboard.run_leaderboard(
+            tasks=["paper-1level"],
+            agents=["mec_hover"],
+            out=tmp_path / "runs",
+            docs=tmp_path / "docs",
+            layouts=1,
+            sensitivity_tasks=["nosuch"],
+        )
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "docs").exists()
