@@ -170,7 +170,7 @@ def test_row_free_evaluation_equals_rows_and_reference(n_users, method, on_grid,
     for _ in range(8):
         pos = np.ascontiguousarray(fast.sample_start(rng), dtype=np.int64)
         served, assoc, rewards = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
-        r_sys = fastnet.evaluate_at(st_.model, pos, np.full((n, t), np.nan), served, assoc, rewards)
+        r_sys = fastnet.evaluate_at(st_.model, pos, served, assoc, rewards)
         power, dist2 = np.zeros((n, t)), np.zeros((n, t))
         fastnet.refresh_rows(st_.model, pos, power, dist2)
         s2, a2, r2 = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)

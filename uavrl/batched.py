@@ -89,9 +89,9 @@ def step_one(
 ):
     """One joint step of deployment b with its auto-reset (the arguments are :func:`step_batch`'s)."""
     model = models[model_of[b]]
-    pos, power, counts, fl = states[b]
+    pos, counts, fl = states[b]
     n = pos.shape[0]
-    r_sys = fastnet.episode_step_at(model, pos, power, actions[b, :n], counts, fl)
+    r_sys = fastnet.episode_step_at(model, pos, actions[b, :n], counts, fl)
     acc = fl[2 * n :]
     for k in range(n):
         rewards[b, k] = fl[k]
@@ -114,7 +114,7 @@ def step_one(
                 final_positions[b, k, j] = pos[k, j]
                 pos[k, j] = starts[b, k, j]
         episode.begin(acc, fl[n : 2 * n], battery_steps[b], 1.0)
-        fastnet.episode_place_at(model, pos, power, counts, fl)
+        fastnet.episode_place_at(model, pos, counts, fl)
     for k in range(n):
         for j in range(3):
             obs[b, k, j] = pos[k, j] * scale[b, j]
@@ -166,9 +166,9 @@ def step_batch(
     Returns False, changing nothing, if an action is out of range.
 
     ``models`` (typed list) and ``model_of`` (B,): deployment b's model is ``models[model_of[b]]``.
-    ``states`` (typed list, one tuple (positions, power, ints, floats) per b): the fast backend's
-    state of each deployment (see :class:`uavrl.fastnet.FastState`; its power rows are
-    scratch here, see :func:`uavrl.fastnet.episode_step_at`). ``actions`` (B, N_max) int64;
+    ``states`` (typed list, one tuple (positions, ints, floats) per b): the fast backend's state
+    of each deployment (see :class:`uavrl.fastnet.FastState`; its power rows are not kept, see
+    :func:`uavrl.fastnet.episode_step_at`). ``actions`` (B, N_max) int64;
     ``starts`` (B, N_max, 3) the next episode's start of each b; ``battery_steps`` (B,) full
     batteries (one unit a step); ``auto_reset``: restart ended episodes.
     ``scale`` (B, 3): node -> position observation. Written: ``rewards`` (B, N_max) r_n of the
@@ -333,8 +333,8 @@ class BatchedSimulator:
         self._models = List(models)
         self._model_of = model_of
         states = [sim.backend.state for sim in simulators]
-        # one typed list (each argument costs time at every call): positions, power, ints, floats
-        self._states = List([(s.positions, s.power, s.ints, s.floats) for s in states])
+        # one typed list (each argument costs time at every call): positions, ints, floats
+        self._states = List([(s.positions, s.ints, s.floats) for s in states])
         n = self.n_uavs
         self._starts = np.zeros((b_count, n, 3), dtype=np.int64)
         self._battery = np.array([s.battery_capacity for s in simulators], dtype=np.float64)

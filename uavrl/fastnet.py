@@ -374,7 +374,7 @@ def targets_sinr(model, power, dist2, out_owner, out_sinr):
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate_at(model, pos, scratch, served, associated, rewards):
+def evaluate_at(model, pos, served, associated, rewards):
     """:func:`evaluate` straight from the UAVs' nodes ``pos`` (N, 3), without power rows; returns r_sys.
 
     The same expressions in the same order as :func:`power_row` and :func:`evaluate` on fresh
@@ -384,8 +384,8 @@ def evaluate_at(model, pos, scratch, served, associated, rewards):
     on a random walk). The gathers stay UAV by UAV (one altitude plane of the table at a time),
     which keeps them near each other in memory.
 
-    ``scratch`` (N, T) float64 is overwritten (the associated targets' powers, packed); pass the
-    state's ``power``, whose rows are then stale (:func:`refresh_rows` restores them).
+    The state's rows (``power``, ``dist2``) are neither read nor written: after it they are
+    stale (:func:`refresh_rows` restores them).
     """
     n_uav = pos.shape[0]
     n_t = model.targets_xy.shape[0]
@@ -436,37 +436,39 @@ def evaluate_at(model, pos, scratch, served, associated, rewards):
             which[m] = t
             owner[m] = o
             m += 1
-    # every UAV's power at the associated targets, as power_row writes it
+    # every UAV's power at the associated targets, as power_row writes it, UAV by UAV; each
+    # target's interference is summed in target_sinr's order (the TBSs, then k = 0, 1, ...)
+    signal = np.empty(m)
+    interference = np.empty(m)
+    for j in range(m):
+        interference[j] = model.tbs_interference_w[which[j]]
     for k in range(n_uav):
-        row = scratch[k]
         ix, iy = pos[k, 0], pos[k, 1]
-        if use_table and not silent:
-            plane = model.power_table[pos[k, 2]]
-            for j in range(m):
-                t = which[j]
-                row[j] = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
-        else:
-            for j in range(m):
-                t = which[j]
+        plane = model.power_table[pos[k, 2] if use_table else 0]
+        for j in range(m):
+            t = which[j]
+            if use_table and not silent:
+                pw = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+            else:
                 dx = xy[t, 0] - ux[k]
                 dy = xy[t, 1] - uy[k]
                 d2 = dx * dx + dy * dy + dz2s[k]
                 if silent and d2 > coverage2:
-                    row[j] = 0.0
+                    pw = 0.0
                 elif use_table:
-                    row[j] = model.power_table[pos[k, 2], abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+                    pw = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
                 else:
-                    row[j] = a2g_power_w(p.a2g, d2, dzs[k])
+                    pw = a2g_power_w(p.a2g, d2, dzs[k])
+            if owner[j] == k:
+                signal[j] = pw
+            else:
+                interference[j] += pw
     gamma = np.empty(n_uav)
     for n in range(n_uav):
         gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
-    for j in range(m):  # the SINR test, as target_sinr
+    for j in range(m):  # the rate test, as evaluate
         o = owner[j]
-        interference = model.tbs_interference_w[which[j]]
-        for k in range(n_uav):
-            if k != o:
-                interference += scratch[k, j]
-        if scratch[o, j] / (interference + noise) >= gamma[o]:
+        if signal[j] / (interference[j] + noise) >= gamma[o]:
             served[o] += 1
     r_sys = 0.0
     for n in range(n_uav):
@@ -542,27 +544,26 @@ def episode_place(model, pos, power, dist2, ints, floats):
 
 
 @numba.njit(cache=True, nogil=True)
-def episode_step_at(model, pos, power, actions, ints, floats):
+def episode_step_at(model, pos, actions, ints, floats):
     """:func:`episode_step` with :func:`evaluate_at`: the same outcome, no power rows kept.
 
     For the batched step, whose cost is the rows' table gathers; after it the state's rows are
-    stale (``power`` is its scratch; :func:`refresh_rows` brings them back for diagnostics).
-    Actions must be valid.
+    stale (:func:`refresh_rows` brings them back for diagnostics). Actions must be valid.
     """
     moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
     apply_moves(model, pos, actions, moved)
-    r_sys = evaluate_at(model, pos, power, served, associated, rewards)
+    r_sys = evaluate_at(model, pos, served, associated, rewards)
     episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, True)
     return r_sys
 
 
 @numba.njit(cache=True, nogil=True)
-def episode_place_at(model, pos, power, ints, floats):
+def episode_place_at(model, pos, ints, floats):
     """:func:`episode_place` with :func:`evaluate_at` (the rows are not refreshed); returns r_sys."""
     moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
     for n in range(pos.shape[0]):
         moved[n] = 1
-    r_sys = evaluate_at(model, pos, power, served, associated, rewards)
+    r_sys = evaluate_at(model, pos, served, associated, rewards)
     episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, False)
     return r_sys
 
