@@ -216,9 +216,10 @@ def bench_sb3_ppo(n_envs: int, timesteps: int) -> dict[str, float]:
     ):
         n_steps = max(timesteps // venv.num_envs, 16)
         model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=1, seed=0, device="cpu")
-        t0 = time.perf_counter()
-        model.learn(total_timesteps=n_steps * venv.num_envs)
-        out[name] = model.num_timesteps / (time.perf_counter() - t0)
+        model.learn(total_timesteps=n_steps * venv.num_envs)  # warm-up, as MAPPO's first rollout
+        before, t0 = model.num_timesteps, time.perf_counter()
+        model.learn(total_timesteps=n_steps * venv.num_envs, reset_num_timesteps=False)
+        out[name] = (model.num_timesteps - before) / (time.perf_counter() - t0)
     return out
 
 
