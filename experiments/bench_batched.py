@@ -23,8 +23,10 @@ from typing import Any
 
 import numba
 import numpy as np
+from numba.typed import List
 from uavrl.experiments.bench import fit_exponent, kmeans_deployment, machine
 
+from uavrl import fastnet
 from uavrl.batched import BatchedSimulator
 from uavrl.config import preset
 from uavrl.deployment import plan_deployment
@@ -62,6 +64,51 @@ def _sim_loop(sim: Simulator, actions: np.ndarray):
 
 
 # ----------------------------------------------------------------------------- 1
+@numba.njit(cache=True)
+def _batch_on_rows(model, positions, power, dist2, actions, ints, floats):
+    """B deployments stepped on their power rows (``episode_step``), one after the other."""
+    for b in range(actions.shape[0]):
+        fastnet.episode_step(model, positions[b], power[b], dist2[b], actions[b], ints[b], floats[b])
+
+
+@numba.njit(cache=True)
+def _batch_row_free(model, positions, actions, ints, floats):
+    """The same B deployments stepped with the batch's row-free evaluation (``episode_step_at``)."""
+    for b in range(actions.shape[0]):
+        fastnet.episode_step_at(model, positions[b], actions[b], ints[b], floats[b])
+
+
+def bench_row_free(n_envs: int, joint_steps: int, repeats: int = 5) -> dict[str, float]:
+    """UAV-steps/s of the batch's per-deployment kernel on rows (before) and row-free (now).
+
+    One thread, B copies of paper, the two alternated and the best of ``repeats`` kept: the
+    before/after of the batched step's evaluation in one run.
+    """
+    batch = BatchedSimulator.copies(n_envs, preset("paper"))
+    batch.reset(seed=0)
+    states = [s.backend.state for s in batch.simulators]
+    model = states[0].model
+    pos, power, dist2, ints, floats = (
+        List([getattr(s, k) for s in states]) for k in ("positions", "power", "dist2", "ints", "floats")
+    )
+    n = batch.n_uavs
+    actions = np.random.default_rng(3).integers(0, 7, (joint_steps, n_envs, n))
+    _batch_on_rows(model, pos, power, dist2, actions[0], ints, floats)
+    _batch_row_free(model, pos, actions[0], ints, floats)
+    rows, free = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for a in actions:
+            _batch_on_rows(model, pos, power, dist2, a, ints, floats)
+        rows.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for a in actions:
+            _batch_row_free(model, pos, a, ints, floats)
+        free.append(time.perf_counter() - t0)
+    units = joint_steps * n_envs * n
+    return {"rows": units / min(rows), "row_free": units / min(free)}
+
+
 def bench_paper_batch(n_envs: int, steps: int) -> dict[str, float]:
     """UAV-steps/s: one deployment per call, the batch on 1 and 2 threads, B = 1, the reference."""
     cfg = preset("paper")
@@ -248,6 +295,7 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
     n_envs = 64
     print("paper scale, batched ...", flush=True)
     paper = bench_paper_batch(n_envs, 5_000 if quick else 40_000)
+    kernel = bench_row_free(n_envs, 50 if quick else 300)
     print("40,000 UEs x 128 UAVs ...", flush=True)
     big = bench_large(4_000 if quick else 40_000, 32 if quick else 128, 100 if quick else 400, CUTOFFS_M)
     print("fixed density ...", flush=True)
@@ -284,6 +332,11 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         "",
         f"Parallel efficiency 1 -> 2 threads: {paper['efficiency']:.0%}. B = 1 against the plain numpy "
         f"reference: {paper['b1_uav_steps_per_s'] / paper['reference_uav_steps_per_s']:.0f}x.",
+        "",
+        f"The batch's per-deployment kernel, B = {n_envs}, one thread, alternated (best of 5): on power "
+        f"rows (`episode_step`, the batch before its row-free evaluation) {kernel['rows']:,.0f} UAV-steps/s; "
+        f"row-free (`episode_step_at`, gathers at associated targets only) {kernel['row_free']:,.0f} "
+        f"({kernel['row_free'] / kernel['rows']:.2f}x).",
         "",
         f"## {big['users']:,} UEs ({big['targets']:,} targets) x {big['uavs']} UAVs",
         "",
