@@ -11,7 +11,8 @@ The yardsticks, on the run's own scenario, deployment and evaluation episodes:
   config hash, planner version and layout (:func:`planner_reference`).
 
 With the paper's fixed start and a greedy policy every evaluation episode is the same episode;
-identical episodes are shown once, with how many there were (:func:`collapse_episodes`).
+episodes that print the same are shown once, with how many there were, and whether they are the same
+episode (:func:`collapse_episodes`).
 """
 
 from __future__ import annotations
@@ -121,23 +122,40 @@ def format_ci(stat: tuple[float, float, float], fmt: str = "{:.3f}") -> str:
     return f"{fmt.format(m)} [{fmt.format(lo)}, {fmt.format(hi)}]"
 
 
+def _shown(row: dict[str, Any]) -> tuple[str, ...]:
+    """The cells of an evaluation row as the table prints them."""
+    return (
+        f"{int(row['steps']):6d}",
+        f"{float(row['system_reward']):14.2f}",
+        f"{int(row['success']):8d}",
+        f"{float(row['coverage_final']):15.3f}",
+        f"{float(row['coverage_best']):14.3f}",
+        f"{float(row['tbs_rate_loss']):14.3f}",
+    )
+
+
 def evaluation_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
-    """The evaluation episodes as a table, identical episodes on one line, and the mean with its CI."""
-    lines = ["episodes      n  steps  system_reward  success  coverage_final  tbs_rate_loss"]
-    for row, eps in collapse_episodes(rows):
-        label = _ranges(eps)
-        lines.append(
-            f"{label:11s} {len(eps):3d} {int(row['steps']):6d} {float(row['system_reward']):14.2f} "
-            f"{int(row['success']):8d} {float(row['coverage_final']):15.3f} "
-            f"{float(row['tbs_rate_loss']):14.3f}"
-        )
+    """The evaluation episodes as a table (episodes that print the same on one line), and the mean
+    with its CI."""
+    lines = ["episodes      n  steps  system_reward  success  coverage_final  coverage_best  tbs_rate_loss"]
+    shown: dict[tuple[str, ...], list[int]] = {}
+    for r in rows:
+        shown.setdefault(_shown(r), []).append(int(r["eval_episode"]))
+    for cells, eps in shown.items():
+        lines.append(f"{_ranges(eps):11s} {len(eps):3d} " + " ".join(cells))
     cov = [float(r["coverage_final"]) for r in rows]
-    groups = len(collapse_episodes(rows))
-    if len(rows) > 1 and groups == 1:
+    if len(rows) > 1 and len(collapse_episodes(rows)) == 1:
         why = (
             f"all {len(rows)} evaluation episodes are the same episode (a fixed start and a greedy "
             f"policy): coverage {cov[0]:.3f}"
         )
+    elif len(rows) > 1 and len(shown) == 1:
+        why = (
+            f"all {len(rows)} evaluation episodes end with the numbers shown (they differ only below "
+            f"the precision shown): coverage {np.mean(cov):.3f}"
+        )
+    elif len(rows) > 1 and np.ptp(cov) == 0:
+        why = f"final coverage {cov[0]:.3f} in every one of the {len(rows)} evaluation episodes"
     else:
         why = f"mean final coverage over {len(rows)} evaluation episodes: {format_ci(mean_ci(cov))} (95% CI)"
     lines.append(why)

@@ -279,6 +279,23 @@ def test_evaluate_on_a_task_refuses_an_unknown_task_another_config_or_a_layout_b
         assert all(w in err for w in words), (argv, err)
 
 
+def test_evaluation_table_never_prints_two_lines_that_look_the_same():
+    from uavrl.experiments.outcome import evaluation_lines
+
+    def row(k, reward=-1008.61, loss=0.1781):
+        cells = {"eval_episode": k, "steps": 300, "system_reward": reward, "success": 0}
+        return cells | {"coverage_final": 0.59, "coverage_best": 0.6, "tbs_rate_loss": loss}
+
+    same = evaluation_lines([row(k) for k in range(3)])
+    assert len(same) == 3 and same[1].split()[:2] == ["0-2", "3"] and "the same episode" in same[-1]
+    # differing only below the printed precision: one line, and said so (not "the same episode")
+    close = evaluation_lines([row(0), row(1, loss=0.17812), row(2, loss=0.17809)])
+    assert len(close) == 3 and "differ only below the precision shown" in close[-1]
+    # the same coverage, another reward: two lines, no empty "(95% CI)"
+    two = evaluation_lines([row(0), row(1, reward=-900.0)])
+    assert len(two) == 4 and two[-1] == "final coverage 0.590 in every one of the 2 evaluation episodes"
+
+
 def test_evaluate_collapses_identical_episodes_and_renders(tmp_path, capsys):
     run = tmp_path / "mec"
     argv = ["train", "--agent", "mec_hover", "--episodes", "1", "--eval-episodes", "1", "--out", str(run)]
