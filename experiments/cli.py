@@ -389,6 +389,11 @@ def _render_episode(run: Any, prefix: Path | str, fps: int, overwrite: bool) -> 
     for path in (png, gif):
         if path.exists() and not overwrite:
             raise ConfigError("--render", str(path), "a file that does not exist yet (or pass --overwrite)")
+    if not run.simulator.world.static:  # walking users, failing TBSs: frames of the changing world
+        from uavrl.animate import render_episode
+
+        render_episode(run.agent, run.simulator, eval_seed(0), png, gif, every=10, fps=fps)
+        return png, gif
     trace = record_episode(run.agent, run.simulator, seed=eval_seed(0))
     title = f"{run.spec['agent']['label']}, seed {run.spec['seed']}"
     save_episode_png(run.simulator.deployment, trace, png, title=title)
@@ -733,7 +738,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=str,
         metavar="PREFIX",
         help="draw evaluation episode 0: PREFIX.png (trajectories) and PREFIX.gif (animation); "
-        "default PREFIX <run_dir>/render/eval0",
+        "in a world that changes (walking users, aftershocks), PREFIX.png is a strip of frames and "
+        "the animation shows the users walking and the TBSs failing; default PREFIX <run_dir>/render/eval0",
     )
     p.add_argument(
         "--fps", type=_int_at_least(1, "--fps"), default=10, help="frames per second of the GIF (default 10)"

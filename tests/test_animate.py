@@ -26,3 +26,35 @@ def test_gif_and_strip_show_every_frame(tmp_path):
         assert gif.n_frames == len(frames)
     with Image.open(tmp_path / "a.png") as png:
         assert png.size[0] > 2.5 * png.size[1]  # three panels side by side
+
+
+def test_an_agents_episode_in_a_changing_world_shows_walkers_and_failed_tbss(tmp_path):
+    from uavrl.agents import registry
+
+    from uavrl.animate import render_episode
+
+    cfg = Config().with_overrides(
+        {
+            "uav.battery_steps": 8,
+            "world.step_duration_s": 60.0,
+            "users.on_grid": False,
+            "mobility.user_model": "random_waypoint",
+            "mobility.tbs_user_model": "random_waypoint",
+            "aftershock.aftershock_mode": "schedule",
+            "aftershock.schedule_s": [180.0],
+            "aftershock.schedule_tbs": [1],
+        }
+    )
+    sim = Simulator(cfg, record_trajectory=False)
+    agent = registry.make("mec_hover", sim, {}, 0)
+    frames = render_episode(agent, sim, 3, tmp_path / "e.png", tmp_path / "e.gif", every=4)
+    assert [f.step for f in frames] == [0, 4, 8]
+    first, last = frames[0].deployment.scenario, frames[-1].deployment.scenario
+    assert first.tbs_working[1] and not last.tbs_working[1]  # the frames see the aftershock
+    served_by_tbs = first.serving_tbs() >= 0
+    moved = (first.users_xy_m != last.users_xy_m).any(axis=1)
+    assert moved[served_by_tbs].any() and moved[frames[0].deployment.target_users].any()  # both walk
+    with Image.open(tmp_path / "e.gif") as gif:
+        assert gif.n_frames == len(frames)
+    with Image.open(tmp_path / "e.png") as png:
+        assert png.size[0] > 2.5 * png.size[1]  # the frames side by side

@@ -69,9 +69,15 @@ def record_frames(
     seed: int,
     every: int = 25,
     max_steps: int | None = None,
+    on_reset: Callable[[object], None] | None = None,
 ) -> list[Frame]:
-    """One episode from ``reset(seed)`` under ``policy(sim) -> actions``; a frame every ``every`` steps."""
+    """One episode from ``reset(seed)`` under ``policy(sim) -> actions``; a frame every ``every`` steps.
+
+    ``on_reset(sim)`` runs right after the reset (an agent's ``reset_episode``).
+    """
     sim.reset(seed=seed)
+    if on_reset is not None:
+        on_reset(sim)
     step_s = step_duration_s(sim.config)
     trail = [sim.positions_m()]
     frames = [snapshot(sim, np.array(trail), 0.0)]
@@ -141,3 +147,22 @@ def write_strip(frames: Sequence[Frame], path: str | Path, panels: int = 4, size
             fig.savefig(tmp, format="png")
     finally:
         plt.close(fig)
+
+
+def render_episode(
+    agent,  # noqa: ANN001 - a uavrl.agents.base.Agent
+    sim,  # noqa: ANN001 - a Simulator
+    seed: int,
+    png: str | Path,
+    gif: str | Path,
+    every: int = 25,
+    fps: float = 4.0,
+) -> list[Frame]:
+    """One greedy episode of ``agent`` in ``sim``'s changing world: ``gif`` (every ``every``-th
+    step) and ``png`` (a strip of four of those frames). Returns the frames."""
+    frames = record_frames(
+        sim, lambda s: agent.act(agent.observe(s), s), seed, every=every, on_reset=agent.reset_episode
+    )
+    write_gif(frames, gif, fps=fps)
+    write_strip(frames, png)
+    return frames
