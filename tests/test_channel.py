@@ -137,3 +137,19 @@ def test_vectorised_broadcasting():
     p = a2g_w(dx[:, None], 0.0, np.array([100.0, 300.0])[None, :], 9.61, 0.16, 1.0, 20.0)
     assert p.shape == (7, 2)
     assert np.all(np.diff(p, axis=0) < 0)  # power falls with distance at fixed altitude
+
+
+def test_free_space_model_is_friis_by_hand():
+    # 4 kW, 2 GHz, 1000 m horizontally at 100 m: P = P_t (lambda / 4 pi d)^2, d = sqrt(1000^2 + 100^2)
+    from uavrl.channel_models import FREE_SPACE
+    from uavrl.config import preset
+
+    cfg = preset("paper").with_overrides({"channel.a2g_model": "free_space"})
+    record = FREE_SPACE.record(cfg)
+    d = math.hypot(1000.0, 100.0)
+    expected = 4000.0 * (299_792_458.0 / 2e9 / (4 * math.pi * d)) ** 2
+    assert FREE_SPACE.power_w(record, 1000.0, 0.0, 100.0) == pytest.approx(expected, rel=1e-12)
+    assert FREE_SPACE.compiled(record, d * d, 100.0) == pytest.approx(expected, rel=1e-12)
+    # the paper's model at the same link adds at least eta_LoS = 3 dB
+    paper = AL_HOURANI.power_w(AL_HOURANI.record(cfg), 1000.0, 0.0, 100.0)
+    assert paper <= expected * 10 ** (-0.3) * (1 + 1e-12)

@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from uavrl import fastnet
+from uavrl.channel_models import A2G_MODELS
 from uavrl.config import preset
 from uavrl.simulator import Simulator
 
@@ -70,10 +71,11 @@ def _run_both(fast: Simulator, ref: Simulator, seed: int, steps: int) -> None:
     g2g=st.sampled_from(["two_ray", "two_ray_crossover"]),
     angle=st.sampled_from(["degrees", "radians"]),
     far=st.sampled_from(["interfere", "silent"]),
+    a2g=st.sampled_from(sorted(A2G_MODELS)),  # every registered channel model
     seed=st.integers(0, 10_000),
 )
 def test_fast_equals_reference_on_random_scenarios(
-    preset_name, n_users, states, rate, method, on_grid, g2g, angle, far, seed
+    preset_name, n_users, states, rate, method, on_grid, g2g, angle, far, a2g, seed
 ):
     cfg = preset(preset_name).with_overrides(
         {
@@ -83,6 +85,7 @@ def test_fast_equals_reference_on_random_scenarios(
             "channel.g2g_model": g2g,
             "channel.los_angle_unit": angle,
             "channel.out_of_range_uavs": far,
+            "channel.a2g_model": a2g,
             "clustering.method": method,
             "users.on_grid": on_grid,
             "uav.battery_steps": 60,

@@ -65,6 +65,15 @@ class A2GModel:
     compiled: Callable[[Any, float, float], float]
     """``(record, d2_m2, dz_m) -> received power (W)`` for one link; compiled into the kernels
     (numba's overload needs exactly these argument names)."""
+    summary: Callable[[Any], str] | None = None
+    """``record -> one line`` of the parameters for reports; default: every field by name."""
+
+    def describe(self, record: Any) -> str:
+        """The model's parameters in one line (units in the text or the field names)."""
+        if self.summary is not None:
+            return self.summary(record)
+        skip = ("tx_power_w", "frequency_hz", "friis_w_m2")  # printed with the radio line
+        return ", ".join(f"{k} = {v:g}" for k, v in record._asdict().items() if k not in skip)
 
     def power_w(self, record: Any, dx_m: ArrayLike, dy_m: ArrayLike, dz_m: ArrayLike) -> Array:
         """Received A2G power (W), eq. (14) on the model's path loss; numpy, broadcasting."""
@@ -178,13 +187,72 @@ def _al_hourani_power_w(record, d2_m2, dz_m):  # noqa: ANN001, ANN202 (numba-com
     return r.friis_w_m2 / (d * d) * math.exp(-_LN10_OVER_10 * excess_db)
 
 
+def _al_hourani_summary(r: AlHouraniRecord) -> str:
+    unit = "radians" if r.los_radians else "degrees"
+    return (
+        f"P_LoS a = {r.los_a:g}, b = {r.los_b:g} (theta in {unit}); excess loss eta_LoS = "
+        f"{r.eta_los_db:g} dB, eta_NLoS = {r.eta_nlos_db:g} dB"
+    )
+
+
 AL_HOURANI = A2GModel(
     name="al_hourani",
-    doc="the paper's: free space plus the P_LoS-weighted mean excess loss (eq. 11-13)",
+    doc="the paper's: free space plus the P_LoS-weighted mean excess loss, eq. 11-13",
     record_type=AlHouraniRecord,
     record=_al_hourani_from_config,
     path_loss_db=_al_hourani_path_loss_db,
     compiled=_al_hourani_power_w,
+    summary=_al_hourani_summary,
+)
+
+
+# ----------------------------------------------------------------------------- free space (an ablation)
+class FreeSpaceRecord(NamedTuple):
+    """Parameters of the free-space A2G model (Friis; no LoS/NLoS excess loss)."""
+
+    tx_power_w: float  # P_t (W)
+    tx_gain: float  # G_t (linear)
+    rx_gain: float  # G_r (linear)
+    min_distance_m: float  # distances are floored here (m)
+    frequency_hz: float  # f_c (Hz)
+    friis_w_m2: float  # P_t G_t G_r (c / 4 pi f)^2: the received power is friis / d^2 (W m^2)
+
+
+def _free_space_from_config(cfg: Config) -> FreeSpaceRecord:
+    ch = cfg.channel
+    lam = float(channel.wavelength_m(ch.carrier_frequency_hz))
+    tx = cfg.uav.tx_power_w
+    return FreeSpaceRecord(
+        tx_power_w=float(tx),
+        tx_gain=float(ch.tx_gain),
+        rx_gain=float(ch.rx_gain),
+        min_distance_m=float(ch.min_distance_m),
+        frequency_hz=float(ch.carrier_frequency_hz),
+        friis_w_m2=tx * ch.tx_gain * ch.rx_gain * (lam / (4.0 * math.pi)) ** 2,
+    )
+
+
+def _free_space_path_loss_db(r: FreeSpaceRecord, dx_m: ArrayLike, dy_m: ArrayLike, dz_m: ArrayLike) -> Array:
+    """20 log10(4 pi f d / c) at the 3D distance of eq. (4) (dB)."""
+    d = channel.distance_3d_m(dx_m, dy_m, dz_m, r.min_distance_m)
+    return channel.free_space_path_loss_db(d, r.frequency_hz, r.min_distance_m)
+
+
+def _free_space_power_w(record, d2_m2, dz_m):  # noqa: ANN001, ANN202 (numba-compiled scalar formula)
+    """P_t G_t G_r (c / 4 pi f d)^2 (W)."""
+    d = math.sqrt(d2_m2)
+    if d < record.min_distance_m:
+        d = record.min_distance_m
+    return record.friis_w_m2 / (d * d)
+
+
+FREE_SPACE = A2GModel(
+    name="free_space",
+    doc="Friis only: every link line of sight, no excess loss",
+    record_type=FreeSpaceRecord,
+    record=_free_space_from_config,
+    path_loss_db=_free_space_path_loss_db,
+    compiled=_free_space_power_w,
 )
 
 
@@ -254,7 +322,7 @@ TWO_RAY_CROSSOVER = G2GModel(
 
 
 # ----------------------------------------------------------------------------- registries
-A2G_MODELS: dict[str, A2GModel] = {m.name: m for m in (AL_HOURANI,)}
+A2G_MODELS: dict[str, A2GModel] = {m.name: m for m in (AL_HOURANI, FREE_SPACE)}
 """Every A2G model by its ``channel.a2g_model`` name."""
 
 G2G_MODELS: dict[str, G2GModel] = {m.name: m for m in (TWO_RAY, TWO_RAY_CROSSOVER)}

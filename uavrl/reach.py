@@ -91,10 +91,9 @@ def channel_lines(cfg: Config) -> list[str]:
     """The channel parameters of ``cfg`` in one line each (units in the text)."""
     ch = cfg.channel
     noise_dbm = channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)
+    model = channel_models.a2g_model(cfg)
     return [
-        f"A2G channel {ch.a2g_model}: P_LoS a = {ch.los_a:g}, b = {ch.los_b:g}; "
-        f"excess loss eta_LoS = {ch.eta_los_db:g} dB, "
-        f"eta_NLoS = {ch.eta_nlos_db:g} dB",
+        f"A2G channel {model.name}: {model.describe(model.record(cfg))}",
         f"radio: f_c = {ch.carrier_frequency_hz / 1e9:g} GHz, B = {ch.bandwidth_hz / 1e3:g} kHz, N_0 = "
         f"{ch.noise_psd_dbm_per_hz:g} dBm/Hz (noise {noise_dbm:.1f} dBm), UAV P_t = "
         f"{cfg.uav.tx_power_w:g} W, rate_th = {ch.rate_threshold_bps:g} bit/s, "
