@@ -413,6 +413,8 @@ def evaluate_at(model, pos, served, associated, rewards):
     # association, as associate_targets on the rows' distances; the associated targets packed
     which = np.empty(n_t, dtype=np.int64)
     owner = np.empty(n_t, dtype=np.int64)
+    tx = np.empty(n_t, dtype=np.int64)  # the associated targets' nodes, packed
+    ty = np.empty(n_t, dtype=np.int64)
     m = 0
     for t in range(n_t):
         o = -1
@@ -435,6 +437,8 @@ def evaluate_at(model, pos, served, associated, rewards):
             associated[o] += 1
             which[m] = t
             owner[m] = o
+            tx[m] = ij[t, 0]
+            ty[m] = ij[t, 1]
             m += 1
     # every UAV's power at the associated targets, as power_row writes it, UAV by UAV; each
     # target's interference is summed in target_sinr's order (the TBSs, then k = 0, 1, ...)
@@ -442,27 +446,35 @@ def evaluate_at(model, pos, served, associated, rewards):
     interference = np.empty(m)
     for j in range(m):
         interference[j] = model.tbs_interference_w[which[j]]
-    for k in range(n_uav):
-        ix, iy = pos[k, 0], pos[k, 1]
-        plane = model.power_table[pos[k, 2] if use_table else 0]
+    if use_table and not silent:  # the paper's case, branch-free so that the loop vectorises
         for j in range(m):
-            t = which[j]
-            if use_table and not silent:
-                pw = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
-            else:
+            o = owner[j]
+            signal[j] = model.power_table[pos[o, 2], abs(tx[j] - pos[o, 0]), abs(ty[j] - pos[o, 1])]
+        for k in range(n_uav):
+            ix, iy = pos[k, 0], pos[k, 1]
+            plane = model.power_table[pos[k, 2]]
+            for j in range(m):
+                pw = plane[abs(tx[j] - ix), abs(ty[j] - iy)]
+                interference[j] += 0.0 if owner[j] == k else pw  # x + 0.0 == x: the same sum
+    else:  # the formula, or UAVs silent beyond d_thruav: the distance decides
+        for k in range(n_uav):
+            ix, iy = pos[k, 0], pos[k, 1]
+            plane = model.power_table[pos[k, 2] if use_table else 0]
+            for j in range(m):
+                t = which[j]
                 dx = xy[t, 0] - ux[k]
                 dy = xy[t, 1] - uy[k]
                 d2 = dx * dx + dy * dy + dz2s[k]
                 if silent and d2 > coverage2:
                     pw = 0.0
                 elif use_table:
-                    pw = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
+                    pw = plane[abs(tx[j] - ix), abs(ty[j] - iy)]
                 else:
                     pw = a2g_power_w(p.a2g, d2, dzs[k])
-            if owner[j] == k:
-                signal[j] = pw
-            else:
-                interference[j] += pw
+                if owner[j] == k:
+                    signal[j] = pw
+                else:
+                    interference[j] += pw
     gamma = np.empty(n_uav)
     for n in range(n_uav):
         gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
