@@ -64,14 +64,14 @@ def _sim_loop(sim: Simulator, actions: np.ndarray):
 
 
 # ----------------------------------------------------------------------------- 1
-@numba.njit(cache=True)
+@numba.njit  # not cached: numba's cache would not see a change in fastnet
 def _batch_on_rows(model, positions, power, dist2, actions, ints, floats):
     """B deployments stepped on their power rows (``episode_step``), one after the other."""
     for b in range(actions.shape[0]):
         fastnet.episode_step(model, positions[b], power[b], dist2[b], actions[b], ints[b], floats[b])
 
 
-@numba.njit(cache=True)
+@numba.njit  # not cached: numba's cache would not see a change in fastnet
 def _batch_row_free(model, positions, actions, ints, floats):
     """The same B deployments stepped with the batch's row-free evaluation (``episode_step_at``)."""
     for b in range(actions.shape[0]):
