@@ -30,6 +30,10 @@ where GNU OpenMP (numba's default on Linux) stops any forked child that runs a p
 and on a loaded machine it was several times faster than OpenMP, whose waiting threads spin
 (``uavrl bench`` times the batched step). It is not thread-safe: step batches from one Python
 thread at a time.
+
+Numba caches these kernels on disk keyed on this file alone: a change in :mod:`uavrl.fastnet`
+that they inline is not seen, so after editing it delete ``uavrl/__pycache__/batched.*.nb[ci]``
+(or every ``*.nbi``/``*.nbc``) before timing.
 """
 
 from __future__ import annotations
