@@ -592,7 +592,14 @@ def run_leaderboard(
     if task_names == ["all"]:
         task_names = list(latest())
     task_specs = [get_task(t) for t in task_names]  # unknown names fail before anything runs
-    sens_specs = [get_task(t) for t in sensitivity_tasks] if sensitivity_tasks else task_specs
+    sens_specs = task_specs
+    if sensitivity_tasks:
+        sens_specs = []
+        for name in sensitivity_tasks:
+            try:
+                sens_specs.append(get_task(name))
+            except ConfigError as err:  # name the argument, keep the list of tasks
+                raise ConfigError("--sensitivity-tasks", name, err.allowed) from None
     agent_names = list(agents or _default_agents())
     for a in agent_names:
         registry.get(a)

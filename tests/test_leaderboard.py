@@ -171,7 +171,7 @@ def test_a_finished_per_episode_run_is_read_back_only_when_it_is_the_same_run(tm
 def test_an_unknown_sensitivity_task_is_refused_before_anything_runs(tmp_path):
     from uavrl.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="nosuch"):
+    with pytest.raises(ConfigError, match="--sensitivity-tasks = 'nosuch'"):
         leaderboard.run_leaderboard(
             tasks=["paper-1level"],
             agents=["mec_hover"],
