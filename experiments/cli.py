@@ -360,6 +360,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.task is None and (args.layouts is not None or args.no_planner):
         flag = "--layouts" if args.layouts is not None else "--no-planner"
         raise ConfigError(flag, args.layouts if args.layouts is not None else True, "only with --task")
+    if args.render:  # a bad --render path is refused before the (long) evaluation
+        _render_paths(Path(args.render), args.overwrite)
     if args.task is not None:
         from uavrl.experiments.task_eval import evaluate_on_task, resolve_task, task_lines
 
@@ -378,17 +380,27 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _render_paths(prefix: Path, overwrite: bool) -> tuple[Path, Path]:
+    """``<prefix>.png`` and ``<prefix>.gif``, refused (ConfigError) unless both may be written."""
+    from uavrl.io import check_output_file
+
+    if prefix.name in ("", ".", ".."):
+        raise ConfigError("--render", str(prefix), "a file name prefix, e.g. render/eval0")
+    png, gif = prefix.with_name(prefix.name + ".png"), prefix.with_name(prefix.name + ".gif")
+    for path in (png, gif):
+        check_output_file("--render", path)
+        if path.exists() and not overwrite:
+            raise ConfigError("--render", str(path), "a file that does not exist yet (or pass --overwrite)")
+    return png, gif
+
+
 def _render_episode(run: Any, prefix: Path | str, fps: int, overwrite: bool) -> tuple[Path, Path]:
     """Write evaluation episode 0 of a loaded run as ``<prefix>.png`` and ``<prefix>.gif``."""
     from uavrl.experiments.runner import eval_seed
 
     from uavrl.render import record_episode, save_episode_animation, save_episode_png
 
-    prefix = Path(prefix) if prefix else run.path / "render" / "eval0"
-    png, gif = prefix.with_name(prefix.name + ".png"), prefix.with_name(prefix.name + ".gif")
-    for path in (png, gif):
-        if path.exists() and not overwrite:
-            raise ConfigError("--render", str(path), "a file that does not exist yet (or pass --overwrite)")
+    png, gif = _render_paths(Path(prefix) if prefix else run.path / "render" / "eval0", overwrite)
     if not run.simulator.world.static:  # walking users, failing TBSs: frames of the changing world
         from uavrl.animate import render_episode
 

@@ -94,13 +94,35 @@ def user_references_path() -> Path:
     return Path(root) / "references.json"
 
 
+_ENTRY_NUMBERS = ("planner", "circle", "bound", "hover", "planner_static", "planner_service", "n_uavs")
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _sound_entry(entry: Any) -> bool:
+    """Whether a cache entry has the shape uavrl writes (a hand-edited or damaged one is recomputed)."""
+    if not isinstance(entry, dict) or not _number(entry.get("planner")):
+        return False
+    if any(entry.get(k) is not None and not _number(entry[k]) for k in _ENTRY_NUMBERS):
+        return False
+    positions = entry.get("positions", [])
+    return isinstance(positions, list) and all(
+        isinstance(p, list) and len(p) == 3 and all(_number(v) for v in p) for p in positions
+    )
+
+
 def read_references(path: Path) -> dict[str, Any]:
-    """A plan cache file read back ({} when absent or unreadable: a cache is never required)."""
+    """A plan cache file read back ({} when absent or unreadable, damaged entries left out: a
+    cache is never required, what is missing is computed again)."""
     try:
         data = json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return {}
-    return data if isinstance(data, dict) else {}
+    if not isinstance(data, dict):
+        return {}
+    return {k: v for k, v in data.items() if _sound_entry(v)}
 
 
 def write_references(path: Path, cache: dict[str, Any]) -> None:
@@ -111,8 +133,7 @@ def write_references(path: Path, cache: dict[str, Any]) -> None:
 
 
 def load_references(docs: Path) -> dict[str, Any]:
-    path = _cache_path(docs)
-    return json.loads(path.read_text()) if path.exists() else {}
+    return read_references(_cache_path(docs))
 
 
 DYNAMIC_SECTIONS = ("world", "energy", "mobility", "aftershock")

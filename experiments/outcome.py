@@ -27,6 +27,8 @@ import numpy as np
 from uavrl.experiments import records
 from uavrl.experiments.stats import percentile_ci
 
+from uavrl.errors import ConfigError
+
 EPISODE_KEYS = ("steps", "system_reward", "success", "coverage_final", "coverage_best", "tbs_rate_loss")
 
 
@@ -262,6 +264,8 @@ def planner_reference(run: LoadedRun, use_cache: bool = True) -> PlannerReferenc
             source += f", cached in {user}"
         except OSError as exc:
             source += f", not cached ({exc.strerror or exc})"
+        except ConfigError as exc:  # the cache path is a directory or a device
+            source += f", not cached ({exc.allowed})"
     return PlannerReference(entry["planner"], _nan(entry.get("bound")), source)
 
 

@@ -160,6 +160,8 @@ def evaluate_on_task(
             out.cache_note = f"cached in {user_path}"
         except OSError as exc:
             out.cache_note = f"not cached ({exc.strerror or exc})"
+        except ConfigError as exc:  # the cache path is a directory or a device
+            out.cache_note = f"not cached ({exc.allowed})"
     return out
 
 

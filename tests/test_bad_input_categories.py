@@ -332,6 +332,11 @@ PATHS = [
     _case("paths", [*TRAIN, "--agent", "tabular", "--out", "{d}/readonly"], "read-only"),
     _case("paths", [*TRAIN, "--agent", "tabular", "--out", "/dev/null"], "character device"),
     _case("paths", [*TRAIN, "--agent", "tabular", "--out", "{d}/runs/tab"], "--resume", "--overwrite"),
+    # evaluate --render PREFIX: refused before the evaluation runs
+    _case("paths", ["evaluate", "{d}/runs/tab", "--render", "{d}/readonly/x"], "--render", "read-only"),
+    _case("paths", ["evaluate", "{d}/runs/tab", "--render", "{d}/afile/x"], "--render", "below a file"),
+    _case("paths", ["evaluate", "{d}/runs/tab", "--render", "/proc/nosuch/x"], "--render", "read-only"),
+    _case("paths", ["evaluate", "{d}/runs/tab", "--render", "{d}/scn/.."], "--render", "prefix"),
     # experiment output: and run --output
     _exp("out_file", "output", "regular file"),
     _exp("out_under", "output", "below a file"),
@@ -546,3 +551,32 @@ def test_every_hyperparameter_of_every_builtin_agent_has_a_check():
     for name in ("tabular", "dqn", "ppo"):
         factory = registry.get(name)
         assert set(factory.defaults) <= set(factory.param_checks), name
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        '{"k": "x"}',
+        '{"k": {}}',
+        '{"k": {"planner": "abc"}}',
+        '{"k": {"planner": 0.5, "positions": [[1, 2]]}}',
+    ],
+)
+def test_a_damaged_plan_cache_entry_is_recomputed(tmp_path, text):
+    from uavrl.experiments import leaderboard
+
+    (tmp_path / "references.json").write_text(text)
+    assert leaderboard.read_references(tmp_path / "references.json") == {}
+    (tmp_path / "leaderboard").mkdir()
+    (tmp_path / "leaderboard" / "references.json").write_text('{"k": ')
+    assert leaderboard.load_references(tmp_path) == {}
+
+
+def test_a_plan_cache_that_cannot_be_written_keeps_the_summary(d, tmp_path, monkeypatch):
+    from uavrl.experiments import leaderboard, outcome
+
+    (tmp_path / "references.json").mkdir()  # the cache file's name is taken by a directory
+    monkeypatch.setenv(leaderboard.CACHE_DIR_ENV, str(tmp_path))
+    monkeypatch.setattr(leaderboard, "plan_entry", lambda sim: {"planner": 0.9, "bound": 1.0, "seconds": 0.0})
+    ref = outcome.planner_reference(outcome.load_run(d / "runs/tab", load_agent=False))
+    assert ref.planner == 0.9 and "not cached" in ref.source
