@@ -868,15 +868,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="score every agent on every task; write docs/leaderboard.md and a marl-eval JSON",
         description="Per task: the reference planner on every evaluation layout, every agent "
         "trained and evaluated with the task's budget, normalised scores (0 = hovering at the "
-        "deployment, 1 = the planner), IQM and 95%% stratified-bootstrap CIs over layouts x "
+        "deployment, 1 = the planner), IQM and 95% stratified-bootstrap CIs over layouts x "
         "seeds, probability of improvement, optimality gap; the sensitivity table.",
     )
-    p.add_argument(
-        "--tasks", type=lambda t: [x for x in t.split(",") if x], help="comma-separated task names"
-    )
-    p.add_argument(
-        "--agents", type=lambda t: [x for x in t.split(",") if x], help="comma-separated agent names"
-    )
+    p.add_argument("--tasks", type=_names, help="comma-separated task names")
+    p.add_argument("--agents", type=_names, help="comma-separated agent names")
     p.add_argument(
         "--layouts", type=_int_at_least(1, "--layouts"), help="use only the first K evaluation layouts"
     )
@@ -886,7 +882,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity table")
     p.add_argument(
         "--sensitivity-tasks",
-        type=lambda t: [x for x in t.split(",") if x],
+        type=_names,
         help="comma-separated tasks of the sensitivity table (default: every task run)",
     )
     p.add_argument(

@@ -613,6 +613,9 @@ def run_leaderboard(
     if task_names == ["all"]:
         task_names = list(latest())
     task_specs = [get_task(t) for t in task_names]  # unknown names fail before anything runs
+    fewest = min(len(t.eval_layouts) for t in task_specs)
+    if layouts is not None and not 1 <= layouts <= fewest:
+        raise ConfigError("--layouts", layouts, f"1 to {fewest} (the evaluation layouts of every task run)")
     sens_specs = task_specs
     if sensitivity_tasks:
         sens_specs = []

@@ -321,6 +321,18 @@ NAMES = [
     *[_exp(f"scen_name_{t}", "scenarios[0].name", "one path component") for t in NAME_TAGS],
     *[_exp(f"label_{t}", "agents[0].label", "one path component") for t in NAME_TAGS],
     _exp("expname_dotdot", "name", "one path component"),
+    # leaderboard selections: an empty list is refused, never read as "every task"
+    *[
+        _case("names", ["leaderboard", flag, v, "--out", "{d}/lb", "--docs", "{d}/lb"], flag, "names")
+        for flag in ("--tasks", "--agents", "--sensitivity-tasks")
+        for v in ("", ",")
+    ],
+    _case(
+        "names",
+        ["leaderboard", "--tasks", "paper", "--layouts", "99", "--docs", "{d}/lb"],
+        "--layouts = 99",
+        "1 to 12",
+    ),
     _exp("expname_slash", "name", "one path component"),
 ]
 DEVICES = ["/dev/null"]
