@@ -34,6 +34,7 @@ core tasks plus every task registered later).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -395,13 +396,36 @@ def per_layout_run(
         directory=str(run_dir),
     )
     status = run_one(spec)
-    rows = [r for r in records.read_csv(run_dir / records.EVAL_FILE) if r["train_episode"] == episodes]
+    scores = _final_scores(task, run_dir, episodes, status)
+    if scores is None and resume:  # a finished run whose eval.csv was cut short: train it again
+        status = run_one(dataclasses.replace(spec, resume=False, overwrite=True))
+        scores = _final_scores(task, run_dir, episodes, status)
+    if scores is None:
+        raise ConfigError(
+            "eval.csv", str(run_dir / records.EVAL_FILE), f"{task.eval_episodes} evaluation rows"
+        )
     return {
-        "coverage": [metric_value(task, r, int(status["n_uavs"])) for r in rows],
-        "steps": [int(r["steps"]) for r in rows],
+        "coverage": scores[0],
+        "steps": scores[1],
         "wall_time_s": float(status.get("wall_time_s", 0.0)),
         "env_steps": episodes * task.config().uav.battery_steps,
     }
+
+
+def _final_scores(
+    task: TaskSpec, run_dir: Path, episodes: int, status: dict
+) -> tuple[list[float], list[int]] | None:
+    """(metric, steps) of the final evaluation in ``run_dir``'s eval.csv; None unless every one of
+    the task's evaluation episodes is there and parses."""
+    from uavrl.experiments import records
+
+    try:
+        rows = [r for r in records.read_csv(run_dir / records.EVAL_FILE) if r["train_episode"] == episodes]
+        if len(rows) != task.eval_episodes:
+            return None
+        return [metric_value(task, r, int(status["n_uavs"])) for r in rows], [int(r["steps"]) for r in rows]
+    except (OSError, ValueError, KeyError, TypeError, UavrlError):
+        return None
 
 
 def finished_per_episode_run(
