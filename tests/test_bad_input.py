@@ -152,3 +152,15 @@ def test_the_console_script_prints_no_traceback(files):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "Traceback" not in proc.stderr
     assert "users.n_users" in proc.stderr
+
+
+def test_a_reader_that_stops_early_gets_no_traceback():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "uavrl.experiments.cli", "config"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()  # a reader gone before the first line, like `uavrl config | head -0`
+    err = proc.stderr.read().decode()
+    proc.wait()
+    assert "Traceback" not in err, err
