@@ -177,7 +177,7 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     """
     action = check_run_dir(spec)
     run_dir = spec.run_dir
-    if action == "skip":
+    if action == "skip" and _status_agrees(run_dir):
         return records.read_status(run_dir)
     # build everything first: a bad config or hyperparameter fails before anything is written
     cfg = spec.scenario.config(spec.seed)
@@ -195,8 +195,15 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     try:
         action = check_run_dir(spec, locked=True)  # again: another writer may have been first
         if action == "skip":
-            if records.read_status(run_dir).get("status") != "finished":
-                records.write_status(run_dir, status="finished")
+            if not _status_agrees(run_dir):  # run.json lost or edited: rewrite it from the commit
+                commit = read_commit(run_dir)
+                fields = _identity(spec, train_sim, torch_meta) | {
+                    "status": "finished",
+                    "episodes_planned": commit["episodes"],
+                    "episodes_done": commit["episodes"],
+                    "wall_time_s": commit["wall_time_s"],
+                }
+                records.write_status(run_dir, **fields)
             return records.read_status(run_dir)
         return _train(spec, action, cfg, train_sim, eval_sim, agent, show_progress, torch_meta)
     except OSError as exc:
@@ -301,21 +308,39 @@ def _write_start_status(spec: RunSpec, sim: Simulator, torch_meta: dict[str, Any
         extended.append(state.done)
     records.write_status(
         spec.run_dir,
+        **_identity(spec, sim, torch_meta),
         status="running",
-        experiment=spec.experiment,
-        scenario=spec.scenario.name,
-        agent=spec.agent.label,
-        agent_name=spec.agent.name,
-        seed=spec.seed,
-        episodes_planned=spec.episodes,
         episodes_done=state.done,
-        n_uavs=sim.n_uavs,
-        task=spec.scenario.task,
-        task_hash=spec.scenario.task_hash,
-        layout=spec.scenario.scenario_seed,
-        **torch_meta,
         extended_from=extended,
         wall_time_s=state.wall_before,
+    )
+
+
+def _identity(spec: RunSpec, sim: Simulator, torch_meta: dict[str, Any]) -> dict[str, Any]:
+    """The fields of ``run.json`` that identify the run (written at its start, restored at a skip)."""
+    return {
+        "experiment": spec.experiment,
+        "scenario": spec.scenario.name,
+        "agent": spec.agent.label,
+        "agent_name": spec.agent.name,
+        "seed": spec.seed,
+        "episodes_planned": spec.episodes,
+        "n_uavs": sim.n_uavs,
+        "task": spec.scenario.task,
+        "task_hash": spec.scenario.task_hash,
+        "layout": spec.scenario.scenario_seed,
+        **torch_meta,
+    }
+
+
+def _status_agrees(run_dir: Path) -> bool:
+    """Whether ``run.json`` says what the finished commit says (finished, its episodes)."""
+    status, commit = records.read_status(run_dir), read_commit(run_dir)
+    return (
+        commit is not None
+        and status.get("status") == "finished"
+        and status.get("episodes_done") == commit["episodes"]
+        and isinstance(status.get("n_uavs"), int)
     )
 
 

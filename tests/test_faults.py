@@ -230,3 +230,20 @@ def test_tensorboard_axes_continue_without_duplicates_after_a_kill_sb3s_own_incl
             assert steps == sorted(set(steps)), (log_dir, name, steps)
         if tag:
             assert shown[tag] == list(range(1, 7))
+
+
+@pytest.mark.parametrize("damage", ["", "{", '{"status": "running"}', '{"status": "finished"}'])
+def test_resume_of_a_finished_run_rewrites_a_lost_or_edited_status_from_its_commit(tmp_path, whole, damage):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(whole, run)
+    before = status(whole)
+    (run / "run.json").write_text(damage)
+    csvs = {p.name: p.read_bytes() for p in run.glob("*.csv")}
+    cli("train", "--resume", str(run), check=True)
+    after = status(run)
+    assert after["status"] == "finished" and after["episodes_done"] == commit(run)["episodes"] == 300
+    for key in ("agent", "seed", "episodes_planned", "n_uavs", "scenario"):
+        assert after[key] == before[key], key
+    assert {p.name: p.read_bytes() for p in run.glob("*.csv")} == csvs  # nothing retrained
