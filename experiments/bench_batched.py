@@ -109,8 +109,87 @@ def bench_row_free(n_envs: int, joint_steps: int, repeats: int = 5) -> dict[str,
     return {"rows": units / min(rows), "row_free": units / min(free)}
 
 
-def bench_paper_batch(n_envs: int, steps: int) -> dict[str, float]:
-    """UAV-steps/s: one deployment per call, the batch on 1 and 2 threads, B = 1, the reference."""
+@numba.njit(parallel=True)  # not cached: a few lines, compiled in well under a second
+def _ceiling_kernel(n, out):
+    """Pure arithmetic, one independent chain per parallel iteration (no memory traffic)."""
+    for c in numba.prange(out.shape[0]):
+        s = 0.0
+        x = 1.0 + c
+        for _ in range(n):
+            x = x * 1.0000001 + 1e-9
+            s += x
+        out[c] = s
+
+
+def machine_ceiling(repeats: int = 5) -> tuple[float, float]:
+    """Speed-up of 2 threads over 1 on work that shares nothing (the machine's own ceiling), and
+    the time (us) of one parallel launch that does nothing (2 threads, the threading layer's cost)."""
+    threads = numba.get_num_threads()
+    out = np.zeros(2)
+    numba.set_num_threads(min(2, threads))
+    _ceiling_kernel(1, out)
+    calls = 2000
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        _ceiling_kernel(1, out)
+    launch_us = (time.perf_counter() - t0) / calls * 1e6
+    best = {}
+    for t in sorted({1, min(2, threads)}):
+        numba.set_num_threads(t)
+        _ceiling_kernel(1000, out)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            _ceiling_kernel(20_000_000, out)
+            times.append(time.perf_counter() - t0)
+        best[t] = min(times)
+    numba.set_num_threads(threads)
+    return best[1] / best.get(2, float("nan")), launch_us
+
+
+def _batch_rates(
+    batch: BatchedSimulator, actions: np.ndarray, threads: list[int], rounds: int, shared_record: bool = False
+) -> dict[int, float]:
+    """UAV-steps/s of ``batch.step`` (or, with ``shared_record``, of its parallel kernel on one
+    model record repeated B times: the batch before each deployment got its own), best of
+    ``rounds`` alternated over ``threads``."""
+    b_count, n = actions.shape[1], actions.shape[2]
+    units = actions.shape[0] * b_count * n
+    if shared_record:
+        args = list(batch._kernel_args(actions[0]))
+        args[0] = List([batch.simulators[0].backend.model])  # one record: its arrays' counts shared
+        args[1] = np.zeros(b_count, dtype=np.int64)
+        buffer = args[3]
+
+        def run() -> None:
+            args[-1] = numba.get_num_threads()
+            kernel = batch._step_parallel
+            call = tuple(args)
+            for a in actions:
+                buffer[...] = a
+                kernel(*call)
+    else:
+
+        def run() -> None:
+            for a in actions:
+                batch.step(a)
+
+    before = numba.get_num_threads()
+    best = {t: 0.0 for t in threads}
+    for _ in range(rounds):
+        for t in threads:
+            numba.set_num_threads(t)
+            run()  # warm-up (and, the first time, the compilation)
+            t0 = time.perf_counter()
+            run()
+            best[t] = max(best[t], units / (time.perf_counter() - t0))
+    numba.set_num_threads(before)
+    return best
+
+
+def bench_paper_batch(n_envs: int, steps: int, rounds: int = 3, large_envs: int = 256) -> dict[str, float]:
+    """UAV-steps/s: one deployment per call, the batch on 1 and 2 threads (B = ``n_envs`` and
+    ``large_envs``), the batch before a model record per deployment, B = 1, the reference."""
     cfg = preset("paper")
     rng = np.random.default_rng(0)
     single = Simulator(cfg, 0, record_trajectory=False)
@@ -120,26 +199,28 @@ def bench_paper_batch(n_envs: int, steps: int) -> dict[str, float]:
     ref = Simulator(deployment=single.deployment, backend="reference", record_trajectory=False)
     ref_steps = max(steps // 40, 100)
     ref_rate = _rate(_sim_loop(ref, one_actions[:ref_steps]), ref_steps * n)
+    threads = sorted({1, min(2, numba.get_num_threads())})
 
-    batch = BatchedSimulator.copies(n_envs, cfg)
-    k = max(steps // n_envs, 20)
-    batch_actions = rng.integers(0, 7, (k, n_envs, n))
-
-    def batched() -> None:
-        for a in batch_actions:
-            batch.step(a)
-
-    batch.reset(seed=0)
-    threads = numba.get_num_threads()
-    rates = {}
-    for t in sorted({1, min(2, threads)}):
-        numba.set_num_threads(t)
-        rates[t] = _rate(batched, k * n_envs * n)
-    numba.set_num_threads(threads)
+    out: dict[str, float] = {"n_envs": n_envs, "large_envs": large_envs, "uavs": n}
+    for key, b_count in (("batch", n_envs), ("large", large_envs)):
+        batch = BatchedSimulator.copies(b_count, cfg)
+        batch.reset(seed=0)
+        actions = rng.integers(0, 7, (max(steps // b_count, 20), b_count, n))
+        rates = _batch_rates(batch, actions, threads, rounds)
+        out[f"{key}_1_thread"] = rates[1]
+        out[f"{key}_2_threads"] = rates.get(2, float("nan"))
+        out[f"{key}_efficiency"] = out[f"{key}_2_threads"] / (2 * rates[1])
+        if key == "batch":
+            batch.reset(seed=0)
+            shared = _batch_rates(batch, actions, threads, rounds, shared_record=True)
+            out["shared_1_thread"] = shared[1]
+            out["shared_2_threads"] = shared.get(2, float("nan"))
+    out["batch_2_threads_best"] = max(out["batch_2_threads"], out["large_2_threads"])
 
     b1 = BatchedSimulator.copies(1, cfg)
     b1.reset(seed=0)
     b1_actions = rng.integers(0, 7, (steps, 1, n))
+    threads_before = numba.get_num_threads()
     numba.set_num_threads(1)
 
     def one_batch() -> None:
@@ -147,18 +228,19 @@ def bench_paper_batch(n_envs: int, steps: int) -> dict[str, float]:
             b1.step(a)
 
     b1_rate = _rate(one_batch, steps * n)
-    numba.set_num_threads(threads)
-    two = rates.get(2, float("nan"))
-    return {
-        "n_envs": n_envs,
-        "uavs": n,
-        "single_uav_steps_per_s": single_rate,
-        "reference_uav_steps_per_s": ref_rate,
-        "batch_1_thread": rates[1],
-        "batch_2_threads": two,
-        "efficiency": two / (2 * rates[1]),
-        "b1_uav_steps_per_s": b1_rate,
-    }
+    numba.set_num_threads(threads_before)
+    ceiling, launch_us = machine_ceiling()
+    out.update(
+        single_uav_steps_per_s=single_rate,
+        reference_uav_steps_per_s=ref_rate,
+        b1_uav_steps_per_s=b1_rate,
+        ceiling=ceiling,
+        launch_us=launch_us,
+        efficiency=out["batch_efficiency"],
+        batch_1_thread=out["batch_1_thread"],
+        batch_2_threads=out["batch_2_threads"],
+    )
+    return out
 
 
 # ----------------------------------------------------------------------------- 2
@@ -288,6 +370,19 @@ def bench_mappo(n_envs: int, rollouts: int) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------------------- report
+def batch_rows(paper: dict[str, float]) -> list[str]:
+    """Table rows of the batch at both sizes, on 1 and 2 threads, against one deployment per call."""
+    rows = []
+    for key, size in (("batch", paper["n_envs"]), ("large", paper["large_envs"])):
+        for label, col in (("1 thread", f"{key}_1_thread"), ("2 threads", f"{key}_2_threads")):
+            rate = paper[col]
+            rows.append(
+                f"| batch B = {size:.0f}, {label} | {rate:,.0f} | "
+                f"{rate / paper['single_uav_steps_per_s']:.1f}x |"
+            )
+    return rows
+
+
 def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
     """Run the sections, print the report and write it to ``out``."""
     if out is None:
@@ -321,17 +416,27 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         "| how | UAV-steps/s | vs one deployment per call |",
         "|---|---|---|",
         f"| `Simulator.step`, one deployment per call | {paper['single_uav_steps_per_s']:,.0f} | 1.0x |",
-        f"| batch B = {paper['n_envs']}, 1 thread | {paper['batch_1_thread']:,.0f} | "
-        f"{paper['batch_1_thread'] / paper['single_uav_steps_per_s']:.1f}x |",
-        f"| batch B = {paper['n_envs']}, 2 threads | {paper['batch_2_threads']:,.0f} | "
-        f"{paper['batch_2_threads'] / paper['single_uav_steps_per_s']:.1f}x |",
+        *batch_rows(paper),
+        f"| batch B = {paper['n_envs']}, 2 threads, one model record shared by all (the kernel before; "
+        f"no Python around it) | {paper['shared_2_threads']:,.0f} | "
+        f"{paper['shared_2_threads'] / paper['single_uav_steps_per_s']:.1f}x |",
         f"| batch B = 1 (1 thread) | {paper['b1_uav_steps_per_s']:,.0f} | "
         f"{paper['b1_uav_steps_per_s'] / paper['single_uav_steps_per_s']:.1f}x |",
         f"| reference backend (plain numpy), one per call | {paper['reference_uav_steps_per_s']:,.0f} | "
         f"{paper['reference_uav_steps_per_s'] / paper['single_uav_steps_per_s']:.2f}x |",
         "",
-        f"Parallel efficiency 1 -> 2 threads: {paper['efficiency']:.0%}. B = 1 against the plain numpy "
-        f"reference: {paper['b1_uav_steps_per_s'] / paper['reference_uav_steps_per_s']:.0f}x.",
+        f"Parallel efficiency 1 -> 2 threads: {paper['batch_efficiency']:.0%} at B = {paper['n_envs']}, "
+        f"{paper['large_efficiency']:.0%} at B = {paper['large_envs']}; the machine's own ceiling (pure "
+        f"arithmetic, nothing shared): {paper['ceiling']:.2f}x, {paper['ceiling'] / 2:.0%}. "
+        "Each batch rate is the best of 3 rounds, 1 and 2 threads alternated. The shared record row "
+        "is the batch as it was: "
+        f"every thread took references to one model's arrays, and their atomic reference counts "
+        f"contended for the same cache lines ({paper['shared_2_threads'] / paper['shared_1_thread']:.2f}x "
+        f"from 1 to 2 threads there). One parallel launch that does nothing costs "
+        f"{paper['launch_us']:.0f} us here (numba's {numba.threading_layer()} layer wakes its worker each "
+        f"call), against about {1e6 * paper['n_envs'] * paper['uavs'] / paper['batch_2_threads']:.0f} us "
+        f"for a B = {paper['n_envs']} step: a larger B spreads it. B = 1 against the plain numpy reference: "
+        f"{paper['b1_uav_steps_per_s'] / paper['reference_uav_steps_per_s']:.0f}x.",
         "",
         f"The batch's per-deployment kernel, B = {n_envs}, one thread, alternated (best of 5): on power "
         f"rows (`episode_step`, the batch before its row-free evaluation) {kernel['rows']:,.0f} UAV-steps/s; "
@@ -395,10 +500,12 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         "",
         "| floor | measured | baseline in the same run |",
         "|---|---|---|",
-        f"| batch B = {paper['n_envs']}, 2 threads >= 1,000,000 UAV-steps/s | "
-        f"{paper['batch_2_threads']:,.0f} | one per call {paper['single_uav_steps_per_s']:,.0f} |",
-        f"| parallel efficiency 1 -> 2 threads >= 80% | {paper['efficiency']:.0%} | "
-        f"1 thread {paper['batch_1_thread']:,.0f}, 2 threads {paper['batch_2_threads']:,.0f} |",
+        f"| batch B >= 64, 2 threads >= 1,000,000 UAV-steps/s | "
+        f"B = {paper['n_envs']}: {paper['batch_2_threads']:,.0f}; B = {paper['large_envs']}: "
+        f"{paper['large_2_threads']:,.0f} | one per call {paper['single_uav_steps_per_s']:,.0f} |",
+        f"| parallel efficiency 1 -> 2 threads >= 80% | B = {paper['n_envs']}: "
+        f"{paper['batch_efficiency']:.0%}; B = {paper['large_envs']}: {paper['large_efficiency']:.0%} | "
+        f"machine ceiling {paper['ceiling'] / 2:.0%} |",
         f"| B = 1 >= 10x plain numpy | "
         f"{paper['b1_uav_steps_per_s'] / paper['reference_uav_steps_per_s']:.1f}x | "
         f"reference {paper['reference_uav_steps_per_s']:,.0f} UAV-steps/s |",

@@ -72,6 +72,22 @@ def test_copies_equal_independent_simulators_step_for_step(quick_config):
     assert ended >= B * 3  # the auto-reset was exercised in every deployment
 
 
+def test_copies_share_the_model_memory_but_not_its_array_objects(quick_config):
+    """Each deployment's model record views the shared arrays (one power table in memory) through
+    array objects of its own, so that threads never update one reference count together."""
+    batch = BatchedSimulator.copies(3, quick_config)
+    shared = batch.simulators[0].backend.model
+    records = list(batch._models)
+    assert len(records) == 3 and batch.shares_model
+    for field in ("power_table", "targets_xy", "area_mask"):
+        arrays = [getattr(r, field) for r in records]
+        for a in arrays:
+            assert np.shares_memory(a, getattr(shared, field))
+            np.testing.assert_array_equal(a, getattr(shared, field))
+        assert len({id(a) for a in arrays}) == 3
+    assert not BatchedSimulator.layouts([0, 1], quick_config).shares_model
+
+
 def test_different_layouts_padded_equal_independent_simulators(quick_config):
     seeds = [0, 1, 2]
     batch = BatchedSimulator.layouts(seeds, quick_config)

@@ -23,7 +23,9 @@ N and T; actions, rewards and observations travel as (B, N_max, ...) arrays, and
 
 Threads: ``numba.set_num_threads`` sets how many cores share the B axis, cut into one contiguous
 share per thread; with one thread (or B = 1) a serial twin of the kernel runs on the calling
-thread, so a small batch pays no parallel launch. Unless
+thread, so a small batch pays no parallel launch. Each deployment gets a model record of its own
+(views of the shared arrays, :func:`own_references`): the threads then never update one reference
+count together, which had held two threads to 1.1x one. Unless
 ``NUMBA_THREADING_LAYER`` says otherwise, importing this module selects numba's ``workqueue``
 threading layer (before the first parallel call; the choice is the process's): it is fork-safe,
 where GNU OpenMP (numba's default on Linux) stops any forked child that runs a parallel kernel,
@@ -189,26 +191,73 @@ def step_batch(
     n_env = model_of.shape[0]
     n_chunks = max(1, min(n_chunks, n_env))
     for c in numba.prange(n_chunks):
-        for b in range(c * n_env // n_chunks, (c + 1) * n_env // n_chunks):
-            step_one(
-                b,
-                models,
-                model_of,
-                states,
-                actions,
-                starts,
-                battery_steps,
-                auto_reset,
-                scale,
-                rewards,
-                final_positions,
-                final_returns,
-                final_counts,
-                obs,
-                out,
-                now,
-            )
+        step_range(
+            c * n_env // n_chunks,
+            (c + 1) * n_env // n_chunks,
+            models,
+            model_of,
+            states,
+            actions,
+            starts,
+            battery_steps,
+            auto_reset,
+            scale,
+            rewards,
+            final_positions,
+            final_returns,
+            final_counts,
+            obs,
+            out,
+            now,
+        )
     return True
+
+
+@numba.njit(cache=True, nogil=True)
+def step_range(
+    lo,
+    hi,
+    models,
+    model_of,
+    states,
+    actions,
+    starts,
+    battery_steps,
+    auto_reset,
+    scale,
+    rewards,
+    final_positions,
+    final_returns,
+    final_counts,
+    obs,
+    out,
+    now,
+):
+    """Deployments lo..hi - 1 stepped one after the other on the calling thread.
+
+    The parallel step calls it once per thread's share, not :func:`step_one` once per deployment:
+    a call takes references to its array arguments, and from two threads at once the atomic
+    reference counts of the shared arrays contend for one cache line.
+    """
+    for b in range(lo, hi):
+        step_one(
+            b,
+            models,
+            model_of,
+            states,
+            actions,
+            starts,
+            battery_steps,
+            auto_reset,
+            scale,
+            rewards,
+            final_positions,
+            final_returns,
+            final_counts,
+            obs,
+            out,
+            now,
+        )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -233,25 +282,25 @@ def step_batch_serial(
     """:func:`step_batch` on the calling thread (B = 1 or one thread: no parallel launch to pay)."""
     if bad_actions(states, actions):
         return False
-    for b in range(model_of.shape[0]):
-        step_one(
-            b,
-            models,
-            model_of,
-            states,
-            actions,
-            starts,
-            battery_steps,
-            auto_reset,
-            scale,
-            rewards,
-            final_positions,
-            final_returns,
-            final_counts,
-            obs,
-            out,
-            now,
-        )
+    step_range(
+        0,
+        model_of.shape[0],
+        models,
+        model_of,
+        states,
+        actions,
+        starts,
+        battery_steps,
+        auto_reset,
+        scale,
+        rewards,
+        final_positions,
+        final_returns,
+        final_counts,
+        obs,
+        out,
+        now,
+    )
     return True
 
 
@@ -323,19 +372,13 @@ class BatchedSimulator:
         self.n_uavs_each = np.array([s.n_uavs for s in simulators], dtype=np.int64)
         self.n_uavs = int(self.n_uavs_each.max())
         self.mask = np.arange(self.n_uavs)[None, :] < self.n_uavs_each[:, None]
-        models: list[fastnet.FastModel] = []
-        model_of = np.zeros(b_count, dtype=np.int64)
-        for b, sim in enumerate(simulators):
-            model = sim.backend.model
-            for i, known in enumerate(models):
-                if known is model:
-                    model_of[b] = i
-                    break
-            else:
-                model_of[b] = len(models)
-                models.append(model)
-        self._models = List(models)
-        self._model_of = model_of
+        self._distinct_models = len({id(sim.backend.model) for sim in simulators})
+        # one model record per deployment, its arrays views of the (possibly shared) model: the
+        # kernel takes a new reference to every array of deployment b's model, and on a shared
+        # record the threads' atomic reference counts contend for one cache line (2 threads ran
+        # at 1.1x one; with a record each, at 2x)
+        self._models = List([own_references(sim.backend.model) for sim in simulators])
+        self._model_of = np.arange(b_count, dtype=np.int64)
         states = [sim.backend.state for sim in simulators]
         # one typed list (each argument costs time at every call): positions, ints, floats
         self._states = List([(s.positions, s.ints, s.floats) for s in states])
@@ -427,7 +470,7 @@ class BatchedSimulator:
     @property
     def shares_model(self) -> bool:
         """Whether every deployment shares one model (copies of one deployment)."""
-        return len(self._models) == 1
+        return self._distinct_models == 1
 
     # -- episode ------------------------------------------------------------------------------
     def sync_rows(self) -> None:
@@ -582,6 +625,11 @@ class BatchedSimulator:
                     int(step.battery[b]),
                 )
         return obs
+
+
+def own_references(model: fastnet.FastModel) -> fastnet.FastModel:
+    """``model`` with every array a view of its own (the same memory, a reference count of its own)."""
+    return model._replace(**{k: v.view() for k, v in model._asdict().items() if isinstance(v, np.ndarray)})
 
 
 def rich_features(
