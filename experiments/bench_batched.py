@@ -29,10 +29,11 @@ from uavrl.experiments.bench import fit_exponent, kmeans_deployment, machine
 from uavrl import fastnet
 from uavrl.batched import BatchedSimulator
 from uavrl.config import preset
-from uavrl.deployment import plan_deployment
+from uavrl.deployment import Deployment, plan_deployment
 from uavrl.io import atomic_write_text
 from uavrl.scenario import make_scenario
 from uavrl.simulator import Simulator
+from uavrl.spatial import SpatialBackend
 
 CUTOFF_M = 4000.0
 """The interference cutoff of the fixed-density scaling (m)."""
@@ -267,21 +268,28 @@ def cutoff_error(exact: Simulator, cut: Simulator, positions: list[np.ndarray]) 
     }
 
 
+def incremental(deployment: Deployment, grid, masks) -> SpatialBackend:
+    """The spatial backend with its incremental strategy (the totals kept by moved UAVs' updates)."""
+    return SpatialBackend(deployment, grid, masks, strategy="incremental")
+
+
 def bench_large(n_users: int, n_uavs: int, steps: int, cutoffs: list[float]) -> dict[str, Any]:
     """Steps/s at ``n_users`` x ``n_uavs``: fast, spatial exact, spatial with each cutoff; its error."""
     dep = kmeans_deployment(n_users, n_uavs)
     sims = {
         "fast": Simulator(deployment=dep, record_trajectory=False),
         "spatial_exact": Simulator(deployment=dep, backend="spatial", record_trajectory=False),
+        "incremental_exact": Simulator(deployment=dep, backend=incremental, record_trajectory=False),
     }
     for r in cutoffs:
         cfg = dep.scenario.config.with_overrides({"channel.interference_range_m": r})
         cut = dataclasses.replace(dep, scenario=dataclasses.replace(dep.scenario, config=cfg))
         sims[f"cutoff_{r:.0f}"] = Simulator(deployment=cut, backend="spatial", record_trajectory=False)
+        sims[f"incremental_{r:.0f}"] = Simulator(deployment=cut, backend=incremental, record_trajectory=False)
     rng = np.random.default_rng(0)
     out: dict[str, Any] = {"users": n_users, "targets": dep.n_targets, "uavs": n_uavs, "errors": {}}
     for name, sim in sims.items():
-        k = steps if name.startswith("cutoff") else max(steps // 10, 20)
+        k = steps if name.startswith("cutoff") or name == "spatial_exact" else max(steps // 10, 20)
         actions = rng.integers(0, 7, (k, n_uavs))
         out[name] = _rate(_sim_loop(sim, actions), k, repeats=3)
     positions = [sims["fast"].sample_start(rng) for _ in range(10)]
@@ -448,13 +456,25 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         "| backend | steps/s | vs fast |",
         "|---|---|---|",
         f"| fast (every UAV x target, today's path) | {big['fast']:,.1f} | 1.0x |",
-        f"| spatial, exact interference | {big['spatial_exact']:,.1f} | "
+        f"| spatial, exact, incremental totals (before) | {big['incremental_exact']:,.1f} | "
+        f"{big['incremental_exact'] / big['fast']:.1f}x |",
+        f"| spatial, exact, pruned by bounds (now) | {big['spatial_exact']:,.1f} | "
         f"{big['spatial_exact'] / big['fast']:.1f}x |",
         *[
-            f"| spatial, cutoff {r:.0f} m | {big[f'cutoff_{r:.0f}']:,.1f} | "
-            f"{big[f'cutoff_{r:.0f}'] / big['fast']:.1f}x |"
+            row
             for r in CUTOFFS_M
+            for row in (
+                f"| spatial, cutoff {r:.0f} m, incremental (before) | {big[f'incremental_{r:.0f}']:,.1f} | "
+                f"{big[f'incremental_{r:.0f}'] / big['fast']:.1f}x |",
+                f"| spatial, cutoff {r:.0f} m, pruned (now) | {big[f'cutoff_{r:.0f}']:,.1f} | "
+                f"{big[f'cutoff_{r:.0f}'] / big['fast']:.1f}x |",
+            )
         ],
+        "",
+        "Both strategies serve exactly as the fast path (tests). Pruned: each target's interference "
+        "from the UAVs of the cells around it, nearest first, is a lower bound; with every other "
+        "UAV at its distance ring's upper or lower bound it brackets the sum, and only the targets "
+        "the bounds cannot decide are summed in full (`uavrl.spatial.evaluate_pruned`).",
         "",
         "What each cutoff costs, over 10 random joint positions (dropping interference only raises SINR):",
         "",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,7 @@ from uavrl.config import preset
 from uavrl.errors import ConfigError
 from uavrl.network import evaluate_network, tbs_power_w
 from uavrl.simulator import Simulator
+from uavrl.spatial import STRATEGIES, SpatialBackend, far_bound_table
 
 CASES = [
     ({}, 0),  # the paper: UEs on grid nodes, the power table
@@ -18,11 +21,17 @@ CASES = [
 ]
 
 
+def backend_of(strategy: str):
+    """A backend factory: the spatial backend with ``strategy``."""
+    return lambda deployment, grid, masks: SpatialBackend(deployment, grid, masks, strategy=strategy)
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
 @pytest.mark.parametrize(("overrides", "seed"), CASES)
-def test_spatial_backend_serves_exactly_as_the_reference_step_for_step(overrides, seed):
+def test_spatial_backend_serves_exactly_as_the_reference_step_for_step(overrides, seed, strategy):
     cfg = preset("paper").with_overrides({**overrides, "uav.battery_steps": 40})
     ref = Simulator(cfg, seed, backend="reference", record_trajectory=False)
-    spa = Simulator(deployment=ref.deployment, backend="spatial", record_trajectory=False)
+    spa = Simulator(deployment=ref.deployment, backend=backend_of(strategy), record_trajectory=False)
     ref.reset(seed=3)
     spa.reset(seed=3)
     np.testing.assert_array_equal(spa.served, ref.served)
@@ -69,12 +78,13 @@ def brute_force_cutoff_served(sim: Simulator, cutoff_m: float) -> np.ndarray:
     return served
 
 
+@pytest.mark.parametrize("strategy", STRATEGIES)
 @pytest.mark.parametrize("cutoff_m", [600.0, 1500.0])
-def test_cutoff_serves_as_a_brute_force_of_its_definition(cutoff_m):
+def test_cutoff_serves_as_a_brute_force_of_its_definition(cutoff_m, strategy):
     cfg = preset("paper").with_overrides(
         {"channel.interference_range_m": cutoff_m, "uav.start_mode": "random", "uav.coverage_m": 600.0}
     )
-    sim = Simulator(cfg, 0, backend="spatial", record_trajectory=False)
+    sim = Simulator(cfg, 0, backend=backend_of(strategy), record_trajectory=False)
     rng = np.random.default_rng(0)
     for k in range(6):
         sim.reset(seed=k)
@@ -107,3 +117,56 @@ def test_the_cutoff_is_refused_where_it_would_be_ignored_or_cut_the_serving_link
         Simulator(
             preset("paper").with_overrides({"channel.interference_range_m": 10.0}), 0, backend="spatial"
         )
+
+
+def dense_deployment(n_users: int, n_uavs: int):
+    """Paper geometry with ``n_uavs`` k-means clusters: many interferers near every target."""
+    from uavrl.experiments.bench import kmeans_deployment
+
+    return kmeans_deployment(n_users, n_uavs)
+
+
+@pytest.mark.parametrize("cutoff_m", [None, 2500.0])
+def test_pruning_by_bounds_serves_exactly_as_the_fast_path_where_interferers_are_dense(cutoff_m):
+    """32 UAVs over 1,000 targets: most targets are decided by the bounds, not by the full sum."""
+    dep = dense_deployment(2000, 32)
+    fast = Simulator(deployment=dep, record_trajectory=False)
+    if cutoff_m is None:
+        pruned = Simulator(deployment=dep, backend="spatial", record_trajectory=False)
+        other = Simulator(deployment=dep, backend=backend_of("incremental"), record_trajectory=False)
+    else:
+        cfg = dep.scenario.config.with_overrides({"channel.interference_range_m": cutoff_m})
+        cut = dataclasses.replace(dep, scenario=dataclasses.replace(dep.scenario, config=cfg))
+        pruned = Simulator(deployment=cut, backend="spatial", record_trajectory=False)
+        other = Simulator(deployment=cut, backend=backend_of("incremental"), record_trajectory=False)
+    rng = np.random.default_rng(5)
+    for sim in (fast, pruned, other):
+        sim.reset(seed=2)
+    for _ in range(25):
+        actions = rng.integers(0, 7, dep.n_uavs)
+        a, b, c = fast.step(actions), pruned.step(actions), other.step(actions)
+        np.testing.assert_array_equal(b.served, c.served)  # the two strategies agree
+        if cutoff_m is None:
+            np.testing.assert_array_equal(b.served, a.served)  # and equal the fast path
+    if cutoff_m is not None:
+        np.testing.assert_array_equal(pruned.served, brute_force_cutoff_served(pruned, cutoff_m))
+    assert 0 < pruned.served.sum() < dep.n_targets  # interference decides: neither all nor none
+
+
+def test_far_bounds_bracket_every_entry_of_the_power_table():
+    """bound[1, iz, r + 1] <= table[iz, a, b] <= bound[0, iz, r - 1] for r = floor(|(a, b)|)."""
+    sim = Simulator(preset("paper"), 0, backend="spatial", record_trajectory=False)
+    model = sim.backend.model
+    table = model.power_table
+    bound = far_bound_table(model)
+    rng = np.random.default_rng(0)
+    iz = rng.integers(0, table.shape[0], 5000)
+    a = rng.integers(0, table.shape[1], 5000)
+    b = rng.integers(0, table.shape[2], 5000)
+    ring = np.floor(np.hypot(a, b)).astype(int)
+    rings = bound.shape[2]
+    value = table[iz, a, b]
+    assert np.all(value <= bound[0, iz, np.clip(ring - 1, 0, rings - 1)])
+    assert np.all(value >= bound[1, iz, np.minimum(ring + 1, rings - 1)])
+    with pytest.raises(ConfigError, match="strategy"):
+        SpatialBackend(sim.deployment, sim.grid, sim.masks, strategy="fastest")
