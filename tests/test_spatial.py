@@ -170,3 +170,28 @@ def test_far_bounds_bracket_every_entry_of_the_power_table():
     assert np.all(value >= bound[1, iz, np.minimum(ring + 1, rings - 1)])
     with pytest.raises(ConfigError, match="strategy"):
         SpatialBackend(sim.deployment, sim.grid, sim.masks, strategy="fastest")
+
+
+def test_the_threads_share_out_a_large_deployment_and_serve_as_one_thread_and_the_fast_path():
+    """Above PARALLEL_TARGETS targets the pruned decisions run on numba's threads."""
+    import numba
+
+    from uavrl.spatial import PARALLEL_TARGETS
+
+    dep = dense_deployment(12_000, 48)
+    assert dep.n_targets >= PARALLEL_TARGETS
+    fast = Simulator(deployment=dep, record_trajectory=False)
+    spa = Simulator(deployment=dep, backend="spatial", record_trajectory=False)
+    fast.reset(seed=4)
+    spa.reset(seed=4)
+    np.testing.assert_array_equal(spa.served, fast.served)
+    rng = np.random.default_rng(4)
+    before = numba.get_num_threads()
+    try:
+        for step in range(12):
+            numba.set_num_threads(1 + step % min(2, numba.config.NUMBA_NUM_THREADS))
+            actions = rng.integers(0, 7, dep.n_uavs)
+            np.testing.assert_array_equal(spa.step(actions).served, fast.step(actions).served)
+    finally:
+        numba.set_num_threads(before)
+    assert 0 < spa.served.sum() < dep.n_targets

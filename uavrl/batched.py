@@ -25,13 +25,9 @@ Threads: ``numba.set_num_threads`` sets how many cores share the B axis, cut int
 share per thread; with one thread (or B = 1) a serial twin of the kernel runs on the calling
 thread, so a small batch pays no parallel launch. Each deployment gets a model record of its own
 (views of the shared arrays, :func:`own_references`): the threads then never update one reference
-count together, which had held two threads to 1.1x one. Unless
-``NUMBA_THREADING_LAYER`` says otherwise, importing this module selects numba's ``workqueue``
-threading layer (before the first parallel call; the choice is the process's): it is fork-safe,
-where GNU OpenMP (numba's default on Linux) stops any forked child that runs a parallel kernel,
-and on a loaded machine it was several times faster than OpenMP, whose waiting threads spin
-(``uavrl bench`` times the batched step). It is not thread-safe: step batches from one Python
-thread at a time.
+count together, which had held two threads to 1.1x one. The threading layer is
+:mod:`uavrl.threads`' (numba's fork-safe ``workqueue`` unless ``NUMBA_THREADING_LAYER`` says
+otherwise); it is not thread-safe: step batches from one Python thread at a time.
 
 Numba caches these kernels on disk keyed on this file alone: a change in :mod:`uavrl.fastnet`
 that they inline is not seen, so after editing it delete ``uavrl/__pycache__/batched.*.nb[ci]``
@@ -40,7 +36,6 @@ that they inline is not seen, so after editing it delete ``uavrl/__pycache__/bat
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -49,7 +44,7 @@ import numpy as np
 from numba.typed import List
 from numpy.typing import NDArray
 
-from uavrl import episode, fastnet
+from uavrl import episode, fastnet, threads  # noqa: F401  (threads: the fork-safe layer)
 from uavrl.config import Config
 from uavrl.deployment import Deployment
 from uavrl.errors import ConfigError
@@ -57,9 +52,6 @@ from uavrl.fastnet import FastBackend
 from uavrl.observation import FEATURES, check_mode, observe
 from uavrl.scenario import Scenario
 from uavrl.simulator import N_ACTIONS, Simulator
-
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
 
 # Columns of the per-deployment outcome ``out`` (B, N_OUT) of step_batch: the step's r_sys and
 # end flags, and the episode's totals after the step (before an auto-reset).

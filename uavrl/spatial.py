@@ -52,9 +52,10 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
+from numba.typed import List
 from numpy.typing import NDArray
 
-from uavrl import episode, fastnet
+from uavrl import episode, fastnet, threads  # noqa: F401  (threads: the fork-safe layer)
 from uavrl.backend import NetworkBackend, read_only
 from uavrl.channel_models import a2g_power_w
 from uavrl.deployment import Deployment
@@ -73,6 +74,9 @@ NEAR_THRESHOLD = 1e-6
 
 PRUNE_MARGIN = 1e-9
 """Relative margin by which a partial interference sum must pass a target's limit to rule it out."""
+
+PARALLEL_TARGETS = 5000
+"""Targets from which the pruned evaluation shares its cells out between numba's threads."""
 
 STRATEGIES = ("pruned", "incremental")
 """How the spatial backend decides service (see the module's docstring)."""
@@ -356,45 +360,25 @@ def uav_cells(model, index, pos, cells):
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate_pruned(model, index, state, cells, near):
-    """M_n and the paper's rewards, deciding most targets by bounds; returns r_sys.
-
-    Target t, in range of its UAV o at power S, is served when S / (I + noise) >= gamma_o, I the
-    fast path's interference (the TBSs, then every other UAV in index order; within the cutoff
-    if one is set). The UAVs of the 3 x 3 cells around t, nearest first, interfere most: their
-    partial sum is a lower bound of I (any subset of the UAVs gives one; the cells only make it
-    fast), so once it passes S / gamma_o - noise by a relative margin of PRUNE_MARGIN, t is not
-    served whatever the others add. Where the model has a power table, the near UAVs' sum plus
-    every other UAV at the upper (lower) bound of its ring (:func:`far_bound_table`) bounds I
-    from above (below): within the limit (past it) by the same margin, t is served (not served).
-    Only where the bounds cannot tell is I summed afresh in the fast path's order, and the fast
-    path's test decides: the served counts are the fast path's exactly.
-
-    Reads ``signal``, ``in_range`` and the loads (kept by :func:`refresh_owned`), never ``total``.
-    ``cells`` (N, 2) and ``near`` (N,) are scratch.
-    """
+def decide_cells(model, index, state, gamma, cells, c_lo, c_hi, verdicts):
+    """``verdicts[t]`` = 1 if target t of cells c_lo..c_hi - 1 is served, else 0 (see
+    :func:`evaluate_pruned`). Every target is decided in this one loop: a call per target cost
+    four times the work it does."""
     pos = state.positions
     n_uav = pos.shape[0]
-    served = state.ints[1]
-    associated = state.ints[2]
-    rewards = state.floats[:n_uav]
     p = model.params
     noise = p.noise_w
-    gamma = np.empty(n_uav)
-    for n in range(n_uav):
-        served[n] = 0
-        gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
-    uav_cells(model, index, pos, cells)
     owner = model.target_owner
     cy_n = index.n_cells[1]
     side = index.params[0]
+    near = np.empty(n_uav, dtype=np.int64)
     near_d2 = np.empty(n_uav)
     is_near = np.zeros(n_uav, dtype=np.bool_)
     tbs = model.tbs_interference_w
     ij = model.targets_ij
     far = index.far_bound
     rings = far.shape[2]
-    for c in range(index.cell_start.shape[0] - 1):
+    for c in range(c_lo, c_hi):
         lo, hi = index.cell_start[c], index.cell_start[c + 1]
         if hi == lo:
             continue
@@ -418,8 +402,9 @@ def evaluate_pruned(model, index, state, cells, near):
                 near_d2[m] = key
                 n_near += 1
                 is_near[k] = True
-        for t in range(lo, hi):  # written out in the loop: a call per target cost 4x the work
+        for t in range(lo, hi):
             if not state.in_range[t]:
+                verdicts[t] = 0
                 continue
             o = owner[t]
             sig = state.signal[t]
@@ -456,9 +441,82 @@ def evaluate_pruned(model, index, state, cells, near):
                         verdict = 0
             if verdict < 0:  # summed afresh, in the fast path's order
                 verdict = 1 if sig / (fresh_interference(model, index, pos, t, o) + noise) >= g else 0
-            served[o] += verdict
+            verdicts[t] = verdict
         for m in range(n_near):
             is_near[near[m]] = False
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def decide_cells_parallel(bundle, gamma, cells, bounds, verdicts):
+    """:func:`decide_cells` over the cell ranges bounds[c]..bounds[c + 1], one per thread.
+
+    ``bundle`` is a typed list holding (model, index, state): numba's parallel loops take
+    records of records only inside a list. Called from Python (a compiled caller of a parallel
+    loop cannot be cached on disk).
+    """
+    for c in numba.prange(bounds.shape[0] - 1):
+        model, index, state = bundle[0]
+        decide_cells(model, index, state, gamma, cells, bounds[c], bounds[c + 1], verdicts)
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_shares(index, n_shares):
+    """Cell ranges with about equal numbers of targets: bounds (n_shares + 1,) over the cells."""
+    n_cells = index.cell_start.shape[0] - 1
+    n_t = index.cell_start[n_cells]
+    bounds = np.empty(n_shares + 1, dtype=np.int64)
+    bounds[0] = 0
+    c = 0
+    for s in range(1, n_shares):
+        while c < n_cells and index.cell_start[c] < s * n_t // n_shares:
+            c += 1
+        bounds[s] = c
+    bounds[n_shares] = n_cells
+    return bounds
+
+
+@numba.njit(cache=True, nogil=True)
+def pruned_begin(model, index, state, actions, cells, gamma, stepping):
+    """The step before the decisions: moves (``stepping``; else every UAV counts as moved), the
+    moved UAVs' signal, range and loads, the thresholds ``gamma`` (N,) and the UAVs' cells.
+
+    Returns False, changing nothing, for invalid actions.
+    """
+    pos = state.positions
+    n = pos.shape[0]
+    moved = state.ints[0]
+    associated = state.ints[2]
+    if stepping:
+        if actions.shape[0] != n:
+            return False
+        for a in actions:
+            if a < 0 or a >= N_ACTIONS:
+                return False
+        fastnet.apply_moves(model, pos, actions, moved)
+    else:
+        for k in range(n):
+            moved[k] = 1
+    for k in range(n):
+        if moved[k]:
+            associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
+    p = model.params
+    for k in range(n):
+        gamma[k] = 2.0 ** (p.rate_threshold_bps * max(associated[k], 1) / p.bandwidth_hz) - 1.0
+    uav_cells(model, index, pos, cells)
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def served_from(model, state, verdicts):
+    """M_n from the targets' verdicts and the paper's rewards; returns r_sys."""
+    n_uav = state.positions.shape[0]
+    served = state.ints[1]
+    rewards = state.floats[:n_uav]
+    for n in range(n_uav):
+        served[n] = 0
+    owner = model.target_owner
+    for t in range(verdicts.shape[0]):
+        served[owner[t]] += verdicts[t]
     r_sys = 0.0
     for n in range(n_uav):  # the paper's reward, as fastnet.evaluate
         if served[n] >= model.m_total[n]:
@@ -470,39 +528,54 @@ def evaluate_pruned(model, index, state, cells, near):
 
 
 @numba.njit(cache=True, nogil=True)
-def pruned_place(model, index, state, cells, near):
-    """Signal, range and loads at ``state.positions``, evaluate, update the episode; returns r_sys."""
+def pruned_end(model, state, verdicts, stepping):
+    """The step after the decisions: M_n, rewards and the episode's rules; returns r_sys."""
     n = state.positions.shape[0]
-    associated = state.ints[2]
-    for k in range(n):
-        state.ints[0, k] = 1
-        associated[k] = refresh_owned(model, index, state.positions, k, state.signal, state.in_range)
-    r_sys = evaluate_pruned(model, index, state, cells, near)
+    r_sys = served_from(model, state, verdicts)
     fl = state.floats
-    episode.record(state.signal.shape[0], state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], False)
+    episode.record(verdicts.shape[0], state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], stepping)
     return r_sys
 
 
 @numba.njit(cache=True, nogil=True)
-def pruned_step(model, index, state, actions, cells, near):
-    """One joint step with :func:`evaluate_pruned`; NaN (changing nothing) for invalid actions."""
-    pos = state.positions
-    n = pos.shape[0]
-    if actions.shape[0] != n:
-        return np.nan
-    for a in actions:
-        if a < 0 or a >= N_ACTIONS:
-            return np.nan
-    moved = state.ints[0]
-    fastnet.apply_moves(model, pos, actions, moved)
+def evaluate_pruned(model, index, state, cells, gamma, verdicts):
+    """M_n and the paper's rewards, deciding most targets by bounds; returns r_sys.
+
+    Target t, in range of its UAV o at power S, is served when S / (I + noise) >= gamma_o, I the
+    fast path's interference (the TBSs, then every other UAV in index order; within the cutoff
+    if one is set). The UAVs of the 3 x 3 cells around t, nearest first, interfere most: their
+    partial sum is a lower bound of I (any subset of the UAVs gives one; the cells only make it
+    fast), so once it passes S / gamma_o - noise by a relative margin of PRUNE_MARGIN, t is not
+    served whatever the others add. Where the model has a power table, the near UAVs' sum plus
+    every other UAV at the upper (lower) bound of its ring (:func:`far_bound_table`) bounds I
+    from above (below): within the limit (past it) by the same margin, t is served (not served).
+    Only where the bounds cannot tell is I summed afresh in the fast path's order, and the fast
+    path's test decides: the served counts are the fast path's exactly.
+
+    Reads ``signal``, ``in_range`` and the loads (kept by :func:`refresh_owned`), never ``total``.
+    ``cells`` (N, 2), ``gamma`` (N,) and ``verdicts`` (T,) int64 are scratch. This is the serial
+    evaluation; :class:`SpatialBackend` shares the cells out between numba's threads on large
+    deployments (:func:`pruned_begin`, :func:`decide_cells_parallel`, :func:`pruned_end`; each
+    target is decided alone, so the outcome does not depend on the thread count).
+    """
+    n_cells = index.cell_start.shape[0] - 1
+    p = model.params
     associated = state.ints[2]
-    for k in range(n):
-        if moved[k]:
-            associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
-    r_sys = evaluate_pruned(model, index, state, cells, near)
-    fl = state.floats
-    episode.record(state.signal.shape[0], state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], True)
-    return r_sys
+    for k in range(state.positions.shape[0]):
+        gamma[k] = 2.0 ** (p.rate_threshold_bps * max(associated[k], 1) / p.bandwidth_hz) - 1.0
+    uav_cells(model, index, state.positions, cells)
+    decide_cells(model, index, state, gamma, cells, 0, n_cells, verdicts)
+    return served_from(model, state, verdicts)
+
+
+@numba.njit(cache=True, nogil=True)
+def pruned_step(model, index, state, actions, cells, gamma, verdicts, stepping):
+    """One joint step (``stepping``) or a placement, on the calling thread; returns r_sys, or NaN
+    (changing nothing) for invalid actions."""
+    if not pruned_begin(model, index, state, actions, cells, gamma, stepping):
+        return np.nan
+    decide_cells(model, index, state, gamma, cells, 0, index.cell_start.shape[0] - 1, verdicts)
+    return pruned_end(model, state, verdicts, stepping)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -614,12 +687,12 @@ class SpatialBackend(NetworkBackend):
         self.uav_returns = read_only(uav_returns)
         self._acc, self._uav_returns = acc, uav_returns
         self._cells = np.zeros((n, 2), dtype=np.int64)
-        self._near = np.zeros(n, dtype=np.int64)
+        self._gamma = np.zeros(n)
+        self._no_actions = np.zeros(0, dtype=np.int64)  # a placement takes none
         actions = np.zeros(n, dtype=np.int64)
         if strategy == "pruned":
-            self._step = fastnet.entry_point(
-                pruned_step, self.model, self.index, s, actions, self._cells, self._near
-            )
+            scratch = (self._cells, self._gamma, self._verdicts)
+            self._step = fastnet.entry_point(pruned_step, self.model, self.index, s, actions, *scratch, True)
         else:
             self._step = fastnet.entry_point(spatial_step, self.model, self.index, s, actions)
 
@@ -639,6 +712,9 @@ class SpatialBackend(NetworkBackend):
             self._state = self._state._replace(
                 total=np.zeros(t), signal=np.zeros(t), in_range=np.zeros(t, dtype=np.bool_)
             )
+        self._verdicts = np.zeros(t, dtype=np.int64)  # scratch of the pruned evaluation
+        self._bundle = List([(self.model, self.index, self._state)])  # the same, for its threads
+        self._shares = np.zeros(0, dtype=np.int64)  # cell ranges of the threads (cell_shares)
 
     @property
     def power(self) -> NDArray[np.float64]:  # type: ignore[override]
@@ -668,13 +744,36 @@ class SpatialBackend(NetworkBackend):
     def place(self, positions: NDArray[np.int64]) -> float:
         self._state.positions[:] = positions
         if self.strategy == "pruned":
-            return pruned_place(self.model, self.index, self._state, self._cells, self._near)
+            return self._pruned(self._no_actions, stepping=False)
         return spatial_place(self.model, self.index, self._state)
 
     def step(self, actions: NDArray[np.int64]) -> float:
         if self.strategy == "pruned":
-            return self._step(self.model, self.index, self._state, actions, self._cells, self._near)
+            return self._pruned(actions, stepping=True)
         return self._step(self.model, self.index, self._state, actions)
+
+    def _pruned(self, actions: NDArray[np.int64], stepping: bool) -> float:
+        """A pruned step or placement: one compiled call, or on a large deployment with more than
+        one numba thread, the decisions shared out between the threads between two calls."""
+        model, index, state, cells, gamma, verdicts = (
+            self.model,
+            self.index,
+            self._state,
+            self._cells,
+            self._gamma,
+            self._verdicts,
+        )
+        n_threads = numba.get_num_threads()
+        if n_threads == 1 or verdicts.shape[0] < PARALLEL_TARGETS:
+            if stepping:
+                return self._step(model, index, state, actions, cells, gamma, verdicts, True)
+            return pruned_step(model, index, state, actions, cells, gamma, verdicts, False)
+        if not pruned_begin(model, index, state, actions, cells, gamma, stepping):
+            return np.nan
+        if self._shares.shape[0] != n_threads + 1:
+            self._shares = cell_shares(index, n_threads)
+        decide_cells_parallel(self._bundle, gamma, cells, self._shares, verdicts)
+        return pruned_end(model, state, verdicts, stepping)
 
     def _fresh_state(self, positions: NDArray[np.int64]) -> SpatialState:
         """A copy of the state at ``positions`` with every sum rebuilt from scratch."""
@@ -696,7 +795,8 @@ class SpatialBackend(NetworkBackend):
     def evaluate(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
         tmp = self._fresh_state(positions)
         if self.strategy == "pruned":
-            evaluate_pruned(self.model, self.index, tmp, self._cells.copy(), self._near.copy())
+            scratch = self._cells.copy(), self._gamma.copy(), self._verdicts.copy()
+            evaluate_pruned(self.model, self.index, tmp, *scratch)
         else:
             evaluate_served(self.model, self.index, tmp)
         return tmp.ints[1].copy()
