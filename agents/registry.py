@@ -22,6 +22,7 @@ _BUILTIN = {
     "random_walk": "uavrl.agents.baselines:RandomWalkAgent",
     "greedy": "uavrl.agents.baselines:GreedyAgent",
     "mappo": "uavrl.agents.mappo:MAPPOAgent",
+    "vdn": "uavrl.agents.vdn:VDNAgent",
     "ppo_tuned": "uavrl.agents.tuned:PPOTunedAgent",
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
