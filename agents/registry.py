@@ -24,6 +24,7 @@ _BUILTIN = {
     "mappo": "uavrl.agents.mappo:MAPPOAgent",
     "vdn": "uavrl.agents.vdn:VDNAgent",
     "ppo_tuned": "uavrl.agents.tuned:PPOTunedAgent",
+    "dqn_tuned": "uavrl.agents.tuned:DQNTunedAgent",
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",

@@ -7,7 +7,7 @@ trials, episodes per trial, layouts, seeds, date, command). Any key can still be
 
 from __future__ import annotations
 
-from uavrl.agents.sb3_agents import PPOAgent, load_defaults
+from uavrl.agents.sb3_agents import DQNAgent, PPOAgent, load_defaults
 
 
 class PPOTunedAgent(PPOAgent):
@@ -15,3 +15,10 @@ class PPOTunedAgent(PPOAgent):
 
     name = "ppo_tuned"
     defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned")}
+
+
+class DQNTunedAgent(DQNAgent):
+    """SB3 DQN with the hyperparameters of ``agents/configs/dqn_tuned.yaml`` (tuned on ``paper``)."""
+
+    name = "dqn_tuned"
+    defaults = {**load_defaults("dqn"), **load_defaults("dqn_tuned")}

@@ -583,10 +583,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_tasks(args: argparse.Namespace) -> int:
     from uavrl.tasks import get_task, tasks
 
-    if args.name:
+    if args.name is not None:
         import json
 
-        task = get_task(args.name)
+        task = get_task(args.name)  # "" (or any unknown name) is refused with the task names
         print(json.dumps({**task.to_dict(), "id": task.id, "spec_hash": task.spec_hash()}, indent=2))
         return 0
     print(f"{'task':24s} {'hash':16s}  {'protocol':11s} {'start':6s} layouts, budget  description")

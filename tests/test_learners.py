@@ -265,16 +265,17 @@ def test_time_to_score_is_the_first_evaluation_at_the_baseline():
     assert [(r["agent"], r["target"], r["episode"]) for r in rows] == [("mappo", 0.85, 30.0)]
 
 
-def test_the_shipped_tuned_config_states_its_budget_and_is_what_ppo_tuned_uses():
+@pytest.mark.parametrize("name", ["ppo_tuned", "dqn_tuned"])
+def test_the_shipped_tuned_config_states_its_budget_and_is_what_the_tuned_agent_uses(name):
     from pathlib import Path
 
     import yaml
 
-    path = Path(__file__).resolve().parents[1] / "agents" / "configs" / "ppo_tuned.yaml"
+    path = Path(__file__).resolve().parents[1] / "agents" / "configs" / f"{name}.yaml"
     text = path.read_text()
     for words in ("Budget per trial", "Trials:", "Date:", "Command: uavrl tune", "training layouts"):
         assert words in text
-    agent = registry.make("ppo_tuned", small_sim(steps=5), {}, 0)
+    agent = registry.make(name, small_sim(steps=5), {}, 0)
     for key, value in yaml.safe_load(text).items():
         assert agent.params[key] == value
 

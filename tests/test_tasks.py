@@ -127,6 +127,8 @@ def test_cli_lists_tasks_and_prints_a_spec(capsys):
     spec = json.loads(capsys.readouterr().out)
     assert spec["spec_hash"] == get_task("paper-rate").spec_hash()
     assert main(["tasks", "papr"]) == 2
+    assert main(["tasks", ""]) == 2  # an empty name is refused, not read as "list them all"
+    assert "task = ''" in capsys.readouterr().err
 
 
 def test_train_with_a_task_records_its_hash(tmp_path):
