@@ -126,8 +126,27 @@ def check_run_dir(spec: RunSpec, locked: bool = False) -> str:
         compare_runs(stored, spec)
     commit = read_commit(run_dir)
     if commit is not None and commit["finished"] and commit["episodes"] >= spec.episodes:
+        committed_rows(run_dir, commit)  # a finished run's CSVs cut short are refused, not reported
         return "skip"
     return "resume"
+
+
+def committed_rows(
+    run_dir: Path, commit: dict[str, Any]
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The episode and evaluation rows ``commit`` covers; FileError if either CSV holds fewer."""
+    out = []
+    for name, want in ((records.EPISODES_FILE, commit["episodes"]), (records.EVAL_FILE, commit["eval_rows"])):
+        rows = records.read_csv(run_dir / name)[:want]
+        if len(rows) != want:
+            raise FileError(
+                name,
+                run_dir / name,
+                f"{len(rows)} rows where its checkpoint commit has {want}",
+                "an untouched run (--overwrite trains it again)",
+            )
+        out.append(rows)
+    return out[0], out[1]
 
 
 def evaluate(agent: Agent, sim: Simulator, episodes: int, train_episode: int) -> list[dict[str, Any]]:
@@ -280,14 +299,8 @@ def _restore(spec: RunSpec, action: str, agent: Agent) -> _RunState:
         _clear(run_dir)  # a new run, an overwrite, or a resume with nothing committed
         return _RunState(None)
     agent.restore(run_dir / CHECKPOINT_DIR / commit["checkpoint"] / "agent")
-    done = commit["episodes"]
-    episode_rows = records.read_csv(run_dir / records.EPISODES_FILE)[:done]
-    eval_rows = records.read_csv(run_dir / records.EVAL_FILE)[: commit["eval_rows"]]
-    if len(episode_rows) != done or len(eval_rows) != commit["eval_rows"]:
-        raise FileError(
-            "run directory", run_dir, "CSVs shorter than their checkpoint commit", "an untouched run"
-        )
-    return _RunState(commit, done, episode_rows, eval_rows, float(commit["wall_time_s"]))
+    episode_rows, eval_rows = committed_rows(run_dir, commit)
+    return _RunState(commit, commit["episodes"], episode_rows, eval_rows, float(commit["wall_time_s"]))
 
 
 def _write_run_files(spec: RunSpec, cfg: Any, commit: dict[str, Any] | None) -> None:

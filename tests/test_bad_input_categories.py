@@ -227,6 +227,10 @@ def d(tmp_path_factory) -> Path:
     r = copy("tab", "csv_short")
     (r / "checkpoint/commit.json").write_text(json.dumps({**c, "finished": False}))
     (r / "episodes.csv").write_text((r / "episodes.csv").read_text().splitlines()[0] + "\n")
+    for name in ("eval", "episodes"):  # a finished run's CSV cut at a row boundary
+        r = copy("tab", f"finished_{name}_short")
+        lines = (r / f"{name}.csv").read_text().splitlines()
+        (r / f"{name}.csv").write_text("\n".join(lines[:-1]) + "\n")
     # summaries of corrupt CSVs
     for name, mangle in [
         ("trunc", lambda t: t[: t.rstrip().rindex(",")]),
@@ -487,7 +491,11 @@ LOADERS = [
     _case("loaders", ["train", "--resume", "{d}/runs/commit_type"], "checkpoint commit", "wrong type"),
     _case("loaders", ["train", "--resume", "{d}/runs/commit_path"], "checkpoint commit", "wrong type"),
     _case("loaders", ["train", "--resume", "{d}/runs/ckpt_trunc"], "checkpoint file", "truncated or corrupt"),
-    _case("loaders", ["train", "--resume", "{d}/runs/csv_short"], "CSVs shorter than their checkpoint"),
+    _case(
+        "loaders", ["train", "--resume", "{d}/runs/csv_short"], "episodes.csv", "rows where its checkpoint"
+    ),
+    _case("loaders", ["train", "--resume", "{d}/runs/finished_eval_short"], "eval.csv", "rows where its"),
+    _case("loaders", ["train", "--resume", "{d}/runs/finished_episodes_short"], "episodes.csv", "rows where"),
     _case("loaders", ["summarize", "{d}/sum_trunc"], "episodes.csv", "fields"),
     _case("loaders", ["summarize", "{d}/sum_text"], "episodes.csv", "episode = 'abc'"),
     _case("loaders", ["summarize", "{d}/sum_columns"], "episodes.csv", "missing columns"),
