@@ -473,7 +473,8 @@ class MAPPOAgent(Agent):
     def restore(self, path: str | Path) -> None:
         """Read what :meth:`checkpoint` wrote; training then continues exactly."""
         path = Path(path)
-        state = torch.load(path / "state.pt", map_location=self.device, weights_only=True)
+        # on the CPU: the generator's state lives there (load_state_dict moves the rest)
+        state = torch.load(path / "state.pt", map_location="cpu", weights_only=True)
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.optimizer.load_state_dict(state["optimizer"])

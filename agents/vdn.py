@@ -135,7 +135,8 @@ class VDNAgent(Agent):
         from torch.utils.tensorboard import SummaryWriter
 
         super().set_log_dir(path)
-        self._writer = SummaryWriter(str(Path(path) / "vdn"), purge_step=self.episode + 1)
+        # its steps are gradient steps: on a resume, drop only what came after the checkpoint
+        self._writer = SummaryWriter(str(Path(path) / "vdn"), purge_step=self.gradient_steps + 1)
 
     # -- acting ---------------------------------------------------------------------------------
     def _inputs(self, obs: torch.Tensor) -> torch.Tensor:
@@ -154,7 +155,8 @@ class VDNAgent(Agent):
     def epsilon_at(self, env_steps: int) -> float:
         """Linear decay over the first exploration_fraction of the budget's joint steps."""
         p = self.params
-        budget = (self.total_episodes or 1) * int(self.simulator.config.uav.battery_steps)
+        episodes = max(self.total_episodes or 0, self._target, 1)  # without plan(): learn's target
+        budget = episodes * int(self.simulator.config.uav.battery_steps)
         frac = min(env_steps / max(float(p["exploration_fraction"]) * budget, 1.0), 1.0)
         return float(p["epsilon_start"]) + frac * (float(p["epsilon_end"]) - float(p["epsilon_start"]))
 
@@ -242,7 +244,7 @@ class VDNAgent(Agent):
 
     def load(self, path: str | Path) -> None:
         """Read what :meth:`save` wrote (``weights_only=True``)."""
-        data = torch.load(path, map_location=self.device, weights_only=True)
+        data = torch.load(path, map_location="cpu", weights_only=True)  # load_state_dict moves it
         if not isinstance(data, dict) or data.get("meta") != self._meta():
             held = data.get("meta") if isinstance(data, dict) else type(data).__name__
             expected = f"a VDN Q-network for {self._meta()} (it holds {held})"
@@ -278,15 +280,17 @@ class VDNAgent(Agent):
         counters = json.loads((path / "counters.json").read_text())
         if counters.get("meta") != self._meta():
             raise ConfigError("checkpoint", str(path), f"a VDN checkpoint for {self._meta()}")
-        state = torch.load(path / "state.pt", map_location=self.device, weights_only=True)
+        # on the CPU: the generator's state and the replay buffer live there (the networks' and
+        # the optimiser's tensors move to the device as they are loaded)
+        state = torch.load(path / "state.pt", map_location="cpu", weights_only=True)
+        for key, value in state["buffer"].items():  # checked before anything is overwritten
+            if key not in self.buffer or value.shape != self.buffer[key].shape:
+                raise ConfigError("checkpoint", str(path), "a replay buffer of this agent's buffer_size")
         self.q.load_state_dict(state["q"])
         self.q_target.load_state_dict(state["q_target"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
-        for key, value in state["buffer"].items():
-            if key not in self.buffer or value.shape != self.buffer[key].shape:
-                raise ConfigError("checkpoint", str(path), "a replay buffer of this agent's buffer_size")
-            self.buffer[key] = value
+        self.buffer = dict(state["buffer"])
         self.restore_counters(counters)
         self.cursor, self.filled = int(counters["cursor"]), int(counters["filled"])
         self.gradient_steps, self.epsilon = int(counters["gradient_steps"]), float(counters["epsilon"])

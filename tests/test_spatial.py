@@ -126,10 +126,13 @@ def dense_deployment(n_users: int, n_uavs: int):
     return kmeans_deployment(n_users, n_uavs)
 
 
-@pytest.mark.parametrize("cutoff_m", [None, 2500.0])
-def test_pruning_by_bounds_serves_exactly_as_the_fast_path_where_interferers_are_dense(cutoff_m):
+@pytest.mark.parametrize(("cutoff_m", "far"), [(None, "interfere"), (2500.0, "interfere"), (None, "silent")])
+def test_pruning_by_bounds_serves_exactly_as_the_fast_path_where_interferers_are_dense(cutoff_m, far):
     """32 UAVs over 1,000 targets: most targets are decided by the bounds, not by the full sum."""
     dep = dense_deployment(2000, 32)
+    if far == "silent":  # UAVs silent beyond d_thruav: the ring bounds must not count them
+        cfg = dep.scenario.config.with_overrides({"channel.out_of_range_uavs": "silent"})
+        dep = dataclasses.replace(dep, scenario=dataclasses.replace(dep.scenario, config=cfg))
     fast = Simulator(deployment=dep, record_trajectory=False)
     if cutoff_m is None:
         pruned = Simulator(deployment=dep, backend="spatial", record_trajectory=False)

@@ -107,6 +107,9 @@ def test_exploration_decays_linearly_to_its_floor_over_its_fraction_of_the_budge
     assert agent.epsilon_at(30) == pytest.approx(1.0 + 0.5 * (0.05 - 1.0))
     assert agent.epsilon_at(60) == pytest.approx(0.05)
     assert agent.epsilon_at(1000) == pytest.approx(0.05)
+    unplanned = registry.make("vdn", small_sim(), {**FAST, "exploration_fraction": 0.5}, 0)
+    unplanned.learn(2)  # no plan(): the budget is learn's target, 2 episodes of 12 steps
+    assert unplanned.epsilon_at(6) == pytest.approx(1.0 + 0.5 * (0.05 - 1.0))
 
 
 @pytest.mark.parametrize(

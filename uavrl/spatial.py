@@ -378,6 +378,8 @@ def decide_cells(model, index, state, gamma, cells, c_lo, c_hi, verdicts):
     ij = model.targets_ij
     far = index.far_bound
     rings = far.shape[2]
+    silent = p.silent_far
+    cell2 = p.cell_m * p.cell_m
     for c in range(c_lo, c_hi):
         lo, hi = index.cell_start[c], index.cell_start[c + 1]
         if hi == lo:
@@ -433,8 +435,16 @@ def decide_cells(model, index, state, gamma, cells, c_lo, c_hi, verdicts):
                         da = ij[t, 0] - pos[k, 0]
                         db = ij[t, 1] - pos[k, 1]
                         r = int(math.sqrt(da * da + db * db))
-                        upper += far[0, pos[k, 2], min(max(r - 1, 0), rings - 1)]
-                        lower += far[1, pos[k, 2], min(r + 1, rings - 1)]
+                        heard_low, heard_up = True, True
+                        if silent:  # a UAV beyond d_thruav adds exactly 0 (the table does not know)
+                            dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
+                            d2 = (da * da + db * db) * cell2 + dz * dz
+                            heard_low = d2 < p.coverage2_m2 * (1.0 - PRUNE_MARGIN)  # surely heard
+                            heard_up = d2 <= p.coverage2_m2 * (1.0 + PRUNE_MARGIN)  # perhaps heard
+                        if heard_up:
+                            upper += far[0, pos[k, 2], min(max(r - 1, 0), rings - 1)]
+                        if heard_low:
+                            lower += far[1, pos[k, 2], min(r + 1, rings - 1)]
                     if upper * (1.0 + PRUNE_MARGIN) <= limit:
                         verdict = 1
                     elif lower > bound:
