@@ -573,6 +573,28 @@ def _fmt(x: float, digits: int = 2) -> str:
     return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
 
 
+def tuning_budgets(agents: Sequence[str]) -> str:
+    """ " **Tuning**: ..." with the budget each tuned agent's shipped file states (empty if none)."""
+    from uavrl.agents.sb3_agents import CONFIG_DIR
+
+    parts = []
+    for name in agents:
+        path = CONFIG_DIR / f"{name}.yaml"
+        if not name.endswith("_tuned") or not path.is_file():
+            continue
+        header = [line[1:].strip() for line in path.read_text().splitlines() if line.startswith("#")]
+        kept = [h for h in header if h.startswith(("Budget per trial", "Trials:"))]
+        where = header[0].split(" tuned with Optuna ")[-1].rstrip(".") if header else ""
+        parts.append(f"`{name}` ({where}; " + " ".join(kept) + ")")
+    if not parts:
+        return ""
+    return (
+        " **Tuning** (the studies behind the tuned agents, from their shipped files): "
+        + "; ".join(parts)
+        + "."
+    )
+
+
 def _cell(s: dict[str, float] | None) -> str:
     if s is None:
         return "n/a"
@@ -845,7 +867,7 @@ def render_markdown(
         + f" per run. Training episodes per agent: {budget_text}. These are small budgets chosen to "
         "fit the machine: they rank sample "
         "efficiency, not what an agent reaches when trained to convergence (docs/analysis.md: "
-        "the tabular agent needs ~5600 episodes on a 50 m grid).",
+        "the tabular agent needs ~5600 episodes on a 50 m grid)." + tuning_budgets(agent_names),
         "",
         "| task | layouts x seeds | " + " | ".join(cols) + " |",
         "|---|---|" + "---|" * len(cols),

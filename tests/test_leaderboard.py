@@ -181,3 +181,12 @@ def test_an_unknown_sensitivity_task_is_refused_before_anything_runs(tmp_path):
             sensitivity_tasks=["nosuch"],
         )
     assert not (tmp_path / "runs").exists() and not (tmp_path / "docs").exists()
+
+
+def test_the_page_states_each_tuned_agents_study_budget():
+    from uavrl.experiments.leaderboard import tuning_budgets
+
+    text = tuning_budgets(["ppo", "ppo_tuned", "dqn_tuned", "tabular"])
+    assert "`ppo_tuned`" in text and "`dqn_tuned`" in text and "Budget per trial" in text
+    assert "Trials: 30" in text  # dqn_tuned's study, as its shipped file says
+    assert "`ppo`" not in text and tuning_budgets(["ppo", "tabular"]) == ""
