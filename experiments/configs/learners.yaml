@@ -1,19 +1,27 @@
-# The learners of issue #12 beside the untuned ones and the enclosing-circle baseline, on the
-# paper preset's layout 0, with evaluations every 20 (50) episodes for the time-to-score table
-# and the learning curves against env steps and wall-clock (docs/learners/summary.md). A small
-# budget on a shared 2-core machine: 2 seeds, 100 episodes for the deep learners (the `paper`
-# task's train_episodes), 400 for the coarse tabular agent.
+# The learners side by side on the paper task, for time-to-score: every learner trains 120
+# episodes (36,000 joint steps) with a greedy evaluation every 10 episodes, so that the first
+# evaluation at the enclosing-circle baseline's coverage (`uavrl summarize`: time_to_score.csv)
+# is found within 10 episodes; learning curves against episodes, steps and wall-clock. Two seeds
+# (uav.start_seed = seed: a different random deployment of the UAVs on UE layout 0).
 #
-#   uavrl run experiments/configs/learners.yaml --jobs 1
+#   uavrl run experiments/configs/learners.yaml --jobs 1 && uavrl summarize runs/learners
 name: learners
 output: runs/learners
 seeds: [0, 1]
-budget: {episodes: 100, eval_episodes: 1, eval_every: 20, checkpoint_every: 0}
+budget:
+  episodes: 120
+  eval_episodes: 1
+  eval_every: 10
+  checkpoint_every: 40
 scenarios:
   - {name: paper, preset: paper}
 agents:
-  - {name: mec_hover, episodes: 2}
-  - {name: tabular_coarse, episodes: 400}
-  - {name: mappo}
-  - {name: ppo_tuned}
+  - {name: tabular_coarse}
+  - {name: tabular_100m}
+  - {name: dqn}
+  - {name: dqn_tuned}
   - {name: ppo}
+  - {name: ppo_tuned}
+  - {name: mappo}
+  - {name: vdn}
+  - {name: mec_hover, episodes: 10}
