@@ -465,9 +465,18 @@ class MAPPOAgent(Agent):
             "optimizer": self.optimizer.state_dict(),
             "generator": self.generator.get_state(),
         }
+        counters: dict[str, Any] = {
+            "episode": self.episode,
+            "env_steps": self.env_steps,
+            "elapsed": self._elapsed,
+        }
+        if self.batch is not None and self._batch_obs is not None:  # B copies stopped mid-episode
+            arrays, rng_states = self.batch.snapshot()
+            state["batch"] = {k: torch.as_tensor(v) for k, v in arrays.items()}
+            state["batch_obs"] = torch.as_tensor(self._batch_obs)
+            counters["batch_rng"] = rng_states
         with atomic_path(path / "state.pt") as tmp:
             torch.save(state, tmp)
-        counters = {"episode": self.episode, "env_steps": self.env_steps, "elapsed": self._elapsed}
         atomic_write_text(path / "counters.json", json.dumps({**counters, "meta": self._meta()}))
 
     def restore(self, path: str | Path) -> None:
@@ -482,3 +491,7 @@ class MAPPOAgent(Agent):
         counters = json.loads((path / "counters.json").read_text())
         self.episode, self.env_steps = int(counters["episode"]), int(counters["env_steps"])
         self._elapsed = float(counters["elapsed"])
+        if self.batch is not None and "batch" in state:  # the B copies continue where they stopped
+            arrays = {k: v.numpy() for k, v in state["batch"].items()}
+            self.batch.restore_snapshot(arrays, counters["batch_rng"])
+            self._batch_obs = state["batch_obs"].numpy()

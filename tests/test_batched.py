@@ -202,3 +202,25 @@ def test_local_observations_read_rows_brought_up_to_date(quick_config):
         got = batch.observations("local")
         for b, sim in enumerate(sims):
             np.testing.assert_array_equal(got[b], observe(sim, "local"))
+
+
+def test_a_snapshot_mid_episode_continues_exactly_in_a_new_batch(quick_config):
+    cfg = quick_config.with_overrides({"uav.start_mode": "random"})
+    rng = np.random.default_rng(11)
+    actions = rng.integers(0, 7, (40, 3, BatchedSimulator.copies(1, cfg).n_uavs))
+    batch = BatchedSimulator.copies(3, cfg)
+    batch.reset(seed=5)
+    for a in actions[:13]:  # mid-episode, after auto-resets that drew new random starts
+        batch.step(a)
+    arrays, rngs = batch.snapshot()
+    after = [batch.step(a) for a in actions[13:]]
+    other = BatchedSimulator.copies(3, cfg)
+    other.restore_snapshot(arrays, rngs)
+    for a, want in zip(actions[13:], after):
+        got = other.step(a)
+        np.testing.assert_array_equal(got.rewards, want.rewards)
+        np.testing.assert_array_equal(got.final_positions[got.done], want.final_positions[want.done])
+        np.testing.assert_array_equal(got.episode_returns, want.episode_returns)
+    np.testing.assert_array_equal(other.observations("rich"), batch.observations("rich"))
+    with pytest.raises(ConfigError, match="snapshot"):
+        BatchedSimulator.copies(2, cfg).restore_snapshot(arrays, rngs)

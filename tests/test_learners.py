@@ -307,6 +307,34 @@ def test_mappo_trains_on_b_copies_at_once():
     assert any(not np.array_equal(x, y) for x, y in zip(_weights(agent), _weights(fresh)))
 
 
+@pytest.mark.parametrize("start_mode", ["fixed", "random"])
+def test_mappo_on_b_copies_resumes_as_the_uninterrupted_run(tmp_path, start_mode):
+    """The B copies stop mid-episode at a checkpoint; the resumed run continues them exactly."""
+    params = {**FAST, "n_envs": 2, "observation": "rich"}
+
+    def make():
+        return registry.make("mappo", small_sim(steps=7, **{"uav.start_mode": start_mode}), params, 4)
+
+    full = make()
+    full.plan(8)
+    rec_full = []
+    full.learn(8, rec_full.append)
+    part = make()
+    part.plan(8)
+    rec_part = []
+    part.learn(3, rec_part.append)  # stops after a rollout: the copies have restarted their episodes
+    part.checkpoint(tmp_path / "ckpt")
+    resumed = make()
+    resumed.plan(8)
+    resumed.restore(tmp_path / "ckpt")
+    rec_rest = []
+    resumed.learn(8, rec_rest.append)
+    assert [r.system_reward for r in rec_part + rec_rest] == [r.system_reward for r in rec_full]
+    for x, y in zip(_weights(full), _weights(resumed)):
+        np.testing.assert_array_equal(x, y)
+    torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)
+
+
 def test_mappo_masked_gae_equals_the_definition_per_episode():
     """A_t = sum_l (gamma lambda)^l delta_{t+l} within t's episode (brute force)."""
     agent = registry.make("mappo", small_sim(), {**FAST, "gamma": 0.9, "gae_lambda": 0.8}, 0)

@@ -557,6 +557,49 @@ class BatchedSimulator:
             battery=ints[1],
         )
 
+    # -- snapshots ----------------------------------------------------------------------------
+    def snapshot(self) -> tuple[dict[str, NDArray], list[dict]]:
+        """Everything a restart mid-episode needs: (arrays, generator states).
+
+        The arrays: every deployment's nodes, counts and episode accumulators (``pos_b``,
+        ``ints_b``, ``floats_b``), the next starts and the batch's outcome buffers; the generator
+        states (JSON-able dicts, numpy's ``bit_generator.state``) are those that draw each
+        deployment's next starts. :meth:`restore_snapshot` puts them back.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before snapshot()")
+        arrays: dict[str, NDArray] = {
+            "starts": self._starts.copy(),
+            "obs": self._obs.copy(),
+            "out": self._out.copy(),
+            "now": self._now.copy(),
+        }
+        for b, sim in enumerate(self.simulators):
+            st = sim.backend.state
+            arrays[f"pos_{b}"] = st.positions.copy()
+            arrays[f"ints_{b}"] = st.ints.copy()
+            arrays[f"floats_{b}"] = st.floats.copy()
+        return arrays, [sim.rng.bit_generator.state for sim in self.simulators]
+
+    def restore_snapshot(self, arrays: dict[str, NDArray], rng_states: list[dict]) -> None:
+        """Continue from what :meth:`snapshot` returned (of a batch of the same deployments)."""
+        if len(rng_states) != self.n_envs or arrays["starts"].shape != self._starts.shape:
+            raise ConfigError("snapshot", f"{len(rng_states)} deployments", f"{self.n_envs} (this batch's)")
+        self.reset(seed=0)  # every simulator started, then every array overwritten
+        for b, sim in enumerate(self.simulators):
+            st = sim.backend.state
+            for key, target in (("pos", st.positions), ("ints", st.ints), ("floats", st.floats)):
+                value = np.asarray(arrays[f"{key}_{b}"])
+                if value.shape != target.shape:
+                    raise ConfigError(
+                        "snapshot", f"{key}_{b} of shape {value.shape}", f"shape {target.shape}"
+                    )
+                target[...] = value
+            sim.rng.bit_generator.state = rng_states[b]
+        for name in ("starts", "obs", "out", "now"):
+            getattr(self, f"_{name}")[...] = np.asarray(arrays[name])
+        self._rows_stale = True
+
     # -- observations -------------------------------------------------------------------------
     def observations(self, mode: str = "position") -> NDArray[np.float32]:
         """(B, N_max, F) observations now (zeros for padding); ``position`` comes from the kernel."""
