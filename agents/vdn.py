@@ -229,8 +229,8 @@ class VDNAgent(Agent):
         if self.gradient_steps % int(p["target_update"]) == 0:
             self.q_target.load_state_dict(self.q.state_dict())
         if self._writer is not None and self.gradient_steps % 50 == 0:
-            self._writer.add_scalar("losses/td_loss", float(loss), self.gradient_steps)
-            self._writer.add_scalar("losses/q_values", float(q_tot.mean()), self.gradient_steps)
+            self._writer.add_scalar("losses/td_loss", float(loss.detach()), self.gradient_steps)
+            self._writer.add_scalar("losses/q_values", float(q_tot.detach().mean()), self.gradient_steps)
             self._writer.add_scalar("charts/epsilon", self.epsilon, self.gradient_steps)
 
     # -- files ----------------------------------------------------------------------------------
