@@ -380,6 +380,9 @@ def decide_cells(model, index, state, gamma, cells, c_lo, c_hi, verdicts):
     rings = far.shape[2]
     silent = p.silent_far
     cell2 = p.cell_m * p.cell_m
+    # with a cutoff R the cells' side is R: a UAV within R of a target lies in the 3 x 3 cells
+    # around the target's (a clamped UAV too: clamping only brings its cell nearer)
+    cut = index.params[1] != np.inf and index.params[0] >= index.params[1]
     for c in range(c_lo, c_hi):
         lo, hi = index.cell_start[c], index.cell_start[c + 1]
         if hi == lo:
@@ -426,7 +429,10 @@ def decide_cells(model, index, state, gamma, cells, c_lo, c_hi, verdicts):
                         partial += power_at(model, pos[k, 0], pos[k, 1], pos[k, 2], t)
                         if partial > bound:
                             verdict = 0
-                if verdict < 0 and rings > 0:  # the others within their rings' bounds
+                if verdict < 0 and cut:  # every UAV within R of t is near: partial is the sum
+                    if partial * (1.0 + PRUNE_MARGIN) <= limit:
+                        verdict = 1
+                elif verdict < 0 and rings > 0:  # the others within their rings' bounds
                     upper = partial
                     lower = partial
                     for k in range(n_uav):
