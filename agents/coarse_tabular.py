@@ -85,6 +85,8 @@ class CoarseTabularAgent(Agent):
         """(N, 3) nodes of ``simulator``'s grid: where the greedy coarse rollout from its current
         position served the most UEs."""
         coarse = self.coarse
+        if not coarse.world.static:  # begin the world's episode (its own draw: training's stays)
+            coarse.episode_start(np.random.default_rng([self.seed, 2]))
         coarse.start_episode(nearest_nodes(coarse, simulator.positions_m()))
         best, best_pos = coarse.stats.coverage, coarse.positions.copy()
         while not coarse.done:

@@ -92,3 +92,25 @@ def test_a_static_world_never_grows_the_tables():
     shape, qbox = agent.q.shape, agent.qbox.copy()
     agent.learn(2)
     assert agent.q.shape == shape and np.array_equal(agent.qbox, qbox)
+
+
+def test_the_coarse_agent_plans_each_evaluation_in_a_world_begun_afresh():
+    """On an energy battery the coarse plan's rollout must start a new world episode: carried over
+    from the last one, its battery was charged negative amounts and the rollout never ended."""
+    from uavrl.agents import registry
+    from uavrl.agents.base import run_episode
+
+    from uavrl.tasks import get_task
+
+    cfg = get_task("energy-v1").config().with_overrides({"users.n_users": 120})
+    sim = Simulator(cfg, 0, record_trajectory=False)
+    agent = registry.make("tabular_100m", sim, {}, 0)
+    agent.plan(1)
+    agent.learn(1)
+    coarse = agent.coarse
+    for seed in (0, 1):  # the second plan follows an ended coarse episode
+        run_episode(agent, sim, seed=seed)
+        assert coarse.done and coarse.stats.steps <= cfg.uav.battery_steps
+        assert coarse.battery <= coarse.battery_capacity
+    with pytest.raises(RuntimeError, match="reset"):
+        coarse.start_episode(coarse.fixed_start)  # a dynamic world refuses to start stale

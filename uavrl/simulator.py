@@ -152,6 +152,7 @@ class Simulator:
             world = world_for(self.config)
         self.world = world if world is not None else STATIC
         self._dynamic = not self.world.static
+        self._world_fresh = False  # a dynamic world's episode begun by episode_start, not yet started
         self._prices_steps = self._dynamic and self.world.prices_steps
         self._backend_step = self.backend.step
         self._acc = self.backend.accumulator
@@ -220,12 +221,21 @@ class Simulator:
         """
         if self._dynamic:
             self.apply_world_change(self.world.on_reset(self, rng))
+            self._world_fresh = True  # the next start_episode begins this world's episode
         if self.config.uav.start_mode == "fixed":
             return self.fixed_start.copy()
         return self.sample_start(rng)
 
     def start_episode(self, positions: NDArray[np.int64]) -> StepResult:
-        """Start an episode from given start nodes (``reset`` draws them)."""
+        """Start an episode from given start nodes (``reset`` draws them).
+
+        A dynamic world must have begun its episode first (:meth:`episode_start` or ``reset``):
+        its clock, events and batteries are the episode's; starting again from the end of the
+        last one would carry them over (an energy battery then never ran out).
+        """
+        if self._dynamic and not self._world_fresh:
+            raise RuntimeError("a dynamic world's episode starts with reset() or episode_start()")
+        self._world_fresh = False
         positions = self._as_positions(positions)
         step_cost = 0.0 if self._prices_steps else 1.0  # such a world charges after each step
         r_sys = self.backend.reset(positions, self.battery_capacity, step_cost)
