@@ -471,7 +471,8 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
             )
         ],
         "",
-        "Both strategies serve exactly as the fast path (tests). Pruned: each target's interference "
+        "Both strategies serve exactly as the fast path without a cutoff, and as a brute force of "
+        "the cutoff's definition with one (tests). Pruned: each target's interference "
         "from the UAVs of the cells around it, nearest first, is a lower bound; with every other "
         "UAV at its distance ring's upper or lower bound it brackets the sum, and only the targets "
         "the bounds cannot decide are summed in full (`uavrl.spatial.evaluate_pruned`).",
