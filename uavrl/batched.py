@@ -367,8 +367,8 @@ class BatchedSimulator:
         self._distinct_models = len({id(sim.backend.model) for sim in simulators})
         # one model record per deployment, its arrays views of the (possibly shared) model: the
         # kernel takes a new reference to every array of deployment b's model, and on a shared
-        # record the threads' atomic reference counts contend for one cache line (2 threads ran
-        # at 1.1x one; with a record each, at 2x)
+        # record the threads' atomic reference counts contend for one cache line (uavrl bench
+        # --batched times the shared record beside this in one run)
         self._models = List([own_references(sim.backend.model) for sim in simulators])
         self._model_of = np.arange(b_count, dtype=np.int64)
         states = [sim.backend.state for sim in simulators]

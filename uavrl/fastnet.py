@@ -338,29 +338,42 @@ def target_sinr(model, power, t, o):
     return power[o, t] / (interference + model.params.noise_w)
 
 
-@numba.njit(cache=True, nogil=True)
-def evaluate(model, power, dist2, served, associated, rewards):
-    """Served and associated UEs per UAV (M_n and load) and the paper's rewards; returns r_sys."""
-    n_uav = power.shape[0]
-    owner = np.empty(power.shape[1], dtype=np.int64)
-    associate_targets(model, dist2, owner, associated)
+@numba.njit(cache=True, nogil=True, inline="always")
+def sinr_thresholds(model, associated, gamma):
+    """gamma[n] = 2^(rate_th M_b / B) - 1, UAV n's SINR threshold at load M_b (eq. 16 >= rate_th)."""
     p = model.params
-    gamma = np.empty(n_uav)
-    for n in range(n_uav):
-        served[n] = 0
+    for n in range(associated.shape[0]):
         gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
-    for t in range(power.shape[1]):
-        o = owner[t]
-        if o >= 0 and target_sinr(model, power, t, o) >= gamma[o]:
-            served[o] += 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def paper_rewards(model, served, rewards):
+    """The paper's r_n from M_n (0 when every UE of the cluster is served); returns r_sys = sum r_n."""
     r_sys = 0.0
-    for n in range(n_uav):
+    for n in range(served.shape[0]):
         if served[n] >= model.m_total[n]:
             rewards[n] = 0.0
         else:
             rewards[n] = served[n] / model.m_total[n] - 1.0
         r_sys += rewards[n]
     return r_sys
+
+
+@numba.njit(cache=True, nogil=True)
+def evaluate(model, power, dist2, served, associated, rewards):
+    """Served and associated UEs per UAV (M_n and load) and the paper's rewards; returns r_sys."""
+    n_uav = power.shape[0]
+    owner = np.empty(power.shape[1], dtype=np.int64)
+    associate_targets(model, dist2, owner, associated)
+    gamma = np.empty(n_uav)
+    sinr_thresholds(model, associated, gamma)
+    for n in range(n_uav):
+        served[n] = 0
+    for t in range(power.shape[1]):
+        o = owner[t]
+        if o >= 0 and target_sinr(model, power, t, o) >= gamma[o]:
+            served[o] += 1
+    return paper_rewards(model, served, rewards)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -476,20 +489,12 @@ def evaluate_at(model, pos, served, associated, rewards):
                 else:
                     interference[j] += pw
     gamma = np.empty(n_uav)
-    for n in range(n_uav):
-        gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
+    sinr_thresholds(model, associated, gamma)
     for j in range(m):  # the rate test, as evaluate
         o = owner[j]
         if signal[j] / (interference[j] + noise) >= gamma[o]:
             served[o] += 1
-    r_sys = 0.0
-    for n in range(n_uav):
-        if served[n] >= model.m_total[n]:
-            rewards[n] = 0.0
-        else:
-            rewards[n] = served[n] / model.m_total[n] - 1.0
-        r_sys += rewards[n]
-    return r_sys
+    return paper_rewards(model, served, rewards)
 
 
 @numba.njit(cache=True, nogil=True)

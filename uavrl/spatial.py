@@ -323,9 +323,9 @@ def evaluate_served(model, index, state):
     p = model.params
     noise = p.noise_w
     gamma = np.empty(n_uav)
+    fastnet.sinr_thresholds(model, associated, gamma)
     for n in range(n_uav):
         served[n] = 0
-        gamma[n] = 2.0 ** (p.rate_threshold_bps * max(associated[n], 1) / p.bandwidth_hz) - 1.0
     owner = model.target_owner
     for t in range(state.total.shape[0]):
         if not state.in_range[t]:
@@ -338,14 +338,7 @@ def evaluate_served(model, index, state):
             sinr = sig / (fresh_interference(model, index, pos, t, o) + noise)
         if sinr >= g:
             served[o] += 1
-    r_sys = 0.0
-    for n in range(n_uav):  # the paper's reward, as fastnet.evaluate
-        if served[n] >= model.m_total[n]:
-            rewards[n] = 0.0
-        else:
-            rewards[n] = served[n] / model.m_total[n] - 1.0
-        r_sys += rewards[n]
-    return r_sys
+    return fastnet.paper_rewards(model, served, rewards)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -515,9 +508,7 @@ def pruned_begin(model, index, state, actions, cells, gamma, stepping):
     for k in range(n):
         if moved[k]:
             associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
-    p = model.params
-    for k in range(n):
-        gamma[k] = 2.0 ** (p.rate_threshold_bps * max(associated[k], 1) / p.bandwidth_hz) - 1.0
+    fastnet.sinr_thresholds(model, associated, gamma)
     uav_cells(model, index, pos, cells)
     return True
 
@@ -533,14 +524,7 @@ def served_from(model, state, verdicts):
     owner = model.target_owner
     for t in range(verdicts.shape[0]):
         served[owner[t]] += verdicts[t]
-    r_sys = 0.0
-    for n in range(n_uav):  # the paper's reward, as fastnet.evaluate
-        if served[n] >= model.m_total[n]:
-            rewards[n] = 0.0
-        else:
-            rewards[n] = served[n] / model.m_total[n] - 1.0
-        r_sys += rewards[n]
-    return r_sys
+    return fastnet.paper_rewards(model, served, rewards)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -575,10 +559,7 @@ def evaluate_pruned(model, index, state, cells, gamma, verdicts):
     target is decided alone, so the outcome does not depend on the thread count).
     """
     n_cells = index.cell_start.shape[0] - 1
-    p = model.params
-    associated = state.ints[2]
-    for k in range(state.positions.shape[0]):
-        gamma[k] = 2.0 ** (p.rate_threshold_bps * max(associated[k], 1) / p.bandwidth_hz) - 1.0
+    fastnet.sinr_thresholds(model, state.ints[2], gamma)
     uav_cells(model, index, state.positions, cells)
     decide_cells(model, index, state, gamma, cells, 0, n_cells, verdicts)
     return served_from(model, state, verdicts)
