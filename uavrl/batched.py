@@ -67,25 +67,10 @@ N_OUT = 8
 
 
 @numba.njit(cache=True, nogil=True)
-def step_one(
-    b,
-    models,
-    model_of,
-    states,
-    actions,
-    starts,
-    battery_steps,
-    auto_reset,
-    scale,
-    rewards,
-    final_positions,
-    final_returns,
-    final_counts,
-    obs,
-    out,
-    now,
-):
+def step_one(b, models, model_of, states, actions, bufs):
     """One joint step of deployment b with its auto-reset (the arguments are :func:`step_batch`'s)."""
+    starts, battery_steps, auto_reset, scale, rewards, final_positions, final_returns = bufs[:7]
+    final_counts, obs, out, now = bufs[7:]
     model = models[model_of[b]]
     pos, counts, fl = states[b]
     n = pos.shape[0]
@@ -141,24 +126,7 @@ def bad_actions(states, actions):
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
-def step_batch(
-    models,
-    model_of,
-    states,
-    actions,
-    starts,
-    battery_steps,
-    auto_reset,
-    scale,
-    rewards,
-    final_positions,
-    final_returns,
-    final_counts,
-    obs,
-    out,
-    now,
-    n_chunks,
-):
+def step_batch(models, model_of, states, actions, bufs, n_chunks):
     """One joint step of every deployment b, in parallel over b, with per-deployment auto-reset.
 
     Returns False, changing nothing, if an action is out of range.
@@ -166,7 +134,7 @@ def step_batch(
     ``models`` (typed list) and ``model_of`` (B,): deployment b's model is ``models[model_of[b]]``.
     ``states`` (typed list, one tuple (positions, ints, floats) per b): the fast backend's state
     of each deployment (see :class:`uavrl.fastnet.FastState`; its power rows are not kept, see
-    :func:`uavrl.fastnet.episode_step_at`). ``actions`` (B, N_max) int64;
+    :func:`uavrl.fastnet.episode_step_at`). ``actions`` (B, N_max) int64. ``bufs``, a tuple:
     ``starts`` (B, N_max, 3) the next episode's start of each b; ``battery_steps`` (B,) full
     batteries (one unit a step); ``auto_reset``: restart ended episodes.
     ``scale`` (B, 3): node -> position observation. Written: ``rewards`` (B, N_max) r_n of the
@@ -184,47 +152,13 @@ def step_batch(
     n_chunks = max(1, min(n_chunks, n_env))
     for c in numba.prange(n_chunks):
         step_range(
-            c * n_env // n_chunks,
-            (c + 1) * n_env // n_chunks,
-            models,
-            model_of,
-            states,
-            actions,
-            starts,
-            battery_steps,
-            auto_reset,
-            scale,
-            rewards,
-            final_positions,
-            final_returns,
-            final_counts,
-            obs,
-            out,
-            now,
+            c * n_env // n_chunks, (c + 1) * n_env // n_chunks, models, model_of, states, actions, bufs
         )
     return True
 
 
 @numba.njit(cache=True, nogil=True)
-def step_range(
-    lo,
-    hi,
-    models,
-    model_of,
-    states,
-    actions,
-    starts,
-    battery_steps,
-    auto_reset,
-    scale,
-    rewards,
-    final_positions,
-    final_returns,
-    final_counts,
-    obs,
-    out,
-    now,
-):
+def step_range(lo, hi, models, model_of, states, actions, bufs):
     """Deployments lo..hi - 1 stepped one after the other on the calling thread.
 
     The parallel step calls it once per thread's share, not :func:`step_one` once per deployment:
@@ -232,67 +166,15 @@ def step_range(
     reference counts of the shared arrays contend for one cache line.
     """
     for b in range(lo, hi):
-        step_one(
-            b,
-            models,
-            model_of,
-            states,
-            actions,
-            starts,
-            battery_steps,
-            auto_reset,
-            scale,
-            rewards,
-            final_positions,
-            final_returns,
-            final_counts,
-            obs,
-            out,
-            now,
-        )
+        step_one(b, models, model_of, states, actions, bufs)
 
 
 @numba.njit(cache=True, nogil=True)
-def step_batch_serial(
-    models,
-    model_of,
-    states,
-    actions,
-    starts,
-    battery_steps,
-    auto_reset,
-    scale,
-    rewards,
-    final_positions,
-    final_returns,
-    final_counts,
-    obs,
-    out,
-    now,
-    n_chunks,
-):
+def step_batch_serial(models, model_of, states, actions, bufs, n_chunks):
     """:func:`step_batch` on the calling thread (B = 1 or one thread: no parallel launch to pay)."""
     if bad_actions(states, actions):
         return False
-    step_range(
-        0,
-        model_of.shape[0],
-        models,
-        model_of,
-        states,
-        actions,
-        starts,
-        battery_steps,
-        auto_reset,
-        scale,
-        rewards,
-        final_positions,
-        final_returns,
-        final_counts,
-        obs,
-        out,
-        now,
-    )
+    step_range(0, model_of.shape[0], models, model_of, states, actions, bufs)
     return True
 
 
@@ -393,16 +275,8 @@ class BatchedSimulator:
         self._any_random = bool(self._random_start.any())
         self._started = False
         self._rows_stale = False
-        example = self._kernel_args(np.zeros((b_count, n), np.int64))
-        self._step_parallel = fastnet.entry_point(step_batch, *example)
-        self._step_serial = fastnet.entry_point(step_batch_serial, *example)
-
-    def _kernel_args(self, actions: NDArray[np.int64]) -> tuple:
-        return (
-            self._models,
-            self._model_of,
-            self._states,
-            actions,
+        # what the kernel reads and writes besides the states, in step_one's order (one argument)
+        self._bufs = (
             self._starts,
             self._battery,
             self.auto_reset,
@@ -414,6 +288,18 @@ class BatchedSimulator:
             self._obs,
             self._out,
             self._now,
+        )
+        example = self._kernel_args(np.zeros((b_count, n), np.int64))
+        self._step_parallel = fastnet.entry_point(step_batch, *example)
+        self._step_serial = fastnet.entry_point(step_batch_serial, *example)
+
+    def _kernel_args(self, actions: NDArray[np.int64]) -> tuple:
+        return (
+            self._models,
+            self._model_of,
+            self._states,
+            actions,
+            self._bufs,
             numba.get_num_threads(),
         )
 
