@@ -25,7 +25,8 @@ Threads: ``numba.set_num_threads`` sets how many cores share the B axis, cut int
 share per thread; with one thread (or B = 1) a serial twin of the kernel runs on the calling
 thread, so a small batch pays no parallel launch. Each deployment gets a model record of its own
 (views of the shared arrays, :func:`own_references`): the threads then never update one reference
-count together, which had held two threads to 1.1x one. The threading layer is
+count together (with one shared record, 2 threads ran the kernel at 1.1x and 1.4x one thread in
+two idle runs of ``uavrl bench --batched``). The threading layer is
 :mod:`uavrl.threads`' (numba's fork-safe ``workqueue`` unless ``NUMBA_THREADING_LAYER`` says
 otherwise); it is not thread-safe: step batches from one Python thread at a time.
 
