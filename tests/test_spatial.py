@@ -175,15 +175,22 @@ def test_far_bounds_bracket_every_entry_of_the_power_table():
         SpatialBackend(sim.deployment, sim.grid, sim.masks, strategy="fastest")
 
 
-def test_the_threads_share_out_a_large_deployment_and_serve_as_one_thread_and_the_fast_path():
-    """Above PARALLEL_TARGETS targets the pruned decisions run on numba's threads."""
+@pytest.mark.parametrize("cutoff_m", [None, 2000.0])
+def test_the_threads_share_out_a_large_deployment_and_serve_as_one_thread_and_the_fast_path(cutoff_m):
+    """Above PARALLEL_TARGETS targets the pruned decisions run on numba's threads; with a cutoff
+    they serve as the incremental strategy (every UAV within R summed) and a brute force of it."""
     import numba
 
     from uavrl.spatial import PARALLEL_TARGETS
 
     dep = dense_deployment(12_000, 48)
     assert dep.n_targets >= PARALLEL_TARGETS
-    fast = Simulator(deployment=dep, record_trajectory=False)
+    if cutoff_m is None:
+        fast = Simulator(deployment=dep, record_trajectory=False)
+    else:
+        cfg = dep.scenario.config.with_overrides({"channel.interference_range_m": cutoff_m})
+        dep = dataclasses.replace(dep, scenario=dataclasses.replace(dep.scenario, config=cfg))
+        fast = Simulator(deployment=dep, backend=backend_of("incremental"), record_trajectory=False)
     spa = Simulator(deployment=dep, backend="spatial", record_trajectory=False)
     fast.reset(seed=4)
     spa.reset(seed=4)
@@ -197,4 +204,6 @@ def test_the_threads_share_out_a_large_deployment_and_serve_as_one_thread_and_th
             np.testing.assert_array_equal(spa.step(actions).served, fast.step(actions).served)
     finally:
         numba.set_num_threads(before)
+    if cutoff_m is not None:
+        np.testing.assert_array_equal(spa.served, brute_force_cutoff_served(spa, cutoff_m))
     assert 0 < spa.served.sum() < dep.n_targets

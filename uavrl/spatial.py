@@ -8,13 +8,14 @@ the fast path.
 
 ``strategy="pruned"`` (the default, :func:`evaluate_pruned`) keeps each target's serving power and
 range (refreshed for the targets of the UAVs that moved) and decides service by bounds: the UAVs
-of the cells around a target, nearest first, give a lower bound of its interference that rules
-most targets out after one or two terms; every other UAV at the upper or lower power of its
-distance ring (:func:`far_bound_table`) brackets the rest. Only a target the bounds cannot decide
-(its SINR within a few per cent of its threshold) has its interference summed in full, in the fast
-path's order. In one state of the benchmark's 20,000 targets x 128 UAVs (after five random steps),
-94% were ruled out by the near sum and 15 targets (0.08%) needed the full sum; ``uavrl bench
---batched`` times both strategies.
+near a target's cell, nearest first, give a lower bound of its interference that rules most
+targets out after one or two terms; with a cutoff they are every UAV within R, so their sum is the
+interference; without one, every other UAV at the upper or lower power of its distance ring
+(:func:`far_bound_table`), taken first over the whole cell and then for the target alone, brackets
+the rest. Only a target the bounds cannot decide (its SINR within a few per cent of its threshold)
+has its interference summed in full, in the fast path's order. On large deployments the cells are
+shared out between numba's threads in one compiled call a step (:func:`pruned_step_parallel`).
+``uavrl bench --batched`` times both strategies.
 
 ``strategy="incremental"`` keeps, per target,
 
@@ -34,11 +35,13 @@ the fast path's (tests compare served counts with the reference exactly). ``tota
 from scratch at every episode start and every :data:`REBUILD_EVERY` steps.
 
 The cutoff. With ``channel.interference_range_m = R`` (off by default: the paper's model), a
-UAV interferes only at targets within horizontal distance R of it; far UAVs' interference, which
-falls under the noise, is dropped. The spatial index (targets bucketed in square cells of side R,
-sorted by cell) then finds the targets a moved UAV touches in the 3 x 3 cells around its node,
-so a step costs O(moved UAVs x targets within R + targets). R must be at least d_thruav (the
-serving link is never cut). ``uavrl bench`` reports the SINR and served-count error it costs.
+UAV interferes only at targets within horizontal distance R of it; far UAVs' interference is
+dropped (in this radio model it does not fall under the noise: ``uavrl bench --batched`` reports
+the SINR and served-count error each R costs). For the incremental strategy the spatial index
+(targets bucketed in square cells of side R, sorted by cell) finds the targets a moved UAV
+touches in the 3 x 3 cells around its node, so a step costs O(moved UAVs x targets within R +
+targets); the pruned one sums, per target, the UAVs within R of its cell (cells of side
+R / CUTOFF_CELLS). R must be at least d_thruav (the serving link is never cut).
 
 Targets are held in the index's order (sorted by cell, then node), which also keeps the
 power-table gathers of one UAV close in memory; results are per UAV, so the order never shows.
@@ -78,6 +81,21 @@ PRUNE_MARGIN = 1e-9
 PARALLEL_TARGETS = 5000
 """Targets from which the pruned evaluation shares its cells out between numba's threads."""
 
+SHARES_PER_THREAD = 8
+"""Shares of the cells per numba thread in the parallel pruned step, each thread's interleaved over
+the area: the work per cell differs (a served target's bounds cost more), and one share of the
+targets per thread left one thread waiting for the other."""
+
+CUTOFF_CELLS = 2
+"""With a cutoff R, the pruned evaluation's index cells have side R / CUTOFF_CELLS: a cell's list
+of UAVs (those within R of its square) is then little more than the disc of radius R."""
+
+EXACT_CELLS = 1
+"""Without a cutoff, the pruned evaluation's cells have side d_thruav / EXACT_CELLS; its near UAVs
+(those within d_thruav of the cell's square) include every target's serving UAV. Smaller cells
+tighten the bounds taken over a whole cell but cost more per cell: 1 was the fastest of 1, 2, 3
+at 20,000 targets x 128 UAVs (and 2 the fastest of 1, 2, 3, 4 and 8 for CUTOFF_CELLS at R = 2 km)."""
+
 STRATEGIES = ("pruned", "incremental")
 """How the spatial backend decides service (see the module's docstring)."""
 
@@ -91,7 +109,7 @@ class SpatialIndex(NamedTuple):
     origin_m: NDArray[np.float64]  # (2,) lower corner of cell (0, 0)
     owned_start: NDArray[np.int64]  # (N + 1,) CSR over owned: targets of UAV k
     owned: NDArray[np.int64]  # (T,) target positions grouped by owner
-    params: NDArray[np.float64]  # (2,) cell side (m), cutoff R (m; inf: none)
+    params: NDArray[np.float64]  # (3,) cell side (m), cutoff R (m; inf: none), near radius (m)
     far_bound: NDArray[np.float64]  # (2, L, NB) W, see far_bound_table; (2, L, 0) without a table
 
 
@@ -108,8 +126,29 @@ class SpatialState(NamedTuple):
     counter: NDArray[np.int64]  # (1,) steps since the last rebuild
 
 
-def build_index(model: FastModel, n_uavs: int, cell_m: float, cutoff_m: float) -> SpatialIndex:
-    """Bucket the targets of ``model`` in square cells of ``cell_m`` metres; sort them by cell."""
+class PrunedScratch(NamedTuple):
+    """Scratch of the pruned evaluation (see :func:`pruned_scratch`)."""
+
+    cells: NDArray[np.int64]  # (N, 2) every UAV's index cell, clamped
+    gamma: NDArray[np.float64]  # (N,) SINR thresholds
+    verdicts: NDArray[np.int64]  # (T,) 1 served, 0 not
+    uav_start: NDArray[np.int64]  # (CX * CY + 1,) CSR over uav_order: UAVs of cell c
+    uav_order: NDArray[np.int64]  # (N,) UAVs grouped by cell
+    counts: NDArray[np.int64]  # (S, N) served counts of each thread's share
+    shares: NDArray[np.int64]  # (S + 1,) the shares' cell ranges
+    share_order: NDArray[np.int64]  # (S,) share of each parallel iteration (interleaved)
+
+
+def build_index(
+    model: FastModel, n_uavs: int, cell_m: float, cutoff_m: float, near_m: float | None = None
+) -> SpatialIndex:
+    """Bucket the targets of ``model`` in square cells of ``cell_m`` metres; sort them by cell.
+
+    ``near_m``: the pruned evaluation's near UAVs of a cell are those within it of the cell's square
+    (default: the cutoff, or without one the cell side).
+    """
+    if near_m is None:
+        near_m = cutoff_m if cutoff_m != np.inf else cell_m
     xy = model.targets_xy
     origin = xy.min(axis=0) if len(xy) else np.zeros(2)
     cells = np.floor((xy - origin) / cell_m).astype(np.int64)
@@ -126,7 +165,7 @@ def build_index(model: FastModel, n_uavs: int, cell_m: float, cutoff_m: float) -
         origin_m=origin.astype(np.float64),
         owned_start=np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n_uavs))]).astype(np.int64),
         owned=owned.astype(np.int64),
-        params=np.array([cell_m, cutoff_m]),
+        params=np.array([cell_m, cutoff_m, near_m]),
         far_bound=far_bound_table(model),
     )
 
@@ -353,59 +392,188 @@ def uav_cells(model, index, pos, cells):
 
 
 @numba.njit(cache=True, nogil=True)
-def decide_cells(model, index, state, gamma, cells, c_lo, c_hi, verdicts):
-    """``verdicts[t]`` = 1 if target t of cells c_lo..c_hi - 1 is served, else 0 (see
-    :func:`evaluate_pruned`). Every target is decided in this one loop: a call per target cost
-    four times the work it does."""
+def bucket_uavs(index, cells, uav_start, uav_order):
+    """CSR of the UAVs by (clamped) cell: UAVs of cell c are ``uav_order[uav_start[c]:uav_start[c + 1]]``
+    (``uav_start`` (CX * CY + 1,), ``uav_order`` (N,)), in increasing UAV order."""
+    cy_n = index.n_cells[1]
+    n_c = uav_start.shape[0] - 1
+    for c in range(n_c + 1):
+        uav_start[c] = 0
+    for k in range(cells.shape[0]):
+        uav_start[cells[k, 0] * cy_n + cells[k, 1] + 1] += 1
+    for c in range(n_c):
+        uav_start[c + 1] += uav_start[c]
+    for k in range(cells.shape[0]):  # place k at its cell's cursor (uav_start[c] moves on) ...
+        c = cells[k, 0] * cy_n + cells[k, 1]
+        uav_order[uav_start[c]] = k
+        uav_start[c] += 1
+    for c in range(n_c, 0, -1):  # ... so each cursor ended at the next cell's start: shift back
+        uav_start[c] = uav_start[c - 1]
+    uav_start[0] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_far_bounds(model, pos, is_near, x0, y0, x1, y1, far):
+    """Upper and lower bounds (W) of the summed power of every UAV not near, at any target of the
+    cell [x0, x1) x [y0, y1) (m): each at its ring's bound (:func:`far_bound_table`) for the cell's
+    nearest point and its farthest corner, one ring of slack each way (as :func:`target_far_bounds`)."""
+    p = model.params
+    rings = far.shape[2]
+    cell2 = p.cell_m * p.cell_m
+    up, low = 0.0, 0.0
+    for k in range(pos.shape[0]):
+        if is_near[k]:
+            continue
+        ux = pos[k, 0] * p.cell_m
+        uy = pos[k, 1] * p.cell_m
+        ddx = max(x0 - ux, 0.0, ux - x1)
+        ddy = max(y0 - uy, 0.0, uy - y1)
+        fx = max(abs(ux - x0), abs(ux - x1))
+        fy = max(abs(uy - y0), abs(uy - y1))
+        h_lo2 = ddx * ddx + ddy * ddy  # m^2, to the nearest point and the farthest corner
+        h_hi2 = fx * fx + fy * fy
+        heard_low, heard_up = True, True
+        if p.silent_far:  # silent beyond d_thruav: heard at none, some or all of the cell
+            dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
+            heard_low = h_hi2 + dz * dz < p.coverage2_m2 * (1.0 - PRUNE_MARGIN)
+            heard_up = h_lo2 + dz * dz <= p.coverage2_m2 * (1.0 + PRUNE_MARGIN)
+        if heard_up:
+            up += far[0, pos[k, 2], min(max(int(math.sqrt(h_lo2 / cell2)) - 1, 0), rings - 1)]
+        if heard_low:
+            low += far[1, pos[k, 2], min(int(math.sqrt(h_hi2 / cell2)) + 1, rings - 1)]
+    return up, low
+
+
+@numba.njit(cache=True, nogil=True)
+def target_far_bounds(model, pos, is_near, o, t, far):
+    """Upper and lower bounds (W) of the summed power at target t of every UAV not near and not
+    its own (o), each at its ring's bound, one ring of slack each way against rounding."""
+    p = model.params
+    rings = far.shape[2]
+    cell2 = p.cell_m * p.cell_m
+    ij = model.targets_ij
+    up, low = 0.0, 0.0
+    for k in range(pos.shape[0]):
+        if k == o or is_near[k]:
+            continue
+        da = ij[t, 0] - pos[k, 0]
+        db = ij[t, 1] - pos[k, 1]
+        r = int(math.sqrt(da * da + db * db))
+        heard_low, heard_up = True, True
+        if p.silent_far:  # a UAV beyond d_thruav adds exactly 0 (the table does not know)
+            dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
+            d2 = (da * da + db * db) * cell2 + dz * dz
+            heard_low = d2 < p.coverage2_m2 * (1.0 - PRUNE_MARGIN)  # surely heard
+            heard_up = d2 <= p.coverage2_m2 * (1.0 + PRUNE_MARGIN)  # perhaps heard
+        if heard_up:
+            up += far[0, pos[k, 2], min(max(r - 1, 0), rings - 1)]
+        if heard_low:
+            low += far[1, pos[k, 2], min(r + 1, rings - 1)]
+    return up, low
+
+
+@numba.njit(cache=True, nogil=True)
+def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, verdicts, served):
+    """``verdicts[t]`` = 1 if target t of cells c_lo..c_hi - 1 is served, else 0, added into
+    ``served[owner]`` (see :func:`evaluate_pruned`). The signal of a target whose UAV moved
+    (``state.ints[0]``) is refreshed here. Every target is decided in this one loop: a call per
+    target cost four times the work it does.
+
+    The UAVs near a cell come from the buckets (:func:`bucket_uavs`) of the cells around it: those
+    whose distance to the cell's square is at most the index's near radius (the cutoff R, or
+    d_thruav without one), nearest first. With a cutoff that is every UAV within R of any of its
+    targets (those within R of all of it need no test per target); without one it includes every
+    in-range target's serving UAV, and each UAV not near is bounded over the whole cell by its
+    rings (nearest and farthest points of the square) before it is bounded per target.
+    """
     pos = state.positions
+    moved = state.ints[0]
+    signal = state.signal
+    in_range = state.in_range
     n_uav = pos.shape[0]
     p = model.params
     noise = p.noise_w
     owner = model.target_owner
-    cy_n = index.n_cells[1]
+    cx_n, cy_n = index.n_cells[0], index.n_cells[1]
     side = index.params[0]
+    r_cut = index.params[1]
+    cutoff = r_cut != np.inf
+    r2 = r_cut * r_cut
+    near_m = index.params[2]  # the cutoff if there is one
+    near2 = near_m * near_m
+    reach = int(math.ceil(near_m / side))  # cells of UAVs that can be near
     near = np.empty(n_uav, dtype=np.int64)
-    near_d2 = np.empty(n_uav)
+    near_key = np.empty(n_uav)
+    near_all = np.empty(n_uav, dtype=np.bool_)  # within R of the whole cell: no test per target
+    near_ix = np.empty(n_uav, dtype=np.int64)
+    near_iy = np.empty(n_uav, dtype=np.int64)
+    near_iz = np.empty(n_uav, dtype=np.int64)
+    near_base = np.empty(n_uav, dtype=np.int64)  # its altitude's plane in the flat table
     is_near = np.zeros(n_uav, dtype=np.bool_)
+    gather = p.use_table and not p.silent_far  # power_at is then one table entry
+    flat = model.power_table.reshape(-1)
+    row = model.power_table.shape[2]
+    plane = model.power_table.shape[1] * row
     tbs = model.tbs_interference_w
     ij = model.targets_ij
     far = index.far_bound
     rings = far.shape[2]
-    silent = p.silent_far
-    cell2 = p.cell_m * p.cell_m
-    # with a cutoff R the cells' side is R: a UAV within R of a target lies in the 3 x 3 cells
-    # around the target's (a clamped UAV too: clamping only brings its cell nearer)
-    cut = index.params[1] != np.inf and index.params[0] >= index.params[1]
     for c in range(c_lo, c_hi):
         lo, hi = index.cell_start[c], index.cell_start[c + 1]
         if hi == lo:
             continue
         i, j = c // cy_n, c % cy_n
-        # the UAVs of the 3 x 3 cells around c, nearest to the cell's centre first (the largest
-        # interferers first: most targets are ruled out by the first one or two)
-        cx = index.origin_m[0] + (i + 0.5) * side
-        cy = index.origin_m[1] + (j + 0.5) * side
+        x0 = index.origin_m[0] + i * side
+        y0 = index.origin_m[1] + j * side
+        x1, y1 = x0 + side, y0 + side
         n_near = 0
-        for k in range(n_uav):
-            if abs(cells[k, 0] - i) <= 1 and abs(cells[k, 1] - j) <= 1:
-                dx = pos[k, 0] * p.cell_m - cx
-                dy = pos[k, 1] * p.cell_m - cy
-                key = dx * dx + dy * dy
+        for ii in range(max(i - reach, 0), min(i + reach + 1, cx_n)):
+            for s in range(
+                uav_start[ii * cy_n + max(j - reach, 0)], uav_start[ii * cy_n + min(j + reach + 1, cy_n)]
+            ):
+                k = uav_order[s]  # cells of one row are contiguous in the buckets
+                ux = pos[k, 0] * p.cell_m
+                uy = pos[k, 1] * p.cell_m
+                ddx = max(x0 - ux, 0.0, ux - x1)
+                ddy = max(y0 - uy, 0.0, uy - y1)
+                key = ddx * ddx + ddy * ddy  # to the nearest point of the cell
+                if key > near2 * (1.0 + PRUNE_MARGIN):
+                    continue
+                whole = True
+                if cutoff:
+                    fx = max(abs(ux - x0), abs(ux - x1))
+                    fy = max(abs(uy - y0), abs(uy - y1))
+                    whole = fx * fx + fy * fy <= r2 * (1.0 - PRUNE_MARGIN)  # to its farthest corner
                 m = n_near  # insertion by distance
-                while m > 0 and near_d2[m - 1] > key:
+                while m > 0 and near_key[m - 1] > key:
                     near[m] = near[m - 1]
-                    near_d2[m] = near_d2[m - 1]
+                    near_key[m] = near_key[m - 1]
+                    near_all[m] = near_all[m - 1]
                     m -= 1
                 near[m] = k
-                near_d2[m] = key
+                near_key[m] = key
+                near_all[m] = whole
                 n_near += 1
                 is_near[k] = True
+        for m in range(n_near):
+            k = near[m]
+            near_ix[m], near_iy[m], near_iz[m] = pos[k, 0], pos[k, 1], pos[k, 2]
+            near_base[m] = pos[k, 2] * plane
+        cell_up, cell_low = 0.0, 0.0  # every UAV not near at its ring's bound over the whole cell
+        undecided = 0  # targets of the cell that the near sum left open (the bounds wait for two)
         for t in range(lo, hi):
-            if not state.in_range[t]:
+            if not in_range[t]:
                 verdicts[t] = 0
                 continue
             o = owner[t]
-            sig = state.signal[t]
+            if moved[o]:  # its UAV moved: the signal at its new node
+                if gather:
+                    signal[t] = flat[
+                        pos[o, 2] * plane + abs(ij[t, 0] - pos[o, 0]) * row + abs(ij[t, 1] - pos[o, 1])
+                    ]
+                else:
+                    signal[t] = power_at(model, pos[o, 0], pos[o, 1], pos[o, 2], t)
+            sig = signal[t]
             g = gamma[o]
             verdict = -1  # +1 served, 0 not, -1 the bounds cannot tell
             if g > 0.0 and sig > 0.0:
@@ -415,57 +583,49 @@ def decide_cells(model, index, state, gamma, cells, c_lo, c_hi, verdicts):
                 if partial > bound:
                     verdict = 0
                 q = 0
+                if gather:  # the table, every UAV heard: one flat gather a term
+                    ti, tj = ij[t, 0], ij[t, 1]
+                    while verdict < 0 and q < n_near:  # the lower bound, nearest first
+                        if near[q] != o and (
+                            near_all[q] or interferes(model, index, near_ix[q], near_iy[q], t)
+                        ):
+                            partial += flat[near_base[q] + abs(ti - near_ix[q]) * row + abs(tj - near_iy[q])]
+                            if partial > bound:
+                                verdict = 0
+                        q += 1
                 while verdict < 0 and q < n_near:  # the lower bound, nearest first
                     k = near[q]
-                    q += 1
-                    if k != o and interferes(model, index, pos[k, 0], pos[k, 1], t):
-                        partial += power_at(model, pos[k, 0], pos[k, 1], pos[k, 2], t)
+                    if k != o and (near_all[q] or interferes(model, index, near_ix[q], near_iy[q], t)):
+                        partial += power_at(model, near_ix[q], near_iy[q], near_iz[q], t)
                         if partial > bound:
                             verdict = 0
-                if verdict < 0 and cut:  # every UAV within R of t is near: partial is the sum
+                    q += 1
+                if verdict < 0 and cutoff:  # every UAV within R of t is near: partial is the sum
                     if partial * (1.0 + PRUNE_MARGIN) <= limit:
                         verdict = 1
-                elif verdict < 0 and rings > 0:  # the others within their rings' bounds
-                    upper = partial
-                    lower = partial
-                    for k in range(n_uav):
-                        if k == o or is_near[k] or not interferes(model, index, pos[k, 0], pos[k, 1], t):
-                            continue
-                        da = ij[t, 0] - pos[k, 0]
-                        db = ij[t, 1] - pos[k, 1]
-                        r = int(math.sqrt(da * da + db * db))
-                        heard_low, heard_up = True, True
-                        if silent:  # a UAV beyond d_thruav adds exactly 0 (the table does not know)
-                            dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
-                            d2 = (da * da + db * db) * cell2 + dz * dz
-                            heard_low = d2 < p.coverage2_m2 * (1.0 - PRUNE_MARGIN)  # surely heard
-                            heard_up = d2 <= p.coverage2_m2 * (1.0 + PRUNE_MARGIN)  # perhaps heard
-                        if heard_up:
-                            upper += far[0, pos[k, 2], min(max(r - 1, 0), rings - 1)]
-                        if heard_low:
-                            lower += far[1, pos[k, 2], min(r + 1, rings - 1)]
-                    if upper * (1.0 + PRUNE_MARGIN) <= limit:
+                elif verdict < 0 and rings > 0 and is_near[o]:
+                    undecided += 1
+                if verdict < 0 and not cutoff and rings > 0 and is_near[o] and undecided >= 2:
+                    # the others, bounded over the cell (computed once, for its second open target:
+                    # one alone is bounded as cheaply by its own rings)
+                    if undecided == 2:
+                        cell_up, cell_low = cell_far_bounds(model, pos, is_near, x0, y0, x1, y1, far)
+                    if (partial + cell_up) * (1.0 + PRUNE_MARGIN) <= limit:
                         verdict = 1
-                    elif lower > bound:
+                    elif partial + cell_low > bound:
+                        verdict = 0
+                if verdict < 0 and not cutoff and rings > 0:  # the others within their rings' bounds
+                    upper, lower = target_far_bounds(model, pos, is_near, o, t, far)
+                    if (partial + upper) * (1.0 + PRUNE_MARGIN) <= limit:
+                        verdict = 1
+                    elif partial + lower > bound:
                         verdict = 0
             if verdict < 0:  # summed afresh, in the fast path's order
                 verdict = 1 if sig / (fresh_interference(model, index, pos, t, o) + noise) >= g else 0
             verdicts[t] = verdict
+            served[o] += verdict
         for m in range(n_near):
             is_near[near[m]] = False
-
-
-@numba.njit(parallel=True, cache=True, nogil=True)
-def decide_cells_parallel(bundle, gamma, cells, bounds, verdicts):
-    """:func:`decide_cells` over the cell ranges bounds[c]..bounds[c + 1], one per thread.
-
-    ``bundle`` is a typed list holding (model, index, state): numba's parallel loops take
-    records of records only inside a list. Called from Python (a compiled caller of a parallel
-    loop cannot be cached on disk).
-    """
-    for c in numba.prange(bounds.shape[0] - 1):
-        model, index, state = bundle[0]
-        decide_cells(model, index, state, gamma, cells, bounds[c], bounds[c + 1], verdicts)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -484,12 +644,55 @@ def cell_shares(index, n_shares):
     return bounds
 
 
-@numba.njit(cache=True, nogil=True)
-def pruned_begin(model, index, state, actions, cells, gamma, stepping):
-    """The step before the decisions: moves (``stepping``; else every UAV counts as moved), the
-    moved UAVs' signal, range and loads, the thresholds ``gamma`` (N,) and the UAVs' cells.
+def pruned_scratch(index: SpatialIndex, n_uavs: int, n_targets: int, n_threads: int) -> PrunedScratch:
+    """Scratch of the pruned evaluation for ``n_threads`` threads (their cell ranges included).
 
-    Returns False, changing nothing, for invalid actions.
+    One share of the cells on one thread; else SHARES_PER_THREAD per thread, interleaved: numba
+    hands each thread a block of consecutive parallel iterations, and iteration i of block b takes
+    share i * n_threads + b, so that each thread's shares lie all over the area.
+    """
+    n_cells = int(index.cell_start.shape[0] - 1)
+    n_threads = max(1, int(n_threads))
+    per = SHARES_PER_THREAD if n_threads > 1 else 1
+    n_shares = n_threads * per
+    i = np.arange(n_shares)
+    return PrunedScratch(
+        cells=np.zeros((n_uavs, 2), dtype=np.int64),
+        gamma=np.zeros(n_uavs),
+        verdicts=np.zeros(n_targets, dtype=np.int64),
+        uav_start=np.zeros(n_cells + 1, dtype=np.int64),
+        uav_order=np.zeros(n_uavs, dtype=np.int64),
+        counts=np.zeros((n_shares, n_uavs), dtype=np.int64),
+        shares=cell_shares(index, n_shares),
+        share_order=((i % per) * n_threads + i // per).astype(np.int64),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def refresh_range(model, index, pos, k, in_range):
+    """Whether each of UAV k's targets lies within d_thruav (3D) of its node; returns its load.
+
+    The pruned evaluation refreshes their signal itself (:func:`decide_cells`), in parallel."""
+    p = model.params
+    ux = pos[k, 0] * p.cell_m
+    uy = pos[k, 1] * p.cell_m
+    dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
+    load = 0
+    for s in range(index.owned_start[k], index.owned_start[k + 1]):
+        t = index.owned[s]
+        dx = model.targets_xy[t, 0] - ux
+        dy = model.targets_xy[t, 1] - uy
+        inside = dx * dx + dy * dy + dz * dz <= p.coverage2_m2
+        in_range[t] = inside
+        load += inside
+    return load
+
+
+@numba.njit(cache=True, nogil=True)
+def pruned_begin(model, index, state, scratch, actions, stepping):
+    """The step before the decisions: moves (``stepping``; else every UAV counts as moved), the
+    moved UAVs' ranges and loads, the thresholds, the UAVs' cells and buckets; the served counts
+    zeroed. Returns False, changing nothing, for invalid actions.
     """
     pos = state.positions
     n = pos.shape[0]
@@ -507,72 +710,118 @@ def pruned_begin(model, index, state, actions, cells, gamma, stepping):
             moved[k] = 1
     for k in range(n):
         if moved[k]:
-            associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
-    fastnet.sinr_thresholds(model, associated, gamma)
-    uav_cells(model, index, pos, cells)
+            associated[k] = refresh_range(model, index, pos, k, state.in_range)
+    prepare_decisions(model, index, state, scratch)
     return True
 
 
 @numba.njit(cache=True, nogil=True)
-def served_from(model, state, verdicts):
-    """M_n from the targets' verdicts and the paper's rewards; returns r_sys."""
-    n_uav = state.positions.shape[0]
-    served = state.ints[1]
-    rewards = state.floats[:n_uav]
-    for n in range(n_uav):
-        served[n] = 0
-    owner = model.target_owner
-    for t in range(verdicts.shape[0]):
-        served[owner[t]] += verdicts[t]
-    return fastnet.paper_rewards(model, served, rewards)
+def prepare_decisions(model, index, state, scratch):
+    """Thresholds from the loads, the UAVs' cells and buckets, the served counts zeroed."""
+    fastnet.sinr_thresholds(model, state.ints[2], scratch.gamma)
+    uav_cells(model, index, state.positions, scratch.cells)
+    bucket_uavs(index, scratch.cells, scratch.uav_start, scratch.uav_order)
+    scratch.counts[:] = 0
 
 
 @numba.njit(cache=True, nogil=True)
-def pruned_end(model, state, verdicts, stepping):
+def served_total(model, state, scratch):
+    """M_n, the sum of the shares' counts, and the paper's rewards; returns r_sys."""
+    n_uav = state.positions.shape[0]
+    served = state.ints[1]
+    for n in range(n_uav):
+        served[n] = 0
+        for c in range(scratch.counts.shape[0]):
+            served[n] += scratch.counts[c, n]
+    return fastnet.paper_rewards(model, served, state.floats[:n_uav])
+
+
+@numba.njit(cache=True, nogil=True)
+def pruned_end(model, state, scratch, stepping):
     """The step after the decisions: M_n, rewards and the episode's rules; returns r_sys."""
     n = state.positions.shape[0]
-    r_sys = served_from(model, state, verdicts)
+    r_sys = served_total(model, state, scratch)
     fl = state.floats
-    episode.record(verdicts.shape[0], state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], stepping)
+    t = scratch.verdicts.shape[0]
+    episode.record(t, state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], stepping)
     return r_sys
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate_pruned(model, index, state, cells, gamma, verdicts):
+def decide_all(model, index, state, scratch):
+    """Every cell decided on the calling thread, into the first share's counts."""
+    n_cells = index.cell_start.shape[0] - 1
+    sc = scratch
+    decide_cells(
+        model, index, state, sc.gamma, sc.uav_start, sc.uav_order, 0, n_cells, sc.verdicts, sc.counts[0]
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def evaluate_pruned(model, index, state, scratch):
     """M_n and the paper's rewards, deciding most targets by bounds; returns r_sys.
 
     Target t, in range of its UAV o at power S, is served when S / (I + noise) >= gamma_o, I the
     fast path's interference (the TBSs, then every other UAV in index order; within the cutoff
-    if one is set). The UAVs of the 3 x 3 cells around t, nearest first, interfere most: their
-    partial sum is a lower bound of I (any subset of the UAVs gives one; the cells only make it
-    fast), so once it passes S / gamma_o - noise by a relative margin of PRUNE_MARGIN, t is not
-    served whatever the others add. Where the model has a power table, the near UAVs' sum plus
-    every other UAV at the upper (lower) bound of its ring (:func:`far_bound_table`) bounds I
-    from above (below): within the limit (past it) by the same margin, t is served (not served).
-    Only where the bounds cannot tell is I summed afresh in the fast path's order, and the fast
-    path's test decides: the served counts are the fast path's exactly.
+    if one is set). The UAVs near t's cell, nearest first, interfere most: their partial sum is
+    a lower bound of I (any subset of the UAVs gives one; the cells only make it fast), so once
+    it passes S / gamma_o - noise by a relative margin of PRUNE_MARGIN, t is not served whatever
+    the others add. With a cutoff every UAV within R of t is near, so the partial sum is I. Without
+    one, where the model has a power table, the near UAVs' sum plus every other UAV at the upper
+    (lower) bound of its ring (:func:`far_bound_table`) bounds I from above (below): within the
+    limit (past it) by the same margin, t is served (not served). Only where the bounds cannot
+    tell is I summed afresh in the fast path's order, and the fast path's test decides: the served
+    counts are the fast path's exactly.
 
-    Reads ``signal``, ``in_range`` and the loads (kept by :func:`refresh_owned`), never ``total``.
-    ``cells`` (N, 2), ``gamma`` (N,) and ``verdicts`` (T,) int64 are scratch. This is the serial
+    Reads ``signal``, ``in_range`` and the loads (refreshes the signal of the moved UAVs'
+    targets), never ``total``. ``scratch`` (:func:`pruned_scratch`). This is the serial
     evaluation; :class:`SpatialBackend` shares the cells out between numba's threads on large
-    deployments (:func:`pruned_begin`, :func:`decide_cells_parallel`, :func:`pruned_end`; each
-    target is decided alone, so the outcome does not depend on the thread count).
+    deployments (:func:`pruned_step_parallel`; each target is decided alone, so the outcome does
+    not depend on the thread count).
     """
-    n_cells = index.cell_start.shape[0] - 1
-    fastnet.sinr_thresholds(model, state.ints[2], gamma)
-    uav_cells(model, index, state.positions, cells)
-    decide_cells(model, index, state, gamma, cells, 0, n_cells, verdicts)
-    return served_from(model, state, verdicts)
+    prepare_decisions(model, index, state, scratch)
+    decide_all(model, index, state, scratch)
+    return served_total(model, state, scratch)
 
 
 @numba.njit(cache=True, nogil=True)
-def pruned_step(model, index, state, actions, cells, gamma, verdicts, stepping):
+def pruned_step(model, index, state, scratch, actions, stepping):
     """One joint step (``stepping``) or a placement, on the calling thread; returns r_sys, or NaN
     (changing nothing) for invalid actions."""
-    if not pruned_begin(model, index, state, actions, cells, gamma, stepping):
+    if not pruned_begin(model, index, state, scratch, actions, stepping):
         return np.nan
-    decide_cells(model, index, state, gamma, cells, 0, index.cell_start.shape[0] - 1, verdicts)
-    return pruned_end(model, state, verdicts, stepping)
+    decide_all(model, index, state, scratch)
+    return pruned_end(model, state, scratch, stepping)
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def pruned_step_parallel(bundle, actions, stepping):
+    """:func:`pruned_step` with the decisions shared out: the cell ranges ``scratch.shares[c]``..
+    ``[c + 1]``, one per thread, each counting into its own row of ``scratch.counts``.
+
+    ``bundle`` is a typed list holding (model, index, state, scratch): numba's parallel loops take
+    records of records only inside a list. Called from Python (a compiled caller of a parallel
+    loop cannot be cached on disk): one call a step.
+    """
+    model, index, state, scratch = bundle[0]
+    if not pruned_begin(model, index, state, scratch, actions, stepping):
+        return np.nan
+    for i in numba.prange(scratch.share_order.shape[0]):
+        m, ix, st, sc = bundle[0]
+        c = sc.share_order[i]
+        decide_cells(
+            m,
+            ix,
+            st,
+            sc.gamma,
+            sc.uav_start,
+            sc.uav_order,
+            sc.shares[c],
+            sc.shares[c + 1],
+            sc.verdicts,
+            sc.counts[c],
+        )
+    return pruned_end(model, state, scratch, stepping)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -683,13 +932,12 @@ class SpatialBackend(NetworkBackend):
         self.accumulator = read_only(acc)
         self.uav_returns = read_only(uav_returns)
         self._acc, self._uav_returns = acc, uav_returns
-        self._cells = np.zeros((n, 2), dtype=np.int64)
-        self._gamma = np.zeros(n)
         self._no_actions = np.zeros(0, dtype=np.int64)  # a placement takes none
         actions = np.zeros(n, dtype=np.int64)
         if strategy == "pruned":
-            scratch = (self._cells, self._gamma, self._verdicts)
-            self._step = fastnet.entry_point(pruned_step, self.model, self.index, s, actions, *scratch, True)
+            self._step = fastnet.entry_point(
+                pruned_step, self.model, self.index, s, self._scratch, actions, True
+            )
         else:
             self._step = fastnet.entry_point(spatial_step, self.model, self.index, s, actions)
 
@@ -700,8 +948,16 @@ class SpatialBackend(NetworkBackend):
             base = fastnet.build_fast_model(deployment, grid, masks)
         else:
             base = cutoff_model(deployment, grid, masks, float(cutoff))
-        cell = float(cutoff) if cutoff is not None else float(deployment.scenario.config.uav.coverage_m)
-        self.index = build_index(base, deployment.n_uavs, cell, np.inf if cutoff is None else float(cutoff))
+        near = None
+        if cutoff is None:
+            near = float(deployment.scenario.config.uav.coverage_m)  # a served target's UAV is near
+            cell = near / EXACT_CELLS if self.strategy == "pruned" else near
+        elif self.strategy == "pruned":
+            cell = float(cutoff) / CUTOFF_CELLS  # a UAV's list is those within R of the cell's square
+        else:
+            cell = float(cutoff)  # add_power's 3 x 3 cells must cover R
+        r = np.inf if cutoff is None else float(cutoff)
+        self.index = build_index(base, deployment.n_uavs, cell, r, near)
         self.model = permuted_model(base, self.index.order)
         self.tbs_users = fastnet.build_tbs_users_model(deployment)
         t = deployment.n_targets
@@ -709,9 +965,13 @@ class SpatialBackend(NetworkBackend):
             self._state = self._state._replace(
                 total=np.zeros(t), signal=np.zeros(t), in_range=np.zeros(t, dtype=np.bool_)
             )
-        self._verdicts = np.zeros(t, dtype=np.int64)  # scratch of the pruned evaluation
-        self._bundle = List([(self.model, self.index, self._state)])  # the same, for its threads
-        self._shares = np.zeros(0, dtype=np.int64)  # cell ranges of the threads (cell_shares)
+        self._share_scratch(numba.get_num_threads())
+
+    def _share_scratch(self, n_threads: int) -> None:
+        """The pruned evaluation's scratch for ``n_threads`` (and the bundle its threads read)."""
+        n = self._state.positions.shape[0]
+        self._scratch = pruned_scratch(self.index, n, self._state.total.shape[0], n_threads)
+        self._bundle = List([(self.model, self.index, self._state, self._scratch)])
 
     @property
     def power(self) -> NDArray[np.float64]:  # type: ignore[override]
@@ -750,27 +1010,16 @@ class SpatialBackend(NetworkBackend):
         return self._step(self.model, self.index, self._state, actions)
 
     def _pruned(self, actions: NDArray[np.int64], stepping: bool) -> float:
-        """A pruned step or placement: one compiled call, or on a large deployment with more than
-        one numba thread, the decisions shared out between the threads between two calls."""
-        model, index, state, cells, gamma, verdicts = (
-            self.model,
-            self.index,
-            self._state,
-            self._cells,
-            self._gamma,
-            self._verdicts,
-        )
+        """A pruned step or placement: one compiled call, on the calling thread, or on a large
+        deployment with more than one numba thread, with the decisions shared out between them."""
         n_threads = numba.get_num_threads()
-        if n_threads == 1 or verdicts.shape[0] < PARALLEL_TARGETS:
+        if n_threads == 1 or self._scratch.verdicts.shape[0] < PARALLEL_TARGETS:
             if stepping:
-                return self._step(model, index, state, actions, cells, gamma, verdicts, True)
-            return pruned_step(model, index, state, actions, cells, gamma, verdicts, False)
-        if not pruned_begin(model, index, state, actions, cells, gamma, stepping):
-            return np.nan
-        if self._shares.shape[0] != n_threads + 1:
-            self._shares = cell_shares(index, n_threads)
-        decide_cells_parallel(self._bundle, gamma, cells, self._shares, verdicts)
-        return pruned_end(model, state, verdicts, stepping)
+                return self._step(self.model, self.index, self._state, self._scratch, actions, True)
+            return pruned_step(self.model, self.index, self._state, self._scratch, actions, False)
+        if self._scratch.counts.shape[0] != n_threads * SHARES_PER_THREAD:  # the thread count changed
+            self._share_scratch(n_threads)
+        return pruned_step_parallel(self._bundle, actions, stepping)
 
     def _fresh_state(self, positions: NDArray[np.int64]) -> SpatialState:
         """A copy of the state at ``positions`` with every sum rebuilt from scratch."""
@@ -792,8 +1041,8 @@ class SpatialBackend(NetworkBackend):
     def evaluate(self, positions: NDArray[np.int64]) -> NDArray[np.int64]:
         tmp = self._fresh_state(positions)
         if self.strategy == "pruned":
-            scratch = self._cells.copy(), self._gamma.copy(), self._verdicts.copy()
-            evaluate_pruned(self.model, self.index, tmp, *scratch)
+            n, t = tmp.positions.shape[0], tmp.total.shape[0]
+            evaluate_pruned(self.model, self.index, tmp, pruned_scratch(self.index, n, t, 1))
         else:
             evaluate_served(self.model, self.index, tmp)
         return tmp.ints[1].copy()
