@@ -106,3 +106,13 @@ def test_without_uavs_tbs_users_rates_are_higher():
     assert (off.rate_bps[tbs_users] > on.rate_bps[tbs_users]).all()
     assert (off.serving[~tbs_users] == -1).all()
     assert tbs_rate_loss(sim.deployment, sim.positions_m())["served_lost"] >= 0
+
+
+def test_paper_reward_of_a_uav_with_no_users_is_zero_without_a_warning():
+    """M_total = 0 (a region emptied by a world change): r_n = 0 by eq. (22), no 0 / 0 computed."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = paper_reward(np.array([0, 1, 2]), np.array([0, 4, 2]))
+    np.testing.assert_array_equal(r, [0.0, -0.75, 0.0])

@@ -76,7 +76,8 @@ def paper_reward(m_served: NDArray, m_total: NDArray) -> NDArray[np.float64]:
     """Eq. (22): r_n = 0 if M_n >= M_total_n else M_n / M_total_n - 1 (in [-1, 0])."""
     m_served = np.asarray(m_served, dtype=float)
     m_total = np.asarray(m_total, dtype=float)
-    return np.where(m_served >= m_total, 0.0, m_served / m_total - 1.0)
+    ratio = np.divide(m_served, m_total, out=np.ones_like(m_served), where=m_total > 0)  # M_total = 0: r = 0
+    return np.where(m_served >= m_total, 0.0, ratio - 1.0)
 
 
 def uav_power_w(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArray[np.float64]:
