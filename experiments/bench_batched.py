@@ -473,9 +473,12 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         "",
         "Both strategies serve exactly as the fast path without a cutoff, and as a brute force of "
         "the cutoff's definition with one (tests). Pruned: each target's interference "
-        "from the UAVs of the cells around it, nearest first, is a lower bound; with every other "
-        "UAV at its distance ring's upper or lower bound it brackets the sum, and only the targets "
-        "the bounds cannot decide are summed in full (`uavrl.spatial.evaluate_pruned`).",
+        "from the UAVs near its cell, nearest first, is a lower bound; with a cutoff those are every "
+        "UAV within R, so it is the sum; without one, every other UAV at its distance ring's upper "
+        "or lower bound (over the whole cell, then for the target alone) brackets the sum, and only "
+        "the targets the bounds cannot decide are summed in full (`uavrl.spatial.evaluate_pruned`). "
+        "Above 5,000 targets the cells are shared out between the threads, in one compiled call a "
+        "step.",
         "",
         "What each cutoff costs, over 10 random joint positions (dropping interference only raises SINR):",
         "",

@@ -50,8 +50,9 @@ def test_spatial_backend_serves_exactly_as_the_reference_step_for_step(overrides
     np.testing.assert_array_equal(spa.evaluate_at(ref.fixed_start), ref.evaluate_at(ref.fixed_start))
 
 
-def brute_force_cutoff_served(sim: Simulator, cutoff_m: float) -> np.ndarray:
-    """M_n with interference only from UAVs within ``cutoff_m`` (horizontal) of each UE, in numpy."""
+def brute_force_cutoff(sim: Simulator, cutoff_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(M_n, SINR of every target, 0 out of range) with interference only from UAVs within
+    ``cutoff_m`` (horizontal) of each UE, in numpy."""
     dep, cfg = sim.deployment, sim.config
     xyz = sim.positions_m()
     state = evaluate_network(dep, xyz, tbs_power_w(dep))
@@ -65,6 +66,7 @@ def brute_force_cutoff_served(sim: Simulator, cutoff_m: float) -> np.ndarray:
     within = horizontal <= cutoff_m
     serving = state.serving[users]
     served = np.zeros(n, dtype=np.int64)
+    sinrs = np.zeros(len(users))
     ch = cfg.channel
     noise = 10 ** ((ch.noise_psd_dbm_per_hz + 10 * np.log10(ch.bandwidth_hz)) / 10) / 1000
     for t, o in enumerate(serving):
@@ -73,9 +75,15 @@ def brute_force_cutoff_served(sim: Simulator, cutoff_m: float) -> np.ndarray:
         others = within[:, t].copy()
         others[o] = False
         sinr = uav_power[o, t] / (tbs[t] + uav_power[others, t].sum() + noise)
+        sinrs[t] = sinr
         rate = ch.bandwidth_hz / state.load[o] * np.log2(1 + sinr)
         served[o] += rate >= ch.rate_threshold_bps
-    return served
+    return served, sinrs
+
+
+def brute_force_cutoff_served(sim: Simulator, cutoff_m: float) -> np.ndarray:
+    """M_n of :func:`brute_force_cutoff`."""
+    return brute_force_cutoff(sim, cutoff_m)[0]
 
 
 @pytest.mark.parametrize("strategy", STRATEGIES)
@@ -90,7 +98,9 @@ def test_cutoff_serves_as_a_brute_force_of_its_definition(cutoff_m, strategy):
         sim.reset(seed=k)
         for _ in range(10):
             sim.step(rng.integers(0, 7, sim.n_uavs))
-        np.testing.assert_array_equal(sim.served, brute_force_cutoff_served(sim, cutoff_m))
+        served, sinr = brute_force_cutoff(sim, cutoff_m)
+        np.testing.assert_array_equal(sim.served, served)
+        np.testing.assert_allclose(sim.backend.target_sinr()[1], sinr, rtol=1e-9)  # every target's SINR
 
 
 def test_a_cutoff_beyond_the_world_is_the_exact_model():

@@ -294,12 +294,13 @@ def add_power(model, index, ix, iy, iz, sign, total):
         add_range(model, 0, total.shape[0], ix, iy, iz, sign, np.inf, total)
         return
     cell = index.params[0]
+    w = int(math.ceil(r / cell))  # cells within R: 1 for the incremental index (side R)
     cx_n, cy_n = index.n_cells[0], index.n_cells[1]
     cx = int(math.floor((ix * model.params.cell_m - index.origin_m[0]) / cell))
     cy = int(math.floor((iy * model.params.cell_m - index.origin_m[1]) / cell))
-    for i in range(max(cx - 1, 0), min(cx + 2, cx_n)):
-        c0 = i * cy_n + max(cy - 1, 0)
-        c1 = i * cy_n + min(cy + 2, cy_n)
+    for i in range(max(cx - w, 0), min(cx + w + 1, cx_n)):
+        c0 = i * cy_n + max(cy - w, 0)
+        c1 = i * cy_n + min(cy + w + 1, cy_n)
         if c1 > c0:  # cells of one row are contiguous in the index
             add_range(model, index.cell_start[c0], index.cell_start[c1], ix, iy, iz, sign, r * r, total)
 
@@ -953,9 +954,9 @@ class SpatialBackend(NetworkBackend):
             near = float(deployment.scenario.config.uav.coverage_m)  # a served target's UAV is near
             cell = near / EXACT_CELLS if self.strategy == "pruned" else near
         elif self.strategy == "pruned":
-            cell = float(cutoff) / CUTOFF_CELLS  # a UAV's list is those within R of the cell's square
+            cell = float(cutoff) / CUTOFF_CELLS  # a cell's near UAVs: those within R of its square
         else:
-            cell = float(cutoff)  # add_power's 3 x 3 cells must cover R
+            cell = float(cutoff)  # add_power then visits the 3 x 3 cells around a UAV
         r = np.inf if cutoff is None else float(cutoff)
         self.index = build_index(base, deployment.n_uavs, cell, r, near)
         self.model = permuted_model(base, self.index.order)
