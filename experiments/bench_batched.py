@@ -38,6 +38,10 @@ from uavrl.spatial import SpatialBackend
 CUTOFF_M = 4000.0
 """The interference cutoff of the fixed-density scaling (m)."""
 
+BATCH_ROUNDS = 7
+"""Rounds of each batch rate (1 and 2 threads alternated, the best of each kept): the machine is
+shared, and its speed moves between rounds by more than the effects measured."""
+
 CUTOFFS_M = [2000.0, 4000.0, 6000.0]
 """The cutoffs timed at 40,000 UEs x 128 UAVs, each with the error it costs."""
 
@@ -188,7 +192,9 @@ def _batch_rates(
     return best
 
 
-def bench_paper_batch(n_envs: int, steps: int, rounds: int = 3, large_envs: int = 256) -> dict[str, float]:
+def bench_paper_batch(
+    n_envs: int, steps: int, rounds: int = BATCH_ROUNDS, large_envs: int = 256
+) -> dict[str, float]:
     """UAV-steps/s: one deployment per call, the batch on 1 and 2 threads (B = ``n_envs`` and
     ``large_envs``), the batch before a model record per deployment, B = 1, the reference."""
     cfg = preset("paper")
@@ -436,8 +442,8 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         f"Parallel efficiency 1 -> 2 threads: {paper['batch_efficiency']:.0%} at B = {paper['n_envs']}, "
         f"{paper['large_efficiency']:.0%} at B = {paper['large_envs']}; the machine's own ceiling (pure "
         f"arithmetic, nothing shared): {paper['ceiling']:.2f}x, {paper['ceiling'] / 2:.0%}. "
-        "Each batch rate is the best of 3 rounds, 1 and 2 threads alternated. The shared record row "
-        "is the batch as it was: "
+        f"Each batch rate is the best of {BATCH_ROUNDS} rounds, 1 and 2 threads alternated. "
+        "The shared record row is the batch as it was: "
         f"every thread took references to one model's arrays, and their atomic reference counts "
         f"contended for the same cache lines ({paper['shared_2_threads'] / paper['shared_1_thread']:.2f}x "
         f"from 1 to 2 threads there). One parallel launch that does nothing costs "
