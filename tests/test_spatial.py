@@ -217,3 +217,53 @@ def test_the_threads_share_out_a_large_deployment_and_serve_as_one_thread_and_th
     if cutoff_m is not None:
         np.testing.assert_array_equal(spa.served, brute_force_cutoff_served(spa, cutoff_m))
     assert 0 < spa.served.sum() < dep.n_targets
+
+
+def test_uav_buckets_group_every_uav_under_its_cell():
+    """bucket_uavs is a CSR of the UAVs by cell: the same grouping as a stable sort by cell."""
+    from uavrl.spatial import bucket_uavs
+
+    sim = Simulator(preset("paper"), 0, backend="spatial", record_trajectory=False)
+    index = sim.backend.index
+    n_cx, n_cy = (int(v) for v in index.n_cells)
+    rng = np.random.default_rng(3)
+    cells = np.stack([rng.integers(0, n_cx, 40), rng.integers(0, n_cy, 40)], axis=1).astype(np.int64)
+    start = np.zeros(n_cx * n_cy + 1, dtype=np.int64)
+    order = np.zeros(40, dtype=np.int64)
+    bucket_uavs(index, cells, start, order)
+    flat = cells[:, 0] * n_cy + cells[:, 1]
+    np.testing.assert_array_equal(order, np.argsort(flat, kind="stable"))
+    np.testing.assert_array_equal(
+        start, np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=n_cx * n_cy))])
+    )
+
+
+@pytest.mark.parametrize("far", ["interfere", "silent"])
+def test_cell_bounds_bracket_the_far_uavs_power_at_every_target_of_the_cell(far):
+    """cell_far_bounds: the summed power of the UAVs not near, at any target of a cell, lies within
+    its bounds (the power table at every target, against the bounds of the whole cell)."""
+    from uavrl.spatial import cell_far_bounds
+
+    cfg = preset("paper").with_overrides({"channel.out_of_range_uavs": far})
+    sim = Simulator(cfg, 0, backend="spatial", record_trajectory=False)
+    model, index = sim.backend.model, sim.backend.index
+    rng = np.random.default_rng(7)
+    side = index.params[0]
+    n_cy = int(index.n_cells[1])
+    checked = 0
+    for _ in range(20):
+        pos = sim.sample_start(rng)
+        sim.set_positions(pos)
+        is_near = rng.random(len(pos)) < 0.3
+        c = int(rng.integers(0, index.cell_start.shape[0] - 1))
+        lo, hi = index.cell_start[c], index.cell_start[c + 1]
+        if hi == lo:
+            continue
+        x0 = index.origin_m[0] + (c // n_cy) * side
+        y0 = index.origin_m[1] + (c % n_cy) * side
+        up, low = cell_far_bounds(model, pos, is_near, x0, y0, x0 + side, y0 + side, index.far_bound)
+        power = sim.backend.power[:, index.order[lo:hi]]  # (N, targets of the cell), deployment order
+        total = power[~is_near].sum(axis=0)
+        assert np.all(total <= up * (1 + 1e-12)) and np.all(total >= low * (1 - 1e-12))
+        checked += hi - lo
+    assert checked > 0
