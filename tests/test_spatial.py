@@ -267,3 +267,45 @@ def test_cell_bounds_bracket_the_far_uavs_power_at_every_target_of_the_cell(far)
         assert np.all(total <= up * (1 + 1e-12)) and np.all(total >= low * (1 - 1e-12))
         checked += hi - lo
     assert checked > 0
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize("cutoff_m", [None, 1500.0])
+def test_the_spatial_backend_follows_a_changing_world_as_the_fast_path(strategy, cutoff_m):
+    """Walking users, Poisson aftershocks and an energy battery: after every world change the
+    spatial backend (model, index, scratch rebuilt) serves as the fast path (exact) or as the
+    incremental strategy and a brute force (cutoff)."""
+    over = {
+        "mobility.user_model": "group",
+        "aftershock.aftershock_mode": "poisson",
+        "aftershock.rate_per_s": 0.02,
+        "energy.battery_model": "rotary_wing",
+        "energy.battery_j": 40_000.0,
+        "world.step_duration_s": 6.0,
+        "users.n_users": 400,
+        "uav.battery_steps": 60,
+    }
+    if cutoff_m is not None:
+        over["channel.interference_range_m"] = cutoff_m
+    cfg = preset("paper").with_overrides(over)
+    spa = Simulator(cfg, 3, backend=backend_of(strategy), record_trajectory=False)
+    if cutoff_m is None:
+        other = Simulator(cfg, 3, backend="fast", record_trajectory=False)
+    else:
+        other = Simulator(cfg, 3, backend=backend_of("incremental"), record_trajectory=False)
+    rng = np.random.default_rng(3)
+    changes = 0
+    for episode in range(2):
+        a, b = spa.reset(seed=episode), other.reset(seed=episode)
+        np.testing.assert_array_equal(a.served, b.served)
+        while not spa.done:
+            targets = spa.n_targets
+            act = rng.integers(0, 7, spa.n_uavs)
+            a, b = spa.step(act), other.step(act)
+            np.testing.assert_array_equal(a.served, b.served)
+            assert a.terminated == b.terminated and a.truncated == b.truncated
+            changes += spa.n_targets != targets
+        assert other.done
+    if cutoff_m is not None:
+        np.testing.assert_array_equal(spa.served, brute_force_cutoff_served(spa, cutoff_m))
+    assert changes > 0 and spa.world.failures  # an aftershock changed the targets mid-episode
