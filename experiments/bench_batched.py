@@ -33,7 +33,7 @@ from uavrl.deployment import Deployment, plan_deployment
 from uavrl.io import atomic_write_text
 from uavrl.scenario import make_scenario
 from uavrl.simulator import Simulator
-from uavrl.spatial import SpatialBackend
+from uavrl.spatial import SpatialBackend, rebuild
 
 CUTOFF_M = 4000.0
 """The interference cutoff of the fixed-density scaling (m)."""
@@ -304,6 +304,36 @@ def bench_large(n_users: int, n_uavs: int, steps: int, cutoffs: list[float]) -> 
     return out
 
 
+class RebuildOnChange(SpatialBackend):
+    """The spatial backend as it was: every world change rebuilt the model, its power table and
+    ring bounds, and the kept totals from scratch (for the before row)."""
+
+    def update_world(self, change, masks) -> None:  # noqa: ANN001 (the base class's signature)
+        self._build(change.deployment, self._grid, masks)
+        rebuild(self.model, self.index, self._state)
+
+
+def bench_spatial_walking(steps: int, repeats: int = 3) -> dict[str, float]:
+    """Steps/s where users walk (a world change every step): fast, spatial, spatial as it was."""
+    cfg = preset("paper").with_overrides(
+        {"mobility.user_model": "random_waypoint", "world.step_duration_s": 4.0}
+    )
+    fast = Simulator(cfg, 0, record_trajectory=False)
+    sims = {
+        "fast": fast,
+        "spatial": Simulator(deployment=fast.deployment, backend="spatial", record_trajectory=False),
+        "spatial_before": Simulator(
+            deployment=fast.deployment, backend=RebuildOnChange, record_trajectory=False
+        ),
+    }
+    actions = np.random.default_rng(2).integers(0, 7, (steps, fast.n_uavs))
+    out = {}
+    for name, sim in sims.items():
+        k = steps if name != "spatial_before" else max(steps // 20, 20)
+        out[name] = _rate(_sim_loop(sim, actions[:k]), k, repeats)
+    return out
+
+
 # ----------------------------------------------------------------------------- 3
 def density_config(n_cells_side: int, cutoff_m: float):
     """The paper's density on an n x n grid of TBS cells: 100 UEs per TBS, a checkerboard crashed."""
@@ -410,6 +440,7 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
     print("fixed density ...", flush=True)
     sides = [2, 4] if quick else [2, 4, 8, 16]
     dens = bench_density(sides, 200 if quick else 1000)
+    walking = bench_spatial_walking(100 if quick else 1000)
     print("SB3 PPO and MAPPO ...", flush=True)
     ppo = bench_sb3_ppo(n_envs, 2_048 if quick else 16_384)
     mappo = bench_mappo(8 if quick else n_envs, 1 if quick else 2)
@@ -510,6 +541,18 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         ],
         "",
         f"Fitted growth of the time per UAV-step: ~ UAVs^{exponent:.2f}.",
+        "",
+        "## Where users walk (a world change every step)",
+        "",
+        "Paper preset, random-waypoint survivors, 4 s steps; `Simulator.step` with resets.",
+        "",
+        "| backend | steps/s | vs fast |",
+        "|---|---|---|",
+        f"| fast | {walking['fast']:,.0f} | 1.0x |",
+        f"| spatial, every change rebuilt from scratch (before) | {walking['spatial_before']:,.1f} | "
+        f"{walking['spatial_before'] / walking['fast']:.3f}x |",
+        f"| spatial, the model updated and the ring bounds kept (now) | {walking['spatial']:,.0f} | "
+        f"{walking['spatial'] / walking['fast']:.2f}x |",
         "",
         "## Training on the paper task, transitions (UAV-steps) per second",
         "",

@@ -307,5 +307,10 @@ def test_the_spatial_backend_follows_a_changing_world_as_the_fast_path(strategy,
             changes += spa.n_targets != targets
         assert other.done
     if cutoff_m is not None:
-        np.testing.assert_array_equal(spa.served, brute_force_cutoff_served(spa, cutoff_m))
+        served, sinr = brute_force_cutoff(spa, cutoff_m)
+        np.testing.assert_array_equal(spa.served, served)
+        np.testing.assert_allclose(spa.backend.target_sinr()[1], sinr, rtol=1e-9)
+    else:  # the TBS-served UEs' model of the changed world (built on first use)
+        for key, value in spa.backend.tbs_rate_loss().items():
+            assert value == pytest.approx(other.backend.tbs_rate_loss()[key], rel=1e-9, abs=1e-12), key
     assert changes > 0 and spa.world.failures  # an aftershock changed the targets mid-episode

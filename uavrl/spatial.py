@@ -88,11 +88,12 @@ targets per thread left one thread waiting for the other."""
 
 CUTOFF_CELLS = 2
 """With a cutoff R, the pruned evaluation's index cells have side R / CUTOFF_CELLS: a cell's list
-of UAVs (those within R of its square) is then little more than the disc of radius R."""
+of UAVs (those within R of its square) covers about 1.7 times the disc of radius R (5.4 R^2), against
+2.9 times (9 R^2) for the 3 x 3 cells of side R around a target's."""
 
 EXACT_CELLS = 1
 """Without a cutoff, the pruned evaluation's cells have side d_thruav / EXACT_CELLS; its near UAVs
-(those within d_thruav of the cell's square) include every target's serving UAV. Smaller cells
+(those within d_thruav of the cell's square) include every in-range target's serving UAV. Smaller cells
 tighten the bounds taken over a whole cell but cost more per cell: 1 was the fastest of 1, 2, 3
 at 20,000 targets x 128 UAVs (and 2 the fastest of 1, 2, 3, 4 and 8 for CUTOFF_CELLS at R = 2 km)."""
 
@@ -118,8 +119,8 @@ class SpatialState(NamedTuple):
 
     positions: NDArray[np.int64]  # (N, 3)
     previous: NDArray[np.int64]  # (N, 3) nodes before the step
-    total: NDArray[np.float64]  # (T,) W, every transmitter's power at the target
-    signal: NDArray[np.float64]  # (T,) W, the serving UAV's power
+    total: NDArray[np.float64]  # (T,) W, every transmitter's power at the target (incremental only)
+    signal: NDArray[np.float64]  # (T,) W, the serving UAV's power (where in range)
     in_range: NDArray[np.bool_]  # (T,) within d_thruav of the serving UAV
     ints: NDArray[np.int64]  # (3, N) moved, served, associated
     floats: NDArray[np.float64]  # (2 N + N_ACC,) rewards, uav_returns, accumulator
@@ -140,12 +141,18 @@ class PrunedScratch(NamedTuple):
 
 
 def build_index(
-    model: FastModel, n_uavs: int, cell_m: float, cutoff_m: float, near_m: float | None = None
+    model: FastModel,
+    n_uavs: int,
+    cell_m: float,
+    cutoff_m: float,
+    near_m: float | None = None,
+    far_bound: NDArray[np.float64] | None = None,
 ) -> SpatialIndex:
     """Bucket the targets of ``model`` in square cells of ``cell_m`` metres; sort them by cell.
 
     ``near_m``: the pruned evaluation's near UAVs of a cell are those within it of the cell's square
-    (default: the cutoff, or without one the cell side).
+    (default: the cutoff, or without one the cell side). ``far_bound``: the model's
+    :func:`far_bound_table` if already known (it depends on the power table only).
     """
     if near_m is None:
         near_m = cutoff_m if cutoff_m != np.inf else cell_m
@@ -166,7 +173,7 @@ def build_index(
         owned_start=np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n_uavs))]).astype(np.int64),
         owned=owned.astype(np.int64),
         params=np.array([cell_m, cutoff_m, near_m]),
-        far_bound=far_bound_table(model),
+        far_bound=far_bound_table(model) if far_bound is None else far_bound,
     )
 
 
@@ -350,6 +357,14 @@ def rebuild(model, index, state):
         add_power(model, index, pos[k, 0], pos[k, 1], pos[k, 2], 1.0, total)
         associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
     state.counter[0] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def refresh_all(model, index, state):
+    """Range, signal and load of every UAV's targets (no totals: the pruned strategy's rebuild)."""
+    pos = state.positions
+    for k in range(pos.shape[0]):
+        state.ints[2, k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -648,9 +663,10 @@ def cell_shares(index, n_shares):
 def pruned_scratch(index: SpatialIndex, n_uavs: int, n_targets: int, n_threads: int) -> PrunedScratch:
     """Scratch of the pruned evaluation for ``n_threads`` threads (their cell ranges included).
 
-    One share of the cells on one thread; else SHARES_PER_THREAD per thread, interleaved: numba
-    hands each thread a block of consecutive parallel iterations, and iteration i of block b takes
-    share i * n_threads + b, so that each thread's shares lie all over the area.
+    One share of the cells on one thread; else SHARES_PER_THREAD per thread, interleaved: the
+    workqueue and OpenMP layers hand each thread a block of consecutive parallel iterations, and
+    iteration i of block b takes share i * n_threads + b, so that each thread's shares lie all over
+    the area (another schedule changes only the balance: every share is decided once).
     """
     n_cells = int(index.cell_start.shape[0] - 1)
     n_threads = max(1, int(n_threads))
@@ -798,7 +814,8 @@ def pruned_step(model, index, state, scratch, actions, stepping):
 @numba.njit(parallel=True, cache=True, nogil=True)
 def pruned_step_parallel(bundle, actions, stepping):
     """:func:`pruned_step` with the decisions shared out: the cell ranges ``scratch.shares[c]``..
-    ``[c + 1]``, one per thread, each counting into its own row of ``scratch.counts``.
+    ``[c + 1]`` (SHARES_PER_THREAD per thread, in ``scratch.share_order``), each counting into its
+    own row of ``scratch.counts``.
 
     ``bundle`` is a typed list holding (model, index, state, scratch): numba's parallel loops take
     records of records only inside a list. Called from Python (a compiled caller of a parallel
@@ -942,13 +959,35 @@ class SpatialBackend(NetworkBackend):
         else:
             self._step = fastnet.entry_point(spatial_step, self.model, self.index, s, actions)
 
-    def _build(self, deployment: Deployment, grid: FlightGrid, masks: AreaMasks) -> None:
-        """The model (targets in the index's order), the index and the per-target state."""
+    def _build(
+        self, deployment: Deployment, grid: FlightGrid, masks: AreaMasks, change: WorldChange | None = None
+    ) -> None:
+        """The model (targets in the index's order), the index and the per-target state.
+
+        For a world ``change`` the model is updated, not rebuilt (``fastnet.updated_model``: the
+        power table depends on the channel and the grid only), and the table's ring bounds are
+        kept: rebuilding both cost about 40 ms a step where users walk.
+        """
         cutoff = self.interference_range_m
-        if cutoff is None:
+        if change is not None:
+            base = fastnet.updated_model(self._base, deployment, grid, masks, change)
+            if self._cutoff_table:  # it holds every offset this backend evaluates (cutoff_model)
+                on_grid, _ = fastnet.target_nodes(base.targets_xy, grid)
+                base = base._replace(params=base.params._replace(use_table=on_grid))
+        elif cutoff is None:
             base = fastnet.build_fast_model(deployment, grid, masks)
+            self._cutoff_table = False
         else:
             base = cutoff_model(deployment, grid, masks, float(cutoff))
+            reach = int(math.ceil(float(cutoff) / grid.cell_m)) + 1
+            self._cutoff_table = base.params.use_table and base.power_table.shape[1:] == (
+                reach + 1,
+                reach + 1,
+            )
+        self._base = base
+        key = (id(base.power_table), bool(base.params.use_table))
+        far = self.index.far_bound if change is not None and key == self._far_key else None
+        self._far_key = key
         near = None
         if cutoff is None:
             near = float(deployment.scenario.config.uav.coverage_m)  # a served target's UAV is near
@@ -958,9 +997,9 @@ class SpatialBackend(NetworkBackend):
         else:
             cell = float(cutoff)  # add_power then visits the 3 x 3 cells around a UAV
         r = np.inf if cutoff is None else float(cutoff)
-        self.index = build_index(base, deployment.n_uavs, cell, r, near)
+        self.index = build_index(base, deployment.n_uavs, cell, r, near, far_bound=far)
         self.model = permuted_model(base, self.index.order)
-        self.tbs_users = fastnet.build_tbs_users_model(deployment)
+        self._tbs_users, self._tbs_users_of = None, deployment  # built when a rate loss is asked for
         t = deployment.n_targets
         if self._state.total.shape[0] != t:
             self._state = self._state._replace(
@@ -987,17 +1026,30 @@ class SpatialBackend(NetworkBackend):
 
     @property
     def state(self) -> SpatialState:
-        """The mutable state (for benchmarks and compiled loops)."""
+        """The mutable state (for benchmarks and compiled loops). Under the pruned strategy ``total``
+        is not kept, and ``signal`` only where ``in_range``."""
         return self._state
 
     def reset(self, positions: NDArray[np.int64], battery: float, step_cost: float = 1.0) -> float:
         episode.begin(self._acc, self._uav_returns, float(battery), float(step_cost))
         return self.place(positions)
 
+    @property
+    def tbs_users(self) -> fastnet.TbsUsersModel:
+        """The TBS-served UEs' model of the current world (for the rate loss; built on first use)."""
+        if self._tbs_users is None:
+            self._tbs_users = fastnet.build_tbs_users_model(self._tbs_users_of)
+        return self._tbs_users
+
     def update_world(self, change: WorldChange, masks: AreaMasks) -> None:
-        """Rebuild the model and the index for the changed world (the UAVs stay where they are)."""
-        self._build(change.deployment, self._grid, masks)
-        rebuild(self.model, self.index, self._state)
+        """Update the model and rebuild the index for the changed world (the UAVs stay where
+        they are). The pruned strategy refreshes each UAV's targets (range, signal, load) only:
+        it never reads the kept totals."""
+        self._build(change.deployment, self._grid, masks, change)
+        if self.strategy == "pruned":
+            refresh_all(self.model, self.index, self._state)
+        else:
+            rebuild(self.model, self.index, self._state)
 
     def place(self, positions: NDArray[np.int64]) -> float:
         self._state.positions[:] = positions
