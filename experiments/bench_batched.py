@@ -478,8 +478,9 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         f"every thread took references to one model's arrays, and their atomic reference counts "
         f"contended for the same cache lines ({paper['shared_2_threads'] / paper['shared_1_thread']:.2f}x "
         f"from 1 to 2 threads there). One parallel launch that does nothing costs "
-        f"{paper['launch_us']:.0f} us here (numba's {numba.threading_layer()} layer wakes its worker each "
-        f"call), against about {1e6 * paper['n_envs'] * paper['uavs'] / paper['batch_2_threads']:.0f} us "
+        f"{paper['launch_us']:.0f} us here (numba's {numba.threading_layer()} layer; `uavrl.threads` picks "
+        "tbb where it loads: workqueue wakes its worker each call, 20-34 us on this machine), "
+        f"against about {1e6 * paper['n_envs'] * paper['uavs'] / paper['batch_2_threads']:.0f} us "
         f"for a B = {paper['n_envs']} step: a larger B spreads it. B = 1 against the plain numpy reference: "
         f"{paper['b1_uav_steps_per_s'] / paper['reference_uav_steps_per_s']:.0f}x.",
         "",

@@ -27,8 +27,9 @@ thread, so a small batch pays no parallel launch. Each deployment gets a model r
 (views of the shared arrays, :func:`own_references`): the threads then never update one reference
 count together (with one shared record, 2 threads ran the kernel at 1.1x and 1.4x one thread in
 two idle runs of ``uavrl bench --batched``). The threading layer is
-:mod:`uavrl.threads`' (numba's fork-safe ``workqueue`` unless ``NUMBA_THREADING_LAYER`` says
-otherwise); it is not thread-safe: step batches from one Python thread at a time.
+:mod:`uavrl.threads`' (numba's fork-safe ``tbb`` where it loads, else ``workqueue``, unless
+``NUMBA_THREADING_LAYER`` says otherwise); workqueue is not thread-safe, so step batches from one
+Python thread at a time where TBB is missing.
 
 Numba caches these kernels on disk keyed on this file alone: a change in :mod:`uavrl.fastnet`
 that they inline is not seen, so after editing it delete ``uavrl/__pycache__/batched.*.nb[ci]``
