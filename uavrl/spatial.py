@@ -201,8 +201,12 @@ def far_bound_table(model: FastModel) -> NDArray[np.float64]:
     return np.ascontiguousarray(np.stack([upper, lower]))
 
 
-def cutoff_model(deployment: Deployment, grid: FlightGrid, masks: AreaMasks, cutoff_m: float) -> FastModel:
-    """The fast model with a power table only as wide as the cutoff (UEs on grid nodes).
+def cutoff_model(
+    deployment: Deployment, grid: FlightGrid, masks: AreaMasks, cutoff_m: float
+) -> tuple[FastModel, bool]:
+    """The fast model with a power table only as wide as the cutoff (UEs on grid nodes), and
+    whether it has that table (else the plain fast model: UEs off the grid, or a cutoff wider
+    than the world).
 
     With a cutoff R every power this backend evaluates is at a horizontal offset within R (the
     serving link is within d_thruav <= R), so the table needs offsets up to R / cell only: a few
@@ -211,13 +215,13 @@ def cutoff_model(deployment: Deployment, grid: FlightGrid, masks: AreaMasks, cut
     model = fastnet.build_fast_model(deployment, grid, masks, table_budget_bytes=0)
     node = model.targets_xy / grid.cell_m
     if not np.all(np.abs(node - np.round(node)) < 1e-9):
-        return model  # UEs off the grid: the formula
+        return model, False  # UEs off the grid: the formula
     reach = int(math.ceil(cutoff_m / grid.cell_m)) + 1
     if 8 * grid.n_levels * (reach + 1) ** 2 > fastnet.TABLE_BUDGET_BYTES:
-        return fastnet.build_fast_model(deployment, grid, masks)  # a cutoff wider than the world
+        return fastnet.build_fast_model(deployment, grid, masks), False  # a cutoff wider than the world
     table = np.empty((grid.n_levels, reach + 1, reach + 1))
     fastnet.fill_power_table(model, table)
-    return model._replace(params=model.params._replace(use_table=True), power_table=table)
+    return model._replace(params=model.params._replace(use_table=True), power_table=table), True
 
 
 def permuted_model(model: FastModel, order: NDArray[np.int64]) -> FastModel:
@@ -313,8 +317,10 @@ def add_power(model, index, ix, iy, iz, sign, total):
 
 
 @numba.njit(cache=True, nogil=True)
-def refresh_owned(model, index, pos, k, signal, in_range):
-    """Signal and range of UAV k's targets at its node; returns its load (targets in range)."""
+def refresh_owned(model, index, pos, k, signal, in_range, with_signal=True):
+    """Range (within d_thruav, 3D) and, ``with_signal``, signal of UAV k's targets at its node;
+    returns its load (targets in range). The pruned evaluation refreshes the signal itself, in
+    parallel (:func:`decide_cells`), and asks for the range only."""
     p = model.params
     ix, iy, iz = pos[k, 0], pos[k, 1], pos[k, 2]
     ux = ix * p.cell_m
@@ -327,11 +333,9 @@ def refresh_owned(model, index, pos, k, signal, in_range):
         dy = model.targets_xy[t, 1] - uy
         inside = dx * dx + dy * dy + dz * dz <= p.coverage2_m2
         in_range[t] = inside
-        if inside:
-            signal[t] = power_at(model, ix, iy, iz, t)
-            load += 1
-        else:
-            signal[t] = 0.0  # not associated: its signal is never read
+        load += inside
+        if with_signal:  # out of range: not associated, its signal is never read
+            signal[t] = power_at(model, ix, iy, iz, t) if inside else 0.0
     return load
 
 
@@ -428,6 +432,28 @@ def bucket_uavs(index, cells, uav_start, uav_order):
     uav_start[0] = 0
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def square_distances2(ux, uy, x0, y0, x1, y1):
+    """(m^2) squared horizontal distance from (ux, uy) to the nearest point and to the farthest
+    corner of the square [x0, x1] x [y0, y1]."""
+    dx = max(x0 - ux, 0.0, ux - x1)
+    dy = max(y0 - uy, 0.0, uy - y1)
+    fx = max(abs(ux - x0), abs(ux - x1))
+    fy = max(abs(uy - y0), abs(uy - y1))
+    return dx * dx + dy * dy, fx * fx + fy * fy
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def bracket(partial, upper, lower, limit, bound):
+    """1 served, 0 not, -1 open: the interference lies in [partial + lower, partial + upper] and
+    a target is served iff it is at most ``limit`` (``bound``: the limit with the margin)."""
+    if (partial + upper) * (1.0 + PRUNE_MARGIN) <= limit:
+        return 1
+    if partial + lower > bound:
+        return 0
+    return -1
+
+
 @numba.njit(cache=True, nogil=True)
 def cell_far_bounds(model, pos, is_near, x0, y0, x1, y1, far):
     """Upper and lower bounds (W) of the summed power of every UAV not near, at any target of the
@@ -440,14 +466,7 @@ def cell_far_bounds(model, pos, is_near, x0, y0, x1, y1, far):
     for k in range(pos.shape[0]):
         if is_near[k]:
             continue
-        ux = pos[k, 0] * p.cell_m
-        uy = pos[k, 1] * p.cell_m
-        ddx = max(x0 - ux, 0.0, ux - x1)
-        ddy = max(y0 - uy, 0.0, uy - y1)
-        fx = max(abs(ux - x0), abs(ux - x1))
-        fy = max(abs(uy - y0), abs(uy - y1))
-        h_lo2 = ddx * ddx + ddy * ddy  # m^2, to the nearest point and the farthest corner
-        h_hi2 = fx * fx + fy * fy
+        h_lo2, h_hi2 = square_distances2(pos[k, 0] * p.cell_m, pos[k, 1] * p.cell_m, x0, y0, x1, y1)
         heard_low, heard_up = True, True
         if p.silent_far:  # silent beyond d_thruav: heard at none, some or all of the cell
             dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
@@ -548,18 +567,10 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
                 uav_start[ii * cy_n + max(j - reach, 0)], uav_start[ii * cy_n + min(j + reach + 1, cy_n)]
             ):
                 k = uav_order[s]  # cells of one row are contiguous in the buckets
-                ux = pos[k, 0] * p.cell_m
-                uy = pos[k, 1] * p.cell_m
-                ddx = max(x0 - ux, 0.0, ux - x1)
-                ddy = max(y0 - uy, 0.0, uy - y1)
-                key = ddx * ddx + ddy * ddy  # to the nearest point of the cell
+                key, corner = square_distances2(pos[k, 0] * p.cell_m, pos[k, 1] * p.cell_m, x0, y0, x1, y1)
                 if key > near2 * (1.0 + PRUNE_MARGIN):
-                    continue
-                whole = True
-                if cutoff:
-                    fx = max(abs(ux - x0), abs(ux - x1))
-                    fy = max(abs(uy - y0), abs(uy - y1))
-                    whole = fx * fx + fy * fy <= r2 * (1.0 - PRUNE_MARGIN)  # to its farthest corner
+                    continue  # farther than the near radius from every point of the cell
+                whole = not cutoff or corner <= r2 * (1.0 - PRUNE_MARGIN)  # within R of all of it
                 m = n_near  # insertion by distance
                 while m > 0 and near_key[m - 1] > key:
                     near[m] = near[m - 1]
@@ -582,13 +593,11 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
                 verdicts[t] = 0
                 continue
             o = owner[t]
-            if moved[o]:  # its UAV moved: the signal at its new node
-                if gather:
-                    signal[t] = flat[
-                        pos[o, 2] * plane + abs(ij[t, 0] - pos[o, 0]) * row + abs(ij[t, 1] - pos[o, 1])
-                    ]
-                else:
-                    signal[t] = power_at(model, pos[o, 0], pos[o, 1], pos[o, 2], t)
+            ti, tj = ij[t, 0], ij[t, 1]
+            if moved[o] and gather:  # its UAV moved: the signal at its new node (as power_at)
+                signal[t] = flat[pos[o, 2] * plane + abs(ti - pos[o, 0]) * row + abs(tj - pos[o, 1])]
+            elif moved[o]:
+                signal[t] = power_at(model, pos[o, 0], pos[o, 1], pos[o, 2], t)
             sig = signal[t]
             g = gamma[o]
             verdict = -1  # +1 served, 0 not, -1 the bounds cannot tell
@@ -599,43 +608,27 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
                 if partial > bound:
                     verdict = 0
                 q = 0
-                if gather:  # the table, every UAV heard: one flat gather a term
-                    ti, tj = ij[t, 0], ij[t, 1]
-                    while verdict < 0 and q < n_near:  # the lower bound, nearest first
-                        if near[q] != o and (
-                            near_all[q] or interferes(model, index, near_ix[q], near_iy[q], t)
-                        ):
-                            partial += flat[near_base[q] + abs(ti - near_ix[q]) * row + abs(tj - near_iy[q])]
-                            if partial > bound:
-                                verdict = 0
-                        q += 1
                 while verdict < 0 and q < n_near:  # the lower bound, nearest first
-                    k = near[q]
-                    if k != o and (near_all[q] or interferes(model, index, near_ix[q], near_iy[q], t)):
-                        partial += power_at(model, near_ix[q], near_iy[q], near_iz[q], t)
+                    if near[q] != o and (near_all[q] or interferes(model, index, near_ix[q], near_iy[q], t)):
+                        if gather:  # power_at's entry, from a flat view (power_at here: a 25% slower step)
+                            partial += flat[near_base[q] + abs(ti - near_ix[q]) * row + abs(tj - near_iy[q])]
+                        else:
+                            partial += power_at(model, near_ix[q], near_iy[q], near_iz[q], t)
                         if partial > bound:
                             verdict = 0
                     q += 1
                 if verdict < 0 and cutoff:  # every UAV within R of t is near: partial is the sum
-                    if partial * (1.0 + PRUNE_MARGIN) <= limit:
-                        verdict = 1
-                elif verdict < 0 and rings > 0 and is_near[o]:
-                    undecided += 1
-                if verdict < 0 and not cutoff and rings > 0 and is_near[o] and undecided >= 2:
-                    # the others, bounded over the cell (computed once, for its second open target:
-                    # one alone is bounded as cheaply by its own rings)
-                    if undecided == 2:
-                        cell_up, cell_low = cell_far_bounds(model, pos, is_near, x0, y0, x1, y1, far)
-                    if (partial + cell_up) * (1.0 + PRUNE_MARGIN) <= limit:
-                        verdict = 1
-                    elif partial + cell_low > bound:
-                        verdict = 0
-                if verdict < 0 and not cutoff and rings > 0:  # the others within their rings' bounds
-                    upper, lower = target_far_bounds(model, pos, is_near, o, t, far)
-                    if (partial + upper) * (1.0 + PRUNE_MARGIN) <= limit:
-                        verdict = 1
-                    elif partial + lower > bound:
-                        verdict = 0
+                    verdict = bracket(partial, 0.0, 0.0, limit, bound)
+                elif verdict < 0 and rings > 0:  # the others at their rings' bounds
+                    if is_near[o]:  # over the whole cell, computed at its second open target
+                        undecided += 1  # (one alone is bounded as cheaply by its own rings)
+                        if undecided == 2:
+                            cell_up, cell_low = cell_far_bounds(model, pos, is_near, x0, y0, x1, y1, far)
+                        if undecided >= 2:
+                            verdict = bracket(partial, cell_up, cell_low, limit, bound)
+                    if verdict < 0:  # for the target alone
+                        upper, lower = target_far_bounds(model, pos, is_near, o, t, far)
+                        verdict = bracket(partial, upper, lower, limit, bound)
             if verdict < 0:  # summed afresh, in the fast path's order
                 verdict = 1 if sig / (fresh_interference(model, index, pos, t, o) + noise) >= g else 0
             verdicts[t] = verdict
@@ -686,26 +679,6 @@ def pruned_scratch(index: SpatialIndex, n_uavs: int, n_targets: int, n_threads: 
 
 
 @numba.njit(cache=True, nogil=True)
-def refresh_range(model, index, pos, k, in_range):
-    """Whether each of UAV k's targets lies within d_thruav (3D) of its node; returns its load.
-
-    The pruned evaluation refreshes their signal itself (:func:`decide_cells`), in parallel."""
-    p = model.params
-    ux = pos[k, 0] * p.cell_m
-    uy = pos[k, 1] * p.cell_m
-    dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
-    load = 0
-    for s in range(index.owned_start[k], index.owned_start[k + 1]):
-        t = index.owned[s]
-        dx = model.targets_xy[t, 0] - ux
-        dy = model.targets_xy[t, 1] - uy
-        inside = dx * dx + dy * dy + dz * dz <= p.coverage2_m2
-        in_range[t] = inside
-        load += inside
-    return load
-
-
-@numba.njit(cache=True, nogil=True)
 def pruned_begin(model, index, state, scratch, actions, stepping):
     """The step before the decisions: moves (``stepping``; else every UAV counts as moved), the
     moved UAVs' ranges and loads, the thresholds, the UAVs' cells and buckets; the served counts
@@ -727,7 +700,7 @@ def pruned_begin(model, index, state, scratch, actions, stepping):
             moved[k] = 1
     for k in range(n):
         if moved[k]:
-            associated[k] = refresh_range(model, index, pos, k, state.in_range)
+            associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range, False)
     prepare_decisions(model, index, state, scratch)
     return True
 
@@ -966,28 +939,25 @@ class SpatialBackend(NetworkBackend):
 
         For a world ``change`` the model is updated, not rebuilt (``fastnet.updated_model``: the
         power table depends on the channel and the grid only), and the table's ring bounds are
-        kept: rebuilding both cost about 40 ms a step where users walk.
+        kept:
+        rebuilding both made the spatial step where users walk 17-24x slower (``uavrl bench
+        --batched`` times the two).
         """
         cutoff = self.interference_range_m
+        far = None
         if change is not None:
-            base = fastnet.updated_model(self._base, deployment, grid, masks, change)
+            before = self._base
+            base = fastnet.updated_model(before, deployment, grid, masks, change)
             if self._cutoff_table:  # it holds every offset this backend evaluates (cutoff_model)
                 on_grid, _ = fastnet.target_nodes(base.targets_xy, grid)
                 base = base._replace(params=base.params._replace(use_table=on_grid))
+            if base.params.use_table == before.params.use_table:  # the same table: the same bounds
+                far = self.index.far_bound
         elif cutoff is None:
-            base = fastnet.build_fast_model(deployment, grid, masks)
-            self._cutoff_table = False
+            base, self._cutoff_table = fastnet.build_fast_model(deployment, grid, masks), False
         else:
-            base = cutoff_model(deployment, grid, masks, float(cutoff))
-            reach = int(math.ceil(float(cutoff) / grid.cell_m)) + 1
-            self._cutoff_table = base.params.use_table and base.power_table.shape[1:] == (
-                reach + 1,
-                reach + 1,
-            )
+            base, self._cutoff_table = cutoff_model(deployment, grid, masks, float(cutoff))
         self._base = base
-        key = (id(base.power_table), bool(base.params.use_table))
-        far = self.index.far_bound if change is not None and key == self._far_key else None
-        self._far_key = key
         near = None
         if cutoff is None:
             near = float(deployment.scenario.config.uav.coverage_m)  # a served target's UAV is near
