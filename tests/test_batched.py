@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavrl.batched import BatchedSimulator, rich_features
+from uavrl.batched import BatchedSimulator
 from uavrl.config import preset
 from uavrl.errors import ConfigError
-from uavrl.observation import global_state, observe
+from uavrl.observation import global_state, observe, rich_features
 from uavrl.simulator import Simulator
 
 B = 3
@@ -123,7 +123,7 @@ def test_rich_features_are_the_observation_modules(quick_config):
     sim = Simulator(quick_config, 0, record_trajectory=False)
     sim.reset(seed=0)
     sim.step(np.random.default_rng(0).integers(0, 7, sim.n_uavs))
-    got = rich_features(sim, sim.positions, sim.served, sim.associated, sim.battery)
+    got = rich_features(sim, sim.positions, sim.served, sim.associated, sim.battery / sim.battery_capacity)
     np.testing.assert_array_equal(got, observe(sim, "rich"))
 
 

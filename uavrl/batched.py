@@ -51,7 +51,7 @@ from uavrl.config import Config
 from uavrl.deployment import Deployment
 from uavrl.errors import ConfigError
 from uavrl.fastnet import FastBackend
-from uavrl.observation import FEATURES, check_mode, observe
+from uavrl.observation import FEATURES, check_mode, observe, rich_features
 from uavrl.scenario import Scenario
 from uavrl.simulator import N_ACTIONS, Simulator
 
@@ -545,7 +545,7 @@ class BatchedSimulator:
                     pos,
                     step.final_served[b, :n],
                     step.final_associated[b, :n],
-                    int(step.battery[b]),
+                    int(step.battery[b]) / self.simulators[b].config.uav.battery_steps,
                 )
         return obs
 
@@ -553,28 +553,3 @@ class BatchedSimulator:
 def own_references(model: fastnet.FastModel) -> fastnet.FastModel:
     """``model`` with every array a view of its own (the same memory, a reference count of its own)."""
     return model._replace(**{k: v.view() for k, v in model._asdict().items() if isinstance(v, np.ndarray)})
-
-
-def rich_features(
-    sim: Simulator,
-    pos: NDArray[np.int64],
-    served: NDArray[np.int64],
-    associated: NDArray[np.int64],
-    battery: int,
-) -> NDArray[np.float32]:
-    """The ``rich`` observation of :mod:`uavrl.observation` for given nodes, counts and battery."""
-    g, dep = sim.grid, sim.deployment
-    xy = pos[:, :2] * g.cell_m
-    radius = np.maximum(dep.area_radius_m, g.cell_m)
-    n = len(pos)
-    feats = np.column_stack(
-        [
-            pos * g.unit_scale,
-            (xy - dep.area_xy_m) / radius[:, None],
-            served / dep.m_total,
-            associated / dep.m_total,
-            np.full(n, battery / sim.config.uav.battery_steps),
-            np.full(n, served.sum() / sim.n_targets),
-        ]
-    )
-    return np.clip(feats, -1.0, 1.0).astype(np.float32)

@@ -59,7 +59,6 @@ def observation_bounds(mode: str) -> tuple[float, float]:
 
 def observe(sim: Simulator, mode: str) -> NDArray[np.float32]:
     """(N, F) observation of every UAV."""
-    g = sim.grid
     pos = sim.positions
     position = pos * sim.grid.unit_scale
     if mode == "position":
@@ -67,16 +66,35 @@ def observe(sim: Simulator, mode: str) -> NDArray[np.float32]:
     if mode == "local":
         return local_observation(sim)
     check_mode(mode)
-    dep = sim.deployment
+    return rich_features(sim, pos, sim.served, sim.associated, sim.battery / sim.battery_capacity)
+
+
+def rich_features(
+    sim: Simulator,
+    pos: NDArray[np.int64],
+    served: NDArray[np.int64],
+    associated: NDArray[np.int64],
+    battery_left: float,
+) -> NDArray[np.float32]:
+    """(N, 9) the ``rich`` features at nodes ``pos`` with counts M_n ``served`` and ``associated``
+    and the fraction ``battery_left`` of the battery. A UAV whose cluster has no UEs
+    (M_total_n = 0, e.g. after an aftershock) has served and associated fractions 0, as in the
+    local map (counts over max(M_total_n, 1)), never 0 / 0."""
+    g, dep = sim.grid, sim.deployment
     xy = pos[:, :2] * g.cell_m
     radius = np.maximum(dep.area_radius_m, g.cell_m)
-    offset = (xy - dep.area_xy_m) / radius[:, None]
-    n = sim.n_uavs
-    served = sim.served / dep.m_total
-    associated = sim.associated / dep.m_total
-    battery = np.full(n, sim.battery / sim.battery_capacity)
-    coverage = np.full(n, sim.coverage(sim.served))
-    feats = np.column_stack([position, offset, served, associated, battery, coverage])
+    m_total = np.maximum(dep.m_total, 1.0)
+    n = len(pos)
+    feats = np.column_stack(
+        [
+            pos * g.unit_scale,
+            (xy - dep.area_xy_m) / radius[:, None],
+            served / m_total,
+            associated / m_total,
+            np.full(n, battery_left),
+            np.full(n, sim.coverage(served)),
+        ]
+    )
     return np.clip(feats, -1.0, 1.0).astype(np.float32)
 
 
