@@ -239,6 +239,46 @@ def test_uav_buckets_group_every_uav_under_its_cell():
 
 
 @pytest.mark.parametrize("far", ["interfere", "silent"])
+def test_rest_bounds_cover_the_near_uavs_power_at_every_target_of_the_cell(far):
+    """rest_bounds (the cutoff's served-early test): for UAVs sorted by their distance to a cell's
+    square, rest[m] >= the summed power of UAVs m.. at every target of the cell (the power table
+    at every target), and where every UAV is heard the bound is not vacuous (within 100x of the
+    largest such sum)."""
+    from uavrl.spatial import rest_bounds, square_distances2
+
+    cfg = preset("paper").with_overrides({"channel.out_of_range_uavs": far})
+    sim = Simulator(cfg, 0, backend="spatial", record_trajectory=False)
+    index = sim.backend.index
+    rng = np.random.default_rng(11)
+    side = index.params[0]
+    n_cy = int(index.n_cells[1])
+    cell2 = sim.grid.cell_m**2
+    checked = 0
+    for _ in range(20):
+        pos = sim.sample_start(rng)
+        sim.set_positions(pos)
+        c = int(rng.integers(0, index.cell_start.shape[0] - 1))
+        lo, hi = index.cell_start[c], index.cell_start[c + 1]
+        if hi == lo:
+            continue
+        x0 = index.origin_m[0] + (c // n_cy) * side
+        y0 = index.origin_m[1] + (c % n_cy) * side
+        xy = pos[:, :2] * sim.grid.cell_m
+        key2 = np.array([square_distances2(x, y, x0, y0, x0 + side, y0 + side)[0] for x, y in xy])
+        order = np.argsort(key2, kind="stable")
+        rest = np.zeros(len(pos) + 1)
+        rest_bounds(key2[order], pos[order, 2].astype(np.int64), len(pos), index.far_bound, cell2, rest)
+        power = sim.backend.power[:, index.order[lo:hi]][order]  # (N sorted, targets of the cell)
+        suffix = np.cumsum(power[::-1], axis=0)[::-1]  # suffix[m] = sum of UAVs m.. at each target
+        assert np.all(suffix <= rest[:-1, None] * (1 + 1e-12))
+        assert rest[len(pos)] == 0.0
+        if far == "interfere":  # (silent UAVs add 0, which the table's bounds do not know)
+            assert np.all(rest[:-1] <= 100 * suffix.max(axis=1))
+        checked += hi - lo
+    assert checked > 0
+
+
+@pytest.mark.parametrize("far", ["interfere", "silent"])
 def test_cell_bounds_bracket_the_far_uavs_power_at_every_target_of_the_cell(far):
     """cell_far_bounds: the summed power of the UAVs not near, at any target of a cell, lies within
     its bounds (the power table at every target, against the bounds of the whole cell)."""

@@ -10,7 +10,8 @@ the fast path.
 range (refreshed for the targets of the UAVs that moved) and decides service by bounds: the UAVs
 near a target's cell, nearest first, give a lower bound of its interference that rules most
 targets out after one or two terms; with a cutoff they are every UAV within R, so their sum is the
-interference; without one, every other UAV at the upper or lower power of its distance ring
+interference, and the rest of the list at their rings' upper bounds (:func:`rest_bounds`) rules a
+served target in before the sum ends; without one, every other UAV at the upper or lower power of its distance ring
 (:func:`far_bound_table`), taken first over the whole cell and then for the target alone, brackets
 the rest. Only a target the bounds cannot decide (its SINR within a few per cent of its threshold)
 has its interference summed in full, in the fast path's order. On large deployments the cells are
@@ -508,6 +509,19 @@ def target_far_bounds(model, pos, is_near, o, t, far):
 
 
 @numba.njit(cache=True, nogil=True)
+def rest_bounds(key2, iz, n, far, cell2, rest):
+    """``rest[m]`` (W) >= the summed power of UAVs m..n - 1 of a cell's list at any target of the
+    cell: each at its ring's upper bound (:func:`far_bound_table`) for ``key2[m]``, its squared
+    distance (m^2) to the cell's nearest point, one ring of slack (``iz``: its altitude level;
+    ``cell2``: the grid's cell side squared, m^2). ``rest[n]`` = 0."""
+    rings = far.shape[2]
+    rest[n] = 0.0
+    for m in range(n - 1, -1, -1):
+        ring = min(max(int(math.sqrt(key2[m] / cell2)) - 1, 0), rings - 1)
+        rest[m] = rest[m + 1] + far[0, iz[m], ring]
+
+
+@numba.njit(cache=True, nogil=True)
 def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, verdicts, served):
     """``verdicts[t]`` = 1 if target t of cells c_lo..c_hi - 1 is served, else 0, added into
     ``served[owner]`` (see :func:`evaluate_pruned`). The signal of a target whose UAV moved
@@ -545,6 +559,8 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
     near_iz = np.empty(n_uav, dtype=np.int64)
     near_base = np.empty(n_uav, dtype=np.int64)  # its altitude's plane in the flat table
     is_near = np.zeros(n_uav, dtype=np.bool_)
+    near_at = np.zeros(n_uav, dtype=np.int64)  # a near UAV's place in the cell's list
+    rest_up = np.zeros(n_uav + 1)  # with a cutoff: upper bound of the near UAVs' sum from place m on
     gather = p.use_table and not p.silent_far  # power_at is then one table entry
     flat = model.power_table.reshape(-1)
     row = model.power_table.shape[2]
@@ -553,6 +569,10 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
     ij = model.targets_ij
     far = index.far_bound
     rings = far.shape[2]
+    cell2 = p.cell_m * p.cell_m
+    inv_gamma = np.empty(n_uav)  # limits by a product: the margins cover its rounding
+    for k in range(n_uav):
+        inv_gamma[k] = 1.0 / gamma[k] if gamma[k] > 0.0 else 0.0
     for c in range(c_lo, c_hi):
         lo, hi = index.cell_start[c], index.cell_start[c + 1]
         if hi == lo:
@@ -586,6 +606,10 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
             k = near[m]
             near_ix[m], near_iy[m], near_iz[m] = pos[k, 0], pos[k, 1], pos[k, 2]
             near_base[m] = pos[k, 2] * plane
+            near_at[k] = m
+        upper_exit = cutoff and rings > 0  # served once the sum so far plus the rest's bound is within
+        if upper_exit:
+            rest_bounds(near_key, near_iz, n_near, far, cell2, rest_up)
         cell_up, cell_low = 0.0, 0.0  # every UAV not near at its ring's bound over the whole cell
         undecided = 0  # targets of the cell that the near sum left open (the bounds wait for two)
         for t in range(lo, hi):
@@ -602,20 +626,23 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
             g = gamma[o]
             verdict = -1  # +1 served, 0 not, -1 the bounds cannot tell
             if g > 0.0 and sig > 0.0:
-                limit = sig / g  # served iff interference + noise <= limit
+                limit = sig * inv_gamma[o]  # served iff interference + noise <= limit
                 bound = limit * (1.0 + PRUNE_MARGIN)
                 partial = tbs[t] + noise
                 if partial > bound:
                     verdict = 0
+                own = near_at[o] if is_near[o] else -1  # its own UAV's place (near when in range)
                 q = 0
                 while verdict < 0 and q < n_near:  # the lower bound, nearest first
-                    if near[q] != o and (near_all[q] or interferes(model, index, near_ix[q], near_iy[q], t)):
+                    if q != own and (near_all[q] or interferes(model, index, near_ix[q], near_iy[q], t)):
                         if gather:  # power_at's entry, from a flat view (power_at here: a 25% slower step)
                             partial += flat[near_base[q] + abs(ti - near_ix[q]) * row + abs(tj - near_iy[q])]
                         else:
                             partial += power_at(model, near_ix[q], near_iy[q], near_iz[q], t)
                         if partial > bound:
                             verdict = 0
+                        elif upper_exit and q > own:  # its own UAV passed: the rest at their bounds
+                            verdict = bracket(partial, rest_up[q + 1], 0.0, limit, bound)
                     q += 1
                 if verdict < 0 and cutoff:  # every UAV within R of t is near: partial is the sum
                     verdict = bracket(partial, 0.0, 0.0, limit, bound)
