@@ -11,11 +11,12 @@ range (refreshed for the targets of the UAVs that moved) and decides service by 
 near a target's cell, nearest first, give a lower bound of its interference that rules most
 targets out after one or two terms; with a cutoff they are every UAV within R, so their sum is the
 interference, and the rest of the list at their rings' upper bounds (:func:`rest_bounds`) rules a
-served target in before the sum ends; without one, every other UAV at the upper or lower power of its distance ring
-(:func:`far_bound_table`), taken first over the whole cell and then for the target alone, brackets
-the rest. Only a target the bounds cannot decide (its SINR within a few per cent of its threshold)
-has its interference summed in full, in the fast path's order. On large deployments the cells are
-shared out between numba's threads in one compiled call a step (:func:`pruned_step_parallel`).
+served target in before the sum ends; without one, every other UAV at the upper or lower power of
+its distance ring (:func:`far_bound_table`), taken first over the whole cell and then for the
+target alone, brackets the rest. Only a target the bounds cannot decide (its SINR within a few
+per cent of its threshold) has its interference summed in full, in the fast path's order. On large
+deployments the cells are shared out between numba's threads in one compiled call a step
+(:func:`pruned_step_parallel`).
 ``uavrl bench --batched`` times both strategies.
 
 ``strategy="incremental"`` keeps, per target,
