@@ -4,8 +4,12 @@ A study is one (agent, task) pair. Every trial samples hyperparameters from the 
 space (:data:`SEARCH_SPACES`, TPE sampler seeded by ``--sampler-seed``), trains the agent for
 ``--episodes`` episodes on each training layout x seed, and scores the mean greedy evaluation
 coverage over them (evaluation episodes on the same training layouts: the held-out layouts are
-never seen while tuning). Training runs in ``--rungs`` chunks; after each chunk the trial reports
-its mean coverage so far and the median pruner may stop it.
+never seen while tuning). A ``per-episode`` task (a new layout every episode, scored on layouts
+never trained on) is tuned the way it is scored: one run per seed on the pool of its training
+layouts less a few validation layouts (``--layouts``; default the pool's last
+:data:`VALIDATION_LAYOUTS`), scored on those; its held-out layouts stay unseen. Training runs in
+``--rungs`` chunks; after each chunk the trial reports its mean coverage so far and the median
+pruner may stop it.
 
 The study lives in its directory: ``study.db`` (SQLite; ``--storage`` takes any Optuna storage
 URL, e.g. a shared database, or ``journal:<file>`` for a journal file that several workers on
@@ -82,29 +86,46 @@ SEARCH_SPACES: dict[str, Sampler] = {"ppo": _ppo, "dqn": _dqn, "mappo": _mappo}
 """The search space of every tunable agent (as Optuna ``suggest_*`` calls)."""
 
 
+VALIDATION_LAYOUTS = 3
+"""Validation layouts (the last of the training pool) a ``per-episode`` task is tuned on by default."""
+
+
 def training_target(
     task: str | None, preset_name: str, layouts: list[int] | None
-) -> tuple[str, Any, list[int]]:
-    """(name, config of a run seed, training UE layouts) of what is tuned on.
+) -> tuple[str, Any, list[int], list[int] | None]:
+    """(name, config of a run seed, UE layouts scored, training pool) of what is tuned on.
 
     ``task`` names a task of the registry (its training layouts; ``layouts`` may pick a subset of
-    them); without one, ``preset_name`` on ``layouts`` (default ``[0]``).
+    them); without one, ``preset_name`` on ``layouts`` (default ``[0]``). The pool is None but
+    for a ``per-episode`` task: its training layouts less the scored (validation) ones, which are
+    ``layouts`` or the last :data:`VALIDATION_LAYOUTS` of its training layouts.
     """
     if task is not None:
         from uavrl import tasks
 
         spec = tasks.get_task(task)
         train = list(spec.train_layouts)
-        chosen = train if layouts is None else layouts
+        per_episode = spec.protocol == "per-episode"
+        if layouts is None:
+            chosen = train[-VALIDATION_LAYOUTS:] if per_episode else train
+        else:
+            chosen = layouts
         bad = [k for k in chosen if k not in train]
         if bad:
             raise ConfigError("--layouts", bad, f"training layouts of task {task}: {train}")
-        return spec.id, spec.config, chosen
+        if not per_episode:
+            return spec.id, spec.config, chosen, None
+        pool = [k for k in train if k not in chosen]
+        if not pool:
+            raise ConfigError(
+                "--layouts", chosen, f"validation layouts leaving a training pool of task {task}: {train}"
+            )
+        return spec.id, spec.config, chosen, pool
     from uavrl.experiments.spec import ScenarioSpec
 
     scenario = ScenarioSpec(name=preset_name, preset=preset_name)
     scenario.config(0)  # a bad preset fails here
-    return preset_name, scenario.config, layouts or [0]
+    return preset_name, scenario.config, layouts or [0], None
 
 
 def objective_factory(
@@ -116,8 +137,13 @@ def objective_factory(
     eval_episodes: int,
     rungs: int,
     fixed: dict[str, Any],
+    pool: list[int] | None = None,
 ) -> Callable[[Any], float]:
-    """The trial function: mean greedy coverage over layouts x seeds after ``episodes``."""
+    """The trial function: mean greedy coverage over layouts x seeds after ``episodes``.
+
+    With a ``pool`` (a ``per-episode`` task), one run per seed trains on the pool, a new layout
+    every episode, and is scored on every one of ``layouts`` (validation layouts, never trained on).
+    """
     import optuna
     from uavrl.agents import registry
     from uavrl.experiments.runner import evaluate
@@ -131,23 +157,33 @@ def objective_factory(
     def objective(trial: Any) -> float:
         params = {**fixed, **sample(trial)}
         runs = []
-        for layout in layouts:
+        for seed in seeds if pool is not None else []:
+            from uavrl.task_layouts import LayoutPerEpisode
+
+            learner = registry.make(agent, LayoutPerEpisode(config_of(seed), pool), params, seed)
+            learner.plan(episodes)
+            evs = [
+                Simulator(scenario=make_scenario(config_of(seed), layout), record_trajectory=False)
+                for layout in layouts
+            ]
+            runs.append((learner, evs))
+        for layout in layouts if pool is None else []:
             for seed in seeds:
                 scenario = make_scenario(config_of(seed), layout)
                 sim = Simulator(scenario=scenario, record_trajectory=False)
                 ev = Simulator(scenario=scenario, deployment=sim.deployment, record_trajectory=False)
                 learner = registry.make(agent, sim, params, seed)
                 learner.plan(episodes)
-                runs.append((learner, ev))
+                runs.append((learner, [ev]))
         t0 = time.perf_counter()
         score = 0.0
         for rung, stop in enumerate(stops):
             scores = []
-            for learner, ev in runs:
+            for learner, evs in runs:
                 learner.learn(stop)
-                scores.append(
-                    np.mean([r["coverage_final"] for r in evaluate(learner, ev, eval_episodes, stop)])
-                )
+                for ev in evs:
+                    rows = evaluate(learner, ev, eval_episodes, stop)
+                    scores.append(np.mean([r["coverage_final"] for r in rows]))
             score = float(np.mean(scores))
             trial.report(score, stop)
             trial.set_user_attr("wall_s", time.perf_counter() - t0)
@@ -199,14 +235,28 @@ def trials_csv(study: Any) -> str:
 
 
 def _header(
-    args: argparse.Namespace, target: str, layouts: list[int], study: Any, commands: list[str]
+    args: argparse.Namespace,
+    target: str,
+    layouts: list[int],
+    study: Any,
+    commands: list[str],
+    pool: list[int] | None = None,
 ) -> str:
     best = study.best_trial
     wall = sum(float(t.user_attrs.get("wall_s", 0.0)) for t in study.trials)
     n_pruned = len(study.trials) - sum(t.state.name == "COMPLETE" for t in study.trials)
+    if pool is None:
+        what = f"(training layouts {layouts} only).\n"
+        budget = f"{args.episodes} training episodes x {len(layouts)} layout(s) x "
+    else:
+        what = (
+            f"(trained on its training layouts {pool}, a new one every episode;\n# scored on "
+            f"validation layouts {layouts}, training layouts held out of the pool).\n"
+        )
+        budget = f"{args.episodes} training episodes on the pool, scored on {len(layouts)} layout(s), x "
     return (
-        f"# {args.agent} tuned with Optuna on task '{target}' (training layouts {layouts} only).\n"
-        f"# Budget per trial: {args.episodes} training episodes x {len(layouts)} layout(s) x "
+        f"# {args.agent} tuned with Optuna on task '{target}' {what}"
+        f"# Budget per trial: {budget}"
         f"{len(args.seeds)} seed(s) {args.seeds}, scored by {args.eval_episodes} greedy evaluation "
         f"episode(s) each.\n"
         f"# Trials: {len(study.trials)} ({n_pruned} pruned or failed); TPE sampler (seed "
@@ -225,7 +275,7 @@ def run_tune(args: argparse.Namespace) -> int:
 
     if args.agent not in SEARCH_SPACES:
         raise ConfigError("--agent", args.agent, "one of: " + ", ".join(sorted(SEARCH_SPACES)))
-    target, config_of, layouts = training_target(args.task, args.preset, args.layouts)
+    target, config_of, layouts, pool = training_target(args.task, args.preset, args.layouts)
     study_dir = Path(args.study_dir)
     study_dir.mkdir(parents=True, exist_ok=True)
     command = "uavrl tune " + " ".join(sys.argv[sys.argv.index("tune") + 1 :] if "tune" in sys.argv else [])
@@ -249,6 +299,7 @@ def run_tune(args: argparse.Namespace) -> int:
         args.eval_episodes,
         args.rungs,
         {"torch_threads": 1},
+        pool,
     )
 
     def write_files(study: Any, _trial: Any = None) -> None:
@@ -276,7 +327,7 @@ def run_tune(args: argparse.Namespace) -> int:
     if args.ship:
         best = yaml.safe_load((study_dir / "best.yaml").read_text())
         commands = (study_dir / "command.txt").read_text().splitlines()
-        header = _header(args, target, layouts, study, commands)
+        header = _header(args, target, layouts, study, commands, pool)
         atomic_write_text(args.ship, header + yaml.safe_dump(best, sort_keys=False))
         print(f"shipped {args.ship}")
     return 0
@@ -304,7 +355,11 @@ def add_parser(sub: Any, int_at_least: Callable[[int, str], Callable[[str], int]
     p.add_argument("--task", help="a task of the registry (its training layouts)")
     p.add_argument("--preset", default="paper", help="without --task: a config preset (default paper)")
     p.add_argument(
-        "--layouts", type=_ints, help="UE layouts to train on (default: the task's training layouts)"
+        "--layouts",
+        type=_ints,
+        help="UE layouts to train on (default: the task's training layouts); for a per-episode task, "
+        f"the validation layouts scored (default: the last {VALIDATION_LAYOUTS} of its training layouts; "
+        "it trains on the others)",
     )
     p.add_argument("--seeds", type=_ints, default=[0], help="run seeds per layout (default 0)")
     p.add_argument(

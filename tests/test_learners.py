@@ -240,6 +240,67 @@ def test_a_tiny_study_runs_prunes_and_resumes(tmp_path):
     assert all(len(t.intermediate_values) >= 1 for t in again.trials)
 
 
+def test_a_per_episode_task_is_tuned_on_its_pool_and_scored_on_validation_layouts():
+    """generalize-v1 (a new layout every episode): the pool is its training layouts less the
+    validation ones, which are scored; its held-out layouts appear in neither."""
+    from uavrl.experiments.tune import VALIDATION_LAYOUTS, training_target
+
+    from uavrl.tasks import get_task
+
+    task = get_task("generalize-v1")
+    train = list(task.train_layouts)
+    _, _, scored, pool = training_target("generalize-v1", "paper", None)
+    assert scored == train[-VALIDATION_LAYOUTS:]
+    assert sorted(pool + scored) == sorted(train) and not set(pool) & set(scored)
+    assert not set(pool + scored) & set(task.eval_layouts)
+    _, _, scored, pool = training_target("generalize-v1", "paper", [train[0]])
+    assert scored == [train[0]] and pool == train[1:]
+    with pytest.raises(ConfigError, match="--layouts"):
+        training_target("generalize-v1", "paper", train)  # no pool left
+    with pytest.raises(ConfigError, match="--layouts"):
+        training_target("generalize-v1", "paper", [task.eval_layouts[0]])  # a held-out layout
+    assert training_target("paper-v1", "paper", None)[3] is None  # per-layout: no pool
+
+
+def test_a_per_episode_trial_trains_on_the_pool_only(monkeypatch):
+    from uavrl.experiments import tune
+
+    from uavrl.task_layouts import LayoutPerEpisode
+    from uavrl.tasks import get_task
+
+    task = get_task("generalize-v1")  # its layouts all have the task's UAV count
+    cfg = task.config(0).with_overrides({"uav.battery_steps": 6})
+    pool, scored = list(task.train_layouts[:2]), [task.train_layouts[2]]
+    seen: list[int] = []
+    load = LayoutPerEpisode.load_layout
+
+    def spy(self, layout):
+        seen.append(int(layout))
+        return load(self, layout)
+
+    monkeypatch.setattr(LayoutPerEpisode, "load_layout", spy)
+    objective = tune.objective_factory(
+        "mappo", lambda seed: cfg, scored, [0], 2, 1, 1, {"hidden": 8, "update_epochs": 1}, pool=pool
+    )
+    import optuna
+
+    value = objective(
+        optuna.trial.FixedTrial(
+            {
+                "observation": "rich",
+                "learning_rate": 1e-3,
+                "gamma": 0.9,
+                "ent_coef": 0.01,
+                "update_epochs": 4,
+                "hidden": 64,
+                "reward": "team",
+            }
+        )
+    )
+    assert 0.0 <= value <= 1.0
+    assert seen and set(seen) <= set(pool)  # trained on the pool, never on the scored layout
+
+
 # -- time to score -------------------------------------------------------------------------------
 def test_time_to_score_is_the_first_evaluation_at_the_baseline():
     from pathlib import Path
