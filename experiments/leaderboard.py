@@ -580,11 +580,12 @@ def tuning_budgets(agents: Sequence[str]) -> str:
     parts = []
     for name in agents:
         path = CONFIG_DIR / f"{name}.yaml"
-        if not name.endswith("_tuned") or not path.is_file():
+        if "_tuned" not in name or not path.is_file():
             continue
         header = [line[1:].strip() for line in path.read_text().splitlines() if line.startswith("#")]
         kept = [h for h in header if h.startswith(("Budget per trial", "Trials:"))]
-        where = header[0].split(" tuned with Optuna ")[-1].rstrip(".") if header else ""
+        first = next((i for i, h in enumerate(header) if h.startswith("Budget per trial")), len(header))
+        where = " ".join(header[: max(first, 1)]).split(" tuned with Optuna ")[-1].rstrip(".")
         parts.append(f"`{name}` ({where}; " + " ".join(kept) + ")")
     if not parts:
         return ""

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -261,10 +262,10 @@ def _header(
         f"episode(s) each.\n"
         f"# Trials: {len(study.trials)} ({n_pruned} pruned or failed); TPE sampler (seed "
         f"{args.sampler_seed}), median pruner over {args.rungs} rungs.\n"
-        f"# Best trial {best.number}: mean evaluation coverage {best.value:.3f}. A tiny budget on a "
-        f"shared 2-core machine:\n# these are the best of a few short trials, not converged values.\n"
+        f"# Best trial {best.number}: mean evaluation coverage {best.value:.3f}. The best of "
+        f"{len(study.trials)} short trials,\n# not converged values.\n"
         f"# Date: {datetime.date.today().isoformat()}. Study: {args.study_dir} (study.db, trials.csv).\n"
-        f"# Wall-clock of the trials: {wall:.0f} s in all, on a shared 2-core machine (nice -n 10).\n"
+        f"# Wall-clock of the trials: {wall:.0f} s in all, on a machine with {os.cpu_count()} CPUs.\n"
         + "".join(f"# Command: {c}\n" for c in commands)
     )
 
