@@ -238,6 +238,55 @@ def test_uav_buckets_group_every_uav_under_its_cell():
     )
 
 
+@pytest.mark.parametrize("where", ["paper", "dense"])
+def test_the_range_shortcut_sets_every_range_and_load_as_a_brute_force(where):
+    """refresh_ranges without the signal (a UAV's targets' disc wholly in or out of its reach: no
+    test per target, the range written only when it changes) against the 3D distance of every
+    target to its UAV in numpy, over a sequence of moves, with nodes where all, none and some of
+    a UAV's targets are in range; and with the signal (every target tested) the same."""
+    from uavrl.spatial import owned_discs, refresh_ranges
+
+    if where == "paper":  # clusters wider than a UAV's reach: none or some in range
+        cfg = preset("paper").with_overrides({"users.n_users": 400})
+        sim = Simulator(cfg, 0, backend="spatial", record_trajectory=False)
+    else:  # small k-means clusters: all, none or some
+        sim = Simulator(deployment=dense_deployment(2000, 32), backend="spatial", record_trajectory=False)
+    sim.reset(seed=0)
+    model, index, state = sim.backend.model, sim.backend.index, sim.backend.state
+    owner = model.target_owner
+    rng = np.random.default_rng(3)
+    kinds = set()
+    for step in range(60):
+        if step % 3:
+            pos = sim.sample_start(rng)
+        else:  # anywhere, often far from its targets
+            pos = rng.integers(0, [sim.grid.nx, sim.grid.ny, sim.grid.n_levels], (sim.n_uavs, 3))
+        state.positions[:] = pos
+        state.ints[0][:] = rng.random(sim.n_uavs) < 0.8  # who moved: only those are refreshed
+        before_in, before_loads = state.in_range.copy(), state.ints[2].copy()
+        refresh_ranges(model, index, state, True, step % 2 == 0)
+        xyz = sim.grid.position_m(pos)
+        d2 = ((model.targets_xy - xyz[owner, :2]) ** 2).sum(axis=1) + (
+            xyz[owner, 2] - model.params.ue_height_m
+        ) ** 2
+        want = d2 <= model.params.coverage2_m2
+        moved = state.ints[0].astype(bool)
+        np.testing.assert_array_equal(state.in_range[moved[owner]], want[moved[owner]])
+        np.testing.assert_array_equal(state.in_range[~moved[owner]], before_in[~moved[owner]])
+        loads = np.bincount(owner[want], minlength=sim.n_uavs)
+        np.testing.assert_array_equal(state.ints[2][moved], loads[moved])
+        np.testing.assert_array_equal(state.ints[2][~moved], before_loads[~moved])
+        kinds.update(int(v) for v in state.whole[moved])
+    assert kinds == ({-1, 0} if where == "paper" else {-1, 0, 1})  # every case there ran
+    # the discs hold their targets (centre of the bounding box, largest distance from it)
+    xy = model.targets_xy[index.owned]
+    disc = owned_discs(xy, index.owned_start)
+    for k in range(sim.n_uavs):
+        pts = xy[index.owned_start[k] : index.owned_start[k + 1]]
+        if len(pts):
+            assert np.hypot(*(pts - disc[k, :2]).T).max() <= disc[k, 2] * (1 + 1e-12)
+
+
 @pytest.mark.parametrize("far", ["interfere", "silent"])
 def test_rest_bounds_cover_the_near_uavs_power_at_every_target_of_the_cell(far):
     """rest_bounds (the cutoff's served-early test): for UAVs sorted by their distance to a cell's

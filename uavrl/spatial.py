@@ -112,6 +112,7 @@ class SpatialIndex(NamedTuple):
     origin_m: NDArray[np.float64]  # (2,) lower corner of cell (0, 0)
     owned_start: NDArray[np.int64]  # (N + 1,) CSR over owned: targets of UAV k
     owned: NDArray[np.int64]  # (T,) target positions grouped by owner
+    owned_disc: NDArray[np.float64]  # (N, 3) m: centre x, y and radius of a disc holding UAV k's targets
     params: NDArray[np.float64]  # (3,) cell side (m), cutoff R (m; inf: none), near radius (m)
     far_bound: NDArray[np.float64]  # (2, L, NB) W, see far_bound_table; (2, L, 0) without a table
 
@@ -124,6 +125,7 @@ class SpatialState(NamedTuple):
     total: NDArray[np.float64]  # (T,) W, every transmitter's power at the target (incremental only)
     signal: NDArray[np.float64]  # (T,) W, the serving UAV's power (where in range)
     in_range: NDArray[np.bool_]  # (T,) within d_thruav of the serving UAV
+    whole: NDArray[np.int64]  # (N,) UAV k's targets at its last refresh: 1 all in range, -1 none, 0 some
     ints: NDArray[np.int64]  # (3, N) moved, served, associated
     floats: NDArray[np.float64]  # (2 N + N_ACC,) rewards, uav_returns, accumulator
     counter: NDArray[np.int64]  # (1,) steps since the last rebuild
@@ -167,16 +169,36 @@ def build_index(
     counts = np.bincount(flat, minlength=int(n_cells[0] * n_cells[1]))
     owner = model.target_owner[order]
     owned = np.argsort(owner, kind="stable")
+    owned_start = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n_uavs))]).astype(np.int64)
+    disc = owned_discs(xy[order][owned], owned_start)
     return SpatialIndex(
         order=order.astype(np.int64),
         cell_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         n_cells=n_cells.astype(np.int64),
         origin_m=origin.astype(np.float64),
-        owned_start=np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n_uavs))]).astype(np.int64),
+        owned_start=owned_start,
         owned=owned.astype(np.int64),
+        owned_disc=disc,
         params=np.array([cell_m, cutoff_m, near_m]),
         far_bound=far_bound_table(model) if far_bound is None else far_bound,
     )
+
+
+def owned_discs(xy: NDArray[np.float64], start: NDArray[np.int64]) -> NDArray[np.float64]:
+    """(N, 3) m: for the targets ``xy[start[k]:start[k + 1]]`` of each UAV k, the centre of their
+    bounding box and the largest distance of one from it (a disc holding them all; 0 where none)."""
+    n = len(start) - 1
+    disc = np.zeros((n, 3))
+    has = np.flatnonzero(np.diff(start) > 0)
+    if len(has) == 0:
+        return disc
+    first = start[has]
+    centre = (np.minimum.reduceat(xy, first, axis=0) + np.maximum.reduceat(xy, first, axis=0)) / 2.0
+    of = np.repeat(np.arange(len(has)), np.diff(start)[has])
+    d = np.sqrt(((xy - centre[of]) ** 2).sum(axis=1))
+    disc[has, :2] = centre
+    disc[has, 2] = np.maximum.reduceat(d, first)
+    return disc
 
 
 def far_bound_table(model: FastModel) -> NDArray[np.float64]:
@@ -319,26 +341,58 @@ def add_power(model, index, ix, iy, iz, sign, total):
 
 
 @numba.njit(cache=True, nogil=True)
-def refresh_owned(model, index, pos, k, signal, in_range, with_signal=True):
-    """Range (within d_thruav, 3D) and, ``with_signal``, signal of UAV k's targets at its node;
-    returns its load (targets in range). The pruned evaluation refreshes the signal itself, in
-    parallel (:func:`decide_cells`), and asks for the range only."""
+def refresh_ranges(model, index, state, moved_only, with_signal):
+    """Range (within d_thruav, 3D), load and, ``with_signal``, signal of each UAV's targets at its
+    node: every UAV's, or (``moved_only``) those whose ``state.ints[0]`` says they moved. The
+    loads go to ``state.ints[2]``; ``state.whole[k]`` records whether all, none or some of UAV k's
+    targets are in range.
+
+    Without the signal (the pruned evaluation refreshes it itself, in parallel, in
+    :func:`decide_cells`), a UAV's targets are tested one by one only where their disc
+    (``index.owned_disc``) is neither wholly within its reach nor wholly beyond it (3D, by a relative
+    margin); else the range is written only if the last refresh found otherwise. Every UAV is
+    refreshed in this one loop: a compiled call per UAV cost more, in reference counts of the
+    arrays it takes, than the tests it spares.
+    """
     p = model.params
-    ix, iy, iz = pos[k, 0], pos[k, 1], pos[k, 2]
-    ux = ix * p.cell_m
-    uy = iy * p.cell_m
-    dz = model.z_levels_m[iz] - p.ue_height_m
-    load = 0
-    for s in range(index.owned_start[k], index.owned_start[k + 1]):
-        t = index.owned[s]
-        dx = model.targets_xy[t, 0] - ux
-        dy = model.targets_xy[t, 1] - uy
-        inside = dx * dx + dy * dy + dz * dz <= p.coverage2_m2
-        in_range[t] = inside
-        load += inside
-        if with_signal:  # out of range: not associated, its signal is never read
-            signal[t] = power_at(model, ix, iy, iz, t) if inside else 0.0
-    return load
+    pos = state.positions
+    disc = index.owned_disc
+    xy = model.targets_xy
+    for k in range(pos.shape[0]):
+        if moved_only and not state.ints[0, k]:
+            continue
+        ix, iy, iz = pos[k, 0], pos[k, 1], pos[k, 2]
+        ux = ix * p.cell_m
+        uy = iy * p.cell_m
+        dz = model.z_levels_m[iz] - p.ue_height_m
+        lo, hi = index.owned_start[k], index.owned_start[k + 1]
+        verdict = 0  # +1 the disc is within reach, -1 beyond it, 0 test each target
+        if not with_signal:
+            reach2 = p.coverage2_m2 - dz * dz  # horizontal reach squared (m^2)
+            h = math.hypot(ux - disc[k, 0], uy - disc[k, 1])
+            if reach2 >= 0.0 and (h + disc[k, 2]) ** 2 <= reach2 * (1.0 - PRUNE_MARGIN):
+                verdict = 1
+            elif reach2 < 0.0 or h - disc[k, 2] > math.sqrt(reach2) * (1.0 + PRUNE_MARGIN):
+                verdict = -1
+        if verdict != 0:
+            if state.whole[k] != verdict:
+                for s in range(lo, hi):
+                    state.in_range[index.owned[s]] = verdict == 1
+                state.whole[k] = verdict
+            state.ints[2, k] = hi - lo if verdict == 1 else 0
+            continue
+        load = 0
+        for s in range(lo, hi):
+            t = index.owned[s]
+            dx = xy[t, 0] - ux
+            dy = xy[t, 1] - uy
+            inside = dx * dx + dy * dy + dz * dz <= p.coverage2_m2
+            state.in_range[t] = inside
+            load += inside
+            if with_signal:  # out of range: not associated, its signal is never read
+                state.signal[t] = power_at(model, ix, iy, iz, t) if inside else 0.0
+        state.whole[k] = 1 if load == hi - lo else (-1 if load == 0 else 0)
+        state.ints[2, k] = load
 
 
 @numba.njit(cache=True, nogil=True)
@@ -358,19 +412,16 @@ def rebuild(model, index, state):
     total = state.total
     for t in range(total.shape[0]):
         total[t] = model.tbs_interference_w[t]
-    associated = state.ints[2]
     for k in range(pos.shape[0]):
         add_power(model, index, pos[k, 0], pos[k, 1], pos[k, 2], 1.0, total)
-        associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
+    refresh_ranges(model, index, state, False, True)
     state.counter[0] = 0
 
 
 @numba.njit(cache=True, nogil=True)
 def refresh_all(model, index, state):
     """Range, signal and load of every UAV's targets (no totals: the pruned strategy's rebuild)."""
-    pos = state.positions
-    for k in range(pos.shape[0]):
-        state.ints[2, k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
+    refresh_ranges(model, index, state, False, True)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -715,7 +766,6 @@ def pruned_begin(model, index, state, scratch, actions, stepping):
     pos = state.positions
     n = pos.shape[0]
     moved = state.ints[0]
-    associated = state.ints[2]
     if stepping:
         if actions.shape[0] != n:
             return False
@@ -726,9 +776,7 @@ def pruned_begin(model, index, state, scratch, actions, stepping):
     else:
         for k in range(n):
             moved[k] = 1
-    for k in range(n):
-        if moved[k]:
-            associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range, False)
+    refresh_ranges(model, index, state, True, False)
     prepare_decisions(model, index, state, scratch)
     return True
 
@@ -879,12 +927,11 @@ def spatial_step(model, index, state, actions):
     if state.counter[0] >= REBUILD_EVERY:
         rebuild(model, index, state)
     else:
-        associated = state.ints[2]
         for k in range(n):
             if moved[k]:
                 add_power(model, index, prev[k, 0], prev[k, 1], prev[k, 2], -1.0, state.total)
                 add_power(model, index, pos[k, 0], pos[k, 1], pos[k, 2], 1.0, state.total)
-                associated[k] = refresh_owned(model, index, pos, k, state.signal, state.in_range)
+        refresh_ranges(model, index, state, True, True)
     r_sys = evaluate_served(model, index, state)
     fl = state.floats
     episode.record(state.total.shape[0], state.ints[1], fl[:n], r_sys, fl[2 * n :], fl[n : 2 * n], True)
@@ -936,6 +983,7 @@ class SpatialBackend(NetworkBackend):
             total=np.zeros(0),
             signal=np.zeros(0),
             in_range=np.zeros(0, dtype=np.bool_),
+            whole=np.zeros(n, dtype=np.int64),
             ints=ints,
             floats=floats,
             counter=np.zeros(1, dtype=np.int64),
@@ -1003,6 +1051,7 @@ class SpatialBackend(NetworkBackend):
             self._state = self._state._replace(
                 total=np.zeros(t), signal=np.zeros(t), in_range=np.zeros(t, dtype=np.bool_)
             )
+        self._state.whole[:] = 0  # a new index: each UAV's targets' range unknown until refreshed
         self._share_scratch(numba.get_num_threads())
 
     def _share_scratch(self, n_threads: int) -> None:
@@ -1082,6 +1131,7 @@ class SpatialBackend(NetworkBackend):
             total=np.zeros_like(s.total),
             signal=np.zeros_like(s.signal),
             in_range=np.zeros_like(s.in_range),
+            whole=np.zeros_like(s.whole),
             ints=ints,
             floats=floats,
             counter=np.zeros(1, dtype=np.int64),
