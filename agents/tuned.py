@@ -22,3 +22,14 @@ class DQNTunedAgent(DQNAgent):
 
     name = "dqn_tuned"
     defaults = {**load_defaults("dqn"), **load_defaults("dqn_tuned")}
+
+
+class PPOTunedGeneralizeAgent(PPOAgent):
+    """SB3 PPO with the parameters of ``agents/configs/ppo_tuned_generalize.yaml`` (tuned on generalize-v1).
+
+    Tuned on that task's training pool (a new layout every episode), scored on validation
+    layouts held out of the pool; its evaluation layouts never seen.
+    """
+
+    name = "ppo_tuned_generalize"
+    defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned_generalize")}
