@@ -920,6 +920,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``uavrl`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as given (tune records it)
     if hasattr(sys.stdout, "reconfigure"):  # a log file shows stdout and the progress lines in order
         sys.stdout.reconfigure(line_buffering=True)
     try:

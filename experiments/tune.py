@@ -23,7 +23,10 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import math
 import os
+import re
+import shlex
 import sys
 import time
 from collections.abc import Callable
@@ -34,7 +37,10 @@ import numpy as np
 import yaml
 
 from uavrl.errors import ConfigError
-from uavrl.io import atomic_write_text
+from uavrl.io import atomic_write_text, check_output_dir, check_output_file
+
+MAX_SEED = 2**32 - 1
+"""The largest run seed (numpy's and torch's generators take 32 bits)."""
 
 Sampler = Callable[[Any], dict[str, Any]]
 
@@ -129,6 +135,11 @@ def training_target(
     return preset_name, scenario.config, layouts or [0], None
 
 
+def rung_stops(episodes: int, rungs: int) -> list[int]:
+    """The training episodes after which a trial reports (and may be pruned): ``rungs`` even steps."""
+    return sorted({max(1, round(episodes * (k + 1) / rungs)) for k in range(rungs)})
+
+
 def objective_factory(
     agent: str,
     config_of: Callable[[int], Any],
@@ -153,7 +164,7 @@ def objective_factory(
     from uavrl.simulator import Simulator
 
     sample = SEARCH_SPACES[agent]
-    stops = sorted({max(1, round(episodes * (k + 1) / rungs)) for k in range(rungs)})
+    stops = rung_stops(episodes, rungs)
 
     def objective(trial: Any) -> float:
         params = {**fixed, **sample(trial)}
@@ -235,62 +246,162 @@ def trials_csv(study: Any) -> str:
     return buf.getvalue()
 
 
-def _header(
-    args: argparse.Namespace,
-    target: str,
-    layouts: list[int],
-    study: Any,
-    commands: list[str],
-    pool: list[int] | None = None,
-) -> str:
+BUDGET_KEYS = (
+    "agent",
+    "target",
+    "kind",
+    "layouts",
+    "pool",
+    "seeds",
+    "episodes",
+    "eval_episodes",
+    "rungs",
+    "startup_trials",
+    "sampler_seed",
+)
+"""What a study is: stored in it when created, refused when a resuming command asks for another."""
+
+FLAG_OF = {"target": "--task", "kind": "--task", "pool": "--layouts"}
+"""The flag that sets a budget key whose name is not a flag's."""
+
+
+def study_budget(args: argparse.Namespace, target: str, layouts: list[int], pool: list[int] | None) -> dict:
+    """The budget of a study run by ``args`` (JSON-able values only)."""
+    return {
+        "agent": args.agent,
+        "target": target,
+        "kind": "task" if args.task is not None else "preset",
+        "layouts": [int(k) for k in layouts],
+        "pool": None if pool is None else [int(k) for k in pool],
+        "seeds": [int(k) for k in args.seeds],
+        "episodes": int(args.episodes),
+        "eval_episodes": int(args.eval_episodes),
+        "rungs": int(args.rungs),
+        "startup_trials": int(args.startup_trials),
+        "sampler_seed": int(args.sampler_seed),
+    }
+
+
+def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> str:
+    """The shipped file's header: the study's stored budget and its trials, as they ran."""
     best = study.best_trial
     wall = sum(float(t.user_attrs.get("wall_s", 0.0)) for t in study.trials)
-    n_pruned = len(study.trials) - sum(t.state.name == "COMPLETE" for t in study.trials)
+    states = [t.state.name for t in study.trials]
+    n_done, n_running = states.count("COMPLETE"), states.count("RUNNING")
+    layouts, pool = budget["layouts"], budget["pool"]
+    on = f"{budget['kind']} '{budget['target']}'"
     if pool is None:
-        what = f"(training layouts {layouts} only).\n"
-        budget = f"{args.episodes} training episodes x {len(layouts)} layout(s) x "
+        what = f"({'training ' if budget['kind'] == 'task' else ''}layouts {layouts} only).\n"
+        per = f"{budget['episodes']} training episodes x {len(layouts)} layout(s) x "
     else:
         what = (
             f"(trained on its training layouts {pool}, a new one every episode;\n# scored on "
             f"validation layouts {layouts}, training layouts held out of the pool).\n"
         )
-        budget = f"{args.episodes} training episodes on the pool, scored on {len(layouts)} layout(s), x "
+        per = f"{budget['episodes']} training episodes on the pool, scored on {len(layouts)} layout(s), x "
     return (
-        f"# {args.agent} tuned with Optuna on task '{target}' {what}"
-        f"# Budget per trial: {budget}"
-        f"{len(args.seeds)} seed(s) {args.seeds}, scored by {args.eval_episodes} greedy evaluation "
-        f"episode(s) each.\n"
-        f"# Trials: {len(study.trials)} ({n_pruned} pruned or failed); TPE sampler (seed "
-        f"{args.sampler_seed}), median pruner over {args.rungs} rungs.\n"
+        f"# {budget['agent']} tuned with Optuna on {on} {what}"
+        f"# Budget per trial: {per}"
+        f"{len(budget['seeds'])} seed(s) {budget['seeds']}, scored by {budget['eval_episodes']} greedy "
+        f"evaluation episode(s) each.\n"
+        f"# Trials: {len(states)} ({len(states) - n_done - n_running} pruned or failed"
+        + (f", {n_running} unfinished (running or killed)" if n_running else "")
+        + f"); TPE sampler (seed {budget['sampler_seed']}), median pruner over "
+        f"{len(rung_stops(budget['episodes'], budget['rungs']))} rungs.\n"
         f"# Best trial {best.number}: mean evaluation coverage {best.value:.3f}. The best of "
-        f"{len(study.trials)} short trials,\n# not converged values.\n"
-        f"# Date: {datetime.date.today().isoformat()}. Study: {args.study_dir} (study.db, trials.csv).\n"
+        f"{len(states)} short trials,\n# not converged values.\n"
+        f"# Date: {datetime.date.today().isoformat()}. Study: {study_dir} (trials.csv, command.txt).\n"
         f"# Wall-clock of the trials: {wall:.0f} s in all, on a machine with {os.cpu_count()} CPUs.\n"
         + "".join(f"# Command: {c}\n" for c in commands)
     )
 
 
+def _storage_url(url: str | None, study_dir: Path) -> str:
+    """The storage URL, checked: SQLite in the study directory by default, ``journal:<file>``, or a
+    database URL SQLAlchemy can parse (one-line ConfigError otherwise)."""
+    if url is None:
+        return f"sqlite:///{study_dir / 'study.db'}"
+    if url.startswith("journal:"):
+        check_output_file("--storage", url.removeprefix("journal:"))
+        return url
+    try:
+        from sqlalchemy.engine import make_url
+
+        make_url(url)
+    except Exception:  # noqa: BLE001 - SQLAlchemy's parse errors are of several kinds
+        raise ConfigError(
+            "--storage", url, "a database URL (e.g. sqlite:///study.db) or journal:<file>"
+        ) from None
+    return url
+
+
+def _recorded(command: list[str]) -> str:
+    """The command as it can be run again (shell-quoted), passwords in storage URLs masked."""
+    return shlex.join([re.sub(r"(://[^:/@]+:)[^@]*@", r"\1***@", c) for c in command])
+
+
 def run_tune(args: argparse.Namespace) -> int:
-    """Create or resume the study, run trials until it holds ``--trials``, write its files."""
+    """Create or resume the study, run trials until it holds ``--trials``, write its files.
+
+    Every argument, path and the storage are checked before anything is written. A study stores
+    its budget (:data:`BUDGET_KEYS`) when created; a resuming command that asks for another is
+    refused, so every trial of a study, and the header of a shipped file, describe one budget.
+    Each command draws its sampler seed from ``--sampler-seed`` and the number of trials already
+    in the study, so resuming does not repeat the draws already tried.
+    """
     import optuna
 
     if args.agent not in SEARCH_SPACES:
         raise ConfigError("--agent", args.agent, "one of: " + ", ".join(sorted(SEARCH_SPACES)))
-    target, config_of, layouts, pool = training_target(args.task, args.preset, args.layouts)
-    study_dir = Path(args.study_dir)
+    if args.task is not None and args.preset is not None:
+        raise ConfigError("--preset", args.preset, "not given with --task (a task names its preset)")
+    if args.timeout is not None and not (0 < args.timeout < math.inf):
+        raise ConfigError("--timeout", args.timeout, "a number of seconds > 0")
+    if args.rungs > args.episodes:
+        raise ConfigError("--rungs", args.rungs, f"1..--episodes ({args.episodes})")
+    for field, values in (("--layouts", args.layouts or []), ("--seeds", args.seeds)):
+        if len(set(values)) != len(values):
+            raise ConfigError(field, ",".join(map(str, values)), "distinct values")
+    if max(args.seeds) > MAX_SEED:
+        raise ConfigError("--seeds", max(args.seeds), f"0..{MAX_SEED}")
+    target, config_of, layouts, pool = training_target(args.task, args.preset or "paper", args.layouts)
+    study_dir = check_output_dir("--study-dir", args.study_dir)
+    if args.ship is not None:
+        check_output_file("--ship", args.ship)
+    storage_url = _storage_url(args.storage, study_dir)
+    budget = study_budget(args, target, layouts, pool)
+    name = f"{args.agent}-{target}"
     study_dir.mkdir(parents=True, exist_ok=True)
-    command = "uavrl tune " + " ".join(sys.argv[sys.argv.index("tune") + 1 :] if "tune" in sys.argv else [])
-    with open(study_dir / "command.txt", "a") as fh:
-        fh.write(command + "\n")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        study_name=f"{args.agent}-{target}",
-        storage=_storage(args.storage, study_dir),
-        load_if_exists=True,
-        direction="maximize",
-        sampler=optuna.samplers.TPESampler(seed=args.sampler_seed, n_startup_trials=args.startup_trials),
-        pruner=optuna.pruners.MedianPruner(n_startup_trials=args.startup_trials, n_warmup_steps=0),
+    try:
+        storage = _storage(storage_url if args.storage is not None else None, study_dir)
+        others = [s.study_name for s in optuna.get_all_study_summaries(storage) if s.study_name != name]
+    except Exception as exc:  # noqa: BLE001 - any storage's failure to open
+        raise ConfigError("--storage", args.storage or storage_url, f"a storage that opens ({exc})") from None
+    if others and args.storage is None:  # its files (trials.csv, best.yaml) are one study's
+        raise ConfigError(
+            "--study-dir", str(study_dir), f"a directory of one study ({name}); it holds {', '.join(others)}"
+        )
+    study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction="maximize")
+    stored = study.user_attrs.get("budget")
+    if stored is None:
+        study.set_user_attr("budget", budget)  # a new study (or one from before budgets were stored)
+    else:
+        for key in BUDGET_KEYS:
+            if stored.get(key) != budget[key]:
+                raise ConfigError(
+                    FLAG_OF.get(key, "--" + key.replace("_", "-")),
+                    budget[key],
+                    f"this study's {stored.get(key)} (resume with its budget)",
+                )
+    given = list(getattr(args, "argv", sys.argv[1:]))
+    argv = given[given.index("tune") + 1 :] if "tune" in given else []
+    with open(study_dir / "command.txt", "a") as fh:
+        fh.write(_recorded(["uavrl", "tune", *argv]) + "\n")
+    study.sampler = optuna.samplers.TPESampler(
+        seed=args.sampler_seed + len(study.trials), n_startup_trials=args.startup_trials
     )
+    study.pruner = optuna.pruners.MedianPruner(n_startup_trials=args.startup_trials, n_warmup_steps=0)
     objective = objective_factory(
         args.agent,
         config_of,
@@ -322,13 +433,15 @@ def run_tune(args: argparse.Namespace) -> int:
     print(f"study {study.study_name}: {len(study.trials)} trials in {study_dir} ({wall:.0f} s this time)")
     done = [t for t in study.trials if t.state.name == "COMPLETE"]
     if not done:
+        if args.ship is not None:
+            raise ConfigError("--ship", str(args.ship), "a study with a finished trial (none has finished)")
         print("no trial finished yet")
         return 0
     print(f"best trial {study.best_trial.number}: coverage {study.best_value:.3f} with {study.best_params}")
     if args.ship:
         best = yaml.safe_load((study_dir / "best.yaml").read_text())
         commands = (study_dir / "command.txt").read_text().splitlines()
-        header = _header(args, target, layouts, study, commands, pool)
+        header = _header(study.user_attrs["budget"], study, commands, str(args.study_dir))
         atomic_write_text(args.ship, header + yaml.safe_dump(best, sort_keys=False))
         print(f"shipped {args.ship}")
     return 0
@@ -350,11 +463,14 @@ def add_parser(sub: Any, int_at_least: Callable[[int, str], Callable[[str], int]
         "tune",
         help="tune an agent's hyperparameters with Optuna on a task's training layouts",
         description="Optuna study (TPE sampler, median pruner, SQLite or journal storage): resumable, "
-        "shareable by several workers; trials.csv, best.yaml and the command in its directory.",
+        "shareable by several workers; trials.csv, best.yaml and the commands in its directory. A study "
+        "keeps the budget it was created with (task, layouts, seeds, episodes, evaluation episodes, "
+        "rungs, start-up trials, sampler seed): resume it with the same flags (only --trials, --timeout "
+        "and --ship may change). --ship writes the best parameters with a header that states that budget.",
     )
     p.add_argument("--agent", required=True, help="one of: " + ", ".join(sorted(SEARCH_SPACES)))
     p.add_argument("--task", help="a task of the registry (its training layouts)")
-    p.add_argument("--preset", default="paper", help="without --task: a config preset (default paper)")
+    p.add_argument("--preset", help="without --task: a config preset (default paper)")
     p.add_argument(
         "--layouts",
         type=_ints,
@@ -367,7 +483,10 @@ def add_parser(sub: Any, int_at_least: Callable[[int, str], Callable[[str], int]
         "--trials", type=int_at_least(1, "--trials"), default=10, help="trials in the study (default 10)"
     )
     p.add_argument(
-        "--episodes", type=int_at_least(1, "--episodes"), default=40, help="training episodes per run"
+        "--episodes",
+        type=int_at_least(1, "--episodes"),
+        default=40,
+        help="training episodes per run (default 40)",
     )
     p.add_argument(
         "--eval-episodes",
@@ -376,7 +495,10 @@ def add_parser(sub: Any, int_at_least: Callable[[int, str], Callable[[str], int]
         help="greedy evaluation episodes per run and rung (default 2)",
     )
     p.add_argument(
-        "--rungs", type=int_at_least(1, "--rungs"), default=3, help="pruning checkpoints per trial"
+        "--rungs",
+        type=int_at_least(1, "--rungs"),
+        default=3,
+        help="pruning checkpoints per trial, at most --episodes (default 3)",
     )
     p.add_argument(
         "--startup-trials",
@@ -389,6 +511,6 @@ def add_parser(sub: Any, int_at_least: Callable[[int, str], Callable[[str], int]
     )
     p.add_argument("--timeout", type=float, help="stop starting trials after this many seconds")
     p.add_argument("--storage", help="an Optuna storage URL, or journal:<file> (default <dir>/study.db)")
-    p.add_argument("--study-dir", required=True, type=Path, help="the study's directory")
-    p.add_argument("--ship", type=Path, help="write the best parameters (with a header) to this YAML file")
+    p.add_argument("--study-dir", required=True, help="the study's directory")
+    p.add_argument("--ship", help="write the best parameters (with a header) to this YAML file")
     p.set_defaults(func=run_tune)

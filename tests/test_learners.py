@@ -417,3 +417,50 @@ def test_mappo_masked_gae_equals_the_definition_per_episode():
                 w *= 0.9 * 0.8
             want[t, j] = acc
     torch.testing.assert_close(got, want)
+
+
+def test_a_study_keeps_its_budget_and_resuming_draws_new_trials(tmp_path, capsys):
+    """uavrl tune: a resuming command with another budget is refused (one line, nothing recorded),
+    resuming draws trials not tried yet, the shipped header states the stored budget, and bad
+    paths are refused before any trial runs."""
+    from uavrl.experiments.cli import main
+
+    study = tmp_path / "study"
+
+    def tune(episodes="1", seeds="0", evals="1", *more):
+        return main(
+            ["tune", "--agent", "ppo", "--preset", "paper", "--rungs", "1", "--study-dir", str(study)]
+            + ["--episodes", episodes, "--seeds", seeds, "--eval-episodes", evals, *more]
+        )
+
+    assert tune("1", "0", "1", "--trials", "2") == 0
+    assert tune("1", "0", "1", "--trials", "3") == 0
+    lines = (study / "trials.csv").read_text().splitlines()
+    rows = [line.split(",")[4:] for line in lines[1:]]  # the parameters of each trial
+    assert len(rows) == 3 and len({tuple(r) for r in rows}) == 3  # no draw repeated on resuming
+    commands = (study / "command.txt").read_text()
+    for flag, budget in (
+        ("--episodes", ("2", "0", "1")),
+        ("--seeds", ("1", "1", "1")),
+        ("--eval-episodes", ("1", "0", "2")),
+    ):
+        capsys.readouterr()
+        assert tune(*budget, "--trials", "3") == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and flag in err and "this study's" in err
+    assert (study / "command.txt").read_text() == commands  # refused commands are not recorded
+    before = (study / "study.db").read_bytes()
+    for bad in (
+        ["--ship", str(tmp_path)],
+        ["--storage", "not a url"],
+        ["--timeout", "0"],
+        ["--layouts", "0,0"],
+    ):
+        assert tune("1", "0", "1", "--trials", "9", *bad) == 2
+    assert (study / "study.db").read_bytes() == before  # no trial ran
+    ship = tmp_path / "out" / "ppo.yaml"
+    assert tune("1", "0", "1", "--trials", "3", "--ship", str(ship)) == 0
+    header = ship.read_text()
+    assert "on preset 'paper' (layouts [0] only)" in header
+    assert "Budget per trial: 1 training episodes x 1 layout(s) x 1 seed(s) [0]" in header
+    assert "Trials: 3 " in header and header.count("# Command: uavrl tune") == 3
