@@ -26,6 +26,7 @@ _BUILTIN = {
     "ppo_tuned": "uavrl.agents.tuned:PPOTunedAgent",
     "dqn_tuned": "uavrl.agents.tuned:DQNTunedAgent",
     "ppo_tuned_generalize": "uavrl.agents.tuned:PPOTunedGeneralizeAgent",
+    "ppo_tuned_disaster": "uavrl.agents.tuned:PPOTunedDisasterAgent",
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",

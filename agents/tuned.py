@@ -33,3 +33,14 @@ class PPOTunedGeneralizeAgent(PPOAgent):
 
     name = "ppo_tuned_generalize"
     defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned_generalize")}
+
+
+class PPOTunedDisasterAgent(PPOAgent):
+    """SB3 PPO with the parameters of ``agents/configs/ppo_tuned_disaster.yaml`` (tuned on disaster-v1).
+
+    Tuned on that task's training layouts 0 and 1 (walking users, aftershocks and the energy
+    battery at once); its evaluation layouts never seen.
+    """
+
+    name = "ppo_tuned_disaster"
+    defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned_disaster")}

@@ -326,7 +326,7 @@ def test_time_to_score_is_the_first_evaluation_at_the_baseline():
     assert [(r["agent"], r["target"], r["episode"]) for r in rows] == [("mappo", 0.85, 30.0)]
 
 
-@pytest.mark.parametrize("name", ["ppo_tuned", "dqn_tuned", "ppo_tuned_generalize"])
+@pytest.mark.parametrize("name", ["ppo_tuned", "dqn_tuned", "ppo_tuned_generalize", "ppo_tuned_disaster"])
 def test_the_shipped_tuned_config_states_its_budget_and_is_what_the_tuned_agent_uses(name):
     from pathlib import Path
 
