@@ -1,0 +1,276 @@
+"""BenchMARL's algorithms on the leaderboard's tasks (the ``marl`` extra).
+
+``python -m uavrl.experiments.marl_board --tasks paper-v1 --algorithms mappo,qmix`` trains each
+BenchMARL algorithm from scratch on each of a task's first evaluation layouts (the
+``per-layout`` protocol of :mod:`uavrl.experiments.leaderboard`), with the task's training budget
+in joint steps (``train_episodes`` x ``battery_steps`` frames) unless ``--episodes`` says otherwise,
+through the BenchMARL task :class:`uavrl.envs.benchmarl_task.UavrlTask`. Each trained policy then
+plays the task's greedy evaluation episodes (BenchMARL's deterministic actions) on the task's own
+simulator of that layout, with the leaderboard's evaluation seeds, and is scored as the
+leaderboard scores: the task's metric normalised between hovering at the deployment (0) and the
+reference planner (1), IQM over layouts with a 95% stratified-bootstrap CI, the circle centres
+(``mec_hover``) beside it. The page (``leaderboard-benchmarl.md``) states the budget and each
+run's wall-clock.
+
+Only static ``per-layout`` tasks: the BenchMARL task builds its environments from a preset, its
+overrides and a layout seed, which is what such a task is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from uavrl.errors import ConfigError, UavrlError
+from uavrl.io import atomic_write_text, check_output_dir
+
+ALGORITHMS = {"mappo": "MappoConfig", "ippo": "IppoConfig", "qmix": "QmixConfig", "vdn": "VdnConfig"}
+"""The BenchMARL algorithms this page runs, by the name it gives them."""
+
+OFF_POLICY = ("qmix", "vdn")
+
+
+def task_config(task: Any, layout: int, seed: int, observation: str) -> dict[str, Any]:
+    """The BenchMARL task config of one run: the task's preset and overrides, its start, the layout."""
+    overrides = {**task.overrides, "uav.start_mode": task.start_mode, "uav.start_seed": int(seed)}
+    return {
+        "preset": task.preset,
+        "overrides": overrides,
+        "scenario_seed": int(layout),
+        "observation": observation,
+    }
+
+
+def experiment_config(frames: int, steps: int, folder: str) -> Any:
+    """BenchMARL's experiment config for ``frames`` joint steps on CPU, one episode (``steps``
+    joint steps) per collection, no logging or checkpoints."""
+    from benchmarl.experiment import ExperimentConfig
+
+    cfg = ExperimentConfig.get_from_yaml()
+    cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
+    cfg.max_n_iters, cfg.max_n_frames = None, int(frames)
+    cfg.on_policy_collected_frames_per_batch = steps
+    cfg.on_policy_n_envs_per_worker = 1
+    cfg.on_policy_minibatch_size = max(1, min(steps, 100))
+    cfg.off_policy_collected_frames_per_batch = steps
+    cfg.off_policy_n_envs_per_worker = 1
+    cfg.off_policy_memory_size = max(int(frames), 1000)
+    cfg.off_policy_init_random_frames = min(steps, int(frames))
+    cfg.evaluation = cfg.render = cfg.create_json = False
+    cfg.loggers = []
+    cfg.checkpoint_interval = 0
+    cfg.save_folder = folder
+    return cfg
+
+
+def train(
+    task: Any, layout: int, seed: int, algorithm: str, episodes: int, observation: str
+) -> tuple[Any, float]:
+    """A BenchMARL experiment trained on one layout; returns it and its wall-clock (s)."""
+    import benchmarl.algorithms
+    from benchmarl.experiment import Experiment
+    from benchmarl.models.mlp import MlpConfig
+
+    from uavrl.envs.benchmarl_task import UavrlTask
+
+    steps = int(task.config(seed).uav.battery_steps)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as folder:
+        experiment = Experiment(
+            task=UavrlTask.PAPER.get_task(task_config(task, layout, seed, observation)),
+            algorithm_config=getattr(benchmarl.algorithms, ALGORITHMS[algorithm]).get_from_yaml(),
+            model_config=MlpConfig.get_from_yaml(),
+            critic_model_config=MlpConfig.get_from_yaml(),
+            seed=seed,
+            config=experiment_config(episodes * steps, steps, folder),
+        )
+        experiment.run()
+    return experiment, time.perf_counter() - t0
+
+
+def greedy_metric(experiment: Any, task: Any, layout: int, seed: int, observation: str) -> list[float]:
+    """The task's metric of each greedy evaluation episode of the trained policy, on the task's
+    simulator of ``layout`` (reset with the leaderboard's evaluation seeds)."""
+    import torch
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from uavrl.experiments.leaderboard import _stats_metric, single_layout_sim
+    from uavrl.experiments.runner import eval_seed
+
+    from uavrl.envs.torchrl_env import GROUP
+    from uavrl.observation import observe
+
+    sim = single_layout_sim(task, layout, seed)
+    out = []
+    for k in range(task.eval_episodes):
+        sim.reset(seed=eval_seed(k))
+        while not sim.done:
+            obs = torch.as_tensor(observe(sim, observation))
+            td = TensorDict({GROUP: TensorDict({"observation": obs}, batch_size=[sim.n_uavs])}, batch_size=[])
+            with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+                actions = experiment.policy(td)[GROUP, "action"]
+            sim.step(np.asarray(actions, dtype=np.int64).reshape(-1))
+        out.append(_stats_metric(task, sim.stats, sim.n_uavs))
+    return out
+
+
+def circle_centres(task: Any, layout: int, seed: int) -> float:
+    """The task's metric of the circle centres (``mec_hover``), one greedy episode."""
+    from uavrl.agents import registry
+    from uavrl.agents.base import run_episode
+    from uavrl.experiments.leaderboard import _stats_metric, single_layout_sim
+    from uavrl.experiments.runner import eval_seed
+
+    sim = single_layout_sim(task, layout, seed)
+    run_episode(registry.make("mec_hover", sim, {}, seed), sim, seed=eval_seed(0))
+    return _stats_metric(task, sim.stats, sim.n_uavs)
+
+
+def check_task(name: str) -> Any:
+    """The task of the registry named ``name``, if this page can run it (ConfigError otherwise)."""
+    from uavrl.experiments.leaderboard import is_dynamic
+
+    from uavrl.tasks import get_task
+
+    task = get_task(name)
+    if task.protocol != "per-layout" or is_dynamic(task):
+        raise ConfigError(
+            "--tasks", name, "a static per-layout task (BenchMARL builds it from a layout seed)"
+        )
+    return task
+
+
+def run_board(
+    task_names: Sequence[str], algorithms: Sequence[str], layouts: int, episodes: int | None, observation: str
+) -> list[dict[str, Any]]:
+    """Every (task, algorithm) row: per-layout scores and their IQM [CI]; the circle centres' row."""
+    from uavrl.experiments import stats
+    from uavrl.experiments.leaderboard import hover_coverage, normalised, planner_score, reference
+
+    rows = []
+    for name in task_names:
+        task = check_task(name)
+        budget = task.train_episodes if episodes is None else episodes
+        seed = int(task.seeds[0])  # the leaderboard's first agent seed of each layout
+        refs = {}
+        for layout in task.eval_layouts[:layouts]:
+            ref = reference(task, layout, {})
+            refs[layout] = (hover_coverage(task, layout, seed), planner_score(task, layout, ref))
+        for algorithm in [*algorithms, "mec_hover"]:
+            scores, metric, walls = [], [], []
+            for layout, (hover, best) in refs.items():
+                if algorithm == "mec_hover":
+                    value, wall = circle_centres(task, layout, seed), 0.0
+                else:
+                    experiment, wall = train(task, layout, seed, algorithm, budget, observation)
+                    value = float(np.mean(greedy_metric(experiment, task, layout, seed, observation)))
+                print(f"{task.id} {algorithm} layout {layout}: {value:.3f} ({wall:.0f} s)", flush=True)
+                scores.append(normalised(value, hover, best))
+                metric.append(value)
+                walls.append(wall)
+            point, low, high = stats.iqm_ci([np.array(scores)])
+            rows.append(
+                {
+                    "task": task.id,
+                    "algorithm": algorithm,
+                    "episodes": 1 if algorithm == "mec_hover" else budget,
+                    "scores": scores,
+                    "iqm": point,
+                    "low": low,
+                    "high": high,
+                    "metric": float(np.mean(metric)),
+                    "wall_s": walls,
+                }
+            )
+    return rows
+
+
+def page(rows: list[dict[str, Any]], command: str, observation: str) -> str:
+    """The markdown page of :func:`run_board`'s rows."""
+    lines = [
+        "# BenchMARL's algorithms on the tasks",
+        "",
+        f"Generated by `{command}` (`uavrl.experiments.marl_board`). Each BenchMARL algorithm (its "
+        "default yaml config, BenchMARL's MLP model) is trained from scratch on each evaluation layout "
+        "with the budget below in joint steps, one episode per collection, on CPU; the trained policy "
+        "then plays the task's greedy evaluation episodes (deterministic actions) on the task's own "
+        "simulator with the leaderboard's evaluation seeds. **Score** as in `docs/leaderboard.md`: 0 = "
+        "hovering at the deployment, 1 = the reference planner; IQM over layouts (one seed each) with a "
+        f"95% stratified-bootstrap CI. Observation: `{observation}`. Wall-clock: each run's own "
+        "training time on a 2-core machine that other jobs shared.",
+        "",
+        "| task | algorithm | training episodes | score IQM [95% CI] | score by layout | metric (mean) | "
+        "training wall-clock by layout (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ci = f" [{r['low']:.2f}, {r['high']:.2f}]" if np.isfinite(r["low"]) else ""
+        by = ", ".join(f"{s:.2f}" for s in r["scores"])
+        walls = ", ".join(f"{w:.0f}" for w in r["wall_s"])
+        lines.append(
+            f"| `{r['task']}` | {r['algorithm']} | {r['episodes']} | {r['iqm']:.2f}{ci} | {by} | "
+            f"{r['metric']:.3f} | {walls} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _names(text: str, allowed: Sequence[str] | None, field: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names or len(set(names)) != len(names):
+        raise ConfigError(field, text, "distinct names separated by commas")
+    bad = [n for n in names if allowed is not None and n not in allowed]
+    if bad:
+        raise ConfigError(field, bad[0], "one of: " + ", ".join(allowed or []))
+    return names
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the page; returns the exit status (2 with one line for bad input)."""
+    p = argparse.ArgumentParser(
+        prog="python -m uavrl.experiments.marl_board", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument(
+        "--tasks", default="paper-v1", help="comma-separated static per-layout tasks (default paper-v1)"
+    )
+    p.add_argument("--algorithms", default="mappo,qmix", help="comma-separated: " + ", ".join(ALGORITHMS))
+    p.add_argument("--layouts", type=int, default=3, help="the first K evaluation layouts (default 3)")
+    p.add_argument("--episodes", type=int, help="training episodes per run (default: the task's budget)")
+    p.add_argument("--observation", default="position", help="position or rich (default position)")
+    p.add_argument("--docs", default="docs", help="where leaderboard-benchmarl.md goes (default docs)")
+    args = p.parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    try:
+        algorithms = _names(args.algorithms, list(ALGORITHMS), "--algorithms")
+        tasks = _names(args.tasks, None, "--tasks")
+        if not 1 <= args.layouts <= 12:
+            raise ConfigError("--layouts", args.layouts, "1..12")
+        if args.episodes is not None and not 1 <= args.episodes <= 100_000:
+            raise ConfigError("--episodes", args.episodes, "1..100000")
+        if args.observation not in ("position", "rich"):
+            raise ConfigError("--observation", args.observation, "position or rich")
+        docs = check_output_dir("--docs", args.docs)
+        for name in tasks:
+            check_task(name)
+        try:
+            import benchmarl  # noqa: F401
+        except ImportError:
+            raise ConfigError("benchmarl", "not installed", "the marl extra (pip install .[marl])") from None
+        rows = run_board(tasks, algorithms, args.layouts, args.episodes, args.observation)
+        command = "python -m uavrl.experiments.marl_board " + " ".join(given)
+        docs.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(docs / "leaderboard-benchmarl.md", page(rows, command.strip(), args.observation))
+    except UavrlError as exc:
+        print(f"marl_board: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return exc.exit_status
+    print(f"written to {docs / 'leaderboard-benchmarl.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
