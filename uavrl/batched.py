@@ -531,9 +531,10 @@ class BatchedSimulator:
         """(B, N_max, F) the last observation of every episode that ended at ``step``.
 
         Rows of deployments whose episode did not end are zeros; the features are those of
-        :func:`uavrl.observation.observe` at the ended episode's last step.
+        :func:`uavrl.observation.observe` at the ended episode's last step (``position`` or
+        ``rich``: :func:`check_final_mode`).
         """
-        obs = np.zeros((self.n_envs, self.n_uavs, FEATURES[check_mode(mode)]), dtype=np.float32)
+        obs = np.zeros((self.n_envs, self.n_uavs, FEATURES[check_final_mode(mode)]), dtype=np.float32)
         for b in np.flatnonzero(step.done):
             n = int(self.n_uavs_each[b])
             pos = step.final_positions[b, :n]
@@ -548,6 +549,20 @@ class BatchedSimulator:
                     int(step.battery[b]) / self.simulators[b].config.uav.battery_steps,
                 )
         return obs
+
+
+FINAL_MODES = ("position", "rich")
+"""Observation modes of an ended episode's last step: the step keeps its counts, not the service of
+every UE that the ``local`` map needs (the deployment has already restarted)."""
+
+
+def check_final_mode(mode: str) -> str:
+    """``mode`` if the batched faces can give the last observation of an ended episode in it."""
+    if check_mode(mode) not in FINAL_MODES:
+        raise ConfigError(
+            "observation", mode, "position or rich in the batched faces (an ended episode's map is gone)"
+        )
+    return mode
 
 
 def own_references(model: fastnet.FastModel) -> fastnet.FastModel:

@@ -21,9 +21,9 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from uavrl.batched import BatchedSimulator
+from uavrl.batched import BatchedSimulator, check_final_mode
 from uavrl.grid import HOVER
-from uavrl.observation import FEATURES, check_mode, observation_bounds
+from uavrl.observation import FEATURES, observation_bounds
 from uavrl.simulator import N_ACTIONS
 
 
@@ -34,7 +34,7 @@ class BatchedUAVVecEnv(VecEnv):
         if not batch.auto_reset:
             raise ValueError("the SB3 face needs a batch built with auto_reset=True")
         self.batch = batch
-        self.observation_mode = check_mode(observation)
+        self.observation_mode = check_final_mode(observation)
         low, high = observation_bounds(self.observation_mode)
         obs_space = gym.spaces.Box(
             low=low, high=high, shape=(FEATURES[self.observation_mode],), dtype=np.float32

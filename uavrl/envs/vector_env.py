@@ -24,9 +24,9 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from uavrl.batched import BatchedSimulator
+from uavrl.batched import BatchedSimulator, check_final_mode
 from uavrl.config import Config, resolve
-from uavrl.observation import FEATURES, check_mode, observation_bounds
+from uavrl.observation import FEATURES, observation_bounds
 from uavrl.simulator import N_ACTIONS
 
 
@@ -59,7 +59,7 @@ class UAVBSVectorEnv(gym.vector.VectorEnv):
             self.batch = BatchedSimulator.layouts(list(scenario_seeds), cfg)
         else:
             self.batch = BatchedSimulator.copies(num_envs, cfg, scenario_seed)
-        self.observation_mode = check_mode(observation)
+        self.observation_mode = check_final_mode(observation)
         self.num_envs = self.batch.n_envs
         n = self.batch.n_uavs
         low, high = observation_bounds(self.observation_mode)
