@@ -32,6 +32,7 @@ class PPOTunedGeneralizeAgent(PPOAgent):
     """
 
     name = "ppo_tuned_generalize"
+    tuned_for = "generalize-v1"  # not in the leaderboard's default agents
     defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned_generalize")}
 
 
@@ -43,4 +44,5 @@ class PPOTunedDisasterAgent(PPOAgent):
     """
 
     name = "ppo_tuned_disaster"
+    tuned_for = "disaster-v1"
     defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned_disaster")}

@@ -627,7 +627,8 @@ def _default_tasks() -> list[str]:
 
 
 def _default_agents() -> list[str]:
-    return registry.available()
+    """Every registered agent but those tuned for one task (``tuned_for``): name them to run them."""
+    return [a for a in registry.available() if not getattr(registry.get(a), "tuned_for", None)]
 
 
 def _one_torch_thread() -> None:

@@ -186,7 +186,16 @@ def test_an_unknown_sensitivity_task_is_refused_before_anything_runs(tmp_path):
 def test_the_page_states_each_tuned_agents_study_budget():
     from uavrl.experiments.leaderboard import tuning_budgets
 
-    text = tuning_budgets(["ppo", "ppo_tuned", "dqn_tuned", "tabular"])
+    text = tuning_budgets(["ppo", "ppo_tuned", "dqn_tuned", "tabular", "ppo_tuned_generalize"])
+    assert "scored on validation layouts [48, 54, 56]" in text  # a first sentence over two lines
     assert "`ppo_tuned`" in text and "`dqn_tuned`" in text and "Budget per trial" in text
     assert "Trials: 30" in text  # dqn_tuned's study, as its shipped file says
     assert "`ppo`" not in text and tuning_budgets(["ppo", "tabular"]) == ""
+
+
+def test_agents_tuned_for_one_task_are_not_in_the_default_agents():
+    from uavrl.experiments.leaderboard import _default_agents
+
+    agents = _default_agents()
+    assert "ppo_tuned" in agents and "mec_hover" in agents
+    assert "ppo_tuned_generalize" not in agents and "ppo_tuned_disaster" not in agents
