@@ -19,6 +19,7 @@ overrides and a layout seed, which is what such a task is.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -32,8 +33,6 @@ from uavrl.io import atomic_write_text, check_output_dir
 
 ALGORITHMS = {"mappo": "MappoConfig", "ippo": "IppoConfig", "qmix": "QmixConfig", "vdn": "VdnConfig"}
 """The BenchMARL algorithms this page runs, by the name it gives them."""
-
-OFF_POLICY = ("qmix", "vdn")
 
 
 def task_config(task: Any, layout: int, seed: int, observation: str) -> dict[str, Any]:
@@ -203,7 +202,7 @@ def page(rows: list[dict[str, Any]], command: str, observation: str) -> str:
         "simulator with the leaderboard's evaluation seeds. **Score** as in `docs/leaderboard.md`: 0 = "
         "hovering at the deployment, 1 = the reference planner; IQM over layouts (one seed each) with a "
         f"95% stratified-bootstrap CI. Observation: `{observation}`. Wall-clock: each run's own "
-        "training time on a 2-core machine that other jobs shared.",
+        f"training time, on a machine with {os.cpu_count()} CPUs (other jobs may have shared it).",
         "",
         "| task | algorithm | training episodes | score IQM [95% CI] | score by layout | metric (mean) | "
         "training wall-clock by layout (s) |",

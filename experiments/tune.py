@@ -199,6 +199,7 @@ def objective_factory(
             score = float(np.mean(scores))
             trial.report(score, stop)
             trial.set_user_attr("wall_s", time.perf_counter() - t0)
+            trial.set_user_attr("cpus", os.cpu_count())
             if rung < len(stops) - 1 and trial.should_prune():
                 raise optuna.TrialPruned()
         return score
@@ -282,6 +283,12 @@ def study_budget(args: argparse.Namespace, target: str, layouts: list[int], pool
     }
 
 
+def _machines(study: Any) -> str:
+    """Where the trials ran, as they recorded it: ", on machines with 2 CPUs" (or nothing known)."""
+    cpus = sorted({int(t.user_attrs["cpus"]) for t in study.trials if "cpus" in t.user_attrs})
+    return f", on machines with {' or '.join(map(str, cpus))} CPUs" if cpus else ""
+
+
 def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> str:
     """The shipped file's header: the study's stored budget and its trials, as they ran."""
     best = study.best_trial
@@ -311,7 +318,7 @@ def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> st
         f"# Best trial {best.number}: mean evaluation coverage {best.value:.3f}. The best of "
         f"{len(states)} short trials,\n# not converged values.\n"
         f"# Date: {datetime.date.today().isoformat()}. Study: {study_dir} (trials.csv, command.txt).\n"
-        f"# Wall-clock of the trials: {wall:.0f} s in all, on a machine with {os.cpu_count()} CPUs.\n"
+        f"# Wall-clock of the trials: {wall:.0f} s in all{_machines(study)}.\n"
         + "".join(f"# Command: {c}\n" for c in commands)
     )
 
@@ -337,7 +344,7 @@ def _storage_url(url: str | None, study_dir: Path) -> str:
 
 def _recorded(command: list[str]) -> str:
     """The command as it can be run again (shell-quoted), passwords in storage URLs masked."""
-    return shlex.join([re.sub(r"(://[^:/@]+:)[^@]*@", r"\1***@", c) for c in command])
+    return shlex.join([re.sub(r"(://[^:/@]*:)[^@]*@", r"\1***@", c) for c in command])
 
 
 def run_tune(args: argparse.Namespace) -> int:
@@ -347,7 +354,8 @@ def run_tune(args: argparse.Namespace) -> int:
     its budget (:data:`BUDGET_KEYS`) when created; a resuming command that asks for another is
     refused, so every trial of a study, and the header of a shipped file, describe one budget.
     Each command draws its sampler seed from ``--sampler-seed`` and the number of trials already
-    in the study, so resuming does not repeat the draws already tried.
+    in the study, so a command resuming after another does not repeat its draws (workers that
+    start together on a shared storage see the same count, and may draw the same start-up trials).
     """
     import optuna
 
@@ -364,6 +372,8 @@ def run_tune(args: argparse.Namespace) -> int:
             raise ConfigError(field, ",".join(map(str, values)), "distinct values")
     if max(args.seeds) > MAX_SEED:
         raise ConfigError("--seeds", max(args.seeds), f"0..{MAX_SEED}")
+    if args.sampler_seed > MAX_SEED:
+        raise ConfigError("--sampler-seed", args.sampler_seed, f"0..{MAX_SEED}")
     target, config_of, layouts, pool = training_target(args.task, args.preset or "paper", args.layouts)
     study_dir = check_output_dir("--study-dir", args.study_dir)
     if args.ship is not None:
@@ -384,8 +394,14 @@ def run_tune(args: argparse.Namespace) -> int:
         )
     study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction="maximize")
     stored = study.user_attrs.get("budget")
+    if stored is None and study.trials:
+        raise ConfigError(
+            "--study-dir",
+            str(study_dir),
+            f"a study that states its budget ({len(study.trials)} trials from before budgets were kept)",
+        )
     if stored is None:
-        study.set_user_attr("budget", budget)  # a new study (or one from before budgets were stored)
+        study.set_user_attr("budget", budget)
     else:
         for key in BUDGET_KEYS:
             if stored.get(key) != budget[key]:
@@ -398,8 +414,8 @@ def run_tune(args: argparse.Namespace) -> int:
     argv = given[given.index("tune") + 1 :] if "tune" in given else []
     with open(study_dir / "command.txt", "a") as fh:
         fh.write(_recorded(["uavrl", "tune", *argv]) + "\n")
-    study.sampler = optuna.samplers.TPESampler(
-        seed=args.sampler_seed + len(study.trials), n_startup_trials=args.startup_trials
+    study.sampler = optuna.samplers.TPESampler(  # past the draws of the trials already run
+        seed=(args.sampler_seed + len(study.trials)) % (MAX_SEED + 1), n_startup_trials=args.startup_trials
     )
     study.pruner = optuna.pruners.MedianPruner(n_startup_trials=args.startup_trials, n_warmup_steps=0)
     objective = objective_factory(

@@ -464,3 +464,24 @@ def test_a_study_keeps_its_budget_and_resuming_draws_new_trials(tmp_path, capsys
     assert "on preset 'paper' (layouts [0] only)" in header
     assert "Budget per trial: 1 training episodes x 1 layout(s) x 1 seed(s) [0]" in header
     assert "Trials: 3 " in header and header.count("# Command: uavrl tune") == 3
+
+
+def test_tune_refuses_what_it_cannot_state_truly(tmp_path, capsys):
+    """A study holding trials but no stored budget (from before budgets were kept) is refused, as
+    is a sampler seed numpy cannot take; a storage password is masked even with no user name."""
+    import optuna
+    from uavrl.experiments.cli import main
+    from uavrl.experiments.tune import _recorded
+
+    study = tmp_path / "old"
+    study.mkdir()
+    old = optuna.create_study(study_name="ppo-paper", storage=f"sqlite:///{study / 'study.db'}")
+    old.add_trial(optuna.trial.create_trial(value=0.5))
+    base = ["tune", "--agent", "ppo", "--episodes", "1", "--rungs", "1", "--trials", "2"]
+    assert main([*base, "--study-dir", str(study)]) == 2
+    assert "--study-dir" in capsys.readouterr().err
+    assert main([*base, "--study-dir", str(tmp_path / "new"), "--sampler-seed", str(2**32)]) == 2
+    assert "--sampler-seed" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+    assert "secret" not in _recorded(["--storage", "postgresql://:secret@host/db"])
+    assert "secret" not in _recorded(["--storage", "postgresql://u:secret@host/db"])
