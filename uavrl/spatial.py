@@ -367,12 +367,12 @@ def refresh_ranges(model, index, state, moved_only, with_signal):
         dz = model.z_levels_m[iz] - p.ue_height_m
         lo, hi = index.owned_start[k], index.owned_start[k + 1]
         verdict = 0  # +1 the disc is within reach, -1 beyond it, 0 test each target
-        if not with_signal:
-            reach2 = p.coverage2_m2 - dz * dz  # horizontal reach squared (m^2)
+        if not with_signal:  # the disc's nearest and farthest points, 3D, by a margin on d_thruav^2
             h = math.hypot(ux - disc[k, 0], uy - disc[k, 1])
-            if reach2 >= 0.0 and (h + disc[k, 2]) ** 2 <= reach2 * (1.0 - PRUNE_MARGIN):
+            near = max(h - disc[k, 2], 0.0)
+            if (h + disc[k, 2]) ** 2 + dz * dz <= p.coverage2_m2 * (1.0 - PRUNE_MARGIN):
                 verdict = 1
-            elif reach2 < 0.0 or h - disc[k, 2] > math.sqrt(reach2) * (1.0 + PRUNE_MARGIN):
+            elif near * near + dz * dz > p.coverage2_m2 * (1.0 + PRUNE_MARGIN):
                 verdict = -1
         if verdict != 0:
             if state.whole[k] != verdict:
