@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from uavrl.errors import ConfigError, UavrlError
-from uavrl.io import atomic_write_text, check_output_dir
+from uavrl.io import atomic_write_text, check_output_dir, check_output_file
 
 ALGORITHMS = {"mappo": "MappoConfig", "ippo": "IppoConfig", "qmix": "QmixConfig", "vdn": "VdnConfig"}
 """The BenchMARL algorithms this page runs, by the name it gives them."""
@@ -238,7 +238,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--tasks", default="paper-v1", help="comma-separated static per-layout tasks (default paper-v1)"
     )
     p.add_argument("--algorithms", default="mappo,qmix", help="comma-separated: " + ", ".join(ALGORITHMS))
-    p.add_argument("--layouts", type=int, default=3, help="the first K evaluation layouts (default 3)")
+    p.add_argument(
+        "--layouts", type=int, default=3, help="the first K evaluation layouts of each task (default 3)"
+    )
     p.add_argument("--episodes", type=int, help="training episodes per run (default: the task's budget)")
     p.add_argument("--observation", default="position", help="position or rich (default position)")
     p.add_argument("--docs", default="docs", help="where leaderboard-benchmarl.md goes (default docs)")
@@ -247,15 +249,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         algorithms = _names(args.algorithms, list(ALGORITHMS), "--algorithms")
         tasks = _names(args.tasks, None, "--tasks")
-        if not 1 <= args.layouts <= 12:
-            raise ConfigError("--layouts", args.layouts, "1..12")
+        if args.layouts < 1:
+            raise ConfigError(
+                "--layouts", args.layouts, "at least 1 (and at most a task's evaluation layouts)"
+            )
         if args.episodes is not None and not 1 <= args.episodes <= 100_000:
             raise ConfigError("--episodes", args.episodes, "1..100000")
         if args.observation not in ("position", "rich"):
             raise ConfigError("--observation", args.observation, "position or rich")
         docs = check_output_dir("--docs", args.docs)
+        check_output_file("--docs", docs / "leaderboard-benchmarl.md")
         for name in tasks:
-            check_task(name)
+            held_out = len(check_task(name).eval_layouts)
+            if args.layouts > held_out:
+                raise ConfigError(
+                    "--layouts", args.layouts, f"1..{held_out} (the evaluation layouts of {name})"
+                )
         try:
             import benchmarl  # noqa: F401
         except ImportError:

@@ -8,6 +8,12 @@ import pytest
 from uavrl.experiments.marl_board import main
 
 
+def test_the_page_file_is_checked_before_any_training(capsys, tmp_path):
+    (tmp_path / "leaderboard-benchmarl.md").mkdir()  # a directory where the page goes
+    assert main(["--algorithms", "mappo", "--docs", str(tmp_path)]) == 2
+    assert "--docs" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "argv, field",
     [
@@ -17,6 +23,7 @@ from uavrl.experiments.marl_board import main
         (["--tasks", "mobile-v1"], "--tasks"),  # users walk
         (["--tasks", "no-such-task"], "task"),
         (["--layouts", "0"], "--layouts"),
+        (["--layouts", "13"], "--layouts"),
         (["--episodes", "0"], "--episodes"),
         (["--observation", "local"], "--observation"),
     ],
