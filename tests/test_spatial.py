@@ -21,6 +21,10 @@ CASES = [
 ]
 
 
+CUTOFF_OVERRIDES = {"channel.interference_range_m": 1500.0, "uav.coverage_m": 600.0}
+"""A cutoff on the paper scenario (a UAV's reach cut to 600 m so that R = 1500 m may exceed it)."""
+
+
 def backend_of(strategy: str):
     """A backend factory: the spatial backend with ``strategy``."""
     return lambda deployment, grid, masks: SpatialBackend(deployment, grid, masks, strategy=strategy)
@@ -287,42 +291,64 @@ def test_the_range_shortcut_sets_every_range_and_load_as_a_brute_force(where):
             assert np.hypot(*(pts - disc[k, :2]).T).max() <= disc[k, 2] * (1 + 1e-12)
 
 
-@pytest.mark.parametrize("far", ["interfere", "silent"])
-def test_rest_bounds_cover_the_near_uavs_power_at_every_target_of_the_cell(far):
-    """rest_bounds (the cutoff's served-early test): for UAVs sorted by their distance to a cell's
-    square, rest[m] >= the summed power of UAVs m.. at every target of the cell (the power table
-    at every target), and where every UAV is heard the bound is not vacuous (within 100x of the
-    largest such sum)."""
-    from uavrl.spatial import rest_bounds, square_distances2
-
-    cfg = preset("paper").with_overrides({"channel.out_of_range_uavs": far})
-    sim = Simulator(cfg, 0, backend="spatial", record_trajectory=False)
+def random_cells(sim: Simulator, rng: np.random.Generator, draws: int = 20):
+    """(positions, targets lo..hi of a cell, its square x0, y0, x1, y1 in m) for ``draws`` random
+    joint positions (set on ``sim``) and random cells of its index; empty cells are skipped."""
     index = sim.backend.index
-    rng = np.random.default_rng(11)
     side = index.params[0]
     n_cy = int(index.n_cells[1])
-    cell2 = sim.grid.cell_m**2
-    checked = 0
-    for _ in range(20):
+    for _ in range(draws):
         pos = sim.sample_start(rng)
         sim.set_positions(pos)
         c = int(rng.integers(0, index.cell_start.shape[0] - 1))
         lo, hi = index.cell_start[c], index.cell_start[c + 1]
-        if hi == lo:
-            continue
-        x0 = index.origin_m[0] + (c // n_cy) * side
-        y0 = index.origin_m[1] + (c % n_cy) * side
+        if hi > lo:
+            x0 = index.origin_m[0] + (c // n_cy) * side
+            y0 = index.origin_m[1] + (c % n_cy) * side
+            yield pos, lo, hi, (x0, y0, x0 + side, y0 + side)
+
+
+@pytest.mark.parametrize("far", ["interfere", "silent", "cutoff"])
+def test_rest_bounds_cover_the_near_uavs_power_at_every_target_of_the_cell(far):
+    """rest_bounds (the cutoff's served-early test): for UAVs sorted by their distance to a cell's
+    square, rest[m] >= the summed power of UAVs m.. at every target of the cell (the power at every
+    target, computed at every offset), and where every UAV is heard the bound is not vacuous
+    (within 100x of the largest such sum). ``cutoff``: the index and the table of a 1500 m cutoff
+    (the table only as wide as the cutoff), over the UAVs within R of the square, as the near
+    lists hold them."""
+    from uavrl.spatial import rest_bounds, square_distances2
+
+    over = {"channel.out_of_range_uavs": far} if far != "cutoff" else CUTOFF_OVERRIDES
+    sim = Simulator(preset("paper").with_overrides(over), 0, backend="spatial", record_trajectory=False)
+    index = sim.backend.index
+    cell2 = sim.grid.cell_m**2
+    checked = 0
+    for pos, lo, hi, square in random_cells(sim, np.random.default_rng(11)):
         xy = pos[:, :2] * sim.grid.cell_m
-        key2 = np.array([square_distances2(x, y, x0, y0, x0 + side, y0 + side)[0] for x, y in xy])
-        order = np.argsort(key2, kind="stable")
-        rest = np.zeros(len(pos) + 1)
-        rest_bounds(key2[order], pos[order, 2].astype(np.int64), len(pos), index.far_bound, cell2, rest)
-        power = sim.backend.power[:, index.order[lo:hi]][order]  # (N sorted, targets of the cell)
+        key2 = np.array([square_distances2(x, y, *square)[0] for x, y in xy])
+        keep = key2 <= index.params[2] ** 2 if far == "cutoff" else np.ones(len(pos), dtype=bool)
+        order = np.flatnonzero(keep)[np.argsort(key2[keep], kind="stable")]
+        rest = np.zeros(len(order) + 1)
+        rest_bounds(key2[order], pos[order, 2].astype(np.int64), len(order), index.far_bound, cell2, rest)
+        power = sim.backend.power[:, index.order[lo:hi]][order]  # (near UAVs sorted, targets of the cell)
         suffix = np.cumsum(power[::-1], axis=0)[::-1]  # suffix[m] = sum of UAVs m.. at each target
         assert np.all(suffix <= rest[:-1, None] * (1 + 1e-12))
-        assert rest[len(pos)] == 0.0
-        if far == "interfere":  # (silent UAVs add 0, which the table's bounds do not know)
+        assert rest[len(order)] == 0.0
+        if far != "silent":  # (silent UAVs add 0, which the table's bounds do not know)
             assert np.all(rest[:-1] <= 100 * suffix.max(axis=1))
+        # each UAV's own term bounds its table entry at every grid node of the square, the nearest
+        # node included (where the bound is tight), not only at the cell's targets
+        table, g = sim.backend.model.power_table, sim.grid.cell_m
+        ii = np.arange(int(np.ceil(square[0] / g)), int(np.floor(square[2] / g)) + 1)
+        jj = np.arange(int(np.ceil(square[1] / g)), int(np.floor(square[3] / g)) + 1)
+        for m, k in enumerate(order):
+            da = np.abs(ii - pos[k, 0])[:, None]
+            db = np.abs(jj - pos[k, 1])[None, :]
+            inside = (da < table.shape[1]) & (db < table.shape[2])  # a cutoff's table stops at R
+            node_max = table[
+                pos[k, 2], np.minimum(da, table.shape[1] - 1), np.minimum(db, table.shape[2] - 1)
+            ]
+            assert rest[m] - rest[m + 1] >= node_max[inside].max() * (1 - 1e-12)
         checked += hi - lo
     assert checked > 0
 
@@ -337,20 +363,10 @@ def test_cell_bounds_bracket_the_far_uavs_power_at_every_target_of_the_cell(far)
     sim = Simulator(cfg, 0, backend="spatial", record_trajectory=False)
     model, index = sim.backend.model, sim.backend.index
     rng = np.random.default_rng(7)
-    side = index.params[0]
-    n_cy = int(index.n_cells[1])
     checked = 0
-    for _ in range(20):
-        pos = sim.sample_start(rng)
-        sim.set_positions(pos)
+    for pos, lo, hi, square in random_cells(sim, rng):
         is_near = rng.random(len(pos)) < 0.3
-        c = int(rng.integers(0, index.cell_start.shape[0] - 1))
-        lo, hi = index.cell_start[c], index.cell_start[c + 1]
-        if hi == lo:
-            continue
-        x0 = index.origin_m[0] + (c // n_cy) * side
-        y0 = index.origin_m[1] + (c % n_cy) * side
-        up, low = cell_far_bounds(model, pos, is_near, x0, y0, x0 + side, y0 + side, index.far_bound)
+        up, low = cell_far_bounds(model, pos, is_near, *square, index.far_bound)
         power = sim.backend.power[:, index.order[lo:hi]]  # (N, targets of the cell), deployment order
         total = power[~is_near].sum(axis=0)
         assert np.all(total <= up * (1 + 1e-12)) and np.all(total >= low * (1 - 1e-12))
