@@ -126,6 +126,7 @@ class SpatialState(NamedTuple):
     signal: NDArray[np.float64]  # (T,) W, the serving UAV's power (where in range)
     in_range: NDArray[np.bool_]  # (T,) within d_thruav of the serving UAV
     whole: NDArray[np.int64]  # (N,) UAV k's targets at its last refresh: 1 all in range, -1 none, 0 some
+    # (every refresh with the signal, which follows each new index, sets it for every UAV it refreshes)
     ints: NDArray[np.int64]  # (3, N) moved, served, associated
     floats: NDArray[np.float64]  # (2 N + N_ACC,) rewards, uav_returns, accumulator
     counter: NDArray[np.int64]  # (1,) steps since the last rebuild
@@ -1051,7 +1052,6 @@ class SpatialBackend(NetworkBackend):
             self._state = self._state._replace(
                 total=np.zeros(t), signal=np.zeros(t), in_range=np.zeros(t, dtype=np.bool_)
             )
-        self._state.whole[:] = 0  # a new index: each UAV's targets' range unknown until refreshed
         self._share_scratch(numba.get_num_threads())
 
     def _share_scratch(self, n_threads: int) -> None:
