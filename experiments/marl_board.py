@@ -146,9 +146,17 @@ def check_task(name: str) -> Any:
 
 
 def run_board(
-    task_names: Sequence[str], algorithms: Sequence[str], layouts: int, episodes: int | None, observation: str
+    task_names: Sequence[str],
+    algorithms: Sequence[str],
+    layouts: int,
+    episodes: int | None,
+    observation: str,
+    cache: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every (task, algorithm) row: per-layout scores and their IQM [CI]; the circle centres' row."""
+    """Every (task, algorithm) row: per-layout scores and their IQM [CI]; the circle centres' row.
+
+    ``cache``: the leaderboard's plan cache (``docs/leaderboard/references.json``), read, never
+    written; a layout it does not hold is planned here."""
     from uavrl.experiments import stats
     from uavrl.experiments.leaderboard import hover_coverage, normalised, planner_score, reference
 
@@ -159,7 +167,7 @@ def run_board(
         seed = int(task.seeds[0])  # the leaderboard's first agent seed of each layout
         refs = {}
         for layout in task.eval_layouts[:layouts]:
-            ref = reference(task, layout, {})
+            ref = reference(task, layout, dict(cache or {}))
             refs[layout] = (hover_coverage(task, layout, seed), planner_score(task, layout, ref))
         for algorithm in [*algorithms, "mec_hover"]:
             scores, metric, walls = [], [], []
@@ -269,7 +277,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             import benchmarl  # noqa: F401
         except ImportError:
             raise ConfigError("benchmarl", "not installed", "the marl extra (pip install .[marl])") from None
-        rows = run_board(tasks, algorithms, args.layouts, args.episodes, args.observation)
+        from uavrl.experiments.leaderboard import load_references
+
+        rows = run_board(
+            tasks, algorithms, args.layouts, args.episodes, args.observation, load_references(docs)
+        )
         command = "python -m uavrl.experiments.marl_board " + " ".join(given)
         docs.mkdir(parents=True, exist_ok=True)
         atomic_write_text(docs / "leaderboard-benchmarl.md", page(rows, command.strip(), args.observation))
