@@ -323,14 +323,14 @@ def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> st
     )
 
 
-def _storage_url(url: str | None, study_dir: Path) -> str:
-    """The storage URL, checked: SQLite in the study directory by default, ``journal:<file>``, or a
-    database URL SQLAlchemy can parse (one-line ConfigError otherwise)."""
+def check_storage(url: str | None) -> None:
+    """``--storage`` is absent (SQLite in the study directory), ``journal:<file>`` with a file that
+    can be written, or a database URL SQLAlchemy can parse (one-line ConfigError otherwise)."""
     if url is None:
-        return f"sqlite:///{study_dir / 'study.db'}"
+        return
     if url.startswith("journal:"):
         check_output_file("--storage", url.removeprefix("journal:"))
-        return url
+        return
     try:
         from sqlalchemy.engine import make_url
 
@@ -339,7 +339,6 @@ def _storage_url(url: str | None, study_dir: Path) -> str:
         raise ConfigError(
             "--storage", url, "a database URL (e.g. sqlite:///study.db) or journal:<file>"
         ) from None
-    return url
 
 
 def _recorded(command: list[str]) -> str:
@@ -378,16 +377,18 @@ def run_tune(args: argparse.Namespace) -> int:
     study_dir = check_output_dir("--study-dir", args.study_dir)
     if args.ship is not None:
         check_output_file("--ship", args.ship)
-    storage_url = _storage_url(args.storage, study_dir)
+    check_storage(args.storage)
     budget = study_budget(args, target, layouts, pool)
     name = f"{args.agent}-{target}"
     study_dir.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
-        storage = _storage(storage_url if args.storage is not None else None, study_dir)
+        storage = _storage(args.storage, study_dir)
         others = [s.study_name for s in optuna.get_all_study_summaries(storage) if s.study_name != name]
     except Exception as exc:  # noqa: BLE001 - any storage's failure to open
-        raise ConfigError("--storage", args.storage or storage_url, f"a storage that opens ({exc})") from None
+        raise ConfigError(
+            "--storage", args.storage or str(study_dir / "study.db"), f"a storage that opens ({exc})"
+        ) from None
     if others and args.storage is None:  # its files (trials.csv, best.yaml) are one study's
         raise ConfigError(
             "--study-dir", str(study_dir), f"a directory of one study ({name}); it holds {', '.join(others)}"
