@@ -22,6 +22,7 @@ the same command again resumes the study until it holds ``--trials`` finished tr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import math
 import os
@@ -380,12 +381,16 @@ def run_tune(args: argparse.Namespace) -> int:
     check_storage(args.storage)
     budget = study_budget(args, target, layouts, pool)
     name = f"{args.agent}-{target}"
+    new_dir = not study_dir.exists()
     study_dir.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
         storage = _storage(args.storage, study_dir)
         others = [s.study_name for s in optuna.get_all_study_summaries(storage) if s.study_name != name]
     except Exception as exc:  # noqa: BLE001 - any storage's failure to open
+        if new_dir:  # leave no empty study directory behind
+            with contextlib.suppress(OSError):
+                study_dir.rmdir()
         raise ConfigError(
             "--storage", args.storage or str(study_dir / "study.db"), f"a storage that opens ({exc})"
         ) from None

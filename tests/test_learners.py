@@ -483,5 +483,8 @@ def test_tune_refuses_what_it_cannot_state_truly(tmp_path, capsys):
     assert main([*base, "--study-dir", str(tmp_path / "new"), "--sampler-seed", str(2**32)]) == 2
     assert "--sampler-seed" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
+    bad_db = "sqlite:////proc/no-such/study.db"  # parses, cannot open
+    assert main([*base, "--study-dir", str(tmp_path / "new"), "--storage", bad_db]) == 2
+    assert "--storage" in capsys.readouterr().err and not (tmp_path / "new").exists()
     assert "secret" not in _recorded(["--storage", "postgresql://:secret@host/db"])
     assert "secret" not in _recorded(["--storage", "postgresql://u:secret@host/db"])
