@@ -18,7 +18,9 @@ One rollout is one episode (battery_steps joint steps, N transitions each), foll
 
 With ``n_envs: B > 1`` a rollout is battery_steps joint steps of B copies of the training
 deployment stepped together by :class:`uavrl.batched.BatchedSimulator` (one compiled call a
-step, B x N actions from one actor call), B x N x battery_steps transitions per update. Each
+step, B x N actions from one actor call), B x N x battery_steps transitions per update. On a
+``per-episode`` task (a pool of P training layouts) copy b trains on layout b mod P, so B must be
+at least P (:meth:`~uavrl.batched.BatchedSimulator.for_training`). Each
 copy restarts by itself when its episode ends (no step is wasted), so episodes straddle
 rollouts; the episode counter counts the episodes finished, and one ``learn`` call may finish a
 few more than it was asked for (the rollout in which the target is crossed is completed). A
@@ -127,10 +129,17 @@ class MAPPOAgent(Agent):
         self._total_episodes: int | None = None
         self._writer: Any = None
         self.batch: Any = None
+        pool = getattr(simulator, "layouts", ())
+        if 1 < int(p["n_envs"]) < len(pool):  # a per-episode task: every layout needs a copy
+            raise ConfigError(
+                f"agents.{self.name}.n_envs",
+                p["n_envs"],
+                f"1, or at least the training pool's {len(pool)} layouts (each batched copy keeps one)",
+            )
         if int(p["n_envs"]) > 1:
             from uavrl.batched import BatchedSimulator
 
-            self.batch = BatchedSimulator.copies(int(p["n_envs"]), deployment=simulator.deployment)
+            self.batch = BatchedSimulator.for_training(simulator, int(p["n_envs"]))
         self._batch_obs: NDArray[np.float32] | None = None
 
     def _check(self, p: dict[str, Any]) -> None:

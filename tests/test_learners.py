@@ -368,6 +368,40 @@ def test_mappo_trains_on_b_copies_at_once():
     assert any(not np.array_equal(x, y) for x, y in zip(_weights(agent), _weights(fresh)))
 
 
+def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
+    """A per-episode task: copy b of the batch holds pool layout b mod P, each a deployment of that
+    layout (its own UEs), and fewer copies than layouts is refused in one line."""
+    from uavrl.task_layouts import LayoutPerEpisode
+    from uavrl.tasks import get_task
+
+    task = get_task("generalize-v1")
+    cfg = task.config(0).with_overrides({"uav.battery_steps": 6})
+    pool = list(task.train_layouts[:3])
+    sim = LayoutPerEpisode(cfg, pool)
+    agent = registry.make("mappo", sim, {**FAST, "n_envs": 6, "observation": "rich"}, 0)
+    batch = agent.batch
+    for b, member in enumerate(batch.simulators):
+        expected = sim.deployment_of(pool[b % 3])
+        np.testing.assert_array_equal(member.deployment.scenario.users_xy_m, expected.scenario.users_xy_m)
+    # the layouts differ (else the check above could not tell them apart) and copies share a model
+    assert not np.array_equal(
+        batch.simulators[0].deployment.scenario.users_xy_m, batch.simulators[1].deployment.scenario.users_xy_m
+    )
+    assert batch.simulators[0].backend.model is batch.simulators[3].backend.model
+    agent.plan(6)
+    records = []
+    agent.learn(6, records.append)
+    assert len(records) >= 6 and all(0.0 <= r.coverage_final <= 1.0 for r in records)
+    with pytest.raises(ConfigError, match=r"agents\.mappo\.n_envs.*3 layouts"):
+        registry.make("mappo", sim, {**FAST, "n_envs": 2}, 0)
+    from uavrl.batched import BatchedSimulator
+
+    with pytest.raises(ConfigError, match="n_envs"):
+        BatchedSimulator.for_training(sim, 2)
+    one = registry.make("mappo", sim, {**FAST, "n_envs": 1}, 0)  # the lone simulator draws per episode
+    assert one.batch is None
+
+
 @pytest.mark.parametrize("start_mode", ["fixed", "random"])
 def test_mappo_on_b_copies_resumes_as_the_uninterrupted_run(tmp_path, start_mode):
     """The B copies stop mid-episode at a checkpoint; the resumed run continues them exactly."""

@@ -332,6 +332,46 @@ class BatchedSimulator:
         return cls(sims, auto_reset=auto_reset)
 
     @classmethod
+    def for_training(cls, simulator: Simulator, n_envs: int, auto_reset: bool = True) -> BatchedSimulator:
+        """``n_envs`` deployments to train an agent of ``simulator`` on, stepped together.
+
+        A simulator of one deployment gives ``n_envs`` copies of it (:meth:`copies`). A simulator
+        over a pool of layouts (:class:`~uavrl.task_layouts.LayoutPerEpisode`, the ``per-episode``
+        tasks) gives copy b the pool's layout b mod P, so that every layout of the pool is trained
+        on: ``n_envs`` must be at least the pool's size P (a multiple of P weighs every layout
+        alike). Copy b keeps its layout from episode to episode; the lone simulator instead draws
+        a new one at every reset. Copies of one layout share its model.
+        """
+        n_envs = int(n_envs)
+        if n_envs < 1:
+            raise ConfigError("n_envs", n_envs, "an integer >= 1")
+        pool = getattr(simulator, "layouts", None)
+        deployment_of = getattr(simulator, "deployment_of", None)
+        if pool is None or deployment_of is None:
+            return cls.copies(n_envs, deployment=simulator.deployment, auto_reset=auto_reset)
+        if n_envs < len(pool):
+            raise ConfigError(
+                "n_envs",
+                n_envs,
+                f"at least the training pool's {len(pool)} layouts (each batched copy keeps one), or 1",
+            )
+        firsts: dict[int, Simulator] = {}
+        sims = []
+        for b in range(n_envs):
+            layout = pool[b % len(pool)]
+            if layout not in firsts:
+                firsts[layout] = Simulator(deployment=deployment_of(layout), record_trajectory=False)
+                sims.append(firsts[layout])
+                continue
+            first = firsts[layout]
+
+            def shared(dep, grid, masks, model=first.backend.model):
+                return FastBackend(dep, grid, masks, model=model)
+
+            sims.append(Simulator(deployment=first.deployment, backend=shared, record_trajectory=False))
+        return cls(sims, auto_reset=auto_reset)
+
+    @classmethod
     def layouts(
         cls, scenario_seeds: Sequence[int], config: Config | None = None, auto_reset: bool = True
     ) -> BatchedSimulator:
