@@ -3,6 +3,8 @@
 Each one is an existing agent whose defaults are its untuned defaults updated with a file of
 ``agents/configs/`` written by ``uavrl tune --ship`` (the file's header states the tuning budget:
 trials, episodes per trial, layouts, seeds, date, command). Any key can still be overridden.
+``untuned`` names the agent it was tuned from: where both are on a leaderboard page, the page pairs
+their runs by layout and seed (``uavrl leaderboard``).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ class PPOTunedAgent(PPOAgent):
     """SB3 PPO with the hyperparameters of ``agents/configs/ppo_tuned.yaml`` (tuned on ``paper``)."""
 
     name = "ppo_tuned"
+    untuned = "ppo"  # the leaderboard pairs the two by layout and seed
     defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned")}
 
 
@@ -21,6 +24,7 @@ class DQNTunedAgent(DQNAgent):
     """SB3 DQN with the hyperparameters of ``agents/configs/dqn_tuned.yaml`` (tuned on ``paper``)."""
 
     name = "dqn_tuned"
+    untuned = "dqn"
     defaults = {**load_defaults("dqn"), **load_defaults("dqn_tuned")}
 
 
@@ -32,6 +36,7 @@ class PPOTunedGeneralizeAgent(PPOAgent):
     """
 
     name = "ppo_tuned_generalize"
+    untuned = "ppo"
     tuned_for = "generalize-v1"  # not in the leaderboard's default agents
     defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned_generalize")}
 
@@ -44,5 +49,6 @@ class PPOTunedDisasterAgent(PPOAgent):
     """
 
     name = "ppo_tuned_disaster"
+    untuned = "ppo"
     tuned_for = "disaster-v1"
     defaults = {**load_defaults("ppo"), **load_defaults("ppo_tuned_disaster")}

@@ -569,6 +569,38 @@ def summarize_task(results: dict[str, list[dict]]) -> dict[str, dict[str, float]
     return out
 
 
+def untuned_of(name: str) -> str | None:
+    """The agent that agent ``name`` was tuned from (its class's ``untuned``), or None."""
+    if name not in registry.available():
+        return None
+    return getattr(registry.get(name), "untuned", None)
+
+
+def paired_scores(rows: list[dict], other: list[dict]) -> tuple[list[float], list[float]]:
+    """The normalised scores of the runs of ``rows`` and ``other`` with the same layout and seed
+    (the same deployment and evaluation episodes), in the order of ``rows``."""
+    theirs = {(r["layout"], r["seed"]): r["score"] for r in other}
+    keys = [(r["layout"], r["seed"]) for r in rows if (r["layout"], r["seed"]) in theirs]
+    mine = {(r["layout"], r["seed"]): r["score"] for r in rows}
+    return [mine[k] for k in keys], [theirs[k] for k in keys]
+
+
+def tuned_pairs(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
+    """Per tuned agent whose untuned agent also ran the task: the paired difference of their
+    normalised scores (``stats.paired_difference``: mean, 95% CI, wins of n), and the untuned name."""
+    from uavrl.experiments import stats
+
+    out = {}
+    for agent, rows in results.items():
+        base = untuned_of(agent)
+        if base is None or base not in results:
+            continue
+        mine, theirs = paired_scores(rows, results[base])
+        if mine:
+            out[agent] = {"untuned": base, **stats.paired_difference(mine, theirs)}
+    return out
+
+
 def _fmt(x: float, digits: int = 2) -> str:
     return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
 
@@ -786,7 +818,10 @@ def run_leaderboard(
         _save_cache(docs, cache)
     wall = time.perf_counter() - t_start
     summaries = {t: summarize_task(r) for t, r in all_results.items()}
-    md = render_markdown(task_specs, agent_names, summaries, refs_of, wall, layouts, sens, budgets, resume)
+    tuned = {t: tuned_pairs(r) for t, r in all_results.items()}
+    md = render_markdown(
+        task_specs, agent_names, summaries, refs_of, wall, layouts, sens, budgets, resume, tuned
+    )
     (docs / "leaderboard").mkdir(parents=True, exist_ok=True)
     atomic_write_text(docs / "leaderboard.md", md)
     atomic_write_text(
@@ -795,7 +830,12 @@ def run_leaderboard(
     atomic_write_text(
         docs / "leaderboard" / "scores.json",
         json.dumps(
-            {"summaries": summaries, "wall_time_s": wall, "tasks": [t.metadata() for t in task_specs]},
+            {
+                "summaries": summaries,
+                "tuned_vs_untuned": tuned,
+                "wall_time_s": wall,
+                "tasks": [t.metadata() for t in task_specs],
+            },
             indent=1,
         ),
     )
@@ -817,8 +857,9 @@ def render_markdown(
     sens: str | None,
     budgets: dict[str, set[int]] | None = None,
     resume: bool = False,
+    tuned: dict[str, dict[str, dict[str, Any]]] | None = None,
 ) -> str:
-    """The leaderboard page."""
+    """The leaderboard page (``tuned``: per task, :func:`tuned_pairs`)."""
     budget_text = "; ".join(
         f"{a} {'/'.join(str(e) for e in sorted(b))}" for a, b in sorted((budgets or {}).items())
     )
@@ -905,6 +946,24 @@ def render_markdown(
             lines.append(
                 f"| `{t.id}` | {a} | {_fmt(s['coverage_iqm'], 3)} | {_fmt(s['optimality_gap'])} | "
                 f"{_fmt(s['coverage_gap'], 3)} | {poi} | {s['runs']} | {s['wall_time_s']:.0f} |"
+            )
+    pairs = [(t, a, p) for t in task_specs for a, p in (tuned or {}).get(t.id, {}).items()]
+    if pairs:
+        lines += [
+            "",
+            "## Tuned against untuned, paired by layout and seed",
+            "",
+            "Per task: the mean over runs of the tuned agent's normalised score minus the untuned "
+            "agent's on the same layout and seed, its 95% bootstrap CI, and on how many of the paired "
+            "runs the tuned agent scores higher (each at the budget the page states for it).",
+            "",
+            "| task | tuned | untuned | mean score difference [95% CI] | tuned higher |",
+            "|---|---|---|---|---|",
+        ]
+        for t, a, p in pairs:
+            ci = f" [{_fmt(p['low'])}, {_fmt(p['high'])}]" if np.isfinite(p["low"]) else ""
+            lines.append(
+                f"| `{t.id}` | {a} | {p['untuned']} | {_fmt(p['mean'])}{ci} | {p['wins']} of {p['n']} |"
             )
     lines += ["", "## The tasks", ""]
     lines += ["| task | spec hash | protocol | altitude | description |", "|---|---|---|---|---|"]

@@ -35,6 +35,24 @@ def test_summary_reports_iqm_gap_and_improvement():
     assert math.isnan(out["mec_hover"]["poi"])
 
 
+def test_tuned_agents_are_paired_with_their_untuned_agent_by_layout_and_seed():
+    """Pairs by (layout, seed), not by position in the list; runs without a partner are left out."""
+    row = lambda layout, seed, score: {"layout": layout, "seed": seed, "score": score}  # noqa: E731
+    results = {
+        "ppo": [row(1, 0, 0.1), row(2, 0, 0.5), row(3, 0, 0.2), row(9, 0, 0.0)],
+        "ppo_tuned": [row(3, 0, 0.6), row(1, 0, 0.05), row(2, 0, 0.3)],  # another order
+        "mec_hover": [row(1, 0, 0.9)],
+    }
+    pairs = leaderboard.tuned_pairs(results)
+    assert set(pairs) == {"ppo_tuned"}  # mec_hover and ppo are tuned from nothing
+    p = pairs["ppo_tuned"]
+    assert p["untuned"] == "ppo" and p["n"] == 3 and p["wins"] == 1  # layout 3 (by position: 2)
+    assert p["mean"] == pytest.approx(((0.05 - 0.1) + (0.3 - 0.5) + (0.6 - 0.2)) / 3)
+    assert p["low"] <= p["mean"] <= p["high"]
+    assert leaderboard.tuned_pairs({"ppo_tuned": results["ppo_tuned"]}) == {}  # no untuned run
+    assert leaderboard.untuned_of("dqn_tuned") == "dqn" and leaderboard.untuned_of("planner") is None
+
+
 def test_readings_change_the_task_and_skip_its_own():
     paper = get_task("paper")
     assert reading_task(paper, "P_LoS degrees") is None
@@ -45,8 +63,10 @@ def test_readings_change_the_task_and_skip_its_own():
     assert all(reading_task(paper, r) is None or reading_task(paper, r) != paper for r in READINGS)
 
 
-def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path):
+def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path, monkeypatch):
     docs = tmp_path / "docs"
+    # read random_walk as tuned from mec_hover: the page then carries the paired table
+    monkeypatch.setattr(leaderboard, "untuned_of", lambda a: "mec_hover" if a == "random_walk" else None)
     result = leaderboard.run_leaderboard(
         tasks=["paper-1level"],
         agents=["mec_hover", "random_walk"],
@@ -62,6 +82,11 @@ def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path):
     assert s["bound"]["coverage_iqm"] >= s["planner"]["coverage_iqm"]
     md = (docs / "leaderboard.md").read_text()
     assert tid in md and "mec_hover" in md and get_task("paper-1level").spec_hash() in md
+    pair = result["summaries"][tid]["random_walk"]["iqm"] - s["mec_hover"]["iqm"]  # one run each
+    assert "## Tuned against untuned" in md
+    assert f"| `{tid}` | random_walk | mec_hover | {pair:.2f} | {int(pair > 0)} of 1 |" in md
+    stored = json.loads((docs / "leaderboard" / "scores.json").read_text())["tuned_vs_untuned"]
+    assert stored[tid]["random_walk"]["mean"] == pytest.approx(pair)
     data = json.loads((docs / "leaderboard" / "marl_eval.json").read_text())
     run = data["uavrl"][tid]["mec_hover"]["run_0"]
     assert set(run) == {"step_0", "absolute_metrics"}
