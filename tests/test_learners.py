@@ -400,6 +400,10 @@ def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
         BatchedSimulator.for_training(sim, 2)
     one = registry.make("mappo", sim, {**FAST, "n_envs": 1}, 0)  # the lone simulator draws per episode
     assert one.batch is None
+    mixed = LayoutPerEpisode(cfg, [pool[0], 101])  # layout 101 has another UAV count
+    assert mixed.deployment_of(101).n_uavs != mixed.n_uavs
+    with pytest.raises(ConfigError, match="layouts"):
+        BatchedSimulator.for_training(mixed, 2)
 
 
 @pytest.mark.parametrize("start_mode", ["fixed", "random"])

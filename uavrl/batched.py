@@ -230,8 +230,9 @@ class BatchedSimulator:
         auto_reset: restart a deployment whose episode ended within the same step (otherwise
             :meth:`reset` restarts all of them).
 
-    Build with :meth:`copies` (one deployment, B copies sharing its model) or :meth:`layouts`
-    (one deployment per scenario seed).
+    Build with :meth:`copies` (one deployment, B copies sharing its model), :meth:`layouts`
+    (one deployment per scenario seed) or :meth:`for_training` (what an agent of a simulator trains
+    on: copies of its deployment, or every layout of its pool).
     """
 
     def __init__(self, simulators: Sequence[Simulator], auto_reset: bool = True) -> None:
@@ -360,7 +361,14 @@ class BatchedSimulator:
         for b in range(n_envs):
             layout = pool[b % len(pool)]
             if layout not in firsts:
-                firsts[layout] = Simulator(deployment=deployment_of(layout), record_trajectory=False)
+                dep = deployment_of(layout)
+                if firsts and dep.n_uavs != sims[0].n_uavs:  # as the lone simulator refuses it
+                    raise ConfigError(
+                        "layouts",
+                        layout,
+                        f"a layout with {sims[0].n_uavs} UAVs like the pool's first (it has {dep.n_uavs})",
+                    )
+                firsts[layout] = Simulator(deployment=dep, record_trajectory=False)
                 sims.append(firsts[layout])
                 continue
             first = firsts[layout]
