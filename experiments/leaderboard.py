@@ -577,12 +577,19 @@ def untuned_of(name: str) -> str | None:
 
 
 def paired_scores(rows: list[dict], other: list[dict]) -> tuple[list[float], list[float]]:
-    """The normalised scores of the runs of ``rows`` and ``other`` with the same layout and seed
-    (the same deployment and evaluation episodes), in the order of ``rows``."""
-    theirs = {(r["layout"], r["seed"]): r["score"] for r in other}
-    keys = [(r["layout"], r["seed"]) for r in rows if (r["layout"], r["seed"]) in theirs]
-    mine = {(r["layout"], r["seed"]): r["score"] for r in rows}
-    return [mine[k] for k in keys], [theirs[k] for k in keys]
+    """The normalised scores of ``rows`` and ``other`` paired by layout and seed (the same
+    deployment and evaluation episodes): one pair per (layout, seed) that both ran, in the order of
+    ``rows``, each side the mean of its runs with that key (a task may list a seed twice)."""
+
+    def by_key(runs: list[dict]) -> dict[tuple, list[float]]:
+        out: dict[tuple, list[float]] = {}
+        for r in runs:
+            out.setdefault((r["layout"], r["seed"]), []).append(float(r["score"]))
+        return out
+
+    mine, theirs = by_key(rows), by_key(other)
+    keys = [k for k in mine if k in theirs]
+    return [float(np.mean(mine[k])) for k in keys], [float(np.mean(theirs[k])) for k in keys]
 
 
 def tuned_pairs(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
@@ -595,9 +602,9 @@ def tuned_pairs(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
         base = untuned_of(agent)
         if base is None or base not in results:
             continue
-        mine, theirs = paired_scores(rows, results[base])
-        if mine:
-            out[agent] = {"untuned": base, **stats.paired_difference(mine, theirs)}
+        diff = stats.paired_difference(*paired_scores(rows, results[base]))
+        if diff["n"] > 0:  # at least one pair with both scores finite
+            out[agent] = {"untuned": base, **diff}
     return out
 
 

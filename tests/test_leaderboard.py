@@ -50,6 +50,11 @@ def test_tuned_agents_are_paired_with_their_untuned_agent_by_layout_and_seed():
     assert p["mean"] == pytest.approx(((0.05 - 0.1) + (0.3 - 0.5) + (0.6 - 0.2)) / 3)
     assert p["low"] <= p["mean"] <= p["high"]
     assert leaderboard.tuned_pairs({"ppo_tuned": results["ppo_tuned"]}) == {}  # no untuned run
+    # a seed listed twice: one pair per key, each side its runs' mean; no pair with a NaN score
+    twice = leaderboard.paired_scores([row(1, 0, 0.1), row(1, 0, 0.9)], [row(1, 0, 0.5), row(1, 0, 0.0)])
+    assert twice == ([pytest.approx(0.5)], [pytest.approx(0.25)])
+    nan = {"ppo": [row(1, 0, float("nan"))], "ppo_tuned": [row(1, 0, 0.3)]}
+    assert leaderboard.tuned_pairs(nan) == {}
     assert leaderboard.untuned_of("dqn_tuned") == "dqn" and leaderboard.untuned_of("planner") is None
 
 
