@@ -129,17 +129,11 @@ class MAPPOAgent(Agent):
         self._total_episodes: int | None = None
         self._writer: Any = None
         self.batch: Any = None
-        pool = getattr(simulator, "layouts", ())
-        if 1 < int(p["n_envs"]) < len(pool):  # a per-episode task: every layout needs a copy
-            raise ConfigError(
-                f"agents.{self.name}.n_envs",
-                p["n_envs"],
-                f"1, or at least the training pool's {len(pool)} layouts (each batched copy keeps one)",
-            )
-        if int(p["n_envs"]) > 1:
+        if int(p["n_envs"]) > 1:  # else the lone simulator (on a pool: a new layout every episode)
             from uavrl.batched import BatchedSimulator
 
-            self.batch = BatchedSimulator.for_training(simulator, int(p["n_envs"]))
+            field = f"agents.{self.name}.n_envs"
+            self.batch = BatchedSimulator.for_training(simulator, int(p["n_envs"]), field=field)
         self._batch_obs: NDArray[np.float32] | None = None
 
     def _check(self, p: dict[str, Any]) -> None:

@@ -400,6 +400,11 @@ def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
         BatchedSimulator.for_training(sim, 2)
     one = registry.make("mappo", sim, {**FAST, "n_envs": 1}, 0)  # the lone simulator draws per episode
     assert one.batch is None
+    twice = BatchedSimulator.for_training(
+        LayoutPerEpisode(cfg, [pool[0], pool[0]]), 2
+    )  # a layout listed twice
+    a, b = twice.simulators
+    assert a is not b and a.backend.state is not b.backend.state and a.backend.model is b.backend.model
     mixed = LayoutPerEpisode(cfg, [pool[0], 101])  # layout 101 has another UAV count
     assert mixed.deployment_of(101).n_uavs != mixed.n_uavs
     with pytest.raises(ConfigError, match="layouts"):

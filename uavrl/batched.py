@@ -321,19 +321,13 @@ class BatchedSimulator:
         if int(n_envs) < 1:
             raise ConfigError("n_envs", n_envs, "an integer >= 1")
         first = Simulator(config, scenario_seed, scenario, record_trajectory=False, deployment=deployment)
-        model = first.backend.model
-
-        def shared(dep, grid, masks):
-            return FastBackend(dep, grid, masks, model=model)
-
-        sims = [first] + [
-            Simulator(deployment=first.deployment, backend=shared, record_trajectory=False)
-            for _ in range(int(n_envs) - 1)
-        ]
+        sims = [first] + [copy_of(first) for _ in range(int(n_envs) - 1)]
         return cls(sims, auto_reset=auto_reset)
 
     @classmethod
-    def for_training(cls, simulator: Simulator, n_envs: int, auto_reset: bool = True) -> BatchedSimulator:
+    def for_training(
+        cls, simulator: Simulator, n_envs: int, auto_reset: bool = True, field: str = "n_envs"
+    ) -> BatchedSimulator:
         """``n_envs`` deployments to train an agent of ``simulator`` on, stepped together.
 
         A simulator of one deployment gives ``n_envs`` copies of it (:meth:`copies`). A simulator
@@ -341,42 +335,41 @@ class BatchedSimulator:
         tasks) gives copy b the pool's layout b mod P, so that every layout of the pool is trained
         on: ``n_envs`` must be at least the pool's size P (a multiple of P weighs every layout
         alike). Copy b keeps its layout from episode to episode; the lone simulator instead draws
-        a new one at every reset. Copies of one layout share its model.
+        a new one at every reset. Copies of one layout share its model. ``field``: the name the
+        errors give ``n_envs`` (an agent's parameter, say).
         """
         n_envs = int(n_envs)
-        if n_envs < 1:
-            raise ConfigError("n_envs", n_envs, "an integer >= 1")
         pool = getattr(simulator, "layouts", None)
         deployment_of = getattr(simulator, "deployment_of", None)
         if pool is None or deployment_of is None:
+            if n_envs < 1:
+                raise ConfigError(field, n_envs, "an integer >= 1")
             return cls.copies(n_envs, deployment=simulator.deployment, auto_reset=auto_reset)
         if n_envs < len(pool):
             raise ConfigError(
-                "n_envs",
+                field,
                 n_envs,
-                f"at least the training pool's {len(pool)} layouts (each batched copy keeps one), or 1",
+                f"at least the training pool's {len(pool)} layouts (each batched copy keeps one; an "
+                "agent's 1 trains the lone simulator instead)",
             )
         firsts: dict[int, Simulator] = {}
-        sims = []
-        for b in range(n_envs):
-            layout = pool[b % len(pool)]
-            if layout not in firsts:
-                dep = deployment_of(layout)
-                if firsts and dep.n_uavs != sims[0].n_uavs:  # as the lone simulator refuses it
-                    raise ConfigError(
-                        "layouts",
-                        layout,
-                        f"a layout with {sims[0].n_uavs} UAVs like the pool's first (it has {dep.n_uavs})",
-                    )
-                firsts[layout] = Simulator(deployment=dep, record_trajectory=False)
-                sims.append(firsts[layout])
+        for layout in pool:
+            if layout in firsts:
                 continue
-            first = firsts[layout]
-
-            def shared(dep, grid, masks, model=first.backend.model):
-                return FastBackend(dep, grid, masks, model=model)
-
-            sims.append(Simulator(deployment=first.deployment, backend=shared, record_trajectory=False))
+            dep = deployment_of(layout)
+            n_first = firsts[pool[0]].n_uavs if firsts else dep.n_uavs
+            if dep.n_uavs != n_first:  # as the lone simulator refuses it
+                raise ConfigError(
+                    "layouts",
+                    layout,
+                    f"a layout with {n_first} UAVs like the pool's first (it has {dep.n_uavs})",
+                )
+            firsts[layout] = Simulator(deployment=dep, record_trajectory=False)
+        sims, placed = [], set()
+        for b in range(n_envs):  # each layout's first simulator once, then copies sharing its model
+            layout = pool[b % len(pool)]
+            sims.append(copy_of(firsts[layout]) if layout in placed else firsts[layout])
+            placed.add(layout)
         return cls(sims, auto_reset=auto_reset)
 
     @classmethod
@@ -602,6 +595,17 @@ class BatchedSimulator:
 FINAL_MODES = ("position", "rich")
 """Observation modes of an ended episode's last step: the step keeps its counts, not the service of
 every UE that the ``local`` map needs (the deployment has already restarted)."""
+
+
+def copy_of(first: Simulator) -> Simulator:
+    """Another simulator of ``first``'s deployment that shares its model (the power table is not
+    built twice); each has its own state."""
+    model = first.backend.model
+
+    def shared(dep, grid, masks):
+        return FastBackend(dep, grid, masks, model=model)
+
+    return Simulator(deployment=first.deployment, backend=shared, record_trajectory=False)
 
 
 def check_final_mode(mode: str) -> str:
