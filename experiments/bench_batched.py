@@ -279,6 +279,11 @@ def incremental(deployment: Deployment, grid, masks) -> SpatialBackend:
     return SpatialBackend(deployment, grid, masks, strategy="incremental")
 
 
+def target_by_target(deployment: Deployment, grid, masks) -> SpatialBackend:
+    """The pruned strategy deciding every target alone, as before the chunks (the before row)."""
+    return SpatialBackend(deployment, grid, masks, chunks=False)
+
+
 def bench_large(n_users: int, n_uavs: int, steps: int, cutoffs: list[float]) -> dict[str, Any]:
     """Steps/s at ``n_users`` x ``n_uavs``: fast, spatial exact, spatial with each cutoff; its error."""
     dep = kmeans_deployment(n_users, n_uavs)
@@ -292,10 +297,11 @@ def bench_large(n_users: int, n_uavs: int, steps: int, cutoffs: list[float]) -> 
         cut = dataclasses.replace(dep, scenario=dataclasses.replace(dep.scenario, config=cfg))
         sims[f"cutoff_{r:.0f}"] = Simulator(deployment=cut, backend="spatial", record_trajectory=False)
         sims[f"incremental_{r:.0f}"] = Simulator(deployment=cut, backend=incremental, record_trajectory=False)
+        sims[f"alone_{r:.0f}"] = Simulator(deployment=cut, backend=target_by_target, record_trajectory=False)
     rng = np.random.default_rng(0)
     out: dict[str, Any] = {"users": n_users, "targets": dep.n_targets, "uavs": n_uavs, "errors": {}}
     for name, sim in sims.items():
-        k = steps if name.startswith("cutoff") or name == "spatial_exact" else max(steps // 10, 20)
+        k = steps if name.startswith(("cutoff", "alone")) or name == "spatial_exact" else max(steps // 10, 20)
         actions = rng.integers(0, 7, (k, n_uavs))
         out[name] = _rate(_sim_loop(sim, actions), k, repeats=3)
     positions = [sims["fast"].sample_start(rng) for _ in range(10)]
@@ -504,8 +510,10 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
             for row in (
                 f"| spatial, cutoff {r:.0f} m, incremental (before) | {big[f'incremental_{r:.0f}']:,.1f} | "
                 f"{big[f'incremental_{r:.0f}'] / big['fast']:.1f}x |",
-                f"| spatial, cutoff {r:.0f} m, pruned (now) | {big[f'cutoff_{r:.0f}']:,.1f} | "
-                f"{big[f'cutoff_{r:.0f}'] / big['fast']:.1f}x |",
+                f"| spatial, cutoff {r:.0f} m, pruned target by target (before) | "
+                f"{big[f'alone_{r:.0f}']:,.1f} | {big[f'alone_{r:.0f}'] / big['fast']:.1f}x |",
+                f"| spatial, cutoff {r:.0f} m, pruned by chunks, then by target (now) | "
+                f"{big[f'cutoff_{r:.0f}']:,.1f} | {big[f'cutoff_{r:.0f}'] / big['fast']:.1f}x |",
             )
         ],
         "",
@@ -515,6 +523,9 @@ def run_batched_bench(quick: bool = False, out: Path | None = None) -> str:
         "UAV within R, so it is the sum; without one, every other UAV at its distance ring's upper "
         "or lower bound (over the whole cell, then for the target alone) brackets the sum, and only "
         "the targets the bounds cannot decide are summed in full (`uavrl.spatial.evaluate_pruned`). "
+        "With a cutoff, a cell's targets are first bounded by chunks (one UAV's targets in a compact "
+        "box, most ruled out whole), and each other target's sum is closed from both sides by its "
+        "chunk's bounds of the UAVs not yet summed (`uavrl.spatial.decide_cells`). "
         "Above 5,000 targets the cells are shared out between the threads, in one compiled call a "
         "step.",
         "",

@@ -419,3 +419,102 @@ def test_the_spatial_backend_follows_a_changing_world_as_the_fast_path(strategy,
         for key, value in spa.backend.tbs_rate_loss().items():
             assert value == pytest.approx(other.backend.tbs_rate_loss()[key], rel=1e-9, abs=1e-12), key
     assert changes > 0 and spa.world.failures  # an aftershock changed the targets mid-episode
+
+
+def cutoff_simulator(n_users: int, n_uavs: int, cutoff_m: float) -> Simulator:
+    """The spatial backend on :func:`dense_deployment` with an interference cutoff."""
+    dep = dense_deployment(n_users, n_uavs)
+    cfg = dep.scenario.config.with_overrides({"channel.interference_range_m": cutoff_m})
+    dep = dataclasses.replace(dep, scenario=dataclasses.replace(dep.scenario, config=cfg))
+    return Simulator(deployment=dep, backend="spatial", record_trajectory=False)
+
+
+def test_the_chunks_cut_each_cell_into_runs_of_one_uav_in_boxes_that_hold_their_targets():
+    """Every target in exactly one chunk; a chunk within one cell and one UAV, at most
+    CHUNK_TARGETS long, and only the last of its run shorter; its box and least TBS term hold for
+    every target of it (checked target by target)."""
+    from uavrl.spatial import CHUNK_TARGETS
+
+    sim = cutoff_simulator(6000, 48, 2000.0)
+    model, index = sim.backend.model, sim.backend.index
+    start, cell_chunk = index.chunk_start, index.cell_chunk
+    n_t = model.targets_xy.shape[0]
+    assert start[0] == 0 and start[-1] == n_t and np.all(np.diff(start) > 0)
+    assert np.all(np.diff(start) <= CHUNK_TARGETS)
+    assert cell_chunk[0] == 0 and cell_chunk[-1] == len(start) - 1
+    side = index.params[0]
+    for c in range(len(cell_chunk) - 1):
+        for q in range(cell_chunk[c], cell_chunk[c + 1]):
+            lo, hi = start[q], start[q + 1]
+            assert index.cell_start[c] <= lo and hi <= index.cell_start[c + 1]  # within its cell
+            xy = model.targets_xy[lo:hi]
+            cells = np.floor((xy - index.origin_m) / side).astype(int)
+            assert np.all(cells[:, 0] * index.n_cells[1] + cells[:, 1] == c)
+            assert np.all(model.target_owner[lo:hi] == index.chunk_owner[q])
+            box = index.chunk_box[q]
+            assert np.all(xy >= box[:2]) and np.all(xy <= box[2:])
+            assert np.isclose(xy[:, 0].min(), box[0]) and np.isclose(xy[:, 1].max(), box[3])
+            assert index.chunk_tbs[q] == model.tbs_interference_w[lo:hi].min()
+            run_goes_on = hi < index.cell_start[c + 1] and model.target_owner[hi] == index.chunk_owner[q]
+            assert not run_goes_on or hi - lo == CHUNK_TARGETS
+    # the runs: each UAV's targets of a cell are one run (contiguous), so no UAV reappears
+    for c in range(len(cell_chunk) - 1):
+        owners = index.chunk_owner[cell_chunk[c] : cell_chunk[c + 1]]
+        changes = owners[np.flatnonzero(np.diff(owners)) + 1] if len(owners) else owners
+        assert len(set(changes.tolist()) | set(owners[:1].tolist())) == len(np.unique(owners))
+
+
+def test_morton_codes_interleave_the_bits_of_the_nodes():
+    from uavrl.spatial import morton_codes
+
+    rng = np.random.default_rng(3)
+    nodes = rng.integers(0, 2**31, (300, 2))
+    expected = [
+        sum((((int(x) >> b) & 1) << (2 * b)) | (((int(y) >> b) & 1) << (2 * b + 1)) for b in range(31))
+        for x, y in nodes
+    ]
+    np.testing.assert_array_equal(morton_codes(nodes), expected)
+    np.testing.assert_array_equal(
+        morton_codes(np.array([[0, 0], [1, 0], [0, 1], [1, 1], [2, 0]])), [0, 1, 2, 3, 4]
+    )
+    with pytest.raises(ValueError, match="nodes"):
+        morton_codes(np.array([[2**31, 0]]))
+
+
+def test_whole_chunks_ruled_out_by_their_bounds_serve_as_a_brute_force_step_after_step():
+    """With a cutoff most chunks are ruled out whole, their moved UAVs' signals left unknown (NaN):
+    the served counts stay those of a brute force of the cutoff, through steps where the UAVs move
+    and steps where they all hover (the unknown signals then read back, refreshed), on one thread
+    and on two."""
+    import numba
+
+    from uavrl.grid import HOVER
+
+    sim = cutoff_simulator(12_000, 64, 2000.0)
+    alone = Simulator(  # target by target, no chunks
+        deployment=sim.deployment,
+        backend=lambda dep, grid, masks: SpatialBackend(dep, grid, masks, chunks=False),
+        record_trajectory=False,
+    )
+    sim.reset(seed=5)
+    alone.reset(seed=5)
+    rng = np.random.default_rng(5)
+    before = numba.get_num_threads()
+    unknown = []
+    try:
+        for step in range(16):
+            numba.set_num_threads(1 + step % min(2, numba.config.NUMBA_NUM_THREADS))
+            moving = step % 4 != 3
+            actions = rng.integers(0, 7, sim.n_uavs) if moving else np.full(sim.n_uavs, HOVER)
+            sim.step(actions)
+            alone.step(actions)
+            unknown.append(int(np.isnan(sim.backend.state.signal).sum()))
+            np.testing.assert_array_equal(sim.served, brute_force_cutoff_served(sim, 2000.0))
+            np.testing.assert_array_equal(alone.served, sim.served)
+    finally:
+        numba.set_num_threads(before)
+    assert max(unknown) > sim.deployment.n_targets // 20  # chunks were ruled out whole
+    assert not np.isnan(alone.backend.state.signal).any()  # without chunks every signal is known
+    assert 0 < sim.served.sum() < sim.deployment.n_targets
+    with pytest.raises(ConfigError, match="chunks"):
+        SpatialBackend(sim.deployment, sim.grid, sim.masks, chunks="yes")

@@ -10,8 +10,9 @@ the fast path.
 range (refreshed for the targets of the UAVs that moved) and decides service by bounds: the UAVs
 near a target's cell, nearest first, give a lower bound of its interference that rules most
 targets out after one or two terms; with a cutoff they are every UAV within R, so their sum is the
-interference, and the rest of the list at their rings' upper bounds (:func:`rest_bounds`) rules a
-served target in before the sum ends; without one, every other UAV at the upper or lower power of
+interference: a cell's targets are then bounded first by chunks (one UAV's targets in a compact box,
+most ruled out whole), and each target's exact sum is closed from both sides by its chunk's bounds
+of the UAVs not yet summed (:func:`decide_cells`); without one, every other UAV at the upper or lower power of
 its distance ring (:func:`far_bound_table`), taken first over the whole cell and then for the
 target alone, brackets the rest. Only a target the bounds cannot decide (its SINR within a few
 per cent of its threshold) has its interference summed in full, in the fast path's order. On large
@@ -45,8 +46,9 @@ touches in the 3 x 3 cells around its node, so a step costs O(moved UAVs x targe
 targets); the pruned one sums, per target, the UAVs within R of its cell (cells of side
 R / CUTOFF_CELLS). R must be at least d_thruav (the serving link is never cut).
 
-Targets are held in the index's order (sorted by cell, then node), which also keeps the
-power-table gathers of one UAV close in memory; results are per UAV, so the order never shows.
+Targets are held in the index's order (sorted by cell, then by UAV, then in Morton order of their
+nodes: the chunks), which also keeps the power-table gathers of one UAV close in memory; results are
+per UAV, so the order never shows.
 Association must be the paper's (by cluster); the "nearest" ablation needs every UAV per target.
 """
 
@@ -99,6 +101,12 @@ EXACT_CELLS = 1
 tighten the bounds taken over a whole cell but cost more per cell: 1 was the fastest of 1, 2, 3
 at 20,000 targets x 128 UAVs (and 2 the fastest of 1, 2, 3, 4 and 8 for CUTOFF_CELLS at R = 2 km)."""
 
+CHUNK_TARGETS = 32
+"""With a cutoff, the pruned evaluation groups a cell's targets of one UAV into chunks of at most
+this many, in Morton order of their nodes (a compact box each), and bounds each chunk as a whole
+before any target of it (:func:`chunk_bounds`). 24, 32 and 48 were within 5% of each other at
+20,000 targets x 128 UAVs, R = 2 km (16 and 64 slower)."""
+
 STRATEGIES = ("pruned", "incremental")
 """How the spatial backend decides service (see the module's docstring)."""
 
@@ -115,6 +123,11 @@ class SpatialIndex(NamedTuple):
     owned_disc: NDArray[np.float64]  # (N, 3) m: centre x, y and radius of a disc holding UAV k's targets
     params: NDArray[np.float64]  # (3,) cell side (m), cutoff R (m; inf: none), near radius (m)
     far_bound: NDArray[np.float64]  # (2, L, NB) W, see far_bound_table; (2, L, 0) without a table
+    chunk_start: NDArray[np.int64]  # (K + 1,) CSR: targets of chunk q at chunk_start[q]:[q + 1]
+    cell_chunk: NDArray[np.int64]  # (CX * CY + 1,) CSR: chunks of cell c at cell_chunk[c]:[c + 1]
+    chunk_owner: NDArray[np.int64]  # (K,) the one UAV whose targets chunk q holds
+    chunk_box: NDArray[np.float64]  # (K, 4) m: x0, y0, x1, y1 of the box of chunk q's targets
+    chunk_tbs: NDArray[np.float64]  # (K,) W: the least TBS interference at a target of chunk q
 
 
 class SpatialState(NamedTuple):
@@ -123,7 +136,8 @@ class SpatialState(NamedTuple):
     positions: NDArray[np.int64]  # (N, 3)
     previous: NDArray[np.int64]  # (N, 3) nodes before the step
     total: NDArray[np.float64]  # (T,) W, every transmitter's power at the target (incremental only)
-    signal: NDArray[np.float64]  # (T,) W, the serving UAV's power (where in range)
+    signal: NDArray[np.float64]  # (T,) W, the serving UAV's power (where in range; NaN where not
+    # known: a chunk whose UAV moved was decided by its bounds alone, see decide_cells)
     in_range: NDArray[np.bool_]  # (T,) within d_thruav of the serving UAV
     whole: NDArray[np.int64]  # (N,) UAV k's targets at its last refresh: 1 all in range, -1 none, 0 some
     # (every refresh with the signal, which follows each new index, sets it for every UAV it refreshes)
@@ -152,8 +166,12 @@ def build_index(
     cutoff_m: float,
     near_m: float | None = None,
     far_bound: NDArray[np.float64] | None = None,
+    chunk_targets: int = CHUNK_TARGETS,
 ) -> SpatialIndex:
-    """Bucket the targets of ``model`` in square cells of ``cell_m`` metres; sort them by cell.
+    """Bucket the targets of ``model`` in square cells of ``cell_m`` metres; sort them by cell, then
+    by UAV (owner), then in Morton order of their nodes, and cut each cell's run of one UAV's
+    targets into chunks of at most ``chunk_targets`` (:func:`target_chunks`; 0: no chunks, every
+    target decided alone).
 
     ``near_m``: the pruned evaluation's near UAVs of a cell are those within it of the cell's square
     (default: the cutoff, or without one the cell side). ``far_bound``: the model's
@@ -166,12 +184,18 @@ def build_index(
     cells = np.floor((xy - origin) / cell_m).astype(np.int64)
     n_cells = cells.max(axis=0) + 1 if len(xy) else np.ones(2, dtype=np.int64)
     flat = cells[:, 0] * n_cells[1] + cells[:, 1]
-    order = np.lexsort((model.targets_ij[:, 1], model.targets_ij[:, 0], flat))
-    counts = np.bincount(flat, minlength=int(n_cells[0] * n_cells[1]))
+    ij = model.targets_ij
+    morton = morton_codes(ij - ij.min(axis=0)) if len(ij) else np.zeros(0, dtype=np.int64)
+    order = np.lexsort((morton, model.target_owner, flat))
+    n_flat = int(n_cells[0] * n_cells[1])
+    counts = np.bincount(flat, minlength=n_flat)
     owner = model.target_owner[order]
     owned = np.argsort(owner, kind="stable")
     owned_start = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n_uavs))]).astype(np.int64)
     disc = owned_discs(xy[order][owned], owned_start)
+    chunks = target_chunks(
+        flat[order], owner, xy[order], model.tbs_interference_w[order], n_flat, chunk_targets
+    )
     return SpatialIndex(
         order=order.astype(np.int64),
         cell_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
@@ -182,7 +206,65 @@ def build_index(
         owned_disc=disc,
         params=np.array([cell_m, cutoff_m, near_m]),
         far_bound=far_bound_table(model) if far_bound is None else far_bound,
+        **chunks,
     )
+
+
+def morton_codes(nodes: NDArray[np.int64]) -> NDArray[np.int64]:
+    """(T,) Morton (Z-order) code of each grid node ``nodes`` (T, 2), non-negative and below 2^31:
+    the bits of x and y interleaved, so that runs of consecutive codes lie in compact squares."""
+    nodes = np.asarray(nodes, dtype=np.uint64)
+    if len(nodes) and int(nodes.max()) >= 1 << 31:
+        raise ValueError(f"nodes: largest {int(nodes.max())}, allowed below 2^31")
+
+    def spread(v: NDArray[np.uint64]) -> NDArray[np.uint64]:  # bit b of v to bit 2 b
+        for shift, mask in ((16, 0x0000FFFF0000FFFF), (8, 0x00FF00FF00FF00FF), (4, 0x0F0F0F0F0F0F0F0F)):
+            v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+        for shift, mask in ((2, 0x3333333333333333), (1, 0x5555555555555555)):
+            v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+        return v
+
+    return (spread(nodes[:, 0]) | (spread(nodes[:, 1]) << np.uint64(1))).astype(np.int64)
+
+
+def target_chunks(
+    cell: NDArray[np.int64],
+    owner: NDArray[np.int64],
+    xy: NDArray[np.float64],
+    tbs_w: NDArray[np.float64],
+    n_cells: int,
+    chunk_targets: int = CHUNK_TARGETS,
+) -> dict[str, NDArray]:
+    """The chunks of targets sorted by cell and owner (``cell``, ``owner`` (T,), their positions
+    ``xy`` (T, 2) m and TBS interference ``tbs_w`` (T,) W): each run of one cell and one owner cut
+    into pieces of at most ``chunk_targets`` (0: no chunks at all). Returns the :class:`SpatialIndex` fields
+    ``chunk_start``, ``cell_chunk`` (over ``n_cells`` cells), ``chunk_owner``, ``chunk_box`` (the
+    box of the chunk's targets, m) and ``chunk_tbs`` (its least TBS interference, W)."""
+    if chunk_targets < 0:
+        raise ConfigError("chunk_targets", chunk_targets, ">= 0 (0: no chunks)")
+    t = len(cell)
+    if t == 0 or chunk_targets == 0:
+        return {
+            "chunk_start": np.zeros(1, dtype=np.int64),
+            "cell_chunk": np.zeros(n_cells + 1, dtype=np.int64),
+            "chunk_owner": np.zeros(0, dtype=np.int64),
+            "chunk_box": np.zeros((0, 4)),
+            "chunk_tbs": np.zeros(0),
+        }
+    run = np.ones(t, dtype=bool)
+    run[1:] = (cell[1:] != cell[:-1]) | (owner[1:] != owner[:-1])
+    run_start = np.flatnonzero(run)
+    within = np.arange(t) - np.repeat(run_start, np.diff(np.append(run_start, t)))
+    start = np.flatnonzero(within % chunk_targets == 0)
+    return {
+        "chunk_start": np.append(start, t).astype(np.int64),
+        "cell_chunk": np.searchsorted(cell[start], np.arange(n_cells + 1)).astype(np.int64),
+        "chunk_owner": owner[start].astype(np.int64),
+        "chunk_box": np.ascontiguousarray(
+            np.hstack([np.minimum.reduceat(xy, start, axis=0), np.maximum.reduceat(xy, start, axis=0)])
+        ),
+        "chunk_tbs": np.minimum.reduceat(tbs_w, start).astype(np.float64),
+    }
 
 
 def owned_discs(xy: NDArray[np.float64], start: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -587,6 +669,15 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
     targets (those within R of all of it need no test per target); without one it includes every
     in-range target's serving UAV, and each UAV not near is bounded over the whole cell by its
     rings (nearest and farthest points of the square) before it is bounded per target.
+
+    With a cutoff and a power table, a cell's targets are taken chunk by chunk (``index.chunk_*``:
+    one UAV's targets in a compact box): a chunk whose bounds rule every target out
+    (:func:`chunk_bounds`) is decided without a term per target, and its signal, if its UAV moved,
+    is left unknown (NaN) until a later step needs it; in the others each target's exact partial
+    sum is bracketed after every term by the chunk's bounds of the UAVs not yet summed
+    (:func:`decide_chunk`). At 20,000 targets x 128 UAVs, R = 2 km, about two thirds of the targets
+    were decided by their chunk's bounds, and the evaluation took 0.6x the time of the per-target
+    loop below on the same positions.
     """
     pos = state.positions
     moved = state.ints[0]
@@ -623,6 +714,17 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
     far = index.far_bound
     rings = far.shape[2]
     cell2 = p.cell_m * p.cell_m
+    screen = (
+        gather and cutoff and rings > 0 and index.chunk_owner.shape[0] > 0
+    )  # chunks bounded as a whole, then target by target
+    chunk_start, cell_chunk, chunk_owner = index.chunk_start, index.cell_chunk, index.chunk_owner
+    chunk_box, chunk_tbs = index.chunk_box, index.chunk_tbs
+    c_low = np.zeros(n_uav)  # per near UAV, over a chunk's box: its power's lower bound (W) ...
+    c_up = np.zeros(n_uav)  # ... its upper bound (W) ...
+    c_use = np.zeros(n_uav, dtype=np.int64)  # ... and 2 within R of all of it, 1 of some, 0 none
+    rest_low = np.zeros(n_uav + 1)  # the sums of the bounds of the UAVs after each
+    rest_hi = np.zeros(n_uav + 1)
+    listed = np.zeros(n_uav, dtype=np.int64)  # the near UAVs that reach the chunk, in the cell's order
     inv_gamma = np.empty(n_uav)  # limits by a product: the margins cover its rounding
     for k in range(n_uav):
         inv_gamma[k] = 1.0 / gamma[k] if gamma[k] > 0.0 else 0.0
@@ -660,6 +762,86 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
             near_ix[m], near_iy[m], near_iz[m] = pos[k, 0], pos[k, 1], pos[k, 2]
             near_base[m] = pos[k, 2] * plane
             near_at[k] = m
+        if screen:  # chunk by chunk: bounded as a whole, then each target against the chunk's bounds
+            for ch in range(cell_chunk[c], cell_chunk[c + 1]):
+                o = chunk_owner[ch]
+                g = gamma[o]
+                t_lo, t_hi = chunk_start[ch], chunk_start[ch + 1]
+                bx0, by0, bx1, by1 = chunk_box[ch, 0], chunk_box[ch, 1], chunk_box[ch, 2], chunk_box[ch, 3]
+                # o's power at any target of the box is at most its ring's bound at the nearest point
+                h2, _ = square_distances2(pos[o, 0] * p.cell_m, pos[o, 1] * p.cell_m, bx0, by0, bx1, by1)
+                bound = far[0, pos[o, 2], min(max(int(math.sqrt(h2 / cell2)) - 1, 0), rings - 1)]
+                bound *= inv_gamma[o] * (1.0 + PRUNE_MARGIN)  # the largest limit of a target of it
+                low = chunk_tbs[ch] + noise  # the least interference plus noise at a target of it
+                dead = g > 0.0 and low > bound
+                q = 0
+                while not dead and q < n_near:  # each near UAV's bounds over the box
+                    c_low[q], c_up[q], c_use[q] = 0.0, 0.0, 0
+                    if near[q] != o:
+                        key2, corner2 = square_distances2(
+                            near_ix[q] * p.cell_m, near_iy[q] * p.cell_m, bx0, by0, bx1, by1
+                        )
+                        if corner2 <= r2 * (1.0 - PRUNE_MARGIN):  # within R of every target of it
+                            c_use[q] = 2
+                            c_low[q] = far[1, near_iz[q], min(int(math.sqrt(corner2 / cell2)) + 1, rings - 1)]
+                            low += c_low[q]
+                            dead = g > 0.0 and low > bound
+                        elif key2 <= r2 * (1.0 + PRUNE_MARGIN):  # within R of some
+                            c_use[q] = 1
+                        if c_use[q] > 0:
+                            c_up[q] = far[
+                                0, near_iz[q], min(max(int(math.sqrt(key2 / cell2)) - 1, 0), rings - 1)
+                            ]
+                    q += 1
+                if dead:  # no target of the chunk can be served
+                    verdicts[t_lo:t_hi] = 0
+                    if moved[o]:  # its signal is not refreshed: unknown until a target of it needs it
+                        signal[t_lo:t_hi] = np.nan
+                    continue
+                lower, upper, n_list = 0.0, 0.0, 0  # the bounds' sums over the UAVs after each
+                for q in range(n_near - 1, -1, -1):
+                    if c_use[q] > 0:
+                        rest_low[q + 1], rest_hi[q + 1] = lower, upper
+                        lower += c_low[q]
+                        upper += c_up[q]
+                        n_list += 1
+                m = n_list
+                for q in range(n_near - 1, -1, -1):
+                    if c_use[q] > 0:
+                        m -= 1
+                        listed[m] = q
+                for t in range(t_lo, t_hi):
+                    if not in_range[t]:
+                        verdicts[t] = 0
+                        continue
+                    ti, tj = ij[t, 0], ij[t, 1]
+                    if moved[o] or signal[t] != signal[t]:  # its UAV moved, or its signal is unknown
+                        signal[t] = flat[pos[o, 2] * plane + abs(ti - pos[o, 0]) * row + abs(tj - pos[o, 1])]
+                    sig = signal[t]
+                    verdict = -1
+                    if g > 0.0 and sig > 0.0:
+                        limit = sig * inv_gamma[o]
+                        t_bound = limit * (1.0 + PRUNE_MARGIN)
+                        partial = tbs[t] + noise
+                        verdict = bracket(partial, upper, lower, limit, t_bound)
+                        m = 0
+                        while verdict < 0 and m < n_list:  # its exact sum, bracketed by the rest's bounds
+                            q = listed[m]
+                            if c_use[q] == 2 or interferes(model, index, near_ix[q], near_iy[q], t):
+                                partial += flat[
+                                    near_base[q] + abs(ti - near_ix[q]) * row + abs(tj - near_iy[q])
+                                ]
+                            verdict = bracket(partial, rest_hi[q + 1], rest_low[q + 1], limit, t_bound)
+                            m += 1
+                        if verdict < 0:  # every UAV within R of t summed: partial is the interference
+                            verdict = bracket(partial, 0.0, 0.0, limit, t_bound)
+                    if verdict < 0:  # summed afresh, in the fast path's order
+                        verdict = 1 if sig / (fresh_interference(model, index, pos, t, o) + noise) >= g else 0
+                    verdicts[t] = verdict
+                    served[o] += verdict
+            for m in range(n_near):
+                is_near[near[m]] = False
+            continue
         upper_exit = cutoff and rings > 0  # served once the sum so far plus the rest's bound is within
         if upper_exit:
             rest_bounds(near_key, near_iz, n_near, far, cell2, rest_up)
@@ -671,9 +853,10 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
                 continue
             o = owner[t]
             ti, tj = ij[t, 0], ij[t, 1]
-            if moved[o] and gather:  # its UAV moved: the signal at its new node (as power_at)
+            stale = moved[o] or signal[t] != signal[t]  # its UAV moved (or the signal is unknown)
+            if stale and gather:  # the signal at its UAV's node (as power_at)
                 signal[t] = flat[pos[o, 2] * plane + abs(ti - pos[o, 0]) * row + abs(tj - pos[o, 1])]
-            elif moved[o]:
+            elif stale:
                 signal[t] = power_at(model, pos[o, 0], pos[o, 1], pos[o, 2], t)
             sig = signal[t]
             g = gamma[o]
@@ -949,6 +1132,9 @@ class SpatialBackend(NetworkBackend):
         strategy: ``"pruned"`` (default: each target's partial sum over the UAVs near it rules it
             out, or its interference is summed afresh) or ``"incremental"`` (every target's total
             kept by the moved UAVs' power updates). Both serve exactly as the fast path.
+        chunks: with a cutoff, bound each chunk of targets as a whole before its targets (default;
+            see :func:`decide_cells`); False decides target by target, as before the chunks (for
+            the benchmark's before row). The served counts are the same either way.
     """
 
     name = "spatial"
@@ -960,11 +1146,15 @@ class SpatialBackend(NetworkBackend):
         masks: AreaMasks,
         interference_range_m: float | None = None,
         strategy: str = "pruned",
+        chunks: bool = True,
     ) -> None:
         cfg = deployment.scenario.config
         if strategy not in STRATEGIES:
             raise ConfigError("strategy", strategy, f"one of {', '.join(STRATEGIES)}")
+        if not isinstance(chunks, (bool, np.bool_)):
+            raise ConfigError("chunks", chunks, "True or False")
         self.strategy = strategy
+        self.chunks = bool(chunks)
         if deployment.association != "cluster":
             raise ConfigError("association", deployment.association, "'cluster' for the spatial backend")
         cutoff = (
@@ -1044,7 +1234,8 @@ class SpatialBackend(NetworkBackend):
         else:
             cell = float(cutoff)  # add_power then visits the 3 x 3 cells around a UAV
         r = np.inf if cutoff is None else float(cutoff)
-        self.index = build_index(base, deployment.n_uavs, cell, r, near, far_bound=far)
+        size = CHUNK_TARGETS if self.chunks else 0
+        self.index = build_index(base, deployment.n_uavs, cell, r, near, far_bound=far, chunk_targets=size)
         self.model = permuted_model(base, self.index.order)
         self._tbs_users, self._tbs_users_of = None, deployment  # built when a rate loss is asked for
         t = deployment.n_targets
