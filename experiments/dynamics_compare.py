@@ -21,7 +21,6 @@ CI (``uavrl.experiments.stats.paired_difference``).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,7 @@ from uavrl.experiments.stats import paired_difference
 from uavrl.config import Config, preset
 from uavrl.dynamic_tasks import DYNAMIC_TASKS, dynamic_overrides
 from uavrl.grid import HOVER
-from uavrl.io import atomic_write_text
+from uavrl.io import atomic_write_text, strict_json
 from uavrl.simulator import Simulator
 
 EVAL_SEED_BASE = 1_000_000
@@ -212,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     def write(results: dict[str, Any]) -> str:
         text = report(results, args.agent, seeds, args.episodes, time.perf_counter() - t0)
         atomic_write_text(args.out, text + "\n")
-        atomic_write_text(args.out.with_suffix(".json"), json.dumps(results, indent=1))
+        atomic_write_text(args.out.with_suffix(".json"), strict_json(results, indent=1))
         return text
 
     results = run(

@@ -48,7 +48,7 @@ from uavrl.agents import registry
 
 from uavrl import planner, replan
 from uavrl.errors import ConfigError, UavrlError
-from uavrl.io import atomic_write_text
+from uavrl.io import atomic_write_text, strict_json
 from uavrl.tasks import TaskSpec, get_task, latest
 
 PLANNER_VERSION = 1
@@ -864,11 +864,11 @@ def run_leaderboard(
     (docs / "leaderboard").mkdir(parents=True, exist_ok=True)
     atomic_write_text(docs / "leaderboard.md", md)
     atomic_write_text(
-        docs / "leaderboard" / "marl_eval.json", json.dumps(marl_eval_export(all_results), indent=1)
+        docs / "leaderboard" / "marl_eval.json", strict_json(marl_eval_export(all_results), indent=1)
     )
     atomic_write_text(
         docs / "leaderboard" / "scores.json",
-        json.dumps(
+        strict_json(
             {
                 "summaries": summaries,
                 "tuned_vs_untuned": tuned,

@@ -41,7 +41,7 @@ from uavrl.experiments.summary import RunResult, find_runs  # noqa: E402
 
 from uavrl.config import preset  # noqa: E402
 from uavrl.deployment import plan_deployment  # noqa: E402
-from uavrl.io import atomic_write_text  # noqa: E402
+from uavrl.io import atomic_write_text, strict_json  # noqa: E402
 from uavrl.render import save_map  # noqa: E402
 from uavrl.scenario import make_scenario  # noqa: E402
 from uavrl.simulator import Simulator  # noqa: E402
@@ -638,12 +638,10 @@ def render_planner_checks(checks: dict[str, Any]) -> str:
 
 def write_planner_checks(docs: Path = Path("docs"), restarts: int = 0) -> Path:
     """Run :func:`planner_checks`; write ``<docs>/results/planner_checks.{json,md}``."""
-    import json
-
     checks = planner_checks(restarts)
     folder = Path(docs) / "results"
     folder.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(folder / "planner_checks.json", json.dumps(checks, indent=1))
+    atomic_write_text(folder / "planner_checks.json", strict_json(checks, indent=1))
     md = render_planner_checks(checks)
     atomic_write_text(folder / "planner_checks.md", md)
     print(md)

@@ -111,7 +111,15 @@ def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path, mon
     pair = result["summaries"][tid]["random_walk"]["iqm"] - s["mec_hover"]["iqm"]  # one run each
     assert "## Tuned against untuned" in md
     assert f"| `{tid}` | random_walk | mec_hover | {pair:.2f} | {int(pair > 0)} of 1 |" in md
-    stored = json.loads((docs / "leaderboard" / "scores.json").read_text())["tuned_vs_untuned"]
+
+    def refuse(name: str) -> None:  # what a strict JSON parser does with NaN and Infinity
+        raise ValueError(f"not JSON: {name}")
+
+    for name in ("scores.json", "marl_eval.json"):  # strict JSON: undefined numbers are null
+        json.loads((docs / "leaderboard" / name).read_text(), parse_constant=refuse)
+    scores = json.loads((docs / "leaderboard" / "scores.json").read_text())
+    assert scores["summaries"][tid]["mec_hover"]["poi"] is None  # P(mec_hover > itself): undefined
+    stored = scores["tuned_vs_untuned"]
     assert stored[tid]["random_walk"]["mean"] == pytest.approx(pair)
     data = json.loads((docs / "leaderboard" / "marl_eval.json").read_text())
     run = data["uavrl"][tid]["mec_hover"]["run_0"]
@@ -250,3 +258,26 @@ def test_agents_tuned_for_one_task_are_not_in_the_default_agents():
     agents = _default_agents()
     assert "ppo_tuned" in agents and "mec_hover" in agents
     assert "ppo_tuned_generalize" not in agents and "ppo_tuned_disaster" not in agents
+
+
+def test_strict_json_writes_undefined_numbers_as_null_at_any_depth():
+    import numpy as np
+
+    from uavrl.io import finite_or_none, strict_json
+
+    value = {
+        "a": float("nan"),
+        "b": [1.0, float("inf"), (2, -float("inf"))],
+        "c": np.float64("nan"),
+        "d": "NaN",
+    }
+    value["e"] = np.array([0.5, np.nan])
+    assert json.loads(strict_json(value)) == {
+        "a": None,
+        "b": [1.0, None, [2, None]],
+        "c": None,
+        "d": "NaN",
+        "e": [0.5, None],
+    }
+    assert finite_or_none(3) == 3 and finite_or_none(True) is True
+    assert "NaN" not in strict_json({"x": float("nan")}) and "Infinity" not in strict_json([float("inf")])

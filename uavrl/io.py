@@ -14,6 +14,8 @@ wanted (or the reverse), a path below a file, and a directory no one may write.
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import stat
 import tempfile
@@ -187,3 +189,24 @@ def atomic_write_with(path: str | Path, writer: Callable[[IO[bytes]], None]) -> 
     """Call ``writer`` on a binary file handle open on a temporary file, then rename it."""
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         writer(fh)
+
+
+def finite_or_none(value: object) -> object:
+    """``value`` with every float that is NaN or infinite replaced by None, through dicts, lists
+    and tuples (tuples become lists): what strict JSON can hold."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_or_none(v) for v in value]
+    if hasattr(value, "dtype") and hasattr(value, "tolist"):  # numpy scalars and arrays
+        return finite_or_none(value.tolist())
+    return value
+
+
+def strict_json(value: object, **kwargs: object) -> str:
+    """``json.dumps`` of :func:`finite_or_none` of ``value`` with ``allow_nan=False``: a missing or
+    undefined number is written as null, never as the ``NaN`` or ``Infinity`` that strict JSON
+    parsers (JavaScript's, jq's) refuse."""
+    return json.dumps(finite_or_none(value), allow_nan=False, **kwargs)  # type: ignore[arg-type]
