@@ -518,3 +518,38 @@ def test_whole_chunks_ruled_out_by_their_bounds_serve_as_a_brute_force_step_afte
     assert 0 < sim.served.sum() < sim.deployment.n_targets
     with pytest.raises(ConfigError, match="chunks"):
         SpatialBackend(sim.deployment, sim.grid, sim.masks, chunks="yes")
+
+
+def test_a_hovering_uav_whose_chunks_were_ruled_out_serves_once_the_others_fly_away():
+    """The signals a ruled-out chunk left unknown (NaN) are read back: after a step where every
+    UAV moved, one UAV that owns such targets hovers while every other UAV flies away from it, so
+    its interference falls and targets of those chunks become served. Every step serves as the
+    brute force of the cutoff; some of those targets are served by the end (the read-back path ran)."""
+    from uavrl.grid import BACK, FRONT, HOVER, LEFT, RIGHT
+
+    sim = cutoff_simulator(8000, 64, 2000.0)
+    backend = sim.backend
+    rng = np.random.default_rng(1)
+    sim.reset(seed=1)
+    read_back = 0
+    for _ in range(5):
+        sim.step(rng.integers(0, 7, sim.n_uavs))
+        unknown = np.isnan(backend.state.signal)
+        if not unknown.any():
+            continue
+        owner = int(rng.choice(np.unique(backend.model.target_owner[unknown])))
+        unknown &= backend.model.target_owner == owner
+        for _ in range(40):
+            actions = np.full(sim.n_uavs, HOVER)
+            away = sim.positions[:, :2] - sim.positions[owner, :2]  # from the owner to each UAV
+            along_x = np.abs(away[:, 0]) >= np.abs(away[:, 1])
+            actions[along_x] = np.where(away[along_x, 0] >= 0, RIGHT, LEFT)
+            actions[~along_x] = np.where(away[~along_x, 1] >= 0, FRONT, BACK)
+            actions[owner] = HOVER
+            sim.step(actions)
+            assert not backend.moved[owner]
+            np.testing.assert_array_equal(sim.served, brute_force_cutoff_served(sim, 2000.0))
+            read_back += int((unknown & (backend._scratch.verdicts == 1)).sum())
+        if read_back:
+            break
+    assert read_back > 0  # targets whose signal a chunk had left unknown were served, read back

@@ -104,7 +104,7 @@ at 20,000 targets x 128 UAVs (and 2 the fastest of 1, 2, 3, 4 and 8 for CUTOFF_C
 CHUNK_TARGETS = 32
 """With a cutoff, the pruned evaluation groups a cell's targets of one UAV into chunks of at most
 this many, in Morton order of their nodes (a compact box each), and bounds each chunk as a whole
-before any target of it (:func:`chunk_bounds`). 24, 32 and 48 were within 5% of each other at
+before any target of it (:func:`decide_cells`). 24, 32 and 48 were within 5% of each other at
 20,000 targets x 128 UAVs, R = 2 km (16 and 64 slower)."""
 
 STRATEGIES = ("pruned", "incremental")
@@ -671,13 +671,20 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
     rings (nearest and farthest points of the square) before it is bounded per target.
 
     With a cutoff and a power table, a cell's targets are taken chunk by chunk (``index.chunk_*``:
-    one UAV's targets in a compact box): a chunk whose bounds rule every target out
-    (:func:`chunk_bounds`) is decided without a term per target, and its signal, if its UAV moved,
-    is left unknown (NaN) until a later step needs it; in the others each target's exact partial
-    sum is bracketed after every term by the chunk's bounds of the UAVs not yet summed
-    (:func:`decide_chunk`). At 20,000 targets x 128 UAVs, R = 2 km, about two thirds of the targets
-    were decided by their chunk's bounds, and the evaluation took 0.6x the time of the per-target
-    loop below on the same positions.
+    one UAV o's targets in a compact box, :func:`target_chunks`). Over the box, o's power is at most
+    its ring's upper bound at the box's nearest point, and each near UAV's at least its ring's lower
+    bound at the farthest corner (if within R of the whole box) and at most its upper bound at the
+    nearest point (if within R of some of it). When the least interference (the chunk's least TBS
+    term, noise and the lower bounds) passes the largest limit (o's bound over gamma_o) by
+    PRUNE_MARGIN, no target of the chunk is served: it is decided without a term per target, and
+    its signal, if o moved, is left unknown (NaN) until a later step needs it. Else each target's
+    exact partial sum, in the cell's order over the UAVs that reach the box, is bracketed after
+    every term by the chunk's bounds of the UAVs not yet summed (:func:`bracket`), and the whole
+    sum decides where the brackets do not close. At 20,000 targets x 128 UAVs, R = 2 km, about two
+    thirds of the targets were decided by their chunk's bounds, and a step ran 1.5-1.6x as fast as
+    the per-target loop below (``SpatialBackend(chunks=False)``; ``uavrl bench --batched`` times
+    both). The chunk's code is written out here, not called: a call per chunk, with its reference
+    counts of the shared arrays, made the step on two threads slower than on one.
     """
     pos = state.positions
     moved = state.ints[0]
@@ -1265,7 +1272,8 @@ class SpatialBackend(NetworkBackend):
     @property
     def state(self) -> SpatialState:
         """The mutable state (for benchmarks and compiled loops). Under the pruned strategy ``total``
-        is not kept, and ``signal`` only where ``in_range``."""
+        is not kept, and ``signal`` only where ``in_range`` (and NaN there where a chunk was ruled
+        out whole after its UAV moved: unknown until a step needs it)."""
         return self._state
 
     def reset(self, positions: NDArray[np.int64], battery: float, step_cost: float = 1.0) -> float:
