@@ -12,6 +12,13 @@ reference planner (1), IQM over layouts with a 95% stratified-bootstrap CI, the 
 (``mec_hover``) beside it. The page (``leaderboard-benchmarl.md``) states the budget and each
 run's wall-clock.
 
+The page gathers every invocation's rows: each (task, algorithm) row is kept in
+``<docs>/leaderboard/benchmarl.json`` (strict JSON, written as each row finishes, so a killed
+run loses only the row it was training), a new invocation replaces the rows it runs and keeps the
+others, and the page names the command behind each row. ``--resume`` reads a stored row back instead
+of training it again where its budget, layouts and observation are the ones asked for; ``--fresh``
+starts the page from no stored rows.
+
 Only static ``per-layout`` tasks: the BenchMARL task builds its environments from a preset, its
 overrides and a layout seed, which is what such a task is.
 """
@@ -19,6 +26,8 @@ overrides and a layout seed, which is what such a task is.
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import sys
 import tempfile
@@ -28,11 +37,125 @@ from typing import Any
 
 import numpy as np
 
-from uavrl.errors import ConfigError, UavrlError
-from uavrl.io import atomic_write_text, check_output_dir, check_output_file
+from uavrl.errors import ConfigError, FileError, UavrlError
+from uavrl.io import atomic_write_text, check_output_dir, check_output_file, strict_json
 
 ALGORITHMS = {"mappo": "MappoConfig", "ippo": "IppoConfig", "qmix": "QmixConfig", "vdn": "VdnConfig"}
 """The BenchMARL algorithms this page runs, by the name it gives them."""
+
+ROWS_FILE = "leaderboard/benchmarl.json"
+"""Where, under the docs folder, the page's rows are kept between invocations."""
+
+ROW_FIELDS = {
+    "task": str,
+    "algorithm": str,
+    "episodes": int,
+    "layouts": int,
+    "observation": str,
+    "scores": list,
+    "iqm": float,
+    "low": float,
+    "high": float,
+    "metric": float,
+    "wall_s": list,
+    "command": str,
+}
+"""A stored row's fields and their types (an undefined number is stored as null)."""
+
+
+def _number(value: Any) -> float:
+    """A stored number: null (an undefined CI) reads back as NaN."""
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(value)
+    return float(value)
+
+
+def load_rows(docs: str | os.PathLike) -> list[dict[str, Any]]:
+    """The rows stored under ``docs`` (none when there is no file). A file that is not the list of
+    rows this page writes raises FileError naming it, before anything is trained or written."""
+    from pathlib import Path
+
+    path = Path(docs) / ROWS_FILE
+    if not path.exists():
+        return []
+    allowed = "the rows file uavrl.experiments.marl_board writes (or delete it, or pass --fresh)"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise FileError("BenchMARL rows file", path, f"unreadable ({type(exc).__name__})", allowed) from None
+    rows = data.get("rows") if isinstance(data, dict) else None
+    if not isinstance(rows, list):
+        raise FileError("BenchMARL rows file", path, "no list of rows", allowed)
+    out = []
+    for n, row in enumerate(rows):
+        try:
+            if not isinstance(row, dict) or set(row) != set(ROW_FIELDS):
+                raise TypeError(row)
+            clean = dict(row)
+            for key, kind in ROW_FIELDS.items():
+                if kind is float:
+                    clean[key] = _number(row[key])
+                elif kind is list:
+                    clean[key] = [_number(v) for v in row[key]]
+                elif isinstance(row[key], bool) or not isinstance(row[key], kind):  # (a bool is an int)
+                    raise TypeError(row[key])
+        except (TypeError, KeyError):
+            raise FileError(
+                "BenchMARL rows file", path, f"row {n} is not a row of this page", allowed
+            ) from None
+        out.append(clean)
+    return out
+
+
+def save_rows(docs: str | os.PathLike, rows: list[dict[str, Any]]) -> None:
+    """Write ``rows`` to the rows file atomically (strict JSON: NaN as null)."""
+    from pathlib import Path
+
+    path = Path(docs) / ROWS_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, strict_json({"rows": rows}, indent=1))
+
+
+def row_key(row: dict[str, Any]) -> tuple[str, str, int, int, str]:
+    """What makes a stored row the one asked for: task, algorithm, budget, layouts, observation."""
+    return row["task"], row["algorithm"], row["episodes"], row["layouts"], row["observation"]
+
+
+def to_train(
+    task_names: Sequence[str],
+    algorithms: Sequence[str],
+    layouts: int,
+    episodes: int | None,
+    observation: str,
+    stored: Sequence[dict[str, Any]],
+) -> list[tuple[str, str]]:
+    """The (task, algorithm) rows of an invocation that ``stored`` does not hold already."""
+    from uavrl.tasks import get_task
+
+    keys = {row_key(r) for r in stored}
+    out = []
+    for name in task_names:
+        task = get_task(name)
+        budget = task.train_episodes if episodes is None else episodes
+        out += [(task.id, a) for a in algorithms if (task.id, a, budget, layouts, observation) not in keys]
+    return out
+
+
+def merged(stored: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``stored`` with each (task, algorithm) row of ``new`` put in place of its stored row (or
+    added after the task's rows, or after every row for a new task)."""
+    out = list(stored)
+    for row in new:
+        key = (row["task"], row["algorithm"])
+        at = next((i for i, r in enumerate(out) if (r["task"], r["algorithm"]) == key), None)
+        if at is not None:
+            out[at] = row
+            continue
+        last = max((i for i, r in enumerate(out) if r["task"] == row["task"]), default=len(out) - 1)
+        out.insert(last + 1, row)
+    return out
 
 
 def task_config(task: Any, layout: int, seed: int, observation: str) -> dict[str, Any]:
@@ -152,11 +275,16 @@ def run_board(
     episodes: int | None,
     observation: str,
     cache: dict[str, Any] | None = None,
+    stored: Sequence[dict[str, Any]] = (),
+    command: str = "",
+    on_row: Any = None,
 ) -> list[dict[str, Any]]:
     """Every (task, algorithm) row: per-layout scores and their IQM [CI]; the circle centres' row.
 
     ``cache``: the leaderboard's plan cache (``docs/leaderboard/references.json``), read, never
-    written; a layout it does not hold is planned here."""
+    written; a layout it does not hold is planned here. ``stored``: rows read back instead of
+    trained where their task, algorithm, budget, layouts and observation match (``--resume``).
+    ``command``: recorded in each new row. ``on_row``: called with each row as it finishes."""
     from uavrl.experiments import stats
     from uavrl.experiments.leaderboard import hover_coverage, normalised, planner_score, reference
 
@@ -170,6 +298,12 @@ def run_board(
             ref = reference(task, layout, dict(cache or {}))
             refs[layout] = (hover_coverage(task, layout, seed), planner_score(task, layout, ref))
         for algorithm in [*algorithms, "mec_hover"]:
+            runs = 1 if algorithm == "mec_hover" else budget
+            done = [r for r in stored if row_key(r) == (task.id, algorithm, runs, layouts, observation)]
+            if done:
+                print(f"{task.id} {algorithm}: read back ({done[0]['command']})", flush=True)
+                rows.append(done[0])
+                continue
             scores, metric, walls = [], [], []
             for layout, (hover, best) in refs.items():
                 if algorithm == "mec_hover":
@@ -186,44 +320,58 @@ def run_board(
                 {
                     "task": task.id,
                     "algorithm": algorithm,
-                    "episodes": 1 if algorithm == "mec_hover" else budget,
-                    "scores": scores,
-                    "iqm": point,
-                    "low": low,
-                    "high": high,
+                    "episodes": runs,
+                    "layouts": layouts,
+                    "observation": observation,
+                    "scores": [float(v) for v in scores],
+                    "iqm": float(point),
+                    "low": float(low),
+                    "high": float(high),
                     "metric": float(np.mean(metric)),
-                    "wall_s": walls,
+                    "wall_s": [float(w) for w in walls],
+                    "command": command,
                 }
             )
+            if on_row is not None:
+                on_row(rows[-1])
     return rows
 
 
-def page(rows: list[dict[str, Any]], command: str, observation: str) -> str:
-    """The markdown page of :func:`run_board`'s rows."""
+def page(rows: list[dict[str, Any]]) -> str:
+    """The markdown page of :func:`run_board`'s rows (with the commands behind them)."""
+    commands = list(dict.fromkeys(r["command"] for r in rows))
+    observations = ", ".join(f"`{o}`" for o in dict.fromkeys(r["observation"] for r in rows))
+    if len(commands) == 1:
+        made = f"Generated by `{commands[0]}`"
+    else:
+        made = "Generated by the commands listed under the table (each row names its own)"
     lines = [
         "# BenchMARL's algorithms on the tasks",
         "",
-        f"Generated by `{command}` (`uavrl.experiments.marl_board`). Each BenchMARL algorithm (its "
+        f"{made} (`uavrl.experiments.marl_board`). Each BenchMARL algorithm (its "
         "default yaml config, BenchMARL's MLP model) is trained from scratch on each evaluation layout "
         "with the budget below in joint steps, one episode per collection, on CPU; the trained policy "
         "then plays the task's greedy evaluation episodes (deterministic actions) on the task's own "
         "simulator with the leaderboard's evaluation seeds. **Score** as in `docs/leaderboard.md`: 0 = "
         "hovering at the deployment, 1 = the reference planner; IQM over layouts (one seed each) with a "
-        f"95% stratified-bootstrap CI. Observation: `{observation}`. Wall-clock: each run's own "
+        f"95% stratified-bootstrap CI. Observation: {observations}. Wall-clock: each run's own "
         f"training time, on a machine with {os.cpu_count()} CPUs (other jobs may have shared it).",
         "",
         "| task | algorithm | training episodes | score IQM [95% CI] | score by layout | metric (mean) | "
-        "training wall-clock by layout (s) |",
-        "|---|---|---|---|---|---|---|",
+        "training wall-clock by layout (s) |" + (" command |" if len(commands) > 1 else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if len(commands) > 1 else ""),
     ]
     for r in rows:
         ci = f" [{r['low']:.2f}, {r['high']:.2f}]" if np.isfinite(r["low"]) else ""
         by = ", ".join(f"{s:.2f}" for s in r["scores"])
         walls = ", ".join(f"{w:.0f}" for w in r["wall_s"])
+        which = f" {commands.index(r['command']) + 1} |" if len(commands) > 1 else ""
         lines.append(
             f"| `{r['task']}` | {r['algorithm']} | {r['episodes']} | {r['iqm']:.2f}{ci} | {by} | "
-            f"{r['metric']:.3f} | {walls} |"
+            f"{r['metric']:.3f} | {walls} |{which}"
         )
+    if len(commands) > 1:
+        lines += ["", "Commands:", ""] + [f"{n}. `{c}`" for n, c in enumerate(commands, 1)]
     return "\n".join(lines) + "\n"
 
 
@@ -252,6 +400,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, help="training episodes per run (default: the task's budget)")
     p.add_argument("--observation", default="position", help="position or rich (default position)")
     p.add_argument("--docs", default="docs", help="where leaderboard-benchmarl.md goes (default docs)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="read back stored rows of the same task, algorithm, budget, layouts and observation",
+    )
+    p.add_argument("--fresh", action="store_true", help="start the page from no stored rows")
     args = p.parse_args(argv)
     given = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -267,24 +421,47 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError("--observation", args.observation, "position or rich")
         docs = check_output_dir("--docs", args.docs)
         check_output_file("--docs", docs / "leaderboard-benchmarl.md")
+        check_output_file("--docs", docs / ROWS_FILE)
+        if args.resume and args.fresh:
+            raise ConfigError("--fresh", "with --resume", "one of --resume and --fresh")
+        stored = [] if args.fresh else load_rows(docs)
         for name in tasks:
             held_out = len(check_task(name).eval_layouts)
             if args.layouts > held_out:
                 raise ConfigError(
                     "--layouts", args.layouts, f"1..{held_out} (the evaluation layouts of {name})"
                 )
-        try:
-            import benchmarl  # noqa: F401
-        except ImportError:
-            raise ConfigError("benchmarl", "not installed", "the marl extra (pip install .[marl])") from None
+        resumed = stored if args.resume else []
+        if to_train(tasks, algorithms, args.layouts, args.episodes, args.observation, resumed):
+            try:
+                import benchmarl  # noqa: F401
+            except ImportError:
+                raise ConfigError(
+                    "benchmarl", "not installed", "the marl extra (pip install .[marl])"
+                ) from None
         from uavrl.experiments.leaderboard import load_references
 
+        command = ("python -m uavrl.experiments.marl_board " + " ".join(given)).strip()
+        kept: list[dict[str, Any]] = list(stored)
+
+        def keep(row: dict[str, Any]) -> None:  # each finished row stored at once
+            kept[:] = merged(kept, [row])
+            save_rows(docs, kept)
+
         rows = run_board(
-            tasks, algorithms, args.layouts, args.episodes, args.observation, load_references(docs)
+            tasks,
+            algorithms,
+            args.layouts,
+            args.episodes,
+            args.observation,
+            load_references(docs),
+            resumed,
+            command,
+            keep,
         )
-        command = "python -m uavrl.experiments.marl_board " + " ".join(given)
-        docs.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(docs / "leaderboard-benchmarl.md", page(rows, command.strip(), args.observation))
+        kept[:] = merged(kept, rows)
+        save_rows(docs, kept)
+        atomic_write_text(docs / "leaderboard-benchmarl.md", page(kept))
     except UavrlError as exc:
         print(f"marl_board: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return exc.exit_status

@@ -45,3 +45,106 @@ def test_a_tiny_page_scores_mappo_against_the_references(tmp_path):
     assert [r.split("|")[2].strip() for r in rows] == ["mappo", "mec_hover"]
     score = float(rows[0].split("|")[4].split()[0])
     assert -5.0 < score < 2.0  # normalised: hovering 0, the planner 1
+
+
+def stored_row(task: str, algorithm: str, episodes: int, command: str, layouts: int = 1) -> dict:
+    """A row as the page stores it (scores made up: only the bookkeeping is under test)."""
+    return {
+        "task": task,
+        "algorithm": algorithm,
+        "episodes": episodes,
+        "layouts": layouts,
+        "observation": "position",
+        "scores": [0.25] * layouts,
+        "iqm": 0.25,
+        "low": None,
+        "high": None,
+        "metric": 0.5,
+        "wall_s": [1.0] * layouts,
+        "command": command,
+    }
+
+
+def test_rows_are_merged_by_task_and_algorithm_in_place():
+    from uavrl.experiments.marl_board import merged
+
+    old = [
+        stored_row("a", "mappo", 10, "one"),
+        stored_row("a", "mec_hover", 1, "one"),
+        stored_row("b", "vdn", 10, "one"),
+    ]
+    new = [
+        stored_row("a", "mappo", 20, "two"),
+        stored_row("a", "qmix", 10, "two"),
+        stored_row("c", "vdn", 10, "two"),
+    ]
+    out = merged(old, new)
+    assert [(r["task"], r["algorithm"], r["command"]) for r in out] == [
+        ("a", "mappo", "two"),  # replaced where it was
+        ("a", "mec_hover", "one"),
+        ("a", "qmix", "two"),  # after its task's rows
+        ("b", "vdn", "one"),  # another task's row kept
+        ("c", "vdn", "two"),  # a new task last
+    ]
+
+
+def test_resume_reads_every_stored_row_back_and_the_page_keeps_other_tasks(capsys, tmp_path):
+    """With every row asked for stored, --resume trains nothing (no marl extra needed); the page
+    holds the rows of both invocations and names both commands; the rows file keeps its values."""
+    import json
+
+    from uavrl.experiments.marl_board import ROWS_FILE, save_rows
+
+    from uavrl.tasks import get_task
+
+    budget = get_task("paper-v1").train_episodes
+    rows = [
+        stored_row("paper-v1", "mappo", budget, "python -m uavrl.experiments.marl_board --tasks paper-v1"),
+        stored_row("paper-v1", "mec_hover", 1, "python -m uavrl.experiments.marl_board --tasks paper-v1"),
+        stored_row(
+            "urban-voice-v1", "vdn", 10, "python -m uavrl.experiments.marl_board --tasks urban-voice-v1"
+        ),
+    ]
+    save_rows(tmp_path, rows)
+    before = (tmp_path / ROWS_FILE).read_text()
+    argv = [
+        "--tasks",
+        "paper-v1",
+        "--algorithms",
+        "mappo",
+        "--layouts",
+        "1",
+        "--resume",
+        "--docs",
+        str(tmp_path),
+    ]
+    assert main(argv) == 0
+    page = (tmp_path / "leaderboard-benchmarl.md").read_text()
+    assert "| `paper-v1` | mappo |" in page and "| `urban-voice-v1` | vdn |" in page
+    assert "--tasks urban-voice-v1" in page and "--tasks paper-v1" in page  # both commands named
+    assert "read back" in capsys.readouterr().out
+    assert json.loads((tmp_path / ROWS_FILE).read_text()) == json.loads(before)  # nothing retrained
+
+
+@pytest.mark.parametrize(
+    "text",
+    ['{"rows": [{"task": "paper-v1"}]}', "[1, 2]", "{not json", '{"rows": [' + "1" * 5 + "]}"],
+)
+def test_a_rows_file_that_is_not_the_pages_stops_before_anything_is_written(text, capsys, tmp_path):
+    from uavrl.experiments.marl_board import ROWS_FILE
+
+    path = tmp_path / ROWS_FILE
+    path.parent.mkdir(parents=True)
+    path.write_text(text)
+    (tmp_path / "leaderboard-benchmarl.md").write_text("the page as it was\n")
+    assert main(["--algorithms", "mappo", "--layouts", "1", "--docs", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "BenchMARL rows file" in err and "--fresh" in err
+    assert path.read_text() == text  # nothing overwritten
+    assert (tmp_path / "leaderboard-benchmarl.md").read_text() == "the page as it was\n"
+
+
+def test_resume_and_fresh_together_are_refused(capsys, tmp_path):
+    assert main(["--resume", "--fresh", "--docs", str(tmp_path / "docs")]) == 2
+    assert "--fresh" in capsys.readouterr().err
+    assert not (tmp_path / "docs").exists()
