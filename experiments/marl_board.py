@@ -101,6 +101,13 @@ def load_rows(docs: str | os.PathLike) -> list[dict[str, Any]]:
                     clean[key] = [_number(v) for v in row[key]]
                 elif isinstance(row[key], bool) or not isinstance(row[key], kind):  # (a bool is an int)
                     raise TypeError(row[key])
+            if clean["algorithm"] not in (*ALGORITHMS, "mec_hover") or clean["episodes"] < 1:
+                raise TypeError(row)
+            if (
+                not clean["layouts"] >= 1
+                or not len(clean["scores"]) == len(clean["wall_s"]) == clean["layouts"]
+            ):
+                raise TypeError(row)  # one score and one wall-clock per layout
         except (TypeError, KeyError):
             raise FileError(
                 "BenchMARL rows file", path, f"row {n} is not a row of this page", allowed
@@ -116,6 +123,11 @@ def save_rows(docs: str | os.PathLike, rows: list[dict[str, Any]]) -> None:
     path = Path(docs) / ROWS_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, strict_json({"rows": rows}, indent=1))
+
+
+def budget_of(task: Any, episodes: int | None) -> int:
+    """A run's training episodes: ``--episodes`` if given, else the task's budget."""
+    return int(task.train_episodes if episodes is None else episodes)
 
 
 def row_key(row: dict[str, Any]) -> tuple[str, str, int, int, str]:
@@ -138,7 +150,7 @@ def to_train(
     out = []
     for name in task_names:
         task = get_task(name)
-        budget = task.train_episodes if episodes is None else episodes
+        budget = budget_of(task, episodes)
         out += [(task.id, a) for a in algorithms if (task.id, a, budget, layouts, observation) not in keys]
     return out
 
@@ -291,7 +303,7 @@ def run_board(
     rows = []
     for name in task_names:
         task = check_task(name)
-        budget = task.train_episodes if episodes is None else episodes
+        budget = budget_of(task, episodes)
         seed = int(task.seeds[0])  # the leaderboard's first agent seed of each layout
         refs = {}
         for layout in task.eval_layouts[:layouts]:

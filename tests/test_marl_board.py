@@ -148,3 +148,91 @@ def test_resume_and_fresh_together_are_refused(capsys, tmp_path):
     assert main(["--resume", "--fresh", "--docs", str(tmp_path / "docs")]) == 2
     assert "--fresh" in capsys.readouterr().err
     assert not (tmp_path / "docs").exists()
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"algorithm": "maddpg"},  # not an algorithm of this page
+        {"episodes": 0},
+        {"episodes": True},  # a bool is not a budget
+        {"layouts": 2},  # one score per layout: 1 stored
+        {"scores": [0.25, 0.5]},
+        {"wall_s": []},
+        {"iqm": "0.25"},
+        {"scores": ["0.25"]},
+        {"command": None},
+        {"extra": 1},
+    ],
+)
+def test_every_field_of_a_stored_row_is_checked(change, capsys, tmp_path):
+    import json
+
+    from uavrl.experiments.marl_board import ROWS_FILE
+
+    row = {**stored_row("paper-v1", "mappo", 10, "c"), **change}
+    path = tmp_path / ROWS_FILE
+    path.parent.mkdir(parents=True)
+    text = json.dumps({"rows": [row]})
+    path.write_text(text)
+    assert main(["--algorithms", "mappo", "--layouts", "1", "--resume", "--docs", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "row 0" in err
+    assert path.read_text() == text and not (tmp_path / "leaderboard-benchmarl.md").exists()
+
+
+@pytest.mark.parametrize("where", ["rows file is a folder", "leaderboard is a file"])
+def test_a_rows_path_that_cannot_be_written_stops_before_anything_runs(where, capsys, tmp_path):
+    from uavrl.experiments.marl_board import ROWS_FILE
+
+    if where == "rows file is a folder":
+        (tmp_path / ROWS_FILE).mkdir(parents=True)
+    else:
+        (tmp_path / "leaderboard").write_text("a file where the folder goes\n")
+    assert main(["--algorithms", "mappo", "--layouts", "1", "--docs", str(tmp_path)]) == 2
+    assert "--docs" in capsys.readouterr().err
+    assert not (tmp_path / "leaderboard-benchmarl.md").exists()
+
+
+def test_a_kill_mid_run_keeps_every_row_that_finished(monkeypatch, tmp_path):
+    """Training stands in for BenchMARL (no extra needed); the run is killed while training the
+    second task: the first task's rows are on file, and --resume then trains only what is left."""
+    import sys
+    import types
+
+    from uavrl.experiments import marl_board
+    from uavrl.experiments.marl_board import load_rows
+
+    trained = []
+
+    def fake_train(task, layout, seed, algorithm, episodes, observation):
+        if task.id == "urban-voice-v1" and not trained_after_kill:
+            raise KeyboardInterrupt  # the kill
+        trained.append((task.id, layout))
+        return None, 0.5
+
+    trained_after_kill = []
+    monkeypatch.setitem(sys.modules, "benchmarl", types.ModuleType("benchmarl"))
+    monkeypatch.setattr(marl_board, "train", fake_train)
+    monkeypatch.setattr(marl_board, "greedy_metric", lambda *a: [0.4])
+    argv = [
+        "--tasks",
+        "paper-v1,urban-voice-v1",
+        "--algorithms",
+        "vdn",
+        "--layouts",
+        "1",
+        "--docs",
+        str(tmp_path),
+    ]
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    rows = load_rows(tmp_path)
+    assert [(r["task"], r["algorithm"]) for r in rows] == [("paper-v1", "vdn"), ("paper-v1", "mec_hover")]
+    assert not (tmp_path / "leaderboard-benchmarl.md").exists()  # the page comes at the end
+    trained.clear()
+    trained_after_kill.append(True)
+    assert main([*argv, "--resume"]) == 0
+    assert [t for t, _ in trained] == ["urban-voice-v1"]  # paper-v1 read back, not trained again
+    page = (tmp_path / "leaderboard-benchmarl.md").read_text()
+    assert "| `paper-v1` | vdn |" in page and "| `urban-voice-v1` | vdn |" in page
