@@ -104,8 +104,9 @@ at 20,000 targets x 128 UAVs (and 2 the fastest of 1, 2, 3, 4 and 8 for CUTOFF_C
 CHUNK_TARGETS = 32
 """With a cutoff, the pruned evaluation groups a cell's targets of one UAV into chunks of at most
 this many, in Morton order of their nodes (a compact box each), and bounds each chunk as a whole
-before any target of it (:func:`decide_cells`). 24, 32 and 48 were within 5% of each other at
-20,000 targets x 128 UAVs, R = 2 km (16 and 64 slower)."""
+before any target of it (:func:`decide_cells`). At 20,000 targets x 128 UAVs, R = 2 km, one thread,
+each size timed against 32 in one process, step by step alternated: 16 ran 0.89x as fast, 24 0.98x,
+48 and 64 1.04x each, so the size matters little between 24 and 64."""
 
 STRATEGIES = ("pruned", "incremental")
 """How the spatial backend decides service (see the module's docstring)."""
@@ -681,10 +682,11 @@ def decide_cells(model, index, state, gamma, uav_start, uav_order, c_lo, c_hi, v
     exact partial sum, in the cell's order over the UAVs that reach the box, is bracketed after
     every term by the chunk's bounds of the UAVs not yet summed (:func:`bracket`), and the whole
     sum decides where the brackets do not close. At 20,000 targets x 128 UAVs, R = 2 km, about two
-    thirds of the targets were decided by their chunk's bounds, and a step ran 1.5-1.6x as fast as
-    the per-target loop below (``SpatialBackend(chunks=False)``; ``uavrl bench --batched`` times
-    both). The chunk's code is written out here, not called: a call per chunk, with its reference
-    counts of the shared arrays, made the step on two threads slower than on one.
+    thirds of the targets were decided by their chunk's bounds, and a step ran 1.5-1.7x as fast as
+    the per-target loop below, ``SpatialBackend(chunks=False)``, in three runs of ``uavrl bench
+    --batched``'s large deployment (which times both). The chunk's code is written out here, not
+    called: a call per chunk, with its reference counts of the shared arrays, made the step on two
+    threads slower than on one.
     """
     pos = state.positions
     moved = state.ints[0]
