@@ -27,6 +27,8 @@ _BUILTIN = {
     "dqn_tuned": "uavrl.agents.tuned:DQNTunedAgent",
     "ppo_tuned_generalize": "uavrl.agents.tuned:PPOTunedGeneralizeAgent",
     "ppo_tuned_disaster": "uavrl.agents.tuned:PPOTunedDisasterAgent",
+    "ppo_from_centres": "uavrl.agents.centre_start:PPOFromCentresAgent",
+    "dqn_from_centres": "uavrl.agents.centre_start:DQNFromCentresAgent",
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",

@@ -104,7 +104,7 @@ class SB3Agent(Agent):
         if self.params["torch_threads"] is not None:
             torch.set_num_threads(int(self.params["torch_threads"]))
         self.device = resolve_device(str(self.params["device"]))
-        self.venv = VecMonitor(UAVVecEnv(simulator, self.observation_mode))
+        self.venv = VecMonitor(UAVVecEnv(simulator, self.observation_mode, start=self.start_phase()))
         self.venv.seed(self.seed)
         kwargs = {k: v for k, v in self.params.items() if k not in _OWN_KEYS}
         try:
@@ -121,6 +121,11 @@ class SB3Agent(Agent):
             why = short_repr(str(exc), 100)
             raise ConfigError(f"agents.{self.name}", kwargs, f"valid {self.name} arguments ({why})") from None
         self._tb_format: Any = None
+
+    def start_phase(self) -> Any:
+        """What plays the start of every training episode before the policy acts (None: nothing;
+        see ``uavrl.agents.centre_start``)."""
+        return None
 
     @property
     def algorithm(self) -> type:

@@ -6,12 +6,18 @@ network on all of them (parameter sharing) with no change. All sub-envs end thei
 together; the VecEnv then resets the simulator and, as SB3 expects, puts the last observation in
 ``info["terminal_observation"]`` and marks a battery-out as ``info["TimeLimit.truncated"]``.
 
+``start`` (optional) plays the first part of every episode after each reset, with actions the
+learner never sees: a warm start (``uavrl.agents.centre_start`` flies the UAVs to the circle
+centres this way). Should the episode end during it (every UE served, or the battery out), the
+next ``step`` ignores its actions and reports the end with zero rewards, so SB3 still counts
+every episode.
+
 This module imports stable-baselines3 (and so torch); the rest of ``uavrl`` does not.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -30,8 +36,14 @@ class UAVVecEnv(VecEnv):
     :class:`~uavrl.simulator.EpisodeStats`, for the harness's metrics.
     """
 
-    def __init__(self, simulator: Simulator, observation: str = "position") -> None:
+    def __init__(
+        self,
+        simulator: Simulator,
+        observation: str = "position",
+        start: Callable[[Simulator], None] | None = None,
+    ) -> None:
         self.sim = simulator
+        self.start = start
         self.observation_mode = check_mode(observation)
         low, high = observation_bounds(self.observation_mode)
         obs_space = gym.spaces.Box(
@@ -41,10 +53,18 @@ class UAVVecEnv(VecEnv):
         super().__init__(simulator.n_uavs, obs_space, gym.spaces.Discrete(N_ACTIONS))
         self._actions = np.full(simulator.n_uavs, HOVER, dtype=np.int64)
         self._started = False
+        self._ended_in_start = False
+
+    def _begin(self, seed: int | None = None) -> None:
+        """Reset the simulator and play the start phase, if any."""
+        self.sim.reset(seed=seed)
+        if self.start is not None:
+            self.start(self.sim)
+        self._ended_in_start = self.sim.done
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if self._seeds else None
-        self.sim.reset(seed=seed)
+        self._begin(seed)
         self._reset_seeds()
         self._started = True
         return observe(self.sim, self.observation_mode)
@@ -53,21 +73,26 @@ class UAVVecEnv(VecEnv):
         self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        result = self.sim.step(self._actions)
+        if self._ended_in_start:  # the start phase ended the episode: report it, act on nothing
+            rewards = np.zeros(self.num_envs, dtype=np.float32)
+            done, truncated = True, not self.sim.stats.success
+        else:
+            result = self.sim.step(self._actions)
+            rewards = result.rewards.astype(np.float32)
+            done, truncated = result.terminated or result.truncated, result.truncated
         obs = observe(self.sim, self.observation_mode)
-        done = result.terminated or result.truncated
         dones = np.full(self.num_envs, done)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done:
             stats = self.sim.stats
             for n, info in enumerate(infos):
                 info["terminal_observation"] = obs[n]
-                info["TimeLimit.truncated"] = result.truncated
+                info["TimeLimit.truncated"] = truncated
             infos[0]["uavrl_episode"] = stats
             infos[0]["uavrl_tbs_rate_loss"] = self.sim.tbs_rate_loss()
-            self.sim.reset()
+            self._begin()
             obs = observe(self.sim, self.observation_mode)
-        return obs, result.rewards.astype(np.float32), dones, infos
+        return obs, rewards, dones, infos
 
     def close(self) -> None:
         pass

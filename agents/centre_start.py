@@ -1,0 +1,110 @@
+"""Learners that begin every episode at the circle centres: a warm start from the geometric answer.
+
+``mec_hover`` flies each UAV to the centre of its cluster's minimal enclosing circle, at the best
+altitude, and hovers. The agents here play exactly that approach at the start of every episode,
+training and evaluation alike, and hand the UAVs to the learned policy once every UAV has
+arrived (about 100 of the 300 steps on the built-in tasks). The policy learns only what to do
+from there: the moves that improve on the centres, or how to hold them where hovering drains
+the battery. It is residual learning in the sense of a hand-written controller plus learned
+corrections (here the correction follows the controller in time rather than being added to it).
+
+This is a different question from the from-scratch learners': how much learning adds to the
+geometric answer, not whether it finds one. The leaderboard keeps them on separate rows, and the
+approach uses the baseline's privileged information (the clusters' centres) the same way
+``mec_hover`` does. The approach steps count as environment steps of the run.
+
+- ``ppo_from_centres``: ``ppo_tuned``'s hyperparameters and observation;
+- ``dqn_from_centres``: ``dqn_tuned``'s.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from uavrl.agents.baselines import MECHoverAgent, step_towards
+from uavrl.agents.tuned import DQNTunedAgent, PPOTunedAgent
+
+from uavrl.simulator import Simulator
+
+
+class CentreApproach:
+    """The approach to the circle centres: planned once per deployment, played after each reset.
+
+    ``action(sim)`` is the joint action that flies every UAV one node towards its target, or
+    None once every UAV is at its target in this episode (from then on the learner acts, even
+    if the world moves a UAV off it). ``play(sim)`` steps ``sim`` with those actions until the
+    UAVs arrive or the episode ends.
+    """
+
+    def __init__(self) -> None:
+        self.targets: NDArray[np.int64] | None = None
+        self._planned_for: Any = None
+        self._arrived = False
+        self._episode_of: Any = None
+
+    def begin(self, sim: Simulator) -> None:
+        """A new episode of ``sim`` (after its reset): plan again if the deployment is new."""
+        if self.targets is None or sim.deployment is not self._planned_for:
+            self.targets = MECHoverAgent.plan_targets(sim)
+            self._planned_for = sim.deployment
+        self._arrived = False
+
+    def action(self, sim: Simulator) -> NDArray[np.int64] | None:
+        """The approach's joint action (N,), or None once every UAV has arrived."""
+        if self._arrived or self.targets is None:
+            return None
+        positions = sim.positions
+        if (positions == self.targets).all():
+            self._arrived = True
+            return None
+        return np.array([step_towards(p, t) for p, t in zip(positions, self.targets)], dtype=np.int64)
+
+    def play(self, sim: Simulator) -> None:
+        """Begin the episode and fly the approach on ``sim`` until arrival or the episode's end."""
+        self.begin(sim)
+        while not sim.done:
+            actions = self.action(sim)
+            if actions is None:
+                return
+            sim.step(actions)
+
+
+class _FromCentres:
+    """Mixin for an SB3 agent: the approach before its policy, in training and in evaluation."""
+
+    def start_phase(self) -> Any:
+        """The VecEnv's start phase: the approach, played after each training reset."""
+        return CentreApproach().play
+
+    def reset_episode(self, simulator: Simulator) -> None:
+        """Evaluation: begin the approach of this episode."""
+        if not hasattr(self, "_eval_approach"):
+            self._eval_approach = CentreApproach()
+        self._eval_approach.begin(simulator)
+
+    def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
+        """The approach's action until every UAV has arrived, then the policy's greedy action."""
+        approach = getattr(self, "_eval_approach", None)
+        if approach is None:  # act() without reset_episode(): no episode begun, plan one now
+            self.reset_episode(simulator)
+            approach = self._eval_approach
+        actions = approach.action(simulator)
+        if actions is not None:
+            return actions
+        return super().act(observation, simulator)  # type: ignore[misc]
+
+
+class PPOFromCentresAgent(_FromCentres, PPOTunedAgent):
+    """``ppo_tuned`` that begins every episode with ``mec_hover``'s approach to the circle centres."""
+
+    name = "ppo_from_centres"
+    untuned = None  # not paired with untuned PPO: it is not the same method with other parameters
+
+
+class DQNFromCentresAgent(_FromCentres, DQNTunedAgent):
+    """``dqn_tuned`` that begins every episode with ``mec_hover``'s approach to the circle centres."""
+
+    name = "dqn_from_centres"
+    untuned = None
