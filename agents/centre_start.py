@@ -101,6 +101,7 @@ class PPOFromCentresAgent(_FromCentres, PPOTunedAgent):
 
     name = "ppo_from_centres"
     untuned = None  # not paired with untuned PPO: it is not the same method with other parameters
+    tuned_config = "ppo_tuned"  # the study behind its parameters, stated on the leaderboard page
 
 
 class DQNFromCentresAgent(_FromCentres, DQNTunedAgent):
@@ -108,3 +109,4 @@ class DQNFromCentresAgent(_FromCentres, DQNTunedAgent):
 
     name = "dqn_from_centres"
     untuned = None
+    tuned_config = "dqn_tuned"

@@ -647,14 +647,17 @@ def tuning_budgets(agents: Sequence[str]) -> str:
 
     parts = []
     for name in agents:
-        path = CONFIG_DIR / f"{name}.yaml"
-        if "_tuned" not in name or not path.is_file():
+        # an agent built on a tuned one names that one's file (``tuned_config``)
+        source = getattr(registry.get(name), "tuned_config", None) if name in registry.available() else None
+        path = CONFIG_DIR / f"{source or name}.yaml"
+        if ("_tuned" not in name and source is None) or not path.is_file():
             continue
         header = [line[1:].strip() for line in path.read_text().splitlines() if line.startswith("#")]
         kept = [h for h in header if h.startswith(("Budget per trial", "Trials:"))]
         first = next((i for i, h in enumerate(header) if h.startswith("Budget per trial")), len(header))
         where = " ".join(header[: max(first, 1)]).split(" tuned with Optuna ")[-1].rstrip(".")
-        parts.append(f"`{name}` ({where}; " + " ".join(kept) + ")")
+        via = f", the parameters of `{source}`" if source else ""
+        parts.append(f"`{name}` ({where}{via}; " + " ".join(kept) + ")")
     if not parts:
         return ""
     return (

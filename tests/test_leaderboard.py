@@ -250,6 +250,9 @@ def test_the_page_states_each_tuned_agents_study_budget():
     assert "`ppo_tuned`" in text and "`dqn_tuned`" in text and "Budget per trial" in text
     assert "Trials: 30" in text  # dqn_tuned's study, as its shipped file says
     assert "`ppo`" not in text and tuning_budgets(["ppo", "tabular"]) == ""
+    warm = tuning_budgets(["ppo_from_centres"])  # built on ppo_tuned: that study, named as such
+    assert "`ppo_from_centres` (on task 'paper'" in warm and "the parameters of `ppo_tuned`" in warm
+    assert "Trials: 7" in warm
 
 
 def test_agents_tuned_for_one_task_are_not_in_the_default_agents():

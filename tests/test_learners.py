@@ -326,13 +326,24 @@ def test_time_to_score_is_the_first_evaluation_at_the_baseline():
     assert [(r["agent"], r["target"], r["episode"]) for r in rows] == [("mappo", 0.85, 30.0)]
 
 
-@pytest.mark.parametrize("name", ["ppo_tuned", "dqn_tuned", "ppo_tuned_generalize", "ppo_tuned_disaster"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "ppo_tuned",
+        "dqn_tuned",
+        "ppo_tuned_generalize",
+        "ppo_tuned_disaster",
+        "ppo_from_centres",
+        "dqn_from_centres",
+    ],
+)
 def test_the_shipped_tuned_config_states_its_budget_and_is_what_the_tuned_agent_uses(name):
     from pathlib import Path
 
     import yaml
 
-    path = Path(__file__).resolve().parents[1] / "agents" / "configs" / f"{name}.yaml"
+    source = getattr(registry.get(name), "tuned_config", name)  # the warm-started ones reuse a study
+    path = Path(__file__).resolve().parents[1] / "agents" / "configs" / f"{source}.yaml"
     text = path.read_text()
     for words in ("Budget per trial", "Trials:", "Date:", "Command: uavrl tune", "training layouts"):
         assert words in text
