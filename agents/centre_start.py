@@ -14,7 +14,8 @@ approach uses the baseline's privileged information (the clusters' centres) the 
 ``mec_hover`` does. The approach steps count as environment steps of the run.
 
 - ``ppo_from_centres``: ``ppo_tuned``'s hyperparameters and observation;
-- ``dqn_from_centres``: ``dqn_tuned``'s.
+- ``dqn_from_centres``: ``dqn_tuned``'s;
+- ``ppo_from_centres_generalize``: ``ppo_tuned_generalize``'s (tuned on ``generalize-v1``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.baselines import MECHoverAgent, step_towards
-from uavrl.agents.tuned import DQNTunedAgent, PPOTunedAgent
+from uavrl.agents.tuned import DQNTunedAgent, PPOTunedAgent, PPOTunedGeneralizeAgent
 
 from uavrl.simulator import Simulator
 
@@ -110,3 +111,12 @@ class DQNFromCentresAgent(_FromCentres, DQNTunedAgent):
     name = "dqn_from_centres"
     untuned = None
     tuned_config = "dqn_tuned"
+
+
+class PPOFromCentresGeneralizeAgent(_FromCentres, PPOTunedGeneralizeAgent):
+    """``ppo_tuned_generalize`` (tuned on ``generalize-v1``) that begins every episode at the centres."""
+
+    name = "ppo_from_centres_generalize"
+    untuned = None
+    tuned_for = "generalize-v1"  # not in the leaderboard's default agents
+    tuned_config = "ppo_tuned_generalize"

@@ -29,6 +29,7 @@ _BUILTIN = {
     "ppo_tuned_disaster": "uavrl.agents.tuned:PPOTunedDisasterAgent",
     "ppo_from_centres": "uavrl.agents.centre_start:PPOFromCentresAgent",
     "dqn_from_centres": "uavrl.agents.centre_start:DQNFromCentresAgent",
+    "ppo_from_centres_generalize": "uavrl.agents.centre_start:PPOFromCentresGeneralizeAgent",
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",

@@ -335,6 +335,7 @@ def test_time_to_score_is_the_first_evaluation_at_the_baseline():
         "ppo_tuned_disaster",
         "ppo_from_centres",
         "dqn_from_centres",
+        "ppo_from_centres_generalize",
     ],
 )
 def test_the_shipped_tuned_config_states_its_budget_and_is_what_the_tuned_agent_uses(name):
