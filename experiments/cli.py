@@ -615,10 +615,12 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 def cmd_agents(args: argparse.Namespace) -> int:
     from uavrl.agents import registry
 
-    for name in registry.available():
+    names = registry.available()
+    width = max((len(n) for n in names), default=0)  # one column, however long the names
+    for name in names:
         factory = registry.get(name)
         doc = (factory.__doc__ or "").strip().splitlines()
-        print(f"{name:12s} {doc[0] if doc else ''}")
+        print(f"{name:{width}s}  {(doc[0] if doc else '').replace('``', '`')}")
     return 0
 
 

@@ -47,8 +47,13 @@ def test_train_then_evaluate_then_summarize(tmp_path, capsys):
 
 def test_agents_lists_the_registry(capsys):
     assert main(["agents"]) == 0
-    names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    lines = capsys.readouterr().out.splitlines()
+    names = [line.split()[0] for line in lines]
     assert {"tabular", "dqn", "ppo", "greedy", "mec_hover", "random_walk"} <= set(names)
+    # one column for the descriptions, the longest name included, and no RST markup
+    starts = {len(line) - len(line[len(name) :].lstrip()) for line, name in zip(lines, names)}
+    assert len(starts) == 1 and starts.pop() == max(map(len, names)) + 2
+    assert not any("``" in line for line in lines)
 
 
 COMMANDS = ["scenario", "train", "evaluate", "run", "summarize", "reproduce", "bench"]
