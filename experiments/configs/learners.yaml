@@ -22,6 +22,7 @@ agents:
   - {name: dqn_tuned}
   - {name: ppo}
   - {name: ppo_tuned}
+  - {name: ppo_from_centres}
   - {name: mappo}
   - {name: vdn}
   - {name: mec_hover, episodes: 10}
