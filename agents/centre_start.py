@@ -13,6 +13,12 @@ geometric answer, not whether it finds one. The leaderboard keeps them on separa
 approach uses the baseline's privileged information (the clusters' centres) the same way
 ``mec_hover`` does. The approach steps count as environment steps of the run.
 
+What SB3 sees: only the policy's steps. Its own TensorBoard tags (``tb/sb3``: episode length and
+return) leave the approach out, while ``episodes.csv`` and the harness's tags count whole
+episodes. SB3's schedules run over the budget the agent gives it, counted in whole episodes, so
+they reach their end later than with ``ppo_tuned``/``dqn_tuned``: DQN's epsilon reaches its floor
+after about 1.5 times as many episodes (the approach takes about a third of each episode).
+
 - ``ppo_from_centres``: ``ppo_tuned``'s hyperparameters and observation;
 - ``dqn_from_centres``: ``dqn_tuned``'s;
 - ``ppo_from_centres_generalize``: ``ppo_tuned_generalize``'s (tuned on ``generalize-v1``).
@@ -31,7 +37,8 @@ from uavrl.simulator import Simulator
 
 
 class CentreApproach:
-    """The approach to the circle centres: planned once per deployment, played after each reset.
+    """The approach to the circle centres: planned again whenever the deployment changes (the last
+    plan is kept), played after each reset.
 
     ``action(sim)`` is the joint action that flies every UAV one node towards its target, or
     None once every UAV is at its target in this episode (from then on the learner acts, even
@@ -86,11 +93,14 @@ class _FromCentres:
         self._eval_approach.begin(simulator)
 
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
-        """The approach's action until every UAV has arrived, then the policy's greedy action."""
-        approach = getattr(self, "_eval_approach", None)
-        if approach is None:  # act() without reset_episode(): no episode begun, plan one now
+        """The approach's action until every UAV has arrived, then the policy's greedy action.
+
+        The first step of every episode begins the approach again, so a loop that never calls
+        :meth:`reset_episode` (or calls it before the reset) still plays it on every episode.
+        """
+        if getattr(self, "_eval_approach", None) is None or simulator.stats.steps == 0:
             self.reset_episode(simulator)
-            approach = self._eval_approach
+        approach = self._eval_approach
         actions = approach.action(simulator)
         if actions is not None:
             return actions

@@ -15,6 +15,7 @@ from uavrl.config import preset
 from uavrl.envs.sb3_vecenv import UAVVecEnv
 from uavrl.grid import HOVER
 from uavrl.simulator import Simulator
+from uavrl.task_layouts import LayoutPerEpisode
 
 
 def small_sim(steps: int = 60, **over) -> Simulator:
@@ -113,3 +114,144 @@ def test_the_warm_started_agents_train_and_evaluate(name):
     ev = small_sim(100)
     run_episode(agent, ev, seed=1)
     assert ev.stats.steps == 100
+
+
+# -- every episode, every layout, and the hand-over kept ----------------------------------------
+def cfg(**over):
+    return preset("paper").with_overrides({"uav.battery_steps": 150, "users.n_users": 160, **over})
+
+
+def pool() -> LayoutPerEpisode:
+    """Two layouts with the same number of UAVs, one drawn per episode."""
+    sim = LayoutPerEpisode(cfg(), [0, 5])
+    assert sim.deployment_of(0).n_uavs == sim.deployment_of(5).n_uavs
+    return sim
+
+
+def recording_policy(monkeypatch, away: bool = False) -> list[int]:
+    """Stand in for the network's greedy action; record the step of every call. ``away``: move
+    the UAVs off the centres, which the approach must not undo."""
+    from uavrl.agents.sb3_agents import SB3Agent
+
+    calls: list[int] = []
+
+    def policy(self, observation, simulator):
+        calls.append(simulator.stats.steps)
+        if away:
+            return np.full(simulator.n_uavs, (simulator.stats.steps - calls[0]) % 2, dtype=np.int64)
+        return np.full(simulator.n_uavs, HOVER, dtype=np.int64)
+
+    monkeypatch.setattr(SB3Agent, "act", policy)
+    return calls
+
+
+def arrival_of(layout: int, seed: int = 0) -> int:
+    """The step at which the approach hands over on ``layout``, played on its own."""
+    sim = Simulator(cfg(), layout, record_trajectory=False)
+    sim.reset(seed=seed)
+    CentreApproach().play(sim)
+    return sim.stats.steps
+
+
+def test_training_plans_again_for_every_new_layout():
+    sim = pool()
+    venv = UAVVecEnv(sim, "position", start=CentreApproach().play)
+    venv.seed(0)
+    venv.reset()
+    layouts = set()
+    for _ in range(6):
+        layouts.add(sim.layout)
+        np.testing.assert_array_equal(sim.positions, MECHoverAgent.plan_targets(sim))
+        dones = np.zeros(1, dtype=bool)
+        while not dones.all():
+            _, _, dones, _ = venv.step(np.full(sim.n_uavs, HOVER))
+    assert len(layouts) == 2
+
+
+def test_evaluation_plans_again_for_every_new_layout(monkeypatch):
+    calls = recording_policy(monkeypatch)
+    agent = registry.make("ppo_from_centres", pool(), {}, 0)
+    for layout in (0, 5, 0):
+        calls.clear()
+        run_episode(agent, Simulator(cfg(), layout, record_trajectory=False), seed=0)
+        assert calls[0] == arrival_of(layout)  # handed over at that layout's own arrival
+
+
+def test_every_evaluation_episode_plays_the_approach(monkeypatch):
+    calls = recording_policy(monkeypatch)
+    sim = Simulator(cfg(), 0, record_trajectory=False)
+    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    first = []
+    for k in range(3):
+        calls.clear()
+        run_episode(agent, sim, seed=k)
+        first.append(calls[0])
+    assert first[0] > 0 and first == [first[0]] * 3
+
+
+def test_act_without_reset_episode_still_plays_the_approach_every_episode(monkeypatch):
+    calls = recording_policy(monkeypatch)
+    sim = Simulator(cfg(), 0, record_trajectory=False)
+    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    first = []
+    for k in range(2):
+        sim.reset(seed=k)
+        calls.clear()
+        while not sim.done:
+            sim.step(agent.act(agent.observe(sim), sim))
+        first.append(calls[0])
+    assert first[1] == first[0] == arrival_of(0, seed=0) > 0
+
+
+def test_reset_episode_called_before_the_reset_plans_the_new_layout(monkeypatch):
+    calls = recording_policy(monkeypatch)
+    sim = pool()
+    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    for k in range(4):
+        agent.reset_episode(sim)  # the wrong order: before the reset, on the last episode's layout
+        sim.reset(seed=k)
+        calls.clear()
+        while not sim.done:
+            sim.step(agent.act(agent.observe(sim), sim))
+        assert calls[0] == arrival_of(sim.layout, seed=k)
+
+
+def test_the_policy_keeps_the_uavs_once_handed_over(monkeypatch):
+    calls = recording_policy(monkeypatch, away=True)
+    sim = Simulator(cfg(), 0, record_trajectory=False)
+    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    run_episode(agent, sim, seed=0)
+    assert calls == list(range(calls[0], 150))
+
+
+def test_the_agent_trains_with_the_approach():
+    sim = Simulator(cfg(), 0, record_trajectory=False)
+    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    agent.plan(1)
+    agent.learn(1)
+    # the VecEnv reset the simulator after the episode and played the next one's approach
+    np.testing.assert_array_equal(sim.positions, MECHoverAgent.plan_targets(sim))
+    assert 0 < sim.stats.steps < 150
+
+
+def test_episodes_that_end_in_the_approach_are_each_reported_once_and_begun_afresh():
+    sim = Simulator(cfg(**{"users.n_users": 20}), 0, record_trajectory=False)
+    starts = []
+    play = CentreApproach().play
+
+    def start(s: Simulator) -> None:
+        starts.append(s.stats.steps)
+        play(s)
+
+    venv = UAVVecEnv(sim, "position", start=start)
+    venv.seed(0)
+    first_obs = venv.reset()
+    assert sim.done and sim.stats.success  # every UE served inside the approach
+    served_at = sim.stats.steps
+    for k in range(3):
+        _, rewards, dones, infos = venv.step(np.zeros(sim.n_uavs, dtype=np.int64))
+        assert dones.all() and not rewards.any()
+        assert infos[0]["uavrl_episode"].success and infos[0]["uavrl_episode"].steps == served_at
+        assert all(i["TimeLimit.truncated"] is False for i in infos)  # a success: no bootstrap
+        np.testing.assert_array_equal(np.stack([i["terminal_observation"] for i in infos]), first_obs)
+        assert starts == [0] * (k + 2)  # a new episode, from a fresh reset, after each report
