@@ -90,7 +90,14 @@ def _mappo(trial: Any) -> dict[str, Any]:
     }
 
 
-SEARCH_SPACES: dict[str, Sampler] = {"ppo": _ppo, "dqn": _dqn, "mappo": _mappo}
+SEARCH_SPACES: dict[str, Sampler] = {
+    "ppo": _ppo,
+    "dqn": _dqn,
+    "mappo": _mappo,
+    # the warm-started learners (agents/centre_start.py): the same spaces, trained from the centres
+    "ppo_from_centres": _ppo,
+    "dqn_from_centres": _dqn,
+}
 """The search space of every tunable agent (as Optuna ``suggest_*`` calls)."""
 
 

@@ -240,6 +240,31 @@ def test_a_tiny_study_runs_prunes_and_resumes(tmp_path):
     assert all(len(t.intermediate_values) >= 1 for t in again.trials)
 
 
+def test_a_warm_started_learner_is_tuned_from_the_centres(monkeypatch):
+    import optuna
+    from uavrl.agents.centre_start import CentreApproach
+    from uavrl.experiments.tune import SEARCH_SPACES, objective_factory
+
+    assert SEARCH_SPACES["ppo_from_centres"] is SEARCH_SPACES["ppo"]
+    begun = []
+    original = CentreApproach.begin
+
+    def counting(self, sim):
+        begun.append(sim.stats.steps)
+        original(self, sim)
+
+    monkeypatch.setattr(CentreApproach, "begin", counting)
+    cfg = small_sim(steps=100).config
+    objective = objective_factory("ppo_from_centres", lambda seed: cfg, [0], [0], 1, 1, 1, {"n_steps": 64})
+    study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
+    study.optimize(objective, n_trials=1)
+    assert 0.0 <= study.trials[0].value <= 1.0
+    # the trial trained from the centres (the VecEnv's start phase) and was scored from them
+    # (evaluation begins the approach at reset_episode and again at the first act): every begin
+    # at the start of an episode
+    assert len(begun) >= 3 and set(begun) == {0}
+
+
 def test_a_per_episode_task_is_tuned_on_its_pool_and_scored_on_validation_layouts():
     """generalize-v1 (a new layout every episode): the pool is its training layouts less the
     validation ones, which are scored; its held-out layouts appear in neither."""
