@@ -21,7 +21,10 @@ after about 1.5 times as many episodes (the approach takes about a third of each
 
 - ``ppo_from_centres``: ``ppo_tuned``'s hyperparameters and observation;
 - ``dqn_from_centres``: ``dqn_tuned``'s;
-- ``ppo_from_centres_generalize``: ``ppo_tuned_generalize``'s (tuned on ``generalize-v1``).
+- ``ppo_from_centres_generalize``: ``ppo_tuned_generalize``'s (tuned on ``generalize-v1`` without
+  the warm start);
+- ``ppo_from_centres_voice``: parameters tuned with the warm start, on ``paper-voice-v1``'s training
+  layouts (``agents/configs/ppo_from_centres_voice.yaml``; its header states the study).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.baselines import MECHoverAgent, step_towards
+from uavrl.agents.sb3_agents import PPOAgent, load_defaults
 from uavrl.agents.tuned import DQNTunedAgent, PPOTunedAgent, PPOTunedGeneralizeAgent
 
 from uavrl.simulator import Simulator
@@ -130,3 +134,13 @@ class PPOFromCentresGeneralizeAgent(_FromCentres, PPOTunedGeneralizeAgent):
     untuned = None
     tuned_for = "generalize-v1"  # not in the leaderboard's default agents
     tuned_config = "ppo_tuned_generalize"
+
+
+class PPOFromCentresVoiceAgent(_FromCentres, PPOAgent):
+    """SB3 PPO tuned with the warm start on ``paper-voice-v1`` (``configs/ppo_from_centres_voice.yaml``)."""
+
+    name = "ppo_from_centres_voice"
+    untuned = None
+    tuned_for = "paper-voice-v1"  # not in the leaderboard's default agents
+    tuned_config = "ppo_from_centres_voice"
+    defaults = {**load_defaults("ppo"), **load_defaults("ppo_from_centres_voice")}

@@ -30,6 +30,7 @@ _BUILTIN = {
     "ppo_from_centres": "uavrl.agents.centre_start:PPOFromCentresAgent",
     "dqn_from_centres": "uavrl.agents.centre_start:DQNFromCentresAgent",
     "ppo_from_centres_generalize": "uavrl.agents.centre_start:PPOFromCentresGeneralizeAgent",
+    "ppo_from_centres_voice": "uavrl.agents.centre_start:PPOFromCentresVoiceAgent",
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",

@@ -656,7 +656,7 @@ def tuning_budgets(agents: Sequence[str]) -> str:
         kept = [h for h in header if h.startswith(("Budget per trial", "Trials:"))]
         first = next((i for i, h in enumerate(header) if h.startswith("Budget per trial")), len(header))
         where = " ".join(header[: max(first, 1)]).split(" tuned with Optuna ")[-1].rstrip(".")
-        via = f", the parameters of `{source}`" if source else ""
+        via = f", the parameters of `{source}`" if source and source != name else ""
         parts.append(f"`{name}` ({where}{via}; " + " ".join(kept) + ")")
     if not parts:
         return ""

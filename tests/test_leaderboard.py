@@ -262,6 +262,7 @@ def test_agents_tuned_for_one_task_are_not_in_the_default_agents():
     assert "ppo_tuned" in agents and "mec_hover" in agents
     assert "ppo_tuned_generalize" not in agents and "ppo_tuned_disaster" not in agents
     assert "ppo_from_centres" in agents and "ppo_from_centres_generalize" not in agents
+    assert "ppo_from_centres_voice" not in agents
 
 
 def test_strict_json_writes_undefined_numbers_as_null_at_any_depth():
