@@ -5,8 +5,9 @@ altitude, and hovers. The agents here play exactly that approach at the start of
 training and evaluation alike, and hand the UAVs to the learned policy once every UAV has
 arrived (about 100 of the 300 steps on the built-in tasks). The policy learns only what to do
 from there: the moves that improve on the centres, or how to hold them where hovering drains
-the battery. It is residual learning in the sense of a hand-written controller plus learned
-corrections (here the correction follows the controller in time rather than being added to it).
+the battery. It is residual policy learning (Silver et al. 2018; Johannink et al. 2019): a hand-written
+controller plus learned corrections, here the correction following the controller in time
+rather than added to its action.
 
 This is a different question from the from-scratch learners': how much learning adds to the
 geometric answer, not whether it finds one. The leaderboard keeps them on separate rows, and the
@@ -16,8 +17,9 @@ approach uses the baseline's privileged information (the clusters' centres) the 
 What SB3 sees: only the policy's steps. Its own TensorBoard tags (``tb/sb3``: episode length and
 return) leave the approach out, while ``episodes.csv`` and the harness's tags count whole
 episodes. SB3's schedules run over the budget the agent gives it, counted in whole episodes, so
-they reach their end later than with ``ppo_tuned``/``dqn_tuned``: DQN's epsilon reaches its floor
-after about 1.5 times as many episodes (the approach takes about a third of each episode).
+they reach their end later than with ``ppo_tuned``/``dqn_tuned`` (the approach takes 79-107 of the
+300 steps on the built-in tasks): on ``paper`` with a 20-episode budget, DQN's epsilon reached its
+floor after 5 episodes against ``dqn_tuned``'s 3.
 
 - ``ppo_from_centres``: ``ppo_tuned``'s hyperparameters and observation;
 - ``dqn_from_centres``: ``dqn_tuned``'s;
@@ -33,7 +35,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from uavrl.agents.baselines import MECHoverAgent, step_towards
+from uavrl.agents.baselines import MECHoverAgent
 from uavrl.agents.sb3_agents import PPOAgent, load_defaults
 from uavrl.agents.tuned import DQNTunedAgent, PPOTunedAgent, PPOTunedGeneralizeAgent
 
@@ -41,37 +43,34 @@ from uavrl.simulator import Simulator
 
 
 class CentreApproach:
-    """The approach to the circle centres: planned again whenever the deployment changes (the last
-    plan is kept), played after each reset.
+    """The approach to the circle centres: ``mec_hover``'s own plan and moves, played after each reset.
 
-    ``action(sim)`` is the joint action that flies every UAV one node towards its target, or
-    None once every UAV is at its target in this episode (from then on the learner acts, even
-    if the world moves a UAV off it). ``play(sim)`` steps ``sim`` with those actions until the
-    UAVs arrive or the episode ends.
+    The plan is ``mec_hover``'s (made again whenever the deployment changes, as that agent does).
+    ``action(sim)`` is its joint action, or None once every UAV is at its target in this episode
+    (from then on the learner acts, even if the world moves a UAV off it). ``play(sim)`` steps
+    ``sim`` with those actions until the UAVs arrive or the episode ends.
     """
 
     def __init__(self) -> None:
-        self.targets: NDArray[np.int64] | None = None
-        self._planned_for: Any = None
+        self.mec: MECHoverAgent | None = None  # planned at the first episode
         self._arrived = False
-        self._episode_of: Any = None
 
     def begin(self, sim: Simulator) -> None:
         """A new episode of ``sim`` (after its reset): plan again if the deployment is new."""
-        if self.targets is None or sim.deployment is not self._planned_for:
-            self.targets = MECHoverAgent.plan_targets(sim)
-            self._planned_for = sim.deployment
+        if self.mec is None:
+            self.mec = MECHoverAgent(sim)
+        else:
+            self.mec.reset_episode(sim)
         self._arrived = False
 
     def action(self, sim: Simulator) -> NDArray[np.int64] | None:
         """The approach's joint action (N,), or None once every UAV has arrived."""
-        if self._arrived or self.targets is None:
+        if self._arrived or self.mec is None:
             return None
-        positions = sim.positions
-        if (positions == self.targets).all():
+        if (sim.positions == self.mec.targets).all():
             self._arrived = True
             return None
-        return np.array([step_towards(p, t) for p, t in zip(positions, self.targets)], dtype=np.int64)
+        return self.mec.act(None, sim)  # type: ignore[arg-type] - it reads the simulator only
 
     def play(self, sim: Simulator) -> None:
         """Begin the episode and fly the approach on ``sim`` until arrival or the episode's end."""
@@ -86,14 +85,16 @@ class CentreApproach:
 class _FromCentres:
     """Mixin for an SB3 agent: the approach before its policy, in training and in evaluation."""
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._eval_approach = CentreApproach()  # evaluation's; the VecEnv has its own
+
     def start_phase(self) -> Any:
         """The VecEnv's start phase: the approach, played after each training reset."""
         return CentreApproach().play
 
     def reset_episode(self, simulator: Simulator) -> None:
         """Evaluation: begin the approach of this episode."""
-        if not hasattr(self, "_eval_approach"):
-            self._eval_approach = CentreApproach()
         self._eval_approach.begin(simulator)
 
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
@@ -102,10 +103,9 @@ class _FromCentres:
         The first step of every episode begins the approach again, so a loop that never calls
         :meth:`reset_episode` (or calls it before the reset) still plays it on every episode.
         """
-        if getattr(self, "_eval_approach", None) is None or simulator.stats.steps == 0:
+        if simulator.stats.steps == 0:
             self.reset_episode(simulator)
-        approach = self._eval_approach
-        actions = approach.action(simulator)
+        actions = self._eval_approach.action(simulator)
         if actions is not None:
             return actions
         return super().act(observation, simulator)  # type: ignore[misc]

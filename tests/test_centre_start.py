@@ -177,30 +177,22 @@ def test_evaluation_plans_again_for_every_new_layout(monkeypatch):
         assert calls[0] == arrival_of(layout)  # handed over at that layout's own arrival
 
 
-def test_every_evaluation_episode_plays_the_approach(monkeypatch):
+def bare_episode(agent, sim: Simulator, seed: int) -> None:
+    """An evaluation loop that never calls ``reset_episode``."""
+    sim.reset(seed=seed)
+    while not sim.done:
+        sim.step(agent.act(agent.observe(sim), sim))
+
+
+@pytest.mark.parametrize("play", [run_episode, bare_episode], ids=["reset_episode", "no_reset_episode"])
+def test_every_evaluation_episode_plays_the_approach(monkeypatch, play):
     calls = recording_policy(monkeypatch)
     sim = Simulator(cfg(), 0, record_trajectory=False)
     agent = registry.make("ppo_from_centres", sim, {}, 0)
-    first = []
     for k in range(3):
         calls.clear()
-        run_episode(agent, sim, seed=k)
-        first.append(calls[0])
-    assert first[0] > 0 and first == [first[0]] * 3
-
-
-def test_act_without_reset_episode_still_plays_the_approach_every_episode(monkeypatch):
-    calls = recording_policy(monkeypatch)
-    sim = Simulator(cfg(), 0, record_trajectory=False)
-    agent = registry.make("ppo_from_centres", sim, {}, 0)
-    first = []
-    for k in range(2):
-        sim.reset(seed=k)
-        calls.clear()
-        while not sim.done:
-            sim.step(agent.act(agent.observe(sim), sim))
-        first.append(calls[0])
-    assert first[1] == first[0] == arrival_of(0, seed=0) > 0
+        play(agent, sim, seed=k)
+        assert calls[0] == arrival_of(0, seed=k) > 0  # the policy first asked at the arrival
 
 
 def test_reset_episode_called_before_the_reset_plans_the_new_layout(monkeypatch):
