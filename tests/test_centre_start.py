@@ -247,3 +247,11 @@ def test_episodes_that_end_in_the_approach_are_each_reported_once_and_begun_afre
         assert all(i["TimeLimit.truncated"] is False for i in infos)  # a success: no bootstrap
         np.testing.assert_array_equal(np.stack([i["terminal_observation"] for i in infos]), first_obs)
         assert starts == [0] * (k + 2)  # a new episode, from a fresh reset, after each report
+
+
+@pytest.mark.parametrize("bad", ["centres", 3, [CentreApproach().play]])
+def test_a_start_phase_that_is_not_a_function_is_refused_by_name(bad):
+    from uavrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="^start = .* is not allowed; allowed: None or a function"):
+        UAVVecEnv(small_sim(10), "position", start=bad)

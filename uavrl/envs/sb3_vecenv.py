@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
+from uavrl.errors import ConfigError, short_repr
 from uavrl.grid import HOVER
 from uavrl.observation import FEATURES, check_mode, observation_bounds, observe
 from uavrl.simulator import N_ACTIONS, Simulator
@@ -42,6 +43,8 @@ class UAVVecEnv(VecEnv):
         observation: str = "position",
         start: Callable[[Simulator], None] | None = None,
     ) -> None:
+        if start is not None and not callable(start):
+            raise ConfigError("start", short_repr(start), "None or a function of the simulator")
         self.sim = simulator
         self.start = start
         self.observation_mode = check_mode(observation)
