@@ -89,9 +89,17 @@ def test_tabular_killed_and_resumed_equals_uninterrupted(tmp_path, kill_at):
         assert np.array_equal(a["q"], b["q"])
 
 
-@pytest.mark.parametrize("agent", ["dqn", "ppo"])
-def test_sb3_killed_and_resumed_loses_and_doubles_no_episode(tmp_path, agent):
-    extra = ("-o", "uav.battery_steps=20")
+@pytest.mark.parametrize(
+    "agent, battery",
+    [
+        ("dqn", 20),
+        ("ppo", 20),
+        ("ppo_from_centres", 120),  # the approach (about 100 steps) then the policy
+        ("ppo_from_centres", 20),  # every episode ends inside the approach: SB3 sees no policy step
+    ],
+)
+def test_sb3_killed_and_resumed_loses_and_doubles_no_episode(tmp_path, agent, battery):
+    extra = ("-o", f"uav.battery_steps={battery}")
     run = tmp_path / agent
     kill_after(train_cmd(run, agent, 60, 10, *extra), run, 20)
     subprocess.run(
@@ -100,5 +108,5 @@ def test_sb3_killed_and_resumed_loses_and_doubles_no_episode(tmp_path, agent):
     episodes = [int(r["episode"]) for r in rows(run / "episodes.csv")]
     assert episodes == list(range(1, 61))
     env_steps = [int(r["env_steps"]) for r in rows(run / "episodes.csv")]
-    assert env_steps == [20 * e for e in range(1, 61)]
+    assert env_steps == [battery * e for e in range(1, 61)]
     assert json.loads((run / "run.json").read_text())["status"] == "finished"
