@@ -34,6 +34,7 @@ _BUILTIN = {
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",
+    "cem_placement": "uavrl.agents.cem_placement:CEMPlacementAgent",
 }
 _registered: dict[str, Callable[..., Any] | str] = {}
 

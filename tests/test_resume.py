@@ -110,3 +110,25 @@ def test_sb3_killed_and_resumed_loses_and_doubles_no_episode(tmp_path, agent, ba
     env_steps = [int(r["env_steps"]) for r in rows(run / "episodes.csv")]
     assert env_steps == [battery * e for e in range(1, 61)]
     assert json.loads((run / "run.json").read_text())["status"] == "finished"
+
+
+@pytest.mark.parametrize("kill_at", [13, 30])  # inside a generation of 8, and at its end plus some
+def test_cem_placement_killed_and_resumed_equals_uninterrupted(tmp_path, kill_at):
+    extra = ("-o", "uav.battery_steps=40", "-p", "population=8")
+    whole = tmp_path / "whole"
+    subprocess.run(
+        train_cmd(whole, "cem_placement", 48, 5, *extra), cwd=ROOT, check=True, capture_output=True
+    )
+    broken = tmp_path / "broken"
+    kill_after(train_cmd(broken, "cem_placement", 48, 5, *extra), broken, kill_at)
+    subprocess.run(
+        train_cmd(broken, "cem_placement", 48, 5, *extra, "--resume"),
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+    )
+    assert json.loads((broken / "run.json").read_text())["status"] == "finished"
+    assert rows(broken / "episodes.csv") == rows(whole / "episodes.csv")
+    assert rows(broken / "eval.csv") == rows(whole / "eval.csv")
+    with np.load(whole / "agent.npz") as a, np.load(broken / "agent.npz") as b:
+        assert all(np.array_equal(a[k], b[k]) for k in ("mean", "best", "best_fitness"))
