@@ -108,7 +108,7 @@ def ranking(fitness: NDArray[np.float64]) -> NDArray[np.int64]:
 
 
 class CEMPlacementAgent(Agent):
-    """Cross-entropy search over per-UAV offsets from the circle centres (see the module)."""
+    """Cross-entropy policy search: where to hover, one training episode per candidate placement."""
 
     name = "cem_placement"
     observation_mode = "position"

@@ -90,6 +90,16 @@ def _mappo(trial: Any) -> dict[str, Any]:
     }
 
 
+def _cem(trial: Any) -> dict[str, Any]:
+    return {
+        "population": trial.suggest_categorical("population", [25, 50, 100, 200]),
+        "elite_frac": trial.suggest_float("elite_frac", 0.02, 0.3, log=True),
+        "sigma_init": trial.suggest_float("sigma_init", 0.1, 1.0),
+        "sigma_min": trial.suggest_float("sigma_min", 0.1, 2.0, log=True),
+        "smoothing": trial.suggest_float("smoothing", 0.3, 1.0),
+    }
+
+
 SEARCH_SPACES: dict[str, Sampler] = {
     "ppo": _ppo,
     "dqn": _dqn,
@@ -97,6 +107,7 @@ SEARCH_SPACES: dict[str, Sampler] = {
     # the warm-started learners (agents/centre_start.py): the same spaces, trained from the centres
     "ppo_from_centres": _ppo,
     "dqn_from_centres": _dqn,
+    "cem_placement": _cem,  # agents/cem_placement.py: the cross-entropy search's own parameters
 }
 """The search space of every tunable agent (as Optuna ``suggest_*`` calls)."""
 

@@ -265,6 +265,24 @@ def test_a_warm_started_learner_is_tuned_from_the_centres(monkeypatch):
     assert len(begun) >= 3 and set(begun) == {0}
 
 
+def test_cem_placement_is_tuned_over_its_own_parameters_each_within_range():
+    import optuna
+    from uavrl.agents import registry
+    from uavrl.experiments.tune import SEARCH_SPACES, objective_factory
+
+    space = SEARCH_SPACES["cem_placement"]
+    checks = registry.get("cem_placement").param_checks
+    for seed in range(20):  # every sampled set is one the agent accepts
+        params = space(optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=seed)).ask())
+        assert set(params) <= set(checks)
+        registry.make("cem_placement", small_sim(), params, 0)
+    cfg = small_sim(steps=30).config
+    objective = objective_factory("cem_placement", lambda seed: cfg, [0], [0], 30, 1, 2, {})
+    study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
+    study.optimize(objective, n_trials=2)
+    assert all(0.0 <= t.value <= 1.0 for t in study.trials)
+
+
 def test_a_per_episode_task_is_tuned_on_its_pool_and_scored_on_validation_layouts():
     """generalize-v1 (a new layout every episode): the pool is its training layouts less the
     validation ones, which are scored; its held-out layouts appear in neither."""
