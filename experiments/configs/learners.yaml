@@ -23,6 +23,7 @@ agents:
   - {name: ppo}
   - {name: ppo_tuned}
   - {name: ppo_from_centres}
+  - {name: cem_placement}
   - {name: mappo}
   - {name: vdn}
   - {name: mec_hover, episodes: 10}
