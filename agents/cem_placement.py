@@ -11,7 +11,9 @@ Gat 2003, Szita and Lorincz 2006), one episode per candidate:
 1. a generation draws ``population`` offset vectors from a diagonal Gaussian (mean 0 and a standard
    deviation of ``sigma_init`` times each area's half-width, and of the altitude range, at first);
 2. each candidate is played for one whole training episode; its fitness is that episode's final
-   coverage (the task's metric), ties broken by the episode's return (sum of r_sys);
+   coverage (``fitness: coverage_final``, the metric of every built-in task but ``energy`` and
+   ``disaster``) or its service time (``fitness: service_time``, theirs), ties broken by the
+   episode's return (sum of r_sys);
 3. the ``elite_frac`` best candidates of the generation give the new mean and standard deviation,
    blended with the old ones by ``smoothing`` (1: the elites' alone), the deviation never below
    ``sigma_min``.
@@ -29,7 +31,8 @@ every layout.
 
 ``act`` flies to the best candidate played in training (``act_on: best``; on a static task the
 fitness of a candidate is exact, so this is the best placement found) or to the current mean
-(``act_on: mean``, which does not chase one lucky episode where the world is random).
+(``act_on: mean``, which does not chase one lucky episode where the world is random: on
+``generalize`` every candidate meets another layout, and the best is the one that met the easiest).
 """
 
 from __future__ import annotations
@@ -120,6 +123,7 @@ class CEMPlacementAgent(Agent):
         "sigma_min": 0.5,
         "smoothing": 0.7,
         "act_on": "best",
+        "fitness": "coverage_final",
     }
     param_checks = {
         "population": Number(2, 100_000, integer=True),
@@ -128,6 +132,7 @@ class CEMPlacementAgent(Agent):
         "sigma_min": Number(0.0, 100.0),
         "smoothing": Number(0.0, 1.0, low_open=True),
         "act_on": Choice(("best", "mean")),
+        "fitness": Choice(("coverage_final", "service_time")),
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
@@ -170,6 +175,20 @@ class CEMPlacementAgent(Agent):
         )
 
     # -- training -----------------------------------------------------------------------------
+    def episode_metric(self, sim: Simulator) -> float:
+        """The fitness of the episode ``sim`` has just played (``fitness``).
+
+        ``coverage_final``: the fraction of the discovered UEs served at the last step;
+        ``service_time``: the mean over the UAVs and the battery's steps of min(1, M_n / M_total_n),
+        0 after the episode ended (``(sum of r_sys + N * steps) / (N * battery_steps)``, since
+        r_n = min(1, M_n / M_total_n) - 1), the metric of ``energy`` and ``disaster``.
+        """
+        s = sim.stats
+        if self.params["fitness"] == "service_time":
+            n = sim.n_uavs
+            return float((s.system_return + n * s.steps) / (n * sim.config.uav.battery_steps))
+        return float(s.coverage)
+
     def train_episode(self, simulator: Simulator) -> float:
         """Play the generation's next candidate for one episode; update after the last one.
 
@@ -187,7 +206,7 @@ class CEMPlacementAgent(Agent):
             simulator.step(
                 np.array([step_towards(p, t) for p, t in zip(simulator.positions, targets)], dtype=np.int64)
             )
-        score = np.array([simulator.stats.coverage, simulator.stats.system_return])
+        score = np.array([self.episode_metric(simulator), simulator.stats.system_return])
         self.fitness = np.vstack([self.fitness, score])
         if tuple(score) > tuple(self.best_fitness):
             self.best, self.best_fitness = offsets.copy(), score
@@ -221,7 +240,8 @@ class CEMPlacementAgent(Agent):
     def _read_policy(
         self, data: dict[str, np.ndarray], path: str | Path, field: str
     ) -> dict[str, np.ndarray]:
-        """The policy's arrays of a file, checked (shapes, finite offsets); nothing is changed yet."""
+        """The policy's arrays of a file, checked (shapes, float dtypes, finite offsets, a fitness
+        that is finite or the untrained (-inf, -inf)); nothing is changed yet."""
         shape = self.mean.shape
         out = {}
         for key, want in (("mean", shape), ("best", shape), ("best_fitness", (2,))):
@@ -233,6 +253,11 @@ class CEMPlacementAgent(Agent):
             out[key] = np.array(value, dtype=np.float64)
         if not (np.isfinite(out["mean"]).all() and np.isfinite(out["best"]).all()):
             raise FileError(field, path, "offsets with NaN or infinity", "finite offsets")
+        fit = out["best_fitness"]
+        if not (np.isfinite(fit).all() or (fit == -np.inf).all()):
+            raise FileError(
+                field, path, f"best_fitness {fit.tolist()}", "finite numbers, or -inf twice (untrained)"
+            )
         return out
 
     def _set_policy(self, arrays: dict[str, np.ndarray]) -> None:
@@ -255,30 +280,55 @@ class CEMPlacementAgent(Agent):
         """Read :meth:`checkpoint`'s file; a refused file changes nothing."""
         data = read_npz(path, "checkpoint file")
         policy = self._read_policy(data, path, "checkpoint file")
+        population = int(self.params["population"])
         try:
+            arrays = {k: data[k] for k in ("sigma", "samples", "fitness")}
+            if not all(np.issubdtype(a.dtype, np.floating) for a in arrays.values()):
+                raise TypeError("not floats")
             sigma, samples, fitness = (
-                np.array(data[k], dtype=np.float64) for k in ("sigma", "samples", "fitness")
+                np.array(arrays[k], dtype=np.float64) for k in ("sigma", "samples", "fitness")
             )
             if (
                 sigma.shape != self.mean.shape
                 or samples.ndim != 3
                 or samples.shape[1:] != self.mean.shape
+                or len(samples) not in (0, population)  # a generation of this population, or none yet
                 or fitness.ndim != 2
                 or fitness.shape[1] != 2
                 or len(fitness) > len(samples)
-                or not (np.isfinite(sigma).all() and np.isfinite(samples).all())
+                or not (
+                    np.isfinite(sigma).all() and np.isfinite(samples).all() and np.isfinite(fitness).all()
+                )
+                or (sigma < 0).any()
             ):
-                raise ValueError("shapes")
-            generation = int(data["generation"])
-            counters = {k: data[k] for k in self.counters()}
+                raise ValueError("shapes or values")
+            generation = _count(data["generation"])
+            counters = {"episode": _count(data["episode"]), "env_steps": _count(data["env_steps"])}
+            elapsed = data["elapsed"]
+            if (
+                elapsed.shape != ()
+                or not np.issubdtype(elapsed.dtype, np.floating)
+                or not 0 <= float(elapsed) < np.inf
+            ):
+                raise ValueError("elapsed")
+            counters["elapsed"] = float(elapsed)
             rng_state = json.loads(str(data["rng"]))
-            rng = np.random.default_rng()
-            rng.bit_generator.state = rng_state  # refused here if it is not a PCG64 state
+            np.random.default_rng().bit_generator.state = rng_state  # refused here unless a PCG64 state
         except (KeyError, TypeError, ValueError) as exc:
             raise FileError(
-                "checkpoint file", path, f"incomplete ({type(exc).__name__})", f"a {self.name} checkpoint"
+                "checkpoint file",
+                path,
+                f"incomplete or damaged ({type(exc).__name__})",
+                f"a {self.name} checkpoint of population {population}",
             ) from None
         self._set_policy(policy)
         self.sigma, self.samples, self.fitness, self.generation = sigma, samples, fitness, generation
         self.restore_counters(counters)
         self.rng.bit_generator.state = rng_state
+
+
+def _count(value: np.ndarray) -> int:
+    """A 0-d non-negative integer array's value (ValueError otherwise)."""
+    if value.shape != () or not np.issubdtype(value.dtype, np.integer) or int(value) < 0:
+        raise ValueError("not a count")
+    return int(value)

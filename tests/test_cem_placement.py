@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import itertools
+import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from uavrl.agents.cem_placement import CEMPlacementAgent, elite_update, initial_
 from uavrl.config import preset
 from uavrl.errors import ConfigError, FileError
 from uavrl.simulator import Simulator
+from uavrl.tasks import make_simulator
 
 
 def small_sim(battery: int = 60, **over) -> Simulator:
@@ -247,3 +250,217 @@ def test_a_missing_file_is_a_one_line_error(tmp_path):
 def test_every_bad_hyperparameter_is_refused_naming_it(key, value):
     with pytest.raises(ConfigError, match=f"agents.cem_placement.{key}"):
         registry.make("cem_placement", small_sim(), {key: value}, 0)
+
+
+# -- from a second reading: bad checkpoints, the best candidate, new layouts, moving worlds -----
+STATE = ("mean", "sigma", "best", "best_fitness", "samples", "fitness", "generation", "episode", "env_steps")
+
+
+def snapshot(agent):
+    return {k: np.array(getattr(agent, k)).copy() for k in STATE}
+
+
+# -- files that must be refused, changing nothing ------------------------------------------------
+def _checkpoint(tmp_path, population=4, episodes=6):
+    a = CEMPlacementAgent(small_sim(), {"population": population}, seed=2)
+    a.learn(episodes)
+    a.checkpoint(tmp_path / "ck.npz")
+    with np.load(tmp_path / "ck.npz") as f:
+        return {k: f[k] for k in f.files}
+
+
+BAD = {
+    "fitness_nan": lambda d: {"fitness": np.full_like(d["fitness"], np.nan)},
+    "best_fitness_nan": lambda d: {"best_fitness": np.array([np.nan, np.nan])},
+    "best_fitness_coverage_inf": lambda d: {"best_fitness": np.array([np.inf, 0.0])},
+    "negative_generation": lambda d: {"generation": np.array(-3)},
+    "fractional_generation": lambda d: {"generation": np.array(2.7)},
+    "more_samples_than_population": lambda d: {"samples": np.zeros((8, *d["mean"].shape))},
+    "fewer_samples_than_population": lambda d: {
+        "samples": np.zeros((3, *d["mean"].shape)),
+        "fitness": np.zeros((3, 2)),
+    },
+    "samples_nan": lambda d: {"samples": np.full_like(d["samples"], np.nan)},
+    "sigma_negative": lambda d: {"sigma": -np.ones_like(d["sigma"])},
+    "samples_as_strings": lambda d: {"samples": d["samples"].astype(str)},
+    "episode_not_a_number": lambda d: {"episode": np.array("abc")},
+    "episode_not_0d": lambda d: {"episode": np.array([1, 2])},
+    "episode_negative": lambda d: {"episode": np.array(-5)},
+    "elapsed_nan": lambda d: {"elapsed": np.array(np.nan)},
+    # these two already pass on the original (they kill mutants M18 and M26)
+    "fitness_longer_than_samples": lambda d: {"fitness": np.zeros((len(d["samples"]) + 1, 2))},
+    "rng_not_a_state": lambda d: {"rng": np.array(json.dumps({"bit_generator": "SFC64"}))},
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_a_bad_checkpoint_is_refused_and_changes_nothing(tmp_path, case):
+    data = _checkpoint(tmp_path)
+    np.savez(tmp_path / "bad.npz", **{**data, **BAD[case](data)})
+    agent = CEMPlacementAgent(small_sim(), {"population": 4}, seed=2)
+    agent.learn(1)
+    before = snapshot(agent)
+    rng_before = agent.rng.bit_generator.state
+    with pytest.raises(FileError) as info:
+        agent.restore(tmp_path / "bad.npz")
+    assert "\n" not in str(info.value)
+    after = snapshot(agent)
+    assert all(np.array_equal(before[k], after[k], equal_nan=True) for k in STATE)
+    assert agent.rng.bit_generator.state == rng_before
+
+
+def test_a_checkpoint_of_another_population_is_refused(tmp_path):
+    data = _checkpoint(tmp_path, population=8, episodes=6)
+    np.savez(tmp_path / "ck8.npz", **data)
+    with pytest.raises(FileError):
+        CEMPlacementAgent(small_sim(), {"population": 4}, seed=2).restore(tmp_path / "ck8.npz")
+
+
+@pytest.mark.parametrize("best_fitness", [[np.nan, 0.0], [np.inf, 0.0], [0.5, np.nan]])
+def test_load_refuses_a_fitness_that_is_nan_or_an_infinite_coverage(tmp_path, best_fitness):
+    sim = small_sim()
+    n = sim.n_uavs
+    np.savez(
+        tmp_path / "a.npz", mean=np.zeros((n, 3)), best=np.ones((n, 3)), best_fitness=np.array(best_fitness)
+    )
+    with pytest.raises(FileError):
+        CEMPlacementAgent(sim, {}, seed=0).load(tmp_path / "a.npz")
+
+
+# -- the update ----------------------------------------------------------------------------------
+def test_the_elite_count_is_the_ceiling_of_the_fraction():
+    rng = np.random.default_rng(0)
+    samples = rng.normal(size=(10, 2, 3))
+    fitness = np.stack([np.arange(10.0), np.zeros(10)], axis=1)
+    mean, _ = elite_update(samples, fitness, np.zeros((2, 3)), np.ones((2, 3)), 0.25, 1.0, 0.0)
+    np.testing.assert_allclose(mean, samples[[9, 8, 7]].mean(axis=0))  # ceil(2.5) = 3
+
+
+# -- the best candidate: scored episodes, scripted -----------------------------------------------
+class Scripted:
+    """The real simulator, but each episode's (coverage, return) is scripted."""
+
+    def __init__(self, sim, scores):
+        self._sim, self._scores, self._cur = sim, iter(scores), None
+
+    def __getattr__(self, key):
+        return getattr(self._sim, key)
+
+    def reset(self, seed=None):
+        out = self._sim.reset(seed=seed)
+        self._cur = next(self._scores)
+        return out
+
+    @property
+    def stats(self):
+        return SimpleNamespace(coverage=self._cur[0], system_return=self._cur[1], steps=self._sim.stats.steps)
+
+
+@pytest.mark.parametrize(
+    "scores, want",
+    [
+        ([(0.5, -10.0), (0.5, -5.0), (0.5, -5.0), (0.4, 100.0)], 1),  # coverage, then return, then earlier
+        ([(0.0, -3.0), (0.0, -3.0), (0.0, -4.0), (0.0, -9.0)], 0),  # nothing covered: still a best
+    ],
+)
+def test_the_best_candidate_is_by_coverage_then_return_then_the_earlier(scores, want):
+    sim = small_sim(battery=5)
+    agent = CEMPlacementAgent(sim, {"population": 4}, seed=0)
+    fake = Scripted(sim, scores)
+    for _ in range(3):
+        agent.train_episode(fake)
+    samples = agent.samples.copy()
+    agent.train_episode(fake)
+    assert np.array_equal(agent.best, samples[want])
+    assert tuple(agent.best_fitness) == scores[want]
+
+
+# -- targets -------------------------------------------------------------------------------------
+def test_snap_is_euclidean_far_outside_the_area():
+    sim = small_sim(**{"uav.grid_cell_m": 50.0})
+    centres = MECHoverAgent.plan_targets(sim)
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        offsets = rng.normal(scale=40.0, size=(sim.n_uavs, 3))
+        got = snap_targets(sim, centres, offsets)
+        want = centres + offsets
+        for n in range(sim.n_uavs):
+            cells = sim.masks.cells(n)
+            best = np.hypot(*(cells - want[n, :2]).T).min()
+            assert np.hypot(*(got[n, :2] - want[n, :2])) == pytest.approx(best)
+
+
+def test_on_a_new_layout_every_episode_each_episode_flies_to_its_own_layouts_centres():
+    sim = make_simulator("generalize-v1")
+    agent = CEMPlacementAgent(sim, {"population": 3, "sigma_init": 0.1}, seed=0)
+    layouts = []
+
+    def check(record):
+        offsets = agent.samples[len(agent.fitness) - 1]
+        layouts.append(sim.layout)
+        assert (sim.positions == snap_targets(sim, MECHoverAgent.plan_targets(sim), offsets)).all()
+
+    agent.learn(5, check)
+    assert len(set(layouts)) > 1
+    ev = make_simulator("generalize-v1", split="eval")
+    seen = set()
+    for seed in range(4):
+        ev.reset(seed=seed)
+        agent.reset_episode(ev)
+        while not ev.done:
+            ev.step(agent.act(agent.observe(ev), ev))
+        seen.add(ev.layout)
+        assert (
+            ev.positions == snap_targets(ev, MECHoverAgent.plan_targets(ev), agent.policy_offsets())
+        ).all()
+    assert len(seen) > 1
+
+
+def test_a_moving_world_resumes_exactly(tmp_path):
+    """mobile-v1: each episode's world comes from a seed of the agent's generator."""
+    whole = CEMPlacementAgent(make_simulator("mobile-v1"), {"population": 4}, seed=1)
+    whole.learn(7)
+    broken = CEMPlacementAgent(make_simulator("mobile-v1"), {"population": 4}, seed=1)
+    broken.learn(5)
+    broken.checkpoint(tmp_path / "ck.npz")
+    resumed = CEMPlacementAgent(make_simulator("mobile-v1"), {"population": 4}, seed=1)
+    resumed.restore(tmp_path / "ck.npz")
+    resumed.learn(7)
+    for key in ("fitness", "best_fitness", "mean", "sigma"):
+        assert np.array_equal(getattr(resumed, key), getattr(whole, key)), key
+
+
+@pytest.mark.parametrize("kill", [0, 3, 4, 8])  # start, last episode of a generation, just after updates
+def test_resume_at_generation_boundaries_is_exact(tmp_path, kill):
+    whole = CEMPlacementAgent(small_sim(), {"population": 4}, seed=2)
+    whole.learn(10)
+    broken = CEMPlacementAgent(small_sim(), {"population": 4}, seed=2)
+    broken.learn(kill)
+    broken.checkpoint(tmp_path / "ck.npz")
+    resumed = CEMPlacementAgent(small_sim(), {"population": 4}, seed=2)
+    resumed.restore(tmp_path / "ck.npz")
+    resumed.learn(10)
+    assert all(np.array_equal(np.asarray(getattr(resumed, k)), np.asarray(getattr(whole, k))) for k in STATE)
+
+
+def test_service_time_fitness_is_the_mean_served_fraction_over_the_horizon_by_hand():
+    """Summed step by step from M_n / M_total_n, with 0 for the steps after an early end."""
+    sim = small_sim(battery=40)
+    agent = CEMPlacementAgent(sim, {"fitness": "service_time"}, seed=0)
+    sim.reset(seed=0)
+    total, rng = 0.0, np.random.default_rng(0)
+    while not sim.done:
+        result = sim.step(rng.integers(0, 7, sim.n_uavs))
+        total += float(np.minimum(result.served / sim.m_total, 1.0).mean())
+    assert agent.episode_metric(sim) == pytest.approx(total / 40)
+    assert CEMPlacementAgent(sim, {}, seed=0).episode_metric(sim) == sim.stats.coverage
+
+
+def test_training_with_service_time_scores_each_candidate_by_it():
+    sim = small_sim(battery=40)
+    agent = CEMPlacementAgent(sim, {"population": 3, "fitness": "service_time"}, seed=0)
+    seen = []
+    agent.learn(
+        3, lambda record: seen.append((record.system_reward + sim.n_uavs * record.steps) / (sim.n_uavs * 40))
+    )
+    np.testing.assert_allclose(agent.fitness[:, 0], seen)
