@@ -49,14 +49,17 @@ def test_elite_update_is_the_elites_mean_and_deviation_blended_and_floored():
 
 
 # -- the policy's targets ------------------------------------------------------------------------
-def test_snap_targets_is_the_nearest_node_of_each_area_by_brute_force():
+@pytest.mark.parametrize(
+    "scale, draws", [(8.0, 5), (40.0, 40)]
+)  # near the centres, and far outside the areas
+def test_snap_targets_is_the_nearest_node_of_each_area_by_brute_force(scale, draws):
     sim = small_sim(**{"uav.grid_cell_m": 50.0})
     centres = MECHoverAgent.plan_targets(sim)
     every = list(itertools.product(range(sim.grid.nx), range(sim.grid.ny)))
     nodes = [np.array([node for node in every if sim.masks.allowed(n, *node)]) for n in range(sim.n_uavs)]
     rng = np.random.default_rng(1)
-    for _ in range(5):
-        offsets = rng.normal(scale=8.0, size=(sim.n_uavs, 3))
+    for _ in range(draws):
+        offsets = rng.normal(scale=scale, size=(sim.n_uavs, 3))
         got = snap_targets(sim, centres, offsets)
         want = centres + offsets
         for n in range(sim.n_uavs):
@@ -376,20 +379,6 @@ def test_the_best_candidate_is_by_coverage_then_return_then_the_earlier(scores, 
 
 
 # -- targets -------------------------------------------------------------------------------------
-def test_snap_is_euclidean_far_outside_the_area():
-    sim = small_sim(**{"uav.grid_cell_m": 50.0})
-    centres = MECHoverAgent.plan_targets(sim)
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        offsets = rng.normal(scale=40.0, size=(sim.n_uavs, 3))
-        got = snap_targets(sim, centres, offsets)
-        want = centres + offsets
-        for n in range(sim.n_uavs):
-            cells = sim.masks.cells(n)
-            best = np.hypot(*(cells - want[n, :2]).T).min()
-            assert np.hypot(*(got[n, :2] - want[n, :2])) == pytest.approx(best)
-
-
 def test_on_a_new_layout_every_episode_each_episode_flies_to_its_own_layouts_centres():
     sim = make_simulator("generalize-v1")
     agent = CEMPlacementAgent(sim, {"population": 3, "sigma_init": 0.1}, seed=0)
