@@ -35,6 +35,8 @@ _BUILTIN = {
     "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
     "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",
     "cem_placement": "uavrl.agents.cem_placement:CEMPlacementAgent",
+    "cem_placement_mean": "uavrl.agents.cem_placement:CEMPlacementMeanAgent",
+    "cem_placement_service": "uavrl.agents.cem_placement:CEMPlacementServiceAgent",
 }
 _registered: dict[str, Callable[..., Any] | str] = {}
 

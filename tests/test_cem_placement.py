@@ -453,3 +453,16 @@ def test_training_with_service_time_scores_each_candidate_by_it():
         3, lambda record: seen.append((record.system_reward + sim.n_uavs * record.steps) / (sim.n_uavs * 40))
     )
     np.testing.assert_allclose(agent.fitness[:, 0], seen)
+
+
+def test_the_named_configurations_differ_only_in_what_they_name():
+    from uavrl.experiments.leaderboard import _default_agents
+
+    sim = small_sim()
+    base = registry.make("cem_placement", sim, {}, 0).params
+    mean = registry.make("cem_placement_mean", sim, {}, 0).params
+    service = registry.make("cem_placement_service", sim, {}, 0).params
+    assert mean == {**base, "act_on": "mean"} and service == {**base, "fitness": "service_time"}
+    agents = _default_agents()
+    assert "cem_placement" in agents
+    assert "cem_placement_mean" not in agents and "cem_placement_service" not in agents
