@@ -58,6 +58,11 @@ def step_towards(position: NDArray[np.int64], target: NDArray[np.int64]) -> int:
     return int(np.flatnonzero((delta == ACTION_DELTAS).all(axis=1))[0])
 
 
+def towards(positions: NDArray[np.int64], targets: NDArray[np.int64]) -> NDArray[np.int64]:
+    """(N,) every UAV's :func:`step_towards` action from ``positions`` to ``targets`` (both (N, 3) nodes)."""
+    return np.array([step_towards(p, t) for p, t in zip(positions, targets)], dtype=np.int64)
+
+
 class MECHoverAgent(_PlayingAgent):
     """Fly to the enclosing circle's centre at the best altitude and hover (the geometric answer)."""
 
@@ -103,9 +108,7 @@ class MECHoverAgent(_PlayingAgent):
             self._planned_for = simulator.deployment
 
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
-        return np.array(
-            [step_towards(p, t) for p, t in zip(simulator.positions, self.targets)], dtype=np.int64
-        )
+        return towards(simulator.positions, self.targets)
 
 
 class GreedyAgent(_PlayingAgent):

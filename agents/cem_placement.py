@@ -44,9 +44,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.base import Agent
-from uavrl.agents.baselines import MECHoverAgent, step_towards
+from uavrl.agents.baselines import MECHoverAgent, towards
+from uavrl.agents.coarse_tabular import nearest_nodes
 
 from uavrl.config import Choice, Number
+from uavrl.episode import service_time
 from uavrl.errors import FileError
 from uavrl.io import atomic_write_with
 from uavrl.loaders import read_npz
@@ -59,16 +61,15 @@ def snap_targets(
     """(N, 3) target nodes: for each UAV, the node of its area nearest ``centres + offsets``.
 
     ``offsets`` is (N, 3): x and y in grid nodes, altitude in levels. Horizontally the nearest
-    allowed node (Euclidean, ties to the first in x-major order); the altitude is rounded and
-    clipped to the grid's levels.
+    allowed node, then the nearest altitude level (:func:`uavrl.agents.coarse_tabular.nearest_nodes`;
+    a level beyond the grid's is its top or bottom one).
     """
     want = centres.astype(np.float64) + offsets
-    out = np.zeros((sim.n_uavs, 3), dtype=np.int64)
-    for n in range(sim.n_uavs):
-        cells = sim.masks.cells(n)
-        out[n, :2] = cells[np.argmin(((cells - want[n, :2]) ** 2).sum(axis=1))]
-        out[n, 2] = int(np.clip(np.rint(want[n, 2]), 0, sim.grid.n_levels - 1))
-    return out
+    levels = np.arange(sim.grid.n_levels, dtype=np.float64)
+    positions_m = np.column_stack(
+        [want[:, :2] * sim.grid.cell_m, np.interp(want[:, 2], levels, sim.grid.z_levels_m)]
+    )
+    return nearest_nodes(sim, positions_m)
 
 
 def initial_sigma(sim: Simulator, fraction: float) -> NDArray[np.float64]:
@@ -170,23 +171,18 @@ class CEMPlacementAgent(Agent):
         if self._targets is None or simulator.stats.steps == 0:
             self.reset_episode(simulator)
         assert self._targets is not None
-        return np.array(
-            [step_towards(p, t) for p, t in zip(simulator.positions, self._targets)], dtype=np.int64
-        )
+        return towards(simulator.positions, self._targets)
 
     # -- training -----------------------------------------------------------------------------
     def episode_metric(self, sim: Simulator) -> float:
         """The fitness of the episode ``sim`` has just played (``fitness``).
 
         ``coverage_final``: the fraction of the discovered UEs served at the last step;
-        ``service_time``: the mean over the UAVs and the battery's steps of min(1, M_n / M_total_n),
-        0 after the episode ended (``(sum of r_sys + N * steps) / (N * battery_steps)``, since
-        r_n = min(1, M_n / M_total_n) - 1), the metric of ``energy`` and ``disaster``.
+        ``service_time``: :func:`uavrl.episode.service_time`, the metric of ``energy`` and ``disaster``.
         """
         s = sim.stats
         if self.params["fitness"] == "service_time":
-            n = sim.n_uavs
-            return float((s.system_return + n * s.steps) / (n * sim.config.uav.battery_steps))
+            return service_time(s.system_return, s.steps, sim.n_uavs, sim.config.uav.battery_steps)
         return float(s.coverage)
 
     def train_episode(self, simulator: Simulator) -> float:
@@ -203,9 +199,7 @@ class CEMPlacementAgent(Agent):
         simulator.reset(seed=int(self.rng.integers(2**63 - 1)))
         targets = self.targets(simulator, offsets)
         while not simulator.done:
-            simulator.step(
-                np.array([step_towards(p, t) for p, t in zip(simulator.positions, targets)], dtype=np.int64)
-            )
+            simulator.step(towards(simulator.positions, targets))
         score = np.array([self.episode_metric(simulator), simulator.stats.system_return])
         self.fitness = np.vstack([self.fitness, score])
         if tuple(score) > tuple(self.best_fitness):

@@ -38,7 +38,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.base import Agent, OnEpisode, check_range
-from uavrl.agents.baselines import step_towards
+from uavrl.agents.baselines import towards
 from uavrl.agents.tabular import TabularQAgent
 
 from uavrl.simulator import Simulator
@@ -99,9 +99,7 @@ class CoarseTabularAgent(Agent):
         self.targets = self.plan_targets(simulator)
 
     def act(self, observation: NDArray[np.float32], simulator: Simulator) -> NDArray[np.int64]:
-        return np.array(
-            [step_towards(p, t) for p, t in zip(simulator.positions, self.targets)], dtype=np.int64
-        )
+        return towards(simulator.positions, self.targets)
 
     def save(self, path: str | Path) -> None:
         self.learner.save(path)

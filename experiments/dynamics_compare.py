@@ -32,6 +32,7 @@ from uavrl.experiments.stats import paired_difference
 
 from uavrl.config import Config, preset
 from uavrl.dynamic_tasks import DYNAMIC_TASKS, dynamic_overrides
+from uavrl.episode import service_time as episode_service_time
 from uavrl.grid import HOVER
 from uavrl.io import atomic_write_text, strict_json
 from uavrl.simulator import Simulator
@@ -46,22 +47,21 @@ def task_config(task: str, seed: int) -> Config:
 
 def service_time(sim: Simulator) -> float:
     """Mean over UAVs and the horizon of min(1, M_n / M_total_n), 0 after the episode ended."""
-    s = sim.stats
-    n = sim.n_uavs
-    return (s.system_return + n * s.steps) / (n * sim.config.uav.battery_steps)
+    return episode_service_time(
+        sim.stats.system_return, sim.stats.steps, sim.n_uavs, sim.config.uav.battery_steps
+    )
 
 
 class PlacementAgent:
     """Fly to fixed nodes (one axis at a time) and hover there."""
 
     def __init__(self, targets: np.ndarray) -> None:
-        from uavrl.agents.baselines import step_towards
-
         self.targets = targets
-        self._towards = step_towards
 
     def act(self, sim: Simulator) -> np.ndarray:
-        return np.array([self._towards(p, t) for p, t in zip(sim.positions, self.targets)], dtype=np.int64)
+        from uavrl.agents.baselines import towards
+
+        return towards(sim.positions, self.targets)
 
 
 def _play(sim: Simulator, policy, seed: int) -> dict[str, float]:  # noqa: ANN001

@@ -47,6 +47,7 @@ import numpy as np
 from uavrl.agents import registry
 
 from uavrl import planner, replan
+from uavrl.episode import service_time
 from uavrl.errors import ConfigError, UavrlError
 from uavrl.io import atomic_write_text, strict_json
 from uavrl.tasks import TaskSpec, get_task, latest
@@ -323,7 +324,7 @@ def metric_value(task: TaskSpec, row: dict[str, Any], n_uavs: int) -> float:
     """The task's metric of one evaluation episode (a row of eval.csv)."""
     if task.metric == "service_time":
         battery = task.config().uav.battery_steps
-        return (float(row["system_reward"]) + n_uavs * int(row["steps"])) / (n_uavs * battery)
+        return service_time(float(row["system_reward"]), int(row["steps"]), n_uavs, battery)
     return float(row[task.metric])
 
 

@@ -35,6 +35,16 @@ ACC_STEP_COST = 7  # battery a step spends by the rules (1; 0 when a world price
 N_ACC = 8
 
 
+def service_time(system_return: float, steps: int, n_uavs: int, battery_steps: int) -> float:
+    """The mean over the UAVs and the ``battery_steps`` horizon of min(1, M_n / M_total_n), 0 after
+    the episode's ``steps`` (the ``service_time`` metric of a task).
+
+    Since r_n = min(1, M_n / M_total_n) - 1 (eq. 22) and r_sys is their sum, it is
+    ``(sum of r_sys + N * steps) / (N * battery_steps)``.
+    """
+    return (float(system_return) + n_uavs * int(steps)) / (n_uavs * int(battery_steps))
+
+
 @numba.njit(cache=True, nogil=True)
 def begin(acc, uav_returns, battery, step_cost):
     """Zero the episode's totals, fill the battery and set what a step costs (both in one unit)."""
