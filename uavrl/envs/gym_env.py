@@ -9,13 +9,13 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl.engine.observation import FEATURES, check_mode, observation_bounds, observe
-from uavrl.engine.simulator import N_ACTIONS, Simulator, StepResult
-from uavrl.envs.common import build_simulator, check_render_mode
+from uavrl.engine.observation import observe
+from uavrl.engine.simulator import N_ACTIONS, StepResult
+from uavrl.envs.common import SimulatorFace, observation_box
 from uavrl.tasks.registry import make_simulator
 
 
-class UAVBSEnv(gym.Env):
+class UAVBSEnv(SimulatorFace, gym.Env):
     """UAV base stations restoring coverage (registered as ``uavrl/UAVBS-v0``).
 
     Observation: (N, F) float32, one row per UAV (see :mod:`uavrl.engine.observation`). Action: one of
@@ -24,44 +24,20 @@ class UAVBSEnv(gym.Env):
 
     Args:
         preset: config preset name.
-        config / overrides / **leaf_overrides: config changes (see :func:`build_simulator`).
-        scenario_seed: seed of the UE point process.
-        scenario_path: a saved scenario (``.npz``) instead of a generated one.
         observation: ``"position"``, ``"rich"`` or ``"local"`` (see :mod:`uavrl.engine.observation`).
         render_mode: ``None`` or ``"rgb_array"``.
-        backend: ``"fast"`` or ``"reference"``.
+        simulator: a simulator to face instead of building one.
+        **simulator_kwargs: config, overrides, scenario_seed (seed of the UE point process),
+            scenario_path (a saved ``.npz`` scenario instead of a generated one), backend
+            (``"fast"``, ``"reference"`` or ``"spatial"``) and leaf overrides
+            (see :func:`uavrl.envs.common.build_simulator`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(
-        self,
-        preset: str = "paper",
-        config: Any = None,
-        overrides: dict[str, Any] | None = None,
-        scenario_seed: int = 0,
-        scenario_path: str | None = None,
-        observation: str = "position",
-        render_mode: str | None = None,
-        backend: str = "fast",
-        simulator: Simulator | None = None,
-        **leaf_overrides: Any,
-    ) -> None:
-        self.sim = simulator or build_simulator(
-            preset, config, overrides, scenario_seed, scenario_path, backend, **leaf_overrides
-        )
-        self.observation_mode = check_mode(observation)
-        self.render_mode = check_render_mode(render_mode)
-        n = self.sim.n_uavs
-        low, high = observation_bounds(self.observation_mode)
-        self.observation_space = gym.spaces.Box(
-            low=low, high=high, shape=(n, FEATURES[self.observation_mode]), dtype=np.float32
-        )
-        self.action_space = gym.spaces.MultiDiscrete([N_ACTIONS] * n)
-
-    @property
-    def n_uavs(self) -> int:
-        return self.sim.n_uavs
+    def make_spaces(self) -> None:
+        self.observation_space = observation_box(self.observation_mode, self.sim.n_uavs)
+        self.action_space = gym.spaces.MultiDiscrete([N_ACTIONS] * self.sim.n_uavs)
 
     def _info(self, result: StepResult) -> dict[str, Any]:
         stats = self.sim.stats
@@ -88,13 +64,6 @@ class UAVBSEnv(gym.Env):
         result = self.sim.step(np.asarray(action, dtype=np.int64))
         obs = observe(self.sim, self.observation_mode)
         return obs, result.system_reward, result.terminated, result.truncated, self._info(result)
-
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode != "rgb_array":
-            return None
-        from uavrl.viz.render import render_rgb
-
-        return render_rgb(self.sim)
 
 
 def make_env(

@@ -24,22 +24,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl.core.errors import ConfigError
-from uavrl.engine.observation import FEATURES, check_mode, observation_bounds, observe
+from uavrl.engine.observation import observe
 from uavrl.engine.simulator import N_ACTIONS, Simulator, StepResult
-from uavrl.envs.common import build_simulator, check_render_mode
+from uavrl.envs.common import SimulatorFace, observation_box
 from uavrl.world.grid import HOVER
 
 OTHERS = ("hover", "random")
 
 
-class PerUAVEnv(gym.Env):
+class PerUAVEnv(SimulatorFace, gym.Env):
     """One UAV of the simulator as a single-agent env (registered as ``uavrl/UAVBS-PerUAV-v0``).
 
     Args:
         uav: the UAV this env controls (0..N-1).
         others: ``"hover"``, ``"random"`` or a callable giving the joint action of the others.
-        preset / config / overrides / scenario_seed / scenario_path / backend / **leaf_overrides:
-            as :class:`~uavrl.envs.gym_env.UAVBSEnv`.
+        simulator / **simulator_kwargs: as :class:`~uavrl.envs.gym_env.UAVBSEnv` (``preset``
+            by keyword here).
         observation: ``"position"`` or ``"rich"`` (this UAV's row).
         render_mode: ``None`` or ``"rgb_array"``.
     """
@@ -50,20 +50,13 @@ class PerUAVEnv(gym.Env):
         self,
         uav: int = 0,
         others: str | Callable[[Simulator], NDArray[np.int64]] = "hover",
-        preset: str = "paper",
-        config: Any = None,
-        overrides: dict[str, Any] | None = None,
-        scenario_seed: int = 0,
-        scenario_path: str | None = None,
+        *,
         observation: str = "position",
         render_mode: str | None = None,
-        backend: str = "fast",
         simulator: Simulator | None = None,
-        **leaf_overrides: Any,
+        **simulator_kwargs: Any,
     ) -> None:
-        self.sim = simulator or build_simulator(
-            preset, config, overrides, scenario_seed, scenario_path, backend, **leaf_overrides
-        )
+        self.open_face(simulator, observation, render_mode, **simulator_kwargs)
         n = self.sim.n_uavs
         if isinstance(uav, bool) or not isinstance(uav, (int, np.integer)) or not 0 <= uav < n:
             raise ConfigError("uav", uav, f"an integer in [0, {n - 1}] (this scenario has {n} UAVs)")
@@ -71,12 +64,7 @@ class PerUAVEnv(gym.Env):
             raise ConfigError("others", others, "'hover', 'random' or a callable(simulator) -> actions")
         self.uav = int(uav)
         self.others = others
-        self.observation_mode = check_mode(observation)
-        self.render_mode = check_render_mode(render_mode)
-        low, high = observation_bounds(self.observation_mode)
-        self.observation_space = gym.spaces.Box(
-            low=low, high=high, shape=(FEATURES[self.observation_mode],), dtype=np.float32
-        )
+        self.observation_space = observation_box(self.observation_mode)
         self.action_space = gym.spaces.Discrete(N_ACTIONS)
 
     def _obs(self) -> NDArray[np.float32]:
@@ -115,10 +103,3 @@ class PerUAVEnv(gym.Env):
         result = self.sim.step(self._joint(int(action)))
         reward = float(result.rewards[self.uav])
         return self._obs(), reward, result.terminated, result.truncated, self._info(result)
-
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode != "rgb_array":
-            return None
-        from uavrl.viz.render import render_rgb
-
-        return render_rgb(self.sim)

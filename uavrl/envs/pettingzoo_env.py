@@ -9,16 +9,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from uavrl.engine.observation import (
-    FEATURES,
-    check_mode,
-    global_state,
-    observation_bounds,
-    observe,
-    state_size,
-)
-from uavrl.engine.simulator import N_ACTIONS, Simulator
-from uavrl.envs.common import build_simulator, check_render_mode
+from uavrl.engine.observation import global_state, observe, state_size
+from uavrl.engine.simulator import N_ACTIONS
+from uavrl.envs.common import SimulatorFace, observation_box
 from uavrl.world.grid import HOVER
 
 
@@ -27,7 +20,7 @@ def agent_name(n: int) -> str:
     return f"uav_{n}"
 
 
-class UAVBSParallelEnv(ParallelEnv):
+class UAVBSParallelEnv(SimulatorFace, ParallelEnv):
     """UAV base stations as a PettingZoo parallel environment.
 
     Agents are ``uav_0 .. uav_{N-1}``; each observes its own row of :func:`observe` and earns
@@ -40,28 +33,10 @@ class UAVBSParallelEnv(ParallelEnv):
 
     metadata = {"render_modes": ["rgb_array"], "name": "uavrl_uavbs_v0", "is_parallelizable": True}
 
-    def __init__(
-        self,
-        preset: str = "paper",
-        config: Any = None,
-        overrides: dict[str, Any] | None = None,
-        scenario_seed: int = 0,
-        scenario_path: str | None = None,
-        observation: str = "position",
-        render_mode: str | None = None,
-        backend: str = "fast",
-        simulator: Simulator | None = None,
-        **leaf_overrides: Any,
-    ) -> None:
-        self.sim = simulator or build_simulator(
-            preset, config, overrides, scenario_seed, scenario_path, backend, **leaf_overrides
-        )
-        self.observation_mode = check_mode(observation)
-        self.render_mode = check_render_mode(render_mode)
+    def make_spaces(self) -> None:
         self.possible_agents = [agent_name(n) for n in range(self.sim.n_uavs)]
         self.agents: list[str] = []
-        low, high = observation_bounds(self.observation_mode)
-        box = gym.spaces.Box(low=low, high=high, shape=(FEATURES[self.observation_mode],), dtype=np.float32)
+        box = observation_box(self.observation_mode)
         self.observation_spaces = {a: box for a in self.possible_agents}
         self.action_spaces = {a: gym.spaces.Discrete(N_ACTIONS) for a in self.possible_agents}
         self.state_space = gym.spaces.Box(0.0, 1.0, shape=(state_size(self.sim.n_uavs),), dtype=np.float32)
@@ -106,13 +81,6 @@ class UAVBSParallelEnv(ParallelEnv):
         if result.terminated or result.truncated:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
-
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode != "rgb_array":
-            return None
-        from uavrl.viz.render import render_rgb
-
-        return render_rgb(self.sim)
 
     def close(self) -> None:
         pass

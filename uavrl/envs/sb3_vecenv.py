@@ -32,8 +32,9 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from uavrl.core.errors import ConfigError, short_repr
 from uavrl.engine.batched import BatchedSimulator
-from uavrl.engine.observation import FEATURES, check_mode, observation_bounds
+from uavrl.engine.observation import check_mode
 from uavrl.engine.simulator import N_ACTIONS, Simulator
+from uavrl.envs.common import face_batch, observation_box
 from uavrl.world.grid import HOVER
 
 
@@ -56,23 +57,12 @@ class UAVVecEnv(VecEnv):
         if start is not None and not callable(start):
             raise ConfigError("start", short_repr(start), "None or a function of the simulator")
         self.observation_mode = check_mode(observation)
-        if isinstance(simulator, BatchedSimulator):
-            if start is not None:
-                raise ConfigError("start", short_repr(start), "None with a batch (give it to the batch)")
-            batch = simulator
-        else:
-            finals = ("position", self.observation_mode)
-            batch = BatchedSimulator.of(simulator, final_modes=finals, rate_loss=True, start=start)
-        if not batch.auto_reset:
-            raise ValueError("the SB3 face needs a batch built with auto_reset=True")
-        if self.observation_mode not in batch.final_modes:
-            raise ValueError(f"the batch keeps no final {self.observation_mode!r} observations (final_modes)")
+        if isinstance(simulator, BatchedSimulator) and start is not None:
+            raise ConfigError("start", short_repr(start), "None with a batch (give it to the batch)")
+        batch = face_batch(simulator, observation, auto_reset=True, rate_loss=True, start=start)
         self.batch = batch
         self.start = batch.start
-        low, high = observation_bounds(self.observation_mode)
-        obs_space = gym.spaces.Box(
-            low=low, high=high, shape=(FEATURES[self.observation_mode],), dtype=np.float32
-        )
+        obs_space = observation_box(self.observation_mode)
         self.env_of, self.uav_of = np.nonzero(batch.mask)
         self.render_mode = None
         super().__init__(len(self.env_of), obs_space, gym.spaces.Discrete(N_ACTIONS))

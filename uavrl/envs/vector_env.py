@@ -21,7 +21,6 @@ padded to the largest, ``info["uav_mask"]`` marks the real UAVs and padded actio
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -30,11 +29,10 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from uavrl.core.config import Config, resolve
 from uavrl.engine.batched import BatchedSimulator
-from uavrl.engine.observation import FEATURES, check_mode, observation_bounds
+from uavrl.engine.observation import check_mode
 from uavrl.engine.simulator import N_ACTIONS
-from uavrl.tasks.registry import make_simulator
+from uavrl.envs.common import build_batch, face_batch, observation_box, task_batch
 
 
 class UAVBSVectorEnv(gym.vector.VectorEnv):
@@ -42,13 +40,13 @@ class UAVBSVectorEnv(gym.vector.VectorEnv):
 
     Args:
         num_envs: B, the number of deployments (ignored with ``scenario_seeds`` or ``batch``).
-        preset / config / overrides / **leaf_overrides: the configuration, as for ``UAVBSEnv``
-            (a dynamic one gives every copy its own world).
-        scenario_seed: UE seed of the one deployment all B copies share.
-        scenario_seeds: one deployment per seed instead (different layouts, padded).
         observation: ``"position"`` (computed in the compiled step), ``"rich"`` or ``"local"``.
-        backend: ``"fast"``, ``"reference"`` or ``"spatial"``.
         batch: a prebuilt batch to face instead (e.g. :meth:`BatchedSimulator.for_training`).
+        **batch_kwargs: how to build the batch otherwise (:func:`uavrl.envs.common.build_batch`):
+            preset, config, overrides and leaf overrides (as for ``UAVBSEnv``; a dynamic config
+            gives every copy its own world), scenario_seed (the UE seed of the one deployment all
+            B copies share), scenario_seeds (one deployment per seed instead: different layouts,
+            padded) and backend (``"fast"``, ``"reference"`` or ``"spatial"``).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -56,34 +54,19 @@ class UAVBSVectorEnv(gym.vector.VectorEnv):
     def __init__(
         self,
         num_envs: int = 8,
-        preset: str = "paper",
-        config: Config | dict[str, Any] | None = None,
-        overrides: dict[str, Any] | None = None,
-        scenario_seed: int = 0,
-        scenario_seeds: Sequence[int] | None = None,
+        *,
         observation: str = "position",
-        backend: str = "fast",
         batch: BatchedSimulator | None = None,
-        **leaf_overrides: Any,
+        **batch_kwargs: Any,
     ) -> None:
         self.observation_mode = check_mode(observation)
-        finals = ("position", self.observation_mode)
         if batch is None:
-            cfg = resolve(preset, overrides, config).with_overrides(**leaf_overrides)
-            kw: dict[str, Any] = {"backend": backend, "final_modes": finals}
-            if scenario_seeds is not None:
-                batch = BatchedSimulator.layouts(list(scenario_seeds), cfg, **kw)
-            else:
-                batch = BatchedSimulator.copies(num_envs, cfg, scenario_seed, **kw)
-        elif self.observation_mode not in batch.final_modes:
-            raise ValueError(f"the batch keeps no final {self.observation_mode!r} observations (final_modes)")
-        self.batch = batch
+            finals = ("position", self.observation_mode)
+            batch = build_batch(num_envs, final_modes=finals, **batch_kwargs)
+        self.batch = face_batch(batch, observation)
         self.num_envs = self.batch.n_envs
         n = self.batch.n_uavs
-        low, high = observation_bounds(self.observation_mode)
-        self.single_observation_space = gym.spaces.Box(
-            low=low, high=high, shape=(n, FEATURES[self.observation_mode]), dtype=np.float32
-        )
+        self.single_observation_space = observation_box(self.observation_mode, n)
         self.single_action_space = gym.spaces.MultiDiscrete([N_ACTIONS] * n)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -145,7 +128,6 @@ def make_task_vector_env(
     kwargs.pop("max_episode_steps", None)  # gymnasium's, unused: the battery ends an episode
     if kwargs:
         raise ValueError(f"unknown arguments for a task's vector env: {sorted(kwargs)}")
-    sim = make_simulator(task, layout, seed, split, backend=backend)
     finals = ("position", check_mode(observation))
-    batch = BatchedSimulator.for_training(sim, num_envs, layout_per_episode=True, final_modes=finals)
+    batch = task_batch(num_envs, task, layout, seed, split, backend, final_modes=finals)
     return UAVBSVectorEnv(batch=batch, observation=observation)
