@@ -71,13 +71,41 @@ def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0
     return layer
 
 
-def mlp(inputs: int, hidden: int, outputs: int, out_std: float) -> nn.Sequential:
-    """Two tanh hidden layers of ``hidden`` units."""
+class _SigmoidTanh(torch.autograd.Function):
+    """tanh(x) = 2 sigmoid(2x) - 1, with the backward of tanh: d tanh / dx = 1 - tanh(x)^2."""
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor) -> torch.Tensor:
+        y = torch.sigmoid(2.0 * x).mul_(2.0).sub_(1.0)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)  # grad * (1 - y^2), one kernel
+
+
+class FastTanh(nn.Module):
+    """``nn.Tanh`` computed through the sigmoid: the same function (within 2e-7 in float32), and
+    on the CPU torch build used here about 10x faster in the forward, where ``torch.tanh`` is not
+    vectorised and took a third of a small PPO update's time. No parameters, so a network's
+    state_dict is the same with either."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _SigmoidTanh.apply(x)
+
+
+def mlp(
+    inputs: int, hidden: int, outputs: int, out_std: float, activation: type[nn.Module] = nn.Tanh
+) -> nn.Sequential:
+    """Two hidden layers of ``hidden`` units, tanh by default (``activation``: ``FastTanh``
+    computes the same function faster on the CPU)."""
     return nn.Sequential(
         layer_init(nn.Linear(inputs, hidden)),
-        nn.Tanh(),
+        activation(),
         layer_init(nn.Linear(hidden, hidden)),
-        nn.Tanh(),
+        activation(),
         layer_init(nn.Linear(hidden, outputs), std=out_std),
     )
 

@@ -52,7 +52,7 @@ import numpy as np
 import torch
 from torch import nn
 from uavrl.agents.base import Agent
-from uavrl.agents.mappo import mlp  # one CleanRL initialisation for both PPOs
+from uavrl.agents.mappo import FastTanh, mlp  # one CleanRL initialisation for both PPOs
 
 from uavrl.core.config import Choice, Flag, Number
 from uavrl.core.errors import ConfigError
@@ -136,10 +136,13 @@ class PPOBatchAgent(Agent):
         torch.manual_seed(self.seed)  # only the initial weights draw from the global RNG
         hidden, f = int(p["hidden"]), EGO_FEATURES
         self.central = p["critic"] == "central"
-        self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01)
-        self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0)
+        self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
+        self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0, activation=FastTanh)
         self.params_list = [*self.actor.parameters(), *self.critic.parameters()]
-        self.optimizer = torch.optim.Adam(self.params_list, lr=float(p["learning_rate"]), eps=1e-5)
+        # fused: one kernel for every parameter's Adam step instead of a dozen small ops each
+        self.optimizer = torch.optim.Adam(
+            self.params_list, lr=float(p["learning_rate"]), eps=1e-5, fused=True
+        )
         self.generator = torch.Generator().manual_seed(self.seed)
         self.batch: Any = None  # built at the first learn() (evaluation never needs it)
         self._obs: torch.Tensor | None = None  # (B, N, F) the batch's observation now
@@ -150,7 +153,7 @@ class PPOBatchAgent(Agent):
     # -- acting ---------------------------------------------------------------------------------
     def act(self, observation: np.ndarray, simulator: Simulator) -> np.ndarray:
         """The greedy joint action: each UAV's most probable action (any number of UAVs)."""
-        with torch.no_grad():
+        with torch.inference_mode():
             logits = self.actor(torch.tensor(observation, dtype=torch.float32))
         return logits.argmax(dim=1).numpy().astype(np.int64)
 
@@ -208,37 +211,43 @@ class PPOBatchAgent(Agent):
                 keep = self.end_episode(stats, loss) and keep
 
     def _rollout(self) -> list[tuple[EpisodeStats, float]]:
-        """``rollout_steps`` joint steps of the B deployments into the buffers; the episodes that ended."""
+        """``rollout_steps`` joint steps of the B deployments into the buffers; the episodes that ended.
+
+        Each step is one actor and one critic call over all B x N UAVs (no autograd graph); the
+        simulator's rewards, dones and next observation are written straight into the
+        preallocated buffers (numpy views of them), so no tensor is made per step but the
+        networks' outputs."""
         batch, buf, gen = self.batch, self.buf, self.generator
         own = self.params["reward"] == "own"
+        steps = int(self.params["rollout_steps"])
         finished = []
-        obs = self._obs
+        obs_buf, rewards, dones = buf["obs"], buf["rewards"].numpy(), buf["dones"].numpy()
+        obs_buf[0] = self._obs
         timing, clock = self.timing, time.perf_counter
-        for t in range(int(self.params["rollout_steps"])):
+        for t in range(steps):
             t0 = clock()
-            with torch.no_grad():
+            obs = obs_buf[t]
+            with torch.inference_mode():
                 logits = self.actor(obs)  # (B, N, A): every UAV of every deployment in one call
                 logp_all = torch.log_softmax(logits, dim=-1)
                 gumbel = -torch.log(-torch.log(torch.rand(logits.shape, generator=gen).clamp_(1e-12, 1.0)))
                 action = (logp_all + gumbel).argmax(dim=-1)  # a sample of the softmax (Gumbel-max)
                 buf["values"][t] = self.critic(self._critic_input(obs)).squeeze(-1)
-            buf["obs"][t] = obs
-            buf["actions"][t] = action
-            buf["logp"][t] = logp_all.gather(-1, action[..., None]).squeeze(-1)
+                buf["actions"][t] = action
+                buf["logp"][t] = logp_all.gather(-1, action[..., None]).squeeze(-1)
             t1 = clock()
             res = batch.step(action.numpy())
             t2 = clock()
-            reward = res.rewards if own else np.repeat(res.system_rewards[:, None], batch.n_uavs, 1)
-            buf["rewards"][t] = torch.as_tensor(reward, dtype=torch.float32)
-            buf["dones"][t] = torch.as_tensor(res.done, dtype=torch.float32)[:, None]
+            rewards[t] = res.rewards if own else res.system_rewards[:, None]
+            dones[t] = res.done[:, None]
             for b in np.flatnonzero(res.done):
                 finished.append(self._finished(res, int(b)))
             t3 = clock()
-            obs = torch.tensor(batch.observations("ego"))  # a copy: the batch lends its array read-only
+            following = obs_buf[t + 1] if t + 1 < steps else self._obs
+            following.numpy()[...] = batch.observations("ego")  # a copy: the batch lends it read-only
             timing["inference"] += t1 - t0
             timing["simulator"] += t2 - t1
             timing["observation"] += clock() - t3
-        self._obs = obs
         return finished
 
     def _finished(self, res: Any, b: int) -> tuple[EpisodeStats, float]:
@@ -296,7 +305,7 @@ class PPOBatchAgent(Agent):
                 v_clipped = old_values[idx] + (value - old_values[idx]).clamp(-clip, clip)
                 value_loss = 0.5 * torch.max((value - ret[idx]) ** 2, (v_clipped - ret[idx]) ** 2).mean()
                 loss = policy_loss - float(p["ent_coef"]) * entropy + float(p["vf_coef"]) * value_loss
-                self.optimizer.zero_grad(set_to_none=False)
+                self.optimizer.zero_grad()
                 loss.backward()
                 nn.utils.clip_grad_norm_(self.params_list, float(p["max_grad_norm"]))
                 self.optimizer.step()

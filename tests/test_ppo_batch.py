@@ -116,6 +116,21 @@ def test_masked_gae_equals_the_definition_per_episode():
     torch.testing.assert_close(got, want)
 
 
+def test_fast_tanh_is_tanh_and_its_gradient_is_one_minus_tanh_squared():
+    """Against float64 math.tanh and the closed-form derivative 1 - tanh(x)^2."""
+    import math
+
+    from uavrl.agents.mappo import FastTanh
+
+    xs = [-20.0, -3.5, -1.0, -1e-3, 0.0, 1e-4, 0.25, 0.9, 2.0, 7.5, 30.0]
+    x = torch.tensor(xs, dtype=torch.float32, requires_grad=True)
+    y = FastTanh()(x)
+    y.backward(torch.ones_like(y))
+    want = torch.tensor([math.tanh(v) for v in xs])
+    torch.testing.assert_close(y.detach(), want, atol=3e-7, rtol=0)
+    torch.testing.assert_close(x.grad, torch.tensor([1 - math.tanh(v) ** 2 for v in xs]), atol=1e-6, rtol=0)
+
+
 def _weights(agent) -> list[np.ndarray]:
     return [p.detach().numpy().copy() for p in [*agent.actor.parameters(), *agent.critic.parameters()]]
 
