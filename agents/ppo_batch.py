@@ -19,7 +19,21 @@ trained on one layout acts on any other, with any number of UAVs.
   the mean of every UAV's observation in its deployment (still one size for any N: centralised
   training, decentralised execution; acting needs the actor alone). ``critic: local``: the
   critic sees the UAV's observation only (independent PPO with shared parameters).
-- **reward: own** (each UAV's r_n, the paper's) or **team** (r_sys for every UAV).
+- **reward: own** (each UAV's r_n, the paper's) or **team** (r_sys for every UAV), plus
+  ``reward_offset`` per UAV and step (default 0). The paper's r_n = min(1, M_n / M_total_n) - 1 is
+  never positive, so a learner on it gains by ending its episode early: on a task whose battery
+  can run out it learns to spend it. With ``reward_offset: 1`` the own reward is
+  min(1, M_n / M_total_n), whose sum over an episode divided by N x horizon is exactly the
+  ``service_time`` metric (:func:`uavrl.engine.episode.service_time`): the training return then
+  is the task's metric, and staying in the air is worth what it is worth there.
+
+**centre_radius** (> 0: a warm start that stays on the learning track): wherever a UAV is farther
+than ``centre_radius`` x its area's radius from its area's centre (the ``ego`` observation's own
+offset, features 0-1, from the area the task publishes), its action is the move that closes the
+larger of its two offsets to the centre (``mec_hover``'s move rule) instead of the network's;
+inside, the network acts. The rule is part of the actor (:class:`CentreStart`: its forced logits
+make the move's probability 1), so the rollout, the PPO ratio (1, no gradient) and the greedy
+evaluation all see the same policy, which reads nothing but its observation. Default 0: off.
 
 Threads: the simulator's B axis and the observations run on numba's threads (the machine's cores);
 the networks on ``torch_threads`` (default 1). On 2 cores, 2 torch threads beside numba's 2 made
@@ -59,6 +73,30 @@ from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.engine.ego import EGO_FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
+from uavrl.world.grid import BACK, FRONT, LEFT, RIGHT
+
+FORCED_LOGIT = 1.0e4
+"""How far below the forced move :class:`CentreStart` puts every other action's logit."""
+
+
+class CentreStart(nn.Sequential):
+    """The actor network, with every UAV outside ``radius`` x its area's radius from the area's
+    centre flown towards it (the larger of its two offsets first); the same parameters (and
+    file keys) as the network alone."""
+
+    def __init__(self, net: nn.Sequential, radius: float) -> None:
+        super().__init__(*net)
+        self.radius = float(radius)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:  # noqa: D102 (nn.Module's)
+        logits = super().forward(obs)
+        ox, oy = obs[..., 0], obs[..., 1]  # (x - centre) / area radius, clipped to [-1, 1]
+        move_x = torch.where(ox > 0, LEFT, RIGHT)
+        move_y = torch.where(oy > 0, BACK, FRONT)
+        move = torch.where(ox.abs() >= oy.abs(), move_x, move_y)
+        outside = (ox * ox + oy * oy) > self.radius * self.radius
+        forced = (nn.functional.one_hot(move, logits.shape[-1]).to(logits.dtype) - 1.0) * FORCED_LOGIT
+        return torch.where(outside[..., None], forced, logits)
 
 
 def masked_gae(
@@ -108,6 +146,8 @@ class PPOBatchAgent(Agent):
         "max_grad_norm": 0.5,
         "critic": "local",
         "reward": "own",
+        "reward_offset": 0.0,
+        "centre_radius": 0.0,
         "torch_threads": 1,
     }
     param_checks: ClassVar[dict[str, Any]] = {
@@ -126,6 +166,8 @@ class PPOBatchAgent(Agent):
         "max_grad_norm": Number(0.0, 1e6, low_open=True),
         "critic": Choice(("local", "central")),
         "reward": Choice(("own", "team")),
+        "reward_offset": Number(-100.0, 100.0),
+        "centre_radius": Number(0.0, 2.0),
         "torch_threads": Number(1, 256, integer=True),
     }
 
@@ -137,6 +179,8 @@ class PPOBatchAgent(Agent):
         hidden, f = int(p["hidden"]), EGO_FEATURES
         self.central = p["critic"] == "central"
         self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
+        if float(p["centre_radius"]) > 0:
+            self.actor = CentreStart(self.actor, float(p["centre_radius"]))
         self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0, activation=FastTanh)
         self.params_list = [*self.actor.parameters(), *self.critic.parameters()]
         # fused: one kernel for every parameter's Adam step instead of a dozen small ops each
@@ -220,6 +264,7 @@ class PPOBatchAgent(Agent):
         batch, buf, gen = self.batch, self.buf, self.generator
         own = self.params["reward"] == "own"
         steps = int(self.params["rollout_steps"])
+        offset = float(self.params["reward_offset"])
         finished = []
         obs_buf, rewards, dones = buf["obs"], buf["rewards"].numpy(), buf["dones"].numpy()
         obs_buf[0] = self._obs
@@ -239,6 +284,8 @@ class PPOBatchAgent(Agent):
             res = batch.step(action.numpy())
             t2 = clock()
             rewards[t] = res.rewards if own else res.system_rewards[:, None]
+            if offset:
+                rewards[t] += offset
             dones[t] = res.done[:, None]
             for b in np.flatnonzero(res.done):
                 finished.append(self._finished(res, int(b)))
@@ -312,7 +359,10 @@ class PPOBatchAgent(Agent):
 
     # -- files ----------------------------------------------------------------------------------
     def _meta(self) -> dict[str, Any]:
-        return {"observation": "ego", "features": EGO_FEATURES, "hidden": int(self.params["hidden"])}
+        meta = {"observation": "ego", "features": EGO_FEATURES, "hidden": int(self.params["hidden"])}
+        if float(self.params["centre_radius"]) > 0:  # the actor's rule is part of the policy
+            meta["centre_radius"] = float(self.params["centre_radius"])
+        return meta
 
     def save(self, path: str | Path) -> None:
         """The actor's state_dict and what it was built for (``torch.save``, no pickled objects)."""

@@ -16,12 +16,22 @@ Reported (JSON, and a Markdown table on stdout):
 - time-to-score: the first evaluation whose mean reaches the circle centres' mean;
 - at the end: the paired difference agent - circle centres over (layout, seed) pairs with its
   95% bootstrap CI (:func:`uavrl.experiments.stats.paired_difference`).
+
+``--split standard``: the standard track's split (:func:`uavrl.tasks.registry.standard_split`: a
+training pool of one UAV count, a new pool layout every episode, and >= 10 held-out evaluation
+layouts of that count) instead of the task's first training layout and its evaluation layouts.
+``--baseline planner_static`` (a dynamic task): the baseline is the reference planner's plan of
+the first state flown and hovered, never re-planned (the leaderboard's ``planner_static``,
+:func:`uavrl.experiments.board.references.dynamic_reference`; the plan from the committed plan
+cache where it is there, else planned with its 3 restarts), played on the same episode seeds;
+the circle centres are still reported beside it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from typing import Any
 
@@ -35,7 +45,11 @@ from uavrl.experiments.stats import paired_difference
 
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_write_text
-from uavrl.tasks.registry import TaskSpec, get_task, make_simulator
+from uavrl.tasks.layouts import LayoutPerEpisode
+from uavrl.tasks.registry import TaskSpec, get_task, make_simulator, standard_split
+
+BASELINES = ("circle", "planner_static")
+"""What the agent is paired against: the circle centres or the first state's plan flown and hovered."""
 
 
 def score(agent: Any, task: TaskSpec, sims: dict[int, Any]) -> dict[int, float]:
@@ -50,8 +64,11 @@ def score(agent: Any, task: TaskSpec, sims: dict[int, Any]) -> dict[int, float]:
     return out
 
 
-def train_simulator(task: TaskSpec, seed: int) -> Any:
-    """The training simulator: the pool (per-episode) or the first training layout (per-layout)."""
+def train_simulator(task: TaskSpec, seed: int, split: str = "task") -> Any:
+    """The training simulator: the pool (per-episode) or the first training layout (per-layout);
+    ``split="standard"``: the standard track's training pool, a new layout every episode."""
+    if split == "standard":
+        return LayoutPerEpisode(task.config(seed), standard_split(task).train_pool)
     if task.protocol == "per-episode":
         return make_simulator(task, seed=seed)
     return make_simulator(task, layout=task.train_layouts[0], seed=seed)
@@ -66,16 +83,21 @@ def run_seed(
     every: int,
     layouts: list[int],
     train_on: int | None = None,
+    split: str = "task",
+    baseline: str = "circle",
+    cache: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train one seed, evaluating every ``every`` episodes; the curve and the final per-layout scores.
 
     ``train_on``: train on that evaluation layout itself (the per-layout protocol's scored run)
-    instead of the training split.
+    instead of the training split. ``baseline``: what ``"circle"`` in the result holds is always
+    the circle centres; with ``planner_static`` its scores are under ``"baseline"`` too.
     """
     sims = {layout: single_layout_sim(task, layout, seed) for layout in layouts}
     circle = score_circle(task, sims)
+    base = circle if baseline == "circle" else score_planner_static(task, layouts, seed, cache or {})
     if train_on is None:
-        train_sim = train_simulator(task, seed)
+        train_sim = train_simulator(task, seed, split)
     else:
         train_sim = make_simulator(task, layout=train_on, seed=seed, split="eval")
     agent = registry.make(agent_name, train_sim, params, seed)
@@ -94,8 +116,41 @@ def run_seed(
                 "mean": float(np.mean(list(scores.values()))),
             }
         )
-        print(f"seed {seed}: {curve[-1]} (circle centres {np.mean(list(circle.values())):.3f})", flush=True)
-    return {"seed": seed, "trained_on": train_on, "curve": curve, "agent": scores, "circle": circle}
+        print(
+            f"seed {seed}: {curve[-1]} (circle centres {np.mean(list(circle.values())):.3f}, "
+            f"{baseline} {np.mean(list(base.values())):.3f})",
+            flush=True,
+        )
+    return {
+        "seed": seed,
+        "trained_on": train_on,
+        "curve": curve,
+        "agent": scores,
+        "circle": circle,
+        "baseline": base,
+    }
+
+
+def score_planner_static(
+    task: TaskSpec, layouts: list[int], seed: int, cache: dict[str, Any]
+) -> dict[int, float]:
+    """``planner_static`` on each layout: the first state's reference plan flown and hovered,
+    never re-planned, on the agents' evaluation episodes (``eval_seed(k)``)."""
+    from uavrl.experiments.board.references import reference
+
+    from uavrl.tasks import replan
+
+    out = {}
+    for layout in layouts:
+        sim = single_layout_sim(task, layout, seed)
+        plan = np.asarray(reference(task, layout, cache)["positions"])
+        policy = replan.ReplanningPlanner(sim, initial=plan, replan=False, hold="hover")
+        values = [
+            stats_metric(task, replan.rollout(policy, sim, eval_seed(k)).stats, sim.n_uavs)
+            for k in range(task.eval_episodes)
+        ]
+        out[layout] = float(np.mean(values))
+    return out
 
 
 def score_circle(task: TaskSpec, sims: dict[int, Any]) -> dict[int, float]:
@@ -109,12 +164,14 @@ def score_circle(task: TaskSpec, sims: dict[int, Any]) -> dict[int, float]:
 
 
 def summarise(task: TaskSpec, runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Paired difference over (layout, seed) pairs and each seed's time-to-score."""
+    """Paired difference over (layout, seed) pairs against the run's baseline (the circle centres
+    unless another was asked for) and each seed's time-to-score (first evaluation at its mean)."""
     agent = [r["agent"][k] for r in runs for k in sorted(r["agent"])]
     circle = [r["circle"][k] for r in runs for k in sorted(r["circle"])]
+    base = [r.get("baseline", r["circle"])[k] for r in runs for k in sorted(r["circle"])]
     reached = []
     for r in runs:
-        bar = float(np.mean(list(r["circle"].values())))
+        bar = float(np.mean(list(r.get("baseline", r["circle"]).values())))
         first = next((c for c in r["curve"] if c["mean"] >= bar), None)
         reached.append(
             {"seed": r["seed"], "trained_on": r.get("trained_on"), "circle_mean": bar, "first": first}
@@ -122,28 +179,40 @@ def summarise(task: TaskSpec, runs: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "agent_mean": float(np.mean(agent)),
         "circle_mean": float(np.mean(circle)),
-        "paired": paired_difference(agent, circle),
+        "baseline_mean": float(np.mean(base)),
+        "paired": paired_difference(agent, base),
+        "paired_circle": paired_difference(agent, circle),
         "time_to_score": reached,
     }
 
 
-def lines(task: TaskSpec, agent: str, runs: list[dict[str, Any]], summary: dict[str, Any]) -> list[str]:
+def lines(
+    task: TaskSpec, agent: str, runs: list[dict[str, Any]], summary: dict[str, Any], baseline: str = "circle"
+) -> list[str]:
     """A Markdown report of the runs."""
     p = summary["paired"]
-    out = [
-        f"### {task.id}: `{agent}` against the circle centres ({task.metric})",
-        "",
-        "| layout | seed | agent | circle centres |",
-        "|---|---|---|---|",
-    ]
+    name = "circle centres" if baseline == "circle" else f"`{baseline}`"
+    head = "| layout | seed | agent | circle centres |" + ("" if baseline == "circle" else f" {baseline} |")
+    out = [f"### {task.id}: `{agent}` against the {name} ({task.metric})", "", head, head_rule(head)]
     for r in runs:
         for k in sorted(r["agent"]):
-            out.append(f"| {k} | {r['seed']} | {r['agent'][k]:.3f} | {r['circle'][k]:.3f} |")
+            row = f"| {k} | {r['seed']} | {r['agent'][k]:.3f} | {r['circle'][k]:.3f} |"
+            if baseline != "circle":
+                row += f" {r['baseline'][k]:.3f} |"
+            out.append(row)
     out += [
         "",
-        f"Mean over {p['n']} (layout, seed) pairs: agent {summary['agent_mean']:.3f}, circle centres "
-        f"{summary['circle_mean']:.3f}; paired difference {p['mean']:+.3f} [95% CI {p['low']:+.3f}, "
-        f"{p['high']:+.3f}], agent ahead on {p['wins']} of {p['n']}.",
+        f"Mean over {p['n']} (layout, seed) pairs: agent {summary['agent_mean']:.3f}, {name} "
+        f"{summary.get('baseline_mean', summary['circle_mean']):.3f}; paired difference {p['mean']:+.3f} "
+        f"[95% CI {p['low']:+.3f}, {p['high']:+.3f}], agent ahead on {p['wins']} of {p['n']}.",
+    ]
+    if baseline != "circle":
+        c = summary["paired_circle"]
+        out.append(
+            f"Against the circle centres ({summary['circle_mean']:.3f}): {c['mean']:+.3f} "
+            f"[95% CI {c['low']:+.3f}, {c['high']:+.3f}], agent ahead on {c['wins']} of {c['n']}."
+        )
+    out += [
         "",
         "| trained on | seed | evaluation | training episodes | UAV transitions | training s | mean |",
         "|---|---|---|---|---|---|---|",
@@ -155,7 +224,7 @@ def lines(task: TaskSpec, agent: str, runs: list[dict[str, Any]], summary: dict[
                 f"| {where} | {r['seed']} | {i + 1} | {c['episodes']} | {c['uav_transitions']:,} | "
                 f"{c['train_seconds']:.0f} | {c['mean']:.3f} |"
             )
-    out += ["", "Time-to-score (first evaluation at the circle centres' mean over the layouts):", ""]
+    out += ["", f"Time-to-score (first evaluation at the {name}' mean over the layouts):", ""]
     for t in summary["time_to_score"]:
         f = t["first"]
         got = (
@@ -165,8 +234,41 @@ def lines(task: TaskSpec, agent: str, runs: list[dict[str, Any]], summary: dict[
             else "not reached within the budget"
         )
         where = "" if t.get("trained_on") is None else f"layout {t['trained_on']}, "
-        out.append(f"- {where}seed {t['seed']} (circle centres {t['circle_mean']:.3f}): {got}")
+        out.append(f"- {where}seed {t['seed']} ({name} {t['circle_mean']:.3f}): {got}")
     return out
+
+
+def head_rule(head: str) -> str:
+    """The Markdown rule under a table's ``head`` row."""
+    return "|" + "---|" * (head.count("|") - 1)
+
+
+def page(task: TaskSpec, args: argparse.Namespace, record: dict[str, Any], text: str) -> str:
+    """A docs page: what was run (layouts, seeds, budget, wall-clock, the command), then the report."""
+    runs = record["runs"]
+    transitions = [r["curve"][-1]["uav_transitions"] for r in runs]
+    seconds = [r["curve"][-1]["train_seconds"] for r in runs]
+    split = "the standard track's split" if args.split == "standard" else "the task's split"
+    return "\n".join(
+        [
+            f"# `{record['agent']}` on {task.id} against `{args.baseline}`",
+            "",
+            f"Written by `{record['command']}`.",
+            "",
+            f"- Split: {split}; evaluation layouts (never trained on): {record['layouts']}; agent seeds "
+            f"{record['seeds']}; {task.eval_episodes} greedy evaluation episode(s) per layout and seed "
+            "(the task's), the same episode seeds for every policy.",
+            f"- Parameters: {json.dumps(record['params'])}.",
+            f"- Budget per seed: {args.episodes} training episodes, "
+            f"{min(transitions):,}-{max(transitions):,} UAV transitions; training wall-clock "
+            f"{min(seconds):.0f}-{max(seconds):.0f} s per seed; the whole command "
+            f"{record['wall_seconds'] / 60:.1f} min (evaluations and baselines included) "
+            f"on {record['machine']['cpus']} cores, load average {record['machine']['load_start']:.1f} at "
+            f"the start and {record['machine']['load_end']:.1f} at the end (1 min).",
+            "",
+            text,
+        ]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -186,7 +288,22 @@ def main(argv: list[str] | None = None) -> int:
         help="train from scratch on each evaluation layout and score it there (a per-layout task's "
         "scored protocol) instead of training once on the training split",
     )
+    ap.add_argument(
+        "--split",
+        choices=("task", "standard"),
+        default="task",
+        help="task: the task's first training layout and its evaluation layouts (default); standard: "
+        "the standard track's training pool (a new layout every episode) and held-out layouts",
+    )
+    ap.add_argument(
+        "--baseline",
+        choices=BASELINES,
+        default="circle",
+        help="what the agent is paired against (default circle: the circle centres; planner_static: "
+        "a dynamic task's first-state plan flown and hovered)",
+    )
     ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
+    ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown report here")
     args = ap.parse_args(argv)
     task = get_task(args.task)
     if args.episodes < 1 or args.eval_every < 1:
@@ -198,31 +315,73 @@ def main(argv: list[str] | None = None) -> int:
             params[key] = json.loads(value)
         except json.JSONDecodeError:
             params[key] = value
-    layouts = list(task.eval_layouts[: args.layouts or len(task.eval_layouts)])
+    pool = standard_split(task).eval_layouts if args.split == "standard" else task.eval_layouts
+    layouts = list(pool[: args.layouts or len(pool)])
     if args.layout_ids:
         layouts = [int(x) for x in args.layout_ids.split(",")]
-        bad = [x for x in layouts if x not in task.eval_layouts]
+        bad = [x for x in layouts if x not in pool]
         if bad:
+            raise ConfigError("--layout-ids", bad, f"evaluation layouts of {task.id}: {list(pool)}")
+    if args.split == "standard" and args.per_layout:
+        raise ConfigError("--per-layout", True, "not with --split standard (it trains on the pool)")
+    cache: dict[str, Any] = {}
+    if args.baseline == "planner_static":
+        from pathlib import Path
+
+        from uavrl.experiments.board.references import is_dynamic, load_references
+
+        if not is_dynamic(task):
             raise ConfigError(
-                "--layout-ids", bad, f"evaluation layouts of {task.id}: {list(task.eval_layouts)}"
+                "--baseline", args.baseline, f"a dynamic task ({task.id}'s world does not change)"
             )
+        cache = load_references(Path("docs"))
     t0 = time.perf_counter()
+    load_start = os.getloadavg()[0]
     seeds = [int(s) for s in args.seeds.split(",")]
     if args.per_layout:
         runs = [
-            run_seed(task, args.agent, params, s, args.episodes, args.eval_every, [layout], layout)
+            run_seed(
+                task,
+                args.agent,
+                params,
+                s,
+                args.episodes,
+                args.eval_every,
+                [layout],
+                layout,
+                baseline=args.baseline,
+                cache=cache,
+            )
             for layout in layouts
             for s in seeds
         ]
     else:
-        runs = [run_seed(task, args.agent, params, s, args.episodes, args.eval_every, layouts) for s in seeds]
+        runs = [
+            run_seed(
+                task,
+                args.agent,
+                params,
+                s,
+                args.episodes,
+                args.eval_every,
+                layouts,
+                split=args.split,
+                baseline=args.baseline,
+                cache=cache,
+            )
+            for s in seeds
+        ]
     summary = summarise(task, runs)
-    text = "\n".join(lines(task, args.agent, runs, summary))
+    text = "\n".join(lines(task, args.agent, runs, summary, args.baseline))
     print(text)
     command = "python -m uavrl.experiments.learner_results " + " ".join(argv or __import__("sys").argv[1:])
     record = {"task": task.id, "agent": args.agent, "params": params, "command": command, "runs": runs}
+    record.update(split=args.split, baseline=args.baseline, layouts=layouts, seeds=seeds)
+    record["machine"] = {"cpus": os.cpu_count(), "load_start": load_start, "load_end": os.getloadavg()[0]}
     record.update(summary=summary, wall_seconds=time.perf_counter() - t0)
     atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+    if args.md is not None:
+        atomic_write_text(args.md, page(task, args, record, text) + "\n")
     return 0
 
 

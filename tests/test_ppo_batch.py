@@ -264,3 +264,60 @@ def test_evaluate_task_scores_layouts_with_another_number_of_uavs(tmp_path, caps
     out = capsys.readouterr().out
     assert out.splitlines()[0].startswith("task paper-voice-v1 (coverage_final): 4 of 4 held-out")
     assert "skipped:" not in out
+
+
+def test_the_centre_start_flies_the_larger_offset_first_and_leaves_the_inside_to_the_network():
+    from uavrl.agents.ppo_batch import CentreStart
+
+    from uavrl.engine.simulator import N_ACTIONS
+    from uavrl.world.grid import BACK, FRONT, LEFT, RIGHT
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(EGO_FEATURES, N_ACTIONS))
+    actor = CentreStart(net, 0.5)
+    obs = torch.zeros((5, EGO_FEATURES))
+    obs[:, :2] = torch.tensor([[0.9, 0.1], [-0.7, 0.2], [0.1, 0.8], [-0.3, -0.6], [0.3, 0.3]])
+    obs[:, 2:] = torch.rand((5, EGO_FEATURES - 2))
+    with torch.no_grad():
+        logits = actor(obs)
+        plain = net(obs)
+    # +x of the centre -> LEFT (-x); -x -> RIGHT; +y -> BACK (-y); -y -> FRONT; |0.3, 0.3| < 0.5 -> the net
+    assert logits[:4].argmax(1).tolist() == [LEFT, RIGHT, BACK, FRONT]
+    probs = torch.softmax(logits[:4], 1)
+    assert torch.allclose(probs.max(1).values, torch.ones(4))
+    torch.testing.assert_close(logits[4], plain[4])
+    assert [a.shape for a in actor.state_dict().values()] == [a.shape for a in net.state_dict().values()]
+
+
+def test_a_centre_start_policy_moves_every_uav_outside_the_disc_towards_its_area_centre():
+    sim = small_sim(steps=30)
+    agent = registry.make("ppo_batch", sim, {**FAST, "centre_radius": 0.4}, 0)
+    sim.reset(seed=0)
+    dep = sim.deployment
+    radius = np.maximum(dep.area_radius_m, sim.grid.cell_m)
+    checked = 0
+    for _ in range(30):
+        if sim.done:
+            break
+        xy = sim.positions_m()[:, :2]
+        off = np.clip((xy - dep.area_xy_m) / radius[:, None], -1, 1)
+        action = agent.act(agent.observe(sim), sim)
+        for n in np.flatnonzero(np.hypot(off[:, 0], off[:, 1]) > 0.4 + 1e-6):
+            ox, oy = off[n]
+            want = (2 if ox > 0 else 3) if abs(ox) >= abs(oy) else (1 if oy > 0 else 0)
+            assert action[n] == want
+            checked += 1
+        sim.step(action)
+    assert checked > 0
+
+
+def test_the_reward_offset_is_added_to_every_training_reward():
+    runs = []
+    for offset in (0.0, 1.0):
+        params = {**FAST, "rollout_steps": 12, "reward_offset": offset}
+        agent = registry.make("ppo_batch", small_sim(), params, 3)
+        agent.learn(1)  # one rollout of the 3 copies' whole 12-step episodes, before any update
+        runs.append(agent.buf["rewards"].clone())
+    assert agent.updates == 1
+    torch.testing.assert_close(runs[1], runs[0] + 1.0)
+    assert float(runs[0].max()) <= 0.0  # the paper's r_n = min(1, M_n / M_total_n) - 1
