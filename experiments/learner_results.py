@@ -275,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
     ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.learner_results", description=__doc__)
     ap.add_argument("--task", required=True)
-    ap.add_argument("--agent", default="ppo_batch")
+    ap.add_argument("--agent", default="ppo_batch", help="NAME or NAME@FILE (hyperparameters; -p overrides)")
     ap.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--episodes", type=int, default=1920)
     ap.add_argument("--eval-every", type=int, default=320)
@@ -308,7 +308,10 @@ def main(argv: list[str] | None = None) -> int:
     task = get_task(args.task)
     if args.episodes < 1 or args.eval_every < 1:
         raise ConfigError("--episodes/--eval-every", (args.episodes, args.eval_every), "integers >= 1")
-    params = {}
+    from uavrl.experiments.agent_params import parse_agent
+
+    entry = parse_agent(args.agent, "--agent")  # NAME or NAME@FILE (agents/configs/ by stem)
+    params = dict(entry.params)
     for kv in args.param:
         key, _, value = kv.partition("=")
         try:  # numbers, true/false, lists as JSON; anything else is a string
@@ -342,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = [
             run_seed(
                 task,
-                args.agent,
+                entry.name,
                 params,
                 s,
                 args.episodes,
@@ -359,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = [
             run_seed(
                 task,
-                args.agent,
+                entry.name,
                 params,
                 s,
                 args.episodes,
@@ -372,10 +375,10 @@ def main(argv: list[str] | None = None) -> int:
             for s in seeds
         ]
     summary = summarise(task, runs)
-    text = "\n".join(lines(task, args.agent, runs, summary, args.baseline))
+    text = "\n".join(lines(task, entry.label, runs, summary, args.baseline))
     print(text)
     command = "python -m uavrl.experiments.learner_results " + " ".join(argv or __import__("sys").argv[1:])
-    record = {"task": task.id, "agent": args.agent, "params": params, "command": command, "runs": runs}
+    record = {"task": task.id, "agent": entry.label, "params": params, "command": command, "runs": runs}
     record.update(split=args.split, baseline=args.baseline, layouts=layouts, seeds=seeds)
     record["machine"] = {"cpus": os.cpu_count(), "load_start": load_start, "load_end": os.getloadavg()[0]}
     record.update(summary=summary, wall_seconds=time.perf_counter() - t0)
@@ -386,4 +389,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import sys
+
+    try:
+        raise SystemExit(main())
+    except ConfigError as exc:  # bad input: one line naming the field, no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

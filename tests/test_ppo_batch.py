@@ -321,3 +321,26 @@ def test_the_reward_offset_is_added_to_every_training_reward():
     assert agent.updates == 1
     torch.testing.assert_close(runs[1], runs[0] + 1.0)
     assert float(runs[0].max()) <= 0.0  # the paper's r_n = min(1, M_n / M_total_n) - 1
+
+
+def test_learner_results_pairs_against_the_baseline_it_was_given():
+    from uavrl.experiments.learner_results import summarise
+
+    from uavrl.tasks.registry import get_task
+
+    curve = [{"episodes": 10, "uav_transitions": 100, "train_seconds": 1.0, "mean": 0.45}]
+    runs = [
+        {
+            "seed": 0,
+            "curve": curve,
+            "agent": {1: 0.5, 2: 0.4},
+            "circle": {1: 0.3, 2: 0.3},
+            "baseline": {1: 0.45, 2: 0.42},
+        }
+    ]
+    out = summarise(get_task("disaster-v1"), runs)
+    assert out["paired"]["mean"] == pytest.approx((0.05 - 0.02) / 2)
+    assert out["paired"]["wins"] == 1
+    assert out["paired_circle"]["mean"] == pytest.approx(0.15)
+    assert out["baseline_mean"] == pytest.approx(0.435)
+    assert out["time_to_score"][0]["first"]["episodes"] == 10  # 0.45 >= the baseline's 0.435
