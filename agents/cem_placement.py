@@ -333,19 +333,3 @@ def _count(value: np.ndarray) -> int:
     if value.shape != () or not np.issubdtype(value.dtype, np.integer) or int(value) < 0:
         raise ValueError("not a count")
     return int(value)
-
-
-class CEMPlacementMeanAgent(CEMPlacementAgent):
-    """``cem_placement`` that flies to the search's mean: for tasks with a new layout every episode."""
-
-    name = "cem_placement_mean"
-    tuned_for = "generalize-v1"  # a configuration for that task: not in the leaderboard's default agents
-    defaults = {**CEMPlacementAgent.defaults, "act_on": "mean"}
-
-
-class CEMPlacementServiceAgent(CEMPlacementAgent):
-    """``cem_placement`` scoring candidates by service time, the metric of ``energy`` and ``disaster``."""
-
-    name = "cem_placement_service"
-    tuned_for = "energy-v1"  # and disaster-v1; not in the leaderboard's default agents
-    defaults = {**CEMPlacementAgent.defaults, "fitness": "service_time"}

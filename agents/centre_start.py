@@ -23,10 +23,11 @@ floor after 5 episodes against ``dqn_tuned``'s 3.
 
 - ``ppo_from_centres``: ``ppo_tuned``'s hyperparameters and observation;
 - ``dqn_from_centres``: ``dqn_tuned``'s;
-- ``ppo_from_centres_generalize``: ``ppo_tuned_generalize``'s (tuned on ``generalize-v1`` without
-  the warm start);
-- ``ppo_from_centres_voice``: parameters tuned with the warm start, on ``paper-voice-v1``'s training
-  layouts (``agents/configs/ppo_from_centres_voice.yaml``; its header states the study).
+- two named configurations of ``ppo_from_centres`` (parameter files, :mod:`uavrl.agents.variants`):
+  ``ppo_from_centres_generalize``, with ``ppo_tuned_generalize``'s hyperparameters (tuned on
+  ``generalize-v1`` without the warm start), and ``ppo_from_centres_voice``, with parameters tuned
+  with the warm start on ``paper-voice-v1``'s training layouts
+  (``agents/configs/ppo_from_centres_voice.yaml``; its header states the study).
 """
 
 from __future__ import annotations
@@ -36,9 +37,9 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.baselines import MECHoverAgent
-from uavrl.agents.sb3_agents import PPOAgent, load_defaults
+from uavrl.agents.sb3_agents import DQNAgent, PPOAgent, load_defaults
 from uavrl.agents.tracks import Track
-from uavrl.agents.tuned import DQNTunedAgent, PPOTunedAgent, PPOTunedGeneralizeAgent
+from uavrl.agents.variants import CONFIG_DIR, read_params
 
 from uavrl.engine.simulator import Simulator
 
@@ -117,36 +118,24 @@ class _FromCentres:
         return super().act(observation, simulator)  # type: ignore[misc]
 
 
-class PPOFromCentresAgent(_FromCentres, PPOTunedAgent):
+def _tuned(agent: str, config: str) -> dict[str, Any]:
+    """``agent``'s defaults with the hyperparameters of the shipped file ``config``."""
+    return {**load_defaults(agent), **read_params(CONFIG_DIR / f"{config}.yaml", f"{config} parameter file")}
+
+
+class PPOFromCentresAgent(_FromCentres, PPOAgent):
     """``ppo_tuned`` that begins every episode with ``mec_hover``'s approach to the circle centres."""
 
     name = "ppo_from_centres"
     untuned = None  # not paired with untuned PPO: it is not the same method with other parameters
     tuned_config = "ppo_tuned"  # the study behind its parameters, stated on the leaderboard page
+    defaults = _tuned("ppo", "ppo_tuned")
 
 
-class DQNFromCentresAgent(_FromCentres, DQNTunedAgent):
+class DQNFromCentresAgent(_FromCentres, DQNAgent):
     """``dqn_tuned`` that begins every episode with ``mec_hover``'s approach to the circle centres."""
 
     name = "dqn_from_centres"
     untuned = None
     tuned_config = "dqn_tuned"
-
-
-class PPOFromCentresGeneralizeAgent(_FromCentres, PPOTunedGeneralizeAgent):
-    """``ppo_tuned_generalize`` (tuned on ``generalize-v1``) that begins every episode at the centres."""
-
-    name = "ppo_from_centres_generalize"
-    untuned = None
-    tuned_for = "generalize-v1"  # not in the leaderboard's default agents
-    tuned_config = "ppo_tuned_generalize"
-
-
-class PPOFromCentresVoiceAgent(_FromCentres, PPOAgent):
-    """SB3 PPO tuned with the warm start on ``paper-voice-v1`` (``configs/ppo_from_centres_voice.yaml``)."""
-
-    name = "ppo_from_centres_voice"
-    untuned = None
-    tuned_for = "paper-voice-v1"  # not in the leaderboard's default agents
-    tuned_config = "ppo_from_centres_voice"
-    defaults = {**load_defaults("ppo"), **load_defaults("ppo_from_centres_voice")}
+    defaults = _tuned("dqn", "dqn_tuned")

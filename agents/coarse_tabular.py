@@ -17,7 +17,8 @@ that finding as a named, registered configuration, so it runs on any task unchan
   area on the task's grid (one node per step, like ``mec_hover``) and hovers there.
 
 Three registered configurations (the coarse plan is scored on the task's own grid and network,
-like every agent):
+like every agent); the first two are parameter files of this one (``agents/configs/``,
+:mod:`uavrl.agents.variants`):
 
 - ``tabular_50m``: 50 m cells (9 altitude levels on ``paper``), Table II's hyperparameters; it
   needs ~5600 episodes to converge (``docs/analysis.md``);
@@ -114,17 +115,3 @@ class CoarseTabularAgent(Agent):
 
     def restore(self, path: str | Path) -> None:
         self.learner.restore(path)
-
-
-class Coarse100Agent(CoarseTabularAgent):
-    """The paper's tabular Q-learner (Table II) trained on 100 m cells, flown on the task's grid."""
-
-    name = "tabular_100m"
-    defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "cell_m": 100.0}
-
-
-class Coarse50Agent(CoarseTabularAgent):
-    """The paper's tabular Q-learner trained on 50 m cells, flown on the task's grid."""
-
-    name = "tabular_50m"
-    defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "cell_m": 50.0}

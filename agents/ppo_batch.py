@@ -419,10 +419,3 @@ class PPOBatchAgent(Agent):
         self._start()
         arrays = {k: v.numpy() for k, v in state["batch"].items()}
         self.batch.restore_snapshot(arrays, counters["batch_rng"])
-
-
-class MAPPOBatchAgent(PPOBatchAgent):
-    """:class:`PPOBatchAgent` with the centralised critic (``critic: central``) by default."""
-
-    name = "mappo_batch"
-    defaults: ClassVar[dict[str, Any]] = {**PPOBatchAgent.defaults, "critic": "central"}

@@ -1,6 +1,8 @@
-"""Agents by name: the built-in ones, and any a package adds through the ``uavrl.agents``
-entry-point group (``[project.entry-points."uavrl.agents"] my_agent = "my_pkg:MyAgent"``), so a
-new agent needs no change to the harness. See ``docs/extending.md``.
+"""Agents by name: the built-in ones, the named configurations shipped as parameter files
+(``agents/configs/<name>.yaml`` with a ``variant:`` block, :mod:`uavrl.agents.variants`), and any a
+package adds through the ``uavrl.agents`` entry-point group (``[project.entry-points."uavrl.agents"]
+my_agent = "my_pkg:MyAgent"``), so a new agent needs no change to the harness. See
+``docs/extending.md``.
 """
 
 from __future__ import annotations
@@ -9,6 +11,8 @@ import importlib
 from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any
+
+from uavrl.agents import variants
 
 from uavrl.core.errors import ConfigError, did_you_mean
 
@@ -23,22 +27,11 @@ _BUILTIN = {
     "greedy": "uavrl.agents.baselines:GreedyAgent",
     "mappo": "uavrl.agents.mappo:MAPPOAgent",
     "ppo_batch": "uavrl.agents.ppo_batch:PPOBatchAgent",
-    "mappo_batch": "uavrl.agents.ppo_batch:MAPPOBatchAgent",
     "vdn": "uavrl.agents.vdn:VDNAgent",
-    "ppo_tuned": "uavrl.agents.tuned:PPOTunedAgent",
-    "dqn_tuned": "uavrl.agents.tuned:DQNTunedAgent",
-    "ppo_tuned_generalize": "uavrl.agents.tuned:PPOTunedGeneralizeAgent",
-    "ppo_tuned_disaster": "uavrl.agents.tuned:PPOTunedDisasterAgent",
     "ppo_from_centres": "uavrl.agents.centre_start:PPOFromCentresAgent",
     "dqn_from_centres": "uavrl.agents.centre_start:DQNFromCentresAgent",
-    "ppo_from_centres_generalize": "uavrl.agents.centre_start:PPOFromCentresGeneralizeAgent",
-    "ppo_from_centres_voice": "uavrl.agents.centre_start:PPOFromCentresVoiceAgent",
     "tabular_coarse": "uavrl.agents.coarse_tabular:CoarseTabularAgent",
-    "tabular_100m": "uavrl.agents.coarse_tabular:Coarse100Agent",
-    "tabular_50m": "uavrl.agents.coarse_tabular:Coarse50Agent",
     "cem_placement": "uavrl.agents.cem_placement:CEMPlacementAgent",
-    "cem_placement_mean": "uavrl.agents.cem_placement:CEMPlacementMeanAgent",
-    "cem_placement_service": "uavrl.agents.cem_placement:CEMPlacementServiceAgent",
 }
 _registered: dict[str, Callable[..., Any] | str] = {}
 
@@ -53,8 +46,8 @@ def _entry_points() -> dict[str, str]:
 
 
 def available() -> list[str]:
-    """Every agent name: built in, registered at run time, and from entry points."""
-    return sorted({*_BUILTIN, *_entry_points(), *_registered})
+    """Every agent name: built in, shipped configurations, registered at run time, from entry points."""
+    return sorted({*_BUILTIN, *variants.shipped(), *_entry_points(), *_registered})
 
 
 def _resolve(target: Callable[..., Any] | str) -> Callable[..., Any]:
@@ -68,11 +61,27 @@ def _resolve(target: Callable[..., Any] | str) -> Callable[..., Any]:
 
 
 def get(name: str) -> Callable[..., Any]:
-    """The factory of agent ``name``; an unknown name is a ConfigError with a did-you-mean."""
+    """The factory of agent ``name``; an unknown name is a ConfigError with a did-you-mean.
+
+    A shipped configuration's factory is a :class:`~uavrl.agents.variants.Configured` over its
+    agent's factory (which may itself be a configuration).
+    """
+    return _get(name, ())
+
+
+def _get(name: str, seen: tuple[str, ...]) -> Callable[..., Any]:
     if name in _registered:
         return _resolve(_registered[name])
     if name in _BUILTIN:
         return _resolve(_BUILTIN[name])
+    shipped = variants.shipped()
+    if name in shipped:
+        variant = shipped[name]
+        if variant.agent in (*seen, name):
+            raise ConfigError(
+                f"variant.agent of {variant.source.name}", variant.agent, "an agent other than itself"
+            )
+        return variants.Configured(variant, _get(variant.agent, (*seen, name)))
     eps = _entry_points()
     if name in eps:
         return _resolve(eps[name])

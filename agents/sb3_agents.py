@@ -30,6 +30,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.base import Agent
+from uavrl.agents.variants import CONFIG_DIR
 
 from uavrl.core.config import Choice, ListOf, Number
 from uavrl.core.errors import ConfigError, FileError, short_repr
@@ -37,7 +38,6 @@ from uavrl.core.io import atomic_write_text, atomic_write_with
 from uavrl.engine.observation import OBSERVATION_MODES, check_mode
 from uavrl.engine.simulator import Simulator
 
-CONFIG_DIR = Path(__file__).parent / "configs"
 _OWN_KEYS = ("observation", "policy", "net_arch", "torch_threads", "device")
 
 

@@ -30,11 +30,11 @@ class Track(str, Enum):
 
 
 def track_of(agent: Any) -> Track:
-    """The declared track of an agent class or instance (ConfigError naming it when malformed)."""
-    cls = agent if isinstance(agent, type) else type(agent)
-    track = getattr(cls, "track", Track.LEARNING)
+    """The declared track of an agent class, instance or factory (a named configuration's factory
+    answers with its agent's); a ConfigError naming the agent when malformed."""
+    track = getattr(agent, "track", Track.LEARNING)
     if not isinstance(track, Track):
-        name = getattr(cls, "name", cls.__name__)
+        name = getattr(agent, "name", getattr(agent, "__name__", type(agent).__name__))
         raise ConfigError(f"agents.{name}.track", track, "Track.LEARNING or Track.PLANNING")
     return track
 

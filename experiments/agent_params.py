@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from uavrl.agents import variants
+
 from uavrl.core.errors import ConfigError
 
 
@@ -29,23 +31,16 @@ class AgentEntry:
 
 def shipped_dir() -> Path:
     """The folder of the parameter files shipped with the package (``agents/configs``)."""
-    from uavrl.agents.sb3_agents import CONFIG_DIR
-
-    return Path(CONFIG_DIR)
+    return variants.CONFIG_DIR
 
 
 def read_param_file(text: str, where: str) -> tuple[Path, dict[str, Any]]:
-    """The file ``text`` names (a path, or the stem of a shipped file) and its mapping."""
-    from uavrl.core.config import read_yaml_mapping
-
+    """The file ``text`` names (a path, or the stem of a shipped file) and its hyperparameters (a
+    shipped configuration's ``variant`` block left out, its ``params_from`` resolved)."""
     path = Path(text)
     if not path.is_file():
-        shipped = shipped_dir() / f"{text}.yaml"
-        if "/" in text or not shipped.is_file():
-            names = sorted(p.stem for p in shipped_dir().glob("*.yaml"))
-            raise ConfigError(where, text, "a YAML file, or a shipped one: " + ", ".join(names))
-        path = shipped
-    return path, dict(read_yaml_mapping(path, f"{where} parameter file"))
+        path = variants.shipped_file(text, where)
+    return path, variants.read_params(path, f"{where} parameter file")
 
 
 def parse_agent(text: str, where: str = "--agents") -> AgentEntry:

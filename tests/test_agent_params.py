@@ -28,6 +28,7 @@ def test_an_agent_param_is_agent_dot_key_equals_a_yaml_value():
 def test_agent_at_file_reads_a_shipped_file_or_a_path(tmp_path):
     entry = parse_agent("ppo@ppo_tuned_generalize")
     shipped = read_yaml_mapping(shipped_dir() / "ppo_tuned_generalize.yaml", "file")
+    shipped.pop("variant")  # what makes the file a named configuration, not a hyperparameter
     assert entry == AgentEntry("ppo", "ppo@ppo_tuned_generalize", shipped, entry.source)
     own = tmp_path / "mine.yaml"
     own.write_text("gamma: 0.5\n")

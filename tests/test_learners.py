@@ -393,7 +393,10 @@ def test_the_shipped_tuned_config_states_its_budget_and_is_what_the_tuned_agent_
     for words in ("Budget per trial", "Trials:", "Date:", "Command: uavrl tune", "training layouts"):
         assert words in text
     agent = registry.make(name, small_sim(steps=5), {}, 0)
-    for key, value in yaml.safe_load(text).items():
+    hyperparameters = yaml.safe_load(text)
+    hyperparameters.pop("variant", None)  # what names the configuration, not a hyperparameter
+    assert hyperparameters
+    for key, value in hyperparameters.items():
         assert agent.params[key] == value
 
 

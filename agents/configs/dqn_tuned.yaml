@@ -6,6 +6,10 @@
 # Date: 2026-12-15. Study: runs/tune/dqn-paper-20ep (study.db, trials.csv).
 # Wall-clock of the trials: 648 s in all, on a shared 2-core machine (nice -n 10).
 # Command: uavrl tune --agent dqn --task paper-v1 --layouts 0,1 --seeds 0 --trials 30 --episodes 20 --eval-episodes 1 --rungs 4 --startup-trials 6 --timeout 1800 --study-dir runs/tune/dqn-paper-20ep --ship agents/configs/dqn_tuned.yaml
+variant:  # a named configuration: uavrl.agents.variants
+  agent: dqn
+  summary: "SB3 DQN with the hyperparameters of `agents/configs/dqn_tuned.yaml` (tuned on `paper`)."
+  untuned: dqn
 torch_threads: 1
 observation: rich
 learning_rate: 0.0027097054446461894

@@ -8,6 +8,11 @@
 # Command: uavrl tune --agent ppo_from_centres --task paper-voice-v1 --layouts 0,1 --seeds 0 --trials 7 --episodes 150 --eval-episodes 1 --rungs 3 --startup-trials 4 --timeout 1200 --storage journal:runs/tune/fc-paper-voice.journal --study-dir runs/tune/ppo_from_centres-paper-voice
 # Command: uavrl tune --agent ppo_from_centres --task paper-voice-v1 --layouts 0,1 --seeds 0 --trials 7 --episodes 150 --eval-episodes 1 --rungs 3 --startup-trials 4 --timeout 1200 --storage journal:runs/tune/fc-paper-voice.journal --study-dir runs/tune/ppo_from_centres-paper-voice
 # Command: uavrl tune --agent ppo_from_centres --task paper-voice-v1 --layouts 0,1 --seeds 0 --trials 14 --episodes 150 --eval-episodes 1 --rungs 3 --startup-trials 4 --timeout 1200 --storage journal:runs/tune/fc-paper-voice.journal --study-dir runs/tune/ppo_from_centres-paper-voice --ship agents/configs/ppo_from_centres_voice.yaml
+variant:  # a named configuration: uavrl.agents.variants
+  agent: ppo_from_centres
+  summary: "SB3 PPO tuned with the warm start on `paper-voice-v1` (`configs/ppo_from_centres_voice.yaml`)."
+  tuned_for: paper-voice-v1
+  tuned_config: ppo_from_centres_voice
 torch_threads: 1
 observation: local
 learning_rate: 0.001477276611085381

@@ -7,6 +7,10 @@
 # Wall-clock of the trials: 823 s in all, on a shared 2-core machine (nice -n 10).
 # Command: uavrl tune --agent ppo --preset paper --layouts 0 --seeds 0 --trials 8 --episodes 15 --eval-episodes 1 --rungs 3 --startup-trials 3 --timeout 900 --study-dir runs/tune/ppo-paper-15ep
 # Command: uavrl tune --agent ppo --preset paper --layouts 0 --seeds 0 --trials 7 --episodes 15 --eval-episodes 1 --rungs 3 --startup-trials 3 --study-dir runs/tune/ppo-paper-15ep --ship agents/configs/ppo_tuned.yaml
+variant:  # a named configuration: uavrl.agents.variants
+  agent: ppo
+  summary: "SB3 PPO with the hyperparameters of `agents/configs/ppo_tuned.yaml` (tuned on `paper`)."
+  untuned: ppo
 torch_threads: 1
 observation: local
 learning_rate: 0.0005899745093938507

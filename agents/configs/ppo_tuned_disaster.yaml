@@ -7,6 +7,11 @@
 # Wall-clock of the trials: 1366 s in all, on a machine with 2 CPUs.
 # Command: uavrl tune --agent ppo --task disaster-v1 --layouts 0,1 --seeds 0 --trials 16 --episodes 40 --eval-episodes 1 --rungs 3 --startup-trials 5 --timeout 1800 --study-dir runs/tune/ppo-disaster-40ep
 # Command: uavrl tune --agent ppo --task disaster-v1 --layouts 0,1 --seeds 0 --trials 16 --episodes 40 --eval-episodes 1 --rungs 3 --startup-trials 5 --timeout 1800 --study-dir runs/tune/ppo-disaster-40ep --ship agents/configs/ppo_tuned_disaster.yaml
+variant:  # a named configuration: uavrl.agents.variants
+  agent: ppo
+  summary: "SB3 PPO with the parameters of `agents/configs/ppo_tuned_disaster.yaml` (tuned on disaster-v1)."
+  untuned: ppo
+  tuned_for: disaster-v1
 torch_threads: 1
 observation: rich
 learning_rate: 0.0005381574698700344

@@ -8,6 +8,11 @@
 # Wall-clock of the trials: 996 s in all, on a machine with 2 CPUs.
 # Command: uavrl tune --agent ppo --task generalize-v1 --seeds 0 --trials 20 --episodes 60 --eval-episodes 2 --rungs 3 --startup-trials 6 --timeout 1800 --study-dir runs/tune/ppo-generalize-60ep
 # Command: uavrl tune --agent ppo --task generalize-v1 --seeds 0 --trials 20 --episodes 60 --eval-episodes 2 --rungs 3 --startup-trials 6 --timeout 1800 --study-dir runs/tune/ppo-generalize-60ep --ship agents/configs/ppo_tuned_generalize.yaml
+variant:  # a named configuration: uavrl.agents.variants
+  agent: ppo
+  summary: "SB3 PPO with the parameters of `agents/configs/ppo_tuned_generalize.yaml` (tuned on generalize-v1)."
+  untuned: ppo
+  tuned_for: generalize-v1
 torch_threads: 1
 observation: rich
 learning_rate: 0.001235896055013618
