@@ -1,0 +1,159 @@
+"""The certified upper bound on each static task's coverage, per evaluation layout, cached.
+
+:func:`certified_bound` (task, layout) is the coverage no placement of that layout can beat
+(:func:`uavrl.tasks.certified.coverage_bound`: a branch and bound over the UAVs' served counts
+with interference floors, over every node of every area at every level). It is computed once per
+(first-state config, bound version, layout) and kept in ``<docs>/leaderboard/bounds.json``
+beside the plan cache, read as untrusted input (only sound entries are used, the rest is
+computed again) and written under the plan cache's lock, merged, atomically.
+
+Where the planner's plan of the layout is cached, its served count is handed to the search (it
+stops as soon as no open box beats it: the plan is then optimal, and the bound equals it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from uavrl.experiments import plan_cache
+from uavrl.experiments.board.references import config_hash, reference_key, single_layout_sim
+
+from uavrl.core.errors import FileError
+from uavrl.core.io import atomic_write_text
+from uavrl.core.loaders import parse_json, read_bytes
+from uavrl.tasks.certified import BOUND_VERSION
+from uavrl.tasks.registry import TaskSpec
+
+BOUNDS_CACHE = Path("leaderboard") / "bounds.json"
+"""Where the cached bounds sit under a docs folder."""
+_FIELDS = {
+    "served",
+    "targets",
+    "coverage",
+    "interference_free",
+    "found",
+    "known",
+    "complete",
+    "splits",
+    "propagations",
+    "seconds",
+}
+
+
+def bound_key(task: TaskSpec, layout: int) -> str:
+    """The cache key of one layout's bound: first-state config hash, bound version, layout."""
+    return f"{config_hash(task, first_state=True)}/bound{BOUND_VERSION}/{int(layout)}"
+
+
+def bounds_path(docs: Path) -> Path:
+    """The bound cache under a docs folder."""
+    return Path(docs) / BOUNDS_CACHE
+
+
+def _count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def entry_problem(entry: Any) -> str | None:
+    """What is wrong with one cached bound, or None when it is sound."""
+    if not isinstance(entry, dict) or set(entry) != _FIELDS:
+        return "not a mapping of the bound's fields"
+    if not all(_count(entry[k]) for k in ("served", "targets", "interference_free", "found", "known")):
+        return "counts (non-negative integers)"
+    if not all(_count(entry[k]) for k in ("splits", "propagations")) or not isinstance(
+        entry["complete"], bool
+    ):
+        return "search statistics"
+    if not (max(entry["found"], entry["known"]) <= entry["served"] <= entry["interference_free"]):
+        return "served (between the placements found and the interference-free bound)"
+    if entry["served"] > entry["targets"] and entry["targets"] > 0:
+        return "served (at most the targets)"
+    cov = entry["coverage"]
+    if not isinstance(cov, float) or abs(cov - entry["served"] / max(entry["targets"], 1)) > 1e-12:
+        return "coverage (served / targets)"
+    sec = entry["seconds"]
+    if not isinstance(sec, (int, float)) or isinstance(sec, bool) or not math.isfinite(sec) or sec < 0:
+        return "seconds (a duration >= 0)"
+    return None
+
+
+def read_bounds(path: Path) -> dict[str, Any]:
+    """The sound entries of the bound cache at ``path`` ({} when absent or unreadable)."""
+    try:
+        data = parse_json(
+            read_bytes(path, "bound cache", plan_cache.MAX_CACHE_BYTES), path, "bound cache", dict
+        )
+    except FileError:
+        return {}
+    return {k: v for k, v in data.items() if isinstance(k, str) and entry_problem(v) is None}
+
+
+def write_bounds(path: Path, entries: dict[str, Any]) -> dict[str, Any]:
+    """Merge ``entries`` into the bound cache at ``path`` under its lock, atomically; returns it."""
+    path = plan_cache.check_cache_path(path)
+    with plan_cache.cache_lock(path):
+        merged = read_bounds(path)
+        merged.update({k: v for k, v in entries.items() if entry_problem(v) is None})
+        atomic_write_text(path, json.dumps(merged, indent=1, sort_keys=True, allow_nan=False))
+    return merged
+
+
+def bound_entry(
+    task: TaskSpec, layout: int, cache: dict[str, Any], plans: dict[str, Any] | None = None
+) -> dict:
+    """One layout's bound (cached in ``cache``, computed when missing); ``plans``: a plan cache
+    whose planner placement, where present, is handed to the search as a known placement."""
+    import numpy as np
+
+    from uavrl.tasks.certified import coverage_bound
+
+    key = bound_key(task, layout)
+    if key in cache:
+        return cache[key]
+    sim = single_layout_sim(task, layout)
+    known = 0
+    plan = (plans or {}).get(reference_key(task, layout))
+    if plan is not None and plan_cache.fits(plan, sim.grid) and len(plan["positions"]) == sim.n_uavs:
+        known = int(sim.evaluate_at(np.asarray(plan["positions"], dtype=np.int64)).sum())
+    t0 = time.perf_counter()
+    r = coverage_bound(sim, known=known)
+    cache[key] = {
+        "served": int(r.served),
+        "targets": int(sim.n_targets),
+        "coverage": float(r.coverage),
+        "interference_free": int(r.interference_free),
+        "found": int(r.found),
+        "known": known,
+        "complete": bool(r.complete),
+        "splits": int(r.splits),
+        "propagations": int(r.propagations),
+        "seconds": time.perf_counter() - t0,
+    }
+    return cache[key]
+
+
+def certified_bound(task: TaskSpec, layout: int, docs: Path = Path("docs"), compute: bool = True) -> float:
+    """The certified upper bound on the coverage of ``task``'s ``layout`` (a fraction of its
+    targets): from the cache under ``docs``, else computed (and saved) when ``compute``; NaN for a
+    task the bound does not cover (a dynamic world, ``nearest`` association) or, with
+    ``compute=False``, a layout not cached."""
+    from uavrl.experiments.board.references import is_dynamic, load_references
+
+    if is_dynamic(task):
+        return math.nan
+    path = bounds_path(docs)
+    cache = read_bounds(path)
+    key = bound_key(task, layout)
+    if key not in cache:
+        if not compute:
+            return math.nan
+        try:
+            bound_entry(task, layout, cache, load_references(docs))
+        except ValueError:
+            return math.nan
+        write_bounds(path, {key: cache[key]})
+    return float(cache[key]["coverage"])

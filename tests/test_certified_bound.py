@@ -1,0 +1,215 @@
+"""The certified coverage bound is never below a placement: checked against exhaustive search (on
+candidate subsets of real layouts where interference binds, and on a whole small instance), against
+the planner's cached plan on a full layout, and its interference floors against brute force."""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from pathlib import Path
+
+import numpy as np
+import pytest
+from uavrl.experiments.board.certified import (
+    bound_key,
+    certified_bound,
+    entry_problem,
+    read_bounds,
+    write_bounds,
+)
+from uavrl.experiments.board.joint_bound import exhaustive
+
+from uavrl.core.config import Config
+from uavrl.engine.reference import uav_distance_m, uav_power_w
+from uavrl.engine.simulator import Simulator
+from uavrl.radio import channel
+from uavrl.radio.links import tbs_power_w
+from uavrl.tasks import planner
+from uavrl.tasks.certified import _floor, _Instance, coverage_bound, power_falls_with_distance
+from uavrl.tasks.registry import get_task, make_simulator
+from uavrl.world.scenario import make_scenario
+
+
+def _random_candidates(sim, rng, per_uav: int, radius: int) -> list[np.ndarray]:
+    """per_uav allowed nodes of each UAV within ``radius`` nodes of its area's centre, any level."""
+    out = []
+    for n in range(sim.n_uavs):
+        cells = sim.masks.cells(n)
+        centre = cells[np.argmin(np.hypot(*(cells * sim.grid.cell_m - sim.deployment.area_xy_m[n]).T))]
+        near = cells[np.abs(cells - centre).max(axis=1) <= radius]
+        pick = near[rng.choice(len(near), size=min(per_uav, len(near)), replace=False)]
+        levels = rng.integers(0, sim.grid.n_levels, size=len(pick))
+        out.append(np.column_stack([pick, levels]).astype(np.int64))
+    return out
+
+
+@pytest.fixture(scope="module")
+def voice():
+    return make_simulator(get_task("paper-voice-v1"), layout=1000, split="eval")
+
+
+@pytest.mark.parametrize("seed,per_uav,radius", [(0, 3, 40), (1, 3, 40), (2, 3, 40), (0, 4, 15)])
+def test_bound_holds_and_is_tight_on_candidate_subsets(voice, seed: int, per_uav: int, radius: int) -> None:
+    """7 UAVs, 3-4 nodes each (2,187-16,384 joint placements, every one scored by the simulator):
+    the bound is >= the optimum, below the interference-free count (interference binds here),
+    and on these instances equal to the optimum."""
+    cand = _random_candidates(voice, np.random.default_rng(seed), per_uav, radius)
+    best, _ = exhaustive(voice, cand)
+    optimum = round(best * voice.n_targets)
+    r = coverage_bound(voice, nodes=cand)
+    assert r.served >= optimum
+    assert r.interference_free > optimum  # not vacuous: the interference-free count is loose
+    assert r.served == optimum
+    assert r.found <= optimum
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_bound_holds_where_interference_is_strong(seed: int) -> None:
+    """paper-rate-v1 (every target in range, so only the SINR decides): >= the optimum, within 2."""
+    sim = make_simulator(get_task("paper-rate-v1"), layout=1000, split="eval")
+    cand = _random_candidates(sim, np.random.default_rng(seed), 3, 40)
+    best, _ = exhaustive(sim, cand)
+    optimum = round(best * sim.n_targets)
+    r = coverage_bound(sim, nodes=cand)
+    assert optimum <= r.served <= optimum + 2
+    assert r.served < r.interference_free
+
+
+def _small_world(layout: int, rate_bps: float, coverage_m: float) -> Simulator:
+    """Two UAVs on a 400 m grid, two altitude levels (about 200 nodes each)."""
+    cfg = Config().with_overrides(
+        {
+            "uav.grid_cell_m": 400.0,
+            "clustering.n_uavs": 2,
+            "users.n_users": 200,
+            "channel.rate_threshold_bps": rate_bps,
+            "uav.coverage_m": coverage_m,
+        }
+    )
+    return Simulator(scenario=make_scenario(cfg, layout), record_trajectory=False)
+
+
+def _brute_force_two(sim: Simulator) -> tuple[int, np.ndarray]:
+    """The optimum over every pair of nodes, from the readable reference's powers and eq. 15-16
+    written out here (numpy, all pairs at once), and its placement."""
+    dep = sim.deployment
+    cfg = dep.scenario.config
+    ch = cfg.channel
+    levels = np.arange(sim.grid.n_levels)
+    nodes = [np.array([[x, y, z] for x, y in sim.masks.cells(n) for z in levels]) for n in range(2)]
+    targets, owner = dep.target_users, dep.target_owner
+    noise = channel.dbm_to_watt(channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz))
+    i_tbs = tbs_power_w(dep.scenario)[:, targets].sum(axis=0)
+    power = [uav_power_w(dep, sim.grid.position_m(v))[:, targets] for v in nodes]
+    dist = [uav_distance_m(dep, sim.grid.position_m(v))[:, targets] for v in nodes]
+    total = np.zeros((len(nodes[0]), len(nodes[1])), dtype=np.int64)
+    for n in range(2):
+        j = owner == n
+        in_range = dist[n][:, j] <= cfg.uav.coverage_m
+        gamma = 2.0 ** (ch.rate_threshold_bps * np.maximum(in_range.sum(axis=1), 1) / ch.bandwidth_hz) - 1.0
+        sinr = power[n][:, None, j] / (i_tbs[j] + power[1 - n][None, :, j] + noise)  # (own node, other, T)
+        served = ((sinr >= gamma[:, None, None]) & in_range[:, None, :]).sum(axis=2)
+        total += served if n == 0 else served.T
+    total[(nodes[0][:, None, :] == nodes[1][None, :, :]).all(axis=2)] = -1  # no shared node
+    a, b = np.unravel_index(np.argmax(total), total.shape)
+    return int(total.max()), np.array([nodes[0][a], nodes[1][b]])
+
+
+@pytest.mark.parametrize(
+    "layout,rate_bps,coverage_m", [(0, 4750.0, 1200.0), (1, 4750.0, 2500.0), (0, 12200.0, 1e5)]
+)
+def test_bound_equals_the_optimum_of_a_whole_small_instance(
+    layout: int, rate_bps: float, coverage_m: float
+) -> None:
+    """Every node of both areas at both levels (about 40,000 placements): the bound is the optimum."""
+    sim = _small_world(layout, rate_bps, coverage_m)
+    optimum, where = _brute_force_two(sim)
+    assert sim.evaluate_at(where).sum() == optimum  # the brute force scores as the simulator does
+    r = coverage_bound(sim)
+    assert r.served == optimum
+    assert r.complete
+
+
+def test_bound_is_above_the_planner_and_the_circle_centres_on_a_full_layout() -> None:
+    """paper-v1 layout 1000, every node (about 2.4 million over 7 UAVs): the bound is >= the
+    planner's cached placement and the circle centres, <= the interference-free bound."""
+    from uavrl.experiments.board.references import load_references, reference_key
+
+    task = get_task("paper-v1")
+    sim = make_simulator(task, layout=1000, split="eval")
+    r = coverage_bound(sim)
+    centres = sim.evaluate_at(planner.circle_centres(sim)).sum()
+    assert r.served >= centres
+    assert r.coverage <= planner.interference_free_bound(sim) + 1e-12
+    plan = load_references(Path("docs")).get(reference_key(task, 1000))
+    if plan is not None:
+        assert r.served >= sim.evaluate_at(np.asarray(plan["positions"])).sum()
+    assert r.found <= r.served
+
+
+def test_floors_are_below_every_eligible_node(voice) -> None:
+    """The hull-of-tiles floor at every target is <= the least power over the eligible nodes, by
+    brute force over the nodes (every UAV, the nodes of a random half of the tiles)."""
+    cand = _random_candidates(voice, np.random.default_rng(3), 60, 60)
+    inst = _Instance(voice, cand)
+    rng = np.random.default_rng(0)
+    for k in range(voice.n_uavs):
+        x0, x1, y0, y1, z, _ = inst.tiles[k]
+        ok = rng.random(len(x0)) < 0.5
+        ok[0] = True
+        out = np.empty(voice.n_targets)
+        assert _floor(inst.model, x0, x1, y0, y1, z, ok, out)
+        nodes = inst.nodes[k][ok[inst.node_tile[k]]]
+        power = uav_power_w(voice.deployment, voice.grid.position_m(nodes))[:, voice.deployment.target_users]
+        brute = power.min(axis=0)
+        assert np.all(out <= brute * (1 + 1e-12))
+        assert np.all(out > 0)
+
+
+def test_a_power_that_rises_with_distance_is_refused() -> None:
+    model = namedtuple("M", "power_table")
+    falling = np.array([[[3.0, 2.0], [2.0, 1.0]]])
+    rising = np.array([[[1.0, 2.0], [2.0, 3.0]]])
+    assert power_falls_with_distance(model(falling))
+    assert not power_falls_with_distance(model(rising))
+
+
+def test_nearest_association_is_refused() -> None:
+    sim = make_simulator(get_task("paper-voice-v1"), layout=1000, split="eval")
+    object.__setattr__(sim.deployment, "association", "nearest")
+    with pytest.raises(ValueError, match="cluster association"):
+        coverage_bound(sim)
+
+
+def test_the_cache_keeps_sound_entries_only(tmp_path: Path) -> None:
+    task = get_task("paper-v1")
+    good = {
+        "served": 176,
+        "targets": 200,
+        "coverage": 0.88,
+        "interference_free": 176,
+        "found": 176,
+        "known": 176,
+        "complete": True,
+        "splits": 36,
+        "propagations": 1,
+        "seconds": 1.5,
+    }
+    assert entry_problem(good) is None
+    for field, value in [
+        ("served", 177),
+        ("served", 170),
+        ("coverage", 0.5),
+        ("seconds", -1.0),
+        ("complete", 1),
+    ]:
+        assert entry_problem({**good, field: value}) is not None
+    assert entry_problem({**good, "extra": 1}) is not None
+    path = tmp_path / "leaderboard" / "bounds.json"
+    key = bound_key(task, 1000)
+    write_bounds(path, {key: good, "bad": {**good, "served": 300}})
+    assert read_bounds(path) == {key: good}
+    assert certified_bound(task, 1000, docs=tmp_path, compute=False) == 0.88
+    assert np.isnan(certified_bound(task, 1001, docs=tmp_path, compute=False))
+    assert np.isnan(certified_bound(get_task("mobile-v1"), 1000, docs=tmp_path))
+    path.write_text("{not json")
+    assert read_bounds(path) == {}
