@@ -27,6 +27,7 @@ _BUILTIN = {
     "greedy": "uavrl.agents.baselines:GreedyAgent",
     "mappo": "uavrl.agents.mappo:MAPPOAgent",
     "ppo_batch": "uavrl.agents.ppo_batch:PPOBatchAgent",
+    "dqn_batch": "uavrl.agents.dqn_batch:DQNBatchAgent",
     "vdn": "uavrl.agents.vdn:VDNAgent",
     "ppo_from_centres": "uavrl.agents.centre_start:PPOFromCentresAgent",
     "dqn_from_centres": "uavrl.agents.centre_start:DQNFromCentresAgent",
