@@ -25,6 +25,7 @@ SHIPPED = {
     "cem_placement_mean": "cem_placement",
     "cem_placement_service": "cem_placement",
     "mappo_batch": "ppo_batch",
+    "vdn_batch": "dqn_batch",
 }
 
 
