@@ -127,3 +127,38 @@ def test_every_task_on_the_standard_track_meets_the_headroom_rule() -> None:
             assert task.track == "paper", tid
             continue
         assert verdict["ranked"] == (task.track == "standard"), (tid, verdict)
+
+
+def test_the_static_table_states_the_certified_bound() -> None:
+    """A row with a bound shows it, its ratio to the planner and the interference-free bound."""
+    task = get_task("paper-voice-v1")
+    row = {
+        "planner": 0.75,
+        "bound": 0.78,
+        "interference_free": 0.82,
+        "hover": 0.4,
+        "best_baseline": 0.6,
+        "targets": 200,
+        "circle_at_threshold": 0.5,
+        "circle_at_1bps": 0.7,
+    }
+    result = {"task": task.id, "rows": [row], "mean": row, "verdict": hr.verdict(task, [row])}
+    page = hr.markdown([result], "uavrl headroom")
+    header = next(line for line in page.splitlines() if line.startswith("| task |"))
+    line = next(line for line in page.splitlines() if line.startswith("| paper-voice-v1 |"))
+    cells = dict(zip([c.strip() for c in header.split("|")], [c.strip() for c in line.split("|")]))
+    assert cells["bound"] == "0.780"
+    assert cells["bound / planner"] == "1.040"
+    assert cells["interference-free"] == "0.820"
+    no_bound = {**result, "mean": {k: v for k, v in row.items() if k not in ("bound", "interference_free")}}
+    line = hr.markdown([no_bound], "uavrl headroom").splitlines()[-1]
+    assert line.count("|") == header.count("|")
+
+
+def test_committed_bounds_are_above_the_planner_on_every_static_row() -> None:
+    """Every static row of the committed table with a certified bound: planner <= bound <=
+    interference-free bound (the planner's placement is a placement; the bound is tighter)."""
+    rows = [r for t in _table()["static"] for r in t["rows"] if "bound" in r]
+    for r in rows:
+        assert r["planner"] <= r["bound"] + 1e-12, (r["task"], r["layout"])
+        assert r["bound"] <= r["interference_free"] + 1e-12, (r["task"], r["layout"])

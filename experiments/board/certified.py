@@ -157,3 +157,40 @@ def certified_bound(task: TaskSpec, layout: int, docs: Path = Path("docs"), comp
             return math.nan
         write_bounds(path, {key: cache[key]})
     return float(cache[key]["coverage"])
+
+
+def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[dict[str, Any]]:
+    """The certified bound of every evaluation layout of every static task in ``tasks`` (cached
+    under ``docs``; saved after each task), beside the planner's coverage where its plan is
+    cached; one row per task (means over its layouts), each handed to ``report`` as it is done."""
+    import numpy as np
+    from uavrl.experiments.board.references import is_dynamic, load_references
+
+    plans = load_references(docs)
+    path = bounds_path(docs)
+    cache = read_bounds(path)
+    rows = []
+    for task in tasks:
+        if is_dynamic(task):
+            continue
+        entries = {L: bound_entry(task, L, cache, plans) for L in task.eval_layouts}
+        write_bounds(path, {bound_key(task, L): e for L, e in entries.items()})
+        planned = [L for L in entries if reference_key(task, L) in plans]
+        row = {
+            "task": task.id,
+            "layouts": len(entries),
+            "bound": float(np.mean([e["coverage"] for e in entries.values()])),
+            "interference_free": float(
+                np.mean([e["interference_free"] / max(e["targets"], 1) for e in entries.values()])
+            ),
+            "complete": sum(e["complete"] for e in entries.values()),
+            "optimal": sum(e["served"] == max(e["known"], e["found"]) for e in entries.values()),
+            "planned_layouts": len(planned),
+            "seconds": float(sum(e["seconds"] for e in entries.values())),
+        }
+        if planned:
+            row["planner"] = float(np.mean([plans[reference_key(task, L)]["planner"] for L in planned]))
+            row["bound_on_planned"] = float(np.mean([entries[L]["coverage"] for L in planned]))
+        rows.append(row)
+        report(row)
+    return rows

@@ -10,7 +10,10 @@ discovered UEs served at the end of the episode):
 - ``targets``: the discovered UEs the UAVs are to serve;
 - ``circle_at_threshold`` / ``circle_at_1bps``: the circle centres' coverage at the task's rate
   threshold and at 1 bit/s (same nodes, same layout): where the radio binds, the first is well
-  below the second.
+  below the second;
+- ``bound``: the certified upper bound on any placement's coverage
+  (:func:`uavrl.experiments.board.certified.certified_bound`, interference included) and
+  ``interference_free``: the bound of each UAV alone (the plan cache's ``bound``).
 
 The rule a ranked task meets (:func:`verdict`), on the mean over its measured layouts:
 planner - hover >= 0.20, planner - best baseline >= 0.10, >= 100 targets on every layout, and,
@@ -44,8 +47,13 @@ def radio_said_to_bind(task: TaskSpec) -> bool:
     return task.config().channel.rate_threshold_bps > 1000.0
 
 
-def layout_headroom(task: TaskSpec, layout: int, cache: dict[str, Any]) -> dict[str, Any]:
-    """The measured numbers of one evaluation layout (see the module docstring)."""
+def layout_headroom(
+    task: TaskSpec, layout: int, cache: dict[str, Any], bounds: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The measured numbers of one evaluation layout (see the module docstring); ``bounds``: the
+    certified-bound cache (computed where missing; None: no bound column)."""
+    from uavrl.experiments.board.certified import bound_entry
+
     from uavrl.tasks import planner
 
     ref = reference(task, layout, cache)
@@ -69,18 +77,27 @@ def layout_headroom(task: TaskSpec, layout: int, cache: dict[str, Any]) -> dict[
         "circle_at_1bps": static_score(sim_1bps, centres, "coverage_final"),
     }
     row["best_baseline"] = max(row[b] for b in BASELINES)
+    row["interference_free"] = float(ref["bound"])
+    if bounds is not None:
+        row["bound"] = float(bound_entry(task, layout, bounds, cache)["coverage"])
     return row
 
 
 def task_headroom(
-    task: TaskSpec, cache: dict[str, Any], layouts: Sequence[int] | None = None, cached_only: bool = False
+    task: TaskSpec,
+    cache: dict[str, Any],
+    layouts: Sequence[int] | None = None,
+    cached_only: bool = False,
+    bounds: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The task's rows and their means; ``cached_only``: only the layouts whose plan is cached."""
+    """The task's rows and their means; ``cached_only``: only the layouts whose plan is cached;
+    ``bounds``: the certified-bound cache (see :func:`layout_headroom`)."""
     chosen = list(layouts if layouts is not None else task.eval_layouts)
     if cached_only:
         chosen = [L for L in chosen if reference_key(task, L) in cache]
-    rows = [layout_headroom(task, L, cache) for L in chosen]
+    rows = [layout_headroom(task, L, cache, bounds) for L in chosen]
     keys = ("planner", "hover", "best_baseline", "circle", "greedy", "circle_at_threshold", "circle_at_1bps")
+    keys += tuple(k for k in ("bound", "interference_free") if rows and all(k in r for r in rows))
     mean = {k: float(np.mean([r[k] for r in rows])) for k in keys} if rows else {}
     return {"task": task.id, "layouts": chosen, "rows": rows, "mean": mean, "verdict": verdict(task, rows)}
 
@@ -122,18 +139,27 @@ def markdown(results: Sequence[dict[str, Any]], command: str) -> str:
         f" >= {RULE['planner_minus_hover']}, planner - best non-learning baseline >="
         f" {RULE['planner_minus_best_baseline']}, >= {RULE['targets']} targets on every layout, and where"
         f" the radio is said to bind, circle centres at 1 bit/s - at the threshold >= {RULE['radio_binds']}.",
+        "`bound`: the certified upper bound on the coverage of any placement, interference included"
+        " (mean over the layouts; the method and why it is a bound: `docs/headroom.md`, section"
+        " 'The certified bound'); `bound / planner`: the ratio of the means, 1 where the planner is"
+        " proved optimal; `interference-free`: the looser bound of each UAV alone.",
         "",
-        "| task | layouts | planner | hover | best baseline | planner - hover | planner - best |"
-        " min targets | circle @ th | circle @ 1 bit/s | meets the rule | fails |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| task | layouts | planner | bound | bound / planner | interference-free | hover | best baseline |"
+        " planner - hover | planner - best | min targets | circle @ th | circle @ 1 bit/s | meets the rule |"
+        " fails |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         v, m = r["verdict"], r["mean"]
         if not r["rows"]:
-            lines.append(f"| {r['task']} | 0 | | | | | | | | | no | not measured |")
+            lines.append(f"| {r['task']} | 0 | | | | | | | | | | | | no | not measured |")
             continue
-        cells = [r["task"], str(len(r["rows"]))]
-        cells += [f"{m[k]:.3f}" for k in ("planner", "hover", "best_baseline")]
+        cells = [r["task"], str(len(r["rows"])), f"{m['planner']:.3f}"]
+        bound, free = m.get("bound"), m.get("interference_free")
+        cells.append(f"{bound:.3f}" if bound is not None else "")
+        cells.append(f"{bound / m['planner']:.3f}" if bound is not None and m["planner"] > 0 else "")
+        cells.append(f"{free:.3f}" if free is not None else "")
+        cells += [f"{m[k]:.3f}" for k in ("hover", "best_baseline")]
         cells += [f"{v[k]:.3f}" for k in ("planner_minus_hover", "planner_minus_best_baseline")]
         cells += [str(v["min_targets"]), f"{m['circle_at_threshold']:.3f}", f"{m['circle_at_1bps']:.3f}"]
         cells += ["yes" if v["ranked"] else "no", ", ".join(v["fails"])]

@@ -32,6 +32,12 @@ def add_parser(sub: Any) -> None:
         "--first", type=int, default=0, help="also measure the first K evaluation layouts, cached or not"
     )
     p.add_argument(
+        "--bounds-only",
+        action="store_true",
+        help="only the certified bound of every evaluation layout of the static tasks (cached in"
+        " <docs>/leaderboard/bounds.json), printed beside the planner; no table is written",
+    )
+    p.add_argument(
         "--docs", type=path_arg, default="docs", help="the docs folder holding the plan cache (default docs)"
     )
     p.add_argument(
@@ -42,6 +48,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Measure, print and write the tables; exit 0."""
+    from uavrl.experiments.board.certified import bounds_path, read_bounds, write_bounds
     from uavrl.experiments.board.headroom import RULE, markdown, task_headroom
     from uavrl.experiments.board.held_reference import dynamic_verdict, minimum_margins, reference_table
     from uavrl.experiments.board.references import (
@@ -56,7 +63,14 @@ def run(args: argparse.Namespace) -> int:
 
     docs = Path(args.docs)
     out = Path(args.out) if args.out else docs
+    if args.bounds_only:
+        from uavrl.experiments.board.certified import bound_table
+
+        chosen_tasks = [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values())
+        bound_table(chosen_tasks, docs, report=lambda row: print(json.dumps(row)))
+        return 0
     cache = read_references(docs_cache_path(docs))
+    bounds = read_bounds(bounds_path(docs))
     chosen = [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values())
     results, held = [], {}
     for task in chosen:
@@ -69,10 +83,11 @@ def run(args: argparse.Namespace) -> int:
             print(task.id, json.dumps(held[task.id]["min"]))
         else:
             layouts = [L for i, L in enumerate(task.eval_layouts) if _chosen(args, task, cache, i, L)]
-            r = task_headroom(task, cache, layouts)
+            r = task_headroom(task, cache, layouts, bounds=bounds)
             results.append(r)
             print(task.id, json.dumps({k: v for k, v in r["verdict"].items()}))
     write_references(docs_cache_path(docs), cache)  # the plans and rollouts computed on the way
+    write_bounds(bounds_path(docs), bounds)  # and the certified bounds
     merged = _merge(out / "headroom.json", results, held)
     command = COMMAND + (" --all" if args.all else "") + (f" --first {args.first}" if args.first else "")
     page = markdown(merged["static"], command) + held_markdown(merged["dynamic"])
