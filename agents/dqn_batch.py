@@ -368,4 +368,3 @@ class DQNBatchAgent(Agent):
             }
             self.batch = None
             self._start()
-

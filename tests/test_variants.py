@@ -67,6 +67,7 @@ def test_the_configurations_keep_what_their_classes_said():
     assert registry.get("cem_placement_mean").defaults == {**cem, "act_on": "mean"}
     assert registry.get("cem_placement_service").defaults == {**cem, "fitness": "service_time"}
     assert registry.get("mappo_batch").defaults == {**registry.get("ppo_batch").defaults, "critic": "central"}
+    assert registry.get("vdn_batch").defaults == {**registry.get("dqn_batch").defaults, "mixer": "vdn"}
     assert registry.get("ppo_from_centres_generalize").defaults == {
         **registry.get("ppo_from_centres").defaults,
         **file_params("ppo_tuned_generalize"),
@@ -87,6 +88,7 @@ def test_the_configurations_keep_what_their_classes_said():
         "cem_placement_mean": (None, "generalize-v1"),
         "cem_placement_service": (None, "energy-v1"),
         "mappo_batch": (None, None),
+        "vdn_batch": (None, None),
     }
     assert registry.get("ppo_from_centres_generalize").tuned_config == "ppo_tuned_generalize"
     assert registry.get("ppo_from_centres_voice").tuned_config == "ppo_from_centres_voice"
