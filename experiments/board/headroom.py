@@ -140,9 +140,10 @@ def markdown(results: Sequence[dict[str, Any]], command: str) -> str:
         f" {RULE['planner_minus_best_baseline']}, >= {RULE['targets']} targets on every layout, and where"
         f" the radio is said to bind, circle centres at 1 bit/s - at the threshold >= {RULE['radio_binds']}.",
         "`bound`: the certified upper bound on the coverage of any placement, interference included"
-        " (mean over the layouts; the method and why it is a bound: `docs/headroom.md`, section"
-        " 'The certified bound'); `bound / planner`: the ratio of the means, 1 where the planner is"
-        " proved optimal; `interference-free`: the looser bound of each UAV alone.",
+        " (mean over the layouts; the method and why it is a bound: `docs/fidelity.md`, 'The certified"
+        " coverage bound'; every evaluation layout: `uavrl headroom --bounds-only`); `bound / planner`:"
+        " the ratio of the means, 1 where the planner is proved optimal; `interference-free`: the"
+        " looser bound of each UAV alone.",
         "",
         "| task | layouts | planner | bound | bound / planner | interference-free | hover | best baseline |"
         " planner - hover | planner - best | min targets | circle @ th | circle @ 1 bit/s | meets the rule |"
