@@ -13,6 +13,7 @@ from uavrl.experiments.board.certified import (
     bound_key,
     certified_bound,
     entry_problem,
+    mean_certified_bound,
     read_bounds,
     write_bounds,
 )
@@ -209,6 +210,8 @@ def test_the_cache_keeps_sound_entries_only(tmp_path: Path) -> None:
     write_bounds(path, {key: good, "bad": {**good, "served": 300}})
     assert read_bounds(path) == {key: good}
     assert certified_bound(task, 1000, docs=tmp_path, compute=False) == 0.88
+    assert mean_certified_bound(task, [1000], docs=tmp_path) == 0.88
+    assert np.isnan(mean_certified_bound(task, [1000, 1001], docs=tmp_path))
     assert np.isnan(certified_bound(task, 1001, docs=tmp_path, compute=False))
     assert np.isnan(certified_bound(get_task("mobile-v1"), 1000, docs=tmp_path))
     path.write_text("{not json")

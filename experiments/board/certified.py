@@ -194,3 +194,15 @@ def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[
         rows.append(row)
         report(row)
     return rows
+
+
+def mean_certified_bound(
+    task: TaskSpec, layouts: list[int] | None = None, docs: Path = Path("docs")
+) -> float:
+    """The mean of :func:`certified_bound` over ``layouts`` (default: the task's evaluation
+    layouts), from the cache only; NaN when any of them is not cached (or the task has no bound)."""
+    chosen = list(layouts if layouts is not None else task.eval_layouts)
+    values = [certified_bound(task, L, docs, compute=False) for L in chosen]
+    if not values or any(math.isnan(v) for v in values):
+        return math.nan
+    return float(sum(values) / len(values))
