@@ -7,6 +7,7 @@ import pytest
 
 from uavrl.core.config import preset
 from uavrl.core.errors import ConfigError
+from uavrl.engine import batch_world
 from uavrl.engine.batched import BatchedSimulator
 from uavrl.engine.observation import global_state, observe, rich_features
 from uavrl.engine.simulator import Simulator
@@ -359,3 +360,23 @@ def test_a_snapshot_of_a_dynamic_batch_is_refused_naming_the_copy():
     batch.reset(seed=0)
     with pytest.raises(ConfigError, match="snapshot"):
         batch.snapshot()
+
+
+@pytest.mark.parametrize("task", ["disaster-v1", "disaster-v2", "energy-v2"])
+def test_copies_of_the_registered_dynamic_tasks_equal_independent_simulators(task, monkeypatch):
+    """The tasks themselves (disaster: 200 targets walking in groups, Poisson aftershocks, the joule
+    battery; v2: the kinetic energy of every change of velocity too): whole episodes, their
+    aftershocks and the resets."""
+    from uavrl.tasks.registry import make_simulator
+    from uavrl.world import dynamics
+
+    failures = []
+    real = dynamics.apply_failure
+    monkeypatch.setattr(dynamics, "apply_failure", lambda *a: failures.append(a[1]) or real(*a))
+    batch = BatchedSimulator.for_training(make_simulator(task), 2, layout_per_episode=True)
+    accel = batch_world.ACCEL if task.endswith("v2") else 0
+    world = batch_world.GROUP | batch_world.EVENTS | batch_world.WALK if task.startswith("disaster") else 0
+    assert all(m == batch_world.ENERGY | accel | world for m in batch._world_mode)  # compiled, all of it
+    sims = [make_simulator(task) for _ in range(2)]
+    assert assert_lockstep(batch, sims, steps=310, seed=7) >= 2  # both disaster copies plan aftershocks
+    assert len(failures) >= (4 if world else 0)  # aftershocks fired in the batch and the lone simulators

@@ -45,6 +45,7 @@ from uavrl.engine.simulator import Simulator
 from uavrl.radio.links import tbs_power_w
 from uavrl.world.deployment import Deployment
 from uavrl.world.dynamics import DisasterWorld, EnergyWorld
+from uavrl.world.grid import ACTION_DELTAS
 from uavrl.world.mobility import GroupMobility, RandomWaypoint
 
 WALK = 1
@@ -56,6 +57,9 @@ EVENTS = 4
 they fall due (:func:`events_due`); every other step's change is compiled."""
 GROUP = 8
 """Mode bit: the targets walk in groups (reference point group mobility) rather than alone."""
+ACCEL = 16
+"""Mode bit: every change of a UAV's velocity costs its kinetic energy (``rotary_wing_accel``:
+:meth:`uavrl.world.energy.EnergyModel.step_energy_j`)."""
 
 # the scalars of a compiled world (``params``, float64)
 P_STEP_S = 0  # seconds per step
@@ -66,7 +70,8 @@ P_CELL_M = 4  # grid cell (m): the network sees a walker on its nearest node
 P_HOVER_J = 5  # energy of a step hovering (J)
 P_HORIZON = 6  # the mission's steps: its last one spends what is left
 P_GROUP_RADIUS = 7  # largest member offset change from its start (m)
-N_PARAMS = 8
+P_HALF_MASS = 8  # m / 2 (kg): a velocity change dv costs m / 2 |dv|^2 (J)
+N_PARAMS = 9
 
 
 def compiled_mode(sim: Simulator) -> int:
@@ -79,6 +84,8 @@ def compiled_mode(sim: Simulator) -> int:
     if cfg.mobility.tbs_user_model != "static":
         return 0
     mode = ENERGY if type(world) is EnergyWorld else 0
+    if mode and world.energy.acceleration:
+        mode |= ACCEL
     if cfg.aftershock.aftershock_mode != "none":
         mode |= EVENTS
     if cfg.mobility.user_model == "static":
@@ -142,6 +149,7 @@ def shared_tbs_table(sim: Simulator) -> NDArray[np.float64]:
 
 _EMPTY2 = np.zeros((0, 2))
 _EMPTY1 = np.zeros(0)
+_NO_VELOCITY = (np.zeros((0, 3)), np.zeros((7, 3)))  # the UAVs' velocities, each action's
 _NO_GROUP = (
     np.zeros(0, dtype=np.int64),  # group of each member
     _EMPTY2,  # shelters
@@ -169,7 +177,9 @@ def static_arrays(sim: Simulator) -> tuple:
     targets = (_EMPTY2, np.zeros((0, 2), dtype=np.int64), _EMPTY1, np.zeros(0, dtype=np.int64))
     statics = (_EMPTY1, np.zeros((0, 3)), np.zeros((1, 1)))  # M_total_n, areas, TBS node table
     energy = (_EMPTY1, _EMPTY1, np.zeros(7))
-    return own_views((flags, np.zeros(N_PARAMS), *walk, *targets, *statics, *energy, sim.rng, *_NO_GROUP))
+    return own_views(
+        (flags, np.zeros(N_PARAMS), *walk, *targets, *statics, *energy, sim.rng, *_NO_GROUP, *_NO_VELOCITY)
+    )
 
 
 def world_arrays(sim: Simulator, mode: int) -> tuple:
@@ -178,7 +188,8 @@ def world_arrays(sim: Simulator, mode: int) -> tuple:
     the model's per-target arrays (xy, ij, TBS interference, owner), M_total_n, areas (N, 3),
     the TBS node table, energy (left, spent, per action), generator, then the group mobility's
     arrays (group, shelters, team, reference points, goals, speeds, pauses, offsets, first
-    offsets)); the flags are ``F_*``."""
+    offsets), then the UAVs' velocities (N, 3) m/s and each action's velocity when it moves
+    (7, 3) m/s); the flags are ``F_*``."""
     world = sim.world
     params = np.zeros(N_PARAMS)
     params[P_STEP_S] = world.step_s
@@ -210,16 +221,23 @@ def world_arrays(sim: Simulator, mode: int) -> tuple:
         params[P_CELL_M] = world.cell_m
         table = shared_tbs_table(sim)
     energy: tuple = (_EMPTY1, _EMPTY1, np.zeros(7))
+    velocity: tuple = _NO_VELOCITY
     if mode & ENERGY:
         energy = (world.energy_left_j, world.energy_spent_j, world.energy.action_energy_j())
         params[P_HOVER_J] = world.energy.hover_step_j
+    if mode & ACCEL:  # the world's own velocity array, updated in place (EnergyWorld.step_cost's)
+        world.velocity_mps = np.ascontiguousarray(world.velocity_mps, dtype=np.float64)
+        velocity = (world.velocity_mps, ACTION_DELTAS * world.energy.move_speed_mps)
+        params[P_HALF_MASS] = 0.5 * world.energy.mass_kg
     model = sim.backend.model
     dep = sim.deployment
     areas = np.concatenate([dep.area_xy_m, dep.area_radius_m[:, None]], axis=1)
     cluster = 1 if dep.association == "cluster" else 0
     flags = np.array([mode, cluster, world.steps, sim.world_changed_step, 0], dtype=np.int64)
     targets = (model.targets_xy, model.targets_ij, model.tbs_interference_w, model.target_owner)
-    return own_views((flags, params, *walk, *targets, model.m_total, areas, table, *energy, sim.rng, *group))
+    return own_views(
+        (flags, params, *walk, *targets, model.m_total, areas, table, *energy, sim.rng, *group, *velocity)
+    )
 
 
 def own_views(world: tuple) -> tuple:
@@ -435,15 +453,26 @@ def follow(t, x, y, owner, areas, n_uav):
 
 @numba.njit(cache=True, nogil=True)
 def step_cost(world, actions, moved):
-    """:meth:`EnergyWorld.step_cost`: every UAV's energy of its move (J), the battery's drop."""
+    """:meth:`EnergyWorld.step_cost`: every UAV's energy of its move (J), the battery's drop; with
+    ``ACCEL`` plus m / 2 |v - v_before|^2 of its change of velocity (its velocity kept for the next)."""
     flags, params = world[0], world[1]
     left, spent, per_action = world[14], world[15], world[16]
+    velocity, action_velocity = world[27], world[28]
+    accel = flags[F_MODE] & ACCEL
     before = np.inf
     for n in range(left.shape[0]):
         before = min(before, left[n])
     after = np.inf
     for n in range(left.shape[0]):
         e = per_action[actions[n]] if moved[n] else params[P_HOVER_J]
+        if accel:  # at most two components of dv are nonzero, so any order sums them alike
+            dv2 = 0.0
+            for j in range(3):
+                v = action_velocity[actions[n], j] if moved[n] else 0.0
+                d = v - velocity[n, j]
+                dv2 += d * d
+                velocity[n, j] = v
+            e = e + params[P_HALF_MASS] * dv2
         left[n] -= e
         spent[n] += e
         after = min(after, left[n])

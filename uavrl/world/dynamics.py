@@ -300,6 +300,7 @@ class EnergyWorld(DisasterWorld):
         self.energy = EnergyModel.from_config(config)
         self.energy_left_j = np.zeros(0)
         self.energy_spent_j = np.zeros(0)
+        self.velocity_mps = np.zeros((0, 3))  # each UAV's velocity over the last step (m/s)
 
     def begin_energy(self, n_uavs: int) -> None:
         self.energy_left_j = np.full(n_uavs, self.energy.battery_j)
