@@ -67,7 +67,7 @@ from uavrl.engine import batch_world, ego, episode
 from uavrl.engine.fast import FastBackend, episode_place_at, episode_step_at
 from uavrl.engine.fast_model import FastModel, refresh_rows
 from uavrl.engine.observation import FEATURES, check_mode, observe, rich_features
-from uavrl.engine.packing import entry_point
+from uavrl.engine.packing import ListSetter, entry_point
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 from uavrl.world.deployment import Deployment
 from uavrl.world.scenario import Scenario
@@ -375,6 +375,8 @@ class BatchedSimulator:
         self._states = List()
         self._worlds = List()
         self._world_py: list[tuple] = []  # the same tuples, read from Python without boxing
+        self._world_setter: ListSetter | None = None  # their entries replaced without typing them
+        self._model_setter: ListSetter | None = None
         self._model_src: list[Any] = []
         for b in rows:
             self._models.append(own_references(simulators[b].backend.model))
@@ -549,7 +551,9 @@ class BatchedSimulator:
         self._write_row(b, float("nan"))
 
     def _set_world(self, k: int, world: tuple) -> None:
-        self._worlds[k] = world
+        if self._world_setter is None:
+            self._world_setter = ListSetter(self._worlds, world)
+        self._world_setter(k, world)
         self._world_py[k] = world
 
     def _world_of(self, b: int) -> tuple:
@@ -601,7 +605,10 @@ class BatchedSimulator:
         k = self._k_of[b]
         model = self.simulators[b].backend.model
         if model is not self._model_src[k]:
-            self._models[k] = own_references(model)
+            record = own_references(model)
+            if self._model_setter is None:
+                self._model_setter = ListSetter(self._models, record)
+            self._model_setter(k, record)
             self._model_src[k] = model
             self._m_total[b, : self.n_uavs_each[b]] = np.maximum(self.simulators[b].m_total, 1.0)
             self._ego_dirty[b] = True

@@ -41,3 +41,40 @@ def entry_point(kernel, *example_args):
 def views(ints: NDArray[np.int64], floats: NDArray[np.float64]) -> tuple[NDArray, ...]:
     """:func:`unpack` from Python: (moved, served, associated, rewards, uav_returns, acc) views."""
     return unpack.py_func(ints, floats)
+
+
+@numba.njit(cache=True, nogil=True)
+def _set_item(items, k, item):
+    items[k] = item
+
+
+def _fingerprint(value: object) -> object:
+    """What numba's type of ``value`` depends on (dtype, dimensions, layout, flags; recursively
+    through tuples), cheap to take from Python."""
+    if isinstance(value, np.ndarray):
+        f = value.flags
+        layout = "C" if f.c_contiguous else "F" if f.f_contiguous else "A"  # as numba names it
+        return (value.dtype.str, value.ndim, layout, f.writeable, f.aligned)
+    if isinstance(value, tuple):
+        return (type(value), tuple(_fingerprint(v) for v in value))
+    if isinstance(value, int):  # numba types a Python int by its range
+        return (type(value), -(2**63) <= value < 2**63)
+    return type(value)
+
+
+class ListSetter:
+    """``items[k] = item`` for a numba typed list of tuples of arrays, without numba's type
+    resolution of the item (which for a world tuple of 27 arrays costs a few hundred us a call, more
+    than a copy's step): an item shaped like the example goes through the compiled entry point, any
+    other through the list's own ``__setitem__`` (which converts or refuses it)."""
+
+    def __init__(self, items, example: tuple) -> None:
+        self._items = items
+        self._print = _fingerprint(example)
+        self._entry = entry_point(_set_item, items, 0, example)
+
+    def __call__(self, k: int, item: tuple) -> None:
+        if _fingerprint(item) == self._print:
+            self._entry(self._items, k, item)
+        else:
+            self._items[k] = item

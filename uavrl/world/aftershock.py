@@ -90,12 +90,29 @@ def pick_tbs(event: AftershockEvent, working: NDArray[np.bool_], rng: np.random.
     return int(alive[rng.integers(len(alive))]) if len(alive) else -1
 
 
+_KEPT = 256  # entries of each cache below (each a few small arrays)
+_STATES: dict[tuple[int, bytes], tuple[Config, Config]] = {}
+
+
+def _with_states(config: Config, working: NDArray[np.bool_]) -> Config:
+    """``config`` with ``tbs.states`` set to ``working`` (configs are frozen, so the few that an
+    episode's failures and repairs lead to are built once and handed out again)."""
+    key = (id(config), working.tobytes())
+    hit = _STATES.get(key)
+    if hit is not None and hit[0] is config:
+        return hit[1]
+    new = config.with_overrides({"tbs.states": [int(w) for w in working]})
+    _STATES[key] = (config, new)
+    while len(_STATES) > _KEPT:
+        _STATES.pop(next(iter(_STATES)))
+    return new
+
+
 def fail_tbs(scenario: Scenario, tbs: int) -> Scenario:
     """The scenario with TBS ``tbs`` down (its config's ``tbs.states`` updated to match)."""
     working = scenario.tbs_working.copy()
     working[tbs] = False
-    config = scenario.config.with_overrides({"tbs.states": [int(w) for w in working]})
-    return dataclasses.replace(scenario, config=config, tbs_working=working)
+    return dataclasses.replace(scenario, config=_with_states(scenario.config, working), tbs_working=working)
 
 
 def newly_unserved(before: Scenario, after: Scenario) -> NDArray[np.int64]:
@@ -103,12 +120,29 @@ def newly_unserved(before: Scenario, after: Scenario) -> NDArray[np.int64]:
     return np.flatnonzero((before.serving_tbs() >= 0) & (after.serving_tbs() < 0))
 
 
+_GROWN: dict[bytes, tuple[float, float, float]] = {}
+
+
 def _grown_area(centre_r: NDArray[np.float64], points: NDArray[np.float64]) -> tuple[float, float, float]:
-    """The smallest circle holding the disc ``centre_r`` (x, y, r) and ``points``."""
+    """The smallest circle holding the disc ``centre_r`` (x, y, r) and ``points``.
+
+    A function of the numbers alone, kept for the last few: the copies of a layout in a batch,
+    and other episodes of the same failures, grow the same areas by the same UEs (the walkers do
+    not change them)."""
+    centre_r = np.ascontiguousarray(centre_r, dtype=np.float64)
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    key = centre_r.tobytes() + points.tobytes()
+    hit = _GROWN.get(key)
+    if hit is not None:
+        return hit
     cx, cy, r = centre_r
     phi = 2.0 * np.pi * np.arange(_POLYGON) / _POLYGON
     rim = (r / np.cos(np.pi / _POLYGON)) * np.stack([np.cos(phi), np.sin(phi)], axis=1) + (cx, cy)
-    return minimal_enclosing_circle(np.vstack([rim, points]))
+    circle = minimal_enclosing_circle(np.vstack([rim, points]))
+    _GROWN[key] = circle
+    while len(_GROWN) > _KEPT:
+        _GROWN.pop(next(iter(_GROWN)))
+    return circle
 
 
 def extend(deployment: Deployment, scenario: Scenario, new_users: NDArray[np.int64]) -> Deployment:
@@ -248,8 +282,7 @@ def restore_tbs(scenario: Scenario, tbs: int) -> Scenario:
     """The scenario with TBS ``tbs`` working again (its config's ``tbs.states`` updated to match)."""
     working = scenario.tbs_working.copy()
     working[tbs] = True
-    config = scenario.config.with_overrides({"tbs.states": [int(w) for w in working]})
-    return dataclasses.replace(scenario, config=config, tbs_working=working)
+    return dataclasses.replace(scenario, config=_with_states(scenario.config, working), tbs_working=working)
 
 
 def apply_recovery(deployment: Deployment, tbs: int) -> tuple[Deployment, NDArray[np.int64]]:

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl.core.config import Config, MobilityConfig
+from uavrl.world.kmeans import kmeans_labels
 
 
 def cell_bounds_m(config: Config, xy_m: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -279,19 +280,6 @@ def shelters_m(
     return np.stack([x0 + u[:, 0] * t.cell_size_m, y0 + u[:, 1] * t.cell_size_m], axis=1)
 
 
-_CONTROLLER: list = []
-
-
-def one_thread():
-    """A context in which OpenMP runs one thread (threadpoolctl's controller, made once: making one
-    reads every loaded library's maps)."""
-    if not _CONTROLLER:
-        from threadpoolctl import ThreadpoolController
-
-        _CONTROLLER.append(ThreadpoolController())
-    return _CONTROLLER[0].limit(limits=1, user_api="openmp")
-
-
 def make_mobility(
     config: Config,
     xy_m: NDArray[np.float64],
@@ -306,12 +294,8 @@ def make_mobility(
     if cfg.user_model == "random_waypoint":
         model: RandomWaypoint | GroupMobility = RandomWaypoint(cfg, xy_m, cell_bounds_m(config, xy_m))
     else:
-        from sklearn.cluster import KMeans
-
         g = min(cfg.n_groups, len(xy_m))
-        kmeans = KMeans(n_clusters=g, n_init=1, random_state=int(rng.integers(2**31 - 1)))
-        with one_thread():  # the same labels (sklearn's k-means is thread-count independent), faster
-            labels = kmeans.fit_predict(xy_m)
+        labels = kmeans_labels(xy_m, g, int(rng.integers(2**31 - 1)))
         team = np.zeros(g, dtype=bool)
         team[rng.permutation(g)[: int(round(cfg.team_fraction * g))]] = True
         model = GroupMobility(
