@@ -1,12 +1,16 @@
-"""The agent template: the base class owns the episode loop, the counters, the records and the hooks.
+"""The agent template: the base class owns the training loop, the counters, the budget and the records.
 
 An agent is built by the registry as ``factory(simulator, params, seed)``. The harness then calls
 the base class's methods; an agent writes only what is its own:
 
-- ``train_episode(simulator)``: play one training episode and learn from it (its update);
-  returns the exploration rate after it (NaN where none). An agent whose library owns the
-  training loop (SB3) overrides ``train()`` instead and calls :meth:`Agent.end_episode` after
-  each episode;
+- the unit of work, **collect, then records**: ``collect()`` plays and learns (a rollout and its
+  update, or one episode of Q-learning) and returns a :class:`Finished` for every training
+  episode that ended in it: one for a sequential learner, up to B for one that steps B
+  deployments at once (SB3's split between ``collect_rollouts`` and ``train``). A sequential
+  learner writes ``train_episode(simulator)`` instead (play one episode and learn from it; the
+  exploration rate after it, NaN where none), which the default ``collect`` turns into its one
+  :class:`Finished`. An agent whose library owns the loop (SB3) overrides ``train()`` and calls
+  :meth:`Agent.end_episode` after each episode;
 - ``act(observation, simulator)``: the greedy (evaluation) joint action, one per UAV;
 - ``save(path)`` / ``load(path)``: everything ``act`` needs;
 - optionally ``checkpoint(path)`` / ``restore(path)``: everything to resume training exactly
@@ -15,11 +19,22 @@ the base class's methods; an agent writes only what is its own:
 
 What the base class does:
 
-- ``learn(episodes, on_episode)`` trains until ``episodes`` episodes are done in total (the
-  harness calls it in chunks between evaluations and checkpoints), calling ``on_episode(record)``
-  after each one with an :class:`EpisodeRecord` (returning ``False`` stops training);
-- the counters ``episode``, ``env_steps`` and ``elapsed_s`` (training wall-clock, summed over
-  every ``learn`` call, not restarted at each chunk);
+- ``learn(episodes, on_episode, joint_steps=None, uav_steps=None)`` trains until the budget is
+  reached: ``episodes`` training episodes in total, or (where given) that many joint steps or UAV
+  transitions (a step of N UAVs is N transitions), whichever comes first; the harness calls it in
+  chunks between evaluations and checkpoints. It calls ``on_episode(record)`` after each episode
+  with an :class:`EpisodeRecord` (returning ``False`` stops training);
+- **the budget is exact in episodes**: every episode a collect step finished is recorded and
+  counted, in the order the learner gave them, and none past the budget. A batched learner
+  finishes episodes in waves (up to B in one collect step); those past the budget are *held*
+  (in :meth:`counters`, so in checkpoints too) and recorded first by the next ``learn`` call,
+  so the records, their count and the progress never depend on how the harness chunks the run,
+  and a resumed run records what the uninterrupted one does. What this costs: the last collect
+  step of a run may have trained on up to B - 1 finished episodes (and on the unfinished ones'
+  steps) that the run does not record. The step budgets stop at the episode that reaches them;
+- the counters ``episode``, ``env_steps`` (joint steps of the recorded episodes), ``uav_steps``
+  (their UAV transitions) and ``elapsed_s`` (training wall-clock, summed over every ``learn``
+  call, not restarted at each chunk);
 - one record factory, :meth:`EpisodeRecord.from_stats`, so every agent reports the same metrics;
 - the hooks, declared here with their defaults: ``plan(total_episodes)`` (the whole budget,
   before training; kept as ``total_episodes``), ``reset_episode(simulator)`` (after every reset,
@@ -46,7 +61,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -126,6 +141,65 @@ class EpisodeRecord:
 OnEpisode = Callable[[EpisodeRecord], "bool | None"]
 
 
+def _json_float(x: float) -> float | None:
+    """A float as JSON holds it: None for NaN (strict JSON has no NaN)."""
+    return None if np.isnan(x) else float(x)
+
+
+def _from_json_float(x: float | None) -> float:
+    """What :func:`_json_float` wrote, back (a non-number is a TypeError)."""
+    if x is None:
+        return float("nan")
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise TypeError(f"{x!r} is not a number")
+    return float(x)
+
+
+class Finished(NamedTuple):
+    """A training episode that a collect step finished, as the learner hands it to the base class.
+
+    Attributes:
+        stats: the episode's totals.
+        tbs_rate_loss: mean relative rate loss UAV interference caused TBS-served UEs at its end.
+        epsilon: the exploration rate after it (NaN where it does not apply).
+    """
+
+    stats: EpisodeStats
+    tbs_rate_loss: float
+    epsilon: float = float("nan")
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields as JSON values (for a checkpoint; floats round-trip exactly, NaN as null,
+        since strict JSON has no NaN)."""
+        st = self.stats
+        return {
+            "steps": int(st.steps),
+            "system_return": _json_float(st.system_return),
+            "uav_returns": [_json_float(x) for x in st.uav_returns],
+            "coverage": _json_float(st.coverage),
+            "best_coverage": _json_float(st.best_coverage),
+            "success": bool(st.success),
+            "tbs_rate_loss": _json_float(self.tbs_rate_loss),
+            "epsilon": _json_float(self.epsilon),
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Finished:
+        """Read what :meth:`to_json` wrote (a missing or mistyped field is a ValueError)."""
+        try:
+            stats = EpisodeStats(
+                steps=int(data["steps"]),
+                system_return=_from_json_float(data["system_return"]),
+                uav_returns=np.array([_from_json_float(x) for x in data["uav_returns"]], dtype=np.float64),
+                coverage=_from_json_float(data["coverage"]),
+                best_coverage=_from_json_float(data["best_coverage"]),
+                success=bool(data["success"]),
+            )
+            return cls(stats, _from_json_float(data["tbs_rate_loss"]), _from_json_float(data["epsilon"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"a held episode is incomplete or damaged ({type(exc).__name__})") from None
+
+
 class Agent(ABC):
     """Base class of the agents (see the module's docstring for the template).
 
@@ -147,57 +221,115 @@ class Agent(ABC):
         self.simulator = simulator
         self.params = merge_params(self.name, self.defaults, params, self.param_checks)
         self.seed = int(seed)
-        self.episode = 0  # training episodes done
+        self.episode = 0  # training episodes done (recorded)
         self.env_steps = 0  # joint steps taken in them
+        self.uav_steps = 0  # UAV transitions in them (each joint step of N UAVs is N)
         self.elapsed_s = 0.0  # training wall-clock over every learn() call (s)
         self.total_episodes: int | None = None  # the budget, from plan()
         self.log_dir: Path | None = None  # from set_log_dir()
-        self._target = 0
+        self._target = 0  # the episode budget of the learn() call
+        self._step_budget: dict[str, int] = {}  # its step budgets: {"env_steps" | "uav_steps": n}
+        self._held: list[Finished] = []  # finished past the budget: recorded by the next learn()
+        self._stop_asked = False
         self._on_episode: OnEpisode | None = None
         self._clock = 0.0
 
     # -- the template: the base class's -------------------------------------------------------
-    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
-        """Train until ``episodes`` episodes are done in total, ``on_episode(record)`` after each."""
-        if self.episode >= episodes:
-            return
+    def learn(
+        self,
+        episodes: int,
+        on_episode: OnEpisode | None = None,
+        *,
+        joint_steps: int | None = None,
+        uav_steps: int | None = None,
+    ) -> None:
+        """Train until the budget: ``episodes`` episodes done in total, or ``joint_steps`` joint
+        steps / ``uav_steps`` UAV transitions (where given) reached, whichever comes first;
+        ``on_episode(record)`` after each episode."""
         self._target = int(episodes)
+        self._step_budget = {
+            k: int(v) for k, v in (("env_steps", joint_steps), ("uav_steps", uav_steps)) if v is not None
+        }
+        if self.budget_reached():
+            return
         self._on_episode = on_episode
+        self._stop_asked = False
         self._clock = time.perf_counter() - self.elapsed_s  # the clock goes on from the last chunk
         self.train()
 
-    def train(self) -> None:
-        """The episode loop: :meth:`train_episode`, then :meth:`end_episode`, until the target.
+    def budget_reached(self) -> bool:
+        """Whether this ``learn`` call's budget (episodes, joint steps, UAV transitions) is reached."""
+        if self.episode >= self._target:
+            return True
+        return any(getattr(self, key) >= n for key, n in self._step_budget.items())
 
-        Override only when a library owns the loop (call :meth:`end_episode` after each episode).
+    def train(self) -> None:
+        """The loop: :meth:`collect`, then record what it finished, until the budget is reached.
+
+        The episodes held from the last call are recorded first; those a collect step finishes past
+        the budget are held for the next call. Override only when a library owns the loop (call
+        :meth:`end_episode` after each episode).
+        """
+        while self._record_held() and not self.budget_reached():
+            self._held.extend(self.collect())
+
+    def _record_held(self) -> bool:
+        """Record the held episodes up to the budget; False: the harness asked to stop."""
+        while self._held and not self.budget_reached():
+            done = self._held.pop(0)
+            self.end_episode(done.stats, done.tbs_rate_loss, done.epsilon)
+            if self._stop_asked:
+                return False
+        return True
+
+    def collect(self) -> list[Finished]:
+        """Play and learn; the training episodes that ended, in order (the unit of work).
+
+        By default one episode of :meth:`train_episode` on the training simulator. A batched
+        learner overrides it: one rollout of its B deployments and its update, returning every
+        episode the rollout finished (none, when none ended in it).
         """
         sim = self.simulator
-        while self.episode < self._target:
-            epsilon = self.train_episode(sim)
-            if not self.end_episode(sim.stats, sim.tbs_rate_loss()["mean_loss_fraction"], epsilon):
-                break
+        epsilon = self.train_episode(sim)
+        return [Finished(sim.stats, sim.tbs_rate_loss()["mean_loss_fraction"], epsilon)]
 
     def end_episode(self, stats: EpisodeStats, tbs_rate_loss: float, epsilon: float = float("nan")) -> bool:
-        """Count the episode just played, hand its record to the harness; False: stop training."""
+        """Count the episode just played, hand its record to the harness; False: stop training
+        (the harness asked to, or the budget is reached)."""
         self.episode += 1
-        self.env_steps += stats.steps
+        self.env_steps += int(stats.steps)
+        self.uav_steps += int(stats.steps) * len(stats.uav_returns)
         self.elapsed_s = time.perf_counter() - self._clock
         record = EpisodeRecord.from_stats(
             stats, self.episode, self.env_steps, tbs_rate_loss, epsilon, self.elapsed_s
         )
         keep = self._on_episode(record) if self._on_episode is not None else None
-        return keep is not False and self.episode < self._target
+        self._stop_asked = keep is False
+        return not self._stop_asked and not self.budget_reached()
 
-    def counters(self) -> dict[str, float]:
-        """The base class's part of a checkpoint: episode, env_steps, elapsed (s)."""
-        return {"episode": self.episode, "env_steps": self.env_steps, "elapsed": self.elapsed_s}
+    def counters(self) -> dict[str, Any]:
+        """The base class's part of a checkpoint: episode, env_steps, uav_steps, elapsed (s), and
+        (only when there are any) the held episodes, as JSON values under ``held``."""
+        out: dict[str, Any] = {
+            "episode": self.episode,
+            "env_steps": self.env_steps,
+            "uav_steps": self.uav_steps,
+            "elapsed": self.elapsed_s,
+        }
+        if self._held:
+            out["held"] = [f.to_json() for f in self._held]
+        return out
 
     def restore_counters(self, state: Mapping[str, Any]) -> None:
         """Set the counters from what :meth:`counters` returned (read back from a file: a count
         that is not a non-negative integer, or an elapsed time that is not a finite number of
-        seconds >= 0, is a ValueError and nothing is set)."""
+        seconds >= 0, is a ValueError and nothing is set). A checkpoint from before
+        ``uav_steps`` was counted gives env_steps x N."""
         counts = []
-        for key in ("episode", "env_steps"):
+        for key in ("episode", "env_steps", "uav_steps"):
+            if key == "uav_steps" and key not in state:
+                counts.append(counts[1] * int(self.simulator.n_uavs))
+                continue
             value = np.asarray(state[key])
             if value.shape != () or value.dtype.kind not in "iu" or int(value) < 0:
                 raise ValueError(f"{key} = {value!r} is not a non-negative integer")
@@ -205,8 +337,13 @@ class Agent(ABC):
         elapsed = np.asarray(state["elapsed"])
         if elapsed.shape != () or elapsed.dtype.kind not in "iuf" or not 0 <= float(elapsed) < np.inf:
             raise ValueError("elapsed is not a finite number of seconds >= 0")
-        self.episode, self.env_steps = counts
+        held = state.get("held", [])
+        if not isinstance(held, list):
+            raise ValueError("held is not a list of episodes")
+        held_episodes = [Finished.from_json(h) for h in held]
+        self.episode, self.env_steps, self.uav_steps = counts
         self.elapsed_s = float(elapsed)
+        self._held = held_episodes
 
     def observe(self, simulator: Simulator) -> NDArray[np.float32]:
         """The observation this agent acts on."""
@@ -216,9 +353,9 @@ class Agent(ABC):
     def train_episode(self, simulator: Simulator) -> float:
         """Play one training episode of ``simulator`` and learn from it; the exploration rate after.
 
-        Every agent that does not override :meth:`train` writes this.
+        Every agent that does not override :meth:`collect` or :meth:`train` writes this.
         """
-        raise NotImplementedError(f"agent {self.name!r} writes train_episode() or train()")
+        raise NotImplementedError(f"agent {self.name!r} writes train_episode(), collect() or train()")
 
     @abstractmethod
     def act(self, observation: NDArray[np.float32], simulator: Any) -> NDArray[np.int64]:

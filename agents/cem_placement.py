@@ -302,6 +302,8 @@ class CEMPlacementAgent(Agent):
                 raise ValueError("shapes or values")
             generation = _count(data["generation"])
             counters = {"episode": _count(data["episode"]), "env_steps": _count(data["env_steps"])}
+            if "uav_steps" in data:  # counted since the base class owns it
+                counters["uav_steps"] = _count(data["uav_steps"])
             elapsed = data["elapsed"]
             if (
                 elapsed.shape != ()
@@ -310,7 +312,8 @@ class CEMPlacementAgent(Agent):
             ):
                 raise ValueError("elapsed")
             counters["elapsed"] = float(elapsed)
-            Agent.restore_counters(SimpleNamespace(), counters)  # checked, nothing set  # type: ignore[arg-type]
+            checked = SimpleNamespace(simulator=self.simulator)
+            Agent.restore_counters(checked, counters)  # type: ignore[arg-type]  # checked, nothing set
             rng_state = data["rng"]
         except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise FileError(

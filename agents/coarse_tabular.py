@@ -38,7 +38,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
-from uavrl.agents.base import Agent, OnEpisode, check_range
+from uavrl.agents.base import Agent, Finished, check_range
 from uavrl.agents.baselines import towards
 from uavrl.agents.tabular import TabularQAgent
 from uavrl.agents.tracks import Track
@@ -80,9 +80,10 @@ class CoarseTabularAgent(Agent):
         self.learner = TabularQAgent(self.coarse, tabular, seed)
         self.targets = np.zeros((simulator.n_uavs, 3), dtype=np.int64)
 
-    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
-        """Train the coarse learner (its records are the coarse simulator's episodes)."""
-        self.learner.learn(episodes, on_episode)
+    def collect(self) -> list[Finished]:
+        """One episode of the coarse learner on the coarse simulator (the records are its
+        episodes; the counters are this agent's, as for every agent)."""
+        return self.learner.collect()
 
     def plan_targets(self, simulator: Simulator) -> NDArray[np.int64]:
         """(N, 3) nodes of ``simulator``'s grid: where the greedy coarse rollout from its current
@@ -111,7 +112,10 @@ class CoarseTabularAgent(Agent):
         self.learner.load(path)
 
     def checkpoint(self, path: str | Path) -> None:
+        """The coarse learner's checkpoint, holding this agent's counters."""
+        self.learner.restore_counters(self.counters())
         self.learner.checkpoint(path)
 
     def restore(self, path: str | Path) -> None:
         self.learner.restore(path)
+        self.restore_counters(self.learner.counters())

@@ -22,8 +22,9 @@ step, B x N actions from one actor call), B x N x battery_steps transitions per 
 ``per-episode`` task (a pool of P training layouts) copy b trains on layout b mod P, so B must be
 at least P (:meth:`~uavrl.engine.batched.BatchedSimulator.for_training`). Each
 copy restarts by itself when its episode ends (no step is wasted), so episodes straddle
-rollouts; the episode counter counts the episodes finished, and one ``learn`` call may finish a
-few more than it was asked for (the rollout in which the target is crossed is completed). A
+rollouts. Each rollout and its update is one ``collect()`` (the template's unit of work): it
+returns the episodes the rollout finished, which the base class records up to the budget,
+holding the rest for the next ``learn`` call (see :mod:`uavrl.agents.base`). A
 successful episode ends in a terminal state (no bootstrap); a battery-out is a time limit (the
 battery is in the critic's state, but not in the paper's), so the last value is bootstrapped.
 
@@ -47,21 +48,21 @@ Losses and diagnostics are written under ``<log_dir>/mappo`` with CleanRL's tag 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import torch
 from numpy.typing import NDArray
 from torch import nn
-from uavrl.agents.base import Agent, EpisodeRecord, OnEpisode, check_range
+from uavrl.agents.base import Agent, Finished, check_range
 
 from uavrl.core.errors import ConfigError, FileError, short_repr
 from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.core.loaders import check_count, check_number, read_json, read_torch
 from uavrl.engine.observation import FEATURES, check_mode, global_state, observe, state_size
-from uavrl.engine.simulator import N_ACTIONS, Simulator
+from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 
 
 def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0.0) -> nn.Linear:
@@ -152,10 +153,6 @@ class MAPPOAgent(Agent):
             [*self.actor.parameters(), *self.critic.parameters()], lr=float(p["learning_rate"]), eps=1e-5
         )
         self.generator = torch.Generator(device="cpu").manual_seed(self.seed)
-        self.episode = 0
-        self.env_steps = 0
-        self._elapsed = 0.0
-        self._total_episodes: int | None = None
         self._writer: Any = None
         self.batch: Any = None
         if int(p["n_envs"]) > 1:  # else the lone simulator (on a pool: a new layout every episode)
@@ -188,10 +185,6 @@ class MAPPOAgent(Agent):
             raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu' (no CUDA device is visible)")
 
     # -- the hooks the harness calls ------------------------------------------------------------
-    def plan(self, total_episodes: int) -> None:
-        """The whole budget, for the learning-rate schedule."""
-        self._total_episodes = int(total_episodes)
-
     def set_log_dir(self, path: str | Path) -> None:
         """Write the losses under ``path/mappo``."""
         from torch.utils.tensorboard import SummaryWriter
@@ -214,42 +207,21 @@ class MAPPOAgent(Agent):
         return logits.argmax(dim=1).cpu().numpy().astype(np.int64)
 
     # -- learning -------------------------------------------------------------------------------
-    def learn(self, episodes: int, on_episode: OnEpisode | None = None) -> None:
-        """Train until ``episodes`` episodes are done: one rollout and one PPO update each."""
-        t0 = time.perf_counter() - self._elapsed
-        while self.episode < episodes:
-            if self.params["anneal_lr"]:
-                total = max(self._total_episodes or episodes, episodes)
-                lr = float(self.params["learning_rate"]) * (1.0 - self.episode / total)
-                self.optimizer.param_groups[0]["lr"] = lr
-            if self.batch is not None:
-                batch, finished = self._rollout_batched()
-                losses = self._update(*batch)
-                self._elapsed = time.perf_counter() - t0
-                self._log(losses)
-                if not self._report(finished, on_episode):
-                    break
-                continue
-            batch = self._rollout()
-            losses = self._update(*batch)
-            self.episode += 1
-            self.env_steps += self.simulator.stats.steps
-            self._elapsed = time.perf_counter() - t0
-            self._log(losses)
-            record = EpisodeRecord.from_simulator(self.simulator, self.episode, self.env_steps, t0)
-            record.wall_time_s = self._elapsed
-            if on_episode is not None and on_episode(record) is False:
-                break
-
-    def _report(self, finished: list[EpisodeRecord], on_episode: OnEpisode | None) -> bool:
-        """Number the batched rollout's finished episodes and hand them on; False: stop."""
-        keep_going = True
-        for record in finished:
-            self.episode += 1
-            record.episode, record.wall_time_s = self.episode, self._elapsed
-            if on_episode is not None and on_episode(record) is False:
-                keep_going = False
-        return keep_going
+    def collect(self) -> list[Finished]:
+        """One rollout and one PPO update: one episode of the lone simulator, or battery_steps
+        joint steps of the B copies (the episodes that ended in them)."""
+        if self.params["anneal_lr"]:
+            total = max(self.total_episodes or self._target, self._target)
+            lr = float(self.params["learning_rate"]) * (1.0 - self.episode / total)
+            self.optimizer.param_groups[0]["lr"] = lr
+        if self.batch is not None:
+            batch, finished = self._rollout_batched()
+            self._log(self._update(*batch), self.episode)
+            return finished
+        losses = self._update(*self._rollout())
+        self._log(losses, self.episode + 1)
+        sim = self.simulator
+        return [Finished(sim.stats, sim.tbs_rate_loss()["mean_loss_fraction"])]
 
     def _rollout(self) -> tuple[torch.Tensor, ...]:
         """Play one episode with sampled actions; returns the flat batch of N x steps samples."""
@@ -297,7 +269,7 @@ class MAPPOAgent(Agent):
             values.reshape(-1),
         )
 
-    def _rollout_batched(self) -> tuple[tuple[torch.Tensor, ...], list[EpisodeRecord]]:
+    def _rollout_batched(self) -> tuple[tuple[torch.Tensor, ...], list[Finished]]:
         """battery_steps joint steps of the B copies; the flat batch and the episodes that ended."""
         sim, batch, dev, n = self.simulator, self.batch, self.device, self.n
         b_count = batch.n_envs
@@ -327,7 +299,6 @@ class MAPPOAgent(Agent):
             trunc_buf.append(torch.as_tensor(res.truncated))
             ended = np.flatnonzero(res.truncated)  # their last state is bootstrapped
             final_buf.append(torch.as_tensor(batch.final_global_states(res)[ended]))
-            self.env_steps += b_count
             finished += [self._batched_record(res, b) for b in np.flatnonzero(res.done)]
             obs, state = batch.observations(self.observation_mode), batch.global_states()
         self._batch_obs = obs
@@ -381,21 +352,19 @@ class MAPPOAgent(Agent):
             advantages[t] = running
         return advantages
 
-    def _batched_record(self, res: Any, b: int) -> EpisodeRecord:
-        """The record of copy b's episode that ended at ``res`` (numbered by :meth:`_report`)."""
+    def _batched_record(self, res: Any, b: int) -> Finished:
+        """Copy b's episode that ended at ``res``."""
         backend = self.batch.simulators[b].backend
         loss = backend.tbs_rate_loss(res.final_positions[b])["mean_loss_fraction"]
-        return EpisodeRecord(
-            episode=0,
-            env_steps=self.env_steps,
+        stats = EpisodeStats(
             steps=int(res.episode_steps[b]),
-            system_reward=float(res.episode_returns[b]),
-            uav_rewards=res.final_uav_returns[b].copy(),
+            system_return=float(res.episode_returns[b]),
+            uav_returns=res.final_uav_returns[b].copy(),
+            coverage=float(res.coverage[b]),
+            best_coverage=float(res.best_coverage[b]),
             success=bool(res.terminated[b]),
-            coverage_final=float(res.coverage[b]),
-            coverage_best=float(res.best_coverage[b]),
-            tbs_rate_loss=float(loss),
         )
+        return Finished(stats, float(loss))
 
     def _gae(self, rewards: torch.Tensor, values: torch.Tensor, last: torch.Tensor) -> torch.Tensor:
         """GAE(lambda) advantages (T, N) of one episode; ``last`` is V after its last step."""
@@ -460,12 +429,13 @@ class MAPPOAgent(Agent):
                     stats["clipfrac"].append(float(((ratio - 1).abs() > clip).float().mean()))
         return {k: float(np.mean(v)) for k, v in stats.items()}
 
-    def _log(self, losses: dict[str, float]) -> None:
+    def _log(self, losses: dict[str, float], step: int) -> None:
+        """The update's losses and learning rate at TensorBoard step ``step`` (an episode count)."""
         if self._writer is None:
             return
         for key, value in losses.items():
-            self._writer.add_scalar(f"losses/{key}", value, self.episode)
-        self._writer.add_scalar("charts/learning_rate", self.optimizer.param_groups[0]["lr"], self.episode)
+            self._writer.add_scalar(f"losses/{key}", value, step)
+        self._writer.add_scalar("charts/learning_rate", self.optimizer.param_groups[0]["lr"], step)
 
     # -- files ----------------------------------------------------------------------------------
     def _meta(self) -> dict[str, Any]:
@@ -500,11 +470,7 @@ class MAPPOAgent(Agent):
             "optimizer": self.optimizer.state_dict(),
             "generator": self.generator.get_state(),
         }
-        counters: dict[str, Any] = {
-            "episode": self.episode,
-            "env_steps": self.env_steps,
-            "elapsed": self._elapsed,
-        }
+        counters: dict[str, Any] = self.counters()
         if self.batch is not None and self._batch_obs is not None:  # B copies stopped mid-episode
             arrays, rng_states = self.batch.snapshot()
             state["batch"] = {k: torch.as_tensor(v) for k, v in arrays.items()}
@@ -525,9 +491,13 @@ class MAPPOAgent(Agent):
                 "checkpoint", path, "another MAPPO's checkpoint", f"a checkpoint for {self._meta()}"
             )
         where = path / "counters.json"
-        episode = check_count(counters.get("episode"), where, "checkpoint file", "episode")
-        env_steps = check_count(counters.get("env_steps"), where, "checkpoint file", "env_steps")
-        elapsed = check_number(counters.get("elapsed"), where, "checkpoint file", "elapsed", 0.0)
+        check_count(counters.get("episode"), where, "checkpoint file", "episode")
+        check_count(counters.get("env_steps"), where, "checkpoint file", "env_steps")
+        check_number(counters.get("elapsed"), where, "checkpoint file", "elapsed", 0.0)
+        try:  # the rest of the base class's counters (uav_steps, held episodes): checked, nothing set
+            Agent.restore_counters(SimpleNamespace(simulator=self.simulator), counters)  # type: ignore[arg-type]
+        except ValueError as exc:
+            raise FileError("checkpoint file", where, str(exc), "a MAPPO checkpoint") from None
         try:
             self.actor.load_state_dict(state["actor"])
             self.critic.load_state_dict(state["critic"])
@@ -537,7 +507,7 @@ class MAPPOAgent(Agent):
             raise FileError(
                 "checkpoint file", path / "state.pt", f"damaged ({type(exc).__name__})", "a MAPPO checkpoint"
             ) from None
-        self.episode, self.env_steps, self._elapsed = episode, env_steps, elapsed
+        self.restore_counters(counters)
         if self.batch is not None and "batch" in state:  # the B copies continue where they stopped
             arrays = {k: v.numpy() for k, v in state["batch"].items()}
             self.batch.restore_snapshot(arrays, counters["batch_rng"])

@@ -51,8 +51,10 @@ rollout and 4 update epochs, from two probe runs on ``paper-voice-v1`` (training
 640 episodes): greedy final coverage 0.73 with these, 0.34 with 64 deployments and 2 epochs
 (half the updates per transition); not a tuning study.
 
-Episodes straddle rollouts: ``learn(episodes)`` stops after the rollout in which the target is
-crossed, so one call may finish a few more episodes than asked for.
+Episodes straddle rollouts, and one rollout may finish up to B of them: the base class records
+them up to the budget and holds the rest for the next ``learn`` call (see
+:mod:`uavrl.agents.base`), so ``--episodes 4`` records 4 episodes, although the rollout that
+finished them trained on every copy's.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 from torch import nn
-from uavrl.agents.base import Agent
+from uavrl.agents.base import Agent, Finished
 from uavrl.agents.mappo import FastTanh, mlp  # one CleanRL initialisation for both PPOs
 
 from uavrl.core.config import Choice, Flag, Number
@@ -236,23 +238,20 @@ class PPOBatchAgent(Agent):
         return torch.cat([obs, mean.expand_as(obs)], dim=-1)
 
     # -- learning -------------------------------------------------------------------------------
-    def train(self) -> None:
-        """Rollouts and PPO updates until the episode target is crossed (or the harness stops)."""
+    def collect(self) -> list[Finished]:
+        """One rollout of the B deployments and its PPO update; the episodes the rollout finished."""
         if self.batch is None:
             self._start()
-        keep = True
-        while keep and self.episode < self._target:
-            if self.params["anneal_lr"]:
-                total = max(self.total_episodes or self._target, self._target)
-                frac = max(1.0 - self.episode / total, 0.05)
-                self.optimizer.param_groups[0]["lr"] = float(self.params["learning_rate"]) * frac
-            finished = self._rollout()
-            t0 = time.perf_counter()
-            self._update(*self._advantages())
-            self.timing["update"] += time.perf_counter() - t0
-            self.updates += 1
-            for stats, loss in finished:
-                keep = self.end_episode(stats, loss) and keep
+        if self.params["anneal_lr"]:
+            total = max(self.total_episodes or self._target, self._target)
+            frac = max(1.0 - self.episode / total, 0.05)
+            self.optimizer.param_groups[0]["lr"] = float(self.params["learning_rate"]) * frac
+        finished = self._rollout()
+        t0 = time.perf_counter()
+        self._update(*self._advantages())
+        self.timing["update"] += time.perf_counter() - t0
+        self.updates += 1
+        return [Finished(stats, loss) for stats, loss in finished]
 
     def _rollout(self) -> list[tuple[EpisodeStats, float]]:
         """``rollout_steps`` joint steps of the B deployments into the buffers; the episodes that ended.

@@ -392,8 +392,9 @@ class TabularQAgent(Agent):
             epsilon = data["epsilon"]
             if epsilon.shape != () or epsilon.dtype.kind != "f" or not 0.0 <= float(epsilon) <= 1.0:
                 raise ValueError("epsilon")
-            counters = {k: data[k] for k in self.counters()}
-            Agent.restore_counters(SimpleNamespace(), counters)  # checked, nothing set  # type: ignore[arg-type]
+            counters = {k: data[k] for k in self.counters() if k in data or k != "uav_steps"}
+            checked = SimpleNamespace(simulator=self.simulator)
+            Agent.restore_counters(checked, counters)  # type: ignore[arg-type]  # checked, nothing set
             rng, act_rng = data["rng"], data["act_rng"]
         except (KeyError, TypeError, ValueError) as exc:
             raise FileError(

@@ -416,8 +416,9 @@ def test_mappo_trains_on_b_copies_at_once():
     agent, records = _train(5, seed=3, n_envs=3, observation="position")
     assert agent.batch.n_envs == 3
     steps = agent.simulator.config.uav.battery_steps
-    assert agent.env_steps > 0 and agent.env_steps % (3 * steps) == 0  # whole rollouts of 3 copies
-    assert len(records) >= 5 and [r.episode for r in records] == list(range(1, len(records) + 1))
+    # the budget is exact (episodes past it are held, see agents/base.py); env_steps: the records'
+    assert [r.episode for r in records] == [1, 2, 3, 4, 5]
+    assert agent.env_steps == sum(r.steps for r in records) == records[-1].env_steps
     assert all(1 <= r.steps <= steps and 0.0 <= r.coverage_final <= 1.0 for r in records)
     again, records2 = _train(5, seed=3, n_envs=3, observation="position")
     assert [r.system_reward for r in records] == [r.system_reward for r in records2]
@@ -450,7 +451,7 @@ def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
     agent.plan(6)
     records = []
     agent.learn(6, records.append)
-    assert len(records) >= 6 and all(0.0 <= r.coverage_final <= 1.0 for r in records)
+    assert len(records) == 6 and all(0.0 <= r.coverage_final <= 1.0 for r in records)
     with pytest.raises(ConfigError, match=r"agents\.mappo\.n_envs.*3 layouts"):
         registry.make("mappo", sim, {**FAST, "n_envs": 2}, 0)
     from uavrl.engine.batched import BatchedSimulator

@@ -1,0 +1,176 @@
+"""The template's unit of work: collect, then records. The base class owns the counters and the
+budget for every registered learner, batched or not, through chunks, checkpoints and resumes."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from uavrl.agents import registry
+from uavrl.agents.base import Agent, Finished
+from uavrl.agents.sb3_agents import SB3Agent
+
+from uavrl.core.config import preset
+from uavrl.engine.simulator import EpisodeStats, Simulator
+
+SMALL = {"users.n_users": 120, "uav.battery_steps": 6}
+# small batches and rollouts where a learner has them (a rollout then finishes several episodes)
+FAST = {
+    "ppo_batch": {"n_envs": 4, "rollout_steps": 8, "hidden": 8, "update_epochs": 1},
+    "mappo_batch": {"n_envs": 4, "rollout_steps": 8, "hidden": 8, "update_epochs": 1},
+}
+
+
+def small_sim() -> Simulator:
+    return Simulator(preset("paper").with_overrides(SMALL), 0, record_trajectory=False)
+
+
+def make(name: str, sim: Simulator) -> Agent:
+    return registry.make(name, sim, dict(FAST.get(name, {})), seed=0)
+
+
+def without_time(records):
+    return [
+        (r.episode, r.env_steps, r.steps, r.system_reward, tuple(r.uav_rewards), r.success, r.coverage_final)
+        for r in records
+    ]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", registry.available())
+def test_every_learner_records_exactly_its_budget_through_chunks_and_a_resume(name, tmp_path):
+    """5 episodes asked in chunks of 2, 1, 2 give 5 records numbered 1..5 and counters that agree;
+    a checkpoint after 3 restored into a fresh agent records what the uninterrupted run does."""
+    agent = make(name, small_sim())
+    agent.plan(5)
+    records = []
+    for target in (2, 3):
+        agent.learn(target, records.append)
+        assert agent.episode == target == len(records)
+    resumable = agent.resumable
+    if resumable:
+        agent.checkpoint(tmp_path / "ckpt")
+    agent.learn(5, records.append)
+    assert [r.episode for r in records] == [1, 2, 3, 4, 5]
+    assert agent.episode == 5
+    assert agent.env_steps == sum(r.steps for r in records) == records[-1].env_steps
+    assert agent.uav_steps == sum(r.steps * len(r.uav_rewards) for r in records)
+    agent.learn(5, records.append)  # the budget is reached: nothing more
+    assert len(records) == 5
+    if not resumable:
+        return
+    again = make(name, small_sim())
+    again.plan(5)
+    again.restore(tmp_path / "ckpt")
+    uav_steps = sum(r.steps * len(r.uav_rewards) for r in records[:3])
+    assert (again.episode, again.env_steps, again.uav_steps) == (3, records[2].env_steps, uav_steps)
+    rest = []
+    again.learn(5, rest.append)
+    assert [r.episode for r in rest] == [4, 5]
+    if not isinstance(agent, SB3Agent):  # a resumed SB3 run is not bit-exact (docs/usage.md)
+        assert without_time(rest) == without_time(records[3:])
+
+
+@pytest.mark.parametrize("name", ["ppo_batch", "mappo"])
+def test_a_batched_learner_records_its_budget_and_holds_the_rest(name, tmp_path):
+    """B = 4 deployments of 6-step episodes: a rollout finishes episodes 4 at a time, yet 3 asked
+    records 3; the 4th, already played, is held and recorded first by the next call (so chunks do
+    not change the records), and a checkpoint carries it."""
+    params = FAST["ppo_batch"] if name == "ppo_batch" else {"n_envs": 4, "hidden": 8, "update_epochs": 1}
+    agent = registry.make(name, small_sim(), params, seed=0)
+    records = []
+    agent.learn(3, records.append)
+    assert [r.episode for r in records] == [1, 2, 3] and agent.episode == 3
+    held = agent.counters()["held"]
+    assert len(held) >= 1  # the wave of 4 finished together
+    agent.checkpoint(tmp_path / "ckpt")
+    written = json.loads((tmp_path / "ckpt" / "counters.json").read_text())["held"]
+    assert json.dumps(written) == json.dumps(held)  # as text: an epsilon of NaN is not == itself
+    agent.learn(4, records.append)
+    assert records[3].system_reward == held[0]["system_return"]
+    whole = registry.make(name, small_sim(), params, seed=0)
+    straight = []
+    whole.learn(4, straight.append)
+    assert without_time(straight) == without_time(records)
+
+
+def test_ppo_batch_through_the_runner_trains_the_episodes_asked(tmp_path, monkeypatch):
+    """``uavrl train --agent ppo_batch --episodes 4``: 4 rows, progress 4 of 4, the commit and
+    run.json say 4 (not one per copy of the batch); extended by --resume to 6, the rows equal
+    those of a straight run of 6."""
+    from uavrl.experiments import runner
+    from uavrl.experiments.launch import launch
+    from uavrl.experiments.spec import parse_experiment
+
+    seen = []
+
+    class Counting(runner.Progress):
+        def update(self, n=1, **kw):
+            super().update(n, **kw)
+            seen.append((self.n, self.total))
+
+    monkeypatch.setattr(runner, "Progress", Counting)
+
+    def spec(out, episodes):
+        return parse_experiment(
+            {
+                "name": "b",
+                "output": str(out),
+                "seeds": [0],
+                "budget": {"episodes": episodes, "eval_episodes": 1, "eval_every": 2, "checkpoint_every": 2},
+                "scenarios": [{"name": "p", "overrides": SMALL}],
+                "agents": [{"name": "ppo_batch", "params": FAST["ppo_batch"]}],
+            }
+        )
+
+    launch(spec(tmp_path / "a", 4).runs(), jobs=1, show_progress=False)
+    run = tmp_path / "a" / "p" / "ppo_batch" / "seed0"
+    rows = (run / "episodes.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == [1, 2, 3, 4]
+    assert max(n for n, _ in seen) == 4 and {t for _, t in seen} == {4}
+    assert json.loads((run / "run.json").read_text())["episodes_done"] == 4
+    assert json.loads((run / "checkpoint" / "commit.json").read_text())["episodes"] == 4
+    extended = [dataclasses.replace(r, extend=True) for r in spec(tmp_path / "a", 6).runs(resume=True)]
+    launch(extended, jobs=1, show_progress=False)
+    launch(spec(tmp_path / "b", 6).runs(), jobs=1, show_progress=False)
+
+    def cut(path):  # every column but the wall time
+        lines = path.read_text().splitlines()
+        at = lines[0].split(",").index("wall_time_s")
+        return [",".join(x for i, x in enumerate(line.split(",")) if i != at) for line in lines]
+
+    assert cut(run / "episodes.csv") == cut(tmp_path / "b" / "p" / "ppo_batch" / "seed0" / "episodes.csv")
+    assert len(cut(run / "episodes.csv")) == 7
+
+
+def test_step_budgets_stop_at_the_episode_that_reaches_them():
+    agent = registry.make("tabular", small_sim(), {}, seed=0)
+    n = agent.simulator.n_uavs
+    records = []
+    agent.learn(100, records.append, joint_steps=14)
+    assert agent.env_steps >= 14 > agent.env_steps - records[-1].steps
+    before = len(records)
+    agent.learn(100, records.append, uav_steps=agent.uav_steps + 2 * 6 * n)
+    assert len(records) > before and agent.episode == len(records) < 100
+    assert agent.uav_steps == agent.env_steps * n >= records[before - 1].env_steps * n + 2 * 6 * n
+    agent.learn(100, records.append, joint_steps=1)  # already reached: nothing
+    assert agent.episode == len(records)
+
+
+def test_held_episodes_survive_json_exactly():
+    stats = EpisodeStats(
+        steps=5,
+        system_return=-0.1,
+        uav_returns=np.array([0.1, 1 / 3]),
+        coverage=0.5,
+        best_coverage=0.7,
+        success=True,
+    )
+    done = Finished(stats, 1e-17, float("nan"))
+    back = Finished.from_json(json.loads(json.dumps(done.to_json())))
+    assert back.stats.uav_returns.tolist() == [0.1, 1 / 3] and back.tbs_rate_loss == 1e-17
+    assert back.stats.system_return == -0.1 and np.isnan(back.epsilon) and back.stats.success
+    with pytest.raises(ValueError, match="held episode"):
+        Finished.from_json({"steps": 1})
