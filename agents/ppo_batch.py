@@ -31,9 +31,15 @@ trained on one layout acts on any other, with any number of UAVs.
 than ``centre_radius`` x its area's radius from its area's centre (the ``ego`` observation's own
 offset, features 0-1, from the area the task publishes), its action is the move that closes the
 larger of its two offsets to the centre (``mec_hover``'s move rule) instead of the network's;
-inside, the network acts. The rule is part of the actor (:class:`CentreStart`: its forced logits
+inside, the network acts. The rule is part of the actor (:class:`ActorRules`: its forced logits
 make the move's probability 1), so the rollout, the PPO ratio (1, no gradient) and the greedy
 evaluation all see the same policy, which reads nothing but its observation. Default 0: off.
+
+**hold: move** (default ``hover``): the actor never holds still; hovering (and a vertical move into
+the altitude bounds) gives its probability to the move towards the area's centre, so a UAV holds a
+place by moving back and forth. For the rotary-wing battery of ``energy-v1`` / ``disaster-v1``,
+where level flight at 5 m/s draws less power than hovering: a greedy policy trained there chose
+hovering and blocked descents for most of its steps and ran dry at step 260 of 300.
 
 Threads: the simulator's B axis and the observations run on numba's threads (the machine's cores);
 the networks on ``torch_threads`` (default 1). On 2 cores, 2 torch threads beside numba's 2 made
@@ -75,30 +81,58 @@ from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.engine.ego import EGO_FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
-from uavrl.world.grid import BACK, FRONT, LEFT, RIGHT
+from uavrl.world.grid import BACK, DOWN, FRONT, HOVER, LEFT, RIGHT, UP
 
 FORCED_LOGIT = 1.0e4
-"""How far below the forced move :class:`CentreStart` puts every other action's logit."""
+"""How far below the forced move :class:`ActorRules` puts every other action's logit."""
 
 
-class CentreStart(nn.Sequential):
-    """The actor network, with every UAV outside ``radius`` x its area's radius from the area's
-    centre flown towards it (the larger of its two offsets first); the same parameters (and
-    file keys) as the network alone."""
+def towards_centre(obs: torch.Tensor) -> torch.Tensor:
+    """(...,) each UAV's horizontal move closing the larger of its two offsets to its area's centre
+    (the ``ego`` observation's features 0-1; ``mec_hover``'s move rule)."""
+    ox, oy = obs[..., 0], obs[..., 1]  # (x - centre) / area radius, clipped to [-1, 1]
+    move_x = torch.where(ox > 0, LEFT, RIGHT)
+    move_y = torch.where(oy > 0, BACK, FRONT)
+    return torch.where(ox.abs() >= oy.abs(), move_x, move_y)
 
-    def __init__(self, net: nn.Sequential, radius: float) -> None:
+
+class ActorRules(nn.Sequential):
+    """The actor network with two optional rules that read nothing but the observation; the same
+    parameters (and file keys) as the network alone. Its output is log-probabilities.
+
+    - ``radius`` > 0 (``centre_radius``): a UAV farther than ``radius`` x its area's radius from
+      the area's centre flies towards it (:func:`towards_centre`), with probability 1;
+    - ``keep_moving`` (``hold: move``): the actions that leave a UAV where it is (hovering, and a
+      vertical move into the altitude bounds, read from the altitude feature 2) give their
+      probability to the move towards the centre, so the policy never holds still: where level
+      flight draws less power than hovering (the rotary-wing battery at 5 m/s,
+      docs/dynamics.md) a UAV holds a place by moving back and forth instead. A horizontal move
+      blocked by the area's edge or another UAV is still a hover (the observation cannot tell).
+    """
+
+    def __init__(self, net: nn.Sequential, radius: float = 0.0, keep_moving: bool = False) -> None:
         super().__init__(*net)
         self.radius = float(radius)
+        self.keep_moving = bool(keep_moving)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:  # noqa: D102 (nn.Module's)
-        logits = super().forward(obs)
-        ox, oy = obs[..., 0], obs[..., 1]  # (x - centre) / area radius, clipped to [-1, 1]
-        move_x = torch.where(ox > 0, LEFT, RIGHT)
-        move_y = torch.where(oy > 0, BACK, FRONT)
-        move = torch.where(ox.abs() >= oy.abs(), move_x, move_y)
-        outside = (ox * ox + oy * oy) > self.radius * self.radius
-        forced = (nn.functional.one_hot(move, logits.shape[-1]).to(logits.dtype) - 1.0) * FORCED_LOGIT
-        return torch.where(outside[..., None], forced, logits)
+        logp = torch.log_softmax(super().forward(obs), dim=-1)
+        move = towards_centre(obs)
+        target = nn.functional.one_hot(move, logp.shape[-1]).bool()
+        if self.keep_moving:
+            alt = obs[..., 2]  # 2 iz / (L - 1) - 1
+            held = torch.zeros_like(target)
+            held[..., HOVER] = True
+            held[..., DOWN] = alt <= -1.0 + 1e-6
+            held[..., UP] = alt >= 1.0 - 1e-6
+            mass = torch.logsumexp(torch.where(held, logp, -torch.inf), dim=-1, keepdim=True)
+            merged = torch.logaddexp(logp, mass)
+            logp = torch.where(target, merged, torch.where(held, -FORCED_LOGIT, logp))
+        if self.radius > 0:
+            outside = (obs[..., 0] ** 2 + obs[..., 1] ** 2) > self.radius * self.radius
+            forced = (target.to(logp.dtype) - 1.0) * FORCED_LOGIT
+            logp = torch.where(outside[..., None], forced, logp)
+        return logp
 
 
 def masked_gae(
@@ -150,6 +184,7 @@ class PPOBatchAgent(Agent):
         "reward": "own",
         "reward_offset": 0.0,
         "centre_radius": 0.0,
+        "hold": "hover",
         "torch_threads": 1,
     }
     param_checks: ClassVar[dict[str, Any]] = {
@@ -170,6 +205,7 @@ class PPOBatchAgent(Agent):
         "reward": Choice(("own", "team")),
         "reward_offset": Number(-100.0, 100.0),
         "centre_radius": Number(0.0, 2.0),
+        "hold": Choice(("hover", "move")),
         "torch_threads": Number(1, 256, integer=True),
     }
 
@@ -181,8 +217,8 @@ class PPOBatchAgent(Agent):
         hidden, f = int(p["hidden"]), EGO_FEATURES
         self.central = p["critic"] == "central"
         self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
-        if float(p["centre_radius"]) > 0:
-            self.actor = CentreStart(self.actor, float(p["centre_radius"]))
+        if float(p["centre_radius"]) > 0 or p["hold"] == "move":
+            self.actor = ActorRules(self.actor, float(p["centre_radius"]), p["hold"] == "move")
         self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0, activation=FastTanh)
         self.params_list = [*self.actor.parameters(), *self.critic.parameters()]
         # fused: one kernel for every parameter's Adam step instead of a dozen small ops each
@@ -361,6 +397,8 @@ class PPOBatchAgent(Agent):
         meta = {"observation": "ego", "features": EGO_FEATURES, "hidden": int(self.params["hidden"])}
         if float(self.params["centre_radius"]) > 0:  # the actor's rule is part of the policy
             meta["centre_radius"] = float(self.params["centre_radius"])
+        if self.params["hold"] == "move":
+            meta["hold"] = "move"
         return meta
 
     def save(self, path: str | Path) -> None:

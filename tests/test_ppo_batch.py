@@ -267,14 +267,14 @@ def test_evaluate_task_scores_layouts_with_another_number_of_uavs(tmp_path, caps
 
 
 def test_the_centre_start_flies_the_larger_offset_first_and_leaves_the_inside_to_the_network():
-    from uavrl.agents.ppo_batch import CentreStart
+    from uavrl.agents.ppo_batch import ActorRules
 
     from uavrl.engine.simulator import N_ACTIONS
     from uavrl.world.grid import BACK, FRONT, LEFT, RIGHT
 
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(EGO_FEATURES, N_ACTIONS))
-    actor = CentreStart(net, 0.5)
+    actor = ActorRules(net, 0.5)
     obs = torch.zeros((5, EGO_FEATURES))
     obs[:, :2] = torch.tensor([[0.9, 0.1], [-0.7, 0.2], [0.1, 0.8], [-0.3, -0.6], [0.3, 0.3]])
     obs[:, 2:] = torch.rand((5, EGO_FEATURES - 2))
@@ -285,7 +285,7 @@ def test_the_centre_start_flies_the_larger_offset_first_and_leaves_the_inside_to
     assert logits[:4].argmax(1).tolist() == [LEFT, RIGHT, BACK, FRONT]
     probs = torch.softmax(logits[:4], 1)
     assert torch.allclose(probs.max(1).values, torch.ones(4))
-    torch.testing.assert_close(logits[4], plain[4])
+    torch.testing.assert_close(logits[4], torch.log_softmax(plain[4], 0))
     assert [a.shape for a in actor.state_dict().values()] == [a.shape for a in net.state_dict().values()]
 
 
@@ -344,3 +344,38 @@ def test_learner_results_pairs_against_the_baseline_it_was_given():
     assert out["paired_circle"]["mean"] == pytest.approx(0.15)
     assert out["baseline_mean"] == pytest.approx(0.435)
     assert out["time_to_score"][0]["first"]["episodes"] == 10  # 0.45 >= the baseline's 0.435
+
+
+def test_keep_moving_gives_the_probability_of_holding_still_to_the_move_towards_the_centre():
+    from uavrl.agents.ppo_batch import ActorRules
+
+    from uavrl.engine.simulator import N_ACTIONS
+    from uavrl.world.grid import DOWN, HOVER, LEFT, UP
+
+    torch.manual_seed(1)
+    net = torch.nn.Sequential(torch.nn.Linear(EGO_FEATURES, N_ACTIONS))
+    actor = ActorRules(net, 0.0, keep_moving=True)
+    obs = torch.rand((3, EGO_FEATURES)) * 0.1
+    obs[:, 0], obs[:, 1] = 0.3, 0.1  # east of the centre: the move towards it is LEFT
+    obs[:, 2] = torch.tensor([-1.0, 0.0, 1.0])  # the lowest level, a middle one, the highest
+    with torch.no_grad():
+        got = actor(obs).exp()
+        p = torch.softmax(net(obs), 1)
+    for row, blocked in enumerate([DOWN, None, UP]):
+        want = p[row].clone()
+        held = [HOVER] + ([blocked] if blocked is not None else [])
+        want[LEFT] += want[held].sum()
+        want[held] = 0.0
+        torch.testing.assert_close(got[row], want, atol=1e-6, rtol=1e-5)
+    assert torch.allclose(got.sum(1), torch.ones(3))
+
+
+def test_a_keep_moving_policy_never_hovers():
+    sim = small_sim(steps=20)
+    agent = registry.make("ppo_batch", sim, {**FAST, "hold": "move"}, 4)
+    agent.learn(3)
+    sim.reset(seed=1)
+    while not sim.done:
+        action = agent.act(agent.observe(sim), sim)
+        assert (action != 6).all()  # HOVER
+        sim.step(action)
