@@ -49,7 +49,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 from torch import nn
-from uavrl.agents.base import Agent
+from uavrl.agents.base import Agent, Finished
 from uavrl.agents.mappo import layer_init
 
 from uavrl.core.config import Choice, Number
@@ -195,22 +195,20 @@ class DQNBatchAgent(Agent):
             self._restored = None
 
     # -- learning -------------------------------------------------------------------------------
-    def train(self) -> None:
-        """Joint steps of the batch, learning as they go, until the episode target is crossed."""
+    def collect(self) -> list[Finished]:
+        """One epsilon-greedy joint step of the batch and, when due, one gradient step; the
+        episodes the step finished (the base class records them and owns the budget)."""
         if self.batch is None:
             self._start()
         p = self.params
-        per_step = int(self.batch.n_uavs_each.sum())
-        starts, freq = int(p["learning_starts"]), int(p["train_freq"])
-        keep = True
-        while keep and self.episode < self._target:
-            finished = self._step()
-            if self.steps * per_step >= starts and self.steps % freq == 0 and self.filled > 0:
-                t0 = time.perf_counter()
-                self._update()
-                self.timing["update"] += time.perf_counter() - t0
-            for stats, loss in finished:
-                keep = self.end_episode(stats, loss, self.epsilon()) and keep
+        finished = self._step()
+        due = self.steps * int(self.batch.n_uavs_each.sum()) >= int(p["learning_starts"])
+        if due and self.steps % int(p["train_freq"]) == 0:
+            t0 = time.perf_counter()
+            self._update()
+            self.timing["update"] += time.perf_counter() - t0
+        epsilon = self.epsilon()
+        return [Finished(stats, loss, epsilon) for stats, loss in finished]
 
     def _step(self) -> list[tuple[EpisodeStats, float]]:
         """One epsilon-greedy joint step of the B deployments into the ring; the episodes that ended."""
