@@ -43,6 +43,7 @@ from uavrl.agents.baselines import towards
 from uavrl.agents.tabular import TabularQAgent
 from uavrl.agents.tracks import Track
 
+from uavrl.core.config import Number
 from uavrl.engine.simulator import Simulator
 
 
@@ -66,6 +67,11 @@ class CoarseTabularAgent(Agent):
     observation_mode = "position"
     file_suffix = ".npz"
     defaults: ClassVar[dict[str, Any]] = {**TabularQAgent.defaults, "decay": 0.98, "cell_m": 200.0}
+    # the cell is also checked against the task's own grid when the agent is built (no finer)
+    param_checks: ClassVar[dict[str, Any]] = {
+        **TabularQAgent.param_checks,
+        "cell_m": Number(0.0, 1000.0, low_open=True),
+    }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)

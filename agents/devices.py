@@ -33,6 +33,28 @@ def check_device(device: str) -> str:
     raise ConfigError("--device", device, "one of: cpu, cuda, cuda:K, auto")
 
 
+class DeviceName:
+    """The check of an agent's ``device`` hyperparameter (the shape of :data:`uavrl.core.config`'s
+    checks): ``cpu``, ``cuda`` or ``cuda:K``, and ``auto`` where ``auto`` is true. Whether this
+    machine has the device is asked when the agent is built, not here."""
+
+    def __init__(self, auto: bool = False) -> None:
+        self.auto = auto
+
+    def describe(self) -> str:
+        return "'cpu', 'cuda', 'cuda:<index>'" + (" or 'auto'" if self.auto else "")
+
+    def check(self, name: str, value: Any) -> Any:
+        ok = isinstance(value, str) and (
+            value in ("cpu", "cuda")
+            or (self.auto and value == "auto")
+            or (value[:5] == "cuda:" and value[5:].isdigit())
+        )
+        if not ok:
+            raise ConfigError(name, value, self.describe())
+        return value
+
+
 def resolve_device(device: str) -> str:
     """The torch device a run uses: ``auto`` -> ``cuda`` or ``cpu``; ``cuda`` checked to exist."""
     import torch

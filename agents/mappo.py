@@ -56,12 +56,21 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 from torch import nn
-from uavrl.agents.base import Agent, Finished, check_range
+from uavrl.agents.base import Agent, Finished
+from uavrl.agents.devices import DeviceName
 
+from uavrl.core.config import Choice, Flag, Number
 from uavrl.core.errors import ConfigError, FileError, short_repr
 from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.core.loaders import check_count, check_number, read_json, read_torch
-from uavrl.engine.observation import FEATURES, check_mode, global_state, observe, state_size
+from uavrl.engine.observation import (
+    FEATURES,
+    OBSERVATION_MODES,
+    check_mode,
+    global_state,
+    observe,
+    state_size,
+)
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 
 
@@ -135,11 +144,30 @@ class MAPPOAgent(Agent):
         "torch_threads": 1,
         "n_envs": 1,
     }
+    param_checks = {
+        "observation": Choice(OBSERVATION_MODES),
+        "hidden": Number(1, 4096, integer=True),
+        "learning_rate": Number(0.0, 1.0, low_open=True),
+        "anneal_lr": Flag(),
+        "gamma": Number(0.0, 1.0),
+        "gae_lambda": Number(0.0, 1.0),
+        "update_epochs": Number(1, 1000, integer=True),
+        "minibatches": Number(1, 1000, integer=True),
+        "clip_coef": Number(0.0, 10.0, low_open=True),
+        "ent_coef": Number(0.0, 100.0),
+        "vf_coef": Number(0.0, 100.0),
+        "max_grad_norm": Number(0.0, 1e6, low_open=True),
+        "reward": Choice(("own", "team")),
+        "device": DeviceName(),
+        "torch_threads": Number(1, 256, integer=True),
+        "n_envs": Number(1, 4096, integer=True),
+    }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)
         p = self.params
-        self._check(p)
+        if str(p["device"]).startswith("cuda") and not torch.cuda.is_available():
+            raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu' (no CUDA device is visible)")
         self.observation_mode = check_mode(p["observation"])
         torch.set_num_threads(int(p["torch_threads"]))
         self.device = torch.device(p["device"])
@@ -161,28 +189,6 @@ class MAPPOAgent(Agent):
             field = f"agents.{self.name}.n_envs"
             self.batch = BatchedSimulator.for_training(simulator, int(p["n_envs"]), field=field)
         self._batch_obs: NDArray[np.float32] | None = None
-
-    def _check(self, p: dict[str, Any]) -> None:
-        check_range(self.name, p, "hidden", 1, 4096, integer=True)
-        check_range(self.name, p, "learning_rate", 0.0, 1.0, low_open=True)
-        for key in ("gamma", "gae_lambda"):
-            check_range(self.name, p, key, 0.0, 1.0)
-        check_range(self.name, p, "update_epochs", 1, 1000, integer=True)
-        check_range(self.name, p, "minibatches", 1, 1000, integer=True)
-        check_range(self.name, p, "clip_coef", 0.0, 10.0, low_open=True)
-        for key in ("ent_coef", "vf_coef"):
-            check_range(self.name, p, key, 0.0, 100.0)
-        check_range(self.name, p, "max_grad_norm", 0.0, 1e6, low_open=True)
-        check_range(self.name, p, "torch_threads", 1, 256, integer=True)
-        check_range(self.name, p, "n_envs", 1, 4096, integer=True)
-        if p["reward"] not in ("own", "team"):
-            raise ConfigError(f"agents.{self.name}.reward", p["reward"], "'own' or 'team'")
-        if not isinstance(p["anneal_lr"], bool):
-            raise ConfigError(f"agents.{self.name}.anneal_lr", p["anneal_lr"], "true or false")
-        if p["device"] not in ("cpu", "cuda") and not str(p["device"]).startswith("cuda:"):
-            raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu', 'cuda' or 'cuda:<index>'")
-        if str(p["device"]).startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu' (no CUDA device is visible)")
 
     # -- the hooks the harness calls ------------------------------------------------------------
     def set_log_dir(self, path: str | Path) -> None:

@@ -42,6 +42,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 from uavrl.agents.base import Agent
+from uavrl.agents.devices import DeviceName
 
 from uavrl.core.config import Choice, Number
 from uavrl.core.errors import ConfigError, FileError, short_repr
@@ -95,13 +96,12 @@ class VDNAgent(Agent):
         "epsilon_end": Number(0.0, 1.0),
         "max_grad_norm": Number(0.0, 1e6, low_open=True),
         "torch_threads": Number(1, 256, integer=True),
+        "device": DeviceName(),
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)  # checks every hyperparameter (param_checks)
         p = self.params
-        if p["device"] not in ("cpu", "cuda") and not str(p["device"]).startswith("cuda:"):
-            raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu', 'cuda' or 'cuda:<index>'")
         if str(p["device"]).startswith("cuda") and not torch.cuda.is_available():
             raise ConfigError(f"agents.{self.name}.device", p["device"], "'cpu' (no CUDA device is visible)")
         self.observation_mode = check_mode(p["observation"])

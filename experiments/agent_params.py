@@ -10,6 +10,8 @@ the agent itself (its defaults' keys and its ``param_checks``) before anything r
 from __future__ import annotations
 
 import contextlib
+import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,11 +38,45 @@ def shipped_dir() -> Path:
 
 def read_param_file(text: str, where: str) -> tuple[Path, dict[str, Any]]:
     """The file ``text`` names (a path, or the stem of a shipped file) and its hyperparameters (a
-    shipped configuration's ``variant`` block left out, its ``params_from`` resolved)."""
+    shipped configuration's ``variant`` block left out, its ``params_from`` resolved).
+
+    A path that exists is read as it is (a directory, a binary file, a YAML list, a file that holds
+    no hyperparameters: one line each); one that does not is a shipped file's stem, or refused.
+    """
     path = Path(text)
-    if not path.is_file():
-        path = variants.shipped_file(text, where)
-    return path, variants.read_params(path, f"{where} parameter file")
+    if not os.path.lexists(path):
+        if "/" in text or not (variants.CONFIG_DIR / f"{text}.yaml").is_file():
+            names = ", ".join(sorted(p.stem for p in variants.CONFIG_DIR.glob("*.yaml")))
+            raise ConfigError(
+                f"{where} parameter file", text, f"a YAML file (it does not exist), or a shipped one: {names}"
+            )
+        path = variants.CONFIG_DIR / f"{text}.yaml"
+    params = variants.read_params(path, f"{where} parameter file")
+    if not params:
+        raise ConfigError(
+            f"{where} parameter file", str(path), "a YAML mapping of hyperparameters (it holds none)"
+        )
+    return path, params
+
+
+def check_schema(name: str, params: Mapping[str, Any], source: str | None = None) -> None:
+    """Agent ``name``'s declared checks on ``params`` (its defaults' keys, with a did-you-mean, and
+    each value's type and range: ``param_checks``), before a simulator is built or anything is
+    written: one line naming ``agents.NAME.KEY``, the value and the range (and ``source``, the
+    parameter file, when the value came from one). The agent checks again when it is built."""
+    from uavrl.agents import registry
+    from uavrl.agents.base import merge_params
+
+    factory = registry.get(name)
+    defaults = getattr(factory, "defaults", None)
+    if not isinstance(defaults, Mapping):
+        return  # a factory that declares nothing: it checks when it is built
+    try:
+        merge_params(name, defaults, params, getattr(factory, "param_checks", None))
+    except ConfigError as exc:
+        if source is None:
+            raise
+        raise ConfigError(f"{exc.field} (in {source})", exc.value, exc.allowed) from None
 
 
 def parse_agent(text: str, where: str = "--agents") -> AgentEntry:
@@ -54,6 +90,7 @@ def parse_agent(text: str, where: str = "--agents") -> AgentEntry:
     if not file:
         raise ConfigError(where, text, "NAME or NAME@FILE (a YAML file of hyperparameters)")
     path, params = read_param_file(file, where)
+    check_schema(name, params, str(path))
     return AgentEntry(name, f"{name}@{path.stem}", params, str(path))
 
 
@@ -85,6 +122,7 @@ def with_params(entries: list[AgentEntry], agent_params: dict[str, dict[str, Any
         params = {**e.params, **agent_params.get(e.name, {})}
         if e.label != e.name:
             params.update(agent_params.get(e.label, {}))
+        check_schema(e.name, params)
         out.append(AgentEntry(e.name, e.label, params, e.source))
     return out
 

@@ -242,8 +242,8 @@ def parse_agent(data: Any, where: str) -> AgentSpec:
     factory = registry.get(data["name"])  # unknown agent: ConfigError with did-you-mean
     params = dict(_mapping(f"{where}.params", data.get("params") or {}))
     defaults = getattr(factory, "defaults", None)
-    if isinstance(defaults, dict):
-        merge_params(data["name"], defaults, params)  # unknown hyperparameter: ConfigError
+    if isinstance(defaults, dict):  # unknown hyperparameter, or one out of its declared range: ConfigError
+        merge_params(data["name"], defaults, params, getattr(factory, "param_checks", None))
     episodes = data.get("episodes")
     return AgentSpec(
         name=data["name"],

@@ -112,6 +112,65 @@ SEARCH_SPACES: dict[str, Sampler] = {
 """The search space of every tunable agent (as Optuna ``suggest_*`` calls)."""
 
 
+def search_space(agent: str) -> Sampler:
+    """The search space of ``agent``: its own, or for a shipped configuration (``ppo_tuned``) its
+    agent's; ConfigError naming ``--agent`` for an agent without one."""
+    from uavrl.agents import variants
+
+    name, seen = agent, {agent}
+    while name not in SEARCH_SPACES:
+        shipped = variants.shipped().get(name)
+        if shipped is None or shipped.agent in seen:
+            raise ConfigError(
+                "--agent",
+                agent,
+                "one of: " + ", ".join(sorted(SEARCH_SPACES)) + ", or a shipped configuration of one",
+            )
+        name = shipped.agent
+        seen.add(name)
+    return SEARCH_SPACES[name]
+
+
+class FirstTrial:
+    """A stand-in for an Optuna trial that answers every ``suggest_*`` with its first choice (or its
+    low end): the keys a search space sets, and one valid point of it, without a study."""
+
+    def suggest_categorical(self, name: str, choices: Any) -> Any:
+        return choices[0]
+
+    def suggest_float(self, name: str, low: float, high: float, **_: Any) -> float:
+        return low
+
+    def suggest_int(self, name: str, low: int, high: int, **_: Any) -> int:
+        return low
+
+
+def tuned_agent(text: str, agent_params: list[tuple[str, str, Any]]) -> tuple[Any, dict[str, Any]]:
+    """``--agent NAME[@FILE]`` and ``--agent-param``: the agent's entry and the hyperparameters every
+    trial gets besides the searched ones (the file's, then the flags'), checked by the agent's
+    declared checks. A searched key is refused: the study chooses it."""
+    from uavrl.experiments.agent_params import check_schema, parse_agent
+
+    entry = parse_agent(text, "--agent")
+    sample = search_space(entry.name)
+    params = dict(entry.params)
+    for who, key, value in agent_params:
+        if who not in (text, entry.name, entry.label):
+            raise ConfigError("--agent-param", f"{who}.{key}", f"a parameter of the agent tuned, {text}")
+        params[key] = value
+    check_schema(entry.name, params)
+    searched = sample(FirstTrial())
+    clash = sorted(set(params) & set(searched))
+    if clash:
+        raise ConfigError(
+            "--agent-param" if any(k == clash[0] for _, k, _ in agent_params) else "--agent",
+            f"{entry.label}.{clash[0]}",
+            f"a hyperparameter outside {entry.name}'s search space ({', '.join(sorted(searched))}): "
+            "the study chooses those",
+        )
+    return entry, params
+
+
 VALIDATION_LAYOUTS = 3
 """Validation layouts (the last of the training pool) a ``per-episode`` task is tuned on by default."""
 
@@ -182,7 +241,7 @@ def objective_factory(
     from uavrl.engine.simulator import Simulator
     from uavrl.world.scenario import make_scenario
 
-    sample = SEARCH_SPACES[agent]
+    sample = search_space(agent)
     stops = rung_stops(episodes, rungs)
 
     def objective(trial: Any) -> float:
@@ -237,6 +296,18 @@ def _storage(url: str | None, study_dir: Path) -> Any:
 
         return JournalStorage(JournalFileBackend(url.removeprefix("journal:")))
     return optuna.storages.RDBStorage(url)
+
+
+def check_build(agent: str, params: dict[str, Any], config: Any, layout: int) -> None:
+    """Build ``agent`` once with ``params`` and the first point of its search space on ``layout``:
+    what its own checks refuse only with a world (a cell finer than the task's grid) fails here."""
+    from uavrl.agents import registry
+
+    from uavrl.engine.simulator import Simulator
+    from uavrl.world.scenario import make_scenario
+
+    sim = Simulator(scenario=make_scenario(config, layout), record_trajectory=False)
+    registry.make(agent, sim, {**params, **search_space(agent)(FirstTrial())}, 0)
 
 
 def fixed_params(agent: str) -> dict[str, Any]:
@@ -426,6 +497,7 @@ def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> st
         f"{len(states)} short trials,\n# not converged values.\n"
         f"# Date: {datetime.date.today().isoformat()}. Study: {study_dir} (trials.csv, command.txt).\n"
         f"# Wall-clock of the trials: {wall:.0f} s in all{_machines(study)}.\n"
+        + (f"# Fixed in every trial (not searched): {budget['params']}\n" if budget.get("params") else "")
         + "".join(f"# Command: {c}\n" for c in commands)
     )
 
@@ -471,8 +543,7 @@ def run_tune(args: argparse.Namespace) -> int:
     """
     import optuna
 
-    if args.agent not in SEARCH_SPACES:
-        raise ConfigError("--agent", args.agent, "one of: " + ", ".join(sorted(SEARCH_SPACES)))
+    entry, user_params = tuned_agent(args.agent, list(getattr(args, "agent_param", None) or []))
     if args.task is not None and args.preset is not None:
         raise ConfigError("--preset", args.preset, "not given with --task (a task names its preset)")
     if args.timeout is not None and not (0 < args.timeout < math.inf):
@@ -487,12 +558,17 @@ def run_tune(args: argparse.Namespace) -> int:
     if args.sampler_seed > MAX_SEED:
         raise ConfigError("--sampler-seed", args.sampler_seed, f"0..{MAX_SEED}")
     target, config_of, layouts, pool = training_target(args.task, args.preset or "paper", args.layouts)
+    if user_params:  # the agent's own checks, on a world of the study, before anything is written
+        check_build(
+            entry.name, {**fixed_params(entry.name), **user_params}, config_of(args.seeds[0]), layouts[0]
+        )
     study_dir = check_output_dir("--study-dir", args.study_dir)
     if args.ship is not None:
         check_output_file("--ship", args.ship)
     check_storage(args.storage)
     budget = study_budget(args, target, layouts, pool)
-    name = f"{args.agent}-{target}"
+    budget["agent"], budget["params"] = entry.label, user_params  # ppo@FILE: the file's stem
+    name = f"{entry.label}-{target}"
     new_dir = not study_dir.exists()
     study_dir.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -531,6 +607,12 @@ def run_tune(args: argparse.Namespace) -> int:
     if stored is None:
         study.set_user_attr("budget", budget)
     else:
+        if stored.get("params", {}) != user_params:  # a study from before parameters: none
+            raise ConfigError(
+                "--agent-param",
+                user_params,
+                f"this study's {stored.get('params', {})} (resume with its parameters)",
+            )
         for key in BUDGET_KEYS:
             if stored.get(key) != budget[key]:
                 raise ConfigError(
@@ -543,9 +625,10 @@ def run_tune(args: argparse.Namespace) -> int:
     with open(study_dir / "command.txt", "a") as fh:
         fh.write(_recorded(["uavrl", "tune", *argv]) + "\n")
     study.pruner = optuna.pruners.MedianPruner(n_startup_trials=args.startup_trials, n_warmup_steps=0)
-    fixed = fixed_params(args.agent)
+    fixed = {**fixed_params(entry.name), **user_params}
+    sample = search_space(entry.name)
     objective = objective_factory(
-        args.agent,
+        entry.name,
         config_of,
         layouts,
         args.seeds,
@@ -560,7 +643,7 @@ def run_tune(args: argparse.Namespace) -> int:
         atomic_write_text(study_dir / "trials.csv", trials_csv(study))
         done = [t for t in study.trials if t.state.name == "COMPLETE"]
         if done:
-            best = {**fixed, **SEARCH_SPACES[args.agent](optuna.trial.FixedTrial(study.best_params))}
+            best = {**fixed, **sample(optuna.trial.FixedTrial(study.best_params))}
             atomic_write_text(study_dir / "best.yaml", yaml.safe_dump(best, sort_keys=False))
 
     t0 = time.perf_counter()

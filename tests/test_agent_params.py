@@ -136,3 +136,64 @@ def test_run_takes_agent_params_checked_before_any_run(tmp_path, capsys):
     assert main(["run", str(path), "--agent-param", "tabular_coarse.gamma=0.5", "--no-summary"]) == 0
     (spec_file,) = (tmp_path / "out").rglob("tabular_coarse/*/run_spec.json")
     assert json.loads(spec_file.read_text())["agent"]["params"] == {"gamma": 0.5}
+
+
+TUNE = ["tune", "--episodes", "1", "--rungs", "1", "--eval-episodes", "1", "--trials", "1"]
+
+
+def test_tune_takes_agent_params_for_what_it_does_not_search(tmp_path, capsys):
+    from uavrl.experiments.cli import main
+
+    study = tmp_path / "s"
+    fixed = ["--agent", "cem_placement", "--agent-param", "cem_placement.act_on=mean"]
+    assert main([*TUNE, *fixed, "--study-dir", str(study)]) == 0
+    best = read_yaml_mapping(study / "best.yaml", "best")
+    assert best["act_on"] == "mean" and "population" in best  # fixed, then the searched ones
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in study.iterdir())
+    capsys.readouterr()
+    other = ["--agent", "cem_placement", "--agent-param", "cem_placement.act_on=best"]
+    assert main([*TUNE, *other, "--study-dir", str(study)]) == 2  # a resume with other parameters
+    assert "this study's {'act_on': 'mean'}" in capsys.readouterr().err
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in study.iterdir()) == before
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["--agent-param", "cem_placement.population=30"], "outside cem_placement's search space"),
+        (["--agent-param", "cem_placement.act_on=7"], "agents.cem_placement.act_on = 7"),
+        (["--agent-param", "cem_placement.nosuch=1"], "agents.cem_placement.nosuch"),
+        (["--agent-param", "ppo.gamma=0.5"], "a parameter of the agent tuned"),
+    ],
+)
+def test_tune_refuses_a_bad_agent_param_before_writing_anything(tmp_path, capsys, argv, words):
+    from uavrl.experiments.cli import main
+
+    code = main([*TUNE, "--agent", "cem_placement", *argv, "--study-dir", str(tmp_path / "s")])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "s").exists()
+
+
+def test_tune_takes_a_parameter_file_and_a_named_configuration(tmp_path):
+    from uavrl.experiments.cli import main
+
+    own = tmp_path / "service.yaml"
+    own.write_text("fitness: service_time\n")
+    assert main([*TUNE, "--agent", f"cem_placement@{own}", "--study-dir", str(tmp_path / "a")]) == 0
+    assert read_yaml_mapping(tmp_path / "a" / "best.yaml", "best")["fitness"] == "service_time"
+    assert main([*TUNE, "--agent", "cem_placement_mean", "--study-dir", str(tmp_path / "b")]) == 0
+    assert (tmp_path / "b" / "trials.csv").read_text().count("COMPLETE") == 1
+
+
+def test_the_agent_param_flag_is_declared_once_for_every_command_that_runs_agents():
+    import inspect
+    import re
+
+    from uavrl.experiments.commands import common, leaderboard, run, train, tune
+
+    declared = re.compile(r'add_argument\(\s*"--agent-param"')
+    for module in (leaderboard, run, train, tune):
+        source = inspect.getsource(module)
+        assert "agent_param_args(" in source and not declared.search(source), module.__name__
+    assert len(declared.findall(inspect.getsource(common))) == 1

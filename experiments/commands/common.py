@@ -70,6 +70,31 @@ def path_arg(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text!r:.80}; allowed: {exc.allowed}") from None
 
 
+def agent_param(text: str) -> tuple[str, str, Any]:
+    """An argparse type: ``AGENT.KEY=VALUE`` as (agent, key, value), the value read as YAML."""
+    from uavrl.experiments.agent_params import parse_agent_param
+
+    try:
+        return parse_agent_param(text)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def agent_param_args(p: argparse.ArgumentParser, agents: str) -> None:
+    """``--agent-param AGENT.KEY=VALUE`` (repeatable): the one declaration of the flag, for every
+    command that runs agents (``leaderboard``, ``run``, ``train``, ``tune``); ``agents`` ends its
+    help with which agents AGENT may name there."""
+    p.add_argument(
+        "--agent-param",
+        action="append",
+        default=[],
+        type=agent_param,
+        metavar="AGENT.KEY=VALUE",
+        help="a hyperparameter of an agent, the value read as YAML (repeatable), checked by the "
+        "agent's own checks before anything runs or is written; AGENT: " + agents,
+    )
+
+
 def key_value(name: str) -> Callable[[str], tuple[str, Any]]:
     """An argparse type: ``KEY=VALUE`` with VALUE read as (safe, bounded) YAML."""
 

@@ -6,9 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from uavrl.experiments.commands.common import int_at_least, key_value, names, path_arg
-
-from uavrl.core.errors import ConfigError
+from uavrl.experiments.commands.common import agent_param_args, int_at_least, key_value, names, path_arg
 
 NAME = "leaderboard"
 HELP = "score every agent on every task (the page goes to OUT/report/)"
@@ -62,14 +60,9 @@ def add_parser(sub: Any) -> None:
         metavar="AGENT=EPISODES",
         help="another training budget for one agent, stated in the page (repeatable)",
     )
-    p.add_argument(
-        "--agent-param",
-        action="append",
-        default=[],
-        type=_agent_param,
-        metavar="AGENT.KEY=VALUE",
-        help="a hyperparameter of one agent (its label, e.g. ppo@ppo_tuned_generalize, or its name: "
-        "every entry of it), checked by the agent before anything runs (repeatable); agents may "
+    agent_param_args(
+        p,
+        "an agent's label (e.g. ppo@ppo_tuned_generalize) or its name (every entry of it); agents may "
         "also be given as NAME@FILE in --agents (a YAML file, or the stem of a shipped one)",
     )
     p.add_argument(
@@ -98,15 +91,6 @@ def add_parser(sub: Any) -> None:
         help="submitit's executor (default auto: Slurm where there is one, else local processes)",
     )
     p.set_defaults(func=run)
-
-
-def _agent_param(text: str) -> tuple[str, str, Any]:
-    from uavrl.experiments.agent_params import parse_agent_param
-
-    try:
-        return parse_agent_param(text)
-    except ConfigError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def budget_steps(text: str) -> list[int]:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from uavrl.experiments.commands.common import (
+    agent_param_args,
     check_device,
     dir_args,
     int_at_least,
@@ -49,15 +50,7 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--seeds", type=seed_list, help="run these seeds instead of the file's, e.g. 0,1")
     p.add_argument("--agents", type=names, help="run only these agents (labels), e.g. tabular,ppo")
-    p.add_argument(
-        "--agent-param",
-        action="append",
-        default=[],
-        type=_agent_param,
-        metavar="AGENT.KEY=VALUE",
-        help="set a hyperparameter of the experiment's agent AGENT (its label, or its name: every "
-        "entry of it), checked by the agent before any run starts (repeatable)",
-    )
+    agent_param_args(p, "an agent of the experiment (its label, or its name: every entry of it)")
     p.add_argument("--scenarios", type=names, help="run only these scenarios (names), e.g. paper")
     p.add_argument(
         "--dry-run", action="store_true", help="list the runs and what would happen to each; run nothing"
@@ -135,15 +128,6 @@ def reduce_experiment(exp: Any, args: argparse.Namespace) -> Any:
     return dataclasses.replace(exp, **changes)
 
 
-def _agent_param(text: str) -> tuple[str, str, Any]:
-    from uavrl.experiments.agent_params import parse_agent_param
-
-    try:
-        return parse_agent_param(text)
-    except ConfigError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-
-
 def _with_agent_params(agents: tuple, triples: list[tuple[str, str, Any]]) -> tuple:
     """``agents`` with ``--agent-param`` applied (by label, or by name to every entry of it)."""
     import dataclasses
@@ -154,12 +138,15 @@ def _with_agent_params(agents: tuple, triples: list[tuple[str, str, Any]]) -> tu
             raise ConfigError(
                 "--agent-param", f"{who}.{key}", "an agent of the run: " + ", ".join(sorted(known))
             )
+    from uavrl.experiments.agent_params import check_schema
+
     out = []
     for a in agents:
         params = dict(a.params)
         for who, key, value in triples:
             if who in (a.label, a.name):
                 params[key] = value
+        check_schema(a.name, params)
         out.append(dataclasses.replace(a, params=params))
     return tuple(out)
 

@@ -10,6 +10,7 @@ from typing import Any
 
 from uavrl.experiments.commands.common import (
     add_config_args,
+    agent_param_args,
     budget_args,
     check_device,
     dir_args,
@@ -45,14 +46,10 @@ def add_parser(sub: Any) -> None:
         metavar="KEY=VALUE",
         help="agent hyperparameter (repeatable)",
     )
-    p.add_argument(
-        "--agent-param",
-        action="append",
-        default=[],
-        type=_agent_param,
-        metavar="AGENT.KEY=VALUE",
-        help="the same as --param, naming the agent (as in 'uavrl leaderboard'); --agent may also be "
-        "NAME@FILE: the hyperparameters of a YAML file, or of a shipped one named by its stem",
+    agent_param_args(
+        p,
+        "the agent trained (the same as --param); --agent may also be NAME@FILE: the "
+        "hyperparameters of a YAML file, or of a shipped one named by its stem",
     )
     p.add_argument("--seed", type=int_at_least(0, "--seed"), help="run seed (default 0)")
     p.add_argument(
@@ -160,15 +157,6 @@ def scenario_name(args: argparse.Namespace) -> str:
     name = Path(args.config).stem if args.config else (args.preset or "paper")
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", name).lstrip(".-")[:80] or "config"
     return name + ("-with-overrides" if args.override else "")
-
-
-def _agent_param(text: str) -> tuple[str, str, Any]:
-    from uavrl.experiments.agent_params import parse_agent_param
-
-    try:
-        return parse_agent_param(text)
-    except ConfigError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _agent_and_params(

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from uavrl.experiments.commands.common import int_at_least, path_arg
+from uavrl.experiments.commands.common import agent_param_args, int_at_least, path_arg
 from uavrl.experiments.tune import SEARCH_SPACES, VALIDATION_LAYOUTS
 
 from uavrl.core.errors import UavrlError
@@ -39,7 +39,16 @@ def add_parser(sub: Any) -> None:
         "rungs, start-up trials, sampler seed): resume it with the same flags (only --trials, --timeout "
         "and --ship may change). --ship writes the best parameters with a header that states that budget.",
     )
-    p.add_argument("--agent", required=True, help="one of: " + ", ".join(sorted(SEARCH_SPACES)))
+    p.add_argument(
+        "--agent",
+        required=True,
+        help="one of: " + ", ".join(sorted(SEARCH_SPACES)) + ", or a shipped configuration of one; "
+        "NAME@FILE takes the hyperparameters the study does not search from a YAML file (or a shipped one "
+        "named by its stem)",
+    )
+    agent_param_args(
+        p, "the agent tuned: a hyperparameter the study does not search, the same in every trial"
+    )
     p.add_argument("--task", help="a task of the registry (its training layouts)")
     p.add_argument("--preset", help="without --task: a config preset (default paper)")
     p.add_argument(

@@ -63,8 +63,11 @@ class Number:
                     raise ConfigError(name, value, self.describe())
                 value = int(value)
         else:
-            value = float(value)
-        if not math.isfinite(value):
+            try:
+                value = float(value)
+            except OverflowError:  # an integer beyond any float (YAML reads 1 followed by 400 zeros)
+                raise ConfigError(name, value, self.describe()) from None
+        if isinstance(value, float) and not math.isfinite(value):  # an int is finite (may not fit a float)
             raise ConfigError(name, value, self.describe())
         too_low = value <= self.low if self.low_open else value < self.low
         too_high = value >= self.high if self.high_open else value > self.high
