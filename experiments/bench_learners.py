@@ -9,7 +9,10 @@ the ratios are what to read):
   observation that the batched learners act on;
 - ``ppo_batch`` and ``mappo_batch`` (:mod:`uavrl.agents.ppo_batch`) training, rollout and PPO
   update included, with the share of their wall-clock spent in the simulator step, the
-  observations, the actor/critic calls of the rollout and the update;
+  observations, the actor/critic calls of the rollout and the update; ``ppo_batch`` with its
+  earlier update (4 epochs of 4 minibatches) beside its defaults;
+- ``dqn_batch`` and ``vdn_batch`` (:mod:`uavrl.agents.dqn_batch`) training, Q calls and gradient
+  steps included, with the same shares;
 - the earlier MAPPO (:mod:`uavrl.agents.mappo`, position observations, one epoch) and SB3 PPO
   on the batched VecEnv (n_epochs = 1, batch 256), as in ``uavrl bench --batched``.
 
@@ -35,7 +38,10 @@ N_ENVS = 64
 THROUGHPUT_PARAMS = {"hidden": 32, "update_epochs": 1, "minibatches": 2}
 """A lighter update (``ppo_batch`` with these): how fast the engine lets a PPO learner go when the
 update is small; the default parameters are the ones the results pages train with."""
-LEARNERS = ("ppo_batch", "mappo_batch", "ppo_batch_light")
+EARLIER_UPDATE = {"update_epochs": 4, "minibatches": 4}
+"""``ppo_batch``'s update before its defaults became 1 epoch of 16 minibatches (the same gradient
+steps per rollout, each on a quarter of the samples)."""
+LEARNERS = ("ppo_batch", "mappo_batch", "ppo_batch_4x4", "ppo_batch_light", "dqn_batch", "vdn_batch")
 
 
 def bench_simulator(batch: BatchedSimulator, actions: np.ndarray, observe: bool) -> float:
@@ -48,16 +54,20 @@ def bench_simulator(batch: BatchedSimulator, actions: np.ndarray, observe: bool)
     return len(actions) * int(batch.n_uavs_each.sum()) / (time.perf_counter() - t0)
 
 
-def bench_learner(agent: Any, updates: int) -> dict[str, float]:
-    """Transitions/s of ``updates`` rollouts and updates of a batched learner, and its time shares."""
+def bench_learner(agent: Any, joint_steps: int) -> dict[str, float]:
+    """Transitions/s of a batched learner's collect steps (PPO: a rollout of ``rollout_steps``
+    joint steps and its update; DQN: one joint step and its gradient step) over at least
+    ``joint_steps`` joint steps of the batch, and its time shares. The finished episodes are not
+    recorded (only the learner's work is timed)."""
     before = dict(agent.timing)
-    u0 = agent.updates
+    per_collect = int(agent.params.get("rollout_steps", 1))
+    done = 0
     t0 = time.perf_counter()
-    while agent.updates - u0 < updates:
-        agent.learn(agent.episode + 1)
+    while done < joint_steps:
+        agent.collect()
+        done += per_collect
     wall = time.perf_counter() - t0
-    done = agent.updates - u0
-    transitions = done * int(agent.params["rollout_steps"]) * int(agent.batch.n_uavs_each.sum())
+    transitions = done * int(agent.batch.n_uavs_each.sum())
     out = {"transitions_per_s": transitions / wall, "wall_s": wall}
     for key, value in agent.timing.items():
         out[f"share_{key}"] = (value - before[key]) / wall
@@ -88,7 +98,7 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         out = Path("runs/bench-learners-quick.md") if quick else Path("docs/benchmarks-learners.md")
     n_envs = 8 if quick else N_ENVS
     rounds = 1 if quick else 3
-    updates = 1 if quick else 4
+    joint_steps = 32 if quick else 128  # 4 rollouts of the PPOs' 32 steps
     cfg = preset("paper")
     batch = BatchedSimulator.copies(n_envs, cfg)
     batch.reset(seed=0)
@@ -97,10 +107,14 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
     agents = {
         "ppo_batch": registry.make("ppo_batch", sim, {"n_envs": n_envs}, 0),
         "mappo_batch": registry.make("mappo_batch", sim, {"n_envs": n_envs}, 0),
+        "ppo_batch_4x4": registry.make("ppo_batch", sim, {"n_envs": n_envs, **EARLIER_UPDATE}, 0),
         "ppo_batch_light": registry.make("ppo_batch", sim, {"n_envs": n_envs, **THROUGHPUT_PARAMS}, 0),
+        "dqn_batch": registry.make("dqn_batch", sim, {"n_envs": n_envs}, 0),
+        "vdn_batch": registry.make("vdn_batch", sim, {"n_envs": n_envs}, 0),
     }
     for agent in agents.values():
-        agent.learn(1)  # builds the batch and compiles; timed from the next rollout
+        agent.plan(10**6)  # the annealing and exploration schedules' horizon
+        agent.learn(1)  # builds the batch, compiles and fills DQN's ring past learning_starts
     bench_simulator(batch, actions[:5], True)
     rows: dict[str, list[Any]] = {k: [] for k in ("sim", "sim_ego", *LEARNERS, "mappo", "sb3")}
     load_start = load_now()
@@ -109,10 +123,11 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         rows["sim"].append(bench_simulator(batch, actions, False))
         rows["sim_ego"].append(bench_simulator(batch, actions, True))
         for name, agent in agents.items():
-            rows[name].append(bench_learner(agent, updates))
+            rows[name].append(bench_learner(agent, joint_steps))
         rows["mappo"].append(bench_mappo(n_envs, 1)["transitions_per_s"])
         rows["sb3"].append(bench_sb3_batched(n_envs, 2_048 if quick else 16_384))
-    text = "\n".join(report(rows, n_envs, quick, agents[LEARNERS[0]].params, MAPPO_PARAMS, load_start))
+    params = {"ppo_batch": agents["ppo_batch"].params, "dqn_batch": agents["dqn_batch"].params}
+    text = "\n".join(report(rows, n_envs, quick, params, MAPPO_PARAMS, load_start))
     print(text)
     atomic_write_text(out, text + "\n")
     print(f"written to {out}")
@@ -127,19 +142,21 @@ def report(
     rows: dict[str, list[Any]],
     n_envs: int,
     quick: bool,
-    params: dict[str, Any],
+    params: dict[str, dict[str, Any]],
     mappo_params: dict,
     load_start: float | None = None,
 ) -> list[str]:
     """The page: rates (median over rounds), ratios, and each batched learner's time shares.
 
-    ``load_start``: the 1-minute load average when the measurement began (the page states it
-    beside the load at the end)."""
+    ``params``: the hyperparameters of ``ppo_batch`` and ``dqn_batch`` as timed. ``load_start``:
+    the 1-minute load average when the measurement began (the page states it beside the load at
+    the end)."""
     sim = _median(rows["sim"])
     rate = {k: _median(rows[k]) for k in ("sim", "sim_ego", "mappo", "sb3")}
     for name in LEARNERS:
         rate[name] = _median([x["transitions_per_s"] for x in rows[name]])
-    shown = {k: v for k, v in params.items() if k not in ("critic",)}
+    shown = {k: v for k, v in params["ppo_batch"].items() if k not in ("critic",)}
+    shown_dqn = {k: v for k, v in params["dqn_batch"].items() if k not in ("mixer",)}
     lines = [
         "# Benchmarks: the batched learners beside the simulator alone",
         "",
@@ -151,6 +168,7 @@ def report(
         + load_sentence(load_start, load_now()),
         "",
         f"`ppo_batch` and `mappo_batch` (`agents/ppo_batch.py`): `{shown}`, `ego` observations; "
+        f"`dqn_batch` and `vdn_batch` (`agents/dqn_batch.py`): `{shown_dqn}`; "
         f"MAPPO (`agents/mappo.py`): `{mappo_params}`; SB3 PPO: n_epochs = 1, batch 256, the "
         "batched VecEnv, position observations.",
         "",
@@ -162,7 +180,10 @@ def report(
         "sim_ego": "batched simulator + `ego` observation",
         "ppo_batch": "`ppo_batch` training (rollout + update)",
         "mappo_batch": "`mappo_batch` training (centralised critic)",
+        "ppo_batch_4x4": f"`ppo_batch` with its earlier update `{EARLIER_UPDATE}`",
         "ppo_batch_light": f"`ppo_batch` with `{THROUGHPUT_PARAMS}`",
+        "dqn_batch": "`dqn_batch` training (shared Q-network)",
+        "vdn_batch": "`vdn_batch` training (summed joint value)",
         "mappo": "MAPPO (`agents/mappo.py`) training",
         "sb3": "SB3 PPO on the batched VecEnv",
     }
@@ -171,11 +192,12 @@ def report(
     lines += [
         "",
         f"`ppo_batch` against MAPPO: {rate['ppo_batch'] / rate['mappo']:.2f}x; against SB3 PPO on the "
-        f"batched VecEnv: {rate['ppo_batch'] / rate['sb3']:.2f}x.",
+        f"batched VecEnv: {rate['ppo_batch'] / rate['sb3']:.2f}x; against its earlier update: "
+        f"{rate['ppo_batch'] / rate['ppo_batch_4x4']:.2f}x.",
         "",
         "## Where a batched learner's wall-clock goes (median share over the rounds)",
         "",
-        "| learner | simulator step | `ego` observation | rollout inference | PPO update | rest |",
+        "| learner | simulator step | `ego` observation | rollout inference | update | rest |",
         "|---|---|---|---|---|---|",
     ]
     for name in LEARNERS:
