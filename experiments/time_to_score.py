@@ -1,0 +1,151 @@
+"""Time-to-score of the batched learners: training until the first greedy evaluation at the circle centres.
+
+``python -m uavrl.experiments.time_to_score --task paper-voice-v1 --layouts 1002,1003,1004
+--agents ppo_batch,mappo_batch,dqn_batch,vdn_batch --episodes 480 --eval-every 80
+--md docs/learners/time-to-score.md --out docs/learners/time-to-score.json``
+
+For each learner and each named evaluation layout (the per-layout protocol: trained from scratch
+on that layout itself, seed ``--seed``), every ``--eval-every`` training episodes the greedy
+policy plays the task's evaluation episodes on the layout (:func:`learner_results.score`), and
+training stops at the first evaluation whose mean metric reaches the circle centres'
+(``mec_hover``, built for the layout) on the same episodes, or at ``--episodes``. Reported per
+(learner, layout): the training episodes, the UAV transitions of those episodes and the
+training wall-clock (evaluations excluded) at that evaluation, or "not within" the budget with
+the best evaluation reached. The page states the machine's load at the start and the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+from uavrl.agents import registry
+from uavrl.experiments.bench import load_now, load_sentence
+from uavrl.experiments.board.references import single_layout_sim
+from uavrl.experiments.commands.common import path_arg
+from uavrl.experiments.learner_results import score, score_circle
+
+from uavrl.core.errors import ConfigError
+from uavrl.core.io import atomic_write_text
+from uavrl.tasks.registry import TaskSpec, get_task, make_simulator
+
+
+def time_to_score(
+    task: TaskSpec, agent_name: str, layout: int, seed: int, episodes: int, every: int
+) -> dict[str, Any]:
+    """Train ``agent_name`` on evaluation layout ``layout`` until its greedy evaluation reaches
+    the circle centres' there, or ``episodes``; the evaluations and the first one that reached."""
+    sims = {layout: single_layout_sim(task, layout, seed)}
+    bar = score_circle(task, sims)[layout]
+    agent = registry.make(agent_name, make_simulator(task, layout=layout, seed=seed, split="eval"), {}, seed)
+    agent.plan(episodes)
+    curve: list[dict[str, Any]] = []
+    while agent.episode < episodes:
+        agent.learn(min(agent.episode + every, episodes))
+        curve.append(
+            {
+                "episodes": agent.episode,
+                "uav_transitions": int(agent.uav_steps),
+                "train_seconds": agent.elapsed_s,
+                "mean": score(agent, task, sims)[layout],
+            }
+        )
+        print(f"{agent_name} layout {layout}: {curve[-1]} (circle centres {bar:.3f})", flush=True)
+        if curve[-1]["mean"] >= bar:
+            break
+    first = curve[-1] if curve[-1]["mean"] >= bar else None
+    return {
+        "agent": agent_name,
+        "layout": layout,
+        "seed": seed,
+        "circle": bar,
+        "curve": curve,
+        "first": first,
+    }
+
+
+def page(task: TaskSpec, rows: list[dict[str, Any]], command: str, budget: int, load: str) -> list[str]:
+    """The Markdown page of the runs."""
+    out = [
+        f"# Time-to-score of the batched learners on `{task.id}`",
+        "",
+        f"Written by `{command}`.",
+        "",
+        "Each learner is trained from scratch on each evaluation layout (the per-layout protocol, "
+        "with its defaults) and evaluated greedily every few episodes on the task's evaluation "
+        "episodes of that layout; training stops at the first evaluation whose mean "
+        f"`{task.metric}` reaches the circle centres' (`mec_hover`) on the same episodes, or at "
+        f"{budget} episodes. UAV transitions are those of the recorded training episodes (joint "
+        "steps x UAVs); seconds are training wall-clock, evaluations excluded, on 2 shared cores: " + load,
+        "",
+        "| learner | layout | circle centres | reached | episodes | UAV transitions | training s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        f = r["first"]
+        if f:
+            out.append(
+                f"| `{r['agent']}` | {r['layout']} | {r['circle']:.3f} | {f['mean']:.3f} | {f['episodes']} | "
+                f"{f['uav_transitions']:,} | {f['train_seconds']:.0f} |"
+            )
+        else:
+            best = max(c["mean"] for c in r["curve"])
+            last = r["curve"][-1]
+            out.append(
+                f"| `{r['agent']}` | {r['layout']} | {r['circle']:.3f} | not within {budget} episodes "
+                f"(best {best:.3f}) | {last['episodes']} | {last['uav_transitions']:,} | "
+                f"{last['train_seconds']:.0f} |"
+            )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line (see the module's docstring)."""
+    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.time_to_score", description=__doc__)
+    ap.add_argument("--task", default="paper-voice-v1")
+    ap.add_argument("--layouts", required=True, help="evaluation layouts, comma-separated")
+    ap.add_argument("--agents", default="ppo_batch,mappo_batch,dqn_batch,vdn_batch")
+    ap.add_argument("--episodes", type=int, default=480, help="the budget per (learner, layout)")
+    ap.add_argument("--eval-every", type=int, default=80)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
+    ap.add_argument("--md", type=path_arg, default=None, help="the Markdown page to write")
+    args = ap.parse_args(argv)
+    task = get_task(args.task)
+    if not 1 <= args.eval_every <= args.episodes:
+        raise ConfigError(
+            "--eval-every/--episodes", (args.eval_every, args.episodes), "1 <= eval-every <= episodes"
+        )
+    layouts = [int(x) for x in args.layouts.split(",")]
+    bad = [x for x in layouts if x not in task.eval_layouts]
+    if bad:
+        raise ConfigError("--layouts", bad, f"evaluation layouts of {task.id}: {list(task.eval_layouts)}")
+    agents = args.agents.split(",")
+    for name in agents:
+        registry.get(name)  # an unknown name fails here, before anything trains
+    load_start = load_now()
+    rows = [
+        time_to_score(task, name, layout, args.seed, args.episodes, args.eval_every)
+        for name in agents
+        for layout in layouts
+    ]
+    command = "python -m uavrl.experiments.time_to_score " + " ".join(argv or __import__("sys").argv[1:])
+    text = "\n".join(page(task, rows, command, args.episodes, load_sentence(load_start, load_now())))
+    print(text)
+    record = {"task": task.id, "command": command, "rows": rows, "mean_reached": _reached(rows)}
+    atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+    if args.md:
+        atomic_write_text(args.md, text + "\n")
+    return 0
+
+
+def _reached(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """Per learner, the share of layouts reached within the budget."""
+    names = dict.fromkeys(r["agent"] for r in rows)
+    return {n: float(np.mean([r["first"] is not None for r in rows if r["agent"] == n])) for n in names}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
