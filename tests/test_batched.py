@@ -355,11 +355,61 @@ def test_final_local_observations_and_stats_are_read_before_the_restart():
         batch.final_observations(res, "rich")
 
 
-def test_a_snapshot_of_a_dynamic_batch_is_refused_naming_the_copy():
-    batch = BatchedSimulator.copies(2, world_config("mobile"))
-    batch.reset(seed=0)
+def snapshot_batch(name: str) -> BatchedSimulator:
+    """A small batch of world ``name`` (a WORLDS key, ``static``, ``layouts``, ``reference`` or a
+    registered task id)."""
+    from uavrl.tasks.layouts import LayoutPerEpisode
+    from uavrl.tasks.registry import make_simulator
+
+    if name == "static":
+        return BatchedSimulator.copies(B, preset("paper").with_overrides(_QUICK))
+    if name == "layouts":
+        pool = LayoutPerEpisode(preset("paper").with_overrides(_QUICK), [0, 3])
+        return BatchedSimulator.for_training(pool, B, layout_per_episode=True)
+    if name == "reference":
+        return BatchedSimulator.copies(2, world_config("disaster"), backend="reference")
+    if "-v" in name:
+        return BatchedSimulator.for_training(make_simulator(name), 2, layout_per_episode=True)
+    return BatchedSimulator.copies(B, world_config(name))
+
+
+@pytest.mark.parametrize("name", ["static", "layouts", "reference", "disaster-v2", *sorted(WORLDS)])
+def test_a_snapshot_of_every_world_continues_bit_for_bit(name):
+    """Snapshot mid-episode (after auto-resets), keep it as a checkpoint would (tensors of
+    numbers, JSON), restore it into a new batch: the same steps as the uninterrupted batch."""
+    import json
+
+    before, after = (150, 140) if "-v" in name else (17, 20)  # the task's aftershocks fall in it
+    batch = snapshot_batch(name)
+    rng = np.random.default_rng(11)
+    actions = rng.integers(0, 7, (before + after, batch.n_envs, batch.n_uavs))
+    batch.reset(seed=5)
+    ended = sum(int(batch.step(a).done.sum()) for a in actions[:before])
+    assert ended >= (0 if "-v" in name else batch.n_envs)  # the snapshot is of later episodes
+    arrays, states = batch.snapshot()
+    arrays = {k: np.array(v) for k, v in arrays.items()}
+    states = json.loads(json.dumps(states))
+    other = snapshot_batch(name)
+    other.restore_snapshot(arrays, states)
+    for mode in ("position", "rich", "ego"):
+        np.testing.assert_array_equal(other.observations(mode), batch.observations(mode))
+    for a in actions[before:]:
+        want, got = batch.step(a), other.step(a)
+        for field in ("rewards", "system_rewards", "terminated", "truncated", "episode_returns", "battery"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field))
+        np.testing.assert_array_equal(got.final_positions[got.done], want.final_positions[want.done])
+        np.testing.assert_array_equal(other.global_states(), batch.global_states())
+    for mode in ("rich", "ego"):
+        np.testing.assert_array_equal(other.observations(mode), batch.observations(mode))
+
+
+def test_a_snapshot_goes_back_only_into_a_batch_of_the_same_copies():
+    arrays, states = (b := snapshot_batch("mobile")).reset(seed=0) is not None and b.snapshot()
     with pytest.raises(ConfigError, match="snapshot"):
-        batch.snapshot()
+        snapshot_batch("static").restore_snapshot(arrays, states)
+    arrays["actions_0"] = np.zeros((3, 2), dtype=np.int64)
+    with pytest.raises(ConfigError, match="actions_0"):
+        snapshot_batch("mobile").restore_snapshot(arrays, states)
 
 
 @pytest.mark.parametrize("task", ["disaster-v1", "disaster-v2", "energy-v2"])

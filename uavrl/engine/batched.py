@@ -340,6 +340,13 @@ class BatchedSimulator:
             dtype=np.bool_,
         )
         self._python_end = ~self._kernel_reset  # these copies' ends are read before any restart
+        # a snapshot keeps these copies as their episode's start (the generator's state, or the
+        # seed, before their reset) and the actions since, and a restore replays them
+        self._replay_rows = np.flatnonzero(self._python_end)
+        self._episode_seed = np.full(b_count, -1, dtype=np.int64)
+        self._episode_rng: list[dict | None] = [None] * b_count
+        self._logged = np.zeros(b_count, dtype=np.int64)  # actions logged since the episode began
+        self._log = np.zeros((b_count, 16, self.n_uavs_each.max()), dtype=np.int8)
         n = self.n_uavs
         self._starts = np.zeros((b_count, n, 3), dtype=np.int64)
         self._battery = np.zeros(b_count)
@@ -666,6 +673,10 @@ class BatchedSimulator:
     def _restart(self, b: int, seed: int | None = None) -> None:
         """Copy b's next episode, begun as a lone simulator begins it (its reset, the warm start)."""
         sim = self.simulators[b]
+        if self._python_end[b]:  # where a snapshot's replay starts this episode from
+            self._episode_seed[b] = -1 if seed is None else int(seed)
+            self._episode_rng[b] = sim.rng.bit_generator.state
+            self._logged[b] = 0
         if self._world_mode[b] and self._started:
             self._sync_world(b)  # so that the world's reset sees (and undoes) what it changed
             sim.backend.forget_moved()
@@ -717,6 +728,8 @@ class BatchedSimulator:
             raise RuntimeError("an episode has ended: call reset() (or build with auto_reset=True)")
         if bad_actions(a, self.n_uavs_each):
             self._refuse(a)
+        if len(self._replay_rows):
+            self._log_actions(a)
         sims = self.simulators
         if len(self._eventful):  # a compiled world's events: its Python hook, at their steps
             ev = self._eventful
@@ -776,6 +789,20 @@ class BatchedSimulator:
             battery=out[OUT_BATTERY],
         )
 
+    def _log_actions(self, a: NDArray[np.int64]) -> None:
+        """The step's actions of the copies a snapshot replays, after their episode's others."""
+        rows = self._replay_rows[self._active[self._replay_rows]]
+        at = self._logged[rows]
+        if len(at) and at.max() >= self._log.shape[1]:
+            self._grow_log(int(at.max()) + 1)
+        self._log[rows, at] = a[rows, : self._log.shape[2]]
+        self._logged[rows] = at + 1
+
+    def _grow_log(self, steps: int) -> None:
+        grown = np.zeros((self.n_envs, max(steps, 2 * self._log.shape[1]), self._log.shape[2]), np.int8)
+        grown[:, : self._log.shape[1]] = self._log
+        self._log = grown
+
     def _end(self, b: int) -> None:
         """Keep what copy b's ended episode left (read from its simulator), then restart it."""
         sim = self.simulators[b]
@@ -799,47 +826,65 @@ class BatchedSimulator:
 
     # -- snapshots ----------------------------------------------------------------------------
     def snapshot(self) -> tuple[dict[str, NDArray], list[dict]]:
-        """Everything a restart mid-episode needs: (arrays, generator states).
+        """Everything a restart mid-episode needs: (arrays, generator states), for every world.
 
-        The arrays: every copy's nodes, counts and episode accumulators (``pos_b``, ``ints_b``,
-        ``floats_b``), the next starts and the batch's outcome buffers; the generator states
-        (JSON-able dicts, numpy's ``bit_generator.state``) are those that draw each copy's next
-        starts. :meth:`restore_snapshot` puts them back. Only for copies that restart in the
-        compiled call (static worlds, one layout each): a world's or a pool's state is not kept.
+        A copy that restarts in the compiled call (a static world, one layout) is kept as its
+        state: its nodes, counts and episode accumulators (``pos_b``, ``ints_b``, ``floats_b``),
+        its next start (``starts``) and the generator that draws the ones after
+        (``rng_states[b]``). Any other copy (walking users, aftershocks, an energy battery, a
+        layout per episode, another backend) is kept as its episode so far: the generator's state
+        before its reset (``rng_states[b]``, or the reset's seed in ``seed``) and the actions since
+        (``actions_b``), which :meth:`restore_snapshot` replays on a lone copy, so it goes on
+        bit for bit as if never interrupted (a warm start must then be a function of the
+        simulator alone). Both with the batch's outcome buffers. The arrays are numbers only
+        and the states JSON-able dicts (numpy's ``bit_generator.state``).
         """
         if not self._started:
             raise RuntimeError("call reset() before snapshot()")
-        self._check_snapshot()
         arrays: dict[str, NDArray] = {
             "starts": self._starts.copy(),
             "obs": self._obs.copy(),
             "out": self._out.copy(),
             "now": self._now.copy(),
+            "ended": self._ended.copy(),
+            "replay": self._python_end.copy(),
+            "seed": self._episode_seed.copy(),
         }
+        states: list[dict] = []
         for b, sim in enumerate(self.simulators):
+            if self._python_end[b]:
+                n = int(self.n_uavs_each[b])
+                arrays[f"actions_{b}"] = self._log[b, : self._logged[b], :n].astype(np.int64)
+                state = self._episode_rng[b]
+                assert state is not None
+                states.append(state)
+                continue
             st = sim.backend.state
             arrays[f"pos_{b}"] = st.positions.copy()
             arrays[f"ints_{b}"] = st.ints.copy()
             arrays[f"floats_{b}"] = st.floats.copy()
-        return arrays, [sim.rng.bit_generator.state for sim in self.simulators]
-
-    def _check_snapshot(self) -> None:
-        if not self._kernel_reset.all():
-            b = int(np.flatnonzero(~self._kernel_reset)[0])
-            sim = self.simulators[b]
-            raise ConfigError(
-                "snapshot",
-                f"copy {b} ({type(sim.world).__name__}, backend {sim.backend.name})",
-                "copies on the fast backend in a static world with one layout each",
-            )
+            states.append(sim.rng.bit_generator.state)
+        return arrays, states
 
     def restore_snapshot(self, arrays: dict[str, NDArray], rng_states: list[dict]) -> None:
-        """Continue from what :meth:`snapshot` returned (of a batch of the same deployments)."""
-        self._check_snapshot()
-        if len(rng_states) != self.n_envs or arrays["starts"].shape != self._starts.shape:
-            raise ConfigError("snapshot", f"{len(rng_states)} deployments", f"{self.n_envs} (this batch's)")
-        self.reset(seed=0)  # every simulator started, then every array overwritten
+        """Continue from what :meth:`snapshot` returned (of a batch of the same deployments and
+        worlds): the kept copies' states put back, the others' episodes replayed."""
+        replay = np.asarray(arrays.get("replay", np.zeros(len(rng_states), dtype=bool)), dtype=bool)
+        if (
+            len(rng_states) != self.n_envs
+            or arrays["starts"].shape != self._starts.shape
+            or not np.array_equal(replay, self._python_end)
+        ):
+            raise ConfigError(
+                "snapshot",
+                f"{len(rng_states)} deployments ({int(replay.sum())} replayed)",
+                f"{self.n_envs} (this batch's, {len(self._replay_rows)} of them replayed)",
+            )
+        self.reset(seed=0)  # every simulator started, then every copy put back
         for b, sim in enumerate(self.simulators):
+            if self._python_end[b]:
+                self._replay(b, np.asarray(arrays[f"actions_{b}"]), rng_states[b], int(arrays["seed"][b]))
+                continue
             st = sim.backend.state
             for key, target in (("pos", st.positions), ("ints", st.ints), ("floats", st.floats)):
                 value = np.asarray(arrays[f"{key}_{b}"])
@@ -849,9 +894,34 @@ class BatchedSimulator:
                     )
                 target[...] = value
             sim.rng.bit_generator.state = rng_states[b]
-        for name in ("starts", "obs", "out", "now"):
-            getattr(self, f"_{name}")[...] = np.asarray(arrays[name])
-        self._stale[:] = True
+        for name in ("starts", "obs", "out", "now", "ended"):
+            if name in arrays:  # ("ended": not in the snapshots of static batches before it)
+                getattr(self, f"_{name}")[...] = np.asarray(arrays[name])
+        self._stale[self._kernel_reset] = True  # their rows predate the states put back
+
+    def _replay(self, b: int, actions: NDArray, rng_state: dict, seed: int) -> None:
+        """Copy b's episode again: its reset from ``rng_state`` (or ``seed``), then ``actions``
+        stepped on the copy alone (the batch steps a copy as its lone simulator does)."""
+        sim = self.simulators[b]
+        n = int(self.n_uavs_each[b])
+        if actions.ndim != 2 or actions.shape[1] != n or actions.dtype.kind not in "iu":
+            got = f"actions_{b} of shape {actions.shape}"
+            raise ConfigError("snapshot", got, f"integers of shape (T, {n})")
+        sim.rng.bit_generator.state = rng_state
+        self._restart(b, None if seed < 0 else seed)
+        for a in actions.astype(np.int64):
+            if not self._active[b]:
+                break
+            sim.step(a)
+        if self._world_mode[b]:
+            sim.backend.forget_moved()
+        if self._world_mode[b] & batch_world.WALK:
+            sim.backend.own_targets()  # the compiled walk changes them in place
+        self._read_copy(b)
+        if len(actions) > self._log.shape[1]:
+            self._grow_log(len(actions))
+        self._log[b, : len(actions), :n] = actions
+        self._logged[b] = len(actions)
 
     # -- observations -------------------------------------------------------------------------
     def observations(self, mode: str = "position") -> NDArray[np.float32]:
