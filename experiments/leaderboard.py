@@ -51,6 +51,8 @@ from uavrl.experiments.board.runs import cell_runs, layout_bound, learns
 from uavrl.experiments.board.scores import (
     absolute_summary,
     curve_summary,
+    fresh_run_rows,
+    fresh_summary,
     normalised,
     run_rows,
     summarize_task,
@@ -59,7 +61,7 @@ from uavrl.experiments.board.scores import (
 
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_write_text, check_output_dir, strict_json
-from uavrl.tasks.registry import TaskSpec, get_task, latest
+from uavrl.tasks.registry import TaskSpec, get_task, latest, standard_split
 
 CORE_TASKS = ("paper", "paper-1500", "paper-rate", "paper-voice", "urban-voice", "generalize")
 _BUILTIN_TASKS = (
@@ -118,15 +120,17 @@ class TaskRefs:
     """Dynamic tasks: which shipped non-learning policy is score 1 on each (layout, seed)."""
 
 
-def task_references(task: TaskSpec, layouts: list[int], cache: dict[str, Any], save: Any) -> TaskRefs:
-    """The references of ``task`` on ``layouts`` (computed where the cache lacks them; ``save``
-    is called after each so a killed sweep keeps them)."""
+def task_references(
+    task: TaskSpec, layouts: list[int], cache: dict[str, Any], save: Any, seeds: Sequence[int] | None = None
+) -> TaskRefs:
+    """The references of ``task`` on ``layouts`` and ``seeds`` (default: the task's; computed where
+    the cache lacks them; ``save`` is called after each so a killed sweep keeps them)."""
     refs = {}
     for layout in layouts:
         refs[layout] = reference(task, layout, cache)
         save()
         print(f"{task.id} layout {layout}: planner {refs[layout]['planner']:.3f}", flush=True)
-    pairs = [(L, s) for L in layouts for s in dict.fromkeys(task.seeds)]
+    pairs = [(L, s) for L in layouts for s in dict.fromkeys(seeds or task.seeds)]
     if not is_dynamic(task):
         hover = {(L, s): hover_coverage(task, L, s) for L, s in pairs}
         best = {(L, s): planner_score(task, L, refs[L]) for L, s in pairs}
@@ -237,6 +241,8 @@ def run_leaderboard(
     launcher: str = "local",
     address: str | None = None,
     cluster: str = "auto",
+    standard: bool = False,
+    fresh: int = 0,
 ) -> dict[str, Any]:
     """Run the leaderboard; write the page and the marl-eval JSON to ``<out>/report/`` or, with
     ``docs``, to ``<docs>/leaderboard.md`` and ``<docs>/leaderboard/`` (the committed pages).
@@ -247,6 +253,10 @@ def run_leaderboard(
     name (checked by the agent before any run); ``jobs``, ``launcher``, ``address``, ``cluster``:
     how the runs are launched (:func:`uavrl.experiments.launch.map_runs`; the results do not
     depend on it). ``sensitivity_tasks``: the tasks of the sensitivity table (default: every task).
+    ``standard``: run every task on its standard split (:func:`uavrl.tasks.registry.standard_split`:
+    trained on the training pool, a new layout every episode, evaluated on its held-out layouts,
+    ``layouts`` of them, with its seeds); ``fresh``: with ``standard``, evaluate every run also on
+    this many layouts drawn at run time (the fresh split; its seed is recorded in the result).
     """
     t_start = time.perf_counter()
     if not str(out) or (docs is not None and not str(docs)):
@@ -257,7 +267,12 @@ def run_leaderboard(
     if task_names == ["all"]:
         task_names = list(latest())
     task_specs = [get_task(t) for t in task_names]  # unknown names fail before anything runs
-    fewest = min(len(t.eval_layouts) for t in task_specs)
+    splits = {t.id: standard_split(t) for t in task_specs} if standard else {}
+    if isinstance(fresh, bool) or not isinstance(fresh, int) or not 0 <= fresh <= 1000:
+        raise ConfigError("--fresh", fresh, "an integer from 0 to 1000 (layouts)")
+    if fresh and not standard:
+        raise ConfigError("--fresh", fresh, "0 without --standard (the fresh split is the standard track's)")
+    fewest = min(len(splits[t.id].eval_layouts if standard else t.eval_layouts) for t in task_specs)
     if layouts is not None and not 1 <= layouts <= fewest:
         raise ConfigError("--layouts", layouts, f"1 to {fewest} (the evaluation layouts of every task run)")
     sens_specs = task_specs
@@ -284,22 +299,32 @@ def run_leaderboard(
     cache, cache_path = open_plan_cache(out, docs)
     refs_of: dict[str, TaskRefs] = {}
     specs = []
+    cells: dict[str, tuple[int, int]] = {}
     for task in task_specs:
-        chosen = list(task.eval_layouts[: layouts or len(task.eval_layouts)])
-        refs_of[task.id] = task_references(task, chosen, cache, lambda: save_plan_cache(cache_path, cache))
+        split = splits.get(task.id)
+        pool = split.eval_layouts if split else task.eval_layouts
+        chosen = list(pool[: layouts or len(pool)])
+        seeds = split.seeds if split else task.seeds
+        cells[task.id] = (len(chosen), len(set(seeds)))
+        refs_of[task.id] = task_references(
+            task, chosen, cache, lambda: save_plan_cache(cache_path, cache), seeds
+        )
         for e in entries:
-            if task.protocol == "per-episode" and layout_bound(e.name):
+            if (split or task.protocol == "per-episode") and layout_bound(e.name):
                 print(f"{task.id}: {e.label} skipped (its state is tied to one deployment)", flush=True)
                 continue
             unit, points = _budget(task, e, agent_episodes, budget_steps)
-            specs += cell_runs(task, e.name, chosen, unit, points, e.params, e.label)
+            specs += cell_runs(task, e.name, chosen, unit, points, e.params, e.label, split, fresh)
     done = sweep.run(specs, out, jobs, launcher, address, cluster, resume)
     all_results: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
     budgets: dict[str, set[str]] = {}
+    fresh_rows: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
     for d in done:
         spec, tr = d["spec"], refs_of[d["spec"].task]
         rows = run_rows(spec, d["result"], tr.best, tr.hover, d["manifest"])
         all_results[spec.task].setdefault(spec.label, []).extend(rows)
+        if "fresh" in d["result"]:
+            fresh_rows[spec.task].setdefault(spec.label, []).extend(fresh_run_rows(spec, d["result"]))
         unit = "episodes" if spec.unit == "episodes" else "UAV transitions"
         budgets.setdefault(spec.label, set()).add("/".join(f"{b:g}" for b in spec.budget) + f" {unit}")
     for task in task_specs:
@@ -315,6 +340,7 @@ def run_leaderboard(
     curves = {t: curve_summary(r) for t, r in all_results.items()}
     absolute = {t: absolute_summary(r) for t, r in all_results.items()}
     tuned = {t: tuned_pairs(r) for t, r in all_results.items()}
+    fresh_of = {t: fresh_summary(r) for t, r in fresh_rows.items()}
     manifests = [d["manifest"] for d in done]
     digest = runs_digest(d["manifest"].get("result_sha256", "") for d in done)
     command = page_command(
@@ -327,6 +353,8 @@ def run_leaderboard(
         budget_steps=budget_steps,
         agent_params={k: v for k, v in agent_params.items()},
         docs=docs is not None,
+        standard=standard,
+        fresh=fresh,
     )
     provenance = {
         "wall_time_s": wall,
@@ -349,6 +377,8 @@ def run_leaderboard(
         curves=curves,
         absolute=absolute,
         provenance=provenance,
+        cells=cells,
+        fresh=fresh_of,
     )
     page_dir = docs if docs is not None else out / REPORT_DIR
     (page_dir / "leaderboard").mkdir(parents=True, exist_ok=True)
@@ -368,6 +398,8 @@ def run_leaderboard(
             absolute=absolute,
             provenance=provenance,
             title=f"Leaderboard: the {track} track",
+            cells=cells,
+            fresh=fresh_of,
         )
         atomic_write_text(page_dir / "leaderboard" / f"{track}.md", track_md)
     atomic_write_text(
@@ -385,6 +417,8 @@ def run_leaderboard(
                 "curves": curves,
                 "absolute": absolute,
                 "tuned_vs_untuned": tuned,
+                "fresh_split": fresh_of,
+                "cells": {t: {"layouts": n, "seeds": k} for t, (n, k) in cells.items()},
                 "provenance": provenance,
                 "command": command,
                 "tasks": [t.metadata() for t in task_specs],

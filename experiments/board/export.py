@@ -23,6 +23,8 @@ def page_command(
     budget_steps: Sequence[int] | None = None,
     agent_params: dict[str, dict[str, Any]] | None = None,
     docs: bool = False,
+    standard: bool = False,
+    fresh: int = 0,
 ) -> str:
     """The ``uavrl leaderboard`` command that gives a page: its tasks and agents named (the
     defaults change as tasks and agents are added), every budget and parameter, the sensitivity
@@ -34,6 +36,10 @@ def page_command(
         "--tasks " + ",".join(t.id for t in task_specs),
         "--agents " + ",".join(agent_names),
     ]
+    if standard:
+        parts.append("--standard")
+    if fresh:
+        parts.append(f"--fresh {int(fresh)}")
     if layouts:
         parts.append(f"--layouts {layouts}")
     if budget_steps:

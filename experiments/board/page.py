@@ -119,6 +119,15 @@ def _measured(verdict: dict[str, Any] | None) -> str:
     return f"{nums} ({ranked})" if nums else ranked
 
 
+def _certified(verdict: dict[str, Any] | None) -> str:
+    """The task's certified bound on the joint placement problem as ``uavrl headroom`` records it
+    (``certified_bound`` in its verdict), or "not computed"."""
+    value = (verdict or {}).get("certified_bound")
+    if isinstance(value, dict):
+        value = value.get("value", value.get("bound"))
+    return _fmt(value, 3) if isinstance(value, (int, float)) else "not computed"
+
+
 def _headroom(task: TaskSpec, s: dict[str, dict[str, float]]) -> tuple[str, str, str]:
     """(planner - hover, planner - best non-learning agent, bound) in the metric's units."""
     planner = s.get("planner")
@@ -144,10 +153,16 @@ def render_markdown(
     absolute: dict[str, dict[str, dict[str, float]]] | None = None,
     provenance: dict[str, Any] | None = None,
     title: str = "Leaderboard",
+    cells: dict[str, tuple[int, int]] | None = None,
+    fresh: dict[str, dict[str, dict[str, Any]]] | None = None,
 ) -> str:
     """The leaderboard page. Everything above ``## Provenance`` depends on the runs' results
-    alone (the same for any launcher and after any resume); wall-clock and machine are below it."""
+    alone (the same for any launcher and after any resume; a fresh split is drawn at run time, so
+    its section is the same after a resume, not after a new run); wall-clock and machine are below
+    it. ``cells``: per task, (evaluation layouts, seeds) of a cell (default: the task's);
+    ``fresh``: per task and agent, the fresh split's summary (:func:`.scores.fresh_summary`)."""
     prov = provenance or {}
+    cell_sizes = dict(cells or {})
     budget_text = "; ".join(f"{a} {', '.join(sorted(b))}" for a, b in sorted((budgets or {}).items()))
     n_layouts = {t.id: len(refs_of[t.id]) for t in task_specs}
     cols = [*agent_names, *REFERENCE_ROWS]
@@ -189,13 +204,13 @@ def render_markdown(
     for t in task_specs:
         s = summaries[t.id]
         cells = [_cell(s.get(a)) for a in cols]
+        n_seeds = cell_sizes.get(t.id, (0, len(set(t.seeds))))[1]
         lines.append(
-            f"| `{t.id}` | {task_track(t)} | {n_layouts[t.id]} x {len(set(t.seeds))} | "
-            + " | ".join(cells)
-            + " |"
+            f"| `{t.id}` | {task_track(t)} | {n_layouts[t.id]} x {n_seeds} | " + " | ".join(cells) + " |"
         )
     lines += _sample_efficiency(task_specs, curves or {})
     lines += _absolute(task_specs, absolute or {})
+    lines += _fresh(task_specs, summaries, fresh or {})
     lines += [
         "",
         "## Coverage, optimality gap and probability of improvement",
@@ -235,11 +250,13 @@ def render_markdown(
         "non-learning agent's on this page, and the bound (a task's `certified_bound` where it "
         "states one, else the interference-free bound); beside them the headroom `uavrl headroom` "
         "measured over more layouts (`docs/headroom.md`) and whether the task meets the rule for a "
-        "ranked task.",
+        "ranked task. `certified bound`: an upper bound on the optimum of the joint placement "
+        "problem (interference included) over the evaluation layouts, where one has been computed.",
         "",
         "| task | spec hash | track | protocol | planner - hover | planner - best baseline | bound "
-        "| measured by `uavrl headroom` (planner - hover, planner - best) | altitude | description |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| certified bound | measured by `uavrl headroom` (planner - hover, planner - best) | altitude "
+        "| description |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     measured = measured_headroom()
     for t in task_specs:
@@ -250,7 +267,8 @@ def render_markdown(
         head, base, bound = _headroom(t, summaries[t.id])
         lines.append(
             f"| `{t.id}` | `{t.spec_hash()}` | {task_track(t)} | {t.protocol} | {head} | {base} | "
-            f"{bound} | {_measured(measured.get(t.id))} | {alt} | {t.description} |"
+            f"{bound} | {_certified(measured.get(t.id))} | {_measured(measured.get(t.id))} | {alt} | "
+            f"{t.description} |"
         )
     if sens:
         lines += ["", sens]
@@ -337,4 +355,39 @@ def _tuned(task_specs: Sequence[TaskSpec], tuned: dict[str, dict[str, dict[str, 
     for t, a, p in pairs:
         ci = f" [{_fmt(p['low'])}, {_fmt(p['high'])}]" if np.isfinite(p["low"]) else ""
         out.append(f"| `{t.id}` | {a} | {p['untuned']} | {_fmt(p['mean'])}{ci} | {p['wins']} of {p['n']} |")
+    return out
+
+
+def _fresh(
+    task_specs: Sequence[TaskSpec],
+    summaries: dict[str, dict[str, dict[str, float]]],
+    fresh: dict[str, dict[str, dict[str, Any]]],
+) -> list[str]:
+    """The fresh split beside the published one: the metric's IQM (raw) on each."""
+    cells = [(t, a, v) for t in task_specs for a, v in fresh.get(t.id, {}).items()]
+    if not cells:
+        return []
+    out = [
+        "",
+        "## Fresh split",
+        "",
+        "Each run evaluated again, after its last budget point, on layouts drawn at run time from a "
+        "seed chosen where the evaluation runs (the evaluation worker for a learning-track agent) and "
+        "recorded in the run's result, none of them a training or published layout. The metric's IQM "
+        "[95% CI] over runs x fresh layouts, raw (the planner is not run on these layouts, so no "
+        "normalised score), beside the same agent's on the published held-out split; an agent tuned "
+        "to the published layouts shows a gap.",
+        "",
+        "| task | agent | published split (IQM) | fresh split (IQM [95% CI]) | published - fresh "
+        "| hovering on the fresh layouts (mean) | runs x layouts | split seeds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for t, a, v in cells:
+        pub = (summaries.get(t.id, {}).get(a) or {}).get("coverage_iqm", float("nan"))
+        gap = pub - v["iqm"] if np.isfinite(pub) and np.isfinite(v["iqm"]) else float("nan")
+        ci = f" [{_fmt(v['low'], 3)}, {_fmt(v['high'], 3)}]" if np.isfinite(v["low"]) else ""
+        out.append(
+            f"| `{t.id}` | {a} | {_fmt(pub, 3)} | {_fmt(v['iqm'], 3)}{ci} | {_fmt(gap, 3)} | "
+            f"{_fmt(v['hover_mean'], 3)} | {v['runs']} | {len(v['split_seeds'])} |"
+        )
     return out

@@ -34,12 +34,12 @@ from typing import Any
 from uavrl.agents import registry
 from uavrl.agents.tracks import is_planning, track_of
 from uavrl.experiments.board import manifest as mf
-from uavrl.experiments.board.references import single_layout_sim, stats_metric
+from uavrl.experiments.board.references import metric_value, single_layout_sim, stats_metric
 
 from uavrl.core.errors import ConfigError, UavrlError
 from uavrl.core.io import atomic_write_text, fsync_dir, strict_json
 from uavrl.core.loaders import parse_json, read_json, read_text
-from uavrl.tasks.registry import TaskSpec, get_task
+from uavrl.tasks.registry import StandardSplit, TaskSpec, get_task
 
 NON_LEARNING = {"mec_hover", "random_walk", "greedy"}
 """Agents that learn nothing: one training episode (an agent class may also say ``learns = False``)."""
@@ -81,6 +81,12 @@ class BoardRun:
         unit: ``"episodes"`` or ``"uav_steps"``; budget: the points, ascending.
         eval_episodes: greedy evaluation episodes per layout at every point.
         absolute_factor: the best point's re-evaluation uses this many times ``eval_episodes``.
+        train_pool: the standard track (:func:`uavrl.tasks.registry.standard_split`): train on
+            these layouts (a new one every episode) and evaluate on ``eval_layouts``, which are
+            held out; empty: the task's own protocol.
+        fresh: the standard track's fresh split: after the last point, evaluate on this many
+            layouts drawn at run time (the seed is drawn where the evaluation runs and recorded
+            in the result); 0: none.
     """
 
     task: str
@@ -95,17 +101,26 @@ class BoardRun:
     eval_episodes: int
     absolute_factor: int = ABSOLUTE_FACTOR
     params: dict[str, Any] = field(default_factory=dict)
+    train_pool: tuple[int, ...] = ()
+    fresh: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """The spec as JSON-ready data (tuples as lists)."""
+        """The spec as JSON-ready data (tuples as lists; the standard track's fields only when
+        set, so the key of a spec of the task's own protocol does not change)."""
         d = asdict(self)
         d["eval_layouts"], d["budget"] = list(self.eval_layouts), list(self.budget)
+        d["train_pool"] = list(self.train_pool)
+        for name in ("train_pool", "fresh"):
+            if not d[name]:
+                del d[name]
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> BoardRun:
         """The spec :meth:`to_dict` wrote."""
-        return cls(**{**d, "eval_layouts": tuple(d["eval_layouts"]), "budget": tuple(d["budget"])})
+        fields = {**d, "eval_layouts": tuple(d["eval_layouts"]), "budget": tuple(d["budget"])}
+        fields["train_pool"] = tuple(d.get("train_pool", ()))
+        return cls(**fields)
 
     def __hash__(self) -> int:
         return hash(self.key())
@@ -231,7 +246,7 @@ def _train_and_evaluate(spec: BoardRun, task: TaskSpec) -> tuple[dict[str, Any],
     if spec.layout is not None:
         train_sim = single_layout_sim(task, spec.layout, spec.seed)
     else:
-        train_sim = LayoutPerEpisode(task.config(spec.seed), task.train_layouts)
+        train_sim = LayoutPerEpisode(task.config(spec.seed), spec.train_pool or task.train_layouts)
     model = registry.make(spec.agent, train_sim, dict(spec.params), spec.seed)
     # the evaluation worlds: in this process for the planning track only; a learning-track agent's
     # are played in a worker process (uavrl.experiments.eval_worker), so its process never holds them
@@ -279,10 +294,9 @@ def _train_and_evaluate(spec: BoardRun, task: TaskSpec) -> tuple[dict[str, Any],
                     model, task, eval_sims, spec.eval_episodes * spec.absolute_factor, isolated
                 ),
             }
-    if seen & set(task.eval_layouts):  # pragma: no cover - the pool is the training split
-        raise RuntimeError(
-            f"{task.id}: training saw evaluation layouts {sorted(seen & set(task.eval_layouts))}"
-        )
+    held_out = set(task.eval_layouts) | set(spec.eval_layouts)
+    if seen & held_out:  # pragma: no cover - the pool is the training split
+        raise RuntimeError(f"{task.id}: training saw evaluation layouts {sorted(seen & held_out)}")
     result = {
         "spec_key": spec.key(),
         "n_uavs": {str(L): int(s.n_uavs) for L, s in eval_sims.items()} or dict(isolated.n_uavs),
@@ -291,7 +305,62 @@ def _train_and_evaluate(spec: BoardRun, task: TaskSpec) -> tuple[dict[str, Any],
         "absolute": absolute,
         "train_layouts_seen": sorted(seen),
     }
+    if spec.fresh:
+        result["fresh"] = _fresh(model, task, spec, isolated)
     return result, _resolved(model, spec)
+
+
+def _fresh(model: Any, task: TaskSpec, spec: BoardRun, isolated: _Isolated) -> dict[str, Any]:
+    """The trained agent on ``spec.fresh`` layouts drawn at run time (none of the task's training
+    or published evaluation layouts, nor the spec's; the UAV count of the spec's evaluation
+    layouts): the split's seed, each layout's metric per episode and its hover metric (score 0).
+
+    A learning-track agent is evaluated by the worker, which draws the split's seed itself (the
+    agent's process learns it with the results); a planning-track agent, handed the simulator
+    anyway, in this process from a seed of the OS.
+    """
+    import secrets
+
+    from uavrl.experiments.board.references import hover_coverage
+    from uavrl.experiments.eval_worker import FreshSplit, draw_fresh_layouts
+
+    from uavrl.engine.simulator import Simulator
+    from uavrl.world.scenario import make_scenario
+
+    exclude = tuple(sorted({*task.train_layouts, *task.eval_layouts, *spec.eval_layouts, *spec.train_pool}))
+    n_uavs = int(next(iter(isolated.n_uavs.values()), 0)) if isolated.n_uavs else 0
+    if not n_uavs:
+        n_uavs = int(single_layout_sim(task, spec.eval_layouts[0], spec.seed).n_uavs)
+    split = FreshSplit(int(spec.fresh), exclude, n_uavs)
+    cfg = task.config(spec.seed)
+    if not is_planning(model):
+        from uavrl.experiments.eval_worker import evaluate_isolated
+
+        got = evaluate_isolated(model, cfg, split, spec.eval_episodes, _eval_seeds(spec.eval_episodes))
+        layouts, split_seed = [int(x) for x in got.layouts], int(got.split_seed)
+        values = {
+            str(L): [metric_value(task, _row(r), len(recs[0].uav_rewards)) for r in recs]
+            for L, recs in zip(layouts, got.records)
+        }
+    else:
+        split_seed = secrets.randbits(63)
+        layouts = draw_fresh_layouts(cfg, split, split_seed)
+        sims = {L: Simulator(scenario=make_scenario(cfg, L), record_trajectory=False) for L in layouts}
+        values = _evaluate(model, task, sims, spec.eval_episodes)
+    return {
+        "split_seed": split_seed,
+        "layouts": values,
+        "hover": {str(L): hover_coverage(task, L, spec.seed) for L in layouts},
+    }
+
+
+def _row(r: Any) -> dict[str, Any]:
+    return {
+        "coverage_final": r.coverage_final,
+        "coverage_best": r.coverage_best,
+        "system_reward": r.system_reward,
+        "steps": r.steps,
+    }
 
 
 def _learn_to(
@@ -316,7 +385,6 @@ class _Isolated:
     n_uavs: dict[str, int] = field(default_factory=dict)
 
     def evaluate(self, model: Any, episodes: int) -> dict[str, list[float]]:
-        from uavrl.experiments.board.references import metric_value
         from uavrl.experiments.eval_worker import evaluate_isolated
 
         result = evaluate_isolated(
@@ -326,16 +394,7 @@ class _Isolated:
         for layout, recs in zip(result.layouts, result.records):
             n = len(recs[0].uav_rewards)
             self.n_uavs[str(layout)] = n
-            rows = [
-                {
-                    "coverage_final": r.coverage_final,
-                    "coverage_best": r.coverage_best,
-                    "system_reward": r.system_reward,
-                    "steps": r.steps,
-                }
-                for r in recs
-            ]
-            out[str(layout)] = [metric_value(self.task, row, n) for row in rows]
+            out[str(layout)] = [metric_value(self.task, _row(r), n) for r in recs]
         return out
 
 
@@ -379,15 +438,41 @@ def cell_runs(
     budget: Sequence[int],
     params: dict[str, Any] | None = None,
     label: str | None = None,
+    split: StandardSplit | None = None,
+    fresh: int = 0,
 ) -> list[BoardRun]:
     """The runs of one cell: per seed of the task, and per layout on ``per-layout`` tasks;
-    non-learning agents get one training episode whatever the budget."""
+    non-learning agents get one training episode whatever the budget.
+
+    With ``split`` (the standard track): one run per seed of the split, trained on its pool and
+    evaluated on ``eval_layouts`` (held out: the split's), and on ``fresh`` fresh layouts."""
     if unit not in UNITS:
         raise ConfigError("budget unit", unit, " or ".join(UNITS))
     if not learns(agent):
         unit, budget = "episodes", (1,)
     if not budget or any(int(b) < 1 for b in budget) or list(budget) != sorted(set(budget)):
         raise ConfigError("budget", list(budget), "distinct ascending integers >= 1")
+    if split is not None:
+        if set(eval_layouts) & set(split.train_pool):
+            raise ConfigError("standard split", list(eval_layouts), "layouts outside the training pool")
+        return [
+            BoardRun(
+                task=task.id,
+                task_hash=task.spec_hash(),
+                agent=agent,
+                label=label or agent,
+                seed=int(seed),
+                layout=None,
+                eval_layouts=tuple(int(x) for x in eval_layouts),
+                unit=unit,
+                budget=tuple(int(b) for b in budget),
+                eval_episodes=task.eval_episodes,
+                params=dict(params or {}),
+                train_pool=tuple(int(x) for x in split.train_pool),
+                fresh=int(fresh),
+            )
+            for seed in dict.fromkeys(split.seeds)
+        ]
     layouts = [[L] for L in eval_layouts] if task.protocol == "per-layout" else [list(eval_layouts)]
     return [
         BoardRun(

@@ -198,3 +198,43 @@ def absolute_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, floa
         episodes = len(rows[0]["absolute"]["values"])
         out[agent] = {"iqm": point, "low": low, "high": high, "runs": len(rows), "episodes": episodes}
     return out
+
+
+def fresh_run_rows(spec: Any, result: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per fresh layout of a run (the standard track's fresh split): the mean metric over
+    its evaluation episodes, hovering's there, the split's seed."""
+    fresh = result.get("fresh") or {}
+    rows = []
+    for key, values in (fresh.get("layouts") or {}).items():
+        rows.append(
+            {
+                "layout": int(key),
+                "seed": spec.seed,
+                "coverage": float(np.mean(values)) if values else math.nan,
+                "hover": float((fresh.get("hover") or {}).get(key, math.nan)),
+                "split_seed": fresh.get("split_seed"),
+            }
+        )
+    return rows
+
+
+def fresh_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
+    """Per agent: IQM [95% CI] of the metric on the fresh layouts (raw, not normalised: the planner
+    is not run on layouts drawn at run time), hovering's mean there, the layouts and split seeds."""
+    from uavrl.experiments import stats
+
+    out = {}
+    for agent, rows in results.items():
+        if not rows:
+            continue
+        cov = np.array([r["coverage"] for r in rows], dtype=float)
+        point, low, high = stats.iqm_ci([cov])
+        out[agent] = {
+            "iqm": point,
+            "low": low,
+            "high": high,
+            "hover_mean": float(np.mean([r["hover"] for r in rows])),
+            "runs": len(rows),
+            "split_seeds": sorted({int(r["split_seed"]) for r in rows if r.get("split_seed") is not None}),
+        }
+    return out

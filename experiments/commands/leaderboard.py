@@ -45,6 +45,21 @@ def add_parser(sub: Any) -> None:
         "the plan cache DOCS/leaderboard/references.json (DOCS defaults to docs; without --docs "
         "nothing under docs/ is written)",
     )
+    p.add_argument(
+        "--standard",
+        action="store_true",
+        help="the standard track's protocol for every task: train on its training pool (a new layout "
+        "every episode), evaluate on its held-out layouts (uavrl.tasks.registry.standard_split) with "
+        "its seeds",
+    )
+    p.add_argument(
+        "--fresh",
+        type=int_at_least(0, "--fresh", 1000),
+        default=0,
+        metavar="N",
+        help="with --standard: also evaluate every run on N layouts drawn at run time (the fresh "
+        "split; its seed is recorded in the run's result)",
+    )
     p.add_argument("--resume", action="store_true", help="reuse finished runs and cached plans")
     p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity table")
     p.add_argument(
@@ -138,5 +153,7 @@ def run(args: argparse.Namespace) -> int:
         launcher=args.launcher,
         address=args.address,
         cluster=args.submitit_cluster,
+        standard=args.standard,
+        fresh=args.fresh,
     )
     return 0
