@@ -148,9 +148,7 @@ def run_local(
                     try:
                         results[futures[fut]] = fut.result()
                     except BrokenProcessPool:
-                        raise RunError(
-                            "of the pool", "a worker process died (killed?); the runs it finished are kept"
-                        ) from None
+                        raise RunError("of the pool", WORKER_DIED) from None
                     bar.update(1, work=work[futures[fut]], seconds=_seconds(results[futures[fut]]))
                 if show_progress and not bar.tty:  # a line per finished run, a heartbeat on a timeout
                     bar.log(only_if_changed=bool(finished))
@@ -182,6 +180,43 @@ def _apply(fn: Callable[[Any], dict[str, Any]], spec: Any) -> dict[str, Any]:
     return fn(spec)
 
 
+def _apply_beside(fn: Callable[[Any], dict[str, Any]], spec: Any, driver_pid: int) -> dict[str, Any]:
+    """``fn(spec)`` in a job on the driver's machine (submitit's local executor), ended when the
+    driver process is: its jobs are not its children, so nothing else stops them."""
+    watch_pid(driver_pid)
+    return fn(spec)
+
+
+def watch_pid(pid: int) -> None:
+    """SIGKILL this process when process ``pid`` ends (a watchdog thread, twice a second)."""
+    import signal
+    import threading
+    import time
+
+    def alive() -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:  # pragma: no cover - another user's process of that id
+            return True
+        return True
+
+    if not alive():
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if not alive():
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="uavrl-driver-watch", daemon=True).start()
+
+
+WORKER_DIED = "a worker process died (killed?); the runs it finished are kept"
+
+
 def run_ray(
     runs: Sequence[Any],
     jobs: int = 1,
@@ -189,7 +224,11 @@ def run_ray(
     fn: Callable[[Any], dict[str, Any]] = run_one,
 ) -> list[dict[str, Any]]:
     """``fn`` of every spec as Ray tasks: on the cluster at ``address``, or on a local Ray instance
-    of ``jobs`` CPUs."""
+    of ``jobs`` CPUs.
+
+    A task whose worker dies is not retried (``max_retries=0``): the sweep stops as the pool's
+    does, and ``--resume`` runs what is left, so every launcher behaves alike. An error raised in a
+    task is raised here as itself."""
     try:
         import ray
     except ImportError:
@@ -201,8 +240,16 @@ def run_ray(
         else:
             ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1)(_apply)
-        return ray.get([task.remote(fn, r) for r in runs])
+        task = ray.remote(num_cpus=1, max_retries=0)(_apply)
+        try:
+            return ray.get([task.remote(fn, r) for r in runs])
+        except ray.exceptions.RayTaskError as err:
+            cause = getattr(err, "cause", None)
+            if isinstance(cause, Exception):
+                raise cause from None
+            raise
+        except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError):
+            raise RunError("of the Ray tasks", WORKER_DIED) from None
     finally:
         if started_here:
             ray.shutdown()
@@ -230,12 +277,29 @@ def run_submitit(
     executor.update_parameters(timeout_min=timeout_min, cpus_per_task=1)
     if executor.cluster == "slurm":
         executor.update_parameters(slurm_array_parallelism=jobs)
-        return [j.result() for j in executor.map_array(_apply, [fn] * len(runs), list(runs))]
+        return _results(executor.map_array(_apply, [fn] * len(runs), list(runs)), submitit)
     results: list[dict[str, Any]] = []
     for start in range(0, len(runs), jobs):  # the local executor starts every job it is given
-        batch = [executor.submit(_apply, fn, r) for r in runs[start : start + jobs]]
-        results += [j.result() for j in batch]
+        batch = [executor.submit(_apply_beside, fn, r, os.getpid()) for r in runs[start : start + jobs]]
+        results += _results(batch, submitit)
     return results
+
+
+def _results(jobs: Sequence[Any], submitit: Any) -> list[dict[str, Any]]:
+    """The jobs' results; a job whose process died (killed, out of time) or that raised, as a
+    RunError of one line."""
+    from submitit.core.utils import FailedJobError, UncompletedJobError
+
+    out = []
+    for job in jobs:
+        try:
+            out.append(job.result())
+        except UncompletedJobError:
+            raise RunError(f"submitit job {job.job_id}", WORKER_DIED) from None
+        except FailedJobError as err:  # the job raised: its trace's last line says what
+            lines = [line for line in str(err).splitlines() if line.strip()]
+            raise RunError(f"submitit job {job.job_id}", lines[-1] if lines else WORKER_DIED) from None
+    return out
 
 
 def map_runs(

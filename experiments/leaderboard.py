@@ -77,6 +77,29 @@ RUN_CACHE = "references.json"
 """The plan cache of a run directory (used unless ``docs`` is given)."""
 
 
+def clear_stale_writes(page_dir: Path) -> int:
+    """Remove the temporary files a killed write of the report left (``.NAME.*.tmp`` beside the
+    report's files; every file is written atomically, so each is old or new, never half
+    written); the number removed."""
+    removed = 0
+    for folder in (page_dir, page_dir / "leaderboard"):
+        for p in folder.glob(".*.tmp") if folder.is_dir() else []:
+            if p.name.startswith((".leaderboard", ".marl_eval", ".scores", ".standard", ".paper")):
+                p.unlink(missing_ok=True)
+                removed += 1
+    return removed
+
+
+def _report_writer() -> Any:
+    from uavrl.experiments.board.runs import page_fault
+
+    def write(path: Path, text: str) -> None:
+        atomic_write_text(path, text)
+        page_fault(path)
+
+    return write
+
+
 def open_plan_cache(out: Path, docs: Path | None) -> tuple[dict[str, Any], Path]:
     """The plan cache to use and where to save it.
 
@@ -382,7 +405,9 @@ def run_leaderboard(
     )
     page_dir = docs if docs is not None else out / REPORT_DIR
     (page_dir / "leaderboard").mkdir(parents=True, exist_ok=True)
-    atomic_write_text(page_dir / "leaderboard.md", md)
+    clear_stale_writes(page_dir)
+    write = _report_writer()
+    write(page_dir / "leaderboard.md", md)
     for track in dict.fromkeys(task_track(t) for t in task_specs):  # one page per track
         chosen = [t for t in task_specs if task_track(t) == track]
         track_md = render_markdown(
@@ -401,15 +426,13 @@ def run_leaderboard(
             cells=cells,
             fresh=fresh_of,
         )
-        atomic_write_text(page_dir / "leaderboard" / f"{track}.md", track_md)
-    atomic_write_text(
+        write(page_dir / "leaderboard" / f"{track}.md", track_md)
+    write(
         page_dir / "leaderboard.html",
         render_html(task_specs, agent_names, summaries, absolute, curves, command, provenance),
     )
-    atomic_write_text(
-        page_dir / "leaderboard" / "marl_eval.json", strict_json(marl_eval_export(all_results), indent=1)
-    )
-    atomic_write_text(
+    write(page_dir / "leaderboard" / "marl_eval.json", strict_json(marl_eval_export(all_results), indent=1))
+    write(
         page_dir / "leaderboard" / "scores.json",
         strict_json(
             {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -94,7 +95,8 @@ def test_the_pool_ray_and_submitit_give_the_same_results(tmp_path):
     for name, launcher in (("pool", "local"), ("ray", "ray"), ("submitit", "submitit")):
         t0 = time.perf_counter()
         out = tmp_path / name
-        runs = sweep.run(specs, out, jobs=2, launcher=launcher, cluster="local", show_progress=False)
+        jobs = 2 if name == "pool" else 1  # the pool's two workers; one job each for the others
+        runs = sweep.run(specs, out, jobs=jobs, launcher=launcher, cluster="local", show_progress=False)
         print(f"{name}: {time.perf_counter() - t0:.1f} s")
         assert [r["spec"] for r in runs] == specs
         got[name] = _result_files(out / sweep.RUNS_DIR)
@@ -104,13 +106,22 @@ def test_the_pool_ray_and_submitit_give_the_same_results(tmp_path):
     assert got["pool"] == got["ray"] == got["submitit"]
 
 
+LAUNCH = {
+    "pool": ("--jobs", "2"),  # a worker process beside the driver (one job runs in the driver)
+    "ray": ("--launcher", "ray", "--jobs", "1"),
+    "submitit": ("--launcher", "submitit", "--submitit-cluster", "local"),
+}
+RUN = "mec_hover/layout1001-seed0"
+"""The run every fault hits (the second of the two)."""
+
+
 def _driver(out: Path, *extra: str, fault: str | None = None) -> subprocess.Popen:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("UAVRL_TEST_FAULT", None)
     if fault:
         env["UAVRL_TEST_FAULT"] = fault
-    argv = ["leaderboard", "--tasks", TASK, "--agents", "mec_hover", "--layouts", "4"]
-    argv += ["--no-sensitivity", "--out", str(out), "--jobs", "2", *extra]
+    argv = ["leaderboard", "--tasks", TASK, "--agents", "mec_hover", "--layouts", "2"]
+    argv += ["--no-sensitivity", "--out", str(out), *extra]
     code = "import sys; from uavrl.experiments.cli import main; sys.exit(main(sys.argv[1:]))"
     return subprocess.Popen(
         [sys.executable, "-c", code, *argv],
@@ -125,34 +136,84 @@ def _body(page: Path) -> str:
     return page.read_text().split("## Provenance")[0]
 
 
-@pytest.mark.slow
-def test_a_sweep_killed_in_a_worker_and_in_the_driver_resumes_to_the_same_page(tmp_path):
-    tid = get_task(TASK).id
-    whole, broken = tmp_path / "whole", tmp_path / "broken"
+def _gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (a zombie nobody reaps has)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return True
+    return state in ("Z", "X")
+
+
+def _wait_for(check, seconds: float, what: str) -> None:
+    deadline = time.monotonic() + seconds
+    while not check():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.2)
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory) -> Path:
+    """The uninterrupted sweep (in this process, one job)."""
     from uavrl.experiments.leaderboard import run_leaderboard
 
-    run_leaderboard([TASK], ["mec_hover"], whole, layouts=4, sensitivity=False, jobs=1)
-    # 1. a worker is SIGKILLed in its commit gap (files written, not renamed): the driver stops
-    first = _driver(broken, fault=f"board-kill:{tid}/mec_hover/layout1001-seed0")
+    out = tmp_path_factory.mktemp("whole")
+    run_leaderboard([TASK], ["mec_hover"], out, layouts=2, sensitivity=False, jobs=1)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("launcher", list(LAUNCH))
+def test_a_sweep_killed_in_a_worker_and_in_the_driver_resumes_to_the_same_page(tmp_path, whole, launcher):
+    """The worst moments: a worker killed with its run's files written and not yet renamed into
+    place (its manifest is the last file), the driver killed while a worker sits there, the
+    driver killed while it writes the report; each time ``--resume`` gives the uninterrupted
+    sweep's runs, once each, and its page."""
+    if launcher != "pool":
+        pytest.importorskip(launcher)
+    tid, args, broken = get_task(TASK).id, LAUNCH[launcher], tmp_path / "broken"
+    runs = broken / "runs"
+    # 1. a worker SIGKILLed in its commit gap: the driver stops with one line, the run is not there
+    first = _driver(broken, *args, fault=f"board-kill:{tid}/{RUN}")
     assert first.wait(timeout=300) == 1
-    assert "worker process died" in first.stderr.read().decode()
-    staged = list((broken / "runs").glob("*/*/.*.partial-*"))
+    err = first.stderr.read().decode()
+    assert "worker process died" in err and "Traceback" not in err
+    staged = {p.name for p in runs.glob("*/*/.*.partial-*")}
     assert staged, "the killed run left its staging folder"
-    assert not (broken / "runs" / tid / "mec_hover" / "layout1001-seed0").exists()
-    # 2. the driver is SIGKILLed while a worker stalls in the commit gap of that same run
-    second = _driver(broken, "--resume", fault=f"board-stall:{tid}/mec_hover/layout1001-seed0")
-    deadline = time.monotonic() + 120
-    while not list((broken / "runs").glob("*/mec_hover/.layout1001-seed0.partial-*")):
-        assert time.monotonic() < deadline and second.poll() is None
-        time.sleep(0.2)
-    os.kill(second.pid, signal.SIGKILL)
-    second.wait(timeout=60)
-    # 3. resumed: every run once, no staging folder left, the page as the uninterrupted sweep's
-    assert _driver(broken, "--resume").wait(timeout=300) == 0
-    runs = sorted(p.parent.relative_to(broken) for p in (broken / "runs").rglob(MANIFEST_FILE))
-    assert runs == sorted(p.parent.relative_to(whole) for p in (whole / "runs").rglob(MANIFEST_FILE))
-    assert len(runs) == 4 and not list((broken / "runs").rglob(".*.partial-*"))
-    assert _result_files(broken / "runs") == _result_files(whole / "runs")
+    assert not (runs / tid / RUN).exists()
+    # 2. the driver SIGKILLed while a worker stalls in the commit gap of that run
+    second = _driver(broken, *args, "--resume", fault=f"board-stall:{tid}/{RUN}")
+    try:
+        _wait_for(
+            lambda: {p.name for p in runs.glob("*/*/.*.partial-*")} - staged or second.poll() is not None,
+            240,
+            "the resumed run reached its commit gap",
+        )
+        assert second.poll() is None
+        (partial,) = [p for p in runs.glob("*/*/.*.partial-*") if p.name not in staged]
+        os.kill(second.pid, signal.SIGKILL)
+        second.wait(timeout=60)
+        # its worker ends with it (the pool's and submitit's jobs watch the driver, Ray ends a dead
+        # driver's tasks), so nothing renames that staging folder behind a later --resume
+        _wait_for(lambda: _gone(int(partial.name.rpartition("-")[2])), 60, "the stalled worker ended")
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(second.pid, signal.SIGKILL)  # Ray's helpers in the driver's session, if any
+    assert not (runs / tid / RUN).exists()
+    # 3. killed while it writes the report (the page written, the rest not), then resumed
+    if launcher == "pool":
+        third = _driver(broken, *args, "--resume", fault="board-kill-page:report/leaderboard.md")
+        assert third.wait(timeout=300) == -signal.SIGKILL
+        assert (broken / "report" / "leaderboard.md").is_file()
+        assert not (broken / "report" / "leaderboard" / "scores.json").exists()
+    last = _driver(broken, *args, "--resume")
+    assert last.wait(timeout=300) == 0, last.stderr.read().decode()
+    # every run once, no staging folder left, the page as the uninterrupted sweep's
+    done = sorted(p.parent.relative_to(broken) for p in runs.rglob(MANIFEST_FILE))
+    assert done == sorted(p.parent.relative_to(whole) for p in (whole / "runs").rglob(MANIFEST_FILE))
+    assert len(done) == 2 and not list(runs.rglob(".*.partial-*"))
+    assert _result_files(runs) == _result_files(whole / "runs")
     assert _body(broken / "report" / "leaderboard.md") == _body(whole / "report" / "leaderboard.md")
+    assert not list((broken / "report").rglob("*.tmp"))
     data = json.loads((broken / "report" / "leaderboard" / "marl_eval.json").read_text())
-    assert len(data["uavrl"][tid]["mec_hover"]) == 4  # 4 layouts x 1 seed, none doubled
+    assert len(data["uavrl"][tid]["mec_hover"]) == 2  # 2 layouts x 1 seed, none doubled

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -311,7 +312,9 @@ def test_strict_json_writes_undefined_numbers_as_null_at_any_depth():
 
 def test_the_leaderboard_without_docs_leaves_the_committed_pages_alone(tmp_path, monkeypatch):
     """``uavrl leaderboard`` with no ``--docs`` writes its page to the run directory's report/:
-    in a git checkout of docs/ (a copy of the committed cache and page), `git status` stays clean."""
+    in a git checkout of docs/ (a copy of the committed cache and page, and the project's
+    .gitignore), `git status` stays clean; so does this checkout's (nothing is written beside the
+    package), whose .gitignore covers the default run directory."""
     import shutil
     import subprocess
 
@@ -330,14 +333,26 @@ def test_the_leaderboard_without_docs_leaves_the_committed_pages_alone(tmp_path,
         monkeypatch.setenv(key, value)
     for cmd in (["init", "-q"], ["add", "-A"], ["commit", "-qm", "pages"]):
         subprocess.run([git, *cmd], cwd=repo, check=True)
-    (repo / ".gitignore").write_text("runs/\n")
+    root = Path(__file__).resolve().parents[1]
+
+    def status_of(where: Path) -> str:
+        done = subprocess.run([git, "status", "--porcelain"], cwd=where, capture_output=True, text=True)
+        return done.stdout
+
+    checkout = subprocess.run([git, "rev-parse"], cwd=root, capture_output=True).returncode == 0
+    before = status_of(root) if checkout else ""
+    ignore = root / ".gitignore"
+    (repo / ".gitignore").write_text(ignore.read_text() if ignore.is_file() else "/runs/\n")
     subprocess.run([git, "add", ".gitignore"], cwd=repo, check=True)
     subprocess.run([git, "commit", "-qm", "ignore runs"], cwd=repo, check=True)
     monkeypatch.chdir(repo)
     argv = ["leaderboard", "--tasks", "paper-1level", "--agents", "mec_hover", "--layouts", "1"]
     assert main([*argv, "--no-sensitivity"]) == 0
-    status = subprocess.run([git, "status", "--porcelain"], cwd=repo, capture_output=True, text=True)
-    assert status.stdout == ""
+    assert status_of(repo) == ""
+    if checkout:
+        assert status_of(root) == before
+        default_page = "runs/leaderboard/report/leaderboard.md"
+        assert subprocess.run([git, "check-ignore", "-q", default_page], cwd=root).returncode == 0
     report = repo / "runs" / "leaderboard" / "report"
     assert (report / "leaderboard.md").read_text().startswith("# Leaderboard")
     assert (report / "leaderboard" / "marl_eval.json").is_file()

@@ -81,3 +81,35 @@ def test_every_algorithm_has_the_same_runs_steps_and_metrics(exported):
     assert len(learner["absolute_metrics"]["coverage"]) == 10 * len(learner["step_1"]["coverage"])
     # the learner's step counts are the UAV transitions it trained (>= each budget point)
     assert learner["step_1"]["step_count"] >= 500 and learner["step_2"]["step_count"] >= 2000
+
+
+MARL_EVAL_MISSING = (
+    "marl-eval is not installed. Its package id-marl-eval pins pandas==1.4.4, which has no wheel "
+    "for Python 3.11 and whose sdist does not build here, so it is no extra of this project. Its "
+    "loader needs only numpy and colorama: pip install --no-deps id-marl-eval colorama"
+)
+
+
+def test_marl_evals_own_pipeline_reads_the_export(exported):
+    """marl-eval's loader and aggregation (``data_process_pipeline``, then the (runs x tasks) and
+    (runs x tasks x steps) matrices its rliable tools take) read the export, and the matrices
+    hold each run's mean of the values the export carries."""
+    dp = pytest.importorskip("marl_eval.utils.data_processing_utils", reason=MARL_EVAL_MISSING)
+    raw = json.loads(json.dumps(exported))  # the pipeline changes its input
+    processed = dp.data_process_pipeline(raw, metrics_to_normalize=[])
+    final, curves = dp.create_matrices_for_rliable(processed, MARL_EVAL_ENV, metrics_to_normalize=[])
+    (task,) = exported[MARL_EVAL_ENV]
+    algorithms = exported[MARL_EVAL_ENV][task]
+    assert sorted(curves["extra"]["algorithm_list"]) == sorted(algorithms)
+    for metric in MARL_EVAL_METRICS:
+        for algo, runs in algorithms.items():
+            ordered = [runs[k] for k in sorted(runs, key=lambda k: int(k.split("_")[1]))]
+            want = [sum(r["absolute_metrics"][metric]) / len(r["absolute_metrics"][metric]) for r in ordered]
+            got = final[f"mean_{metric}"][algo]
+            assert got.shape == (len(runs), 1)
+            assert sorted(got[:, 0].tolist()) == pytest.approx(sorted(want))
+            steps = [k for k in ordered[0] if k.startswith("step_")]
+            assert curves[f"mean_{metric}"][algo].shape == (len(runs), 1, len(steps))
+            for j, step in enumerate(steps):
+                vals = [sum(r[step][metric]) / len(r[step][metric]) for r in ordered]
+                assert sorted(curves[f"mean_{metric}"][algo][:, 0, j].tolist()) == pytest.approx(sorted(vals))

@@ -54,7 +54,8 @@ ABSOLUTE_FACTOR = 10
 FAULT_ENV = "UAVRL_TEST_FAULT"
 """Test-only fault injection (as in :mod:`uavrl.experiments.runner`): ``board-kill:<dir>`` (the run
 whose directory ends with ``<dir>`` SIGKILLs its process with its files in its staging folder,
-before the rename) or ``board-stall:<dir>`` (it sleeps there for a minute)."""
+before the rename), ``board-stall:<dir>`` (it sleeps there for a minute), ``board-kill-page:<file>``
+(the leaderboard SIGKILLs itself once it has written the report's ``<file>``, before the rest)."""
 
 
 def learns(name: str) -> bool:
@@ -204,7 +205,12 @@ def _commit(run_dir: Path, result_text: str, manifest_text: str) -> None:
         old = run_dir.parent / f".{run_dir.name}.old-{os.getpid()}"
         os.replace(run_dir, old)
         shutil.rmtree(old, ignore_errors=True)
-    os.replace(staging, run_dir)
+    try:
+        os.replace(staging, run_dir)
+    except OSError:
+        if not run_dir.is_dir():
+            raise
+        shutil.rmtree(staging, ignore_errors=True)  # another process committed this run first
     fsync_dir(run_dir.parent)
 
 
@@ -219,6 +225,15 @@ def _fault(run_dir: Path) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
     if point == "board-stall":
         time.sleep(60)
+
+
+def page_fault(written: Path) -> None:
+    """The test-only fault hook of the report (see :data:`FAULT_ENV`): called after each file."""
+    point, _, where = os.environ.get(FAULT_ENV, "").partition(":")
+    if point == "board-kill-page" and where and Path(written).as_posix().endswith(where):
+        import signal
+
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def clear_partial(root: Path) -> int:
