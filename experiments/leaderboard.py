@@ -100,6 +100,18 @@ def _report_writer() -> Any:
     return write
 
 
+def certified_bounds(
+    task_specs: Sequence[TaskSpec], refs_of: dict[str, TaskRefs], docs: Path | None
+) -> dict[str, float]:
+    """Per task, the mean certified bound over the page's evaluation layouts, read from the bound
+    cache (``<docs>/leaderboard/bounds.json``, the committed one without ``docs``; never computed
+    here: ``uavrl headroom --bounds-only`` fills it); NaN where a layout has none."""
+    from uavrl.experiments.board.certified import mean_certified_bound
+
+    where = docs if docs is not None else Path("docs")
+    return {t.id: mean_certified_bound(t, list(refs_of[t.id].layouts), where) for t in task_specs}
+
+
 def open_plan_cache(out: Path, docs: Path | None) -> tuple[dict[str, Any], Path]:
     """The plan cache to use and where to save it.
 
@@ -364,6 +376,7 @@ def run_leaderboard(
     absolute = {t: absolute_summary(r) for t, r in all_results.items()}
     tuned = {t: tuned_pairs(r) for t, r in all_results.items()}
     fresh_of = {t: fresh_summary(r) for t, r in fresh_rows.items()}
+    certified = certified_bounds(task_specs, refs_of, docs)
     manifests = [d["manifest"] for d in done]
     digest = runs_digest(d["manifest"].get("result_sha256", "") for d in done)
     command = page_command(
@@ -402,6 +415,7 @@ def run_leaderboard(
         provenance=provenance,
         cells=cells,
         fresh=fresh_of,
+        certified=certified,
     )
     page_dir = docs if docs is not None else out / REPORT_DIR
     (page_dir / "leaderboard").mkdir(parents=True, exist_ok=True)
@@ -425,6 +439,7 @@ def run_leaderboard(
             title=f"Leaderboard: the {track} track",
             cells=cells,
             fresh=fresh_of,
+            certified=certified,
         )
         write(page_dir / "leaderboard" / f"{track}.md", track_md)
     write(
@@ -441,6 +456,7 @@ def run_leaderboard(
                 "absolute": absolute,
                 "tuned_vs_untuned": tuned,
                 "fresh_split": fresh_of,
+                "certified_bound": certified,
                 "cells": {t: {"layouts": n, "seeds": k} for t, (n, k) in cells.items()},
                 "provenance": provenance,
                 "command": command,

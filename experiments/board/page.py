@@ -119,13 +119,10 @@ def _measured(verdict: dict[str, Any] | None) -> str:
     return f"{nums} ({ranked})" if nums else ranked
 
 
-def _certified(verdict: dict[str, Any] | None) -> str:
-    """The task's certified bound on the joint placement problem as ``uavrl headroom`` records it
-    (``certified_bound`` in its verdict), or "not computed"."""
-    value = (verdict or {}).get("certified_bound")
-    if isinstance(value, dict):
-        value = value.get("value", value.get("bound"))
-    return _fmt(value, 3) if isinstance(value, (int, float)) else "not computed"
+def _certified(value: float | None) -> str:
+    """A task's certified bound (coverage), or "not computed" where no bound is cached for every
+    one of its layouts."""
+    return _fmt(value, 3) if isinstance(value, (int, float)) and np.isfinite(value) else "not computed"
 
 
 def _headroom(task: TaskSpec, s: dict[str, dict[str, float]]) -> tuple[str, str, str]:
@@ -155,12 +152,14 @@ def render_markdown(
     title: str = "Leaderboard",
     cells: dict[str, tuple[int, int]] | None = None,
     fresh: dict[str, dict[str, dict[str, Any]]] | None = None,
+    certified: dict[str, float] | None = None,
 ) -> str:
     """The leaderboard page. Everything above ``## Provenance`` depends on the runs' results
     alone (the same for any launcher and after any resume; a fresh split is drawn at run time, so
     its section is the same after a resume, not after a new run); wall-clock and machine are below
     it. ``cells``: per task, (evaluation layouts, seeds) of a cell (default: the task's);
-    ``fresh``: per task and agent, the fresh split's summary (:func:`.scores.fresh_summary`)."""
+    ``fresh``: per task and agent, the fresh split's summary (:func:`.scores.fresh_summary`);
+    ``certified``: per task, the mean certified bound over the page's layouts (NaN: not computed)."""
     prov = provenance or {}
     cell_sizes = dict(cells or {})
     budget_text = "; ".join(f"{a} {', '.join(sorted(b))}" for a, b in sorted((budgets or {}).items()))
@@ -250,8 +249,10 @@ def render_markdown(
         "non-learning agent's on this page, and the bound (a task's `certified_bound` where it "
         "states one, else the interference-free bound); beside them the headroom `uavrl headroom` "
         "measured over more layouts (`docs/headroom.md`) and whether the task meets the rule for a "
-        "ranked task. `certified bound`: an upper bound on the optimum of the joint placement "
-        "problem (interference included) over the evaluation layouts, where one has been computed.",
+        "ranked task. `certified bound`: the mean over the page's layouts of a certified upper bound on "
+        "the coverage of the joint placement problem, interference included "
+        "(`uavrl.experiments.board.certified`, read from `docs/leaderboard/bounds.json`), where one is "
+        "cached for every layout.",
         "",
         "| task | spec hash | track | protocol | planner - hover | planner - best baseline | bound "
         "| certified bound | measured by `uavrl headroom` (planner - hover, planner - best) | altitude "
@@ -267,8 +268,8 @@ def render_markdown(
         head, base, bound = _headroom(t, summaries[t.id])
         lines.append(
             f"| `{t.id}` | `{t.spec_hash()}` | {task_track(t)} | {t.protocol} | {head} | {base} | "
-            f"{bound} | {_certified(measured.get(t.id))} | {_measured(measured.get(t.id))} | {alt} | "
-            f"{t.description} |"
+            f"{bound} | {_certified((certified or {}).get(t.id))} | {_measured(measured.get(t.id))} | "
+            f"{alt} | {t.description} |"
         )
     if sens:
         lines += ["", sens]
@@ -287,10 +288,33 @@ def render_markdown(
             f"{a} {sum((summaries[t.id].get(a) or {}).get('wall_time_s', 0.0) for t in task_specs):.0f}"
             for a in agent_names
         )
-        + ".",
+        + ". "
+        + _regeneration(task_specs, agent_names, summaries, refs_of),
         "",
     ]
     return "\n".join(lines)
+
+
+def _regeneration(
+    task_specs: Sequence[TaskSpec],
+    agent_names: Sequence[str],
+    summaries: dict[str, dict[str, dict[str, float]]],
+    refs_of: dict[str, dict[int, dict]],
+) -> str:
+    """What regenerating the page from nothing costs on the machine that ran it: the runs' own
+    wall-clock summed, and the planner's (the references, from their cache entries)."""
+    runs = sum(
+        (summaries[t.id].get(a) or {}).get("wall_time_s", 0.0) for t in task_specs for a in agent_names
+    )
+    plans = [r.get("seconds") for t in task_specs for r in refs_of[t.id].values()]
+    known = [float(x) for x in plans if isinstance(x, (int, float))]
+    text = f"Regenerating every run from nothing: {runs / 60:.1f} min of the runs' own wall-clock"
+    text += " one after another"
+    if known:
+        text += f", plus {sum(known) / 60:.1f} min of the planner's for the {len(known)} references"
+        if len(known) < len(plans):
+            text += f" that record it ({len(plans) - len(known)} do not)"
+    return text + "."
 
 
 def _sample_efficiency(task_specs: Sequence[TaskSpec], curves: dict[str, dict[str, list[dict]]]) -> list[str]:
