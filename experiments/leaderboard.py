@@ -278,6 +278,7 @@ def run_leaderboard(
     cluster: str = "auto",
     standard: bool = False,
     fresh: int = 0,
+    read_only: bool = False,
 ) -> dict[str, Any]:
     """Run the leaderboard; write the page and the marl-eval JSON to ``<out>/report/`` or, with
     ``docs``, to ``<docs>/leaderboard.md`` and ``<docs>/leaderboard/`` (the committed pages).
@@ -292,6 +293,7 @@ def run_leaderboard(
     trained on the training pool, a new layout every episode, evaluated on its held-out layouts,
     ``layouts`` of them, with its seeds); ``fresh``: with ``standard``, evaluate every run also on
     this many layouts drawn at run time (the fresh split; its seed is recorded in the result).
+    ``read_only``: write the page from the stored runs only (refused when one is not finished).
     """
     t_start = time.perf_counter()
     if not str(out) or (docs is not None and not str(docs)):
@@ -350,7 +352,7 @@ def run_leaderboard(
                 continue
             unit, points = _budget(task, e, agent_episodes, budget_steps)
             specs += cell_runs(task, e.name, chosen, unit, points, e.params, e.label, split, fresh)
-    done = sweep.run(specs, out, jobs, launcher, address, cluster, resume)
+    done = sweep.run(specs, out, jobs, launcher, address, cluster, resume, read_only=read_only)
     all_results: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
     budgets: dict[str, set[str]] = {}
     fresh_rows: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}

@@ -85,6 +85,21 @@ def test_the_sweep_is_on_disk_before_any_run(tmp_path):
     assert not (tmp_path / sweep.RUNS_DIR).exists()
 
 
+def test_a_read_only_sweep_runs_nothing_and_refuses_one_not_finished(tmp_path):
+    from uavrl.core.errors import ConfigError
+
+    specs = _specs()[:2]  # mec_hover on two layouts
+    execute(specs[0], tmp_path / sweep.RUNS_DIR)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    with pytest.raises(ConfigError, match="1 of 2 runs not finished"):
+        sweep.run(specs, tmp_path, read_only=True, show_progress=False)
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before  # nothing written
+    execute(specs[1], tmp_path / sweep.RUNS_DIR)
+    rows = sweep.run(specs, tmp_path, read_only=True, show_progress=False)
+    assert [r["spec"] for r in rows] == specs
+    assert [r["result"] for r in rows] == [finished(s, tmp_path / sweep.RUNS_DIR) for s in specs]
+
+
 @pytest.mark.slow
 @pytest.mark.ray
 def test_the_pool_ray_and_submitit_give_the_same_results(tmp_path):
@@ -163,7 +178,7 @@ def whole(tmp_path_factory) -> Path:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("launcher", list(LAUNCH))
+@pytest.mark.parametrize("launcher", ["pool", pytest.param("ray", marks=pytest.mark.ray), "submitit"])
 def test_a_sweep_killed_in_a_worker_and_in_the_driver_resumes_to_the_same_page(tmp_path, whole, launcher):
     """The worst moments: a worker killed with its run's files written and not yet renamed into
     place (its manifest is the last file), the driver killed while a worker sits there, the

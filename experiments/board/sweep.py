@@ -51,14 +51,24 @@ def run(
     cluster: str = "auto",
     resume: bool = False,
     show_progress: bool = True,
+    read_only: bool = False,
 ) -> list[dict[str, Any]]:
     """Run every spec (with ``resume``, only those not finished) and return each one's result
-    and manifest, read back from disk, in the order of ``specs``."""
+    and manifest, read back from disk, in the order of ``specs``. ``read_only``: run nothing,
+    refuse (before writing anything) a sweep with a run not finished."""
     specs = list(dict.fromkeys(specs))
-    plan(specs, out)
     root = Path(out) / RUNS_DIR
+    if read_only:
+        missing = [s for s in specs if finished(s, root) is None]
+        if missing:
+            raise ConfigError(
+                "--read-only",
+                f"{len(missing)} of {len(specs)} runs not finished (the first: {missing[0].directory(root)})",
+                "a run directory whose every run of this sweep is finished (run it without --read-only)",
+            )
+    plan(specs, out)
     clear_partial(root)
-    todo = [s for s in specs if not (resume and finished(s, root) is not None)]
+    todo = [s for s in specs if not ((resume or read_only) and finished(s, root) is not None)]
     if todo:
         fn = functools.partial(execute, root=root, resume=resume)
         map_runs(

@@ -61,6 +61,12 @@ def add_parser(sub: Any) -> None:
         "split; its seed is recorded in the run's result)",
     )
     p.add_argument("--resume", action="store_true", help="reuse finished runs and cached plans")
+    p.add_argument(
+        "--read-only",
+        action="store_true",
+        help="write the page from the runs stored in OUT only: train nothing, and refuse (writing "
+        "nothing) when a run of the sweep is not finished",
+    )
     p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity table")
     p.add_argument(
         "--sensitivity-tasks",
@@ -155,5 +161,6 @@ def run(args: argparse.Namespace) -> int:
         cluster=args.submitit_cluster,
         standard=args.standard,
         fresh=args.fresh,
+        read_only=args.read_only,
     )
     return 0
