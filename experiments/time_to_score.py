@@ -66,6 +66,14 @@ def time_to_score(
     }
 
 
+def warm_up(task: TaskSpec, layout: int, agent_name: str) -> None:
+    """One short episode of a 2-copy batch, so the engine's compiled kernels are loaded (or
+    compiled) before any training is timed: otherwise the first learner's first evaluation
+    carries them (about a minute on a loaded machine)."""
+    sim = make_simulator(task, layout=layout, seed=0, split="eval")
+    registry.make(agent_name, sim, {"n_envs": 2}, 0).learn(1)
+
+
 def page(task: TaskSpec, rows: list[dict[str, Any]], command: str, budget: int, load: str) -> list[str]:
     """The Markdown page of the runs."""
     out = [
@@ -78,7 +86,8 @@ def page(task: TaskSpec, rows: list[dict[str, Any]], command: str, budget: int, 
         "episodes of that layout; training stops at the first evaluation whose mean "
         f"`{task.metric}` reaches the circle centres' (`mec_hover`) on the same episodes, or at "
         f"{budget} episodes. UAV transitions are those of the recorded training episodes (joint "
-        "steps x UAVs); seconds are training wall-clock, evaluations excluded, on 2 shared cores: " + load,
+        "steps x UAVs); seconds are training wall-clock, evaluations excluded, after a warm-up "
+        "that loads the engine's compiled kernels, on 2 shared cores: " + load,
         "",
         "| learner | layout | circle centres | reached | episodes | UAV transitions | training s |",
         "|---|---|---|---|---|---|---|",
@@ -125,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     agents = args.agents.split(",")
     for name in agents:
         registry.get(name)  # an unknown name fails here, before anything trains
+    warm_up(task, layouts[0], agents[0])
     load_start = load_now()
     rows = [
         time_to_score(task, name, layout, args.seed, args.episodes, args.eval_every)
