@@ -96,13 +96,37 @@ def test_a_batched_learner_records_its_budget_and_holds_the_rest(name, tmp_path)
     assert without_time(straight) == without_time(records)
 
 
-def test_ppo_batch_through_the_runner_trains_the_episodes_asked(tmp_path, monkeypatch):
-    """``uavrl train --agent ppo_batch --episodes 4``: 4 rows, progress 4 of 4, the commit and
-    run.json say 4 (not one per copy of the batch); extended by --resume to 6, the rows equal
-    those of a straight run of 6."""
+def _experiment(out, episodes, agent):
+    from uavrl.experiments.spec import parse_experiment
+
+    budget = {"episodes": episodes, "eval_episodes": 0, "eval_every": 0, "checkpoint_every": 2}
+    return parse_experiment(
+        {
+            "name": "b",
+            "output": str(out),
+            "seeds": [0],
+            "budget": budget,
+            "scenarios": [{"name": "p", "overrides": SMALL}],
+            "agents": [{"name": agent, "params": FAST.get(agent, {})}],
+        }
+    )
+
+
+def _cut(path):
+    """episodes.csv without its wall-time column."""
+    lines = path.read_text().splitlines()
+    at = lines[0].split(",").index("wall_time_s")
+    return [",".join(x for i, x in enumerate(line.split(",")) if i != at) for line in lines]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", registry.available())
+def test_every_learner_through_the_runner_agrees_with_its_budget(name, tmp_path, monkeypatch):
+    """``uavrl train --episodes 3`` then ``--resume --extend 5`` for every registered agent: the
+    rows of episodes.csv, the progress, the commit and run.json all say 3, then 5, numbered 1..5
+    (for ppo_batch 3, not one per copy of its batch)."""
     from uavrl.experiments import runner
     from uavrl.experiments.launch import launch
-    from uavrl.experiments.spec import parse_experiment
 
     seen = []
 
@@ -112,37 +136,33 @@ def test_ppo_batch_through_the_runner_trains_the_episodes_asked(tmp_path, monkey
             seen.append((self.n, self.total))
 
     monkeypatch.setattr(runner, "Progress", Counting)
+    run = tmp_path / "p" / name / "seed0"
+    for episodes, resume in ((3, False), (5, True)):
+        seen.clear()
+        runs = _experiment(tmp_path, episodes, name).runs(resume=resume)
+        launch([dataclasses.replace(r, extend=resume) for r in runs], jobs=1, show_progress=False)
+        rows = _cut(run / "episodes.csv")[1:]
+        assert [int(r.split(",")[0]) for r in rows] == list(range(1, episodes + 1))
+        assert seen and seen[-1] == (episodes, episodes) and max(n for n, _ in seen) == episodes
+        assert json.loads((run / "run.json").read_text())["episodes_done"] == episodes
+        commit = json.loads((run / "checkpoint" / "commit.json").read_text())
+        assert commit["episodes"] == commit["episode_rows"] == episodes
 
-    def spec(out, episodes):
-        return parse_experiment(
-            {
-                "name": "b",
-                "output": str(out),
-                "seeds": [0],
-                "budget": {"episodes": episodes, "eval_episodes": 1, "eval_every": 2, "checkpoint_every": 2},
-                "scenarios": [{"name": "p", "overrides": SMALL}],
-                "agents": [{"name": "ppo_batch", "params": FAST["ppo_batch"]}],
-            }
-        )
 
-    launch(spec(tmp_path / "a", 4).runs(), jobs=1, show_progress=False)
-    run = tmp_path / "a" / "p" / "ppo_batch" / "seed0"
-    rows = (run / "episodes.csv").read_text().splitlines()[1:]
-    assert [int(r.split(",")[0]) for r in rows] == [1, 2, 3, 4]
-    assert max(n for n, _ in seen) == 4 and {t for _, t in seen} == {4}
-    assert json.loads((run / "run.json").read_text())["episodes_done"] == 4
-    assert json.loads((run / "checkpoint" / "commit.json").read_text())["episodes"] == 4
-    extended = [dataclasses.replace(r, extend=True) for r in spec(tmp_path / "a", 6).runs(resume=True)]
+def test_ppo_batch_resumed_and_extended_records_what_a_straight_run_does(tmp_path):
+    """A run of 4 extended by --resume to 6 has the rows of a straight run of 6 (its held
+    episodes went through the checkpoint)."""
+    from uavrl.experiments.launch import launch
+
+    launch(_experiment(tmp_path / "a", 4, "ppo_batch").runs(), jobs=1, show_progress=False)
+    extended = [
+        dataclasses.replace(r, extend=True) for r in _experiment(tmp_path / "a", 6, "ppo_batch").runs(True)
+    ]
     launch(extended, jobs=1, show_progress=False)
-    launch(spec(tmp_path / "b", 6).runs(), jobs=1, show_progress=False)
-
-    def cut(path):  # every column but the wall time
-        lines = path.read_text().splitlines()
-        at = lines[0].split(",").index("wall_time_s")
-        return [",".join(x for i, x in enumerate(line.split(",")) if i != at) for line in lines]
-
-    assert cut(run / "episodes.csv") == cut(tmp_path / "b" / "p" / "ppo_batch" / "seed0" / "episodes.csv")
-    assert len(cut(run / "episodes.csv")) == 7
+    launch(_experiment(tmp_path / "b", 6, "ppo_batch").runs(), jobs=1, show_progress=False)
+    tail = ("p", "ppo_batch", "seed0", "episodes.csv")
+    assert _cut(tmp_path.joinpath("a", *tail)) == _cut(tmp_path.joinpath("b", *tail))
+    assert len(_cut(tmp_path.joinpath("a", *tail))) == 7
 
 
 def test_step_budgets_stop_at_the_episode_that_reaches_them():
