@@ -67,5 +67,21 @@ def test_the_config_choices_are_the_registry():
     from uavrl.core.config import ChannelConfig
 
     fields = {f.name: f for f in ChannelConfig.__dataclass_fields__.values()}
-    assert fields["a2g_model"].metadata["check"].options() == tuple(channel_models.A2G_MODELS)
-    assert fields["g2g_model"].metadata["check"].options() == tuple(channel_models.G2G_MODELS)
+    assert fields["a2g_model"].metadata["check"].options == tuple(channel_models.A2G_MODELS)
+    assert fields["g2g_model"].metadata["check"].options == tuple(channel_models.G2G_MODELS)
+
+
+def test_a_model_the_configuration_does_not_name_stops_the_registry_loading(monkeypatch):
+    """The configuration keeps its own list of names (it imports no radio module): a registry that
+    gained a model without its name there refuses to load, saying where the name goes."""
+    import importlib
+    import sys
+
+    from uavrl.core import config
+
+    monkeypatch.setattr(config, "A2G_MODEL_NAMES", ("al_hourani",))
+    fresh = importlib.util.spec_from_file_location("models_copy", channel_models.__file__)
+    module = importlib.util.module_from_spec(fresh)
+    monkeypatch.setitem(sys.modules, "models_copy", module)
+    with pytest.raises(RuntimeError, match="A2G_MODEL_NAMES"):
+        fresh.loader.exec_module(module)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from uavrl.core import powers
 from uavrl.core.config import preset
-from uavrl.radio import powers
 from uavrl.world.energy import EnergyModel
 
 

@@ -25,9 +25,8 @@ import yaml
 
 from uavrl.core.errors import ConfigError, did_you_mean, unknown_key_error
 from uavrl.core.io import atomic_write_text
+from uavrl.core.powers import realistic_power_overrides
 from uavrl.core.safe_yaml import read_mapping
-from uavrl.radio import models as channel_models
-from uavrl.radio.powers import realistic_power_overrides
 
 
 # ----------------------------------------------------------------------------- field checks
@@ -92,25 +91,11 @@ class Choice:
         return value
 
 
-@dataclass(frozen=True)
-class Registered:
-    """One of the names of a registry in :mod:`uavrl.radio.models` (``A2G_MODELS``,
-    ``G2G_MODELS``), read when checked: adding an entry there is all a new name needs."""
-
-    registry: str
-
-    def options(self) -> tuple[str, ...]:
-        return tuple(getattr(channel_models, self.registry))
-
-    def describe(self) -> str:
-        return "one of: " + ", ".join(self.options())
-
-    def check(self, name: str, value: Any) -> Any:
-        options = self.options()
-        if value not in options:
-            hint = did_you_mean(value, options) if isinstance(value, str) else ""
-            raise ConfigError(name, value, self.describe() + hint)
-        return value
+A2G_MODEL_NAMES = ("al_hourani", "free_space")
+"""The A2G channel models ``channel.a2g_model`` accepts: the keys of :data:`uavrl.radio.models.A2G_MODELS`
+(which refuses to load where they differ), named here so that the configuration needs no radio module."""
+G2G_MODEL_NAMES = ("two_ray", "two_ray_crossover", "tr38901_uma", "tr38901_umi", "tr38901_rma")
+"""The G2G channel models ``channel.g2g_model`` accepts: the keys of :data:`uavrl.radio.models.G2G_MODELS`."""
 
 
 @dataclass(frozen=True)
@@ -218,12 +203,12 @@ class ChannelConfig:
     rx_gain: float = _f(1.0, POSITIVE, "receive antenna gain G_r (linear)")
     a2g_model: str = _f(
         "al_hourani",
-        Registered("A2G_MODELS"),
+        Choice(A2G_MODEL_NAMES),
         "A2G channel model (uavrl.radio.models); al_hourani: the paper's eq. 11-13",
     )
     g2g_model: str = _f(
         "two_ray",
-        Registered("G2G_MODELS"),
+        Choice(G2G_MODEL_NAMES),
         "two_ray: eq. 6-7 at every distance; two_ray_crossover: free space below the crossover; "
         "tr38901_uma, tr38901_umi, tr38901_rma: TR 38.901 (uavrl/radio/g2g_3gpp.py)",
     )
@@ -363,7 +348,7 @@ class EnergyConfig:
         "constant",
         Choice(("constant", "earth_pico")),
         "constant: comm_power_w; earth_pico: 6.8 W + 4.0 x uav.tx_power_w, the EARTH model's "
-        "picocell load curve (uavrl/radio/powers.py), so the payload follows the transmit power",
+        "picocell load curve (uavrl/core/powers.py), so the payload follows the transmit power",
     )
     weight_n: float = _f(20.0, POSITIVE, "aircraft weight W")
     air_density_kg_m3: float = _f(1.225, POSITIVE, "air density rho")

@@ -39,6 +39,7 @@ import numpy as np
 from numba.extending import overload
 from numpy.typing import ArrayLike, NDArray
 
+from uavrl.core.config import A2G_MODEL_NAMES, G2G_MODEL_NAMES
 from uavrl.core.errors import ConfigError, did_you_mean
 from uavrl.radio import channel, g2g_3gpp
 
@@ -344,6 +345,13 @@ G2G_MODELS: dict[str, G2GModel] = {
     m.name: m for m in (TWO_RAY, TWO_RAY_CROSSOVER, TR38901_UMA, TR38901_UMI, TR38901_RMA)
 }
 """Every G2G model by its ``channel.g2g_model`` name."""
+
+for _kind, _registry, _names in (("A2G", A2G_MODELS, A2G_MODEL_NAMES), ("G2G", G2G_MODELS, G2G_MODEL_NAMES)):
+    if tuple(_registry) != _names:  # the configuration checks a name against its own list
+        raise RuntimeError(
+            f"the {_kind} models {tuple(_registry)} differ from the names the configuration accepts "
+            f"{_names}: name a new model in uavrl.core.config.{_kind}_MODEL_NAMES too"
+        )
 
 _COMPILED_BY_RECORD = {m.record_type: m.compiled for m in A2G_MODELS.values()}
 

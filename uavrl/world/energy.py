@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uavrl.core.config import Config, EnergyConfig
-from uavrl.radio.powers import payload_power_w
+from uavrl.core.powers import payload_power_w
 from uavrl.world.grid import ACTION_DELTAS
 
 STANDARD_GRAVITY_MPS2 = 9.80665
@@ -118,7 +118,7 @@ def step_duration_s(config: Config) -> float:
 
 def comm_power_w(config: Config) -> float:
     """The radio payload's power (W): ``energy.comm_power_w``, or with ``energy.comm_power_model:
-    earth_pico`` the EARTH model's 6.8 W + 4.0 x ``uav.tx_power_w`` (:mod:`uavrl.radio.powers`)."""
+    earth_pico`` the EARTH model's 6.8 W + 4.0 x ``uav.tx_power_w`` (:mod:`uavrl.core.powers`)."""
     if config.energy.comm_power_model == "earth_pico":
         return payload_power_w(config.uav.tx_power_w)
     return config.energy.comm_power_w
