@@ -10,7 +10,9 @@ Sections (every time is a median over repeats, on one core):
    peak memory and the Q-tables' size;
 5. SB3 DQN and PPO: the environment's share of ``learn()`` time;
 6. growth: the step at 400 / 4000 / 40000 UEs and 8 / 32 / 128 UAVs, fitted exponents, memory;
-7. world dynamics; 8. the step with each channel model (``bench_channels``).
+7. world dynamics; 8. the step with each channel model (``bench_channels``);
+9. the single step (B = 1) beside the code before the batch-first engine (:data:`PRE_CHANGE`), the
+   two alternated round by round in worker processes (``bench_paired``).
 
 The table is printed and written, with the machine's description, to ``docs/benchmarks.md``.
 """
@@ -32,6 +34,7 @@ import numba
 import numpy as np
 from uavrl.experiments.bench_channels import channel_section
 from uavrl.experiments.bench_dynamics import dynamics_section
+from uavrl.experiments.bench_paired import SINGLE_STEP_JOB, paired_rates
 
 from uavrl.core.config import preset
 from uavrl.core.geometry import minimal_enclosing_circle
@@ -41,6 +44,10 @@ from uavrl.engine.reference import evaluate_network
 from uavrl.engine.simulator import Simulator
 from uavrl.world.deployment import Deployment, plan_deployment
 from uavrl.world.scenario import make_scenario
+
+PRE_CHANGE = "af75a5b"
+"""The last revision before the batch-first engine (the flat module layout, a static-only batch
+beside the simulator): the single step's pre-change reference."""
 
 
 def median_time(fn: Callable[[], Any], repeats: int = 5, number: int = 1) -> float:
@@ -300,6 +307,7 @@ def run_bench(quick: bool = False, out: Path | None = None) -> str:
         + growth_lines(m["scaling"], m["users"], m["uavs"])
         + m["dynamics"]
         + m["channels"]
+        + single_lines(m["single"])
     )
     text = "\n".join(lines)
     print(text)
@@ -332,7 +340,32 @@ def measure(sim: Simulator, quick: bool) -> dict[str, Any]:
     out["dynamics"] = dynamics_section(quick)
     print("channel models ...", flush=True)
     out["channels"] = channel_section(quick)
+    print(f"the single step beside revision {PRE_CHANGE} ...", flush=True)
+    out["single"] = bench_single(quick)
     return out
+
+
+def bench_single(quick: bool, rev: str = PRE_CHANGE) -> dict[str, Any]:
+    """``Simulator.step`` (B = 1, paper preset, fast backend, random actions) under this checkout
+    and under revision ``rev``, alternated round by round (joint steps/s)."""
+    args = {"steps": 20_000 if quick else 100_000, "seed": 1}
+    return paired_rates(SINGLE_STEP_JOB, args, rev, ["step"], 3 if quick else 5)
+
+
+def single_lines(res: dict[str, Any]) -> list[str]:
+    """The single step's line beside the pre-change code."""
+    head = [f"## The single step beside revision {res['rev']} (before the batch-first engine)", ""]
+    if res["skipped"]:
+        return head + [f"Not timed: {res['skipped']}.", ""]
+    now, before = res["best"]["step"]
+    per_round = ", ".join(f"{a / b:.2f}" for a, b in res["pairs"]["step"])
+    return head + [
+        f"`Simulator.step` with random actions (B = 1, the `paper` preset, the fast backend) under "
+        f"this checkout: {now:,.0f} joint steps/s; under revision {res['rev']}: {before:,.0f} "
+        f"({now / before:.2f}x, best round of each; per round {per_round}). Two worker processes, one "
+        "per tree, alternated round by round on the same actions, so both saw the same load.",
+        "",
+    ]
 
 
 def header_lines(sim: Simulator, quick: bool) -> list[str]:

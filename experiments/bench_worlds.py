@@ -13,7 +13,11 @@ at once, a new layout per episode) the same random actions are stepped
 
 and, for the static batch, the bare compiled kernel of the batch before it took worlds (each
 copy's ``episode_step_at`` in a ``prange``, no auto-reset, no world, no Python around it): an
-upper bound of the old static batch, to read the new one's overhead against.
+upper bound of the old static batch, to read the new one's overhead against; and, for the dynamic
+worlds, the batch of the revision before their Python path was cut (:data:`BEFORE`: the grown
+areas, the failed-TBS configs and the group k-means computed afresh at every event and reset,
+numba typing every world record) alternated with this checkout's round by round in two worker
+processes (:mod:`uavrl.experiments.bench_paired`), where git has that revision.
 
 Every rate is in UAV-steps per second (joint steps x UAVs), the best of a few alternated rounds;
 the batched runs are long enough to hold every copy's episode end and reset. Written to
@@ -30,15 +34,23 @@ import numba
 import numpy as np
 from numba.typed import List
 from uavrl.experiments.bench import load_now, load_sentence, machine
+from uavrl.experiments.bench_paired import WORLDS_JOB, paired_rates
 
 from uavrl.core.io import atomic_write_text
 from uavrl.engine.batched import BatchedSimulator, own_references
 from uavrl.engine.profile import bare_static_batch
 from uavrl.tasks.registry import get_task, make_simulator
 
-TASKS = ("paper", "mobile", "aftershock", "energy", "disaster", "generalize")
-"""The tasks timed: the paper's static world, then every world of the dynamic tasks and the
-per-episode layouts of ``generalize``."""
+TASKS = ("paper", "mobile", "aftershock", "energy", "disaster-v1", "disaster", "generalize")
+"""The tasks timed: the paper's static world, then every world of the dynamic tasks (``disaster``
+in both versions) and the per-episode layouts of ``generalize``."""
+
+DYNAMIC = ("mobile", "aftershock", "energy", "disaster-v1", "disaster")
+"""The tasks timed beside the revision :data:`BEFORE` too."""
+
+BEFORE = "ea37566"
+"""The revision before the batched disaster worlds' Python path was cut (the step of its copies'
+events and resets); its energy-v2 and disaster-v2 copies did not yet price changes of velocity."""
 
 FLOOR = 250_000.0
 """UAV-steps/s the dynamic worlds must reach batched at B >= 64 on 2 threads."""
@@ -156,6 +168,36 @@ def bench_worlds(
     return rows
 
 
+def before_rates(n_envs: int, steps: int, rounds: int, rev: str = BEFORE) -> dict[str, Any]:
+    """The dynamic tasks' batch on 2 threads under this checkout and under revision ``rev``,
+    alternated round by round (:func:`uavrl.experiments.bench_paired.paired_rates`)."""
+    args = {"tasks": list(DYNAMIC), "n_envs": n_envs, "steps": steps, "threads": 2, "budget_s": 12.0}
+    return paired_rates(WORLDS_JOB, args, rev, list(DYNAMIC), rounds)
+
+
+def before_lines(res: dict[str, Any], n_envs: int) -> list[str]:
+    """The paired table of the dynamic worlds (this checkout against revision ``res['rev']``)."""
+    head = [f"## The dynamic worlds beside revision {res['rev']}, alternated round by round", ""]
+    if res["skipped"]:
+        return head + [f"Not timed: {res['skipped']}.", ""]
+    lines = head + [
+        f"`BatchedSimulator.step` at B = {n_envs} on 2 numba threads (UAV-steps/s, best round of "
+        f"each) under this checkout and under revision {res['rev']} (before the copies' events and "
+        "resets were cut: the grown areas, the failed-TBS configs and the group k-means computed "
+        "afresh, numba typing every world record), two worker processes alternated round by round "
+        "on the same actions, so both saw the same load. That revision's energy-v2 and disaster-v2 "
+        "copies did not price changes of velocity (a lone simulator's battery differed).",
+        "",
+        "| task | this checkout | revision before | ratio (best) | ratio per round |",
+        "|---|---|---|---|---|",
+    ]
+    for task, (now, before) in res["best"].items():
+        per_round = ", ".join(f"{a / b:.2f}" for a, b in res["pairs"][task])
+        ratio = f"{now / before:.2f}x"
+        lines.append(f"| {get_task(task).id} | {now:,.0f} | {before:,.0f} | {ratio} | {per_round} |")
+    return lines + [""]
+
+
 def worlds_lines(rows: list[dict[str, Any]], bare: float, paired: float) -> list[str]:
     """The section's table and the floors' lines."""
     b = rows[0]["n_envs"]
@@ -210,6 +252,8 @@ def run_worlds_bench(quick: bool = False, out: Path | None = None) -> str:
     print("every world batched ...", flush=True)
     rows = bench_worlds(n_envs, 40 if quick else 330, 4, 10 if quick else 310, 1 if quick else 2)
     bare, paired = _bare_rate(n_envs, 40 if quick else 300, 1 if quick else 3)
+    print(f"the dynamic worlds beside revision {BEFORE} ...", flush=True)
+    before = before_rates(n_envs, 40 if quick else 330, 1 if quick else 3)
     lines = [
         "# Benchmarks: every world batched",
         "",
@@ -219,6 +263,7 @@ def run_worlds_bench(quick: bool = False, out: Path | None = None) -> str:
         "",
         *worlds_lines(rows, bare, paired),
         "",
+        *before_lines(before, n_envs),
     ]
     text = "\n".join(lines)
     print(text)

@@ -1,7 +1,8 @@
 """``uavrl bench``: the fast path timed beside the reference (``docs/benchmarks.md``), or with
 ``--batched`` the batched simulator and the spatial backend (``docs/benchmarks-batched.md``), or with
 ``--learners`` the batched learners' training throughput (``docs/benchmarks-learners.md``), or with
-``--worlds`` every world batched beside one deployment at a time (``docs/benchmarks-batched-worlds.md``)."""
+``--worlds`` every world batched beside one deployment at a time (``docs/benchmarks-batched-worlds.md``),
+or with ``--single`` the single step beside the code before the batch-first engine (printed)."""
 
 from __future__ import annotations
 
@@ -45,6 +46,12 @@ def add_parser(sub: Any) -> None:
         "the earlier MAPPO and SB3 PPO (docs/benchmarks-learners.md)",
     )
     p.add_argument(
+        "--single",
+        action="store_true",
+        help="instead: only the single step (B = 1) beside the code before the batch-first engine, "
+        "alternated round by round (printed; written to --out if given)",
+    )
+    p.add_argument(
         "--worlds",
         action="store_true",
         help="instead: every world batched (walking users, aftershocks, energy, a layout per "
@@ -58,33 +65,19 @@ def run(args: argparse.Namespace) -> int:
     if args.channels:
         from uavrl.experiments.bench_channels import channel_section
 
-        from uavrl.core.io import atomic_write_text, check_output_file
-
-        if args.out:
-            check_output_file("--out", args.out)
-        import time
-
-        from uavrl.experiments.bench import load_now, load_sentence, machine
-
-        load_start = load_now()
-        body = channel_section(args.quick)
-        head = [
-            "# Benchmarks: the step with each channel model",
-            "",
-            f"Written by `uavrl bench --channels{' --quick' if args.quick else ''}` on "
-            f"{time.strftime('%Y-%m-%d')}. Machine: {machine()}. " + load_sentence(load_start, load_now()),
-            "",
-        ]
-        text = "\n".join(head + body)
-        print(text)
-        if args.out:
-            atomic_write_text(args.out, text + "\n")
-        return 0
+        return _section_page(args, "channels", "the step with each channel model", channel_section)
     if args.learners:
         from uavrl.experiments.bench_learners import run_learner_bench
 
         run_learner_bench(quick=args.quick, out=args.out)
         return 0
+    if args.single:
+        from uavrl.experiments.bench import bench_single, single_lines
+
+        def single_section(quick: bool) -> list[str]:
+            return single_lines(bench_single(quick))
+
+        return _section_page(args, "single", "the single step beside the pre-change code", single_section)
     if args.worlds:
         from uavrl.experiments.bench_worlds import run_worlds_bench
 
@@ -106,4 +99,31 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         check_output_file("--out", args.out)
     run_bench(quick=args.quick, out=args.out)
+    return 0
+
+
+def _section_page(args: argparse.Namespace, flag: str, title: str, section: Any) -> int:
+    """One section of the bench (``section(quick) -> lines``) under a page head, printed and
+    written to ``--out`` where given."""
+    import time
+
+    from uavrl.experiments.bench import load_now, load_sentence, machine
+
+    from uavrl.core.io import atomic_write_text, check_output_file
+
+    if args.out:
+        check_output_file("--out", args.out)
+    load_start = load_now()
+    body = section(args.quick)
+    head = [
+        f"# Benchmarks: {title}",
+        "",
+        f"Written by `uavrl bench --{flag}{' --quick' if args.quick else ''}` on "
+        f"{time.strftime('%Y-%m-%d')}. Machine: {machine()}. " + load_sentence(load_start, load_now()),
+        "",
+    ]
+    text = "\n".join(head + body)
+    print(text)
+    if args.out:
+        atomic_write_text(args.out, text + "\n")
     return 0
