@@ -37,24 +37,49 @@ def uma_breakpoint_m(h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
 
 
 @njit(cache=True, nogil=True)
-def uma_los_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
-    """PL_UMa-LOS (dB): PL1 = 28 + 22 log10 d3D + 20 log10 fc up to d'_BP, then
-    PL2 = 28 + 40 log10 d3D + 20 log10 fc - 9 log10(d'_BP^2 + (hBS - hUT)^2)."""
+def _two_slopes_los_db(
+    d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float, a: float, b: float, c: float, e: float
+) -> float:
+    """The UMa and UMi LoS path loss (dB): PL1 = a + b log10 d3D + c log10 fc up to d'_BP, then
+    PL2 = a + 40 log10 d3D + c log10 fc - e log10(d'_BP^2 + (hBS - hUT)^2)."""
     dh = h_bs_m - h_ut_m
     d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
     dbp = uma_breakpoint_m(h_bs_m, h_ut_m, fc_ghz)
     if d2d_m <= dbp:
-        return 28.0 + 22.0 * math.log10(d3d) + 20.0 * math.log10(fc_ghz)
-    return 28.0 + 40.0 * math.log10(d3d) + 20.0 * math.log10(fc_ghz) - 9.0 * math.log10(dbp * dbp + dh * dh)
+        return a + b * math.log10(d3d) + c * math.log10(fc_ghz)
+    return a + 40.0 * math.log10(d3d) + c * math.log10(fc_ghz) - e * math.log10(dbp * dbp + dh * dh)
+
+
+@njit(cache=True, nogil=True)
+def _nlos_db(
+    los_db: float,
+    d2d_m: float,
+    h_bs_m: float,
+    h_ut_m: float,
+    fc_ghz: float,
+    a: float,
+    b: float,
+    c: float,
+    e: float,
+) -> float:
+    """The UMa and UMi NLoS path loss (dB): max(PL_LOS, a + b log10 d3D + c log10 fc - e (hUT - 1.5))."""
+    dh = h_bs_m - h_ut_m
+    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
+    return max(los_db, a + b * math.log10(d3d) + c * math.log10(fc_ghz) - e * (h_ut_m - 1.5))
+
+
+@njit(cache=True, nogil=True)
+def uma_los_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
+    """PL_UMa-LOS (dB): PL1 = 28 + 22 log10 d3D + 20 log10 fc up to d'_BP, then
+    PL2 = 28 + 40 log10 d3D + 20 log10 fc - 9 log10(d'_BP^2 + (hBS - hUT)^2)."""
+    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 28.0, 22.0, 20.0, 9.0)
 
 
 @njit(cache=True, nogil=True)
 def uma_nlos_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """PL_UMa-NLOS = max(PL_UMa-LOS, 13.54 + 39.08 log10 d3D + 20 log10 fc - 0.6 (hUT - 1.5)) (dB)."""
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
-    nlos = 13.54 + 39.08 * math.log10(d3d) + 20.0 * math.log10(fc_ghz) - 0.6 * (h_ut_m - 1.5)
-    return max(uma_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz), nlos)
+    los = uma_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz)
+    return _nlos_db(los, d2d_m, h_bs_m, h_ut_m, fc_ghz, 13.54, 39.08, 20.0, 0.6)
 
 
 @njit(cache=True, nogil=True)
@@ -78,21 +103,14 @@ UMA_SIGMA_NLOS_DB = 6.0
 def umi_los_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """PL_UMi-LOS (dB): PL1 = 32.4 + 21 log10 d3D + 20 log10 fc up to d'_BP, then
     PL2 = 32.4 + 40 log10 d3D + 20 log10 fc - 9.5 log10(d'_BP^2 + (hBS - hUT)^2)."""
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
-    dbp = uma_breakpoint_m(h_bs_m, h_ut_m, fc_ghz)
-    if d2d_m <= dbp:
-        return 32.4 + 21.0 * math.log10(d3d) + 20.0 * math.log10(fc_ghz)
-    return 32.4 + 40.0 * math.log10(d3d) + 20.0 * math.log10(fc_ghz) - 9.5 * math.log10(dbp * dbp + dh * dh)
+    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 32.4, 21.0, 20.0, 9.5)
 
 
 @njit(cache=True, nogil=True)
 def umi_nlos_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """PL_UMi-NLOS = max(PL_UMi-LOS, 35.3 log10 d3D + 22.4 + 21.3 log10 fc - 0.3 (hUT - 1.5)) (dB)."""
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
-    nlos = 35.3 * math.log10(d3d) + 22.4 + 21.3 * math.log10(fc_ghz) - 0.3 * (h_ut_m - 1.5)
-    return max(umi_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz), nlos)
+    los = umi_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz)
+    return _nlos_db(los, d2d_m, h_bs_m, h_ut_m, fc_ghz, 22.4, 35.3, 21.3, 0.3)
 
 
 @njit(cache=True, nogil=True)
