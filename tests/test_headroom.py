@@ -156,9 +156,10 @@ def test_the_static_table_states_the_certified_bound() -> None:
 
 
 def test_committed_bounds_are_above_the_planner_on_every_static_row() -> None:
-    """Every static row of the committed table with a certified bound: planner <= bound <=
-    interference-free bound (the planner's placement is a placement; the bound is tighter)."""
+    """Every static row of the committed table with a certified bound: the planner, the circle
+    centres and every played baseline (each ends on a placement) <= bound <= interference-free bound."""
     rows = [r for t in _table()["static"] for r in t["rows"] if "bound" in r]
     for r in rows:
-        assert r["planner"] <= r["bound"] + 1e-12, (r["task"], r["layout"])
+        for name in ("planner", "circle_at_threshold", "circle", "greedy", "random_walk", "best_baseline"):
+            assert r[name] <= r["bound"] + 1e-12, (r["task"], r["layout"], name)
         assert r["bound"] <= r["interference_free"] + 1e-12, (r["task"], r["layout"])
