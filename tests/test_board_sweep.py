@@ -106,7 +106,7 @@ def test_the_pool_ray_and_submitit_give_the_same_results(tmp_path):
     pytest.importorskip("ray")
     pytest.importorskip("submitit")
     specs = [_specs()[1], _specs()[3]]  # a mec_hover run, a random_walk run (seeded random moves)
-    got = {}
+    got, untimed = {}, {}
     for name, launcher in (("pool", "local"), ("ray", "ray"), ("submitit", "submitit")):
         t0 = time.perf_counter()
         out = tmp_path / name
@@ -117,8 +117,12 @@ def test_the_pool_ray_and_submitit_give_the_same_results(tmp_path):
         got[name] = _result_files(out / sweep.RUNS_DIR)
         manifests = [r["manifest"] for r in runs]
         assert all(m["result_sha256"] for m in manifests)
+        # the manifests too, but for what was measured (wall-clock, the machine's load)
+        untimed[name] = [{k: v for k, v in m.items() if k not in ("timing", "hardware")} for m in manifests]
+        assert all(m["timing"]["wall_time_s"] > 0 and m["hardware"]["cores"] >= 1 for m in manifests)
     assert len(got["pool"]) == len(specs)
     assert got["pool"] == got["ray"] == got["submitit"]
+    assert untimed["pool"] == untimed["ray"] == untimed["submitit"]
 
 
 LAUNCH = {
