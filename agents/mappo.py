@@ -120,6 +120,25 @@ def mlp(
     )
 
 
+PPO_UPDATE_CHECKS: dict[str, Any] = {
+    "hidden": Number(1, 4096, integer=True),
+    "learning_rate": Number(0.0, 1.0, low_open=True),
+    "anneal_lr": Flag(),
+    "gamma": Number(0.0, 1.0),
+    "gae_lambda": Number(0.0, 1.0),
+    "update_epochs": Number(1, 1000, integer=True),
+    "minibatches": Number(1, 1000, integer=True),
+    "clip_coef": Number(0.0, 10.0, low_open=True),
+    "ent_coef": Number(0.0, 100.0),
+    "vf_coef": Number(0.0, 100.0),
+    "max_grad_norm": Number(0.0, 1e6, low_open=True),
+    "reward": Choice(("own", "team")),
+    "torch_threads": Number(1, 256, integer=True),
+    "n_envs": Number(1, 4096, integer=True),
+}
+"""The ranges of the hyperparameters of a CleanRL-style PPO update, shared by MAPPO and ppo_batch."""
+
+
 class MAPPOAgent(Agent):
     """MAPPO: a shared actor over each UAV's observation, a centralised critic over the state."""
 
@@ -144,24 +163,7 @@ class MAPPOAgent(Agent):
         "torch_threads": 1,
         "n_envs": 1,
     }
-    param_checks = {
-        "observation": Choice(OBSERVATION_MODES),
-        "hidden": Number(1, 4096, integer=True),
-        "learning_rate": Number(0.0, 1.0, low_open=True),
-        "anneal_lr": Flag(),
-        "gamma": Number(0.0, 1.0),
-        "gae_lambda": Number(0.0, 1.0),
-        "update_epochs": Number(1, 1000, integer=True),
-        "minibatches": Number(1, 1000, integer=True),
-        "clip_coef": Number(0.0, 10.0, low_open=True),
-        "ent_coef": Number(0.0, 100.0),
-        "vf_coef": Number(0.0, 100.0),
-        "max_grad_norm": Number(0.0, 1e6, low_open=True),
-        "reward": Choice(("own", "team")),
-        "device": DeviceName(),
-        "torch_threads": Number(1, 256, integer=True),
-        "n_envs": Number(1, 4096, integer=True),
-    }
+    param_checks = {"observation": Choice(OBSERVATION_MODES), **PPO_UPDATE_CHECKS, "device": DeviceName()}
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
         super().__init__(simulator, params, seed)

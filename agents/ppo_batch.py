@@ -80,9 +80,9 @@ import numpy as np
 import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
-from uavrl.agents.mappo import FastTanh, mlp  # one CleanRL initialisation for both PPOs
+from uavrl.agents.mappo import PPO_UPDATE_CHECKS, FastTanh, mlp  # one CleanRL PPO for both
 
-from uavrl.core.config import Choice, Flag, Number
+from uavrl.core.config import Choice, Number
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.engine.ego import EGO_FEATURES
@@ -194,25 +194,12 @@ class PPOBatchAgent(Agent):
         "torch_threads": 1,
     }
     param_checks: ClassVar[dict[str, Any]] = {
-        "n_envs": Number(1, 4096, integer=True),
+        **PPO_UPDATE_CHECKS,
         "rollout_steps": Number(1, 100_000, integer=True),
-        "hidden": Number(1, 4096, integer=True),
-        "learning_rate": Number(0.0, 1.0, low_open=True),
-        "anneal_lr": Flag(),
-        "gamma": Number(0.0, 1.0),
-        "gae_lambda": Number(0.0, 1.0),
-        "update_epochs": Number(1, 1000, integer=True),
-        "minibatches": Number(1, 1000, integer=True),
-        "clip_coef": Number(0.0, 10.0, low_open=True),
-        "ent_coef": Number(0.0, 100.0),
-        "vf_coef": Number(0.0, 100.0),
-        "max_grad_norm": Number(0.0, 1e6, low_open=True),
         "critic": Choice(("local", "central")),
-        "reward": Choice(("own", "team")),
         "reward_offset": Number(-100.0, 100.0),
         "centre_radius": Number(0.0, 2.0),
         "hold": Choice(("hover", "move")),
-        "torch_threads": Number(1, 256, integer=True),
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):

@@ -15,22 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from refusals import refused
 from uavrl.experiments.cli import main
 
 TRAIN = ["train", "--episodes", "2", "--eval-episodes", "1", "--checkpoint-every", "1"]
 TRAIN += ["-o", "uav.battery_steps=5", "-o", "users.n_users=40", "--no-planner"]
-
-
-def _refused(capsys, argv: list[str], *words: str) -> str:
-    capsys.readouterr()
-    code = main(argv)
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert 1 <= len(lines) <= 3 and "Traceback" not in err, err
-    for w in words:
-        assert w in err, (w, err)
-    return err
 
 
 def _unfinish(run: Path) -> dict:
@@ -70,7 +59,7 @@ def test_a_cem_checkpoint_counter_ahead_of_its_commit_advises_overwrite_which_en
     with open(path, "wb") as fh:
         np.savez(fh, **data)
     status = _status(run)
-    err = _refused(capsys, ["train", "--resume", str(run)], "ahead of the commit", "--overwrite")
+    err = refused(capsys, ["train", "--resume", str(run)], "ahead of the commit", "--overwrite")
     assert "--resume" not in err.split("allowed:")[1]  # never the advice that repeats the error
     assert _status(run) == status
     assert main([*TRAIN, "--agent", "cem_placement", "--out", str(run), "--overwrite"]) == 0  # the advice
@@ -87,7 +76,7 @@ def test_tb_made_a_file_is_refused_without_flipping_the_run_and_the_advice_works
     shutil.rmtree(run / "tb")
     (run / "tb").write_text("not a directory")
     status = _status(run)
-    _refused(capsys, ["train", "--resume", str(run)], "tb/ is a file", f"rm {run / 'tb'}")
+    refused(capsys, ["train", "--resume", str(run)], "tb/ is a file", f"rm {run / 'tb'}")
     assert _status(run) == status != "failed"
     (run / "tb").unlink()  # the advice
     assert main(["train", "--resume", str(run)]) == 0
@@ -105,7 +94,7 @@ def test_a_symlink_inside_the_run_is_never_followed_out_of_it(made, tmp_path, ca
     (outside / "keep" / "file").write_text("precious")
     (run / name).symlink_to(outside)
     before = sorted(str(p.relative_to(outside)) for p in outside.rglob("*"))
-    _refused(capsys, ["train", "--resume", str(run)], f"{name}/ is a symbolic link", "rm")
+    refused(capsys, ["train", "--resume", str(run)], f"{name}/ is a symbolic link", "rm")
     assert sorted(str(p.relative_to(outside)) for p in outside.rglob("*")) == before
     (run / name).unlink()  # the advice
     assert main(["train", "--resume", str(run)]) == 0

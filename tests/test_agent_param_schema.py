@@ -24,10 +24,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from refusals import refused
 from uavrl.agents import registry
 from uavrl.agents.devices import DeviceName
 from uavrl.experiments.agent_params import parse_agent, parse_agent_param
-from uavrl.experiments.cli import main
 from uavrl.experiments.spec import parse_agent as parse_agent_spec
 
 from uavrl.core.config import Choice, Flag, ListOf, Number
@@ -208,27 +208,10 @@ def d(tmp_path_factory) -> Path:
     return d
 
 
-def snapshot(root: Path) -> dict[str, tuple[int, int, int, int]]:
-    out = {}
-    for p in sorted(root.rglob("*")):
-        st = p.lstat()
-        out[str(p.relative_to(root))] = (st.st_mode, st.st_size, st.st_ino, st.st_mtime_ns)
-    return out
-
-
-def refused(d: Path, capsys, argv: list[str], *words: str) -> str:
-    argv = [a.replace("{d}", str(d)) for a in argv]
-    before = snapshot(d)
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # argparse
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2, (argv, err)
-    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
-    for w in words:
-        assert w in err, (w, err)
-    assert snapshot(d) == before, argv
+def refused_here(d: Path, capsys, argv: list[str], *words: str) -> str:
+    """Refused in one line, with nothing of ``d`` changed and no run directory begun."""
+    err = refused(capsys, [a.replace("{d}", str(d)) for a in argv], *words, root=d)
+    assert len(err.strip().splitlines()) == 1, err
     assert not os.path.exists(d / "new")
     return err
 
@@ -248,7 +231,7 @@ ROTATING = rotating()
 @pytest.mark.parametrize(("name", "key", "kind", "text", "check"), ROTATING)
 def test_train_refuses_every_hyperparameter_through_agent_param(d, capsys, name, key, kind, text, check):
     argv = [*TRAIN, "--agent", name, "--agent-param", f"{name}.{key}={text}", "--out", "{d}/new/x"]
-    refused(d, capsys, argv, expected_field(name, key, kind), "allowed: " + check.describe())
+    refused_here(d, capsys, argv, expected_field(name, key, kind), "allowed: " + check.describe())
 
 
 @pytest.mark.parametrize(("name", "key", "kind", "text", "check"), ROTATING)
@@ -256,19 +239,18 @@ def test_train_refuses_every_hyperparameter_through_a_file(d, tmp_path, capsys, 
     path = tmp_path / "p.yaml"
     path.write_text(f"{key}: {text}\n")
     argv = [*TRAIN, "--agent", f"{name}@{path}", "--out", "{d}/new/x"]
-    refused(d, capsys, argv, expected_field(name, key, kind), "allowed: " + check.describe(), str(path))
+    refused_here(d, capsys, argv, expected_field(name, key, kind), "allowed: " + check.describe(), str(path))
 
 
 @pytest.mark.parametrize("name", AGENTS)
 def test_an_unknown_key_and_another_agents_key_are_refused_by_every_agent(d, tmp_path, capsys, name):
     for key in ("no_such_key", another_agents_key(name)):
         argv = [*TRAIN, "--agent", name, "--agent-param", f"{name}.{key}=1", "--out", "{d}/new/x"]
-        refused(d, capsys, argv, f"agents.{name}.{key}", "one of:" if schema(name)[0] else "")
+        refused_here(d, capsys, argv, f"agents.{name}.{key}", "one of:" if schema(name)[0] else "")
         path = tmp_path / "p.yaml"
         path.write_text(f"{key}: 1\n")
-        refused(
-            d, capsys, [*TRAIN, "--agent", f"{name}@{path}", "--out", "{d}/new/x"], f"agents.{name}.{key}"
-        )
+        argv = [*TRAIN, "--agent", f"{name}@{path}", "--out", "{d}/new/x"]
+        refused_here(d, capsys, argv, f"agents.{name}.{key}")
 
 
 @pytest.mark.parametrize("name", AGENTS)
@@ -276,7 +258,7 @@ def test_every_kind_of_broken_parameter_file_is_refused_for_every_agent(d, capsy
     for kind in BAD_FILES:
         path = d / "files" / f"{kind.replace(' ', '_')}.yaml"
         argv = [*TRAIN, "--agent", f"{name}@{path}", "--out", "{d}/new/x"]
-        refused(d, capsys, argv, FILE_WORDS[kind], str(path) if kind != "missing" else path.name)
+        refused_here(d, capsys, argv, FILE_WORDS[kind], str(path) if kind != "missing" else path.name)
 
 
 @pytest.mark.parametrize("name", AGENTS)
@@ -290,14 +272,14 @@ def test_the_other_commands_refuse_the_same_way(d, capsys, name):
     words = (expected_field(name, key, kind), "allowed: " + check.describe())
     flag = ["--agent-param", f"{name}.{key}={text}"]
     lb = ["leaderboard", "--tasks", "paper-1level", "--agents", name, "--layouts", "1", "--no-sensitivity"]
-    refused(d, capsys, [*lb, *flag, "--out", "{d}/lb"], *words)
+    refused_here(d, capsys, [*lb, *flag, "--out", "{d}/lb"], *words)
     experiment = d / "files" / f"exp-{name}.yaml"
     if not experiment.exists():
         experiment.write_text(
             f"name: e\noutput: {d / 'new' / 'e'}\nseeds: [0]\nbudget: {{episodes: 1, eval_episodes: 1}}\n"
             f"scenarios: [{{name: p, overrides: {{uav.battery_steps: 5}}}}]\nagents: [{name}]\n"
         )
-    refused(d, capsys, ["run", str(experiment), *flag, "--no-summary"], *words)
+    refused_here(d, capsys, ["run", str(experiment), *flag, "--no-summary"], *words)
     from uavrl.experiments.tune import SEARCH_SPACES, search_space
 
     try:
@@ -306,4 +288,4 @@ def test_the_other_commands_refuse_the_same_way(d, capsys, name):
         return  # not tunable: refused by --agent, the flag's check is not reached
     assert searched in SEARCH_SPACES.values()
     tune = ["tune", "--agent", name, "--episodes", "1", "--rungs", "1", "--study-dir", "{d}/new/s"]
-    refused(d, capsys, [*tune, *flag], *words)
+    refused_here(d, capsys, [*tune, *flag], *words)

@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 import pytest
+from refusals import refused
 from uavrl.experiments.cli import build_parser, main
 from uavrl.experiments.commands.common import HIGHEST
 from uavrl.experiments.spec import MAX_EPISODES, spec_from_json
@@ -41,20 +42,6 @@ def test_the_table_covers_every_integer_flag():
     assert ("train", "--extend") in FLAGS and ("run", "--extend") in FLAGS
 
 
-def _refused(capsys, argv: list[str], *words: str) -> str:
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert 1 <= len(lines) <= 3 and "Traceback" not in err, err
-    for w in words:
-        assert w in err, (w, err)
-    return err
-
-
 def _above(flag: str) -> str:
     """One more than the flag's largest value (a seed's own bound, else the budgets' bound)."""
     return str(HIGHEST.get(flag, MAX_EPISODES) + 1)
@@ -67,7 +54,7 @@ def test_an_integer_flag_out_of_its_range_is_refused_before_any_work(
 ):
     monkeypatch.chdir(tmp_path)
     value = _above(flag) if value == "above" else value
-    _refused(capsys, [command, flag, value], flag)
+    refused(capsys, [command, flag, value], flag)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -85,7 +72,7 @@ def _files(root: Path) -> dict[str, tuple]:
 @pytest.mark.parametrize("value", [HUGE, str(MAX_EPISODES + 1)])
 def test_extend_past_the_bound_is_refused_and_the_run_stays_usable(run, capsys, value):
     before = _files(run)
-    _refused(capsys, ["train", "--resume", str(run), "--extend", value], "--extend")
+    refused(capsys, ["train", "--resume", str(run), "--extend", value], "--extend")
     assert _files(run) == before
     spec = spec_from_json(json.loads((run / "run_spec.json").read_text()), "run_spec.json")
     assert spec.episodes == 2
@@ -95,7 +82,7 @@ def test_extend_past_the_bound_is_refused_and_the_run_stays_usable(run, capsys, 
 
 def test_extend_equal_to_the_episodes_done_says_nothing_to_do_and_its_advice_works(run, capsys):
     before = _files(run)
-    err = _refused(capsys, ["train", "--resume", str(run), "--extend", "2"], "nothing to do", "--extend 4")
+    err = refused(capsys, ["train", "--resume", str(run), "--extend", "2"], "nothing to do", "--extend 4")
     assert _files(run) == before
     assert "--extend 4" in err
     assert main(["train", "--resume", str(run), "--extend", "4"]) == 0  # the advice, once
@@ -104,8 +91,8 @@ def test_extend_equal_to_the_episodes_done_says_nothing_to_do_and_its_advice_wor
 
 
 @pytest.mark.parametrize("value", ["mec_hover=1e23", f"mec_hover={HUGE}", "mec_hover=0", "mec_hover=two"])
-def test_leaderboard_agent_episodes_out_of_range_is_refused(tmp_path, capsys, value):
-    _refused(
+def test_leaderboard_agent_episodes_out_of_range_isrefused(tmp_path, capsys, value):
+    refused(
         capsys,
         [
             "leaderboard",

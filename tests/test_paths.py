@@ -13,7 +13,8 @@ import os
 from pathlib import Path
 
 import pytest
-from uavrl.experiments.cli import build_parser, main
+from refusals import refused
+from uavrl.experiments.cli import build_parser
 from uavrl.experiments.commands.common import path_arg
 
 from uavrl.core.errors import ConfigError
@@ -70,15 +71,7 @@ def test_every_argument_named_like_a_path_is_a_path_argument():
 @pytest.mark.parametrize("argv", CASES)
 def test_an_empty_or_dot_path_is_refused_before_any_work(tmp_path, capsys, monkeypatch, argv):
     monkeypatch.chdir(tmp_path)
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert 1 <= len(lines) <= 3 and "Traceback" not in err, err
-    assert "allowed" in err
+    refused(capsys, argv, "allowed")
     assert os.listdir(tmp_path) == []
 
 

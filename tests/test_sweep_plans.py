@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+from refusals import refused
 from uavrl.experiments import sweep_plan
 from uavrl.experiments.cli import main
 from uavrl.experiments.lock import holder
@@ -38,29 +39,6 @@ def _experiment(tmp: Path, name: str = "s", agents: str = "random_walk", episode
     out = tmp / f"{name}_out"
     exp.write_text(EXPERIMENT.format(name=name, out=out, episodes=episodes, every=every, agents=agents))
     return exp, out
-
-
-def _snapshot(root: Path) -> dict[str, tuple]:
-    return {
-        str(p.relative_to(root)): (p.lstat().st_mode, p.lstat().st_size, p.lstat().st_mtime_ns)
-        for p in sorted(root.rglob("*"))
-    }
-
-
-def _refused(capsys, argv: list[str], root: Path, *words: str) -> str:
-    before = _snapshot(root)
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert 1 <= len(lines) <= 3 and "Traceback" not in err, err
-    for w in words:
-        assert w in err, (w, err)
-    assert _snapshot(root) == before
-    return err
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -163,7 +141,7 @@ def test_a_resume_of_a_sweep_refuses_what_is_not_its_plan(tmp_path, capsys, name
     change, words = CASES[name]
     change(out)
     capsys.readouterr()
-    _refused(capsys, ["run", "--resume", str(out), "--no-summary"], tmp_path, *words)
+    refused(capsys, ["run", "--resume", str(out), "--no-summary"], *words, root=tmp_path)
 
 
 def test_the_no_plan_advice_works_once_and_ends_the_loop(tmp_path, capsys):
@@ -171,7 +149,7 @@ def test_the_no_plan_advice_works_once_and_ends_the_loop(tmp_path, capsys):
     assert main(["run", str(exp), "--no-summary"]) == 0
     (out / sweep_plan.PLAN_FILE).unlink()  # a sweep from before plans were written
     capsys.readouterr()
-    _refused(capsys, ["run", "--resume", str(out), "--no-summary"], tmp_path, "--resume")
+    refused(capsys, ["run", "--resume", str(out), "--no-summary"], "--resume", root=tmp_path)
     assert main(["run", str(exp), "--resume", "--no-summary"]) == 0  # the advice
     assert main(["run", "--resume", str(out), "--no-summary"]) == 0
 
@@ -180,8 +158,8 @@ def test_extend_to_the_episodes_done_says_there_is_nothing_to_do(tmp_path, capsy
     exp, out = _experiment(tmp_path)
     assert main(["run", str(exp), "--no-summary"]) == 0
     capsys.readouterr()
-    _refused(capsys, ["run", "--resume", str(out), "--extend", "3"], tmp_path, "nothing to do")
-    _refused(capsys, ["run", "--resume", str(out), "--extend", "99999999999999"], tmp_path, "--extend")
+    refused(capsys, ["run", "--resume", str(out), "--extend", "3"], "nothing to do", root=tmp_path)
+    refused(capsys, ["run", "--resume", str(out), "--extend", "99999999999999"], "--extend", root=tmp_path)
     assert main(["run", "--resume", str(out), "--extend", "4", "--no-summary"]) == 0  # the advice: more
     assert all(len(_rows(f)) == 4 for f in out.rglob("episodes.csv"))
 

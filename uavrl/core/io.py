@@ -74,6 +74,20 @@ def check_path_text(field: str, text: str) -> Path:
     return Path(text)
 
 
+def _stat_output(field: str, path: Path, what: str) -> os.stat_result | None:
+    """``os.stat(path)`` of an output path, None where nothing is there yet; ConfigError (naming
+    ``field``) for a path below a file, or ``what`` that cannot be looked at."""
+    try:
+        return os.stat(path)
+    except FileNotFoundError:
+        return None
+    except NotADirectoryError:
+        _check_parents(field, path)
+        raise ConfigError(field, str(path), "a path not below a file") from None
+    except OSError as exc:
+        raise ConfigError(field, str(path), f"{what} that can be written ({exc.strerror})") from None
+
+
 def check_output_file(field: str, path: str | Path) -> Path:
     """``path`` may be written as a file: absent, or a regular file, in a writable directory.
 
@@ -85,15 +99,7 @@ def check_output_file(field: str, path: str | Path) -> Path:
     path = Path(path)
     if str(path) in ("", ".") or path.name in ("", ".", ".."):
         raise ConfigError(field, str(path), "a file name")
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        st = None
-    except NotADirectoryError:
-        _check_parents(field, path)
-        raise ConfigError(field, str(path), "a path not below a file") from None
-    except OSError as exc:
-        raise ConfigError(field, str(path), f"a path that can be written ({exc.strerror})") from None
+    st = _stat_output(field, path, "a path")
     if st is not None and not stat.S_ISREG(st.st_mode):
         raise ConfigError(field, str(path), f"a regular file or a new name (it is {file_kind(st.st_mode)})")
     _check_parents(field, path)
@@ -111,15 +117,7 @@ def check_output_dir(field: str, path: str | Path) -> Path:
     path = Path(path)
     if str(path).strip() == "":
         raise ConfigError(field, str(path), "a directory path")
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        st = None
-    except NotADirectoryError:
-        _check_parents(field, path)
-        raise ConfigError(field, str(path), "a path not below a file") from None
-    except OSError as exc:
-        raise ConfigError(field, str(path), f"a directory that can be written ({exc.strerror})") from None
+    st = _stat_output(field, path, "a directory")
     if st is None:
         _check_parents(field, path)
     elif not stat.S_ISDIR(st.st_mode):
