@@ -16,7 +16,8 @@ URL, e.g. a shared database, or ``journal:<file>`` for a journal file that sever
 one file system share), ``trials.csv`` (every trial, rewritten after each), ``command.txt``
 (every command that worked on it) and ``best.yaml`` (the best trial's full parameters). Running
 the same command again resumes the study until it holds ``--trials`` finished trials.
-``--ship FILE`` writes the best parameters as an agent config with a header stating the budget.
+``--ship FILE`` writes the best parameters as an agent config with a header stating the budget and a
+``variant`` block, so that the file put in ``agents/configs/`` is a named configuration of the agent.
 """
 
 from __future__ import annotations
@@ -502,6 +503,19 @@ def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> st
     )
 
 
+def shipped_variant(budget: dict) -> dict[str, str]:
+    """The ``variant`` block of a shipped file (:mod:`uavrl.agents.variants`): put in
+    ``agents/configs/``, the file is a named configuration of the agent tuned, paired on the
+    leaderboard with that agent; elsewhere it is a parameter file (``NAME@FILE``)."""
+    agent = str(budget["agent"]).partition("@")[0]
+    on = f"{budget['kind']} '{budget['target']}'"
+    return {
+        "agent": agent,
+        "summary": f"`{agent}` tuned with Optuna on {on} (the file's header states the study).",
+        "untuned": agent,
+    }
+
+
 def check_storage(url: str | None) -> None:
     """``--storage`` is absent (SQLite in the study directory), ``journal:<file>`` with a file that
     can be written, or a database URL SQLAlchemy can parse (one-line ConfigError otherwise)."""
@@ -692,7 +706,9 @@ def _run_and_ship(
     if args.ship:
         best = yaml.safe_load((study_dir / "best.yaml").read_text())
         commands = (study_dir / "command.txt").read_text().splitlines()
-        header = _header(study.user_attrs["budget"], study, commands, str(args.study_dir))
-        atomic_write_text(args.ship, header + yaml.safe_dump(best, sort_keys=False))
+        budget = study.user_attrs["budget"]
+        header = _header(budget, study, commands, str(args.study_dir))
+        block = yaml.safe_dump({"variant": shipped_variant(budget)}, sort_keys=False)
+        atomic_write_text(args.ship, header + block + yaml.safe_dump(best, sort_keys=False))
         print(f"shipped {args.ship}")
     return 0

@@ -197,3 +197,24 @@ def test_the_agent_param_flag_is_declared_once_for_every_command_that_runs_agent
         source = inspect.getsource(module)
         assert "agent_param_args(" in source and not declared.search(source), module.__name__
     assert len(declared.findall(inspect.getsource(common))) == 1
+
+
+def test_a_shipped_study_is_a_named_configuration_once_in_the_configs_folder(tmp_path, monkeypatch):
+    from uavrl.agents import registry, variants
+    from uavrl.experiments.cli import main
+
+    configs = tmp_path / "configs"
+    configs.mkdir()
+    ship = configs / "cem_quick.yaml"
+    argv = [*TUNE, "--agent", "cem_placement", "--agent-param", "cem_placement.act_on=mean"]
+    assert main([*argv, "--study-dir", str(tmp_path / "s"), "--ship", str(ship)]) == 0
+    best = read_yaml_mapping(tmp_path / "s" / "best.yaml", "best")
+    assert parse_agent(f"cem_placement@{ship}").params == best  # a parameter file anywhere
+    monkeypatch.setattr(variants, "CONFIG_DIR", configs)
+    variants.shipped.cache_clear()
+    try:
+        factory = registry.get("cem_quick")
+        assert factory.defaults == {**registry.get("cem_placement").defaults, **best}
+        assert factory.untuned == "cem_placement"  # the leaderboard pairs the two
+    finally:
+        variants.shipped.cache_clear()
