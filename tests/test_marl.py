@@ -7,7 +7,6 @@ import pytest
 
 torch = pytest.importorskip("torch")
 pytest.importorskip("torchrl", reason="the marl extra (pip install .[marl]) is not installed: no torchrl")
-pytest.importorskip("benchmarl", reason="the marl extra (pip install .[marl]) is not installed: no benchmarl")
 
 from uavrl.envs.pettingzoo_env import UAVBSParallelEnv  # noqa: E402
 from uavrl.envs.torchrl_env import GROUP, make_torchrl_env  # noqa: E402
@@ -53,6 +52,7 @@ ALGORITHMS = ["MappoConfig", "IppoConfig", "VdnConfig", "QmixConfig"]
 @pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_benchmarl_algorithm_runs_a_few_iterations(tmp_path, algorithm):
+    pytest.importorskip("benchmarl", reason="the marl extra (pip install .[marl]) is not installed: no benchmarl")
     import benchmarl.algorithms
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
