@@ -52,7 +52,7 @@ ALGORITHMS = ["MappoConfig", "IppoConfig", "VdnConfig", "QmixConfig"]
 @pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_benchmarl_algorithm_runs_a_few_iterations(tmp_path, algorithm):
-    pytest.importorskip("benchmarl", reason="the marl extra (pip install .[marl]) is not installed: no benchmarl")
+    pytest.importorskip("benchmarl", reason="the marl extra (pip install .[marl]) is not installed")
     import benchmarl.algorithms
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
