@@ -107,3 +107,23 @@ def test_a_batch_of_several_uav_counts_is_refused_in_one_line():
         pytest.skip("these layouts happen to share one UAV count")
     with pytest.raises(ConfigError, match="one UAV count"):
         make_torchrl_batch_env(config=cfg, scenario_seeds=seeds)
+
+
+def test_a_torchrl_collector_gathers_whole_episodes_of_every_copy():
+    """TorchRL's own collector (random policy) over the batch: frames of shape (B, T), every copy's
+    episodes ending each battery_steps = 5 frames and restarting through the collector's resets."""
+    try:
+        from torchrl.collectors import Collector  # torchrl >= 0.12
+    except ImportError:  # pragma: no cover - earlier torchrl
+        from torchrl.collectors import SyncDataCollector as Collector
+
+    env = make_torchrl_batch_env(B, overrides=SMALL, seed=0)
+    collector = Collector(env, policy=None, frames_per_batch=B * 10, total_frames=B * 20)
+    batches = list(collector)
+    collector.shutdown()
+    assert len(batches) == 2
+    for td in batches:
+        assert td.batch_size == torch.Size([B, 10])
+        done = td["next", "done"].reshape(B, 10)
+        assert done.sum(dim=1).tolist() == [2] * B  # two 5-step episodes per copy
+        assert torch.equal(done[:, 4], torch.ones(B, dtype=torch.bool))
