@@ -39,7 +39,7 @@ evaluation all see the same policy, which reads nothing but its observation. Def
 the altitude bounds) gives its probability to the move towards the area's centre, so a UAV holds a
 place by moving back and forth. For the rotary-wing battery of ``energy-v1`` / ``disaster-v1``,
 where level flight at 5 m/s draws less power than hovering: a greedy policy trained there chose
-hovering and blocked descents for most of its steps and ran dry at step 260 of 300.
+hovering or a descent (charged as hovering) on 55-76% of its steps and ran dry at step 260 of 300.
 
 Threads: the simulator's B axis and the observations run on numba's threads (the machine's cores);
 the networks on ``torch_threads`` (default 1). On 2 cores, 2 torch threads beside numba's 2 made

@@ -2,8 +2,8 @@
 # dynamic tasks' file (ppo_batch_dynamic.yaml: reward_offset 1, so the training return is the
 # service_time metric) with hold: move, the actor never holding still (level flight at 5 m/s
 # draws 143.6 W against 168.5 W hovering there, docs/dynamics.md). Probe behind the choice, on
-# training layouts 2 and 3 after 160 pool episodes, seed 0: the greedy policy without it hovered
-# or pushed down at the lowest level on most steps and ran dry at step 260 (0.352, 0.282); with it
-# it flew all 300 steps (0.446, 0.335). Not a tuning study: no search over values.
+# training layouts 2 and 3 after 160 pool episodes, seed 0: the greedy policy without it chose
+# hovering or a descent (charged as hovering) on 55-76% of its steps and ran dry at step 260
+# (0.352, 0.282); with it it flew all 300 steps (0.446, 0.335). Not a tuning study: no search over values.
 reward_offset: 1.0
 hold: move
