@@ -55,13 +55,12 @@ objects), and the counters as JSON; a resumed run equals the uninterrupted one.
 Defaults: CleanRL's PPO values except a learning rate of 1e-3 and 32 steps of 32 deployments per
 rollout, from two probe runs on ``paper-voice-v1`` (training layout 0, seed 0, 640 episodes):
 greedy final coverage 0.73 with these, 0.34 with 64 deployments and 2 epochs (half the updates
-per transition); not a tuning study. The update is 1 epoch of 16 minibatches: the 16 gradient
-steps per rollout that 4 epochs of 4 gave, each on a quarter of the samples, so a quarter of the
-update's arithmetic. On ``paper-voice-v1`` layouts 1002-1004 x seeds 0, 1 (trained on each
-layout, 320 episodes, 0.77-0.86M UAV transitions) the greedy coverage was level with 4 x 4's at
-the same transitions (paired difference -0.003, 95% CI [-0.041, +0.043]; +0.001 [-0.022,
-+0.019] at half the budget) in half the training wall-clock; hidden 32 on top of it was below
-(-0.160 [-0.218, -0.093]), so the network keeps 64 units (``docs/learners/batched-ppo.md``).
+per transition); not a tuning study. The update is 4 epochs of 4 minibatches. 1 epoch of 16 (the
+same 16 gradient steps per rollout, each on a quarter of the samples: a quarter of the update's
+arithmetic) was tried on ``paper-voice-v1`` layouts 1002-1007 x seeds 0, 1 (trained on each layout,
+320 episodes): level at 160 episodes, below at 320 (paired difference -0.038, 95% CI [-0.078,
++0.003], ahead on 3 of 12; -0.073 [-0.132, -0.018] on layouts 1005-1007), so it is not the
+default; hidden 32 on top of it was further below (``docs/learners/batched-ppo.md``).
 
 Episodes straddle rollouts, and one rollout may finish up to B of them: the base class records
 them up to the budget and holds the rest for the next ``learn`` call (see
@@ -180,8 +179,8 @@ class PPOBatchAgent(Agent):
         "anneal_lr": True,
         "gamma": 0.99,
         "gae_lambda": 0.95,
-        "update_epochs": 1,
-        "minibatches": 16,
+        "update_epochs": 4,
+        "minibatches": 4,
         "clip_coef": 0.2,
         "ent_coef": 0.01,
         "vf_coef": 0.5,

@@ -9,8 +9,8 @@ the ratios are what to read):
   observation that the batched learners act on;
 - ``ppo_batch`` and ``mappo_batch`` (:mod:`uavrl.agents.ppo_batch`) training, rollout and PPO
   update included, with the share of their wall-clock spent in the simulator step, the
-  observations, the actor/critic calls of the rollout and the update; ``ppo_batch`` with its
-  earlier update (4 epochs of 4 minibatches) beside its defaults;
+  observations, the actor/critic calls of the rollout and the update; ``ppo_batch`` with a
+  quarter of the update's arithmetic (1 epoch of 16 minibatches) beside its defaults;
 - ``dqn_batch`` and ``vdn_batch`` (:mod:`uavrl.agents.dqn_batch`) training, Q calls and gradient
   steps included, with the same shares;
 - the earlier MAPPO (:mod:`uavrl.agents.mappo`, position observations, one epoch) and SB3 PPO
@@ -38,10 +38,11 @@ N_ENVS = 64
 THROUGHPUT_PARAMS = {"hidden": 32, "update_epochs": 1, "minibatches": 2}
 """A lighter update (``ppo_batch`` with these): how fast the engine lets a PPO learner go when the
 update is small; the default parameters are the ones the results pages train with."""
-EARLIER_UPDATE = {"update_epochs": 4, "minibatches": 4}
-"""``ppo_batch``'s update before its defaults became 1 epoch of 16 minibatches (the same gradient
-steps per rollout, each on a quarter of the samples)."""
-LEARNERS = ("ppo_batch", "mappo_batch", "ppo_batch_4x4", "ppo_batch_light", "dqn_batch", "vdn_batch")
+QUARTER_UPDATE = {"update_epochs": 1, "minibatches": 16}
+"""``ppo_batch``'s 16 gradient steps per rollout on a quarter of the samples each (its defaults: 4
+epochs of 4): a quarter of the update's arithmetic; level with the defaults at 160 episodes of
+paper-voice-v1 layouts, below them at 320 (docs/learners/batched-ppo.md)."""
+LEARNERS = ("ppo_batch", "mappo_batch", "ppo_batch_1x16", "ppo_batch_light", "dqn_batch", "vdn_batch")
 
 
 def bench_simulator(batch: BatchedSimulator, actions: np.ndarray, observe: bool) -> float:
@@ -107,7 +108,7 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
     agents = {
         "ppo_batch": registry.make("ppo_batch", sim, {"n_envs": n_envs}, 0),
         "mappo_batch": registry.make("mappo_batch", sim, {"n_envs": n_envs}, 0),
-        "ppo_batch_4x4": registry.make("ppo_batch", sim, {"n_envs": n_envs, **EARLIER_UPDATE}, 0),
+        "ppo_batch_1x16": registry.make("ppo_batch", sim, {"n_envs": n_envs, **QUARTER_UPDATE}, 0),
         "ppo_batch_light": registry.make("ppo_batch", sim, {"n_envs": n_envs, **THROUGHPUT_PARAMS}, 0),
         "dqn_batch": registry.make("dqn_batch", sim, {"n_envs": n_envs}, 0),
         "vdn_batch": registry.make("vdn_batch", sim, {"n_envs": n_envs}, 0),
@@ -180,7 +181,7 @@ def report(
         "sim_ego": "batched simulator + `ego` observation",
         "ppo_batch": "`ppo_batch` training (rollout + update)",
         "mappo_batch": "`mappo_batch` training (centralised critic)",
-        "ppo_batch_4x4": f"`ppo_batch` with its earlier update `{EARLIER_UPDATE}`",
+        "ppo_batch_1x16": f"`ppo_batch` with `{QUARTER_UPDATE}`",
         "ppo_batch_light": f"`ppo_batch` with `{THROUGHPUT_PARAMS}`",
         "dqn_batch": "`dqn_batch` training (shared Q-network)",
         "vdn_batch": "`vdn_batch` training (summed joint value)",
@@ -192,8 +193,8 @@ def report(
     lines += [
         "",
         f"`ppo_batch` against MAPPO: {rate['ppo_batch'] / rate['mappo']:.2f}x; against SB3 PPO on the "
-        f"batched VecEnv: {rate['ppo_batch'] / rate['sb3']:.2f}x; against its earlier update: "
-        f"{rate['ppo_batch'] / rate['ppo_batch_4x4']:.2f}x.",
+        f"batched VecEnv: {rate['ppo_batch'] / rate['sb3']:.2f}x; with `{QUARTER_UPDATE}`: "
+        f"{rate['ppo_batch_1x16'] / rate['ppo_batch']:.2f}x its rate.",
         "",
         "## Where a batched learner's wall-clock goes (median share over the rounds)",
         "",

@@ -17,7 +17,7 @@ def test_the_page_has_a_row_and_shares_per_learner_and_the_ratios_of_one_run(mon
     text = "\n".join(report(rows, 64, False, params, {}, 1.0))
     assert "| batched simulator alone (random actions) | 2,000 | 1.000 |" in text  # the median round
     assert "| `dqn_batch` training (shared Q-network) | 500 | 0.250 |" in text
-    # ppo_batch 100 against MAPPO 100, SB3 50 and its earlier update (ppo_batch_4x4) 300
+    # ppo_batch 100 against MAPPO 100 and SB3 50; ppo_batch_1x16 at 300
     assert "against MAPPO: 1.00x; against SB3 PPO on the batched VecEnv: 2.00x" in text
-    assert "against its earlier update: 0.33x" in text
+    assert "minibatches': 16}`: 3.00x its rate" in text
     assert text.count("| 25% | 25% | 10% | 30% | 10% |") == len(LEARNERS)

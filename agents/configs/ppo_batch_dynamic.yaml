@@ -4,6 +4,3 @@
 # positive, which pays a learner to end its episode early by spending the battery).
 # Not a tuning study: one choice made from what the metric is, no search over values.
 reward_offset: 1.0
-# The update these parameters were chosen with (ppo_batch's defaults then: 4 epochs of 4 minibatches).
-update_epochs: 4
-minibatches: 4
