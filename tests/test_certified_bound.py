@@ -20,7 +20,7 @@ from uavrl.experiments.board.certified import (
 from uavrl.experiments.board.joint_bound import exhaustive
 
 from uavrl.core.config import Config
-from uavrl.engine.reference import uav_distance_m, uav_power_w
+from uavrl.engine.reference import evaluate_network, uav_distance_m, uav_power_w
 from uavrl.engine.simulator import Simulator
 from uavrl.radio import channel
 from uavrl.radio.links import tbs_power_w
@@ -61,6 +61,9 @@ def test_bound_holds_and_is_tight_on_candidate_subsets(voice, seed: int, per_uav
     assert r.interference_free > optimum  # not vacuous: the interference-free count is loose
     assert r.served == optimum
     assert r.found <= optimum
+    if r.found:  # the placement the search found is one: the readable reference scores it the same
+        state = evaluate_network(voice.deployment, voice.grid.position_m(r.positions))
+        assert int(state.uav_served.sum()) == r.found
 
 
 @pytest.mark.parametrize("seed", [0, 1])
