@@ -120,3 +120,46 @@ def test_the_city_presets_hold_the_sigmoid_of_their_city(curves, name):
     same = preset(name).channel  # Al-Hourani's excess losses are kept
     assert (cfg.channel.eta_los_db, cfg.channel.eta_nlos_db) == (same.eta_los_db, same.eta_nlos_db)
     assert env.name == name
+
+
+def test_the_p1410_closed_form_by_hand():
+    # urban (0.3, 500 /km^2, 15 m), h_tx 100 m, h_rx 1.5 m, r = 300 m: m = floor(0.3 sqrt(150)) =
+    # floor(3.674) = 3; the crossing heights 100 - (n + 1/2) 98.5 / 3 = 83.583, 50.75, 17.917 m;
+    # 1 - exp(-z^2 / 450) = 1.0000, 0.996732, 0.509980; the product 0.50833.
+    theta = math.degrees(math.atan(98.5 / 300.0))
+    p = city.p1410_los_probability(theta, 100.0, 0.3, 500.0, 15.0)
+    assert float(p) == pytest.approx(0.50833, abs=1e-5)
+    # r sqrt(alpha beta) < 1: no building crossed (m = 0), LoS for sure; overhead likewise
+    theta_near = math.degrees(math.atan(98.5 / 80.0))  # r = 80 m, 0.08 * 12.25 < 1
+    assert np.all(city.p1410_los_probability([theta_near, 90.0], 100.0, 0.3, 500.0, 15.0) == 1.0)
+
+
+def test_the_closed_form_fits_the_sigmoid_for_suburban_and_urban_only():
+    # Over the same links (UAV at 100-500 m), P.1410's closed form is within RMS 0.06 of
+    # Al-Hourani's sigmoid for suburban and urban, and more than 0.1 away for dense and
+    # high-rise urban: its LoS overhead is 1, where the high-rise sigmoid says
+    # 1 / (1 + 27.23 exp(-0.08 (90 - 27.23))) = 0.848 (by hand: exp(-5.0216) = 0.006594).
+    gaps = {}
+    for name, env in city.ENVIRONMENTS.items():
+        cf = city.p1410_los_curve(env, 20000, 0, EDGES)
+        gaps[name] = city.rms(cf, city.al_hourani_los(0.5 * (EDGES[:-1] + EDGES[1:]), env.a, env.b))
+    assert gaps["suburban"] < 0.06 and gaps["urban"] < 0.06, gaps
+    assert gaps["dense-urban"] > 0.1 and gaps["highrise-urban"] > 0.1, gaps
+    env = city.ENVIRONMENTS["highrise-urban"]
+    assert float(city.al_hourani_los(90.0, env.a, env.b)) == pytest.approx(0.848, abs=1e-3)
+
+
+@pytest.mark.parametrize("theta", [30.0, 45.0, 60.0])
+def test_no_city_that_differs_only_in_gamma_holds_both_dense_and_highrise_sigmoids(theta):
+    # Dense and high-rise urban share (alpha, beta); heights scale with gamma, so a ray at
+    # elevation theta over the dense city meets the buildings as one at atan(tan(theta) 50 / 20)
+    # over the high-rise city does (up to the 1.5 m UE height). The geometry keeps that
+    # (within 0.04, +-1 degree bins, 20 000 links each); Al-Hourani's two sigmoids do not
+    # (by hand at 45 / 68.2 degrees: 0.756 against 0.493).
+    dense, high = city.ENVIRONMENTS["dense-urban"], city.ENVIRONMENTS["highrise-urban"]
+    theta_h = math.degrees(math.atan(math.tan(math.radians(theta)) * high.gamma_m / dense.gamma_m))
+    f_dense = city.empirical_los_curve(dense, 20000, 3, [theta - 1.0, theta + 1.0])[1][0]
+    f_high = city.empirical_los_curve(high, 20000, 3, [theta_h - 1.0, theta_h + 1.0])[1][0]
+    assert abs(f_dense - f_high) < 0.04
+    gap = float(city.al_hourani_los(theta, dense.a, dense.b) - city.al_hourani_los(theta_h, high.a, high.b))
+    assert gap > 0.1

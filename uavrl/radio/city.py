@@ -265,3 +265,64 @@ def rms(x: ArrayLike, y: ArrayLike) -> float:
     """Root mean square of x - y."""
     d = np.asarray(x, dtype=float) - np.asarray(y, dtype=float)
     return float(np.sqrt(np.mean(d * d)))
+
+
+def p1410_los_probability(
+    theta_deg: ArrayLike,
+    h_tx_m: ArrayLike,
+    alpha: float,
+    beta_per_km2: float,
+    gamma_m: float,
+    h_rx_m: float = 1.5,
+) -> NDArray[np.float64]:
+    """ITU-R P.1410's closed form for the LoS probability of a ground-to-air link (the form
+    Al-Hourani et al. start from):
+
+        P_LoS = prod_{n=0}^{m-1} [1 - exp(-(h_tx - (n + 1/2)(h_tx - h_rx)/m)^2 / (2 gamma^2))],
+        m = floor(r sqrt(alpha beta)), r = (h_tx - h_rx) / tan(theta) the ground distance in km.
+
+    It assumes the ray crosses sqrt(alpha beta) buildings per km, at evenly spaced points (the
+    n-th at (n + 1/2) r / m from the air end), each of an independent Rayleigh(gamma) height; with
+    m = 0 (r sqrt(alpha beta) < 1) nothing is crossed and P_LoS = 1.
+
+    Args:
+        theta_deg: elevation angles (degrees), in (0, 90].
+        h_tx_m: air-end altitudes (m), broadcast with ``theta_deg``; above ``h_rx_m``.
+        alpha, beta_per_km2, gamma_m: P.1410's built-up fraction, buildings per km^2, and
+            Rayleigh scale of the heights (m).
+        h_rx_m: the ground end's height (m).
+    """
+    t, h = np.broadcast_arrays(np.asarray(theta_deg, dtype=float), np.asarray(h_tx_m, dtype=float))
+    r_km = (h - h_rx_m) / np.tan(np.radians(t)) / 1000.0
+    m = np.floor(r_km * math.sqrt(alpha * beta_per_km2) + 1e-12).astype(np.int64)
+    m_max = int(m.max()) if m.size else 0
+    out = np.ones(t.shape)
+    for n in range(m_max):
+        live = m > n
+        mm = np.where(live, m, 1)
+        z = h - (n + 0.5) * (h - h_rx_m) / mm
+        term = 1.0 - np.exp(-(z * z) / (2.0 * gamma_m * gamma_m))
+        out = np.where(live, out * term, out)
+    return out
+
+
+def p1410_los_curve(
+    env: Environment,
+    n_links: int,
+    seed: int,
+    bin_edges_deg: ArrayLike,
+    *,
+    ground_height_m: float = 1.5,
+    altitude_m: tuple[float, float] = (100.0, 500.0),
+) -> NDArray[np.float64]:
+    """The closed form of :func:`p1410_los_probability` averaged per elevation bin over links
+    drawn as :func:`sample_links` draws them (elevation uniform over the bins, altitude uniform
+    in ``altitude_m``), so it compares bin by bin with :func:`empirical_los_curve`."""
+    edges = np.asarray(bin_edges_deg, dtype=float)
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(edges[0], edges[-1], size=n_links)
+    alt = rng.uniform(*altitude_m, size=n_links)
+    p = p1410_los_probability(theta, alt, env.alpha, env.beta, env.gamma_m, ground_height_m)
+    idx = np.clip(np.digitize(theta, edges) - 1, 0, len(edges) - 2)
+    counts = np.bincount(idx, minlength=len(edges) - 1)
+    return np.bincount(idx, weights=p, minlength=len(edges) - 1) / np.maximum(counts, 1)
