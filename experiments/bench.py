@@ -34,7 +34,7 @@ import numba
 import numpy as np
 from uavrl.experiments.bench_channels import channel_section
 from uavrl.experiments.bench_dynamics import dynamics_section
-from uavrl.experiments.bench_paired import SINGLE_STEP_JOB, paired_rates
+from uavrl.experiments.bench_paired import SINGLE_STEP_JOB, paired_rates, round_ratios
 
 from uavrl.core.config import preset
 from uavrl.core.geometry import minimal_enclosing_circle
@@ -358,12 +358,14 @@ def single_lines(res: dict[str, Any]) -> list[str]:
     if res["skipped"]:
         return head + [f"Not timed: {res['skipped']}.", ""]
     now, before = res["best"]["step"]
-    per_round = ", ".join(f"{a / b:.2f}" for a, b in res["pairs"]["step"])
+    cpu_now, cpu_before = res["cpu"]["step"]
     return head + [
         f"`Simulator.step` with random actions (B = 1, the `paper` preset, the fast backend) under "
         f"this checkout: {now:,.0f} joint steps/s; under revision {res['rev']}: {before:,.0f} "
-        f"({now / before:.2f}x, best round of each; per round {per_round}). Two worker processes, one "
-        "per tree, alternated round by round on the same actions, so both saw the same load.",
+        f"({now / before:.2f}x, best round of each; per round {round_ratios(res, 'step')}). Per second "
+        f"of CPU time (steadier where other jobs share the cores): {cpu_now:,.0f} against "
+        f"{cpu_before:,.0f} ({cpu_now / cpu_before:.2f}x). Two worker processes, one per tree, "
+        "alternated round by round on the same actions, so both saw the same load.",
         "",
     ]
 

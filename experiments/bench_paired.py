@@ -6,8 +6,11 @@ outside the timing) and then time one round when told. The parent alternates the
 the same load, and keeps every pair. Where git, the repository or the revision is missing (an
 installed package, a shallow clone), the pairing is skipped and the reason is returned instead.
 
-A job is Python source defining ``setup(**args)``, which returns ``round(name) -> float`` (a
-rate, higher is better); it must run under both trees (import paths that moved are tried in turn).
+A job is Python source defining ``setup(**args)``, which returns ``round(name) -> [wall, cpu]``:
+the round's rate per second of wall clock and per second of this process's CPU time (higher is
+better; the CPU-time rate is the steadier one on a shared machine, where the wall clock also
+counts the time other jobs held the cores). It must run under both trees (import paths that moved
+are tried in turn).
 """
 
 from __future__ import annotations
@@ -52,12 +55,12 @@ def setup(steps, seed):
 
     def play(moves):
         sim.reset(seed=0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for a in moves:
             sim.step(a)
             if sim.done:
                 sim.reset()
-        return len(moves) / (time.perf_counter() - t0)
+        return [len(moves) / (time.perf_counter() - t0), len(moves) / (time.process_time() - c0)]
 
     play(actions[:1000])  # compile and warm up
     return lambda name: play(actions)
@@ -84,14 +87,15 @@ def setup(tasks, n_envs, steps, threads, budget_s):
     def run(task):
         batch = batches[task]
         actions = rngs[task].integers(0, 7, (steps, n_envs, batch.n_uavs))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         done = 0
         for a in actions:
             batch.step(a)
             done += 1
             if time.perf_counter() - t0 > budget_s:
                 break
-        return done * int(batch.n_uavs_each.sum()) / (time.perf_counter() - t0)
+        uav_steps = done * int(batch.n_uavs_each.sum())
+        return [uav_steps / (time.perf_counter() - t0), uav_steps / (time.process_time() - c0)]
 
     return run
 """
@@ -152,12 +156,13 @@ class Worker:
             raise RuntimeError(f"the timing worker ended before '{what}' (exit {self.proc.wait()})")
         return line.strip()
 
-    def round(self, name: str = "") -> float:
-        """One timed round of ``name`` (the job's rate)."""
+    def round(self, name: str = "") -> tuple[float, float]:
+        """One timed round of ``name``: the job's (wall-clock, CPU-time) rates."""
         assert self.proc.stdin is not None
         self.proc.stdin.write(name + "\n")
         self.proc.stdin.flush()
-        return float(json.loads(self._expect("a rate")))
+        wall, cpu = json.loads(self._expect("a rate"))
+        return float(wall), float(cpu)
 
     def close(self) -> None:
         if self.proc.poll() is None and self.proc.stdin is not None:
@@ -167,8 +172,10 @@ class Worker:
 
 
 def paired_rates(job: str, args: dict[str, Any], rev: str, names: list[str], rounds: int) -> dict[str, Any]:
-    """Every name's rate under this checkout (``now``) and under revision ``rev`` (``before``),
-    alternated round by round; the best round of each and every pair. ``skipped``: why not."""
+    """Every name's rates under this checkout and under revision ``rev``, alternated round by
+    round: ``pairs[name]`` the rounds' ((wall now, cpu now), (wall before, cpu before)),
+    ``best[name]`` the best wall-clock rates (now, before), ``cpu[name]`` the best CPU-time
+    rates (now, before). ``skipped``: why not."""
     with tempfile.TemporaryDirectory(prefix="uavrl-before-") as tmp:
         reason = earlier_tree(rev, Path(tmp))
         if reason is not None:
@@ -176,12 +183,18 @@ def paired_rates(job: str, args: dict[str, Any], rev: str, names: list[str], rou
         before = Worker(job, args, Path(tmp))
         now = Worker(job, args, None)
         try:
-            pairs: dict[str, list[tuple[float, float]]] = {n: [] for n in names}
+            pairs: dict[str, list[tuple[tuple[float, float], tuple[float, float]]]] = {n: [] for n in names}
             for _ in range(rounds):
                 for n in names:
                     pairs[n].append((now.round(n), before.round(n)))
         finally:
             now.close()
             before.close()
-    best = {n: (max(p[0] for p in v), max(p[1] for p in v)) for n, v in pairs.items()}
-    return {"rev": rev, "skipped": None, "pairs": pairs, "best": best}
+    best = {n: (max(p[0][0] for p in v), max(p[1][0] for p in v)) for n, v in pairs.items()}
+    cpu = {n: (max(p[0][1] for p in v), max(p[1][1] for p in v)) for n, v in pairs.items()}
+    return {"rev": rev, "skipped": None, "pairs": pairs, "best": best, "cpu": cpu}
+
+
+def round_ratios(res: dict[str, Any], name: str) -> str:
+    """Each round's wall-clock ratio (this checkout / the revision), comma-separated."""
+    return ", ".join(f"{now[0] / before[0]:.2f}" for now, before in res["pairs"][name])

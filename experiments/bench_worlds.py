@@ -34,7 +34,7 @@ import numba
 import numpy as np
 from numba.typed import List
 from uavrl.experiments.bench import load_now, load_sentence, machine
-from uavrl.experiments.bench_paired import WORLDS_JOB, paired_rates
+from uavrl.experiments.bench_paired import WORLDS_JOB, paired_rates, round_ratios
 
 from uavrl.core.io import atomic_write_text
 from uavrl.engine.batched import BatchedSimulator, own_references
@@ -185,16 +185,22 @@ def before_lines(res: dict[str, Any], n_envs: int) -> list[str]:
         f"each) under this checkout and under revision {res['rev']} (before the copies' events and "
         "resets were cut: the grown areas, the failed-TBS configs and the group k-means computed "
         "afresh, numba typing every world record), two worker processes alternated round by round "
-        "on the same actions, so both saw the same load. That revision's energy-v2 and disaster-v2 "
+        "on the same actions, so both saw the same load; the last column counts the workers' CPU "
+        "time instead of the wall clock (both threads; steadier where other jobs share the cores). "
+        "That revision's energy-v2 and disaster-v2 "
         "copies did not price changes of velocity (a lone simulator's battery differed).",
         "",
-        "| task | this checkout | revision before | ratio (best) | ratio per round |",
-        "|---|---|---|---|---|",
+        "| task | this checkout | revision before | ratio (best) | ratio per round | per CPU-second: "
+        "this checkout, before, ratio |",
+        "|---|---|---|---|---|---|",
     ]
     for task, (now, before) in res["best"].items():
-        per_round = ", ".join(f"{a / b:.2f}" for a, b in res["pairs"][task])
-        ratio = f"{now / before:.2f}x"
-        lines.append(f"| {get_task(task).id} | {now:,.0f} | {before:,.0f} | {ratio} | {per_round} |")
+        cpu_now, cpu_before = res["cpu"][task]
+        cpu = f"{cpu_now:,.0f}, {cpu_before:,.0f}, {cpu_now / cpu_before:.2f}x"
+        lines.append(
+            f"| {get_task(task).id} | {now:,.0f} | {before:,.0f} | {now / before:.2f}x | "
+            f"{round_ratios(res, task)} | {cpu} |"
+        )
     return lines + [""]
 
 

@@ -9,7 +9,8 @@ from uavrl.experiments.bench_worlds import before_lines
 JOB = """
 def setup(value):
     import uavrl
-    return lambda name: value + len(name) + (0.5 if "uavrl-before-" in uavrl.__file__ else 0.0)
+    before = "uavrl-before-" in uavrl.__file__
+    return lambda name: [value + len(name) + (0.5 if before else 0.0), 2.0 * value + (1.0 if before else 0.0)]
 """
 """Tells the trees apart: the earlier one is unpacked into a folder named uavrl-before-*."""
 
@@ -17,8 +18,10 @@ def setup(value):
 def test_each_round_is_timed_under_both_trees_in_turn():
     res = bench_paired.paired_rates(JOB, {"value": 1.0}, "HEAD", ["", "ab"], rounds=2)
     assert res["skipped"] is None
-    assert res["pairs"] == {"": [(1.0, 1.5), (1.0, 1.5)], "ab": [(3.0, 3.5), (3.0, 3.5)]}
+    both = ((1.0, 2.0), (1.5, 3.0))
+    assert res["pairs"] == {"": [both, both], "ab": [((3.0, 2.0), (3.5, 3.0))] * 2}
     assert res["best"] == {"": (1.0, 1.5), "ab": (3.0, 3.5)}
+    assert res["cpu"] == {"": (2.0, 3.0), "ab": (2.0, 3.0)}
 
 
 def test_a_revision_git_does_not_have_is_skipped_with_the_reason():
@@ -33,10 +36,12 @@ def test_the_lines_state_both_rates_and_each_rounds_ratio():
         "rev": "abc1234",
         "skipped": None,
         "best": {"step": (12.0, 10.0)},
-        "pairs": {"step": [(12.0, 10.0), (11.0, 10.0)]},
+        "cpu": {"step": (20.0, 16.0)},
+        "pairs": {"step": [((12.0, 20.0), (10.0, 16.0)), ((11.0, 19.0), (10.0, 16.0))]},
     }
     text = " ".join(single_lines(res))
     assert "12 joint steps/s" in text and "abc1234: 10" in text and "1.20x" in text and "1.20, 1.10" in text
-    res["best"] = {"disaster-v1": (300.0, 200.0)}
-    res["pairs"] = {"disaster-v1": [(300.0, 200.0)]}
-    assert "| disaster-v1 | 300 | 200 | 1.50x | 1.50 |" in before_lines(res, 64)
+    assert "20 against 16 (1.25x)" in text
+    res["best"], res["cpu"] = {"disaster-v1": (300.0, 200.0)}, {"disaster-v1": (500.0, 400.0)}
+    res["pairs"] = {"disaster-v1": [((300.0, 500.0), (200.0, 400.0))]}
+    assert "| disaster-v1 | 300 | 200 | 1.50x | 1.50 | 500, 400, 1.25x |" in before_lines(res, 64)
