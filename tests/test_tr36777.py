@@ -267,3 +267,17 @@ def test_shadow_fading_std_equals_the_tables_formula_text(annex_b, scenario):
             _evaluate(los.sf_std, hUT=h)
         )
     assert tr36777.sigma_nlos_db(scenario, 30.0) == pytest.approx(_evaluate(nlos.sf_std, hUT=30.0))
+
+
+def test_uma_av_below_the_aerial_band_keeps_38901s_h_e_rule():
+    # UMa-AV sends hUT <= 22.5 m to TR 38.901 UMa, whose h_E = 1 m is exact only up to 13 m
+    from uavrl.core.errors import ConfigError
+
+    for ok in (1.5, 13.0, 22.6, 150.0):
+        tr36777.check_av_range(UMA, 25.0, np.array([ok]), np.array([100.0]), 2.0, extrapolate=False)
+    with pytest.raises(ConfigError) as err:
+        tr36777.check_av_range(UMA, 25.0, np.array([50.0, 18.0]), np.array([100.0]), 2.0, extrapolate=False)
+    text = str(err.value)
+    assert "\n" not in text and "UMa-AV" in text and "18" in text and "NOTE 1" in text
+    tr36777.check_av_range(UMA, 25.0, np.array([18.0]), np.array([100.0]), 2.0, extrapolate=True)
+    tr36777.check_av_range(UMI, 10.0, np.array([18.0]), np.array([100.0]), 2.0, extrapolate=False)

@@ -297,3 +297,28 @@ def test_a_simulator_runs_on_each_tr38901_model():
         sim.reset()
         result = sim.step(np.full(sim.n_uavs, 6))
         assert np.isfinite(result.system_reward)
+
+
+def test_uma_h_e_is_1_m_exactly_at_every_allowed_ue_height_and_higher_ues_are_refused():
+    # NOTE 1: P(h_E = 1 m) = 1 / (1 + C), C = ((hUT - 13)/10)^1.5 (5/4)(d2D/100)^3 exp(-d2D/150)
+    # from 13 m up. By hand at hUT 15 m, d2D 300 m: 0.2^1.5 = 0.089443, 1.25 * 27 = 33.75,
+    # e^-2 = 0.135335: C = 0.40853, so h_E = 1 m only with probability 0.7100.
+    assert tr38901.uma_environment_c(300.0, 15.0) == pytest.approx(0.40853, abs=1e-5)
+    d = np.linspace(10.0, 5000.0, 500)
+    for h in (1.5, 5.0, 12.9, tr38901.UMA_H_E_EXACT_MAX_UT_M):
+        assert all(tr38901.uma_environment_c(x, h) == 0.0 for x in d), h
+    ok = _uma_cfg(**{"users.height_m": 13.0})
+    model = channel_models.g2g_model(ok)
+    assert np.isfinite(model.received_power_dbm(model.record(ok), np.array([500.0]))).all()
+    high = _uma_cfg(**{"users.height_m": 15.0})
+    with pytest.raises(ConfigError) as err:
+        model.received_power_dbm(model.record(high), np.array([500.0]))
+    text = str(err.value)
+    assert "\n" not in text and "users.height_m" in text and "15" in text and "1.5 to 13" in text
+    assert "NOTE 1" in text and "extrapolate" in text
+    # UMi keeps the table's 1.5-22.5 m (its h_E is 1 m with no draw)
+    umi = preset("paper").with_overrides({"channel.g2g_model": "tr38901_umi", "tbs.height_m": 10.0})
+    rec = g2g_3gpp.record_from_config(umi, g2g_3gpp.UMI)._replace(h_ut_m=15.0)
+    g2g_3gpp.check_ranges(rec, np.array([100.0]), "umi")
+    ex = _uma_cfg(**{"users.height_m": 15.0, "channel.outside_validity": "extrapolate"})
+    assert np.isfinite(model.received_power_dbm(model.record(ex), np.array([500.0]))).all()

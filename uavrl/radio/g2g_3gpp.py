@@ -132,7 +132,11 @@ def check_ranges(record: TR38901Record, d2d: ArrayLike, name: str) -> None:
     else:
         h_bs = 25.0 if s == UMA else 10.0
         require(f"tbs.height_m for {name}", record.h_bs_m, h_bs, h_bs, src, extrapolate=ex)
-        require(f"users.height_m for {name}", record.h_ut_m, 1.5, 22.5, src, extrapolate=ex)
+        if s == UMA:  # h_E = 1 m is the standard's value only where C(d2D, hUT) = 0 (NOTE 1)
+            h_max, src_ut = tr38901.UMA_H_E_EXACT_MAX_UT_M, f"{src} NOTE 1: h_E = 1 m needs C = 0"
+        else:
+            h_max, src_ut = 22.5, src
+        require(f"users.height_m for {name}", record.h_ut_m, 1.5, h_max, src_ut, extrapolate=ex)
     require(f"TBS-UE 2D distance (m) of {name}", d2d, -np.inf, MAX_D2D_M, src, extrapolate=ex)
 
 

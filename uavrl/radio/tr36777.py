@@ -22,8 +22,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from uavrl.core.errors import ConfigError
 from uavrl.radio import tr38901
-from uavrl.radio.validity import require
+from uavrl.radio.validity import HINT, require
 
 UMA, UMI, RMA = 0, 1, 2
 """Scenario codes of the compiled functions."""
@@ -57,6 +58,16 @@ def check_av_range(
         src,
         extrapolate=ex,
     )
+    if scenario == UMA and not ex:  # 38.901 UMa's band: h_E = 1 m needs C(d2D, hUT) = 0 (NOTE 1)
+        h = np.asarray(h_ut_m, dtype=float).ravel()
+        bad = h[(h > tr38901.UMA_H_E_EXACT_MAX_UT_M) & (h <= 22.5)]
+        if bad.size:
+            raise ConfigError(
+                "UAV height (m) for UMa-AV",
+                round(float(bad[0]), 3),
+                f"1.5 to {tr38901.UMA_H_E_EXACT_MAX_UT_M:g} or above 22.5 (TR 38.901 Table 7.4.1-1 NOTE 1: "
+                f"h_E = 1 m needs C = 0); {HINT}",
+            )
     lo, hi = CARRIER_RANGE_GHZ
     require(f"channel.carrier_frequency_hz (GHz) for {_NAMES[scenario]}", fc_ghz, lo, hi, src, extrapolate=ex)
     if scenario == RMA:

@@ -11,8 +11,10 @@ Conventions taken from the standard's notes:
 - the breakpoint distances use c = 3.0e8 m/s and the carrier in Hz (NOTE 1, NOTE 5);
 - UMa and UMi use the effective heights h' = h - h_E with h_E = 1 m (NOTE 1). For UMa the
   standard draws h_E = 1 m with probability 1 / (1 + C(d2D, hUT)) and otherwise from
-  {12, 15, ..., hUT - 1.5}; C = 0 for hUT < 13 m, so for handsets (1.5 m) h_E = 1 m is exact.
-  Above 13 m h_E = 1 m is kept (the most likely value), a documented simplification;
+  {12, 15, ..., hUT - 1.5}; C(d2D, hUT) = 0 for hUT <= 13 m, so there h_E = 1 m is exact.
+  A UMa UE above :data:`UMA_H_E_EXACT_MAX_UT_M` is refused where the ranges are checked
+  (``users.height_m`` for the TBS-UE link, the UAV height for UMa-AV's terrestrial band); with
+  ``channel.outside_validity: extrapolate`` h_E = 1 m is applied there too (the most likely value);
 - RMa's PL2 is PL1 evaluated at d3D = d_BP, plus 40 log10(d3D / d_BP) (NOTE 5 as Sionna reads it).
 """
 
@@ -28,8 +30,21 @@ C_3GPP_MPS = 3.0e8
 UMA_H_E_M = 1.0
 """Effective environment height h_E of UMa and UMi (m), see the module docstring."""
 
+UMA_H_E_EXACT_MAX_UT_M = 13.0
+"""Highest UE height (m) at which UMa's C(d2D, hUT) is 0 for every d2D (Table 7.4.1-1 NOTE 1):
+h_E = 1 m with probability 1 / (1 + C) = 1, so the fixed h_E is the standard's own value."""
+
 
 # ----------------------------------------------------------------------------- UMa
+@njit(cache=True, nogil=True)
+def uma_environment_c(d2d_m: float, h_ut_m: float) -> float:
+    """C(d2D, hUT) of Table 7.4.1-1 NOTE 1 (P(h_E = 1 m) = 1 / (1 + C)): 0 for hUT < 13 m, else
+    ((hUT - 13) / 10)^1.5 g(d2D), g = 0 up to 18 m and (5/4)(d2D / 100)^3 exp(-d2D / 150) beyond."""
+    if h_ut_m < 13.0 or d2d_m <= 18.0:
+        return 0.0
+    return ((h_ut_m - 13.0) / 10.0) ** 1.5 * 1.25 * (d2d_m / 100.0) ** 3 * math.exp(-d2d_m / 150.0)
+
+
 @njit(cache=True, nogil=True)
 def uma_breakpoint_m(h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """d'_BP = 4 h'_BS h'_UT f_c / c with h' = h - 1 m (NOTE 1; f_c in Hz inside, m out)."""
