@@ -28,7 +28,15 @@ def add_parser(sub: Any) -> None:
         "--backhaul",
         choices=("uma-av", "umi-av", "rma-av"),
         help="also print each UAV area centre's backhaul SNR from its best working TBS at the lowest "
-        "and highest altitude, by TR 36.777 Annex B (UMa-AV, UMi-AV, RMa-AV)",
+        "and highest altitude, by TR 36.777 Annex B (UMa-AV, UMi-AV, RMa-AV), and its outage: the "
+        "probability of an SNR below --backhaul-snr-db under the annex's LoS draw and shadowing "
+        "(Table B-3's height-dependent sigma)",
+    )
+    p.add_argument(
+        "--backhaul-snr-db",
+        type=float,
+        default=0.0,
+        help="SNR threshold (dB) of the backhaul outage that --backhaul prints (default 0)",
     )
     p.set_defaults(func=run)
 
@@ -107,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         f"{len(dep.oversized)}"
     )
     if args.backhaul:
-        _backhaul_lines(dep, args.backhaul)
+        _backhaul_lines(dep, args.backhaul, args.backhaul_snr_db)
     if args.out:
         save_map(
             dep, args.out, title=f"{args.preset or 'paper'} seed {args.seed}: {len(dep.circles)} clusters"
@@ -119,23 +127,31 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _backhaul_lines(dep: Any, model: str) -> None:
-    """Each UAV area centre's backhaul SNR (TR 36.777) at the lowest and highest altitude."""
+def _backhaul_lines(dep: Any, model: str, threshold_db: float) -> None:
+    """Each UAV area centre's backhaul SNR (TR 36.777) at the lowest and highest altitude, and the
+    probability that the shadowed link is below ``threshold_db``."""
     import numpy as np
 
-    from uavrl.radio.backhaul import backhaul_snr_db
+    from uavrl.radio.backhaul import backhaul_outage, backhaul_snr_db
 
     scenario = dep.scenario
     cfg = scenario.config
     cols = []  # computed before anything is printed: a range error leaves no half table
     for h in _levels(cfg):
         xyz = np.column_stack([dep.area_xy_m, np.full(len(dep.area_xy_m), h)])
-        cols.append(backhaul_snr_db(cfg, model, scenario.tbs_xy_m, scenario.tbs_working, xyz))
+        snr, tbs = backhaul_snr_db(cfg, model, scenario.tbs_xy_m, scenario.tbs_working, xyz)
+        out = backhaul_outage(cfg, model, scenario.tbs_xy_m, scenario.tbs_working, xyz, threshold_db)
+        cols.append((snr, tbs, out))
     band = cfg.channel.bandwidth_hz
-    print(f"backhaul by TR 36.777 {model.upper()} (best working TBS, SNR over {band:g} Hz):")
-    print("  UAV  centre_x_m  centre_y_m  " + "  ".join(f"SNR at {h:g} m (TBS)" for h in _levels(cfg)))
+    print(
+        f"backhaul by TR 36.777 {model.upper()} (best working TBS, mean SNR over {band:g} Hz; "
+        f"P(SNR < {threshold_db:g} dB) with the annex's LoS draw and shadowing):"
+    )
+    print(
+        "  UAV  centre_x_m  centre_y_m  " + "  ".join(f"SNR at {h:g} m (TBS) P(outage)" for h in _levels(cfg))
+    )
     for n, (x, y) in enumerate(dep.area_xy_m):
-        cells = "  ".join(f"{snr[n]:10.1f} dB ({tbs[n]})" for snr, tbs in cols)
+        cells = "  ".join(f"{snr[n]:10.1f} dB ({tbs[n]}) {out[n]:.3f}" for snr, tbs, out in cols)
         print(f"  U{n:<3d} {x:10.0f}  {y:10.0f}  {cells}")
 
 

@@ -6,6 +6,11 @@ deployment can be checked for a UAV that could not reach the core network. Recei
 P_t G_t G_r / PL with PL the LoS-probability-weighted mean of Tables B-1 and B-2 (in dB, as the
 TBS-UE link of :mod:`uavrl.radio.g2g_3gpp`), SNR over the noise of ``channel.bandwidth_hz``;
 ranges checked by :func:`uavrl.radio.tr36777.check_av_range`.
+
+:func:`backhaul_outage` adds the annex's shadowing: the probability that the link from that TBS
+falls below an SNR threshold when the LoS state is drawn by Table B-1 and the loss is log-normal
+about Table B-2's with Table B-3's height-dependent standard deviation,
+P_out = Pr_LOS Phi((thr - SNR_LOS) / sigma_LOS(hUT)) + (1 - Pr_LOS) Phi((thr - SNR_NLOS) / sigma_NLOS).
 """
 
 from __future__ import annotations
@@ -41,6 +46,63 @@ def _best(scenario, tbs_xy, working, uav, h_bs, fc, out_loss, out_tbs):  # noqa:
         out_tbs[n] = arg
 
 
+@njit(cache=True, nogil=True)
+def _normal_cdf(x: float) -> float:
+    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+
+
+@njit(cache=True, nogil=True)
+def _outage(scenario, tbs_xy, arg, uav, h_bs, fc, budget_db, threshold_db, out):  # noqa: ANN001, ANN202
+    for n in range(uav.shape[0]):
+        j = arg[n]
+        if j < 0:
+            out[n] = 1.0
+            continue
+        h = uav[n, 2]
+        d2d = math.hypot(uav[n, 0] - tbs_xy[j, 0], uav[n, 1] - tbs_xy[j, 1])
+        p = tr36777.los_probability(scenario, d2d, h)
+        snr_los = budget_db - tr36777.path_loss_los_db(scenario, d2d, h_bs, h, fc)
+        s_los = tr36777.sigma_los_db(scenario, d2d, h_bs, h, fc)
+        q = p * _normal_cdf((threshold_db - snr_los) / s_los)
+        if p < 1.0:
+            snr_nlos = budget_db - tr36777.path_loss_nlos_db(scenario, d2d, h_bs, h, fc)
+            s_nlos = tr36777.sigma_nlos_db(scenario, h)
+            q += (1.0 - p) * _normal_cdf((threshold_db - snr_nlos) / s_nlos)
+        out[n] = q
+
+
+def _budget_db(cfg: Config) -> float:
+    """P_t + G_t + G_r - noise over ``channel.bandwidth_hz`` (dB): the SNR at 0 dB path loss."""
+    ch = cfg.channel
+    noise_dbm = channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)
+    gains_db = 10.0 * math.log10(ch.tx_gain * ch.rx_gain)
+    return float(channel.watt_to_dbm(cfg.tbs.tx_power_w)) + gains_db - float(noise_dbm)
+
+
+def backhaul_outage(
+    cfg: Config,
+    scenario_name: str,
+    tbs_xy_m: ArrayLike,
+    tbs_working: ArrayLike,
+    uav_xyz_m: ArrayLike,
+    threshold_db: float,
+) -> NDArray[np.float64]:
+    """(N,) probability that each UAV's backhaul from the TBS :func:`backhaul_snr_db` picks is
+    below ``threshold_db`` (dB) under the annex's LoS draw (Table B-1) and log-normal shadowing
+    with Table B-3's height-dependent sigma (dB); 1 where no TBS works. Arguments as
+    :func:`backhaul_snr_db`; ranges checked the same way."""
+    if not math.isfinite(threshold_db):
+        raise ConfigError("--backhaul-snr-db", threshold_db, "a finite SNR threshold in dB")
+    _, arg = backhaul_snr_db(cfg, scenario_name, tbs_xy_m, tbs_working, uav_xyz_m)
+    tbs = np.ascontiguousarray(np.asarray(tbs_xy_m, dtype=float).reshape(-1, 2))
+    uav = np.ascontiguousarray(np.asarray(uav_xyz_m, dtype=float).reshape(-1, 3))
+    out = np.empty(len(uav))
+    fc = cfg.channel.carrier_frequency_hz / 1e9
+    s = SCENARIOS[scenario_name]
+    _outage(s, tbs, arg, uav, float(cfg.tbs.height_m), fc, _budget_db(cfg), float(threshold_db), out)
+    return out
+
+
 def backhaul_snr_db(
     cfg: Config,
     scenario_name: str,
@@ -72,7 +134,5 @@ def backhaul_snr_db(
     loss = np.empty(len(uav))
     arg = np.empty(len(uav), dtype=np.int64)
     _best(s, tbs, working, uav, float(cfg.tbs.height_m), fc, loss, arg)
-    noise_dbm = channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)
-    gains_db = 10.0 * math.log10(ch.tx_gain * ch.rx_gain)
-    snr = float(channel.watt_to_dbm(cfg.tbs.tx_power_w)) + gains_db - loss - noise_dbm
+    snr = _budget_db(cfg) - loss
     return np.where(arg >= 0, snr, -np.inf), arg
