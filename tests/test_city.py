@@ -163,3 +163,19 @@ def test_no_city_that_differs_only_in_gamma_holds_both_dense_and_highrise_sigmoi
     assert abs(f_dense - f_high) < 0.04
     gap = float(city.al_hourani_los(theta, dense.a, dense.b) - city.al_hourani_los(theta_h, high.a, high.b))
     assert gap > 0.1
+
+
+def test_ues_at_street_crossings_see_more_sky_and_bring_every_environment_within_rms_013():
+    # Where the UEs stand matters: at the centre of a crossing (the farthest point from every
+    # façade) each city has at least the LoS of street-uniform UEs in every bin (up to the
+    # sampling error), and all four environments come within RMS 0.13 of Al-Hourani's sigmoid
+    # (seed 1: 0.093, 0.118, 0.107, 0.093), though high-rise moves away from it (0.042 on the
+    # streets). No placement holds all four closer: see the dense / high-rise scaling test.
+    c = 0.5 * (EDGES[:-1] + EDGES[1:])
+    for name, env in city.ENVIRONMENTS.items():
+        street = city.empirical_los_curve(env, 20000, 1, EDGES)[1]
+        crossing = city.empirical_los_curve(env, 20000, 1, EDGES, placement="crossing")[1]
+        assert np.all(crossing >= street - 0.04), name
+        assert city.rms(crossing, city.al_hourani_los(c, env.a, env.b)) < 0.13, name
+    with pytest.raises(ValueError, match="placement"):
+        city.empirical_los_curve(env, 10, 1, EDGES, placement="roof")

@@ -27,12 +27,18 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--links", type=int, default=20000, help="links per environment (default 20000)")
     p.add_argument("--seed", type=int, default=1, help="seed of the cities and the links (default 1)")
     p.add_argument(
+        "--placement",
+        choices=("street", "crossing"),
+        default="street",
+        help="where the UEs stand: uniform over the streets (default) or at street-crossing centres",
+    )
+    p.add_argument(
         "--figure", type=path_arg, default=None, help="write the figure here (PNG), e.g. docs/city-los.png"
     )
     p.set_defaults(func=run)
 
 
-def city_los_table(links: int, seed: int) -> tuple[list[str], dict[str, Any]]:
+def city_los_table(links: int, seed: int, placement: str = "street") -> tuple[list[str], dict[str, Any]]:
     """The table's lines and the curves (name -> centres, fraction, counts, fitted a, b)."""
     import numpy as np
 
@@ -46,7 +52,7 @@ def city_los_table(links: int, seed: int) -> tuple[list[str], dict[str, Any]]:
     ]
     curves: dict[str, Any] = {}
     for name, env in city.ENVIRONMENTS.items():
-        c, f, n = city.empirical_los_curve(env, links, seed, edges)
+        c, f, n = city.empirical_los_curve(env, links, seed, edges, placement=placement)
         ref = city.al_hourani_los(c, env.a, env.b)
         a, b = city.fit_sigmoid(c, f, n)
         cf = city.p1410_los_curve(env, links, seed, edges)
@@ -66,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.links < 100:
         raise ConfigError("--links", args.links, "an integer >= 100")
-    lines, curves = city_los_table(args.links, args.seed)
+    lines, curves = city_los_table(args.links, args.seed, args.placement)
     print("\n".join(lines))
     if args.figure is not None:
         _figure(curves, args.figure)

@@ -180,6 +180,10 @@ def line_of_sight(city: City, ground_xyz_m: ArrayLike, air_xyz_m: ArrayLike) -> 
     return out
 
 
+PLACEMENTS = ("street", "crossing")
+"""Where :func:`sample_links` puts the ground end of a link."""
+
+
 def sample_links(
     city: City,
     n_links: int,
@@ -189,18 +193,30 @@ def sample_links(
     altitude_m: tuple[float, float] = (100.0, 500.0),
     elevation_deg: tuple[float, float] = (5.0, 90.0),
     region_m: float = 500.0,
+    placement: str = "street",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Random ground-to-air links: a ground point on a street within ``region_m`` of the centre,
-    an altitude uniform in ``altitude_m``, an elevation angle uniform in ``elevation_deg`` and a
-    uniform azimuth. Returns (ground (K, 3), air (K, 3), elevation (K,) degrees)."""
-    pts: list[NDArray[np.float64]] = []
-    have = 0
-    while have < n_links:
-        xy = rng.uniform(-region_m, region_m, size=(2 * n_links, 2))
-        xy = xy[city.on_street(xy)]
-        pts.append(xy)
-        have += len(xy)
-    ground_xy = np.concatenate(pts)[:n_links]
+    """Random ground-to-air links: a ground point within ``region_m`` of the centre, an altitude
+    uniform in ``altitude_m``, an elevation angle uniform in ``elevation_deg`` and a uniform
+    azimuth. ``placement``: ``street`` (uniform over the streets) or ``crossing`` (the centre of
+    a street crossing, the point farthest from every façade). Returns (ground (K, 3), air (K, 3),
+    elevation (K,) degrees)."""
+    if placement not in PLACEMENTS:
+        raise ValueError(f"placement = {placement!r}; allowed: one of {', '.join(PLACEMENTS)}")
+    if placement == "crossing":
+        half = int(region_m // city.period_m)
+        n = city.heights_m.shape[0]
+        k = rng.integers(-half, half, size=(n_links, 2)) + n // 2
+        mid = city.width_m + 0.5 * (city.period_m - city.width_m)
+        ground_xy = np.column_stack([city.x0_m, city.y0_m]) + k * city.period_m + mid
+    else:
+        pts: list[NDArray[np.float64]] = []
+        have = 0
+        while have < n_links:
+            xy = rng.uniform(-region_m, region_m, size=(2 * n_links, 2))
+            xy = xy[city.on_street(xy)]
+            pts.append(xy)
+            have += len(xy)
+        ground_xy = np.concatenate(pts)[:n_links]
     theta = rng.uniform(*elevation_deg, size=n_links)
     alt = rng.uniform(*altitude_m, size=n_links)
     phi = rng.uniform(0.0, 2.0 * math.pi, size=n_links)
@@ -211,10 +227,16 @@ def sample_links(
 
 
 def empirical_los_curve(
-    env: Environment, n_links: int, seed: int, bin_edges_deg: ArrayLike, ground_height_m: float = 1.5
+    env: Environment,
+    n_links: int,
+    seed: int,
+    bin_edges_deg: ArrayLike,
+    ground_height_m: float = 1.5,
+    placement: str = "street",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """The fraction of links in line of sight per elevation bin in a city of ``env`` drawn from
-    ``seed``. Returns (bin centres (deg), LoS fraction, links per bin)."""
+    ``seed``, the ground ends placed as ``placement`` says (:func:`sample_links`). Returns (bin
+    centres (deg), LoS fraction, links per bin)."""
     edges = np.asarray(bin_edges_deg, dtype=float)
     rng = np.random.default_rng(seed)
     # wide enough that the lowest link leaves the city above every roof only when it is
@@ -222,7 +244,12 @@ def empirical_los_curve(
     size = min(size, 15000.0)
     city = make_city(env.alpha, env.beta, env.gamma_m, size, seed)
     ground, air, theta = sample_links(
-        city, n_links, rng, ground_height_m=ground_height_m, elevation_deg=(edges[0], edges[-1])
+        city,
+        n_links,
+        rng,
+        ground_height_m=ground_height_m,
+        elevation_deg=(edges[0], edges[-1]),
+        placement=placement,
     )
     los = line_of_sight(city, ground, air)
     idx = np.clip(np.digitize(theta, edges) - 1, 0, len(edges) - 2)
