@@ -402,6 +402,7 @@ def run_leaderboard(
         "resume": resume,
         "launcher": launcher,
         "jobs": jobs,
+        "standard": standard,
     }
     md = render_markdown(
         task_specs,

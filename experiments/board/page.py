@@ -189,9 +189,15 @@ def render_markdown(
         "`uavrl.tasks.replan`, the static plan, the circle centres, greedy, random walk; "
         "`uavrl.experiments.board.held_reference`), 0 = hovering at the deployment; `planner` is "
         "the re-planner's own score (at most 1) and `planner_static` the first state's plan flown "
-        "and hovered, never re-planned. **Budgets** (training, per run, from scratch, on each held-out "
-        "layout for `per-layout` tasks or on the training pool for `per-episode` tasks; "
-        "non-learning agents play 1 episode; one UAV transition is one UAV's step, a joint step of "
+        "and hovered, never re-planned. **Budgets** (training, per run, from scratch, "
+        + (
+            "on the standard split's training pool, a new layout every episode, scored on its held-out "
+            "layouts; "
+            if prov.get("standard")
+            else "on each held-out layout for `per-layout` tasks or on the training pool for "
+            "`per-episode` tasks; "
+        )
+        + "non-learning agents play 1 episode; one UAV transition is one UAV's step, a joint step of "
         f"N UAVs is N transitions): {budget_text}. "
         + ", ".join(sorted({f"{t.eval_episodes} greedy evaluation episodes" for t in task_specs}))
         + " per run and budget point."
