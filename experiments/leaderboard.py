@@ -343,15 +343,22 @@ def run_leaderboard(
         chosen = list(pool[: layouts or len(pool)])
         seeds = split.seeds if split else task.seeds
         cells[task.id] = (len(chosen), len(set(seeds)))
-        refs_of[task.id] = task_references(
-            task, chosen, cache, lambda: save_plan_cache(cache_path, cache), seeds
-        )
         for e in entries:
             if (split or task.protocol == "per-episode") and layout_bound(e.name):
                 print(f"{task.id}: {e.label} skipped (its state is tied to one deployment)", flush=True)
                 continue
             unit, points = _budget(task, e, agent_episodes, budget_steps)
             specs += cell_runs(task, e.name, chosen, unit, points, e.params, e.label, split, fresh)
+    if read_only:  # refused before the planner's references are computed or saved
+        sweep.refuse_unfinished(specs, out)
+    for task in task_specs:
+        split = splits.get(task.id)
+        pool = split.eval_layouts if split else task.eval_layouts
+        chosen = list(pool[: layouts or len(pool)])
+        seeds = split.seeds if split else task.seeds
+        refs_of[task.id] = task_references(
+            task, chosen, cache, lambda: save_plan_cache(cache_path, cache), seeds
+        )
     done = sweep.run(specs, out, jobs, launcher, address, cluster, resume, read_only=read_only)
     all_results: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
     budgets: dict[str, set[str]] = {}

@@ -176,13 +176,13 @@ def read_cache(path: str | Path) -> dict[str, Any]:
     return parse_cache(raw, path)
 
 
-def check_cache_path(path: str | Path) -> Path:
-    """``path`` may be written as a plan cache (a regular file or a new name, in a directory that
-    is, or can be made, writable); a ConfigError naming it otherwise. Creates nothing."""
+def check_cache_path(path: str | Path, what: str = "plan cache") -> Path:
+    """``path`` may be written as a cache (a regular file or a new name, in a directory that
+    is, or can be made, writable); a ConfigError naming it (as ``what``) otherwise. Creates nothing."""
     path = Path(path)
-    check_output_file("plan cache", path)
+    check_output_file(what, path)
     if path.is_symlink():  # the rename would replace the link: a cache is never written through one
-        raise ConfigError("plan cache", str(path), "a regular file or a new name (it is a symbolic link)")
+        raise ConfigError(what, str(path), "a regular file or a new name (it is a symbolic link)")
     return path
 
 

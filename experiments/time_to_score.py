@@ -17,18 +17,18 @@ the best evaluation reached. The page states the machine's load at the start and
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from typing import Any
 
 import numpy as np
 from uavrl.agents import registry
 from uavrl.experiments.bench import load_now, load_sentence
 from uavrl.experiments.board.references import single_layout_sim
-from uavrl.experiments.commands.common import path_arg
+from uavrl.experiments.commands.common import int_at_least, path_arg
 from uavrl.experiments.learner_results import score, score_circle
 
-from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_write_text
+from uavrl.core.errors import ConfigError, UavrlError
+from uavrl.core.io import atomic_write_text, check_output_file, strict_json
 from uavrl.tasks.registry import TaskSpec, get_task, make_simulator
 
 
@@ -116,24 +116,49 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--task", default="paper-voice-v1")
     ap.add_argument("--layouts", required=True, help="evaluation layouts, comma-separated")
     ap.add_argument("--agents", default="ppo_batch,mappo_batch,dqn_batch,vdn_batch")
-    ap.add_argument("--episodes", type=int, default=480, help="the budget per (learner, layout)")
-    ap.add_argument("--eval-every", type=int, default=80)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--episodes", type=int_at_least(1, "--episodes"), default=480, help="the budget per (learner, layout)"
+    )
+    ap.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=80)
+    ap.add_argument("--seed", type=int_at_least(0, "--seed"), default=0)
     ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
     ap.add_argument("--md", type=path_arg, default=None, help="the Markdown page to write")
     args = ap.parse_args(argv)
-    task = get_task(args.task)
-    if not 1 <= args.eval_every <= args.episodes:
-        raise ConfigError(
-            "--eval-every/--episodes", (args.eval_every, args.episodes), "1 <= eval-every <= episodes"
-        )
-    layouts = [int(x) for x in args.layouts.split(",")]
+    try:
+        return _run(args, argv)
+    except UavrlError as exc:  # bad input: one line and exit 2, like every ``uavrl`` command
+        message = " ".join(str(exc).split())
+        print(f"time_to_score: {getattr(exc, 'label', 'error')}: {message}", file=sys.stderr)
+        return exc.exit_status
+
+
+def _layouts(text: str, task: TaskSpec) -> list[int]:
+    """``--layouts``: comma-separated evaluation layouts of ``task`` (at least one, no repeats)."""
+    allowed = f"comma-separated evaluation layouts of {task.id}: {list(task.eval_layouts)}"
+    parts = [x.strip() for x in text.split(",")]
+    if not all(x.lstrip("-").isdigit() for x in parts):
+        raise ConfigError("--layouts", text, allowed)
+    layouts = [int(x) for x in parts]
     bad = [x for x in layouts if x not in task.eval_layouts]
-    if bad:
-        raise ConfigError("--layouts", bad, f"evaluation layouts of {task.id}: {list(task.eval_layouts)}")
+    if bad or len(set(layouts)) != len(layouts):
+        raise ConfigError("--layouts", text, allowed + ", each once")
+    return layouts
+
+
+def _run(args: argparse.Namespace, argv: list[str] | None) -> int:
+    task = get_task(args.task)
+    if args.eval_every > args.episodes:
+        raise ConfigError("--eval-every", args.eval_every, f"an integer in [1, --episodes = {args.episodes}]")
+    layouts = _layouts(args.layouts, task)
     agents = args.agents.split(",")
     for name in agents:
         registry.get(name)  # an unknown name fails here, before anything trains
+    # the outputs are checked before hours of training, not when they are written
+    check_output_file("--out", args.out)
+    if args.md is not None:
+        check_output_file("--md", args.md)
+        if args.md.resolve() == args.out.resolve():
+            raise ConfigError("--md", str(args.md), "a file other than --out")
     warm_up(task, layouts[0], agents[0])
     load_start = load_now()
     rows = [
@@ -141,11 +166,11 @@ def main(argv: list[str] | None = None) -> int:
         for name in agents
         for layout in layouts
     ]
-    command = "python -m uavrl.experiments.time_to_score " + " ".join(argv or __import__("sys").argv[1:])
+    command = "python -m uavrl.experiments.time_to_score " + " ".join(argv or sys.argv[1:])
     text = "\n".join(page(task, rows, command, args.episodes, load_sentence(load_start, load_now())))
     print(text)
     record = {"task": task.id, "command": command, "rows": rows, "mean_reached": _reached(rows)}
-    atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+    atomic_write_text(args.out, strict_json(record, indent=1) + "\n")  # a NaN mean is null
     if args.md:
         atomic_write_text(args.md, text + "\n")
     return 0

@@ -3,10 +3,11 @@ the page says 'not within' the budget where none reached it."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from uavrl.experiments import time_to_score as tts
 
-from uavrl.core.errors import ConfigError
 from uavrl.tasks.registry import get_task
 
 
@@ -30,11 +31,70 @@ def test_training_stops_at_the_first_evaluation_at_the_circle_centres(monkeypatc
     assert "| 6 |" in lines[-2] and "not within 4 episodes (best 0.200)" in lines[-1]
 
 
+def _bad_out_kinds(tmp: Path) -> dict[str, Path]:
+    """Output paths that can never take the JSON file, each made here."""
+    (tmp / "adir").mkdir()
+    (tmp / "afile").write_text("x")
+    ro = tmp / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    return {"a directory": tmp / "adir", "below a file": tmp / "afile" / "x.json", "read-only": ro / "x.json"}
+
+
+NUMERIC = ["0", "-1", "nan", "inf", "1e3", "", "ten", str(10**30)]
+"""Values refused by every count flag (--episodes, --eval-every; --seed takes 0)."""
+
+
+@pytest.mark.parametrize("flag", ["--episodes", "--eval-every", "--seed"])
+@pytest.mark.parametrize("value", NUMERIC)
+def test_every_numeric_flag_refuses_bad_values_in_one_line(tmp_path, capsys, flag, value):
+    if flag == "--seed" and value == "0":
+        return  # a valid seed
+    with pytest.raises(SystemExit) as exc:
+        tts.main(["--layouts", "1002", flag, value, "--out", str(tmp_path / "x.json")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and flag in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize(
     ("argv", "field"),
-    [(["--layouts", "0"], "--layouts"), (["--layouts", "1002", "--eval-every", "0"], "--eval-every")],
+    [
+        (["--layouts", "0"], "--layouts"),
+        (["--layouts", "abc"], "--layouts"),
+        (["--layouts", "1002,"], "--layouts"),
+        (["--layouts", "1002,1002"], "--layouts"),
+        (["--layouts", "1002", "--episodes", "4", "--eval-every", "5"], "--eval-every"),
+        (["--layouts", "1002", "--task", "no-such-task"], "task"),
+        (["--layouts", "1002", "--agents", "no_such_agent"], "no_such_agent"),
+    ],
 )
-def test_bad_input_names_the_flag(tmp_path, argv, field):
-    with pytest.raises(ConfigError, match=field):
-        tts.main([*argv, "--out", str(tmp_path / "x.json")])
+def test_bad_input_names_the_flag(tmp_path, capsys, argv, field):
+    assert tts.main([*argv, "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert field in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize("flag", ["--out", "--md"])
+@pytest.mark.parametrize("kind", ["a directory", "below a file", "read-only"])
+def test_an_output_that_cannot_be_written_is_refused_before_training(
+    tmp_path, capsys, monkeypatch, flag, kind
+):
+    """Hours of training are never spent before finding the page cannot be written."""
+    bad = _bad_out_kinds(tmp_path)[kind]
+    monkeypatch.setattr(tts, "warm_up", lambda *a: pytest.fail("trained before checking the outputs"))
+    good = str(tmp_path / "ok.json")
+    argv = ["--layouts", "1002", "--out", str(bad) if flag == "--out" else good]
+    if flag == "--md":
+        argv += ["--md", str(bad)]
+    assert tts.main(argv) == 2
+    err = capsys.readouterr().err
+    assert flag in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "ok.json").exists()
+
+
+def test_the_page_and_the_json_may_not_be_one_file(tmp_path, capsys):
+    out = str(tmp_path / "x.json")
+    assert tts.main(["--layouts", "1002", "--out", out, "--md", out]) == 2
+    assert "--md" in capsys.readouterr().err

@@ -15,14 +15,16 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from uavrl.experiments import plan_cache
-from uavrl.experiments.board.references import config_hash, reference_key, single_layout_sim
+from uavrl.experiments.board.references import config_hash, is_dynamic, reference_key, single_layout_sim
 
-from uavrl.core.errors import FileError
+from uavrl.core.errors import ConfigError, FileError
 from uavrl.core.io import atomic_write_text
 from uavrl.core.loaders import parse_json, read_bytes
 from uavrl.tasks.certified import BOUND_VERSION
@@ -70,8 +72,8 @@ def entry_problem(entry: Any) -> str | None:
         return "search statistics"
     if not (max(entry["found"], entry["known"]) <= entry["served"] <= entry["interference_free"]):
         return "served (between the placements found and the interference-free bound)"
-    if entry["served"] > entry["targets"] and entry["targets"] > 0:
-        return "served (at most the targets)"
+    if entry["interference_free"] > entry["targets"]:
+        return "interference_free (at most the targets)"
     cov = entry["coverage"]
     if not isinstance(cov, float) or abs(cov - entry["served"] / max(entry["targets"], 1)) > 1e-12:
         return "coverage (served / targets)"
@@ -81,24 +83,55 @@ def entry_problem(entry: Any) -> str | None:
     return None
 
 
-def read_bounds(path: Path) -> dict[str, Any]:
-    """The sound entries of the bound cache at ``path`` ({} when absent or unreadable)."""
+def read_bounds(path: Path, warn: bool = True) -> dict[str, Any]:
+    """The sound entries of the bound cache at ``path`` ({} when absent or unreadable). A file
+    that is there but cannot be used, or entries dropped as unsound, are said in one line on
+    stderr (``warn``): what they held is computed again."""
     try:
-        data = parse_json(
-            read_bytes(path, "bound cache", plan_cache.MAX_CACHE_BYTES), path, "bound cache", dict
-        )
-    except FileError:
+        raw = read_bytes(path, "bound cache", plan_cache.MAX_CACHE_BYTES)
+    except FileError as exc:
+        if warn and os.path.lexists(path):
+            print(
+                f"bound cache: {' '.join(str(exc).split())}; its bounds are computed again", file=sys.stderr
+            )
         return {}
-    return {k: v for k, v in data.items() if isinstance(k, str) and entry_problem(v) is None}
+    try:
+        data = parse_json(raw, path, "bound cache", dict)
+    except FileError as exc:
+        if warn:
+            print(
+                f"bound cache: {' '.join(str(exc).split())}; its bounds are computed again", file=sys.stderr
+            )
+        return {}
+    sound = {k: v for k, v in data.items() if isinstance(k, str) and entry_problem(v) is None}
+    if warn and len(sound) < len(data):
+        print(
+            f"bound cache: {path}: {len(data) - len(sound)} unsound entries dropped (computed again)",
+            file=sys.stderr,
+        )
+    return sound
+
+
+def check_bounds_path(path: Path) -> Path:
+    """``path`` may be written as the bound cache; a one-line ConfigError naming it otherwise
+    (checked before a bound is computed, so no search is spent on a cache that cannot be kept)."""
+    return plan_cache.check_cache_path(path, "bound cache")
 
 
 def write_bounds(path: Path, entries: dict[str, Any]) -> dict[str, Any]:
-    """Merge ``entries`` into the bound cache at ``path`` under its lock, atomically; returns it."""
-    path = plan_cache.check_cache_path(path)
+    """Merge ``entries`` into the bound cache at ``path`` under its lock, atomically; returns it.
+
+    Under the lock the file is read again, so the bounds another process saved meanwhile are kept."""
+    path = check_bounds_path(path)
     with plan_cache.cache_lock(path):
-        merged = read_bounds(path)
+        merged = read_bounds(path, warn=False)
         merged.update({k: v for k, v in entries.items() if entry_problem(v) is None})
-        atomic_write_text(path, json.dumps(merged, indent=1, sort_keys=True, allow_nan=False))
+        try:
+            atomic_write_text(path, json.dumps(merged, indent=1, sort_keys=True, allow_nan=False))
+        except OSError as exc:
+            raise ConfigError(
+                "bound cache", str(path), f"a path that can be written ({exc.strerror})"
+            ) from None
     return merged
 
 
@@ -151,6 +184,7 @@ def certified_bound(task: TaskSpec, layout: int, docs: Path = Path("docs"), comp
     if key not in cache:
         if not compute:
             return math.nan
+        check_bounds_path(path)
         try:
             bound_entry(task, layout, cache, load_references(docs))
         except ValueError:
@@ -167,7 +201,7 @@ def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[
     from uavrl.experiments.board.references import is_dynamic, load_references
 
     plans = load_references(docs)
-    path = bounds_path(docs)
+    path = check_bounds_path(bounds_path(docs))
     cache = read_bounds(path)
     rows = []
     for task in tasks:
@@ -202,7 +236,10 @@ def mean_certified_bound(
     """The mean of :func:`certified_bound` over ``layouts`` (default: the task's evaluation
     layouts), from the cache only; NaN when any of them is not cached (or the task has no bound)."""
     chosen = list(layouts if layouts is not None else task.eval_layouts)
-    values = [certified_bound(task, L, docs, compute=False) for L in chosen]
+    if is_dynamic(task):
+        return math.nan
+    cache = read_bounds(bounds_path(docs))  # read once, not once per layout
+    values = [float(cache[k]["coverage"]) if (k := bound_key(task, L)) in cache else math.nan for L in chosen]
     if not values or any(math.isnan(v) for v in values):
         return math.nan
     return float(sum(values) / len(values))

@@ -42,6 +42,19 @@ def plan(specs: Sequence[BoardRun], out: Path) -> Path:
     return path
 
 
+def refuse_unfinished(specs: Sequence[BoardRun], out: Path) -> None:
+    """A ConfigError naming ``--read-only`` when a run of ``specs`` is not finished under ``out``."""
+    specs = list(dict.fromkeys(specs))
+    root = Path(out) / RUNS_DIR
+    missing = [s for s in specs if finished(s, root) is None]
+    if missing:
+        raise ConfigError(
+            "--read-only",
+            f"{len(missing)} of {len(specs)} runs not finished (the first: {missing[0].directory(root)})",
+            "a run directory whose every run of this sweep is finished (run it without --read-only)",
+        )
+
+
 def run(
     specs: Sequence[BoardRun],
     out: Path,
@@ -59,13 +72,7 @@ def run(
     specs = list(dict.fromkeys(specs))
     root = Path(out) / RUNS_DIR
     if read_only:
-        missing = [s for s in specs if finished(s, root) is None]
-        if missing:
-            raise ConfigError(
-                "--read-only",
-                f"{len(missing)} of {len(specs)} runs not finished (the first: {missing[0].directory(root)})",
-                "a run directory whose every run of this sweep is finished (run it without --read-only)",
-            )
+        refuse_unfinished(specs, out)
     plan(specs, out)
     clear_partial(root)
     todo = [s for s in specs if not ((resume or read_only) and finished(s, root) is not None)]

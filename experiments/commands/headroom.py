@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
-from uavrl.experiments.commands.common import path_arg
+from uavrl.experiments.commands.common import int_at_least, path_arg
 
 NAME = "headroom"
 HELP = "each task's headroom over the non-learning baselines; write docs/headroom.md"
@@ -29,7 +30,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--tasks", nargs="+", default=None, help="task ids (default: every task)")
     p.add_argument("--all", action="store_true", help="every evaluation layout (default: those cached)")
     p.add_argument(
-        "--first", type=int, default=0, help="also measure the first K evaluation layouts, cached or not"
+        "--first",
+        type=int_at_least(0, "--first"),
+        default=0,
+        help="also measure the first K evaluation layouts, cached or not",
     )
     p.add_argument(
         "--bounds-only",
@@ -48,7 +52,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Measure, print and write the tables; exit 0."""
-    from uavrl.experiments.board.certified import bounds_path, read_bounds, write_bounds
+    from uavrl.experiments.board.certified import bounds_path, check_bounds_path, read_bounds, write_bounds
     from uavrl.experiments.board.headroom import RULE, markdown, task_headroom
     from uavrl.experiments.board.held_reference import dynamic_verdict, minimum_margins, reference_table
     from uavrl.experiments.board.references import (
@@ -58,11 +62,18 @@ def run(args: argparse.Namespace) -> int:
         write_references,
     )
 
-    from uavrl.core.io import atomic_write_text
+    from uavrl.core.io import atomic_write_text, check_output_dir, check_output_file
     from uavrl.tasks.registry import get_task, tasks
 
-    docs = Path(args.docs)
-    out = Path(args.out) if args.out else docs
+    docs = check_output_dir("--docs", Path(args.docs))
+    out = check_output_dir("--out", Path(args.out)) if args.out else docs
+    check_bounds_path(bounds_path(docs))  # before any bound is searched for
+    if not args.bounds_only:
+        from uavrl.experiments.plan_cache import check_cache_path
+
+        check_cache_path(docs_cache_path(docs))
+        for name in ("headroom.md", "headroom.json"):
+            check_output_file("--out", out / name)
     if args.bounds_only:
         from uavrl.experiments.board.certified import bound_table
 
@@ -107,12 +118,26 @@ def _chosen(args: argparse.Namespace, task: Any, cache: dict[str, Any], index: i
 def _merge(path: Path, results: list[dict[str, Any]], held: dict[str, Any]) -> dict[str, Any]:
     """The tables already in ``path`` with this run's tasks replaced (a run of some tasks keeps
     the others' rows); a missing or unreadable file starts empty."""
+    from uavrl.experiments.board.headroom import markdown
+
     try:
         old = json.loads(path.read_text())
-        static = {r["task"]: r for r in old["static"]}
-        dynamic = dict(old["dynamic"])
+        static = {
+            r["task"]: r for r in old["static"] if isinstance(r, dict) and isinstance(r.get("task"), str)
+        }
+        dynamic = {
+            k: v for k, v in dict(old["dynamic"]).items() if isinstance(k, str) and isinstance(v, dict)
+        }
     except (OSError, ValueError, KeyError, TypeError):
         static, dynamic = {}, {}
+    # a row of the old file is kept only where it renders (a damaged one is dropped, not a traceback)
+    bad = [t for t, r in static.items() if not _renders(markdown, [r], COMMAND)]
+    bad += [t for t, h in dynamic.items() if not _renders(held_markdown, {t: h})]
+    for t in bad:
+        static.pop(t, None)
+        dynamic.pop(t, None)
+    if bad:
+        print(f"headroom: {path}: damaged rows dropped: {', '.join(sorted(bad))}", file=sys.stderr)
     static.update({r["task"]: r for r in results})
     dynamic.update(held)
     from uavrl.experiments.board.headroom import RULE
@@ -122,6 +147,14 @@ def _merge(path: Path, results: list[dict[str, Any]], held: dict[str, Any]) -> d
         if h.get("rows") and "verdict" not in h:
             h["verdict"] = dynamic_verdict(h["rows"], RULE)
     return {"static": list(static.values()), "dynamic": dynamic}
+
+
+def _renders(render: Any, *args: Any) -> bool:
+    try:
+        render(*args)
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+        return False
+    return True
 
 
 def held_markdown(held: dict[str, Any]) -> str:

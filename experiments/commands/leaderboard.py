@@ -119,8 +119,8 @@ def budget_steps(text: str) -> list[int]:
     five points on a log scale over two decades (1e6: 1e4, 31623, 1e5, 316228, 1e6)."""
     from uavrl.experiments.leaderboard import log_budgets
 
-    try:
-        values = [float(t) for t in text.split(",") if t.strip()]
+    try:  # an empty item ('1,,2', '1,') is a typo, not a list of two
+        values = [float(t) for t in text.split(",")]
     except ValueError:
         values = []
     if not values or any(not v.is_integer() or not 1 <= v <= 1e10 for v in values):

@@ -117,6 +117,9 @@ def train_spec(args: argparse.Namespace) -> Any:
         )
     if args.out is None:
         raise missing("--out", "name the run directory to create, e.g. --out runs/my-first-run")
+    from uavrl.core.io import check_output_dir
+
+    check_output_dir("--out", args.out)  # named as the flag (the runner checks it again)
     name, params = _agent_and_params(args.agent, args.param, args.agent_param)
     agent = parse_agent({"name": name, "params": params}, "--agent")
     defaults = {"episodes": 1000, "eval_episodes": 10, "eval_every": 0, "checkpoint_every": 500}
