@@ -78,6 +78,24 @@ def test_bound_holds_where_interference_is_strong(seed: int) -> None:
     assert r.served < r.interference_free
 
 
+def test_bound_holds_and_is_tight_where_far_uavs_are_silent(voice) -> None:
+    """``channel.out_of_range_uavs: silent`` (the floors' 'a UAV beyond d_thruav puts 0' branch),
+    paper-voice-v1's layout, 7 UAVs x 3 candidate nodes: silence changes the optimum, interference
+    still binds, and the bound is the exhaustive optimum."""
+    cfg = get_task("paper-voice-v1").config().with_overrides({"channel.out_of_range_uavs": "silent"})
+    sim = Simulator(scenario=make_scenario(cfg, 1000), record_trajectory=False)
+    cand = _random_candidates(sim, np.random.default_rng(1), 3, 40)
+    best, _ = exhaustive(sim, cand)
+    optimum = round(best * sim.n_targets)
+    loud = Simulator(
+        scenario=make_scenario(get_task("paper-voice-v1").config(), 1000), record_trajectory=False
+    )
+    assert optimum != round(exhaustive(loud, cand)[0] * loud.n_targets)  # silence matters here
+    r = coverage_bound(sim, nodes=cand)
+    assert r.interference_free > optimum  # not vacuous: interference binds
+    assert r.served == optimum
+
+
 def _small_world(layout: int, rate_bps: float, coverage_m: float) -> Simulator:
     """Two UAVs on a 400 m grid, two altitude levels (about 200 nodes each)."""
     cfg = Config().with_overrides(
