@@ -336,7 +336,10 @@ def _sample_efficiency(task_specs: Sequence[TaskSpec], curves: dict[str, dict[st
                 "## Sample efficiency",
                 "",
                 "Normalised score IQM [95% CI] over the runs at each budget point (UAV transitions "
-                "trained; the mean joint steps in the last column's runs are in `scores.json`).",
+                "of the recorded training episodes; a batched learner's last rollout before a point "
+                "also trained on its unfinished episodes' steps and on up to B - 1 finished episodes "
+                "recorded after it, see `uavrl.agents.base`; the mean joint steps in the last "
+                "column's runs are in `scores.json`).",
             ]
         budgets = sorted({(p["budget"], p["unit"]) for c in rows.values() for p in c})
         out += ["", f"`{t.id}`:", ""]
