@@ -178,10 +178,12 @@ def render_markdown(
         "measured during the runs: see Provenance at the end.",
         "",
         "**Score**: the task's metric normalised, 0 = the UAVs hovering where they were deployed, 1 = the "
-        "reference planner (`uavrl.planner`: coordinate ascent from the circle centres with "
+        "reference planner (`uavrl.tasks.planner`: coordinate ascent from the circle centres with "
         "restarts, never below them); IQM over evaluation layouts x seeds with a 95% "
         "stratified-bootstrap CI. `bound` is the interference-free upper bound in the same units "
-        "(above 1 where the planner may be short of the optimum). The metric is the final coverage, "
+        "(each UAV alone, so it ignores the UAVs' interference: above 1 where the planner is short "
+        "of the optimum or where interference keeps every placement below it; the certified bound, "
+        "interference included, is `docs/headroom.md`'s). The metric is the final coverage, "
         "except `service_time` tasks (mean served fraction per UAV over the horizon). On the dynamic "
         "tasks (the world changes during the episode) the references are rolled out in that world "
         "with the agents' evaluation seeds: 1 = the held reference, the best on each layout and "
