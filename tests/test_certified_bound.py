@@ -195,6 +195,24 @@ def test_a_power_that_rises_with_distance_is_refused() -> None:
     assert not power_falls_with_distance(model(rising))
 
 
+def test_a_power_that_differs_between_offsets_at_one_distance_is_refused() -> None:
+    """Offsets (0, 5) and (3, 4) are both 5 nodes away: a floor from a far vertex at (0, 5) is a
+    floor for a node at (3, 4) only if the power there is no larger. A table falling along the
+    offsets' stable sort order but with 4.5 W at (0, 5) and 3.85 W at (3, 4) must be refused; one
+    whose equal distances differ by rounding only is accepted."""
+    model = namedtuple("M", "power_table")
+    i, j = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")
+    isotropic = 100.0 / (1.0 + i * i + j * j)
+    assert power_falls_with_distance(model(isotropic[None]))
+    skewed = isotropic.copy()
+    skewed[0, 5] = 4.5  # between the 5-node distance's 3.85 W and the sqrt(20)-node one's 4.76 W
+    assert np.all(np.diff(skewed.ravel()[np.argsort((i * i + j * j).ravel(), kind="stable")]) <= 0)
+    assert not power_falls_with_distance(model(skewed[None]))
+    rounded = isotropic.copy()
+    rounded[0, 5] = np.nextafter(rounded[0, 5], 0.0)  # (3, 4) now 1 ulp above (0, 5), sorted after it
+    assert power_falls_with_distance(model(rounded[None]))
+
+
 def test_nearest_association_is_refused() -> None:
     sim = make_simulator(get_task("paper-voice-v1"), layout=1000, split="eval")
     object.__setattr__(sim.deployment, "association", "nearest")

@@ -270,13 +270,27 @@ def _floor(model, tx0, tx1, ty0, ty1, tz, ok, out):
     return any_ok
 
 
+TIE_RTOL = 1e-12
+"""Largest relative spread of the power over offsets at one distance (rounding), far below
+:data:`SLACK`'s, which absorbs it."""
+
+
 def power_falls_with_distance(model: Any) -> bool:
     """Whether the power table falls (never rises) with the horizontal offset at every level:
-    what the interference floors' farthest-point argument needs."""
+    what the interference floors' farthest-point argument needs. Offsets at one distance (e.g.
+    (0, 5) and (3, 4)) must hold one power (to :data:`TIE_RTOL`), since the floor may take either
+    for the other; each distance's least power must be >= the next distance's largest."""
     table = model.power_table
     i, j = np.meshgrid(np.arange(table.shape[1]), np.arange(table.shape[2]), indexing="ij")
-    order = np.argsort((i * i + j * j).ravel(), kind="stable")
-    return all(bool(np.all(np.diff(table[z].ravel()[order]) <= 0.0)) for z in range(table.shape[0]))
+    d2 = (i * i + j * j).ravel()
+    order = np.argsort(d2, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(d2[order]) > 0])
+    for z in range(table.shape[0]):
+        v = table[z].ravel()[order]
+        high, low = np.maximum.reduceat(v, starts), np.minimum.reduceat(v, starts)
+        if np.any(high[1:] > low[:-1]) or np.any(high - low > TIE_RTOL * np.abs(high)):
+            return False
+    return True
 
 
 class _Instance:
