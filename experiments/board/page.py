@@ -260,9 +260,11 @@ def render_markdown(
         "ranked task. `certified bound`: the mean over the page's layouts of a certified upper bound on "
         "the coverage of the joint placement problem, interference included "
         "(`uavrl.experiments.board.certified`, read from `docs/leaderboard/bounds.json`), where one is "
-        "cached for every layout.",
+        "cached for every layout. `task's protocol`: how the task itself trains (`per-layout`: on "
+        "each evaluation layout); a `--standard` page trains every task on its split's pool instead "
+        "(**Budgets** above).",
         "",
-        "| task | spec hash | track | protocol | planner - hover | planner - best baseline | bound "
+        "| task | spec hash | track | task's protocol | planner - hover | planner - best baseline | bound "
         "| certified bound | measured by `uavrl headroom` (planner - hover, planner - best) | altitude "
         "| description |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
