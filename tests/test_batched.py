@@ -385,7 +385,8 @@ def test_a_snapshot_of_every_world_continues_bit_for_bit(name):
     actions = rng.integers(0, 7, (before + after, batch.n_envs, batch.n_uavs))
     batch.reset(seed=5)
     ended = sum(int(batch.step(a).done.sum()) for a in actions[:before])
-    assert ended >= (0 if "-v" in name else batch.n_envs)  # the snapshot is of later episodes
+    if "-v" not in name:  # a task's snapshot may fall in its first episodes (its aftershocks do)
+        assert ended >= batch.n_envs  # the snapshot is of later episodes
     arrays, states = batch.snapshot()
     arrays = {k: np.array(v) for k, v in arrays.items()}
     states = json.loads(json.dumps(states))
