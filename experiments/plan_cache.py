@@ -1,8 +1,9 @@
 """The plan cache file (``references.json``): read as untrusted input, written by one writer at a time.
 
 A plan cache maps a key (:func:`uavrl.experiments.board.references.plan_key` for a static plan,
-``.../planner<v>-replan<w>/<layout>/seed<s>/eval<n>`` for a dynamic task's rollouts) to an
-entry. It is never required: whatever is missing or damaged is computed again. So:
+``.../planner<v>-replan<w>/<layout>/seed<s>/eval<n>`` for a dynamic task's rollouts,
+``.../planner<v>-<policy><w>/<layout>/seed<s>/eval<n>`` for one non-learning policy played on a
+dynamic task) to an entry. It is never required: whatever is missing or damaged is computed again. So:
 
 - :func:`read_cache` reads the file through the one reader (:func:`uavrl.core.loaders.read_bytes`: a
   regular file within :data:`MAX_CACHE_BYTES`, so a FIFO or a link to ``/dev/zero`` is refused,
@@ -47,6 +48,9 @@ MAX_NODE = 1_000_000
 
 _STATIC_KEY = re.compile(r"^[0-9a-f]{16}/planner\d+/\d+$")
 _DYNAMIC_KEY = re.compile(r"^[0-9a-f]{16}/planner\d+-replan\d+/\d+/seed\d+/eval(\d+)$")
+_PLAYED_KEY = re.compile(r"^[0-9a-f]{16}/planner\d+-[a-z_]{1,40}\d+/\d+/seed\d+/eval(\d+)$")
+_PLAYED_REQUIRED = {"episodes", "value", "seconds"}
+_PLAYED_OPTIONAL = {"detail"}
 _STATIC_REQUIRED = {"planner", "circle", "bound", "positions", "n_uavs", "levels_used", "seconds"}
 _STATIC_OPTIONAL = {"planner_service"}
 _DYNAMIC_REQUIRED = {
@@ -91,6 +95,9 @@ def entry_problem(key: Any, entry: Any) -> str | None:
         return _dynamic_problem(entry, int(dynamic.group(1)))
     if _STATIC_KEY.match(key):
         return _static_problem(entry)
+    played = _PLAYED_KEY.match(key)
+    if played:
+        return _played_problem(entry, int(played.group(1)))
     return "an unknown key"
 
 
@@ -154,6 +161,27 @@ def _dynamic_problem(entry: dict, n_episodes: int) -> str | None:
             return f"{name} (durations >= 0)"
     if not _seconds(entry["total_seconds"]):
         return "total_seconds (a duration >= 0)"
+    return None
+
+
+def _played_problem(entry: dict, n_episodes: int) -> str | None:
+    """A played policy's entry: its episodes' values in [0, 1], their mean, the wall-clock (s), and
+    an optional ``detail`` mapping of names to finite numbers (e.g. the hindsight lead)."""
+    problem = _keys_problem(entry, _PLAYED_REQUIRED, _PLAYED_OPTIONAL)
+    if problem:
+        return problem
+    values = entry["episodes"]
+    if not isinstance(values, list) or len(values) != n_episodes or not all(_unit(v) for v in values):
+        return f"episodes ({n_episodes} values in [0, 1])"
+    if not _unit(entry["value"]) or abs(entry["value"] - sum(values) / n_episodes) > 1e-9:
+        return "value (the mean of its episodes, in [0, 1])"
+    if not _seconds(entry["seconds"]):
+        return "seconds (a duration >= 0)"
+    detail = entry.get("detail", {})
+    if not isinstance(detail, dict) or not all(
+        isinstance(k, str) and len(k) <= 40 and _real(v) for k, v in detail.items()
+    ):
+        return "detail (names to finite numbers)"
     return None
 
 

@@ -9,7 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from uavrl.experiments.board import headroom as hr
-from uavrl.experiments.board.held_reference import NON_LEARNING, held_reference, layout_values
+from uavrl.experiments.board.held_reference import (
+    NON_LEARNING,
+    PLAYED_VERSIONS,
+    held_reference,
+    layout_values,
+    played_key,
+)
 from uavrl.experiments.board.references import dynamic_reference_key, is_dynamic, read_references
 
 from uavrl.core.errors import ConfigError
@@ -78,6 +84,8 @@ def test_a_sample_of_the_table_recomputes_exactly() -> None:
     cache = read_references(DOCS / "leaderboard" / "references.json")
     layout = task.eval_layouts[0]
     cache.pop(dynamic_reference_key(task, layout, 0), None)  # roll the references out again
+    for name in PLAYED_VERSIONS:  # and play every cached policy again
+        cache.pop(played_key(task, name, layout, 0), None)
     values = layout_values(task, layout, 0, cache)
     row = next(r for r in _table()["dynamic"][task.id]["rows"] if r["layout"] == layout)
     for name in NON_LEARNING:
@@ -163,3 +171,23 @@ def test_committed_bounds_are_above_the_planner_on_every_static_row() -> None:
         for name in ("planner", "circle_at_threshold", "circle", "greedy", "random_walk", "best_baseline"):
             assert r[name] <= r["bound"] + 1e-12, (r["task"], r["layout"], name)
         assert r["bound"] <= r["interference_free"] + 1e-12, (r["task"], r["layout"])
+
+
+def test_where_the_look_ahead_reference_was_measured_it_holds_the_static_plan_and_the_circle():
+    """By construction (a rollout comparison in a copy of the world) on every measured layout."""
+    dynamic = _table()["dynamic"]
+    measured = [r for h in dynamic.values() for r in h["rows"] if "lookahead" in r]
+    for r in measured:
+        assert r["lookahead"] >= r["planner_static"] - 1e-12, (r["task"], r["layout"])
+        assert r["lookahead"] >= r["circle"] - 1e-12, (r["task"], r["layout"])
+        assert r["held"] >= r["lookahead"]
+
+
+def test_measured_verdicts_read_the_table_and_nothing_else(tmp_path):
+    verdicts = hr.measured_verdicts(TABLE)
+    assert verdicts["paper-voice-v1"] == (True, [])
+    ranked, fails = verdicts["highrise-urban-voice-v1"]
+    assert not ranked and "planner - hover" in fails
+    assert hr.measured_verdicts(tmp_path / "missing.json") == {}
+    (tmp_path / "bad.json").write_text("[1, 2]")
+    assert hr.measured_verdicts(tmp_path / "bad.json") == {}

@@ -34,6 +34,8 @@ STATIC = {
     "levels_used": [0, 2],
     "seconds": 1.5,
 }
+PLAYED_KEY = "0123456789abcdef/planner1-lookahead1/3/seed0/eval2"
+PLAYED = {"episodes": [0.4, 0.6], "value": 0.5, "seconds": 2.0, "detail": {"decisions": 6}}
 DYNAMIC = {
     "episodes": {"planner": [0.4, 0.6], "planner_static": [0.3, 0.5], "hover": [0.2, 0.2]},
     "planner": 0.5,
@@ -101,12 +103,23 @@ DAMAGED = {
     "dynamic: negative replans": (DYNAMIC_KEY, _dynamic(replans=[-1, 4])),
     "dynamic: missing total_seconds": (DYNAMIC_KEY, _dynamic(total_seconds=_DROP)),
     "dynamic: a rollout missing": (DYNAMIC_KEY, _dynamic(episodes={"planner": [0.4, 0.6]})),
+    "played: mean not of its episodes": (PLAYED_KEY, {**PLAYED, "value": 0.7}),
+    "played: one episode for eval2": (PLAYED_KEY, {**PLAYED, "episodes": [0.5]}),
+    "played: value above 1": (PLAYED_KEY, {**PLAYED, "episodes": [1.5, 1.5], "value": 1.5}),
+    "played: negative seconds": (PLAYED_KEY, {**PLAYED, "seconds": -1.0}),
+    "played: detail as text": (PLAYED_KEY, {**PLAYED, "detail": {"lead": "half"}}),
+    "played: unknown field": (PLAYED_KEY, {**PLAYED, "payload": 1}),
+    "played: policy name with a path": (
+        "0123456789abcdef/planner1-../x1/3/seed0/eval2",
+        copy.deepcopy(PLAYED),
+    ),
 }
 
 
 def test_the_sound_entries_are_sound():
     assert plan_cache.entry_problem(STATIC_KEY, STATIC) is None
     assert plan_cache.entry_problem(DYNAMIC_KEY, DYNAMIC) is None
+    assert plan_cache.entry_problem(PLAYED_KEY, PLAYED) is None
 
 
 def test_every_entry_of_the_committed_cache_is_sound():

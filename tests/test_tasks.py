@@ -125,6 +125,10 @@ def test_cli_lists_tasks_and_prints_a_spec(capsys):
     assert main(["tasks"]) == 0
     out = capsys.readouterr().out
     assert get_task("paper").spec_hash() in out and "generalize-v1" in out
+    line = next(x for x in out.splitlines() if x.startswith("paper-voice-v1 "))
+    assert " standard " in line and " meets " in line  # its track and the measured headroom rule
+    line = next(x for x in out.splitlines() if x.startswith("highrise-urban-voice-v1 "))
+    assert " paper " in line and " below " in line and "planner - hover" in line
     assert main(["tasks", "paper-rate"]) == 0
     spec = json.loads(capsys.readouterr().out)
     assert spec["spec_hash"] == get_task("paper-rate").spec_hash()

@@ -23,6 +23,7 @@ for a task whose description says the radio binds, circle_at_1bps - circle_at_th
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -125,6 +126,28 @@ def verdict(task: TaskSpec, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         fails.append("radio does not bind")
     out["fails"] = fails
     out["ranked"] = not fails
+    return out
+
+
+def measured_verdicts(path: Path) -> dict[str, tuple[bool, list[str]]]:
+    """Task id -> (whether it meets the headroom rule, the parts it fails), from a ``headroom.json``
+    written by ``uavrl headroom`` ({} when it is absent or unreadable)."""
+    from uavrl.core.errors import FileError
+    from uavrl.core.loaders import read_json
+
+    try:
+        table = read_json(path, "headroom table")
+    except (FileError, ValueError):
+        return {}
+    verdicts = [(r.get("task"), r.get("verdict")) for r in table.get("static", []) if isinstance(r, dict)]
+    dynamic = table.get("dynamic", {})
+    if isinstance(dynamic, dict):
+        verdicts += [(t, h.get("verdict")) for t, h in dynamic.items() if isinstance(h, dict)]
+    out: dict[str, tuple[bool, list[str]]] = {}
+    for tid, v in verdicts:
+        if isinstance(tid, str) and isinstance(v, dict) and "ranked" in v:
+            fails = v.get("fails") or ([] if v["ranked"] else [str(v.get("why", "not measured"))])
+            out[tid] = (bool(v["ranked"]), [str(f) for f in fails])
     return out
 
 

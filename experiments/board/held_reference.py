@@ -8,77 +8,183 @@ nothing are played in the task's world with the agents' evaluation episodes:
 - ``circle``: ``mec_hover`` (the circle centres at the best altitude, flown there and hovered);
 - ``greedy``: hill-climbing on the served counts; ``random_walk``; ``hover`` (score 0);
 - ``hindsight``: the re-planner's placements of the episode flown early by their travel time
-  (:mod:`uavrl.experiments.board.hindsight`: it knows the episode's events in advance).
+  (:mod:`uavrl.experiments.board.hindsight`: it knows the episode's events in advance);
+- ``lookahead``: the look-ahead reference (:mod:`uavrl.tasks.lookahead`): the static plan kept
+  unless a rollout in a copy of the world says a placement searched for the world to come (or
+  another hold of the battery) scores more, so by construction never below ``planner_static`` or
+  ``circle``.
 
-The *held reference* of a layout is the best of them (:func:`held_reference`), so no shipped
+Each value is cached in the plan cache (:func:`cached_value`). The *held reference* of a layout is
+the best of them (:func:`held_reference`), so no shipped
 non-learning policy scores above 1 on any evaluation layout. :func:`reference_table` keeps every
 value, which policy was the best and the margin of the re-planning reference over
 ``planner_static`` and ``circle`` (negative where the re-planner alone would have been beaten).
 
-What this is not: an optimum. The hindsight schedule re-times the re-planner's placements with the
-episode's future known; it does not search placements for the coming world itself, so the rule
-makes the normalisation hold against the shipped policies and bounds nothing a learner could reach.
+What this is not: an optimum. The look-ahead reference searches placements for the coming world
+with a coordinate ascent of the served count and tries a handful of holds; it bounds nothing a
+learner could reach.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from uavrl.experiments.board.references import dynamic_reference, reference, single_layout_sim, stats_metric
+from uavrl.experiments.board.references import (
+    PLANNER_VERSION,
+    config_hash,
+    dynamic_reference,
+    reference,
+    single_layout_sim,
+    stats_metric,
+)
 
 from uavrl.tasks.registry import TaskSpec
 
 NON_LEARNING = ("planner", "planner_static", "circle", "greedy", "random_walk", "hover", "hindsight")
-"""The policies the held reference is the best of (``planner``: the re-planning reference)."""
+"""The policies the held reference is the best of (``planner``: the re-planning reference), and
+``lookahead`` where it was measured (``uavrl headroom --lookahead``)."""
+LOOKAHEAD = "lookahead"
+PLAYED_VERSIONS = {"mec_hover": 1, "greedy": 1, "random_walk": 1, "hindsight": 1, "lookahead": 1}
+"""Bumped with a policy's behaviour (invalidates its cached values); ``lookahead`` follows
+:data:`uavrl.tasks.lookahead.LOOKAHEAD_VERSION`, ``hindsight`` the re-planner's version."""
 
 
-def played(task: TaskSpec, layout: int, seed: int, agent: str) -> float:
-    """The task's metric of a registered non-learning agent, mean over the evaluation episodes."""
+def played_key(task: TaskSpec, name: str, layout: int, seed: int) -> str:
+    """The plan-cache key of a policy's value on one (layout, seed) of a dynamic task."""
+    from uavrl.tasks.lookahead import LOOKAHEAD_VERSION
+    from uavrl.tasks.replan import REPLAN_VERSION
+
+    version = {"lookahead": LOOKAHEAD_VERSION, "hindsight": REPLAN_VERSION}.get(name, PLAYED_VERSIONS[name])
+    return (
+        f"{config_hash(task)}/planner{PLANNER_VERSION}-{name}{version}/{int(layout)}/"
+        f"seed{int(seed)}/eval{task.eval_episodes}"
+    )
+
+
+def cached_value(
+    task: TaskSpec,
+    name: str,
+    layout: int,
+    seed: int,
+    cache: dict[str, Any] | None,
+    compute: Callable[[], tuple[list[float], dict[str, float]]],
+) -> tuple[float, dict[str, float]]:
+    """(the mean over the evaluation episodes, details) of policy ``name``, from ``cache`` or
+    ``compute()`` (which returns the episodes' values and details); stored back in ``cache``."""
+    key = played_key(task, name, layout, seed)
+    if cache is not None and key in cache:
+        return float(cache[key]["value"]), dict(cache[key].get("detail", {}))
+    t0 = time.perf_counter()
+    values, detail = compute()
+    entry = {"episodes": [float(v) for v in values], "value": float(np.mean(values))}
+    entry["seconds"] = time.perf_counter() - t0
+    if detail:
+        entry["detail"] = {k: float(v) for k, v in detail.items()}
+    if cache is not None:
+        cache[key] = entry
+    return entry["value"], dict(detail)
+
+
+def played(task: TaskSpec, layout: int, seed: int, agent: str, cache: dict[str, Any] | None = None) -> float:
+    """The task's metric of a registered non-learning agent, mean over the evaluation episodes
+    (kept in ``cache`` when one is given)."""
     from uavrl.agents import registry
     from uavrl.agents.base import run_episode
     from uavrl.experiments.runner import eval_seed
 
-    sim = single_layout_sim(task, layout, seed)
-    policy = registry.make(agent, sim, {}, seed)
-    values = []
-    for k in range(task.eval_episodes):
-        run_episode(policy, sim, seed=eval_seed(k))
-        values.append(stats_metric(task, sim.stats, sim.n_uavs))
-    return float(np.mean(values))
+    def compute() -> tuple[list[float], dict[str, float]]:
+        sim = single_layout_sim(task, layout, seed)
+        policy = registry.make(agent, sim, {}, seed)
+        values = []
+        for k in range(task.eval_episodes):
+            run_episode(policy, sim, seed=eval_seed(k))
+            values.append(stats_metric(task, sim.stats, sim.n_uavs))
+        return values, {}
+
+    if cache is None:
+        return float(np.mean(compute()[0]))
+    return cached_value(task, agent, layout, seed, cache, compute)[0]
 
 
-def layout_values(task: TaskSpec, layout: int, seed: int, cache: dict[str, Any]) -> dict[str, float]:
-    """Every policy of :data:`NON_LEARNING` on one (layout, seed), in the task's metric."""
+def lookahead_settings(task: TaskSpec) -> dict[str, Any]:
+    """The look-ahead reference's settings on a task: where only the last step is scored
+    (``coverage_final``) one decision at the start, for the world of the last step; where every
+    step counts (``service_time``) decisions every 50 steps and at every change of the world, for
+    the world half-way to the end."""
+    if task.metric == "coverage_final":
+        return {"every_steps": None, "aheads": (1.0,)}
+    return {"every_steps": 50, "aheads": (0.5,)}
+
+
+def lookahead_value(
+    task: TaskSpec, layout: int, seed: int, initial: Any, cache: dict[str, Any] | None = None
+) -> float:
+    """The look-ahead reference (:class:`uavrl.tasks.lookahead.LookaheadPlanner`) from the static
+    plan ``initial``, mean over the evaluation episodes (cached)."""
+    from uavrl.experiments.runner import eval_seed
+
+    from uavrl.tasks.lookahead import LookaheadPlanner, play
+
+    def compute() -> tuple[list[float], dict[str, float]]:
+        sim = single_layout_sim(task, layout, seed)
+        policy = LookaheadPlanner(
+            sim, np.asarray(initial), task.metric, seed=seed, **lookahead_settings(task)
+        )
+        runs = [play(policy, sim, eval_seed(k)) for k in range(task.eval_episodes)]
+        decisions = sum(len(r.decisions) for r in runs)
+        switches = sum(d.switched for r in runs for d in r.decisions)
+        return [r.value for r in runs], {"decisions": decisions, "switches": switches}
+
+    return cached_value(task, "lookahead", layout, seed, cache, compute)[0]
+
+
+def layout_values(
+    task: TaskSpec, layout: int, seed: int, cache: dict[str, Any], with_lookahead: bool = False
+) -> dict[str, float]:
+    """Every policy of :data:`NON_LEARNING` on one (layout, seed), in the task's metric, and the
+    look-ahead reference with ``with_lookahead`` (or where its value is cached)."""
     from uavrl.experiments.board.hindsight import hindsight_value
 
     ref = reference(task, layout, cache)
     dyn = dynamic_reference(task, layout, seed, ref, cache)
     out = {name: float(dyn[name]) for name in ("planner", "planner_static", "hover")}
-    out["hindsight"], out["hindsight_lead"] = hindsight_value(
-        task, layout, seed, np.asarray(ref["positions"])
-    )
-    out["circle"] = played(task, layout, seed, "mec_hover")
-    out["greedy"] = played(task, layout, seed, "greedy")
-    out["random_walk"] = played(task, layout, seed, "random_walk")
+
+    def hindsight() -> tuple[list[float], dict[str, float]]:
+        value, lead = hindsight_value(task, layout, seed, np.asarray(ref["positions"]))
+        return [value] * task.eval_episodes, {"lead": lead}  # the best lead's mean, per episode
+
+    out["hindsight"], detail = cached_value(task, "hindsight", layout, seed, cache, hindsight)
+    out["hindsight_lead"] = detail["lead"]
+    if with_lookahead or played_key(task, LOOKAHEAD, layout, seed) in cache:
+        out[LOOKAHEAD] = lookahead_value(task, layout, seed, ref["positions"], cache)
+    out["circle"] = played(task, layout, seed, "mec_hover", cache)
+    out["greedy"] = played(task, layout, seed, "greedy", cache)
+    out["random_walk"] = played(task, layout, seed, "random_walk", cache)
     return out
 
 
 def held_reference(values: dict[str, float]) -> tuple[float, str]:
     """(the best value, the policy that gave it) of one layout's :func:`layout_values`."""
-    best = max(NON_LEARNING, key=lambda name: (values[name], name == "planner"))
+    names = NON_LEARNING + ((LOOKAHEAD,) if LOOKAHEAD in values else ())
+    best = max(names, key=lambda name: (values[name], name == "planner"))
     return values[best], best
 
 
 def reference_table(
-    task: TaskSpec, cache: dict[str, Any], layouts: Sequence[int] | None = None, seeds: Sequence[int] = (0,)
+    task: TaskSpec,
+    cache: dict[str, Any],
+    layouts: Sequence[int] | None = None,
+    seeds: Sequence[int] = (0,),
+    with_lookahead: bool = False,
 ) -> list[dict[str, Any]]:
     """One row per (layout, seed): every policy's value, the held reference and the margins."""
     rows = []
     for layout in layouts if layouts is not None else task.eval_layouts:
         for seed in seeds:
-            values = layout_values(task, layout, seed, cache)
+            values = layout_values(task, layout, seed, cache, with_lookahead)
             held, best = held_reference(values)
             rows.append(
                 {
@@ -90,6 +196,14 @@ def reference_table(
                     "best": best,
                     "replan_over_static": values["planner"] - values["planner_static"],
                     "replan_over_circle": values["planner"] - values["circle"],
+                    **(
+                        {
+                            "lookahead_over_static": values[LOOKAHEAD] - values["planner_static"],
+                            "lookahead_over_circle": values[LOOKAHEAD] - values["circle"],
+                        }
+                        if LOOKAHEAD in values
+                        else {}
+                    ),
                     "held_over_static": held - values["planner_static"],
                     "held_over_circle": held - values["circle"],
                 }
@@ -101,6 +215,10 @@ def minimum_margins(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     """The smallest margins over a table's rows (and the layouts where the re-planner was beaten)."""
     keys = ("replan_over_static", "replan_over_circle", "held_over_static", "held_over_circle")
     out: dict[str, Any] = {k: float(min(r[k] for r in rows)) for k in keys}
+    measured = [r for r in rows if "lookahead_over_static" in r]
+    for k in ("lookahead_over_static", "lookahead_over_circle") if measured else ():
+        out[k] = float(min(r[k] for r in measured))
+    out["lookahead_layouts"] = len(measured)
     out["replanner_beaten_on"] = sorted({r["layout"] for r in rows if r["best"] != "planner"})
     return out
 

@@ -42,6 +42,12 @@ def add_parser(sub: Any) -> None:
         " <docs>/leaderboard/bounds.json), printed beside the planner; no table is written",
     )
     p.add_argument(
+        "--lookahead",
+        action="store_true",
+        help="also play the look-ahead reference on the dynamic tasks (uavrl.tasks.lookahead; "
+        "cached in the plan cache)",
+    )
+    p.add_argument(
         "--docs", type=path_arg, default="docs", help="the docs folder holding the plan cache (default docs)"
     )
     p.add_argument(
@@ -87,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     for task in chosen:
         if is_dynamic(task):
             layouts = [L for i, L in enumerate(task.eval_layouts) if _chosen(args, task, cache, i, L)]
-            rows = reference_table(task, cache, layouts)
+            rows = reference_table(task, cache, layouts, with_lookahead=args.lookahead)
             held[task.id] = {"rows": rows, "min": minimum_margins(rows) if rows else {}}
             if rows:
                 held[task.id]["verdict"] = dynamic_verdict(rows, RULE)
@@ -101,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     write_bounds(bounds_path(docs), bounds)  # and the certified bounds
     merged = _merge(out / "headroom.json", results, held)
     command = COMMAND + (" --all" if args.all else "") + (f" --first {args.first}" if args.first else "")
+    command += " --lookahead" if args.lookahead else ""
     page = markdown(merged["static"], command) + held_markdown(merged["dynamic"])
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "headroom.md", page)
@@ -171,21 +178,29 @@ def held_markdown(held: dict[str, Any]) -> str:
         "Per evaluation layout (seed 0), every shipped non-learning policy played in the task's world"
         " (`planner`: the re-planning reference, `planner_static`, `circle` = mec_hover, `greedy`,"
         " `hindsight`,"
-        " `random_walk`, `hover`); the held reference is the best of them. Smallest margins over the"
+        " `random_walk`, `hover`, and `lookahead` where `--lookahead` played it: the static plan kept"
+        " unless a rollout in a copy of the world finds a placement for the world to come, or a"
+        " hold of the battery, that scores more, so never below `planner_static` or `circle` by"
+        " construction); the held reference is the best of them. Smallest margins over the"
         " measured layouts, in the task's metric:",
         "",
-        "| task | layouts | re-planner - planner_static | re-planner - circle | held - planner_static |"
+        "| task | layouts | re-planner - planner_static | re-planner - circle | look-ahead layouts |"
+        " look-ahead - planner_static | look-ahead - circle | held - planner_static |"
         " held - circle | layouts where the re-planner is not the best | held - hover (mean) |"
         " held - best baseline (mean) | meets the rule | fails |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for tid, h in held.items():
         m = h["min"]
         if not m:
             lines.append(f"| {tid} | 0 | | | | | not measured |")
             continue
-        keys = ("replan_over_static", "replan_over_circle", "held_over_static", "held_over_circle")
-        cells = [tid, str(len(h["rows"]))] + [f"{m[k]:.3f}" for k in keys]
+        cells = [tid, str(len(h["rows"]))] + [
+            f"{m[k]:.3f}" for k in ("replan_over_static", "replan_over_circle")
+        ]
+        cells.append(str(m.get("lookahead_layouts", 0)))
+        cells += [f"{m[k]:.3f}" if k in m else "" for k in ("lookahead_over_static", "lookahead_over_circle")]
+        cells += [f"{m[k]:.3f}" for k in ("held_over_static", "held_over_circle")]
         cells.append(str(m["replanner_beaten_on"] or "none"))
         v = h.get("verdict") or dynamic_verdict(h["rows"], RULE)
         cells += [f"{v['held_minus_hover']:.3f}", f"{v['held_minus_best_baseline']:.3f}"]

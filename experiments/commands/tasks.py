@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
+
+from uavrl.experiments.commands.common import path_arg
 
 NAME = "tasks"
 HELP = "list the benchmark tasks (one line each), or print one task's frozen spec"
@@ -18,11 +21,21 @@ def add_parser(sub: Any) -> None:
         "start mode, budget, evaluation protocol, and the spec hash every run records.",
     )
     p.add_argument("name", nargs="?", help="a task id or name: print its whole spec as JSON")
+    p.add_argument(
+        "--docs",
+        type=path_arg,
+        default="docs",
+        help="the docs folder whose headroom.json (written by `uavrl headroom`) says which tasks meet "
+        "the headroom rule (default docs)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the list, or the task's spec as JSON."""
+    """Print the list (with each task's track and whether it meets the headroom rule), or the
+    task's spec as JSON."""
+    from uavrl.experiments.board.headroom import measured_verdicts
+
     from uavrl.tasks.registry import get_task, tasks
 
     if args.name is not None:
@@ -31,7 +44,17 @@ def run(args: argparse.Namespace) -> int:
         task = get_task(args.name)  # "" (or any unknown name) is refused with the task names
         print(json.dumps({**task.to_dict(), "id": task.id, "spec_hash": task.spec_hash()}, indent=2))
         return 0
-    print(f"{'task':24s} {'hash':16s}  {'protocol':11s} {'start':6s} layouts, budget  description")
+    verdicts = measured_verdicts(Path(args.docs) / "headroom.json")
+    print(
+        f"{'task':24s} {'hash':16s}  {'track':8s} {'rule':10s} {'protocol':11s} {'start':6s} "
+        "layouts, budget  description"
+    )
     for task in tasks().values():
-        print(task.summary_line())
+        ranked, fails = verdicts.get(task.id, (None, []))
+        rule = "unmeasured" if ranked is None else "meets" if ranked else "below"
+        print(task.summary_line(rule) + (f"  [below the rule: {', '.join(fails)}]" if fails else ""))
+    print(
+        "track: where the task is ranked (standard: held-out layouts; paper: the per-layout protocol "
+        f"only); rule: whether it meets the headroom rule as measured in {args.docs}/headroom.json"
+    )
     return 0

@@ -184,10 +184,12 @@ class TaskSpec:
         """What a run records about its task: id and hash."""
         return {"task": self.id, "task_hash": self.spec_hash()}
 
-    def summary_line(self) -> str:
-        """One line for ``uavrl tasks``."""
+    def summary_line(self, rule: str = "") -> str:
+        """One line for ``uavrl tasks``: id, hash, track, ``rule`` (whether it meets the headroom
+        rule, as measured), protocol, start, layouts, budget and description."""
         return (
-            f"{self.id:24s} {self.spec_hash()}  {self.protocol:11s} {self.start_mode:6s} "
+            f"{self.id:24s} {self.spec_hash()}  {self.track:8s} {rule:10s} "
+            f"{self.protocol:11s} {self.start_mode:6s} "
             f"train {len(self.train_layouts):3d} / eval {len(self.eval_layouts):2d} layouts, "
             f"{self.train_episodes} ep.  {self.description}"
         )
@@ -241,16 +243,16 @@ BELOW_THE_RULE = (
     "mobile-v1",
     "aftershock-v1",
     "disaster-v1",
-    "energy-v2",
     "disaster-v2",
 )
 """Tasks below the headroom rule (``uavrl headroom``, docs/headroom.md), ranked on the paper's track
 only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverage),
 ``highrise-urban-voice-v1`` (planner - hover 0.10: nearly empty), and every dynamic task, whose held
 reference is less than 0.10 above the best non-learning baseline (means over their 12 evaluation
-layouts: ``mobile-v1`` 0.056, ``aftershock-v1`` 0.092, ``disaster-v1`` 0.087, ``energy-v2`` 0.071,
-``disaster-v2`` 0.039; ``energy-v1``'s 0.168 came from moving back and forth, charged as steady
-flight)."""
+layouts: ``mobile-v1`` 0.056, ``aftershock-v1`` 0.092, ``disaster-v1`` 0.087, ``disaster-v2`` 0.039;
+``energy-v1``'s 0.168 came from moving back and forth, charged as steady flight). ``energy-v2``
+meets the rule once the look-ahead reference (:mod:`uavrl.tasks.lookahead`) holds its targets on a
+square circuit, which outlasts hovering (held - best baseline 0.121, held - hover 0.283)."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v2",
