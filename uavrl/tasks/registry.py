@@ -240,7 +240,6 @@ _TASKS: dict[str, TaskSpec] = {}
 BELOW_THE_RULE = (
     "suburban-voice-v1",
     "highrise-urban-voice-v1",
-    "mobile-v1",
     "aftershock-v1",
     "disaster-v1",
     "disaster-v2",
@@ -249,10 +248,12 @@ BELOW_THE_RULE = (
 only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverage),
 ``highrise-urban-voice-v1`` (planner - hover 0.10: nearly empty), and every dynamic task, whose held
 reference is less than 0.10 above the best non-learning baseline (means over their 12 evaluation
-layouts: ``mobile-v1`` 0.056, ``aftershock-v1`` 0.092, ``disaster-v1`` 0.087, ``disaster-v2`` 0.039;
-``energy-v1``'s 0.168 came from moving back and forth, charged as steady flight). ``energy-v2``
-meets the rule once the look-ahead reference (:mod:`uavrl.tasks.lookahead`) holds its targets on a
-square circuit, which outlasts hovering (held - best baseline 0.121, held - hover 0.283)."""
+layouts: ``aftershock-v1`` 0.092, ``disaster-v1`` 0.087, ``disaster-v2`` 0.039; ``energy-v1``'s 0.168
+came from moving back and forth, charged as steady flight). Two meet the rule once the look-ahead
+reference (:mod:`uavrl.tasks.lookahead`) is in the held reference: ``energy-v2``, whose look-ahead
+holds its targets on a square circuit that outlasts hovering (held - best baseline 0.121, held -
+hover 0.283), and ``mobile-v1``, whose look-ahead flies to a plan of the last step's world (0.105 and
+0.323; 0.056 before)."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v2",
