@@ -188,6 +188,10 @@ class DQNBatchAgent(Agent):
             self.batch.reset(seed=seed)
             self.ring["obs"][self.pos].numpy()[...] = self.batch.observations("ego")
         else:  # a checkpoint: its ring, its deployments mid-episode
+            if not (self.pos < slots and self.filled <= slots):
+                raise ValueError(
+                    f"pos = {self.pos} and filled = {self.filled} are not within the ring's {slots} slots"
+                )
             for key, value in self._restored["ring"].items():
                 self.ring[key].copy_(value)
             arrays = {k: v.numpy() for k, v in self._restored["batch"].items()}
@@ -357,7 +361,10 @@ class DQNBatchAgent(Agent):
         self.generator.set_state(state["generator"])
         self.restore_counters(counters)
         for key in ("pos", "filled", "steps", "gradient_steps"):
-            setattr(self, key, int(counters[key]))
+            value = counters[key]
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"{key} = {value!r:.40} is not a non-negative integer")
+            setattr(self, key, value)
         if "batch" in state:
             self._restored = {
                 "ring": state["ring"],

@@ -451,6 +451,28 @@ def check_run_layout(run_dir: Path) -> None:
             )
 
 
+DAMAGED = (ValueError, KeyError, TypeError, IndexError, AttributeError, EOFError, RuntimeError, OSError)
+"""What an agent's ``restore`` raises on a damaged checkpoint (torch's unpickler, JSON, a count of
+the wrong type or range): the resume then stops in one line instead of a traceback."""
+
+
+def restore_checkpoint(agent: Agent, where: Path) -> None:
+    """``agent.restore(where)``; a damaged checkpoint (empty, truncated, not the agent's, a field
+    of the wrong type or range, a directory in a file's place) is a one-line FileError naming it."""
+    try:
+        agent.restore(where)
+    except UavrlError:
+        raise
+    except DAMAGED as exc:
+        detail = " ".join(str(exc).split())[:120]
+        raise FileError(
+            "checkpoint",
+            where,
+            f"damaged ({type(exc).__name__}{': ' + detail if detail else ''})",
+            "the checkpoint the run wrote; it cannot be resumed: train the run again with --overwrite",
+        ) from None
+
+
 def _restore(spec: RunSpec, action: str, agent: Agent) -> _RunState:
     """The last commit restored into ``agent`` on a resume; otherwise an emptied run directory."""
     run_dir = spec.run_dir
@@ -463,7 +485,7 @@ def _restore(spec: RunSpec, action: str, agent: Agent) -> _RunState:
         _clear(run_dir)  # a new run, an overwrite, or a resume with nothing committed
         return _RunState(None)
     where = run_dir / CHECKPOINT_DIR / commit["checkpoint"] / "agent"
-    agent.restore(where)
+    restore_checkpoint(agent, where)
     if getattr(agent, "episode", commit["episodes"]) > commit["episodes"]:
         raise FileError(
             "checkpoint",
