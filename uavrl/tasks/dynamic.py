@@ -73,7 +73,17 @@ V2: dict[str, dict[str, Any]] = {
     name: {"energy.battery_model": "rotary_wing_accel", "uav.speed_mps": UAV_SPEED_MPS}
     for name in ("energy", "disaster")
 }
-"""name -> the overrides version 2 changes on top of version 1."""
+V2["aftershock"] = {"aftershock.schedule_s": [60.0, 240.0], **_MOBILE}
+"""name -> the overrides version 2 changes on top of version 1: for ``energy`` and ``disaster`` the
+acceleration term and one speed; for ``aftershock`` the two failures come early (60 s and 240 s,
+steps 15 and 60, instead of 300 s and 700 s) and the survivors walk (random waypoint, as in
+``mobile``), so a placement fixed at the start serves a world that has moved twice. With the early
+failures alone the held reference was 0.099 above the best baseline (just below the rule's 0.10)."""
+V2_DESCRIPTIONS = {
+    "energy": "; velocity changes cost their kinetic energy, one speed (5 m/s)",
+    "disaster": "; velocity changes cost their kinetic energy, one speed (5 m/s)",
+    "aftershock": "; the failures come early, at 60 s and 240 s, and the survivors walk",
+}
 
 
 def dynamic_overrides(name: str) -> dict[str, Any]:

@@ -46,7 +46,7 @@ from typing import Any
 from uavrl.core.config import Config, preset
 from uavrl.core.errors import ConfigError, did_you_mean
 from uavrl.engine.simulator import Simulator
-from uavrl.tasks.dynamic import DYNAMIC_TASKS, V2, dynamic_overrides
+from uavrl.tasks.dynamic import DYNAMIC_TASKS, V2, V2_DESCRIPTIONS, dynamic_overrides
 from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.world.scenario import make_scenario
 
@@ -248,12 +248,13 @@ BELOW_THE_RULE = (
 only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverage),
 ``highrise-urban-voice-v1`` (planner - hover 0.10: nearly empty), and every dynamic task, whose held
 reference is less than 0.10 above the best non-learning baseline (means over their 12 evaluation
-layouts: ``aftershock-v1`` 0.092, ``disaster-v1`` 0.087, ``disaster-v2`` 0.039; ``energy-v1``'s 0.168
+layouts: ``aftershock-v1`` 0.092, ``disaster-v1`` 0.087, ``disaster-v2`` 0.079 (0.039 before the
+look-ahead reference); ``energy-v1``'s 0.168
 came from moving back and forth, charged as steady flight). Two meet the rule once the look-ahead
 reference (:mod:`uavrl.tasks.lookahead`) is in the held reference: ``energy-v2``, whose look-ahead
 holds its targets on a square circuit that outlasts hovering (held - best baseline 0.121, held -
 hover 0.283), and ``mobile-v1``, whose look-ahead flies to a plan of the last step's world (0.105 and
-0.323; 0.056 before)."""
+0.323; 0.056 before). ``aftershock-v2`` (early failures, walking survivors) meets it too (0.159, 0.286)."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v2",
@@ -413,7 +414,9 @@ def _builtin() -> None:
                 TaskSpec(
                     name,
                     2,
-                    description + "; velocity changes cost their kinetic energy, one speed (5 m/s)",
+                    description.split(", TBS 1")[0] + V2_DESCRIPTIONS[name]
+                    if name == "aftershock"
+                    else description + V2_DESCRIPTIONS[name],
                     overrides={**dynamic_overrides(name), **V2[name]},
                     metric=metric if metric in METRICS else "coverage_final",
                     track=track_of_task(f"{name}-v2"),
