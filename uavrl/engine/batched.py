@@ -51,6 +51,7 @@ that they inline is not seen, so after editing it delete ``uavrl/engine/__pycach
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -266,6 +267,26 @@ StartPhase = Callable[[Simulator], None]
 """A warm start: plays the first part of every episode on a copy, after its reset."""
 
 
+MAX_ENVS = 65_536
+"""The most copies one batch is built with (each copy holds its own world and buffers)."""
+
+
+def check_n_envs(n_envs: Any, field: str = "n_envs") -> int:
+    """``n_envs`` as an int in [1, :data:`MAX_ENVS`]; a ConfigError naming ``field`` for a bool,
+    a non-integral or non-finite number, text, or a count outside the range (checked before any
+    copy is built, so a huge count is refused instead of filling the memory)."""
+    allowed = f"an integer from 1 to {MAX_ENVS}"
+    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer, float, np.floating)):
+        raise ConfigError(field, n_envs, allowed)
+    if isinstance(n_envs, (float, np.floating)) and not (
+        math.isfinite(n_envs) and float(n_envs).is_integer()
+    ):
+        raise ConfigError(field, n_envs, allowed)
+    if not 1 <= int(n_envs) <= MAX_ENVS:
+        raise ConfigError(field, n_envs, allowed)
+    return int(n_envs)
+
+
 class BatchedSimulator:
     """B deployments stepped in one call (see the module docstring).
 
@@ -448,8 +469,7 @@ class BatchedSimulator:
     ) -> BatchedSimulator:
         """``n_envs`` copies of one deployment (on the fast backend one model, its power table
         included, is shared by all); each copy has the world the config asks for, its own."""
-        if int(n_envs) < 1:
-            raise ConfigError("n_envs", n_envs, "an integer >= 1")
+        n_envs = check_n_envs(n_envs)
         first = Simulator(
             config, scenario_seed, scenario, backend=backend, record_trajectory=False, deployment=deployment
         )
@@ -477,11 +497,9 @@ class BatchedSimulator:
         then be at least the pool's size P). Copies of one layout share its model. ``field``: the
         name the errors give ``n_envs`` (an agent's parameter, say).
         """
-        n_envs = int(n_envs)
+        n_envs = check_n_envs(n_envs, field)
         pool = getattr(simulator, "layouts", None)
         if pool is None or layout_per_episode:
-            if n_envs < 1:
-                raise ConfigError(field, n_envs, "an integer >= 1")
             sims = [simulator.copy() for _ in range(n_envs)]
             return cls(sims, auto_reset=auto_reset, **kwargs)
         if n_envs < len(pool):
