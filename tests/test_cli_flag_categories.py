@@ -115,3 +115,36 @@ def test_a_read_only_leaderboard_of_unfinished_runs_computes_no_reference(tmp_pa
         "not finished",
         root=tmp_path,
     )
+
+
+@pytest.mark.parametrize(
+    "old",
+    [
+        {"static": [{"task": "paper-v1"}], "dynamic": {}},
+        {"static": [{"task": "paper-v1", "verdict": 3}], "dynamic": {"mobile-v1": {"rows": [{}]}}},
+        {"static": ["x", 3, None], "dynamic": {"mobile-v1": {"min": "x"}}},
+        {"static": {"a": 1}, "dynamic": []},
+        [],
+        "text",
+    ],
+    ids=[
+        "row missing fields",
+        "rows of wrong types",
+        "rows not mappings",
+        "tables swapped",
+        "a list",
+        "a string",
+    ],
+)
+def test_headroom_drops_an_old_tables_damaged_rows(tmp_path, capsys, old):
+    """A damaged headroom.json beside the new rows: its rows that cannot be rendered are dropped
+    (said in one line), never a traceback after the measurements."""
+    import json
+
+    from uavrl.experiments.commands import headroom
+
+    path = tmp_path / "headroom.json"
+    path.write_text(json.dumps(old))
+    merged = headroom._merge(path, [], {})
+    assert merged == {"static": [], "dynamic": {}}
+    assert "Traceback" not in capsys.readouterr().err
