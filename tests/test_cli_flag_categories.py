@@ -148,3 +148,25 @@ def test_headroom_drops_an_old_tables_damaged_rows(tmp_path, capsys, old):
     merged = headroom._merge(path, [], {})
     assert merged == {"static": [], "dynamic": {}}
     assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode", ["--single", "--worlds", "--learners", "--batched", "--channels", None])
+@pytest.mark.parametrize("kind", ["a directory", "below a file", "a read-only folder"])
+def test_every_bench_mode_refuses_an_unwritable_out_before_measuring(
+    tmp_path, capsys, monkeypatch, mode, kind
+):
+    from uavrl.experiments import bench
+
+    monkeypatch.setattr(bench, "load_now", lambda: pytest.fail("measured before checking --out"))
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("x")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    out = {
+        "a directory": tmp_path / "adir",
+        "below a file": tmp_path / "afile" / "x.md",
+        "a read-only folder": ro / "x.md",
+    }
+    argv = ["bench", "--quick", *([mode] if mode else []), "--out", str(out[kind])]
+    refused(capsys, argv, "--out", root=tmp_path)

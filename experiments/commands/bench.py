@@ -62,6 +62,10 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the measurements and write the page."""
+    from uavrl.core.io import check_output_file
+
+    if args.out:  # every mode: refused before minutes of measurement, not when the page is written
+        check_output_file("--out", args.out)
     if args.channels:
         from uavrl.experiments.bench_channels import channel_section
 
@@ -81,10 +85,6 @@ def run(args: argparse.Namespace) -> int:
     if args.worlds:
         from uavrl.experiments.bench_worlds import run_worlds_bench
 
-        from uavrl.core.io import check_output_file
-
-        if args.out:
-            check_output_file("--out", args.out)
         run_worlds_bench(quick=args.quick, out=args.out)
         return 0
     if args.batched:
@@ -94,10 +94,6 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from uavrl.experiments.bench import run_bench
 
-    from uavrl.core.io import check_output_file
-
-    if args.out:
-        check_output_file("--out", args.out)
     run_bench(quick=args.quick, out=args.out)
     return 0
 
