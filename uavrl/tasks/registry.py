@@ -259,6 +259,7 @@ SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v2",
     "suburban-voice-v1": "suburban-voice-v2",
+    "highrise-urban-voice-v1": "highrise-urban-voice-v2",
 }
 """Tasks a newer version replaces (still loadable by id and hash), on the paper's track only:
 ``energy-v1``'s reference gains by moving back and forth, charged as steady flight."""
@@ -327,6 +328,16 @@ def _builtin() -> None:
                 track=track_of_task(f"{name}-voice-v1"),
             )
         )
+    register_task(
+        TaskSpec(
+            "highrise-urban-voice",
+            2,
+            "highrise-urban channel, rate_th 4.75 kbit/s (AMR voice), 24 UAVs: with BIRCH's 6-10 (v1) "
+            "a UAV's cluster is too far for its SINR and 16-22 UEs separated hover from the planner",
+            preset="highrise-urban",
+            overrides={**_VOICE, "clustering.n_uavs": 24},
+        )
+    )
     register_task(
         TaskSpec(
             "suburban-voice",
