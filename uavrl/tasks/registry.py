@@ -246,15 +246,12 @@ BELOW_THE_RULE = (
 )
 """Tasks below the headroom rule (``uavrl headroom``, docs/headroom.md), ranked on the paper's track
 only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverage),
-``highrise-urban-voice-v1`` (planner - hover 0.10: nearly empty), and every dynamic task, whose held
-reference is less than 0.10 above the best non-learning baseline (means over their 12 evaluation
-layouts: ``aftershock-v1`` 0.092, ``disaster-v1`` 0.087, ``disaster-v2`` 0.079 (0.039 before the
-look-ahead reference); ``energy-v1``'s 0.168
-came from moving back and forth, charged as steady flight). Two meet the rule once the look-ahead
-reference (:mod:`uavrl.tasks.lookahead`) is in the held reference: ``energy-v2``, whose look-ahead
-holds its targets on a square circuit that outlasts hovering (held - best baseline 0.121, held -
-hover 0.283), and ``mobile-v1``, whose look-ahead flies to a plan of the last step's world (0.105 and
-0.323; 0.056 before). ``aftershock-v2`` (early failures, walking survivors) meets it too (0.159, 0.286)."""
+``highrise-urban-voice-v1`` (planner - hover 0.10: nearly empty), and the dynamic tasks whose held
+reference (the look-ahead reference, :mod:`uavrl.tasks.lookahead`, among its policies) is less than
+0.10 above the best non-learning baseline, means over their 12 evaluation layouts: ``aftershock-v1``
+0.092, ``disaster-v1`` 0.0995, ``disaster-v2`` 0.079. ``mobile-v1`` (0.105), ``energy-v2`` (0.121)
+and ``aftershock-v2`` (0.159) meet it; ``energy-v1``'s 0.168 comes from moving back and forth,
+charged as steady flight (superseded)."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v2",
