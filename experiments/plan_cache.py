@@ -235,6 +235,16 @@ def cache_lock(path: str | Path) -> Iterator[None]:
         os.close(fd)  # releases the lock
 
 
+def clear_stale_temporaries(path: str | Path) -> None:
+    """Remove the temporary files a writer of ``path`` killed mid-write left (``.<name>.*.tmp``
+    beside it); called under :func:`cache_lock`, when no live writer has one open."""
+    path = Path(path)
+    for tmp in path.parent.glob(f".{path.name}.*.tmp"):
+        if tmp.is_file() and not tmp.is_symlink():
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
 def save_cache(path: str | Path, entries: Mapping[str, Any]) -> dict[str, Any]:
     """Merge ``entries`` into the plan cache at ``path`` under its lock and write it atomically.
 
@@ -245,6 +255,7 @@ def save_cache(path: str | Path, entries: Mapping[str, Any]) -> dict[str, Any]:
     """
     path = check_cache_path(path)
     with cache_lock(path):
+        clear_stale_temporaries(path)
         merged = read_cache(path)
         merged.update({k: v for k, v in entries.items() if entry_problem(k, v) is None})
         try:

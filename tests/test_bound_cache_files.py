@@ -210,6 +210,7 @@ def test_a_writer_killed_at_any_moment_leaves_a_sound_cache_with_what_was_there(
         data = json.loads(raw)  # never truncated
         assert data["kept/0"] == GOOD
         assert read_bounds(path, warn=False) == data  # every entry it holds is sound
+    write_bounds(path, {"kept/1": GOOD})  # the next writer clears what the killed ones left
     assert not [q for q in path.parent.iterdir() if q.name not in ("bounds.json", "bounds.json.lock")]
 
 

@@ -124,6 +124,7 @@ def write_bounds(path: Path, entries: dict[str, Any]) -> dict[str, Any]:
     Under the lock the file is read again, so the bounds another process saved meanwhile are kept."""
     path = check_bounds_path(path)
     with plan_cache.cache_lock(path):
+        plan_cache.clear_stale_temporaries(path)
         merged = read_bounds(path, warn=False)
         merged.update({k: v for k, v in entries.items() if entry_problem(v) is None})
         try:
