@@ -159,6 +159,15 @@ class Simulator:
         self._needs_reset = True
         self.world_changed_step = 0  # the episode step of the world's last change (0: its start)
 
+    def __deepcopy__(self, memo: dict[int, object]) -> Simulator:
+        """Refused: the backend's compiled step is bound to this simulator's state arrays, so a deep
+        copy would step the original. Use :meth:`copy` (a fresh simulator of the first deployment)
+        and replay the episode's actions, or a batch's snapshot (:mod:`uavrl.engine.batched`)."""
+        raise TypeError(
+            "a Simulator cannot be deep-copied (its compiled step stays bound to the original's "
+            "state): use Simulator.copy() and replay the actions, or a batch snapshot"
+        )
+
     def copy(self) -> Simulator:
         """Another simulator of this one's first deployment, with its own state, generator and
         world (a fresh one of the kind the config asks for, or a copy of the world it was given);
