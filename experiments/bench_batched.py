@@ -144,9 +144,9 @@ def _batch_rates(
     units = actions.shape[0] * b_count * n
     if shared_record:
         args = list(batch._kernel_args(actions[0]))
-        args[0] = List([batch.simulators[0].backend.model])  # one record: its arrays' counts shared
-        args[1] = np.zeros(b_count, dtype=np.int64)
-        buffer = args[3]
+        # every kernel copy reads one model record (its arrays' reference counts shared)
+        args[0] = List([batch.simulators[0].backend.model] * len(batch._kernel_rows))
+        buffer = args[4]  # the actions, after (models, rows, states, worlds)
 
         def run() -> None:
             args[-1] = numba.get_num_threads()
