@@ -342,7 +342,7 @@ NAMES = [
 DEVICES = ["/dev/null"]
 PATHS = [
     # train --out: a directory (new or empty), never a file, a device, below a file, read-only
-    _case("paths", [*TRAIN, "--agent", "tabular", "--out", "{d}/afile"], "run directory", "regular file"),
+    _case("paths", [*TRAIN, "--agent", "tabular", "--out", "{d}/afile"], "--out", "regular file"),
     _case("paths", [*TRAIN, "--agent", "tabular", "--out", "{d}/afile/x"], "below a file"),
     _case("paths", [*TRAIN, "--agent", "tabular", "--out", "{d}/readonly/x"], "read-only"),
     _case("paths", [*TRAIN, "--agent", "tabular", "--out", "{d}/readonly"], "read-only"),
