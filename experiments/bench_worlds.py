@@ -41,12 +41,22 @@ from uavrl.engine.batched import BatchedSimulator, own_references
 from uavrl.engine.profile import bare_static_batch
 from uavrl.tasks.registry import get_task, make_simulator
 
-TASKS = ("paper", "mobile", "aftershock", "energy", "disaster-v1", "disaster", "generalize")
-"""The tasks timed: the paper's static world, then every world of the dynamic tasks (``disaster``
-in both versions) and the per-episode layouts of ``generalize``."""
+TASKS = (
+    "paper",
+    "mobile-v1",
+    "aftershock-v1",
+    "aftershock-v2",
+    "energy-v2",
+    "disaster-v1",
+    "disaster-v2",
+    "generalize-v1",
+)
+"""The tasks timed, by versioned id (a bare family name follows its newest version, so a page
+would change task when a version is added): the paper's static world, then every world of the
+dynamic tasks and the per-episode layouts of ``generalize``."""
 
-DYNAMIC = ("mobile", "aftershock", "energy", "disaster-v1", "disaster")
-"""The tasks timed beside the revision :data:`BEFORE` too."""
+DYNAMIC = ("mobile-v1", "aftershock-v1", "energy-v2", "disaster-v1", "disaster-v2")
+"""The tasks timed beside the revision :data:`BEFORE` too (each one it has under the same id)."""
 
 BEFORE = "ea37566"
 """The revision before the batched disaster worlds' Python path was cut (the step of its copies'
