@@ -41,7 +41,6 @@ tuned.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any, ClassVar
@@ -51,10 +50,9 @@ import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.mappo import layer_init
+from uavrl.agents.torch_files import load_network, read_checkpoint, save_network, write_checkpoint
 
 from uavrl.core.config import Choice, Number
-from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.engine.ego import EGO_FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 
@@ -311,20 +309,14 @@ class DQNBatchAgent(Agent):
 
     def save(self, path: str | Path) -> None:
         """The Q-network's state_dict and what it was built for (``torch.save``, no pickles)."""
-        with atomic_path(path) as tmp:
-            torch.save({"q": self.q.state_dict(), "meta": self._meta()}, tmp)
+        save_network(path, "q", self.q.state_dict(), self._meta())
 
     def load(self, path: str | Path) -> None:
         """Read what :meth:`save` wrote (``weights_only=True``)."""
-        data = torch.load(path, map_location="cpu", weights_only=True)
-        if data.get("meta") != self._meta():
-            raise ConfigError("agent file", str(path), f"a {self.name} Q-network for {self._meta()}")
-        self.q.load_state_dict(data["q"])
+        self.q.load_state_dict(load_network(path, "q", self._meta(), f"a {self.name} Q-network"))
 
     def checkpoint(self, path: str | Path) -> None:
         """Networks, optimiser, generator, the ring, the B deployments mid-episode, the counters."""
-        path = Path(path)
-        path.mkdir(parents=True, exist_ok=True)
         state: dict[str, Any] = {
             "q": self.q.state_dict(),
             "q_target": self.q_target.state_dict(),
@@ -344,17 +336,11 @@ class DQNBatchAgent(Agent):
             state["batch"] = {k: torch.as_tensor(v) for k, v in arrays.items()}
             state["ring"] = self.ring
             counters["batch_rng"] = rng_states
-        with atomic_path(path / "state.pt") as tmp:
-            torch.save(state, tmp)
-        atomic_write_text(path / "counters.json", json.dumps(counters))
+        write_checkpoint(path, state, counters)
 
     def restore(self, path: str | Path) -> None:
         """Read what :meth:`checkpoint` wrote; training then continues exactly."""
-        path = Path(path)
-        state = torch.load(path / "state.pt", map_location="cpu", weights_only=True)
-        counters = json.loads((path / "counters.json").read_text())
-        if counters.get("meta") != self._meta():
-            raise ConfigError("checkpoint", str(path), f"a {self.name} checkpoint for {self._meta()}")
+        state, counters = read_checkpoint(path, self._meta(), f"a {self.name} checkpoint")
         self.q.load_state_dict(state["q"])
         self.q_target.load_state_dict(state["q_target"])
         self.optimizer.load_state_dict(state["optimizer"])

@@ -70,7 +70,6 @@ finished them trained on every copy's.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any, ClassVar
@@ -80,10 +79,9 @@ import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.mappo import PPO_UPDATE_CHECKS, FastTanh, mlp  # one CleanRL PPO for both
+from uavrl.agents.torch_files import load_network, read_checkpoint, save_network, write_checkpoint
 
 from uavrl.core.config import Choice, Number
-from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.engine.ego import EGO_FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 from uavrl.world.grid import BACK, DOWN, FRONT, HOVER, LEFT, RIGHT, UP
@@ -395,20 +393,14 @@ class PPOBatchAgent(Agent):
 
     def save(self, path: str | Path) -> None:
         """The actor's state_dict and what it was built for (``torch.save``, no pickled objects)."""
-        with atomic_path(path) as tmp:
-            torch.save({"actor": self.actor.state_dict(), "meta": self._meta()}, tmp)
+        save_network(path, "actor", self.actor.state_dict(), self._meta())
 
     def load(self, path: str | Path) -> None:
         """Read what :meth:`save` wrote (``weights_only=True``)."""
-        data = torch.load(path, map_location="cpu", weights_only=True)
-        if data.get("meta") != self._meta():
-            raise ConfigError("agent file", str(path), f"a {self.name} actor for {self._meta()}")
-        self.actor.load_state_dict(data["actor"])
+        self.actor.load_state_dict(load_network(path, "actor", self._meta(), f"a {self.name} actor"))
 
     def checkpoint(self, path: str | Path) -> None:
         """Networks, optimiser, generator, the B deployments mid-episode and the counters."""
-        path = Path(path)
-        path.mkdir(parents=True, exist_ok=True)
         state: dict[str, Any] = {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
@@ -421,17 +413,11 @@ class PPOBatchAgent(Agent):
             state["batch"] = {k: torch.as_tensor(v) for k, v in arrays.items()}
             state["batch_obs"] = self._obs.clone()
             counters["batch_rng"] = rng_states
-        with atomic_path(path / "state.pt") as tmp:
-            torch.save(state, tmp)
-        atomic_write_text(path / "counters.json", json.dumps(counters))
+        write_checkpoint(path, state, counters)
 
     def restore(self, path: str | Path) -> None:
         """Read what :meth:`checkpoint` wrote; training then continues exactly."""
-        path = Path(path)
-        state = torch.load(path / "state.pt", map_location="cpu", weights_only=True)
-        counters = json.loads((path / "counters.json").read_text())
-        if counters.get("meta") != self._meta():
-            raise ConfigError("checkpoint", str(path), f"a {self.name} checkpoint for {self._meta()}")
+        state, counters = read_checkpoint(path, self._meta(), f"a {self.name} checkpoint")
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.optimizer.load_state_dict(state["optimizer"])
