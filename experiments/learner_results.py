@@ -33,15 +33,25 @@ import argparse
 import json
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from uavrl.agents import registry
 from uavrl.agents.base import run_episode
-from uavrl.experiments.board.references import single_layout_sim, stats_metric
+from uavrl.experiments.board.references import (
+    hover_coverage,
+    is_dynamic,
+    load_references,
+    planner_score,
+    reference,
+    single_layout_sim,
+    stats_metric,
+)
+from uavrl.experiments.board.scores import normalised
 from uavrl.experiments.commands.common import path_arg
 from uavrl.experiments.runner import eval_seed
-from uavrl.experiments.stats import paired_difference
+from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_write_text
@@ -114,6 +124,7 @@ def run_seed(
                 "uav_transitions": int(agent.env_steps * agent.simulator.n_uavs),
                 "train_seconds": agent.elapsed_s,
                 "mean": float(np.mean(list(scores.values()))),
+                "layouts": {str(k): v for k, v in scores.items()},
             }
         )
         print(
@@ -184,6 +195,76 @@ def summarise(task: TaskSpec, runs: list[dict[str, Any]]) -> dict[str, Any]:
         "paired_circle": paired_difference(agent, circle),
         "time_to_score": reached,
     }
+
+
+def normalise(task: TaskSpec, runs: list[dict[str, Any]], cache: dict[str, Any]) -> dict[str, Any]:
+    """The leaderboard's normalised score of every evaluation of ``runs`` (a static task):
+    (metric - hovering at the deployment) / (reference planner - hovering), per (layout, seed),
+    :func:`uavrl.experiments.board.scores.normalised`; the planner from the plan ``cache`` (the
+    committed one; planned with its 3 restarts where it lacks a layout). Per evaluation: the IQM and
+    the mean over (layout, seed) pairs; ``circle``: the circle centres' on the same pairs."""
+    if is_dynamic(task):
+        raise ConfigError(
+            "--normalise",
+            True,
+            f"a static task ({task.id}'s world changes; its score 1 is the held reference)",
+        )
+    layouts = sorted({int(k) for r in runs for k in r["agent"]})
+    best = {k: planner_score(task, k, reference(task, k, cache)) for k in layouts}
+    hover = {(k, r["seed"]): hover_coverage(task, k, r["seed"]) for r in runs for k in layouts}
+
+    def scores(r: dict[str, Any], values: dict[Any, float]) -> list[float]:
+        return [
+            normalised(values[key], hover[(int(key), r["seed"])], best[int(key)])
+            for key in sorted(values, key=int)
+        ]
+
+    curve = []
+    for i in range(min(len(r["curve"]) for r in runs)):
+        x = [v for r in runs for v in scores(r, r["curve"][i]["layouts"])]
+        c = runs[0]["curve"][i]
+        curve.append(
+            {
+                "evaluation": i + 1,
+                "uav_transitions": [r["curve"][i]["uav_transitions"] for r in runs],
+                "train_seconds": [r["curve"][i]["train_seconds"] for r in runs],
+                "episodes": c["episodes"],
+                "iqm": iqm(x),
+                "mean": float(np.mean(x)),
+            }
+        )
+    final = [v for r in runs for v in scores(r, r["agent"])]
+    circle = [v for r in runs for v in scores(r, r["circle"])]
+    point, low, high = iqm_ci([final])
+    return {
+        "curve": curve,
+        "final": {"iqm": point, "low": low, "high": high, "mean": float(np.mean(final)), "n": len(final)},
+        "circle": {"iqm": iqm(circle), "mean": float(np.mean(circle))},
+        "planner": {str(k): best[k] for k in layouts},
+        "hover": {f"{k}/{s}": v for (k, s), v in hover.items()},
+    }
+
+
+def normalised_lines(norm: dict[str, Any]) -> list[str]:
+    """A Markdown table of the normalised score at each evaluation (0: hovering, 1: the planner)."""
+    f, c = norm["final"], norm["circle"]
+    out = [
+        "",
+        "Normalised score (0 = the UAVs hovering where deployed, 1 = the reference planner, per "
+        f"(layout, seed)): final IQM {f['iqm']:.3f} [95% CI {f['low']:.3f}, {f['high']:.3f}], mean "
+        f"{f['mean']:.3f} over {f['n']} pairs; the circle centres IQM {c['iqm']:.3f}, mean {c['mean']:.3f}.",
+        "",
+        "| evaluation | training episodes | UAV transitions | training s | normalised IQM | "
+        "normalised mean |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in norm["curve"]:
+        steps = "/".join(f"{v:,}" for v in c["uav_transitions"])
+        secs = "/".join(f"{v:.0f}" for v in c["train_seconds"])
+        out.append(
+            f"| {c['evaluation']} | {c['episodes']} | {steps} | {secs} | {c['iqm']:.3f} | {c['mean']:.3f} |"
+        )
+    return out
 
 
 def lines(
@@ -302,6 +383,12 @@ def main(argv: list[str] | None = None) -> int:
         help="what the agent is paired against (default circle: the circle centres; planner_static: "
         "a dynamic task's first-state plan flown and hovered)",
     )
+    ap.add_argument(
+        "--normalise",
+        action="store_true",
+        help="also report the leaderboard's normalised score at every evaluation (a static task: "
+        "0 = hovering at the deployment, 1 = the reference planner, from the committed plan cache)",
+    )
     ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
     ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown report here")
     args = ap.parse_args(argv)
@@ -328,11 +415,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.split == "standard" and args.per_layout:
         raise ConfigError("--per-layout", True, "not with --split standard (it trains on the pool)")
     cache: dict[str, Any] = {}
+    if args.normalise and is_dynamic(task):
+        raise ConfigError(
+            "--normalise",
+            True,
+            f"a static task ({task.id}'s world changes: its score 1 is the held reference)",
+        )
     if args.baseline == "planner_static":
-        from pathlib import Path
-
-        from uavrl.experiments.board.references import is_dynamic, load_references
-
         if not is_dynamic(task):
             raise ConfigError(
                 "--baseline", args.baseline, f"a dynamic task ({task.id}'s world does not change)"
@@ -375,7 +464,11 @@ def main(argv: list[str] | None = None) -> int:
             for s in seeds
         ]
     summary = summarise(task, runs)
-    text = "\n".join(lines(task, entry.label, runs, summary, args.baseline))
+    body = lines(task, entry.label, runs, summary, args.baseline)
+    if args.normalise:
+        summary["normalised"] = normalise(task, runs, load_references(Path("docs")))
+        body += normalised_lines(summary["normalised"])
+    text = "\n".join(body)
     print(text)
     command = "python -m uavrl.experiments.learner_results " + " ".join(argv or __import__("sys").argv[1:])
     record = {"task": task.id, "agent": entry.label, "params": params, "command": command, "runs": runs}

@@ -91,6 +91,24 @@ def _mappo(trial: Any) -> dict[str, Any]:
     }
 
 
+def _ppo_batch(trial: Any) -> dict[str, Any]:
+    """The batched PPO's (agents/ppo_batch.py; ``mappo_batch`` is it with ``critic: central``, so
+    the critic is not searched): the update, its step size and schedule, exploration, the return's
+    horizon and whose reward a UAV learns from."""
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
+        "anneal_lr": trial.suggest_categorical("anneal_lr", [True, False]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
+        "gamma": trial.suggest_categorical("gamma", [0.95, 0.99, 0.995]),
+        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.98]),
+        "clip_coef": trial.suggest_categorical("clip_coef", [0.1, 0.2, 0.3]),
+        "update_epochs": trial.suggest_categorical("update_epochs", [2, 4, 8]),
+        "minibatches": trial.suggest_categorical("minibatches", [4, 8]),
+        "hidden": trial.suggest_categorical("hidden", [64, 128]),
+        "reward": trial.suggest_categorical("reward", ["own", "team"]),
+    }
+
+
 def _cem(trial: Any) -> dict[str, Any]:
     return {
         "population": trial.suggest_categorical("population", [25, 50, 100, 200]),
@@ -109,6 +127,7 @@ SEARCH_SPACES: dict[str, Sampler] = {
     "ppo_from_centres": _ppo,
     "dqn_from_centres": _dqn,
     "cem_placement": _cem,  # agents/cem_placement.py: the cross-entropy search's own parameters
+    "ppo_batch": _ppo_batch,  # and mappo_batch, a shipped configuration of it
 }
 """The search space of every tunable agent (as Optuna ``suggest_*`` calls)."""
 
@@ -177,21 +196,29 @@ VALIDATION_LAYOUTS = 3
 
 
 def training_target(
-    task: str | None, preset_name: str, layouts: list[int] | None
+    task: str | None, preset_name: str, layouts: list[int] | None, split: str = "task"
 ) -> tuple[str, Any, list[int], list[int] | None]:
     """(name, config of a run seed, UE layouts scored, training pool) of what is tuned on.
 
     ``task`` names a task of the registry (its training layouts; ``layouts`` may pick a subset of
     them); without one, ``preset_name`` on ``layouts`` (default ``[0]``). The pool is None but
     for a ``per-episode`` task: its training layouts less the scored (validation) ones, which are
-    ``layouts`` or the last :data:`VALIDATION_LAYOUTS` of its training layouts.
+    ``layouts`` or the last :data:`VALIDATION_LAYOUTS` of its training layouts. ``split="standard"``:
+    any task is tuned the way the standard track trains it (:func:`uavrl.tasks.registry.standard_split`:
+    its training pool, a new layout every episode), on that pool less the validation layouts, scored
+    on them; its evaluation layouts stay unseen.
     """
+    if split != "task" and task is None:
+        raise ConfigError("--split", split, "only with --task (a preset has no split)")
     if task is not None:
         from uavrl.tasks import registry as tasks
 
         spec = tasks.get_task(task)
         train = list(spec.train_layouts)
         per_episode = spec.protocol == "per-episode"
+        if split == "standard":
+            train = [int(k) for k in tasks.standard_split(spec).train_pool]
+            per_episode = True
         if layouts is None:
             chosen = train[-VALIDATION_LAYOUTS:] if per_episode else train
         else:
@@ -450,7 +477,9 @@ def study_budget(args: argparse.Namespace, target: str, layouts: list[int], pool
     return {
         "agent": args.agent,
         "target": target,
-        "kind": "task" if args.task is not None else "preset",
+        "kind": ("the standard split of task" if getattr(args, "split", "task") == "standard" else "task")
+        if args.task is not None
+        else "preset",
         "layouts": [int(k) for k in layouts],
         "pool": None if pool is None else [int(k) for k in pool],
         "seeds": [int(k) for k in args.seeds],
@@ -500,6 +529,48 @@ def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> st
         f"# Wall-clock of the trials: {wall:.0f} s in all{_machines(study)}.\n"
         + (f"# Fixed in every trial (not searched): {budget['params']}\n" if budget.get("params") else "")
         + "".join(f"# Command: {c}\n" for c in commands)
+    )
+
+
+def study_page(budget: dict, study: Any, commands: list[str], study_dir: str) -> str:
+    """The study as a Markdown page: its budget (the shipped file's header), every trial (state,
+    value, wall-clock, parameters, the rungs) best first, and the best trial's parameters."""
+    header = [
+        line.removeprefix("# ").removeprefix("#")
+        for line in _header(budget, study, commands, study_dir).splitlines()
+    ]
+    params = sorted({k for t in study.trials for k in t.params})
+    rungs = sorted({k for t in study.trials for k in t.intermediate_values})
+    head = ["trial", "state", "value", "wall s", *params, *(f"after {k} ep." for k in rungs)]
+    rows = []
+
+    def order(t: Any) -> tuple[int, float]:
+        return (0 if t.state.name == "COMPLETE" else 1, -(t.value or 0.0))
+
+    for t in sorted(study.trials, key=order):
+        value = "" if t.value is None else f"{t.value:.3f}"
+        wall = t.user_attrs.get("wall_s")
+        cells = [str(t.number), t.state.name.lower(), value, "" if wall is None else f"{wall:.0f}"]
+        cells += [str(t.params.get(k, "")) for k in params]
+        cells += ["" if k not in t.intermediate_values else f"{t.intermediate_values[k]:.3f}" for k in rungs]
+        rows.append("| " + " | ".join(cells) + " |")
+    best = study.best_trial
+    return "\n".join(
+        [
+            f"# Tuning study: `{budget['agent']}` on {budget['kind']} `{budget['target']}`",
+            "",
+            "Written by `uavrl tune ... --md` (the commands below); the value is the mean greedy final "
+            "coverage on the scored layouts, never the task's evaluation layouts.",
+            "",
+            *(f"- {line.strip()}" for line in header if line.strip()),
+            "",
+            "| " + " | ".join(head) + " |",
+            "|" + "---|" * len(head),
+            *rows,
+            "",
+            f"Best trial {best.number} ({best.value:.3f}): `{best.params}`.",
+            "",
+        ]
     )
 
 
@@ -571,7 +642,8 @@ def run_tune(args: argparse.Namespace) -> int:
         raise ConfigError("--seeds", max(args.seeds), f"0..{MAX_SEED}")
     if args.sampler_seed > MAX_SEED:
         raise ConfigError("--sampler-seed", args.sampler_seed, f"0..{MAX_SEED}")
-    target, config_of, layouts, pool = training_target(args.task, args.preset or "paper", args.layouts)
+    split = getattr(args, "split", "task")
+    target, config_of, layouts, pool = training_target(args.task, args.preset or "paper", args.layouts, split)
     if user_params:  # the agent's own checks, on a world of the study, before anything is written
         check_build(
             entry.name, {**fixed_params(entry.name), **user_params}, config_of(args.seeds[0]), layouts[0]
@@ -579,6 +651,8 @@ def run_tune(args: argparse.Namespace) -> int:
     study_dir = check_output_dir("--study-dir", args.study_dir)
     if args.ship is not None:
         check_output_file("--ship", args.ship)
+    if getattr(args, "md", None) is not None:
+        check_output_file("--md", args.md)
     check_storage(args.storage)
     budget = study_budget(args, target, layouts, pool)
     budget["agent"], budget["params"] = entry.label, user_params  # ppo@FILE: the file's stem
@@ -711,4 +785,9 @@ def _run_and_ship(
         block = yaml.safe_dump({"variant": shipped_variant(budget)}, sort_keys=False)
         atomic_write_text(args.ship, header + block + yaml.safe_dump(best, sort_keys=False))
         print(f"shipped {args.ship}")
+    if getattr(args, "md", None) is not None:
+        commands = (study_dir / "command.txt").read_text().splitlines()
+        page = study_page(study.user_attrs["budget"], study, commands, str(args.study_dir))
+        atomic_write_text(args.md, page)
+        print(f"wrote {args.md}")
     return 0

@@ -52,6 +52,13 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--task", help="a task of the registry (its training layouts)")
     p.add_argument("--preset", help="without --task: a config preset (default paper)")
     p.add_argument(
+        "--split",
+        choices=("task", "standard"),
+        default="task",
+        help="task: the task's own training layouts (default); standard: the standard track's training "
+        "pool (a new layout every episode, as it trains there), less the validation layouts scored",
+    )
+    p.add_argument(
         "--layouts",
         type=_ints,
         help="UE layouts to train on (default: the task's training layouts); for a per-episode task, "
@@ -95,6 +102,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--ship", type=path_arg, help="write the best parameters (with a header) to this YAML file"
     )
+    p.add_argument("--md", type=path_arg, help="also write the study as a Markdown page here")
     p.set_defaults(func=run)
 
 
