@@ -137,6 +137,19 @@ def _default_tasks() -> list[str]:
     return [*CORE_TASKS, *later]
 
 
+def chosen_tasks(tasks: Sequence[str] | None, standard: bool) -> list[TaskSpec]:
+    """The tasks a leaderboard run covers: those named (``all``: the newest version of every
+    task), by default :func:`_default_tasks`; with ``standard`` and no task named (or ``all``),
+    only the standard-track ones (a named paper-track task is refused later, by the split).
+    An unknown name is a ConfigError before anything runs."""
+    task_names = list(dict.fromkeys(tasks or _default_tasks()))
+    group = not tasks or task_names == ["all"]
+    if task_names == ["all"]:
+        task_names = list(latest())
+    specs = [get_task(t) for t in task_names]
+    return [t for t in specs if t.track == "standard"] if standard and group else specs
+
+
 def _default_agents() -> list[str]:
     """Every registered agent but those tuned for one task (``tuned_for``): name them to run them."""
     return [a for a in registry.available() if not getattr(registry.get(a), "tuned_for", None)]
@@ -300,15 +313,12 @@ def run_leaderboard(
         raise ConfigError("--out" if not str(out) else "--docs", "", "a directory path")
     out = check_output_dir("--out", out)
     docs = check_output_dir("--docs", docs) if docs is not None else None
-    task_names = list(dict.fromkeys(tasks or _default_tasks()))
-    if task_names == ["all"]:
-        task_names = list(latest())
-    task_specs = [get_task(t) for t in task_names]  # unknown names fail before anything runs
-    splits = {t.id: standard_split(t) for t in task_specs} if standard else {}
+    task_specs = chosen_tasks(tasks, standard)
     if isinstance(fresh, bool) or not isinstance(fresh, int) or not 0 <= fresh <= 1000:
         raise ConfigError("--fresh", fresh, "an integer from 0 to 1000 (layouts)")
     if fresh and not standard:
         raise ConfigError("--fresh", fresh, "0 without --standard (the fresh split is the standard track's)")
+    splits = {t.id: standard_split(t) for t in task_specs} if standard else {}  # paper track: refused
     fewest = min(len(splits[t.id].eval_layouts if standard else t.eval_layouts) for t in task_specs)
     if layouts is not None and not 1 <= layouts <= fewest:
         raise ConfigError("--layouts", layouts, f"1 to {fewest} (the evaluation layouts of every task run)")

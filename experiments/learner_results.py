@@ -17,9 +17,11 @@ Reported (JSON, and a Markdown table on stdout):
 - at the end: the paired difference agent - circle centres over (layout, seed) pairs with its
   95% bootstrap CI (:func:`uavrl.experiments.stats.paired_difference`).
 
-``--split standard``: the standard track's split (:func:`uavrl.tasks.registry.standard_split`: a
+``--split standard``: the standard track's protocol (:func:`uavrl.tasks.registry.held_out_split`: a
 training pool of one UAV count, a new pool layout every episode, and >= 10 held-out evaluation
-layouts of that count) instead of the task's first training layout and its evaluation layouts.
+layouts of that count) instead of the task's first training layout and its evaluation layouts. It
+runs on a paper-track task too (a study, not a ranking: the leaderboard's ``--standard`` refuses
+those).
 ``--baseline planner_static`` (a dynamic task): the baseline is the reference planner's plan of
 the first state flown and hovered, never re-planned (the leaderboard's ``planner_static``,
 :func:`uavrl.experiments.board.references.dynamic_reference`; the plan from the committed plan
@@ -56,7 +58,7 @@ from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_write_text
 from uavrl.tasks.layouts import LayoutPerEpisode
-from uavrl.tasks.registry import TaskSpec, get_task, make_simulator, standard_split
+from uavrl.tasks.registry import TaskSpec, get_task, held_out_split, make_simulator
 
 BASELINES = ("circle", "planner_static")
 """What the agent is paired against: the circle centres or the first state's plan flown and hovered."""
@@ -78,7 +80,7 @@ def train_simulator(task: TaskSpec, seed: int, split: str = "task") -> Any:
     """The training simulator: the pool (per-episode) or the first training layout (per-layout);
     ``split="standard"``: the standard track's training pool, a new layout every episode."""
     if split == "standard":
-        return LayoutPerEpisode(task.config(seed), standard_split(task).train_pool)
+        return LayoutPerEpisode(task.config(seed), held_out_split(task).train_pool)
     if task.protocol == "per-episode":
         return make_simulator(task, seed=seed)
     return make_simulator(task, layout=task.train_layouts[0], seed=seed)
@@ -405,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
             params[key] = json.loads(value)
         except json.JSONDecodeError:
             params[key] = value
-    pool = standard_split(task).eval_layouts if args.split == "standard" else task.eval_layouts
+    pool = held_out_split(task).eval_layouts if args.split == "standard" else task.eval_layouts
     layouts = list(pool[: args.layouts or len(pool)])
     if args.layout_ids:
         layouts = [int(x) for x in args.layout_ids.split(",")]

@@ -488,11 +488,28 @@ class StandardSplit:
 
 
 def standard_split(task: TaskSpec | str, fixed_n_uavs: bool = True) -> StandardSplit:
-    """The standard track's split: the task's own layouts where every one gives the same UAV count
-    (or ``fixed_n_uavs`` is False, for policies of any N); otherwise those of the task's layouts
-    (training: seeds below 1000, evaluation: 1000 on, the same ranges) that give the UAV count of
-    its first evaluation layout, extended with the next seeds of the same range until the pool has
-    as many layouts as the task's and the evaluation at least as many (>= 10).
+    """The standard track's split of a task registered on the standard track (see
+    :func:`held_out_split` for the layouts); a task of the paper's track is a ConfigError naming
+    the task, its track and the allowed one (it is not ranked there: saturated, below the headroom
+    rule or superseded)."""
+    task = get_task(task) if isinstance(task, str) else task
+    if task.track != "standard":
+        raise ConfigError(
+            f"task {task.id!r}.track",
+            task.track,
+            "standard (the standard split ranks standard-track tasks only; "
+            f"{task.id} is on the {task.track} track: use its per-layout protocol)",
+        )
+    return held_out_split(task, fixed_n_uavs)
+
+
+def held_out_split(task: TaskSpec | str, fixed_n_uavs: bool = True) -> StandardSplit:
+    """The standard track's protocol on any task, whatever its track (for studies, not rankings:
+    :func:`standard_split` is the ranked one): the task's own layouts where every one gives the
+    same UAV count (or ``fixed_n_uavs`` is False, for policies of any N); otherwise those of the
+    task's layouts (training: seeds below 1000, evaluation: 1000 on, the same ranges) that give
+    the UAV count of its first evaluation layout, extended with the next seeds of the same range
+    until the pool has as many layouts as the task's and the evaluation at least as many (>= 10).
     """
     task = get_task(task) if isinstance(task, str) else task
     if not fixed_n_uavs or task.protocol == "per-episode":
@@ -575,6 +592,7 @@ __all__ = [
     "TaskSpec",
     "VOICE_RATE_BPS",
     "get_task",
+    "held_out_split",
     "latest",
     "make_simulator",
     "register_task",
