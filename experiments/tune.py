@@ -204,7 +204,7 @@ def training_target(
     them); without one, ``preset_name`` on ``layouts`` (default ``[0]``). The pool is None but
     for a ``per-episode`` task: its training layouts less the scored (validation) ones, which are
     ``layouts`` or the last :data:`VALIDATION_LAYOUTS` of its training layouts. ``split="standard"``:
-    any task is tuned the way the standard track trains it (:func:`uavrl.tasks.registry.standard_split`:
+    any task is tuned the way the standard track trains it (:func:`uavrl.tasks.registry.held_out_split`:
     its training pool, a new layout every episode), on that pool less the validation layouts, scored
     on them; its evaluation layouts stay unseen.
     """
@@ -217,7 +217,7 @@ def training_target(
         train = list(spec.train_layouts)
         per_episode = spec.protocol == "per-episode"
         if split == "standard":
-            train = [int(k) for k in tasks.standard_split(spec).train_pool]
+            train = [int(k) for k in tasks.held_out_split(spec).train_pool]  # a study: any track
             per_episode = True
         if layouts is None:
             chosen = train[-VALIDATION_LAYOUTS:] if per_episode else train
