@@ -56,7 +56,7 @@ from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 
 from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_write_text
+from uavrl.core.io import atomic_write_text, check_output_dir
 from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.tasks.registry import TaskSpec, get_task, held_out_split, make_simulator
 
@@ -98,8 +98,12 @@ def run_seed(
     split: str = "task",
     baseline: str = "circle",
     cache: dict[str, Any] | None = None,
+    save: Path | None = None,
 ) -> dict[str, Any]:
     """Train one seed, evaluating every ``every`` episodes; the curve and the final per-layout scores.
+
+    ``save``: a folder the trained agent is saved in at the end (``seed<S>`` + its file suffix, with
+    ``-layout<L>`` for a per-layout run), for a look at the policy afterwards.
 
     ``train_on``: train on that evaluation layout itself (the per-layout protocol's scored run)
     instead of the training split. ``baseline``: what ``"circle"`` in the result holds is always
@@ -134,6 +138,10 @@ def run_seed(
             f"{baseline} {np.mean(list(base.values())):.3f})",
             flush=True,
         )
+    if save is not None:
+        save.mkdir(parents=True, exist_ok=True)
+        where = "" if train_on is None else f"-layout{train_on}"
+        agent.save(save / f"seed{seed}{where}{getattr(agent, 'file_suffix', '')}")
     return {
         "seed": seed,
         "trained_on": train_on,
@@ -391,6 +399,9 @@ def main(argv: list[str] | None = None) -> int:
         help="also report the leaderboard's normalised score at every evaluation (a static task: "
         "0 = hovering at the deployment, 1 = the reference planner, from the committed plan cache)",
     )
+    ap.add_argument(
+        "--save", type=path_arg, default=None, help="save each seed's trained agent in this folder"
+    )
     ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
     ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown report here")
     args = ap.parse_args(argv)
@@ -414,6 +425,8 @@ def main(argv: list[str] | None = None) -> int:
         bad = [x for x in layouts if x not in pool]
         if bad:
             raise ConfigError("--layout-ids", bad, f"evaluation layouts of {task.id}: {list(pool)}")
+    if args.save is not None:  # before any training: a file in its place fails now, not at the end
+        args.save = check_output_dir("--save", args.save)
     if args.split == "standard" and args.per_layout:
         raise ConfigError("--per-layout", True, "not with --split standard (it trains on the pool)")
     cache: dict[str, Any] = {}
@@ -445,6 +458,7 @@ def main(argv: list[str] | None = None) -> int:
                 layout,
                 baseline=args.baseline,
                 cache=cache,
+                save=args.save,
             )
             for layout in layouts
             for s in seeds
@@ -462,6 +476,7 @@ def main(argv: list[str] | None = None) -> int:
                 split=args.split,
                 baseline=args.baseline,
                 cache=cache,
+                save=args.save,
             )
             for s in seeds
         ]

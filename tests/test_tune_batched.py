@@ -124,3 +124,13 @@ def test_normalise_refuses_a_dynamic_task_in_one_line(tmp_path, capsys):
     with pytest.raises(ConfigError, match="--normalise") as err:
         lr.main(["--task", "mobile-v1", "--normalise", "--episodes", "1", "--out", str(tmp_path / "x.json")])
     assert "\n" not in str(err.value) and not (tmp_path / "x.json").exists()
+
+
+def test_learner_results_refuses_a_file_as_the_save_folder_before_training(tmp_path):
+    from uavrl.experiments import learner_results as lr
+
+    taken = tmp_path / "taken"
+    taken.write_text("kept")
+    with pytest.raises(ConfigError, match="--save") as err:
+        lr.main(["--task", "paper-voice-v1", "--save", str(taken), "--out", str(tmp_path / "x.json")])
+    assert "\n" not in str(err.value) and taken.read_text() == "kept" and not (tmp_path / "x.json").exists()
