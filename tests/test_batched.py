@@ -269,6 +269,16 @@ def test_copies_in_every_world_equal_independent_simulators_step_for_step(world)
         np.testing.assert_array_equal(batch.observations(mode), np.stack([observe(s, mode) for s in sims]))
 
 
+def test_shadowed_layouts_padded_equal_independent_simulators():
+    """Each copy its own layout and so its own A2G shadowing: the batch equals lone simulators."""
+    cfg = preset("urban").with_overrides({**_QUICK, **_SHADOWED})
+    seeds = [0, 1, 2]
+    batch = BatchedSimulator.layouts(seeds, cfg)
+    sims = [Simulator(cfg, s, record_trajectory=False) for s in seeds]
+    assert all(s.backend.model.shadow.on for s in batch.simulators)
+    assert assert_lockstep(batch, sims, steps=30, seed=5) >= B
+
+
 def test_copies_with_a_new_layout_every_episode_equal_independent_simulators():
     from uavrl.tasks.layouts import LayoutPerEpisode
 
@@ -282,11 +292,19 @@ def test_copies_with_a_new_layout_every_episode_equal_independent_simulators():
     assert layouts == {s.layout for s in sims} and len(layouts) >= 1
 
 
-@pytest.mark.parametrize("world", ["static", "mobile", "aftershock", "energy"])
+_SHADOWED = {"channel.a2g_shadowing": "uma_av", "channel.outside_validity": "extrapolate"}
+"""The UAV-UE link's layout shadowing (TR 36.777 Table B-3 sigmas, extrapolated to 500 m)."""
+
+
+@pytest.mark.parametrize("world", ["static", "shadowed", "mobile", "aftershock", "energy"])
 def test_the_fast_batch_equals_reference_simulators(world):
     """The compiled batch against the readable reference, one simulator per copy: same nodes and
     served counts at every step, rewards to rounding, the same episode ends."""
-    cfg = preset("paper").with_overrides(_QUICK) if world == "static" else world_config(world)
+    if world in ("static", "shadowed"):
+        cfg = preset("urban" if world == "shadowed" else "paper").with_overrides(_QUICK)
+        cfg = cfg.with_overrides(_SHADOWED if world == "shadowed" else {})
+    else:
+        cfg = world_config(world)
     batch = BatchedSimulator.copies(2, cfg)
     refs = [Simulator(cfg, 0, backend="reference", record_trajectory=False) for _ in range(2)]
     batch.reset(seed=4)

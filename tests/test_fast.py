@@ -20,6 +20,8 @@ from uavrl.engine.simulator import Simulator
 from uavrl.radio.models import A2G_MODELS
 
 SINR_RTOL = 1e-9
+_ABOVE_300_M = {"channel.outside_validity": "extrapolate"}
+"""The paper's altitudes reach 500 m, above TR 36.777 Table B-3's 300 m."""
 
 
 def _pair(cfg, scenario_seed):
@@ -73,27 +75,36 @@ def _run_both(fast: Simulator, ref: Simulator, seed: int, steps: int) -> None:
     angle=st.sampled_from(["degrees", "radians"]),
     far=st.sampled_from(["interfere", "silent"]),
     a2g=st.sampled_from(sorted(A2G_MODELS)),  # every registered channel model
+    shadow=st.sampled_from(["off", "uma_av", "umi_av"]),  # channel.a2g_shadowing (al_hourani only)
     seed=st.integers(0, 10_000),
 )
 def test_fast_equals_reference_on_random_scenarios(
-    preset_name, n_users, states, rate, method, on_grid, g2g, angle, far, a2g, seed
+    preset_name, n_users, states, rate, method, on_grid, g2g, angle, far, a2g, shadow, seed
 ):
-    cfg = preset(preset_name).with_overrides(
-        {
-            "users.n_users": n_users,
-            "tbs.states": list(states),
-            "channel.rate_threshold_bps": rate,
-            "channel.g2g_model": g2g,
-            "channel.los_angle_unit": angle,
-            "channel.out_of_range_uavs": far,
-            "channel.a2g_model": a2g,
-            "clustering.method": method,
-            "users.on_grid": on_grid,
-            "uav.battery_steps": 60,
-        }
+    if a2g != "al_hourani":
+        shadow = "off"
+    shadowed = {} if shadow == "off" else {"channel.a2g_shadowing": shadow, **_ABOVE_300_M}
+    cfg = (
+        preset(preset_name)
+        .with_overrides(shadowed)
+        .with_overrides(
+            {
+                "users.n_users": n_users,
+                "tbs.states": list(states),
+                "channel.rate_threshold_bps": rate,
+                "channel.g2g_model": g2g,
+                "channel.los_angle_unit": angle,
+                "channel.out_of_range_uavs": far,
+                "channel.a2g_model": a2g,
+                "clustering.method": method,
+                "users.on_grid": on_grid,
+                "uav.battery_steps": 60,
+            }
+        )
     )
     fast, ref = _pair(cfg, seed)
-    assert fast.backend.uses_power_table == on_grid  # the table is used exactly when on grid
+    # the table is used exactly when on grid, and never with shadowing (a link is not its offset)
+    assert fast.backend.uses_power_table == (on_grid and shadow == "off")
     _run_both(fast, ref, seed, 60)
 
 
@@ -118,13 +129,14 @@ def test_power_table_equals_direct_computation():
         np.testing.assert_allclose(on.backend.power, off.backend.power, rtol=1e-13)
 
 
-@pytest.mark.parametrize("name", ["paper", "urban", "silent"])
+@pytest.mark.parametrize("name", ["paper", "urban", "silent", "shadowed"])
 def test_fast_tbs_rate_loss_equals_reference(name):
-    cfg = (
-        preset("paper").with_overrides({"channel.out_of_range_uavs": "silent"})
-        if name == "silent"
-        else preset(name)
-    )
+    if name == "silent":
+        cfg = preset("paper").with_overrides({"channel.out_of_range_uavs": "silent"})
+    elif name == "shadowed":
+        cfg = preset("urban").with_overrides({"channel.a2g_shadowing": "uma_av", **_ABOVE_300_M})
+    else:
+        cfg = preset(name)
     fast, ref = _pair(cfg, 2)
     for seed in range(3):
         fast.reset(seed=seed)
@@ -155,9 +167,10 @@ def test_silent_uavs_beyond_range_add_no_interference():
     method=st.sampled_from(["birch", "region"]),
     on_grid=st.booleans(),
     far=st.sampled_from(["interfere", "silent"]),
+    shadow=st.sampled_from(["off", "uma_av"]),
     seed=st.integers(0, 10_000),
 )
-def test_row_free_evaluation_equals_rows_and_reference(n_users, method, on_grid, far, seed):
+def test_row_free_evaluation_equals_rows_and_reference(n_users, method, on_grid, far, shadow, seed):
     """evaluate_at (the batched step's evaluation, no power rows) gives the rows' exact outcome."""
     cfg = preset("paper").with_overrides(
         {
@@ -165,6 +178,8 @@ def test_row_free_evaluation_equals_rows_and_reference(n_users, method, on_grid,
             "clustering.method": method,
             "users.on_grid": on_grid,
             "channel.out_of_range_uavs": far,
+            "channel.a2g_shadowing": shadow,
+            **_ABOVE_300_M,
         }
     )
     fast, ref = _pair(cfg, seed)

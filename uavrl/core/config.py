@@ -236,6 +236,15 @@ class ChannelConfig:
         "tr38901_* TBS-UE links: mean: LoS-probability-weighted mean loss; drawn: the layout's LoS "
         "states and spatially correlated shadowing, drawn from its seed (uavrl/radio/shadowing.py)",
     )
+    a2g_shadowing: str = _f(
+        "off",
+        Choice(("off", "uma_av", "umi_av", "rma_av")),
+        "UAV-UE link: off: the mean loss (eq. 13); uma_av, umi_av, rma_av: the layout's LoS states and "
+        "spatially correlated shadowing, sigma of TR 36.777 Table B-3 (uavrl/radio/a2g_shadowing.py)",
+    )
+    a2g_shadowing_corr_m: float = _f(
+        50.0, POSITIVE, "correlation distance of the UAV-UE LoS state and shadowing (exp(-d / d_corr))"
+    )
     rma_building_height_m: float = _f(5.0, POSITIVE, "TR 38.901 RMa: average building height h (5-50)")
     rma_street_width_m: float = _f(20.0, POSITIVE, "TR 38.901 RMa: average street width W (5-50)")
     interference_range_m: float | None = _f(

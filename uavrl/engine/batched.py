@@ -1082,4 +1082,8 @@ def restarts_in_kernel(sim: Simulator) -> bool:
 
 def own_references(model: FastModel) -> FastModel:
     """``model`` with every array a view of its own (the same memory, a reference count of its own)."""
-    return model._replace(**{k: v.view() for k, v in model._asdict().items() if isinstance(v, np.ndarray)})
+    sh = model.shadow
+    shadow = sh._replace(**{k: v.view() for k, v in sh._asdict().items() if isinstance(v, np.ndarray)})
+    return model._replace(
+        shadow=shadow, **{k: v.view() for k, v in model._asdict().items() if isinstance(v, np.ndarray)}
+    )

@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl.engine import episode, service
-from uavrl.radio.models import a2g_power_w
+from uavrl.radio.a2g_shadowing import link_power_w
 
 EGO_K = 5  # cells per side of the egocentric map
 EGO_NEIGHBOURS = 3  # nearest other UAVs in the observation
@@ -138,7 +138,20 @@ def served_targets_at(model, pos, owner, served):
                 elif p.use_table:
                     pw = model.power_table[pos[k, 2], abs(ij[t, 0] - pos[k, 0]), abs(ij[t, 1] - pos[k, 1])]
                 else:
-                    pw = a2g_power_w(p.a2g, d2, dzs[k])
+                    sh = model.shadow
+                    pw = link_power_w(
+                        p.a2g,
+                        sh,
+                        sh.offsets,
+                        t,
+                        ij[t, 0],
+                        ij[t, 1],
+                        pos[k, 0],
+                        pos[k, 1],
+                        pos[k, 2],
+                        d2,
+                        dzs[k],
+                    )
                 if owner[t] == k:
                     signal[t] = pw
                 else:

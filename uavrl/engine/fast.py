@@ -46,7 +46,7 @@ from uavrl.engine.fast_model import (
     updated_model,
 )
 from uavrl.engine.packing import entry_point, packed_buffers, unpack, views
-from uavrl.radio.models import a2g_power_w
+from uavrl.radio.a2g_shadowing import link_power_w
 from uavrl.world.deployment import Deployment
 from uavrl.world.grid import ACTION_DELTAS, HOVER, AreaMasks, FlightGrid
 
@@ -218,7 +218,10 @@ def evaluate_at(model, pos, served, associated, rewards):
                 elif use_table:
                     pw = plane[abs(tx[j] - ix), abs(ty[j] - iy)]
                 else:
-                    pw = a2g_power_w(p.a2g, d2, dzs[k])
+                    sh = model.shadow
+                    pw = link_power_w(
+                        p.a2g, sh, sh.offsets, which[j], tx[j], ty[j], ix, iy, pos[k, 2], d2, dzs[k]
+                    )
                 if owner[j] == k:
                     signal[j] = pw
                 else:

@@ -22,8 +22,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl.radio import channel
+from uavrl.radio import a2g_shadowing, channel
 from uavrl.radio import models as channel_models
+from uavrl.radio.a2g_shadowing import A2GShadow, link_power_w
 from uavrl.radio.links import tbs_power_w
 from uavrl.radio.models import a2g_power_w
 from uavrl.world.deployment import Deployment
@@ -64,6 +65,7 @@ class FastModel(NamedTuple):
     area_box: NDArray[np.int64]  # (N, 4) origin x, origin y, size x, size y of each area mask
     area_mask: NDArray[np.bool_]  # (N, BX, BY)
     power_table: NDArray[np.float64]  # (L, DX + 1, DY + 1) power (W) at node offset |dix|, |diy|
+    shadow: A2GShadow  # the layout's A2G shadowing (channel.a2g_shadowing; off: a2g_shadowing.OFF)
 
 
 TABLE_BUDGET_BYTES = 512 * 2**20
@@ -85,7 +87,9 @@ def build_fast_model(
     on_grid, ij = target_nodes(targets, grid)
     reach = table_reach(ij, masks)
     table_bytes = 8 * grid.n_levels * (reach[0] + 1) * (reach[1] + 1)
-    use_table = on_grid and table_bytes <= table_budget_bytes
+    shadow = a2g_shadowing.layout_shadow(deployment.scenario, grid.z_levels_m, deployment.target_users)
+    # a shadowed link's power depends on where the UAV and the UE are, not on their offset alone
+    use_table = on_grid and table_bytes <= table_budget_bytes and not shadow.on
     params = FastParams(
         coverage2_m2=float(cfg.uav.coverage_m) ** 2,
         ue_height_m=float(cfg.users.height_m),
@@ -109,6 +113,7 @@ def build_fast_model(
         area_box=np.concatenate([masks.origin, masks.size], axis=1).astype(np.int64),
         area_mask=masks.mask,
         power_table=np.zeros((1, 1, 1)),
+        shadow=shadow,
     )
     if use_table:
         model = model._replace(power_table=shared_power_table(model, grid, reach, table_budget_bytes))
@@ -184,7 +189,7 @@ def updated_model(
         reach = table_reach(ij, masks)
         table = model.power_table
         fits = table.shape[1] > reach[0] and table.shape[2] > reach[1] and table.shape[0] == grid.n_levels
-        params = params._replace(use_table=bool(on_grid and fits and table.size > 1))
+        params = params._replace(use_table=bool(on_grid and fits and table.size > 1 and not model.shadow.on))
         fields.update(targets_xy=targets, targets_ij=ij)
     if change.users_moved or change.targets_changed or change.tbs_changed:
         # the TBSs' power at the targets only (a scenario holding just them), not at every UE
@@ -196,6 +201,7 @@ def updated_model(
         fields.update(
             target_owner=deployment.target_owner.astype(np.int64),
             m_total=deployment.m_total.astype(np.float64),
+            shadow=a2g_shadowing.with_targets(model.shadow, deployment.scenario, deployment.target_users),
         )
         params = params._replace(nearest=deployment.association == "nearest")
     if change.areas_changed:
@@ -244,8 +250,11 @@ def power_row(model, ix, iy, iz, out_power, out_dist2):
         for t in range(xy.shape[0]):
             out_power[t] = plane[abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
     else:
+        sh = model.shadow
         for t in range(xy.shape[0]):
-            out_power[t] = a2g_power_w(p.a2g, out_dist2[t], dz)
+            out_power[t] = link_power_w(
+                p.a2g, sh, sh.offsets, t, ij[t, 0], ij[t, 1], ix, iy, iz, out_dist2[t], dz
+            )
     if p.silent_far:  # beyond d_thruav a UAV neither serves nor interferes
         for t in range(xy.shape[0]):
             if out_dist2[t] > p.coverage2_m2:
@@ -313,6 +322,8 @@ class TbsUsersModel(NamedTuple):
     tbs_interference_w: NDArray[np.float64]  # (U,) power of the other working TBSs
     load: NDArray[np.float64]  # (U,) M_b of the serving TBS
     rate_without_bps: NDArray[np.float64]  # (U,) rate with every UAV off
+    ij: NDArray[np.int64]  # (U, 2) nearest grid node of each UE (for the A2G shadowing)
+    shadow_offsets: NDArray[np.int64]  # (U, 3) their A2G field offsets ((0, 3) when off)
 
 
 def build_tbs_users_model(deployment: Deployment) -> TbsUsersModel:
@@ -328,12 +339,19 @@ def build_tbs_users_model(deployment: Deployment) -> TbsUsersModel:
     load = np.bincount(j, minlength=sc.n_tbs)[j].astype(float)
     noise = float(channel.dbm_to_watt(channel.noise_power_dbm(ch.noise_psd_dbm_per_hz, ch.bandwidth_hz)))
     rate0 = channel.shannon_rate_bps(ch.bandwidth_hz, load, signal / (others + noise))
+    cell = float(sc.config.uav.grid_cell_m)
+    if sc.config.channel.a2g_shadowing == "off":
+        offsets = np.zeros((0, 3), dtype=np.int64)
+    else:
+        offsets = np.ascontiguousarray(a2g_shadowing.layout_draw(sc)[2][users])
     return TbsUsersModel(
         xy=np.ascontiguousarray(sc.users_xy_m[users]),
         signal_w=signal,
         tbs_interference_w=others,
         load=load,
         rate_without_bps=rate0,
+        ij=np.round(sc.users_xy_m[users] / cell).astype(np.int64).reshape(-1, 2),
+        shadow_offsets=offsets,
     )
 
 
@@ -357,7 +375,19 @@ def tbs_rate_loss(model, users, pos, out):
             dz = model.z_levels_m[pos[n, 2]] - p.ue_height_m
             d2 = dx * dx + dy * dy + dz * dz
             if not p.silent_far or d2 <= p.coverage2_m2:
-                interference += a2g_power_w(p.a2g, d2, dz)
+                interference += link_power_w(
+                    p.a2g,
+                    model.shadow,
+                    users.shadow_offsets,
+                    u,
+                    users.ij[u, 0],
+                    users.ij[u, 1],
+                    pos[n, 0],
+                    pos[n, 1],
+                    pos[n, 2],
+                    d2,
+                    dz,
+                )
         sinr = users.signal_w[u] / (interference + p.noise_w)
         rate = p.bandwidth_hz / users.load[u] * math.log2(1.0 + sinr)
         r0 = users.rate_without_bps[u]

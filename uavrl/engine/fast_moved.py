@@ -24,8 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl.engine.fast_model import table_reach, target_nodes
+from uavrl.radio.a2g_shadowing import link_power_w
 from uavrl.radio.links import tbs_power_w
-from uavrl.radio.models import a2g_power_w
 from uavrl.world.deployment import Deployment
 from uavrl.world.grid import AreaMasks, FlightGrid
 from uavrl.world.hook import WorldChange
@@ -131,6 +131,7 @@ def refresh_columns(model, pos, power, dist2, targets):
             if p.use_table:
                 power[n, t] = model.power_table[iz, abs(ij[t, 0] - ix), abs(ij[t, 1] - iy)]
             else:
-                power[n, t] = a2g_power_w(p.a2g, d2, dz)
+                sh = model.shadow
+                power[n, t] = link_power_w(p.a2g, sh, sh.offsets, t, ij[t, 0], ij[t, 1], ix, iy, iz, d2, dz)
             if p.silent_far and d2 > p.coverage2_m2:
                 power[n, t] = 0.0

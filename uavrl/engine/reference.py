@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from uavrl.engine import episode, service
 from uavrl.engine.backend import NetworkBackend, read_only
-from uavrl.radio import channel
+from uavrl.radio import a2g_shadowing, channel
 from uavrl.radio import models as channel_models
 from uavrl.radio.links import tbs_power_w
 from uavrl.world.deployment import Deployment
@@ -86,7 +86,13 @@ def uav_power_w(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArr
     dy = users[None, :, 1] - uav[:, None, 1]
     dz = uav[:, None, 2] - cfg.users.height_m
     model = channel_models.a2g_model(cfg)
-    power = model.power_w(model.record(cfg), dx, dy, dz)
+    if ch.a2g_shadowing != "off":  # the layout's LoS states and shadowing (uavrl/radio/a2g_shadowing.py)
+        loss = a2g_shadowing.path_loss_db(model.record(cfg), deployment.scenario, uav)
+        record = model.record(cfg)
+        tx_dbm = channel.watt_to_dbm(record.tx_power_w)
+        power = channel.dbm_to_watt(channel.received_power_dbm(tx_dbm, loss, record.tx_gain, record.rx_gain))
+    else:
+        power = model.power_w(model.record(cfg), dx, dy, dz)
     if ch.out_of_range_uavs == "silent":  # a UAV is heard only within d_thruav
         power = np.where(np.sqrt(dx * dx + dy * dy + dz * dz) <= cfg.uav.coverage_m, power, 0.0)
     return power

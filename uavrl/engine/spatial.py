@@ -1168,6 +1168,10 @@ class SpatialBackend(NetworkBackend):
         self.chunks = bool(chunks)
         if deployment.association != "cluster":
             raise ConfigError("association", deployment.association, "'cluster' for the spatial backend")
+        if cfg.channel.a2g_shadowing != "off":  # its bounds take the power to fall with the distance
+            raise ConfigError(
+                "channel.a2g_shadowing", cfg.channel.a2g_shadowing, "off for the spatial backend (use fast)"
+            )
         cutoff = (
             interference_range_m if interference_range_m is not None else cfg.channel.interference_range_m
         )

@@ -41,7 +41,7 @@ from uavrl.engine import fast, service
 from uavrl.engine.fast import FastBackend
 from uavrl.engine.fast_model import FastModel, build_fast_model, power_row, refresh_rows
 from uavrl.engine.simulator import Simulator
-from uavrl.radio.models import a2g_power_w
+from uavrl.radio.a2g_shadowing import link_power_w
 
 COARSE_BUDGET = 20_000
 """Most candidates of one UAV's lattice scan when the lattice step is chosen automatically."""
@@ -222,7 +222,9 @@ def best_alone(model, n, targets, candidates, dz_of_level):
                     iz, abs(model.targets_ij[t, 0] - ix), abs(model.targets_ij[t, 1] - iy)
                 ]
             else:
-                power = a2g_power_w(p.a2g, d2, dz)
+                sh = model.shadow
+                ij = model.targets_ij
+                power = link_power_w(p.a2g, sh, sh.offsets, t, ij[t, 0], ij[t, 1], ix, iy, iz, d2, dz)
             if service.is_served(power, model.tbs_interference_w[t], p.noise_w, gamma):
                 count += 1
         if count > best:

@@ -66,6 +66,8 @@ UNHASHED = ("track",)
 """Fields left out of :meth:`TaskSpec.spec_hash`: where a task is ranked is not what it is, so a
 task moved between tracks keeps its hash and its scores stay comparable."""
 HASH_NEUTRAL: Mapping[str, Any] = {
+    "channel.a2g_shadowing": "off",
+    "channel.a2g_shadowing_corr_m": 50.0,
     "channel.g2g_fading": "mean",
     "channel.outside_validity": "error",
     "channel.rma_building_height_m": 5.0,
