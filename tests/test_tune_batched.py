@@ -134,3 +134,24 @@ def test_learner_results_refuses_a_file_as_the_save_folder_before_training(tmp_p
     with pytest.raises(ConfigError, match="--save") as err:
         lr.main(["--task", "paper-voice-v1", "--save", str(taken), "--out", str(tmp_path / "x.json")])
     assert "\n" not in str(err.value) and taken.read_text() == "kept" and not (tmp_path / "x.json").exists()
+
+
+def test_placement_offsets_are_distances_from_the_areas_centres():
+    """A UAV put 3 cells east and 4 north of its area's centre cell is 5 cells (100 m at 20 m
+    cells) from it, less the centre's own rounding to the grid; the circle centres are within
+    half a cell's diagonal of offset 0."""
+    from uavrl.experiments.placement_offsets import offsets
+
+    from uavrl.tasks.planner import circle_centres
+
+    sim = small_sim()
+    cell = sim.grid.cell_m
+    centres = circle_centres(sim)
+    metres, relative = offsets(sim, centres)
+    assert metres.max() <= cell * np.sqrt(2) / 2 + 1e-9
+    moved = centres.copy()
+    moved[0, :2] += [3, 4]
+    m, r = offsets(sim, moved)
+    exact = np.linalg.norm(moved[0, :2] * cell - sim.deployment.area_xy_m[0])
+    assert m[0] == pytest.approx(exact) and abs(m[0] - 5 * cell) <= cell * np.sqrt(2) / 2 + 1e-9
+    assert r[0] == pytest.approx(exact / sim.deployment.area_radius_m[0])

@@ -1,0 +1,96 @@
+"""Where the reference planner puts each UAV, as the ``ego`` observation sees it.
+
+``python -m uavrl.experiments.placement_offsets --task paper-voice-v1``
+
+A shared policy on the ``ego`` observation (:mod:`uavrl.engine.ego`) sees its UAV's offset to the
+area's centre (the enclosing circle's centre, over the area's radius) and a K x K map of UEs whose
+cells are 2 ``uav.coverage_m`` / K metres wide. The circle centres are offset 0; the reference
+planner's gain over them lies in how far, and at which altitude, it moves each UAV from there.
+This prints, over a task's standard-split evaluation layouts (the committed plan cache's plans,
+planned with 3 restarts where it lacks one), the planner's horizontal offset of each UAV from its
+area's centre, in metres and over the area's radius, beside the map's cell width, and the
+altitude levels the planner and the circle centres use.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from uavrl.experiments.board.references import load_references, reference, single_layout_sim
+
+from uavrl.core.errors import ConfigError
+from uavrl.engine.ego import EGO_K
+from uavrl.tasks.planner import circle_centres
+from uavrl.tasks.registry import get_task, standard_split
+
+
+def offsets(sim: Any, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) horizontal distance (m) of each UAV at grid ``positions`` (N, 3) from its area's
+    centre, and the same over the area's radius."""
+    xy = np.asarray(positions, dtype=np.float64)[:, :2] * sim.grid.cell_m
+    metres = np.linalg.norm(xy - sim.deployment.area_xy_m, axis=1)
+    return metres, metres / sim.deployment.area_radius_m
+
+
+def measure(task_id: str, layouts: int | None = None) -> dict[str, Any]:
+    """The planner's offsets and levels on ``task_id``'s standard evaluation layouts (the first
+    ``layouts`` of them), with the ego map's cell width (m)."""
+    task = get_task(task_id)
+    cache = load_references(Path("docs"))
+    chosen = list(standard_split(task).eval_layouts)[: layouts or None]
+    metres, relative, levels, circle_levels = [], [], [], []
+    for layout in chosen:
+        sim = single_layout_sim(task, layout, 0)
+        plan = np.asarray(reference(task, layout, cache)["positions"], dtype=np.int64)
+        m, r = offsets(sim, plan)
+        metres += list(m)
+        relative += list(r)
+        levels += [int(z) for z in plan[:, 2]]
+        circle_levels += [int(z) for z in circle_centres(sim)[:, 2]]
+    cell = 2.0 * task.config(0).uav.coverage_m / EGO_K
+    return {
+        "task": task.id,
+        "layouts": chosen,
+        "uavs": len(metres),
+        "map_cell_m": cell,
+        "offset_m": {q: float(np.percentile(metres, q)) for q in (25, 50, 75, 90)},
+        "offset_over_radius": {q: float(np.percentile(relative, q)) for q in (25, 50, 75, 90)},
+        "within_half_a_cell": float(np.mean(np.asarray(metres) < cell / 2)),
+        "planner_levels": np.bincount(levels).tolist(),
+        "circle_levels": np.bincount(circle_levels).tolist(),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line (see the module's docstring)."""
+    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.placement_offsets", description=__doc__)
+    ap.add_argument("--task", required=True)
+    ap.add_argument("--layouts", type=int, default=None, help="only the first K evaluation layouts")
+    args = ap.parse_args(argv)
+    if args.layouts is not None and args.layouts < 1:
+        raise ConfigError("--layouts", args.layouts, "an integer >= 1")
+    out = measure(args.task, args.layouts)
+    q = out["offset_m"]
+    r = out["offset_over_radius"]
+    print(
+        f"{out['task']}: {out['uavs']} UAVs on {len(out['layouts'])} evaluation layouts; the planner's "
+        f"offset from the area's centre: quartiles {q[25]:.0f} / {q[50]:.0f} / {q[75]:.0f} m (90%: "
+        f"{q[90]:.0f} m), over the area's radius {r[25]:.2f} / {r[50]:.2f} / {r[75]:.2f}; the ego map's "
+        f"cell {out['map_cell_m']:.0f} m ({100 * out['within_half_a_cell']:.0f}% of the offsets under half "
+        f"a cell); levels used by the planner {out['planner_levels']}, by the circle centres "
+        f"{out['circle_levels']} (UAVs per level from the lowest)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    try:
+        raise SystemExit(main())
+    except ConfigError as exc:  # bad input: one line naming the field, no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
