@@ -296,11 +296,22 @@ _SHADOWED = {"channel.a2g_shadowing": "uma_av", "channel.outside_validity": "ext
 """The UAV-UE link's layout shadowing (TR 36.777 Table B-3 sigmas, extrapolated to 500 m)."""
 
 
-@pytest.mark.parametrize("world", ["static", "shadowed", "mobile", "aftershock", "energy"])
+_BACKHAUL = {
+    "channel.backhaul_model": "uma_av",
+    "channel.backhaul_interference": "tbs",
+    "channel.backhaul_threshold_db": 3.0,
+    "uav.altitude_max_m": 300.0,
+}
+"""TR 36.777's backhaul condition, binding: a UAV whose backhaul SINR is below 3 dB serves nobody."""
+
+
+@pytest.mark.parametrize("world", ["static", "shadowed", "backhaul", "mobile", "aftershock", "energy"])
 def test_the_fast_batch_equals_reference_simulators(world):
     """The compiled batch against the readable reference, one simulator per copy: same nodes and
     served counts at every step, rewards to rounding, the same episode ends."""
-    if world in ("static", "shadowed"):
+    if world == "backhaul":
+        cfg = preset("urban-3gpp").with_overrides({**_QUICK, **_BACKHAUL})
+    elif world in ("static", "shadowed"):
         cfg = preset("urban" if world == "shadowed" else "paper").with_overrides(_QUICK)
         cfg = cfg.with_overrides(_SHADOWED if world == "shadowed" else {})
     else:

@@ -193,7 +193,7 @@ def test_row_free_evaluation_equals_rows_and_reference(n_users, method, on_grid,
         power, dist2 = np.zeros((n, t)), np.zeros((n, t))
         refresh_rows(st_.model, pos, power, dist2)
         s2, a2, r2 = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
-        r_rows = fastnet.evaluate(st_.model, power, dist2, s2, a2, r2)
+        r_rows = fastnet.evaluate(st_.model, power, dist2, s2, a2, r2, pos)
         assert np.array_equal(served, s2) and np.array_equal(assoc, a2)
         assert np.array_equal(rewards, r2) and r_sys == r_rows
         ref.set_positions(pos)

@@ -245,6 +245,20 @@ class ChannelConfig:
     a2g_shadowing_corr_m: float = _f(
         50.0, POSITIVE, "correlation distance of the UAV-UE LoS state and shadowing (exp(-d / d_corr))"
     )
+    backhaul_model: str = _f(
+        "off",
+        Choice(("off", "uma_av", "umi_av", "rma_av")),
+        "service condition: off; uma_av, umi_av, rma_av: a UAV whose TBS backhaul (TR 36.777 Annex B, "
+        "uavrl/radio/backhaul.py) is below channel.backhaul_threshold_db serves nobody",
+    )
+    backhaul_threshold_db: float = _f(
+        0.0, Number(-50.0, 100.0), "least backhaul SNR (SINR) a serving UAV needs"
+    )
+    backhaul_interference: str = _f(
+        "none",
+        Choice(("none", "tbs")),
+        "backhaul condition: none: the SNR; tbs: the SINR, the other candidate TBSs interfering",
+    )
     rma_building_height_m: float = _f(5.0, POSITIVE, "TR 38.901 RMa: average building height h (5-50)")
     rma_street_width_m: float = _f(20.0, POSITIVE, "TR 38.901 RMa: average street width W (5-50)")
     interference_range_m: float | None = _f(

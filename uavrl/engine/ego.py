@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavrl.engine import episode, service
+from uavrl.engine.fast_model import has_backhaul
 from uavrl.radio.a2g_shadowing import link_power_w
 
 EGO_K = 5  # cells per side of the egocentric map
@@ -158,7 +159,11 @@ def served_targets_at(model, pos, owner, served):
                     interference[t] += pw
     for t in range(n_t):
         o = owner[t]
-        served[t] = o >= 0 and signal[t] / (interference[t] + p.noise_w) >= gamma[o]
+        served[t] = (
+            o >= 0
+            and signal[t] / (interference[t] + p.noise_w) >= gamma[o]
+            and has_backhaul(model, pos[o, 0], pos[o, 1], pos[o, 2])
+        )
 
 
 @numba.njit(cache=True, nogil=True)

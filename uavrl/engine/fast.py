@@ -39,6 +39,7 @@ from uavrl.engine.fast_model import (
     apply_moves,
     build_fast_model,
     build_tbs_users_model,
+    cut_backhaul,
     in_area,
     power_row,
     refresh_rows,
@@ -94,8 +95,9 @@ def target_sinr(model, power, t, o):
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate(model, power, dist2, served, associated, rewards):
-    """Served and associated UEs per UAV (M_n and load) and the paper's rewards; returns r_sys."""
+def evaluate(model, power, dist2, served, associated, rewards, pos):
+    """Served and associated UEs per UAV (M_n and load) and the paper's rewards, the UAVs on nodes
+    ``pos`` (N, 3) (a UAV without backhaul serves nobody, :func:`cut_backhaul`); returns r_sys."""
     p = model.params
     n_uav = power.shape[0]
     owner = np.empty(power.shape[1], dtype=np.int64)
@@ -108,6 +110,7 @@ def evaluate(model, power, dist2, served, associated, rewards):
         o = owner[t]
         if o >= 0 and target_sinr(model, power, t, o) >= gamma[o]:
             served[o] += 1
+    cut_backhaul(model, pos, served)
     return service.paper_rewards(served, model.m_total, rewards)
 
 
@@ -232,6 +235,7 @@ def evaluate_at(model, pos, served, associated, rewards):
         o = owner[j]
         if signal[j] / (interference[j] + noise) >= gamma[o]:
             served[o] += 1
+    cut_backhaul(model, pos, served)
     return service.paper_rewards(served, model.m_total, rewards)
 
 
@@ -243,7 +247,7 @@ def step(model, pos, power, dist2, actions, moved, served, associated, rewards):
     for n in range(pos.shape[0]):
         if moved[n]:
             power_row(model, pos[n, 0], pos[n, 1], pos[n, 2], power[n], dist2[n])
-    return evaluate(model, power, dist2, served, associated, rewards)
+    return evaluate(model, power, dist2, served, associated, rewards, pos)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -273,7 +277,7 @@ def episode_place(model, pos, power, dist2, ints, floats):
     for n in range(pos.shape[0]):
         moved[n] = 1
     refresh_rows(model, pos, power, dist2)
-    r_sys = evaluate(model, power, dist2, served, associated, rewards)
+    r_sys = evaluate(model, power, dist2, served, associated, rewards, pos)
     episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, False)
     return r_sys
 
@@ -344,7 +348,9 @@ def served_after_each_action(model, pos, power, dist2, n, out):
             out[a] = -1
             continue
         power_row(model, nx, ny, nz, power[n], dist2[n])
-        evaluate(model, power, dist2, served, associated, rewards)
+        pos[n, 0], pos[n, 1], pos[n, 2] = nx, ny, nz
+        evaluate(model, power, dist2, served, associated, rewards, pos)
+        pos[n, 0], pos[n, 1], pos[n, 2] = x, y, z
         out[a] = served[n]
     power[n] = saved_p
     dist2[n] = saved_d
@@ -451,7 +457,7 @@ class FastBackend(NetworkBackend):
         served, associated, rewards = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
         pos = np.ascontiguousarray(positions, dtype=np.int64)
         refresh_rows(self.model, pos, power, dist2)
-        evaluate(self.model, power, dist2, served, associated, rewards)
+        evaluate(self.model, power, dist2, served, associated, rewards, pos)
         return served
 
     def update_world(self, change: WorldChange, masks: AreaMasks) -> None:

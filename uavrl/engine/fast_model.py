@@ -22,7 +22,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from uavrl.radio import a2g_shadowing, channel
+from uavrl.radio import a2g_shadowing, backhaul, channel
 from uavrl.radio import models as channel_models
 from uavrl.radio.a2g_shadowing import A2GShadow, link_power_w
 from uavrl.radio.links import tbs_power_w
@@ -47,6 +47,9 @@ class FastParams(NamedTuple):
     use_table: bool  # rows are gathered from power_table
     silent_far: bool  # a UAV is silent beyond d_thruav (channel.out_of_range_uavs)
     a2g: Any  # the A2G model's parameter record (uavrl.radio.models), e.g. AlHouraniRecord
+    backhaul: bool  # a UAV serves only where backhaul_ok holds (channel.backhaul_model)
+    backhaul_x0: int  # grid node of backhaul_ok[:, 0, 0]
+    backhaul_y0: int
 
 
 class FastModel(NamedTuple):
@@ -66,6 +69,7 @@ class FastModel(NamedTuple):
     area_mask: NDArray[np.bool_]  # (N, BX, BY)
     power_table: NDArray[np.float64]  # (L, DX + 1, DY + 1) power (W) at node offset |dix|, |diy|
     shadow: A2GShadow  # the layout's A2G shadowing (channel.a2g_shadowing; off: a2g_shadowing.OFF)
+    backhaul_ok: NDArray[np.bool_]  # (L, BX, BY) the UAV's TBS backhaul is good enough at that node
 
 
 TABLE_BUDGET_BYTES = 512 * 2**20
@@ -101,6 +105,9 @@ def build_fast_model(
         use_table=bool(use_table),
         silent_far=ch.out_of_range_uavs == "silent",
         a2g=channel_models.a2g_model(cfg).record(cfg),
+        backhaul=False,
+        backhaul_x0=0,
+        backhaul_y0=0,
     )
     model = FastModel(
         params=params,
@@ -114,10 +121,57 @@ def build_fast_model(
         area_mask=masks.mask,
         power_table=np.zeros((1, 1, 1)),
         shadow=shadow,
+        backhaul_ok=np.ones((1, 1, 1), dtype=np.bool_),
     )
+    if ch.backhaul_model != "off":
+        model = with_backhaul(model, deployment, grid, masks)
     if use_table:
         model = model._replace(power_table=shared_power_table(model, grid, reach, table_budget_bytes))
     return model
+
+
+def with_backhaul(model: FastModel, deployment: Deployment, grid: FlightGrid, masks: AreaMasks) -> FastModel:
+    """``model`` with the backhaul condition's table over the box of every UAV's area: True where a
+    UAV's backhaul (:func:`uavrl.radio.backhaul.node_backhaul_db`) reaches
+    ``channel.backhaul_threshold_db``."""
+    cfg = deployment.scenario.config
+    lo = masks.origin.min(axis=0)
+    hi = (masks.origin + masks.size).max(axis=0)
+    sc = deployment.scenario
+    db = backhaul.node_backhaul_db(
+        cfg,
+        sc.tbs_xy_m,
+        sc.tbs_working,
+        (int(lo[0]), int(lo[1])),
+        (int(hi[0] - lo[0]), int(hi[1] - lo[1])),
+        grid.z_levels_m,
+    )
+    params = model.params._replace(backhaul=True, backhaul_x0=int(lo[0]), backhaul_y0=int(lo[1]))
+    return model._replace(params=params, backhaul_ok=db >= cfg.channel.backhaul_threshold_db)
+
+
+@numba.njit(cache=True, nogil=True)
+def has_backhaul(model, ix, iy, iz):
+    """Whether a UAV on node (ix, iy, iz) may serve (always, with the backhaul condition off)."""
+    p = model.params
+    if not p.backhaul:
+        return True
+    i = ix - p.backhaul_x0
+    j = iy - p.backhaul_y0
+    ok = model.backhaul_ok
+    if i < 0 or j < 0 or i >= ok.shape[1] or j >= ok.shape[2]:
+        return False
+    return ok[iz, i, j]
+
+
+@numba.njit(cache=True, nogil=True)
+def cut_backhaul(model, pos, served):
+    """served[n] = 0 for every UAV n whose node has no backhaul (the condition off: nothing)."""
+    if not model.params.backhaul:
+        return
+    for n in range(pos.shape[0]):
+        if not has_backhaul(model, pos[n, 0], pos[n, 1], pos[n, 2]):
+            served[n] = 0
 
 
 _TABLES: dict[bytes, NDArray[np.float64]] = {}

@@ -41,7 +41,7 @@ def evaluation(sim: Any) -> Callable[[NDArray[np.int64]], None]:
     def run(positions: NDArray[np.int64]) -> None:
         st.positions[:] = positions
         refresh_rows(st.model, st.positions, st.power, st.dist2)
-        evaluate(st.model, st.power, st.dist2, served, associated, rewards)
+        evaluate(st.model, st.power, st.dist2, served, associated, rewards, st.positions)
 
     return run
 

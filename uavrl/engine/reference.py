@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from uavrl.engine import episode, service
 from uavrl.engine.backend import NetworkBackend, read_only
-from uavrl.radio import a2g_shadowing, channel
+from uavrl.radio import a2g_shadowing, backhaul, channel
 from uavrl.radio import models as channel_models
 from uavrl.radio.links import tbs_power_w
 from uavrl.world.deployment import Deployment
@@ -164,6 +164,11 @@ def evaluate_network(
     load = np.bincount(serving[has], minlength=len(power)).astype(np.int64)
     rate = np.where(has, service.shared_rates(ch.bandwidth_hz, load[np.maximum(serving, 0)], sinr), 0.0)
     served = has & service.served_by_rate(rate, ch.rate_threshold_bps)
+    if include_uavs and ch.backhaul_model != "off":  # a UAV without backhaul serves nobody
+        sc = deployment.scenario
+        uav = np.asarray(uav_xyz_m, dtype=float).reshape(-1, 3)
+        cut = backhaul.uav_backhaul_db(cfg, sc.tbs_xy_m, sc.tbs_working, uav) < ch.backhaul_threshold_db
+        served &= ~((serving >= 0) & (serving < n) & cut[np.clip(serving, 0, n - 1)])
     uav_served = np.bincount(serving[served & (serving < n)], minlength=n)[:n].astype(np.int64)
     rewards = service.paper_rewards_np(uav_served, deployment.m_total)
     return NetworkState(

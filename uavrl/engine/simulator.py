@@ -150,12 +150,14 @@ class Simulator:
         self.fixed_start = self.sample_start(np.random.default_rng(self.config.uav.start_seed))
         if world is None:  # the dynamics the config asks for (docs/dynamics.md); None: static
             world = world_for(self.config)
-        if world is not None and self.config.channel.a2g_shadowing != "off":
-            raise ConfigError(
-                "channel.a2g_shadowing",
-                self.config.channel.a2g_shadowing,
-                "off in a world that changes during an episode (not supported yet)",
-            )
+        ch = self.config.channel
+        for name, value in (("a2g_shadowing", ch.a2g_shadowing), ("backhaul_model", ch.backhaul_model)):
+            if world is not None and value != "off":
+                raise ConfigError(
+                    f"channel.{name}",
+                    value,
+                    "off in a world that changes during an episode (not supported yet)",
+                )
         self.world = world if world is not None else STATIC
         self._dynamic = not self.world.static
         self._world_fresh = False  # a dynamic world's episode begun by episode_start, not yet started

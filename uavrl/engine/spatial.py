@@ -1172,6 +1172,10 @@ class SpatialBackend(NetworkBackend):
             raise ConfigError(
                 "channel.a2g_shadowing", cfg.channel.a2g_shadowing, "off for the spatial backend (use fast)"
             )
+        if cfg.channel.backhaul_model != "off":  # its served counts know no backhaul condition
+            raise ConfigError(
+                "channel.backhaul_model", cfg.channel.backhaul_model, "off for the spatial backend (use fast)"
+            )
         cutoff = (
             interference_range_m if interference_range_m is not None else cfg.channel.interference_range_m
         )

@@ -136,3 +136,155 @@ def backhaul_snr_db(
     _best(s, tbs, working, uav, float(cfg.tbs.height_m), fc, loss, arg)
     snr = _budget_db(cfg) - loss
     return np.where(arg >= 0, snr, -np.inf), arg
+
+
+# ----------------------------------------------------------------------------- the step's service condition
+@njit(cache=True, nogil=True)
+def _link_db(scenario, tbs_xy, working, x, y, h, h_bs, fc, max_d2d, budget_db, with_interference):  # noqa: ANN001, ANN202
+    """SNR (or SINR, the other candidates interfering) of the best candidate TBS at (x, y, h) (dB);
+    a candidate works and is within ``max_d2d`` (m); -inf where there is none."""
+    best = math.inf
+    total = 0.0  # the candidates' received power, relative to P_t G_t G_r (linear)
+    for j in range(tbs_xy.shape[0]):
+        if not working[j]:
+            continue
+        d2d = math.hypot(x - tbs_xy[j, 0], y - tbs_xy[j, 1])
+        if d2d > max_d2d:
+            continue
+        loss = tr36777.mean_path_loss_db(scenario, d2d, h_bs, h, fc)
+        total += 10.0 ** (-loss / 10.0)
+        if loss < best:
+            best = loss
+    if best == math.inf:
+        return -math.inf
+    snr = budget_db - best
+    if not with_interference:
+        return snr
+    signal = 10.0 ** (-best / 10.0)
+    others = total - signal  # the other candidates, in units of P_t G_t G_r
+    noise = 10.0 ** (-budget_db / 10.0)  # the noise in the same units
+    return 10.0 * math.log10(signal / (others + noise))
+
+
+@njit(cache=True, nogil=True)
+def _fill(scenario, tbs_xy, working, x0, y0, cell, z_levels, h_bs, fc, max_d2d, budget, inter, out):  # noqa: ANN001, ANN202
+    for iz in range(out.shape[0]):
+        for i in range(out.shape[1]):
+            for j in range(out.shape[2]):
+                out[iz, i, j] = _link_db(
+                    scenario,
+                    tbs_xy,
+                    working,
+                    (x0 + i) * cell,
+                    (y0 + j) * cell,
+                    z_levels[iz],
+                    h_bs,
+                    fc,
+                    max_d2d,
+                    budget,
+                    inter,
+                )
+
+
+def _condition(cfg: Config) -> tuple[int, float, float, bool]:
+    """(scenario, carrier GHz, largest 2D distance m, with interference) of ``channel.backhaul_model``."""
+    ch = cfg.channel
+    s = SCENARIOS[ch.backhaul_model.replace("_", "-")]
+    ex = ch.outside_validity == "extrapolate"
+    max_d2d = math.inf if ex else tr36777.MAX_D2D_M[s]
+    return s, ch.carrier_frequency_hz / 1e9, max_d2d, ch.backhaul_interference == "tbs"
+
+
+def check_condition(cfg: Config, altitudes_m: ArrayLike) -> None:
+    """The annex's ranges for the service condition (UAV heights, TBS height, carrier; a TBS
+    beyond Table B-2's 2D range is no candidate, so distances are not refused): one line outside."""
+    s, fc, _, _ = _condition(cfg)
+    tr36777.check_av_range(
+        s, cfg.tbs.height_m, altitudes_m, [0.0], fc, extrapolate=cfg.channel.outside_validity == "extrapolate"
+    )
+
+
+def node_backhaul_db(
+    cfg: Config,
+    tbs_xy_m: ArrayLike,
+    tbs_working: ArrayLike,
+    origin: tuple[int, int],
+    shape: tuple[int, int],
+    z_levels_m: ArrayLike,
+) -> NDArray[np.float64]:
+    """(L, NX, NY) backhaul SNR (SINR with ``channel.backhaul_interference: tbs``) in dB of a UAV on
+    grid node (origin + (i, j), level iz) from its best candidate TBS by ``channel.backhaul_model``
+    (TR 36.777 Tables B-1, B-2: the LoS-weighted mean loss); -inf where no TBS is a candidate."""
+    s, fc, max_d2d, inter = _condition(cfg)
+    levels = np.ascontiguousarray(np.asarray(z_levels_m, dtype=float))
+    check_condition(cfg, levels)
+    out = np.empty((len(levels), int(shape[0]), int(shape[1])))
+    tbs = np.ascontiguousarray(np.asarray(tbs_xy_m, dtype=float).reshape(-1, 2))
+    working = np.ascontiguousarray(np.asarray(tbs_working, dtype=np.bool_).ravel())
+    cell = float(cfg.uav.grid_cell_m)
+    _fill(
+        s,
+        tbs,
+        working,
+        int(origin[0]),
+        int(origin[1]),
+        cell,
+        levels,
+        float(cfg.tbs.height_m),
+        fc,
+        max_d2d,
+        _budget_db(cfg),
+        inter,
+        out,
+    )
+    return out
+
+
+def uav_backhaul_db(
+    cfg: Config, tbs_xy_m: ArrayLike, tbs_working: ArrayLike, uav_xyz_m: ArrayLike
+) -> NDArray[np.float64]:
+    """(N,) backhaul SNR (or SINR) in dB of UAVs at ``uav_xyz_m`` (m), as :func:`node_backhaul_db`
+    (the readable reference's: one call per UAV)."""
+    s, fc, max_d2d, inter = _condition(cfg)
+    uav = np.asarray(uav_xyz_m, dtype=float).reshape(-1, 3)
+    check_condition(cfg, uav[:, 2])
+    tbs = np.ascontiguousarray(np.asarray(tbs_xy_m, dtype=float).reshape(-1, 2))
+    working = np.ascontiguousarray(np.asarray(tbs_working, dtype=np.bool_).ravel())
+    budget = _budget_db(cfg)
+    h_bs = float(cfg.tbs.height_m)
+    return np.array(
+        [
+            _link_db(s, tbs, working, float(x), float(y), float(h), h_bs, fc, max_d2d, budget, inter)
+            for x, y, h in uav
+        ]
+    )
+
+
+# ----------------------------------------------------------------------------- the best link after shadowing
+def best_link_outage(
+    cfg: Config,
+    scenario_name: str,
+    tbs_xy_m: ArrayLike,
+    tbs_working: ArrayLike,
+    uav_xyz_m: ArrayLike,
+    threshold_db: float,
+) -> NDArray[np.float64]:
+    """(N,) probability that every working TBS's link to the UAV is below ``threshold_db`` (dB)
+    after the annex's LoS draw and shadowing, i.e. that even the best link after shadowing fails:
+    prod_j P_out,j, the links' shadowing independent (no inter-site correlation), each P_out,j as
+    :func:`backhaul_outage` computes it for one TBS; 1 where no TBS works."""
+    if not math.isfinite(threshold_db):
+        raise ConfigError("--backhaul-snr-db", threshold_db, "a finite SNR threshold in dB")
+    backhaul_snr_db(cfg, scenario_name, tbs_xy_m, tbs_working, uav_xyz_m)  # the ranges, as the report's
+    tbs = np.ascontiguousarray(np.asarray(tbs_xy_m, dtype=float).reshape(-1, 2))
+    working = np.asarray(tbs_working, dtype=np.bool_).ravel()
+    uav = np.ascontiguousarray(np.asarray(uav_xyz_m, dtype=float).reshape(-1, 3))
+    fc = cfg.channel.carrier_frequency_hz / 1e9
+    s = SCENARIOS[scenario_name]
+    out = np.ones(len(uav))
+    one = np.empty(len(uav))
+    for j in np.flatnonzero(working):
+        arg = np.full(len(uav), j, dtype=np.int64)
+        _outage(s, tbs, arg, uav, float(cfg.tbs.height_m), fc, _budget_db(cfg), float(threshold_db), one)
+        out *= one
+    return out

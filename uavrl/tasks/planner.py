@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from uavrl.engine import fast, service
 from uavrl.engine.fast import FastBackend
-from uavrl.engine.fast_model import FastModel, build_fast_model, power_row, refresh_rows
+from uavrl.engine.fast_model import FastModel, build_fast_model, has_backhaul, power_row, refresh_rows
 from uavrl.engine.simulator import Simulator
 from uavrl.radio.a2g_shadowing import link_power_w
 
@@ -78,8 +78,8 @@ def _occupied(pos, n, x, y, z):
 
 
 @numba.njit(cache=True, nogil=True)
-def _evaluate_total(model, power, dist2, served, associated, rewards):
-    r_sys = fast.evaluate(model, power, dist2, served, associated, rewards)
+def _evaluate_total(model, power, dist2, served, associated, rewards, pos):
+    r_sys = fast.evaluate(model, power, dist2, served, associated, rewards, pos)
     total = 0
     for n in range(served.shape[0]):
         total += served[n]
@@ -142,6 +142,14 @@ def _scan_cluster(model, pos, power, dist2, n, candidates, served):
                 interference = model.tbs_interference_w[t] + others[t] - power[o, t] + row_p[t]
                 if service.is_served(power[o, t], interference, p.noise_w, gamma[o]):
                     served[o] += 1
+        if p.backhaul:  # a UAV without backhaul serves nobody (fast.evaluate's cut_backhaul)
+            for k in range(n_uav):
+                if k == n:
+                    ok = has_backhaul(model, x, y, z)
+                else:
+                    ok = has_backhaul(model, pos[k, 0], pos[k, 1], pos[k, 2])
+                if not ok:
+                    served[k] = 0
         total = 0
         r_sys = 0.0
         for k in range(n_uav):
@@ -175,7 +183,10 @@ def scan_candidates(model, pos, power, dist2, n, candidates, served, associated,
         if _occupied(pos, n, x, y, z):
             continue
         power_row(model, x, y, z, power[n], dist2[n])
-        s, r = _evaluate_total(model, power, dist2, served, associated, rewards)
+        px, py, pz = pos[n, 0], pos[n, 1], pos[n, 2]
+        pos[n, 0], pos[n, 1], pos[n, 2] = x, y, z
+        s, r = _evaluate_total(model, power, dist2, served, associated, rewards, pos)
+        pos[n, 0], pos[n, 1], pos[n, 2] = px, py, pz
         if s > best_s or (s == best_s and r > best_r + 1e-12):
             best_k = k
             best_s = s
@@ -199,6 +210,8 @@ def best_alone(model, n, targets, candidates, dz_of_level):
         iy = candidates[k, 1]
         iz = candidates[k, 2]
         dz = dz_of_level[iz]
+        if not has_backhaul(model, ix, iy, iz):  # serves nobody there
+            continue
         load = 0
         for i in range(targets.shape[0]):
             t = targets[i]
@@ -282,7 +295,9 @@ class _Search:
     def evaluate(self, pos: NDArray[np.int64]) -> tuple[int, float]:
         refresh_rows(self.model, pos, self.power, self.dist2)
         self.evaluations += 1
-        s, r = _evaluate_total(self.model, self.power, self.dist2, self.served, self.associated, self.rewards)
+        s, r = _evaluate_total(
+            self.model, self.power, self.dist2, self.served, self.associated, self.rewards, pos
+        )
         return int(s), float(r)
 
     def _scan(self, pos: NDArray[np.int64], n: int, cands: NDArray[np.int64]) -> tuple[int, int, float]:

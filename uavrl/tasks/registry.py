@@ -68,6 +68,9 @@ task moved between tracks keeps its hash and its scores stay comparable."""
 HASH_NEUTRAL: Mapping[str, Any] = {
     "channel.a2g_shadowing": "off",
     "channel.a2g_shadowing_corr_m": 50.0,
+    "channel.backhaul_model": "off",
+    "channel.backhaul_threshold_db": 0.0,
+    "channel.backhaul_interference": "none",
     "channel.g2g_fading": "mean",
     "channel.outside_validity": "error",
     "channel.rma_building_height_m": 5.0,
