@@ -216,6 +216,9 @@ class Agent(ABC):
     # the type and range of every hyperparameter (uavrl.core.config's Number, Choice, Flag, ListOf)
     param_checks: ClassVar[dict[str, Any]] = {}
     file_suffix: ClassVar[str] = ".npz"  # of the file save() writes
+    # act is a pure function of (observation, view) and reset_episode keeps nothing, so the
+    # harness may play evaluation episodes interleaved (uavrl.experiments.eval_worker's lockstep)
+    pure_act: ClassVar[bool] = False
 
     def __init__(self, simulator: Simulator, params: Mapping[str, Any] | None = None, seed: int = 0) -> None:
         self.simulator = simulator

@@ -87,6 +87,7 @@ class DQNBatchAgent(Agent):
     every UAV, on the batch."""
 
     name = "dqn_batch"
+    pure_act = True  # act: the greedy action of the network, nothing kept between calls
     observation_mode = "ego"
     file_suffix = ".pt"
     any_n_uavs: ClassVar[bool] = True  # the saved Q-network acts on any number of UAVs

@@ -166,6 +166,7 @@ class PPOBatchAgent(Agent):
     """PPO (or MAPPO with ``critic: central``) with one policy for every UAV, on the batch."""
 
     name = "ppo_batch"
+    pure_act = True  # act: the greedy action of the network, nothing kept between calls
     observation_mode = "ego"
     file_suffix = ".pt"
     any_n_uavs: ClassVar[bool] = True  # the saved policy acts on any number of UAVs

@@ -15,6 +15,24 @@ gymnasium's ``AsyncVectorEnv`` talks to its workers, with two differences that m
 
 The agent's side only ever holds observations, rewards and a :class:`~uavrl.agents.view.TaskView`.
 
+**Lockstep** (an agent whose ``pure_act`` says its ``act`` is a pure function of the observation
+and the view, with nothing kept between calls, e.g. the batched learners' greedy networks): the
+worker plays every layout's episode ``k`` at once, one message per step for all of them instead of
+one per layout and step. Each layout's simulator plays the same episodes in the same order with
+the same actions as in the one-at-a-time order, so the records are identical; only the number of
+round trips over the pipe changes (by the number of layouts).
+
+**The view's unchanging part** (the grid and the areas, :data:`STILL`: about 0.2 MB of area masks
+on a paper-voice layout) travels with a reset and afterwards only when it changed; the harness
+keeps the last one it received, so every step's :class:`TaskView` is the same as if all of it had
+been sent.
+
+**One worker for many evaluations** (:class:`EvalWorker`, what the leaderboard's runs use): after
+``finish`` the worker waits for the next ``start`` instead of exiting, so a run's evaluations at
+every budget point share one interpreter (its imports and compiled step), and each evaluation
+layout's simulator is built once per worker and configuration (reset with the episode's seed
+before every episode, as it is between the episodes of one evaluation).
+
 **A fresh split** (:class:`FreshSplit`): the worker draws the split's seed itself (64 random bits
 from the OS) and the layouts from it, and reveals both only with the results, so no process
 holding the agent can know the layouts before they are played.
@@ -46,6 +64,8 @@ from uavrl.agents.view import TaskView
 
 from uavrl.core.errors import UavrlError
 
+STILL = ("cell_m", "z_levels_m", "origin", "size", "mask")
+"""The arrays of a :class:`TaskView` that change only with the deployment (sent when they change)."""
 _DTYPES = {"<f4": np.float32, "<f8": np.float64, "<i8": np.int64, "|b1": np.bool_}
 _MAX_MESSAGE = 256 * 2**20
 FRESH_LOW = 100_000
@@ -178,6 +198,7 @@ def evaluate_isolated(
     layouts: Sequence[int] | FreshSplit,
     episodes: int,
     episode_seeds: Sequence[int],
+    worker: EvalWorker | None = None,
 ) -> IsolatedResult:
     """Greedy evaluation of a learning-track ``agent`` with the worlds in a worker process.
 
@@ -187,6 +208,11 @@ def evaluate_isolated(
         layouts: the evaluation layout seeds, or a :class:`FreshSplit` the worker draws.
         episodes: evaluation episodes per layout.
         episode_seeds: the reset seed of each of those episodes (``len == episodes``).
+        worker: a worker kept open by the caller (:class:`EvalWorker`) for several evaluations;
+            None: one started and closed for this evaluation.
+
+    An agent with ``pure_act`` is played in lockstep over the layouts (the module's docstring):
+    the same records as one layout at a time, with fewer round trips.
 
     Raises IsolationError when the worker fails or its record disagrees with what the harness sent.
     """
@@ -203,23 +229,86 @@ def evaluate_isolated(
         start["fresh"] = {"n": layouts.n_layouts, "exclude": list(layouts.exclude), "n_uavs": layouts.n_uavs}
     else:
         start["layouts"] = [int(k) for k in layouts]
-    worker = _Worker()
+    lockstep = bool(getattr(agent, "pure_act", False))
+    start["lockstep"] = lockstep
+    own = worker is None
+    worker = EvalWorker() if worker is None else worker
     try:
         meta, _ = worker.call(start)
-        total, sent = int(meta["n_episodes"]), 0
-        for i in range(total):
-            meta, arrays = worker.call({"op": "reset", "index": i})
-            view = TaskView.from_arrays(arrays)
-            agent.reset_episode(view)
-            while not meta["done"]:
-                action = np.asarray(agent.act(arrays["obs"], view), dtype=np.int64)
-                meta, arrays = worker.call({"op": "step"}, {"action": action})
-                view = TaskView.from_arrays(arrays)
-                sent += 1
+        if lockstep:
+            sent = _play_lockstep(agent, worker, int(meta["n_layouts"]), episodes)
+        else:
+            sent = _play_in_order(agent, worker, int(meta["n_episodes"]))
         meta, arrays = worker.call({"op": "finish", "steps_sent": sent})
     finally:
-        worker.close()
+        if own:
+            worker.close()
     return _result(meta, arrays, episodes)
+
+
+def _play_in_order(agent: Agent, worker: EvalWorker, total: int) -> int:
+    """Every episode one after the other; the steps sent."""
+    sent, still = 0, _Still()
+    for i in range(total):
+        meta, arrays = worker.call({"op": "reset", "index": i})
+        view = TaskView.from_arrays(still.fill(0, arrays))
+        agent.reset_episode(view)
+        while not meta["done"]:
+            action = np.asarray(agent.act(arrays["obs"], view), dtype=np.int64)
+            meta, arrays = worker.call({"op": "step"}, {"action": action})
+            view = TaskView.from_arrays(still.fill(0, arrays))
+            sent += 1
+    return sent
+
+
+def _play_lockstep(agent: Agent, worker: EvalWorker, n_layouts: int, episodes: int) -> int:
+    """Episode ``k`` of every layout at once, for k in order; the steps sent."""
+    sent, still = 0, _Still()
+    for k in range(episodes):
+        meta, arrays = worker.call({"op": "reset_round", "round": k})
+        views = {}
+        for j in range(n_layouts):
+            views[j] = TaskView.from_arrays(still.fill(j, _world(arrays, j)))
+            agent.reset_episode(views[j])
+        while not all(meta["done"]):
+            actions = {}
+            for j in range(n_layouts):
+                if not meta["done"][j]:
+                    obs = arrays[f"{j}.obs"]
+                    actions[f"{j}.action"] = np.asarray(agent.act(obs, views[j]), dtype=np.int64)
+            meta, arrays = worker.call({"op": "step_round"}, actions)
+            sent += len(actions)
+            views = {
+                j: TaskView.from_arrays(still.fill(j, _world(arrays, j)))
+                for j in range(n_layouts)
+                if not meta["done"][j]
+            }
+    return sent
+
+
+class _Still:
+    """The harness's copy of each world's :data:`STILL` arrays: the last ones received."""
+
+    def __init__(self) -> None:
+        self.last: dict[int, dict[str, NDArray[Any]]] = {}
+
+    def fill(self, world: int, arrays: dict[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
+        """``arrays`` with the STILL ones it lacks taken from the last received for ``world``."""
+        mine = self.last.setdefault(world, {})
+        for name in STILL:
+            if name in arrays:
+                mine[name] = arrays[name]
+            elif name in mine:
+                arrays[name] = mine[name]
+            else:
+                raise IsolationError(f"evaluation worker: the view's {name!r} was never sent")
+        return arrays
+
+
+def _world(arrays: dict[str, NDArray[Any]], j: int) -> dict[str, NDArray[Any]]:
+    """Layout ``j``'s arrays of a lockstep message (named ``<j>.<name>``)."""
+    prefix = f"{j}."
+    return {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
 
 
 def _result(meta: dict[str, Any], arrays: dict[str, NDArray[Any]], episodes: int) -> IsolatedResult:
@@ -244,8 +333,10 @@ def _result(meta: dict[str, Any], arrays: dict[str, NDArray[Any]], episodes: int
     return IsolatedResult(layouts, grouped, meta.get("split_seed"), int(meta["n_uavs"]))
 
 
-class _Worker:
-    """The worker process and its pipe (the harness's handle; not an agent's)."""
+class EvalWorker:
+    """The worker process and its pipe (the harness's handle; not an agent's): one
+    :func:`evaluate_isolated` after another through it, then :meth:`close` (also a context
+    manager)."""
 
     def __init__(self) -> None:
         self._proc = subprocess.Popen(
@@ -267,7 +358,14 @@ class _Worker:
             raise IsolationError(f"evaluation worker: {reply['error']}")
         return reply, out
 
+    def __enter__(self) -> EvalWorker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def close(self) -> None:
+        """End the worker (it exits when its pipe closes)."""
         for stream in (self._proc.stdin, self._proc.stdout):
             if stream is not None:
                 stream.close()
@@ -282,10 +380,15 @@ class _Worker:
 class _Evaluation:
     """The worker's state: the layouts, the episode being played, the records so far."""
 
-    def __init__(self, start: dict[str, Any]) -> None:
+    def __init__(self, start: dict[str, Any], sims: dict[tuple[str, int], Any] | None = None) -> None:
         from uavrl.core.config import from_dict
 
         self.config = from_dict(start["config"])
+        self._config_key = json.dumps(start["config"], sort_keys=True)
+        self._built: dict[tuple[str, int], Any] = {} if sims is None else sims
+        self.lockstep = bool(start.get("lockstep", False))
+        self.round = -1  # lockstep: the episode index being played
+        self.live: list[bool] = []
         self.episodes = int(start["episodes"])
         self.seeds = [int(s) for s in start["episode_seeds"]]
         self.mode = str(start["mode"])
@@ -303,27 +406,97 @@ class _Evaluation:
         self.layout = -1
         self.records: list[dict[str, Any]] = []
         self.in_episode = False
+        self._t0s: list[float] = []
+        self._still: dict[int, dict[str, NDArray[Any]]] = {}  # each world's STILL arrays last sent
 
-    def _sim(self, layout: int) -> Any:
+    def _build(self, layout: int) -> Any:
+        """Layout ``layout``'s simulator, built once per worker and configuration."""
         from uavrl.engine.simulator import Simulator
         from uavrl.world.scenario import make_scenario
 
+        key = (self._config_key, int(layout))
+        if key not in self._built:
+            self._built[key] = Simulator(scenario=make_scenario(self.config, layout), record_trajectory=False)
+        return self._built[key]
+
+    def _sim(self, layout: int) -> Any:
         if layout != self.layout:
-            self.sim = Simulator(scenario=make_scenario(self.config, layout), record_trajectory=False)
+            self.sim = self._build(layout)
             self.layout = layout
         return self.sim
 
-    def state(self) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+    def state(
+        self, sim: Any = None, world: int = 0, reset: bool = False
+    ) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+        """The message of ``sim``'s state now (``world``: its index in a lockstep round); the
+        :data:`STILL` arrays only at a ``reset`` or when they changed since last sent."""
         from uavrl.engine.observation import observe
 
-        sim = self.sim
+        sim = self.sim if sim is None else sim
         arrays = TaskView.of(sim).to_arrays()
+        last = self._still.setdefault(world, {})
+        for name in STILL:
+            if not reset and name in last and np.array_equal(last[name], arrays[name]):
+                del arrays[name]
+            else:
+                last[name] = arrays[name]
         arrays["obs"] = observe(sim, self.mode)
         arrays["rewards"] = np.asarray(sim.rewards, dtype=np.float64)
         return {"done": bool(sim.done)}, arrays
 
+    # -- lockstep: episode k of every layout at once ---------------------------------------------
+    def _round_state(self, reset: bool = False) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+        arrays: dict[str, NDArray[Any]] = {}
+        for j, layout in enumerate(self.layouts):
+            if self.live[j] or reset:
+                _, one = self.state(self._build(layout), j, reset)
+                arrays.update({f"{j}.{k}": v for k, v in one.items()})
+        return {"done": [not x for x in self.live]}, arrays
+
+    def reset_round(self, k: int) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+        if not self.lockstep or any(self.live) or k != self.round + 1 or k >= self.episodes:
+            raise ValueError(f"round {k} out of order (next is {self.round + 1}, none being played)")
+        self.round = k
+        self.live, self._t0s = [], []
+        for layout in self.layouts:
+            sim = self._build(layout)
+            self.n_uavs = sim.n_uavs
+            sim.reset(seed=self.seeds[k])
+            self.live.append(True)
+            self._t0s.append(_clock())
+        for j in range(len(self.layouts)):
+            self._close_world(j)
+        return self._round_state(reset=True)
+
+    def step_round(self, arrays: dict[str, NDArray[Any]]) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+        from uavrl.world.grid import N_ACTIONS
+
+        if not self.lockstep or not any(self.live):
+            raise ValueError("step outside an episode")
+        want = {f"{j}.action" for j, alive in enumerate(self.live) if alive}
+        if set(arrays) != want:
+            raise ValueError(f"a lockstep step needs exactly the actions {sorted(want)}")
+        for j, layout in enumerate(self.layouts):
+            if not self.live[j]:
+                continue
+            sim, a = self._build(layout), np.asarray(arrays[f"{j}.action"])
+            if a.shape != (sim.n_uavs,) or a.dtype != np.int64 or a.min() < 0 or a.max() >= N_ACTIONS:
+                raise ValueError(f"action of shape {a.shape}: {sim.n_uavs} integers in [0, {N_ACTIONS})")
+            sim.step(a)
+            self.steps += 1
+            self._close_world(j)
+        return self._round_state()
+
+    def _close_world(self, j: int) -> None:
+        sim = self._build(self.layouts[j])
+        if self.live[j] and sim.done:
+            rec = EpisodeRecord.from_simulator(sim, self.round + 1, sim.stats.steps, self._t0s[j])
+            self.records.append({"index": j * self.episodes + self.round, **_record_row(rec)})
+            self.live[j] = False
+
     def reset(self, index: int) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
-        if self.in_episode or index != self.next_index or index >= len(self.layouts) * self.episodes:
+        total = len(self.layouts) * self.episodes
+        if self.lockstep or self.in_episode or index != self.next_index or index >= total:
             raise ValueError(
                 f"reset {index} out of order (next is {self.next_index}, none inside an episode)"
             )
@@ -334,13 +507,13 @@ class _Evaluation:
         self.in_episode = True
         self._t0 = _clock()
         self._close_if_done()
-        return self.state()
+        return self.state(reset=True)
 
     def step(self, action: NDArray[Any]) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
         from uavrl.world.grid import N_ACTIONS
 
         sim = self.sim
-        if not self.in_episode or sim is None:
+        if self.lockstep or not self.in_episode or sim is None:
             raise ValueError("step outside an episode")
         a = np.asarray(action)
         if a.shape != (sim.n_uavs,) or a.dtype != np.int64 or a.min() < 0 or a.max() >= N_ACTIONS:
@@ -357,24 +530,12 @@ class _Evaluation:
         rec = EpisodeRecord.from_simulator(
             sim, (self.next_index - 1) % self.episodes + 1, sim.stats.steps, self._t0
         )
-        self.records.append(
-            {
-                "episode": rec.episode,
-                "steps": rec.steps,
-                "system_reward": rec.system_reward,
-                "success": rec.success,
-                "coverage_final": rec.coverage_final,
-                "coverage_best": rec.coverage_best,
-                "tbs_rate_loss": rec.tbs_rate_loss,
-                "wall_time_s": rec.wall_time_s,
-                "uav_rewards": [float(v) for v in rec.uav_rewards],
-            }
-        )
+        self.records.append({"index": self.next_index - 1, **_record_row(rec)})
         self.in_episode = False
 
     def finish(self, steps_sent: int) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
         total = len(self.layouts) * self.episodes
-        if self.in_episode or len(self.records) != total:
+        if self.in_episode or any(self.live) or len(self.records) != total:
             raise ValueError(f"finish after {len(self.records)} of {total} episodes")
         if int(steps_sent) != self.steps:
             raise ValueError(
@@ -383,11 +544,31 @@ class _Evaluation:
             )
         meta = {
             "layouts": self.layouts,
-            "records": self.records,
+            "records": [
+                {k: v for k, v in r.items() if k != "index"} for r in sorted(self.records, key=_index)
+            ],
             "split_seed": self.split_seed,
             "n_uavs": self.n_uavs,
         }
         return meta, {}
+
+
+def _record_row(rec: EpisodeRecord) -> dict[str, Any]:
+    return {
+        "episode": rec.episode,
+        "steps": rec.steps,
+        "system_reward": rec.system_reward,
+        "success": rec.success,
+        "coverage_final": rec.coverage_final,
+        "coverage_best": rec.coverage_best,
+        "tbs_rate_loss": rec.tbs_rate_loss,
+        "wall_time_s": rec.wall_time_s,
+        "uav_rewards": [float(v) for v in rec.uav_rewards],
+    }
+
+
+def _index(row: dict[str, Any]) -> int:
+    return int(row["index"])
 
 
 def _clock() -> float:
@@ -397,9 +578,11 @@ def _clock() -> float:
 
 
 def serve(inp: IO[bytes], out: IO[bytes]) -> None:
-    """The worker's loop: answer every message until ``finish`` or the pipe closes; the first bad
-    message ends it with one line naming what was wrong."""
+    """The worker's loop: answer every message until the pipe closes (after ``finish``, the next
+    ``start`` begins another evaluation); the first bad message ends it with one line naming what
+    was wrong."""
     evaluation: _Evaluation | None = None
+    sims: dict[tuple[str, int], Any] = {}  # every layout's simulator, built once
     while True:
         try:
             meta, arrays = read_message(inp)
@@ -408,16 +591,20 @@ def serve(inp: IO[bytes], out: IO[bytes]) -> None:
         try:
             op = meta.get("op")
             if op == "start" and evaluation is None:
-                evaluation = _Evaluation(meta)
+                evaluation = _Evaluation(meta, sims)
                 total = len(evaluation.layouts) * evaluation.episodes
-                write_message(out, {"n_episodes": total})
+                write_message(out, {"n_episodes": total, "n_layouts": len(evaluation.layouts)})
             elif op == "reset" and evaluation is not None:
                 write_message(out, *evaluation.reset(int(meta["index"])))
             elif op == "step" and evaluation is not None:
                 write_message(out, *evaluation.step(arrays["action"]))
+            elif op == "reset_round" and evaluation is not None:
+                write_message(out, *evaluation.reset_round(int(meta["round"])))
+            elif op == "step_round" and evaluation is not None:
+                write_message(out, *evaluation.step_round(arrays))
             elif op == "finish" and evaluation is not None:
                 write_message(out, *evaluation.finish(int(meta["steps_sent"])))
-                return
+                evaluation = None
             else:
                 raise ValueError(f"unexpected message {op!r}")
         except Exception as exc:  # noqa: BLE001 - any failure is one line back to the harness

@@ -277,6 +277,16 @@ def _train_and_evaluate(spec: BoardRun, task: TaskSpec) -> tuple[dict[str, Any],
     isolated = _Isolated(
         task, spec.seed, [spec.layout] if spec.layout is not None else list(spec.eval_layouts)
     )
+    try:
+        return _points(spec, task, model, train_sim, eval_sims, isolated)
+    finally:
+        isolated.close()
+
+
+def _points(
+    spec: BoardRun, task: TaskSpec, model: Any, train_sim: Any, eval_sims: dict[int, Any], isolated: _Isolated
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Train to every budget point, evaluate there (and the best point again), then the fresh split."""
     battery = task.config().uav.battery_steps
     per_episode = max(1, train_sim.n_uavs) * battery
     last = spec.budget[-1]
@@ -351,7 +361,9 @@ def _fresh(model: Any, task: TaskSpec, spec: BoardRun, isolated: _Isolated) -> d
     if not is_planning(model):
         from uavrl.experiments.eval_worker import evaluate_isolated
 
-        got = evaluate_isolated(model, cfg, split, spec.eval_episodes, _eval_seeds(spec.eval_episodes))
+        got = evaluate_isolated(
+            model, cfg, split, spec.eval_episodes, _eval_seeds(spec.eval_episodes), isolated.worker()
+        )
         layouts, split_seed = [int(x) for x in got.layouts], int(got.split_seed)
         values = {
             str(L): [metric_value(task, _row(r), len(recs[0].uav_rewards)) for r in recs]
@@ -392,18 +404,34 @@ def _learn_to(
 
 @dataclass
 class _Isolated:
-    """A learning-track agent's evaluation layouts, played by the evaluation worker."""
+    """A learning-track agent's evaluation layouts, played by the evaluation worker: one worker
+    for every evaluation of the run (started at the first, ended by :meth:`close`)."""
 
     task: TaskSpec
     seed: int
     layouts: list[int]
     n_uavs: dict[str, int] = field(default_factory=dict)
+    _worker: Any = None
+
+    def worker(self) -> Any:
+        """The run's evaluation worker (:class:`uavrl.experiments.eval_worker.EvalWorker`)."""
+        if self._worker is None:
+            from uavrl.experiments.eval_worker import EvalWorker
+
+            self._worker = EvalWorker()
+        return self._worker
+
+    def close(self) -> None:
+        """End the worker, if one was started."""
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
 
     def evaluate(self, model: Any, episodes: int) -> dict[str, list[float]]:
         from uavrl.experiments.eval_worker import evaluate_isolated
 
         result = evaluate_isolated(
-            model, self.task.config(self.seed), self.layouts, episodes, _eval_seeds(episodes)
+            model, self.task.config(self.seed), self.layouts, episodes, _eval_seeds(episodes), self.worker()
         )
         out = {}
         for layout, recs in zip(result.layouts, result.records):
