@@ -34,7 +34,7 @@ from uavrl.experiments.board import sweep
 from uavrl.experiments.board.export import marl_eval_export, page_command
 from uavrl.experiments.board.held_reference import held_reference, layout_values
 from uavrl.experiments.board.html import render_html
-from uavrl.experiments.board.manifest import machine_sentence, runs_digest
+from uavrl.experiments.board.manifest import load_average, machine_sentence, runs_digest
 from uavrl.experiments.board.page import DYNAMIC_REFERENCE_ROWS, REFERENCE_ROWS, render_markdown, task_track
 from uavrl.experiments.board.references import (
     docs_cache_path,
@@ -75,6 +75,18 @@ REPORT_DIR = "report"
 """The folder of the run directory the page is written to unless ``docs`` is given."""
 RUN_CACHE = "references.json"
 """The plan cache of a run directory (used unless ``docs`` is given)."""
+
+
+def _committed_out(out: Path, docs: Path | None) -> str | None:
+    """``out`` as the page's command names it when the runs are committed beside the page (a
+    relative run directory inside ``docs``): a clone then re-renders the page from them."""
+    if docs is None or out.is_absolute() or docs.is_absolute():
+        return None
+    try:
+        out.relative_to(docs)
+    except ValueError:
+        return None
+    return out.as_posix()
 
 
 def clear_stale_writes(page_dir: Path) -> int:
@@ -369,6 +381,8 @@ def run_leaderboard(
         refs_of[task.id] = task_references(
             task, chosen, cache, lambda: save_plan_cache(cache_path, cache), seeds
         )
+    to_run = 0 if read_only else sweep.unfinished(specs, out) if resume else len(dict.fromkeys(specs))
+    load_start = load_average()
     done = sweep.run(specs, out, jobs, launcher, address, cluster, resume, read_only=read_only)
     all_results: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
     budgets: dict[str, set[str]] = {}
@@ -390,6 +404,19 @@ def run_leaderboard(
         sens = sensitivity_table(sens_specs, cache=cache)
         save_plan_cache(cache_path, cache)
     wall = time.perf_counter() - t_start
+    if to_run:
+        sweep.record_invocation(
+            out,
+            {
+                "tasks": [t.id for t in task_specs],
+                "runs_run": to_run,
+                "wall_time_s": round(wall, 1),
+                "load_start": load_start,
+                "load_end": load_average(),
+                "launcher": launcher,
+                "jobs": jobs,
+            },
+        )
     summaries = {t: summarize_task(r) for t, r in all_results.items()}
     curves = {t: curve_summary(r) for t, r in all_results.items()}
     absolute = {t: absolute_summary(r) for t, r in all_results.items()}
@@ -410,9 +437,12 @@ def run_leaderboard(
         docs=docs is not None,
         standard=standard,
         fresh=fresh,
+        out=_committed_out(out, docs),
     )
     provenance = {
-        "wall_time_s": wall,
+        "wall_time_s": None if read_only else wall,
+        "read_only": read_only,
+        "invocations": sweep.invocations_sentence(sweep.read_invocations(out)),
         "machine": machine_sentence(manifests),
         "runs": len(done),
         "runs_digest": digest,

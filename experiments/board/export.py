@@ -25,12 +25,13 @@ def page_command(
     docs: bool = False,
     standard: bool = False,
     fresh: int = 0,
+    out: str | None = None,
 ) -> str:
     """The ``uavrl leaderboard`` command that gives a page: its tasks and agents named (the
     defaults change as tasks and agents are added), every budget and parameter, the sensitivity
     options, ``--docs`` when the page is a committed one. How the runs are launched (``--jobs``,
-    ``--launcher``) and ``--resume`` change nothing on the page and are left out; ``--out`` is
-    left to the reader."""
+    ``--launcher``) and ``--resume`` change nothing on the page and are left out; ``--out`` only
+    when given (the committed run directory of a committed page), else left to the reader."""
     parts = [
         "uavrl leaderboard",
         "--tasks " + ",".join(t.id for t in task_specs),
@@ -51,6 +52,8 @@ def page_command(
         parts.append("--no-sensitivity")
     elif sensitivity_tasks:
         parts.append("--sensitivity-tasks " + ",".join(sensitivity_tasks))
+    if out:
+        parts.append("--out " + shlex.quote(out))
     if docs:
         parts.append("--docs")
     return " ".join(parts)

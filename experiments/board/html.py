@@ -172,9 +172,16 @@ def render_html(
         body += ["<h2>Sample efficiency</h2>", "<div>", *[s for s in svgs if s], "</div>"]
     body += [
         "<h2>Provenance</h2>",
-        f"<p>Wall-clock {provenance.get('wall_time_s', 0.0) / 60:.1f} min; runs measured on "
+        f"<p>{_wall(provenance)}; runs measured on "
         f"{html.escape(str(provenance.get('machine', 'unknown')))}.</p>",
         f"<script>{_SCRIPT}</script>",
         "</body></html>",
     ]
     return "\n".join(body) + "\n"
+
+
+def _wall(provenance: dict[str, Any]) -> str:
+    wall = provenance.get("wall_time_s")
+    if provenance.get("read_only") or wall is None:
+        return "Rendered from the stored runs alone"
+    return f"Wall-clock {float(wall) / 60:.1f} min"

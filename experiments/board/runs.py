@@ -49,6 +49,8 @@ class may also say ``layout_bound = True``."""
 UNITS = ("episodes", "uav_steps")
 RESULT_FILE = "result.json"
 MANIFEST_FILE = "manifest.json"
+COMPACT = (",", ":")
+"""A run's files are compact JSON (one line each): small enough to commit the runs behind a page."""
 ABSOLUTE_FACTOR = 10
 """The best point is evaluated again with this many times the task's evaluation episodes."""
 FAULT_ENV = "UAVRL_TEST_FAULT"
@@ -181,12 +183,12 @@ def execute(spec: BoardRun, root: Path, resume: bool = True) -> dict[str, Any]:
     if task.spec_hash() != spec.task_hash:
         raise ConfigError(f"task {spec.task} hash", spec.task_hash, f"{task.spec_hash()} (this code's)")
     result, resolved = _train_and_evaluate(spec, task)
-    text = strict_json(result, indent=1, sort_keys=True)
+    text = strict_json(result, sort_keys=True, separators=COMPACT)
     seeds = {"agent": spec.seed, "uav_start": spec.seed, "eval": _eval_seeds(spec.eval_episodes)}
     meta = mf.make_manifest(
         spec.to_dict(), spec.key(), resolved, text, seeds, time.perf_counter() - t0, load_start
     )
-    _commit(spec.directory(root), text, strict_json(meta, indent=1, sort_keys=True, default=str))
+    _commit(spec.directory(root), text, strict_json(meta, sort_keys=True, default=str, separators=COMPACT))
     return json.loads(text)
 
 

@@ -19,10 +19,13 @@ from typing import Any
 from uavrl.experiments.board.runs import BoardRun, clear_partial, execute, finished, read_manifest
 from uavrl.experiments.launch import map_runs
 
-from uavrl.core.errors import ConfigError, RunError
+from uavrl.core.errors import ConfigError, RunError, UavrlError
 from uavrl.core.io import atomic_write_text, strict_json
+from uavrl.core.loaders import read_json
 
 PLAN_FILE = "sweep.json"
+INVOCATIONS_FILE = "invocations.json"
+"""The record, in ``<out>``, of every finished invocation that ran runs there (its wall-clock and load)."""
 RUNS_DIR = "runs"
 """The folder of ``<out>`` that holds the run directories."""
 
@@ -37,8 +40,8 @@ def plan(specs: Sequence[BoardRun], out: Path) -> Path:
         where[d] = s
     path = Path(out) / PLAN_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
-    body = {"runs": [{"key": s.key(), **s.to_dict()} for s in dict.fromkeys(specs)]}
-    atomic_write_text(path, strict_json(body, indent=1))
+    rows = [strict_json({"key": s.key(), **s.to_dict()}, separators=(",", ":")) for s in dict.fromkeys(specs)]
+    atomic_write_text(path, '{"runs": [\n' + ",\n".join(rows) + "\n]}\n")  # one run a line
     return path
 
 
@@ -95,3 +98,45 @@ def run(
             raise RunError(s.directory(root), "the run ended without its manifest")
         out_rows.append({"spec": s, "result": result, "manifest": read_manifest(s, root)})
     return out_rows
+
+
+def unfinished(specs: Sequence[BoardRun], out: Path) -> int:
+    """How many of ``specs`` have no finished run under ``out``."""
+    root = Path(out) / RUNS_DIR
+    return sum(finished(s, root) is None for s in dict.fromkeys(specs))
+
+
+def record_invocation(out: Path, entry: dict[str, Any]) -> None:
+    """Append ``entry`` (an invocation that ran runs: its tasks, runs run, wall-clock in s, load
+    averages at its start and end) to ``<out>/invocations.json``."""
+    entries = read_invocations(out)
+    entries.append(entry)
+    atomic_write_text(Path(out) / INVOCATIONS_FILE, strict_json({"invocations": entries}, indent=1) + "\n")
+
+
+def read_invocations(out: Path) -> list[dict[str, Any]]:
+    """The invocations :func:`record_invocation` recorded under ``out`` ([] when none or unreadable)."""
+    path = Path(out) / INVOCATIONS_FILE
+    if not path.exists():
+        return []
+    try:
+        data = read_json(path, "leaderboard invocations", dict)
+    except (OSError, ValueError, UavrlError):
+        return []
+    return [e for e in data.get("invocations", []) if isinstance(e, dict)]
+
+
+def invocations_sentence(entries: Sequence[dict[str, Any]]) -> str:
+    """What the recorded invocations cost end to end (their wall-clock summed, the load range)."""
+    if not entries:
+        return ""
+    wall = sum(float(e.get("wall_time_s", 0.0)) for e in entries)
+    runs = sum(int(e.get("runs_run", 0)) for e in entries)
+    loads = [float(e[k][0]) for e in entries for k in ("load_start", "load_end") if e.get(k)]
+    text = (
+        f"The {len(entries)} invocation(s) that ran these runs (`{INVOCATIONS_FILE}` in the run "
+        f"directory) took {wall / 60:.1f} min end to end for {runs} runs"
+    )
+    if loads:
+        text += f", 1-minute load average {min(loads):.1f} to {max(loads):.1f} at their starts and ends"
+    return text + "."
