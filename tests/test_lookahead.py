@@ -129,3 +129,34 @@ def test_a_square_circuit_costs_what_the_turns_say_and_outlasts_hovering():
         assert spent[k] == pytest.approx(np.full(sim.n_uavs, e.cruise_step_j + extra)), k
     assert e.cruise_step_j + turn / 3 < e.hover_step_j
     assert HOVER not in c.act(sim)
+
+
+@pytest.mark.parametrize("response", ["extend", "recluster"])
+def test_after_a_recluster_the_search_covers_whole_areas(monkeypatch, response):
+    """Where every survivor is shared out again at an aftershock (``recluster``), a UAV's new
+    cluster may lie anywhere in its new area, so the decision at the event searches whole areas;
+    with ``extend`` (areas kept, targets added) it scans windows around the commitment, as every
+    decision after the first does."""
+    calls: list[tuple[int, bool]] = []
+    ascend = planner._Search.ascend
+
+    def spy(self, positions, *args, local_only=False, **kwargs):
+        calls.append((int(step[0]), bool(local_only)))
+        return ascend(self, positions, *args, local_only=local_only, **kwargs)
+
+    step = [0]
+    monkeypatch.setattr(planner._Search, "ascend", spy)
+    sim = _sim(**WALK_AND_SHOCK, **{"aftershock.response": response})
+    plan = planner.plan(sim, restarts=0).positions
+    policy = lookahead.LookaheadPlanner(sim, plan, "service_time", every_steps=None, aheads=(0.5,))
+    assert policy.whole_areas_after_events == (response == "recluster")
+    sim.reset(seed=2)
+    policy.reset_episode(sim, 2)
+    while not sim.done:
+        step[0] = int(sim.stats.steps)
+        sim.step(policy.act(sim))
+    events = sorted({s for s, _ in calls if s > 0})
+    assert events == [5, 20]  # the aftershocks at 150 s and 600 s, 30 s steps
+    assert all(not local for s, local in calls if s == 0)  # the first decision: whole areas
+    after = [local for s, local in calls if s > 0]
+    assert after and all(local == (response == "extend") for local in after)

@@ -15,7 +15,10 @@ drawn from that seed) is the real one's, step for step:
    last step, where ``coverage_final`` is scored), each with each hold;
 2. every ``every_steps`` steps, and after a change of the target set or the TBSs (an aftershock), the
    same search from the commitment's targets gives new candidates, and the commitment is replaced
-   only by one whose rollout to the end scores more;
+   only by one whose rollout to the end scores more; where an aftershock shares every survivor
+   out among the UAVs again (``aftershock.response = recluster``) a UAV's new cluster may lie
+   anywhere in its new area, so the decision at the event searches the whole areas, as the first
+   does, instead of windows around the commitment;
 3. the holds (for an energy battery): hovering, moving back and forth between the target and a
    neighbour (what the re-planner does where a move costs less than a hover step), or flying a
    square circuit of ``k`` nodes a side with the target as a corner, which, with the
@@ -47,7 +50,9 @@ from uavrl.tasks import planner
 from uavrl.world.grid import ACTION_DELTAS, BACK, FRONT, LEFT, RIGHT, step_towards
 
 LOOKAHEAD_VERSION = 1
-"""Bumped whenever the look-ahead policy changes (invalidates cached rollouts)."""
+"""Bumped whenever the look-ahead policy changes (invalidates cached rollouts). The whole-area
+search after a recluster acts only where ``aftershock.response`` is ``recluster``, which no task
+measured under this version used, so their cached rollouts stand."""
 AHEADS = (0.0, 0.5, 1.0)
 """Fractions of the steps left at which the searched worlds are taken (0: now, 1: the last step)."""
 DITHER = -1
@@ -160,6 +165,9 @@ class LookaheadPlanner:
             battery is energy).
         restarts: random restarts of each search.
         seed: seeds the restarts.
+
+    ``whole_areas_after_events`` (True where ``aftershock.response`` is ``recluster``): the decision
+    at an aftershock searches the whole areas rather than windows around the commitment.
     """
 
     def __init__(
@@ -188,6 +196,8 @@ class LookaheadPlanner:
         self.seed = int(seed)
         self.initial = np.asarray(initial, dtype=np.int64).reshape(sim.n_uavs, 3).copy()
         self.commit = Commitment(self.initial.copy())
+        self.whole_areas_after_events = sim.config.aftershock.response == "recluster"
+        self._whole_areas = False
         self.decisions: list[Decision] = []
         self.plan_seconds = 0.0
 
@@ -214,9 +224,12 @@ class LookaheadPlanner:
         world = self._world_key(sim)
         due = self.every_steps is not None and self._since >= self.every_steps
         if (due or world != self._world) and not sim.done:
+            event = world != self._world
             self._world = world
             self._since = 0
+            self._whole_areas = event and self.whole_areas_after_events
             self._decide(sim, [], [self.commit.targets], 0)
+            self._whole_areas = False
         actions = self.commit.act(sim)
         self._played.append(actions.copy())
         return actions
@@ -272,7 +285,7 @@ class LookaheadPlanner:
         whole areas at the first decision, the window scans around the starts after it. A world
         whose targets have neither moved nor changed since the episode's start (an energy world)
         is not searched again: its plan is the static plan."""
-        first = not self.decisions
+        first = not self.decisions or self._whole_areas
         left = int(sim.config.uav.battery_steps) - int(sim.stats.steps)
         out: list[NDArray[np.int64]] = []
         twin, c = self._world_now(), copy.deepcopy(self.commit)
