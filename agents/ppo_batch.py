@@ -99,6 +99,20 @@ def towards_centre(obs: torch.Tensor) -> torch.Tensor:
     return torch.where(ox.abs() >= oy.abs(), move_x, move_y)
 
 
+def mlp_forward(net: nn.Sequential, x: torch.Tensor, bf16: bool = False) -> torch.Tensor:
+    """``net``'s layers on ``x``; with ``bf16`` every layer but the last under bfloat16 autocast
+    (matrix products in bfloat16, accumulated in float32: oneDNN's kernels, about 4x float32's
+    rate on a CPU with AVX-512 BF16) and the output layer in float32 on the float32 hidden
+    activations, so logits and values keep float32 resolution."""
+    if not bf16:
+        return nn.Sequential.forward(net, x)
+    layers = list(net)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        for layer in layers[:-1]:
+            x = layer(x)
+    return layers[-1](x.float())
+
+
 class ActorRules(nn.Sequential):
     """The actor network with two optional rules that read nothing but the observation; the same
     parameters (and file keys) as the network alone. Its output is log-probabilities.
@@ -118,8 +132,8 @@ class ActorRules(nn.Sequential):
         self.radius = float(radius)
         self.keep_moving = bool(keep_moving)
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:  # noqa: D102 (nn.Module's)
-        logp = torch.log_softmax(super().forward(obs), dim=-1)
+    def forward(self, obs: torch.Tensor, bf16: bool = False) -> torch.Tensor:  # noqa: D102 (nn.Module's)
+        logp = torch.log_softmax(mlp_forward(self, obs, bf16), dim=-1)
         move = towards_centre(obs)
         target = nn.functional.one_hot(move, logp.shape[-1]).bool()
         if self.keep_moving:
@@ -189,6 +203,7 @@ class PPOBatchAgent(Agent):
         "reward_offset": 0.0,
         "centre_radius": 0.0,
         "hold": "hover",
+        "precision": "fp32",
         "torch_threads": 1,
     }
     param_checks: ClassVar[dict[str, Any]] = {
@@ -198,6 +213,7 @@ class PPOBatchAgent(Agent):
         "reward_offset": Number(-100.0, 100.0),
         "centre_radius": Number(0.0, 2.0),
         "hold": Choice(("hover", "move")),
+        "precision": Choice(("fp32", "bf16")),
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
@@ -207,6 +223,7 @@ class PPOBatchAgent(Agent):
         torch.manual_seed(self.seed)  # only the initial weights draw from the global RNG
         hidden, f = int(p["hidden"]), EGO_FEATURES
         self.central = p["critic"] == "central"
+        self.bf16 = p["precision"] == "bf16"
         self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
         if float(p["centre_radius"]) > 0 or p["hold"] == "move":
             self.actor = ActorRules(self.actor, float(p["centre_radius"]), p["hold"] == "move")
@@ -222,6 +239,16 @@ class PPOBatchAgent(Agent):
         self.updates = 0
         # wall-clock (s) of each part of training, for uavrl bench --learners' shares
         self.timing = {"simulator": 0.0, "observation": 0.0, "inference": 0.0, "update": 0.0}
+
+    def _policy(self, obs: torch.Tensor) -> torch.Tensor:
+        """The actor's output in training (``precision: bf16``: its hidden layers in bfloat16)."""
+        if isinstance(self.actor, ActorRules):
+            return self.actor(obs, self.bf16)
+        return mlp_forward(self.actor, obs, self.bf16)
+
+    def _value(self, critic_in: torch.Tensor) -> torch.Tensor:
+        """The critic's output in training (``precision: bf16``: its hidden layers in bfloat16)."""
+        return mlp_forward(self.critic, critic_in, self.bf16)
 
     # -- acting ---------------------------------------------------------------------------------
     def act(self, observation: np.ndarray, simulator: Simulator) -> np.ndarray:
@@ -299,11 +326,11 @@ class PPOBatchAgent(Agent):
             t0 = clock()
             obs = obs_buf[t]
             with torch.inference_mode():
-                logits = self.actor(obs)  # (B, N, A): every UAV of every deployment in one call
+                logits = self._policy(obs)  # (B, N, A): every UAV of every deployment in one call
                 logp_all = torch.log_softmax(logits, dim=-1)
                 gumbel = -torch.log(-torch.log(torch.rand(logits.shape, generator=gen).clamp_(1e-12, 1.0)))
                 action = (logp_all + gumbel).argmax(dim=-1)  # a sample of the softmax (Gumbel-max)
-                buf["values"][t] = self.critic(self._critic_input(obs)).squeeze(-1)
+                buf["values"][t] = self._value(self._critic_input(obs)).squeeze(-1)
                 buf["actions"][t] = action
                 buf["logp"][t] = logp_all.gather(-1, action[..., None]).squeeze(-1)
             t1 = clock()
@@ -342,7 +369,7 @@ class PPOBatchAgent(Agent):
         """Done-masked GAE(lambda) of the rollout; (advantages, returns)."""
         p, buf = self.params, self.buf
         with torch.no_grad():
-            next_value = self.critic(self._critic_input(self._obs)).squeeze(-1)
+            next_value = self._value(self._critic_input(self._obs)).squeeze(-1)
         advantages = masked_gae(
             buf["rewards"], buf["values"], next_value, buf["dones"], float(p["gamma"]), float(p["gae_lambda"])
         )
@@ -351,14 +378,16 @@ class PPOBatchAgent(Agent):
     def _update(self, advantages: torch.Tensor, returns: torch.Tensor) -> None:
         """``update_epochs`` epochs of clipped PPO over minibatches of the real UAVs' samples."""
         p, buf = self.params, self.buf
-        real = self.mask.expand(buf["actions"].shape).reshape(-1)
+        # the real UAVs' rows, by index_select (one copy each, a third of boolean indexing's time)
+        real = self.mask.expand(buf["actions"].shape).reshape(-1).nonzero().squeeze(1)
         obs = buf["obs"].reshape(-1, EGO_FEATURES)
         critic_in = self._critic_input(buf["obs"]).reshape(obs.shape[0], -1)
         flat = [
-            x.reshape(-1)[real] for x in (buf["actions"], buf["logp"], advantages, returns, buf["values"])
+            x.reshape(-1).index_select(0, real)
+            for x in (buf["actions"], buf["logp"], advantages, returns, buf["values"])
         ]
-        obs, critic_in = obs[real], critic_in[real]
-        actions, old_logp, adv_all, ret, old_values = flat
+        obs, critic_in = obs.index_select(0, real), critic_in.index_select(0, real)
+        actions, old_logp, adv_all, ret_all, old_values_all = flat
         size = obs.shape[0]
         mb = max(size // int(p["minibatches"]), 1)
         clip = float(p["clip_coef"])
@@ -366,17 +395,18 @@ class PPOBatchAgent(Agent):
             order = torch.randperm(size, generator=self.generator)
             for start in range(0, size, mb):
                 idx = order[start : start + mb]
-                logp_all = torch.log_softmax(self.actor(obs[idx]), dim=1)
-                logp = logp_all.gather(1, actions[idx, None]).squeeze(1)
+                logp_all = torch.log_softmax(self._policy(obs.index_select(0, idx)), dim=1)
+                logp = logp_all.gather(1, actions.index_select(0, idx)[:, None]).squeeze(1)
                 entropy = -(logp_all.exp() * logp_all).sum(dim=1).mean()
-                ratio = (logp - old_logp[idx]).exp()
-                adv = adv_all[idx]
+                ratio = (logp - old_logp.index_select(0, idx)).exp()
+                adv = adv_all.index_select(0, idx)
                 if len(idx) > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                 policy_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip)).mean()
-                value = self.critic(critic_in[idx]).squeeze(1)
-                v_clipped = old_values[idx] + (value - old_values[idx]).clamp(-clip, clip)
-                value_loss = 0.5 * torch.max((value - ret[idx]) ** 2, (v_clipped - ret[idx]) ** 2).mean()
+                value = self._value(critic_in.index_select(0, idx)).squeeze(1)
+                old_values, ret = old_values_all.index_select(0, idx), ret_all.index_select(0, idx)
+                v_clipped = old_values + (value - old_values).clamp(-clip, clip)
+                value_loss = 0.5 * torch.max((value - ret) ** 2, (v_clipped - ret) ** 2).mean()
                 loss = policy_loss - float(p["ent_coef"]) * entropy + float(p["vf_coef"]) * value_loss
                 self.optimizer.zero_grad()
                 loss.backward()
