@@ -50,7 +50,14 @@ import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.mappo import layer_init
-from uavrl.agents.torch_files import load_network, read_checkpoint, save_network, write_checkpoint
+from uavrl.agents.torch_files import (
+    checked_counts,
+    checked_tensor,
+    load_network,
+    read_checkpoint,
+    save_network,
+    write_checkpoint,
+)
 
 from uavrl.core.config import Choice, Number
 from uavrl.engine.ego import EGO_FEATURES
@@ -191,8 +198,13 @@ class DQNBatchAgent(Agent):
                 raise ValueError(
                     f"pos = {self.pos} and filled = {self.filled} are not within the ring's {slots} slots"
                 )
-            for key, value in self._restored["ring"].items():
-                self.ring[key].copy_(value)
+            ring, where = self._restored["ring"], self._restored["where"]
+            if not isinstance(ring, dict):
+                raise ValueError(f"the ring is a {type(ring).__name__}, not a mapping of tensors")
+            bounds = {"obs": (-1.0, 1.0), "actions": (0, N_ACTIONS - 1), "dones": (0.0, 1.0)}
+            for key, buf in self.ring.items():  # exactly the ring's shape: copy_ would broadcast
+                value = checked_tensor(ring, key, tuple(buf.shape), where, buf.dtype, bounds.get(key))
+                buf.copy_(value)
             arrays = {k: v.numpy() for k, v in self._restored["batch"].items()}
             self.batch.restore_snapshot(arrays, self._restored["batch_rng"])
             self._restored = None
@@ -347,16 +359,15 @@ class DQNBatchAgent(Agent):
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
         self.restore_counters(counters)
-        for key in ("pos", "filled", "steps", "gradient_steps"):
-            value = counters[key]
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ValueError(f"{key} = {value!r:.40} is not a non-negative integer")
+        keys = ("pos", "filled", "steps", "gradient_steps")
+        for key, value in checked_counts(counters, keys, Path(path) / "counters.json").items():
             setattr(self, key, value)
         if "batch" in state:
             self._restored = {
                 "ring": state["ring"],
                 "batch": state["batch"],
                 "batch_rng": counters["batch_rng"],
+                "where": Path(path) / "state.pt",
             }
             self.batch = None
             self._start()

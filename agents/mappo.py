@@ -58,6 +58,7 @@ from numpy.typing import NDArray
 from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.devices import DeviceName
+from uavrl.agents.torch_files import checked_tensor
 
 from uavrl.core.config import Choice, Flag, Number
 from uavrl.core.errors import ConfigError, FileError, short_repr
@@ -68,6 +69,7 @@ from uavrl.engine.observation import (
     OBSERVATION_MODES,
     check_mode,
     global_state,
+    observation_bounds,
     observe,
     state_size,
 )
@@ -517,6 +519,9 @@ class MAPPOAgent(Agent):
             ) from None
         self.restore_counters(counters)
         if self.batch is not None and "batch" in state:  # the B copies continue where they stopped
+            shape = (self.batch.n_envs, self.n, FEATURES[self.observation_mode])
+            bounds = observation_bounds(self.observation_mode)
+            obs = checked_tensor(state, "batch_obs", shape, path / "state.pt", bounds=bounds)
             arrays = {k: v.numpy() for k, v in state["batch"].items()}
             self.batch.restore_snapshot(arrays, counters["batch_rng"])
-            self._batch_obs = state["batch_obs"].numpy()
+            self._batch_obs = obs.numpy()

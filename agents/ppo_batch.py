@@ -41,6 +41,13 @@ place by moving back and forth. For the rotary-wing battery of ``energy-v1`` / `
 where level flight at 5 m/s draws less power than hovering: a greedy policy trained there chose
 hovering or a descent (charged as hovering) on 55-76% of its steps and ran dry at step 260 of 300.
 
+**precision: bf16** (default ``fp32``): in training (the rollout's actor and critic calls and the
+update) every layer but the output layer runs under bfloat16 autocast, the output layers in float32
+on float32 activations; the greedy policy (:meth:`act`, evaluation) stays float32. The update is
+bound by its float32 matrix products (MKL's, about 56 GFLOP/s a core on the AMD EPYC this was
+measured on, where oneDNN's bfloat16 kernels ran the same shapes at about 225 GFLOP/s); its
+learning is measured beside float32's in ``docs/learners/batched-ppo.md``.
+
 Threads: the simulator's B axis and the observations run on numba's threads (the machine's cores);
 the networks on ``torch_threads`` (default 1). On 2 cores, 2 torch threads beside numba's 2 made
 one actor call over 64 x 8 UAVs 48 ms instead of 0.7 ms (the two pools oversubscribe the cores),
@@ -79,7 +86,14 @@ import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.mappo import PPO_UPDATE_CHECKS, FastTanh, mlp  # one CleanRL PPO for both
-from uavrl.agents.torch_files import load_network, read_checkpoint, save_network, write_checkpoint
+from uavrl.agents.torch_files import (
+    checked_counts,
+    checked_tensor,
+    load_network,
+    read_checkpoint,
+    save_network,
+    write_checkpoint,
+)
 
 from uavrl.core.config import Choice, Number
 from uavrl.engine.ego import EGO_FEATURES
@@ -449,19 +463,23 @@ class PPOBatchAgent(Agent):
     def restore(self, path: str | Path) -> None:
         """Read what :meth:`checkpoint` wrote; training then continues exactly."""
         state, counters = read_checkpoint(path, self._meta(), f"a {self.name} checkpoint")
+        updates = checked_counts(counters, ("updates",), Path(path) / "counters.json")["updates"]
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
         self.restore_counters(counters)
-        self.updates = int(counters["updates"])
+        self.updates = updates
         if "batch" in state:
             self._obs = None
-            self._start_from(state, counters)
+            self._start_from(state, counters, Path(path) / "state.pt")
 
-    def _start_from(self, state: dict[str, Any], counters: dict[str, Any]) -> None:
-        """Build the batch and put the checkpoint's deployments and observation back."""
-        self._obs = state["batch_obs"].clone()
+    def _start_from(self, state: dict[str, Any], counters: dict[str, Any], where: Path) -> None:
+        """Build the batch and put the checkpoint's deployments and observation back; an
+        observation not of the batch's shape, or outside the ``ego`` space [-1, 1], is refused."""
+        self._obs = torch.zeros(0)  # not None: _start must not reset the batch
         self._start()
+        shape = (self.batch.n_envs, self.batch.n_uavs, EGO_FEATURES)
+        self._obs = checked_tensor(state, "batch_obs", shape, where, bounds=(-1.0, 1.0)).clone()
         arrays = {k: v.numpy() for k, v in state["batch"].items()}
         self.batch.restore_snapshot(arrays, counters["batch_rng"])

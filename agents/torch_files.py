@@ -10,8 +10,9 @@ from typing import Any
 
 import torch
 
-from uavrl.core.errors import ConfigError
+from uavrl.core.errors import ConfigError, FileError, short_repr
 from uavrl.core.io import atomic_path, atomic_write_text
+from uavrl.core.loaders import check_count
 
 
 def save_network(path: str | Path, key: str, state_dict: dict[str, Any], meta: dict[str, Any]) -> None:
@@ -49,3 +50,43 @@ def read_checkpoint(
     if counters.get("meta") != meta:
         raise ConfigError("checkpoint", str(path), f"{what} for {meta}")
     return state, counters
+
+
+def checked_counts(counters: dict[str, Any], keys: tuple[str, ...], where: str | Path) -> dict[str, int]:
+    """The learner's own counters ``keys`` of a checkpoint's ``counters``: each a non-negative
+    integer, else a FileError naming the field (a missing one is its ``None``)."""
+    return {k: check_count(counters.get(k), where, "checkpoint file", k) for k in keys}
+
+
+def checked_tensor(
+    state: dict[str, Any],
+    key: str,
+    shape: tuple[int, ...],
+    where: str | Path,
+    dtype: torch.dtype = torch.float32,
+    bounds: tuple[float, float] | None = None,
+) -> torch.Tensor:
+    """``state[key]`` when it is a ``dtype`` tensor of exactly ``shape`` (no broadcasting) whose
+    values are finite and within ``bounds`` (inclusive), else a FileError naming the field: a
+    damaged checkpoint is refused when it is read, not steps later in the middle of training."""
+    value = state.get(key)
+    if not isinstance(value, torch.Tensor) or value.dtype != dtype or tuple(value.shape) != tuple(shape):
+        held = (
+            f"a {value.dtype} tensor of shape {tuple(value.shape)}"
+            if isinstance(value, torch.Tensor)
+            else short_repr(value, 40)
+        )
+        expected = f"a {dtype} tensor of shape {tuple(shape)}"
+        raise FileError("checkpoint file", where, f"{key} = {held}", expected)
+    if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+        raise FileError("checkpoint file", where, f"{key} holds NaN or infinity", "finite values")
+    if bounds is not None and value.numel():
+        low, high = float(value.min()), float(value.max())
+        if low < bounds[0] or high > bounds[1]:
+            raise FileError(
+                "checkpoint file",
+                where,
+                f"{key} spans [{low:g}, {high:g}]",
+                f"values within [{bounds[0]:g}, {bounds[1]:g}]",
+            )
+    return value
