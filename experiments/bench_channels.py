@@ -16,9 +16,14 @@ import numpy as np
 
 from uavrl.core.config import Config, preset
 from uavrl.engine.simulator import Simulator
-from uavrl.radio import shadowing
+from uavrl.radio import a2g_shadowing, shadowing
 
 _EX = {"channel.outside_validity": "extrapolate"}  # the paper's 100 m TBSs and ~10 km interferers
+_BACKHAUL = {
+    "channel.backhaul_model": "uma_av",
+    "channel.backhaul_interference": "tbs",
+    "channel.backhaul_threshold_db": 3.0,
+}
 
 CONFIGS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("paper (al_hourani + two_ray)", "paper", {}),
@@ -42,6 +47,24 @@ CONFIGS: tuple[tuple[str, str, dict[str, Any]], ...] = (
         "urban-3gpp, tr38901_rma (TBS at 35 m)",
         "urban-3gpp",
         {"channel.g2g_model": "tr38901_rma", "tbs.height_m": 35.0},
+    ),
+    # the UAV-UE link's layout shadowing (rows from the formula: no offset table) and TR 36.777's
+    # backhaul condition; the 500 m ceiling is above Table B-3's 300 m, hence extrapolated
+    ("paper, a2g shadowing uma_av (extrapolated)", "paper", {"channel.a2g_shadowing": "uma_av", **_EX}),
+    (
+        "urban-3gpp, a2g shadowing uma_av (extrapolated)",
+        "urban-3gpp",
+        {"channel.a2g_shadowing": "uma_av", **_EX},
+    ),
+    (
+        "urban-3gpp, backhaul uma_av SINR >= 3 dB (extrapolated)",
+        "urban-3gpp",
+        {**_BACKHAUL, **_EX},
+    ),
+    (
+        "urban-3gpp, drawn + a2g shadowing + backhaul (extrapolated)",
+        "urban-3gpp",
+        {"channel.g2g_fading": "drawn", "channel.a2g_shadowing": "uma_av", **_BACKHAUL, **_EX},
     ),
 )
 
@@ -74,6 +97,7 @@ def bench_channels(steps: int, ref_steps: int, repeats: int) -> list[dict[str, A
         times = []
         for _ in range(repeats):
             shadowing._fields.cache_clear()
+            a2g_shadowing._draw.cache_clear()
             t0 = time.perf_counter()
             sim = Simulator(cfg, 0, record_trajectory=False)
             times.append(time.perf_counter() - t0)
@@ -118,7 +142,8 @@ def channel_section(quick: bool) -> list[str]:
         "",
         "Each configuration timed in the same run (`experiments/bench_channels.py`): the simulator "
         "build (scenario, deployment, A2G power table, TBS powers: where a G2G model and the "
-        "layout's shadowing are computed) and random-action `Simulator.step` on both backends "
+        "layout's shadowing are computed; the A2G shadowing's fields and the backhaul table too) and "
+        "random-action `Simulator.step` on both backends "
         "(median of the repeats, interleaved across configurations). `paper` rows: the paper's "
         "scenario; `urban-3gpp` rows: that preset's "
         "(2 km UMa cells). Speed ratios are to the first row of the same scenario.",

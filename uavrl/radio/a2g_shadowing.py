@@ -66,8 +66,8 @@ class A2GShadow(NamedTuple):
     """The layout's A2G shadowing, in the form the compiled kernels take (``on`` False: none)."""
 
     on: bool
-    u_los: NDArray[np.float32]  # (BANK, NODES, NODES) uniform numbers of the LoS state
-    z: NDArray[np.float32]  # (BANK, NODES, NODES) unit Gaussian shadowing
+    uz: NDArray[np.float32]  # (BANK, NODES, NODES, 2) the LoS state's uniform number, the unit
+    # Gaussian shadowing: side by side, so a link reads one cache line
     sigma_los_db: NDArray[np.float64]  # (L,) sigma_LoS at each altitude level (dB)
     sigma_nlos_db: float  # sigma_NLoS (dB)
     offsets: NDArray[np.int64]  # (T, 3) bank, x offset, y offset of each target
@@ -76,14 +76,14 @@ class A2GShadow(NamedTuple):
 
 OFF = A2GShadow(
     on=False,
-    u_los=np.zeros((1, 1, 1), np.float32),
-    z=np.zeros((1, 1, 1), np.float32),
+    uz=np.zeros((1, 1, 1, 2), np.float32),
     sigma_los_db=np.zeros(1),
     sigma_nlos_db=0.0,
     offsets=np.zeros((0, 3), np.int64),
     mask=0,
 )
 """No shadowing (the paper's mean loss)."""
+OFF.uz.setflags(write=False)  # read-only as a layout's, so that the kernels compile once for both
 
 
 def sigma_los_db(mode: str, h_m: ArrayLike) -> NDArray[np.float64]:
@@ -152,18 +152,25 @@ def periodic_fields(
 def _draw(seed: int, n_users: int, spacing_m: float, d_corr_m: float) -> tuple[np.ndarray, ...]:
     rng = np.random.default_rng([seed, STREAM])
     fields = periodic_fields(2 * BANK, NODES, spacing_m, d_corr_m, rng)
-    u_los = shadowing.standard_normal_cdf(fields[:BANK]).astype(np.float32)
-    z = fields[BANK:].astype(np.float32)
+    uz = np.empty((BANK, NODES, NODES, 2), dtype=np.float32)
+    uz[..., 0] = shadowing.standard_normal_cdf(fields[:BANK])
+    uz[..., 1] = fields[BANK:]
     offsets = np.empty((n_users, 3), dtype=np.int64)
     offsets[:, 0] = rng.integers(0, BANK, n_users)
     offsets[:, 1:] = rng.integers(0, NODES, (n_users, 2))
-    for a in (u_los, z, offsets):
+    for a in (uz, offsets):
         a.setflags(write=False)
-    return u_los, z, offsets
+    return uz, offsets
 
 
 def layout_draw(scenario: Scenario) -> tuple[np.ndarray, ...]:
-    """The layout's (u_los, z, per-UE offsets (M, 3)), drawn once from its seed (cached)."""
+    """The layout's (u_los, z, per-UE offsets (M, 3)), drawn once from its seed (cached); u_los
+    and z are views of the kernels' interleaved (BANK, NODES, NODES, 2) array."""
+    uz, offsets = _layout_uz(scenario)
+    return uz[..., 0], uz[..., 1], offsets
+
+
+def _layout_uz(scenario: Scenario) -> tuple[np.ndarray, ...]:
     cfg = scenario.config
     return _draw(
         shadowing.layout_seed(scenario),
@@ -182,11 +189,10 @@ def layout_shadow(scenario: Scenario, z_levels_m: ArrayLike, target_users: Array
         return OFF
     levels = np.asarray(z_levels_m, dtype=float)
     check(cfg, levels)
-    u_los, z, offsets = layout_draw(scenario)
+    uz, offsets = _layout_uz(scenario)
     return A2GShadow(
         on=True,
-        u_los=u_los,
-        z=z,
+        uz=uz,
         sigma_los_db=np.ascontiguousarray(sigma_los_db(mode, levels)),
         sigma_nlos_db=sigma_nlos_db(mode),
         offsets=np.ascontiguousarray(offsets[np.asarray(target_users, dtype=np.int64)]),
@@ -266,8 +272,8 @@ def _al_hourani_shadowed(record, shadow, k, fx, fy, iz, d2_m2, dz_m):  # noqa: A
         theta *= 180.0 / math.pi
     a = r.los_a
     p_los = 1.0 / (1.0 + a * math.exp(-r.los_b * (theta - a)))
-    x = np.float64(shadow.z[k, fx, fy])
-    if np.float64(shadow.u_los[k, fx, fy]) < p_los:
+    x = np.float64(shadow.uz[k, fx, fy, 1])
+    if np.float64(shadow.uz[k, fx, fy, 0]) < p_los:
         excess_db = r.eta_los_db + shadow.sigma_los_db[iz] * x
     else:
         excess_db = r.eta_nlos_db + shadow.sigma_nlos_db * x
