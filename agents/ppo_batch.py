@@ -27,7 +27,7 @@ trained on one layout acts on any other, with any number of UAVs.
   ``service_time`` metric (:func:`uavrl.engine.episode.service_time`): the training return then
   is the task's metric, and staying in the air is worth what it is worth there.
 
-**centre_radius** (> 0: a warm start that stays on the learning track): wherever a UAV is farther
+**centre_radius** (in (0, sqrt(2)]: a warm start that stays on the learning track): wherever a UAV is farther
 than ``centre_radius`` x its area's radius from its area's centre (the ``ego`` observation's own
 offset, features 0-1, from the area the task publishes), its action is the move that closes the
 larger of its two offsets to the centre (``mec_hover``'s move rule) instead of the network's;
@@ -134,17 +134,22 @@ class ActorRules(nn.Sequential):
     - ``radius`` > 0 (``centre_radius``): a UAV farther than ``radius`` x its area's radius from
       the area's centre flies towards it (:func:`towards_centre`), with probability 1;
     - ``keep_moving`` (``hold: move``): the actions that leave a UAV where it is (hovering, and a
-      vertical move into the altitude bounds, read from the altitude feature 2) give their
+      vertical move into the altitude bounds, read from the altitude feature 2; with
+      ``single_level``, a grid of one altitude level, where feature 2 is 0 and both vertical
+      moves are always blocked, UP and DOWN too) give their
       probability to the move towards the centre, so the policy never holds still: where level
       flight draws less power than hovering (the rotary-wing battery at 5 m/s,
       docs/dynamics.md) a UAV holds a place by moving back and forth instead. A horizontal move
       blocked by the area's edge or another UAV is still a hover (the observation cannot tell).
     """
 
-    def __init__(self, net: nn.Sequential, radius: float = 0.0, keep_moving: bool = False) -> None:
+    def __init__(
+        self, net: nn.Sequential, radius: float = 0.0, keep_moving: bool = False, single_level: bool = False
+    ) -> None:
         super().__init__(*net)
         self.radius = float(radius)
         self.keep_moving = bool(keep_moving)
+        self.single_level = bool(single_level)
 
     def forward(self, obs: torch.Tensor, bf16: bool = False) -> torch.Tensor:  # noqa: D102 (nn.Module's)
         logp = torch.log_softmax(mlp_forward(self, obs, bf16), dim=-1)
@@ -154,8 +159,8 @@ class ActorRules(nn.Sequential):
             alt = obs[..., 2]  # 2 iz / (L - 1) - 1
             held = torch.zeros_like(target)
             held[..., HOVER] = True
-            held[..., DOWN] = alt <= -1.0 + 1e-6
-            held[..., UP] = alt >= 1.0 - 1e-6
+            held[..., DOWN] = True if self.single_level else alt <= -1.0 + 1e-6
+            held[..., UP] = True if self.single_level else alt >= 1.0 - 1e-6
             mass = torch.logsumexp(torch.where(held, logp, -torch.inf), dim=-1, keepdim=True)
             merged = torch.logaddexp(logp, mass)
             logp = torch.where(target, merged, torch.where(held, -FORCED_LOGIT, logp))
@@ -225,7 +230,8 @@ class PPOBatchAgent(Agent):
         "rollout_steps": Number(1, 100_000, integer=True),
         "critic": Choice(("local", "central")),
         "reward_offset": Number(-100.0, 100.0),
-        "centre_radius": Number(0.0, 2.0),
+        # offsets are clipped to [-1, 1], so no UAV is ever farther than sqrt(2) area radii out
+        "centre_radius": Number(0.0, float(np.sqrt(2.0))),
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
     }
@@ -240,7 +246,8 @@ class PPOBatchAgent(Agent):
         self.bf16 = p["precision"] == "bf16"
         self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
         if float(p["centre_radius"]) > 0 or p["hold"] == "move":
-            self.actor = ActorRules(self.actor, float(p["centre_radius"]), p["hold"] == "move")
+            single = simulator.grid.n_levels == 1  # the task's grid: no vertical move ever goes
+            self.actor = ActorRules(self.actor, float(p["centre_radius"]), p["hold"] == "move", single)
         self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0, activation=FastTanh)
         self.params_list = [*self.actor.parameters(), *self.critic.parameters()]
         # fused: one kernel for every parameter's Adam step instead of a dozen small ops each

@@ -16,7 +16,7 @@ from uavrl.engine.batched import BatchedSimulator
 from uavrl.engine.ego import EGO_FEATURES, EGO_HEAD, EGO_K, ego_observation, ego_reference
 from uavrl.engine.observation import FEATURES, observation_bounds, observe, target_service
 from uavrl.engine.simulator import Simulator
-from uavrl.tasks.registry import make_simulator, tasks
+from uavrl.tasks.registry import get_task, make_simulator, tasks
 
 FAST = {"n_envs": 3, "rollout_steps": 5, "hidden": 8, "update_epochs": 2, "minibatches": 2}
 
@@ -379,3 +379,49 @@ def test_a_keep_moving_policy_never_hovers():
         action = agent.act(agent.observe(sim), sim)
         assert (action != 6).all()  # HOVER
         sim.step(action)
+
+
+def test_keep_moving_on_one_altitude_level_gives_up_and_down_away_too():
+    """With one level the altitude feature is 0 (as a middle level's) and both vertical moves
+    are always blocked: a single-level actor treats UP and DOWN as holding still."""
+    from uavrl.agents.ppo_batch import ActorRules
+
+    from uavrl.engine.simulator import N_ACTIONS
+    from uavrl.world.grid import BACK, DOWN, HOVER, UP
+
+    torch.manual_seed(2)
+    net = torch.nn.Sequential(torch.nn.Linear(EGO_FEATURES, N_ACTIONS))
+    actor = ActorRules(net, 0.0, keep_moving=True, single_level=True)
+    obs = torch.rand((4, EGO_FEATURES)) * 0.1
+    obs[:, 0], obs[:, 1], obs[:, 2] = 0.1, 0.4, 0.0  # north of the centre: towards it is BACK
+    with torch.no_grad():
+        got = actor(obs).exp()
+        p = torch.softmax(net(obs), 1)
+    want = p.clone()
+    want[:, BACK] += p[:, [HOVER, UP, DOWN]].sum(1)
+    want[:, [HOVER, UP, DOWN]] = 0.0
+    torch.testing.assert_close(got, want, atol=1e-6, rtol=1e-5)
+
+
+def test_a_keep_moving_policy_on_one_level_never_holds_still():
+    from uavrl.world.grid import DOWN, HOVER, UP
+
+    sim = make_simulator(get_task("paper-1level-v1"), seed=0)
+    assert sim.grid.n_levels == 1
+    agent = registry.make("ppo_batch", sim, {**FAST, "hold": "move"}, 3)
+    assert agent.actor.single_level
+    obs = torch.as_tensor(agent.observe(sim))
+    with torch.no_grad():
+        probs = agent.actor(obs).exp()
+    assert float(probs[:, [HOVER, UP, DOWN]].max()) < 1e-30
+    assert registry.make("ppo_batch", small_sim(), {**FAST, "hold": "move"}, 3).actor.single_level is False
+
+
+@pytest.mark.parametrize("radius", [1.5, 2.0])
+def test_centre_radius_past_the_farthest_clipped_offset_is_refused(radius):
+    """Offsets are clipped to [-1, 1], so no UAV is farther than sqrt(2) area radii: a larger
+    radius could never act."""
+    with pytest.raises(ConfigError, match="centre_radius") as exc:
+        registry.make("ppo_batch", small_sim(), {**FAST, "centre_radius": radius}, 0)
+    assert len(str(exc.value).splitlines()) == 1 and "1.41421" in str(exc.value)
+    registry.make("ppo_batch", small_sim(), {**FAST, "centre_radius": float(np.sqrt(2.0))}, 0)
