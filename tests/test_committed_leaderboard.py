@@ -3,8 +3,9 @@
 The page's own command (in ``docs/leaderboard/scores.json``) names the committed run directory
 (``--out docs/leaderboard/runs/standard``); with ``--read-only --resume`` it trains nothing and
 writes the same page. Run in a copy of ``docs/`` (the working directory a copy of the repository's
-root), so the committed files are never written by the test; the copy of the run directory must
-also come out unchanged, so re-rendering leaves ``git status`` clean.
+root), so the committed files are never written by the test; every file of the copy (the run
+directory, the plan cache, the marl-eval export) must come out unchanged, so re-rendering in a
+checkout leaves ``git status`` clean.
 """
 
 from __future__ import annotations
@@ -39,3 +40,7 @@ def test_the_committed_page_re_renders_byte_identical_from_the_committed_runs(tm
     for page in PAGES:
         assert (tmp_path / "docs" / page).read_bytes() == (DOCS / page).read_bytes(), page
     assert _tree(tmp_path / "docs" / RUNS.relative_to(DOCS)) == _tree(RUNS)
+    # nothing else under docs/ changed either (the plan cache, marl_eval.json): git status stays clean
+    got, want = _tree(tmp_path / "docs"), _tree(DOCS)
+    assert sorted(got) == sorted(want)
+    assert [name for name in want if got[name] != want[name]] == []

@@ -183,6 +183,13 @@ def render_markdown(
         )
         + ". Wall-clock and the machine measured during the runs: see Provenance at the end.",
         "",
+        f"Tasks on this page ({len(task_specs)}, by track): "
+        + "; ".join(
+            f"{track}: " + ", ".join(f"`{t.id}`" for t in task_specs if task_track(t) == track)
+            for track in dict.fromkeys(task_track(t) for t in task_specs)
+        )
+        + ". A task that is not named here has no row on this page.",
+        "",
         "**Score**: the task's metric normalised, 0 = the UAVs hovering where they were deployed, 1 = the "
         "reference planner (`uavrl.tasks.planner`: coordinate ascent from the circle centres with "
         "restarts, never below them); IQM over evaluation layouts x seeds with a 95% "
