@@ -129,6 +129,9 @@ def test_cli_lists_tasks_and_prints_a_spec(capsys):
     assert " standard " in line and " meets " in line  # its track and the measured headroom rule
     line = next(x for x in out.splitlines() if x.startswith("highrise-urban-voice-v1 "))
     assert " paper " in line and " below " in line and "planner - hover" in line
+    assert line.endswith("[superseded by highrise-urban-voice-v2]")
+    line = next(x for x in out.splitlines() if x.startswith("energy-v1 "))  # meets, but replaced
+    assert " paper " in line and " meets " in line and line.endswith("[superseded by energy-v2]")
     assert main(["tasks", "paper-rate"]) == 0
     spec = json.loads(capsys.readouterr().out)
     assert spec["spec_hash"] == get_task("paper-rate").spec_hash()

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     task's spec as JSON."""
     from uavrl.experiments.board.headroom import measured_verdicts
 
-    from uavrl.tasks.registry import get_task, tasks
+    from uavrl.tasks.registry import SUPERSEDED, get_task, tasks
 
     if args.name is not None:
         import json
@@ -52,9 +52,13 @@ def run(args: argparse.Namespace) -> int:
     for task in tasks().values():
         ranked, fails = verdicts.get(task.id, (None, []))
         rule = "unmeasured" if ranked is None else "meets" if ranked else "below"
-        print(task.summary_line(rule) + (f"  [below the rule: {', '.join(fails)}]" if fails else ""))
+        marks = f"  [below the rule: {', '.join(fails)}]" if fails else ""
+        if task.id in SUPERSEDED:
+            marks += f"  [superseded by {SUPERSEDED[task.id]}]"
+        print(task.summary_line(rule) + marks)
     print(
         "track: where the task is ranked (standard: held-out layouts; paper: the per-layout protocol "
-        f"only); rule: whether it meets the headroom rule as measured in {args.docs}/headroom.json"
+        f"only); rule: whether it meets the headroom rule as measured in {args.docs}/headroom.json; "
+        "a superseded task (paper track only) stays loadable by id and hash"
     )
     return 0

@@ -260,6 +260,7 @@ charged as steady flight (superseded)."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v2",
+    "aftershock-v1": "aftershock-v2",
     "suburban-voice-v1": "suburban-voice-v2",
     "highrise-urban-voice-v1": "highrise-urban-voice-v2",
 }
