@@ -255,3 +255,120 @@ def test_the_cache_keeps_sound_entries_only(tmp_path: Path) -> None:
     assert np.isnan(certified_bound(get_task("mobile-v1"), 1000, docs=tmp_path))
     path.write_text("{not json")
     assert read_bounds(path) == {}
+
+
+@pytest.fixture(scope="module")
+def urban3gpp():
+    return make_simulator(get_task("urban-3gpp-v1"), layout=1000, split="eval")
+
+
+@pytest.mark.parametrize("seed,per_uav,radius", [(0, 4, 60), (1, 4, 60), (2, 5, 30), (3, 4, 100)])
+def test_bound_holds_where_counts_do_not_pin_a_uav_down(
+    urban3gpp, seed: int, per_uav: int, radius: int
+) -> None:
+    """urban-3gpp-v1 (almost every node serves almost every target alone, so only the floors
+    and the spatial splits can bite): 6 UAVs x 4-5 candidate nodes (4,096-15,625 joint
+    placements, every one scored by the simulator): the bound is the optimum, far below the
+    interference-free count."""
+    cand = _random_candidates(urban3gpp, np.random.default_rng(seed), per_uav, radius)
+    best, _ = exhaustive(urban3gpp, cand)
+    optimum = round(best * urban3gpp.n_targets)
+    r = coverage_bound(urban3gpp, nodes=cand, max_splits=2000, max_propagations=2000)
+    assert r.interference_free > optimum + 50  # not vacuous: interference binds hard here
+    assert r.complete
+    assert r.served == optimum  # tight: 321-376 against an interference-free 432-510
+    assert r.found == optimum
+
+
+@pytest.mark.parametrize(
+    "task,cell_m,users,layout",
+    [
+        ("urban-3gpp-v1", 500.0, 600, 0),
+        ("urban-3gpp-v1", 500.0, 600, 1),
+        ("urban-3gpp-v1", 500.0, 600, 2),
+        ("urban-3gpp-v1", 400.0, 600, 3),
+        ("urban-3gpp-v1", 450.0, 600, 4),
+        ("urban-3gpp-v1", 450.0, 600, 5),
+    ],
+)
+def test_bound_is_the_optimum_of_whole_instances_where_interference_binds(
+    task: str, cell_m: float, users: int, layout: int
+) -> None:
+    """Three UAVs on a coarse grid, every node of every area at every level (every joint
+    placement scored by the simulator): interference binds (the interference-free count is above
+    the optimum) and the bound, which splits down to single nodes here, is the optimum."""
+    cfg = (
+        get_task(task)
+        .config()
+        .with_overrides({"uav.grid_cell_m": cell_m, "clustering.n_uavs": 3, "users.n_users": users})
+    )
+    sim = Simulator(scenario=make_scenario(cfg, layout), record_trajectory=False)
+    levels = np.arange(sim.grid.n_levels)
+    cand = [np.array([[x, y, z] for x, y in sim.masks.cells(n) for z in levels]) for n in range(3)]
+    best, _ = exhaustive(sim, cand)
+    optimum = round(best * sim.n_targets)
+    r = coverage_bound(sim, max_splits=5000, max_propagations=5000)
+    assert r.interference_free > optimum  # not vacuous
+    assert r.complete
+    assert r.served == optimum
+    assert r.found == optimum
+
+
+def test_tile_bounds_are_above_every_node_of_the_tile(voice) -> None:
+    """A tile's (and a block's) upper bound under random floors is >= what each of its nodes
+    serves, node by node (paper-voice-v1, every UAV, a random interference added per target)."""
+    from uavrl.tasks.certified import _box_upper, _served_from
+
+    cand = _random_candidates(voice, np.random.default_rng(5), 80, 60)
+    inst = _Instance(voice, cand)
+    rng = np.random.default_rng(1)
+    for k in range(voice.n_uavs):
+        extra = rng.random(voice.n_targets) * 10.0 ** rng.uniform(-14, -9, voice.n_targets)
+        own = inst.own[k]
+        served = np.array(
+            [_served_from(inst.model, own, *map(int, v), extra) for v in inst.nodes[k]], dtype=np.int64
+        )
+        big = len(own) + 1
+        for u in range(len(inst.tgeo[k])):
+            assert (
+                _box_upper(inst.model, own, inst.tgeo[k], u, extra, big)
+                >= served[inst.node_tile[k] == u].max()
+            )
+        tiles_block = np.empty(len(inst.tgeo[k]), dtype=np.int64)
+        for b in range(len(inst.bgeo[k])):
+            tiles_block[inst.block_tiles[k][inst.block_start[k][b] : inst.block_start[k][b + 1]]] = b
+        for b in range(len(inst.bgeo[k])):
+            inside = tiles_block[inst.node_tile[k]] == b
+            assert _box_upper(inst.model, own, inst.bgeo[k], b, extra, big) >= served[inside].max()
+
+
+def test_the_tightest_sound_version_is_used(tmp_path: Path) -> None:
+    """An entry of the earlier search is a proven bound too: the least of the versions is used."""
+    from uavrl.experiments.board.certified import SOUND_VERSIONS, tightest_entry
+
+    task = get_task("paper-v1")
+    old = {
+        "served": 178,
+        "targets": 200,
+        "coverage": 0.89,
+        "interference_free": 180,
+        "found": 0,
+        "known": 176,
+        "complete": False,
+        "splits": 9,
+        "propagations": 1,
+        "seconds": 1.0,
+    }
+    new = {**old, "served": 177, "coverage": 0.885, "found": 177, "positions": [[1, 2, 3]] * 7}
+    assert entry_problem(new) is None
+    assert entry_problem({**new, "positions": [[1, 2]]}) is not None
+    assert entry_problem({**new, "positions": [[1, 2, -3]]}) is not None
+    assert SOUND_VERSIONS[0] == 1 and len(SOUND_VERSIONS) == 2
+    path = tmp_path / "leaderboard" / "bounds.json"
+    write_bounds(path, {bound_key(task, 1000, 1): old, bound_key(task, 1000): new})
+    assert certified_bound(task, 1000, docs=tmp_path, compute=False) == 0.885
+    write_bounds(path, {bound_key(task, 1000): {**new, "served": 179, "coverage": 0.895}})
+    assert tightest_entry(task, 1000, read_bounds(path))["served"] == 178
+    assert mean_certified_bound(task, [1000], docs=tmp_path) == 0.89
+    write_bounds(path, {bound_key(task, 1001, 0): old})  # version 0 is not sound
+    assert np.isnan(certified_bound(task, 1001, docs=tmp_path, compute=False))

@@ -9,6 +9,12 @@ computed again) and written under the plan cache's lock, merged, atomically.
 
 Where the planner's plan of the layout is cached, its served count is handed to the search (it
 stops as soon as no open box beats it: the plan is then optimal, and the bound equals it).
+
+Entries of an earlier version of the search (:data:`SOUND_VERSIONS`) are proven bounds too (another
+search or budget, not a wrong one), so a layout's bound is its *tightest* sound entry over those
+versions; ``uavrl headroom --bounds-only`` computes the current version where it is missing.
+An entry may carry ``positions``, the placement the search found (when it served more than the
+planner's plan), so the reference can be raised to it.
 """
 
 from __future__ import annotations
@@ -46,9 +52,21 @@ _FIELDS = {
 }
 
 
-def bound_key(task: TaskSpec, layout: int) -> str:
+SOUND_VERSIONS = (1, BOUND_VERSION)
+"""Versions of the search whose cached entries are proven bounds (version 0, before the
+monotone-power check was fixed, is not); the tightest entry of a layout is used."""
+
+
+def bound_key(task: TaskSpec, layout: int, version: int = BOUND_VERSION) -> str:
     """The cache key of one layout's bound: first-state config hash, bound version, layout."""
-    return f"{config_hash(task, first_state=True)}/bound{BOUND_VERSION}/{int(layout)}"
+    return f"{config_hash(task, first_state=True)}/bound{int(version)}/{int(layout)}"
+
+
+def tightest_entry(task: TaskSpec, layout: int, cache: dict[str, Any]) -> dict[str, Any] | None:
+    """The layout's sound cached entry of least ``served`` over :data:`SOUND_VERSIONS` (each a
+    proven bound, so the least is one); None when none is cached."""
+    entries = [cache[k] for v in SOUND_VERSIONS if (k := bound_key(task, layout, v)) in cache]
+    return min(entries, key=lambda e: e["served"], default=None)
 
 
 def bounds_path(docs: Path) -> Path:
@@ -62,8 +80,14 @@ def _count(value: Any) -> bool:
 
 def entry_problem(entry: Any) -> str | None:
     """What is wrong with one cached bound, or None when it is sound."""
-    if not isinstance(entry, dict) or set(entry) != _FIELDS:
+    if not isinstance(entry, dict) or set(entry) - {"positions"} != _FIELDS:
         return "not a mapping of the bound's fields"
+    if "positions" in entry and not (
+        isinstance(entry["positions"], list)
+        and 0 < len(entry["positions"]) <= 1000
+        and all(isinstance(p, list) and len(p) == 3 and all(_count(c) for c in p) for p in entry["positions"])
+    ):
+        return "positions (a list of [x, y, level] grid nodes)"
     if not all(_count(entry[k]) for k in ("served", "targets", "interference_free", "found", "known")):
         return "counts (non-negative integers)"
     if not all(_count(entry[k]) for k in ("splits", "propagations")) or not isinstance(
@@ -137,17 +161,23 @@ def write_bounds(path: Path, entries: dict[str, Any]) -> dict[str, Any]:
 
 
 def bound_entry(
-    task: TaskSpec, layout: int, cache: dict[str, Any], plans: dict[str, Any] | None = None
+    task: TaskSpec,
+    layout: int,
+    cache: dict[str, Any],
+    plans: dict[str, Any] | None = None,
+    refine: bool = False,
 ) -> dict:
-    """One layout's bound (cached in ``cache``, computed when missing); ``plans``: a plan cache
-    whose planner placement, where present, is handed to the search as a known placement."""
+    """One layout's tightest bound (:func:`tightest_entry`; cached in ``cache``, computed when
+    none is, or with ``refine`` when the current version's is not); ``plans``: a plan cache whose
+    planner placement, where present, is handed to the search as a known placement."""
     import numpy as np
 
     from uavrl.tasks.certified import coverage_bound
 
     key = bound_key(task, layout)
-    if key in cache:
-        return cache[key]
+    held = tightest_entry(task, layout, cache)
+    if held is not None and (key in cache or not refine):
+        return held
     sim = single_layout_sim(task, layout)
     known = 0
     plan = (plans or {}).get(reference_key(task, layout))
@@ -167,7 +197,9 @@ def bound_entry(
         "propagations": int(r.propagations),
         "seconds": time.perf_counter() - t0,
     }
-    return cache[key]
+    if r.found > known:  # a placement better than the planner's: kept, to raise the reference
+        cache[key]["positions"] = [[int(c) for c in p] for p in r.positions]
+    return tightest_entry(task, layout, cache) or cache[key]
 
 
 def certified_bound(task: TaskSpec, layout: int, docs: Path = Path("docs"), compute: bool = True) -> float:
@@ -181,23 +213,25 @@ def certified_bound(task: TaskSpec, layout: int, docs: Path = Path("docs"), comp
         return math.nan
     path = bounds_path(docs)
     cache = read_bounds(path)
-    key = bound_key(task, layout)
-    if key not in cache:
+    held = tightest_entry(task, layout, cache)
+    if held is None:
         if not compute:
             return math.nan
         check_bounds_path(path)
+        key = bound_key(task, layout)
         try:
-            bound_entry(task, layout, cache, load_references(docs))
+            held = bound_entry(task, layout, cache, load_references(docs))
         except ValueError:
             return math.nan
         write_bounds(path, {key: cache[key]})
-    return float(cache[key]["coverage"])
+    return float(held["coverage"])
 
 
 def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[dict[str, Any]]:
-    """The certified bound of every evaluation layout of every static task in ``tasks`` (cached
-    under ``docs``; saved after each task), beside the planner's coverage where its plan is
-    cached; one row per task (means over its layouts), each handed to ``report`` as it is done."""
+    """The certified bound of every evaluation layout of every static task in ``tasks`` (the
+    current version computed where it is not cached under ``docs``; saved after each layout), its
+    tightest entry beside the planner's coverage where its plan is cached; one row per task (means
+    over its layouts), each handed to ``report`` as it is done."""
     import numpy as np
     from uavrl.experiments.board.references import is_dynamic, load_references
 
@@ -208,8 +242,12 @@ def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[
     for task in tasks:
         if is_dynamic(task):
             continue
-        entries = {L: bound_entry(task, L, cache, plans) for L in task.eval_layouts}
-        write_bounds(path, {bound_key(task, L): e for L, e in entries.items()})
+        entries = {}
+        for L in task.eval_layouts:
+            entries[L] = bound_entry(task, L, cache, plans, refine=True)
+            key = bound_key(task, L)
+            if key in cache:
+                write_bounds(path, {key: cache[key]})
         planned = [L for L in entries if reference_key(task, L) in plans]
         row = {
             "task": task.id,
@@ -240,7 +278,8 @@ def mean_certified_bound(
     if is_dynamic(task):
         return math.nan
     cache = read_bounds(bounds_path(docs))  # read once, not once per layout
-    values = [float(cache[k]["coverage"]) if (k := bound_key(task, L)) in cache else math.nan for L in chosen]
+    held = [tightest_entry(task, L, cache) for L in chosen]
+    values = [float(e["coverage"]) if e is not None else math.nan for e in held]
     if not values or any(math.isnan(v) for v in values):
         return math.nan
     return float(sum(values) / len(values))
