@@ -536,25 +536,29 @@ def study_page(budget: dict, study: Any, commands: list[str], study_dir: str) ->
     """The study as a Markdown page: its budget (the shipped file's header), every trial (state,
     value, wall-clock, parameters, the rungs) best first, and the best trial's parameters."""
     header = [
-        line.removeprefix("# ").removeprefix("#")
-        for line in _header(budget, study, commands, study_dir).splitlines()
+        line.removeprefix("#").strip() for line in _header(budget, study, commands, study_dir).splitlines()
     ]
+    prose = " ".join(line for line in header if line and not line.startswith("Command: "))
     params = sorted({k for t in study.trials for k in t.params})
     rungs = sorted({k for t in study.trials for k in t.intermediate_values})
     head = ["trial", "state", "value", "wall s", *params, *(f"after {k} ep." for k in rungs)]
-    rows = []
+
+    def cell(value: Any) -> str:
+        return f"{value:.3g}" if isinstance(value, float) else str(value)
 
     def order(t: Any) -> tuple[int, float]:
         return (0 if t.state.name == "COMPLETE" else 1, -(t.value or 0.0))
 
+    rows = []
     for t in sorted(study.trials, key=order):
         value = "" if t.value is None else f"{t.value:.3f}"
         wall = t.user_attrs.get("wall_s")
         cells = [str(t.number), t.state.name.lower(), value, "" if wall is None else f"{wall:.0f}"]
-        cells += [str(t.params.get(k, "")) for k in params]
+        cells += [cell(t.params.get(k, "")) for k in params]
         cells += ["" if k not in t.intermediate_values else f"{t.intermediate_values[k]:.3f}" for k in rungs]
         rows.append("| " + " | ".join(cells) + " |")
     best = study.best_trial
+    chosen = ", ".join(f"{k}: {cell(v)}" for k, v in best.params.items())
     return "\n".join(
         [
             f"# Tuning study: `{budget['agent']}` on {budget['kind']} `{budget['target']}`",
@@ -562,13 +566,15 @@ def study_page(budget: dict, study: Any, commands: list[str], study_dir: str) ->
             "Written by `uavrl tune ... --md` (the commands below); the value is the mean greedy final "
             "coverage on the scored layouts, never the task's evaluation layouts.",
             "",
-            *(f"- {line.strip()}" for line in header if line.strip()),
+            prose,
+            "",
+            *(f"- `{c}`" for c in commands),
             "",
             "| " + " | ".join(head) + " |",
             "|" + "---|" * len(head),
             *rows,
             "",
-            f"Best trial {best.number} ({best.value:.3f}): `{best.params}`.",
+            f"Best trial {best.number} ({best.value:.3f}): {chosen}.",
             "",
         ]
     )
@@ -580,11 +586,14 @@ def shipped_variant(budget: dict) -> dict[str, str]:
     leaderboard with that agent; elsewhere it is a parameter file (``NAME@FILE``)."""
     agent = str(budget["agent"]).partition("@")[0]
     on = f"{budget['kind']} '{budget['target']}'"
-    return {
+    out = {
         "agent": agent,
         "summary": f"`{agent}` tuned with Optuna on {on} (the file's header states the study).",
         "untuned": agent,
     }
+    if budget["kind"] != "preset":  # made for one task: not among the leaderboard's default agents
+        out["tuned_for"] = str(budget["target"])
+    return out
 
 
 def check_storage(url: str | None) -> None:

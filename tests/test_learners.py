@@ -380,6 +380,7 @@ def test_time_to_score_is_the_first_evaluation_at_the_baseline():
         "dqn_from_centres",
         "ppo_from_centres_generalize",
         "ppo_from_centres_voice",
+        "mappo_batch_tuned_voice",
     ],
 )
 def test_the_shipped_tuned_config_states_its_budget_and_is_what_the_tuned_agent_uses(name):

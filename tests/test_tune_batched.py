@@ -87,7 +87,7 @@ def test_the_study_page_lists_every_trial_best_first_with_its_budget():
     page = study_page(budget, study, ["uavrl tune --agent mappo_batch"], "study")
     rows = [line for line in page.splitlines() if line.startswith("| ") and "complete" in line]
     assert [row.split(" | ")[2] for row in rows] == ["0.700", "0.500", "0.200"]  # best first
-    assert "validation layouts [7, 8, 9]" in page and "Command: uavrl tune --agent mappo_batch" in page
+    assert "validation layouts [7, 8, 9]" in page and "- `uavrl tune --agent mappo_batch`" in page
     assert "Best trial 1 (0.700)" in page
 
 

@@ -26,6 +26,7 @@ SHIPPED = {
     "cem_placement_service": "cem_placement",
     "mappo_batch": "ppo_batch",
     "vdn_batch": "dqn_batch",
+    "mappo_batch_tuned_voice": "mappo_batch",
 }
 
 
@@ -89,6 +90,7 @@ def test_the_configurations_keep_what_their_classes_said():
         "cem_placement_service": (None, "energy-v1"),
         "mappo_batch": (None, None),
         "vdn_batch": (None, None),
+        "mappo_batch_tuned_voice": ("mappo_batch", "paper-voice-v1"),
     }
     assert registry.get("ppo_from_centres_generalize").tuned_config == "ppo_tuned_generalize"
     assert registry.get("ppo_from_centres_voice").tuned_config == "ppo_from_centres_voice"
