@@ -124,7 +124,7 @@ def test_drawn_needs_a_3gpp_model():
         Simulator(cfg, 0)
 
 
-@pytest.mark.parametrize("task", ["urban-3gpp", "city-urban-voice"])
+@pytest.mark.parametrize("task", ["urban-3gpp-v1", "city-urban-voice"])
 def test_every_backend_serves_the_same_ues_as_the_reference_on_the_new_tasks(task):
     from uavrl.engine.simulator import Simulator
     from uavrl.tasks.registry import get_task

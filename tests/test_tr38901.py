@@ -299,7 +299,7 @@ def test_a_simulator_runs_on_each_tr38901_model():
         assert np.isfinite(result.system_reward)
 
 
-def test_uma_h_e_is_1_m_exactly_at_every_allowed_ue_height_and_higher_ues_are_refused():
+def test_uma_h_e_is_1_m_exactly_up_to_13_m_and_drawn_by_note_1_above():
     # NOTE 1: P(h_E = 1 m) = 1 / (1 + C), C = ((hUT - 13)/10)^1.5 (5/4)(d2D/100)^3 exp(-d2D/150)
     # from 13 m up. By hand at hUT 15 m, d2D 300 m: 0.2^1.5 = 0.089443, 1.25 * 27 = 33.75,
     # e^-2 = 0.135335: C = 0.40853, so h_E = 1 m only with probability 0.7100.
@@ -310,15 +310,75 @@ def test_uma_h_e_is_1_m_exactly_at_every_allowed_ue_height_and_higher_ues_are_re
     ok = _uma_cfg(**{"users.height_m": 13.0})
     model = channel_models.g2g_model(ok)
     assert np.isfinite(model.received_power_dbm(model.record(ok), np.array([500.0]))).all()
-    high = _uma_cfg(**{"users.height_m": 15.0})
-    with pytest.raises(ConfigError) as err:
-        model.received_power_dbm(model.record(high), np.array([500.0]))
-    text = str(err.value)
-    assert "\n" not in text and "users.height_m" in text and "15" in text and "1.5 to 13" in text
-    assert "NOTE 1" in text and "extrapolate" in text
+    # the set {12, 15, ..., hUT - 1.5}: 3 values at 20 m (12, 15, 18), 4 at 22.5 m, none below 13.5 m
+    assert [tr38901.uma_h_e_choices(h) for h in (13.2, 13.5, 20.0, 22.5)] == [0, 1, 3, 4]
+    # d'_BP with h_E = 12 m, hBS 25 m, hUT 20 m, 2 GHz: 4 * 13 * 8 * 2e9 / 3e8 = 2773.33 m
+    assert tr38901.breakpoint_he_m(25.0, 20.0, 2.0, 12.0) == pytest.approx(2773.333, abs=1e-3)
+    # the mean loss at 20 m, 300 m averages the LoS-weighted loss over h_E, by hand
+    h_ut, d2d, fc = 20.0, 300.0, 2.0
+    g = 1.25 * 27.0 * math.exp(-2.0)  # (5/4)(d2D/100)^3 exp(-d2D/150)
+    c = 0.7**1.5 * g
+    p1 = 1.0 / (1.0 + c)
+    p_los = (18 / d2d + math.exp(-d2d / 63) * (1 - 18 / d2d)) * (1 + 0.7**1.5 * g)
+    dd = d3(d2d, 25.0, h_ut)
+
+    def mean_at(h_e):
+        dbp = 4 * (25.0 - h_e) * (h_ut - h_e) * fc * 1e9 / 3e8
+        if d2d <= dbp:
+            los = 28 + 22 * LG(dd) + 20 * LG(fc)
+        else:
+            los = 28 + 40 * LG(dd) + 20 * LG(fc) - 9 * LG(dbp**2 + (25.0 - h_ut) ** 2)
+        nlos = max(los, 13.54 + 39.08 * LG(dd) + 20 * LG(fc) - 0.6 * (h_ut - 1.5))
+        return p_los * los + (1 - p_los) * nlos
+
+    want = p1 * mean_at(1.0) + (1 - p1) / 3 * (mean_at(12.0) + mean_at(15.0) + mean_at(18.0))
+    # h_E moves the breakpoint: at 1 km, h_E = 18 m puts a 20 m UE past d'_BP = 373 m (PL2), 1 m does not
+    lo1, lo18 = (
+        tr38901.uma_los_he_db(1000.0, 25.0, 20.0, 2.0, 1.0),
+        tr38901.uma_los_he_db(1000.0, 25.0, 20.0, 2.0, 18.0),
+    )
+    d_k = d3(1000.0, 25.0, 20.0)
+    assert lo1 == pytest.approx(28 + 22 * LG(d_k) + 20 * LG(2.0), abs=1e-9)
+    pl2 = 28 + 40 * LG(d_k) + 20 * LG(2.0) - 9 * LG((4 * 7 * 2 * 2e9 / 3e8) ** 2 + 25.0)
+    assert lo18 == pytest.approx(pl2, abs=1e-9) and lo18 - lo1 > 5.0
+    assert tr38901.uma_mean_over_h_e_db(d2d, 25.0, h_ut, fc) == pytest.approx(want, abs=1e-9)
+    uma = g2g_3gpp.UMA
+    assert g2g_3gpp.mean_path_loss_db(uma, d2d, 25.0, h_ut, fc, 5.0, 20.0) == pytest.approx(want, abs=1e-9)
+    high = _uma_cfg(**{"users.height_m": 15.0})  # no longer refused: NOTE 1's draw, averaged
+    assert np.isfinite(model.received_power_dbm(model.record(high), np.array([500.0]))).all()
+    with pytest.raises(ConfigError, match="users.height_m"):  # Table 7.4.1-1 stops at 22.5 m
+        model.received_power_dbm(model.record(_uma_cfg(**{"users.height_m": 25.0})), np.array([500.0]))
     # UMi keeps the table's 1.5-22.5 m (its h_E is 1 m with no draw)
     umi = preset("paper").with_overrides({"channel.g2g_model": "tr38901_umi", "tbs.height_m": 10.0})
     rec = g2g_3gpp.record_from_config(umi, g2g_3gpp.UMI)._replace(h_ut_m=15.0)
     g2g_3gpp.check_ranges(rec, np.array([100.0]), "umi")
-    ex = _uma_cfg(**{"users.height_m": 15.0, "channel.outside_validity": "extrapolate"})
-    assert np.isfinite(model.received_power_dbm(model.record(ex), np.array([500.0]))).all()
+
+
+def test_the_layouts_h_e_is_drawn_per_link_by_note_1():
+    from uavrl.world.scenario import make_scenario
+
+    cfg = preset("urban-3gpp").with_overrides({"users.height_m": 20.0, "channel.g2g_fading": "drawn"})
+    sc = make_scenario(cfg, 1)
+    rec = channel_models.g2g_model(cfg).record(cfg)
+    d2d = g2g_3gpp.d2d_m(rec, sc.tbs_distance_m())
+    h_e = g2g_3gpp.layout_h_e_m(rec, sc, d2d)
+    assert set(np.unique(h_e)) <= {1.0, 12.0, 15.0, 18.0}
+    p1 = 1.0 / (1.0 + np.vectorize(tr38901.uma_environment_c)(np.maximum(d2d, 10.0), 20.0))
+    assert (h_e == 1.0).mean() == pytest.approx(p1.mean(), abs=0.04)  # 1600 links: sampling error ~0.01
+    others = h_e[h_e > 1.0]
+    for v in (12.0, 15.0, 18.0):  # uniform over the set
+        assert (others == v).mean() == pytest.approx(1 / 3, abs=0.1)
+    np.testing.assert_array_equal(h_e, g2g_3gpp.layout_h_e_m(rec, sc, d2d))  # the layout's, reproducible
+    # a link with h_E = 12 m has the drawn loss of that h_E (the LoS state and fields as before)
+    loss = g2g_3gpp.layout_path_loss_db(rec, sc)
+    j, m = np.argwhere(h_e == 12.0)[0]
+    d = max(d2d[j, m], 10.0)
+    candidates = [
+        tr38901.uma_los_he_db(d, 25.0, 20.0, 2.0, 12.0),
+        tr38901.uma_nlos_he_db(d, 25.0, 20.0, 2.0, 12.0),
+    ]
+    assert any(abs(loss[j, m] - c) < 6.0 * 6 for c in candidates)  # within 6 sigma of its state's mean
+    assert np.isfinite(loss).all()
+    low = preset("urban-3gpp").with_overrides({"channel.g2g_fading": "drawn"})  # 1.5 m: all 1 m, no draw
+    rec_low = channel_models.g2g_model(low).record(low)
+    assert (g2g_3gpp.layout_h_e_m(rec_low, make_scenario(low, 1), d2d) == 1.0).all()

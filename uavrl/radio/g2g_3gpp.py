@@ -87,7 +87,10 @@ def path_loss_db(
 def mean_path_loss_db(
     scenario: int, d2d_m: float, h_bs: float, h_ut: float, fc: float, h: float, w: float
 ) -> float:
-    """Pr_LOS PL_LOS + (1 - Pr_LOS) PL_NLOS (dB)."""
+    """Pr_LOS PL_LOS + (1 - Pr_LOS) PL_NLOS (dB); for UMa above 13 m, also averaged over NOTE 1's
+    h_E (:func:`uavrl.radio.tr38901.uma_mean_over_h_e_db`)."""
+    if scenario == UMA and h_ut > tr38901.UMA_H_E_EXACT_MAX_UT_M:
+        return tr38901.uma_mean_over_h_e_db(d2d_m, h_bs, h_ut, fc)
     p = los_probability(scenario, d2d_m, h_ut)
     los = path_loss_db(scenario, True, d2d_m, h_bs, h_ut, fc, h, w)
     if p >= 1.0:
@@ -132,11 +135,8 @@ def check_ranges(record: TR38901Record, d2d: ArrayLike, name: str) -> None:
     else:
         h_bs = 25.0 if s == UMA else 10.0
         require(f"tbs.height_m for {name}", record.h_bs_m, h_bs, h_bs, src, extrapolate=ex)
-        if s == UMA:  # h_E = 1 m is the standard's value only where C(d2D, hUT) = 0 (NOTE 1)
-            h_max, src_ut = tr38901.UMA_H_E_EXACT_MAX_UT_M, f"{src} NOTE 1: h_E = 1 m needs C = 0"
-        else:
-            h_max, src_ut = 22.5, src
-        require(f"users.height_m for {name}", record.h_ut_m, 1.5, h_max, src_ut, extrapolate=ex)
+        # UMa above 13 m: NOTE 1's h_E (averaged in the mean, drawn per link in a layout's draw)
+        require(f"users.height_m for {name}", record.h_ut_m, 1.5, 22.5, src, extrapolate=ex)
     require(f"TBS-UE 2D distance (m) of {name}", d2d, -np.inf, MAX_D2D_M, src, extrapolate=ex)
 
 
@@ -183,9 +183,17 @@ _SCENARIO_KEYS = {UMA: "uma", UMI: "umi", RMA: "rma"}
 
 
 @njit(cache=True, nogil=True)
-def _drawn_array(scenario, d2d, u, z_los, z_nlos, h_bs, h_ut, fc, h, w, out):  # noqa: ANN001, ANN202
+def _drawn_array(scenario, d2d, u, z_los, z_nlos, h_bs, h_ut, fc, h, w, h_e, out):  # noqa: ANN001, ANN202
     for i in range(d2d.size):
         d = max(d2d[i], MIN_D2D_M)
+        if scenario == UMA and h_e[i] != tr38901.UMA_H_E_M:  # NOTE 1's draw (UEs above 13 m)
+            if u[i] < los_probability(scenario, d, h_ut):
+                pl = tr38901.uma_los_he_db(d, h_bs, h_ut, fc, h_e[i])
+                out[i] = pl + tr38901.UMA_SIGMA_LOS_DB * z_los[i]
+            else:
+                pl = tr38901.uma_nlos_he_db(d, h_bs, h_ut, fc, h_e[i])
+                out[i] = pl + tr38901.UMA_SIGMA_NLOS_DB * z_nlos[i]
+            continue
         if u[i] < los_probability(scenario, d, h_ut):
             if scenario == RMA:
                 sigma = tr38901.rma_sigma_los_db(d, h_bs, h_ut, fc)
@@ -222,6 +230,7 @@ def layout_path_loss_db(
     users = scenario.users_xy_m
     out = np.empty_like(d2d)
     r = record
+    h_e = layout_h_e_m(record, scenario, d2d)
     for j in range(n_tbs):
         u = shadowing.standard_normal_cdf(state.at(j, users))
         _drawn_array(
@@ -235,9 +244,30 @@ def layout_path_loss_db(
             r.fc_ghz,
             r.building_height_m,
             r.street_width_m,
+            np.ascontiguousarray(h_e[j]),
             out[j],
         )
     return out
+
+
+H_E_STREAM = 4
+"""The tag of the layout's h_E draw (after the LoS state and the two shadowing fields)."""
+
+
+def layout_h_e_m(record: TR38901Record, scenario: Scenario, d2d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(J, M) UMa's effective environment height h_E of every TBS-UE link (m), drawn per link from
+    the layout's seed by TR 38.901 Table 7.4.1-1 NOTE 1: 1 m with probability 1 / (1 + C(d2D, hUT)),
+    else uniformly one of {12, 15, ..., hUT - 1.5}. 1 m everywhere outside UMa or at hUT <= 13 m
+    (where C = 0), with no draw (so the older layouts' numbers are unchanged)."""
+    h_ut = record.h_ut_m
+    k = tr38901.uma_h_e_choices(h_ut)
+    if record.scenario != UMA or h_ut <= tr38901.UMA_H_E_EXACT_MAX_UT_M or k == 0:
+        return np.ones_like(d2d)
+    rng = np.random.default_rng([shadowing.layout_seed(scenario), shadowing.SHADOWING_STREAM, H_E_STREAM])
+    u = rng.random(d2d.shape)
+    pick = rng.integers(0, k, d2d.shape)
+    c = np.vectorize(tr38901.uma_environment_c)(np.maximum(d2d, MIN_D2D_M), h_ut)
+    return np.where(u < 1.0 / (1.0 + c), tr38901.UMA_H_E_M, 12.0 + 3.0 * pick)
 
 
 def layout_received_power_dbm(record: object, scenario: Scenario, name: str) -> NDArray[np.float64]:

@@ -12,9 +12,10 @@ Conventions taken from the standard's notes:
 - UMa and UMi use the effective heights h' = h - h_E with h_E = 1 m (NOTE 1). For UMa the
   standard draws h_E = 1 m with probability 1 / (1 + C(d2D, hUT)) and otherwise from
   {12, 15, ..., hUT - 1.5}; C(d2D, hUT) = 0 for hUT <= 13 m, so there h_E = 1 m is exact.
-  A UMa UE above :data:`UMA_H_E_EXACT_MAX_UT_M` is refused where the ranges are checked
-  (``users.height_m`` for the TBS-UE link, the UAV height for UMa-AV's terrestrial band); with
-  ``channel.outside_validity: extrapolate`` h_E = 1 m is applied there too (the most likely value);
+  For a UMa UE above :data:`UMA_H_E_EXACT_MAX_UT_M` the TBS-UE link takes the draw
+  (:func:`uma_h_e_choices`, the ``*_he_db`` formulas: the mean loss averages over h_E's
+  distribution, :func:`uma_mean_over_h_e_db`; the layout's drawn links draw h_E per link,
+  :mod:`uavrl.radio.g2g_3gpp`); UMa-AV's terrestrial band (a UAV at 13-22.5 m) is still refused;
 - RMa's PL2 is PL1 evaluated at d3D = d_BP, plus 40 log10(d3D / d_BP) (NOTE 5 as Sionna reads it).
 """
 
@@ -48,18 +49,42 @@ def uma_environment_c(d2d_m: float, h_ut_m: float) -> float:
 @njit(cache=True, nogil=True)
 def uma_breakpoint_m(h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """d'_BP = 4 h'_BS h'_UT f_c / c with h' = h - 1 m (NOTE 1; f_c in Hz inside, m out)."""
-    return 4.0 * (h_bs_m - UMA_H_E_M) * (h_ut_m - UMA_H_E_M) * fc_ghz * 1e9 / C_3GPP_MPS
+    return breakpoint_he_m(h_bs_m, h_ut_m, fc_ghz, UMA_H_E_M)
+
+
+@njit(cache=True, nogil=True)
+def breakpoint_he_m(h_bs_m: float, h_ut_m: float, fc_ghz: float, h_e_m: float) -> float:
+    """d'_BP = 4 (hBS - h_E)(hUT - h_E) f_c / c (NOTE 1; f_c in Hz inside, m out)."""
+    return 4.0 * (h_bs_m - h_e_m) * (h_ut_m - h_e_m) * fc_ghz * 1e9 / C_3GPP_MPS
+
+
+@njit(cache=True, nogil=True)
+def uma_h_e_choices(h_ut_m: float) -> int:
+    """How many values {12, 15, ..., hUT - 1.5} (m) NOTE 1's h_E draws from besides 1 m (0 below
+    hUT = 13.5 m, where the set is empty and h_E = 1 m)."""
+    top = h_ut_m - 1.5
+    if top < 12.0:
+        return 0
+    return int(math.floor((top - 12.0) / 3.0 + 1e-9)) + 1
 
 
 @njit(cache=True, nogil=True)
 def _two_slopes_los_db(
-    d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float, a: float, b: float, c: float, e: float
+    d2d_m: float,
+    h_bs_m: float,
+    h_ut_m: float,
+    fc_ghz: float,
+    a: float,
+    b: float,
+    c: float,
+    e: float,
+    h_e_m: float,
 ) -> float:
     """The UMa and UMi LoS path loss (dB): PL1 = a + b log10 d3D + c log10 fc up to d'_BP, then
     PL2 = a + 40 log10 d3D + c log10 fc - e log10(d'_BP^2 + (hBS - hUT)^2)."""
     dh = h_bs_m - h_ut_m
     d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
-    dbp = uma_breakpoint_m(h_bs_m, h_ut_m, fc_ghz)
+    dbp = breakpoint_he_m(h_bs_m, h_ut_m, fc_ghz, h_e_m)
     if d2d_m <= dbp:
         return a + b * math.log10(d3d) + c * math.log10(fc_ghz)
     return a + 40.0 * math.log10(d3d) + c * math.log10(fc_ghz) - e * math.log10(dbp * dbp + dh * dh)
@@ -87,14 +112,46 @@ def _nlos_db(
 def uma_los_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """PL_UMa-LOS (dB): PL1 = 28 + 22 log10 d3D + 20 log10 fc up to d'_BP, then
     PL2 = 28 + 40 log10 d3D + 20 log10 fc - 9 log10(d'_BP^2 + (hBS - hUT)^2)."""
-    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 28.0, 22.0, 20.0, 9.0)
+    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 28.0, 22.0, 20.0, 9.0, UMA_H_E_M)
 
 
 @njit(cache=True, nogil=True)
 def uma_nlos_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """PL_UMa-NLOS = max(PL_UMa-LOS, 13.54 + 39.08 log10 d3D + 20 log10 fc - 0.6 (hUT - 1.5)) (dB)."""
-    los = uma_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz)
+    return uma_nlos_he_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, UMA_H_E_M)
+
+
+@njit(cache=True, nogil=True)
+def uma_los_he_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float, h_e_m: float) -> float:
+    """PL_UMa-LOS (dB) with the effective environment height ``h_e_m`` (m) in d'_BP."""
+    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 28.0, 22.0, 20.0, 9.0, h_e_m)
+
+
+@njit(cache=True, nogil=True)
+def uma_nlos_he_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float, h_e_m: float) -> float:
+    """PL_UMa-NLOS (dB) with the effective environment height ``h_e_m`` (m) in PL_UMa-LOS's d'_BP."""
+    los = uma_los_he_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, h_e_m)
     return _nlos_db(los, d2d_m, h_bs_m, h_ut_m, fc_ghz, 13.54, 39.08, 20.0, 0.6)
+
+
+@njit(cache=True, nogil=True)
+def uma_mean_over_h_e_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
+    """The LoS-weighted mean UMa loss (dB) averaged over NOTE 1's h_E: 1 m with probability
+    1 / (1 + C(d2D, hUT)), else each of {12, 15, ..., hUT - 1.5} alike (1 m where that set is empty)."""
+    p = uma_los_probability(d2d_m, h_ut_m)
+    k = uma_h_e_choices(h_ut_m)
+    c = uma_environment_c(d2d_m, h_ut_m)
+    p1 = 1.0 if k == 0 else 1.0 / (1.0 + c)
+    total = 0.0
+    for i in range(k + 1):
+        h_e = UMA_H_E_M if i == 0 else 12.0 + 3.0 * (i - 1)
+        w = p1 if i == 0 else (1.0 - p1) / k
+        if w == 0.0:
+            continue
+        los = uma_los_he_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, h_e)
+        loss = los if p >= 1.0 else p * los + (1.0 - p) * uma_nlos_he_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, h_e)
+        total += w * loss
+    return total
 
 
 @njit(cache=True, nogil=True)
@@ -118,7 +175,7 @@ UMA_SIGMA_NLOS_DB = 6.0
 def umi_los_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """PL_UMi-LOS (dB): PL1 = 32.4 + 21 log10 d3D + 20 log10 fc up to d'_BP, then
     PL2 = 32.4 + 40 log10 d3D + 20 log10 fc - 9.5 log10(d'_BP^2 + (hBS - hUT)^2)."""
-    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 32.4, 21.0, 20.0, 9.5)
+    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 32.4, 21.0, 20.0, 9.5, UMA_H_E_M)
 
 
 @njit(cache=True, nogil=True)
