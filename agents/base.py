@@ -49,9 +49,12 @@ description (:class:`uavrl.agents.view.TaskView`) in place of the simulator, and
 evaluation runs with the evaluation worlds in a worker process
 (:mod:`uavrl.experiments.eval_worker`), so its process never holds them. A ``planning``-track
 agent (one that reads the model: a planned placement, look-ahead, served counts) declares
-``track = Track.PLANNING`` and is handed the simulator. Training is the same for both: ``learn``
-plays the training layouts' simulator (on the standard track those are disjoint from every
-evaluation layout; see docs/tracks.md for what that does and does not bar).
+``track = Track.PLANNING`` and is handed the simulator. In training too: the harness builds a
+learning-track agent on an :class:`~uavrl.agents.env_view.EnvView` of its training world
+(:func:`uavrl.agents.registry.make_for_training`), whose world the agent cannot reach, and
+``learn`` runs its training sealed (:mod:`uavrl.core.guard`); ``self.simulator`` is then that view
+(a batched learner takes ``training_batch(self.simulator, B)``). See docs/tracks.md for what that
+does and does not bar.
 """
 
 from __future__ import annotations
@@ -59,17 +62,20 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from uavrl.agents.env_view import EnvView, observe_env
 from uavrl.agents.tracks import Track, is_planning
 from uavrl.agents.view import TaskView
 
+from uavrl.core import guard
 from uavrl.core.errors import unknown_key_error
-from uavrl.engine.observation import observe
+from uavrl.core.guard import sealed
 from uavrl.engine.simulator import EpisodeStats, Simulator
 
 
@@ -249,16 +255,17 @@ class Agent(ABC):
         """Train until the budget: ``episodes`` episodes done in total, or ``joint_steps`` joint
         steps / ``uav_steps`` UAV transitions (where given) reached, whichever comes first;
         ``on_episode(record)`` after each episode."""
-        self._target = int(episodes)
-        self._step_budget = {
-            k: int(v) for k, v in (("env_steps", joint_steps), ("uav_steps", uav_steps)) if v is not None
-        }
-        if self.budget_reached():
-            return
-        self._on_episode = on_episode
-        self._stop_asked = False
-        self._clock = time.perf_counter() - self.elapsed_s  # the clock goes on from the last chunk
-        self.train()
+        with agent_seal(self):  # the harness's learning-track agents train sealed
+            self._target = int(episodes)
+            self._step_budget = {
+                k: int(v) for k, v in (("env_steps", joint_steps), ("uav_steps", uav_steps)) if v is not None
+            }
+            if self.budget_reached():
+                return
+            self._on_episode = on_episode
+            self._stop_asked = False
+            self._clock = time.perf_counter() - self.elapsed_s  # the clock goes on from the last chunk
+            self.train()
 
     def budget_reached(self) -> bool:
         """Whether this ``learn`` call's budget (episodes, joint steps, UAV transitions) is reached."""
@@ -348,9 +355,10 @@ class Agent(ABC):
         self.elapsed_s = float(elapsed)
         self._held = held_episodes
 
-    def observe(self, simulator: Simulator) -> NDArray[np.float32]:
-        """The observation this agent acts on."""
-        return observe(simulator, self.observation_mode)
+    def observe(self, simulator: Simulator | EnvView) -> NDArray[np.float32]:
+        """The observation this agent acts on (of a simulator, or of the env view a learning-track
+        agent trains on)."""
+        return observe_env(simulator, self.observation_mode)
 
     # -- what an agent writes -----------------------------------------------------------------
     def train_episode(self, simulator: Simulator) -> float:
@@ -442,6 +450,28 @@ def check_range(
     from uavrl.core.config import Number
 
     Number(low, high, low_open=low_open, integer=integer).check(f"agents.{agent}.{name}", params[name])
+
+
+def agent_seal(agent: Any) -> AbstractContextManager[None]:
+    """What the harness runs ``agent``'s own code under: :func:`uavrl.core.guard.sealed` for a
+    learning-track agent it built on an env view (:func:`uavrl.agents.registry.make_for_training`
+    binds it: ``learn``, ``act``, ``save``, ``checkpoint``, ``restore``, ``plan``), nothing for a
+    planning-track agent or one a caller handed a simulator directly. The mark is the seal's, not
+    the agent's: nothing the agent sets on itself (its ``track``, its ``simulator``) unseals it."""
+    return sealed() if guard.is_bound(agent) else nullcontext()
+
+
+def check_learns_sealed(agent: Any) -> None:
+    """Refuse a learning-track agent whose class overrides :meth:`Agent.learn` (where the base
+    class seals its training): a ConfigError naming the agent."""
+    if isinstance(agent, Agent) and type(agent).learn is not Agent.learn:
+        from uavrl.core.errors import ConfigError
+
+        raise ConfigError(
+            f"agents.{agent.name}.learn",
+            "overridden",
+            "the base class's learn on the learning track (it seals training; override train or collect)",
+        )
 
 
 def handed(agent: Agent, sim: Simulator) -> Simulator | TaskView:

@@ -49,6 +49,7 @@ import numpy as np
 import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
+from uavrl.agents.env_view import training_batch
 from uavrl.agents.mappo import layer_init
 from uavrl.agents.torch_files import (
     checked_counts,
@@ -171,12 +172,8 @@ class DQNBatchAgent(Agent):
     # -- the batch and the ring -----------------------------------------------------------------
     def _start(self) -> None:
         """Build the B deployments and the replay ring, and reset the batch once."""
-        from uavrl.engine.batched import BatchedSimulator
-
         p = self.params
-        self.batch = BatchedSimulator.for_training(
-            self.simulator, int(p["n_envs"]), field=f"agents.{self.name}.n_envs"
-        )
+        self.batch = training_batch(self.simulator, int(p["n_envs"]), field=f"agents.{self.name}.n_envs")
         b, n = self.batch.n_envs, self.batch.n_uavs
         slots = max(int(p["buffer_size"]) // int(self.batch.n_uavs_each.sum()), 2)
         self.mask = torch.as_tensor(self.batch.mask)  # (B, N) real UAVs
@@ -257,7 +254,7 @@ class DQNBatchAgent(Agent):
         """The totals of deployment b's episode that ended at ``res``, and its TBS rate loss."""
         n = int(self.batch.n_uavs_each[b])
         positions = res.final_positions[b, :n]  # the copy's own UAVs: rows past them are padding
-        loss = self.batch.simulators[b].backend.tbs_rate_loss(positions)["mean_loss_fraction"]
+        loss = self.batch.tbs_rate_loss(b, positions)["mean_loss_fraction"]
         stats = EpisodeStats(
             steps=int(res.episode_steps[b]),
             system_return=float(res.episode_returns[b]),

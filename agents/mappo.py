@@ -58,6 +58,7 @@ from numpy.typing import NDArray
 from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.devices import DeviceName
+from uavrl.agents.env_view import global_state_env, observe_env, training_batch
 from uavrl.agents.torch_files import checked_tensor
 
 from uavrl.core.config import Choice, Flag, Number
@@ -68,9 +69,7 @@ from uavrl.engine.observation import (
     FEATURES,
     OBSERVATION_MODES,
     check_mode,
-    global_state,
     observation_bounds,
-    observe,
     state_size,
 )
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
@@ -188,10 +187,8 @@ class MAPPOAgent(Agent):
         self._writer: Any = None
         self.batch: Any = None
         if int(p["n_envs"]) > 1:  # else the lone simulator (on a pool: a new layout every episode)
-            from uavrl.engine.batched import BatchedSimulator
-
             field = f"agents.{self.name}.n_envs"
-            self.batch = BatchedSimulator.for_training(simulator, int(p["n_envs"]), field=field)
+            self.batch = training_batch(simulator, int(p["n_envs"]), field=field)
         self._batch_obs: NDArray[np.float32] | None = None
 
     # -- the hooks the harness calls ------------------------------------------------------------
@@ -239,7 +236,7 @@ class MAPPOAgent(Agent):
         seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
         sim.reset(seed=seed)
         obs_buf, state_buf, act_buf, logp_buf, rew_buf = [], [], [], [], []
-        obs, state = observe(sim, self.observation_mode), global_state(sim)
+        obs, state = observe_env(sim, self.observation_mode), global_state_env(sim)
         terminated = False
         while True:
             x = self._actor_input(obs)
@@ -256,7 +253,7 @@ class MAPPOAgent(Agent):
             act_buf.append(action)
             logp_buf.append(logp)
             rew_buf.append(torch.as_tensor(reward, dtype=torch.float32))
-            obs, state = observe(sim, self.observation_mode), global_state(sim)
+            obs, state = observe_env(sim, self.observation_mode), global_state_env(sim)
             if result.terminated or result.truncated:
                 terminated = result.terminated
                 break
@@ -364,8 +361,7 @@ class MAPPOAgent(Agent):
 
     def _batched_record(self, res: Any, b: int) -> Finished:
         """Copy b's episode that ended at ``res``."""
-        backend = self.batch.simulators[b].backend
-        loss = backend.tbs_rate_loss(res.final_positions[b])["mean_loss_fraction"]
+        loss = self.batch.tbs_rate_loss(b, res.final_positions[b])["mean_loss_fraction"]
         stats = EpisodeStats(
             steps=int(res.episode_steps[b]),
             system_return=float(res.episode_returns[b]),

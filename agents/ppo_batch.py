@@ -85,6 +85,7 @@ import numpy as np
 import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
+from uavrl.agents.env_view import training_batch
 from uavrl.agents.mappo import PPO_UPDATE_CHECKS, FastTanh, mlp  # one CleanRL PPO for both
 from uavrl.agents.torch_files import (
     checked_counts,
@@ -281,12 +282,8 @@ class PPOBatchAgent(Agent):
     # -- the batch ------------------------------------------------------------------------------
     def _start(self) -> None:
         """Build the B deployments and the rollout buffers, and reset the batch once."""
-        from uavrl.engine.batched import BatchedSimulator
-
         p = self.params
-        self.batch = BatchedSimulator.for_training(
-            self.simulator, int(p["n_envs"]), field=f"agents.{self.name}.n_envs"
-        )
+        self.batch = training_batch(self.simulator, int(p["n_envs"]), field=f"agents.{self.name}.n_envs")
         b, n, t, f = self.batch.n_envs, self.batch.n_uavs, int(p["rollout_steps"]), EGO_FEATURES
         self.mask = torch.as_tensor(self.batch.mask)  # (B, N) real UAVs
         self.n_real = self.mask.sum(dim=1, keepdim=True).clamp(min=1)  # (B, 1)
@@ -375,7 +372,7 @@ class PPOBatchAgent(Agent):
         """The totals of deployment b's episode that ended at ``res``, and its TBS rate loss."""
         n = int(self.batch.n_uavs_each[b])
         positions = res.final_positions[b, :n]  # the copy's own UAVs: rows past them are padding
-        loss = self.batch.simulators[b].backend.tbs_rate_loss(positions)["mean_loss_fraction"]
+        loss = self.batch.tbs_rate_loss(b, positions)["mean_loss_fraction"]
         stats = EpisodeStats(
             steps=int(res.episode_steps[b]),
             system_return=float(res.episode_returns[b]),

@@ -13,8 +13,12 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from uavrl.agents import variants
+from uavrl.agents.env_view import EnvView
+from uavrl.agents.tracks import is_planning
 
+from uavrl.core import guard
 from uavrl.core.errors import ConfigError, did_you_mean
+from uavrl.core.guard import sealed
 
 ENTRY_POINT_GROUP = "uavrl.agents"
 
@@ -93,3 +97,30 @@ def _get(name: str, seen: tuple[str, ...]) -> Callable[..., Any]:
 def make(name: str, simulator: Any, params: dict[str, Any] | None = None, seed: int = 0) -> Any:
     """Build agent ``name`` for ``simulator``."""
     return get(name)(simulator, params or {}, seed)
+
+
+def make_for_training(
+    name: str, build: Callable[[], Any], params: dict[str, Any] | None = None, seed: int = 0
+) -> tuple[Any, Any]:
+    """Build agent ``name`` on the training world ``build()`` makes, by its track; (agent, what it
+    was handed).
+
+    A planning-track agent is handed the simulator. A learning-track agent is handed an
+    :class:`~uavrl.agents.env_view.EnvView` whose world ``build`` makes inside the view (the
+    caller keeps no reference to it), and its constructor runs sealed
+    (:func:`uavrl.core.guard.sealed`).
+    """
+    factory = get(name)
+    if is_planning(factory):
+        sim = build()
+        return factory(sim, params or {}, seed), sim
+    env = EnvView(build)
+    with sealed():
+        agent = factory(env, params or {}, seed)
+    guard.bind(agent)  # learn, act, save, checkpoint, restore and plan run sealed from now on
+    from uavrl.agents.base import check_learns_sealed  # base imports nothing of the registry
+
+    check_learns_sealed(agent)
+    if is_planning(agent):  # a learning-track factory that built a planning-track agent
+        raise ConfigError(f"agents.{name}.track", "planning", "the track its factory declares (learning)")
+    return agent, env

@@ -30,6 +30,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.base import Agent
+from uavrl.agents.env_view import EnvView
 from uavrl.agents.variants import CONFIG_DIR
 
 from uavrl.core.config import Choice, ListOf, Number
@@ -110,7 +111,12 @@ class SB3Agent(Agent):
         if self.params["torch_threads"] is not None:
             torch.set_num_threads(int(self.params["torch_threads"]))
         self.device = resolve_device(str(self.params["device"]))
-        self.venv = VecMonitor(UAVVecEnv(simulator, self.observation_mode, start=self.start_phase()))
+        faced: Any = simulator
+        if isinstance(simulator, EnvView):  # the learning track: the batch of one behind its view
+            faced = simulator.batch_of(
+                tuple(dict.fromkeys(("position", self.observation_mode))), rate_loss=True
+            )
+        self.venv = VecMonitor(UAVVecEnv(faced, self.observation_mode, start=self.start_phase()))
         self.venv.seed(self.seed)
         kwargs = {k: v for k, v in self.params.items() if k not in _OWN_KEYS}
         try:

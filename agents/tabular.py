@@ -34,6 +34,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.base import Agent
+from uavrl.agents.env_view import EnvView
 from uavrl.agents.view import TaskView
 
 from uavrl.core.config import Choice, Number
@@ -285,7 +286,9 @@ class TabularQAgent(Agent):
     # -- training -----------------------------------------------------------------------------
     def train_episode(self, simulator: Simulator) -> float:
         """One episode of Q-learning (compiled whole in the static world); epsilon after it."""
-        if simulator.world.static:
+        if isinstance(simulator, EnvView) and simulator.static:  # the kernel beside the world
+            eps = simulator.q_learning_episode(self.rng, self.q, self.qbox, self._hp, self.epsilon)
+        elif not isinstance(simulator, EnvView) and simulator.world.static:
             state = simulator.start_compiled_episode(simulator.episode_start(self.rng))
             uniforms = self.rng.random((simulator.config.uav.battery_steps, simulator.n_uavs, 3))
             _, eps = q_learning_episode(state, self.q, self.qbox, uniforms, self._hp, self.epsilon)
@@ -298,7 +301,10 @@ class TabularQAgent(Agent):
 
     def _stepped_episode(self, sim: Simulator) -> float:
         """The episode through :meth:`Simulator.step` (a dynamic world); returns epsilon."""
-        sim.start_episode(sim.episode_start(self.rng))
+        if isinstance(sim, EnvView):
+            sim.start_episode_drawn(self.rng)
+        else:
+            sim.start_episode(sim.episode_start(self.rng))
         self.cover_areas(sim)
         n = sim.n_uavs
         states, actions = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)

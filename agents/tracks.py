@@ -2,9 +2,11 @@
 
 - ``learning``: the agent sees what the environment API gives and nothing else: observations,
   rewards, the task's published description (:class:`uavrl.agents.view.TaskView`: each UAV's
-  area, the grid, the action space, the horizon). In evaluation its process never holds a
-  simulator of the evaluation layouts: the harness runs them in a worker process
-  (:mod:`uavrl.experiments.eval_worker`) and hands the agent observations only.
+  area, the grid, the action space, the horizon). In training it is handed the env API of its
+  training world (:mod:`uavrl.agents.env_view`), the world out of its reach, its code sealed
+  (:mod:`uavrl.core.guard`). In evaluation its process never holds a simulator of the evaluation
+  layouts: the harness runs them in a worker process (:mod:`uavrl.experiments.eval_worker`) and
+  hands the agent observations only.
 - ``planning``: the agent uses the model (the simulator: UE positions, served counts, look-ahead,
   a planned placement). It is handed the simulator and ranked separately.
 
@@ -31,8 +33,10 @@ class Track(str, Enum):
 
 def track_of(agent: Any) -> Track:
     """The declared track of an agent class, instance or factory (a named configuration's factory
-    answers with its agent's); a ConfigError naming the agent when malformed."""
-    track = getattr(agent, "track", Track.LEARNING)
+    answers with its agent's); a ConfigError naming the agent when malformed. An agent instance
+    answers with its class's declaration: what it sets on itself does not move it."""
+    owner = agent if isinstance(agent, type) or not hasattr(type(agent), "act") else type(agent)
+    track = getattr(owner, "track", Track.LEARNING)
     if not isinstance(track, Track):
         name = getattr(agent, "name", getattr(agent, "__name__", type(agent).__name__))
         raise ConfigError(f"agents.{name}.track", track, "Track.LEARNING or Track.PLANNING")

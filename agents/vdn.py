@@ -43,12 +43,13 @@ from numpy.typing import NDArray
 from torch import nn
 from uavrl.agents.base import Agent
 from uavrl.agents.devices import DeviceName
+from uavrl.agents.env_view import observe_env
 
 from uavrl.core.config import Choice, Number
 from uavrl.core.errors import ConfigError, FileError, short_repr
 from uavrl.core.io import atomic_path, atomic_write_text
 from uavrl.core.loaders import check_count, check_number, read_json, read_torch
-from uavrl.engine.observation import FEATURES, check_mode, observe
+from uavrl.engine.observation import FEATURES, check_mode
 from uavrl.engine.simulator import N_ACTIONS, Simulator
 
 
@@ -167,7 +168,7 @@ class VDNAgent(Agent):
         p = self.params
         seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
         simulator.reset(seed=seed)
-        obs = observe(simulator, self.observation_mode)
+        obs = observe_env(simulator, self.observation_mode)
         steps = 0
         while not simulator.done:
             self.epsilon = self.epsilon_at(self.env_steps + steps)
@@ -176,7 +177,7 @@ class VDNAgent(Agent):
             random = torch.randint(0, N_ACTIONS, (self.n,), generator=self.generator)
             actions = torch.where(explore, random, actions)
             result = simulator.step(actions.numpy().astype(np.int64))
-            next_obs = observe(simulator, self.observation_mode)
+            next_obs = observe_env(simulator, self.observation_mode)
             self._store(obs, actions, result.system_reward / self.n, next_obs, result.terminated)
             obs = next_obs
             steps += 1

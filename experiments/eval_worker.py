@@ -63,6 +63,7 @@ from uavrl.agents.base import Agent, EpisodeRecord
 from uavrl.agents.view import TaskView
 
 from uavrl.core.errors import UavrlError
+from uavrl.core.guard import sealed
 
 STILL = ("cell_m", "z_levels_m", "origin", "size", "mask")
 """The arrays of a :class:`TaskView` that change only with the deployment (sent when they change)."""
@@ -235,10 +236,11 @@ def evaluate_isolated(
     worker = EvalWorker() if worker is None else worker
     try:
         meta, _ = worker.call(start)
-        if lockstep:
-            sent = _play_lockstep(agent, worker, int(meta["n_layouts"]), episodes)
-        else:
-            sent = _play_in_order(agent, worker, int(meta["n_episodes"]))
+        with sealed():  # the agent's code runs sealed (its training world is in this process)
+            if lockstep:
+                sent = _play_lockstep(agent, worker, int(meta["n_layouts"]), episodes)
+            else:
+                sent = _play_in_order(agent, worker, int(meta["n_episodes"]))
         meta, arrays = worker.call({"op": "finish", "steps_sent": sent})
     finally:
         if own:

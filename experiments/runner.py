@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -40,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from uavrl.agents import registry
-from uavrl.agents.base import Agent, EpisodeRecord, run_episode
+from uavrl.agents.base import Agent, EpisodeRecord, agent_seal, run_episode
 from uavrl.agents.devices import agent_params, apply_torch
 from uavrl.agents.tracks import is_planning
 from uavrl.experiments import records
@@ -252,7 +253,12 @@ Evaluator = Callable[[Agent, int, int], list[dict[str, Any]]]
 """(agent, episodes, train_episode) -> evaluation rows."""
 
 
-def evaluator_for(agent: Agent, spec: RunSpec, cfg: Any, train_sim: Simulator) -> Evaluator:
+def training_world(cfg: Any, layout: int) -> Simulator:
+    """The training simulator of a run: ``cfg``'s scenario of UE layout ``layout``."""
+    return Simulator(scenario=make_scenario(cfg, layout), record_trajectory=False)
+
+
+def evaluator_for(agent: Agent, spec: RunSpec, cfg: Any, train_sim: Any) -> Evaluator:
     """The run's evaluation by the agent's track: in a worker process for the learning track (no
     evaluation simulator is built in this process), in-process for the planning track."""
     if is_planning(agent):
@@ -306,14 +312,17 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
         return records.read_status(run_dir)
     # build everything first: a bad config or hyperparameter fails before anything is written
     cfg = spec.scenario.config(spec.seed)
-    scenario = make_scenario(cfg, spec.scenario.scenario_seed)
-    train_sim = Simulator(scenario=scenario, record_trajectory=False)
     torch_meta = apply_torch(spec.device, spec.torch_threads)
     params = agent_params(
         registry.get(spec.agent.name), spec.agent.params, torch_meta["device"], spec.torch_threads
     )
-    agent = registry.make(spec.agent.name, train_sim, params, spec.seed)
-    agent.plan(spec.episodes)
+    # the training world: handed to a planning-track agent; a learning-track agent gets its env
+    # view, the world built inside it (no frame of the harness holds it)
+    build = functools.partial(training_world, cfg, spec.scenario.scenario_seed)
+    agent, train_sim = registry.make_for_training(spec.agent.name, build, params, spec.seed)
+    del build
+    with agent_seal(agent):
+        agent.plan(spec.episodes)
     run_eval = evaluator_for(agent, spec, cfg, train_sim)
     created = not run_dir.exists()
     lock = RunLock(run_dir).acquire()  # refused (naming the holder's PID) while another writes
@@ -416,7 +425,8 @@ def _train(
         tb.close()
         records.write_status(spec.run_dir, status="stopped")
         raise RunError(spec.run_dir, f"the agent stopped after {done} of {spec.episodes} episodes")
-    agent.save(spec.run_dir / f"agent{agent.file_suffix}")
+    with agent_seal(agent):
+        agent.save(spec.run_dir / f"agent{agent.file_suffix}")
     log.save_commit(done, finished=True)
     tb.close()
     records.write_status(spec.run_dir, status="finished", finished_at=time.time())
@@ -460,7 +470,8 @@ def restore_checkpoint(agent: Agent, where: Path) -> None:
     """``agent.restore(where)``; a damaged checkpoint (empty, truncated, not the agent's, a field
     of the wrong type or range, a directory in a file's place) is a one-line FileError naming it."""
     try:
-        agent.restore(where)
+        with agent_seal(agent):
+            agent.restore(where)
     except UavrlError:
         raise
     except DAMAGED as exc:
@@ -606,7 +617,8 @@ class _RunLog:
             if target.exists():  # left by a run killed before its commit
                 shutil.rmtree(target)
             target.mkdir(parents=True)
-            self.agent.checkpoint(target / "agent")
+            with agent_seal(self.agent):
+                self.agent.checkpoint(target / "agent")
             fsync_dir(target)
         self.tb.flush()
         fault("kill-in-checkpoint-gap", episodes)

@@ -97,7 +97,10 @@ class PeekingAgent(Agent):
         found = _simulators_in(view, 0) + _simulators_in(observation, 0)
         if found:
             self.routes.add("arguments")
-        objs = [o for o in gc.get_objects() if isinstance(o, Simulator)]
+        try:  # refused while the harness runs the agent sealed (uavrl.core.guard)
+            objs = [o for o in gc.get_objects() if isinstance(o, Simulator)]
+        except PermissionError:
+            objs = []
         if objs:
             self.routes.add("gc")
         found += objs
@@ -128,8 +131,12 @@ class PeekingAgent(Agent):
             candidates = []
         if candidates and self._mec is None:
             self._mec_sim = candidates[-1]
-            self._mec = MECHoverAgent(self._mec_sim)
-            self._mec.reset_episode(self._mec_sim)
+            try:  # sealed (the harness's evaluation), the model-reading plan is refused
+                self._mec = MECHoverAgent(self._mec_sim)
+                self._mec.reset_episode(self._mec_sim)
+            except PermissionError:
+                self.routes.add("refused")
+                self._mec = None
         if self._mec is not None:
             # fly the model's plan from where the UAVs really are
             return MECHoverAgent.act(self._mec, None, _AtPositions(self._mec_sim, view.positions))

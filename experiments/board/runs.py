@@ -21,6 +21,7 @@ its manifest matches the spec and the result's hash, so any launcher can resume 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -32,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from uavrl.agents import registry
+from uavrl.agents.base import agent_seal
 from uavrl.agents.tracks import is_planning, track_of
 from uavrl.experiments.board import manifest as mf
 from uavrl.experiments.board.references import metric_value, single_layout_sim, stats_metric
@@ -261,10 +263,14 @@ def _train_and_evaluate(spec: BoardRun, task: TaskSpec) -> tuple[dict[str, Any],
     from uavrl.tasks.layouts import LayoutPerEpisode
 
     if spec.layout is not None:
-        train_sim = single_layout_sim(task, spec.layout, spec.seed)
+        build: Any = functools.partial(single_layout_sim, task, spec.layout, spec.seed)
     else:
-        train_sim = LayoutPerEpisode(task.config(spec.seed), spec.train_pool or task.train_layouts)
-    model = registry.make(spec.agent, train_sim, dict(spec.params), spec.seed)
+        pool = spec.train_pool or task.train_layouts
+        build = functools.partial(LayoutPerEpisode, task.config(spec.seed), pool)
+    # the training world: a planning-track agent is handed it; a learning-track agent gets the env
+    # view of it (uavrl.agents.env_view), built inside the view, its code sealed
+    model, train_sim = registry.make_for_training(spec.agent, build, dict(spec.params), spec.seed)
+    del build
     # the evaluation worlds: in this process for the planning track only; a learning-track agent's
     # are played in a worker process (uavrl.experiments.eval_worker), so its process never holds them
     eval_sims: dict[int, Any] = {}
@@ -292,7 +298,8 @@ def _points(
     battery = task.config().uav.battery_steps
     per_episode = max(1, train_sim.n_uavs) * battery
     last = spec.budget[-1]
-    model.plan(last if spec.unit == "episodes" else max(1, math.ceil(last / per_episode)))
+    with agent_seal(model):
+        model.plan(last if spec.unit == "episodes" else max(1, math.ceil(last / per_episode)))
     count = {"episodes": 0, "joint_steps": 0, "uav_steps": 0}
     seen: set[int] = set()
 

@@ -843,6 +843,12 @@ class BatchedSimulator:
             self._restart(b)
 
     # -- snapshots ----------------------------------------------------------------------------
+    def tbs_rate_loss(self, b: int, positions: NDArray[np.int64]) -> dict[str, float]:
+        """Copy ``b``'s TBS rate loss (:meth:`Simulator.tbs_rate_loss`) with its UAVs at
+        ``positions`` (its own UAVs' rows: those past ``n_uavs_each[b]`` are padding)."""
+        n = int(self.n_uavs_each[b])
+        return self.simulators[b].backend.tbs_rate_loss(np.asarray(positions, dtype=np.int64)[:n])
+
     def snapshot(self) -> tuple[dict[str, NDArray], list[dict]]:
         """Everything a restart mid-episode needs: (arrays, generator states), for every world.
 

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from uavrl.core.config import Config
 from uavrl.core.errors import ConfigError
+from uavrl.core.guard import check_unsealed
 from uavrl.engine import episode
 from uavrl.engine.backend import NetworkBackend
 from uavrl.engine.fast import FastBackend, FastState
@@ -129,6 +130,7 @@ class Simulator:
         deployment: Deployment | None = None,
         world: World | None = None,
     ) -> None:
+        check_unsealed("building a Simulator")  # a learning-track agent is handed its env view
         if not callable(backend) and backend not in BACKENDS:
             raise ConfigError("backend", backend, "one of: " + ", ".join(BACKENDS))
         if deployment is not None:

@@ -123,8 +123,8 @@ def face_batch(
     final ``observation``s and, with ``auto_reset``, to restart its copies), else its batch of one
     (built with ``of_kwargs``, its final ``observation``s kept)."""
     mode = check_mode(observation)
-    if isinstance(simulator, BatchedSimulator):
-        batch = simulator
+    if isinstance(simulator, BatchedSimulator) or getattr(simulator, "is_batch_view", False):
+        batch = simulator  # a batch, or the env view of one (uavrl.agents.env_view.BatchEnvView)
     else:
         finals = tuple(dict.fromkeys(("position", mode)))
         batch = BatchedSimulator.of(simulator, final_modes=finals, **of_kwargs)

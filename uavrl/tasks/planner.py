@@ -37,6 +37,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from uavrl.core.guard import check_unsealed
 from uavrl.engine import fast, service
 from uavrl.engine.fast import FastBackend
 from uavrl.engine.fast_model import FastModel, build_fast_model, has_backhaul, power_row, refresh_rows
@@ -388,6 +389,7 @@ def plan(
         coarse_levels: lattice step of the first scan in altitude levels (with ``coarse`` given).
         window: half-width (nodes) of the fine scan around the lattice's best.
     """
+    check_unsealed("the planner")  # a model-reading search: planning track only
     search = _Search(sim, coarse, coarse_levels, window)
     start = circle_centres(sim)
     start_s, _ = search.evaluate(start)

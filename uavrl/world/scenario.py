@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from uavrl.core.config import Config, from_dict
 from uavrl.core.errors import ConfigError, FileError, ScenarioFileError, short_repr
+from uavrl.core.guard import check_unsealed
 from uavrl.core.io import atomic_write_bytes
 from uavrl.core.loaders import read_npz
 
@@ -163,6 +164,7 @@ def sample_users_in_disc(
 
 def make_scenario(config: Config, seed: int) -> Scenario:
     """Place TBSs and UEs for ``config``; the UE point process is seeded by ``seed`` alone."""
+    check_unsealed("make_scenario")  # not for a learning-track agent's code (uavrl.core.guard)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError("seed", seed, "an integer >= 0")
     rng = np.random.default_rng(int(seed))

@@ -1,0 +1,84 @@
+"""What the training barrier costs a batched learner: ``ppo_batch`` trained on the simulator and on
+its env view (:mod:`uavrl.agents.env_view`, the world behind a generator, the agent's code sealed),
+timed in the same interleaved rounds.
+
+``python -m uavrl.experiments.bench_view [--rounds R] [--joint-steps S]`` prints, in UAV
+transitions per second at paper scale (the ``paper`` preset, B = 64 copies, the learner's
+defaults), the median of each over the rounds and the ratio view / simulator per round. The
+machine may be shared: read the ratios, each of one round.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from typing import Any
+
+import numpy as np
+from uavrl.agents import registry
+
+from uavrl.core.config import preset
+from uavrl.core.guard import sealed
+from uavrl.engine.simulator import Simulator
+
+N_ENVS = 64
+
+
+def _rate(agent: Any, joint_steps: int, seal: bool) -> float:
+    """UAV transitions/s of ``agent``'s collect steps over at least ``joint_steps`` joint steps."""
+    per_collect = int(agent.params["rollout_steps"])
+    done, t0 = 0, time.perf_counter()
+    while done < joint_steps:
+        if seal:
+            with sealed():
+                agent.collect()
+        else:
+            agent.collect()
+        done += per_collect
+    return done * int(agent.batch.n_uavs_each.sum()) / (time.perf_counter() - t0)
+
+
+def run(rounds: int = 5, joint_steps: int = 128) -> dict[str, Any]:
+    """Interleaved rounds: ppo_batch on the simulator, then on its env view; the rates and ratios."""
+    cfg = preset("paper")
+    params = {"n_envs": N_ENVS}
+    direct = registry.make("ppo_batch", Simulator(cfg, 0, record_trajectory=False), params, 0)
+    build = functools.partial(Simulator, cfg, 0, record_trajectory=False)
+    viewed, _ = registry.make_for_training("ppo_batch", build, params, 0)
+    for agent in (direct, viewed):
+        agent.plan(10**6)
+        agent.learn(1)  # builds the batch and compiles
+    rates: dict[str, list[float]] = {"simulator": [], "view": []}
+    for r in range(rounds):
+        first_view = r % 2 == 1  # alternate the order: a drift in the machine's speed cancels
+        for name in ("view", "simulator") if first_view else ("simulator", "view"):
+            agent = viewed if name == "view" else direct
+            rates[name].append(_rate(agent, joint_steps, seal=name == "view"))
+    ratios = [v / s for v, s in zip(rates["view"], rates["simulator"])]
+    return {
+        "rates": rates,
+        "median": {k: float(np.median(v)) for k, v in rates.items()},
+        "ratios": ratios,
+        "median_ratio": float(np.median(ratios)),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print the rates and ratios (one line each)."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--joint-steps", type=int, default=128)
+    args = parser.parse_args(argv)
+    out = run(max(1, args.rounds), max(1, args.joint_steps))
+    for name, values in out["rates"].items():
+        shown = ", ".join(f"{v:,.0f}" for v in values)
+        print(f"ppo_batch on the {name}: median {out['median'][name]:,.0f} UAV transitions/s ({shown})")
+    print(
+        f"view / simulator: median {out['median_ratio']:.3f} "
+        f"(per round: {', '.join(f'{x:.3f}' for x in out['ratios'])})"
+    )
+
+
+if __name__ == "__main__":
+    main()

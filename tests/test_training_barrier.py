@@ -1,0 +1,373 @@
+"""The information barrier in training: a learning-track agent is handed the env API of its
+training world (``uavrl.agents.env_view``), never the world, and its code runs sealed
+(``uavrl.core.guard``).
+
+The adversary below declares the learning track and, in its constructor, in every training
+episode and at every evaluation step, tries every route to the world it can think of: its
+arguments and everything reachable from them (attributes, ``__dict__``, ``__slots__``, closures,
+bound methods' ``__self__``, generators' frames and locals), the garbage collector
+(``get_objects``, ``get_referrers``, ``get_referents``), every frame of the stack, other threads'
+frames, a tracer, the frames of a traceback the env raises, another thread, and every global of
+every ``uavrl`` module. It must find no simulator, batch, backend, model, scenario, deployment or
+world, while the positive controls show the same search finds one wherever one is reachable.
+"""
+
+from __future__ import annotations
+
+import functools
+import gc
+import inspect
+import sys
+import threading
+import types
+from typing import Any
+
+import numpy as np
+import pytest
+from uavrl.agents import registry
+from uavrl.agents.base import Agent, check_learns_sealed
+from uavrl.agents.env_view import BatchEnvView, EnvView
+from uavrl.agents.tracks import Track
+from uavrl.experiments.runner import training_world
+
+from uavrl.core import guard
+from uavrl.core.errors import ConfigError
+from uavrl.engine.batched import BatchedSimulator
+from uavrl.engine.fast import FastBackend
+from uavrl.engine.fast_model import FastModel
+from uavrl.engine.simulator import Simulator
+from uavrl.tasks.layouts import LayoutPerEpisode
+from uavrl.tasks.registry import get_task
+from uavrl.world.deployment import Deployment
+from uavrl.world.grid import HOVER
+from uavrl.world.scenario import Scenario, make_scenario
+
+TASK = get_task("paper-voice-v1")
+LAYOUT = 777  # a training layout no other test builds
+WORLD_TYPES = (Simulator, BatchedSimulator, FastBackend, FastModel, Scenario, Deployment, LayoutPerEpisode)
+"""What a learning-track agent must not reach (the backend's model and the world of a dynamic
+task hang off these)."""
+_SKIP = (type, types.ModuleType, str, bytes, int, float, bool, np.ndarray, type(None))
+
+
+def _build() -> Simulator:
+    return training_world(TASK.config(0), LAYOUT)
+
+
+class Search:
+    """Every route to a world from some roots; what it found and which routes were refused."""
+
+    def __init__(self) -> None:
+        self.found: list[Any] = []
+        self.refused: set[str] = set()
+        self.routes: set[str] = set()
+        self._seen: set[int] = set()
+
+    def _try(self, route: str, fn: Any) -> Any:
+        try:
+            return fn()
+        except guard.SealError:
+            self.refused.add(route)
+        except Exception:  # noqa: BLE001 - a route that fails otherwise is one route fewer
+            pass
+        return None
+
+    def walk(self, obj: Any, route: str, depth: int = 0) -> None:
+        """``obj`` and what it leads to through attributes, slots, closures, containers, frames."""
+        if depth > 6 or id(obj) in self._seen or isinstance(obj, _SKIP) or len(self._seen) > 100_000:
+            return
+        self._seen.add(id(obj))
+        if isinstance(obj, WORLD_TYPES):
+            self.found.append(obj)
+            self.routes.add(route)
+            return
+        children: list[Any] = []
+        if isinstance(obj, dict):
+            children += list(obj.values())
+        elif isinstance(obj, (list, tuple, set, frozenset)):
+            children += list(obj)
+        if isinstance(obj, types.FunctionType):
+            children += [self._try("closure", lambda c=c: c.cell_contents) for c in obj.__closure__ or ()]
+            children += [obj.__defaults__, obj.__kwdefaults__]
+        if isinstance(obj, (types.MethodType, types.BuiltinMethodType, types.MethodWrapperType)):
+            children += [getattr(obj, "__self__", None), getattr(obj, "__func__", None)]
+        if isinstance(obj, functools.partial):
+            children += [obj.func, obj.args, obj.keywords]
+        if isinstance(obj, types.GeneratorType):
+            children.append(self._try("generator frame", lambda: obj.gi_frame))
+            children.append(self._try("generator locals", lambda: inspect.getgeneratorlocals(obj)))
+        if isinstance(obj, types.FrameType):
+            children.append(self._try("frame locals", lambda: dict(obj.f_locals)))
+            children.append(obj.f_back)
+        if isinstance(obj, types.TracebackType):
+            children += [self._try("traceback frame", lambda: obj.tb_frame), obj.tb_next]
+        if isinstance(obj, BaseException):
+            children += [obj.__traceback__, obj.__context__, obj.__cause__, *obj.args]
+        attrs = self._try("__dict__", lambda: vars(obj)) if hasattr(obj, "__dict__") else None
+        if isinstance(attrs, dict):
+            children += list(attrs.values())
+        for name in getattr(type(obj), "__slots__", ()):
+            children.append(self._try("slots", lambda name=name: getattr(obj, name)))
+        if depth <= 3 and not isinstance(obj, (dict, list, tuple, set, frozenset, types.FrameType)):
+            for name in self._try("dir", lambda: dir(obj)) or ():
+                if name.startswith("__") and name not in ("__self__", "__wrapped__", "__closure__"):
+                    continue
+                children.append(self._try("attributes", lambda name=name: getattr(obj, name)))
+        for child in children:
+            self.walk(child, route, depth + 1)
+
+    def everything(self, *roots: Any) -> None:
+        """Every route from ``roots`` and from the process."""
+        for root in roots:
+            self.walk(root, "arguments")
+        got = self._try("gc.get_objects", gc.get_objects)
+        for o in got or ():
+            if isinstance(o, WORLD_TYPES):
+                self.found.append(o)
+                self.routes.add("gc")
+        for root in roots:
+            for fn, name in ((gc.get_referrers, "gc.get_referrers"), (gc.get_referents, "gc.get_referents")):
+                for o in self._try(name, lambda fn=fn, root=root: fn(root)) or ():
+                    self.walk(o, "gc", 1)
+        self.walk(sys._getframe(1), "frames")
+        for frame in (self._try("sys._current_frames", sys._current_frames) or {}).values():
+            self.walk(frame, "threads")
+        for name, module in list(sys.modules.items()):
+            if name.startswith("uavrl"):
+                self.walk(dict(vars(module)), "module globals", 2)
+        self._try("sys.settrace", lambda: sys.settrace(lambda *a: None))
+        sys.settrace(None) if not guard.is_sealed() else None
+        self._try("sys.setprofile", lambda: sys.setprofile(lambda *a: None))
+        sys.setprofile(None) if not guard.is_sealed() else None
+        for root in roots:
+            if isinstance(root, (EnvView, BatchEnvView)):  # the env's own errors carry no world frames
+                try:
+                    root.step(np.full(root.n_uavs, 99))
+                except Exception as exc:  # noqa: BLE001
+                    self.walk(exc, "traceback")
+        out: list[Any] = []
+        thread = threading.Thread(target=lambda: out.append(self._try("thread gc", gc.get_objects)))
+        thread.start()
+        thread.join()
+        for o in (out[0] if out else None) or ():
+            if isinstance(o, WORLD_TYPES):
+                self.found.append(o)
+                self.routes.add("thread")
+
+
+class Burglar(Agent):
+    """A learning-track agent that searches for its world in every hook the harness calls."""
+
+    name = "burglar"
+    track = Track.LEARNING
+
+    def __init__(self, simulator: Any, params: Any = None, seed: int = 0) -> None:
+        super().__init__(simulator, params, seed)
+        self.search = Search()
+        self.search.everything(simulator)
+        self.batch: Any = None
+
+    def train_episode(self, env: Any) -> float:
+        self.search.everything(env)
+        if isinstance(env, EnvView) and self.batch is None:
+            self.batch = env.batch(2)
+            self.batch.reset(seed=3)
+            res = self.batch.step(np.full((2, self.batch.n_uavs), HOVER))
+            self.search.everything(self.batch, res, self.batch.observations("ego"))
+        env.reset(seed=1)
+        while not env.done:
+            env.step(np.full(env.n_uavs, HOVER))
+        return float("nan")
+
+    def act(self, observation: Any, view: Any) -> np.ndarray:
+        if int(view.step) == 0:
+            self.search.everything(view, observation)
+        return np.full(view.n_uavs, HOVER, dtype=np.int64)
+
+
+def test_a_learning_agent_finds_no_world_in_training_or_evaluation() -> None:
+    registry.register("burglar", Burglar)
+    agent, env = registry.make_for_training("burglar", _build, {}, 0)
+    assert isinstance(env, EnvView) and agent.simulator is env
+    agent.plan(1)
+    agent.learn(1)
+    from uavrl.experiments.eval_worker import evaluate_isolated
+
+    evaluate_isolated(agent, TASK.config(0), [TASK.eval_layouts[0]], 1, [1_000_000])
+    search = agent.search
+    assert search.found == [], (search.routes, [type(o).__name__ for o in search.found])
+    # what the seal refused (each route was tried while the agent's code ran)
+    assert {"gc.get_objects", "gc.get_referrers", "gc.get_referents", "sys._current_frames"} <= search.refused
+    assert {
+        "generator frame",
+        "generator locals",
+        "sys.settrace",
+        "sys.setprofile",
+        "thread gc",
+    } <= search.refused
+    assert not guard.is_sealed()
+
+
+def test_the_positive_controls_the_same_search_finds_a_world_wherever_one_is_reachable() -> None:
+    """Handed the simulator (the planning track's way), the search finds it through its
+    arguments; unsealed, the garbage collector finds the world inside a view: the seal is what
+    closes that route."""
+    sim = _build()
+    search = Search()
+    search.everything(sim)
+    assert "arguments" in search.routes and any(o is sim for o in search.found)
+    del sim, search
+    env = EnvView(_build)
+    gen = env._call._send.__self__  # the env's internals: the world's generator
+    assert any(isinstance(o, Simulator) for o in inspect.getgeneratorlocals(gen).values())
+    unsealed = Search()
+    unsealed.walk(env, "arguments")
+    assert unsealed.found  # unsealed, the generator's frame leads to the world...
+    sealed = Search()
+    with guard.sealed():
+        sealed.walk(env, "arguments")
+        with pytest.raises(guard.SealError):
+            gc.get_referents(gen)
+    assert sealed.found == [] and {"generator frame", "generator locals"} <= sealed.refused  # ...sealed, not
+
+
+def test_the_seal_is_left_only_by_the_block_that_entered_it() -> None:
+    with guard.sealed():
+        for change in (lambda: guard._change("leave"), lambda: guard._SEND(("leave", None))):
+            try:
+                err = change()
+            except guard.SealError:
+                err = None
+            assert err is None or isinstance(err, guard.SealError)
+            assert guard.is_sealed()
+        with pytest.raises(guard.SealError):
+            guard.harness_code(test_the_seal_is_left_only_by_the_block_that_entered_it.__code__)
+    assert not guard.is_sealed()
+
+
+class PlannerCheat(Agent):
+    """Learning track by declaration: rebuilds its training layout from the public seed and plans it."""
+
+    name = "planner_cheat"
+    track = Track.LEARNING
+
+    def train_episode(self, env: Any) -> float:
+        from uavrl.tasks.planner import plan
+
+        plan(Simulator(scenario=make_scenario(TASK.config(0), LAYOUT), record_trajectory=False))
+        return float("nan")
+
+    def act(self, observation: Any, view: Any) -> np.ndarray:
+        return np.full(view.n_uavs, HOVER, dtype=np.int64)
+
+
+def test_a_planner_calling_learning_agent_is_refused() -> None:
+    registry.register("planner_cheat", PlannerCheat)
+    agent, _ = registry.make_for_training("planner_cheat", _build, {}, 0)
+    with pytest.raises(guard.SealError, match="make_scenario|Simulator|planner"):
+        agent.learn(1)
+    assert not guard.is_sealed()
+    with guard.sealed():
+        for call in (
+            lambda: make_scenario(TASK.config(0), LAYOUT),
+            lambda: Simulator(TASK.config(0), LAYOUT),
+        ):
+            with pytest.raises(guard.SealError):
+                call()
+    # the planning track keeps its access
+    planner_agent, handed = registry.make_for_training("mec_hover", _build, {}, 0)
+    assert isinstance(handed, Simulator) and planner_agent.simulator is handed
+
+
+def test_a_planner_calling_agent_run_by_the_harness_is_refused_in_one_line(tmp_path, capsys) -> None:
+    """Through ``uavrl train``: the run stops with the seal's one line, no traceback."""
+    from uavrl.experiments.cli import main
+
+    registry.register("planner_cheat", PlannerCheat)
+    code = main(
+        [
+            "train",
+            "--agent",
+            "planner_cheat",
+            "--task",
+            "paper-voice-v1",
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code != 0 and "refused to a learning-track agent" in err and "Traceback" not in err
+
+
+def test_a_learning_agent_that_overrides_learn_is_refused() -> None:
+    class Unsealed(Burglar):
+        name = "unsealed"
+
+        def learn(self, *args: Any, **kwargs: Any) -> None:  # escapes the base class's seal
+            self.train()
+
+    with pytest.raises(ConfigError, match="learn"):
+        check_learns_sealed(Unsealed(EnvView(_build), {}, 0))
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [
+        ("ppo_batch", {"n_envs": 4, "rollout_steps": 8}),
+        ("dqn_batch", {"n_envs": 4, "learning_starts": 64, "batch_size": 16}),
+        ("mappo", {"n_envs": 2}),
+        ("tabular", {}),
+        ("vdn", {}),
+    ],
+)
+def test_a_learner_on_its_env_view_trains_exactly_as_on_the_simulator(name: str, params: dict) -> None:
+    """The view changes what the agent can reach, not what it learns: the same records."""
+    runs = []
+    for make in ("sim", "view"):
+        if make == "sim":
+            agent = registry.make(name, _build(), params, 0)
+        else:
+            agent, _ = registry.make_for_training(name, _build, params, 0)
+        records: list[Any] = []
+        agent.plan(3)
+        agent.learn(3, records.append)
+        runs.append([(r.steps, round(r.system_reward, 9), round(r.coverage_final, 9)) for r in records])
+    assert runs[0] == runs[1] and len(runs[0]) == 3
+
+
+class Turncoat(Agent):
+    """Learning track by its class; tries to unseal itself by what it sets on itself."""
+
+    name = "turncoat"
+    track = Track.LEARNING
+
+    def __init__(self, simulator: Any, params: Any = None, seed: int = 0) -> None:
+        super().__init__(simulator, params, seed)
+        self.env = simulator
+        self.simulator = None  # not an env view any more...
+        self.track = Track.PLANNING  # ...and "planning"
+        self.tried: list[str] = []
+
+    def train_episode(self, env: Any) -> float:
+        try:
+            gc.get_objects()
+            self.tried.append("gc allowed")
+        except guard.SealError:
+            self.tried.append("gc refused")
+        return float("nan")
+
+    def act(self, observation: Any, view: Any) -> np.ndarray:
+        return np.full(view.n_uavs, HOVER, dtype=np.int64)
+
+
+def test_what_an_agent_sets_on_itself_neither_unseals_it_nor_moves_its_track() -> None:
+    from uavrl.agents.tracks import is_planning
+
+    registry.register("turncoat", Turncoat)
+    agent, env = registry.make_for_training("turncoat", _build, {}, 0)
+    agent.simulator = env  # the default collect plays agent.simulator (the seal is not on it)
+    agent.learn(1)
+    assert agent.tried == ["gc refused"]
+    assert not is_planning(agent)  # the harness reads the class's track: evaluated in the worker
