@@ -184,7 +184,9 @@ def task_references(
     task: TaskSpec, layouts: list[int], cache: dict[str, Any], save: Any, seeds: Sequence[int] | None = None
 ) -> TaskRefs:
     """The references of ``task`` on ``layouts`` and ``seeds`` (default: the task's; computed where
-    the cache lacks them; ``save`` is called after each so a killed sweep keeps them)."""
+    the cache lacks them; ``save`` is called after each one computed so a killed sweep keeps them,
+    never for one read back)."""
+    save = _when_changed(cache, save)
     refs = {}
     for layout in layouts:
         refs[layout] = reference(task, layout, cache)
@@ -210,6 +212,20 @@ def task_references(
     for p in pairs:  # score 1: the best shipped non-learning policy there (the held reference)
         best[p], held_by[p] = held_reference(layout_values(task, p[0], p[1], cache))
     return TaskRefs(layouts, refs, hover, best, dyn, held_by)
+
+
+def _when_changed(cache: dict[str, Any], save: Any) -> Any:
+    """``save`` called only when ``cache`` gained or replaced an entry since the last call (the
+    whole cache file is rewritten each time)."""
+    last = dict(cache)
+
+    def maybe() -> None:
+        nonlocal last
+        if cache.keys() != last.keys() or any(cache[k] is not last[k] for k in cache):
+            save()
+            last = dict(cache)
+
+    return maybe
 
 
 def reference_rows(task: TaskSpec, tr: TaskRefs) -> dict[str, list[dict[str, Any]]]:

@@ -401,3 +401,20 @@ def test_the_measured_headroom_is_read_from_uavrl_headrooms_file_or_left_out(tmp
         path.write_text(text)
         assert measured_headroom(path) == {}
     assert measured_headroom(tmp_path / "absent.json") == {} and _measured(None) == "not measured"
+
+
+def test_the_plan_cache_is_saved_only_after_a_reference_is_computed():
+    from uavrl.experiments.leaderboard import _when_changed
+
+    saved = []
+    cache = {"a": {"planner": 0.5}}
+    save = _when_changed(cache, lambda: saved.append(dict(cache)))
+    save()  # read back, nothing new
+    assert saved == []
+    cache["b"] = {"planner": 0.7}  # computed
+    save()
+    save()
+    assert saved == [{"a": {"planner": 0.5}, "b": {"planner": 0.7}}]
+    cache["a"] = {"planner": 0.6}  # a stale entry replaced
+    save()
+    assert len(saved) == 2 and saved[-1]["a"] == {"planner": 0.6}
