@@ -372,3 +372,44 @@ def test_the_tightest_sound_version_is_used(tmp_path: Path) -> None:
     assert mean_certified_bound(task, [1000], docs=tmp_path) == 0.89
     write_bounds(path, {bound_key(task, 1001, 0): old})  # version 0 is not sound
     assert np.isnan(certified_bound(task, 1001, docs=tmp_path, compute=False))
+
+
+def test_a_found_placement_above_the_reference_is_listed(tmp_path: Path) -> None:
+    """A bound entry's placement is re-scored by the simulator and listed where it serves more
+    than the reference plan cached beside it (or no plan is cached), never where the plan is at
+    least as good."""
+    import json
+
+    from uavrl.experiments.board.certified import placements_above_references
+    from uavrl.experiments.board.references import docs_cache_path, load_references, reference_key
+
+    task = get_task("paper-v1")
+    sim = make_simulator(task, layout=1000, split="eval")
+    centres = planner.circle_centres(sim)
+    served = int(sim.evaluate_at(centres).sum())
+    entry = {
+        "served": 200,
+        "targets": 200,
+        "coverage": 1.0,
+        "interference_free": 200,
+        "found": served,
+        "known": 0,
+        "complete": False,
+        "splits": 1,
+        "propagations": 0,
+        "seconds": 1.0,
+        "positions": centres.tolist(),
+    }
+    write_bounds(tmp_path / "leaderboard" / "bounds.json", {bound_key(task, 1000): entry})
+    rows = placements_above_references([task, get_task("mobile-v1")], docs=tmp_path)
+    assert [(r["task"], r["layout"], r["found"], r["planner"]) for r in rows] == [
+        ("paper-v1", 1000, served, None)
+    ]
+    plans = docs_cache_path(tmp_path)
+    real = load_references(Path("docs"))[reference_key(task, 1000)]  # a sound plan entry's fields
+    below = {**real, "planner": (served - 1) / 200, "positions": centres.tolist()}
+    plans.write_text(json.dumps({reference_key(task, 1000): below}))
+    assert reference_key(task, 1000) in load_references(tmp_path)
+    assert [r["planner"] for r in placements_above_references([task], docs=tmp_path)] == [served - 1]
+    plans.write_text(json.dumps({reference_key(task, 1000): {**below, "planner": served / 200}}))
+    assert placements_above_references([task], docs=tmp_path) == []

@@ -283,3 +283,46 @@ def mean_certified_bound(
     if not values or any(math.isnan(v) for v in values):
         return math.nan
     return float(sum(values) / len(values))
+
+
+def placements_above_references(tasks: list[TaskSpec], docs: Path = Path("docs")) -> list[dict[str, Any]]:
+    """Every layout of ``tasks`` where the bound cache under ``docs`` holds a placement (an
+    entry's ``positions``) serving more than the reference plan cached there (or where no plan is
+    cached): the rows a task's reference must be raised to, since it must never be below a
+    placement the project has found. Each: task, layout, targets, the placement's served count
+    (``found``, re-scored by the simulator), the plan's (``planner``, None when absent), the
+    positions."""
+    import numpy as np
+    from uavrl.experiments.board.references import load_references
+
+    cache = read_bounds(bounds_path(docs))
+    plans = load_references(docs)
+    out = []
+    for task in tasks:
+        if is_dynamic(task):
+            continue
+        for L in task.eval_layouts:
+            held = [cache[k] for v in SOUND_VERSIONS if (k := bound_key(task, L, v)) in cache]
+            held = [e for e in held if "positions" in e]
+            if not held:
+                continue
+            entry = max(held, key=lambda e: e["found"])
+            sim = single_layout_sim(task, L)
+            pos = np.asarray(entry["positions"], dtype=np.int64)
+            if pos.shape != (sim.n_uavs, 3) or not plan_cache.fits({"positions": pos.tolist()}, sim.grid):
+                continue
+            found = int(sim.evaluate_at(pos).sum())
+            plan = plans.get(reference_key(task, L))
+            planner = None if plan is None else round(float(plan["planner"]) * sim.n_targets)
+            if planner is None or found > planner:
+                out.append(
+                    {
+                        "task": task.id,
+                        "layout": int(L),
+                        "targets": int(sim.n_targets),
+                        "found": found,
+                        "planner": planner,
+                        "positions": pos.tolist(),
+                    }
+                )
+    return out

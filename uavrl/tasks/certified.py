@@ -102,7 +102,7 @@ PROPAGATION_ROUNDS = 6
 """Most rounds of a point box's propagation (tiles filtered node by node)."""
 FILTER_ROUNDS = 1
 """Most rounds of the other boxes' filter (by the tiles' upper bounds only)."""
-MAX_SPLITS = 400
+MAX_SPLITS = 150
 """Default budget: boxes split."""
 MAX_PROPAGATIONS = 150
 """Default budget: boxes propagated."""
