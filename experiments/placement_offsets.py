@@ -9,7 +9,9 @@ planner's gain over them lies in how far, and at which altitude, it moves each U
 This prints, over a task's standard-split evaluation layouts (the committed plan cache's plans,
 planned with 3 restarts where it lacks one), the planner's horizontal offset of each UAV from its
 area's centre, in metres and over the area's radius, beside the map's cell width, and the
-altitude levels the planner and the circle centres use.
+altitude levels the planner and the circle centres use. ``--policy NAME --policy-file FILE``: the
+same of a saved policy's final placement after its greedy evaluation episode on each layout
+(the episode seed the task's evaluation uses), beside its final coverage and the planner's.
 """
 
 from __future__ import annotations
@@ -35,16 +37,39 @@ def offsets(sim: Any, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return metres, metres / sim.deployment.area_radius_m
 
 
-def measure(task_id: str, layouts: int | None = None) -> dict[str, Any]:
+def final_placement(agent: Any, sim: Any) -> tuple[np.ndarray, float]:
+    """``agent``'s greedy episode on ``sim`` (the first evaluation episode's seed): the UAVs' final
+    grid positions (N, 3) and the final coverage."""
+    from uavrl.agents.base import run_episode
+    from uavrl.experiments.runner import eval_seed
+
+    run_episode(agent, sim, seed=eval_seed(0))
+    return np.asarray(sim.positions, dtype=np.int64).copy(), float(sim.stats.coverage)
+
+
+def measure(
+    task_id: str, layouts: int | None = None, policy: str | None = None, policy_file: str | None = None
+) -> dict[str, Any]:
     """The planner's offsets and levels on ``task_id``'s standard evaluation layouts (the first
-    ``layouts`` of them), with the ego map's cell width (m)."""
+    ``layouts`` of them), with the ego map's cell width (m); with ``policy`` (an agent's name) and
+    ``policy_file`` (its saved network), that policy's final placement instead of the planner's."""
     task = get_task(task_id)
     cache = load_references(Path("docs"))
     chosen = list(standard_split(task).eval_layouts)[: layouts or None]
     metres, relative, levels, circle_levels = [], [], [], []
+    coverage, planner = [], []
     for layout in chosen:
         sim = single_layout_sim(task, layout, 0)
-        plan = np.asarray(reference(task, layout, cache)["positions"], dtype=np.int64)
+        ref = reference(task, layout, cache)
+        plan = np.asarray(ref["positions"], dtype=np.int64)
+        planner.append(float(ref["planner"]))
+        if policy is not None:
+            from uavrl.agents import registry
+
+            agent = registry.make(policy, sim, {}, 0)
+            agent.load(policy_file)
+            plan, final = final_placement(agent, sim)
+            coverage.append(final)
         m, r = offsets(sim, plan)
         metres += list(m)
         relative += list(r)
@@ -53,6 +78,9 @@ def measure(task_id: str, layouts: int | None = None) -> dict[str, Any]:
     cell = 2.0 * task.config(0).uav.coverage_m / EGO_K
     return {
         "task": task.id,
+        "who": "the planner" if policy is None else f"{policy} ({policy_file})",
+        "coverage": float(np.mean(coverage)) if coverage else None,
+        "planner_coverage": float(np.mean(planner)),
         "layouts": chosen,
         "uavs": len(metres),
         "map_cell_m": cell,
@@ -69,18 +97,27 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.placement_offsets", description=__doc__)
     ap.add_argument("--task", required=True)
     ap.add_argument("--layouts", type=int, default=None, help="only the first K evaluation layouts")
+    ap.add_argument("--policy", default=None, help="an agent's name: its saved policy's placement instead")
+    ap.add_argument("--policy-file", default=None, help="the saved policy (with --policy)")
     args = ap.parse_args(argv)
     if args.layouts is not None and args.layouts < 1:
         raise ConfigError("--layouts", args.layouts, "an integer >= 1")
-    out = measure(args.task, args.layouts)
+    if (args.policy is None) != (args.policy_file is None):
+        raise ConfigError("--policy-file", args.policy_file, "given with --policy (both or neither)")
+    if args.policy_file is not None and not Path(args.policy_file).is_file():
+        raise ConfigError("--policy-file", args.policy_file, "an existing file written by the agent's save")
+    out = measure(args.task, args.layouts, args.policy, args.policy_file)
     q = out["offset_m"]
     r = out["offset_over_radius"]
+    final = "" if out["coverage"] is None else f" (final coverage {out['coverage']:.3f}, the planner's "
+    final += "" if out["coverage"] is None else f"{out['planner_coverage']:.3f})"
     print(
-        f"{out['task']}: {out['uavs']} UAVs on {len(out['layouts'])} evaluation layouts; the planner's "
+        f"{out['task']}: {out['uavs']} UAVs on {len(out['layouts'])} evaluation layouts; "
+        f"{out['who']}{final}: "
         f"offset from the area's centre: quartiles {q[25]:.0f} / {q[50]:.0f} / {q[75]:.0f} m (90%: "
         f"{q[90]:.0f} m), over the area's radius {r[25]:.2f} / {r[50]:.2f} / {r[75]:.2f}; the ego map's "
         f"cell {out['map_cell_m']:.0f} m ({100 * out['within_half_a_cell']:.0f}% of the offsets under half "
-        f"a cell); levels used by the planner {out['planner_levels']}, by the circle centres "
+        f"a cell); levels used {out['planner_levels']}, by the circle centres "
         f"{out['circle_levels']} (UAVs per level from the lowest)"
     )
     return 0

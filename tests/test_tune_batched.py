@@ -155,3 +155,19 @@ def test_placement_offsets_are_distances_from_the_areas_centres():
     exact = np.linalg.norm(moved[0, :2] * cell - sim.deployment.area_xy_m[0])
     assert m[0] == pytest.approx(exact) and abs(m[0] - 5 * cell) <= cell * np.sqrt(2) / 2 + 1e-9
     assert r[0] == pytest.approx(exact / sim.deployment.area_radius_m[0])
+
+
+def test_a_saved_policys_final_placement_is_read_after_its_greedy_episode(tmp_path):
+    from uavrl.experiments.placement_offsets import final_placement, main
+
+    sim = small_sim(steps=6)
+    agent = registry.make("mec_hover", sim, {}, 0)
+    positions, coverage = final_placement(agent, sim)
+    assert positions.shape == (sim.n_uavs, 3) and sim.done
+    assert coverage == pytest.approx(sim.coverage(sim.set_positions(positions).served))
+    with pytest.raises(ConfigError, match="--policy-file"):
+        main(["--task", "paper-voice-v1", "--policy", "mappo_batch"])
+    with pytest.raises(ConfigError, match="--policy-file"):
+        main(
+            ["--task", "paper-voice-v1", "--policy", "mappo_batch", "--policy-file", str(tmp_path / "no.pt")]
+        )
