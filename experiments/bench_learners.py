@@ -13,8 +13,14 @@ the ratios are what to read):
   quarter of the update's arithmetic (1 epoch of 16 minibatches) beside its defaults;
 - ``dqn_batch`` and ``vdn_batch`` (:mod:`uavrl.agents.dqn_batch`) training, Q calls and gradient
   steps included, with the same shares;
+- ``ppo_batch`` and ``mappo_batch`` with the shipped ``agents/configs/ppo_batch_fast.yaml``
+  (bfloat16 matrix products: the fastest configuration measured to learn as well as the
+  defaults, ``docs/learners/batched-ppo.md``), with the same shares;
 - the earlier MAPPO (:mod:`uavrl.agents.mappo`, position observations, one epoch) and SB3 PPO
-  on the batched VecEnv (n_epochs = 1, batch 256), as in ``uavrl bench --batched``.
+  on the batched VecEnv (n_epochs = 1, batch 256), as in ``uavrl bench --batched``;
+- the arithmetic floor: the matrix products' rate measured at the update's shapes in float32
+  and bfloat16, and the rate of UAV transitions that the PPO update's multiply-adds alone
+  would allow at it (:func:`ppo_flops`).
 
 Written to ``docs/benchmarks-learners.md``.
 """
@@ -32,7 +38,8 @@ from uavrl.experiments.bench import load_now, load_sentence, machine
 from uavrl.core.config import preset
 from uavrl.core.io import atomic_write_text
 from uavrl.engine.batched import BatchedSimulator
-from uavrl.engine.simulator import Simulator
+from uavrl.engine.ego import EGO_FEATURES
+from uavrl.engine.simulator import N_ACTIONS, Simulator
 
 N_ENVS = 64
 THROUGHPUT_PARAMS = {"hidden": 32, "update_epochs": 1, "minibatches": 2}
@@ -42,7 +49,74 @@ QUARTER_UPDATE = {"update_epochs": 1, "minibatches": 16}
 """``ppo_batch``'s 16 gradient steps per rollout on a quarter of the samples each (its defaults: 4
 epochs of 4): a quarter of the update's arithmetic; level with the defaults at 160 episodes of
 paper-voice-v1 layouts, below them at 320 (docs/learners/batched-ppo.md)."""
-LEARNERS = ("ppo_batch", "mappo_batch", "ppo_batch_1x16", "ppo_batch_light", "dqn_batch", "vdn_batch")
+FAST_FILE = "ppo_batch_fast"
+"""The shipped parameter file (``agents/configs/``) of the fastest ``ppo_batch`` measured to learn
+as well as its defaults on paper-voice-v1 (``docs/learners/batched-ppo.md``)."""
+LEARNERS = (
+    "ppo_batch",
+    "mappo_batch",
+    "ppo_batch_1x16",
+    "ppo_batch_light",
+    "dqn_batch",
+    "vdn_batch",
+    "ppo_batch_fast",
+    "mappo_batch_fast",
+)
+
+
+def fast_params() -> dict[str, Any]:
+    """The hyperparameters of ``agents/configs/ppo_batch_fast.yaml``."""
+    from uavrl.agents.variants import read_params, shipped_file
+
+    return read_params(shipped_file(FAST_FILE, "uavrl bench --learners"), "parameter file")
+
+
+def ppo_flops(params: dict[str, Any], features: int, actions: int) -> dict[str, float]:
+    """Floating-point operations per UAV transition of ``ppo_batch`` with ``params`` (2 per
+    multiply-add of its linear layers; the activations, the losses and Adam not counted).
+
+    Actor ``features -> hidden -> hidden -> actions``, critic ``inputs -> hidden -> hidden -> 1``
+    (``inputs`` = 2 x features with the central critic). The rollout runs both forward once per
+    transition; each update epoch runs both forward and backward once per sample: the backward
+    computes every weight's gradient (the forward's multiply-adds again) and the inputs' gradients
+    of the second and third layers (the observation needs none)."""
+    h = int(params["hidden"])
+    critic_in = 2 * features if params.get("critic") == "central" else features
+    actor = features * h + h * h + h * actions
+    critic = critic_in * h + h * h + h
+    backward_inputs = (h * h + h * actions) + (h * h + h)
+    forward = actor + critic
+    epoch = forward + forward + backward_inputs
+    return {"rollout": 2.0 * forward, "update": 2.0 * epoch * int(params["update_epochs"])}
+
+
+def gemm_rates(rows: int = 4096, features: int = 71, hidden: int = 64, repeats: int = 50) -> dict[str, float]:
+    """FLOP/s of one thread's ``(rows x features) @ (features x hidden)`` and ``(rows x hidden) @
+    (hidden x hidden)`` matrix products (the update's first two layers at its 4,096-row
+    minibatches), in float32 and in bfloat16."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    out = {}
+    try:
+        for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
+            g = torch.Generator().manual_seed(0)
+            mats = [
+                (torch.randn(rows, k, generator=g).to(dtype), torch.randn(k, hidden, generator=g).to(dtype))
+                for k in (features, hidden)
+            ]
+            for a, b in mats:
+                a @ b  # warm-up
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                for a, b in mats:
+                    a @ b
+            wall = time.perf_counter() - t0
+            out[name] = repeats * sum(2.0 * rows * a.shape[1] * hidden for a, _ in mats) / wall
+    finally:
+        torch.set_num_threads(threads)
+    return out
 
 
 def bench_simulator(batch: BatchedSimulator, actions: np.ndarray, observe: bool) -> float:
@@ -112,12 +186,14 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         "ppo_batch_light": registry.make("ppo_batch", sim, {"n_envs": n_envs, **THROUGHPUT_PARAMS}, 0),
         "dqn_batch": registry.make("dqn_batch", sim, {"n_envs": n_envs}, 0),
         "vdn_batch": registry.make("vdn_batch", sim, {"n_envs": n_envs}, 0),
+        "ppo_batch_fast": registry.make("ppo_batch", sim, {**fast_params(), "n_envs": n_envs}, 0),
+        "mappo_batch_fast": registry.make("mappo_batch", sim, {**fast_params(), "n_envs": n_envs}, 0),
     }
     for agent in agents.values():
         agent.plan(10**6)  # the annealing and exploration schedules' horizon
         agent.learn(1)  # builds the batch, compiles and fills DQN's ring past learning_starts
     bench_simulator(batch, actions[:5], True)
-    rows: dict[str, list[Any]] = {k: [] for k in ("sim", "sim_ego", *LEARNERS, "mappo", "sb3")}
+    rows: dict[str, list[Any]] = {k: [] for k in ("sim", "sim_ego", *LEARNERS, "mappo", "sb3", "gemm")}
     load_start = load_now()
     for r in range(rounds):
         print(f"round {r + 1}/{rounds} ...", flush=True)
@@ -127,7 +203,13 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
             rows[name].append(bench_learner(agent, joint_steps))
         rows["mappo"].append(bench_mappo(n_envs, 1)["transitions_per_s"])
         rows["sb3"].append(bench_sb3_batched(n_envs, 2_048 if quick else 16_384))
-    params = {"ppo_batch": agents["ppo_batch"].params, "dqn_batch": agents["dqn_batch"].params}
+        rows["gemm"].append(gemm_rates(repeats=5 if quick else 50))
+    params = {
+        "ppo_batch": agents["ppo_batch"].params,
+        "dqn_batch": agents["dqn_batch"].params,
+        "ppo_batch_fast": agents["ppo_batch_fast"].params,
+        "mappo_batch_fast": agents["mappo_batch_fast"].params,
+    }
     text = "\n".join(report(rows, n_envs, quick, params, MAPPO_PARAMS, load_start))
     print(text)
     atomic_write_text(out, text + "\n")
@@ -185,6 +267,8 @@ def report(
         "ppo_batch_light": f"`ppo_batch` with `{THROUGHPUT_PARAMS}`",
         "dqn_batch": "`dqn_batch` training (shared Q-network)",
         "vdn_batch": "`vdn_batch` training (summed joint value)",
+        "ppo_batch_fast": f"`ppo_batch@{FAST_FILE}.yaml` training",
+        "mappo_batch_fast": f"`mappo_batch@{FAST_FILE}.yaml` training",
         "mappo": "MAPPO (`agents/mappo.py`) training",
         "sb3": "SB3 PPO on the batched VecEnv",
     }
@@ -194,7 +278,10 @@ def report(
         "",
         f"`ppo_batch` against MAPPO: {rate['ppo_batch'] / rate['mappo']:.2f}x; against SB3 PPO on the "
         f"batched VecEnv: {rate['ppo_batch'] / rate['sb3']:.2f}x; with `{QUARTER_UPDATE}`: "
-        f"{rate['ppo_batch_1x16'] / rate['ppo_batch']:.2f}x its rate.",
+        f"{rate['ppo_batch_1x16'] / rate['ppo_batch']:.2f}x its rate; with `{FAST_FILE}.yaml` "
+        f"({_fast_shown(params)}): {rate['ppo_batch_fast'] / rate['ppo_batch']:.2f}x its rate, "
+        f"`mappo_batch` {rate['mappo_batch_fast'] / rate['mappo_batch']:.2f}x; against SB3 PPO "
+        f"{rate['ppo_batch_fast'] / rate['sb3']:.2f}x.",
         "",
         "## Where a batched learner's wall-clock goes (median share over the rounds)",
         "",
@@ -218,4 +305,49 @@ def report(
         + ".",
         "",
     ]
+    if rows.get("gemm"):
+        lines += floor_lines(rows, rate, params)
+    return lines
+
+
+def _fast_shown(params: dict[str, dict[str, Any]]) -> str:
+    fast, default = params.get("ppo_batch_fast", {}), params["ppo_batch"]
+    return ", ".join(f"{k}: {v}" for k, v in fast.items() if default.get(k) != v and k != "n_envs") or "-"
+
+
+def floor_lines(
+    rows: dict[str, list[Any]], rate: dict[str, float], params: dict[str, dict[str, Any]]
+) -> list[str]:
+    """The arithmetic floor: the update's multiply-adds at the measured matrix-product rates."""
+
+    gemm = {k: _median([x[k] for x in rows["gemm"]]) for k in ("fp32", "bf16")}
+    lines = [
+        "## The arithmetic floor",
+        "",
+        f"One thread's matrix products at the update's shapes (4,096 rows, {EGO_FEATURES} -> 64 and "
+        f"64 -> 64): float32 {gemm['fp32'] / 1e9:.0f} GFLOP/s, bfloat16 {gemm['bf16'] / 1e9:.0f} "
+        "GFLOP/s. The rate the PPO update's multiply-adds alone would allow at that rate, on one "
+        "core and on two (perfect scaling, nothing else running: the simulator, the observation, "
+        "the activations, the losses and Adam all cost more), beside the rate measured above:",
+        "",
+        "| learner | update FLOP per UAV transition | at that rate, 1 core | 2 cores | measured |",
+        "|---|---|---|---|---|",
+    ]
+    base = params["ppo_batch"]
+    cases = {
+        "ppo_batch": base,
+        "mappo_batch": {**base, "critic": "central"},
+        "ppo_batch_fast": params.get("ppo_batch_fast"),
+        "mappo_batch_fast": params.get("mappo_batch_fast"),
+    }
+    for name, p in cases.items():
+        if not p:
+            continue
+        flops = ppo_flops(p, EGO_FEATURES, N_ACTIONS)["update"]
+        speed = gemm["bf16" if p.get("precision") == "bf16" else "fp32"]
+        lines.append(
+            f"| `{name}`{' (bfloat16)' if p.get('precision') == 'bf16' else ''} | {flops:,.0f} | "
+            f"{speed / flops:,.0f} | {2 * speed / flops:,.0f} | {rate[name]:,.0f} |"
+        )
+    lines.append("")
     return lines

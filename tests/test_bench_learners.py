@@ -21,3 +21,54 @@ def test_the_page_has_a_row_and_shares_per_learner_and_the_ratios_of_one_run(mon
     assert "against MAPPO: 1.00x; against SB3 PPO on the batched VecEnv: 2.00x" in text
     assert "minibatches': 16}`: 3.00x its rate" in text
     assert text.count("| 25% | 25% | 10% | 30% | 10% |") == len(LEARNERS)
+
+
+def test_the_update_flops_are_what_torch_counts_in_a_forward_and_backward():
+    """ppo_flops against torch's own count of the matrix products (FlopCounterMode) of the actor
+    and critic forward and backward on a minibatch, per sample and epoch, and by hand."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+    from uavrl.agents.mappo import FastTanh, mlp
+    from uavrl.experiments.bench_learners import ppo_flops
+
+    rows, f, h, a = 32, 71, 64, 7
+    for critic, critic_in in (("local", f), ("central", 2 * f)):
+        actor = mlp(f, h, a, out_std=0.01, activation=FastTanh)
+        value = mlp(critic_in, h, 1, out_std=1.0, activation=FastTanh)
+        obs, big = torch.randn(rows, f), torch.randn(rows, critic_in)
+        with FlopCounterMode(display=False) as counter:
+            loss = torch.log_softmax(actor(obs), 1).sum() + value(big).sum()
+            loss.backward()
+        params = {"hidden": h, "update_epochs": 3, "critic": critic}
+        got = ppo_flops(params, f, a)
+        assert got["update"] == 3 * counter.get_total_flops() / rows
+        with FlopCounterMode(display=False) as counter, torch.no_grad():
+            actor(obs), value(big)
+        assert got["rollout"] == counter.get_total_flops() / rows
+    # by hand, the local critic at 4 epochs: forward 17,792 multiply-adds (actor 9,088, critic
+    # 8,704), backward 17,792 (weights) + 8,704 (inputs of layers 2 and 3): 44,288 an epoch
+    assert ppo_flops({"hidden": 64, "update_epochs": 4}, 71, 7)["update"] == 2 * 44_288 * 4
+
+
+def test_the_page_states_the_arithmetic_floor_beside_the_measured_rate(monkeypatch):
+    import numba
+
+    monkeypatch.setattr(numba, "threading_layer", lambda: "tbb")
+    shares = {"share_simulator": 0.25, "share_observation": 0.25, "share_inference": 0.1, "share_update": 0.3}
+    rows = {"sim": [1000.0] * 3, "sim_ego": [500.0] * 3, "mappo": [100.0] * 3, "sb3": [50.0] * 3}
+    for name in LEARNERS:
+        rows[name] = [{"transitions_per_s": 100.0, **shares}] * 3
+    rows["gemm"] = [{"fp32": 50e9, "bf16": 200e9}] * 3
+    base = {"n_envs": 64, "hidden": 64, "update_epochs": 4, "critic": "local"}
+    fast = {**base, "precision": "bf16"}
+    params = {
+        "ppo_batch": base,
+        "dqn_batch": {"n_envs": 64, "mixer": "none"},
+        "ppo_batch_fast": fast,
+        "mappo_batch_fast": {**fast, "critic": "central"},
+    }
+    text = "\n".join(report(rows, 64, False, params, {}, 1.0))
+    # 354,304 FLOP per transition at 50 GFLOP/s: 141,122 transitions/s on one core (141,121.7)
+    assert "| `ppo_batch` | 354,304 | 141,122 | 282,243 | 100 |" in text
+    assert "| `ppo_batch_fast` (bfloat16) | 354,304 | 564,487 | 1,128,974 | 100 |" in text
+    assert "(precision: bf16)" in text
