@@ -4,13 +4,16 @@ timed in the same interleaved rounds.
 
 ``python -m uavrl.experiments.bench_view [--rounds R] [--joint-steps S]`` prints, in UAV
 transitions per second at paper scale (the ``paper`` preset, B = 64 copies, the learner's
-defaults), the median of each over the rounds and the ratio view / simulator per round. The
-machine may be shared: read the ratios, each of one round.
+defaults), the median of each over the rounds and the ratio view / simulator per round, for the
+learner training (rollout and update) and for its batch alone (random actions, each step with the
+``ego`` observation: where the view's per-call cost would show most). The machine may be shared:
+read the ratios, each of one round.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import time
 from typing import Any
@@ -39,6 +42,16 @@ def _rate(agent: Any, joint_steps: int, seal: bool) -> float:
     return done * int(agent.batch.n_uavs_each.sum()) / (time.perf_counter() - t0)
 
 
+def _step_rate(batch: Any, actions: np.ndarray, seal: bool) -> float:
+    """UAV transitions/s of the batch's steps with the ``ego`` observation (no learner)."""
+    t0 = time.perf_counter()
+    with sealed() if seal else contextlib.nullcontext():
+        for a in actions:
+            batch.step(a)
+            batch.observations("ego")
+    return len(actions) * int(batch.n_uavs_each.sum()) / (time.perf_counter() - t0)
+
+
 def run(rounds: int = 5, joint_steps: int = 128) -> dict[str, Any]:
     """Interleaved rounds: ppo_batch on the simulator, then on its env view; the rates and ratios."""
     cfg = preset("paper")
@@ -49,18 +62,24 @@ def run(rounds: int = 5, joint_steps: int = 128) -> dict[str, Any]:
     for agent in (direct, viewed):
         agent.plan(10**6)
         agent.learn(1)  # builds the batch and compiles
-    rates: dict[str, list[float]] = {"simulator": [], "view": []}
+    batches = {"simulator": direct.batch, "view": viewed.batch}  # the learners' own batches
+    actions = np.random.default_rng(0).integers(0, 7, (4 * joint_steps, N_ENVS, direct.batch.n_uavs))
+    rates: dict[str, list[float]] = {"simulator": [], "view": [], "step simulator": [], "step view": []}
     for r in range(rounds):
         first_view = r % 2 == 1  # alternate the order: a drift in the machine's speed cancels
         for name in ("view", "simulator") if first_view else ("simulator", "view"):
             agent = viewed if name == "view" else direct
             rates[name].append(_rate(agent, joint_steps, seal=name == "view"))
+            rates[f"step {name}"].append(_step_rate(batches[name], actions, seal=name == "view"))
     ratios = [v / s for v, s in zip(rates["view"], rates["simulator"])]
+    step_ratios = [v / s for v, s in zip(rates["step view"], rates["step simulator"])]
     return {
         "rates": rates,
         "median": {k: float(np.median(v)) for k, v in rates.items()},
         "ratios": ratios,
         "median_ratio": float(np.median(ratios)),
+        "step_ratios": step_ratios,
+        "median_step_ratio": float(np.median(step_ratios)),
     }
 
 
@@ -73,11 +92,12 @@ def main(argv: list[str] | None = None) -> None:
     out = run(max(1, args.rounds), max(1, args.joint_steps))
     for name, values in out["rates"].items():
         shown = ", ".join(f"{v:,.0f}" for v in values)
-        print(f"ppo_batch on the {name}: median {out['median'][name]:,.0f} UAV transitions/s ({shown})")
-    print(
-        f"view / simulator: median {out['median_ratio']:.3f} "
-        f"(per round: {', '.join(f'{x:.3f}' for x in out['ratios'])})"
-    )
+        what = f"the batch alone, {name[5:]}" if name.startswith("step ") else f"ppo_batch on the {name}"
+        print(f"{what}: median {out['median'][name]:,.0f} UAV transitions/s ({shown})")
+    for key, label in (("ratios", "ppo_batch"), ("step_ratios", "the batch alone")):
+        median = out["median_ratio" if key == "ratios" else "median_step_ratio"]
+        shown = ", ".join(f"{x:.3f}" for x in out[key])
+        print(f"{label}, view / simulator: median {median:.3f} (per round: {shown})")
 
 
 if __name__ == "__main__":
