@@ -371,3 +371,31 @@ def test_what_an_agent_sets_on_itself_neither_unseals_it_nor_moves_its_track() -
     agent.learn(1)
     assert agent.tried == ["gc refused"]
     assert not is_planning(agent)  # the harness reads the class's track: evaluated in the worker
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [("ppo_batch", {"n_envs": 4, "rollout_steps": 8}), ("dqn_batch", {"n_envs": 4, "learning_starts": 64})],
+)
+def test_a_batched_learner_resumes_through_its_view_exactly(tmp_path, name: str, params: dict) -> None:
+    """The batch's snapshot goes out through the view (arrays and JSON) and back in: a run
+    checkpointed after 2 episodes and resumed to 4 records what an uninterrupted run does."""
+
+    def records_of(agent: Any, upto: int) -> list[Any]:
+        out: list[Any] = []
+        agent.learn(upto, out.append)
+        return [(r.steps, round(r.system_reward, 9)) for r in out]
+
+    whole, _ = registry.make_for_training(name, _build, params, 0)
+    whole.plan(4)
+    expected = records_of(whole, 4)
+    first, _ = registry.make_for_training(name, _build, params, 0)
+    first.plan(4)
+    head = records_of(first, 2)
+    with guard.sealed():
+        first.checkpoint(tmp_path / "ck")
+    again, _ = registry.make_for_training(name, _build, params, 0)
+    again.plan(4)
+    with guard.sealed():
+        again.restore(tmp_path / "ck")
+    assert head + records_of(again, 4) == expected
