@@ -95,3 +95,25 @@ def test_a_schedule_is_sorted_cut_at_the_horizon_and_random_events_pick_working_
     picks = {pick_tbs(AftershockEvent(1.0, -1), working, rng) for _ in range(50)}
     assert picks == {1, 3}
     assert pick_tbs(AftershockEvent(1.0, -1), np.zeros(4, bool), rng) == -1
+
+
+def test_recluster_matches_uavs_to_clusters_by_the_least_total_distance(sims):
+    """The assignment against brute force: over every permutation of UAVs to the new clusters, the
+    one the failure chose has the least summed distance from each UAV to its cluster's enclosing
+    circle centre (the clusters read back from the new owners)."""
+    import itertools
+
+    from uavrl.world.clustering import minimal_enclosing_circle
+
+    sim = sims["recluster"]
+    sim.reset(seed=0)
+    xyz = sim.positions_m()
+    dep, _ = apply_failure(sim.deployment, 1, xyz)
+    xy = dep.scenario.users_xy_m[dep.target_users]
+    n = dep.n_uavs
+    centres = np.array([minimal_enclosing_circle(xy[dep.target_owner == u])[:2] for u in range(n)])
+    cost = np.hypot(*(xyz[:, None, :2] - centres[None, :, :]).transpose(2, 0, 1))  # UAV x cluster
+    chosen = float(np.trace(cost))  # UAV u owns the cluster whose owner is u
+    perms = np.array(list(itertools.permutations(range(n))))
+    best = float(cost[np.arange(n)[None, :], perms].sum(axis=1).min())
+    assert n >= 6 and chosen <= best + 1e-9

@@ -442,11 +442,11 @@ def test_a_snapshot_goes_back_only_into_a_batch_of_the_same_copies():
         snapshot_batch("mobile").restore_snapshot(arrays, states)
 
 
-@pytest.mark.parametrize("task", ["disaster-v1", "disaster-v2", "energy-v2"])
+@pytest.mark.parametrize("task", ["disaster-v1", "disaster-v2", "disaster-v3", "energy-v2"])
 def test_copies_of_the_registered_dynamic_tasks_equal_independent_simulators(task, monkeypatch):
     """The tasks themselves (disaster: 200 targets walking in groups, Poisson aftershocks, the joule
-    battery; v2: the kinetic energy of every change of velocity too): whole episodes, their
-    aftershocks and the resets."""
+    battery; v2: the kinetic energy of every change of velocity too; v3: every survivor shared out
+    among the UAVs again at each aftershock): whole episodes, their aftershocks and the resets."""
     from uavrl.tasks.registry import make_simulator
     from uavrl.world import dynamics
 
@@ -454,7 +454,7 @@ def test_copies_of_the_registered_dynamic_tasks_equal_independent_simulators(tas
     real = dynamics.apply_failure
     monkeypatch.setattr(dynamics, "apply_failure", lambda *a: failures.append(a[1]) or real(*a))
     batch = BatchedSimulator.for_training(make_simulator(task), 2, layout_per_episode=True)
-    accel = batch_world.ACCEL if task.endswith("v2") else 0
+    accel = 0 if task.endswith("v1") else batch_world.ACCEL
     world = batch_world.GROUP | batch_world.EVENTS | batch_world.WALK if task.startswith("disaster") else 0
     assert all(m == batch_world.ENERGY | accel | world for m in batch._world_mode)  # compiled, all of it
     sims = [make_simulator(task) for _ in range(2)]

@@ -78,6 +78,42 @@ def test_on_every_evaluation_layout_of_every_dynamic_task_no_shipped_policy_beat
             assert r["held"] - r["planner_static"] >= 0 and r["held"] - r["circle"] >= 0
 
 
+def test_from_the_plan_cache_no_shipped_policy_beats_the_reference_on_any_evaluation_layout() -> None:
+    """Every evaluation layout of every dynamic task, read from the committed plan cache under the
+    current code's keys (the planner's, the re-planner's and each policy's version), not from the
+    table: every shipped non-learning policy's value is the table's, the held reference is the
+    best of them, and it is at least each (``planner_static`` and the circle centres included)."""
+    from uavrl.experiments.board.held_reference import LOOKAHEAD
+
+    cache = read_references(DOCS / "leaderboard" / "references.json")
+    dynamic = _table()["dynamic"]
+    played_as = {"circle": "mec_hover", "greedy": "greedy", "random_walk": "random_walk"}
+    played_as |= {"hindsight": "hindsight", LOOKAHEAD: LOOKAHEAD}
+    checked = 0
+    for tid, task in tasks().items():
+        if not is_dynamic(task):
+            continue
+        rows = {r["layout"]: r for r in dynamic[tid]["rows"]}
+        assert sorted(rows) == sorted(task.eval_layouts), tid
+        for layout, row in rows.items():
+            key = dynamic_reference_key(task, layout, row["seed"])
+            assert key in cache, (tid, layout, "re-planner not cached under the current key")
+            values = {name: float(cache[key][name]) for name in ("planner", "planner_static", "hover")}
+            for name, agent in played_as.items():
+                key = played_key(task, agent, layout, row["seed"])
+                if name == LOOKAHEAD and key not in cache and LOOKAHEAD not in row:
+                    continue  # not measured on this task
+                assert key in cache, (tid, layout, f"{name} not cached under the current key")
+                values[name] = float(cache[key]["value"])
+            for name, value in values.items():
+                assert value == pytest.approx(row[name], abs=1e-12), (tid, layout, name)
+            held = max(values.values())
+            assert held == pytest.approx(row["held"], abs=1e-12), (tid, layout)
+            assert all(held >= v for v in values.values())
+            checked += 1
+    assert checked >= 12 * 8  # the 8 dynamic tasks (disaster-v3 included) x 12 layouts
+
+
 def test_a_sample_of_the_table_recomputes_exactly() -> None:
     """energy-v1's first evaluation layout played again (its plan from the committed cache)."""
     task = get_task("energy-v1")

@@ -86,6 +86,18 @@ V2_DESCRIPTIONS = {
 }
 
 
+V3: dict[str, dict[str, Any]] = {"disaster": {"aftershock.response": "recluster"}}
+"""name -> the overrides version 3 changes on top of version 2. ``disaster``: after every aftershock
+the survivors, old and new, are shared out among the UAVs again (``recluster``: BIRCH into as many
+clusters as UAVs, UAVs matched to clusters by least total distance, docs/dynamics.md) instead of
+each failed TBS's users joining the UAV whose area centre is nearest (``extend``). With ``extend``
+one UAV takes a whole failed cell, its area grows by kilometres and every score falls together
+(v2's held reference was 0.079 above the best baseline); re-partitioned, every UAV has a new cluster
+to reach, so a placement fixed at the start serves a partition that no longer exists and a policy
+that reacts is paid for it."""
+V3_DESCRIPTIONS = {"disaster": "; after every aftershock all survivors are shared out among the UAVs again"}
+
+
 def dynamic_overrides(name: str) -> dict[str, Any]:
     """The dotted config overrides (on the ``paper`` preset) of dynamic task ``name``."""
     return {**_BASE, **DYNAMIC_TASKS[name][1]}

@@ -46,7 +46,7 @@ from typing import Any
 from uavrl.core.config import Config, preset
 from uavrl.core.errors import ConfigError, did_you_mean
 from uavrl.engine.simulator import Simulator
-from uavrl.tasks.dynamic import DYNAMIC_TASKS, V2, V2_DESCRIPTIONS, dynamic_overrides
+from uavrl.tasks.dynamic import DYNAMIC_TASKS, V2, V2_DESCRIPTIONS, V3, V3_DESCRIPTIONS, dynamic_overrides
 from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.world.scenario import make_scenario
 
@@ -254,18 +254,21 @@ only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverag
 ``highrise-urban-voice-v1`` (planner - hover 0.10: nearly empty), and the dynamic tasks whose held
 reference (the look-ahead reference, :mod:`uavrl.tasks.lookahead`, among its policies) is less than
 0.10 above the best non-learning baseline, means over their 12 evaluation layouts: ``aftershock-v1``
-0.092, ``disaster-v1`` 0.0995, ``disaster-v2`` 0.079. ``mobile-v1`` (0.105), ``energy-v2`` (0.121)
-and ``aftershock-v2`` (0.159) meet it; ``energy-v1``'s 0.168 comes from moving back and forth,
-charged as steady flight (superseded)."""
+0.092, ``disaster-v1`` 0.0995, ``disaster-v2`` 0.079. ``mobile-v1`` (0.105), ``energy-v2`` (0.121),
+``aftershock-v2`` (0.159) and ``disaster-v3`` (0.190) meet it; ``energy-v1``'s 0.168 comes from
+moving back and forth, charged as steady flight (superseded)."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
-    "disaster-v1": "disaster-v2",
+    "disaster-v1": "disaster-v3",
+    "disaster-v2": "disaster-v3",
     "aftershock-v1": "aftershock-v2",
     "suburban-voice-v1": "suburban-voice-v2",
     "highrise-urban-voice-v1": "highrise-urban-voice-v2",
 }
 """Tasks a newer version replaces (still loadable by id and hash), on the paper's track only:
-``energy-v1``'s reference gains by moving back and forth, charged as steady flight."""
+``energy-v1``'s reference gains by moving back and forth, charged as steady flight; ``disaster-v1``
+and ``-v2`` are below the rule, and ``disaster-v3`` (v2's flight physics, every survivor shared out
+among the UAVs again at each aftershock) meets it."""
 
 
 def track_of_task(task_id: str) -> str:
@@ -434,6 +437,17 @@ def _builtin() -> None:
                     overrides={**dynamic_overrides(name), **V2[name]},
                     metric=metric if metric in METRICS else "coverage_final",
                     track=track_of_task(f"{name}-v2"),
+                )
+            )
+        if name in V3:
+            register_task(
+                TaskSpec(
+                    name,
+                    3,
+                    description + V2_DESCRIPTIONS[name] + V3_DESCRIPTIONS[name],
+                    overrides={**dynamic_overrides(name), **V2[name], **V3[name]},
+                    metric=metric if metric in METRICS else "coverage_final",
+                    track=track_of_task(f"{name}-v3"),
                 )
             )
 
