@@ -31,6 +31,11 @@ PUBLISHED = {
     "aftershock-v1": "83a3819e27305fc3",
     "energy-v1": "9c03cd1b5ef4aee0",
     "disaster-v1": "c541eb95d6d474b0",
+    # the v2 tasks and disaster-v3 as registered (their first measurements were made under these)
+    "energy-v2": "83728108583f61b5",
+    "disaster-v2": "e59af9d239bc55c1",
+    "aftershock-v2": "aa3dd040e898d774",
+    "disaster-v3": "eba4aa8e9be4d089",
 }
 
 
