@@ -153,3 +153,17 @@ def test_refusals_name_the_field():
         Simulator(_cfg(**{"mobility.user_model": "random_waypoint"}), 0, record_trajectory=False)
     with pytest.raises(ConfigError, match="backhaul_threshold_db"):
         _cfg(**{"channel.backhaul_threshold_db": 1000.0})
+
+
+def test_urban_3gpp_v2_runs_both_options_within_the_annexs_ranges():
+    from uavrl.tasks.registry import get_task, make_simulator
+
+    v1, v2 = get_task("urban-3gpp-v1"), get_task("urban-3gpp-v2")
+    assert v2.track == "standard" and v1.spec_hash() != v2.spec_hash()
+    cfg = v2.config(0)
+    assert cfg.channel.outside_validity == "error"  # no extrapolation: Table B-3's 300 m ceiling holds
+    assert cfg.uav.altitude_max_m == 300.0
+    sim = make_simulator(v2, 1000, split="eval")
+    model = sim.backend.model
+    assert model.shadow.on and model.params.backhaul
+    assert 0.05 < model.backhaul_ok.mean() < 0.95

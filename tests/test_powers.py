@@ -73,7 +73,9 @@ def test_the_payload_follows_the_transmit_power_under_earth_pico():
     assert EnergyModel.from_config(preset("paper")).comm_power_w == 5.0
 
 
-@pytest.mark.parametrize(("task", "n"), [("urban-3gpp-generalize", 6), ("city-urban-generalize", 8)])
+@pytest.mark.parametrize(
+    ("task", "n"), [("urban-3gpp-generalize", 6), ("city-urban-generalize", 8), ("urban-3gpp-v2", 6)]
+)
 def test_the_standard_track_tasks_have_one_uav_count_on_every_layout(task, n):
     from uavrl.tasks.registry import get_task
     from uavrl.world.deployment import plan_deployment

@@ -79,7 +79,9 @@ def layout_headroom(
     }
     row["best_baseline"] = max(row[b] for b in BASELINES)
     row["interference_free"] = float(ref["bound"])
-    if bounds is not None:
+    # the certified bound needs a power that is a function of the offset alone (a power table): not
+    # so with the UAV-UE link's layout shadowing, where the task has no bound column
+    if bounds is not None and sim.config.channel.a2g_shadowing == "off":
         row["bound"] = float(bound_entry(task, layout, bounds, cache)["coverage"])
     return row
 

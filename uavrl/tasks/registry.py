@@ -415,6 +415,27 @@ def _builtin() -> None:
             },
         )
     )
+    register_task(
+        TaskSpec(
+            "urban-3gpp",
+            2,
+            "urban-3gpp with the UAV-UE link's layout shadowing (TR 36.777 Table B-3 sigmas, "
+            "Gudmundson-correlated) and TR 36.777's backhaul: a UAV whose backhaul SINR from the "
+            "working TBSs is below 3 dB serves nobody; flight 100-300 m (Table B-3's range)",
+            preset="urban-3gpp",
+            overrides={
+                **_VOICE,
+                "channel.g2g_fading": "drawn",
+                "clustering.n_uavs": 6,
+                "users.n_users": 1200,
+                "uav.altitude_max_m": 300.0,
+                "channel.a2g_shadowing": "uma_av",
+                "channel.backhaul_model": "uma_av",
+                "channel.backhaul_interference": "tbs",
+                "channel.backhaul_threshold_db": 3.0,
+            },
+        )
+    )
     for name, (description, _, metric) in DYNAMIC_TASKS.items():
         register_task(
             TaskSpec(
