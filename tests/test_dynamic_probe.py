@@ -1,0 +1,51 @@
+"""The dynamic probe's fixed placements: the circle centres moved towards the nearest crashed TBS."""
+
+import numpy as np
+from uavrl.experiments.dynamic_probe import shifted_targets, summary_lines
+
+
+def test_shifted_targets_moves_each_centre_towards_its_nearest_crashed_tbs_at_the_lowest_level():
+    # nodes of 20 m: (10, 10) is (200, 200) m; its nearest TBS (1200, 200) m is 1000 m away in x,
+    # a quarter of the way is (450, 200) m = node (22.5 -> 22 by round-half-even, 10)
+    targets = np.array([[10, 10, 7], [100, 100, 3]])
+    tbs = np.array([[1200.0, 200.0], [2000.0, 3000.0]])
+    out = shifted_targets(targets, tbs, 20.0, 0.25)
+    # the second: (2000, 2000) m, nearest (2000, 3000) m (1000 m; the other 1970 m);
+    # a quarter of the way: (2000, 2250) m = node (100, 112.5 -> 112)
+    assert out.tolist() == [[22, 10, 0], [100, 112, 0]]
+
+
+def test_shifted_targets_at_fraction_zero_keeps_the_nodes_and_drops_to_the_lowest_level():
+    targets = np.array([[5, 6, 4]])
+    out = shifted_targets(targets, np.array([[0.0, 0.0]]), 20.0, 0.0)
+    assert out.tolist() == [[5, 6, 0]]
+
+
+def test_shifted_targets_at_fraction_one_lands_on_the_tbs_node():
+    out = shifted_targets(np.array([[0, 0, 2]]), np.array([[400.0, 600.0]]), 20.0, 1.0)
+    assert out.tolist() == [[20, 30, 0]]
+
+
+def test_summary_lines_report_each_policys_mean_difference_and_wins_against_planner_static():
+    from uavrl.tasks.registry import get_task
+
+    rows = [
+        {
+            "metric": {"planner_static": 0.5, "circle": 0.6},
+            "coverage": {"planner_static": [0.4], "circle": [0.2]},
+            "drift": [{"shift_m": 100.0, "closed": 0.5}],
+        },
+        {
+            "metric": {"planner_static": 0.7, "circle": 0.6},
+            "coverage": {"planner_static": [0.6], "circle": [0.4]},
+            "drift": [{"shift_m": 300.0, "closed": 0.1}],
+        },
+    ]
+    record = {"layouts": [2, 3], "seed": 0, "agent": None, "params": [], "episodes": 0, "rows": rows}
+    text = "\n".join(summary_lines(get_task("mobile-v1"), record, "cmd"))
+    # circle: mean (0.6 + 0.6) / 2 = 0.600; minus planner_static (0.6 - 0.5 + 0.6 - 0.7) / 2 = +0.000;
+    # ahead on 1 of 2; its coverage (0.2 + 0.4) / 2 = 0.300
+    assert "| circle | 0.600 | +0.000 | 1 of 2 | 0.300 |" in text
+    assert "| planner_static | 0.600 | +0.000 | 0 of 2 | 0.500 |" in text
+    # the walk: (100 + 300) / 2 = 200 m, (0.5 + 0.1) / 2 = 0.30 closed
+    assert "moved 200 m" in text and "closing 0.30" in text
