@@ -141,7 +141,8 @@ def summary_lines(task: TaskSpec, record: dict[str, Any], command: str) -> list[
     ``planner_static``, on how many layouts it is ahead, its mean coverage over time; the walk."""
     rows = record["rows"]
     base = np.array([r["metric"]["planner_static"] for r in rows])
-    agent = f"; learner `{record['agent']}` {' '.join(record['params'])}, {record['episodes']} pool episodes"
+    overrides = "".join(f" -p {kv}" for kv in record["params"])
+    agent = f"; learner `{record['agent']}{overrides}`, {record['episodes']} pool episodes"
     out = [
         f"# Dynamic probe: {task.id} on training layouts {record['layouts']}",
         "",
