@@ -362,6 +362,14 @@ def page(task: TaskSpec, args: argparse.Namespace, record: dict[str, Any], text:
     )
 
 
+def _int_list(field: str, text: str) -> list[int]:
+    """Comma-separated integers (seeds, layout ids), refused in one line naming ``field``."""
+    try:
+        return [int(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError(field, text, "comma-separated integers, e.g. 0,1,2") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
     ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.learner_results", description=__doc__)
@@ -419,9 +427,12 @@ def main(argv: list[str] | None = None) -> int:
         except json.JSONDecodeError:
             params[key] = value
     pool = held_out_split(task).eval_layouts if args.split == "standard" else task.eval_layouts
+    if args.layouts is not None and not 1 <= args.layouts <= len(pool):
+        raise ConfigError("--layouts", args.layouts, f"an integer in [1, {len(pool)}]")
     layouts = list(pool[: args.layouts or len(pool)])
+    seeds = _int_list("--seeds", args.seeds)
     if args.layout_ids:
-        layouts = [int(x) for x in args.layout_ids.split(",")]
+        layouts = _int_list("--layout-ids", args.layout_ids)
         bad = [x for x in layouts if x not in pool]
         if bad:
             raise ConfigError("--layout-ids", bad, f"evaluation layouts of {task.id}: {list(pool)}")
@@ -444,7 +455,6 @@ def main(argv: list[str] | None = None) -> int:
         cache = load_references(Path("docs"))
     t0 = time.perf_counter()
     load_start = os.getloadavg()[0]
-    seeds = [int(s) for s in args.seeds.split(",")]
     if args.per_layout:
         runs = [
             run_seed(
