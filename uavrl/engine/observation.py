@@ -46,6 +46,7 @@ from uavrl.engine import service
 from uavrl.engine.ego import EGO_FEATURES, ego_observation, ego_reference
 from uavrl.engine.fast import FastBackend
 from uavrl.engine.simulator import Simulator
+from uavrl.radio import backhaul
 
 OBSERVATION_MODES = ("position", "rich", "local", "ego")
 LOCAL_K = 11  # cells per side of the egocentric map
@@ -125,6 +126,10 @@ def target_service(sim: Simulator) -> tuple[NDArray[np.int64], NDArray[np.bool_]
     ch = sim.config.channel
     gamma = service.sinr_thresholds_np(ch.rate_threshold_bps, load, ch.bandwidth_hz)
     served = (owner >= 0) & (sinr >= gamma[np.maximum(owner, 0)])
+    if ch.backhaul_model != "off":  # a UAV without backhaul serves nobody (channel.backhaul_model)
+        sc = sim.scenario
+        db = backhaul.uav_backhaul_db(sim.config, sc.tbs_xy_m, sc.tbs_working, sim.positions_m())
+        served &= (db >= ch.backhaul_threshold_db)[np.maximum(owner, 0)]
     return owner, served
 
 
