@@ -38,3 +38,62 @@ def test_learner_results_save_onto_a_file_keeps_it(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="--save"):
         learner_results.main([*BASE, "--out", str(tmp_path / "o.json"), "--save", str(keep)])
     assert keep.read_text() == "keep"
+
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value"),
+    [
+        ("channel", "a2g_shadowing", 1),
+        ("channel", "a2g_shadowing", "bogus"),
+        ("channel", "a2g_shadowing", None),
+        ("channel", "a2g_shadowing_corr_m", NAN),
+        ("channel", "a2g_shadowing_corr_m", -5.0),
+        ("channel", "a2g_shadowing_corr_m", True),
+        ("channel", "a2g_shadowing_corr_m", "10"),
+        ("channel", "backhaul_model", ["uma_av"]),
+        ("channel", "backhaul_model", "nope"),
+        ("channel", "backhaul_threshold_db", NAN),
+        ("channel", "backhaul_threshold_db", float("inf")),
+        ("channel", "backhaul_threshold_db", -51.0),
+        ("channel", "backhaul_threshold_db", True),
+        ("aftershock", "response", "Recluster"),
+        ("aftershock", "response", 3),
+    ],
+)
+def test_new_task_options_refuse_bad_values(section: str, key: str, value: object) -> None:
+    from uavrl.core.config import from_dict
+
+    with pytest.raises(ConfigError) as err:
+        from_dict({section: {key: value}})
+    text = str(err.value)
+    assert f"{section}.{key}" in text and "allowed" in text and "\n" not in text
+
+
+@pytest.mark.parametrize("value", ["fp16", "nan", "1", "BF16"])
+def test_ppo_batch_precision_refuses_unknown(
+    tmp_path: Path, value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from uavrl.experiments.cli import main as cli
+
+    out = tmp_path / "run"
+    rc = cli(
+        [
+            "train",
+            "--agent",
+            "ppo_batch",
+            "--task",
+            "paper-v1",
+            "--episodes",
+            "1",
+            "-p",
+            f"precision={value}",
+            "--out",
+            str(out),
+        ]
+    )
+    err = capsys.readouterr().err.strip()
+    assert rc != 0 and "precision" in err and "fp32, bf16" in err and "\n" not in err
+    assert "Traceback" not in err and not out.exists()
