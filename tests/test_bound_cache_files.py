@@ -220,3 +220,18 @@ def test_the_lock_file_in_the_way_is_named(tmp_path):
     with pytest.raises(ConfigError, match="lock|cache"):
         write_bounds(path, {KEY: GOOD})
     assert plan_cache.read_cache(path) == {}
+
+
+def test_a_shadowed_task_is_skipped_with_its_reason_not_a_traceback(tmp_path, monkeypatch, capsys):
+    """urban-3gpp-v2 has no offset power table (its UAV-UE loss depends on where the UE stands),
+    so the bound cannot be taken there: the command says so in one row and searches nothing."""
+    from uavrl.experiments.cli import main
+
+    monkeypatch.setattr(certified, "bound_entry", lambda *a, **k: pytest.fail("a bound was searched"))
+    task = get_task("urban-3gpp-v2")
+    assert task.config().channel.a2g_shadowing != "off"
+    rc = main(["headroom", "--bounds-only", "--tasks", "urban-3gpp-v2", "--docs", str(tmp_path)])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert rc == 0
+    assert [json.loads(line) for line in out] == [{"task": "urban-3gpp-v2", "skipped": certified.SHADOWED}]
+    assert not (tmp_path / "bounds.json").exists()

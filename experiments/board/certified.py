@@ -227,6 +227,12 @@ def certified_bound(task: TaskSpec, layout: int, docs: Path = Path("docs"), comp
     return float(held["coverage"])
 
 
+SHADOWED = (
+    "no certified bound with UAV-UE shadowing (channel.a2g_shadowing): the bound needs a "
+    "tabulated power that falls with the distance"
+)
+
+
 def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[dict[str, Any]]:
     """The certified bound of every evaluation layout of every static task in ``tasks`` (the
     current version computed where it is not cached under ``docs``; saved after each layout), its
@@ -241,6 +247,9 @@ def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[
     rows = []
     for task in tasks:
         if is_dynamic(task):
+            continue
+        if task.config().channel.a2g_shadowing != "off":
+            report({"task": task.id, "skipped": SHADOWED})
             continue
         entries = {}
         for L in task.eval_layouts:
