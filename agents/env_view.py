@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -38,7 +39,7 @@ from uavrl.engine.simulator import EpisodeStats, StepResult
 from uavrl.world.grid import N_ACTIONS
 
 
-def _serve(build: Callable[[], Any], ops: dict[str, Callable[..., Any]]) -> Iterator[Any]:
+def _serve(build: Callable[[], Any], ops: Mapping[str, Callable[..., Any]]) -> Iterator[Any]:
     """The world's frame: builds it, then answers ``(op, args)`` with ``(ok, value)``."""
     world = build()
     del build
@@ -61,7 +62,7 @@ class _Handle:
 
     __slots__ = ("_send",)
 
-    def __init__(self, build: Callable[[], Any], ops: dict[str, Callable[..., Any]]) -> None:
+    def __init__(self, build: Callable[[], Any], ops: Mapping[str, Callable[..., Any]]) -> None:
         gen = _serve(build, ops)
         next(gen)  # build the world inside its frame
         self._send = gen.send
@@ -173,24 +174,27 @@ def _sim_q_learning_episode(
     return float(eps), rng.bit_generator.state
 
 
-_SIM_OPS: dict[str, Callable[..., Any]] = {
-    "q_learning_episode": _sim_q_learning_episode,
-    "static": lambda sim: bool(sim.world.static),
-    "reset": _sim_reset,
-    "start_drawn": _sim_start_drawn,
-    "step": lambda sim, a: _plain_result(sim.step(a)),
-    "observe": _sim_observe,
-    "global_state": _sim_global_state,
-    "view": TaskView.of,
-    "stats": lambda sim: _plain_stats(sim.stats),
-    "rewards": lambda sim: np.array(sim.rewards, dtype=np.float64),
-    "done": lambda sim: bool(sim.done),
-    "layout": lambda sim: int(getattr(sim, "layout", -1)),
-    "tbs_rate_loss": lambda sim: {k: float(v) for k, v in sim.tbs_rate_loss().items()},
-    "published": _sim_published,
-    "batch": _sim_batch,
-    "batch_of": _sim_batch_of,
-}
+# read-only: an agent that could add an entry would be handed the world by it
+_SIM_OPS: Mapping[str, Callable[..., Any]] = MappingProxyType(
+    {
+        "q_learning_episode": _sim_q_learning_episode,
+        "static": lambda sim: bool(sim.world.static),
+        "reset": _sim_reset,
+        "start_drawn": _sim_start_drawn,
+        "step": lambda sim, a: _plain_result(sim.step(a)),
+        "observe": _sim_observe,
+        "global_state": _sim_global_state,
+        "view": TaskView.of,
+        "stats": lambda sim: _plain_stats(sim.stats),
+        "rewards": lambda sim: np.array(sim.rewards, dtype=np.float64),
+        "done": lambda sim: bool(sim.done),
+        "layout": lambda sim: int(getattr(sim, "layout", -1)),
+        "tbs_rate_loss": lambda sim: {k: float(v) for k, v in sim.tbs_rate_loss().items()},
+        "published": _sim_published,
+        "batch": _sim_batch,
+        "batch_of": _sim_batch_of,
+    }
+)
 
 
 class EnvView:
@@ -322,30 +326,34 @@ def _final_global_states(batch: Any, last: list) -> NDArray[np.float32]:
     return batch.final_global_states(last[0])
 
 
-_BATCH_OPS: dict[str, Callable[..., Any]] = {
-    "published": lambda b: {
-        "auto_reset": bool(b.auto_reset),
-        "final_modes": tuple(b.final_modes),
-        "rate_loss": bool(b.rate_loss),
-        "n_envs": int(b.n_envs),
-        "n_uavs": int(b.n_uavs),
-        "n_uavs_each": np.array(b.n_uavs_each, dtype=np.int64),
-        "mask": np.array(b.mask, dtype=np.bool_),
-    },
-    "reset": lambda b, seed: b.reset(seed=seed),
-    "step": lambda b, a: b.step(a),  # a BatchStep of fresh arrays
-    "observations": lambda b, mode: b.observations(mode),  # lent read-only
-    "global_states": lambda b: np.array(b.global_states(), dtype=np.float32),
-    "final_global_states": lambda b, res: np.array(b.final_global_states(res), dtype=np.float32),
-    "final_observations": lambda b, res, mode: np.array(b.final_observations(res, mode), dtype=np.float32),
-    "tbs_rate_loss": lambda b, k, positions: {
-        key: float(v) for key, v in b.tbs_rate_loss(k, positions).items()
-    },
-    "final_stats": lambda b, res, k: _plain_stats(b.final_stats(res, k)),
-    "final_rate_loss": lambda b, k: {key: float(v) for key, v in b.final_rate_loss(k).items()},
-    "snapshot": lambda b: b.snapshot(),
-    "restore_snapshot": lambda b, arrays, rng_states: b.restore_snapshot(arrays, rng_states),
-}
+_BATCH_OPS: Mapping[str, Callable[..., Any]] = MappingProxyType(
+    {
+        "published": lambda b: {
+            "auto_reset": bool(b.auto_reset),
+            "final_modes": tuple(b.final_modes),
+            "rate_loss": bool(b.rate_loss),
+            "n_envs": int(b.n_envs),
+            "n_uavs": int(b.n_uavs),
+            "n_uavs_each": np.array(b.n_uavs_each, dtype=np.int64),
+            "mask": np.array(b.mask, dtype=np.bool_),
+        },
+        "reset": lambda b, seed: b.reset(seed=seed),
+        "step": lambda b, a: b.step(a),  # a BatchStep of fresh arrays
+        "observations": lambda b, mode: b.observations(mode),  # lent read-only
+        "global_states": lambda b: np.array(b.global_states(), dtype=np.float32),
+        "final_global_states": lambda b, res: np.array(b.final_global_states(res), dtype=np.float32),
+        "final_observations": lambda b, res, mode: np.array(
+            b.final_observations(res, mode), dtype=np.float32
+        ),
+        "tbs_rate_loss": lambda b, k, positions: {
+            key: float(v) for key, v in b.tbs_rate_loss(k, positions).items()
+        },
+        "final_stats": lambda b, res, k: _plain_stats(b.final_stats(res, k)),
+        "final_rate_loss": lambda b, k: {key: float(v) for key, v in b.final_rate_loss(k).items()},
+        "snapshot": lambda b: b.snapshot(),
+        "restore_snapshot": lambda b, arrays, rng_states: b.restore_snapshot(arrays, rng_states),
+    }
+)
 
 
 class BatchEnvView:

@@ -97,3 +97,18 @@ def test_ppo_batch_precision_refuses_unknown(
     err = capsys.readouterr().err.strip()
     assert rc != 0 and "precision" in err and "fp32, bf16" in err and "\n" not in err
     assert "Traceback" not in err and not out.exists()
+
+
+def test_env_view_operations_cannot_be_extended_by_an_agent() -> None:
+    """Adding an operation that returns its argument would hand the agent the world."""
+    import uavrl.agents.env_view as view_module
+
+    from uavrl.tasks.registry import get_task, make_simulator
+
+    task = get_task("paper-v1")
+    env = view_module.EnvView(lambda: make_simulator(task, task.train_layouts[0]))
+    for ops in (view_module._SIM_OPS, view_module._BATCH_OPS):
+        with pytest.raises(TypeError):
+            ops["grab"] = lambda world: world  # type: ignore[index]
+    with pytest.raises(KeyError):
+        env._call("grab")
