@@ -56,7 +56,7 @@ from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 
 from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_write_text, check_output_dir
+from uavrl.core.io import atomic_write_text, check_output_dir, strict_json
 from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.tasks.registry import TaskSpec, get_task, held_out_split, make_simulator
 
@@ -502,7 +502,7 @@ def main(argv: list[str] | None = None) -> int:
     record.update(split=args.split, baseline=args.baseline, layouts=layouts, seeds=seeds)
     record["machine"] = {"cpus": os.cpu_count(), "load_start": load_start, "load_end": os.getloadavg()[0]}
     record.update(summary=summary, wall_seconds=time.perf_counter() - t0)
-    atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+    atomic_write_text(args.out, strict_json(record, indent=1) + "\n")  # an undefined CI is null
     if args.md is not None:
         atomic_write_text(args.md, page(task, args, record, text) + "\n")
     return 0

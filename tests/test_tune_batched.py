@@ -3,6 +3,7 @@ leaderboard's normalised score in ``learner_results``."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -171,3 +172,28 @@ def test_a_saved_policys_final_placement_is_read_after_its_greedy_episode(tmp_pa
         main(
             ["--task", "paper-voice-v1", "--policy", "mappo_batch", "--policy-file", str(tmp_path / "no.pt")]
         )
+
+
+def test_learner_results_writes_strict_json_when_one_pair_leaves_the_ci_undefined(tmp_path, monkeypatch):
+    """One (layout, seed) pair has no bootstrap interval: the file says null, not the bare NaN that
+    strict JSON readers refuse."""
+    from uavrl.experiments import learner_results as lr
+
+    def run_seed(task, name, params, seed, episodes, eval_every, layouts, *a, **k):
+        L = layouts[0]
+        point = {"episodes": 1, "uav_transitions": 10, "train_seconds": 0.1, "mean": 0.5}
+        point["layouts"] = {str(L): 0.5}
+        run = {"seed": seed, "trained_on": None, "curve": [point], "agent": {L: 0.5}}
+        return run | {"circle": {L: 0.4}, "baseline": {L: 0.4}}
+
+    monkeypatch.setattr(lr, "run_seed", run_seed)
+    out = tmp_path / "r.json"
+    argv = ["--task", "paper-voice-v1", "--seeds", "0", "--layouts", "1", "--episodes", "1"]
+    lr.main([*argv, "--out", str(out)])
+
+    def refuse(name):
+        raise AssertionError(f"non-strict JSON constant {name}")
+
+    record = json.loads(out.read_text(), parse_constant=refuse)
+    assert record["runs"][0]["agent"] == {str(record["layouts"][0]): 0.5}
+    assert "null" in out.read_text() and "NaN" not in out.read_text()  # the interval, undefined
