@@ -77,7 +77,11 @@ def test_a_run_of_an_agent_registered_in_another_process_says_why_it_cannot_be_r
     from uavrl.agents.baselines import MECHoverAgent
 
     run = tmp_path / "run"
-    registry.register("my_hover", lambda sim, params, seed: MECHoverAgent(sim, params, seed))
+    def factory(sim, params, seed):
+        return MECHoverAgent(sim, params, seed)
+
+    factory.track = MECHoverAgent.track  # a factory declares its track: planning, handed the simulator
+    registry.register("my_hover", factory)
     try:
         argv = ["train", "--agent", "my_hover", "--episodes", "1", "--eval-episodes", "1"]
         assert main([*argv, "-o", "uav.battery_steps=5", "--no-summary", "--out", str(run)]) == 0

@@ -186,6 +186,14 @@ class Burglar(Agent):
 
 
 def test_a_learning_agent_finds_no_world_in_training_or_evaluation() -> None:
+    # The dynamic worlds' per-process caches (a failed TBS's deployment, the TBS tables) are module
+    # globals: filled by another test's aftershock world in this process, they would be found here.
+    # On a dynamic training task they hold the training world's own: a route docs/tracks.md names.
+    from uavrl.engine import batch_world
+    from uavrl.world import aftershock
+
+    aftershock._FAILED.clear()
+    batch_world._TBS_TABLES.clear()
     registry.register("burglar", Burglar)
     agent, env = registry.make_for_training("burglar", _build, {}, 0)
     assert isinstance(env, EnvView) and agent.simulator is env
