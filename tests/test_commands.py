@@ -77,6 +77,7 @@ def test_a_run_of_an_agent_registered_in_another_process_says_why_it_cannot_be_r
     from uavrl.agents.baselines import MECHoverAgent
 
     run = tmp_path / "run"
+
     def factory(sim, params, seed):
         return MECHoverAgent(sim, params, seed)
 
