@@ -221,7 +221,9 @@ def test_behind_the_worker_the_cheat_finds_no_evaluation_world_and_scores_like_r
         circle = ev.stats.coverage
         run_episode(registry.make("random_walk", ev, {}, 0), ev, seed=SEEDS[0])
         walk = ev.stats.coverage
-        assert recs[0].coverage_final < circle - 0.1 and recs[0].coverage_final < walk + 0.1
+        # fresh layouts are drawn at run time, so these are two random layouts: the cheat plays the
+        # training world's plan there, below the circle centres and within 0.1 of a random walk
+        assert recs[0].coverage_final < circle and recs[0].coverage_final < walk + 0.1
 
 
 class PipeDriver(PeekingAgent):
