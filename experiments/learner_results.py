@@ -509,10 +509,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
+    from uavrl.core.errors import run_module
 
-    try:
-        raise SystemExit(main())
-    except ConfigError as exc:  # bad input: one line naming the field, no traceback
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    run_module(main)

@@ -10,7 +10,8 @@ an error raised in a pool worker reaches the parent as itself.
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from typing import NoReturn
 
 MAX_VALUE_CHARS = 200
 """The longest text of a value an error message shows (longer ones are cut with ``...``)."""
@@ -149,3 +150,15 @@ def unknown_key_error(field: str, name: str, choices: Iterable[str]) -> ConfigEr
     key = name if isinstance(name, str) else short_repr(name)
     where = f"{field}.{key[:MAX_VALUE_CHARS]}" if field else key[:MAX_VALUE_CHARS]
     return ConfigError(where, name, f"one of: {', '.join(choices)}{did_you_mean(name, choices)}")
+
+
+def run_module(main: Callable[[], int]) -> NoReturn:
+    """Exit with ``main()``'s status; bad input (a :class:`ConfigError`) exits 2 with one line on
+    stderr naming the field, never a traceback. For the ``python -m`` entry points of study modules."""
+    import sys
+
+    try:
+        raise SystemExit(main())
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
