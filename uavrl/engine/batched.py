@@ -64,7 +64,7 @@ from numpy.typing import NDArray
 from uavrl.core import threads  # noqa: F401  (threads: the fork-safe layer)
 from uavrl.core.config import Config
 from uavrl.core.errors import ConfigError
-from uavrl.engine import batch_world, ego, episode
+from uavrl.engine import batch_world, difference, ego, ego_fine, episode
 from uavrl.engine.fast import FastBackend, episode_place_at, episode_step_at
 from uavrl.engine.fast_model import FastModel, refresh_rows
 from uavrl.engine.observation import FEATURES, check_mode, observe, rich_features
@@ -952,8 +952,8 @@ class BatchedSimulator:
         """(B, N_max, F) observations now (zeros for padding); ``position`` comes from the kernel."""
         if check_mode(mode) == "position":
             return self._obs.copy()
-        if mode == "ego":  # compiled over the batch from the UAVs' nodes (no power rows needed)
-            return self._ego_observations()
+        if mode in ("ego", "ego_fine"):  # compiled over the batch from the UAVs' nodes (no power rows)
+            return self._ego_observations(mode)
         self.sync_rows()
         self.sync_worlds()
         obs = np.zeros((self.n_envs, self.n_uavs, FEATURES[mode]), dtype=np.float32)
@@ -961,14 +961,14 @@ class BatchedSimulator:
             obs[b, : sim.n_uavs] = observe(sim, mode)
         return obs
 
-    def _ego_observations(self) -> NDArray[np.float32]:
-        """(B, N_max, F) the ``ego`` observations of every copy, one compiled call (every copy on
-        the fast backend; otherwise copy by copy)."""
-        out = np.zeros((self.n_envs, self.n_uavs, ego.EGO_FEATURES), dtype=np.float32)
+    def _ego_observations(self, mode: str = "ego") -> NDArray[np.float32]:
+        """(B, N_max, F) the ``ego`` (or ``ego_fine``) observations of every copy, one compiled
+        call (every copy on the fast backend; otherwise copy by copy)."""
+        out = np.zeros((self.n_envs, self.n_uavs, FEATURES[mode]), dtype=np.float32)
         if self._python_rows:
             self.sync_worlds()
             for b, sim in enumerate(self.simulators):
-                out[b, : sim.n_uavs] = observe(sim, "ego")
+                out[b, : sim.n_uavs] = observe(sim, mode)
             return out
         if self._ego_args is None:
             areas = List([ego.ego_areas(sim) for sim in self.simulators])
@@ -982,7 +982,20 @@ class BatchedSimulator:
         self._ego_dirty[:] = False
         for b in self._walking:  # the step of the world's last change, kept by the compiled walk
             statics[b][7] = float(self._world_py[self._k_of[b]][0][batch_world.F_CHANGED])
-        ego.ego_batch(self._models, self._states, *self._ego_args, out, numba.get_num_threads())
+        kernel = ego.ego_batch if mode == "ego" else ego_fine.ego_fine_batch
+        kernel(self._models, self._states, *self._ego_args, out, numba.get_num_threads())
+        return out
+
+    def difference_rewards(self, step: BatchStep) -> NDArray[np.float64]:
+        """(B, N_max) each UAV's difference reward d_n after ``step`` (the state the step reached,
+        before any auto-reset; :mod:`uavrl.engine.difference`), padding 0. Compiled over the batch;
+        every copy must be on the fast backend."""
+        if self._python_rows:
+            raise ConfigError("reward", "difference", "a batch whose every copy is on the fast backend")
+        out = np.zeros((self.n_envs, self.n_uavs))
+        difference.difference_batch(
+            self._models, self._states, step.final_positions, step.done, out, numba.get_num_threads()
+        )
         return out
 
     def global_states(self) -> NDArray[np.float32]:

@@ -78,6 +78,14 @@ def served_targets_at(model, pos, owner, served):
     The association and SINR test of :func:`uavrl.engine.fast.evaluate_at`, kept per target
     (``served`` summed per UAV is M_n).
     """
+    served_targets_without(model, pos, owner, served, -1)
+
+
+@numba.njit(cache=True, nogil=True)
+def served_targets_without(model, pos, owner, served, skip):
+    """:func:`served_targets_at` as if UAV ``skip`` were not there (-1: every UAV flies): it
+    serves nobody, interferes with nobody, and (``nearest`` association) its UEs associate with
+    the nearest other UAV in range; with cluster association its cluster's UEs have no UAV."""
     n_uav = pos.shape[0]
     n_t = model.targets_xy.shape[0]
     p = model.params
@@ -95,6 +103,8 @@ def served_targets_at(model, pos, owner, served):
         if p.nearest:
             best = p.coverage2_m2
             for k in range(n_uav):
+                if k == skip:
+                    continue
                 dx = xy[t, 0] - pos[k, 0] * cell
                 dy = xy[t, 1] - pos[k, 1] * cell
                 d2 = dx * dx + dy * dy + dz2[k]
@@ -105,7 +115,7 @@ def served_targets_at(model, pos, owner, served):
             o = model.target_owner[t]
             dx = xy[t, 0] - pos[o, 0] * cell
             dy = xy[t, 1] - pos[o, 1] * cell
-            if dx * dx + dy * dy + dz2[o] > p.coverage2_m2:
+            if (skip >= 0 and o == skip) or dx * dx + dy * dy + dz2[o] > p.coverage2_m2:
                 o = -1
         owner[t] = o
         if o >= 0:
@@ -116,6 +126,8 @@ def served_targets_at(model, pos, owner, served):
     interference = model.tbs_interference_w.copy()
     if p.use_table and not p.silent_far:  # the paper's case: table gathers, UAV by UAV (as evaluate_at)
         for k in range(n_uav):
+            if k == skip:
+                continue
             ix, iy = pos[k, 0], pos[k, 1]
             plane = model.power_table[pos[k, 2]]
             for t in range(n_t):
@@ -128,6 +140,8 @@ def served_targets_at(model, pos, owner, served):
                     interference[t] += pw
     else:
         for k in range(n_uav):
+            if k == skip:
+                continue
             for t in range(n_t):
                 if owner[t] < 0:
                     continue
@@ -178,6 +192,17 @@ def ego_kernel(model, pos, acc, areas, static, out):
     ``pos`` (N, 3) the UAVs' nodes, ``acc`` the episode accumulator, ``areas`` :func:`ego_areas`,
     ``static`` :func:`ego_static`.
     """
+    n_t = model.targets_xy.shape[0]
+    owner = np.empty(n_t, dtype=np.int64)
+    served = np.empty(n_t, dtype=np.bool_)
+    served_targets_at(model, pos, owner, served)
+    ego_rows(model, pos, acc, areas, static, out, owner, served)
+
+
+@numba.njit(cache=True, nogil=True)
+def ego_rows(model, pos, acc, areas, static, out, owner, served):
+    """:func:`ego_kernel` from each target's serving UAV ``owner`` and ``served`` flag
+    (:func:`served_targets_at`); writes ``out[a, :EGO_FEATURES]`` and zeros the rest of the row."""
     n = pos.shape[0]
     n_t = model.targets_xy.shape[0]
     k_map = EGO_K
@@ -188,9 +213,6 @@ def ego_kernel(model, pos, acc, areas, static, out):
     levels = static[2]
     cluster = static[5] != 0.0
     n_tbs = int(static[6])
-    owner = np.empty(n_t, dtype=np.int64)
-    served = np.empty(n_t, dtype=np.bool_)
-    served_targets_at(model, pos, owner, served)
     m_served = np.zeros(n, dtype=np.int64)
     m_assoc = np.zeros(n, dtype=np.int64)
     for t in range(n_t):

@@ -30,6 +30,10 @@ Modes:
   area, altitude, own fractions, battery, coverage, time since the world last changed, nearest
   UAVs and TBSs, a 5 x 5 egocentric map of unserved and otherwise-served UEs), all in [-1, 1]:
   71 features, see :mod:`uavrl.engine.ego`.
+- ``ego_fine``: ``ego`` (first, unchanged) plus the centroids of the UAV's own, served and
+  unserved UEs, a coarse map of the UEs it serves, and a fine 8 x 8 map (100 m cells on
+  ``paper``) of its unserved, its served and the UEs in its range that another UAV serves:
+  294 features, see :mod:`uavrl.engine.ego_fine`.
 
 ``global_state`` is the centralised critic's input (and the PettingZoo face's ``state()``): every
 UAV's position (as in ``position``), served and associated fractions, then the battery left and
@@ -44,11 +48,12 @@ from numpy.typing import NDArray
 from uavrl.core.errors import ConfigError
 from uavrl.engine import service
 from uavrl.engine.ego import EGO_FEATURES, ego_observation, ego_reference
+from uavrl.engine.ego_fine import EGO_FINE_FEATURES, ego_fine_observation, ego_fine_reference
 from uavrl.engine.fast import FastBackend
 from uavrl.engine.simulator import Simulator
 from uavrl.radio import backhaul
 
-OBSERVATION_MODES = ("position", "rich", "local", "ego")
+OBSERVATION_MODES = ("position", "rich", "local", "ego", "ego_fine")
 LOCAL_K = 11  # cells per side of the egocentric map
 NEAREST_UAVS = 3  # other UAVs whose relative position a ``local`` observation holds
 FEATURES = {
@@ -56,6 +61,7 @@ FEATURES = {
     "rich": 9,
     "local": 9 + 2 * LOCAL_K * LOCAL_K + 3 * NEAREST_UAVS,
     "ego": EGO_FEATURES,
+    "ego_fine": EGO_FINE_FEATURES,
 }
 
 
@@ -83,6 +89,10 @@ def observe(sim: Simulator, mode: str) -> NDArray[np.float32]:
         if not isinstance(sim.backend, FastBackend):  # the compiled ego reads the fast state
             return ego_reference(sim, *target_service(sim))
         return ego_observation(sim)
+    if mode == "ego_fine":
+        if not isinstance(sim.backend, FastBackend):
+            return ego_fine_reference(sim, *target_service(sim))
+        return ego_fine_observation(sim)
     check_mode(mode)
     return rich_features(sim, pos, sim.served, sim.associated, sim.battery / sim.battery_capacity)
 
