@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from uavrl.core.errors import ConfigError
 from uavrl.radio import channel, shadowing, tr36777
-from uavrl.radio.models import AlHouraniRecord, a2g_power_w
+from uavrl.radio.models import AlHouraniRecord, a2g_power_w, al_hourani_link, al_hourani_received_w
 from uavrl.radio.validity import HINT, require
 
 if TYPE_CHECKING:
@@ -59,7 +59,6 @@ STREAM = 0xA25D
 _SCENARIO = {"uma_av": tr36777.UMA, "umi_av": tr36777.UMI, "rma_av": tr36777.RMA}
 _BAND_LOW_M = {"uma_av": 22.5, "umi_av": 22.5, "rma_av": 10.0}
 """Lowest height of the aerial formulas of Table B-3 (m); below it the annex uses TR 38.901's."""
-_LN10_OVER_10 = math.log(10.0) / 10.0
 
 
 class A2GShadow(NamedTuple):
@@ -261,23 +260,13 @@ def shadowed_power_w(record, shadow, k, fx, fy, iz, d2_m2, dz_m):  # noqa: ANN00
 @njit(cache=True, nogil=True)
 def _al_hourani_shadowed(record, shadow, k, fx, fy, iz, d2_m2, dz_m):  # noqa: ANN001, ANN202
     r = record
-    d = math.sqrt(d2_m2)
-    if d < r.min_distance_m:
-        d = r.min_distance_m
-    ratio = dz_m / d
-    if ratio > 1.0:
-        ratio = 1.0
-    theta = math.asin(ratio)
-    if not r.los_radians:
-        theta *= 180.0 / math.pi
-    a = r.los_a
-    p_los = 1.0 / (1.0 + a * math.exp(-r.los_b * (theta - a)))
+    d, p_los = al_hourani_link(r, d2_m2, dz_m)
     x = np.float64(shadow.uz[k, fx, fy, 1])
     if np.float64(shadow.uz[k, fx, fy, 0]) < p_los:
         excess_db = r.eta_los_db + shadow.sigma_los_db[iz] * x
     else:
         excess_db = r.eta_nlos_db + shadow.sigma_nlos_db * x
-    return r.friis_w_m2 / (d * d) * math.exp(-_LN10_OVER_10 * excess_db)
+    return al_hourani_received_w(r, d, excess_db)
 
 
 @njit(cache=True, nogil=True)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-from numba.extending import overload
+from numba.extending import overload, register_jitable
 from numpy.typing import ArrayLike, NDArray
 
 from uavrl.core.config import A2G_MODEL_NAMES, G2G_MODEL_NAMES
@@ -170,8 +170,12 @@ def _al_hourani_path_loss_db(r: AlHouraniRecord, dx_m: ArrayLike, dy_m: ArrayLik
     )
 
 
-def _al_hourani_power_w(record, d2_m2, dz_m):  # noqa: ANN001, ANN202 (numba-compiled scalar formula)
-    """P_t G_t G_r (c / 4 pi f d)^2 10^(-excess / 10) (W): eq. (13)-(14) without the dB round trips."""
+@register_jitable(cache=True, nogil=True)
+def al_hourani_link(record, d2_m2, dz_m):  # noqa: ANN001, ANN201 (numba-compiled scalar formula)
+    """``(d, P_LoS)`` of one Al-Hourani link at squared 3D distance ``d2_m2`` (m^2) and height
+    difference ``dz_m`` (m): the distance (m, at least ``min_distance_m``) and the LoS probability
+    of eq. (11)-(12) at its elevation angle (in the record's angle unit). Plain Python from Python,
+    compiled into the kernel that calls it; shared by the mean formula and the shadowed one."""
     r = record
     d = math.sqrt(d2_m2)
     if d < r.min_distance_m:
@@ -184,8 +188,22 @@ def _al_hourani_power_w(record, d2_m2, dz_m):  # noqa: ANN001, ANN202 (numba-com
         theta *= _RAD_TO_DEG
     a = r.los_a
     p_los = 1.0 / (1.0 + a * math.exp(-r.los_b * (theta - a)))
+    return d, p_los
+
+
+@register_jitable(cache=True, nogil=True)
+def al_hourani_received_w(record, d_m, excess_db):  # noqa: ANN001, ANN201 (numba-compiled scalar formula)
+    """P_t G_t G_r (c / 4 pi f d)^2 10^(-excess / 10) (W) at distance ``d_m`` (m) with the excess
+    loss ``excess_db`` (dB) over free space."""
+    return record.friis_w_m2 / (d_m * d_m) * math.exp(-_LN10_OVER_10 * excess_db)
+
+
+def _al_hourani_power_w(record, d2_m2, dz_m):  # noqa: ANN001, ANN202 (numba-compiled scalar formula)
+    """P_t G_t G_r (c / 4 pi f d)^2 10^(-excess / 10) (W): eq. (13)-(14) without the dB round trips."""
+    r = record
+    d, p_los = al_hourani_link(r, d2_m2, dz_m)
     excess_db = r.eta_nlos_db + p_los * (r.eta_los_db - r.eta_nlos_db)
-    return r.friis_w_m2 / (d * d) * math.exp(-_LN10_OVER_10 * excess_db)
+    return al_hourani_received_w(r, d, excess_db)
 
 
 def _al_hourani_summary(r: AlHouraniRecord) -> str:
