@@ -299,27 +299,14 @@ class LookaheadPlanner:
                 continue  # nothing moved: the static plan is this world's plan
             search = planner._Search(twin, None, 3, 3)
             for start in starts:
-                pos, best_s, best_r = search.ascend(_inside(twin, start), local_only=not first)
+                best = search.ascend(planner.inside_areas(twin, start), local_only=not first)
                 for _ in range(restarts):
-                    trial = pos.copy()
-                    for k in self.rng.choice(twin.n_uavs, max(1, twin.n_uavs // 3), replace=False):
-                        cells = search.cells[k]
-                        ix, iy = cells[self.rng.integers(len(cells))]
-                        node = np.array([ix, iy, self.rng.integers(twin.grid.n_levels)], dtype=np.int64)
-                        if not (trial == node).all(axis=1).any():
-                            trial[k] = node
-                    p2, s2, r2 = search.ascend(trial)
-                    if s2 > best_s or (s2 == best_s and r2 > best_r + 1e-9):
-                        pos, best_s, best_r = p2, s2, r2
+                    moved = self.rng.choice(twin.n_uavs, max(1, twin.n_uavs // 3), replace=False)
+                    best = search.restart(best, moved, self.rng)
+                pos = best[0]
                 if not any(np.array_equal(pos, o) for o in out):
                     out.append(pos)
         return out
-
-
-def _inside(sim: Simulator, targets: NDArray[np.int64]) -> NDArray[np.int64]:
-    from uavrl.tasks.replan import ReplanningPlanner
-
-    return ReplanningPlanner._inside(sim, targets)
 
 
 @dataclass

@@ -31,6 +31,7 @@ so no joint placement serves more. It is loose where the clusters overlap.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numba
@@ -339,6 +340,42 @@ class _Search:
                 break
         return pos, best_s, best_r
 
+    def restart(
+        self, best: tuple[NDArray[np.int64], int, float], moved: Iterable[int], rng: np.random.Generator
+    ) -> tuple[NDArray[np.int64], int, float]:
+        """One random restart from ``best`` (placement, served count, system reward): each UAV of
+        ``moved`` on a random node of its area at a random level (unless another UAV is there),
+        then the ascent; the better of the two (more served, then a higher reward)."""
+        pos, best_s, best_r = best
+        trial = pos.copy()
+        for k in moved:
+            c = self.cells[k]
+            ix, iy = c[rng.integers(len(c))]
+            node = np.array([ix, iy, rng.integers(self.sim.grid.n_levels)], dtype=np.int64)
+            if not (trial == node).all(axis=1).any():
+                trial[k] = node
+        p2, s2, r2 = self.ascend(trial)
+        if s2 > best_s or (s2 == best_s and r2 > best_r + 1e-9):
+            return p2, s2, r2
+        return best
+
+
+def inside_areas(sim: Simulator, targets: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``targets`` (N, 3 nodes) with every node outside its UAV's (changed) area moved to the
+    nearest free node of the area (grid distance, same level)."""
+    out = targets.copy()
+    for n in range(sim.n_uavs):
+        if not sim.masks.allowed(n, int(out[n, 0]), int(out[n, 1])):
+            cells = sim.masks.cells(n)
+            taken = {tuple(int(v) for v in out[k]) for k in range(sim.n_uavs) if k != n}
+            order = np.argsort(np.abs(cells - out[n, :2]).sum(axis=1), kind="stable")
+            for i in order:
+                node = (int(cells[i, 0]), int(cells[i, 1]), int(out[n, 2]))
+                if node not in taken:
+                    out[n] = node
+                    break
+    return out
+
 
 def centre_nodes(sim: Simulator) -> NDArray[np.int64]:
     """(N, 2) the allowed node nearest each area's centre."""
@@ -396,19 +433,12 @@ def plan(
     best_pos, best_s, best_r = search.ascend(start)
     rng = np.random.default_rng(seed)
     n = sim.n_uavs
+    best = best_pos, best_s, best_r
     for r in range(restarts):
         # even restarts: a third of the UAVs of the best placement elsewhere; odd ones: every UAV
-        trial = best_pos.copy()
         moved = rng.choice(n, size=max(1, n // 3), replace=False) if r % 2 == 0 else range(n)
-        for k in moved:
-            c = search.cells[k]
-            ix, iy = c[rng.integers(len(c))]
-            node = np.array([ix, iy, rng.integers(sim.grid.n_levels)], dtype=np.int64)
-            if not (trial == node).all(axis=1).any():
-                trial[k] = node
-        pos, s, r = search.ascend(trial)
-        if s > best_s or (s == best_s and r > best_r + 1e-9):
-            best_pos, best_s, best_r = pos, s, r
+        best = search.restart(best, moved, rng)
+    best_pos, best_s, best_r = best
     return Plan(
         positions=best_pos,
         served=best_s,

@@ -182,20 +182,12 @@ class ReplanningPlanner:
         search = planner._Search(sim, None, 3, self.window)
         start = self._inside(sim, self.targets)
         start_s, _ = search.evaluate(start)
-        pos, best_s, best_r = search.ascend(start, local_only=not event)
+        best = search.ascend(start, local_only=not event)
         if event:
             for r in range(self.event_restarts):
-                trial = pos.copy()
                 moved = range(sim.n_uavs) if r % 2 else self.rng.choice(sim.n_uavs, max(1, sim.n_uavs // 3))
-                for k in moved:
-                    c = search.cells[k]
-                    ix, iy = c[self.rng.integers(len(c))]
-                    node = np.array([ix, iy, self.rng.integers(sim.grid.n_levels)], dtype=np.int64)
-                    if not (trial == node).all(axis=1).any():
-                        trial[k] = node
-                p2, s2, r2 = search.ascend(trial)
-                if s2 > best_s or (s2 == best_s and r2 > best_r + 1e-9):
-                    pos, best_s, best_r = p2, s2, r2
+                best = search.restart(best, moved, self.rng)
+        pos, best_s, _ = best
         self.log.append((self._step, event, int(start_s), int(best_s)))
         self.targets = pos
         self._dither_of = None
@@ -209,21 +201,7 @@ class ReplanningPlanner:
         self._areas = sim.deployment.area_radius_m.copy()
         self._since = 0
 
-    @staticmethod
-    def _inside(sim: Simulator, targets: NDArray[np.int64]) -> NDArray[np.int64]:
-        """``targets`` with every node outside its UAV's (changed) area moved to its nearest cell."""
-        out = targets.copy()
-        for n in range(sim.n_uavs):
-            if not sim.masks.allowed(n, int(out[n, 0]), int(out[n, 1])):
-                cells = sim.masks.cells(n)
-                taken = {tuple(int(v) for v in out[k]) for k in range(sim.n_uavs) if k != n}
-                order = np.argsort(np.abs(cells - out[n, :2]).sum(axis=1), kind="stable")
-                for i in order:
-                    node = (int(cells[i, 0]), int(cells[i, 1]), int(out[n, 2]))
-                    if node not in taken:
-                        out[n] = node
-                        break
-        return out
+    _inside = staticmethod(planner.inside_areas)
 
     def _choose_dither(self, sim: Simulator) -> None:
         """Each UAV's dither move: the free horizontal neighbour serving the most (others planned)."""
