@@ -126,8 +126,7 @@ def path_loss_los_db(scenario: int, d2d_m: float, h_bs_m: float, h_ut_m: float, 
     UMi-AV (hUT > 22.5 m): max(PL', 30.9 + (22.25 - 0.5 log10 hUT) log10 d3D + 20 log10 fc).
     RMa-AV (hUT > 10 m): max(23.9 - 1.8 log10 hUT, 20) log10 d3D + 20 log10(40 pi fc / 3).
     """
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
+    d3d = tr38901.distance_3d_m(d2d_m, h_bs_m, h_ut_m)
     lg = math.log10(h_ut_m)
     if scenario == UMA:
         if h_ut_m <= 22.5:
@@ -157,8 +156,7 @@ def path_loss_nlos_db(scenario: int, d2d_m: float, h_bs_m: float, h_ut_m: float,
     Above the band where Pr_LOS = 1 (UMa-AV > 100 m, RMa-AV > 40 m) the formula is extended as
     written; it never weighs in there, since the link is LoS.
     """
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
+    d3d = tr38901.distance_3d_m(d2d_m, h_bs_m, h_ut_m)
     lg = math.log10(h_ut_m)
     if scenario == UMA:
         if h_ut_m <= 22.5:

@@ -69,6 +69,13 @@ def uma_h_e_choices(h_ut_m: float) -> int:
 
 
 @njit(cache=True, nogil=True)
+def distance_3d_m(d2d_m: float, h_bs_m: float, h_ut_m: float) -> float:
+    """d3D = sqrt(d2D^2 + (hBS - hUT)^2) (m) from the 2D distance and the two heights (m)."""
+    dh = h_bs_m - h_ut_m
+    return math.sqrt(d2d_m * d2d_m + dh * dh)
+
+
+@njit(cache=True, nogil=True)
 def _two_slopes_los_db(
     d2d_m: float,
     h_bs_m: float,
@@ -83,7 +90,7 @@ def _two_slopes_los_db(
     """The UMa and UMi LoS path loss (dB): PL1 = a + b log10 d3D + c log10 fc up to d'_BP, then
     PL2 = a + 40 log10 d3D + c log10 fc - e log10(d'_BP^2 + (hBS - hUT)^2)."""
     dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
+    d3d = distance_3d_m(d2d_m, h_bs_m, h_ut_m)
     dbp = breakpoint_he_m(h_bs_m, h_ut_m, fc_ghz, h_e_m)
     if d2d_m <= dbp:
         return a + b * math.log10(d3d) + c * math.log10(fc_ghz)
@@ -103,8 +110,7 @@ def _nlos_db(
     e: float,
 ) -> float:
     """The UMa and UMi NLoS path loss (dB): max(PL_LOS, a + b log10 d3D + c log10 fc - e (hUT - 1.5))."""
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
+    d3d = distance_3d_m(d2d_m, h_bs_m, h_ut_m)
     return max(los_db, a + b * math.log10(d3d) + c * math.log10(fc_ghz) - e * (h_ut_m - 1.5))
 
 
@@ -112,7 +118,7 @@ def _nlos_db(
 def uma_los_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float) -> float:
     """PL_UMa-LOS (dB): PL1 = 28 + 22 log10 d3D + 20 log10 fc up to d'_BP, then
     PL2 = 28 + 40 log10 d3D + 20 log10 fc - 9 log10(d'_BP^2 + (hBS - hUT)^2)."""
-    return _two_slopes_los_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, 28.0, 22.0, 20.0, 9.0, UMA_H_E_M)
+    return uma_los_he_db(d2d_m, h_bs_m, h_ut_m, fc_ghz, UMA_H_E_M)
 
 
 @njit(cache=True, nogil=True)
@@ -224,8 +230,7 @@ def _rma_pl1(d3d: float, fc_ghz: float, h_m: float) -> float:
 def rma_los_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float, h_m: float) -> float:
     """PL_RMa-LOS (dB): PL1 = 20 log10(40 pi d3D fc / 3) + min(0.03 h^1.72, 10) log10 d3D
     - min(0.044 h^1.72, 14.77) + 0.002 log10(h) d3D up to d_BP, then PL1(d_BP) + 40 log10(d3D / d_BP)."""
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
+    d3d = distance_3d_m(d2d_m, h_bs_m, h_ut_m)
     dbp = rma_breakpoint_m(h_bs_m, h_ut_m, fc_ghz)
     if d2d_m <= dbp:
         return _rma_pl1(d3d, fc_ghz, h_m)
@@ -237,8 +242,7 @@ def rma_nlos_db(d2d_m: float, h_bs_m: float, h_ut_m: float, fc_ghz: float, h_m: 
     """PL_RMa-NLOS = max(PL_RMa-LOS, PL'), PL' = 161.04 - 7.1 log10 W + 7.5 log10 h
     - (24.37 - 3.7 (h/hBS)^2) log10 hBS + (43.42 - 3.1 log10 hBS)(log10 d3D - 3) + 20 log10 fc
     - (3.2 (log10(11.75 hUT))^2 - 4.97) (dB)."""
-    dh = h_bs_m - h_ut_m
-    d3d = math.sqrt(d2d_m * d2d_m + dh * dh)
+    d3d = distance_3d_m(d2d_m, h_bs_m, h_ut_m)
     lg_bs = math.log10(h_bs_m)
     nlos = (
         161.04
