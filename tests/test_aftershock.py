@@ -117,3 +117,31 @@ def test_recluster_matches_uavs_to_clusters_by_the_least_total_distance(sims):
     perms = np.array(list(itertools.permutations(range(n))))
     best = float(cost[np.arange(n)[None, :], perms].sum(axis=1).min())
     assert n >= 6 and chosen <= best + 1e-9
+
+
+def test_the_worlds_kept_failures_and_tbs_tables_change_no_step(monkeypatch):
+    """The failed deployments and TBS node tables a world keeps (in its deployment's memo, shared
+    by a batch's copies and episodes) are what it would build afresh: a batch of aftershock-v2
+    copies steps bit for bit the same with nothing kept, over both failures (steps 15 and 60)."""
+    from uavrl.engine import batch_world
+    from uavrl.engine.batched import BatchedSimulator
+    from uavrl.tasks.registry import make_simulator
+    from uavrl.world import aftershock
+
+    def play() -> tuple[list[np.ndarray], dict]:
+        batch = BatchedSimulator.for_training(make_simulator("aftershock-v2"), 3)
+        batch.reset(seed=4)
+        actions = np.random.default_rng(5).integers(0, 7, (80, 3, batch.n_uavs))
+        out = []
+        for a in actions:
+            res = batch.step(a)
+            out += [res.rewards.copy(), res.coverage.copy(), np.array(batch.observations("position"))]
+        return out, batch.simulators[0]._first_areas[0].memo
+
+    kept, memo = play()
+    assert len(memo["failed"]) >= 2 and memo["tbs_tables"]  # both failures were kept and reused
+    monkeypatch.setattr(aftershock, "_FAILED_KEPT", 0)
+    monkeypatch.setattr(batch_world, "_TBS_TABLES_KEPT", 0)
+    fresh, memo = play()
+    assert not memo["failed"] and not memo["tbs_tables"]
+    assert len(kept) == len(fresh) and all(np.array_equal(a, b) for a, b in zip(kept, fresh))

@@ -185,23 +185,26 @@ class Burglar(Agent):
         return np.full(view.n_uavs, HOVER, dtype=np.int64)
 
 
-def test_a_learning_agent_finds_no_world_in_training_or_evaluation() -> None:
-    # The dynamic worlds' per-process caches (a failed TBS's deployment, the TBS tables) are module
-    # globals: filled by another test's aftershock world in this process, they would be found here.
-    # On a dynamic training task they hold the training world's own: a route docs/tracks.md names.
-    from uavrl.engine import batch_world
-    from uavrl.world import aftershock
-
-    aftershock._FAILED.clear()
-    batch_world._TBS_TABLES.clear()
+@pytest.mark.parametrize(
+    ("task_id", "episodes"),
+    [
+        ("paper-voice-v1", 1),
+        # a dynamic task: TBS 1 fails at 60 s (step 15) of every episode, so by the second
+        # training episode's search the world has built (and keeps, to hand out again) the failed
+        # TBS's deployment and the TBS tables: in the world's own objects, not in a module global
+        ("aftershock-v2", 2),
+    ],
+)
+def test_a_learning_agent_finds_no_world_in_training_or_evaluation(task_id: str, episodes: int) -> None:
+    task = get_task(task_id)
     registry.register("burglar", Burglar)
-    agent, env = registry.make_for_training("burglar", _build, {}, 0)
+    agent, env = registry.make_for_training("burglar", lambda: training_world(task.config(0), LAYOUT), {}, 0)
     assert isinstance(env, EnvView) and agent.simulator is env
-    agent.plan(1)
-    agent.learn(1)
+    agent.plan(episodes)
+    agent.learn(episodes)
     from uavrl.experiments.eval_worker import evaluate_isolated
 
-    evaluate_isolated(agent, TASK.config(0), [TASK.eval_layouts[0]], 1, [1_000_000])
+    evaluate_isolated(agent, task.config(0), [task.eval_layouts[0]], 1, [1_000_000])
     search = agent.search
     assert search.found == [], (search.routes, [type(o).__name__ for o in search.found])
     # what the seal refused (each route was tried while the agent's code ran)
@@ -214,6 +217,25 @@ def test_a_learning_agent_finds_no_world_in_training_or_evaluation() -> None:
         "thread gc",
     } <= search.refused
     assert not guard.is_sealed()
+
+
+def test_the_dynamic_worlds_keep_what_they_build_in_the_world_not_in_a_module_global() -> None:
+    """The positive control of the dynamic case: a world whose TBSs fail fills its caches (the
+    failed deployment, the TBS node tables of its batch), and a search of every module global
+    still finds no world while that world is alive."""
+    task = get_task("aftershock-v2")
+    sim = training_world(task.config(0), LAYOUT)
+    batch = BatchedSimulator.for_training(sim, 2)
+    batch.reset(seed=1)
+    for _ in range(20):  # past the first failure, at step 15
+        batch.step(np.full((2, batch.n_uavs), HOVER))
+    kept = sim._first_areas[0].memo
+    assert kept.get("failed") and kept.get("tbs_tables")
+    search = Search()
+    for name, module in list(sys.modules.items()):
+        if name.startswith("uavrl"):
+            search.walk(dict(vars(module)), "module globals", 2)
+    assert search.found == [], [type(o).__name__ for o in search.found]
 
 
 def test_the_positive_controls_the_same_search_finds_a_world_wherever_one_is_reachable() -> None:

@@ -129,21 +129,23 @@ def tbs_node_table(deployment: Deployment, nx: int, ny: int, cell_m: float) -> N
     return np.ascontiguousarray(power.sum(axis=0).reshape(nx, ny))
 
 
-_TBS_TABLES: dict[tuple[int, bytes], tuple[Deployment, NDArray[np.float64]]] = {}
+_TBS_TABLES_KEPT = 32  # TBS node tables kept per layout (its first deployment's memo)
 
 
 def shared_tbs_table(sim: Simulator) -> NDArray[np.float64]:
     """:func:`tbs_node_table` of the layout ``sim`` starts from with the TBSs that work now (copies
-    of a layout, and the same aftershocks in other episodes, share one)."""
+    of a layout, and the same aftershocks in other episodes, share one). Kept in the memo of the
+    layout's first deployment (the world's own object), not in a module global."""
     first = sim._first_areas[0]
+    kept = first.memo.setdefault("tbs_tables", {})
     key = (id(first.scenario), sim.deployment.scenario.tbs_working.tobytes())
-    hit = _TBS_TABLES.get(key)
-    if hit is not None and hit[0] is first:
+    hit = kept.get(key)
+    if hit is not None and hit[0] is first.scenario:
         return hit[1]
     table = tbs_node_table(sim.deployment, sim.grid.nx + 1, sim.grid.ny + 1, sim.grid.cell_m)
-    _TBS_TABLES[key] = (first, table)
-    while len(_TBS_TABLES) > 32:
-        _TBS_TABLES.pop(next(iter(_TBS_TABLES)))
+    kept[key] = (first.scenario, table)
+    while len(kept) > _TBS_TABLES_KEPT:
+        kept.pop(next(iter(kept)))
     return table
 
 

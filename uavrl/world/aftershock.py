@@ -237,8 +237,7 @@ def recluster(
     return _with_targets(deployment, scenario, targets, owner, area_xy, area_r)
 
 
-_FAILED: dict[tuple[int, int], tuple[Deployment, Deployment, NDArray[np.int64]]] = {}
-_FAILED_KEPT = 64
+_FAILED_KEPT = 64  # failed deployments kept per family of deployments (Deployment.memo)
 
 
 def apply_failure(
@@ -250,18 +249,21 @@ def apply_failure(
     ``extend`` response the result depends on the deployment and the TBS alone (deployments are
     never changed in place), so the last few are kept and the same objects handed out again:
     the copies of a layout in a batch, and every episode of a scheduled aftershock, build each
-    failed deployment once.
+    failed deployment once. They are kept in the deployment family's own ``memo`` (shared by the
+    deployments derived from one layout's), not in a module global: what the world builds stays
+    reachable from the world only.
     """
     if deployment.scenario.config.aftershock.response == "recluster":
         return _apply_failure(deployment, tbs, uav_xy_m)
+    kept = deployment.memo.setdefault("failed", {})
     key = (id(deployment), int(tbs))
-    hit = _FAILED.get(key)
+    hit = kept.get(key)
     if hit is not None and hit[0] is deployment:
         return hit[1], hit[2]
     failed, new_users = _apply_failure(deployment, tbs, uav_xy_m)
-    _FAILED[key] = (deployment, failed, new_users)
-    while len(_FAILED) > _FAILED_KEPT:
-        _FAILED.pop(next(iter(_FAILED)))
+    kept[key] = (deployment, failed, new_users)
+    while len(kept) > _FAILED_KEPT:
+        kept.pop(next(iter(kept)))
     return failed, new_users
 
 

@@ -12,7 +12,8 @@ range, and M_total_n is the UAV's equal share of its region's UEs.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,6 +52,12 @@ class Deployment:
         circles: (K, 3) enclosing circles of the clusters (x, y, radius; m).
         oversized: indices of clusters wider than a UAV can reach from its lowest altitude.
         reach_m: horizontal reach of a UAV at its lowest altitude.
+        memo: what the world computes of this deployment's family and keeps to hand out again (a
+            failed TBS's deployment, the TBS node tables). Shared by every deployment derived from
+            it with ``dataclasses.replace`` (a replace passes the same dict on), so the copies of a
+            layout in a batch and every episode on it share one; held by the world's own objects
+            only, never by a module global, so a learning-track agent that reads the process's
+            globals finds no world in it (:mod:`uavrl.agents.env_view`). Not compared, not shown.
     """
 
     scenario: Scenario
@@ -66,6 +73,7 @@ class Deployment:
     circles: NDArray[np.float64]
     oversized: NDArray[np.int64]
     reach_m: float
+    memo: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def n_uavs(self) -> int:
