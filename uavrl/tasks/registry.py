@@ -39,8 +39,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from uavrl.core.config import Config, preset
@@ -551,40 +552,81 @@ def held_out_split(task: TaskSpec | str, fixed_n_uavs: bool = True) -> StandardS
     task's layouts (training: seeds below 1000, evaluation: 1000 on, the same ranges) that give
     the UAV count of its first evaluation layout, extended with the next seeds of the same range
     until the pool has as many layouts as the task's and the evaluation at least as many (>= 10).
+
+    Kept per process by the task's hash; the UAV counts come from :data:`UAV_COUNTS_FILE` where it
+    holds the task's hash (so no deployment is planned), else each layout's deployment is planned.
     """
     task = get_task(task) if isinstance(task, str) else task
+    digest = task.spec_hash()
+    key = (digest, bool(fixed_n_uavs))
+    if key not in _SPLITS:
+        _SPLITS[key] = split_with_counts(task, lambda k: _uav_count(digest, task, k), key[1])
+    return _SPLITS[key]
+
+
+def split_with_counts(
+    task: TaskSpec, count: Callable[[int], int], fixed_n_uavs: bool = True
+) -> StandardSplit:
+    """:func:`held_out_split` of ``task`` with ``count(layout)`` the UAV count of a layout's deployment."""
     if not fixed_n_uavs or task.protocol == "per-episode":
-        n = 0 if not fixed_n_uavs else _n_uavs(task, task.eval_layouts[0])
+        n = 0 if not fixed_n_uavs else count(task.eval_layouts[0])
         return StandardSplit(task.train_layouts, task.eval_layouts, STANDARD_SEEDS, n)
-    n = _n_uavs(task, task.eval_layouts[0])
-    train = _with_n(task, n, task.train_layouts, range(0, 1000), len(task.train_layouts))
-    evals = _with_n(task, n, task.eval_layouts, range(1000, 2000), max(len(task.eval_layouts), 10))
+    n = count(task.eval_layouts[0])
+    train = _with_n(task, count, n, task.train_layouts, range(0, 1000), len(task.train_layouts))
+    evals = _with_n(task, count, n, task.eval_layouts, range(1000, 2000), max(len(task.eval_layouts), 10))
     return StandardSplit(train, evals, STANDARD_SEEDS, n)
 
 
-def _n_uavs(task: TaskSpec, layout: int) -> int:
-    return _uav_count(task.spec_hash(), task, int(layout))
-
-
+_SPLITS: dict[tuple[str, bool], StandardSplit] = {}
+"""The splits computed in this process, by (task hash, ``fixed_n_uavs``)."""
 _COUNTS: dict[tuple[str, int], int] = {}
+"""The UAV counts known in this process, by (task hash, layout)."""
+UAV_COUNTS_FILE = Path(__file__).with_name("uav_counts.json")
+"""The UAV count of every layout each registered task's split visits, by task hash (written by
+``python -m uavrl.tasks.uav_counts``, checked against planned deployments by its test)."""
+_STORED: dict[str, dict[int, int]] | None = None
+
+
+def stored_uav_counts() -> dict[str, dict[int, int]]:
+    """:data:`UAV_COUNTS_FILE` read back: task hash -> layout -> UAV count ({} when absent)."""
+    global _STORED
+    if _STORED is None:
+        try:
+            data = json.loads(UAV_COUNTS_FILE.read_text())
+            _STORED = {
+                digest: {int(k): int(v) for k, v in entry["counts"].items()}
+                for digest, entry in data["tasks"].items()
+            }
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            _STORED = {}
+    return _STORED
+
+
+def planned_uav_count(task: TaskSpec, layout: int) -> int:
+    """The UAV count of ``layout``'s deployment, planned now (BIRCH over the layout's UEs)."""
+    from uavrl.world.deployment import plan_deployment
+
+    return plan_deployment(make_scenario(task.config(0), int(layout))).n_uavs
 
 
 def _uav_count(digest: str, task: TaskSpec, layout: int) -> int:
-    key = (digest, layout)
+    """The UAV count of ``layout``'s deployment: read from :data:`UAV_COUNTS_FILE` where it holds
+    the task's hash and the layout, else planned (kept per process either way)."""
+    key = (digest, int(layout))
     if key not in _COUNTS:
-        from uavrl.world.deployment import plan_deployment
-        from uavrl.world.scenario import make_scenario
-
-        _COUNTS[key] = plan_deployment(make_scenario(task.config(0), layout)).n_uavs
+        known = stored_uav_counts().get(digest, {})
+        _COUNTS[key] = known[key[1]] if key[1] in known else planned_uav_count(task, key[1])
     return _COUNTS[key]
 
 
-def _with_n(task: TaskSpec, n: int, first: tuple[int, ...], more: range, want: int) -> tuple[int, ...]:
-    out = [k for k in first if _n_uavs(task, k) == n]
+def _with_n(
+    task: TaskSpec, count: Callable[[int], int], n: int, first: tuple[int, ...], more: range, want: int
+) -> tuple[int, ...]:
+    out = [k for k in first if count(k) == n]
     for k in more:
         if len(out) >= want:
             break
-        if k not in out and k not in first and _n_uavs(task, k) == n:
+        if k not in out and k not in first and count(k) == n:
             out.append(k)
     if len(out) < want:
         raise ConfigError(f"task {task.id!r}.standard_split", n, f"{want} layouts with {n} UAVs in {more}")
@@ -635,8 +677,11 @@ __all__ = [
     "get_task",
     "held_out_split",
     "latest",
+    "planned_uav_count",
     "make_simulator",
     "register_task",
+    "split_with_counts",
     "standard_split",
+    "stored_uav_counts",
     "tasks",
 ]
