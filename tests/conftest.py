@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
 
 import pytest
 
-from uavrl.core.config import preset
+from uavrl.core.config import Config, preset
 from uavrl.engine.simulator import Simulator
+from uavrl.world.scenario import make_scenario
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -32,3 +36,43 @@ def paper_sim() -> Simulator:
 def small_config():
     """A quick scenario: 120 UEs, same geometry as the paper."""
     return preset("paper").with_overrides({"users.n_users": 120})
+
+
+SMALL_URBAN: Mapping[str, Any] = MappingProxyType(
+    {
+        "tbs.cell_size_m": 1200.0,
+        "tbs.coverage_m": 700.0,
+        "users.n_users": 60,
+        "uav.coverage_m": 500.0,
+        "uav.grid_cell_m": 100.0,
+        "uav.altitude_max_m": 300.0,
+    }
+)
+"""The urban preset shrunk to 1200 m cells and 60 UEs on a 100 m grid up to 300 m: a layout whose
+planner, re-planner and tabular tests run in seconds."""
+
+
+class SmallUrban:
+    """Builds the small urban world: ``small_urban(*layers, seed=3, **overrides)`` is a simulator of
+    the urban preset with :data:`SMALL_URBAN`, then each mapping of ``layers``, then ``overrides``
+    (later keys win), on the scenario of ``seed``, without a recorded trajectory."""
+
+    overrides = SMALL_URBAN
+
+    def config(self, *layers: Mapping[str, Any], **overrides: Any) -> Config:
+        """The configuration the call would build (the same layers)."""
+        merged: dict[str, Any] = dict(SMALL_URBAN)
+        for layer in layers:
+            merged.update(layer)
+        merged.update(overrides)
+        return preset("urban").with_overrides(merged)
+
+    def __call__(self, *layers: Mapping[str, Any], seed: int = 3, **overrides: Any) -> Simulator:
+        cfg = self.config(*layers, **overrides)
+        return Simulator(scenario=make_scenario(cfg, seed), record_trajectory=False)
+
+
+@pytest.fixture(scope="session")
+def small_urban() -> SmallUrban:
+    """The small urban world's builder (:class:`SmallUrban`)."""
+    return SmallUrban()

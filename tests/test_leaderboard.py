@@ -151,16 +151,11 @@ def test_a_tiny_leaderboard_writes_the_page_and_the_marl_eval_json(tmp_path, mon
     assert len(cache) == 1 and np.isfinite(next(iter(cache.values()))["planner"])
 
 
-def _tiny_dynamic_task():
+def _tiny_dynamic_task(small_urban):
     from uavrl.tasks.registry import TaskSpec
 
     small = {
-        "tbs.cell_size_m": 1200.0,
-        "tbs.coverage_m": 700.0,
-        "users.n_users": 60,
-        "uav.coverage_m": 500.0,
-        "uav.grid_cell_m": 100.0,
-        "uav.altitude_max_m": 300.0,
+        **small_urban.overrides,
         "channel.rate_threshold_bps": 8000.0,
         "uav.battery_steps": 40,
         "mobility.user_model": "random_waypoint",
@@ -173,14 +168,14 @@ def _tiny_dynamic_task():
     return TaskSpec("tiny-dynamic", 1, "a small world that walks and shakes", preset="urban", overrides=small)
 
 
-def test_dynamic_tasks_references_are_rolled_out_in_their_world(tmp_path, monkeypatch):
+def test_dynamic_tasks_references_are_rolled_out_in_their_world(small_urban, tmp_path, monkeypatch):
     from uavrl.experiments.runner import eval_seed
 
     from uavrl.tasks import registry as tasks
     from uavrl.tasks import replan
     from uavrl.world.grid import HOVER
 
-    task = _tiny_dynamic_task()
+    task = _tiny_dynamic_task(small_urban)
     assert references.is_dynamic(task) and not references.is_dynamic(get_task("paper"))
     layout = task.eval_layouts[0]
     cache: dict = {}

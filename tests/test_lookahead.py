@@ -6,22 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavrl.core.config import preset
 from uavrl.engine.simulator import Simulator
 from uavrl.tasks import lookahead, planner, replan
 from uavrl.world.grid import HOVER
-from uavrl.world.scenario import make_scenario
 
-SMALL = {
-    "tbs.cell_size_m": 1200.0,
-    "tbs.coverage_m": 700.0,
-    "users.n_users": 60,
-    "uav.coverage_m": 500.0,
-    "uav.grid_cell_m": 100.0,
-    "uav.altitude_max_m": 300.0,
-    "channel.rate_threshold_bps": 8000.0,
-    "uav.battery_steps": 40,
-}
+SMALL = {"channel.rate_threshold_bps": 8000.0, "uav.battery_steps": 40}
 WALK_AND_SHOCK = {
     "mobility.user_model": "random_waypoint",
     "users.on_grid": False,
@@ -40,11 +29,6 @@ ENERGY = {
 }
 
 
-def _sim(seed: int = 3, **over) -> Simulator:
-    cfg = preset("urban").with_overrides({**SMALL, **over})
-    return Simulator(scenario=make_scenario(cfg, seed), record_trajectory=False)
-
-
 def _played(sim: Simulator, targets: np.ndarray, seed: int, metric: str) -> float:
     """``targets`` flown and hovered (the ``planner_static`` / ``mec_hover`` rule), the metric."""
     policy = replan.ReplanningPlanner(sim, initial=targets, replan=False, hold="hover")
@@ -53,8 +37,8 @@ def _played(sim: Simulator, targets: np.ndarray, seed: int, metric: str) -> floa
 
 
 @pytest.mark.parametrize("metric", ["coverage_final", "service_time"])
-def test_the_episode_scores_what_its_rollouts_predicted_and_never_below_static_or_circle(metric):
-    sim = _sim(**WALK_AND_SHOCK)
+def test_the_episode_scores_what_its_rollouts_predicted_and_never_below_static_or_circle(small_urban, metric):
+    sim = small_urban(SMALL, **WALK_AND_SHOCK)
     plan = planner.plan(sim, restarts=0).positions
     policy = lookahead.LookaheadPlanner(sim, plan, metric, every_steps=10, aheads=(0.0, 1.0), restarts=1)
     r = lookahead.play(policy, sim, seed=2)
@@ -69,10 +53,10 @@ def test_the_episode_scores_what_its_rollouts_predicted_and_never_below_static_o
     assert r.value >= max(static, circle) - 1e-12
 
 
-def test_a_copy_of_the_world_has_the_real_future():
+def test_a_copy_of_the_world_has_the_real_future(small_urban):
     """What the policy's decisions rest on: a copy of the simulator reset with the episode's seed and
     given the same actions has the same served counts at every step, and the same totals."""
-    sim = _sim(**WALK_AND_SHOCK)
+    sim = small_urban(SMALL, **WALK_AND_SHOCK)
     twin = sim.copy()
     rng = np.random.default_rng(0)
     sim.reset(seed=4)
@@ -86,8 +70,8 @@ def test_a_copy_of_the_world_has_the_real_future():
     assert sim.stats.steps == sim.config.uav.battery_steps
 
 
-def test_circuits_by_hand():
-    sim = _sim(**ENERGY)
+def test_circuits_by_hand(small_urban):
+    sim = small_urban(SMALL, **ENERGY)
     targets = planner.circle_centres(sim)
     n = 0
     for loop in (2, 4):
@@ -103,11 +87,11 @@ def test_circuits_by_hand():
     assert len(lookahead._circuit(sim, n, targets, 0)) == 1
 
 
-def test_a_square_circuit_costs_what_the_turns_say_and_outlasts_hovering():
+def test_a_square_circuit_costs_what_the_turns_say_and_outlasts_hovering(small_urban):
     """With the acceleration term a 90-degree turn at v costs 1/2 m (2 v^2) = m v^2 on top of level
     flight; a square of k nodes a side turns every k - 1 steps. The battery lasts longer than
     hovering when (cruise + m v^2 / (k - 1)) < hover per step."""
-    sim = _sim(**ENERGY)
+    sim = small_urban(SMALL, **ENERGY)
     e = sim.world.energy
     start = sim.fixed_start
     c = lookahead.Commitment(start.copy(), loop=4)
@@ -132,7 +116,7 @@ def test_a_square_circuit_costs_what_the_turns_say_and_outlasts_hovering():
 
 
 @pytest.mark.parametrize("response", ["extend", "recluster"])
-def test_after_a_recluster_the_search_covers_whole_areas(monkeypatch, response):
+def test_after_a_recluster_the_search_covers_whole_areas(small_urban, monkeypatch, response):
     """Where every survivor is shared out again at an aftershock (``recluster``), a UAV's new
     cluster may lie anywhere in its new area, so the decision at the event searches whole areas;
     with ``extend`` (areas kept, targets added) it scans windows around the commitment, as every
@@ -146,7 +130,7 @@ def test_after_a_recluster_the_search_covers_whole_areas(monkeypatch, response):
 
     step = [0]
     monkeypatch.setattr(planner._Search, "ascend", spy)
-    sim = _sim(**WALK_AND_SHOCK, **{"aftershock.response": response})
+    sim = small_urban(SMALL, **WALK_AND_SHOCK, **{"aftershock.response": response})
     plan = planner.plan(sim, restarts=0).positions
     policy = lookahead.LookaheadPlanner(sim, plan, "service_time", every_steps=None, aheads=(0.5,))
     assert policy.whole_areas_after_events == (response == "recluster")

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from uavrl.core.config import preset
-from uavrl.engine.simulator import Simulator
 from uavrl.radio import channel
 from uavrl.radio.links import tbs_power_w
 from uavrl.radio.models import AL_HOURANI
 from uavrl.tasks import planner
 from uavrl.tasks import registry as tasks
-from uavrl.world.scenario import make_scenario
 
 
 def test_planner_never_below_the_circle_centres_on_any_evaluation_layout():
@@ -37,23 +34,11 @@ def test_planner_with_altitude_levels_improves_and_stays_legal():
     assert len({tuple(p) for p in plan.positions}) == sim.n_uavs  # distinct nodes
 
 
-def _small_sim(seed: int = 3) -> Simulator:
-    cfg = preset("urban").with_overrides(
-        {
-            "tbs.cell_size_m": 1200.0,
-            "tbs.coverage_m": 700.0,
-            "users.n_users": 60,
-            "uav.coverage_m": 500.0,
-            "uav.grid_cell_m": 100.0,
-            "uav.altitude_max_m": 300.0,
-            "channel.rate_threshold_bps": 8000.0,
-        }
-    )
-    return Simulator(scenario=make_scenario(cfg, seed), record_trajectory=False)
+SMALL = {"channel.rate_threshold_bps": 8000.0}
 
 
-def test_bound_equals_brute_force_alone_and_bounds_every_joint_placement():
-    sim = _small_sim()
+def test_bound_equals_brute_force_alone_and_bounds_every_joint_placement(small_urban):
+    sim = small_urban(SMALL)
     dep = sim.deployment
     bound = planner.interference_free_bound(sim)
     # brute force, from the channel formulas: each UAV alone at every node of its area
@@ -87,9 +72,9 @@ def test_bound_equals_brute_force_alone_and_bounds_every_joint_placement():
         assert sim.coverage(sim.set_positions(pos).served) <= bound + 1e-12
 
 
-def test_planner_finds_the_brute_force_optimum_of_tiny_layouts():
+def test_planner_finds_the_brute_force_optimum_of_tiny_layouts(small_urban):
     for seed in (0, 10):  # two UAVs each; the bound is not tight on them
-        sim = _small_sim(seed)
+        sim = small_urban(SMALL, seed=seed)
         assert sim.n_uavs == 2
         search = planner._Search(sim, coarse=1, coarse_levels=1, window=3)
         every = [planner._nodes(sim.masks.cells(n), np.arange(sim.grid.n_levels)) for n in range(2)]

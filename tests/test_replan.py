@@ -5,31 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavrl.core.config import preset
-from uavrl.engine.simulator import Simulator
 from uavrl.tasks import planner, replan
 from uavrl.world.grid import ACTION_DELTAS, HOVER
-from uavrl.world.scenario import make_scenario
 
-SMALL = {
-    "tbs.cell_size_m": 1200.0,
-    "tbs.coverage_m": 700.0,
-    "users.n_users": 60,
-    "uav.coverage_m": 500.0,
-    "uav.grid_cell_m": 100.0,
-    "uav.altitude_max_m": 300.0,
-    "channel.rate_threshold_bps": 8000.0,
-    "uav.battery_steps": 60,
-}
+SMALL = {"channel.rate_threshold_bps": 8000.0, "uav.battery_steps": 60}
 
 
-def _sim(seed: int = 3, **over) -> Simulator:
-    cfg = preset("urban").with_overrides({**SMALL, **over})
-    return Simulator(scenario=make_scenario(cfg, seed), record_trajectory=False)
-
-
-def test_without_dynamics_the_reference_is_the_static_plan_flown_and_held():
-    sim = _sim()
+def test_without_dynamics_the_reference_is_the_static_plan_flown_and_held(small_urban):
+    sim = small_urban(SMALL)
     assert sim.world.static
     plan = planner.plan(sim, restarts=0)
     policy = replan.ReplanningPlanner(sim, initial=plan.positions)
@@ -40,8 +23,9 @@ def test_without_dynamics_the_reference_is_the_static_plan_flown_and_held():
     assert r.stats.coverage == pytest.approx(plan.coverage, abs=1e-12)
 
 
-def test_it_replans_at_every_aftershock_and_every_k_steps_of_walking_never_worse():
-    sim = _sim(
+def test_it_replans_at_every_aftershock_and_every_k_steps_of_walking_never_worse(small_urban):
+    sim = small_urban(
+        SMALL,
         **{
             "mobility.user_model": "random_waypoint",
             "users.on_grid": False,
@@ -49,7 +33,7 @@ def test_it_replans_at_every_aftershock_and_every_k_steps_of_walking_never_worse
             "aftershock.aftershock_mode": "schedule",
             "aftershock.schedule_s": [300.0, 900.0],
             "aftershock.schedule_tbs": [1, 2],
-        }
+        },
     )
     plan = planner.plan(sim, restarts=0)
     policy = replan.ReplanningPlanner(sim, initial=plan.positions, every_steps=7)
@@ -74,25 +58,25 @@ def test_it_replans_at_every_aftershock_and_every_k_steps_of_walking_never_worse
     assert all(after >= before for _, _, before, after in policy.log)
 
 
-def test_replan_false_never_replans_in_a_changing_world():
-    sim = _sim(**{"mobility.user_model": "random_waypoint", "users.on_grid": False})
+def test_replan_false_never_replans_in_a_changing_world(small_urban):
+    sim = small_urban(SMALL, **{"mobility.user_model": "random_waypoint", "users.on_grid": False})
     plan = planner.plan(sim, restarts=0)
     r = replan.rollout(replan.ReplanningPlanner(sim, initial=plan.positions, replan=False), sim, 1)
     assert r.replans == 0 and r.stats.steps == sim.config.uav.battery_steps
 
 
-def test_auto_hold_dithers_exactly_when_a_move_costs_less_energy_than_a_hover():
+def test_auto_hold_dithers_exactly_when_a_move_costs_less_energy_than_a_hover(small_urban):
     # rotary-wing power (Zeng, Xu, Zhang 2019, Table I): P(0) = 168.5 W, P(5 m/s) = 143.6 W,
     # P(20 m/s) = 178.3 W; 20 m cells: a 4 s step moves at 5 m/s, a 1 s step at 20 m/s
     energy = {"energy.battery_model": "rotary_wing", "uav.grid_cell_m": 20.0, "uav.battery_steps": 30}
-    slow = _sim(**energy, **{"world.step_duration_s": 4.0})
-    fast = _sim(**energy, **{"world.step_duration_s": 1.0})
+    slow = small_urban(SMALL, **energy, **{"world.step_duration_s": 4.0})
+    fast = small_urban(SMALL, **energy, **{"world.step_duration_s": 1.0})
     assert replan.dither_is_cheaper(slow) and not replan.dither_is_cheaper(fast)
-    assert not replan.dither_is_cheaper(_sim())  # a battery counted in steps
+    assert not replan.dither_is_cheaper(small_urban(SMALL))  # a battery counted in steps
 
 
-def test_dither_moves_back_and_forth_between_the_plan_and_a_neighbour():
-    sim = _sim()
+def test_dither_moves_back_and_forth_between_the_plan_and_a_neighbour(small_urban):
+    sim = small_urban(SMALL)
     plan = planner.plan(sim, restarts=0)
     policy = replan.ReplanningPlanner(sim, initial=plan.positions, hold="dither")
     sim.reset(seed=0)
@@ -108,8 +92,9 @@ def test_dither_moves_back_and_forth_between_the_plan_and_a_neighbour():
     assert np.array_equal(sim.positions, plan.positions)
 
 
-def test_an_energy_world_lasts_longer_dithering_than_hovering():
-    sim = _sim(
+def test_an_energy_world_lasts_longer_dithering_than_hovering(small_urban):
+    sim = small_urban(
+        SMALL,
         **{
             "energy.battery_model": "rotary_wing",
             "uav.grid_cell_m": 20.0,
@@ -117,7 +102,7 @@ def test_an_energy_world_lasts_longer_dithering_than_hovering():
             "world.step_duration_s": 4.0,
             "energy.battery_j": 20_000.0,
             "uav.battery_steps": 40,
-        }
+        },
     )
     start = sim.fixed_start  # hold where the UAVs start: no flight before the hold
     hover = replan.rollout(replan.ReplanningPlanner(sim, initial=start, hold="hover"), sim, 0)

@@ -6,18 +6,10 @@ import numpy as np
 import pytest
 from uavrl.agents.tabular import TabularQAgent, covers, regrid_table, state_index, table_boxes, table_layout
 
-from uavrl.core.config import preset
 from uavrl.engine.simulator import Simulator
 from uavrl.world.grid import HOVER
-from uavrl.world.scenario import make_scenario
 
 SHAKING = {
-    "tbs.cell_size_m": 1200.0,
-    "tbs.coverage_m": 700.0,
-    "users.n_users": 60,
-    "uav.coverage_m": 500.0,
-    "uav.grid_cell_m": 100.0,
-    "uav.altitude_max_m": 300.0,
     "uav.battery_steps": 30,
     "aftershock.aftershock_mode": "schedule",
     "aftershock.schedule_s": [5.0, 12.0],
@@ -25,13 +17,8 @@ SHAKING = {
 }
 
 
-def _sim(response: str = "extend") -> Simulator:
-    cfg = preset("urban").with_overrides({**SHAKING, "aftershock.response": response})
-    return Simulator(scenario=make_scenario(cfg, 3), record_trajectory=False)
-
-
-def test_regrid_keeps_every_value_at_its_node_and_fills_the_new_ones():
-    sim = _sim()
+def test_regrid_keeps_every_value_at_its_node_and_fills_the_new_ones(small_urban):
+    sim = small_urban(SHAKING, {"aftershock.response": "extend"})
     qbox = table_layout(sim)
     rows = int((sim.masks.size[:, 0] * sim.masks.size[:, 1]).sum()) * sim.grid.n_levels
     q = np.random.default_rng(0).random((rows, 7)).astype(np.float32)
@@ -57,8 +44,8 @@ def test_regrid_keeps_every_value_at_its_node_and_fills_the_new_ones():
 
 
 @pytest.mark.parametrize("response", ["extend", "recluster"])
-def test_tabular_trains_where_aftershocks_change_the_areas(tmp_path, response):
-    sim = _sim(response)
+def test_tabular_trains_where_aftershocks_change_the_areas(small_urban, tmp_path, response):
+    sim = small_urban(SHAKING, {"aftershock.response": response})
     agent = TabularQAgent(sim, {}, seed=0)
     rows0 = agent.q.shape[0]
     boxes = []
@@ -72,7 +59,7 @@ def test_tabular_trains_where_aftershocks_change_the_areas(tmp_path, response):
     assert agent.episode == 3
     grown = table_boxes(agent.qbox, agent.q.shape[0])
     assert all(covers(grown, b) for b in boxes)  # every area the UAVs had is in the table
-    initial = table_boxes(table_layout(_sim(response)), rows0)
+    initial = table_boxes(table_layout(small_urban(SHAKING, {"aftershock.response": response})), rows0)
     assert not all(covers(initial, b) for b in boxes)  # some area left its first table's box
     assert agent.q.shape[0] > rows0 and np.isfinite(agent.q).all()
     assert (agent.q != 0).any()  # it learned
@@ -80,14 +67,13 @@ def test_tabular_trains_where_aftershocks_change_the_areas(tmp_path, response):
     actions = agent.act(agent.observe(sim), sim)
     assert actions.shape == (sim.n_uavs,) and ((actions >= 0) & (actions < 7)).all()
     agent.save(tmp_path / "q.npz")
-    fresh = TabularQAgent(_sim(response), {}, seed=0)
+    fresh = TabularQAgent(small_urban(SHAKING, {"aftershock.response": response}), {}, seed=0)
     fresh.load(tmp_path / "q.npz")
     assert np.array_equal(fresh.q, agent.q) and np.array_equal(fresh.qbox, agent.qbox)
 
 
-def test_a_static_world_never_grows_the_tables():
-    cfg = preset("urban").with_overrides({k: v for k, v in SHAKING.items() if not k.startswith("aftershock")})
-    sim = Simulator(scenario=make_scenario(cfg, 3), record_trajectory=False)
+def test_a_static_world_never_grows_the_tables(small_urban):
+    sim = small_urban({k: v for k, v in SHAKING.items() if not k.startswith("aftershock")})
     agent = TabularQAgent(sim, {}, seed=0)
     shape, qbox = agent.q.shape, agent.qbox.copy()
     agent.learn(2)
