@@ -35,6 +35,7 @@ import numpy as np
 from uavrl.experiments.bench_channels import channel_section
 from uavrl.experiments.bench_dynamics import dynamics_section
 from uavrl.experiments.bench_paired import SINGLE_STEP_JOB, paired_rates, round_ratios
+from uavrl.experiments.bench_timing import steps_per_s
 
 from uavrl.core.config import preset
 from uavrl.core.geometry import minimal_enclosing_circle
@@ -122,22 +123,12 @@ def bench_network(sim: Simulator, repeats: int) -> dict[str, float]:
     return {"reference_s": ref, "fast_s": fst}
 
 
-def _step_rate(sim: Simulator, actions: np.ndarray) -> float:
-    sim.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        sim.step(a)
-        if sim.done:
-            sim.reset()
-    return len(actions) / (time.perf_counter() - t0)
-
-
 def bench_step(sim: Simulator, ref_sim: Simulator, steps: int) -> dict[str, float]:
     rng = np.random.default_rng(1)
     actions = rng.integers(0, 7, (steps, sim.n_uavs))
-    _step_rate(sim, actions[:1000])  # warm up
-    fast = float(np.median([_step_rate(sim, actions) for _ in range(3)]))
-    ref = float(np.median([_step_rate(ref_sim, actions[: max(steps // 50, 200)]) for _ in range(3)]))
+    steps_per_s(sim, actions[:1000])  # warm up
+    fast = float(np.median([steps_per_s(sim, actions) for _ in range(3)]))
+    ref = float(np.median([steps_per_s(ref_sim, actions[: max(steps // 50, 200)]) for _ in range(3)]))
     sim.reset(seed=0)
     kernel_loop = profile.episode_steps(sim, actions)
 
@@ -268,9 +259,9 @@ def bench_scaling(users: list[int], uavs: list[int], steps: int) -> list[dict[st
             rng = np.random.default_rng(0)
             k = max(20, int(steps * 8 * 400 / (m * n)))
             actions = rng.integers(0, 7, (k, n))
-            fast = _step_rate(sim, actions)
+            fast = steps_per_s(sim, actions)
             ref_k = max(2, min(k, int(2000 * 8 * 400 / (m * n))))
-            reference = _step_rate(ref, actions[:ref_k])
+            reference = steps_per_s(ref, actions[:ref_k])
             rows.append(
                 {
                     "users": m,

@@ -13,6 +13,7 @@ import time
 from typing import Any
 
 import numpy as np
+from uavrl.experiments.bench_timing import steps_per_s
 
 from uavrl.core.config import Config, preset
 from uavrl.engine.simulator import Simulator
@@ -73,16 +74,6 @@ def _config(name: str, over: dict[str, Any]) -> Config:
     return preset(name).with_overrides(over)
 
 
-def _steps_per_s(sim: Simulator, actions: np.ndarray) -> float:
-    sim.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        sim.step(a)
-        if sim.done:
-            sim.reset()
-    return len(actions) / (time.perf_counter() - t0)
-
-
 def bench_channels(steps: int, ref_steps: int, repeats: int) -> list[dict[str, Any]]:
     """One row per configuration of :data:`CONFIGS` (build s, fast and reference steps/s).
 
@@ -109,9 +100,9 @@ def bench_channels(steps: int, ref_steps: int, repeats: int) -> list[dict[str, A
     for _ in range(repeats):
         for k, (sim, ref) in enumerate(zip(sims, refs)):
             actions = np.random.default_rng(1).integers(0, 7, (steps, sim.n_uavs))
-            _steps_per_s(sim, actions[: min(steps, 500)])  # warm up
-            fast[k].append(_steps_per_s(sim, actions))
-            slow[k].append(_steps_per_s(ref, actions[:ref_steps]))
+            steps_per_s(sim, actions[: min(steps, 500)])  # warm up
+            fast[k].append(steps_per_s(sim, actions))
+            slow[k].append(steps_per_s(ref, actions[:ref_steps]))
     rows = []
     for k, (label, _name, _over) in enumerate(CONFIGS):
         rows.append(

@@ -15,6 +15,7 @@ import time
 from typing import Any
 
 import numpy as np
+from uavrl.experiments.bench_timing import steps_per_s
 
 from uavrl.core.config import preset
 from uavrl.engine.simulator import Simulator
@@ -75,16 +76,6 @@ def _walks(over: dict[str, Any]) -> bool:
     return any(k.startswith("mobility.") and v != "static" for k, v in over.items())
 
 
-def _rate(sim: Simulator, actions: np.ndarray) -> float:
-    sim.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        sim.step(a)
-        if sim.done:
-            sim.reset()
-    return len(actions) / (time.perf_counter() - t0)
-
-
 def bench_dynamics(steps: int, repeats: int = 3) -> list[dict[str, Any]]:
     """Steps per second of the fast and the reference ``Simulator.step`` with each dynamic on."""
     rows = []
@@ -93,16 +84,18 @@ def bench_dynamics(steps: int, repeats: int = 3) -> list[dict[str, Any]]:
         fast = Simulator(cfg, 0, record_trajectory=False)
         ref = Simulator(deployment=fast.deployment, backend="reference", record_trajectory=False)
         actions = np.random.default_rng(1).integers(0, 7, (steps, fast.n_uavs))
-        _rate(fast, actions[: min(steps, 600)])  # warm up (compilation, caches)
-        f = float(np.median([_rate(fast, actions) for _ in range(repeats)]))
-        r = float(np.median([_rate(ref, actions[: max(steps // 20, 300)]) for _ in range(repeats)]))
+        steps_per_s(fast, actions[: min(steps, 600)])  # warm up (compilation, caches)
+        f = float(np.median([steps_per_s(fast, actions) for _ in range(repeats)]))
+        r = float(np.median([steps_per_s(ref, actions[: max(steps // 20, 300)]) for _ in range(repeats)]))
         full = float("nan")
         if _walks(over):
             slow = Simulator(
                 deployment=fast.deployment, record_trajectory=False, world=_full_refresh_world(cfg)
             )
-            _rate(slow, actions[: min(steps, 300)])
-            full = float(np.median([_rate(slow, actions[: max(steps // 4, 300)]) for _ in range(repeats)]))
+            steps_per_s(slow, actions[: min(steps, 300)])
+            full = float(
+                np.median([steps_per_s(slow, actions[: max(steps // 4, 300)]) for _ in range(repeats)])
+            )
         rows.append(
             {
                 "dynamic": name,
