@@ -342,6 +342,7 @@ _BATCH_OPS: Mapping[str, Callable[..., Any]] = MappingProxyType(
         "observations": lambda b, mode: b.observations(mode),  # lent read-only
         "global_states": lambda b: np.array(b.global_states(), dtype=np.float32),
         "final_global_states": lambda b, res: np.array(b.final_global_states(res), dtype=np.float32),
+        "difference_rewards": lambda b, res: np.array(b.difference_rewards(res), dtype=np.float64),
         "final_observations": lambda b, res, mode: np.array(
             b.final_observations(res, mode), dtype=np.float32
         ),
@@ -415,6 +416,11 @@ class BatchEnvView:
 
     def final_observations(self, step: Any, mode: str = "position") -> NDArray[np.float32]:
         return self._call("final_observations", self._own(step), str(mode))
+
+    def difference_rewards(self, step: Any) -> NDArray[np.float64]:
+        """(B, N_max) each UAV's difference reward after ``step`` (the last step): a reward the
+        training world computes, as it does r_n (:mod:`uavrl.engine.difference`)."""
+        return self._call("difference_rewards", self._own(step))
 
     def _own(self, step: Any) -> Any:
         """The last step, rebuilt of plain arrays (the agent may have changed its fields)."""

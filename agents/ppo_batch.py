@@ -19,13 +19,21 @@ trained on one layout acts on any other, with any number of UAVs.
   the mean of every UAV's observation in its deployment (still one size for any N: centralised
   training, decentralised execution; acting needs the actor alone). ``critic: local``: the
   critic sees the UAV's observation only (independent PPO with shared parameters).
-- **reward: own** (each UAV's r_n, the paper's) or **team** (r_sys for every UAV), plus
+- **reward: own** (each UAV's r_n, the paper's), **team** (r_sys for every UAV) or
+  **difference** (each UAV's d_n = min(1, (S - S_{-n}) / M_total_n) - 1, S the UEs served and
+  S_{-n} those served without UAV n: its own M_n less what its interference costs the others,
+  :mod:`uavrl.engine.difference`, compiled over the batch); **reward_mix** m in [0, 1] (default
+  0) blends in the team's mean: (1 - m) x that reward + m x r_sys / N; plus
   ``reward_offset`` per UAV and step (default 0). The paper's r_n = min(1, M_n / M_total_n) - 1 is
   never positive, so a learner on it gains by ending its episode early: on a task whose battery
   can run out it learns to spend it. With ``reward_offset: 1`` the own reward is
   min(1, M_n / M_total_n), whose sum over an episode divided by N x horizon is exactly the
   ``service_time`` metric (:func:`uavrl.engine.episode.service_time`): the training return then
   is the task's metric, and staying in the air is worth what it is worth there.
+
+**observation: ego_fine** (default ``ego``): the ``ego`` features and the UAV's finer view
+(:mod:`uavrl.engine.ego_fine`: centroids of its own, served and unserved UEs, a coarse map of the
+UEs it serves, a fine 8 x 8 map of 100 m cells on ``paper``), 294 features instead of 71.
 
 **centre_radius** (in (0, sqrt(2)]: a warm start that stays on the learning track): wherever a UAV is farther
 than ``centre_radius`` x its area's radius from its area's centre (the ``ego`` observation's own
@@ -97,7 +105,7 @@ from uavrl.agents.torch_files import (
 )
 
 from uavrl.core.config import Choice, Number
-from uavrl.engine.ego import EGO_FEATURES
+from uavrl.engine.observation import FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 from uavrl.world.grid import BACK, DOWN, FRONT, HOVER, LEFT, RIGHT, UP
 
@@ -221,6 +229,8 @@ class PPOBatchAgent(Agent):
         "critic": "local",
         "reward": "own",
         "reward_offset": 0.0,
+        "reward_mix": 0.0,
+        "observation": "ego",
         "centre_radius": 0.0,
         "hold": "hover",
         "precision": "fp32",
@@ -230,6 +240,9 @@ class PPOBatchAgent(Agent):
         **PPO_UPDATE_CHECKS,
         "rollout_steps": Number(1, 100_000, integer=True),
         "critic": Choice(("local", "central")),
+        "reward": Choice(("own", "team", "difference")),
+        "reward_mix": Number(0.0, 1.0),
+        "observation": Choice(("ego", "ego_fine")),
         "reward_offset": Number(-100.0, 100.0),
         # offsets are clipped to [-1, 1], so no UAV is ever farther than sqrt(2) area radii out
         "centre_radius": Number(0.0, float(np.sqrt(2.0))),
@@ -242,7 +255,9 @@ class PPOBatchAgent(Agent):
         p = self.params
         torch.set_num_threads(int(p["torch_threads"]))
         torch.manual_seed(self.seed)  # only the initial weights draw from the global RNG
-        hidden, f = int(p["hidden"]), EGO_FEATURES
+        self.observation_mode = str(p["observation"])  # what evaluation hands act()
+        self.n_features = FEATURES[self.observation_mode]
+        hidden, f = int(p["hidden"]), self.n_features
         self.central = p["critic"] == "central"
         self.bf16 = p["precision"] == "bf16"
         self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
@@ -284,7 +299,7 @@ class PPOBatchAgent(Agent):
         """Build the B deployments and the rollout buffers, and reset the batch once."""
         p = self.params
         self.batch = training_batch(self.simulator, int(p["n_envs"]), field=f"agents.{self.name}.n_envs")
-        b, n, t, f = self.batch.n_envs, self.batch.n_uavs, int(p["rollout_steps"]), EGO_FEATURES
+        b, n, t, f = self.batch.n_envs, self.batch.n_uavs, int(p["rollout_steps"]), self.n_features
         self.mask = torch.as_tensor(self.batch.mask)  # (B, N) real UAVs
         self.n_real = self.mask.sum(dim=1, keepdim=True).clamp(min=1)  # (B, 1)
         self.buf = {
@@ -298,7 +313,7 @@ class PPOBatchAgent(Agent):
         if self._obs is None:  # a restored checkpoint has set the batch's state and observation
             seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
             self.batch.reset(seed=seed)
-            self._obs = torch.tensor(self.batch.observations("ego"))
+            self._obs = torch.tensor(self.batch.observations(self.observation_mode))
 
     def _critic_input(self, obs: torch.Tensor) -> torch.Tensor:
         """(..., B, N, F) -> the critic's input: the observation, with ``central`` the deployment's
@@ -333,7 +348,8 @@ class PPOBatchAgent(Agent):
         preallocated buffers (numpy views of them), so no tensor is made per step but the
         networks' outputs."""
         batch, buf, gen = self.batch, self.buf, self.generator
-        own = self.params["reward"] == "own"
+        kind = self.params["reward"]
+        mix = float(self.params["reward_mix"])
         steps = int(self.params["rollout_steps"])
         offset = float(self.params["reward_offset"])
         finished = []
@@ -354,7 +370,15 @@ class PPOBatchAgent(Agent):
             t1 = clock()
             res = batch.step(action.numpy())
             t2 = clock()
-            rewards[t] = res.rewards if own else res.system_rewards[:, None]
+            if kind == "own":
+                rewards[t] = res.rewards
+            elif kind == "team":
+                rewards[t] = res.system_rewards[:, None]
+            else:
+                rewards[t] = batch.difference_rewards(res)
+            if mix:  # the team's mean r_sys / N over the copy's real UAVs
+                team = (res.system_rewards[:, None] / self.n_real.numpy()) * self.mask.numpy()
+                rewards[t] = (1.0 - mix) * rewards[t] + mix * team
             if offset:
                 rewards[t] += offset
             dones[t] = res.done[:, None]
@@ -362,7 +386,7 @@ class PPOBatchAgent(Agent):
                 finished.append(self._finished(res, int(b)))
             t3 = clock()
             following = obs_buf[t + 1] if t + 1 < steps else self._obs
-            following.numpy()[...] = batch.observations("ego")  # a copy: the batch lends it read-only
+            following.numpy()[...] = batch.observations(self.observation_mode)  # a copy (lent read-only)
             timing["inference"] += t1 - t0
             timing["simulator"] += t2 - t1
             timing["observation"] += clock() - t3
@@ -398,7 +422,7 @@ class PPOBatchAgent(Agent):
         p, buf = self.params, self.buf
         # the real UAVs' rows, by index_select (one copy each, a third of boolean indexing's time)
         real = self.mask.expand(buf["actions"].shape).reshape(-1).nonzero().squeeze(1)
-        obs = buf["obs"].reshape(-1, EGO_FEATURES)
+        obs = buf["obs"].reshape(-1, self.n_features)
         critic_in = self._critic_input(buf["obs"]).reshape(obs.shape[0], -1)
         flat = [
             x.reshape(-1).index_select(0, real)
@@ -433,7 +457,11 @@ class PPOBatchAgent(Agent):
 
     # -- files ----------------------------------------------------------------------------------
     def _meta(self) -> dict[str, Any]:
-        meta = {"observation": "ego", "features": EGO_FEATURES, "hidden": int(self.params["hidden"])}
+        meta = {
+            "observation": self.observation_mode,
+            "features": self.n_features,
+            "hidden": int(self.params["hidden"]),
+        }
         if float(self.params["centre_radius"]) > 0:  # the actor's rule is part of the policy
             meta["centre_radius"] = float(self.params["centre_radius"])
         if self.params["hold"] == "move":
@@ -483,7 +511,7 @@ class PPOBatchAgent(Agent):
         observation not of the batch's shape, or outside the ``ego`` space [-1, 1], is refused."""
         self._obs = torch.zeros(0)  # not None: _start must not reset the batch
         self._start()
-        shape = (self.batch.n_envs, self.batch.n_uavs, EGO_FEATURES)
+        shape = (self.batch.n_envs, self.batch.n_uavs, self.n_features)
         self._obs = checked_tensor(state, "batch_obs", shape, where, bounds=(-1.0, 1.0)).clone()
         arrays = {k: v.numpy() for k, v in state["batch"].items()}
         self.batch.restore_snapshot(arrays, counters["batch_rng"])
