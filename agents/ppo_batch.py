@@ -420,15 +420,15 @@ class PPOBatchAgent(Agent):
     def _update(self, advantages: torch.Tensor, returns: torch.Tensor) -> None:
         """``update_epochs`` epochs of clipped PPO over minibatches of the real UAVs' samples."""
         p, buf = self.params, self.buf
-        # the real UAVs' rows, by index_select (one copy each, a third of boolean indexing's time)
-        real = self.mask.expand(buf["actions"].shape).reshape(-1).nonzero().squeeze(1)
         obs = buf["obs"].reshape(-1, self.n_features)
-        critic_in = self._critic_input(buf["obs"]).reshape(obs.shape[0], -1)
-        flat = [
-            x.reshape(-1).index_select(0, real)
-            for x in (buf["actions"], buf["logp"], advantages, returns, buf["values"])
-        ]
-        obs, critic_in = obs.index_select(0, real), critic_in.index_select(0, real)
+        critic_in = self._critic_input(buf["obs"]).reshape(obs.shape[0], -1) if self.central else None
+        flat = [x.reshape(-1) for x in (buf["actions"], buf["logp"], advantages, returns, buf["values"])]
+        if not bool(self.mask.all()):  # padding rows: the real UAVs' rows, by index_select (one copy
+            # each, a third of boolean indexing's time); with every UAV real, the rows as they are
+            real = self.mask.expand(buf["actions"].shape).reshape(-1).nonzero().squeeze(1)
+            flat = [x.index_select(0, real) for x in flat]
+            obs = obs.index_select(0, real)
+            critic_in = critic_in.index_select(0, real) if critic_in is not None else None
         actions, old_logp, adv_all, ret_all, old_values_all = flat
         size = obs.shape[0]
         mb = max(size // int(p["minibatches"]), 1)
@@ -437,7 +437,8 @@ class PPOBatchAgent(Agent):
             order = torch.randperm(size, generator=self.generator)
             for start in range(0, size, mb):
                 idx = order[start : start + mb]
-                logp_all = torch.log_softmax(self._policy(obs.index_select(0, idx)), dim=1)
+                obs_mb = obs.index_select(0, idx)
+                logp_all = torch.log_softmax(self._policy(obs_mb), dim=1)
                 logp = logp_all.gather(1, actions.index_select(0, idx)[:, None]).squeeze(1)
                 entropy = -(logp_all.exp() * logp_all).sum(dim=1).mean()
                 ratio = (logp - old_logp.index_select(0, idx)).exp()
@@ -445,12 +446,15 @@ class PPOBatchAgent(Agent):
                 if len(idx) > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                 policy_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip)).mean()
-                value = self._value(critic_in.index_select(0, idx)).squeeze(1)
+                # the local critic reads the actor's rows (one gather of the observation, not two)
+                value_in = obs_mb if critic_in is None else critic_in.index_select(0, idx)
+                value = self._value(value_in).squeeze(1)
                 old_values, ret = old_values_all.index_select(0, idx), ret_all.index_select(0, idx)
                 v_clipped = old_values + (value - old_values).clamp(-clip, clip)
                 value_loss = 0.5 * torch.max((value - ret) ** 2, (v_clipped - ret) ** 2).mean()
                 loss = policy_loss - float(p["ent_coef"]) * entropy + float(p["vf_coef"]) * value_loss
-                self.optimizer.zero_grad()
+                for q in self.params_list:  # zero_grad's set_to_none, without its profiling wrapper
+                    q.grad = None
                 loss.backward()
                 nn.utils.clip_grad_norm_(self.params_list, float(p["max_grad_norm"]))
                 self.optimizer.step()
