@@ -335,3 +335,60 @@ def placements_above_references(tasks: list[TaskSpec], docs: Path = Path("docs")
                     }
                 )
     return out
+
+
+def raise_references(
+    tasks: list[TaskSpec], docs: Path = Path("docs"), report: Any = None
+) -> list[dict[str, Any]]:
+    """Raise every cached plan of the static ``tasks`` under ``docs`` to the best placement stored
+    for its layout in the bound cache (:func:`uavrl.experiments.board.incumbents.raised_entry`:
+    re-scored by the simulator, kept only where it covers more), merge the raised entries into the
+    plan cache under its lock, and update the floors
+    (:func:`uavrl.experiments.board.incumbents.update_floors`) of every static plan of these tasks.
+    Returns one row per raised layout (task, layout, targets, UEs served before and after), each
+    also handed to ``report``."""
+    from uavrl.experiments.board import incumbents
+    from uavrl.experiments.board.references import (
+        PLANNER_VERSION,
+        docs_cache_path,
+        load_references,
+        plan_key,
+        write_references,
+    )
+
+    cache = load_references(docs)
+    stored = incumbents.read_placements(docs)
+    raised: dict[str, Any] = {}
+    rows: list[dict[str, Any]] = []
+    floors: dict[str, float] = {}
+    for task in tasks:
+        if is_dynamic(task):
+            continue
+        digest = config_hash(task, first_state=True)
+        for (d, layout), placements in sorted(stored.items()):
+            key = plan_key(digest, layout)
+            if d != digest or key not in cache or key in raised:
+                continue
+            sim = single_layout_sim(task, layout)
+            new = incumbents.raised_entry(cache[key], sim, placements, task.metric)
+            if new is None:
+                continue
+            raised[key] = new
+            row = {
+                "task": task.id,
+                "layout": int(layout),
+                "targets": int(sim.n_targets),
+                "before": round(float(cache[key]["planner"]) * sim.n_targets),
+                "after": round(float(new["planner"]) * sim.n_targets),
+            }
+            rows.append(row)
+            if report is not None:
+                report(row)
+        prefix = f"{digest}/planner{PLANNER_VERSION}/"
+        floors.update({k: float(v["planner"]) for k, v in cache.items() if k.startswith(prefix)})
+    if raised:
+        write_references(docs_cache_path(docs), raised)
+        floors.update({k: float(v["planner"]) for k, v in raised.items()})
+    if floors:
+        incumbents.update_floors(docs, floors)
+    return rows

@@ -49,11 +49,16 @@ def radio_said_to_bind(task: TaskSpec) -> bool:
 
 
 def layout_headroom(
-    task: TaskSpec, layout: int, cache: dict[str, Any], bounds: dict[str, Any] | None = None
+    task: TaskSpec,
+    layout: int,
+    cache: dict[str, Any],
+    bounds: dict[str, Any] | None = None,
+    compute_bounds: bool = True,
 ) -> dict[str, Any]:
     """The measured numbers of one evaluation layout (see the module docstring); ``bounds``: the
-    certified-bound cache (computed where missing; None: no bound column)."""
-    from uavrl.experiments.board.certified import bound_entry
+    certified-bound cache (computed where missing, or with ``compute_bounds=False`` only read
+    where cached; None: no bound column)."""
+    from uavrl.experiments.board.certified import bound_entry, tightest_entry
 
     from uavrl.tasks import planner
 
@@ -82,7 +87,13 @@ def layout_headroom(
     # the certified bound needs a power that is a function of the offset alone (a power table): not
     # so with the UAV-UE link's layout shadowing, where the task has no bound column
     if bounds is not None and sim.config.channel.a2g_shadowing == "off":
-        row["bound"] = float(bound_entry(task, layout, bounds, cache)["coverage"])
+        held = (
+            bound_entry(task, layout, bounds, cache)
+            if compute_bounds
+            else tightest_entry(task, layout, bounds)
+        )
+        if held is not None:
+            row["bound"] = float(held["coverage"])
     return row
 
 
@@ -92,13 +103,14 @@ def task_headroom(
     layouts: Sequence[int] | None = None,
     cached_only: bool = False,
     bounds: dict[str, Any] | None = None,
+    compute_bounds: bool = True,
 ) -> dict[str, Any]:
     """The task's rows and their means; ``cached_only``: only the layouts whose plan is cached;
-    ``bounds``: the certified-bound cache (see :func:`layout_headroom`)."""
+    ``bounds``, ``compute_bounds``: the certified-bound cache (see :func:`layout_headroom`)."""
     chosen = list(layouts if layouts is not None else task.eval_layouts)
     if cached_only:
         chosen = [L for L in chosen if reference_key(task, L) in cache]
-    rows = [layout_headroom(task, L, cache, bounds) for L in chosen]
+    rows = [layout_headroom(task, L, cache, bounds, compute_bounds) for L in chosen]
     keys = ("planner", "hover", "best_baseline", "circle", "greedy", "circle_at_threshold", "circle_at_1bps")
     keys += tuple(k for k in ("bound", "interference_free") if rows and all(k in r for r in rows))
     mean = {k: float(np.mean([r[k] for r in rows])) for k in keys} if rows else {}
@@ -131,9 +143,11 @@ def verdict(task: TaskSpec, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def measured_verdicts(path: Path) -> dict[str, tuple[bool, list[str]]]:
+def measured_verdicts(path: Path, split: str = "eval") -> dict[str, tuple[bool, list[str]]]:
     """Task id -> (whether it meets the headroom rule, the parts it fails), from a ``headroom.json``
-    written by ``uavrl headroom`` ({} when it is absent or unreadable)."""
+    written by ``uavrl headroom`` ({} when it is absent or unreadable): as measured on each task's
+    own evaluation layouts (``split="eval"``) or on its standard split's held-out layouts
+    (``"standard"``, the section ``uavrl headroom --split standard`` writes)."""
     from uavrl.core.errors import FileError
     from uavrl.core.loaders import read_json
 
@@ -141,6 +155,10 @@ def measured_verdicts(path: Path) -> dict[str, tuple[bool, list[str]]]:
         table = read_json(path, "headroom table")
     except (FileError, ValueError):
         return {}
+    if split == "standard":
+        table = table.get("standard") if isinstance(table, dict) else None
+        if not isinstance(table, dict):
+            return {}
     verdicts = [(r.get("task"), r.get("verdict")) for r in table.get("static", []) if isinstance(r, dict)]
     dynamic = table.get("dynamic", {})
     if isinstance(dynamic, dict):
@@ -153,17 +171,27 @@ def measured_verdicts(path: Path) -> dict[str, tuple[bool, list[str]]]:
     return out
 
 
-def markdown(results: Sequence[dict[str, Any]], command: str) -> str:
-    """The headroom table as a markdown page."""
+def markdown(
+    results: Sequence[dict[str, Any]],
+    command: str,
+    measured_by: str | None = None,
+    title: str = "# Task headroom",
+    layouts: str = "evaluation layouts",
+) -> str:
+    """The headroom table as a markdown page: ``command`` (or ``measured_by``, markdown text naming
+    the commands) measured it, on each task's ``layouts`` (the words for which layouts)."""
+    said = measured_by if measured_by is not None else f"`{command}` (seed 0)"
     lines = [
-        "# Task headroom",
+        title,
         "",
-        f"Measured by `{command}` (seed 0). A task's layouts: those of its evaluation layouts whose"
+        f"Measured by {said}. A task's layouts: those of its {layouts} whose"
         " reference plan is cached, the first K with `--first K`, every one with `--all`.",
         "Coverage fractions, means over the measured layouts. Rule for a ranked task: planner - hover"
         f" >= {RULE['planner_minus_hover']}, planner - best non-learning baseline >="
         f" {RULE['planner_minus_best_baseline']}, >= {RULE['targets']} targets on every layout, and where"
         f" the radio is said to bind, circle centres at 1 bit/s - at the threshold >= {RULE['radio_binds']}.",
+        "`planner`: the layout's reference, the best placement known (the planner's plan, raised to a"
+        " placement the certified bound's search stored where that covers more; `docs/tracks.md`).",
         "`bound`: the certified upper bound on the coverage of any placement, interference included"
         " (mean over the layouts; the method and why it is a bound: `docs/fidelity.md`, 'The certified"
         " coverage bound'; every evaluation layout: `uavrl headroom --bounds-only`); `bound / planner`:"

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from uavrl.experiments import plan_cache
+from uavrl.experiments.board import incumbents
 
 from uavrl.engine.episode import service_time
 from uavrl.tasks import planner, replan
@@ -123,14 +124,25 @@ def plan_key(config_digest: str, layout: int) -> str:
     return f"{config_digest}/planner{PLANNER_VERSION}/{int(layout)}"
 
 
-def reference(task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int = 3) -> dict[str, Any]:
-    """Planner, circle-centre and bound coverage of one evaluation layout (cached)."""
+def reference(
+    task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int = 3, stored: Path | None = Path("docs")
+) -> dict[str, Any]:
+    """The reference of one layout of a static task (cached): the planner's plan, the circle
+    centres' coverage and the interference-free bound; a plan computed here is raised to the best
+    placement a search stored for the layout in the bound cache under ``stored`` (a docs folder;
+    None: none), re-scored by the simulator (:func:`uavrl.experiments.board.incumbents.raised_entry`),
+    so score 1 is never below a placement the project has found."""
     from uavrl.world.grid import FlightGrid
 
     key = reference_key(task, layout)
     if key in cache and plan_cache.fits(cache[key], FlightGrid.from_config(task.config(0))):
         return cache[key]  # a plan of another grid is recomputed, never flown
-    cache[key] = plan_entry(single_layout_sim(task, layout), restarts)
+    sim = single_layout_sim(task, layout)
+    entry = plan_entry(sim, restarts)
+    if stored is not None:
+        found = incumbents.read_placements(stored).get((config_hash(task, first_state=True), int(layout)), [])
+        entry = incumbents.raised_entry(entry, sim, found, task.metric) or entry
+    cache[key] = entry
     return cache[key]
 
 

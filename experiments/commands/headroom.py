@@ -42,10 +42,25 @@ def add_parser(sub: Any) -> None:
         " <docs>/leaderboard/bounds.json), printed beside the planner; no table is written",
     )
     p.add_argument(
+        "--raise-references",
+        action="store_true",
+        help="only raise every cached plan of the static tasks to the best placement a search stored"
+        " for its layout in <docs>/leaderboard/bounds.json (re-scored by the simulator), print the"
+        " raised layouts and update <docs>/leaderboard/reference_floors.json; no table is written",
+    )
+    p.add_argument(
         "--lookahead",
         action="store_true",
         help="also play the look-ahead reference on the dynamic tasks (uavrl.tasks.lookahead; "
         "cached in the plan cache)",
+    )
+    p.add_argument(
+        "--split",
+        choices=("eval", "standard"),
+        default="eval",
+        help="the layouts measured: each task's own evaluation layouts (eval, the default), or the"
+        " held-out evaluation layouts of the standard split the standard leaderboard scores on"
+        " (standard: standard-track tasks only, written to their own section of the tables)",
     )
     p.add_argument(
         "--docs", type=path_arg, default="docs", help="the docs folder holding the plan cache (default docs)"
@@ -59,7 +74,7 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Measure, print and write the tables; exit 0."""
     from uavrl.experiments.board.certified import bounds_path, check_bounds_path, read_bounds, write_bounds
-    from uavrl.experiments.board.headroom import RULE, markdown, task_headroom
+    from uavrl.experiments.board.headroom import RULE, task_headroom
     from uavrl.experiments.board.held_reference import dynamic_verdict, minimum_margins, reference_table
     from uavrl.experiments.board.references import (
         docs_cache_path,
@@ -74,46 +89,115 @@ def run(args: argparse.Namespace) -> int:
     docs = check_output_dir("--docs", Path(args.docs))
     out = check_output_dir("--out", Path(args.out)) if args.out else docs
     check_bounds_path(bounds_path(docs))  # before any bound is searched for
-    if not args.bounds_only:
+    if args.bounds_only or args.raise_references:
+        from uavrl.experiments.board.incumbents import floors_path
+        from uavrl.experiments.plan_cache import check_cache_path
+
+        check_cache_path(docs_cache_path(docs))
+        check_cache_path(floors_path(docs), "reference floors")
+    else:
         from uavrl.experiments.plan_cache import check_cache_path
 
         check_cache_path(docs_cache_path(docs))
         for name in ("headroom.md", "headroom.json"):
             check_output_file("--out", out / name)
-    if args.bounds_only:
-        from uavrl.experiments.board.certified import bound_table
+    if args.bounds_only or args.raise_references:
+        from uavrl.experiments.board.certified import bound_table, raise_references
 
         chosen_tasks = [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values())
-        bound_table(chosen_tasks, docs, report=lambda row: print(json.dumps(row)))
+        if args.bounds_only:
+            bound_table(chosen_tasks, docs, report=lambda row: print(json.dumps(row)))
+        # a placement the search found above a cached plan raises that layout's reference
+        raised = raise_references(chosen_tasks, docs, report=lambda row: print(json.dumps({"raised": row})))
+        if args.raise_references:
+            print(json.dumps({"references_raised": len(raised)}))
         return 0
     cache = read_references(docs_cache_path(docs))
     bounds = read_bounds(bounds_path(docs))
     chosen = [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values())
+    if args.split == "standard":
+        off = [t.id for t in chosen if t.track != "standard"]
+        if off:
+            print(
+                f"headroom: --split standard measures standard-track tasks only; left out: {', '.join(off)}"
+            )
+        chosen = [t for t in chosen if t.track == "standard"]
     results, held = [], {}
     for task in chosen:
         if is_dynamic(task):
-            layouts = [L for i, L in enumerate(task.eval_layouts) if _chosen(args, task, cache, i, L)]
+            layouts = [
+                L for i, L in enumerate(split_layouts(task, args.split)) if _chosen(args, task, cache, i, L)
+            ]
             rows = reference_table(task, cache, layouts, with_lookahead=args.lookahead)
             held[task.id] = {"rows": rows, "min": minimum_margins(rows) if rows else {}}
             if rows:
                 held[task.id]["verdict"] = dynamic_verdict(rows, RULE)
             print(task.id, json.dumps(held[task.id]["min"]))
         else:
-            layouts = [L for i, L in enumerate(task.eval_layouts) if _chosen(args, task, cache, i, L)]
-            r = task_headroom(task, cache, layouts, bounds=bounds)
+            layouts = [
+                L for i, L in enumerate(split_layouts(task, args.split)) if _chosen(args, task, cache, i, L)
+            ]
+            # the standard split's layouts beyond a task's own have no certified bound yet: read
+            # where cached, never searched for here (60-200 s a layout)
+            r = task_headroom(task, cache, layouts, bounds=bounds, compute_bounds=args.split == "eval")
             results.append(r)
             print(task.id, json.dumps({k: v for k, v in r["verdict"].items()}))
     write_references(docs_cache_path(docs), cache)  # the plans and rollouts computed on the way
     write_bounds(bounds_path(docs), bounds)  # and the certified bounds
-    merged = _merge(out / "headroom.json", results, held)
-    command = COMMAND + (" --all" if args.all else "") + (f" --first {args.first}" if args.first else "")
+    command = COMMAND + (" --split standard" if args.split == "standard" else "")
+    command += f" --tasks {' '.join(args.tasks)}" if args.tasks else ""
+    command += (" --all" if args.all else "") + (f" --first {args.first}" if args.first else "")
     command += " --lookahead" if args.lookahead else ""
-    page = markdown(merged["static"], command) + held_markdown(merged["dynamic"])
+    merged = _merge(out / "headroom.json", results, held, args.split, command)
+    page = render(merged)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "headroom.md", page)
     atomic_write_text(out / "headroom.json", json.dumps(merged, indent=1))
     print(f"wrote {out / 'headroom.md'} and {out / 'headroom.json'}")
     return 0
+
+
+def split_layouts(task: Any, split: str) -> list[int]:
+    """The layouts ``split`` measures on ``task``: its own evaluation layouts (``eval``) or the
+    held-out evaluation layouts of its standard split (``standard``, the standard leaderboard's)."""
+    from uavrl.tasks.registry import standard_split
+
+    return list(task.eval_layouts if split == "eval" else standard_split(task).eval_layouts)
+
+
+STANDARD_SECTION = "standard"
+"""The key of ``headroom.json`` holding the tables measured on the standard split."""
+STANDARD_TITLE = "## On the standard split's held-out evaluation layouts"
+
+
+def render(merged: dict[str, Any]) -> str:
+    """``headroom.md`` from the merged tables: each task's own evaluation layouts, then (where
+    measured) the standard split's held-out layouts, each section with the commands behind it."""
+    from uavrl.experiments.board.headroom import markdown
+
+    page = markdown(merged["static"], COMMAND, measured_by=_said(merged.get("commands"))) + held_markdown(
+        merged["dynamic"]
+    )
+    std = merged.get(STANDARD_SECTION)
+    if std and (std.get("static") or std.get("dynamic")):
+        page += "\n" + markdown(
+            std.get("static", []),
+            COMMAND,
+            measured_by=_said(std.get("commands")),
+            title=STANDARD_TITLE,
+            layouts="standard split's held-out evaluation layouts (the layouts the standard leaderboard"
+            " scores on, `uavrl.tasks.registry.standard_split`)",
+        )
+        page += held_markdown(std.get("dynamic", {}), title="### Dynamic tasks on the standard split")
+    return page
+
+
+def _said(commands: Any) -> str | None:
+    if isinstance(commands, str):
+        return commands  # a description written by hand
+    if isinstance(commands, list) and commands and all(isinstance(c, str) for c in commands):
+        return ", ".join(f"`{c}`" for c in commands) + " (seed 0)"
+    return None
 
 
 def _chosen(args: argparse.Namespace, task: Any, cache: dict[str, Any], index: int, layout: int) -> bool:
@@ -122,21 +206,68 @@ def _chosen(args: argparse.Namespace, task: Any, cache: dict[str, Any], index: i
     return bool(args.all or index < args.first or reference_key(task, layout) in cache)
 
 
-def _merge(path: Path, results: list[dict[str, Any]], held: dict[str, Any]) -> dict[str, Any]:
-    """The tables already in ``path`` with this run's tasks replaced (a run of some tasks keeps
-    the others' rows); a missing or unreadable file starts empty."""
-    from uavrl.experiments.board.headroom import markdown
-
+def _merge(
+    path: Path,
+    results: list[dict[str, Any]],
+    held: dict[str, Any],
+    split: str = "eval",
+    command: str | None = None,
+) -> dict[str, Any]:
+    """The tables already in ``path`` with this run's tasks replaced in the section of ``split``
+    (a run of some tasks keeps the others' rows, and the other section whole), ``command`` added to
+    the section's commands; a missing or unreadable file starts empty."""
     try:
         old = json.loads(path.read_text())
+        if not isinstance(old, dict):
+            raise TypeError
+    except (OSError, ValueError, TypeError):
+        old = {}
+    top = _section(old)
+    std = _section(old.get(STANDARD_SECTION) if isinstance(old.get(STANDARD_SECTION), dict) else {})
+    _update(std if split == "standard" else top, results, held, path, command)
+    merged = {"static": top["static"], "dynamic": top["dynamic"]}
+    if top["commands"] is not None:
+        merged["commands"] = top["commands"]
+    if std["static"] or std["dynamic"]:
+        merged[STANDARD_SECTION] = {
+            "static": std["static"],
+            "dynamic": std["dynamic"],
+            "commands": std["commands"],
+        }
+    return merged
+
+
+def _section(old: dict[str, Any]) -> dict[str, Any]:
+    """One section of a ``headroom.json`` read back: its static rows, dynamic tables and commands."""
+    try:
         static = {
             r["task"]: r for r in old["static"] if isinstance(r, dict) and isinstance(r.get("task"), str)
         }
         dynamic = {
             k: v for k, v in dict(old["dynamic"]).items() if isinstance(k, str) and isinstance(v, dict)
         }
-    except (OSError, ValueError, KeyError, TypeError):
+    except (KeyError, TypeError, ValueError):
         static, dynamic = {}, {}
+    commands = old.get("commands")
+    if not (
+        isinstance(commands, str)
+        or (isinstance(commands, list) and all(isinstance(c, str) for c in commands))
+    ):
+        commands = None
+    return {"static": static, "dynamic": dynamic, "commands": commands}
+
+
+def _update(
+    section: dict[str, Any],
+    results: list[dict[str, Any]],
+    held: dict[str, Any],
+    path: Path,
+    command: str | None,
+) -> None:
+    """Replace the section's rows of this run's tasks, drop the damaged ones, add ``command``."""
+    from uavrl.experiments.board.headroom import markdown
+
+    static, dynamic = section["static"], section["dynamic"]
     # a row of the old file is kept only where it renders (a damaged one is dropped, not a traceback)
     bad = [t for t, r in static.items() if not _renders(markdown, [r], COMMAND)]
     bad += [t for t, h in dynamic.items() if not _renders(held_markdown, {t: h})]
@@ -153,7 +284,13 @@ def _merge(path: Path, results: list[dict[str, Any]], held: dict[str, Any]) -> d
     for h in dynamic.values():  # tables written before the verdict was kept
         if h.get("rows") and "verdict" not in h:
             h["verdict"] = dynamic_verdict(h["rows"], RULE)
-    return {"static": list(static.values()), "dynamic": dynamic}
+    section["static"] = list(static.values())
+    if command is not None and (results or held):
+        if isinstance(section["commands"], str):  # a hand-written description: the new command after it
+            if f"`{command}`" not in section["commands"]:
+                section["commands"] += f"; `{command}` (seed 0)"
+        else:
+            section["commands"] = list(dict.fromkeys([*(section["commands"] or []), command]))
 
 
 def _renders(render: Any, *args: Any) -> bool:
@@ -164,7 +301,7 @@ def _renders(render: Any, *args: Any) -> bool:
     return True
 
 
-def held_markdown(held: dict[str, Any]) -> str:
+def held_markdown(held: dict[str, Any], title: str = "## Dynamic tasks: the held reference") -> str:
     """The dynamic tasks' table: the smallest margins of the re-planner and of the held reference."""
     from uavrl.experiments.board.headroom import RULE
     from uavrl.experiments.board.held_reference import dynamic_verdict
@@ -173,7 +310,7 @@ def held_markdown(held: dict[str, Any]) -> str:
         return ""
     lines = [
         "",
-        "## Dynamic tasks: the held reference",
+        title,
         "",
         "Per evaluation layout (seed 0), every shipped non-learning policy played in the task's world"
         " (`planner`: the re-planning reference, `planner_static`, `circle` = mec_hover, `greedy`,"
