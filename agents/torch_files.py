@@ -12,7 +12,7 @@ import torch
 
 from uavrl.core.errors import ConfigError, FileError, short_repr
 from uavrl.core.io import atomic_path, atomic_write_text
-from uavrl.core.loaders import check_count
+from uavrl.core.loaders import check_count, read_torch
 
 
 def save_network(path: str | Path, key: str, state_dict: dict[str, Any], meta: dict[str, Any]) -> None:
@@ -23,8 +23,11 @@ def save_network(path: str | Path, key: str, state_dict: dict[str, Any], meta: d
 
 def load_network(path: str | Path, key: str, meta: dict[str, Any], what: str) -> dict[str, Any]:
     """The state_dict :func:`save_network` wrote under ``key``; a file built for another ``meta``
-    is a ConfigError naming ``what`` (e.g. "a ppo_batch actor")."""
-    data = torch.load(path, map_location="cpu", weights_only=True)
+    is a ConfigError naming ``what`` (e.g. "a ppo_batch actor"); an empty, truncated or foreign
+    file a FileError."""
+    data = read_torch(path, "agent file")
+    if not isinstance(data, dict) or key not in data:
+        raise FileError("agent file", path, f"it holds no {key!r} network", f"{what} written by its save")
     if data.get("meta") != meta:
         raise ConfigError("agent file", str(path), f"{what} for {meta}")
     return data[key]
@@ -45,8 +48,14 @@ def read_checkpoint(
     """``(state, counters)`` that :func:`write_checkpoint` wrote; counters whose ``meta`` differs
     from ``meta`` are a ConfigError naming ``what`` (e.g. "a dqn_batch checkpoint")."""
     path = Path(path)
-    state = torch.load(path / "state.pt", map_location="cpu", weights_only=True)
-    counters = json.loads((path / "counters.json").read_text())
+    state = read_torch(path / "state.pt", "checkpoint file")
+    try:
+        counters = json.loads((path / "counters.json").read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        where, problem = path / "counters.json", f"unreadable ({type(exc).__name__})"
+        raise FileError("checkpoint file", where, problem, "what the checkpoint wrote") from None
+    if not isinstance(state, dict) or not isinstance(counters, dict):
+        raise FileError("checkpoint", path, "not a mapping of tensors and counters", what)
     if counters.get("meta") != meta:
         raise ConfigError("checkpoint", str(path), f"{what} for {meta}")
     return state, counters

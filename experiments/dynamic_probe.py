@@ -24,7 +24,6 @@ Writes JSON (``--out``) and prints a Markdown summary.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -36,11 +35,12 @@ from uavrl.agents import registry
 from uavrl.agents.base import handed
 from uavrl.agents.baselines import MECHoverAgent
 from uavrl.experiments.board.references import load_references, reference, single_layout_sim, stats_metric
-from uavrl.experiments.commands.common import path_arg
+from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
 from uavrl.experiments.learner_results import train_simulator
 from uavrl.experiments.runner import eval_seed
 
-from uavrl.core.io import atomic_write_text
+from uavrl.core.errors import ConfigError
+from uavrl.core.io import atomic_write_text, check_output_file
 from uavrl.tasks.registry import TaskSpec, get_task, standard_split
 from uavrl.world.grid import HOVER, towards
 
@@ -173,36 +173,78 @@ def summary_lines(task: TaskSpec, record: dict[str, Any], command: str) -> list[
     return out
 
 
+def _shifts(text: str) -> list[float]:
+    """``--shift``: comma-separated fractions in (0, 1], each once (0 is always played)."""
+    allowed = "comma-separated fractions in (0, 1], each once, e.g. 0.2,0.4"
+    try:
+        shifts = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError("--shift", text, allowed) from None
+    if not all(0.0 < f <= 1.0 for f in shifts) or len(set(shifts)) != len(shifts):  # NaN fails too
+        raise ConfigError("--shift", text, allowed)
+    return shifts
+
+
+def _params(entry: Any, given: list[str]) -> dict[str, Any]:
+    """The agent's parameters: its file's, then ``-p KEY=VALUE`` (the value read as JSON, else a
+    string), checked by the agent's own checks before anything trains."""
+    from uavrl.experiments.agent_params import check_schema
+
+    params = dict(entry.params)
+    for kv in given:
+        key, sep, value = kv.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError("--param", kv, "KEY=VALUE, e.g. learning_rate=0.0003")
+        try:  # numbers, true/false as JSON; anything else is a string
+            params[key] = json.loads(value)
+        except json.JSONDecodeError:
+            params[key] = value
+    check_schema(entry.name, params)
+    return params
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
-    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.dynamic_probe", description=__doc__)
+    ap = Parser(prog="python -m uavrl.experiments.dynamic_probe", description=__doc__)
     ap.add_argument("--task", required=True)
-    ap.add_argument("--layouts", type=int, default=10, help="the first K layouts of the training pool")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--layouts",
+        type=int_at_least(1, "--layouts"),
+        default=10,
+        help="the first K layouts of the training pool",
+    )
+    ap.add_argument("--seed", type=int_at_least(0, "--seed"), default=0)
     ap.add_argument("--shift", default="0.2,0.4", help="fractions of the way to the nearest crashed TBS")
     ap.add_argument("--agent", default=None, help="NAME or NAME@FILE, trained on the training pool")
     ap.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--episodes", type=int, default=480)
-    ap.add_argument("--freeze", type=int, default=100, help="the learner hovers from this step on")
+    ap.add_argument("--episodes", type=int_at_least(1, "--episodes"), default=480)
+    ap.add_argument(
+        "--freeze", type=int_at_least(1, "--freeze"), default=100, help="the learner hovers from this step on"
+    )
     ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
     ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown summary here")
     args = ap.parse_args(argv)
     argv_used = list(sys.argv[1:] if argv is None else argv)
     task = get_task(args.task)
-    layouts = list(standard_split(task).train_pool[: args.layouts])
-    shifts = [float(x) for x in args.shift.split(",") if x]
+    pool = list(standard_split(task).train_pool)
+    if args.layouts > len(pool):
+        raise ConfigError("--layouts", args.layouts, f"an integer in [1, {len(pool)}] (the training pool)")
+    layouts = pool[: args.layouts]
+    shifts = _shifts(args.shift)
+    if args.param and not args.agent:
+        raise ConfigError("--param", args.param, "given with --agent (the learner's overrides)")
+    # the outputs are checked before anything trains or plays, not when they are written
+    check_output_file("--out", args.out)
+    if args.md is not None:
+        check_output_file("--md", args.md)
+        if args.md.resolve() == args.out.resolve():
+            raise ConfigError("--md", str(args.md), "a file other than --out")
     agent = None
     if args.agent:
         from uavrl.experiments.agent_params import parse_agent
 
         entry = parse_agent(args.agent, "--agent")
-        params = dict(entry.params)
-        for kv in args.param:
-            key, _, value = kv.partition("=")
-            try:  # numbers, true/false as JSON; anything else is a string
-                params[key] = json.loads(value)
-            except json.JSONDecodeError:
-                params[key] = value
+        params = _params(entry, args.param)
         agent = registry.make(entry.name, train_simulator(task, args.seed, "standard"), params, args.seed)
         agent.plan(args.episodes)
         agent.learn(args.episodes)
@@ -228,4 +270,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from uavrl.core.errors import run_module
+
+    run_module(main)

@@ -51,12 +51,12 @@ from uavrl.experiments.board.references import (
     stats_metric,
 )
 from uavrl.experiments.board.scores import normalised
-from uavrl.experiments.commands.common import path_arg
+from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
 from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 
 from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_write_text, check_output_dir, strict_json
+from uavrl.core.io import atomic_write_text, check_output_dir, check_output_file, strict_json
 from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.tasks.registry import TaskSpec, get_task, held_out_split, make_simulator
 
@@ -365,21 +365,29 @@ def page(task: TaskSpec, args: argparse.Namespace, record: dict[str, Any], text:
 def _int_list(field: str, text: str) -> list[int]:
     """Comma-separated integers (seeds, layout ids), refused in one line naming ``field``."""
     try:
-        return [int(x) for x in text.split(",")]
+        values = [int(x) for x in text.split(",")]
     except ValueError:
         raise ConfigError(field, text, "comma-separated integers, e.g. 0,1,2") from None
+    if len(set(values)) != len(values):  # a repeat would score the same runs twice
+        raise ConfigError(field, text, "comma-separated integers, each once")
+    return values
 
 
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
-    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.learner_results", description=__doc__)
+    ap = Parser(prog="python -m uavrl.experiments.learner_results", description=__doc__)
     ap.add_argument("--task", required=True)
     ap.add_argument("--agent", default="ppo_batch", help="NAME or NAME@FILE (hyperparameters; -p overrides)")
     ap.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--episodes", type=int, default=1920)
-    ap.add_argument("--eval-every", type=int, default=320)
+    ap.add_argument("--episodes", type=int_at_least(1, "--episodes"), default=1920)
+    ap.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=320)
     ap.add_argument("--seeds", default="0")
-    ap.add_argument("--layouts", type=int, default=None, help="only the first K evaluation layouts")
+    ap.add_argument(
+        "--layouts",
+        type=int_at_least(1, "--layouts"),
+        default=None,
+        help="only the first K evaluation layouts",
+    )
     ap.add_argument("--layout-ids", default=None, help="only these evaluation layouts (comma-separated)")
     ap.add_argument(
         "--per-layout",
@@ -414,23 +422,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown report here")
     args = ap.parse_args(argv)
     task = get_task(args.task)
-    if args.episodes < 1 or args.eval_every < 1:
-        raise ConfigError("--episodes/--eval-every", (args.episodes, args.eval_every), "integers >= 1")
-    from uavrl.experiments.agent_params import parse_agent
+    from uavrl.experiments.agent_params import check_schema, parse_agent
 
     entry = parse_agent(args.agent, "--agent")  # NAME or NAME@FILE (agents/configs/ by stem)
     params = dict(entry.params)
     for kv in args.param:
-        key, _, value = kv.partition("=")
+        key, sep, value = kv.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError("--param", kv, "KEY=VALUE, e.g. learning_rate=0.0003")
         try:  # numbers, true/false, lists as JSON; anything else is a string
             params[key] = json.loads(value)
         except json.JSONDecodeError:
             params[key] = value
+    check_schema(entry.name, params)  # a bad -p fails now, not when the first seed's agent is built
     pool = held_out_split(task).eval_layouts if args.split == "standard" else task.eval_layouts
     if args.layouts is not None and not 1 <= args.layouts <= len(pool):
         raise ConfigError("--layouts", args.layouts, f"an integer in [1, {len(pool)}]")
     layouts = list(pool[: args.layouts or len(pool)])
     seeds = _int_list("--seeds", args.seeds)
+    if any(not 0 <= s <= 2**31 - 1 for s in seeds):
+        raise ConfigError("--seeds", args.seeds, f"comma-separated integers in [0, {2**31 - 1}]")
     if args.layout_ids:
         layouts = _int_list("--layout-ids", args.layout_ids)
         bad = [x for x in layouts if x not in pool]
@@ -438,6 +449,11 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError("--layout-ids", bad, f"evaluation layouts of {task.id}: {list(pool)}")
     if args.save is not None:  # before any training: a file in its place fails now, not at the end
         args.save = check_output_dir("--save", args.save)
+    check_output_file("--out", args.out)  # so are the report's files: hours of training are not lost
+    if args.md is not None:
+        check_output_file("--md", args.md)
+        if args.md.resolve() == args.out.resolve():
+            raise ConfigError("--md", str(args.md), "a file other than --out")
     if args.split == "standard" and args.per_layout:
         raise ConfigError("--per-layout", True, "not with --split standard (it trains on the pool)")
     cache: dict[str, Any] = {}

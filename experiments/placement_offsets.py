@@ -16,12 +16,12 @@ same of a saved policy's final placement after its greedy evaluation episode on 
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from uavrl.experiments.board.references import load_references, reference, single_layout_sim
+from uavrl.experiments.commands.common import Parser, int_at_least
 
 from uavrl.core.errors import ConfigError
 from uavrl.engine.ego import EGO_K
@@ -47,6 +47,15 @@ def final_placement(agent: Any, sim: Any) -> tuple[np.ndarray, float]:
     return np.asarray(sim.positions, dtype=np.int64).copy(), float(sim.stats.coverage)
 
 
+def _load_policy(policy: str, policy_file: str | None, sim: Any) -> Any:
+    """Agent ``policy`` built on ``sim`` with the network of ``policy_file`` loaded."""
+    from uavrl.agents import registry
+
+    agent = registry.make(policy, sim, {}, 0)
+    agent.load(policy_file)
+    return agent
+
+
 def measure(
     task_id: str, layouts: int | None = None, policy: str | None = None, policy_file: str | None = None
 ) -> dict[str, Any]:
@@ -56,6 +65,8 @@ def measure(
     task = get_task(task_id)
     cache = load_references(Path("docs"))
     chosen = list(standard_split(task).eval_layouts)[: layouts or None]
+    if policy is not None:  # a file the agent cannot read fails now, before any layout is planned
+        _load_policy(policy, policy_file, single_layout_sim(task, chosen[0], 0))
     metres, relative, levels, circle_levels = [], [], [], []
     coverage, planner = [], []
     for layout in chosen:
@@ -64,10 +75,7 @@ def measure(
         plan = np.asarray(ref["positions"], dtype=np.int64)
         planner.append(float(ref["planner"]))
         if policy is not None:
-            from uavrl.agents import registry
-
-            agent = registry.make(policy, sim, {}, 0)
-            agent.load(policy_file)
+            agent = _load_policy(policy, policy_file, sim)
             plan, final = final_placement(agent, sim)
             coverage.append(final)
         m, r = offsets(sim, plan)
@@ -94,14 +102,17 @@ def measure(
 
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
-    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.placement_offsets", description=__doc__)
+    ap = Parser(prog="python -m uavrl.experiments.placement_offsets", description=__doc__)
     ap.add_argument("--task", required=True)
-    ap.add_argument("--layouts", type=int, default=None, help="only the first K evaluation layouts")
+    ap.add_argument(
+        "--layouts",
+        type=int_at_least(1, "--layouts"),
+        default=None,
+        help="only the first K evaluation layouts",
+    )
     ap.add_argument("--policy", default=None, help="an agent's name: its saved policy's placement instead")
     ap.add_argument("--policy-file", default=None, help="the saved policy (with --policy)")
     args = ap.parse_args(argv)
-    if args.layouts is not None and args.layouts < 1:
-        raise ConfigError("--layouts", args.layouts, "an integer >= 1")
     if (args.policy is None) != (args.policy_file is None):
         raise ConfigError("--policy-file", args.policy_file, "given with --policy (both or neither)")
     if args.policy_file is not None and not Path(args.policy_file).is_file():

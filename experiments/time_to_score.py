@@ -24,7 +24,7 @@ import numpy as np
 from uavrl.agents import registry
 from uavrl.experiments.bench import load_now, load_sentence
 from uavrl.experiments.board.references import single_layout_sim
-from uavrl.experiments.commands.common import int_at_least, path_arg
+from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
 from uavrl.experiments.learner_results import score, score_circle
 
 from uavrl.core.errors import ConfigError, UavrlError
@@ -112,7 +112,7 @@ def page(task: TaskSpec, rows: list[dict[str, Any]], command: str, budget: int, 
 
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
-    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.time_to_score", description=__doc__)
+    ap = Parser(prog="python -m uavrl.experiments.time_to_score", description=__doc__)
     ap.add_argument("--task", default="paper-voice-v1")
     ap.add_argument("--layouts", required=True, help="evaluation layouts, comma-separated")
     ap.add_argument("--agents", default="ppo_batch,mappo_batch,dqn_batch,vdn_batch")
@@ -183,4 +183,6 @@ def _reached(rows: list[dict[str, Any]]) -> dict[str, float]:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from uavrl.core.errors import run_module
+
+    run_module(main)

@@ -23,12 +23,16 @@ BASE = ["--task", "paper-v1", "--agent", "random_walk", "--episodes", "1"]
         (["--layouts", "99"], "--layouts"),
     ],
 )
-def test_learner_results_refuses_bad_lists(tmp_path: Path, extra: list[str], field: str) -> None:
+def test_learner_results_refuses_bad_lists(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], field: str
+) -> None:
+    from uavrl.core.errors import run_module
+
     out = tmp_path / "o.json"
-    with pytest.raises(ConfigError) as err:
-        learner_results.main([*BASE, "--out", str(out), *extra])
-    text = str(err.value)
-    assert field in text and "\n" not in text
+    with pytest.raises(SystemExit) as stop:  # as `python -m` runs it: exit 2, one line
+        run_module(lambda: learner_results.main([*BASE, "--out", str(out), *extra]))
+    text = capsys.readouterr().err.strip()
+    assert stop.value.code == 2 and field in text and "\n" not in text
     assert not out.exists()
 
 

@@ -153,12 +153,21 @@ def unknown_key_error(field: str, name: str, choices: Iterable[str]) -> ConfigEr
 
 
 def run_module(main: Callable[[], int]) -> NoReturn:
-    """Exit with ``main()``'s status; bad input (a :class:`ConfigError`) exits 2 with one line on
-    stderr naming the field, never a traceback. For the ``python -m`` entry points of study modules."""
+    """Exit with ``main()``'s status, as every ``uavrl`` command does: bad input (any
+    :class:`UavrlError`: a config value, a corrupt file) exits with its status (2) and one line on
+    stderr naming the field, a failed read or write (a full or read-only disk) with 1 and one line, never a
+    traceback. For the ``python -m`` entry points of study modules."""
     import sys
 
     try:
         raise SystemExit(main())
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    except UavrlError as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        raise SystemExit(exc.exit_status) from None
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"error: {exc.strerror or exc}{where}", file=sys.stderr)
+        raise SystemExit(1) from None

@@ -1,0 +1,234 @@
+"""Hostile inputs to the study modules' entry points (``python -m uavrl.experiments.X``), by
+category: every count flag given 0, a negative, NaN, infinity, a huge or non-numeric value; every
+output path given a directory, a path below a file, a read-only folder, the same path twice;
+every saved-policy file given empty, truncated or foreign bytes. Each is refused with exit 2 and
+one line naming the flag, before anything trains or plans, and nothing in the folder changes."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+import pytest
+from refusals import snapshot
+
+from uavrl.core.errors import run_module
+
+BAD_COUNTS = ["0", "-1", "nan", "inf", "-inf", "1e999", str(10**30), "ten", "", "1.5"]
+
+
+def refused_module(capsys, module: str, argv: list[str], *words: str, root: Path | None = None) -> str:
+    """``python -m uavrl.experiments.MODULE ARGV`` in this process, through its entry point
+    (:func:`run_module`): exit 2, one line on stderr holding ``words``, no traceback, ``root``
+    unchanged."""
+    main = importlib.import_module(f"uavrl.experiments.{module}").main
+    capsys.readouterr()
+    before = snapshot(root) if root is not None else None
+    with pytest.raises(SystemExit) as stop:
+        run_module(lambda: main(argv))
+    err = capsys.readouterr().err
+    assert stop.value.code == 2, (argv, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w in err, (w, err)
+    if root is not None:
+        assert snapshot(root) == before, argv
+    return err
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Fail the test if a study trains, plays or plans before refusing its input."""
+    from uavrl.experiments import dynamic_probe, learner_results, placement_offsets, time_to_score
+
+    def fail(*a, **k):
+        pytest.fail("work started before the input was refused")
+
+    monkeypatch.setattr(learner_results, "run_seed", fail)
+    monkeypatch.setattr(dynamic_probe, "probe_layout", fail)
+    monkeypatch.setattr(dynamic_probe, "train_simulator", fail)
+    monkeypatch.setattr(placement_offsets, "reference", fail)
+    monkeypatch.setattr(time_to_score, "time_to_score", fail)
+
+
+STUDIES = {
+    # module: (argv with its required flags, {count flag: smallest allowed})
+    "dynamic_probe": (
+        ["--task", "mobile-v1"],
+        {"--layouts": 1, "--seed": 0, "--episodes": 1, "--freeze": 1},
+    ),
+    "learner_results": (
+        ["--task", "paper-voice-v1", "--agent", "ppo_batch"],
+        {"--episodes": 1, "--eval-every": 1, "--layouts": 1},
+    ),
+    "placement_offsets": (["--task", "paper-voice-v1"], {"--layouts": 1}),
+    "time_to_score": (["--layouts", "1002"], {"--episodes": 1, "--eval-every": 1, "--seed": 0}),
+}
+OUT_FLAG = {"dynamic_probe": True, "learner_results": True, "placement_offsets": False, "time_to_score": True}
+
+COUNT_CASES = [
+    (module, flag, value)
+    for module, (_, flags) in STUDIES.items()
+    for flag, low in flags.items()
+    for value in BAD_COUNTS
+    if not (value == "0" and low == 0)
+]
+
+
+@pytest.mark.parametrize(("module", "flag", "value"), COUNT_CASES)
+def test_every_study_count_flag_refuses_every_bad_number(tmp_path, capsys, no_work, module, flag, value):
+    argv, _ = STUDIES[module]
+    (tmp_path / "kept.json").write_text("{}")
+    out = ["--out", str(tmp_path / "kept.json")] if OUT_FLAG[module] else []
+    refused_module(capsys, module, [*argv, *out, flag, value], flag, root=tmp_path)
+
+
+def _places(tmp: Path) -> dict[str, Path]:
+    (tmp / "a folder").mkdir()
+    (tmp / "a file").write_text("x")
+    ro = tmp / "read only"
+    ro.mkdir()
+    ro.chmod(0o555)
+    return {
+        "a directory": tmp / "a folder",
+        "below a file": tmp / "a file" / "x.json",
+        "a read-only folder": ro / "x.json",
+    }
+
+
+OUTPUT_CASES = [
+    (module, flag)
+    for module in ("dynamic_probe", "learner_results", "time_to_score")
+    for flag in ("--out", "--md")
+]
+
+
+@pytest.mark.parametrize(("module", "flag"), OUTPUT_CASES)
+@pytest.mark.parametrize("kind", ["a directory", "below a file", "a read-only folder", "the other output"])
+def test_every_study_output_is_checked_before_anything_runs(tmp_path, capsys, no_work, module, flag, kind):
+    """A report path that cannot be written fails at once, not after hours of training."""
+    argv, _ = STUDIES[module]
+    places = _places(tmp_path)
+    good = tmp_path / "good.json"
+    if kind == "the other output":
+        outputs = ["--out", str(good), "--md", str(good)]
+        flag = "--md"
+    else:
+        other = "--md" if flag == "--out" else "--out"
+        outputs = [flag, str(places[kind]), other, str(tmp_path / "other.md")]
+    refused_module(capsys, module, [*argv, *outputs], flag, root=tmp_path)
+
+
+@pytest.mark.parametrize(
+    "shift", ["", "x", "nan", "inf", "-inf", "-0.1", "0", "1.5", "0.2,,0.4", "0.2,0.2", "2"]
+)
+def test_dynamic_probe_refuses_every_bad_shift(tmp_path, capsys, no_work, shift):
+    argv = ["--task", "mobile-v1", "--out", str(tmp_path / "o.json"), f"--shift={shift}"]
+    refused_module(capsys, "dynamic_probe", argv, "--shift", "(0, 1]", root=tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["-p", "learning_rate=1"], ["--param", "--agent"]),  # an override of no learner
+        (["--agent", "ppo_batch", "-p", "learning_rate"], ["--param", "KEY=VALUE"]),
+        (["--agent", "ppo_batch", "-p", "=1"], ["--param"]),
+        (["--agent", "ppo_batch", "-p", "no_such_key=1"], ["no_such_key"]),
+        (["--agent", "ppo_batch", "-p", "learning_rate=-1"], ["learning_rate"]),
+        (["--agent", "ppo_batch", "-p", "learning_rate=NaN"], ["learning_rate"]),
+        (["--agent", "no_such_agent"], ["no_such_agent"]),
+        (["--layouts", "100000"], ["--layouts", "training pool"]),
+    ],
+)
+def test_dynamic_probe_refuses_bad_agent_input_before_training(tmp_path, capsys, no_work, extra, words):
+    argv = ["--task", "mobile-v1", "--out", str(tmp_path / "o.json"), *extra]
+    refused_module(capsys, "dynamic_probe", argv, *words, root=tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["-p", "learning_rate"], ["--param", "KEY=VALUE"]),
+        (["-p", "no_such_key=1"], ["no_such_key"]),
+        (["-p", "learning_rate=-1"], ["learning_rate"]),
+        (["--seeds", "0,0"], ["--seeds", "each once"]),
+        (["--seeds", "-1"], ["--seeds"]),
+        (["--seeds", str(2**40)], ["--seeds"]),
+        (["--layout-ids", "1002,1002"], ["--layout-ids", "each once"]),
+    ],
+)
+def test_learner_results_refuses_bad_input_before_training(tmp_path, capsys, no_work, extra, words):
+    argv = ["--task", "paper-voice-v1", "--agent", "ppo_batch", "--out", str(tmp_path / "o.json"), *extra]
+    refused_module(capsys, "learner_results", argv, *words, root=tmp_path)
+
+
+@pytest.fixture(scope="module")
+def saved_policy(tmp_path_factory) -> Path:
+    """A ppo_batch policy file as its save writes it (untrained: the format is what counts)."""
+    from uavrl.agents import registry
+    from uavrl.experiments.board.references import single_layout_sim
+
+    from uavrl.tasks.registry import get_task, standard_split
+
+    task = get_task("paper-voice-v1")
+    sim = single_layout_sim(task, standard_split(task).eval_layouts[0], 0)
+    path = tmp_path_factory.mktemp("policy") / "agent.pt"
+    registry.make("ppo_batch", sim, {}, 0).save(path)
+    return path
+
+
+def _policy_files(tmp: Path, good: Path) -> dict[str, Path]:
+    data = good.read_bytes()
+    files = {
+        "empty": b"",
+        "text": b"not a policy\n",
+        "truncated": data[: len(data) // 2],
+        "one byte short": data[:-1],
+        "a JSON file": b'{"actor": 1}',
+    }
+    out = {}
+    for name, raw in files.items():
+        out[name] = tmp / f"{name}.pt"
+        out[name].write_bytes(raw)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["empty", "text", "truncated", "one byte short", "a JSON file"])
+def test_placement_offsets_refuses_a_damaged_policy_file_before_planning(
+    tmp_path, capsys, no_work, saved_policy, kind
+):
+    path = _policy_files(tmp_path, saved_policy)[kind]
+    argv = ["--task", "paper-voice-v1", "--layouts", "1", "--policy", "ppo_batch", "--policy-file", str(path)]
+    refused_module(capsys, "placement_offsets", argv, "agent file", root=tmp_path)
+
+
+def test_placement_offsets_refuses_another_agents_policy_file(tmp_path, capsys, no_work, saved_policy):
+    argv = [
+        "--task",
+        "paper-voice-v1",
+        "--layouts",
+        "1",
+        "--policy",
+        "dqn",
+        "--policy-file",
+        str(saved_policy),
+    ]
+    refused_module(capsys, "placement_offsets", argv, "agent file")
+
+
+@pytest.mark.parametrize("kind", ["empty", "text", "truncated", "a JSON file"])
+def test_a_damaged_batched_checkpoint_is_one_line(tmp_path, saved_policy, kind):
+    """read_checkpoint of a torn state.pt or counters.json: a FileError, not torch's message."""
+    from uavrl.agents.torch_files import read_checkpoint, write_checkpoint
+
+    from uavrl.core.errors import FileError
+
+    folder = tmp_path / "ck"
+    write_checkpoint(folder, {"x": __import__("torch").zeros(2)}, {"meta": {"a": 1}})
+    raw = _policy_files(tmp_path, saved_policy)[kind].read_bytes()
+    target = folder / ("counters.json" if kind == "text" else "state.pt")
+    target.write_bytes(raw)
+    with pytest.raises(FileError) as err:
+        read_checkpoint(folder, {"a": 1}, "a test checkpoint")
+    assert "\n" not in str(err.value) and str(target.name) in str(err.value)
