@@ -227,3 +227,54 @@ def test_measured_verdicts_read_the_table_and_nothing_else(tmp_path):
     assert hr.measured_verdicts(tmp_path / "missing.json") == {}
     (tmp_path / "bad.json").write_text("[1, 2]")
     assert hr.measured_verdicts(tmp_path / "bad.json") == {}
+
+
+def test_the_standard_split_section_is_measured_on_the_layouts_the_standard_track_scores() -> None:
+    """``uavrl headroom --split standard``: every row is a held-out evaluation layout of the task's
+    standard split, the task is on the standard track, and each static row's planner is the plan
+    cache's reference of that layout; a dynamic row's held reference is its best policy."""
+    from uavrl.experiments.board.references import reference_key
+
+    from uavrl.tasks.registry import standard_split
+
+    section = _table()["standard"]
+    cache = read_references(DOCS / "leaderboard" / "references.json")
+    assert section["commands"] and all(
+        c.startswith("uavrl headroom --split standard") for c in section["commands"]
+    )
+    assert len(section["static"]) >= 10 and len(section["dynamic"]) >= 3
+    for r in section["static"]:
+        task = get_task(r["task"])
+        assert task.track == "standard" and r["rows"]
+        split = set(standard_split(task).eval_layouts)
+        for row in r["rows"]:
+            assert row["layout"] in split, (task.id, row["layout"])
+            assert row["planner"] == cache[reference_key(task, row["layout"])]["planner"]
+        assert r["verdict"] == hr.verdict(task, r["rows"])
+    for tid, h in section["dynamic"].items():
+        split = set(standard_split(get_task(tid)).eval_layouts)
+        for row in h["rows"]:
+            names = [*NON_LEARNING, *(["lookahead"] if "lookahead" in row else [])]
+            assert row["layout"] in split and row["held"] == max(row[n] for n in names)
+
+
+def test_the_two_sections_merge_apart(tmp_path) -> None:
+    """A run on one split replaces its own section's rows only; the page renders both."""
+    from uavrl.experiments.commands import headroom as cmd
+
+    table = _table()
+    path = tmp_path / "headroom.json"
+    path.write_text(json.dumps(table))
+    row = next(r for r in table["standard"]["static"] if r["task"] == "paper-voice-v1")
+    changed = {**row, "rows": row["rows"][:1]}
+    changed["verdict"] = hr.verdict(get_task("paper-voice-v1"), changed["rows"])
+    merged = cmd._merge(
+        path, [changed], {}, "standard", "uavrl headroom --split standard --tasks paper-voice-v1"
+    )
+    assert merged["static"] == table["static"] and merged["dynamic"] == table["dynamic"]
+    got = next(r for r in merged["standard"]["static"] if r["task"] == "paper-voice-v1")
+    assert len(got["rows"]) == 1
+    assert len(merged["standard"]["static"]) == len(table["standard"]["static"])
+    page = cmd.render(merged)
+    assert page.count("| paper-voice-v1 |") == 2 and cmd.STANDARD_TITLE in page
+    assert hr.measured_verdicts(path, split="standard")["generalize-v1"][0] is False

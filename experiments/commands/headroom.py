@@ -225,6 +225,8 @@ def _merge(
     top = _section(old)
     std = _section(old.get(STANDARD_SECTION) if isinstance(old.get(STANDARD_SECTION), dict) else {})
     _update(std if split == "standard" else top, results, held, path, command)
+    for sec in (top, std):
+        sec["static"] = list(sec["static"].values()) if isinstance(sec["static"], dict) else sec["static"]
     merged = {"static": top["static"], "dynamic": top["dynamic"]}
     if top["commands"] is not None:
         merged["commands"] = top["commands"]

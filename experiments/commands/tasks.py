@@ -45,12 +45,15 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({**task.to_dict(), "id": task.id, "spec_hash": task.spec_hash()}, indent=2))
         return 0
     verdicts = measured_verdicts(Path(args.docs) / "headroom.json")
+    # a standard-track task is ranked on its standard split's held-out layouts: its rule is read there
+    on_standard = measured_verdicts(Path(args.docs) / "headroom.json", split="standard")
     print(
         f"{'task':24s} {'hash':16s}  {'track':8s} {'rule':10s} {'protocol':11s} {'start':6s} "
         "layouts, budget  description"
     )
     for task in tasks().values():
-        ranked, fails = verdicts.get(task.id, (None, []))
+        measured = on_standard if task.track == "standard" else verdicts
+        ranked, fails = measured.get(task.id, (None, []))
         rule = "unmeasured" if ranked is None else "meets" if ranked else "below"
         marks = f"  [below the rule: {', '.join(fails)}]" if fails else ""
         if task.id in SUPERSEDED:
@@ -58,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
         print(task.summary_line(rule) + marks)
     print(
         "track: where the task is ranked (standard: held-out layouts; paper: the per-layout protocol "
-        f"only); rule: whether it meets the headroom rule as measured in {args.docs}/headroom.json; "
+        f"only); rule: whether it meets the headroom rule as measured in {args.docs}/headroom.json (a "
+        "standard-track task on its standard split's held-out layouts, `uavrl headroom --split standard`; "
+        "a paper-track task on its own evaluation layouts); "
         "a superseded task (paper track only) stays loadable by id and hash"
     )
     return 0
