@@ -20,7 +20,9 @@ the ratios are what to read):
   on the batched VecEnv (n_epochs = 1, batch 256), as in ``uavrl bench --batched``;
 - the arithmetic floor: the matrix products' rate measured at the update's shapes in float32
   and bfloat16, and the rate of UAV transitions that the PPO update's multiply-adds alone
-  would allow at it (:func:`ppo_flops`).
+  would allow at it (:func:`ppo_flops`); beside it the PPO update alone, in CPU time of its
+  one thread per UAV transition (:func:`update_alone_us`), and the part of it the matrix
+  products would take at the measured rate.
 
 Written to ``docs/benchmarks-learners.md``.
 """
@@ -93,7 +95,8 @@ def ppo_flops(params: dict[str, Any], features: int, actions: int) -> dict[str, 
 def gemm_rates(rows: int = 4096, features: int = 71, hidden: int = 64, repeats: int = 50) -> dict[str, float]:
     """FLOP/s of one thread's ``(rows x features) @ (features x hidden)`` and ``(rows x hidden) @
     (hidden x hidden)`` matrix products (the update's first two layers at its 4,096-row
-    minibatches), in float32 and in bfloat16."""
+    minibatches), in float32 and in bfloat16, per second of the thread's CPU time (on a shared
+    machine the wall clock would also count the time other jobs held the core)."""
     import torch
 
     threads = torch.get_num_threads()
@@ -108,15 +111,31 @@ def gemm_rates(rows: int = 4096, features: int = 71, hidden: int = 64, repeats: 
             ]
             for a, b in mats:
                 a @ b  # warm-up
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             for _ in range(repeats):
                 for a, b in mats:
                     a @ b
-            wall = time.perf_counter() - t0
-            out[name] = repeats * sum(2.0 * rows * a.shape[1] * hidden for a, _ in mats) / wall
+            cpu = time.thread_time() - t0
+            out[name] = repeats * sum(2.0 * rows * a.shape[1] * hidden for a, _ in mats) / cpu
     finally:
         torch.set_num_threads(threads)
     return out
+
+
+UPDATE_ALONE = ("ppo_batch", "ppo_batch_fast", "mappo_batch", "mappo_batch_fast")
+"""The learners whose PPO update is also timed alone (:func:`update_alone_us`)."""
+
+
+def update_alone_us(agent: Any) -> float:
+    """CPU time (us, of the calling thread: the update runs on torch's one thread) per UAV
+    transition of one PPO update of ``agent`` on its last rollout (advantages included).
+
+    The thread's CPU time, not the wall clock: on a shared machine it leaves out the time other
+    jobs held the core. The update changes the agent's weights (a throughput measurement only)."""
+    t0 = time.thread_time()
+    agent._update(*agent._advantages())
+    cpu = time.thread_time() - t0
+    return 1e6 * cpu / agent.buf["actions"].numel()
 
 
 def bench_simulator(batch: BatchedSimulator, actions: np.ndarray, observe: bool) -> float:
@@ -193,7 +212,8 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         agent.plan(10**6)  # the annealing and exploration schedules' horizon
         agent.learn(1)  # builds the batch, compiles and fills DQN's ring past learning_starts
     bench_simulator(batch, actions[:5], True)
-    rows: dict[str, list[Any]] = {k: [] for k in ("sim", "sim_ego", *LEARNERS, "mappo", "sb3", "gemm")}
+    keys = ("sim", "sim_ego", *LEARNERS, "mappo", "sb3", "gemm", "update_alone")
+    rows: dict[str, list[Any]] = {k: [] for k in keys}
     load_start = load_now()
     for r in range(rounds):
         print(f"round {r + 1}/{rounds} ...", flush=True)
@@ -204,6 +224,7 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         rows["mappo"].append(bench_mappo(n_envs, 1)["transitions_per_s"])
         rows["sb3"].append(bench_sb3_batched(n_envs, 2_048 if quick else 16_384))
         rows["gemm"].append(gemm_rates(repeats=5 if quick else 50))
+        rows["update_alone"].append({name: update_alone_us(agents[name]) for name in UPDATE_ALONE})
     params = {
         "ppo_batch": agents["ppo_batch"].params,
         "dqn_batch": agents["dqn_batch"].params,
@@ -325,10 +346,11 @@ def floor_lines(
         "## The arithmetic floor",
         "",
         f"One thread's matrix products at the update's shapes (4,096 rows, {EGO_FEATURES} -> 64 and "
-        f"64 -> 64): float32 {gemm['fp32'] / 1e9:.0f} GFLOP/s, bfloat16 {gemm['bf16'] / 1e9:.0f} "
-        "GFLOP/s. The rate the PPO update's multiply-adds alone would allow at that rate, on one "
-        "core and on two (perfect scaling, nothing else running: the simulator, the observation, "
-        "the activations, the losses and Adam all cost more), beside the rate measured above:",
+        f"64 -> 64), per second of its CPU time: float32 {gemm['fp32'] / 1e9:.0f} GFLOP/s, bfloat16 "
+        f"{gemm['bf16'] / 1e9:.0f} GFLOP/s. The rate the PPO update's multiply-adds alone would allow "
+        "at that rate, on one core and on two (perfect scaling, nothing else running: the simulator, "
+        "the observation, the activations, the losses and Adam all cost more), beside the rate "
+        "measured above:",
         "",
         "| learner | update FLOP per UAV transition | at that rate, 1 core | 2 cores | measured |",
         "|---|---|---|---|---|",
@@ -348,6 +370,36 @@ def floor_lines(
         lines.append(
             f"| `{name}`{' (bfloat16)' if p.get('precision') == 'bf16' else ''} | {flops:,.0f} | "
             f"{speed / flops:,.0f} | {2 * speed / flops:,.0f} | {rate[name]:,.0f} |"
+        )
+    lines.append("")
+    if rows.get("update_alone"):
+        lines += update_alone_lines(rows, gemm, cases)
+    return lines
+
+
+def update_alone_lines(
+    rows: dict[str, list[Any]], gemm: dict[str, float], cases: dict[str, dict[str, Any] | None]
+) -> list[str]:
+    """The PPO update alone: CPU us per transition, the rate it alone allows on one core, and the
+    part of it the matrix products take at the measured rate."""
+    lines = [
+        "The PPO update alone (one update on the learner's last rollout, advantages included; CPU "
+        "time of its one thread per UAV transition, median over the rounds), beside the time its "
+        "matrix products alone take at the rate above:",
+        "",
+        "| learner | update, us of CPU per transition | transitions/s it alone allows, 1 core "
+        "| matrix products at that rate, us | the rest, us |",
+        "|---|---|---|---|---|",
+    ]
+    for name in UPDATE_ALONE:
+        p = cases.get(name)
+        if not p or name not in rows["update_alone"][0]:
+            continue
+        us = _median([x[name] for x in rows["update_alone"]])
+        flops = ppo_flops(p, EGO_FEATURES, N_ACTIONS)["update"]
+        products = 1e6 * flops / gemm["bf16" if p.get("precision") == "bf16" else "fp32"]
+        lines.append(
+            f"| `{name}` | {us:.2f} | {1e6 / us:,.0f} | {products:.2f} | {max(us - products, 0):.2f} |"
         )
     lines.append("")
     return lines

@@ -8,6 +8,11 @@ defaults), the median of each over the rounds and the ratio view / simulator per
 learner training (rollout and update) and for its batch alone (random actions, each step with the
 ``ego`` observation: where the view's per-call cost would show most). The machine may be shared:
 read the ratios, each of one round.
+
+First it prints what one call through the view costs (:func:`per_call_us`): the view's line to its
+world (a generator resumed with the request, :class:`uavrl.agents.env_view._Handle`) answering an
+operation that does nothing, sealed, beside a plain Python call of the same operation, each the
+median of 5 rounds of 200,000 calls.
 """
 
 from __future__ import annotations
@@ -20,12 +25,36 @@ from typing import Any
 
 import numpy as np
 from uavrl.agents import registry
+from uavrl.agents.env_view import _Handle
 
 from uavrl.core.config import preset
 from uavrl.core.guard import sealed
 from uavrl.engine.simulator import Simulator
 
 N_ENVS = 64
+
+
+def per_call_us(calls: int = 200_000, rounds: int = 5) -> dict[str, float]:
+    """Microseconds per call of an operation that does nothing: through a view's line to its
+    world, sealed (``view``), and as a plain Python call (``plain``); the median of ``rounds``."""
+
+    def nothing(world: Any) -> None:
+        return None
+
+    handle = _Handle(lambda: None, {"nothing": nothing})
+    world = None
+    out: dict[str, list[float]] = {"view": [], "plain": []}
+    for _ in range(rounds):
+        with sealed():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                handle("nothing")
+            out["view"].append(1e6 * (time.perf_counter() - t0) / calls)
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            nothing(world)
+        out["plain"].append(1e6 * (time.perf_counter() - t0) / calls)
+    return {k: float(np.median(v)) for k, v in out.items()}
 
 
 def _rate(agent: Any, joint_steps: int, seal: bool) -> float:
@@ -89,6 +118,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--joint-steps", type=int, default=128)
     args = parser.parse_args(argv)
+    call = per_call_us()
+    print(
+        f"one call through the view (a generator resume, sealed): {call['view']:.2f} us; a plain "
+        f"Python call of the same operation: {call['plain']:.2f} us (median of 5 rounds of 200,000)"
+    )
     out = run(max(1, args.rounds), max(1, args.joint_steps))
     for name, values in out["rates"].items():
         shown = ", ".join(f"{v:,.0f}" for v in values)

@@ -72,3 +72,23 @@ def test_the_page_states_the_arithmetic_floor_beside_the_measured_rate(monkeypat
     assert "| `ppo_batch` | 354,304 | 141,122 | 282,243 | 100 |" in text
     assert "| `ppo_batch_fast` (bfloat16) | 354,304 | 564,487 | 1,128,974 | 100 |" in text
     assert "(precision: bf16)" in text
+
+
+def test_the_page_states_the_update_alone_beside_its_matrix_products(monkeypatch):
+    import numba
+
+    monkeypatch.setattr(numba, "threading_layer", lambda: "tbb")
+    shares = {"share_simulator": 0.25, "share_observation": 0.25, "share_inference": 0.1, "share_update": 0.3}
+    rows = {"sim": [1000.0] * 3, "sim_ego": [500.0] * 3, "mappo": [100.0] * 3, "sb3": [50.0] * 3}
+    for name in LEARNERS:
+        rows[name] = [{"transitions_per_s": 100.0, **shares}] * 3
+    rows["gemm"] = [{"fp32": 50e9, "bf16": 200e9}] * 3
+    alone = [8.0, 10.0, 30.0]  # the median round's 10 us per transition
+    rows["update_alone"] = [{"ppo_batch": us, "ppo_batch_fast": us / 2} for us in alone]
+    base = {"n_envs": 64, "hidden": 64, "update_epochs": 4, "critic": "local"}
+    params = {"ppo_batch": base, "dqn_batch": {"n_envs": 64}, "ppo_batch_fast": {**base, "precision": "bf16"}}
+    text = "\n".join(report(rows, 64, False, params, {}, 1.0))
+    # 354,304 FLOP at 50 GFLOP/s: 7.09 us of the 10 (2.91 left); bf16 at 200 GFLOP/s: 1.77 of 5
+    assert "| `ppo_batch` | 10.00 | 100,000 | 7.09 | 2.91 |" in text
+    assert "| `ppo_batch_fast` | 5.00 | 200,000 | 1.77 | 3.23 |" in text
+    assert "mappo_batch_fast` |" not in text.split("The PPO update alone")[1]  # not timed: no row
