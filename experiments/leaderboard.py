@@ -47,6 +47,7 @@ from uavrl.experiments.board.references import (
     single_layout_sim,
     write_references,
 )
+from uavrl.experiments.board.reproduce import read_record, record_sentence
 from uavrl.experiments.board.runs import cell_runs, layout_bound, learns
 from uavrl.experiments.board.scores import (
     absolute_summary,
@@ -467,6 +468,8 @@ def run_leaderboard(
         "jobs": jobs,
         "standard": standard,
     }
+    if read_record(out):  # the stored runs re-run on later code (uavrl.experiments.board.reproduce)
+        provenance["reproduced"] = record_sentence(read_record(out))
     md = render_markdown(
         task_specs,
         agent_names,

@@ -312,7 +312,8 @@ def render_markdown(
             for a in agent_names
         )
         + ". "
-        + _regeneration(task_specs, agent_names, summaries, refs_of),
+        + _regeneration(task_specs, agent_names, summaries, refs_of)
+        + (f" {prov['reproduced']}" if prov.get("reproduced") else ""),
         "",
     ]
     return "\n".join(lines)

@@ -258,7 +258,12 @@ def _eval_seeds(episodes: int) -> list[int]:
     return [eval_seed(k) for k in range(episodes)]
 
 
-def _train_and_evaluate(spec: BoardRun, task: TaskSpec) -> tuple[dict[str, Any], dict[str, Any]]:
+def _train_and_evaluate(
+    spec: BoardRun, task: TaskSpec, stop_after: int | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The run of ``spec`` (its result and the agent's resolved parameters); ``stop_after``: end
+    after that many budget points, without the fresh split (:mod:`.reproduce`'s check of a stored
+    run: every step up to there is the full run's)."""
     from uavrl.engine.simulator import Simulator
     from uavrl.tasks.layouts import LayoutPerEpisode
 
@@ -286,13 +291,19 @@ def _train_and_evaluate(spec: BoardRun, task: TaskSpec) -> tuple[dict[str, Any],
         task, spec.seed, [spec.layout] if spec.layout is not None else list(spec.eval_layouts)
     )
     try:
-        return _points(spec, task, model, train_sim, eval_sims, isolated)
+        return _points(spec, task, model, train_sim, eval_sims, isolated, stop_after)
     finally:
         isolated.close()
 
 
 def _points(
-    spec: BoardRun, task: TaskSpec, model: Any, train_sim: Any, eval_sims: dict[int, Any], isolated: _Isolated
+    spec: BoardRun,
+    task: TaskSpec,
+    model: Any,
+    train_sim: Any,
+    eval_sims: dict[int, Any],
+    isolated: _Isolated,
+    stop_after: int | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Train to every budget point, evaluate there (and the best point again), then the fresh split."""
     battery = task.config().uav.battery_steps
@@ -313,7 +324,7 @@ def _points(
     points: list[dict[str, Any]] = []
     best: tuple[float, int] | None = None
     absolute: dict[str, Any] = {}
-    for point in spec.budget:
+    for point in spec.budget[:stop_after]:
         _learn_to(model, spec.unit, point, count, on_episode, per_episode)
         layouts = _evaluate(model, task, eval_sims, spec.eval_episodes, isolated)
         points.append({"budget": point, **count, "layouts": layouts})
@@ -339,7 +350,7 @@ def _points(
         "absolute": absolute,
         "train_layouts_seen": sorted(seen),
     }
-    if spec.fresh:
+    if spec.fresh and stop_after is None:
         result["fresh"] = _fresh(model, task, spec, isolated)
     return result, _resolved(model, spec)
 
