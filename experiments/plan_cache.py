@@ -245,17 +245,45 @@ def clear_stale_temporaries(path: str | Path) -> None:
                 tmp.unlink()
 
 
+def set_aside_unreadable(path: str | Path, what: str = "plan cache") -> Path | None:
+    """Rename a file at ``path`` that is not a JSON mapping (a merge's conflict markers, an edit
+    cut short, a file over :data:`MAX_CACHE_BYTES`; not an empty one) to ``<name>.damaged``
+    (``.damaged.N`` if taken) beside it, said in one line on stderr; the new name, or None when
+    the file reads. Called under :func:`cache_lock` before a merged write, which would otherwise
+    replace the file by the new entries alone: every entry it held would be lost."""
+    import sys
+
+    path = Path(path)
+    if not os.path.lexists(path) or (path.is_file() and path.stat().st_size == 0):
+        return None  # nothing to lose
+    try:
+        parse_json(read_bytes(path, what, MAX_CACHE_BYTES), path, what, dict)
+        return None
+    except FileError as exc:
+        problem = exc.problem
+    aside = path.with_name(path.name + ".damaged")
+    n = 0
+    while os.path.lexists(aside):
+        n += 1
+        aside = path.with_name(f"{path.name}.damaged.{n}")
+    os.replace(path, aside)
+    print(f"{what}: {path} was unreadable ({problem}); kept as {aside}, a new one written", file=sys.stderr)
+    return aside
+
+
 def save_cache(path: str | Path, entries: Mapping[str, Any]) -> dict[str, Any]:
     """Merge ``entries`` into the plan cache at ``path`` under its lock and write it atomically.
 
-    Under the lock the file is read again, so entries another process saved meanwhile are kept;
-    only sound entries are written (a damaged one, from the file or from ``entries``, is
-    dropped). Returns the cache as written. Raises ConfigError (one line, naming the path) when
-    the path cannot hold the file (a directory, a device, a folder that is a file, read-only).
+    Under the lock the file is read again, so entries another process saved meanwhile are kept (a
+    file unreadable as a whole is kept aside, :func:`set_aside_unreadable`); only sound entries
+    are written (a damaged one, from the file or from ``entries``, is dropped). Returns the cache
+    as written. Raises ConfigError (one line, naming the path) when the path cannot hold the file
+    (a directory, a device, a folder that is a file, read-only).
     """
     path = check_cache_path(path)
     with cache_lock(path):
         clear_stale_temporaries(path)
+        set_aside_unreadable(path)
         merged = read_cache(path)
         merged.update({k: v for k, v in entries.items() if entry_problem(k, v) is None})
         try:

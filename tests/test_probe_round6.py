@@ -232,3 +232,67 @@ def test_a_damaged_batched_checkpoint_is_one_line(tmp_path, saved_policy, kind):
     with pytest.raises(FileError) as err:
         read_checkpoint(folder, {"a": 1}, "a test checkpoint")
     assert "\n" not in str(err.value) and str(target.name) in str(err.value)
+
+
+DAMAGED_FILES = {
+    "merge conflict": lambda text: f"<<<<<<< HEAD\n{text}\n=======\n{text}\n>>>>>>> other\n",
+    "cut short": lambda text: text[: len(text) // 2],
+    "a list": lambda text: f"[{text}]",
+    "NaN": lambda text: text.replace("0.5", "NaN", 1),
+    "not UTF-8": lambda text: text + "\udcff",
+}
+
+
+def _cache_writers(tmp: Path):
+    """(path, the text of a file it reads, a merged write of a new entry) per writer."""
+    import json
+
+    from test_plan_cache import STATIC, STATIC_KEY
+    from uavrl.experiments import plan_cache
+    from uavrl.experiments.board import incumbents
+
+    docs = tmp / "docs"
+    (docs / "leaderboard").mkdir(parents=True)
+    other = STATIC_KEY[:-1] + "9"
+    return {
+        "references.json": (
+            docs / "leaderboard" / "references.json",
+            json.dumps({STATIC_KEY: {**STATIC, "planner": 0.5}}, indent=1),
+            lambda: plan_cache.save_cache(docs / "leaderboard" / "references.json", {other: STATIC}),
+        ),
+        "floors": (
+            incumbents.floors_path(docs),
+            json.dumps({STATIC_KEY: 0.5}, indent=1),
+            lambda: incumbents.update_floors(docs, {other: 0.25}),
+        ),
+    }
+
+
+@pytest.mark.parametrize("damage", sorted(DAMAGED_FILES))
+@pytest.mark.parametrize("writer", ["references.json", "floors"])
+def test_a_merged_write_keeps_a_file_it_cannot_read(tmp_path, capsys, writer, damage):
+    """A cache file unreadable as a whole (e.g. left with a merge's conflict markers) is not
+    replaced by the new entries alone: its bytes are kept beside it, said in one line."""
+    path, text, write = _cache_writers(tmp_path)[writer]
+    raw = DAMAGED_FILES[damage](text).encode("utf-8", "surrogateescape")
+    path.write_bytes(raw)
+    write()
+    kept = path.with_name(path.name + ".damaged")
+    assert kept.read_bytes() == raw
+    assert path.is_file() and path.read_text().strip().startswith("{")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(kept) in err[0]
+    path.write_bytes(raw)  # damaged again: a second copy never replaces the first
+    write()
+    assert kept.read_bytes() == raw and path.with_name(path.name + ".damaged.1").read_bytes() == raw
+
+
+def test_a_damaged_bound_cache_is_kept_aside(tmp_path, capsys):
+    from uavrl.experiments.board import certified
+
+    path = tmp_path / "bounds.json"
+    raw = b'{"a": {"bound": 0.5'
+    path.write_bytes(raw)
+    certified.write_bounds(path, {})
+    assert path.with_name("bounds.json.damaged").read_bytes() == raw
+    assert path.read_text().strip() == "{}"

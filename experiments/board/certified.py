@@ -149,6 +149,7 @@ def write_bounds(path: Path, entries: dict[str, Any]) -> dict[str, Any]:
     path = check_bounds_path(path)
     with plan_cache.cache_lock(path):
         plan_cache.clear_stale_temporaries(path)
+        plan_cache.set_aside_unreadable(path, "bound cache")  # never replaced by the new bounds alone
         merged = read_bounds(path, warn=False)
         merged.update({k: v for k, v in entries.items() if entry_problem(v) is None})
         try:

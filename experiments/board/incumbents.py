@@ -153,6 +153,7 @@ def update_floors(docs: Path, values: dict[str, float]) -> dict[str, float]:
     path = floors_path(docs)
     plan_cache.check_cache_path(path, "reference floors")
     with plan_cache.cache_lock(Path(docs) / "leaderboard" / "references.json"):
+        plan_cache.set_aside_unreadable(path, "reference floors")  # a floor is never lost to a bad file
         floors = read_floors(docs)
         for k, v in values.items():
             floors[k] = max(floors.get(k, 0.0), float(v))
