@@ -19,21 +19,84 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from uavrl.engine import service
 from uavrl.engine.ego import served_targets_at, served_targets_without
+from uavrl.engine.fast_model import has_backhaul
+from uavrl.radio.a2g_shadowing import link_power_w
+
+
+@numba.njit(cache=True, nogil=True)
+def link_power(model, pos, k, t):
+    """The power (W) UAV k at its node ``pos[k]`` delivers to target t (the expressions of
+    :func:`uavrl.engine.ego.served_targets_at`)."""
+    p = model.params
+    cell = p.cell_m
+    ij = model.targets_ij
+    dz = model.z_levels_m[pos[k, 2]] - p.ue_height_m
+    dx = model.targets_xy[t, 0] - pos[k, 0] * cell
+    dy = model.targets_xy[t, 1] - pos[k, 1] * cell
+    d2 = dx * dx + dy * dy + dz * dz
+    if p.silent_far and d2 > p.coverage2_m2:
+        return 0.0
+    if p.use_table:
+        return model.power_table[pos[k, 2], abs(ij[t, 0] - pos[k, 0]), abs(ij[t, 1] - pos[k, 1])]
+    sh = model.shadow
+    return link_power_w(p.a2g, sh, sh.offsets, t, ij[t, 0], ij[t, 1], pos[k, 0], pos[k, 1], pos[k, 2], d2, dz)
 
 
 @numba.njit(cache=True, nogil=True)
 def marginal_counts(model, pos, out):
-    """out[n] = S - S_{-n} (UEs) for every UAV n of one deployment at nodes ``pos`` (N, 3)."""
+    """out[n] = S - S_{-n} (UEs) for every UAV n of one deployment at nodes ``pos`` (N, 3).
+
+    With ``nearest`` association, removing a UAV moves its UEs to others (their loads and SINR
+    thresholds change): one evaluation without each UAV. With cluster association nothing but the
+    interference changes for the others' UEs: a served one stays served (less interference), so
+    S_{-n} = S - M_n + the others' unserved UEs that reach their threshold without n's power, the
+    interference summed again without n in the same order as the full evaluation (the same floats).
+    """
     n = pos.shape[0]
     n_t = model.targets_xy.shape[0]
     owner = np.empty(n_t, dtype=np.int64)
     served = np.empty(n_t, dtype=np.bool_)
     served_targets_at(model, pos, owner, served)
     total = served.sum()
+    if model.params.nearest:
+        for k in range(n):
+            served_targets_without(model, pos, owner, served, k)
+            out[k] = total - served.sum()
+        return
+    p = model.params
+    m_served = np.zeros(n)
+    associated = np.zeros(n, dtype=np.int64)
+    for t in range(n_t):
+        if owner[t] >= 0:
+            associated[owner[t]] += 1
+            if served[t]:
+                m_served[owner[t]] += 1.0
+    gamma = np.empty(n)
+    service.sinr_thresholds(p.rate_threshold_bps, p.bandwidth_hz, associated, gamma)
+    backhaul = np.empty(n, dtype=np.bool_)
     for k in range(n):
-        served_targets_without(model, pos, owner, served, k)
-        out[k] = total - served.sum()
+        backhaul[k] = has_backhaul(model, pos[k, 0], pos[k, 1], pos[k, 2])
+    candidates = [t for t in range(n_t) if owner[t] >= 0 and not served[t] and backhaul[owner[t]]]
+    powers = np.empty((len(candidates), n))
+    for c in range(len(candidates)):
+        for k in range(n):
+            powers[c, k] = link_power(model, pos, k, candidates[c])
+    for k in range(n):
+        gained = 0
+        for c in range(len(candidates)):
+            t = candidates[c]
+            o = owner[t]
+            if o == k:
+                continue
+            interference = model.tbs_interference_w[t]
+            for j in range(n):
+                if j != o and j != k:
+                    interference += powers[c, j]
+            if powers[c, o] / (interference + p.noise_w) >= gamma[o]:
+                gained += 1
+        out[k] = m_served[k] - gained
 
 
 @numba.njit(cache=True, nogil=True)
