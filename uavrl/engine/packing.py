@@ -8,6 +8,9 @@ The fast and spatial backends and the batch share this layout.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numba
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +30,7 @@ def packed_buffers(n_uavs: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]
     return np.zeros((3, n_uavs), dtype=np.int64), np.zeros(2 * n_uavs + episode.N_ACC)
 
 
-def entry_point(kernel, *example_args):
+def entry_point(kernel: Any, *example_args: Any) -> Callable[..., Any]:
     """The compiled entry of ``kernel`` for the types of ``example_args``.
 
     Calling it skips numba's dispatcher, whose type resolution of a FastModel (a tuple of arrays)

@@ -109,7 +109,8 @@ def uav_distance_m(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> ND
 
 
 def associate(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> NDArray[np.int64]:
-    """(M,) serving transmitter of every UE (UAV n -> n, TBS j -> N + j, none -> -1)."""
+    """(M,) serving transmitter of every UE (UAV n -> n, TBS j -> N + j, none -> -1), the UAVs at
+    ``uav_xyz_m`` (N, 3; m)."""
     scenario = deployment.scenario
     cfg = scenario.config
     n = deployment.n_uavs
@@ -187,7 +188,8 @@ def evaluate_network(
 
 
 def tbs_rate_loss(deployment: Deployment, uav_xyz_m: NDArray[np.float64]) -> dict[str, float]:
-    """The rate that UAV interference costs the TBS-served UEs, at one joint position.
+    """The rate that UAV interference costs the TBS-served UEs, at one joint position ``uav_xyz_m``
+    (N, 3; m).
 
     Returns ``mean_loss_fraction`` (mean over those UEs of 1 - rate_with / rate_without),
     ``sum_rate_loss_bps`` and ``served_lost`` (UEs pushed below rate_th by the UAVs).

@@ -36,7 +36,8 @@ from uavrl.radio import channel
 # ----------------------------------------------------------------------------- compiled scalars
 @numba.njit(cache=True, nogil=True, inline="always")
 def sinr_threshold(rate_threshold_bps, load, bandwidth_hz):
-    """gamma = 2^(rate_th max(M_b, 1) / B_b) - 1: the least SINR served at load ``load`` (M_b)."""
+    """gamma = 2^(rate_th max(M_b, 1) / B_b) - 1: the least SINR (linear) served at load ``load``
+    (M_b), rate_th in bit/s, B_b in Hz."""
     return 2.0 ** (rate_threshold_bps * max(load, 1) / bandwidth_hz) - 1.0
 
 
@@ -81,7 +82,7 @@ def paper_rewards(served, m_total, rewards):
 def sinr_thresholds_np(
     rate_threshold_bps: float, loads: ArrayLike, bandwidth_hz: float
 ) -> NDArray[np.float64]:
-    """:func:`sinr_threshold` over an array of loads M_b (SINR, linear)."""
+    """:func:`sinr_threshold` over an array of loads M_b (SINR, linear; rate in bit/s, bandwidth in Hz)."""
     return 2.0 ** (rate_threshold_bps * np.maximum(loads, 1) / bandwidth_hz) - 1.0
 
 
@@ -95,8 +96,11 @@ def served_by_rate(rate_bps: ArrayLike, rate_threshold_bps: float) -> NDArray[np
     return np.asarray(rate_bps) >= rate_threshold_bps
 
 
-def served_by_sinr(sinr: ArrayLike, loads: ArrayLike, rate_threshold_bps: float, bandwidth_hz: float):
-    """Whether each SINR passes the threshold of its transmitter's load (the threshold form)."""
+def served_by_sinr(
+    sinr: ArrayLike, loads: ArrayLike, rate_threshold_bps: float, bandwidth_hz: float
+) -> NDArray[np.bool_]:
+    """Whether each SINR (linear) passes the threshold of its transmitter's load M_b (the threshold
+    form; rate threshold in bit/s, bandwidth in Hz)."""
     return np.asarray(sinr) >= sinr_thresholds_np(rate_threshold_bps, loads, bandwidth_hz)
 
 

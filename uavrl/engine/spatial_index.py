@@ -223,7 +223,7 @@ def far_bound_table(model: FastModel) -> NDArray[np.float64]:
 def cutoff_model(
     deployment: Deployment, grid: FlightGrid, masks: AreaMasks, cutoff_m: float
 ) -> tuple[FastModel, bool]:
-    """The fast model with a power table only as wide as the cutoff (UEs on grid nodes), and
+    """The fast model with a power table only as wide as the cutoff ``cutoff_m`` (m; UEs on grid nodes), and
     whether it has that table (else the plain fast model: UEs off the grid, or a cutoff wider
     than the world).
 

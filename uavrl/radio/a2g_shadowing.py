@@ -101,7 +101,8 @@ def sigma_nlos_db(mode: str) -> float:
 
 
 def check(cfg: Config, altitudes_m: ArrayLike) -> None:
-    """One-line ConfigError where ``channel.a2g_shadowing`` cannot apply to ``cfg``."""
+    """One-line ConfigError where ``channel.a2g_shadowing`` cannot apply to ``cfg`` at the UAV
+    altitudes ``altitudes_m`` (m)."""
     ch = cfg.channel
     mode = ch.a2g_shadowing
     if mode == "off":

@@ -32,7 +32,7 @@ def wavelength_m(frequency_hz: ArrayLike) -> Array:
 
 
 def db_to_linear(value_db: ArrayLike) -> Array:
-    """10^(x/10)."""
+    """10^(x/10): a value in dB as a linear ratio (dBm: in mW)."""
     return np.power(10.0, np.asarray(value_db, dtype=float) / 10.0)
 
 
@@ -62,7 +62,7 @@ def distance_3d_m(
 def elevation_angle_deg(height_diff_m: ArrayLike, distance_m: ArrayLike) -> Array:
     """Elevation angle theta = arcsin(dh / d) in DEGREES (eq. 11, with the altitude for y).
 
-    ``distance_m`` is the 3D distance (>= ``height_diff_m``); the ratio is clipped to [0, 1] so
+    ``distance_m`` is the 3D distance (m, >= ``height_diff_m``, m); the ratio is clipped to [0, 1] so
     rounding can never produce NaN. A UAV straight above a UE gives 90 degrees.
     """
     ratio = np.clip(np.asarray(height_diff_m, dtype=float) / np.asarray(distance_m, dtype=float), 0, 1)
@@ -176,7 +176,7 @@ def noise_power_dbm(noise_psd_dbm_per_hz: float, bandwidth_hz: float) -> float:
 
 
 def sinr_linear(signal_w: ArrayLike, interference_w: ArrayLike, noise_w: float) -> Array:
-    """Eq. (15): SINR = P_e / (P_i + P_noise) (linear)."""
+    """Eq. (15): SINR = P_e / (P_i + P_noise) (linear), the powers in W."""
     return np.asarray(signal_w, dtype=float) / (np.asarray(interference_w, dtype=float) + noise_w)
 
 

@@ -62,6 +62,7 @@ class City:
 
     @property
     def size_m(self) -> float:
+        """The side of the city's square (m): its blocks times their period."""
         return self.heights_m.shape[0] * self.period_m
 
     def on_street(self, xy_m: ArrayLike) -> NDArray[np.bool_]:
@@ -195,8 +196,9 @@ def sample_links(
     region_m: float = 500.0,
     placement: str = "street",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Random ground-to-air links: a ground point within ``region_m`` of the centre, an altitude
-    uniform in ``altitude_m``, an elevation angle uniform in ``elevation_deg`` and a uniform
+    """Random ground-to-air links: a ground point ``ground_height_m`` (m) high within ``region_m``
+    (m) of the centre, an altitude uniform in ``altitude_m`` (m), an elevation angle uniform in
+    ``elevation_deg`` (degrees) and a uniform
     azimuth. ``placement``: ``street`` (uniform over the streets) or ``crossing`` (the centre of
     a street crossing, the point farthest from every façade). Returns (ground (K, 3), air (K, 3),
     elevation (K,) degrees)."""
@@ -343,8 +345,8 @@ def p1410_los_curve(
     altitude_m: tuple[float, float] = (100.0, 500.0),
 ) -> NDArray[np.float64]:
     """The closed form of :func:`p1410_los_probability` averaged per elevation bin over links
-    drawn as :func:`sample_links` draws them (elevation uniform over the bins, altitude uniform
-    in ``altitude_m``), so it compares bin by bin with :func:`empirical_los_curve`."""
+    drawn as :func:`sample_links` draws them (elevation uniform over the bins, degrees; altitude
+    uniform in ``altitude_m``, m), so it compares bin by bin with :func:`empirical_los_curve`."""
     edges = np.asarray(bin_edges_deg, dtype=float)
     rng = np.random.default_rng(seed)
     theta = rng.uniform(edges[0], edges[-1], size=n_links)

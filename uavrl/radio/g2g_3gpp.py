@@ -51,7 +51,7 @@ class TR38901Record(NamedTuple):
 
 @njit(cache=True, nogil=True)
 def los_probability(scenario: int, d2d_m: float, h_ut_m: float) -> float:
-    """Pr_LOS of Table 7.4.2-1 for the scenario."""
+    """Pr_LOS of Table 7.4.2-1 for the scenario at 2D distance ``d2d_m`` (m) and UE height ``h_ut_m`` (m)."""
     if scenario == UMA:
         return tr38901.uma_los_probability(d2d_m, h_ut_m)
     if scenario == UMI:

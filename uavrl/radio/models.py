@@ -124,7 +124,9 @@ def al_hourani_record(
     min_distance_m: float = channel.DEFAULT_MIN_DISTANCE_M,
     los_angle_unit: str = "degrees",
 ) -> AlHouraniRecord:
-    """The record from the physical parameters (units in the names)."""
+    """The record from the physical parameters: transmit power (W), carrier frequency (Hz), the
+    P_LoS constants a and b (of theta in ``los_angle_unit``), the excess losses (dB), linear gains,
+    the least link distance (m)."""
     if los_angle_unit not in ("degrees", "radians"):
         raise ValueError(f"los_angle_unit {los_angle_unit!r}; allowed: degrees, radians")
     lam = float(channel.wavelength_m(frequency_hz))

@@ -14,6 +14,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -24,6 +25,9 @@ from uavrl.core.io import atomic_path
 from uavrl.viz.render import draw_map
 from uavrl.world.deployment import Deployment
 from uavrl.world.energy import step_duration_s
+
+if TYPE_CHECKING:
+    from uavrl.engine.simulator import Simulator
 
 
 @dataclass(frozen=True)
@@ -49,8 +53,9 @@ class Frame:
     coverage: float
 
 
-def snapshot(sim, trail_m: NDArray[np.float64], time_s: float) -> Frame:  # noqa: ANN001
-    """A :class:`Frame` of the simulator's current state."""
+def snapshot(sim: Simulator, trail_m: NDArray[np.float64], time_s: float) -> Frame:
+    """A :class:`Frame` of the simulator's current state (``trail_m``: the UAVs' path so far, m;
+    ``time_s``: the episode's clock, s)."""
     state = sim.network_state()
     return Frame(
         step=sim.stats.steps,
@@ -64,7 +69,7 @@ def snapshot(sim, trail_m: NDArray[np.float64], time_s: float) -> Frame:  # noqa
 
 
 def record_frames(
-    sim,  # noqa: ANN001 - a Simulator
+    sim: Simulator,
     policy: Callable[[object], NDArray[np.int64]],
     seed: int,
     every: int = 25,
@@ -150,8 +155,8 @@ def write_strip(frames: Sequence[Frame], path: str | Path, panels: int = 4, size
 
 
 def render_episode(
-    agent,  # noqa: ANN001 - a uavrl.agents.base.Agent
-    sim,  # noqa: ANN001 - a Simulator
+    agent,  # noqa: ANN001 - a uavrl.agents.base.Agent (the layer above)
+    sim: Simulator,
     seed: int,
     png: str | Path,
     gif: str | Path,

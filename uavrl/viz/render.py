@@ -66,7 +66,8 @@ def uav_colours(n: int) -> list[Any]:
 
 
 def draw_uavs(ax: Axes, positions_m: NDArray[np.float64]) -> tuple[Any, list[Any]]:
-    """The UAVs as stars, each in its own colour with a black edge, numbered: (stars, labels)."""
+    """The UAVs at ``positions_m`` (N, 2 or 3; m) as stars, each in its own colour with a black edge,
+    numbered: (stars, labels)."""
     n = len(positions_m)
     stars = ax.scatter(
         *positions_m[:, :2].T, s=180, c=uav_colours(n), edgecolors="black", lw=0.8, marker="*", zorder=8
@@ -87,7 +88,8 @@ def draw_uavs(ax: Axes, positions_m: NDArray[np.float64]) -> tuple[Any, list[Any
 
 
 def map_extent_m(deployment: Deployment, margin_m: float = 150.0) -> tuple[float, float, float, float]:
-    """(x0, x1, y0, y1): the world and every drawn circle (TBS coverage, clusters, UAV areas)."""
+    """(x0, x1, y0, y1) in m: the world and every drawn circle (TBS coverage, clusters, UAV areas),
+    ``margin_m`` (m) beyond."""
     sc = deployment.scenario
     w, h = sc.world_size_m
     xs, ys = [0.0, w], [0.0, h]

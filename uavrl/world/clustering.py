@@ -104,14 +104,16 @@ def enclosing_circles(points_xy_m: NDArray[np.float64], labels: NDArray[np.int64
 
 
 def oversized_clusters(circles: NDArray[np.float64], reach_m: float) -> NDArray[np.int64]:
-    """Indices of the clusters whose enclosing radius exceeds ``reach_m`` (no position serves all)."""
+    """Indices of the clusters whose enclosing radius (``circles[:, 2]``, m) exceeds ``reach_m`` (m):
+    no position serves all."""
     return np.flatnonzero(circles[:, 2] > reach_m)
 
 
 def split_oversized_clusters(
     points_xy_m: NDArray[np.float64], labels: NDArray[np.int64], reach_m: float
 ) -> NDArray[np.int64]:
-    """Bisect (k-means, k = 2, fixed seed) every cluster wider than ``reach_m`` until none is."""
+    """Bisect (k-means, k = 2, fixed seed) every cluster of the points (m) wider than ``reach_m`` (m)
+    until none is."""
     labels = labels.copy()
     queue = list(range(int(labels.max()) + 1 if len(labels) else 0))
     next_label = len(queue)

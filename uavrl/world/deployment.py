@@ -85,11 +85,12 @@ class Deployment:
 
     @property
     def targets_xy_m(self) -> NDArray[np.float64]:
+        """(T, 2) the targets' positions (m)."""
         return self.scenario.users_xy_m[self.target_users]
 
 
 def nearest_crashed_tbs(scenario: Scenario, xy_m: NDArray[np.float64]) -> NDArray[np.int64]:
-    """For each point, the index of the nearest crashed TBS."""
+    """For each point of ``xy_m`` (P, 2; m), the index of the nearest crashed TBS."""
     crashed = np.flatnonzero(~scenario.tbs_working)
     d = np.hypot(*(xy_m[:, None, :] - scenario.tbs_xy_m[crashed][None, :, :]).transpose(2, 0, 1))
     return crashed[np.argmin(d, axis=1)]

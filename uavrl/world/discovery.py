@@ -50,7 +50,7 @@ def swath_half_width_m(coverage_m: float, altitude_m: float, user_height_m: floa
 def zigzag_path_m(
     bounds_m: tuple[float, float, float, float], spacing_max_m: float
 ) -> tuple[NDArray[np.float64], float]:
-    """Lawn-mower vertices over a rectangle (x0, y0, x1, y1) and the line spacing used.
+    """Lawn-mower vertices (m) over a rectangle (x0, y0, x1, y1; m) and the line spacing used (m).
 
     Lines run along x; there are n = ceil(height / spacing_max) of them, evenly spaced at
     height / n, the first and last half a spacing inside the rectangle, so every point of the

@@ -114,8 +114,14 @@ class TBSUsersWalk:
         self.users = self.users[keep]
         return xy
 
-    def add(self, scenario: Scenario, users: NDArray[np.int64], xy_m: NDArray[np.float64], rng) -> None:
-        """``users`` (served again, at walk positions ``xy_m``) walk here from now on."""
+    def add(
+        self,
+        scenario: Scenario,
+        users: NDArray[np.int64],
+        xy_m: NDArray[np.float64],
+        rng: np.random.Generator,
+    ) -> None:
+        """``users`` (served again, at walk positions ``xy_m``, m) walk here from now on."""
         serving = scenario.serving_tbs()[users]
         self.walk.add(xy_m, cell_bounds_m(self.config, xy_m), rng, coverage_discs(scenario, serving))
         self.users = np.concatenate([self.users, users]).astype(np.int64)

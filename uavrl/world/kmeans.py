@@ -14,6 +14,8 @@ estimator on the first call of a process, every call goes through the estimator 
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager
+
 import numpy as np
 from numpy.typing import NDArray
 from sklearn.cluster import KMeans
@@ -27,7 +29,7 @@ _CONTROLLER: list = []
 _DIRECT: list[bool] = []  # [True]: the direct path gave the estimator's labels on its first call
 
 
-def one_thread():
+def one_thread() -> AbstractContextManager[object]:
     """A context in which OpenMP runs one thread (threadpoolctl's controller, made once: making one
     reads every loaded library's maps)."""
     if not _CONTROLLER:
@@ -38,7 +40,7 @@ def one_thread():
 
 
 def estimator_labels(xy_m: NDArray[np.float64], n_clusters: int, seed: int) -> NDArray[np.int64]:
-    """``KMeans(n_clusters, n_init=1, random_state=seed).fit_predict(xy_m)`` on one thread (the
+    """``KMeans(n_clusters, n_init=1, random_state=seed).fit_predict(xy_m)`` (points in m) on one thread (the
     labels are thread-count independent; one thread is faster on a few hundred points)."""
     kmeans = KMeans(n_clusters=n_clusters, n_init=1, random_state=seed)
     with one_thread():

@@ -143,9 +143,11 @@ class RandomWaypoint:
         rng: np.random.Generator,
         disc_m: NDArray[np.float64] | None = None,
     ) -> None:
-        """New walkers (UEs that became targets mid-episode) at ``xy_m``, walking at once.
+        """New walkers (UEs that became targets mid-episode) at ``xy_m`` (K, 2; m), walking at once
+        within ``bounds_m`` (m).
 
-        ``disc_m``: (K, 3) their discs, required (and only allowed) when the walkers have discs.
+        ``disc_m``: (K, 3) their discs (centre x, y and radius, m), required (and only allowed) when
+        the walkers have discs.
         """
         k = len(xy_m)
         if (disc_m is None) != (self.disc_m is None):
@@ -251,7 +253,8 @@ class GroupMobility:
         return self.xy_m
 
     def add(self, xy_m: NDArray[np.float64], bounds_m: NDArray[np.float64], rng: np.random.Generator) -> None:
-        """New members (UEs that became targets mid-episode): each joins the nearest group."""
+        """New members (UEs that became targets mid-episode) at ``xy_m`` (K, 2; m): each joins the
+        nearest group."""
         d = np.hypot(*(xy_m[:, None, :] - self.ref_m[None, :, :]).transpose(2, 0, 1))
         group = np.argmin(d, axis=1).astype(np.int64)
         offset = xy_m - self.ref_m[group]
@@ -286,7 +289,7 @@ def make_mobility(
     crashed_tbs: NDArray[np.int64],
     rng: np.random.Generator,
 ) -> RandomWaypoint | GroupMobility | None:
-    """The configured mobility model over the UEs at ``xy_m``, started (``None`` when static)."""
+    """The configured mobility model over the UEs at ``xy_m`` (M, 2; m), started (``None`` when static)."""
     cfg = config.mobility
     xy_m = np.asarray(xy_m, dtype=float)
     if cfg.user_model == "static" or len(xy_m) == 0:

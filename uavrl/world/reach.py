@@ -47,7 +47,7 @@ class Reach:
 
     @property
     def reach_m(self) -> float:
-        """The binding reach: the smaller of the geometric and the rate limit."""
+        """The binding reach (m): the smaller of the geometric and the rate limit."""
         return min(self.geometric_m, self.rate_limited_m)
 
 
@@ -60,7 +60,8 @@ def _snr(cfg: Config, horizontal_m: np.ndarray, dz_m: float) -> np.ndarray:
 
 
 def uav_reach(cfg: Config, altitude_m: float, users_sharing: int = 1, resolution_m: float = 1.0) -> Reach:
-    """The reach of a UAV at ``altitude_m`` under ``cfg`` (rate limit found on a ``resolution_m`` grid)."""
+    """The reach (m) of a UAV at ``altitude_m`` (m) under ``cfg`` (rate limit found on a grid of
+    ``resolution_m``, m)."""
     ch = cfg.channel
     dz = altitude_m - cfg.users.height_m
     geometric = float(np.sqrt(max(cfg.uav.coverage_m**2 - dz**2, 0.0)))

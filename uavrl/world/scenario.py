@@ -138,7 +138,8 @@ def sample_users_in_disc(
     world_size_m: tuple[float, float],
     grid_cell_m: float | None = None,
 ) -> NDArray[np.float64]:
-    """``count`` points uniform in a disc, inside the world rectangle.
+    """``count`` points (m) uniform in the disc of ``radius_m`` (m) around ``centre_xy_m`` (m),
+    inside the world rectangle (``world_size_m``, m).
 
     With ``grid_cell_m`` every point is moved to its nearest grid node (multiples of the cell);
     points whose node leaves the disc or the world are drawn again.
