@@ -454,6 +454,8 @@ def main(argv: list[str] | None = None) -> int:
         check_output_file("--md", args.md)
         if args.md.resolve() == args.out.resolve():
             raise ConfigError("--md", str(args.md), "a file other than --out")
+    if args.save is not None and args.save.resolve() in {p.resolve() for p in (args.out, args.md) if p}:
+        raise ConfigError("--save", str(args.save), "a folder other than the --out and --md files")
     if args.split == "standard" and args.per_layout:
         raise ConfigError("--per-layout", True, "not with --split standard (it trains on the pool)")
     cache: dict[str, Any] = {}

@@ -296,3 +296,24 @@ def test_a_damaged_bound_cache_is_kept_aside(tmp_path, capsys):
     certified.write_bounds(path, {})
     assert path.with_name("bounds.json.damaged").read_bytes() == raw
     assert path.read_text().strip() == "{}"
+
+
+@pytest.mark.parametrize("same", ["--out", "--md"])
+def test_learner_results_save_folder_is_not_a_report_file(tmp_path, capsys, no_work, same):
+    """--save X --out X: the trained agents would fill folder X, then the report could not be written."""
+    argv = ["--task", "paper-voice-v1", "--agent", "ppo_batch", "--out", str(tmp_path / "o.json")]
+    argv += ["--md", str(tmp_path / "o.md")]
+    argv += ["--save", str(tmp_path / ("o.json" if same == "--out" else "o.md"))]
+    refused_module(capsys, "learner_results", argv, "--save", root=tmp_path)
+
+
+@pytest.mark.parametrize(
+    "pair", [("--channels", "--single"), ("--channels", "--batched"), ("--worlds", "--learners")]
+)
+def test_bench_refuses_two_modes_at_once(tmp_path, capsys, monkeypatch, pair):
+    """Two measurement modes ran only the first, silently."""
+    from refusals import refused
+    from uavrl.experiments import bench
+
+    monkeypatch.setattr(bench, "load_now", lambda: pytest.fail("measured"))
+    refused(capsys, ["bench", "--quick", *pair], pair[0], pair[1])

@@ -27,31 +27,32 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--out", type=path_arg, help="default docs/benchmarks.md (runs/bench-quick.md with --quick)"
     )
-    p.add_argument(
+    mode = p.add_mutually_exclusive_group()  # one measurement a command: two would run only the first
+    mode.add_argument(
         "--batched",
         action="store_true",
         help="instead: the batched simulator and the spatial backend, each beside its baseline "
         "(docs/benchmarks-batched.md)",
     )
-    p.add_argument(
+    mode.add_argument(
         "--channels",
         action="store_true",
         help="instead: only the step with each channel model beside the paper's (printed; "
         "written to --out if given)",
     )
-    p.add_argument(
+    mode.add_argument(
         "--learners",
         action="store_true",
         help="instead: the batched learners' training throughput beside the simulator alone, "
         "the earlier MAPPO and SB3 PPO (docs/benchmarks-learners.md)",
     )
-    p.add_argument(
+    mode.add_argument(
         "--single",
         action="store_true",
         help="instead: only the single step (B = 1) beside the code before the batch-first engine, "
         "alternated round by round (printed; written to --out if given)",
     )
-    p.add_argument(
+    mode.add_argument(
         "--worlds",
         action="store_true",
         help="instead: every world batched (walking users, aftershocks, energy, a layout per "
