@@ -1,6 +1,7 @@
 """The batched DQN and VDN (``agents/dqn_batch.py``): double-DQN targets by hand, the ring's
-next observations, learning above a random walk, determinism, exact resume, files without
-pickles, a Q-network that acts on another number of UAVs, one-line errors for bad hyperparameters."""
+next observations, learning above a random walk (DQN) and a joint value that follows the team's
+return (VDN), determinism, exact resume, files without pickles, a Q-network that acts on another
+number of UAVs, one-line errors for bad hyperparameters."""
 
 from __future__ import annotations
 
@@ -172,3 +173,53 @@ def test_every_hyperparameter_has_a_check():
     for name in ("dqn_batch", "vdn_batch"):
         factory = registry.get(name)
         assert set(factory.defaults) == set(factory.param_checks), name
+
+
+def _joint_value_against_returns(agent, net, gamma: float) -> tuple[float, float]:
+    """Correlation and mean absolute difference between ``net``'s joint value Q_tot(o_t, a_t) (the
+    sum over each deployment's real UAVs of Q(o_n, a_n)) and the discounted team return G_t that
+    followed in the ring (the VDN reward r_sys / N, summed back to each episode's end; slots whose
+    episode had not ended before the ring's newest slot are left out)."""
+    ring, slots = agent.ring, agent.ring["obs"].shape[0]
+    ret = torch.zeros(ring["team"].shape[1])
+    ended = torch.zeros_like(ret, dtype=torch.bool)
+    q_tot, returns = [], []
+    with torch.no_grad():
+        for back in range(agent.filled):  # newest complete transition first
+            s = (agent.pos - 1 - back) % slots
+            ret = ring["team"][s] / agent.n_real.reshape(-1) + gamma * (1.0 - ring["dones"][s]) * ret
+            ended |= ring["dones"][s].bool()
+            q = net(ring["obs"][s]).gather(-1, ring["actions"][s][..., None]).squeeze(-1)
+            q_tot.append((q * agent.mask.to(q.dtype)).sum(dim=-1)[ended])
+            returns.append(ret[ended])
+    q, g = torch.cat(q_tot), torch.cat(returns)
+    return float(torch.corrcoef(torch.stack([q, g]))[0, 1]), float((q - g).abs().mean())
+
+
+@pytest.mark.slow
+def test_vdn_batch_learns_the_joint_value_of_what_its_team_earned():
+    """200 episodes of 12 steps: the learned Q_tot of the ring's joint transitions follows the
+    discounted team return that came after each of them (computed from the ring's rewards, not by
+    the TD update), where the untrained network's did not; an agent that learned nothing (no
+    gradient step, a wrong sum over the UAVs, the wrong reward) fails."""
+    import copy
+
+    gamma = 0.8
+    params = {
+        **FAST,
+        "n_envs": 4,
+        "hidden": 16,
+        "batch_size": 32,
+        "learning_starts": 200,
+        "target_update": 20,
+        "buffer_size": 2000,
+        "gamma": gamma,
+        "learning_rate": 1e-3,
+    }
+    agent = registry.make("vdn_batch", small_sim(), params, 2)
+    untrained = copy.deepcopy(agent.q)
+    agent.plan(200)
+    agent.learn(200)
+    corr, error = _joint_value_against_returns(agent, agent.q, gamma)
+    corr0, error0 = _joint_value_against_returns(agent, untrained, gamma)
+    assert corr > 0.6 and error < 0.6 * error0, (corr, error, corr0, error0)
