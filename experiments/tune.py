@@ -596,13 +596,54 @@ def shipped_variant(budget: dict) -> dict[str, str]:
     return out
 
 
+def check_journal(path: Path) -> None:
+    """A journal file's records before Optuna appends to it, under the journal's own lock.
+
+    A writer killed mid-append leaves a last record without its line break; Optuna's next append
+    would join it to the new record, and the journal could never be read again. That torn tail
+    (a record that was never complete) is cut off, said in one line on stderr. A complete line
+    that is not a JSON record (a damaged or foreign file) is a ConfigError naming its number."""
+    import json
+
+    from optuna.storages.journal import JournalFileSymlinkLock
+    from optuna.storages.journal._file import get_lock_file
+
+    if not path.is_file() or path.stat().st_size == 0:
+        return
+    with get_lock_file(JournalFileSymlinkLock(str(path))):
+        raw = path.read_bytes()
+        complete, _, torn = raw.rpartition(b"\n")
+        lines = complete.split(b"\n") if complete else []
+        for number, line in enumerate(lines, start=1):
+            try:
+                record = json.loads(line)
+            except (UnicodeDecodeError, json.JSONDecodeError):
+                record = None
+            if not isinstance(record, dict) or "op_code" not in record:
+                allowed = f"an Optuna journal (line {number} is not one of its records)"
+                raise ConfigError("--storage", f"journal:{path}", allowed)
+        if torn and not torn.startswith(b'{"op_code"'):  # not a record Optuna began: not ours to cut
+            raise ConfigError(
+                "--storage", f"journal:{path}", "an Optuna journal (its last line is not a record)"
+            )
+        if torn:
+            with open(path, "r+b") as fh:
+                fh.truncate(len(raw) - len(torn))
+                os.fsync(fh.fileno())
+            print(
+                f"--storage journal:{path}: its last record was cut short (a writer stopped "
+                f"mid-append): removed ({len(torn)} bytes); its {len(lines)} complete records kept",
+                file=sys.stderr,
+            )
+
+
 def check_storage(url: str | None) -> None:
     """``--storage`` is absent (SQLite in the study directory), ``journal:<file>`` with a file that
     can be written, or a database URL SQLAlchemy can parse (one-line ConfigError otherwise)."""
     if url is None:
         return
     if url.startswith("journal:"):
-        check_output_file("--storage", url.removeprefix("journal:"))
+        check_journal(check_output_file("--storage", url.removeprefix("journal:")))
         return
     try:
         from sqlalchemy.engine import make_url

@@ -317,3 +317,52 @@ def test_bench_refuses_two_modes_at_once(tmp_path, capsys, monkeypatch, pair):
 
     monkeypatch.setattr(bench, "load_now", lambda: pytest.fail("measured"))
     refused(capsys, ["bench", "--quick", *pair], pair[0], pair[1])
+
+
+def _journal_with_trials(path: Path, n: int) -> None:
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = JournalStorage(JournalFileBackend(str(path)))
+    study = optuna.create_study(study_name="s", storage=storage, direction="maximize")
+    study.optimize(lambda t: t.suggest_float("x", 0, 1), n_trials=n)
+
+
+@pytest.mark.parametrize("cut", [1, 7, 30])
+def test_a_journal_torn_by_a_kill_mid_append_is_repaired_before_the_next_append(tmp_path, capsys, cut):
+    """A writer SIGKILLed mid-append leaves a record without its line break; Optuna's next append
+    joined it to the new record and the study could never be read again. check_storage cuts the
+    torn record (never complete, never read) and keeps every complete one."""
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+    from uavrl.experiments import tune
+
+    path = tmp_path / "journal.log"
+    _journal_with_trials(path, 3)
+    whole = path.read_bytes()
+    path.write_bytes(whole[:-cut])  # the last record torn
+    tune.check_storage(f"journal:{path}")
+    assert "cut short" in capsys.readouterr().err
+    storage = JournalStorage(JournalFileBackend(str(path)))
+    study = optuna.load_study(study_name="s", storage=storage)
+    before = len(study.trials)
+    study.optimize(lambda t: t.suggest_float("x", 0, 1), n_trials=1)  # an append after the repair
+    again = optuna.load_study(study_name="s", storage=JournalStorage(JournalFileBackend(str(path))))
+    assert len(again.trials) == before + 1 and before >= 2
+
+
+@pytest.mark.parametrize(
+    "text",
+    [b"{\n", b"not a journal\n", b'{"op_code": 0}\nnot json\n{"op_code": 1}\n', b"plain text, no newline"],
+)
+def test_a_foreign_or_damaged_journal_is_refused_and_left_alone(tmp_path, capsys, text):
+    from refusals import refused
+
+    path = tmp_path / "journal.log"
+    path.write_bytes(text)
+    argv = ["tune", "--agent", "ppo", "--task", "paper-v1", "--study-dir", str(tmp_path / "study")]
+    refused(capsys, [*argv, "--storage", f"journal:{path}"], "--storage", "journal")
+    assert path.read_bytes() == text and not (tmp_path / "study").exists()
