@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import datetime
 import math
 import os
 import re
@@ -37,132 +36,25 @@ from typing import Any
 
 import numpy as np
 import yaml
+from uavrl.experiments.tune_report import (  # noqa: F401  (the study's records, importable from here)
+    rung_stops,
+    shipped_variant,
+    study_header,
+    study_page,
+    trials_csv,
+)
+from uavrl.experiments.tune_spaces import (  # noqa: F401  (the search spaces, importable from here)
+    SEARCH_SPACES,
+    FirstTrial,
+    Sampler,
+    search_space,
+)
 
 from uavrl.core.errors import ConfigError, FileError, UavrlError
 from uavrl.core.io import atomic_write_text, check_output_dir, check_output_file
 
 MAX_SEED = 2**32 - 1
 """The largest run seed (numpy's and torch's generators take 32 bits)."""
-
-Sampler = Callable[[Any], dict[str, Any]]
-
-
-def _ppo(trial: Any) -> dict[str, Any]:
-    arch = trial.suggest_categorical("net_arch", ["64x64", "128x128"])
-    return {
-        "observation": trial.suggest_categorical("observation", ["position", "rich", "local"]),
-        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
-        "n_steps": trial.suggest_categorical("n_steps", [64, 128, 256]),
-        "batch_size": trial.suggest_categorical("batch_size", [64, 128, 256]),
-        "n_epochs": trial.suggest_categorical("n_epochs", [4, 10]),
-        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.99]),
-        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95]),
-        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
-        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
-        "net_arch": [int(u) for u in arch.split("x")],
-    }
-
-
-def _dqn(trial: Any) -> dict[str, Any]:
-    arch = trial.suggest_categorical("net_arch", ["64x64", "128x128"])
-    return {
-        "observation": trial.suggest_categorical("observation", ["position", "rich", "local"]),
-        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
-        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.99]),
-        "exploration_fraction": trial.suggest_float("exploration_fraction", 0.1, 0.6),
-        "exploration_final_eps": trial.suggest_float("exploration_final_eps", 0.01, 0.1),
-        "target_update_interval": trial.suggest_categorical("target_update_interval", [500, 2000, 10000]),
-        "train_freq": trial.suggest_categorical("train_freq", [1, 4, 8]),
-        "batch_size": trial.suggest_categorical("batch_size", [32, 64, 128]),
-        "learning_starts": trial.suggest_categorical("learning_starts", [100, 1000]),
-        "net_arch": [int(u) for u in arch.split("x")],
-    }
-
-
-def _mappo(trial: Any) -> dict[str, Any]:
-    return {
-        "observation": trial.suggest_categorical("observation", ["rich", "local"]),
-        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
-        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.99]),
-        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
-        "update_epochs": trial.suggest_categorical("update_epochs", [4, 10]),
-        "hidden": trial.suggest_categorical("hidden", [64, 128]),
-        "reward": trial.suggest_categorical("reward", ["own", "team"]),
-    }
-
-
-def _ppo_batch(trial: Any) -> dict[str, Any]:
-    """The batched PPO's (agents/ppo_batch.py; ``mappo_batch`` is it with ``critic: central``, so
-    the critic is not searched): the update, its step size and schedule, exploration, the return's
-    horizon and whose reward a UAV learns from."""
-    return {
-        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
-        "anneal_lr": trial.suggest_categorical("anneal_lr", [True, False]),
-        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
-        "gamma": trial.suggest_categorical("gamma", [0.95, 0.99, 0.995]),
-        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.98]),
-        "clip_coef": trial.suggest_categorical("clip_coef", [0.1, 0.2, 0.3]),
-        "update_epochs": trial.suggest_categorical("update_epochs", [2, 4, 8]),
-        "minibatches": trial.suggest_categorical("minibatches", [4, 8]),
-        "hidden": trial.suggest_categorical("hidden", [64, 128]),
-        "reward": trial.suggest_categorical("reward", ["own", "team"]),
-    }
-
-
-def _cem(trial: Any) -> dict[str, Any]:
-    return {
-        "population": trial.suggest_categorical("population", [25, 50, 100, 200]),
-        "elite_frac": trial.suggest_float("elite_frac", 0.02, 0.3, log=True),
-        "sigma_init": trial.suggest_float("sigma_init", 0.1, 1.0),
-        "sigma_min": trial.suggest_float("sigma_min", 0.1, 2.0, log=True),
-        "smoothing": trial.suggest_float("smoothing", 0.3, 1.0),
-    }
-
-
-SEARCH_SPACES: dict[str, Sampler] = {
-    "ppo": _ppo,
-    "dqn": _dqn,
-    "mappo": _mappo,
-    # the warm-started learners (agents/centre_start.py): the same spaces, trained from the centres
-    "ppo_from_centres": _ppo,
-    "dqn_from_centres": _dqn,
-    "cem_placement": _cem,  # agents/cem_placement.py: the cross-entropy search's own parameters
-    "ppo_batch": _ppo_batch,  # and mappo_batch, a shipped configuration of it
-}
-"""The search space of every tunable agent (as Optuna ``suggest_*`` calls)."""
-
-
-def search_space(agent: str) -> Sampler:
-    """The search space of ``agent``: its own, or for a shipped configuration (``ppo_tuned``) its
-    agent's; ConfigError naming ``--agent`` for an agent without one."""
-    from uavrl.agents import variants
-
-    name, seen = agent, {agent}
-    while name not in SEARCH_SPACES:
-        shipped = variants.shipped().get(name)
-        if shipped is None or shipped.agent in seen:
-            raise ConfigError(
-                "--agent",
-                agent,
-                "one of: " + ", ".join(sorted(SEARCH_SPACES)) + ", or a shipped configuration of one",
-            )
-        name = shipped.agent
-        seen.add(name)
-    return SEARCH_SPACES[name]
-
-
-class FirstTrial:
-    """A stand-in for an Optuna trial that answers every ``suggest_*`` with its first choice (or its
-    low end): the keys a search space sets, and one valid point of it, without a study."""
-
-    def suggest_categorical(self, name: str, choices: Any) -> Any:
-        return choices[0]
-
-    def suggest_float(self, name: str, low: float, high: float, **_: Any) -> float:
-        return low
-
-    def suggest_int(self, name: str, low: int, high: int, **_: Any) -> int:
-        return low
 
 
 def tuned_agent(text: str, agent_params: list[tuple[str, str, Any]]) -> tuple[Any, dict[str, Any]]:
@@ -239,11 +131,6 @@ def training_target(
     scenario = ScenarioSpec(name=preset_name, preset=preset_name)
     scenario.config(0)  # a bad preset fails here
     return preset_name, scenario.config, layouts or [0], None
-
-
-def rung_stops(episodes: int, rungs: int) -> list[int]:
-    """The training episodes after which a trial reports (and may be pruned): ``rungs`` even steps."""
-    return sorted({max(1, round(episodes * (k + 1) / rungs)) for k in range(rungs)})
 
 
 def objective_factory(
@@ -433,26 +320,6 @@ def _finished(study: Any) -> int:
     return sum(t.state in states for t in study.trials)
 
 
-def trials_csv(study: Any) -> str:
-    """Every trial of ``study`` as CSV: number, state, value, duration, parameters, the
-    intermediate values (``rung_<episodes>``) and the wall-clock it took."""
-    import csv
-    import io
-
-    params = sorted({k for t in study.trials for k in t.params})
-    rungs = sorted({k for t in study.trials for k in t.intermediate_values})
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["number", "state", "value", "wall_s", *params, *(f"rung_{k}" for k in rungs)])
-    for t in study.trials:
-        writer.writerow(
-            [t.number, t.state.name, t.value, t.user_attrs.get("wall_s")]
-            + [t.params.get(k) for k in params]
-            + [t.intermediate_values.get(k) for k in rungs]
-        )
-    return buf.getvalue()
-
-
 BUDGET_KEYS = (
     "agent",
     "target",
@@ -489,111 +356,6 @@ def study_budget(args: argparse.Namespace, target: str, layouts: list[int], pool
         "startup_trials": int(args.startup_trials),
         "sampler_seed": int(args.sampler_seed),
     }
-
-
-def _machines(study: Any) -> str:
-    """Where the trials ran, as they recorded it: ", on machines with 2 CPUs" (or nothing known)."""
-    cpus = sorted({int(t.user_attrs["cpus"]) for t in study.trials if "cpus" in t.user_attrs})
-    return f", on machines with {' or '.join(map(str, cpus))} CPUs" if cpus else ""
-
-
-def _header(budget: dict, study: Any, commands: list[str], study_dir: str) -> str:
-    """The shipped file's header: the study's stored budget and its trials, as they ran."""
-    best = study.best_trial
-    wall = sum(float(t.user_attrs.get("wall_s", 0.0)) for t in study.trials)
-    states = [t.state.name for t in study.trials]
-    n_done, n_running = states.count("COMPLETE"), states.count("RUNNING")
-    layouts, pool = budget["layouts"], budget["pool"]
-    on = f"{budget['kind']} '{budget['target']}'"
-    if pool is None:
-        what = f"({'training ' if budget['kind'] == 'task' else ''}layouts {layouts} only).\n"
-        per = f"{budget['episodes']} training episodes x {len(layouts)} layout(s) x "
-    else:
-        what = (
-            f"(trained on its training layouts {pool}, a new one every episode;\n# scored on "
-            f"validation layouts {layouts}, training layouts held out of the pool).\n"
-        )
-        per = f"{budget['episodes']} training episodes on the pool, scored on {len(layouts)} layout(s), x "
-    return (
-        f"# {budget['agent']} tuned with Optuna on {on} {what}"
-        f"# Budget per trial: {per}"
-        f"{len(budget['seeds'])} seed(s) {budget['seeds']}, scored by {budget['eval_episodes']} greedy "
-        f"evaluation episode(s) each.\n"
-        f"# Trials: {len(states)} ({len(states) - n_done - n_running} pruned or failed"
-        + (f", {n_running} unfinished (running or killed)" if n_running else "")
-        + f"); TPE sampler (seed {budget['sampler_seed']}), median pruner over "
-        f"{len(rung_stops(budget['episodes'], budget['rungs']))} rungs.\n"
-        f"# Best trial {best.number}: mean evaluation coverage {best.value:.3f}. The best of "
-        f"{len(states)} short trials,\n# not converged values.\n"
-        f"# Date: {datetime.date.today().isoformat()}. Study: {study_dir} (trials.csv, command.txt).\n"
-        f"# Wall-clock of the trials: {wall:.0f} s in all{_machines(study)}.\n"
-        + (f"# Fixed in every trial (not searched): {budget['params']}\n" if budget.get("params") else "")
-        + "".join(f"# Command: {c}\n" for c in commands)
-    )
-
-
-def study_page(budget: dict, study: Any, commands: list[str], study_dir: str) -> str:
-    """The study as a Markdown page: its budget (the shipped file's header), every trial (state,
-    value, wall-clock, parameters, the rungs) best first, and the best trial's parameters."""
-    header = [
-        line.removeprefix("#").strip() for line in _header(budget, study, commands, study_dir).splitlines()
-    ]
-    prose = " ".join(line for line in header if line and not line.startswith("Command: "))
-    params = sorted({k for t in study.trials for k in t.params})
-    rungs = sorted({k for t in study.trials for k in t.intermediate_values})
-    head = ["trial", "state", "value", "wall s", *params, *(f"after {k} ep." for k in rungs)]
-
-    def cell(value: Any) -> str:
-        return f"{value:.3g}" if isinstance(value, float) else str(value)
-
-    def order(t: Any) -> tuple[int, float]:
-        return (0 if t.state.name == "COMPLETE" else 1, -(t.value or 0.0))
-
-    rows = []
-    for t in sorted(study.trials, key=order):
-        value = "" if t.value is None else f"{t.value:.3f}"
-        wall = t.user_attrs.get("wall_s")
-        cells = [str(t.number), t.state.name.lower(), value, "" if wall is None else f"{wall:.0f}"]
-        cells += [cell(t.params.get(k, "")) for k in params]
-        cells += ["" if k not in t.intermediate_values else f"{t.intermediate_values[k]:.3f}" for k in rungs]
-        rows.append("| " + " | ".join(cells) + " |")
-    best = study.best_trial
-    chosen = ", ".join(f"{k}: {cell(v)}" for k, v in best.params.items())
-    return "\n".join(
-        [
-            f"# Tuning study: `{budget['agent']}` on {budget['kind']} `{budget['target']}`",
-            "",
-            "Written by `uavrl tune ... --md` (the commands below); the value is the mean greedy final "
-            "coverage on the scored layouts, never the task's evaluation layouts.",
-            "",
-            prose,
-            "",
-            *(f"- `{c}`" for c in commands),
-            "",
-            "| " + " | ".join(head) + " |",
-            "|" + "---|" * len(head),
-            *rows,
-            "",
-            f"Best trial {best.number} ({best.value:.3f}): {chosen}.",
-            "",
-        ]
-    )
-
-
-def shipped_variant(budget: dict) -> dict[str, str]:
-    """The ``variant`` block of a shipped file (:mod:`uavrl.agents.variants`): put in
-    ``agents/configs/``, the file is a named configuration of the agent tuned, paired on the
-    leaderboard with that agent; elsewhere it is a parameter file (``NAME@FILE``)."""
-    agent = str(budget["agent"]).partition("@")[0]
-    on = f"{budget['kind']} '{budget['target']}'"
-    out = {
-        "agent": agent,
-        "summary": f"`{agent}` tuned with Optuna on {on} (the file's header states the study).",
-        "untuned": agent,
-    }
-    if budget["kind"] != "preset":  # made for one task: not among the leaderboard's default agents
-        out["tuned_for"] = str(budget["target"])
-    return out
 
 
 def check_journal(path: Path) -> None:
@@ -831,7 +593,7 @@ def _run_and_ship(
         best = yaml.safe_load((study_dir / "best.yaml").read_text())
         commands = (study_dir / "command.txt").read_text().splitlines()
         budget = study.user_attrs["budget"]
-        header = _header(budget, study, commands, str(args.study_dir))
+        header = study_header(budget, study, commands, str(args.study_dir))
         block = yaml.safe_dump({"variant": shipped_variant(budget)}, sort_keys=False)
         atomic_write_text(args.ship, header + block + yaml.safe_dump(best, sort_keys=False))
         print(f"shipped {args.ship}")
