@@ -366,3 +366,54 @@ def test_a_foreign_or_damaged_journal_is_refused_and_left_alone(tmp_path, capsys
     argv = ["tune", "--agent", "ppo", "--task", "paper-v1", "--study-dir", str(tmp_path / "study")]
     refused(capsys, [*argv, "--storage", f"journal:{path}"], "--storage", "journal")
     assert path.read_bytes() == text and not (tmp_path / "study").exists()
+
+
+KILL_BETWEEN_RENAMES = """
+import os, signal, sys
+from pathlib import Path
+from uavrl.experiments.board import runs
+
+real = os.replace
+
+def replace(src, dst, *a, **k):
+    if ".partial-" in Path(src).name:  # the staging folder itself, not a file written into it
+        os.kill(os.getpid(), signal.SIGKILL)  # the old run moved aside, the new one not yet in place
+    return real(src, dst, *a, **k)
+
+os.replace = replace
+runs._commit(Path(sys.argv[1]), '{"new": 1}', '{"manifest": "new"}')
+"""
+
+
+def test_a_run_killed_between_its_two_renames_keeps_the_new_run(tmp_path):
+    """Replacing a finished run: a SIGKILL after the old run moved aside and before the new one
+    was renamed into place left no run directory; the next sweep's clear_partial deleted both."""
+    import subprocess
+    import sys
+
+    from uavrl.experiments.board import runs
+
+    run_dir = tmp_path / "runs" / "task" / "agent" / "layout1000-seed0"
+    run_dir.mkdir(parents=True)
+    (run_dir / runs.RESULT_FILE).write_text('{"old": 1}')
+    (run_dir / runs.MANIFEST_FILE).write_text('{"manifest": "old"}')
+    child = subprocess.run([sys.executable, "-c", KILL_BETWEEN_RENAMES, str(run_dir)], check=False)
+    assert child.returncode == -9 and not run_dir.exists()  # the torn moment
+    runs.clear_partial(tmp_path / "runs")
+    assert (run_dir / runs.RESULT_FILE).read_text() == '{"new": 1}'
+    assert not list(run_dir.parent.glob(".*"))  # nothing left beside it
+
+
+def test_a_run_moved_aside_without_a_complete_new_one_is_restored(tmp_path):
+    from uavrl.experiments.board import runs
+
+    parent = tmp_path / "runs" / "task" / "agent"
+    old, staged = parent / ".run.old-7", parent / ".run.partial-7"
+    old.mkdir(parents=True)
+    (old / runs.RESULT_FILE).write_text("kept")
+    (old / runs.MANIFEST_FILE).write_text("{}")
+    staged.mkdir()
+    (staged / runs.RESULT_FILE).write_text("half")  # no manifest: never complete
+    runs.clear_partial(tmp_path / "runs")
+    assert (parent / "run" / runs.RESULT_FILE).read_text() == "kept"
+    assert not old.exists() and not staged.exists()

@@ -205,10 +205,10 @@ def _commit(run_dir: Path, result_text: str, manifest_text: str) -> None:
     atomic_write_text(staging / RESULT_FILE, result_text)
     atomic_write_text(staging / MANIFEST_FILE, manifest_text)  # last: the run's end
     _fault(run_dir)
-    if run_dir.exists():
+    old = None
+    if run_dir.exists():  # moved aside, deleted once the new run is in place (clear_partial)
         old = run_dir.parent / f".{run_dir.name}.old-{os.getpid()}"
         os.replace(run_dir, old)
-        shutil.rmtree(old, ignore_errors=True)
     try:
         os.replace(staging, run_dir)
     except OSError:
@@ -216,6 +216,8 @@ def _commit(run_dir: Path, result_text: str, manifest_text: str) -> None:
             raise
         shutil.rmtree(staging, ignore_errors=True)  # another process committed this run first
     fsync_dir(run_dir.parent)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _fault(run_dir: Path) -> None:
@@ -242,7 +244,24 @@ def page_fault(written: Path) -> None:
 
 def clear_partial(root: Path) -> int:
     """Remove the staging folders killed runs left under ``root``; the number removed (call it
-    only while no run of the sweep is going)."""
+    only while no run of the sweep is going).
+
+    A run killed between :func:`_commit`'s two renames left no run directory: the run it was
+    replacing moved aside (``.old-PID``) and its complete new run in the staging folder (its
+    manifest written last). The new run is renamed into place, or else the older one restored;
+    before, both were deleted and a finished run was lost (a run is read back only when its
+    manifest's hash checks, :func:`finished`)."""
+    for old in sorted(Path(root).glob("*/*/.*.old-*")):
+        name, _, pid = old.name[1:].rpartition(".old-")
+        target, staged = old.parent / name, old.parent / f".{name}.partial-{pid}"
+        if target.exists():
+            continue
+        complete = (staged / MANIFEST_FILE).is_file() and (staged / RESULT_FILE).is_file()
+        try:
+            os.replace(staged if complete else old, target)
+        except OSError:
+            continue  # left where it is, never deleted in place of the run
+        fsync_dir(old.parent)
     removed = 0
     for p in Path(root).glob("*/*/.*.partial-*"):
         shutil.rmtree(p, ignore_errors=True)
