@@ -49,6 +49,11 @@ from uavrl.world.scenario import make_scenario
 PRE_CHANGE = "af75a5b"
 """The last revision before the batch-first engine (the flat module layout, a static-only batch
 beside the simulator): the single step's pre-change reference."""
+PRE_OPTIONS = "4a54c6f"
+"""The last revision before the channel options (``channel.a2g_shadowing``, then the backhaul
+condition): the single step beside it is what the options cost while off (their fields in the
+compiled model, their checks in the step)."""
+OPTIONS_LABEL = "before the channel options: what they cost while off"
 
 
 def median_time(fn: Callable[[], Any], repeats: int = 5, number: int = 1) -> float:
@@ -343,9 +348,9 @@ def bench_single(quick: bool, rev: str = PRE_CHANGE) -> dict[str, Any]:
     return paired_rates(SINGLE_STEP_JOB, args, rev, ["step"], 3 if quick else 5)
 
 
-def single_lines(res: dict[str, Any]) -> list[str]:
-    """The single step's line beside the pre-change code."""
-    head = [f"## The single step beside revision {res['rev']} (before the batch-first engine)", ""]
+def single_lines(res: dict[str, Any], label: str = "before the batch-first engine") -> list[str]:
+    """The single step's line beside the earlier revision (``label`` says what it was before)."""
+    head = [f"## The single step beside revision {res['rev']} ({label})", ""]
     if res["skipped"]:
         return head + [f"Not timed: {res['skipped']}.", ""]
     now, before = res["best"]["step"]

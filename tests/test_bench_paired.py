@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from uavrl.experiments import bench_paired
-from uavrl.experiments.bench import single_lines
+from uavrl.experiments.bench import OPTIONS_LABEL, single_lines
 from uavrl.experiments.bench_worlds import before_lines
 
 JOB = """
@@ -42,6 +42,9 @@ def test_the_lines_state_both_rates_and_each_rounds_ratio():
     text = " ".join(single_lines(res))
     assert "12 joint steps/s" in text and "abc1234: 10" in text and "1.20x" in text and "1.20, 1.10" in text
     assert "20 against 16 (1.25x)" in text
+    assert "(before the batch-first engine)" in text
+    head = single_lines(res, OPTIONS_LABEL)[0]
+    assert "abc1234 (before the channel options: what they cost while off)" in head
     res["best"], res["cpu"] = {"disaster-v1": (300.0, 200.0)}, {"disaster-v1": (500.0, 400.0)}
     res["pairs"] = {"disaster-v1": [((300.0, 500.0), (200.0, 400.0))]}
     assert "| disaster-v1 | 300 | 200 | 1.50x | 1.50 | 500, 400, 1.25x |" in before_lines(res, 64)

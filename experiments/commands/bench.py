@@ -2,7 +2,8 @@
 ``--batched`` the batched simulator and the spatial backend (``docs/benchmarks-batched.md``), or with
 ``--learners`` the batched learners' training throughput (``docs/benchmarks-learners.md``), or with
 ``--worlds`` every world batched beside one deployment at a time (``docs/benchmarks-batched-worlds.md``),
-or with ``--single`` the single step beside the code before the batch-first engine (printed)."""
+or with ``--single`` the single step beside the code before the batch-first engine and beside the
+code before the channel options (printed)."""
 
 from __future__ import annotations
 
@@ -49,7 +50,8 @@ def add_parser(sub: Any) -> None:
     mode.add_argument(
         "--single",
         action="store_true",
-        help="instead: only the single step (B = 1) beside the code before the batch-first engine, "
+        help="instead: only the single step (B = 1) beside the code before the batch-first engine "
+        "and beside the code before the channel options (what they cost while off), each "
         "alternated round by round (printed; written to --out if given)",
     )
     mode.add_argument(
@@ -77,10 +79,11 @@ def run(args: argparse.Namespace) -> int:
         run_learner_bench(quick=args.quick, out=args.out)
         return 0
     if args.single:
-        from uavrl.experiments.bench import bench_single, single_lines
+        from uavrl.experiments.bench import OPTIONS_LABEL, PRE_OPTIONS, bench_single, single_lines
 
         def single_section(quick: bool) -> list[str]:
-            return single_lines(bench_single(quick))
+            before_options = single_lines(bench_single(quick, PRE_OPTIONS), OPTIONS_LABEL)
+            return single_lines(bench_single(quick)) + before_options
 
         return _section_page(args, "single", "the single step beside the pre-change code", single_section)
     if args.worlds:
