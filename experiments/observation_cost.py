@@ -11,7 +11,6 @@ its ratio to the step alone. Only the ratios of one run compare (a shared machin
 
 from __future__ import annotations
 
-import argparse
 import time
 from typing import Any
 
@@ -57,17 +56,20 @@ def measure(task_id: str, envs: int = 32, steps: int = 100, rounds: int = 3) -> 
 
 def main(argv: list[str] | None = None) -> int:
     """Print the table; exit 0."""
-    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.observation_cost", description=__doc__)
-    ap.add_argument("--task", default="paper-voice-v1")
-    ap.add_argument("--envs", type=int, default=32, help="copies in the batch (default 32)")
-    ap.add_argument("--steps", type=int, default=100, help="joint steps per timing (default 100)")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
-    args = ap.parse_args(argv)
-    for name in ("envs", "steps", "rounds"):
-        if getattr(args, name) < 1:
-            from uavrl.core.errors import ConfigError
+    from uavrl.experiments.commands.common import Parser, int_at_least
 
-            raise ConfigError(name, getattr(args, name), ">= 1")
+    ap = Parser(prog="python -m uavrl.experiments.observation_cost", description=__doc__)
+    ap.add_argument("--task", default="paper-voice-v1")
+    ap.add_argument(
+        "--envs", type=int_at_least(1, "--envs", 4096), default=32, help="copies in the batch (default 32)"
+    )
+    ap.add_argument(
+        "--steps", type=int_at_least(1, "--steps"), default=100, help="joint steps per timing (default 100)"
+    )
+    ap.add_argument(
+        "--rounds", type=int_at_least(1, "--rounds", 1000), default=3, help="interleaved rounds (default 3)"
+    )
+    args = ap.parse_args(argv)
     out = measure(args.task, args.envs, args.steps, args.rounds)
     print(f"| {args.task}, {args.envs} copies | UAV-steps/s | ratio to the step |\n|---|---|---|")
     for part in PARTS:

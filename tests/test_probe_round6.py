@@ -40,7 +40,13 @@ def refused_module(capsys, module: str, argv: list[str], *words: str, root: Path
 @pytest.fixture
 def no_work(monkeypatch):
     """Fail the test if a study trains, plays or plans before refusing its input."""
-    from uavrl.experiments import dynamic_probe, learner_results, placement_offsets, time_to_score
+    from uavrl.experiments import (
+        dynamic_probe,
+        learner_results,
+        observation_cost,
+        placement_offsets,
+        time_to_score,
+    )
 
     def fail(*a, **k):
         pytest.fail("work started before the input was refused")
@@ -50,6 +56,7 @@ def no_work(monkeypatch):
     monkeypatch.setattr(dynamic_probe, "train_simulator", fail)
     monkeypatch.setattr(placement_offsets, "reference", fail)
     monkeypatch.setattr(time_to_score, "time_to_score", fail)
+    monkeypatch.setattr(observation_cost, "measure", fail)
 
 
 STUDIES = {
@@ -64,8 +71,15 @@ STUDIES = {
     ),
     "placement_offsets": (["--task", "paper-voice-v1"], {"--layouts": 1}),
     "time_to_score": (["--layouts", "1002"], {"--episodes": 1, "--eval-every": 1, "--seed": 0}),
+    "observation_cost": (["--task", "paper-voice-v1"], {"--envs": 1, "--steps": 1, "--rounds": 1}),
 }
-OUT_FLAG = {"dynamic_probe": True, "learner_results": True, "placement_offsets": False, "time_to_score": True}
+OUT_FLAG = {
+    "dynamic_probe": True,
+    "learner_results": True,
+    "placement_offsets": False,
+    "time_to_score": True,
+    "observation_cost": False,
+}
 
 COUNT_CASES = [
     (module, flag, value)
