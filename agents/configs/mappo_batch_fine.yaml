@@ -1,0 +1,12 @@
+# mappo_batch (ppo_batch with the centralised critic) on the finer observation `ego_fine`
+# (uavrl.engine.ego_fine: the ego features, the centroids of the UAV's own, served and unserved
+# UEs, a coarse map of the UEs it serves and a fine 8 x 8 map of 100 m cells on paper), its other
+# parameters the defaults. Chosen in a short ablation on paper-voice-v1's standard training pool
+# (trained on layouts 2-10, scored on held-back pool layouts 18, 19, 20; seed 0, 240 episodes,
+# 504,000 UAV transitions): ego_fine 0.602, ego_fine with reward: difference 0.535, the defaults
+# on ego in the same protocol in docs/learners/batched-ppo.md. Not a tuning study.
+variant:
+  agent: ppo_batch
+  summary: "`mappo_batch` on the finer `ego_fine` observation (294 features)."
+critic: central
+observation: ego_fine
