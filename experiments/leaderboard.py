@@ -35,7 +35,13 @@ from uavrl.experiments.board.export import marl_eval_export, page_command
 from uavrl.experiments.board.held_reference import held_reference, layout_values
 from uavrl.experiments.board.html import render_html
 from uavrl.experiments.board.manifest import load_average, machine_sentence, runs_digest
-from uavrl.experiments.board.page import DYNAMIC_REFERENCE_ROWS, REFERENCE_ROWS, render_markdown, task_track
+from uavrl.experiments.board.page import (
+    CERTIFIED_ROW,
+    DYNAMIC_REFERENCE_ROWS,
+    REFERENCE_ROWS,
+    render_markdown,
+    task_track,
+)
 from uavrl.experiments.board.references import (
     docs_cache_path,
     dynamic_reference,
@@ -268,6 +274,36 @@ def reference_rows(task: TaskSpec, tr: TaskRefs) -> dict[str, list[dict[str, Any
     return out
 
 
+def certified_rows(task: TaskSpec, tr: TaskRefs, docs: Path | None) -> list[dict[str, Any]]:
+    """The certified bound's rows (interference included; each layout's tightest sound entry of
+    the bound cache, ``<docs>/leaderboard/bounds.json``, the committed one without ``docs``; never
+    computed here), one per (layout, seed) in the units of :func:`reference_rows`; [] on a dynamic
+    or ``service_time`` task, or unless every layout of the cell has an entry."""
+    from uavrl.experiments.board.certified import bounds_path, read_bounds, tightest_entry
+
+    if tr.dyn is not None or task.metric == "service_time":
+        return []
+    cache = read_bounds(bounds_path(docs if docs is not None else Path("docs")), warn=False)
+    held = {L: tightest_entry(task, L, cache) for L in tr.layouts}
+    if any(e is None for e in held.values()):
+        return []
+    rows = []
+    for L, s in tr.hover:
+        value = float(held[L]["coverage"])  # type: ignore[index]
+        rows.append(
+            {
+                "layout": L,
+                "seed": s,
+                "coverage": value,
+                "episodes": [value],
+                "planner": tr.best[(L, s)],
+                "hover": tr.hover[(L, s)],
+                "score": normalised(value, tr.hover[(L, s)], tr.best[(L, s)]),
+            }
+        )
+    return rows
+
+
 def _budget(
     task: TaskSpec, agent: AgentEntry, agent_episodes: dict[str, int], budget_steps: Sequence[int] | None
 ) -> tuple[str, tuple[int, ...]]:
@@ -414,6 +450,8 @@ def run_leaderboard(
         budgets.setdefault(spec.label, set()).add("/".join(f"{b:g}" for b in spec.budget) + f" {unit}")
     for task in task_specs:
         all_results[task.id].update(reference_rows(task, refs_of[task.id]))
+        if rows := certified_rows(task, refs_of[task.id], docs):
+            all_results[task.id][CERTIFIED_ROW] = rows
     sens = None
     if sensitivity:
         from uavrl.experiments.sensitivity import sensitivity_table

@@ -23,6 +23,10 @@ AUTHORITATIVE = (
     "records, not authoritative."
 )
 REFERENCE_ROWS = ("planner", "bound")
+"""The reference rows of a static task read from its plans: the best placement known (score 1) and
+the interference-free bound."""
+CERTIFIED_ROW = "certified"
+"""The certified bound's row (interference included, read from the bound cache), beside ``bound``."""
 DYNAMIC_REFERENCE_ROWS = ("planner", "planner_static")
 """The reference rows of a dynamic task: the re-planning reference (score 1) and the static plan of
 the first state flown and hovered, both rolled out in the dynamic world (:mod:`uavrl.replan`)."""
@@ -68,7 +72,7 @@ def _cell(s: dict[str, float] | None) -> str:
 def agent_track(name: str) -> str:
     """The track an agent declares (:func:`uavrl.agents.tracks.track_of`: ``learning`` unless its
     class says ``planning``; ``reference`` for the reference rows)."""
-    if name in REFERENCE_ROWS or name in DYNAMIC_REFERENCE_ROWS:
+    if name in REFERENCE_ROWS or name in DYNAMIC_REFERENCE_ROWS or name == CERTIFIED_ROW:
         return "reference"
     base = name.partition("@")[0]  # an agent with a parameter file: its agent's track
     if base not in registry.available():
@@ -93,8 +97,10 @@ HEADROOM_FILE = Path(__file__).resolve().parents[2] / "docs" / "headroom.json"
 """The headroom ``uavrl headroom`` measured (committed), read where it is there."""
 
 
-def measured_headroom(path: Path = HEADROOM_FILE) -> dict[str, dict[str, Any]]:
-    """Per task id, the verdict of ``uavrl headroom`` ({} when the file is absent or unreadable)."""
+def measured_headroom(path: Path = HEADROOM_FILE, split: str = "eval") -> dict[str, dict[str, Any]]:
+    """Per task id, the verdict of ``uavrl headroom`` ({} when the file is absent or unreadable): on
+    each task's own evaluation layouts (``split="eval"``) or on its standard split's held-out layouts
+    (``"standard"``: the section ``uavrl headroom --split standard`` writes)."""
     from uavrl.core.errors import UavrlError
     from uavrl.core.loaders import read_json
 
@@ -102,8 +108,16 @@ def measured_headroom(path: Path = HEADROOM_FILE) -> dict[str, dict[str, Any]]:
         data = read_json(path, "headroom file", dict)
     except (OSError, ValueError, UavrlError):
         return {}
+    if split == "standard":
+        data = data.get("standard") if isinstance(data.get("standard"), dict) else {}
+    entries = list(data.get("static") or [])
+    dynamic = data.get("dynamic") or []
+    if isinstance(dynamic, dict):  # task -> its measurement
+        entries += [{"task": t, **h} for t, h in dynamic.items() if isinstance(h, dict)]
+    else:
+        entries += list(dynamic)
     out = {}
-    for entry in [*(data.get("static") or []), *(data.get("dynamic") or [])]:
+    for entry in entries:
         if isinstance(entry, dict) and isinstance(entry.get("verdict"), dict) and "task" in entry:
             out[str(entry["task"])] = entry["verdict"]
     return out
@@ -112,8 +126,9 @@ def measured_headroom(path: Path = HEADROOM_FILE) -> dict[str, dict[str, Any]]:
 def _measured(verdict: dict[str, Any] | None) -> str:
     if not verdict:
         return "not measured"
-    head = verdict.get("planner_minus_hover")
-    base = verdict.get("planner_minus_best_baseline")
+    # a dynamic task's score 1 is its held reference
+    head = verdict.get("planner_minus_hover", verdict.get("held_minus_hover"))
+    base = verdict.get("planner_minus_best_baseline", verdict.get("held_minus_best_baseline"))
     ranked = "meets the rule" if verdict.get("ranked") else "fails: " + ", ".join(verdict.get("fails") or [])
     nums = ", ".join(_fmt(v, 3) for v in (head, base) if isinstance(v, (int, float)))
     return f"{nums} ({ranked})" if nums else ranked
@@ -123,6 +138,20 @@ def _certified(value: float | None) -> str:
     """A task's certified bound (coverage), or "not computed" where no bound is cached for every
     one of its layouts."""
     return _fmt(value, 3) if isinstance(value, (int, float)) and np.isfinite(value) else "not computed"
+
+
+def _to_optimum(certified: float | None, refs: dict[int, dict[str, Any]]) -> str:
+    """The mean certified bound minus the mean coverage of score 1 (the cached plans) over the same
+    layouts: how far the best placement known can be from the optimum; "n/a" without a bound."""
+    plans = [float(r["planner"]) for r in refs.values() if isinstance(r.get("planner"), (int, float))]
+    if (
+        not plans
+        or len(plans) < len(refs)
+        or not isinstance(certified, (int, float))
+        or not np.isfinite(certified)
+    ):
+        return "n/a"
+    return _fmt(float(certified) - float(np.mean(plans)), 3)
 
 
 def _headroom(task: TaskSpec, s: dict[str, dict[str, float]]) -> tuple[str, str, str]:
@@ -164,7 +193,7 @@ def render_markdown(
     cell_sizes = dict(cells or {})
     budget_text = "; ".join(f"{a} {', '.join(sorted(b))}" for a, b in sorted((budgets or {}).items()))
     n_layouts = {t.id: len(refs_of[t.id]) for t in task_specs}
-    cols = [*agent_names, *REFERENCE_ROWS]
+    cols = [*agent_names, *REFERENCE_ROWS, CERTIFIED_ROW]
     if any(summaries[t.id].get("planner_static") for t in task_specs):
         cols.append("planner_static")
     lines = [
@@ -191,12 +220,19 @@ def render_markdown(
         + ". A task that is not named here has no row on this page.",
         "",
         "**Score**: the task's metric normalised, 0 = the UAVs hovering where they were deployed, 1 = the "
-        "reference planner (`uavrl.tasks.planner`: coordinate ascent from the circle centres with "
-        "restarts, never below them); IQM over evaluation layouts x seeds with a 95% "
-        "stratified-bootstrap CI. `bound` is the interference-free upper bound in the same units "
-        "(each UAV alone, so it ignores the UAVs' interference: above 1 where the planner is short "
-        "of the optimum or where interference keeps every placement below it; the certified bound, "
-        "interference included, is `docs/headroom.md`'s). The metric is the final coverage, "
+        "best placement known: the reference planner's (`uavrl.tasks.planner`: coordinate ascent from "
+        "the circle centres with restarts, never below them), raised to any placement the certified "
+        "bound's search stored that covers more (`uavrl headroom --raise-references`, "
+        "`docs/tracks.md`); IQM over evaluation layouts x seeds with a 95% stratified-bootstrap CI. "
+        "Two upper bounds in the same units, and which is which: `bound` is the interference-free "
+        "bound (each UAV alone with its cluster, so it ignores the UAVs' interference: it is above 1 "
+        "where the planner is short of the optimum and also where interference keeps every placement "
+        "below it); `certified` is the certified bound of the joint placement problem, interference "
+        "included (`uavrl.experiments.board.certified`, read from `docs/leaderboard/bounds.json`, "
+        "each layout's tightest sound entry), shown only where every layout of the cell has one "
+        "cached. Both bound the best placement from above; `certified` is the one that states how "
+        "far score 1 can be from the optimum (at most `certified` - 1), `bound` - 1 adds what "
+        "interference makes unreachable. The metric is the final coverage, "
         "except `service_time` tasks (mean served fraction per UAV over the horizon). On the dynamic "
         "tasks (the world changes during the episode) the references are rolled out in that world "
         "with the agents' evaluation seeds: 1 = the held reference, the best on each layout and "
@@ -249,7 +285,8 @@ def render_markdown(
         for a in cols:
             s = summaries[t.id].get(a)
             if s is None:
-                why = "not a reference of this task" if a in (*REFERENCE_ROWS, "planner_static") else ""
+                refs = (*REFERENCE_ROWS, CERTIFIED_ROW, "planner_static")
+                why = "not a reference of this task" if a in refs else ""
                 lines.append(f"| `{t.id}` | {a} | | n/a ({why or 'cannot run this task'}) | | | | 0 |")
                 continue
             poi = (
@@ -266,23 +303,30 @@ def render_markdown(
         "",
         "## The tasks",
         "",
-        "Headroom in the metric's units: the planner's IQM coverage minus hovering's, minus the best "
-        "non-learning agent's on this page, and the bound (a task's `certified_bound` where it "
-        "states one, else the interference-free bound); beside them the headroom `uavrl headroom` "
-        "measured over more layouts (`docs/headroom.md`) and whether the task meets the rule for a "
-        "ranked task. `certified bound`: the mean over the page's layouts of a certified upper bound on "
-        "the coverage of the joint placement problem, interference included "
-        "(`uavrl.experiments.board.certified`, read from `docs/leaderboard/bounds.json`), where one is "
-        "cached for every layout. `task's protocol`: how the task itself trains (`per-layout`: on "
-        "each evaluation layout); a `--standard` page trains every task on its split's pool instead "
-        "(**Budgets** above).",
+        "Headroom in the metric's units: the IQM coverage of score 1 (the best placement known) minus "
+        "hovering's, minus the best non-learning agent's on this page, and the interference-free bound "
+        "(a task's `certified_bound` where it states one); `certified bound`: the mean over the page's "
+        "layouts of the certified upper bound on the coverage of the joint placement problem, "
+        "interference included (`uavrl.experiments.board.certified`, read from "
+        "`docs/leaderboard/bounds.json`), where one is cached for every layout, and `certified - "
+        "planner` how far score 1 can be from the optimum there (the interference-free bound is "
+        "never the tighter: it leaves the UAVs' interference out). Beside them the headroom rule as "
+        + (
+            "`uavrl headroom --split standard` measured it on the standard split's held-out layouts "
+            "(the layouts this page scores; `docs/headroom.md`)"
+            if prov.get("standard")
+            else "`uavrl headroom` measured it over the task's evaluation layouts (`docs/headroom.md`)"
+        )
+        + " and whether the task meets the rule for a ranked task. `task's protocol`: how the task "
+        "itself trains (`per-layout`: on each evaluation layout); a `--standard` page trains every "
+        "task on its split's pool instead (**Budgets** above).",
         "",
-        "| task | spec hash | track | task's protocol | planner - hover | planner - best baseline | bound "
-        "| certified bound | measured by `uavrl headroom` (planner - hover, planner - best) | altitude "
-        "| description |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| task | spec hash | track | task's protocol | planner - hover | planner - best baseline "
+        "| interference-free bound | certified bound | certified - planner "
+        "| measured by `uavrl headroom` (planner - hover, planner - best) | altitude | description |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    measured = measured_headroom()
+    measured = measured_headroom(split="standard" if prov.get("standard") else "eval")
     for t in task_specs:
         levels = sorted({z for r in refs_of[t.id].values() for z in r.get("levels_used", [])})
         alt = f"{t.altitude} (planner uses levels {levels})"
@@ -291,7 +335,8 @@ def render_markdown(
         head, base, bound = _headroom(t, summaries[t.id])
         lines.append(
             f"| `{t.id}` | `{t.spec_hash()}` | {task_track(t)} | {t.protocol} | {head} | {base} | "
-            f"{bound} | {_certified((certified or {}).get(t.id))} | {_measured(measured.get(t.id))} | "
+            f"{bound} | {_certified((certified or {}).get(t.id))} | "
+            f"{_to_optimum((certified or {}).get(t.id), refs_of[t.id])} | {_measured(measured.get(t.id))} | "
             f"{alt} | {t.description} |"
         )
     if sens:
