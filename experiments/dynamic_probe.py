@@ -77,19 +77,37 @@ def play(
     return stats_metric(task, sim.stats, sim.n_uavs), samples
 
 
+def start_targets_at_end(
+    users0: NDArray[np.int64], users1: NDArray[np.int64], xy1: NDArray[np.float64]
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Where the start's targets (UE indices ``users0``) stand at the end, from the end's target set
+    (UE indices ``users1`` at ``xy1``, metres): (which start targets are still targets, their end
+    positions). An aftershock appends targets and a repair removes some, so the two sets differ."""
+    order = np.argsort(users1, kind="stable")
+    at = np.searchsorted(users1[order], users0)
+    at = np.minimum(at, max(len(users1) - 1, 0))
+    kept = (users1[order][at] == users0) if len(users1) else np.zeros(len(users0), dtype=bool)
+    return kept, xy1[order[at[kept]]]
+
+
 def drift(sim: Any, seed: int) -> list[dict[str, float]]:
     """Per UAV: its start cluster's centroid shift over a hovered episode (m) and the fraction of the
-    distance to the nearest crashed TBS it closed."""
+    distance to the nearest crashed TBS it closed (the start targets still targets at the end; the
+    ones an aftershock adds are not the start cluster's)."""
     sim.reset(seed=seed)
     dep = sim.deployment
     xy0, owner = dep.targets_xy_m.copy(), dep.target_owner.copy()
+    users0 = np.asarray(dep.target_users).copy()
     while not sim.done:
         sim.step(np.full(sim.n_uavs, HOVER))
-    xy1 = sim.deployment.targets_xy_m
+    end = sim.deployment
+    kept, xy_kept = start_targets_at_end(users0, np.asarray(end.target_users), end.targets_xy_m)
+    xy1 = np.full_like(xy0, np.nan)
+    xy1[kept] = xy_kept
     crashed = dep.scenario.tbs_xy_m[~dep.scenario.tbs_working]
     out = []
     for n in range(sim.n_uavs):
-        mine = owner == n
+        mine = (owner == n) & kept
         if not mine.any() or len(crashed) == 0:
             continue
         c0, c1 = xy0[mine].mean(axis=0), xy1[mine].mean(axis=0)

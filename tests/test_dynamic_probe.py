@@ -3,6 +3,8 @@
 import numpy as np
 from uavrl.experiments.dynamic_probe import shifted_targets, summary_lines
 
+from uavrl.tasks.registry import get_task, standard_split
+
 
 def test_shifted_targets_moves_each_centre_towards_its_nearest_crashed_tbs_at_the_lowest_level():
     # nodes of 20 m: (10, 10) is (200, 200) m; its nearest TBS (1200, 200) m is 1000 m away in x,
@@ -49,3 +51,34 @@ def test_summary_lines_report_each_policys_mean_difference_and_wins_against_plan
     assert "| planner_static | 0.600 | +0.000 | 0 of 2 | 0.500 |" in text
     # the walk: (100 + 300) / 2 = 200 m, (0.5 + 0.1) / 2 = 0.30 closed
     assert "moved 200 m" in text and "closing 0.30" in text
+
+
+def test_start_targets_at_end_follows_each_start_ue_by_index_when_targets_are_added_and_removed():
+    from uavrl.experiments.dynamic_probe import start_targets_at_end
+
+    # the start's targets are UEs 4, 9, 2; at the end UE 9 left the set (a repair) and an
+    # aftershock appended UEs 7 and 1, so the end's set is 4, 2, 7, 1 at these positions
+    users0 = np.array([4, 9, 2])
+    users1 = np.array([4, 2, 7, 1])
+    xy1 = np.array([[40.0, 0.0], [20.0, 0.0], [70.0, 0.0], [10.0, 0.0]])
+    kept, xy = start_targets_at_end(users0, users1, xy1)
+    assert kept.tolist() == [True, False, True]
+    assert xy.tolist() == [[40.0, 0.0], [20.0, 0.0]]
+
+
+def test_drift_runs_where_an_aftershock_adds_targets():
+    # aftershock-v2's TBSs fail at 60 s and 240 s, so the end's target set is larger than the
+    # start's (the probe indexed the end's positions with the start's mask and failed)
+    from uavrl.experiments.board.references import single_layout_sim
+    from uavrl.experiments.dynamic_probe import drift
+    from uavrl.experiments.runner import eval_seed
+
+    task = get_task("aftershock-v2")
+    layout = standard_split(task).train_pool[0]
+    sim = single_layout_sim(task, layout, 0)
+    sim.reset(seed=eval_seed(0))
+    n0 = len(sim.deployment.target_users)
+    rows = drift(sim, eval_seed(0))
+    assert len(sim.deployment.target_users) > n0  # the aftershocks added targets
+    assert rows and all(np.isfinite(r["shift_m"]) and r["shift_m"] >= 0 for r in rows)
+    assert all(np.isfinite(r["closed"]) for r in rows)
