@@ -17,7 +17,6 @@ median of 5 rounds of 200,000 calls.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import functools
 import time
@@ -114,16 +113,18 @@ def run(rounds: int = 5, joint_steps: int = 128) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     """Print the rates and ratios (one line each)."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--joint-steps", type=int, default=128)
+    from uavrl.experiments.commands.common import Parser, int_at_least
+
+    parser = Parser(prog="python -m uavrl.experiments.bench_view", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int_at_least(1, "--rounds", 1000), default=5)
+    parser.add_argument("--joint-steps", type=int_at_least(1, "--joint-steps"), default=128)
     args = parser.parse_args(argv)
     call = per_call_us()
     print(
         f"one call through the view (a generator resume, sealed): {call['view']:.2f} us; a plain "
         f"Python call of the same operation: {call['plain']:.2f} us (median of 5 rounds of 200,000)"
     )
-    out = run(max(1, args.rounds), max(1, args.joint_steps))
+    out = run(args.rounds, args.joint_steps)
     for name, values in out["rates"].items():
         shown = ", ".join(f"{v:,.0f}" for v in values)
         what = f"the batch alone, {name[5:]}" if name.startswith("step ") else f"ppo_batch on the {name}"
@@ -135,4 +136,6 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from uavrl.core.errors import run_module
+
+    run_module(main)

@@ -41,12 +41,14 @@ def refused_module(capsys, module: str, argv: list[str], *words: str, root: Path
 def no_work(monkeypatch):
     """Fail the test if a study trains, plays or plans before refusing its input."""
     from uavrl.experiments import (
+        bench_view,
         dynamic_probe,
         learner_results,
         observation_cost,
         placement_offsets,
         time_to_score,
     )
+    from uavrl.experiments.board import reproduce as board_reproduce
 
     def fail(*a, **k):
         pytest.fail("work started before the input was refused")
@@ -57,6 +59,8 @@ def no_work(monkeypatch):
     monkeypatch.setattr(placement_offsets, "reference", fail)
     monkeypatch.setattr(time_to_score, "time_to_score", fail)
     monkeypatch.setattr(observation_cost, "measure", fail)
+    monkeypatch.setattr(bench_view, "per_call_us", fail)
+    monkeypatch.setattr(board_reproduce, "reproduce", fail)
 
 
 STUDIES = {
@@ -72,6 +76,8 @@ STUDIES = {
     "placement_offsets": (["--task", "paper-voice-v1"], {"--layouts": 1}),
     "time_to_score": (["--layouts", "1002"], {"--episodes": 1, "--eval-every": 1, "--seed": 0}),
     "observation_cost": (["--task", "paper-voice-v1"], {"--envs": 1, "--steps": 1, "--rounds": 1}),
+    "bench_view": ([], {"--rounds": 1, "--joint-steps": 1}),
+    "board.reproduce": (["--out", "lb", "--runs", "x/y"], {"--points": 1}),
 }
 OUT_FLAG = {
     "dynamic_probe": True,
@@ -79,6 +85,8 @@ OUT_FLAG = {
     "placement_offsets": False,
     "time_to_score": True,
     "observation_cost": False,
+    "bench_view": False,
+    "board.reproduce": False,
 }
 
 COUNT_CASES = [
@@ -158,6 +166,12 @@ def test_dynamic_probe_refuses_every_bad_shift(tmp_path, capsys, no_work, shift)
 def test_dynamic_probe_refuses_bad_agent_input_before_training(tmp_path, capsys, no_work, extra, words):
     argv = ["--task", "mobile-v1", "--out", str(tmp_path / "o.json"), *extra]
     refused_module(capsys, "dynamic_probe", argv, *words, root=tmp_path)
+
+
+@pytest.mark.parametrize("runs", ["", ",", "a/b,a/b"])
+def test_board_reproduce_refuses_an_empty_or_repeated_run_list(tmp_path, capsys, no_work, runs):
+    argv = ["--out", str(tmp_path), f"--runs={runs}"]
+    refused_module(capsys, "board.reproduce", argv, "--runs", root=tmp_path)
 
 
 @pytest.mark.parametrize(

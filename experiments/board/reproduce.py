@@ -14,7 +14,6 @@ the stored ones. ``--record`` keeps the outcome in ``<out>/reproduced.json``, wh
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -143,13 +142,19 @@ def record_sentence(entries: Sequence[dict[str, Any]]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
-    p = argparse.ArgumentParser(prog="python -m uavrl.experiments.board.reproduce", description=__doc__)
-    p.add_argument("--out", type=Path, required=True, help="the leaderboard's run directory")
+    from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
+
+    p = Parser(prog="python -m uavrl.experiments.board.reproduce", description=__doc__)
+    p.add_argument("--out", type=path_arg, required=True, help="the leaderboard's run directory")
     p.add_argument("--runs", required=True, help="comma-separated run paths under OUT/runs/")
-    p.add_argument("--points", type=int, default=1, help="budget points to re-run (default 1)")
+    p.add_argument(
+        "--points", type=int_at_least(1, "--points"), default=1, help="budget points to re-run (default 1)"
+    )
     p.add_argument("--record", action="store_true", help=f"keep the outcome in OUT/{RECORD_FILE}")
     args = p.parse_args(argv)
     names = [r for r in args.runs.split(",") if r]
+    if not names or len(set(names)) != len(names):  # a repeat would re-run the same run twice
+        raise ConfigError("--runs", args.runs, "comma-separated run paths under OUT/runs/, each once")
     dirs = [args.out / RUNS_DIR / r for r in names]
     for d in dirs:  # refused before anything runs
         if not (d / MANIFEST_FILE).is_file():
