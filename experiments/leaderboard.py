@@ -440,8 +440,12 @@ def run_leaderboard(
     all_results: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
     budgets: dict[str, set[str]] = {}
     fresh_rows: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
+    failed: dict[str, dict[str, list[str]]] = {}  # task -> label -> the reasons its runs failed
     for d in done:
         spec, tr = d["spec"], refs_of[d["spec"].task]
+        if "failed" in d["result"]:
+            failed.setdefault(spec.task, {}).setdefault(spec.label, []).append(str(d["result"]["failed"]))
+            continue
         rows = run_rows(spec, d["result"], tr.best, tr.hover, d["manifest"])
         all_results[spec.task].setdefault(spec.label, []).extend(rows)
         if "fresh" in d["result"]:
@@ -506,6 +510,8 @@ def run_leaderboard(
         "jobs": jobs,
         "standard": standard,
     }
+    if failed:
+        provenance["failed"] = failed
     if read_record(out):  # the stored runs re-run on later code (uavrl.experiments.board.reproduce)
         provenance["reproduced"] = record_sentence(read_record(out))
     md = render_markdown(

@@ -257,13 +257,17 @@ def render_markdown(
         "| task | track | layouts x seeds | " + " | ".join(cols) + " |",
         "|---|---|---|" + "---|" * len(cols),
     ]
+    failed = prov.get("failed") or {}
     for t in task_specs:
         s = summaries[t.id]
-        cells = [_cell(s.get(a)) for a in cols]
+        cells = [
+            _cell(s.get(a)) if a in s or a not in failed.get(t.id, {}) else "failed (below)" for a in cols
+        ]
         n_seeds = cell_sizes.get(t.id, (0, len(set(t.seeds))))[1]
         lines.append(
             f"| `{t.id}` | {task_track(t)} | {n_layouts[t.id]} x {n_seeds} | " + " | ".join(cells) + " |"
         )
+    lines += _failed(task_specs, failed)
     lines += _sample_efficiency(task_specs, curves or {})
     lines += _absolute(task_specs, absolute or {})
     lines += _fresh(task_specs, summaries, fresh or {})
@@ -287,6 +291,7 @@ def render_markdown(
             if s is None:
                 refs = (*REFERENCE_ROWS, CERTIFIED_ROW, "planner_static")
                 why = "not a reference of this task" if a in refs else ""
+                why = "its runs failed, see above" if a in failed.get(t.id, {}) else why
                 lines.append(f"| `{t.id}` | {a} | | n/a ({why or 'cannot run this task'}) | | | | 0 |")
                 continue
             poi = (
@@ -362,6 +367,18 @@ def render_markdown(
         "",
     ]
     return "\n".join(lines)
+
+
+def _failed(task_specs: Sequence[TaskSpec], failed: dict[str, dict[str, list[str]]]) -> list[str]:
+    """The cells whose runs failed (a learner that refused the task), each with its reason."""
+    rows = [(t, a, r) for t in task_specs for a, r in failed.get(t.id, {}).items()]
+    if not rows:
+        return []
+    out = ["", "Cells without a score (the agent refused the task; its runs are stored with the reason):", ""]
+    for t, a, reasons in rows:
+        why = "; ".join(dict.fromkeys(reasons))
+        out.append(f"- `{t.id}` {a}: {len(reasons)} run(s) failed: {why}")
+    return out
 
 
 def _invocation(prov: dict[str, Any]) -> str:

@@ -173,7 +173,9 @@ def _one_torch_thread() -> None:
 
 def execute(spec: BoardRun, root: Path, resume: bool = True) -> dict[str, Any]:
     """Do the run of ``spec`` under ``root`` (read back when finished and ``resume``); returns
-    its result."""
+    its result. A learner that refuses the task (a ConfigError while it is built or trained, e.g.
+    a batch smaller than the task's training pool) ends the run with ``{"failed": reason}``, a
+    finished run like any other, so the page's cell says why instead of the sweep stopping."""
     if resume:
         done = finished(spec, root)
         if done is not None:
@@ -184,7 +186,12 @@ def execute(spec: BoardRun, root: Path, resume: bool = True) -> dict[str, Any]:
     task = get_task(spec.task)
     if task.spec_hash() != spec.task_hash:
         raise ConfigError(f"task {spec.task} hash", spec.task_hash, f"{task.spec_hash()} (this code's)")
-    result, resolved = _train_and_evaluate(spec, task)
+    try:
+        result, resolved = _train_and_evaluate(spec, task)
+    except ConfigError as exc:
+        if not learns(spec.agent):
+            raise
+        result, resolved = {"spec_key": spec.key(), "failed": " ".join(str(exc).split())}, dict(spec.params)
     text = strict_json(result, sort_keys=True, separators=COMPACT)
     seeds = {"agent": spec.seed, "uav_start": spec.seed, "eval": _eval_seeds(spec.eval_episodes)}
     meta = mf.make_manifest(
