@@ -445,3 +445,13 @@ def test_a_run_moved_aside_without_a_complete_new_one_is_restored(tmp_path):
     runs.clear_partial(tmp_path / "runs")
     assert (parent / "run" / runs.RESULT_FILE).read_text() == "kept"
     assert not old.exists() and not staged.exists()
+
+
+def test_headroom_without_a_plan_cache_says_how_to_measure(tmp_path, capsys):
+    """--docs of a folder with no plan cache measured no layout and wrote a table of tasks 'not
+    measured' over the old one; it is refused, naming --first and --all."""
+    from refusals import refused
+
+    (tmp_path / "docs").mkdir()
+    argv = ["headroom", "--tasks", "paper-v1", "--docs", str(tmp_path / "docs")]
+    refused(capsys, argv, "--docs", "--first", root=tmp_path)

@@ -113,6 +113,15 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps({"references_raised": len(raised)}))
         return 0
     cache = read_references(docs_cache_path(docs))
+    if not cache and not args.all and not args.first:  # else a table of tasks "not measured"
+        from uavrl.core.errors import ConfigError
+
+        raise ConfigError(
+            "--docs",
+            str(docs),
+            f"a docs folder holding a plan cache ({docs_cache_path(docs)} is missing or empty; "
+            "without one, give --first K or --all to plan the layouts)",
+        )
     bounds = read_bounds(bounds_path(docs))
     chosen = [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values())
     if args.split == "standard":
