@@ -9,5 +9,6 @@
 variant:
   agent: ppo_batch
   summary: "`mappo_batch` on the finer `ego_fine` observation (294 features)."
+  tuned_for: paper-voice-v1  # chosen in an ablation on its training pool
 critic: central
 observation: ego_fine
