@@ -12,9 +12,7 @@ them as JSON.
 
 from __future__ import annotations
 
-import argparse
 import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -71,20 +69,27 @@ def run(
 def main(argv: list[str] | None = None) -> int:
     """Run the ablation; exit 0."""
     from uavrl.experiments.agent_params import check_schema, parse_agent
+    from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
 
-    ap = argparse.ArgumentParser(prog="python -m uavrl.experiments.pool_ablation", description=__doc__)
+    from uavrl.core.io import atomic_write_text, check_output_file
+
+    ap = Parser(prog="python -m uavrl.experiments.pool_ablation", description=__doc__)
     ap.add_argument("--task", required=True)
     ap.add_argument("--agent", default="mappo_batch")
     ap.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--episodes", type=int, default=240)
-    ap.add_argument("--eval-every", type=int, default=240)
-    ap.add_argument("--validation", type=int, default=3, help="held-back pool layouts (default 3)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out")
+    ap.add_argument("--episodes", type=int_at_least(1, "--episodes"), default=240)
+    ap.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=240)
+    ap.add_argument(
+        "--validation",
+        type=int_at_least(1, "--validation"),
+        default=3,
+        help="held-back pool layouts (default 3)",
+    )
+    ap.add_argument("--seed", type=int_at_least(0, "--seed"), default=0)
+    ap.add_argument("--out", type=path_arg, default=None)
     args = ap.parse_args(argv)
-    for name in ("episodes", "eval_every"):
-        if getattr(args, name) < 1:
-            raise ConfigError(f"--{name.replace('_', '-')}", getattr(args, name), ">= 1")
+    if args.out is not None:  # before the training, not after it
+        check_output_file("--out", args.out)
     entry = parse_agent(args.agent, "--agent")  # NAME or NAME@FILE (agents/configs/ by stem)
     params = dict(entry.params)
     for kv in args.param:
@@ -97,8 +102,8 @@ def main(argv: list[str] | None = None) -> int:
             params[key] = value
     check_schema(entry.name, params)
     out = run(args.task, entry.name, params, args.episodes, args.eval_every, args.validation, args.seed)
-    if args.out:
-        Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
+    if args.out is not None:
+        atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
     return 0
 
 

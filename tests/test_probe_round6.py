@@ -46,6 +46,7 @@ def no_work(monkeypatch):
         learner_results,
         observation_cost,
         placement_offsets,
+        pool_ablation,
         time_to_score,
     )
     from uavrl.experiments.board import reproduce as board_reproduce
@@ -60,6 +61,7 @@ def no_work(monkeypatch):
     monkeypatch.setattr(time_to_score, "time_to_score", fail)
     monkeypatch.setattr(observation_cost, "measure", fail)
     monkeypatch.setattr(bench_view, "per_call_us", fail)
+    monkeypatch.setattr(pool_ablation, "run", fail)
     monkeypatch.setattr(board_reproduce, "reproduce", fail)
 
 
@@ -77,6 +79,10 @@ STUDIES = {
     "time_to_score": (["--layouts", "1002"], {"--episodes": 1, "--eval-every": 1, "--seed": 0}),
     "observation_cost": (["--task", "paper-voice-v1"], {"--envs": 1, "--steps": 1, "--rounds": 1}),
     "bench_view": ([], {"--rounds": 1, "--joint-steps": 1}),
+    "pool_ablation": (
+        ["--task", "paper-voice-v1"],
+        {"--episodes": 1, "--eval-every": 1, "--validation": 1, "--seed": 0},
+    ),
     "board.reproduce": (["--out", "lb", "--runs", "x/y"], {"--points": 1}),
 }
 OUT_FLAG = {
@@ -86,6 +92,7 @@ OUT_FLAG = {
     "time_to_score": True,
     "observation_cost": False,
     "bench_view": False,
+    "pool_ablation": True,
     "board.reproduce": False,
 }
 
@@ -166,6 +173,12 @@ def test_dynamic_probe_refuses_every_bad_shift(tmp_path, capsys, no_work, shift)
 def test_dynamic_probe_refuses_bad_agent_input_before_training(tmp_path, capsys, no_work, extra, words):
     argv = ["--task", "mobile-v1", "--out", str(tmp_path / "o.json"), *extra]
     refused_module(capsys, "dynamic_probe", argv, *words, root=tmp_path)
+
+
+@pytest.mark.parametrize("kind", ["a directory", "below a file", "a read-only folder"])
+def test_pool_ablation_checks_its_out_before_training(tmp_path, capsys, no_work, kind):
+    argv = ["--task", "paper-voice-v1", "--out", str(_places(tmp_path)[kind])]
+    refused_module(capsys, "pool_ablation", argv, "--out", root=tmp_path)
 
 
 @pytest.mark.parametrize("runs", ["", ",", "a/b,a/b"])
