@@ -70,7 +70,13 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 from uavrl.agents.env_view import EnvView, observe_env
-from uavrl.agents.tracks import Track, is_planning
+from uavrl.agents.tracks import (
+    Track,
+    declares_track,
+    is_planning,
+    reads_the_simulator,
+    reads_the_simulator_error,
+)
 from uavrl.agents.view import TaskView
 
 from uavrl.core import guard
@@ -265,7 +271,13 @@ class Agent(ABC):
             self._on_episode = on_episode
             self._stop_asked = False
             self._clock = time.perf_counter() - self.elapsed_s  # the clock goes on from the last chunk
-            self.train()
+            try:
+                self.train()
+            except AttributeError as exc:  # it asked its env view for what only a simulator has
+                if not reads_the_simulator(exc):
+                    raise
+                declared = declares_track(type(self), Agent)
+                raise reads_the_simulator_error(self.name, declared, exc.name) from None
 
     def budget_reached(self) -> bool:
         """Whether this ``learn`` call's budget (episodes, joint steps, UAV transitions) is reached."""

@@ -14,7 +14,7 @@ from typing import Any
 
 from uavrl.agents import variants
 from uavrl.agents.env_view import EnvView
-from uavrl.agents.tracks import is_planning
+from uavrl.agents.tracks import declares_track, is_planning, reads_the_simulator, reads_the_simulator_error
 
 from uavrl.core import guard
 from uavrl.core.errors import ConfigError, did_you_mean
@@ -95,8 +95,34 @@ def _get(name: str, seen: tuple[str, ...]) -> Callable[..., Any]:
 
 
 def make(name: str, simulator: Any, params: dict[str, Any] | None = None, seed: int = 0) -> Any:
-    """Build agent ``name`` for ``simulator``."""
+    """Build agent ``name`` on ``simulator``: a planning-track agent on the simulator, a
+    learning-track agent only on an :class:`~uavrl.agents.env_view.EnvView` (handed a world
+    directly it would train beside it, unsealed: refused in one line naming the agent; build it
+    with :func:`make_for_training`, or with :func:`make_direct` where nothing it scores is cited)."""
+    factory = get(name)
+    if not is_planning(factory) and not isinstance(simulator, EnvView):
+        raise ConfigError(
+            f"agents.{name}",
+            f"a learning-track agent handed a {type(simulator).__name__}",
+            "its env view: registry.make_for_training(name, build, ...) (docs/tracks.md)",
+        )
+    return factory(simulator, params or {}, seed)
+
+
+def make_direct(name: str, simulator: Any, params: dict[str, Any] | None = None, seed: int = 0) -> Any:
+    """Build agent ``name`` on ``simulator`` whatever its track, outside the barrier: a
+    learning-track agent then holds the world and trains unsealed. For the tests and the
+    comparisons that measure the barrier itself (the same agent on its simulator and on its view),
+    never for a number that is ranked or cited."""
     return get(name)(simulator, params or {}, seed)
+
+
+def make_barred(
+    name: str, world: Callable[[], Any], params: dict[str, Any] | None = None, seed: int = 0
+) -> Any:
+    """Agent ``name`` built by its track on the training world ``world()`` makes
+    (:func:`make_for_training`, without what it was handed): the studies' and benches' way."""
+    return make_for_training(name, world, params, seed)[0]
 
 
 def make_for_training(
@@ -108,15 +134,24 @@ def make_for_training(
     A planning-track agent is handed the simulator. A learning-track agent is handed an
     :class:`~uavrl.agents.env_view.EnvView` whose world ``build`` makes inside the view (the
     caller keeps no reference to it), and its constructor runs sealed
-    (:func:`uavrl.core.guard.sealed`).
+    (:func:`uavrl.core.guard.sealed`). A learning-track agent whose constructor asks the view for
+    what only a simulator has (an agent that needs the model but declares no track) is refused in
+    one line naming it, its track and what to declare.
     """
     factory = get(name)
     if is_planning(factory):
         sim = build()
         return factory(sim, params or {}, seed), sim
     env = EnvView(build)
-    with sealed():
-        agent = factory(env, params or {}, seed)
+    try:
+        with sealed():
+            agent = factory(env, params or {}, seed)
+    except AttributeError as exc:  # an agent that needs the simulator, on the learning track
+        if not reads_the_simulator(exc):
+            raise
+        from uavrl.agents.base import Agent
+
+        raise reads_the_simulator_error(name, declares_track(factory, Agent), exc.name) from None
     guard.bind(agent)  # learn, act, save, checkpoint, restore and plan run sealed from now on
     from uavrl.agents.base import check_learns_sealed  # base imports nothing of the registry
 

@@ -21,6 +21,8 @@ from __future__ import annotations
 from enum import Enum
 from typing import Any
 
+from uavrl.agents.env_view import BatchEnvView, EnvView
+
 from uavrl.core.errors import ConfigError
 
 
@@ -46,3 +48,34 @@ def track_of(agent: Any) -> Track:
 def is_planning(agent: Any) -> bool:
     """Whether ``agent`` (a class or an instance) declares the planning track."""
     return track_of(agent) is Track.PLANNING
+
+
+def declares_track(factory: Any, default: type) -> bool:
+    """Whether ``factory`` (an agent class, a named configuration's factory, or any callable)
+    declares its track itself, rather than falling back to the learning track that ``default``
+    (the agents' base class) declares for every agent."""
+    base = getattr(factory, "base", None)
+    if base is not None and not isinstance(factory, type):  # a named configuration: its agent's
+        return declares_track(base, default)
+    if isinstance(factory, type):
+        return any("track" in vars(c) for c in factory.__mro__ if c not in (default, object))
+    return "track" in getattr(factory, "__dict__", {})
+
+
+def reads_the_simulator_error(name: str, declared: bool, attribute: str | None) -> ConfigError:
+    """The one line refusing agent ``name`` on the learning track when its code asked the env view
+    it is handed for ``attribute``, which only a simulator has: it names the agent, its track
+    (declared, or the default where it declares none) and what to declare."""
+    track = "learning" if declared else "none declared (so learning)"
+    return ConfigError(
+        f"agents.{name}.track",
+        track,
+        f"track = Track.PLANNING declared on the agent's class: it reads the simulator's "
+        f"{attribute!r}, which the learning track's env view does not have (docs/tracks.md)",
+    )
+
+
+def reads_the_simulator(exc: AttributeError) -> bool:
+    """Whether ``exc`` is an agent asking the env view it was handed (or a batch view of it) for
+    an attribute it lacks: an agent that needs the simulator."""
+    return isinstance(getattr(exc, "obj", None), (EnvView, BatchEnvView))

@@ -134,4 +134,4 @@ def check_params(entries: list[AgentEntry], simulator: Any) -> None:
 
     for e in entries:
         if e.params:
-            registry.make(e.name, simulator, dict(e.params), 0)
+            registry.make_barred(e.name, lambda: simulator, dict(e.params), 0)

@@ -17,6 +17,7 @@ Written to ``docs/benchmarks-batched.md``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from pathlib import Path
 from typing import Any
@@ -392,7 +393,8 @@ def bench_mappo(n_envs: int, rollouts: int) -> dict[str, float]:
     from uavrl.agents import registry
 
     sim = Simulator(preset("paper"), 0, record_trajectory=False)
-    agent = registry.make("mappo", sim, {**MAPPO_PARAMS, "n_envs": n_envs}, 0)
+    world = functools.partial(Simulator, preset("paper"), 0, record_trajectory=False)
+    agent = registry.make_barred("mappo", world, {**MAPPO_PARAMS, "n_envs": n_envs}, 0)
     agent.learn(1)  # the first rollout starts the copies; timed from the next one
     before, t0 = agent.env_steps, time.perf_counter()
     while agent.env_steps - before < rollouts * n_envs * sim.config.uav.battery_steps:

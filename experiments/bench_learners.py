@@ -29,6 +29,7 @@ Written to ``docs/benchmarks-learners.md``.
 
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 from typing import Any
@@ -197,16 +198,17 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
     batch = BatchedSimulator.copies(n_envs, cfg)
     batch.reset(seed=0)
     actions = np.random.default_rng(0).integers(0, 7, (60 if quick else 300, n_envs, batch.n_uavs))
-    sim = Simulator(cfg, 0, record_trajectory=False)
+    world = functools.partial(Simulator, cfg, 0, record_trajectory=False)  # each learner on its env view
+    make = registry.make_barred
     agents = {
-        "ppo_batch": registry.make("ppo_batch", sim, {"n_envs": n_envs}, 0),
-        "mappo_batch": registry.make("mappo_batch", sim, {"n_envs": n_envs}, 0),
-        "ppo_batch_1x16": registry.make("ppo_batch", sim, {"n_envs": n_envs, **QUARTER_UPDATE}, 0),
-        "ppo_batch_light": registry.make("ppo_batch", sim, {"n_envs": n_envs, **THROUGHPUT_PARAMS}, 0),
-        "dqn_batch": registry.make("dqn_batch", sim, {"n_envs": n_envs}, 0),
-        "vdn_batch": registry.make("vdn_batch", sim, {"n_envs": n_envs}, 0),
-        "ppo_batch_fast": registry.make("ppo_batch", sim, {**fast_params(), "n_envs": n_envs}, 0),
-        "mappo_batch_fast": registry.make("mappo_batch", sim, {**fast_params(), "n_envs": n_envs}, 0),
+        "ppo_batch": make("ppo_batch", world, {"n_envs": n_envs}, 0),
+        "mappo_batch": make("mappo_batch", world, {"n_envs": n_envs}, 0),
+        "ppo_batch_1x16": make("ppo_batch", world, {"n_envs": n_envs, **QUARTER_UPDATE}, 0),
+        "ppo_batch_light": make("ppo_batch", world, {"n_envs": n_envs, **THROUGHPUT_PARAMS}, 0),
+        "dqn_batch": make("dqn_batch", world, {"n_envs": n_envs}, 0),
+        "vdn_batch": make("vdn_batch", world, {"n_envs": n_envs}, 0),
+        "ppo_batch_fast": make("ppo_batch", world, {**fast_params(), "n_envs": n_envs}, 0),
+        "mappo_batch_fast": make("mappo_batch", world, {**fast_params(), "n_envs": n_envs}, 0),
     }
     for agent in agents.values():
         agent.plan(10**6)  # the annealing and exploration schedules' horizon

@@ -84,7 +84,7 @@ def run(rounds: int = 5, joint_steps: int = 128) -> dict[str, Any]:
     """Interleaved rounds: ppo_batch on the simulator, then on its env view; the rates and ratios."""
     cfg = preset("paper")
     params = {"n_envs": N_ENVS}
-    direct = registry.make("ppo_batch", Simulator(cfg, 0, record_trajectory=False), params, 0)
+    direct = registry.make_direct("ppo_batch", Simulator(cfg, 0, record_trajectory=False), params, 0)
     build = functools.partial(Simulator, cfg, 0, record_trajectory=False)
     viewed, _ = registry.make_for_training("ppo_batch", build, params, 0)
     for agent in (direct, viewed):

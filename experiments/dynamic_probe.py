@@ -24,6 +24,7 @@ Writes JSON (``--out``) and prints a Markdown summary.
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from pathlib import Path
@@ -263,7 +264,8 @@ def main(argv: list[str] | None = None) -> int:
 
         entry = parse_agent(args.agent, "--agent")
         params = _params(entry, args.param)
-        agent = registry.make(entry.name, train_simulator(task, args.seed, "standard"), params, args.seed)
+        world = functools.partial(train_simulator, task, args.seed, "standard")
+        agent = registry.make_barred(entry.name, world, params, args.seed)  # a learner: on its env view
         agent.plan(args.episodes)
         agent.learn(args.episodes)
     cache = load_references(Path("docs"))

@@ -20,6 +20,7 @@ CI (``uavrl.experiments.stats.paired_difference``).
 
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 from typing import Any
@@ -100,13 +101,13 @@ def evaluate_learner(
     task: str, seed: int, layout: int, agent: str, params: dict[str, Any], train_episodes: int, episodes: int
 ) -> tuple[list[dict[str, float]], float]:
     """Train the learner on the task, then its greedy evaluation episodes; and the training seconds."""
-    train = Simulator(task_config(task, seed), layout, record_trajectory=False)
-    learner = registry.make(agent, train, params, seed)
+    world = functools.partial(Simulator, task_config(task, seed), layout, record_trajectory=False)
+    learner = registry.make_barred(agent, world, params, seed)  # a learner trains on its env view
     learner.plan(train_episodes)
     t0 = time.perf_counter()
     learner.learn(train_episodes)
     spent = time.perf_counter() - t0
-    sim = Simulator(deployment=train.deployment, record_trajectory=False)
+    sim = world()  # the training layout again (its deployment is planned the same way)
     rows = []
     for k in range(episodes):
         run_episode(learner, sim, seed=EVAL_SEED_BASE + k)

@@ -16,6 +16,7 @@ elsewhere, so killing ``uavrl run`` never leaves workers writing beside a later 
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import os
 import sys
@@ -55,7 +56,8 @@ def precheck(runs: Sequence[RunSpec]) -> None:
             )
         if (key, spec.agent.label) not in agents_seen:
             agents_seen.add((key, spec.agent.label))
-            registry.make(spec.agent.name, sims[key], spec.agent.params, spec.seed)
+            world = functools.partial(lambda sim: sim, sims[key])
+            registry.make_barred(spec.agent.name, world, spec.agent.params, spec.seed)
 
 
 def die_with_parent(parent_pid: int) -> None:

@@ -32,6 +32,7 @@ the circle centres are still reported beside it.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import time
@@ -113,10 +114,10 @@ def run_seed(
     circle = score_circle(task, sims)
     base = circle if baseline == "circle" else score_planner_static(task, layouts, seed, cache or {})
     if train_on is None:
-        train_sim = train_simulator(task, seed, split)
+        world = functools.partial(train_simulator, task, seed, split)
     else:
-        train_sim = make_simulator(task, layout=train_on, seed=seed, split="eval")
-    agent = registry.make(agent_name, train_sim, params, seed)
+        world = functools.partial(make_simulator, task, layout=train_on, seed=seed, split="eval")
+    agent = registry.make_barred(agent_name, world, params, seed)  # a learner trains on its env view
     agent.plan(episodes)
     curve = []
     target = 0

@@ -75,7 +75,7 @@ def saved_agent(run: LoadedRun, sim: Any) -> Any:
     from uavrl.core.errors import FileError
 
     stored = run.stored
-    agent = registry.make(stored.agent.name, sim, stored.agent.params, stored.seed)
+    agent = registry.make_barred(stored.agent.name, lambda: sim, stored.agent.params, stored.seed)
     saved = run.path / f"agent{agent.file_suffix}"
     if type(agent).save is not Agent.save:  # the agent learns something: its file must be there
         from uavrl.core.loaders import file_problem

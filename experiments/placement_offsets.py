@@ -51,7 +51,7 @@ def _load_policy(policy: str, policy_file: str | None, sim: Any) -> Any:
     """Agent ``policy`` built on ``sim`` with the network of ``policy_file`` loaded."""
     from uavrl.agents import registry
 
-    agent = registry.make(policy, sim, {}, 0)
+    agent = registry.make_barred(policy, lambda: sim, {}, 0)  # a learner is built on a view of it
     agent.load(policy_file)
     return agent
 

@@ -12,6 +12,7 @@ them as JSON.
 
 from __future__ import annotations
 
+import functools
 import json
 from typing import Any
 
@@ -45,7 +46,8 @@ def run(
     val, train = pool[-validation:], pool[:-validation]
     sims = {k: single_layout_sim(task, k, seed) for k in val}
     circle = score_circle(task, sims)
-    agent = registry.make(agent_name, LayoutPerEpisode(task.config(seed), train), params, seed)
+    world = functools.partial(LayoutPerEpisode, task.config(seed), train)
+    agent = registry.make_barred(agent_name, world, params, seed)  # a learner trains on its env view
     agent.plan(episodes)
     out: dict[str, Any] = {"task": task_id, "agent": agent_name, "params": params, "seed": seed}
     out.update(train=train, validation=val, circle=float(np.mean(list(circle.values()))), curve=[])

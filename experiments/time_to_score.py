@@ -17,6 +17,7 @@ the best evaluation reached. The page states the machine's load at the start and
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from typing import Any
 
@@ -39,7 +40,8 @@ def time_to_score(
     the circle centres' there, or ``episodes``; the evaluations and the first one that reached."""
     sims = {layout: single_layout_sim(task, layout, seed)}
     bar = score_circle(task, sims)[layout]
-    agent = registry.make(agent_name, make_simulator(task, layout=layout, seed=seed, split="eval"), {}, seed)
+    world = functools.partial(make_simulator, task, layout=layout, seed=seed, split="eval")
+    agent = registry.make_barred(agent_name, world, {}, seed)  # a learner trains on its env view
     agent.plan(episodes)
     curve: list[dict[str, Any]] = []
     while agent.episode < episodes:
@@ -70,8 +72,8 @@ def warm_up(task: TaskSpec, layout: int, agent_name: str) -> None:
     """One short episode of a 2-copy batch, so the engine's compiled kernels are loaded (or
     compiled) before any training is timed: otherwise the first learner's first evaluation
     carries them (about a minute on a loaded machine)."""
-    sim = make_simulator(task, layout=layout, seed=0, split="eval")
-    registry.make(agent_name, sim, {"n_envs": 2}, 0).learn(1)
+    world = functools.partial(make_simulator, task, layout=layout, seed=0, split="eval")
+    registry.make_barred(agent_name, world, {"n_envs": 2}, 0).learn(1)
 
 
 def page(task: TaskSpec, rows: list[dict[str, Any]], command: str, budget: int, load: str) -> list[str]:

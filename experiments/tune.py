@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import math
 import os
 import re
@@ -165,7 +166,8 @@ def objective_factory(
         for seed in seeds if pool is not None else []:
             from uavrl.tasks.layouts import LayoutPerEpisode
 
-            learner = registry.make(agent, LayoutPerEpisode(config_of(seed), pool), params, seed)
+            world = functools.partial(LayoutPerEpisode, config_of(seed), pool)
+            learner = registry.make_barred(agent, world, params, seed)  # a learner: on its env view
             learner.plan(episodes)
             evs = [
                 Simulator(scenario=make_scenario(config_of(seed), layout), record_trajectory=False)
@@ -175,9 +177,9 @@ def objective_factory(
         for layout in layouts if pool is None else []:
             for seed in seeds:
                 scenario = make_scenario(config_of(seed), layout)
-                sim = Simulator(scenario=scenario, record_trajectory=False)
-                ev = Simulator(scenario=scenario, deployment=sim.deployment, record_trajectory=False)
-                learner = registry.make(agent, sim, params, seed)
+                ev = Simulator(scenario=scenario, record_trajectory=False)
+                world = functools.partial(Simulator, scenario=scenario, record_trajectory=False)
+                learner = registry.make_barred(agent, world, params, seed)  # a learner: on its env view
                 learner.plan(episodes)
                 runs.append((learner, [ev]))
         t0 = time.perf_counter()
@@ -221,8 +223,8 @@ def check_build(agent: str, params: dict[str, Any], config: Any, layout: int) ->
     from uavrl.engine.simulator import Simulator
     from uavrl.world.scenario import make_scenario
 
-    sim = Simulator(scenario=make_scenario(config, layout), record_trajectory=False)
-    registry.make(agent, sim, {**params, **search_space(agent)(FirstTrial())}, 0)
+    world = functools.partial(Simulator, scenario=make_scenario(config, layout), record_trajectory=False)
+    registry.make_barred(agent, world, {**params, **search_space(agent)(FirstTrial())}, 0)
 
 
 def fixed_params(agent: str) -> dict[str, Any]:

@@ -46,7 +46,7 @@ def test_an_agents_episode_in_a_changing_world_shows_walkers_and_failed_tbss(tmp
         }
     )
     sim = Simulator(cfg, record_trajectory=False)
-    agent = registry.make("mec_hover", sim, {}, 0)
+    agent = registry.make_direct("mec_hover", sim, {}, 0)
     frames = render_episode(agent, sim, 3, tmp_path / "e.png", tmp_path / "e.gif", every=4)
     assert [f.step for f in frames] == [0, 4, 8]
     first, last = frames[0].deployment.scenario, frames[-1].deployment.scenario

@@ -177,8 +177,8 @@ def test_the_view_holds_no_reference_to_any_simulator() -> None:
     view = TaskView.of(sim)
     assert not _simulators_in(view)
     assert not [o for o in gc.get_referents(view) if isinstance(o, Simulator)]
-    assert isinstance(handed(registry.make("random_walk", sim, {}, 0), sim), TaskView)
-    assert handed(registry.make("mec_hover", sim, {}, 0), sim) is sim
+    assert isinstance(handed(registry.make_direct("random_walk", sim, {}, 0), sim), TaskView)
+    assert handed(registry.make_direct("mec_hover", sim, {}, 0), sim) is sim
     with pytest.raises(ValueError):
         view.positions[0, 0] = 5  # read-only copies
     again = TaskView.from_arrays(view.to_arrays())
@@ -219,7 +219,7 @@ def test_behind_the_worker_the_cheat_finds_no_evaluation_world_and_scores_like_r
         assert _ue_key(ev) not in agent.found_keys
         run_episode(MECHoverAgent(ev), ev, seed=SEEDS[0])
         circle = ev.stats.coverage
-        run_episode(registry.make("random_walk", ev, {}, 0), ev, seed=SEEDS[0])
+        run_episode(registry.make_direct("random_walk", ev, {}, 0), ev, seed=SEEDS[0])
         walk = ev.stats.coverage
         # fresh layouts are drawn at run time, so these are two random layouts: the cheat plays the
         # training world's plan there, below the circle centres and within 0.1 of a random walk

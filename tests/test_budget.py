@@ -28,7 +28,7 @@ def small_sim() -> Simulator:
 
 
 def make(name: str, sim: Simulator) -> Agent:
-    return registry.make(name, sim, dict(FAST.get(name, {})), seed=0)
+    return registry.make_direct(name, sim, dict(FAST.get(name, {})), seed=0)
 
 
 def without_time(records):
@@ -79,7 +79,7 @@ def test_a_batched_learner_records_its_budget_and_holds_the_rest(name, tmp_path)
     records 3; the 4th, already played, is held and recorded first by the next call (so chunks do
     not change the records), and a checkpoint carries it."""
     params = FAST["ppo_batch"] if name == "ppo_batch" else {"n_envs": 4, "hidden": 8, "update_epochs": 1}
-    agent = registry.make(name, small_sim(), params, seed=0)
+    agent = registry.make_direct(name, small_sim(), params, seed=0)
     records = []
     agent.learn(3, records.append)
     assert [r.episode for r in records] == [1, 2, 3] and agent.episode == 3
@@ -90,7 +90,7 @@ def test_a_batched_learner_records_its_budget_and_holds_the_rest(name, tmp_path)
     assert json.dumps(written) == json.dumps(held)  # as text: an epsilon of NaN is not == itself
     agent.learn(4, records.append)
     assert records[3].system_reward == held[0]["system_return"]
-    whole = registry.make(name, small_sim(), params, seed=0)
+    whole = registry.make_direct(name, small_sim(), params, seed=0)
     straight = []
     whole.learn(4, straight.append)
     assert without_time(straight) == without_time(records)
@@ -166,7 +166,7 @@ def test_ppo_batch_resumed_and_extended_records_what_a_straight_run_does(tmp_pat
 
 
 def test_step_budgets_stop_at_the_episode_that_reaches_them():
-    agent = registry.make("tabular", small_sim(), {}, seed=0)
+    agent = registry.make_direct("tabular", small_sim(), {}, seed=0)
     n = agent.simulator.n_uavs
     records = []
     agent.learn(100, records.append, joint_steps=14)

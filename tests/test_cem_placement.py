@@ -135,7 +135,7 @@ def test_act_flies_to_the_best_candidate_or_to_the_mean():
 
 def test_an_untrained_agent_flies_to_the_circle_centres():
     sim = small_sim(battery=120)
-    agent = registry.make("cem_placement", sim, {}, 0)
+    agent = registry.make_direct("cem_placement", sim, {}, 0)
     run_episode(agent, sim, seed=0)
     assert (sim.positions == MECHoverAgent.plan_targets(sim)).all()
 
@@ -252,7 +252,7 @@ def test_a_missing_file_is_a_one_line_error(tmp_path):
 )
 def test_every_bad_hyperparameter_is_refused_naming_it(key, value):
     with pytest.raises(ConfigError, match=f"agents.cem_placement.{key}"):
-        registry.make("cem_placement", small_sim(), {key: value}, 0)
+        registry.make_direct("cem_placement", small_sim(), {key: value}, 0)
 
 
 # -- from a second reading: bad checkpoints, the best candidate, new layouts, moving worlds -----
@@ -459,9 +459,9 @@ def test_the_named_configurations_differ_only_in_what_they_name():
     from uavrl.experiments.leaderboard import _default_agents
 
     sim = small_sim()
-    base = registry.make("cem_placement", sim, {}, 0).params
-    mean = registry.make("cem_placement_mean", sim, {}, 0).params
-    service = registry.make("cem_placement_service", sim, {}, 0).params
+    base = registry.make_direct("cem_placement", sim, {}, 0).params
+    mean = registry.make_direct("cem_placement_mean", sim, {}, 0).params
+    service = registry.make_direct("cem_placement_service", sim, {}, 0).params
     assert mean == {**base, "act_on": "mean"} and service == {**base, "fitness": "service_time"}
     agents = _default_agents()
     assert "cem_placement" in agents

@@ -55,7 +55,7 @@ def test_evaluation_plays_the_approach_then_the_policy(monkeypatch):
     traj, targets = mec_trajectory(120)
     arrived = arrival_step(traj, targets)
     sim = small_sim(120)
-    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    agent = registry.make_direct("ppo_from_centres", sim, {}, 0)
     calls = []
 
     def policy(self, observation, simulator):  # stands in for the network's greedy action
@@ -105,7 +105,7 @@ def test_an_episode_that_ends_in_the_start_phase_is_reported_on_the_next_step():
 @pytest.mark.parametrize("name", ["ppo_from_centres", "dqn_from_centres"])
 def test_the_warm_started_agents_train_and_evaluate(name):
     sim = small_sim(100)
-    agent = registry.make(name, sim, {"learning_starts": 0} if name.startswith("dqn") else {}, 0)
+    agent = registry.make_direct(name, sim, {"learning_starts": 0} if name.startswith("dqn") else {}, 0)
     records = []
     agent.plan(2)
     agent.learn(2, records.append)
@@ -170,7 +170,7 @@ def test_training_plans_again_for_every_new_layout():
 
 def test_evaluation_plans_again_for_every_new_layout(monkeypatch):
     calls = recording_policy(monkeypatch)
-    agent = registry.make("ppo_from_centres", pool(), {}, 0)
+    agent = registry.make_direct("ppo_from_centres", pool(), {}, 0)
     for layout in (0, 5, 0):
         calls.clear()
         run_episode(agent, Simulator(cfg(), layout, record_trajectory=False), seed=0)
@@ -188,7 +188,7 @@ def bare_episode(agent, sim: Simulator, seed: int) -> None:
 def test_every_evaluation_episode_plays_the_approach(monkeypatch, play):
     calls = recording_policy(monkeypatch)
     sim = Simulator(cfg(), 0, record_trajectory=False)
-    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    agent = registry.make_direct("ppo_from_centres", sim, {}, 0)
     for k in range(3):
         calls.clear()
         play(agent, sim, seed=k)
@@ -198,7 +198,7 @@ def test_every_evaluation_episode_plays_the_approach(monkeypatch, play):
 def test_reset_episode_called_before_the_reset_plans_the_new_layout(monkeypatch):
     calls = recording_policy(monkeypatch)
     sim = pool()
-    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    agent = registry.make_direct("ppo_from_centres", sim, {}, 0)
     for k in range(4):
         agent.reset_episode(sim)  # the wrong order: before the reset, on the last episode's layout
         sim.reset(seed=k)
@@ -211,14 +211,14 @@ def test_reset_episode_called_before_the_reset_plans_the_new_layout(monkeypatch)
 def test_the_policy_keeps_the_uavs_once_handed_over(monkeypatch):
     calls = recording_policy(monkeypatch, away=True)
     sim = Simulator(cfg(), 0, record_trajectory=False)
-    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    agent = registry.make_direct("ppo_from_centres", sim, {}, 0)
     run_episode(agent, sim, seed=0)
     assert calls == list(range(calls[0], 150))
 
 
 def test_the_agent_trains_with_the_approach():
     sim = Simulator(cfg(), 0, record_trajectory=False)
-    agent = registry.make("ppo_from_centres", sim, {}, 0)
+    agent = registry.make_direct("ppo_from_centres", sim, {}, 0)
     agent.plan(1)
     agent.learn(1)
     # the VecEnv reset the simulator after the episode and played the next one's approach

@@ -430,10 +430,10 @@ def test_the_harness_passes_the_device_to_agents_that_declare_it():
 def test_sb3_agents_accept_a_device_parameter(paper_sim):
     from uavrl.agents import registry
 
-    agent = registry.make("dqn", paper_sim, {"device": "auto", "learning_starts": 10}, 0)
+    agent = registry.make_direct("dqn", paper_sim, {"device": "auto", "learning_starts": 10}, 0)
     assert str(agent.model.device).split(":")[0] == agent.device.split(":")[0]
     with pytest.raises(uavrl.ConfigError, match="device"):
-        registry.make("dqn", paper_sim, {"device": "tpu"}, 0)
+        registry.make_direct("dqn", paper_sim, {"device": "tpu"}, 0)
 
 
 def test_a_finished_run_is_logged_once_not_once_by_update_and_again_by_the_pool_loop():

@@ -21,7 +21,7 @@ from uavrl.tasks.registry import get_task, make_simulator
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     sim = make_simulator(get_task("paper-voice-v1"), layout=1002, seed=0, split="eval")
-    agent = registry.make("dqn_batch", sim, {"n_envs": 2, "buffer_size": 2000}, 0)
+    agent = registry.make_direct("dqn_batch", sim, {"n_envs": 2, "buffer_size": 2000}, 0)
     agent.plan(2)
     agent.learn(1)  # a batch mid-episode, so the ring and the snapshot are in the checkpoint
     where = tmp_path_factory.mktemp("ck") / "agent"
@@ -104,7 +104,7 @@ def test_a_damaged_checkpoint_is_refused_in_one_line(saved, tmp_path, kind):
     copy = tmp_path / "agent"
     shutil.copytree(where, copy)
     _damage(copy, kind)
-    agent = registry.make("dqn_batch", sim, {"n_envs": 2, "buffer_size": 2000}, 0)
+    agent = registry.make_direct("dqn_batch", sim, {"n_envs": 2, "buffer_size": 2000}, 0)
     with pytest.raises(UavrlError) as exc:  # a FileError; another network's is a ConfigError
         restore_checkpoint(agent, copy)
     text = str(exc.value)
@@ -113,6 +113,6 @@ def test_a_damaged_checkpoint_is_refused_in_one_line(saved, tmp_path, kind):
 
 def test_a_sound_checkpoint_still_restores(saved):
     sim, where = saved
-    agent = registry.make("dqn_batch", sim, {"n_envs": 2, "buffer_size": 2000}, 0)
+    agent = registry.make_direct("dqn_batch", sim, {"n_envs": 2, "buffer_size": 2000}, 0)
     restore_checkpoint(agent, where)
     assert agent.episode == _counters(where)["episode"]

@@ -43,7 +43,7 @@ def test_double_dqn_targets_by_hand():
 
 def test_the_ring_holds_each_transitions_next_observation():
     """Slot i's next observation is slot i + 1's: the ego observation the batch gave after the step."""
-    agent = registry.make("dqn_batch", small_sim(), {**FAST, "learning_starts": 10**6}, 0)
+    agent = registry.make_direct("dqn_batch", small_sim(), {**FAST, "learning_starts": 10**6}, 0)
     agent.learn(1)
     ring, slots = agent.ring, agent.ring["obs"].shape[0]
     assert agent.filled == min(agent.steps, slots - 1) > 2
@@ -66,9 +66,9 @@ def _greedy(agent, k: int = 6) -> tuple[float, float]:
 def test_dqn_batch_learns_above_a_random_walk():
     """240 episodes of 60 steps on a 160-UE layout: the greedy policy covers more UEs and earns
     a higher system return than a random walk on the same evaluation episodes."""
-    walk = _greedy(registry.make("random_walk", small_sim(steps=60), {}, 0))
+    walk = _greedy(registry.make_direct("random_walk", small_sim(steps=60), {}, 0))
     params = {"n_envs": 16, "learning_starts": 1000, "exploration_fraction": 0.3}
-    agent = registry.make("dqn_batch", small_sim(steps=60), params, 0)
+    agent = registry.make_direct("dqn_batch", small_sim(steps=60), params, 0)
     agent.plan(240)
     agent.learn(240)
     got = _greedy(agent)
@@ -83,7 +83,7 @@ def _weights(agent) -> list[np.ndarray]:
 def test_dqn_batch_is_deterministic_per_seed(mixer):
     runs = []
     for _ in range(2):
-        agent = registry.make("dqn_batch", small_sim(), {**FAST, "mixer": mixer}, 7)
+        agent = registry.make_direct("dqn_batch", small_sim(), {**FAST, "mixer": mixer}, 7)
         records = []
         agent.learn(5, records.append)
         assert agent.gradient_steps > 0
@@ -96,14 +96,14 @@ def test_dqn_batch_is_deterministic_per_seed(mixer):
 @pytest.mark.parametrize("name", ["dqn_batch", "vdn_batch"])
 def test_dqn_batch_resume_equals_an_uninterrupted_run(tmp_path, name):
     """Split at 4 of 8 planned episodes (epsilon decays over the plan, as the harness gives it)."""
-    whole = registry.make(name, small_sim(steps=7), FAST, 2)
+    whole = registry.make_direct(name, small_sim(steps=7), FAST, 2)
     whole.plan(8)
     whole.learn(8)
-    part = registry.make(name, small_sim(steps=7), FAST, 2)
+    part = registry.make_direct(name, small_sim(steps=7), FAST, 2)
     part.plan(8)
     part.learn(4)
     part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make(name, small_sim(steps=7), FAST, 2)
+    resumed = registry.make_direct(name, small_sim(steps=7), FAST, 2)
     resumed.plan(8)
     resumed.restore(tmp_path / "ckpt")
     resumed.learn(8)
@@ -120,13 +120,13 @@ def test_dqn_batch_resume_equals_an_uninterrupted_run(tmp_path, name):
 
 
 def test_a_saved_q_network_acts_on_another_number_of_uavs(tmp_path):
-    agent = registry.make("vdn_batch", small_sim(), FAST, 0)
+    agent = registry.make_direct("vdn_batch", small_sim(), FAST, 0)
     agent.learn(3)
     agent.save(tmp_path / "agent.pt")
     torch.load(tmp_path / "agent.pt", weights_only=True)
     other_sim = small_sim(seed=2)  # this layout's clustering needs 9 UAVs, layout 0's 7
     assert (other_sim.n_uavs, agent.simulator.n_uavs) == (9, 7)
-    other = registry.make("dqn_batch", other_sim, FAST, 9)
+    other = registry.make_direct("dqn_batch", other_sim, FAST, 9)
     other.load(tmp_path / "agent.pt")
     other_sim.reset(seed=0)
     obs = other.observe(other_sim)
@@ -136,13 +136,15 @@ def test_a_saved_q_network_acts_on_another_number_of_uavs(tmp_path):
         want = agent.q(torch.as_tensor(obs)).argmax(1).numpy()
     assert action.dtype == np.int64
     np.testing.assert_array_equal(action, want)
-    wrong = registry.make("dqn_batch", small_sim(), {**FAST, "hidden": 16}, 0)
+    wrong = registry.make_direct("dqn_batch", small_sim(), {**FAST, "hidden": 16}, 0)
     with pytest.raises(ConfigError, match="agent file"):
         wrong.load(tmp_path / "agent.pt")
 
 
 def test_epsilon_decays_linearly_over_the_planned_episodes():
-    agent = registry.make("dqn_batch", small_sim(), {"exploration_fraction": 0.5, "epsilon_end": 0.1}, 0)
+    agent = registry.make_direct(
+        "dqn_batch", small_sim(), {"exploration_fraction": 0.5, "epsilon_end": 0.1}, 0
+    )
     agent.plan(100)
     agent._target = 100
     for episode, want in [(0, 1.0), (25, 0.55), (50, 0.1), (90, 0.1)]:
@@ -165,7 +167,7 @@ def test_epsilon_decays_linearly_over_the_planned_episodes():
 )
 def test_bad_hyperparameters_name_the_field_in_one_line(params, field):
     with pytest.raises(ConfigError, match=f"agents.dqn_batch.{field}") as err:
-        registry.make("dqn_batch", small_sim(), params, 0)
+        registry.make_direct("dqn_batch", small_sim(), params, 0)
     assert "\n" not in str(err.value)
 
 
@@ -216,7 +218,7 @@ def test_vdn_batch_learns_the_joint_value_of_what_its_team_earned():
         "gamma": gamma,
         "learning_rate": 1e-3,
     }
-    agent = registry.make("vdn_batch", small_sim(), params, 2)
+    agent = registry.make_direct("vdn_batch", small_sim(), params, 2)
     untrained = copy.deepcopy(agent.q)
     agent.plan(200)
     agent.learn(200)

@@ -78,7 +78,7 @@ def test_lockstep_in_order_and_a_shared_worker_give_the_reference_records(task_i
     layouts = list(task.eval_layouts[:2])
     train = make_simulator(task, layout=task.train_layouts[0], seed=0)
     config = task.config(0)
-    agents = [ViewReader(train, {}, 0), registry.make("ppo_batch", train, {}, 0)]
+    agents = [ViewReader(train, {}, 0), registry.make_direct("ppo_batch", train, {}, 0)]
     with EvalWorker() as worker:
         for agent in agents:
             want = _reference(agent, config, layouts, SEEDS)

@@ -127,7 +127,7 @@ FAST = {"hidden": 16, "update_epochs": 2, "minibatches": 2}
 
 
 def _train(episodes: int, seed: int = 0, **params):
-    agent = registry.make("mappo", small_sim(), {**FAST, **params}, seed)
+    agent = registry.make_direct("mappo", small_sim(), {**FAST, **params}, seed)
     agent.plan(4)
     records = []
     agent.learn(episodes, records.append)
@@ -152,7 +152,7 @@ def test_mappo_resume_equals_an_uninterrupted_run(tmp_path):
     full, rec_full = _train(4, seed=2)
     part, rec_part = _train(2, seed=2)
     part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make("mappo", small_sim(), FAST, 2)
+    resumed = registry.make_direct("mappo", small_sim(), FAST, 2)
     resumed.plan(4)
     resumed.restore(tmp_path / "ckpt")
     rec_rest = []
@@ -172,11 +172,11 @@ def test_mappo_saves_and_loads_the_greedy_actor(tmp_path):
     run_episode(agent, sim, seed=7)
     first = sim.stats.system_return
     agent.save(tmp_path / "agent.pt")
-    other = registry.make("mappo", small_sim(), FAST, 9)
+    other = registry.make_direct("mappo", small_sim(), FAST, 9)
     other.load(tmp_path / "agent.pt")
     run_episode(other, other.simulator, seed=7)
     assert other.simulator.stats.system_return == first
-    wrong = registry.make("mappo", small_sim(), {**FAST, "observation": "rich"}, 0)
+    wrong = registry.make_direct("mappo", small_sim(), {**FAST, "observation": "rich"}, 0)
     with pytest.raises(ConfigError, match="agent file"):
         wrong.load(tmp_path / "agent.pt")
 
@@ -187,13 +187,13 @@ def test_mappo_saves_and_loads_the_greedy_actor(tmp_path):
 )
 def test_mappo_bad_hyperparameters_name_the_field(params, field):
     with pytest.raises(ConfigError, match=f"agents.mappo.{field}"):
-        registry.make("mappo", small_sim(), params, 0)
+        registry.make_direct("mappo", small_sim(), params, 0)
 
 
 # -- the coarse tabular agent --------------------------------------------------------------------
 def test_coarse_tabular_learns_on_coarse_cells_and_flies_on_the_task_grid(tmp_path):
     sim = small_sim(steps=40)
-    agent = registry.make("tabular_coarse", sim, {}, 0)
+    agent = registry.make_direct("tabular_coarse", sim, {}, 0)
     assert agent.coarse.grid.cell_m == 200.0 and sim.grid.cell_m == 20.0
     assert agent.learner.params["decay"] == 0.98
     assert agent.coarse.n_uavs == sim.n_uavs and agent.coarse.config.uav.battery_steps == 40
@@ -207,13 +207,13 @@ def test_coarse_tabular_learns_on_coarse_cells_and_flies_on_the_task_grid(tmp_pa
     for n in range(sim.n_uavs):  # every target is a node of the UAV's own area on the task grid
         assert sim.masks.allowed(n, *agent.targets[n, :2])
     agent.save(tmp_path / "agent.npz")
-    other = registry.make("tabular_coarse", small_sim(steps=40), {}, 0)
+    other = registry.make_direct("tabular_coarse", small_sim(steps=40), {}, 0)
     other.load(tmp_path / "agent.npz")
     np.testing.assert_array_equal(other.learner.q, agent.learner.q)
-    assert registry.make("tabular_50m", small_sim(steps=40), {}, 0).coarse.grid.cell_m == 50.0
-    assert registry.make("tabular_100m", small_sim(steps=40), {}, 0).learner.params["decay"] == 0.999
+    assert registry.make_direct("tabular_50m", small_sim(steps=40), {}, 0).coarse.grid.cell_m == 50.0
+    assert registry.make_direct("tabular_100m", small_sim(steps=40), {}, 0).learner.params["decay"] == 0.999
     with pytest.raises(ConfigError, match="agents.tabular_coarse.cell_m"):
-        registry.make("tabular_coarse", sim, {"cell_m": 5.0}, 0)
+        registry.make_direct("tabular_coarse", sim, {"cell_m": 5.0}, 0)
 
 
 # -- tuning --------------------------------------------------------------------------------------
@@ -275,7 +275,7 @@ def test_cem_placement_is_tuned_over_its_own_parameters_each_within_range():
     for seed in range(20):  # every sampled set is one the agent accepts
         params = space(optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=seed)).ask())
         assert set(params) <= set(checks)
-        registry.make("cem_placement", small_sim(), params, 0)
+        registry.make_direct("cem_placement", small_sim(), params, 0)
     cfg = small_sim(steps=30).config
     objective = objective_factory("cem_placement", lambda seed: cfg, [0], [0], 30, 1, 2, {})
     study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
@@ -393,7 +393,7 @@ def test_the_shipped_tuned_config_states_its_budget_and_is_what_the_tuned_agent_
     text = path.read_text()
     for words in ("Budget per trial", "Trials:", "Date:", "Command: uavrl tune", "training layouts"):
         assert words in text
-    agent = registry.make(name, small_sim(steps=5), {}, 0)
+    agent = registry.make_direct(name, small_sim(steps=5), {}, 0)
     hyperparameters = yaml.safe_load(text)
     hyperparameters.pop("variant", None)  # what names the configuration, not a hyperparameter
     assert hyperparameters
@@ -425,7 +425,7 @@ def test_mappo_trains_on_b_copies_at_once():
     assert [r.system_reward for r in records] == [r.system_reward for r in records2]
     for x, y in zip(_weights(agent), _weights(again)):
         np.testing.assert_array_equal(x, y)
-    fresh = registry.make("mappo", small_sim(), {**FAST, "n_envs": 3, "observation": "position"}, 3)
+    fresh = registry.make_direct("mappo", small_sim(), {**FAST, "n_envs": 3, "observation": "position"}, 3)
     assert any(not np.array_equal(x, y) for x, y in zip(_weights(agent), _weights(fresh)))
 
 
@@ -439,7 +439,7 @@ def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
     cfg = task.config(0).with_overrides({"uav.battery_steps": 6})
     pool = list(task.train_layouts[:3])
     sim = LayoutPerEpisode(cfg, pool)
-    agent = registry.make("mappo", sim, {**FAST, "n_envs": 6, "observation": "rich"}, 0)
+    agent = registry.make_direct("mappo", sim, {**FAST, "n_envs": 6, "observation": "rich"}, 0)
     batch = agent.batch
     for b, member in enumerate(batch.simulators):
         expected = sim.deployment_of(pool[b % 3])
@@ -454,12 +454,12 @@ def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
     agent.learn(6, records.append)
     assert len(records) == 6 and all(0.0 <= r.coverage_final <= 1.0 for r in records)
     with pytest.raises(ConfigError, match=r"agents\.mappo\.n_envs.*3 layouts"):
-        registry.make("mappo", sim, {**FAST, "n_envs": 2}, 0)
+        registry.make_direct("mappo", sim, {**FAST, "n_envs": 2}, 0)
     from uavrl.engine.batched import BatchedSimulator
 
     with pytest.raises(ConfigError, match="n_envs"):
         BatchedSimulator.for_training(sim, 2)
-    one = registry.make("mappo", sim, {**FAST, "n_envs": 1}, 0)  # the lone simulator draws per episode
+    one = registry.make_direct("mappo", sim, {**FAST, "n_envs": 1}, 0)  # the lone simulator draws per episode
     assert one.batch is None
     twice = BatchedSimulator.for_training(
         LayoutPerEpisode(cfg, [pool[0], pool[0]]), 2
@@ -478,7 +478,7 @@ def test_mappo_on_b_copies_resumes_as_the_uninterrupted_run(tmp_path, start_mode
     params = {**FAST, "n_envs": 2, "observation": "rich"}
 
     def make():
-        return registry.make("mappo", small_sim(steps=7, **{"uav.start_mode": start_mode}), params, 4)
+        return registry.make_direct("mappo", small_sim(steps=7, **{"uav.start_mode": start_mode}), params, 4)
 
     full = make()
     full.plan(8)
@@ -502,7 +502,7 @@ def test_mappo_on_b_copies_resumes_as_the_uninterrupted_run(tmp_path, start_mode
 
 def test_mappo_masked_gae_equals_the_definition_per_episode():
     """A_t = sum_l (gamma lambda)^l delta_{t+l} within t's episode (brute force)."""
-    agent = registry.make("mappo", small_sim(), {**FAST, "gamma": 0.9, "gae_lambda": 0.8}, 0)
+    agent = registry.make_direct("mappo", small_sim(), {**FAST, "gamma": 0.9, "gae_lambda": 0.8}, 0)
     g = torch.Generator().manual_seed(0)
     t_len, b, n = 7, 3, 2
     rewards, values, next_values = (torch.rand(t_len, b, n, generator=g) for _ in range(3))

@@ -139,7 +139,7 @@ def _weights(agent) -> list[np.ndarray]:
 def test_ppo_batch_is_deterministic_per_seed(critic):
     runs = []
     for _ in range(2):
-        agent = registry.make("ppo_batch", small_sim(), {**FAST, "critic": critic}, 7)
+        agent = registry.make_direct("ppo_batch", small_sim(), {**FAST, "critic": critic}, 7)
         records = []
         agent.learn(4, records.append)
         runs.append((_weights(agent), [r.system_reward for r in records], agent.env_steps))
@@ -149,12 +149,12 @@ def test_ppo_batch_is_deterministic_per_seed(critic):
 
 
 def test_ppo_batch_resume_equals_an_uninterrupted_run(tmp_path):
-    whole = registry.make("mappo_batch", small_sim(steps=7), FAST, 2)
+    whole = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
     whole.learn(6)
-    part = registry.make("mappo_batch", small_sim(steps=7), FAST, 2)
+    part = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
     part.learn(3)
     part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make("mappo_batch", small_sim(steps=7), FAST, 2)
+    resumed = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
     resumed.restore(tmp_path / "ckpt")
     resumed.learn(6)
     assert (resumed.episode, resumed.env_steps, resumed.updates) == (
@@ -168,13 +168,13 @@ def test_ppo_batch_resume_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_a_saved_policy_acts_on_another_number_of_uavs(tmp_path):
-    agent = registry.make("ppo_batch", small_sim(), FAST, 0)
+    agent = registry.make_direct("ppo_batch", small_sim(), FAST, 0)
     agent.learn(3)
     agent.save(tmp_path / "agent.pt")
     torch.load(tmp_path / "agent.pt", weights_only=True)
     other_sim = small_sim(seed=2)  # this layout's clustering needs 9 UAVs, layout 0's 7
     assert (other_sim.n_uavs, agent.simulator.n_uavs) == (9, 7)
-    other = registry.make("ppo_batch", other_sim, FAST, 9)
+    other = registry.make_direct("ppo_batch", other_sim, FAST, 9)
     other.load(tmp_path / "agent.pt")
     other_sim.reset(seed=0)
     obs = other.observe(other_sim)
@@ -184,7 +184,7 @@ def test_a_saved_policy_acts_on_another_number_of_uavs(tmp_path):
     with torch.no_grad():
         want = agent.actor(torch.as_tensor(obs)).argmax(1).numpy()
     np.testing.assert_array_equal(action, want)
-    wrong = registry.make("ppo_batch", small_sim(), {**FAST, "hidden": 16}, 0)
+    wrong = registry.make_direct("ppo_batch", small_sim(), {**FAST, "hidden": 16}, 0)
     with pytest.raises(ConfigError, match="agent file"):
         wrong.load(tmp_path / "agent.pt")
 
@@ -206,7 +206,7 @@ def test_a_saved_policy_acts_on_another_number_of_uavs(tmp_path):
 )
 def test_bad_hyperparameters_name_the_field_in_one_line(params, field):
     with pytest.raises(ConfigError, match=f"agents.ppo_batch.{field}") as err:
-        registry.make("ppo_batch", small_sim(), params, 0)
+        registry.make_direct("ppo_batch", small_sim(), params, 0)
     assert "\n" not in str(err.value)
 
 
@@ -291,7 +291,7 @@ def test_the_centre_start_flies_the_larger_offset_first_and_leaves_the_inside_to
 
 def test_a_centre_start_policy_moves_every_uav_outside_the_disc_towards_its_area_centre():
     sim = small_sim(steps=30)
-    agent = registry.make("ppo_batch", sim, {**FAST, "centre_radius": 0.4}, 0)
+    agent = registry.make_direct("ppo_batch", sim, {**FAST, "centre_radius": 0.4}, 0)
     sim.reset(seed=0)
     dep = sim.deployment
     radius = np.maximum(dep.area_radius_m, sim.grid.cell_m)
@@ -315,7 +315,7 @@ def test_the_reward_offset_is_added_to_every_training_reward():
     runs = []
     for offset in (0.0, 1.0):
         params = {**FAST, "rollout_steps": 12, "reward_offset": offset}
-        agent = registry.make("ppo_batch", small_sim(), params, 3)
+        agent = registry.make_direct("ppo_batch", small_sim(), params, 3)
         agent.learn(1)  # one rollout of the 3 copies' whole 12-step episodes, before any update
         runs.append(agent.buf["rewards"].clone())
     assert agent.updates == 1
@@ -372,7 +372,7 @@ def test_keep_moving_gives_the_probability_of_holding_still_to_the_move_towards_
 
 def test_a_keep_moving_policy_never_hovers():
     sim = small_sim(steps=20)
-    agent = registry.make("ppo_batch", sim, {**FAST, "hold": "move"}, 4)
+    agent = registry.make_direct("ppo_batch", sim, {**FAST, "hold": "move"}, 4)
     agent.learn(3)
     sim.reset(seed=1)
     while not sim.done:
@@ -408,13 +408,16 @@ def test_a_keep_moving_policy_on_one_level_never_holds_still():
 
     sim = make_simulator(get_task("paper-1level-v1"), seed=0)
     assert sim.grid.n_levels == 1
-    agent = registry.make("ppo_batch", sim, {**FAST, "hold": "move"}, 3)
+    agent = registry.make_direct("ppo_batch", sim, {**FAST, "hold": "move"}, 3)
     assert agent.actor.single_level
     obs = torch.as_tensor(agent.observe(sim))
     with torch.no_grad():
         probs = agent.actor(obs).exp()
     assert float(probs[:, [HOVER, UP, DOWN]].max()) < 1e-30
-    assert registry.make("ppo_batch", small_sim(), {**FAST, "hold": "move"}, 3).actor.single_level is False
+    assert (
+        registry.make_direct("ppo_batch", small_sim(), {**FAST, "hold": "move"}, 3).actor.single_level
+        is False
+    )
 
 
 @pytest.mark.parametrize("radius", [1.5, 2.0])
@@ -422,6 +425,6 @@ def test_centre_radius_past_the_farthest_clipped_offset_is_refused(radius):
     """Offsets are clipped to [-1, 1], so no UAV is farther than sqrt(2) area radii: a larger
     radius could never act."""
     with pytest.raises(ConfigError, match="centre_radius") as exc:
-        registry.make("ppo_batch", small_sim(), {**FAST, "centre_radius": radius}, 0)
+        registry.make_direct("ppo_batch", small_sim(), {**FAST, "centre_radius": radius}, 0)
     assert len(str(exc.value).splitlines()) == 1 and "1.41421" in str(exc.value)
-    registry.make("ppo_batch", small_sim(), {**FAST, "centre_radius": float(np.sqrt(2.0))}, 0)
+    registry.make_direct("ppo_batch", small_sim(), {**FAST, "centre_radius": float(np.sqrt(2.0))}, 0)

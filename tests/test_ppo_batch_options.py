@@ -24,26 +24,26 @@ def small_sim(steps: int = 12, seed: int = 0) -> Simulator:
 
 
 def first_rollout(**params) -> dict[str, torch.Tensor]:
-    agent = registry.make("ppo_batch", small_sim(), {**FAST, **params}, 3)
+    agent = registry.make_direct("ppo_batch", small_sim(), {**FAST, **params}, 3)
     agent.learn(1)  # one rollout of the 3 copies' whole 12-step episodes, then one update
     assert agent.updates == 1
     return {k: v.clone() for k, v in agent.buf.items()}
 
 
 def test_ego_fine_trains_saves_and_acts_on_its_features(tmp_path):
-    agent = registry.make("ppo_batch", small_sim(), {**FAST, "observation": "ego_fine"}, 0)
+    agent = registry.make_direct("ppo_batch", small_sim(), {**FAST, "observation": "ego_fine"}, 0)
     agent.learn(3)
     assert agent.buf["obs"].shape[-1] == EGO_FINE_FEATURES
     assert agent.actor[0].in_features == EGO_FINE_FEATURES
     agent.save(tmp_path / "agent.pt")
     other_sim = small_sim(seed=2)  # another layout, another number of UAVs
-    other = registry.make("ppo_batch", other_sim, {**FAST, "observation": "ego_fine"}, 1)
+    other = registry.make_direct("ppo_batch", other_sim, {**FAST, "observation": "ego_fine"}, 1)
     other.load(tmp_path / "agent.pt")
     other_sim.reset(seed=0)
     obs = other.observe(other_sim)
     np.testing.assert_array_equal(obs, observe(other_sim, "ego_fine"))
     assert other.act(obs, other_sim).shape == (other_sim.n_uavs,)
-    coarse = registry.make("ppo_batch", small_sim(), FAST, 0)  # an ego policy cannot read it
+    coarse = registry.make_direct("ppo_batch", small_sim(), FAST, 0)  # an ego policy cannot read it
     with pytest.raises(ConfigError, match="agent file"):
         coarse.load(tmp_path / "agent.pt")
 
@@ -73,5 +73,5 @@ def test_reward_mix_blends_in_the_teams_mean_reward():
 )
 def test_bad_options_name_the_field_in_one_line(params, field):
     with pytest.raises(ConfigError, match=f"agents.ppo_batch.{field}") as err:
-        registry.make("ppo_batch", small_sim(), params, 0)
+        registry.make_direct("ppo_batch", small_sim(), params, 0)
     assert "\n" not in str(err.value)

@@ -63,7 +63,7 @@ def reference_update(agent, advantages: torch.Tensor, returns: torch.Tensor) -> 
 
 def _agent(params: dict, padded: bool):
     cfg = preset("paper").with_overrides({"uav.battery_steps": 12, "users.n_users": 160})
-    agent = registry.make("ppo_batch", Simulator(cfg, 0, record_trajectory=False), params, 5)
+    agent = registry.make_direct("ppo_batch", Simulator(cfg, 0, record_trajectory=False), params, 5)
     agent.plan(100)  # the learning rate's annealing horizon
     agent._start()
     if padded:  # as a pool of layouts with fewer UAVs in some copies: their last rows are padding

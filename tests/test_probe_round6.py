@@ -215,7 +215,7 @@ def saved_policy(tmp_path_factory) -> Path:
     task = get_task("paper-voice-v1")
     sim = single_layout_sim(task, standard_split(task).eval_layouts[0], 0)
     path = tmp_path_factory.mktemp("policy") / "agent.pt"
-    registry.make("ppo_batch", sim, {}, 0).save(path)
+    registry.make_direct("ppo_batch", sim, {}, 0).save(path)
     return path
 
 

@@ -90,7 +90,7 @@ def test_the_coarse_agent_plans_each_evaluation_in_a_world_begun_afresh():
 
     cfg = get_task("energy-v1").config().with_overrides({"users.n_users": 120})
     sim = Simulator(cfg, 0, record_trajectory=False)
-    agent = registry.make("tabular_100m", sim, {}, 0)
+    agent = registry.make_direct("tabular_100m", sim, {}, 0)
     agent.plan(1)
     agent.learn(1)
     coarse = agent.coarse

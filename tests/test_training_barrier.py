@@ -357,7 +357,7 @@ def test_a_learner_on_its_env_view_trains_exactly_as_on_the_simulator(name: str,
     runs = []
     for make in ("sim", "view"):
         if make == "sim":
-            agent = registry.make(name, _build(), params, 0)
+            agent = registry.make_direct(name, _build(), params, 0)
         else:
             agent, _ = registry.make_for_training(name, _build, params, 0)
         records: list[Any] = []
@@ -429,3 +429,77 @@ def test_a_batched_learner_resumes_through_its_view_exactly(tmp_path, name: str,
     with guard.sealed():
         again.restore(tmp_path / "ck")
     assert head + records_of(again, 4) == expected
+
+
+class ReadsTheModel(Agent):
+    """Declares no track (so it is on the learning track) but reads the simulator's deployment:
+    in its constructor, or (``later``) in its first training episode."""
+
+    name = "reads_the_model"
+    later = False
+
+    def __init__(self, simulator: Any, params: Any = None, seed: int = 0) -> None:
+        super().__init__(simulator, params, seed)
+        if not self.later:
+            self.centres = simulator.deployment.area_xy_m
+
+    def train_episode(self, env: Any) -> float:
+        self.centres = env.deployment.area_xy_m
+        return float("nan")
+
+    def act(self, observation: Any, view: Any) -> np.ndarray:
+        return np.full(view.n_uavs, HOVER, dtype=np.int64)
+
+
+class ReadsTheModelLater(ReadsTheModel):
+    name = "reads_the_model_later"
+    track = Track.LEARNING  # declared, and still reads the model
+    later = True
+
+
+def test_an_agent_that_needs_the_simulator_but_declares_no_track_is_refused_in_one_line() -> None:
+    """Not an AttributeError from inside the agent: a ConfigError naming the agent, its track (none
+    declared) and what to declare; for a factory function too, and when it reads the model only
+    once it trains."""
+
+    def factory(simulator: Any, params: Any, seed: int) -> Agent:
+        return ReadsTheModel(simulator, params, seed)
+
+    registry.register("reads_the_model", factory)
+    registry.register("reads_the_model_cls", ReadsTheModel)
+    for name in ("reads_the_model", "reads_the_model_cls"):
+        with pytest.raises(ConfigError) as got:
+            registry.make_for_training(name, _build, {}, 0)
+        line = str(got.value)
+        assert "\n" not in line and f"agents.{name}.track" in line, line
+        assert "none declared" in line and "Track.PLANNING" in line and "'deployment'" in line, line
+    registry.register("reads_the_model_later", ReadsTheModelLater)
+    agent, _ = registry.make_for_training("reads_the_model_later", _build, {}, 0)
+    with pytest.raises(ConfigError, match=r"agents\.reads_the_model_later\.track = 'learning'.*PLANNING"):
+        agent.learn(1)
+    assert not guard.is_sealed()
+    # declared planning, the same agent is handed the simulator and builds
+    planning = type("ReadsTheModelPlanning", (ReadsTheModel,), {"track": Track.PLANNING})
+    registry.register("reads_the_model_planning", planning)
+    agent, handed = registry.make_for_training("reads_the_model_planning", _build, {}, 0)
+    assert isinstance(handed, Simulator) and agent.centres.shape == (handed.n_uavs, 2)
+
+
+def test_a_learning_agent_handed_a_simulator_directly_is_refused_in_one_line() -> None:
+    """``registry.make`` builds a learning-track agent on its env view only: handed the world it
+    would train beside it unsealed (``make_direct`` is the tests' and comparisons' way round)."""
+    sim = _build()
+    with pytest.raises(ConfigError) as got:
+        registry.make("ppo_batch", sim, {"n_envs": 2}, 0)
+    line = str(got.value)
+    assert (
+        "\n" not in line
+        and "agents.ppo_batch" in line
+        and "Simulator" in line
+        and "make_for_training" in line
+    )
+    assert registry.make("mec_hover", sim, {}, 0).simulator is sim  # the planning track keeps it
+    assert isinstance(registry.make("ppo_batch", EnvView(_build), {"n_envs": 2}, 0).simulator, EnvView)
+    assert registry.make_direct("ppo_batch", sim, {"n_envs": 2}, 0).simulator is sim
+    agent = registry.make_barred("ppo_batch", _build, {"n_envs": 2}, 0)
+    assert isinstance(agent.simulator, EnvView) and guard.is_bound(agent)

@@ -33,7 +33,7 @@ def test_every_sampled_batched_ppo_point_is_one_the_agent_accepts():
     for seed in range(20):
         params = space(optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=seed)).ask())
         assert set(params) <= set(checks)
-        registry.make("ppo_batch", small_sim(), params, 0)  # its own checks pass
+        registry.make_direct("ppo_batch", small_sim(), params, 0)  # its own checks pass
 
 
 def test_mappo_batch_is_tuned_with_its_central_critic_kept():
@@ -162,7 +162,7 @@ def test_a_saved_policys_final_placement_is_read_after_its_greedy_episode(tmp_pa
     from uavrl.experiments.placement_offsets import final_placement, main
 
     sim = small_sim(steps=6)
-    agent = registry.make("mec_hover", sim, {}, 0)
+    agent = registry.make_direct("mec_hover", sim, {}, 0)
     positions, coverage = final_placement(agent, sim)
     assert positions.shape == (sim.n_uavs, 3) and sim.done
     assert coverage == pytest.approx(sim.coverage(sim.set_positions(positions).served))

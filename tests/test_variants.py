@@ -101,17 +101,17 @@ def test_the_configurations_keep_what_their_classes_said():
 
 def test_a_configuration_builds_its_agent_and_refuses_under_its_own_name():
     sim = small_sim()
-    agent = registry.make("cem_placement_mean", sim, {"population": 4}, 3)
-    assert type(agent) is type(registry.make("cem_placement", sim, {}, 0))
+    agent = registry.make_direct("cem_placement_mean", sim, {"population": 4}, 3)
+    assert type(agent) is type(registry.make_direct("cem_placement", sim, {}, 0))
     assert agent.params == {**registry.get("cem_placement_mean").defaults, "population": 4}
     assert agent.seed == 3
     with pytest.raises(ConfigError, match=r"agents\.cem_placement_mean\.population = 1 "):
-        registry.make("cem_placement_mean", sim, {"population": 1}, 0)
+        registry.make_direct("cem_placement_mean", sim, {"population": 1}, 0)
     with pytest.raises(ConfigError, match=r"agents\.cem_placement_mean\.nosuch = "):
-        registry.make("cem_placement_mean", sim, {"nosuch": 1}, 0)
+        registry.make_direct("cem_placement_mean", sim, {"nosuch": 1}, 0)
     # a check the agent makes while it is built (the cell against the task's grid), renamed too
     with pytest.raises(ConfigError, match=r"agents\.tabular_100m\.cell_m = 5\.0"):
-        registry.make("tabular_100m", sim, {"cell_m": 5.0}, 0)
+        registry.make_direct("tabular_100m", sim, {"cell_m": 5.0}, 0)
 
 
 @pytest.fixture
@@ -131,7 +131,7 @@ def test_a_new_file_is_a_new_agent_name(config_dir):
         "variant: {agent: cem_small, summary: smaller, tuned_for: paper-v1}\npopulation: 2\n"
     )
     assert "cem_small" in registry.available() and "base" not in registry.available()
-    small = registry.make("cem_small", small_sim(), {}, 0).params
+    small = registry.make_direct("cem_small", small_sim(), {}, 0).params
     assert (small["population"], small["elite_frac"]) == (6, 0.5)
     smaller = registry.get("cem_smaller")  # a configuration of a configuration
     assert (smaller.defaults["population"], smaller.defaults["elite_frac"], smaller.tuned_for) == (

@@ -22,7 +22,7 @@ def small_sim(steps: int = 12) -> Simulator:
 
 
 def _train(episodes: int, seed: int = 0, **params):
-    agent = registry.make("vdn", small_sim(), {**FAST, **params}, seed)
+    agent = registry.make_direct("vdn", small_sim(), {**FAST, **params}, seed)
     agent.plan(4)
     records = []
     agent.learn(episodes, records.append)
@@ -70,7 +70,7 @@ def test_vdn_resume_equals_an_uninterrupted_run(tmp_path):
     full, rec_full = _train(4, seed=2)
     part, rec_part = _train(2, seed=2)
     part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make("vdn", small_sim(), FAST, 2)
+    resumed = registry.make_direct("vdn", small_sim(), FAST, 2)
     resumed.plan(4)
     resumed.restore(tmp_path / "ckpt")
     rec_rest = []
@@ -81,7 +81,7 @@ def test_vdn_resume_equals_an_uninterrupted_run(tmp_path):
     for x, y in zip(_weights(full), _weights(resumed)):
         np.testing.assert_array_equal(x, y)
     torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)  # tensors and containers only
-    small = registry.make("vdn", small_sim(), {**FAST, "buffer_size": 10}, 2)
+    small = registry.make_direct("vdn", small_sim(), {**FAST, "buffer_size": 10}, 2)
     with pytest.raises(ConfigError, match="checkpoint"):
         small.restore(tmp_path / "ckpt")
 
@@ -91,23 +91,23 @@ def test_vdn_saves_and_loads_the_greedy_network(tmp_path):
     run_episode(agent, agent.simulator, seed=7)
     first = agent.simulator.stats.system_return
     agent.save(tmp_path / "agent.pt")
-    other = registry.make("vdn", small_sim(), FAST, 9)
+    other = registry.make_direct("vdn", small_sim(), FAST, 9)
     other.load(tmp_path / "agent.pt")
     run_episode(other, other.simulator, seed=7)
     assert other.simulator.stats.system_return == first
-    wrong = registry.make("vdn", small_sim(), {**FAST, "observation": "local"}, 0)
+    wrong = registry.make_direct("vdn", small_sim(), {**FAST, "observation": "local"}, 0)
     with pytest.raises(ConfigError, match="agent file"):
         wrong.load(tmp_path / "agent.pt")
 
 
 def test_exploration_decays_linearly_to_its_floor_over_its_fraction_of_the_budget():
-    agent = registry.make("vdn", small_sim(), {**FAST, "exploration_fraction": 0.5}, 0)
+    agent = registry.make_direct("vdn", small_sim(), {**FAST, "exploration_fraction": 0.5}, 0)
     agent.plan(10)  # 10 episodes x 12 steps: the decay ends at 60 joint steps
     assert agent.epsilon_at(0) == 1.0
     assert agent.epsilon_at(30) == pytest.approx(1.0 + 0.5 * (0.05 - 1.0))
     assert agent.epsilon_at(60) == pytest.approx(0.05)
     assert agent.epsilon_at(1000) == pytest.approx(0.05)
-    unplanned = registry.make("vdn", small_sim(), {**FAST, "exploration_fraction": 0.5}, 0)
+    unplanned = registry.make_direct("vdn", small_sim(), {**FAST, "exploration_fraction": 0.5}, 0)
     unplanned.learn(2)  # no plan(): the budget is learn's target, 2 episodes of 12 steps
     assert unplanned.epsilon_at(6) == pytest.approx(1.0 + 0.5 * (0.05 - 1.0))
 
@@ -132,4 +132,4 @@ def test_exploration_decays_linearly_to_its_floor_over_its_fraction_of_the_budge
 )
 def test_vdn_bad_hyperparameters_name_the_field(params, field):
     with pytest.raises(ConfigError, match=f"agents.vdn.{field}"):
-        registry.make("vdn", small_sim(), params, 0)
+        registry.make_direct("vdn", small_sim(), params, 0)

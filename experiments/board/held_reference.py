@@ -97,7 +97,7 @@ def played(task: TaskSpec, layout: int, seed: int, agent: str, cache: dict[str, 
 
     def compute() -> tuple[list[float], dict[str, float]]:
         sim = single_layout_sim(task, layout, seed)
-        policy = registry.make(agent, sim, {}, seed)
+        policy = registry.make_barred(agent, lambda: sim, {}, seed)  # random_walk: on a view of it
         values = []
         for k in range(task.eval_episodes):
             run_episode(policy, sim, seed=eval_seed(k))
