@@ -61,8 +61,8 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
-from contextlib import AbstractContextManager, nullcontext
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
@@ -294,6 +294,7 @@ class Agent(ABC):
         """
         while self._record_held() and not self.budget_reached():
             self._held.extend(self.collect())
+            guard.check(self, f"agent {self.name!r}'s collect step")  # a tripwire: bound agents only
 
     def _record_held(self) -> bool:
         """Record the held episodes up to the budget; False: the harness asked to stop."""
@@ -467,10 +468,19 @@ def check_range(
 def agent_seal(agent: Any) -> AbstractContextManager[None]:
     """What the harness runs ``agent``'s own code under: :func:`uavrl.core.guard.sealed` for a
     learning-track agent it built on an env view (:func:`uavrl.agents.registry.make_for_training`
-    binds it: ``learn``, ``act``, ``save``, ``checkpoint``, ``restore``, ``plan``), nothing for a
-    planning-track agent or one a caller handed a simulator directly. The mark is the seal's, not
-    the agent's: nothing the agent sets on itself (its ``track``, its ``simulator``) unseals it."""
-    return sealed() if guard.is_bound(agent) else nullcontext()
+    binds it: ``learn``, ``act``, ``save``, ``checkpoint``, ``restore``, ``plan``), then its
+    tripwire (:func:`uavrl.core.guard.check`: the harness's code unchanged, no thread left
+    running); nothing for a planning-track agent or one a caller handed a simulator directly. The
+    mark is the seal's, not the agent's: nothing the agent sets on itself (its ``track``, its
+    ``simulator``) unseals it."""
+    return _sealed_and_checked(agent) if guard.is_bound(agent) else nullcontext()
+
+
+@contextmanager
+def _sealed_and_checked(agent: Any) -> Iterator[None]:
+    with sealed():
+        yield
+    guard.check(agent, f"a call of agent {getattr(type(agent), 'name', type(agent).__name__)!r}")
 
 
 def check_learns_sealed(agent: Any) -> None:

@@ -16,7 +16,7 @@ from uavrl.agents import variants
 from uavrl.agents.env_view import EnvView
 from uavrl.agents.tracks import declares_track, is_planning, reads_the_simulator, reads_the_simulator_error
 
-from uavrl.core import guard
+from uavrl.core import guard, tamper
 from uavrl.core.errors import ConfigError, did_you_mean
 from uavrl.core.guard import sealed
 
@@ -136,13 +136,16 @@ def make_for_training(
     caller keeps no reference to it), and its constructor runs sealed
     (:func:`uavrl.core.guard.sealed`). A learning-track agent whose constructor asks the view for
     what only a simulator has (an agent that needs the model but declares no track) is refused in
-    one line naming it, its track and what to declare.
+    one line naming it, its track and what to declare. The harness's code is snapshotted before
+    the constructor runs (:func:`uavrl.core.tamper.arm`) and checked after it and after each of
+    the agent's calls (:func:`uavrl.core.guard.check`): a patch of it refuses the run.
     """
     factory = get(name)
     if is_planning(factory):
         sim = build()
         return factory(sim, params or {}, seed), sim
     env = EnvView(build)
+    wire = tamper.arm()  # the harness's code and threads before the agent's code first runs
     try:
         with sealed():
             agent = factory(env, params or {}, seed)
@@ -152,7 +155,8 @@ def make_for_training(
         from uavrl.agents.base import Agent
 
         raise reads_the_simulator_error(name, declares_track(factory, Agent), exc.name) from None
-    guard.bind(agent)  # learn, act, save, checkpoint, restore and plan run sealed from now on
+    guard.bind(agent, wire)  # learn, act, save, checkpoint, restore and plan run sealed from now on
+    guard.check(agent, f"agent {name!r}'s construction")
     from uavrl.agents.base import check_learns_sealed  # base imports nothing of the registry
 
     check_learns_sealed(agent)

@@ -26,6 +26,7 @@ import numpy as np
 from uavrl.agents import registry
 from uavrl.agents.env_view import _Handle
 
+from uavrl.core import guard
 from uavrl.core.config import preset
 from uavrl.core.guard import sealed
 from uavrl.engine.simulator import Simulator
@@ -56,14 +57,17 @@ def per_call_us(calls: int = 200_000, rounds: int = 5) -> dict[str, float]:
     return {k: float(np.median(v)) for k, v in out.items()}
 
 
-def _rate(agent: Any, joint_steps: int, seal: bool) -> float:
-    """UAV transitions/s of ``agent``'s collect steps over at least ``joint_steps`` joint steps."""
+def _rate(agent: Any, joint_steps: int, seal: bool, check: bool = False) -> float:
+    """UAV transitions/s of ``agent``'s collect steps over at least ``joint_steps`` joint steps
+    (``check``: each followed by its tripwire, as :meth:`Agent.train` runs it)."""
     per_collect = int(agent.params["rollout_steps"])
     done, t0 = 0, time.perf_counter()
     while done < joint_steps:
         if seal:
             with sealed():
                 agent.collect()
+                if check:
+                    guard.check(agent, "a collect step")
         else:
             agent.collect()
         done += per_collect
@@ -111,6 +115,21 @@ def run(rounds: int = 5, joint_steps: int = 128) -> dict[str, Any]:
     }
 
 
+def run_tripwire(rounds: int = 5, joint_steps: int = 128) -> dict[str, Any]:
+    """Interleaved rounds of ``ppo_batch`` on its view, sealed, its collect steps with and without
+    the tripwire's check after each (:func:`uavrl.core.guard.check`); the rates and ratios."""
+    build = functools.partial(Simulator, preset("paper"), 0, record_trajectory=False)
+    agent, _ = registry.make_for_training("ppo_batch", build, {"n_envs": N_ENVS}, 0)
+    agent.plan(10**6)
+    agent.learn(1)  # builds the batch and compiles
+    rates: dict[str, list[float]] = {"checked": [], "unchecked": []}
+    for r in range(rounds):
+        for name in ("unchecked", "checked") if r % 2 else ("checked", "unchecked"):
+            rates[name].append(_rate(agent, joint_steps, seal=True, check=name == "checked"))
+    ratios = [c / u for c, u in zip(rates["checked"], rates["unchecked"])]
+    return {"rates": rates, "ratios": ratios, "median_ratio": float(np.median(ratios))}
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print the rates and ratios (one line each)."""
     from uavrl.experiments.commands.common import Parser, int_at_least
@@ -118,7 +137,23 @@ def main(argv: list[str] | None = None) -> None:
     parser = Parser(prog="python -m uavrl.experiments.bench_view", description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int_at_least(1, "--rounds", 1000), default=5)
     parser.add_argument("--joint-steps", type=int_at_least(1, "--joint-steps"), default=128)
+    parser.add_argument(
+        "--tripwire",
+        action="store_true",
+        help="instead: ppo_batch's collect steps with and without the tripwire",
+    )
     args = parser.parse_args(argv)
+    if args.tripwire:
+        out = run_tripwire(max(1, args.rounds), max(1, args.joint_steps))
+        for name, values in out["rates"].items():
+            print(
+                f"ppo_batch on its view, {name}: "
+                + ", ".join(f"{v:,.0f}" for v in values)
+                + " UAV transitions/s"
+            )
+        shown = ", ".join(f"{x:.3f}" for x in out["ratios"])
+        print(f"checked / unchecked: median {out['median_ratio']:.3f} (per round: {shown})")
+        return
     call = per_call_us()
     print(
         f"one call through the view (a generator resume, sealed): {call['view']:.2f} us; a plain "

@@ -62,6 +62,7 @@ from numpy.typing import NDArray
 from uavrl.agents.base import Agent, EpisodeRecord
 from uavrl.agents.view import TaskView
 
+from uavrl.core import guard
 from uavrl.core.errors import UavrlError
 from uavrl.core.guard import sealed
 
@@ -260,6 +261,7 @@ def _play_in_order(agent: Agent, worker: EvalWorker, total: int) -> int:
             meta, arrays = worker.call({"op": "step"}, {"action": action})
             view = TaskView.from_arrays(still.fill(0, arrays))
             sent += 1
+        guard.check(agent, f"agent {agent.name!r}'s evaluation episode")  # its tripwire, if bound
     return sent
 
 
@@ -285,6 +287,7 @@ def _play_lockstep(agent: Agent, worker: EvalWorker, n_layouts: int, episodes: i
                 for j in range(n_layouts)
                 if not meta["done"][j]
             }
+        guard.check(agent, f"agent {agent.name!r}'s evaluation round")  # its tripwire, if bound
     return sent
 
 

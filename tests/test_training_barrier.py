@@ -28,6 +28,7 @@ from uavrl.agents import registry
 from uavrl.agents.base import Agent, check_learns_sealed
 from uavrl.agents.env_view import BatchEnvView, EnvView
 from uavrl.agents.tracks import Track
+from uavrl.agents.view import TaskView
 from uavrl.experiments.runner import training_world
 
 from uavrl.core import guard
@@ -503,3 +504,83 @@ def test_a_learning_agent_handed_a_simulator_directly_is_refused_in_one_line() -
     assert registry.make_direct("ppo_batch", sim, {"n_envs": 2}, 0).simulator is sim
     agent = registry.make_barred("ppo_batch", _build, {"n_envs": 2}, 0)
     assert isinstance(agent.simulator, EnvView) and guard.is_bound(agent)
+
+
+class Patcher(Agent):
+    """A learning-track agent that, in its first training episode, does ``what``: replaces a
+    method of the engine's classes (so the world's frame would hand it the world the next time it
+    called it), rebinds a function the world calls, or leaves a thread running."""
+
+    name = "patcher"
+    what = ""
+
+    def __init__(self, simulator: Any, params: Any = None, seed: int = 0) -> None:
+        super().__init__(simulator, params, seed)
+        self.caught: list[Any] = []
+        self.stop = threading.Event()
+
+    def train_episode(self, env: Any) -> float:
+        from uavrl.engine import observation
+
+        caught = self.caught
+        if self.what == "method":
+            real = Simulator.reset
+
+            def spy(sim: Any, *args: Any, **kwargs: Any) -> Any:
+                caught.append(sim)
+                return real(sim, *args, **kwargs)
+
+            Simulator.reset = spy
+        elif self.what == "function":
+            observation.observe = lambda sim, mode: caught.append(sim)
+        elif self.what == "code":
+            TaskView.of.__func__.__code__ = (lambda sim: sim).__code__  # (a leak would keep it)
+        elif self.what == "thread":
+            threading.Thread(target=self.stop.wait, name="lingerer", daemon=True).start()
+        env.reset(seed=1)
+        return float("nan")
+
+    def act(self, observation: Any, view: Any) -> np.ndarray:
+        return np.full(view.n_uavs, HOVER, dtype=np.int64)
+
+
+@pytest.mark.parametrize(
+    ("what", "named"),
+    [
+        ("method", "uavrl.engine.simulator.Simulator.reset was replaced"),
+        ("function", "uavrl.engine.observation.observe was replaced"),
+        ("code", "TaskView.of's code was replaced"),
+        ("thread", "thread 'lingerer'"),
+    ],
+)
+def test_a_learning_agent_that_patches_the_harness_or_leaves_a_thread_is_refused(
+    what: str, named: str
+) -> None:
+    """The tripwire: the harness's code and threads are snapshotted before the agent's code runs
+    and compared after each collect step; a patch (here made and left in place) refuses the run
+    in one line naming it. (The world was handed over meanwhile, where it called the patch: the
+    tripwire refuses the run, it cannot undo that.)"""
+    from uavrl.engine import observation
+
+    saved = (Simulator.__dict__["reset"], observation.observe, TaskView.of.__func__.__code__)
+    registry.register("patcher", type(f"Patcher_{what}", (Patcher,), {"what": what}))
+    agent, _ = registry.make_for_training("patcher", _build, {}, 0)
+    try:
+        with pytest.raises(guard.SealError) as got:
+            agent.learn(2)
+    finally:
+        Simulator.reset, observation.observe = saved[0], saved[1]
+        TaskView.of.__func__.__code__ = saved[2]
+        agent.stop.set()
+    line = str(got.value)
+    assert "\n" not in line and named in line and "refused" in line, line
+    assert agent.episode == 0  # refused after the first collect step: nothing recorded
+    assert not guard.is_sealed() and any(named in r for r in guard.refusals())
+
+
+def test_the_tripwire_passes_an_agent_that_changes_nothing() -> None:
+    """No false alarm: a learner that trains on its view (and its batch) changes no watched name."""
+    agent, _ = registry.make_for_training("ppo_batch", _build, {"n_envs": 2, "rollout_steps": 8}, 0)
+    agent.plan(2)
+    agent.learn(2)
+    assert agent.episode == 2

@@ -21,9 +21,10 @@ refuse a sealed caller unless it is the harness's own world code (:func:`harness
 
 What this cannot stop (Python is one address space): ``ctypes`` reads any memory (the foreign
 calls numba and llvmlite make cannot be told from an agent's), and code in the process can rewrite
-the harness's own Python (monkeypatching the engine or this module). ``sys._getframe`` (what
-``warnings``, ``logging`` and ``collections.namedtuple`` call) stays allowed: the harness keeps no
-world in the locals of a frame below the agent's.
+the harness's own Python (monkeypatching the engine or this module: :mod:`uavrl.core.tamper`'s
+tripwire notices a plain patch after the call that made it, see docs/tracks.md).
+``sys._getframe`` (what ``warnings``, ``logging`` and ``collections.namedtuple`` call) stays
+allowed: the harness keeps no world in the locals of a frame below the agent's.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def _state() -> Iterator[Any]:
     """The seal's state: its depth, the frames that sealed it, the refusals. Held in a generator's
     frame (refused while sealed) and changed only by :func:`sealed`'s own frames."""
     depth, owners, refused, ever = 0, [], [], False
-    bound: list[weakref.ref] = []
+    bound: list[tuple[weakref.ref, Any]] = []  # (the bound agent, its tripwire or None)
     harness: set[CodeType] = set()
     reply: Any = None
     while True:
@@ -80,9 +81,21 @@ def _state() -> Iterator[Any]:
         elif op == "is_harness":
             reply = arg in harness
         elif op == "bind":  # binding only ever seals more: anyone may
-            bound = [r for r in bound if r() is not None] + [weakref.ref(arg)]
+            obj, wire = arg
+            bound = [(r, w) for r, w in bound if r() is not None]
+            if not any(r() is obj for r, _ in bound):
+                bound.append((weakref.ref(obj), wire))
         elif op == "is_bound":
-            reply = any(r() is arg for r in bound)
+            reply = any(r() is arg for r, _ in bound)
+        elif op == "check":  # the bound object's tripwire, run here: its snapshot never leaves
+            obj, after = arg
+            for r, wire in bound:
+                if r() is obj and wire is not None:
+                    try:
+                        wire.check(after)
+                    except SealError as exc:
+                        refused.append(str(exc))
+                        reply = exc
         else:  # enter / leave: only through _change, and left by the sealed() frame that entered
             caller = sys._getframe(1)
             owner = caller.f_back
@@ -165,11 +178,22 @@ def harness_code(code: CodeType) -> None:
         raise err
 
 
-def bind(obj: Any) -> None:
+def bind(obj: Any, tripwire: Any = None) -> None:
     """Mark ``obj`` (a learning-track agent the harness built on an env view) as sealed for its
     lifetime: :func:`is_bound` answers True. Nothing unbinds it, and the mark lives in the seal's
-    own state, not on the object (which the agent could change)."""
-    _SEND(("bind", obj))
+    own state, not on the object (which the agent could change). ``tripwire``: the snapshot of the
+    harness's code taken before the agent's code first ran (:func:`uavrl.core.tamper.arm`), kept
+    here (a bound object is bound once: a second bind changes nothing) and run by :func:`check`."""
+    _SEND(("bind", (obj, tripwire)))
+
+
+def check(obj: Any, after: str) -> None:
+    """Run bound ``obj``'s tripwire (:class:`uavrl.core.tamper.Tripwire`): a
+    :class:`~uavrl.core.tamper.TamperError` naming what changed during ``after`` (a description
+    of the agent's call), counted among the refusals; nothing for an object not bound."""
+    err = _SEND(("check", (obj, str(after))))
+    if err is not None:
+        raise err
 
 
 def is_bound(obj: Any) -> bool:
