@@ -50,7 +50,7 @@ def test_unknown_hyperparameter_is_an_error():
 @pytest.mark.parametrize("name", ["tabular", "dqn", "ppo", "mec_hover", "random_walk", "greedy"])
 def test_every_agent_trains_evaluates_and_saves(name, tmp_path):
     sim = small_sim()
-    agent = agents.make(name, sim, {}, seed=0)
+    agent = agents.make_direct(name, sim, {}, seed=0)
     records = []
     agent.learn(3, records.append)
     assert [r.episode for r in records] == [1, 2, 3]
@@ -64,7 +64,7 @@ def test_every_agent_trains_evaluates_and_saves(name, tmp_path):
     first = sim.stats
     path = tmp_path / f"agent{agent.file_suffix}"
     agent.save(path)
-    other = agents.make(name, small_sim(), {}, seed=0)
+    other = agents.make_direct(name, small_sim(), {}, seed=0)
     other.load(path)
     if name not in ("random_walk", "greedy"):  # these draw random numbers when they act
         run_episode(other, other.simulator, seed=11)
@@ -192,7 +192,7 @@ def test_served_after_each_action_is_the_same_on_both_backends():
 
 def test_sb3_runs_repeat_exactly_for_a_seed():
     def run():
-        agent = agents.make("dqn", small_sim(), {"learning_starts": 10}, seed=4)
+        agent = agents.make_direct("dqn", small_sim(), {"learning_starts": 10}, seed=4)
         rec = []
         agent.learn(3, rec.append)
         return [r.system_reward for r in rec]
