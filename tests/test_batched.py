@@ -442,7 +442,7 @@ def test_a_snapshot_goes_back_only_into_a_batch_of_the_same_copies():
         snapshot_batch("mobile").restore_snapshot(arrays, states)
 
 
-@pytest.mark.parametrize("task", ["disaster-v1", "disaster-v2", "disaster-v3", "energy-v2"])
+@pytest.mark.parametrize("task", ["disaster-v1", "disaster-v2", "disaster-v3", "disaster-v4", "energy-v2"])
 def test_copies_of_the_registered_dynamic_tasks_equal_independent_simulators(task, monkeypatch):
     """The tasks themselves (disaster: 200 targets walking in groups, Poisson aftershocks, the joule
     battery; v2: the kinetic energy of every change of velocity too; v3: every survivor shared out

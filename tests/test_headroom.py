@@ -111,7 +111,7 @@ def test_from_the_plan_cache_no_shipped_policy_beats_the_reference_on_any_evalua
             assert held == pytest.approx(row["held"], abs=1e-12), (tid, layout)
             assert all(held >= v for v in values.values())
             checked += 1
-    assert checked >= 12 * 8  # the 8 dynamic tasks (disaster-v3 included) x 12 layouts
+    assert checked >= 12 * 9  # the 9 dynamic tasks (disaster-v4 included) x 12 layouts
 
 
 def test_a_sample_of_the_table_recomputes_exactly() -> None:

@@ -291,6 +291,14 @@ class AftershockConfig:
         NONNEGATIVE,
         "a TBS an aftershock took down works again this long after (s); 0: it never recovers",
     )
+    draw: str = _f(
+        "episode",
+        Choice(("episode", "layout")),
+        "episode: the aftershocks (times and failing TBSs) drawn from the episode's generator, so one "
+        "episode seed gives the same draw on every layout; layout: from their own generator, seeded by "
+        "the episode's generator, the layout's seed and the UAVs' start seed, so every layout and "
+        "agent seed sees its own draw",
+    )
     response: str = _f(
         "extend",
         Choice(("extend", "recluster")),

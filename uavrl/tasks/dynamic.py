@@ -98,6 +98,15 @@ that reacts is paid for it."""
 V3_DESCRIPTIONS = {"disaster": "; after every aftershock all survivors are shared out among the UAVs again"}
 
 
+V4: dict[str, dict[str, Any]] = {"disaster": {"aftershock.draw": "layout"}}
+"""name -> the overrides version 4 changes on top of version 3. ``disaster``: the aftershocks are
+drawn per layout and agent seed (``aftershock.draw: layout``). In v3 they came from the episode's
+generator, whose seed is the evaluation episode's (the same on every layout), so every evaluation
+layout saw one draw (failures at 29 s and 213 s) and the agent seeds changed only the start; a
+score then rested on one aftershock history."""
+V4_DESCRIPTIONS = {"disaster": "; the aftershocks drawn per layout and agent seed"}
+
+
 def dynamic_overrides(name: str) -> dict[str, Any]:
     """The dotted config overrides (on the ``paper`` preset) of dynamic task ``name``."""
     return {**_BASE, **DYNAMIC_TASKS[name][1]}

@@ -47,7 +47,16 @@ from typing import Any
 from uavrl.core.config import Config, preset
 from uavrl.core.errors import ConfigError, did_you_mean
 from uavrl.engine.simulator import Simulator
-from uavrl.tasks.dynamic import DYNAMIC_TASKS, V2, V2_DESCRIPTIONS, V3, V3_DESCRIPTIONS, dynamic_overrides
+from uavrl.tasks.dynamic import (
+    DYNAMIC_TASKS,
+    V2,
+    V2_DESCRIPTIONS,
+    V3,
+    V3_DESCRIPTIONS,
+    V4,
+    V4_DESCRIPTIONS,
+    dynamic_overrides,
+)
 from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.world.scenario import make_scenario
 
@@ -77,6 +86,7 @@ HASH_NEUTRAL: Mapping[str, Any] = {
     "channel.rma_building_height_m": 5.0,
     "channel.rma_street_width_m": 20.0,
     "energy.comm_power_model": "constant",
+    "aftershock.draw": "episode",
 }
 """Config fields (``section.field``) added after the v1 tasks were published, with the value at
 which the code behaves exactly as before they existed. :meth:`TaskSpec.spec_hash` leaves such a
@@ -249,6 +259,7 @@ BELOW_THE_RULE = (
     "aftershock-v1",
     "disaster-v1",
     "disaster-v2",
+    "disaster-v4",
 )
 """Tasks below the headroom rule (``uavrl headroom``, docs/headroom.md), ranked on the paper's track
 only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverage),
@@ -257,19 +268,24 @@ reference (the look-ahead reference, :mod:`uavrl.tasks.lookahead`, among its pol
 0.10 above the best non-learning baseline, means over their 12 evaluation layouts: ``aftershock-v1``
 0.092, ``disaster-v1`` 0.0995, ``disaster-v2`` 0.079. ``mobile-v1`` (0.105), ``energy-v2`` (0.121),
 ``aftershock-v2`` (0.159) and ``disaster-v3`` (0.190) meet it; ``energy-v1``'s 0.168 comes from
-moving back and forth, charged as steady flight (superseded)."""
+moving back and forth, charged as steady flight (superseded). ``disaster-v4`` (v3 with the
+aftershocks drawn per layout and agent seed) measured 0.196 above hovering (below 0.20) and 0.108
+above the best baseline, with the look-ahead reference on 5 of its 12 layouts (where it raised the
+held reference by 0-0.11): on the paper's track until the look-ahead is measured on all 12."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
-    "disaster-v1": "disaster-v3",
-    "disaster-v2": "disaster-v3",
+    "disaster-v1": "disaster-v4",
+    "disaster-v2": "disaster-v4",
+    "disaster-v3": "disaster-v4",
     "aftershock-v1": "aftershock-v2",
     "suburban-voice-v1": "suburban-voice-v2",
     "highrise-urban-voice-v1": "highrise-urban-voice-v2",
 }
 """Tasks a newer version replaces (still loadable by id and hash), on the paper's track only:
 ``energy-v1``'s reference gains by moving back and forth, charged as steady flight; ``disaster-v1``
-and ``-v2`` are below the rule, and ``disaster-v3`` (v2's flight physics, every survivor shared out
-among the UAVs again at each aftershock) meets it."""
+and ``-v2`` are below the rule; ``disaster-v3`` (v2's flight physics, every survivor shared out
+among the UAVs again at each aftershock) met it, but its evaluation saw one aftershock draw on every
+layout (the episode's seed is shared), so ``disaster-v4`` draws them per layout and agent seed."""
 
 
 def track_of_task(task_id: str) -> str:
@@ -470,6 +486,17 @@ def _builtin() -> None:
                     overrides={**dynamic_overrides(name), **V2[name], **V3[name]},
                     metric=metric if metric in METRICS else "coverage_final",
                     track=track_of_task(f"{name}-v3"),
+                )
+            )
+        if name in V4:
+            register_task(
+                TaskSpec(
+                    name,
+                    4,
+                    description + V2_DESCRIPTIONS[name] + V3_DESCRIPTIONS[name] + V4_DESCRIPTIONS[name],
+                    overrides={**dynamic_overrides(name), **V2[name], **V3[name], **V4[name]},
+                    metric=metric if metric in METRICS else "coverage_final",
+                    track=track_of_task(f"{name}-v4"),
                 )
             )
 

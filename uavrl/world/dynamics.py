@@ -189,6 +189,10 @@ class DisasterWorld(World):
         self.steps = 0
         self.mobility: RandomWaypoint | GroupMobility | None = None
         self.events: list[AftershockEvent] = []
+        self.event_rng: np.random.Generator | None = None
+        """With ``aftershock.draw: layout``, the aftershocks' own generator (times and failing TBSs),
+        seeded by a draw of the episode's generator, the layout's seed and the start seed; None
+        otherwise (the episode's generator draws them)."""
         self.failures: list[tuple[float, int]] = []
         self.recoveries: list[tuple[float, int]] = []
         self.repairs: list[tuple[float, int]] = []
@@ -206,7 +210,14 @@ class DisasterWorld(World):
         self.steps = 0
         crashed = np.flatnonzero(~self.initial.scenario.tbs_working)
         self.mobility = make_mobility(self.config, self.initial.targets_xy_m, crashed, rng)
-        self.events = plan_events(self.config, rng, self.horizon_s)
+        self.event_rng = None
+        if self.config.aftershock.draw == "layout":  # its own draw per layout and agent seed
+            layout = self.initial.scenario.seed  # None: a scenario loaded from a file without one
+            entropy = [int(rng.integers(2**63)), 0 if layout is None else int(layout) + 1]
+            self.event_rng = np.random.default_rng([*entropy, int(self.config.uav.start_seed)])
+        self.events = plan_events(
+            self.config, rng if self.event_rng is None else self.event_rng, self.horizon_s
+        )
         self.failures = []
         self.recoveries = []
         self.repairs = []
@@ -260,7 +271,9 @@ class DisasterWorld(World):
         areas = False
         while self.events and self.events[0].time_s <= self.time_s + 1e-9:
             event = self.events.pop(0)
-            tbs_index = pick_tbs(event, dep.scenario.tbs_working, sim.rng)
+            tbs_index = pick_tbs(
+                event, dep.scenario.tbs_working, sim.rng if self.event_rng is None else self.event_rng
+            )
             if tbs_index < 0:
                 continue
             failed, new_users = apply_failure(dep, tbs_index, sim.positions_m())
