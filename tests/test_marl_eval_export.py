@@ -40,7 +40,9 @@ def test_the_export_has_marl_evals_documented_layout(exported):
     tasks = exported[MARL_EVAL_ENV]
     assert list(tasks) == [task.id]
     algorithms = tasks[task.id]
-    assert set(algorithms) == {"mec_hover", "tabular_coarse", "planner", "bound"}
+    # the certified bound is a row wherever the bound cache covers every layout of the cell
+    assert {"mec_hover", "tabular_coarse", "planner", "bound"} <= set(algorithms)
+    assert set(algorithms) <= {"mec_hover", "tabular_coarse", "planner", "bound", "certified"}
     for name, runs in algorithms.items():
         assert name == name.lower() and "," not in name
         assert list(runs) == [f"run_{k}" for k in range(1, len(runs) + 1)]
