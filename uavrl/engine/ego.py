@@ -305,13 +305,19 @@ def ego_batch(models, states, areas, statics, out, n_chunks):
             ego_kernel(models[b], pos, fl[2 * n :], areas[b], statics[b], out[b])
 
 
-def ego_observation(sim: Any) -> NDArray[np.float32]:
-    """(N, EGO_FEATURES) the ``ego`` observation of ``sim`` now, compiled (the fast backend's)."""
+def observe_with(sim: Any, kernel: Any, n_features: int) -> NDArray[np.float32]:
+    """(N, ``n_features``) a per-UAV observation ``kernel`` (:func:`ego_kernel`'s signature) of
+    ``sim`` now, on the fast backend's state."""
     state = sim.backend.state
     n = sim.n_uavs
-    out = np.empty((n, EGO_FEATURES))
-    ego_kernel(state.model, state.positions, state.floats[2 * n :], ego_areas(sim), ego_static(sim), out)
+    out = np.empty((n, n_features))
+    kernel(state.model, state.positions, state.floats[2 * n :], ego_areas(sim), ego_static(sim), out)
     return out.astype(np.float32)
+
+
+def ego_observation(sim: Any) -> NDArray[np.float32]:
+    """(N, EGO_FEATURES) the ``ego`` observation of ``sim`` now, compiled (the fast backend's)."""
+    return observe_with(sim, ego_kernel, EGO_FEATURES)
 
 
 def ego_reference(sim: Any, owner: NDArray[np.int64], served: NDArray[np.bool_]) -> NDArray[np.float32]:

@@ -35,10 +35,9 @@ from numpy.typing import NDArray
 from uavrl.engine.ego import (
     EGO_FEATURES,
     EGO_K,
-    ego_areas,
     ego_reference,
     ego_rows,
-    ego_static,
+    observe_with,
     served_targets_at,
 )
 
@@ -144,11 +143,7 @@ def ego_fine_batch(models, states, areas, statics, out, n_chunks):
 
 def ego_fine_observation(sim: Any) -> NDArray[np.float32]:
     """(N, EGO_FINE_FEATURES) the ``ego_fine`` observation of ``sim`` now (the fast backend's)."""
-    state = sim.backend.state
-    n = sim.n_uavs
-    out = np.empty((n, EGO_FINE_FEATURES))
-    ego_fine_kernel(state.model, state.positions, state.floats[2 * n :], ego_areas(sim), ego_static(sim), out)
-    return out.astype(np.float32)
+    return observe_with(sim, ego_fine_kernel, EGO_FINE_FEATURES)
 
 
 def ego_fine_reference(sim: Any, owner: NDArray[np.int64], served: NDArray[np.bool_]) -> NDArray[np.float32]:
