@@ -9,6 +9,8 @@ from typing import Any
 
 from uavrl.experiments.commands.common import path_arg
 
+from uavrl.core.io import atomic_path
+
 NAME = "city-los"
 HELP = "LoS vs elevation in procedural P.1410 cities beside Al-Hourani's sigmoid"
 
@@ -109,6 +111,6 @@ def _figure(curves: dict[str, Any], path: Path) -> None:
     )
     ax.legend(fontsize=7, ncol=2, loc="lower right")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:  # a kill mid-write leaves the old figure whole
+        fig.savefig(tmp, format="png", dpi=120)
     plt.close(fig)

@@ -16,6 +16,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from uavrl.core.io import atomic_write_text
 from uavrl.tasks.registry import UAV_COUNTS_FILE, TaskSpec, planned_uav_count, split_with_counts, tasks
 
 
@@ -44,10 +45,11 @@ def counts_document(specs: Iterable[TaskSpec]) -> dict[str, dict[str, Any]]:
 
 
 def write(path: Path = UAV_COUNTS_FILE) -> Path:
-    """Plan every registered task's split again and write ``path`` (one task a line)."""
+    """Plan every registered task's split again and write ``path`` (one task a line), atomically:
+    a kill mid-write leaves the old file whole."""
     entries = counts_document(tasks().values())
     lines = [f" {json.dumps(k)}: {json.dumps(v, separators=(',', ':'))}" for k, v in entries.items()]
-    Path(path).write_text('{"tasks": {\n' + ",\n".join(lines) + "\n}}\n")
+    atomic_write_text(path, '{"tasks": {\n' + ",\n".join(lines) + "\n}}\n")
     return Path(path)
 
 

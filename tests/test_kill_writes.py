@@ -1,0 +1,150 @@
+"""Files the project rewrites survive a writer killed at the worst moment.
+
+Each writer runs in a forked child whose file writes (``Path.write_text``/``write_bytes``, the
+calls the project's atomic writer makes) are cut in half: the first half is written and synced,
+the child says so through a pipe and waits, and the test SIGKILLs it there. The old file must
+still be there, byte for byte (a writer that wrote the file in place would leave the half). The
+same writers interrupted by an exception mid-write must leave the old file and no temporary file.
+(A fork, not a fresh interpreter: the writers below do no numeric work, so no thread pool is
+forked, and the child needs no second import of the package.)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from uavrl.experiments.board import incumbents
+
+from uavrl.tasks import uav_counts
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="no fork on Windows")
+
+NEW_ENTRY = {"task": "paper-v1", "counts": {"0": 9}}
+
+
+def _tear_writes(monkeypatch: pytest.MonkeyPatch, then: Callable[[], None]) -> None:
+    """Make ``Path.write_text``/``write_bytes`` write half their data (synced), then call ``then``."""
+
+    def torn(self: Path, data: str | bytes, *args: object, **kwargs: object) -> None:
+        raw = data.encode() if isinstance(data, str) else data
+        with open(self, "wb") as fh:
+            fh.write(raw[: len(raw) // 2])
+            fh.flush()
+            os.fsync(fh.fileno())
+        then()
+
+    monkeypatch.setattr(Path, "write_text", torn)
+    monkeypatch.setattr(Path, "write_bytes", torn)
+
+
+def _killed_mid_write(monkeypatch: pytest.MonkeyPatch, writer: Callable[[], object]) -> None:
+    """Run ``writer`` in a forked child, SIGKILL it once half of a write is on disk."""
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        try:
+            os.close(read_end)
+
+            def report_and_wait() -> None:
+                os.write(write_end, b"torn\n")
+                signal.pause()
+
+            _tear_writes(monkeypatch, report_and_wait)
+            writer()
+            os.write(write_end, b"finished\n")
+        finally:
+            os._exit(0)
+    os.close(write_end)
+    with os.fdopen(read_end, "rb") as pipe:
+        line = pipe.readline().strip()  # blocks until the half is on disk (or the writer ends)
+    os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    assert line == b"torn", f"the writer never reached a write: {line!r}"
+
+
+def _interrupted_mid_write(monkeypatch: pytest.MonkeyPatch, writer: Callable[[], object]) -> None:
+    def interrupt() -> None:
+        raise KeyboardInterrupt("interrupted mid-write")
+
+    with monkeypatch.context() as m:
+        _tear_writes(m, interrupt)
+        with pytest.raises(KeyboardInterrupt):
+            writer()
+
+
+def _old_counts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[Callable[[], object], Path, bytes]:
+    path = tmp_path / "uav_counts.json"
+    old = b'{"tasks": {\n "old": {"task":"paper-v1","counts":{"0":8,"1":9}}\n}}\n'
+    path.write_bytes(old)
+    monkeypatch.setattr(uav_counts, "counts_document", lambda specs: {"new": NEW_ENTRY})
+    return lambda: uav_counts.write(path), path, old
+
+
+def _old_floors(tmp_path: Path) -> tuple[Callable[[], object], Path, bytes]:
+    docs = tmp_path / "docs"
+    path = docs / "leaderboard" / "reference_floors.json"
+    path.parent.mkdir(parents=True)
+    old = (json.dumps({f"static/{k}": 0.5 + k / 100 for k in range(40)}, indent=1) + "\n").encode()
+    path.write_bytes(old)
+    return lambda: incumbents.update_floors(docs, {"static/new": 0.75}), path, old
+
+
+def _no_temporaries(folder: Path) -> None:
+    assert not [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_uav_counts_killed_mid_write_keeps_the_old_file(tmp_path: Path, monkeypatch) -> None:
+    writer, path, old = _old_counts(tmp_path, monkeypatch)
+    _killed_mid_write(monkeypatch, writer)
+    assert path.read_bytes() == old
+
+
+def test_uav_counts_interrupted_mid_write_keeps_the_old_file(tmp_path: Path, monkeypatch) -> None:
+    writer, path, old = _old_counts(tmp_path, monkeypatch)
+    _interrupted_mid_write(monkeypatch, writer)
+    assert path.read_bytes() == old
+    _no_temporaries(tmp_path)
+    writer()  # left alone, the same writer replaces the file (so the cuts above cut a real write)
+    assert json.loads(path.read_text()) == {"tasks": {"new": NEW_ENTRY}}
+
+
+def test_reference_floors_killed_mid_write_keep_every_old_floor(tmp_path: Path, monkeypatch) -> None:
+    writer, path, old = _old_floors(tmp_path)
+    _killed_mid_write(monkeypatch, writer)
+    assert path.read_bytes() == old
+
+
+def test_reference_floors_interrupted_mid_write_keep_every_old_floor(tmp_path: Path, monkeypatch) -> None:
+    writer, path, old = _old_floors(tmp_path)
+    _interrupted_mid_write(monkeypatch, writer)
+    assert path.read_bytes() == old
+    _no_temporaries(path.parent)
+    writer()
+    assert json.loads(path.read_text())["static/new"] == 0.75
+
+
+def test_city_los_figure_interrupted_mid_write_keeps_the_old_figure(tmp_path: Path, monkeypatch) -> None:
+    """``uavrl city-los --figure``: a save that fails half-way leaves the old PNG."""
+    from matplotlib.figure import Figure
+    from uavrl.experiments.commands import city_los
+
+    path = tmp_path / "city-los.png"
+    old = b"\x89PNG an old figure" * 50
+    path.write_bytes(old)
+
+    def torn_savefig(self: Figure, fname: str | Path, **kwargs: object) -> None:
+        Path(fname).write_bytes(b"\x89PNG half")
+        raise KeyboardInterrupt("interrupted mid-write")
+
+    monkeypatch.setattr(Figure, "savefig", torn_savefig)
+    _lines, curves = city_los.city_los_table(100, 1)
+    with pytest.raises(KeyboardInterrupt):
+        city_los._figure(curves, path)
+    assert path.read_bytes() == old
+    _no_temporaries(tmp_path)
