@@ -27,7 +27,6 @@ from __future__ import annotations
 import functools
 import json
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,6 +37,7 @@ from uavrl.agents.baselines import MECHoverAgent
 from uavrl.experiments.board.references import load_references, reference, single_layout_sim, stats_metric
 from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
 from uavrl.experiments.learner_results import train_simulator
+from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
 
 from uavrl.core.errors import ConfigError
@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         agent = registry.make_barred(entry.name, world, params, args.seed)  # a learner: on its env view
         agent.plan(args.episodes)
         agent.learn(args.episodes)
-    cache = load_references(Path("docs"))
+    cache = load_references(committed_docs())
     rows = [probe_layout(task, k, args.seed, shifts, cache, agent, args.freeze) for k in layouts]
     record = {
         "task": task.id,

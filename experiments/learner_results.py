@@ -53,6 +53,7 @@ from uavrl.experiments.board.references import (
 )
 from uavrl.experiments.board.scores import normalised
 from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
+from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 
@@ -471,7 +472,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(
                 "--baseline", args.baseline, f"a dynamic task ({task.id}'s world does not change)"
             )
-        cache = load_references(Path("docs"))
+        cache = load_references(committed_docs())
     t0 = time.perf_counter()
     load_start = os.getloadavg()[0]
     if args.per_layout:
@@ -512,7 +513,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(task, runs)
     body = lines(task, entry.label, runs, summary, args.baseline)
     if args.normalise:
-        summary["normalised"] = normalise(task, runs, load_references(Path("docs")))
+        summary["normalised"] = normalise(task, runs, load_references(committed_docs()))
         body += normalised_lines(summary["normalised"])
     text = "\n".join(body)
     print(text)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from uavrl.experiments.board.references import load_references, reference, single_layout_sim
 from uavrl.experiments.commands.common import Parser, int_at_least
+from uavrl.experiments.plan_cache import committed_docs
 
 from uavrl.core.errors import ConfigError
 from uavrl.engine.ego import EGO_K
@@ -63,7 +64,7 @@ def measure(
     ``layouts`` of them), with the ego map's cell width (m); with ``policy`` (an agent's name) and
     ``policy_file`` (its saved network), that policy's final placement instead of the planner's."""
     task = get_task(task_id)
-    cache = load_references(Path("docs"))
+    cache = load_references(committed_docs())
     chosen = list(standard_split(task).eval_layouts)[: layouts or None]
     if policy is not None:  # a file the agent cannot read fails now, before any layout is planned
         _load_policy(policy, policy_file, single_layout_sim(task, chosen[0], 0))

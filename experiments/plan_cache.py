@@ -32,6 +32,7 @@ import math
 import os
 import re
 import stat
+import sys
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -42,6 +43,20 @@ from uavrl.core.loaders import parse_json, read_bytes
 
 MAX_CACHE_BYTES = 64 * 1024 * 1024
 """The largest plan cache file read (bytes; the committed one is about 0.1 MB)."""
+COMMITTED_DOCS = Path(__file__).resolve().parents[1] / "docs"
+"""The repository's docs folder, found from this file (not from the current folder): its
+``leaderboard/references.json`` is the committed plan cache the studies read."""
+
+
+def committed_docs() -> Path:
+    """:data:`COMMITTED_DOCS`, saying in one line on stderr where it looked when it holds no plan
+    cache (every reference is then planned anew, seconds to minutes a layout)."""
+    path = COMMITTED_DOCS / "leaderboard" / "references.json"
+    if not path.is_file():
+        print(f"no plan cache at {path}: the references are planned now", file=sys.stderr)
+    return COMMITTED_DOCS
+
+
 MAX_UAVS = 10_000
 MAX_NODE = 1_000_000
 """The largest grid index a cached position may hold (a grid of a million nodes a side)."""
