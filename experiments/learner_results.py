@@ -27,6 +27,12 @@ the first state flown and hovered, never re-planned (the leaderboard's ``planner
 :func:`uavrl.experiments.board.references.dynamic_reference`; the plan from the committed plan
 cache where it is there, else planned with its 3 restarts), played on the same episode seeds;
 the circle centres are still reported beside it.
+
+Each finished seed (of a ``--per-layout`` study: each seed on each layout) is written atomically
+to ``<out>.seeds/`` as it ends; a study killed part-way keeps them, and the same command with
+``--resume`` reads them back and trains only the others (settings that differ are refused). The
+folder is removed once ``--out`` is written; without ``--resume`` a study refuses to start beside
+one, so no finished seed is overwritten.
 """
 
 from __future__ import annotations
@@ -55,6 +61,14 @@ from uavrl.experiments.board.scores import normalised
 from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
 from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
+from uavrl.experiments.seed_files import (
+    read_finished,
+    remove_folder,
+    seed_file,
+    seeds_folder,
+    study_spec,
+    write_finished,
+)
 from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 
 from uavrl.core.errors import ConfigError
@@ -422,6 +436,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
     ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown report here")
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the seeds an interrupted run of the same command finished (each is written to "
+        "<out>.seeds/ as it ends) and train only the others",
+    )
     args = ap.parse_args(argv)
     task = get_task(args.task)
     from uavrl.experiments.agent_params import check_schema, parse_agent
@@ -473,43 +493,52 @@ def main(argv: list[str] | None = None) -> int:
                 "--baseline", args.baseline, f"a dynamic task ({task.id}'s world does not change)"
             )
         cache = load_references(committed_docs())
+    folder = check_output_dir("--out", seeds_folder(args.out))  # each finished seed goes there
+    if not args.resume and any(folder.glob("seed*.json")):
+        raise ConfigError(
+            "--out",
+            str(args.out),
+            f"a study without finished seeds of an earlier run beside it ({folder} has some: give "
+            "--resume to keep them, or remove the folder)",
+        )
+    spec = study_spec(
+        task=task.id,
+        agent=entry.name,
+        params=params,
+        episodes=args.episodes,
+        eval_every=args.eval_every,
+        layouts=layouts,
+        split=args.split,
+        baseline=args.baseline,
+    )
+    jobs = (
+        [(s, layout) for layout in layouts for s in seeds] if args.per_layout else [(s, None) for s in seeds]
+    )
     t0 = time.perf_counter()
     load_start = os.getloadavg()[0]
-    if args.per_layout:
-        runs = [
-            run_seed(
+    runs, resumed = [], []
+    for s, train_on in jobs:
+        path = seed_file(folder, s, train_on)
+        run = read_finished(path, spec) if args.resume else None
+        if run is not None:  # finished before the kill: kept, not trained again
+            resumed.append(path.name)
+        else:
+            run = run_seed(
                 task,
                 entry.name,
                 params,
                 s,
                 args.episodes,
                 args.eval_every,
-                [layout],
-                layout,
-                baseline=args.baseline,
-                cache=cache,
-                save=args.save,
-            )
-            for layout in layouts
-            for s in seeds
-        ]
-    else:
-        runs = [
-            run_seed(
-                task,
-                entry.name,
-                params,
-                s,
-                args.episodes,
-                args.eval_every,
-                layouts,
+                layouts if train_on is None else [train_on],
+                train_on,
                 split=args.split,
                 baseline=args.baseline,
                 cache=cache,
                 save=args.save,
             )
-            for s in seeds
-        ]
+            write_finished(path, spec, run)  # atomically, before the next seed starts
+        runs.append(run)
     summary = summarise(task, runs)
     body = lines(task, entry.label, runs, summary, args.baseline)
     if args.normalise:
@@ -522,9 +551,12 @@ def main(argv: list[str] | None = None) -> int:
     record.update(split=args.split, baseline=args.baseline, layouts=layouts, seeds=seeds)
     record["machine"] = {"cpus": os.cpu_count(), "load_start": load_start, "load_end": os.getloadavg()[0]}
     record.update(summary=summary, wall_seconds=time.perf_counter() - t0)
+    if resumed:
+        record["resumed"] = resumed  # their training time is in their curves, not in wall_seconds
     atomic_write_text(args.out, strict_json(record, indent=1) + "\n")  # an undefined CI is null
     if args.md is not None:
         atomic_write_text(args.md, page(task, args, record, text) + "\n")
+    remove_folder(folder)  # every seed is in --out now
     return 0
 
 
