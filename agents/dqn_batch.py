@@ -6,7 +6,8 @@ policy trained on one layout acts on any other, with any number of UAVs.
 
 - **Acting**: ``n_envs`` = B deployments stepped together by
   :class:`uavrl.engine.batched.BatchedSimulator` (copies of the training deployment, or on a
-  ``per-episode`` task copy b on the pool's layout b mod P), each restarting by itself when its
+  ``per-episode`` task copy b on the pool's layout b mod P, or a new layout per episode when
+  the pool is larger than B), each restarting by itself when its
   episode ends. Every joint step is one Q call for all B x N UAVs, epsilon-greedy per UAV, with
   epsilon decayed linearly from ``epsilon_start`` to ``epsilon_end`` over the first
   ``exploration_fraction`` of the planned episodes.

@@ -143,6 +143,12 @@ def _sim_published(sim: Any) -> dict[str, Any]:
     }
 
 
+def _sim_training_batches(sim: Any) -> list[dict[str, Any]]:
+    from uavrl.engine.batched import training_batches
+
+    return json.loads(json.dumps(training_batches(sim)))
+
+
 def _sim_batch_of(sim: Any, final_modes: tuple[str, ...], rate_loss: bool) -> BatchEnvView:
     from uavrl.engine.batched import BatchedSimulator
 
@@ -193,6 +199,7 @@ _SIM_OPS: Mapping[str, Callable[..., Any]] = MappingProxyType(
         "published": _sim_published,
         "batch": _sim_batch,
         "batch_of": _sim_batch_of,
+        "training_batches": _sim_training_batches,
     }
 )
 
@@ -310,6 +317,11 @@ class EnvView:
         plain values only)."""
         plain = json.loads(json.dumps(kwargs))
         return self._call("batch", int(n_envs), str(field), bool(layout_per_episode), plain)
+
+    def training_batches(self) -> list[dict[str, Any]]:
+        """The batches :meth:`batch` built and the layouts their copies played
+        (:func:`uavrl.engine.batched.training_batches`: the pool's public layout seeds)."""
+        return self._call("training_batches")
 
     def batch_of(self, final_modes: tuple[str, ...] = ("position",), rate_loss: bool = False) -> BatchEnvView:
         """The batch of one of this world itself (:meth:`BatchedSimulator.of`, restarting by

@@ -19,8 +19,9 @@ One rollout is one episode (battery_steps joint steps, N transitions each), foll
 With ``n_envs: B > 1`` a rollout is battery_steps joint steps of B copies of the training
 deployment stepped together by :class:`uavrl.engine.batched.BatchedSimulator` (one compiled call a
 step, B x N actions from one actor call), B x N x battery_steps transitions per update. On a
-``per-episode`` task (a pool of P training layouts) copy b trains on layout b mod P, so B must be
-at least P (:meth:`~uavrl.engine.batched.BatchedSimulator.for_training`). Each
+``per-episode`` task (a pool of P training layouts) copy b trains on layout b mod P where B is at
+least P, and each copy draws a layout at every reset where B < P
+(:meth:`~uavrl.engine.batched.BatchedSimulator.for_training`). Each
 copy restarts by itself when its episode ends (no step is wasted), so episodes straddle
 rollouts. Each rollout and its update is one ``collect()`` (the template's unit of work): it
 returns the episodes the rollout finished, which the base class records up to the budget,

@@ -6,7 +6,8 @@ trained on one layout acts on any other, with any number of UAVs.
 
 - **Rollout**: ``rollout_steps`` joint steps of ``n_envs`` = B deployments stepped together by
   :class:`uavrl.engine.batched.BatchedSimulator` (copies of the training deployment, or on a
-  ``per-episode`` task copy b on the pool's layout b mod P), each restarting by itself when its
+  ``per-episode`` task copy b on the pool's layout b mod P, or a new layout per episode when
+  the pool is larger than B), each restarting by itself when its
   episode ends. Every step is one actor call for all B x N UAVs and one compiled observation call
   (:func:`uavrl.engine.ego.ego_batch`); the buffers (steps, B, N, ...) are allocated once and reused.
 - **Advantages**: one done-masked GAE(lambda) over (steps, B, N). An episode's end is terminal

@@ -292,6 +292,24 @@ def test_copies_with_a_new_layout_every_episode_equal_independent_simulators():
     assert layouts == {s.layout for s in sims} and len(layouts) >= 1
 
 
+def test_a_pool_no_larger_than_the_batch_keeps_one_layout_per_copy():
+    """Copy b keeps the pool's layout b mod P and restarts in the compiled call: it steps as a lone
+    simulator of that layout's deployment; the batch records the layouts its copies played."""
+    from uavrl.engine.batched import training_batches
+    from uavrl.tasks.layouts import LayoutPerEpisode
+
+    cfg = preset("paper").with_overrides(_QUICK)
+    pool = [0, 3]
+    world = LayoutPerEpisode(cfg, pool)
+    batch = BatchedSimulator.for_training(world, B)
+    assert batch.layout_mode == "fixed" and batch._kernel_reset.all() and len(pool) < B
+    sims = [Simulator(deployment=world.deployment_of(pool[b % 2]), record_trajectory=False) for b in range(B)]
+    assert assert_lockstep(batch, sims, steps=40, seed=4) >= B
+    assert training_batches(world) == [{"copies": B, "layouts": "fixed", "played": [0, 3]}]
+    fewer = LayoutPerEpisode(cfg, [0, 3, 5, 6])  # more layouts than copies: drawn per episode
+    assert BatchedSimulator.for_training(fewer, B).layout_mode == "per_episode"
+
+
 _SHADOWED = {"channel.a2g_shadowing": "uma_av", "channel.outside_validity": "extrapolate"}
 """The UAV-UE link's layout shadowing (TR 36.777 Table B-3 sigmas, extrapolated to 500 m)."""
 

@@ -431,7 +431,7 @@ def test_mappo_trains_on_b_copies_at_once():
 
 def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
     """A per-episode task: copy b of the batch holds pool layout b mod P, each a deployment of that
-    layout (its own UEs), and fewer copies than layouts is refused in one line."""
+    layout (its own UEs); with fewer copies than layouts each copy draws a layout per episode."""
     from uavrl.tasks.layouts import LayoutPerEpisode
     from uavrl.tasks.registry import get_task
 
@@ -453,12 +453,22 @@ def test_mappo_on_a_layout_pool_trains_on_every_layout_of_the_pool():
     records = []
     agent.learn(6, records.append)
     assert len(records) == 6 and all(0.0 <= r.coverage_final <= 1.0 for r in records)
-    with pytest.raises(ConfigError, match=r"agents\.mappo\.n_envs.*3 layouts"):
-        registry.make_direct("mappo", sim, {**FAST, "n_envs": 2}, 0)
-    from uavrl.engine.batched import BatchedSimulator
+    from uavrl.engine.batched import BatchedSimulator, training_batches
 
-    with pytest.raises(ConfigError, match="n_envs"):
-        BatchedSimulator.for_training(sim, 2)
+    # fewer copies than the pool's layouts: each copy draws a layout at every reset (the lone
+    # simulator's rule) instead of keeping one, and the batch says so and what it played
+    small = registry.make_direct("mappo", LayoutPerEpisode(cfg, pool), {**FAST, "n_envs": 2}, 0)
+    assert small.batch.layout_mode == "per_episode" and all(not m.one_layout for m in small.batch.simulators)
+    fewer = LayoutPerEpisode(cfg, pool)
+    per = BatchedSimulator.for_training(fewer, 2)
+    per.reset(seed=3)
+    drawn = [m.layout for m in per.simulators]
+    for _ in range(40):  # enough steps for several episodes of each copy
+        per.step(np.zeros((2, per.n_uavs), dtype=np.int64))
+    (only,) = training_batches(fewer)
+    assert only["copies"] == 2 and only["layouts"] == "per_episode"
+    assert set(drawn) <= set(only["played"]) <= set(pool)
+    assert training_batches(sim)[0] == {"copies": 6, "layouts": "fixed", "played": sorted(set(pool))}
     one = registry.make_direct("mappo", sim, {**FAST, "n_envs": 1}, 0)  # the lone simulator draws per episode
     assert one.batch is None
     twice = BatchedSimulator.for_training(

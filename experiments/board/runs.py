@@ -34,6 +34,7 @@ from typing import Any
 
 from uavrl.agents import registry
 from uavrl.agents.base import agent_seal
+from uavrl.agents.env_view import EnvView
 from uavrl.agents.tracks import is_planning, track_of
 from uavrl.experiments.board import manifest as mf
 from uavrl.experiments.board.references import metric_value, single_layout_sim, stats_metric
@@ -41,6 +42,7 @@ from uavrl.experiments.board.references import metric_value, single_layout_sim, 
 from uavrl.core.errors import ConfigError, UavrlError
 from uavrl.core.io import atomic_write_text, fsync_dir, strict_json
 from uavrl.core.loaders import parse_json, read_json, read_text
+from uavrl.engine.batched import training_batches
 from uavrl.tasks.registry import StandardSplit, TaskSpec, get_task
 
 NON_LEARNING = {"mec_hover", "random_walk", "greedy"}
@@ -365,6 +367,9 @@ def _points(
                     model, task, eval_sims, spec.eval_episodes * spec.absolute_factor, isolated
                 ),
             }
+    batches = _training_batches(train_sim)
+    if batches:  # the batch copies' episodes were what trained, not the lone view's
+        seen = {int(L) for b in batches for L in b["played"]}
     held_out = set(task.eval_layouts) | set(spec.eval_layouts)
     if seen & held_out:  # pragma: no cover - the pool is the training split
         raise RuntimeError(f"{task.id}: training saw evaluation layouts {sorted(seen & held_out)}")
@@ -376,9 +381,18 @@ def _points(
         "absolute": absolute,
         "train_layouts_seen": sorted(seen),
     }
+    if spec.layout is None:  # where train_layouts_seen came from (runs before this lack it)
+        result["train_layouts_from"] = "batch copies" if batches else "lone view"
+        result["train_batches"] = [{"copies": b["copies"], "layouts": b["layouts"]} for b in batches]
     if spec.fresh and stop_after is None:
         result["fresh"] = _fresh(model, task, spec, isolated)
     return result, _resolved(model, spec)
+
+
+def _training_batches(train_sim: Any) -> list[dict[str, Any]]:
+    """The batches built for training from ``train_sim`` (an env view or, on the planning track,
+    the simulator) and the layouts their copies played."""
+    return train_sim.training_batches() if isinstance(train_sim, EnvView) else training_batches(train_sim)
 
 
 def _fresh(model: Any, task: TaskSpec, spec: BoardRun, isolated: _Isolated) -> dict[str, Any]:

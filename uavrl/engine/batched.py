@@ -52,6 +52,7 @@ that they inline is not seen, so after editing it delete ``uavrl/engine/__pycach
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -393,6 +394,11 @@ class BatchedSimulator:
         )
         self._started = False
         self._ended = np.zeros(b_count, dtype=np.bool_)
+        # the layouts the copies' episodes were played on (a copy of one fixed layout of a pool
+        # is told its layout by for_training; a pool's copy reports the one it drew)
+        self.copy_layouts = [int(getattr(s, "layout", -1)) for s in simulators]
+        self.layouts_played: set[int] = set()
+        self.layout_mode = "one" if all(s.one_layout for s in simulators) else "per_episode"
         self._ego_args: tuple | None = None  # the ego observation's per-copy inputs, built when asked
         self._ego_dirty = np.zeros(b_count, dtype=np.bool_)
         # one model record per compiled copy, its arrays views of the (possibly shared) model: the
@@ -493,22 +499,19 @@ class BatchedSimulator:
         (:class:`~uavrl.tasks.layouts.LayoutPerEpisode`, the ``per-episode`` tasks) gives, with
         ``layout_per_episode``, ``n_envs`` copies of it that each draw a new layout from the pool
         at every reset, as the lone simulator does; without it, copy b keeps the pool's layout
-        b mod P from episode to episode, so that every layout is trained on alike (``n_envs`` must
-        then be at least the pool's size P). Copies of one layout share its model. ``field``: the
+        b mod P from episode to episode, so that every layout is trained on alike, when ``n_envs``
+        is at least the pool's size P; a pool larger than ``n_envs`` gives the per-episode copies
+        (a copy cannot keep one layout; :func:`training_batches` says which, and what each
+        batch played). Copies of one layout share its model. ``field``: the
         name the errors give ``n_envs`` (an agent's parameter, say).
         """
         n_envs = check_n_envs(n_envs, field)
         pool = getattr(simulator, "layouts", None)
         if pool is None or layout_per_episode:
             sims = [simulator.copy() for _ in range(n_envs)]
-            return cls(sims, auto_reset=auto_reset, **kwargs)
-        if n_envs < len(pool):
-            raise ConfigError(
-                field,
-                n_envs,
-                f"at least the training pool's {len(pool)} layouts (each batched copy keeps one; an "
-                "agent's 1 trains the lone simulator instead)",
-            )
+            return _registered(simulator, cls(sims, auto_reset=auto_reset, **kwargs))
+        if n_envs < len(pool):  # each copy cannot keep one layout: each draws one per episode
+            return cls.for_training(simulator, n_envs, auto_reset, field, True, **kwargs)
         firsts: dict[int, Simulator] = {}
         for layout in pool:
             if layout in firsts:
@@ -528,7 +531,10 @@ class BatchedSimulator:
             layout = pool[b % len(pool)]
             sims.append(firsts[layout].copy() if layout in placed else firsts[layout])
             placed.add(layout)
-        return cls(sims, auto_reset=auto_reset, **kwargs)
+        batch = cls(sims, auto_reset=auto_reset, **kwargs)
+        batch.copy_layouts = [int(pool[b % len(pool)]) for b in range(n_envs)]
+        batch.layout_mode = "fixed"
+        return _registered(simulator, batch)
 
     @classmethod
     def layouts(
@@ -699,6 +705,10 @@ class BatchedSimulator:
             self._sync_world(b)  # so that the world's reset sees (and undoes) what it changed
             sim.backend.forget_moved()
         sim.reset(seed=seed)
+        played = int(getattr(sim, "layout", -1))
+        if played >= 0 or self.copy_layouts[b] >= 0:
+            self.copy_layouts[b] = played if played >= 0 else self.copy_layouts[b]
+            self.layouts_played.add(self.copy_layouts[b])
         if self._world_mode[b] & batch_world.WALK:
             sim.backend.own_targets()  # walked in place: no copy of this layout may share them
         if self.start is not None:
@@ -1092,6 +1102,25 @@ class BatchedSimulator:
 FINAL_MODES = ("position", "rich")
 """Observation modes of an ended episode's last step that a copy restarted in the compiled call
 can still give (from its counts); ``local`` needs the deployment as it ended (see ``final_modes``)."""
+
+
+_TRAINING_BATCHES: weakref.WeakKeyDictionary[Simulator, list[BatchedSimulator]] = weakref.WeakKeyDictionary()
+
+
+def _registered(simulator: Simulator, batch: BatchedSimulator) -> BatchedSimulator:
+    _TRAINING_BATCHES.setdefault(simulator, []).append(batch)
+    return batch
+
+
+def training_batches(simulator: Simulator) -> list[dict[str, Any]]:
+    """What every batch :meth:`BatchedSimulator.for_training` built from ``simulator`` has played:
+    per batch its copies, how they keep layouts (``fixed``: copy b keeps the pool's layout b mod P;
+    ``per_episode``: each draws one at every reset; ``one``: one deployment) and the sorted layouts
+    their episodes were played on (the pool's seeds; empty for one deployment)."""
+    return [
+        {"copies": b.n_envs, "layouts": b.layout_mode, "played": sorted(b.layouts_played)}
+        for b in _TRAINING_BATCHES.get(simulator, [])
+    ]
 
 
 def restarts_in_kernel(sim: Simulator) -> bool:
