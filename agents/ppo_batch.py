@@ -44,6 +44,21 @@ inside, the network acts. The rule is part of the actor (:class:`ActorRules`: it
 make the move's probability 1), so the rollout, the PPO ratio (1, no gradient) and the greedy
 evaluation all see the same policy, which reads nothing but its observation. Default 0: off.
 
+**centre_prior** c >= 0 (default 0: off): a residual policy on the circle centres' rule. The
+actor's logits are the network's plus c on the action of ``mec_hover``'s move rule read from the
+observation (:func:`centre_rule`: the move closing the larger of the two offsets to the area's
+centre, or hovering once both are within ``CENTRE_TOL`` area radii), a fixed term with no
+parameters; so the untrained greedy policy (the network's logits about 0.01) flies every UAV to
+its area's centre and hovers there, as the circle centres do at the UAV's own altitude, and the
+network leaves that rule only where it learns a margin above c. It reads nothing but the
+observation (learning track).
+
+**hover_bias** b >= 0 (default 0: off): the actor's output layer starts with b added to its
+hovering logit (a learnable bias like any other, so training can take it back), so the untrained
+greedy policy hovers wherever the network acts. With ``centre_radius`` r the untrained greedy
+policy is then the circle centres' move rule that stops r area radii from the centre: a residual
+start, from which a UAV leaves the centre only where the training return pays for it.
+
 **hold: move** (default ``hover``): the actor never holds still; hovering (and a vertical move into
 the altitude bounds) gives its probability to the move towards the area's centre, so a UAV holds a
 place by moving back and forth. For the rotary-wing battery of ``energy-v1`` / ``disaster-v1``,
@@ -113,6 +128,10 @@ from uavrl.world.grid import BACK, DOWN, FRONT, HOVER, LEFT, RIGHT, UP
 FORCED_LOGIT = 1.0e4
 """How far below the forced move :class:`ActorRules` puts every other action's logit."""
 
+CENTRE_TOL = 0.02
+"""|offset| (area radii, both axes) within which :func:`centre_rule` hovers: about one 20 m node
+at the 1,100-1,900 m area radii of ``paper``'s 8-UAV layouts (a move is 0.01-0.02 of a radius)."""
+
 
 def towards_centre(obs: torch.Tensor) -> torch.Tensor:
     """(...,) each UAV's horizontal move closing the larger of its two offsets to its area's centre
@@ -121,6 +140,13 @@ def towards_centre(obs: torch.Tensor) -> torch.Tensor:
     move_x = torch.where(ox > 0, LEFT, RIGHT)
     move_y = torch.where(oy > 0, BACK, FRONT)
     return torch.where(ox.abs() >= oy.abs(), move_x, move_y)
+
+
+def centre_rule(obs: torch.Tensor) -> torch.Tensor:
+    """(...,) the circle centres' action read from the observation: :func:`towards_centre`, or
+    HOVER where both offsets to the area's centre are within ``CENTRE_TOL`` area radii."""
+    near = torch.maximum(obs[..., 0].abs(), obs[..., 1].abs()) <= CENTRE_TOL
+    return torch.where(near, HOVER, towards_centre(obs))
 
 
 def mlp_forward(net: nn.Sequential, x: torch.Tensor, bf16: bool = False) -> torch.Tensor:
@@ -141,6 +167,8 @@ class ActorRules(nn.Sequential):
     """The actor network with two optional rules that read nothing but the observation; the same
     parameters (and file keys) as the network alone. Its output is log-probabilities.
 
+    - ``prior`` > 0 (``centre_prior``): ``prior`` is added to the logit of :func:`centre_rule`'s
+      action before anything else;
     - ``radius`` > 0 (``centre_radius``): a UAV farther than ``radius`` x its area's radius from
       the area's centre flies towards it (:func:`towards_centre`), with probability 1;
     - ``keep_moving`` (``hold: move``): the actions that leave a UAV where it is (hovering, and a
@@ -154,15 +182,25 @@ class ActorRules(nn.Sequential):
     """
 
     def __init__(
-        self, net: nn.Sequential, radius: float = 0.0, keep_moving: bool = False, single_level: bool = False
+        self,
+        net: nn.Sequential,
+        radius: float = 0.0,
+        keep_moving: bool = False,
+        single_level: bool = False,
+        prior: float = 0.0,
     ) -> None:
         super().__init__(*net)
+        self.prior = float(prior)
         self.radius = float(radius)
         self.keep_moving = bool(keep_moving)
         self.single_level = bool(single_level)
 
     def forward(self, obs: torch.Tensor, bf16: bool = False) -> torch.Tensor:  # noqa: D102 (nn.Module's)
-        logp = torch.log_softmax(mlp_forward(self, obs, bf16), dim=-1)
+        logits = mlp_forward(self, obs, bf16)
+        if self.prior > 0:  # the residual on the circle centres' rule (``centre_prior``)
+            rule = nn.functional.one_hot(centre_rule(obs), logits.shape[-1]).to(logits.dtype)
+            logits = logits + self.prior * rule
+        logp = torch.log_softmax(logits, dim=-1)
         move = towards_centre(obs)
         target = nn.functional.one_hot(move, logp.shape[-1]).bool()
         if self.keep_moving:
@@ -233,6 +271,8 @@ class PPOBatchAgent(Agent):
         "reward_mix": 0.0,
         "observation": "ego",
         "centre_radius": 0.0,
+        "hover_bias": 0.0,
+        "centre_prior": 0.0,
         "hold": "hover",
         "precision": "fp32",
         "torch_threads": 1,
@@ -247,6 +287,8 @@ class PPOBatchAgent(Agent):
         "reward_offset": Number(-100.0, 100.0),
         # offsets are clipped to [-1, 1], so no UAV is ever farther than sqrt(2) area radii out
         "centre_radius": Number(0.0, float(np.sqrt(2.0))),
+        "hover_bias": Number(0.0, 50.0),
+        "centre_prior": Number(0.0, 50.0),
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
     }
@@ -262,9 +304,14 @@ class PPOBatchAgent(Agent):
         self.central = p["critic"] == "central"
         self.bf16 = p["precision"] == "bf16"
         self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
-        if float(p["centre_radius"]) > 0 or p["hold"] == "move":
+        if float(p["hover_bias"]) > 0:  # after the weights' draws: the default's weights unchanged
+            with torch.no_grad():
+                self.actor[-1].bias[HOVER] += float(p["hover_bias"])
+        prior = float(p["centre_prior"])
+        if float(p["centre_radius"]) > 0 or p["hold"] == "move" or prior > 0:
             single = simulator.grid.n_levels == 1  # the task's grid: no vertical move ever goes
-            self.actor = ActorRules(self.actor, float(p["centre_radius"]), p["hold"] == "move", single)
+            move = p["hold"] == "move"
+            self.actor = ActorRules(self.actor, float(p["centre_radius"]), move, single, prior)
         self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0, activation=FastTanh)
         self.params_list = [*self.actor.parameters(), *self.critic.parameters()]
         # fused: one kernel for every parameter's Adam step instead of a dozen small ops each
@@ -471,6 +518,8 @@ class PPOBatchAgent(Agent):
             meta["centre_radius"] = float(self.params["centre_radius"])
         if self.params["hold"] == "move":
             meta["hold"] = "move"
+        if float(self.params["centre_prior"]) > 0:
+            meta["centre_prior"] = float(self.params["centre_prior"])
         return meta
 
     def save(self, path: str | Path) -> None:

@@ -428,3 +428,89 @@ def test_centre_radius_past_the_farthest_clipped_offset_is_refused(radius):
         registry.make_direct("ppo_batch", small_sim(), {**FAST, "centre_radius": radius}, 0)
     assert len(str(exc.value).splitlines()) == 1 and "1.41421" in str(exc.value)
     registry.make_direct("ppo_batch", small_sim(), {**FAST, "centre_radius": float(np.sqrt(2.0))}, 0)
+
+
+def test_a_hover_bias_start_is_the_centre_rule_stopping_at_the_disc():
+    """``hover_bias`` b: the default's weights with b on the hovering logit; with ``centre_radius``
+    the untrained greedy policy flies towards the area's centre outside the disc and hovers inside."""
+    from uavrl.world.grid import HOVER
+
+    sim = small_sim(steps=60)
+    plain = registry.make_direct("ppo_batch", sim, FAST, 0)
+    biased = registry.make_direct("ppo_batch", sim, {**FAST, "hover_bias": 5.0}, 0)
+    a, b = plain.actor.state_dict(), biased.actor.state_dict()
+    last = [k for k in a if k.endswith("bias")][-1]
+    for k in a:
+        want = a[k].clone()
+        if k == last:
+            want[HOVER] += 5.0
+        torch.testing.assert_close(b[k], want, rtol=0, atol=0)
+    agent = registry.make_direct("ppo_batch", sim, {**FAST, "hover_bias": 5.0, "centre_radius": 0.4}, 0)
+    sim.reset(seed=0)
+    dep = sim.deployment
+    radius = np.maximum(dep.area_radius_m, sim.grid.cell_m)
+    inside = outside = 0
+    for _ in range(60):
+        if sim.done:
+            break
+        off = np.clip((sim.positions_m()[:, :2] - dep.area_xy_m) / radius[:, None], -1, 1)
+        action = agent.act(agent.observe(sim), sim)
+        for n in range(sim.n_uavs):
+            ox, oy = off[n]
+            if np.hypot(ox, oy) > 0.4 + 1e-6:
+                assert action[n] == ((2 if ox > 0 else 3) if abs(ox) >= abs(oy) else (1 if oy > 0 else 0))
+                outside += 1
+            elif np.hypot(ox, oy) < 0.4 - 1e-6:
+                assert action[n] == HOVER
+                inside += 1
+        sim.step(action)
+    assert inside > 0 and outside > 0
+
+
+def test_a_centre_prior_start_flies_to_the_area_centres_and_hovers_there():
+    """``centre_prior``: the untrained greedy policy is the circle centres' rule read off the
+    simulator (the larger offset closed first, hovering within CENTRE_TOL area radii), and the
+    episode ends with every UAV at its area's centre within that tolerance."""
+    from uavrl.agents.ppo_batch import CENTRE_TOL
+
+    from uavrl.world.grid import HOVER
+
+    sim = small_sim(steps=300)
+    agent = registry.make_direct("ppo_batch", sim, {**FAST, "centre_prior": 5.0}, 0)
+    sim.reset(seed=0)
+    dep = sim.deployment
+    radius = np.maximum(dep.area_radius_m, sim.grid.cell_m)
+    hovered = 0
+    while not sim.done:
+        off = np.clip((sim.positions_m()[:, :2] - dep.area_xy_m) / radius[:, None], -1, 1)
+        action = agent.act(agent.observe(sim), sim)
+        for n in range(sim.n_uavs):
+            ox, oy = off[n]
+            if max(abs(ox), abs(oy)) <= CENTRE_TOL - 1e-6:
+                assert action[n] == HOVER
+                hovered += 1
+            elif max(abs(ox), abs(oy)) > CENTRE_TOL + 1e-6:
+                assert action[n] == ((2 if ox > 0 else 3) if abs(ox) >= abs(oy) else (1 if oy > 0 else 0))
+        sim.step(action)
+    assert hovered > 0
+    end = np.abs(sim.positions_m()[:, :2] - dep.area_xy_m) / radius[:, None]
+    assert (end.max(axis=1) <= CENTRE_TOL + 1e-6).all(), end
+
+
+def test_a_centre_prior_policy_trains_and_its_file_keeps_the_rule(tmp_path):
+    params = {**FAST, "centre_prior": 3.0, "critic": "central"}
+    agent = registry.make_direct("ppo_batch", small_sim(), params, 0)
+    agent.learn(3)
+    assert agent.updates > 0
+    agent.save(tmp_path / "agent.pt")
+    other = registry.make_direct("ppo_batch", small_sim(seed=2), params, 9)
+    other.load(tmp_path / "agent.pt")
+    sim = small_sim(seed=2)
+    sim.reset(seed=0)
+    obs = other.observe(sim)
+    with torch.no_grad():
+        want = agent.actor(torch.as_tensor(obs)).argmax(1).numpy()
+    np.testing.assert_array_equal(other.act(obs, sim), want)
+    plain = registry.make_direct("ppo_batch", small_sim(), {**params, "centre_prior": 0.0}, 0)
+    with pytest.raises(ConfigError, match="agent file"):  # the rule is part of the policy
+        plain.load(tmp_path / "agent.pt")
