@@ -47,9 +47,9 @@ evaluation all see the same policy, which reads nothing but its observation. Def
 **centre_prior** c >= 0 (default 0: off): a residual policy on the circle centres' rule. The
 actor's logits are the network's plus c on the action of ``mec_hover``'s move rule read from the
 observation (:func:`centre_rule`: the move closing the larger of the two offsets to the area's
-centre, or hovering once both are within ``CENTRE_TOL`` area radii), a fixed term with no
-parameters; so the untrained greedy policy (the network's logits about 0.01) flies every UAV to
-its area's centre and hovers there, as the circle centres do at the UAV's own altitude, and the
+centre until both are within ``CENTRE_TOL`` area radii, then down to the lowest level, then
+hovering), a fixed term with no parameters; so the untrained greedy policy (the network's logits
+about 0.01) flies every UAV to its area's centre, descends and hovers there, and the
 network leaves that rule only where it learns a margin above c. It reads nothing but the
 observation (learning track).
 
@@ -142,11 +142,19 @@ def towards_centre(obs: torch.Tensor) -> torch.Tensor:
     return torch.where(ox.abs() >= oy.abs(), move_x, move_y)
 
 
-def centre_rule(obs: torch.Tensor) -> torch.Tensor:
-    """(...,) the circle centres' action read from the observation: :func:`towards_centre`, or
-    HOVER where both offsets to the area's centre are within ``CENTRE_TOL`` area radii."""
+def centre_rule(obs: torch.Tensor, single_level: bool = False) -> torch.Tensor:
+    """(...,) the circle centres' action read from the observation: :func:`towards_centre` until
+    both offsets to the area's centre are within ``CENTRE_TOL`` area radii, then DOWN to the
+    lowest altitude level (the altitude feature 2 at -1; never with ``single_level``, one level),
+    then HOVER. The lowest level is where ``mec_hover``'s coordinate ascent put 7 of the 8 UAVs
+    of a ``paper`` 8-UAV layout (generalize-v1 pool layout 47, the other one level up); a UAV is
+    deployed at any level."""
     near = torch.maximum(obs[..., 0].abs(), obs[..., 1].abs()) <= CENTRE_TOL
-    return torch.where(near, HOVER, towards_centre(obs))
+    if single_level:
+        settled = torch.full_like(near, HOVER, dtype=torch.int64)
+    else:
+        settled = torch.where(obs[..., 2] > -1.0 + 1e-6, DOWN, HOVER)
+    return torch.where(near, settled, towards_centre(obs))
 
 
 def mlp_forward(net: nn.Sequential, x: torch.Tensor, bf16: bool = False) -> torch.Tensor:
@@ -198,7 +206,8 @@ class ActorRules(nn.Sequential):
     def forward(self, obs: torch.Tensor, bf16: bool = False) -> torch.Tensor:  # noqa: D102 (nn.Module's)
         logits = mlp_forward(self, obs, bf16)
         if self.prior > 0:  # the residual on the circle centres' rule (``centre_prior``)
-            rule = nn.functional.one_hot(centre_rule(obs), logits.shape[-1]).to(logits.dtype)
+            rule = nn.functional.one_hot(centre_rule(obs, self.single_level), logits.shape[-1])
+            rule = rule.to(logits.dtype)
             logits = logits + self.prior * rule
         logp = torch.log_softmax(logits, dim=-1)
         move = towards_centre(obs)

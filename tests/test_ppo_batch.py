@@ -469,11 +469,11 @@ def test_a_hover_bias_start_is_the_centre_rule_stopping_at_the_disc():
 
 def test_a_centre_prior_start_flies_to_the_area_centres_and_hovers_there():
     """``centre_prior``: the untrained greedy policy is the circle centres' rule read off the
-    simulator (the larger offset closed first, hovering within CENTRE_TOL area radii), and the
-    episode ends with every UAV at its area's centre within that tolerance."""
+    simulator (the larger offset closed first; within CENTRE_TOL area radii down, then hover), and the
+    episode ends with every UAV at its area's centre within that tolerance, at the lowest level."""
     from uavrl.agents.ppo_batch import CENTRE_TOL
 
-    from uavrl.world.grid import HOVER
+    from uavrl.world.grid import DOWN, HOVER
 
     sim = small_sim(steps=300)
     agent = registry.make_direct("ppo_batch", sim, {**FAST, "centre_prior": 5.0}, 0)
@@ -487,14 +487,15 @@ def test_a_centre_prior_start_flies_to_the_area_centres_and_hovers_there():
         for n in range(sim.n_uavs):
             ox, oy = off[n]
             if max(abs(ox), abs(oy)) <= CENTRE_TOL - 1e-6:
-                assert action[n] == HOVER
-                hovered += 1
+                assert action[n] == (HOVER if sim.positions[n, 2] == 0 else DOWN)
+                hovered += int(sim.positions[n, 2] == 0)
             elif max(abs(ox), abs(oy)) > CENTRE_TOL + 1e-6:
                 assert action[n] == ((2 if ox > 0 else 3) if abs(ox) >= abs(oy) else (1 if oy > 0 else 0))
         sim.step(action)
     assert hovered > 0
     end = np.abs(sim.positions_m()[:, :2] - dep.area_xy_m) / radius[:, None]
     assert (end.max(axis=1) <= CENTRE_TOL + 1e-6).all(), end
+    assert (sim.positions[:, 2] == 0).all()
 
 
 def test_a_centre_prior_policy_trains_and_its_file_keeps_the_rule(tmp_path):
@@ -514,3 +515,23 @@ def test_a_centre_prior_policy_trains_and_its_file_keeps_the_rule(tmp_path):
     plain = registry.make_direct("ppo_batch", small_sim(), {**params, "centre_prior": 0.0}, 0)
     with pytest.raises(ConfigError, match="agent file"):  # the rule is part of the policy
         plain.load(tmp_path / "agent.pt")
+
+
+def test_the_centre_rule_on_observations_written_by_hand():
+    from uavrl.agents.ppo_batch import centre_rule
+
+    from uavrl.world.grid import BACK, DOWN, FRONT, HOVER, LEFT, RIGHT
+
+    obs = torch.zeros((6, 4))
+    obs[:, :3] = torch.tensor(
+        [
+            [0.5, 0.1, 0.0],  # x first: the larger offset, centre to the left
+            [-0.1, -0.3, 0.0],  # y: centre in front
+            [0.01, 0.4, 0.0],  # y: centre behind
+            [-0.3, 0.015, 0.0],  # x: centre to the right
+            [0.01, -0.019, 0.3],  # within 0.02 radii on both axes, above the floor: down
+            [0.019, 0.0, -1.0],  # within, on the floor: hover
+        ]
+    )
+    assert centre_rule(obs).tolist() == [LEFT, FRONT, BACK, RIGHT, DOWN, HOVER]
+    assert centre_rule(obs, single_level=True).tolist() == [LEFT, FRONT, BACK, RIGHT, HOVER, HOVER]

@@ -26,6 +26,7 @@ SHIPPED = {
     "cem_placement_service": "cem_placement",
     "mappo_batch": "ppo_batch",
     "mappo_batch_fine": "ppo_batch",
+    "mappo_batch_centre": "ppo_batch",
     "vdn_batch": "dqn_batch",
     "mappo_batch_tuned_voice": "mappo_batch",
 }
@@ -91,6 +92,7 @@ def test_the_configurations_keep_what_their_classes_said():
         "cem_placement_service": (None, "energy-v1"),
         "mappo_batch": (None, None),
         "mappo_batch_fine": (None, "paper-voice-v1"),
+        "mappo_batch_centre": (None, "generalize-v1"),
         "vdn_batch": (None, None),
         "mappo_batch_tuned_voice": ("mappo_batch", "paper-voice-v1"),
     }
