@@ -3,7 +3,8 @@
 ``python -m uavrl.experiments.dynamic_probe --task mobile-v1 --layouts 10 [--agent A --episodes E]``
 
 On the first ``--layouts`` layouts of the standard track's training pool (never the evaluation
-layouts), one greedy evaluation episode each (``eval_seed(0)``), in the task's metric:
+layouts; :func:`uavrl.tasks.registry.held_out_split`, so a paper-track task is probed as well: a
+study, not a ranking), one greedy evaluation episode each (``eval_seed(0)``), in the task's metric:
 
 - ``planner_static`` (the first state's reference plan flown and hovered, never re-planned) and the
   circle centres (``mec_hover``: each UAV flies to its area's centre at its best level, then hovers);
@@ -42,7 +43,7 @@ from uavrl.experiments.runner import eval_seed
 
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_write_text, check_output_file
-from uavrl.tasks.registry import TaskSpec, get_task, standard_split
+from uavrl.tasks.registry import TaskSpec, get_task, held_out_split
 from uavrl.world.grid import HOVER, towards
 
 SAMPLE_STEPS = (10, 40, 100, 200)
@@ -245,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     argv_used = list(sys.argv[1:] if argv is None else argv)
     task = get_task(args.task)
-    pool = list(standard_split(task).train_pool)
+    pool = list(held_out_split(task).train_pool)  # a study: any track, as learner_results
     if args.layouts > len(pool):
         raise ConfigError("--layouts", args.layouts, f"an integer in [1, {len(pool)}] (the training pool)")
     layouts = pool[: args.layouts]

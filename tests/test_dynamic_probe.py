@@ -1,5 +1,7 @@
 """The dynamic probe's fixed placements: the circle centres moved towards the nearest crashed TBS."""
 
+import json
+
 import numpy as np
 from uavrl.experiments.dynamic_probe import shifted_targets, summary_lines
 
@@ -82,3 +84,30 @@ def test_drift_runs_where_an_aftershock_adds_targets():
     assert len(sim.deployment.target_users) > n0  # the aftershocks added targets
     assert rows and all(np.isfinite(r["shift_m"]) and r["shift_m"] >= 0 for r in rows)
     assert all(np.isfinite(r["closed"]) for r in rows)
+
+
+def test_a_paper_track_task_is_probed_on_its_held_out_training_pool(tmp_path, monkeypatch):
+    """A probe is a study, not a ranking: like learner_results it takes a task of either track
+    (disaster-v4 is on the paper track) and plays the first layouts of its held-out training pool."""
+    from uavrl.experiments import dynamic_probe
+
+    from uavrl.tasks.registry import held_out_split
+
+    task = get_task("disaster-v4")
+    assert task.track == "paper"
+    seen = []
+
+    def fake_probe(task, layout, seed, shifts, cache, agent, freeze):
+        seen.append(layout)
+        return {
+            "layout": layout,
+            "metric": {"planner_static": 0.5},
+            "coverage": {"planner_static": [0.5] * 5},
+            "drift": [],
+        }
+
+    monkeypatch.setattr(dynamic_probe, "probe_layout", fake_probe)
+    out = tmp_path / "probe.json"
+    assert dynamic_probe.main(["--task", "disaster-v4", "--layouts", "2", "--out", str(out)]) == 0
+    assert seen == list(held_out_split(task).train_pool[:2])
+    assert json.loads(out.read_text())["layouts"] == seen
