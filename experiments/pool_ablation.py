@@ -7,13 +7,15 @@ layouts beside the circle centres. The evaluation layouts are never touched.
 
 Prints one line per ``--eval-every`` episodes: UAV transitions, training seconds, the mean metric
 over the held-back layouts and its mean difference to the circle centres there; ``--out`` writes
-them as JSON.
+them as JSON, ``--md`` as a Markdown page. ``--render FILE --md PAGE`` writes the page of a JSON
+file this command wrote, without training.
 """
 
 from __future__ import annotations
 
 import functools
 import json
+import sys
 from typing import Any
 
 import numpy as np
@@ -68,6 +70,57 @@ def run(
     return out
 
 
+def page(out: dict[str, Any], command: str) -> list[str]:
+    """The Markdown page of one ablation (what :func:`run` returned)."""
+    params = json.dumps(out["params"], sort_keys=True)
+    lines = [
+        f"# Pool ablation: `{out['agent']}` on `{out['task']}`'s training pool",
+        "",
+        f"Written by `{command}`.",
+        "",
+        f"- Parameters over the agent's defaults: {params}; agent seed {out['seed']}.",
+        f"- Trained on pool layouts {out['train']} (a new one every episode); scored greedily on the "
+        f"held-back pool layouts {out['validation']} beside the circle centres "
+        f"(mean {out['circle']:.3f}). The task's evaluation layouts are never touched.",
+        "",
+        "| training episodes | UAV transitions | training s | mean | minus the circle centres |",
+        "|---|---|---|---|---|",
+    ]
+    for row in out["curve"]:
+        lines.append(
+            f"| {row['episodes']} | {row['uav_transitions']:,} | {row['train_s']:.0f} | "
+            f"{row['mean']:.3f} | {row['minus_circle']:+.3f} |"
+        )
+    return lines
+
+
+def _render(path: Any, task_id: str) -> dict[str, Any]:
+    """The ablation a JSON file of ``--out`` holds, for ``--render``; a file that is not one, or one
+    of another task, is a one-line error."""
+    from uavrl.core.errors import FileError
+
+    keys = ("agent", "params", "seed", "train", "validation", "circle", "curve")
+    try:
+        out = json.loads(path.read_text())
+        missing = [k for k in keys if k not in out]
+        rows_ok = all(
+            isinstance(row[k], int | float)
+            for row in out["curve"]
+            for k in ("episodes", "uav_transitions", "train_s", "mean", "minus_circle")
+        )
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise FileError(
+            "--render", path, f"not readable ({type(exc).__name__})", "a JSON file of --out"
+        ) from None
+    if missing or not rows_ok or not isinstance(out.get("circle"), int | float):
+        raise FileError(
+            "--render", path, f"not an ablation (missing {missing or 'numbers'})", "a JSON file of --out"
+        )
+    if out.get("task") != task_id:
+        raise ConfigError("--task", task_id, f"the task of {path}: {out.get('task')}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the ablation; exit 0."""
     from uavrl.experiments.agent_params import check_schema, parse_agent
@@ -89,9 +142,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--seed", type=int_at_least(0, "--seed"), default=0)
     ap.add_argument("--out", type=path_arg, default=None)
+    ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown page here")
+    ap.add_argument("--render", type=path_arg, default=None, help="a JSON file of --out: its --md page only")
     args = ap.parse_args(argv)
-    if args.out is not None:  # before the training, not after it
-        check_output_file("--out", args.out)
+    for flag, path in (("--out", args.out), ("--md", args.md)):
+        if path is not None:  # before the training, not after it
+            check_output_file(flag, path)
+    if args.render is not None:
+        if args.md is None or args.out is not None:
+            raise ConfigError("--render", str(args.render), "with --md PAGE and without --out")
+        out = _render(args.render, args.task)
+        command = out.get("command", "python -m uavrl.experiments.pool_ablation (command not recorded)")
+        atomic_write_text(args.md, "\n".join(page(out, command)) + "\n")
+        return 0
     entry = parse_agent(args.agent, "--agent")  # NAME or NAME@FILE (agents/configs/ by stem)
     params = dict(entry.params)
     for kv in args.param:
@@ -104,8 +167,13 @@ def main(argv: list[str] | None = None) -> int:
             params[key] = value
     check_schema(entry.name, params)
     out = run(args.task, entry.name, params, args.episodes, args.eval_every, args.validation, args.seed)
+    out["command"] = "python -m uavrl.experiments.pool_ablation " + " ".join(
+        sys.argv[1:] if argv is None else argv
+    )
     if args.out is not None:
         atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
+    if args.md is not None:
+        atomic_write_text(args.md, "\n".join(page(out, out["command"])) + "\n")
     return 0
 
 

@@ -33,3 +33,55 @@ def test_a_bad_parameter_is_one_line_and_exit_2():
     res = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert res.returncode == 2 and "observation" in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+ABLATION = {
+    "task": "generalize-v1",
+    "agent": "ppo_batch",
+    "params": {"centre_prior": 3.0},
+    "seed": 0,
+    "train": [0, 4],
+    "validation": [47, 48],
+    "circle": 0.7,
+    "curve": [
+        {"episodes": 160, "uav_transitions": 384000, "train_s": 80.4, "mean": 0.6925, "minus_circle": -0.007},
+        {"episodes": 320, "uav_transitions": 768000, "train_s": 160.0, "mean": 0.71, "minus_circle": 0.01},
+    ],
+    "command": "python -m uavrl.experiments.pool_ablation --task generalize-v1 --episodes 320",
+}
+
+
+def test_render_writes_the_page_of_an_ablation_file(tmp_path):
+    import json
+
+    from uavrl.experiments.pool_ablation import main
+
+    src, md = tmp_path / "a.json", tmp_path / "a.md"
+    src.write_text(json.dumps(ABLATION))
+    assert main(["--task", "generalize-v1", "--render", str(src), "--md", str(md)]) == 0
+    text = md.read_text()
+    assert f"Written by `{ABLATION['command']}`" in text
+    assert "| 160 | 384,000 | 80 | 0.693 | -0.007 |" in text
+    assert "| 320 | 768,000 | 160 | 0.710 | +0.010 |" in text
+    assert "[47, 48]" in text and "(mean 0.700)" in text
+
+
+def test_render_refuses_another_task_a_foreign_file_and_a_missing_page(tmp_path):
+    import json
+
+    import pytest
+    from uavrl.experiments.pool_ablation import main
+
+    from uavrl.core.errors import ConfigError, FileError
+
+    src, md = tmp_path / "a.json", tmp_path / "a.md"
+    src.write_text(json.dumps(ABLATION))
+    with pytest.raises(ConfigError, match="--task"):
+        main(["--task", "paper-voice-v1", "--render", str(src), "--md", str(md)])
+    with pytest.raises(ConfigError, match="--render"):
+        main(["--task", "generalize-v1", "--render", str(src)])
+    for text in ("{", json.dumps({**ABLATION, "curve": [{"episodes": "x"}]}), "[1, 2]"):
+        src.write_text(text)
+        with pytest.raises(FileError, match="--render"):
+            main(["--task", "generalize-v1", "--render", str(src), "--md", str(md)])
+    assert not md.exists()
