@@ -77,6 +77,19 @@ the networks on ``torch_threads`` (default 1). On 2 cores, 2 torch threads besid
 one actor call over 64 x 8 UAVs 48 ms instead of 0.7 ms (the two pools oversubscribe the cores),
 so torch keeps one thread and the batch keeps both cores.
 
+**pipeline: true** (default ``false``): the rollout of iteration k + 1 runs on a second thread while
+the update of iteration k runs (the simulator's and the observation's compiled kernels and torch's
+operators release the GIL, so the two overlap on two cores). The rollout acts with a copy of the
+networks taken before the update (the behaviour policy, one update stale) and stores that copy's
+log-probabilities, values and bootstrap value, so the PPO ratio pi_new / pi_behaviour is exact for
+the data collected, and the clipped value loss is anchored at the values the data was collected
+with. Two rollout buffers alternate (one filled while the other trains); the rollout draws its
+random numbers from its own ``torch.Generator`` (seeded from the agent's seed), the update from
+the agent's, so a pipelined run is deterministic for a seed whatever the threads' interleaving.
+The first call collects one rollout before its update starts; each call returns the episodes of
+the rollouts that ended in it. With ``pipeline: false`` nothing of this exists and every number is
+the same as before the option.
+
 Reproducibility: every random number (the batch's episode seeds, the action samples, the
 minibatch orders) comes from one ``torch.Generator`` seeded by the agent's seed. A checkpoint
 holds the networks, the optimiser, the generator, the B deployments mid-episode and the last
@@ -101,7 +114,10 @@ finished them trained on every copy's.
 
 from __future__ import annotations
 
+import copy
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -120,11 +136,14 @@ from uavrl.agents.torch_files import (
     write_checkpoint,
 )
 
+from uavrl.core.checks import Flag
 from uavrl.core.config import Choice, Number
 from uavrl.engine.observation import FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 from uavrl.world.grid import BACK, DOWN, FRONT, HOVER, LEFT, RIGHT, UP
 
+PIPELINE_SEED_OFFSET = 0x5EED
+"""The pipelined rollout's generator is seeded with the agent's seed plus this."""
 FORCED_LOGIT = 1.0e4
 """How far below the forced move :class:`ActorRules` puts every other action's logit."""
 
@@ -228,6 +247,33 @@ class ActorRules(nn.Sequential):
         return logp
 
 
+class Background:
+    """``fn(*args)`` on a thread of its own, started at once; :meth:`result` joins it and returns
+    its value or raises its exception. The thread runs torch on ``torch_threads`` threads (torch's
+    thread count is per thread under OpenMP: a new thread would otherwise take every core)."""
+
+    def __init__(self, fn: Callable[..., Any], arg: Any, torch_threads: int) -> None:
+        self._value: Any = None
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                torch.set_num_threads(torch_threads)
+                self._value = fn(arg)
+            except BaseException as exc:  # noqa: BLE001 - raised again by result()
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name="ppo_batch-rollout", daemon=True)
+        self._thread.start()
+
+    def result(self) -> Any:
+        """Wait for the thread; its return value (or its exception, raised here)."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
 def masked_gae(
     rewards: torch.Tensor,
     values: torch.Tensor,
@@ -285,6 +331,7 @@ class PPOBatchAgent(Agent):
         "hold": "hover",
         "precision": "fp32",
         "torch_threads": 1,
+        "pipeline": False,
     }
     param_checks: ClassVar[dict[str, Any]] = {
         **PPO_UPDATE_CHECKS,
@@ -300,6 +347,7 @@ class PPOBatchAgent(Agent):
         "centre_prior": Number(0.0, 50.0),
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
+        "pipeline": Flag(),
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
@@ -331,18 +379,28 @@ class PPOBatchAgent(Agent):
         self.batch: Any = None  # built at the first learn() (evaluation never needs it)
         self._obs: torch.Tensor | None = None  # (B, N, F) the batch's observation now
         self.updates = 0
-        # wall-clock (s) of each part of training, for uavrl bench --learners' shares
-        self.timing = {"simulator": 0.0, "observation": 0.0, "inference": 0.0, "update": 0.0}
+        # wall-clock (s) of each part of training, for uavrl bench --learners' shares ("wait": the
+        # pipelined update's wait for the rollout beside it)
+        self.timing = {"simulator": 0.0, "observation": 0.0, "inference": 0.0, "update": 0.0, "wait": 0.0}
+        self.pipeline = bool(p["pipeline"])
+        if self.pipeline:  # the behaviour networks and the rollout's own random numbers
+            self.behaviour = (copy.deepcopy(self.actor), copy.deepcopy(self.critic))
+            for q in (*self.behaviour[0].parameters(), *self.behaviour[1].parameters()):
+                q.requires_grad_(False)
+            self.rollout_generator = torch.Generator().manual_seed(self.seed + PIPELINE_SEED_OFFSET)
+        self._pending: int | None = None  # pipeline: the buffer whose rollout waits for its update
 
-    def _policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The actor's output in training (``precision: bf16``: its hidden layers in bfloat16)."""
-        if isinstance(self.actor, ActorRules):
-            return self.actor(obs, self.bf16)
-        return mlp_forward(self.actor, obs, self.bf16)
+    def _policy(self, obs: torch.Tensor, actor: nn.Sequential | None = None) -> torch.Tensor:
+        """The actor's output in training (``precision: bf16``: its hidden layers in bfloat16);
+        ``actor``: another copy of it (the pipeline's behaviour policy)."""
+        actor = self.actor if actor is None else actor
+        if isinstance(actor, ActorRules):
+            return actor(obs, self.bf16)
+        return mlp_forward(actor, obs, self.bf16)
 
-    def _value(self, critic_in: torch.Tensor) -> torch.Tensor:
+    def _value(self, critic_in: torch.Tensor, critic: nn.Sequential | None = None) -> torch.Tensor:
         """The critic's output in training (``precision: bf16``: its hidden layers in bfloat16)."""
-        return mlp_forward(self.critic, critic_in, self.bf16)
+        return mlp_forward(self.critic if critic is None else critic, critic_in, self.bf16)
 
     # -- acting ---------------------------------------------------------------------------------
     def act(self, observation: np.ndarray, simulator: Simulator) -> np.ndarray:
@@ -359,7 +417,20 @@ class PPOBatchAgent(Agent):
         b, n, t, f = self.batch.n_envs, self.batch.n_uavs, int(p["rollout_steps"]), self.n_features
         self.mask = torch.as_tensor(self.batch.mask)  # (B, N) real UAVs
         self.n_real = self.mask.sum(dim=1, keepdim=True).clamp(min=1)  # (B, 1)
-        self.buf = {
+        self.buf = self._buffers(t, b, n, f)
+        if self.pipeline:  # two: one filled by the rollout while the update reads the other
+            self.buffers = (self.buf, self._buffers(t, b, n, f))
+            for one in self.buffers:
+                one["next_value"] = torch.zeros((b, n))  # the behaviour critic's bootstrap value
+        if self._obs is None:  # a restored checkpoint has set the batch's state and observation
+            seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
+            self.batch.reset(seed=seed)
+            self._obs = torch.tensor(self.batch.observations(self.observation_mode))
+
+    @staticmethod
+    def _buffers(t: int, b: int, n: int, f: int) -> dict[str, torch.Tensor]:
+        """One rollout's buffers: (steps, B, N, ...) of ``f`` features."""
+        return {
             "obs": torch.zeros((t, b, n, f)),
             "actions": torch.zeros((t, b, n), dtype=torch.int64),
             "logp": torch.zeros((t, b, n)),
@@ -367,10 +438,6 @@ class PPOBatchAgent(Agent):
             "dones": torch.zeros((t, b, n)),
             "values": torch.zeros((t, b, n)),
         }
-        if self._obs is None:  # a restored checkpoint has set the batch's state and observation
-            seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
-            self.batch.reset(seed=seed)
-            self._obs = torch.tensor(self.batch.observations(self.observation_mode))
 
     def _critic_input(self, obs: torch.Tensor) -> torch.Tensor:
         """(..., B, N, F) -> the critic's input: the observation, with ``central`` the deployment's
@@ -390,6 +457,8 @@ class PPOBatchAgent(Agent):
             total = max(self.total_episodes or self._target, self._target)
             frac = max(1.0 - self.episode / total, 0.05)
             self.optimizer.param_groups[0]["lr"] = float(self.params["learning_rate"]) * frac
+        if self.pipeline:
+            return [Finished(stats, loss) for stats, loss in self._collect_pipelined()]
         finished = self._rollout()
         t0 = time.perf_counter()
         self._update(*self._advantages())
@@ -397,14 +466,62 @@ class PPOBatchAgent(Agent):
         self.updates += 1
         return [Finished(stats, loss) for stats, loss in finished]
 
-    def _rollout(self) -> list[tuple[EpisodeStats, float]]:
+    def _behaviour_rollout(self, buf: dict[str, torch.Tensor]) -> list[tuple[EpisodeStats, float]]:
+        """One rollout into ``buf`` acting with the behaviour networks, and its bootstrap value."""
+        actor, critic = self.behaviour
+        finished = self._rollout(buf, actor, critic, self.rollout_generator)
+        with torch.inference_mode():
+            buf["next_value"][...] = self._value(self._critic_input(self._obs), critic).squeeze(-1)
+        return finished
+
+    def _sync_behaviour(self) -> None:
+        """The behaviour networks := the networks now (before the update that runs beside the rollout)."""
+        with torch.no_grad():
+            for net, live in zip(self.behaviour, (self.actor, self.critic), strict=True):
+                for q, w in zip(net.parameters(), live.parameters(), strict=True):
+                    q.copy_(w)
+
+    def _collect_pipelined(self) -> list[tuple[EpisodeStats, float]]:
+        """The update of the rollout collected last call, with the next rollout beside it on a
+        second thread (acting with the weights before this update); the episodes it finished."""
+        finished: list[tuple[EpisodeStats, float]] = []
+        if self._pending is None:  # nothing collected yet: the first rollout before any update
+            self._sync_behaviour()
+            finished += self._behaviour_rollout(self.buffers[0])
+            self._pending = 0
+        data = self._pending
+        self.buf = self.buffers[data]
+        self._sync_behaviour()
+        job = Background(self._behaviour_rollout, self.buffers[1 - data], int(self.params["torch_threads"]))
+        t0 = time.perf_counter()
+        try:
+            self._update(*self._advantages())
+        finally:
+            t1 = time.perf_counter()
+            finished += job.result()  # always joined: the next call's buffers are then free
+            self.timing["update"] += t1 - t0
+            self.timing["wait"] += time.perf_counter() - t1
+        self._pending = 1 - data
+        self.updates += 1
+        return finished
+
+    def _rollout(
+        self,
+        buf: dict[str, torch.Tensor] | None = None,
+        actor: nn.Sequential | None = None,
+        critic: nn.Sequential | None = None,
+        gen: torch.Generator | None = None,
+    ) -> list[tuple[EpisodeStats, float]]:
         """``rollout_steps`` joint steps of the B deployments into the buffers; the episodes that ended.
 
         Each step is one actor and one critic call over all B x N UAVs (no autograd graph); the
         simulator's rewards, dones and next observation are written straight into the
         preallocated buffers (numpy views of them), so no tensor is made per step but the
-        networks' outputs."""
-        batch, buf, gen = self.batch, self.buf, self.generator
+        networks' outputs. ``buf``, ``actor``, ``critic``, ``gen``: the pipeline's (default: the
+        agent's own)."""
+        batch = self.batch
+        buf = self.buf if buf is None else buf
+        gen = self.generator if gen is None else gen
         kind = self.params["reward"]
         mix = float(self.params["reward_mix"])
         steps = int(self.params["rollout_steps"])
@@ -417,11 +534,11 @@ class PPOBatchAgent(Agent):
             t0 = clock()
             obs = obs_buf[t]
             with torch.inference_mode():
-                logits = self._policy(obs)  # (B, N, A): every UAV of every deployment in one call
+                logits = self._policy(obs, actor)  # (B, N, A): every UAV of every deployment in one call
                 logp_all = torch.log_softmax(logits, dim=-1)
                 gumbel = -torch.log(-torch.log(torch.rand(logits.shape, generator=gen).clamp_(1e-12, 1.0)))
                 action = (logp_all + gumbel).argmax(dim=-1)  # a sample of the softmax (Gumbel-max)
-                buf["values"][t] = self._value(self._critic_input(obs)).squeeze(-1)
+                buf["values"][t] = self._value(self._critic_input(obs), critic).squeeze(-1)
                 buf["actions"][t] = action
                 buf["logp"][t] = logp_all.gather(-1, action[..., None]).squeeze(-1)
             t1 = clock()
@@ -467,8 +584,11 @@ class PPOBatchAgent(Agent):
     def _advantages(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Done-masked GAE(lambda) of the rollout; (advantages, returns)."""
         p, buf = self.params, self.buf
-        with torch.no_grad():
-            next_value = self._value(self._critic_input(self._obs)).squeeze(-1)
+        if "next_value" in buf:  # pipelined: the behaviour critic's, stored by its rollout
+            next_value = buf["next_value"]
+        else:
+            with torch.no_grad():
+                next_value = self._value(self._critic_input(self._obs)).squeeze(-1)
         advantages = masked_gae(
             buf["rewards"], buf["values"], next_value, buf["dones"], float(p["gamma"]), float(p["gae_lambda"])
         )
@@ -553,6 +673,10 @@ class PPOBatchAgent(Agent):
             state["batch"] = {k: torch.as_tensor(v) for k, v in arrays.items()}
             state["batch_obs"] = self._obs.clone()
             counters["batch_rng"] = rng_states
+        if self.pipeline:  # the rollout collected for the next update, and its generator
+            state["rollout_generator"] = self.rollout_generator.get_state()
+            if self._pending is not None:
+                state["pending"] = {k: v.clone() for k, v in self.buffers[self._pending].items()}
         write_checkpoint(path, state, counters)
 
     def restore(self, path: str | Path) -> None:
@@ -565,6 +689,8 @@ class PPOBatchAgent(Agent):
         self.generator.set_state(state["generator"])
         self.restore_counters(counters)
         self.updates = updates
+        if self.pipeline and "rollout_generator" in state:
+            self.rollout_generator.set_state(state["rollout_generator"])
         if "batch" in state:
             self._obs = None
             self._start_from(state, counters, Path(path) / "state.pt")
@@ -578,3 +704,8 @@ class PPOBatchAgent(Agent):
         self._obs = checked_tensor(state, "batch_obs", shape, where, bounds=(-1.0, 1.0)).clone()
         arrays = {k: v.numpy() for k, v in state["batch"].items()}
         self.batch.restore_snapshot(arrays, counters["batch_rng"])
+        if self.pipeline and "pending" in state:
+            pending = state["pending"] if isinstance(state["pending"], dict) else {}
+            for key, tensor in self.buffers[0].items():
+                tensor[...] = checked_tensor(pending, key, tuple(tensor.shape), where, tensor.dtype)
+            self._pending = 0
