@@ -85,3 +85,22 @@ def test_the_command_refuses_a_missing_run_in_one_line_before_running(tmp_path, 
     assert info.value.code == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--runs" in err and "nope/x/seed0" in err
+
+
+def test_a_check_stopped_part_way_keeps_the_runs_it_finished(tmp_path, monkeypatch) -> None:
+    """--record writes each run's outcome as that run ends: the second run failing (a kill, a
+    stop) leaves the first one's outcome in reproduced.json."""
+    for name in ("t-v1/a/seed0", "t-v1/a/seed1"):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        (tmp_path / "runs" / name / "manifest.json").write_text("{}")
+    done = {"spec_key": "k0", "checked_commit": "c", "identical": True, "differences": [], "wall_time_s": 1.0}
+
+    def fake(run_dir, points):
+        if run_dir.name == "seed1":
+            raise KeyboardInterrupt  # stopped during the second run
+        return done
+
+    monkeypatch.setattr(rp, "reproduce", fake)
+    with pytest.raises(KeyboardInterrupt):
+        rp.main(["--out", str(tmp_path), "--runs", "t-v1/a/seed0,t-v1/a/seed1", "--record"])
+    assert rp.read_record(tmp_path) == [done]

@@ -6,7 +6,9 @@ re-runs a stored run to its first ``points`` budget points (every step up to the
 run's: the agent plans for the run's whole budget, trains and is evaluated at each point in turn,
 the best point so far evaluated again; only the fresh split, after the last point, is skipped) and
 compares each point's counts (episodes, joint steps, UAV transitions) and per-layout metrics with
-the stored ones. ``--record`` keeps the outcome in ``<out>/reproduced.json``, which the page cites.
+the stored ones. ``--record`` keeps each run's outcome in ``<out>/reproduced.json`` as soon as that
+run ends (rewritten atomically), so a check stopped part-way keeps the runs it finished; the page
+cites the file.
 
     python -m uavrl.experiments.board.reproduce --out docs/leaderboard/runs/standard \\
         --runs paper-voice-v1/ppo_batch/seed0,paper-voice-v1/dqn_batch/seed0 --points 1 --record
@@ -168,8 +170,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             + "".join(f"\n  {x}" for x in e["differences"]),
             flush=True,
         )
-    if args.record:
-        print(f"recorded in {record(args.out, entries)}")
+        if args.record:  # each run's outcome kept as it ends (atomically): a stopped check keeps it
+            print(f"recorded in {record(args.out, [e])}", flush=True)
     return 0 if all(e["identical"] for e in entries) else 1
 
 
