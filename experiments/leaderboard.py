@@ -42,6 +42,7 @@ from uavrl.experiments.board.page import (
     render_markdown,
     task_track,
 )
+from uavrl.experiments.board.page_files import write_page
 from uavrl.experiments.board.references import (
     docs_cache_path,
     dynamic_reference,
@@ -54,7 +55,7 @@ from uavrl.experiments.board.references import (
     write_references,
 )
 from uavrl.experiments.board.reproduce import read_record, record_sentence
-from uavrl.experiments.board.runs import cell_runs, layout_bound, learns
+from uavrl.experiments.board.runs import cell_runs, layout_bound, learns, page_fault
 from uavrl.experiments.board.scores import (
     absolute_summary,
     curve_summary,
@@ -67,7 +68,7 @@ from uavrl.experiments.board.scores import (
 )
 
 from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_write_text, check_output_dir, strict_json
+from uavrl.core.io import check_output_dir, strict_json
 from uavrl.tasks.registry import TaskSpec, get_task, latest, standard_split
 
 CORE_TASKS = ("paper", "paper-1500", "paper-rate", "paper-voice", "urban-voice", "generalize")
@@ -107,16 +108,6 @@ def clear_stale_writes(page_dir: Path) -> int:
                 p.unlink(missing_ok=True)
                 removed += 1
     return removed
-
-
-def _report_writer() -> Any:
-    from uavrl.experiments.board.runs import page_fault
-
-    def write(path: Path, text: str) -> None:
-        atomic_write_text(path, text)
-        page_fault(path)
-
-    return write
 
 
 def certified_bounds(
@@ -533,8 +524,7 @@ def run_leaderboard(
     page_dir = docs if docs is not None else out / REPORT_DIR
     (page_dir / "leaderboard").mkdir(parents=True, exist_ok=True)
     clear_stale_writes(page_dir)
-    write = _report_writer()
-    write(page_dir / "leaderboard.md", md)
+    files = {"leaderboard.md": md}  # written as one set (uavrl.experiments.board.page_files)
     for track in dict.fromkeys(task_track(t) for t in task_specs):  # one page per track
         chosen = [t for t in task_specs if task_track(t) == track]
         track_md = render_markdown(
@@ -554,30 +544,27 @@ def run_leaderboard(
             fresh=fresh_of,
             certified=certified,
         )
-        write(page_dir / "leaderboard" / f"{track}.md", track_md)
-    write(
-        page_dir / "leaderboard.html",
-        render_html(task_specs, agent_names, summaries, absolute, curves, command, provenance),
+        files[f"leaderboard/{track}.md"] = track_md
+    files["leaderboard.html"] = render_html(
+        task_specs, agent_names, summaries, absolute, curves, command, provenance
     )
-    write(page_dir / "leaderboard" / "marl_eval.json", strict_json(marl_eval_export(all_results), indent=1))
-    write(
-        page_dir / "leaderboard" / "scores.json",
-        strict_json(
-            {
-                "summaries": summaries,
-                "curves": curves,
-                "absolute": absolute,
-                "tuned_vs_untuned": tuned,
-                "fresh_split": fresh_of,
-                "certified_bound": certified,
-                "cells": {t: {"layouts": n, "seeds": k} for t, (n, k) in cells.items()},
-                "provenance": provenance,
-                "command": command,
-                "tasks": [t.metadata() for t in task_specs],
-            },
-            indent=1,
-        ),
+    files["leaderboard/marl_eval.json"] = strict_json(marl_eval_export(all_results), indent=1)
+    files["leaderboard/scores.json"] = strict_json(
+        {
+            "summaries": summaries,
+            "curves": curves,
+            "absolute": absolute,
+            "tuned_vs_untuned": tuned,
+            "fresh_split": fresh_of,
+            "certified_bound": certified,
+            "cells": {t: {"layouts": n, "seeds": k} for t, (n, k) in cells.items()},
+            "provenance": provenance,
+            "command": command,
+            "tasks": [t.metadata() for t in task_specs],
+        },
+        indent=1,
     )
+    write_page(page_dir, files, digest, fault=page_fault)
     print(f"page written to {page_dir / 'leaderboard.md'}", flush=True)
     return {
         "summaries": summaries,

@@ -1,0 +1,110 @@
+"""The leaderboard's page files written as one set: staged, then swapped in, with a page manifest.
+
+The report is several files (``leaderboard.md``, a page per track, ``leaderboard.html``,
+``marl_eval.json``, ``scores.json``). Written one after another, a kill between two left them from
+different invocations, each file valid and nothing saying they disagree. Here every file is first
+written into a staging folder beside them (``.leaderboard-staging-PID/``), then the page manifest
+(:data:`PAGE_MANIFEST`: the runs digest the set was rendered from and the SHA-256 of every file),
+which marks the staged set complete; only then are the files renamed into place one by one, the
+manifest last. A kill before the manifest is staged leaves the old set untouched (the staging
+folder is removed by the next write); a kill during the renames leaves a complete staged set,
+which :func:`finish_staged` (called before every write) renames into place, so the set is never
+mixed after the next invocation starts, and :func:`check_page` names any file that is not the one
+the manifest lists.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from uavrl.core.io import atomic_write_text, fsync_dir, strict_json
+
+PAGE_MANIFEST = "leaderboard/page.json"
+"""The page manifest, relative to the page folder: ``{"runs_digest": ..., "files": {path: sha256}}``."""
+STAGING_PREFIX = ".leaderboard-staging-"
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def write_page(page_dir: Path, files: Mapping[str, str], runs_digest: str, fault: Any = None) -> Path:
+    """Write ``files`` (path relative to ``page_dir`` -> text) as one set with the page manifest;
+    ``fault``: called with each file's path after it is renamed into place (the kill tests' hook).
+    Returns the manifest's path."""
+    page_dir = Path(page_dir)
+    finish_staged(page_dir)
+    staging = page_dir / f"{STAGING_PREFIX}{os.getpid()}"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
+    manifest = {"runs_digest": runs_digest, "files": {}}
+    for rel, text in files.items():
+        (staging / rel).parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(staging / rel, text)
+        manifest["files"][rel] = _sha(text.encode())
+    (staging / PAGE_MANIFEST).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(staging / PAGE_MANIFEST, strict_json(manifest, indent=1, sort_keys=True) + "\n")
+    fsync_dir(staging)
+    _swap(staging, page_dir, list(files), fault)
+    return page_dir / PAGE_MANIFEST
+
+
+def _swap(staging: Path, page_dir: Path, order: list[str], fault: Any = None) -> None:
+    """Rename the staged files into ``page_dir`` (those still staged), the manifest last."""
+    for rel in [*order, PAGE_MANIFEST]:
+        src = staging / rel
+        if not src.is_file():  # renamed already by the write a kill stopped
+            continue
+        (page_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(src, page_dir / rel)
+        fsync_dir((page_dir / rel).parent)
+        if fault is not None and rel != PAGE_MANIFEST:
+            fault(page_dir / rel)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def finish_staged(page_dir: Path) -> int:
+    """Complete the writes a kill stopped under ``page_dir``: a staged set whose manifest is staged
+    is renamed into place; one without (killed while staging: nothing was renamed) is removed.
+    Returns the number of sets completed."""
+    done = 0
+    for staging in sorted(Path(page_dir).glob(f"{STAGING_PREFIX}*")):
+        manifest = staging / PAGE_MANIFEST
+        if not manifest.is_file():
+            shutil.rmtree(staging, ignore_errors=True)
+            continue
+        try:
+            listed = json.loads(manifest.read_text())["files"]
+        except (OSError, ValueError, KeyError, TypeError):
+            shutil.rmtree(staging, ignore_errors=True)
+            continue
+        _swap(staging, Path(page_dir), [str(rel) for rel in listed])
+        done += 1
+    return done
+
+
+def check_page(page_dir: Path) -> list[str]:
+    """Every way the page files under ``page_dir`` disagree with their manifest (one line each: a
+    file missing or not the one the manifest lists); [] when the set is the one it names."""
+    page_dir = Path(page_dir)
+    path = page_dir / PAGE_MANIFEST
+    try:
+        manifest = json.loads(path.read_text())
+        listed = dict(manifest["files"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return [f"{PAGE_MANIFEST}: missing or unreadable"]
+    problems = []
+    for rel, sha in sorted(listed.items()):
+        target = page_dir / rel
+        if not target.is_file():
+            problems.append(f"{rel}: missing")
+        elif _sha(target.read_bytes()) != sha:
+            problems.append(f"{rel}: not the file rendered from runs digest {manifest.get('runs_digest')}")
+    return problems
