@@ -65,7 +65,8 @@ from numpy.typing import NDArray
 from uavrl.core import threads  # noqa: F401  (threads: the fork-safe layer)
 from uavrl.core.config import Config
 from uavrl.core.errors import ConfigError
-from uavrl.engine import batch_world, difference, ego, ego_fine, episode
+from uavrl.engine import batch_world, difference, ego, episode
+from uavrl.engine.ego_batches import ego_batch
 from uavrl.engine.fast import FastBackend, episode_place_at, episode_step_at
 from uavrl.engine.fast_model import FastModel, refresh_rows
 from uavrl.engine.observation import FEATURES, check_mode, observe, rich_features
@@ -992,8 +993,9 @@ class BatchedSimulator:
         self._ego_dirty[:] = False
         for b in self._walking:  # the step of the world's last change, kept by the compiled walk
             statics[b][7] = float(self._world_py[self._k_of[b]][0][batch_world.F_CHANGED])
-        kernel = ego.ego_batch if mode == "ego" else ego_fine.ego_fine_batch
-        kernel(self._models, self._states, *self._ego_args, out, numba.get_num_threads())
+        ego_batch(
+            self._models, self._states, *self._ego_args, out, numba.get_num_threads(), mode == "ego_fine"
+        )
         return out
 
     def difference_rewards(self, step: BatchStep) -> NDArray[np.float64]:

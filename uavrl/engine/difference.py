@@ -111,7 +111,7 @@ def difference_rewards_at(model, pos, out):
 def difference_batch(models, states, final_positions, done, out, n_chunks):
     """d_n of every deployment b of a batch into ``out[b, :N_b]`` (B, N_max; padding 0) after a
     step: at the nodes its episode ended on (``final_positions[b]``) where ``done[b]``, else at its
-    state's nodes (``states[b]``, as :func:`uavrl.engine.ego.ego_batch` reads them); the B axis
+    state's nodes (``states[b]``, as :func:`uavrl.engine.ego_batches.ego_batch` reads them); the B axis
     over ``n_chunks`` contiguous shares."""
     n_env = len(states)
     n_chunks = max(1, min(n_chunks, n_env))

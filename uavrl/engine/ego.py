@@ -25,7 +25,7 @@ Two implementations, tested equal: :func:`ego_reference` (numpy, from the simula
 per-target service, :func:`uavrl.engine.observation.target_service`; the reference backend's) and the compiled
 :func:`ego_kernel`, which evaluates the per-target service from the UAVs' nodes alone (the
 expressions of :func:`uavrl.engine.fast.evaluate_at`), so the batched simulator's stale power rows
-are never needed; :func:`ego_batch` runs it over every deployment of a batch.
+are never needed; :func:`uavrl.engine.ego_batches.ego_batch` runs it over every deployment of a batch.
 """
 
 from __future__ import annotations
@@ -290,19 +290,6 @@ def ego_rows(model, pos, acc, areas, static, out, owner, served):
             row[EGO_HEAD + (ch * k_map + i) * k_map + j] += 1.0
         for c in range(EGO_HEAD, EGO_HEAD + 2 * k_map * k_map):
             row[c] = min(row[c] / m_tot, 1.0)
-
-
-@numba.njit(parallel=True, cache=True, nogil=True)
-def ego_batch(models, states, areas, statics, out, n_chunks):
-    """:func:`ego_kernel` of every deployment b of a batch into ``out[b]`` (B, N_max, F), the B
-    axis over ``n_chunks`` contiguous shares (numba's threads)."""
-    n_env = len(states)
-    n_chunks = max(1, min(n_chunks, n_env))
-    for c in numba.prange(n_chunks):
-        for b in range(c * n_env // n_chunks, (c + 1) * n_env // n_chunks):
-            pos, _, fl = states[b]
-            n = pos.shape[0]
-            ego_kernel(models[b], pos, fl[2 * n :], areas[b], statics[b], out[b])
 
 
 def observe_with(sim: Any, kernel: Any, n_features: int) -> NDArray[np.float32]:

@@ -20,8 +20,9 @@ see the placement it should learn, nor which UEs it serves itself. ``ego_fine`` 
   the fine window is not counted there (the coarse map and the centroids say where it lies).
 
 Computed by one compiled kernel per deployment from the same per-target service as ``ego``
-(:func:`uavrl.engine.ego.served_targets_at`, evaluated once for both parts); :func:`ego_fine_batch`
-runs it over a batch; :func:`ego_fine_reference` is its numpy twin for the reference backend.
+(:func:`uavrl.engine.ego.served_targets_at`, evaluated once for both parts);
+:func:`uavrl.engine.ego_batches.ego_batch` runs it over a batch; :func:`ego_fine_reference` is its
+numpy twin for the reference backend.
 """
 
 from __future__ import annotations
@@ -126,19 +127,6 @@ def ego_fine_kernel(model, pos, acc, areas, static, out):
     served_targets_at(model, pos, owner, served)
     ego_rows(model, pos, acc, areas, static, out, owner, served)
     ego_fine_rows(model, pos, static, out, owner, served)
-
-
-@numba.njit(parallel=True, cache=True, nogil=True)
-def ego_fine_batch(models, states, areas, statics, out, n_chunks):
-    """:func:`ego_fine_kernel` of every deployment b of a batch into ``out[b]`` (B, N_max, F), the
-    B axis over ``n_chunks`` contiguous shares (as :func:`uavrl.engine.ego.ego_batch`)."""
-    n_env = len(states)
-    n_chunks = max(1, min(n_chunks, n_env))
-    for c in numba.prange(n_chunks):
-        for b in range(c * n_env // n_chunks, (c + 1) * n_env // n_chunks):
-            pos, _, fl = states[b]
-            n = pos.shape[0]
-            ego_fine_kernel(models[b], pos, fl[2 * n :], areas[b], statics[b], out[b])
 
 
 def ego_fine_observation(sim: Any) -> NDArray[np.float32]:
