@@ -8,12 +8,12 @@ import pytest
 from uavrl.experiments.board import page
 from uavrl.experiments.board.runs import RESULT_FILE, cell_runs, execute, finished
 
-from uavrl.tasks.registry import get_task, standard_split
+from uavrl.tasks.registry import get_task, held_out_split
 
 
 def test_a_learner_that_refuses_the_task_ends_its_run_with_the_reason(tmp_path) -> None:
     task = get_task("generalize-v1")
-    split = standard_split(task)
+    split = held_out_split(task)  # generalize-v1 is on the paper track: the study protocol
     spec = cell_runs(task, "ppo_batch", list(split.eval_layouts[:1]), "uav_steps", (100,),
                      {"n_envs": 4, "gamma": 2.0}, "ppo_batch", split)[0]  # fmt: skip
     result = execute(spec, tmp_path)
@@ -28,7 +28,7 @@ def test_a_batch_smaller_than_the_pool_trains_with_a_layout_per_episode(tmp_path
     """A pool of 19 layouts and 4 copies: each copy draws a layout at every reset (it was refused),
     and the run records every layout the copies played, all of the pool, none held out."""
     task = get_task("generalize-v1")
-    split = standard_split(task)
+    split = held_out_split(task)  # generalize-v1 is on the paper track: the study protocol
     assert len(split.train_pool) > 4
     params = {"n_envs": 4, "rollout_steps": 8, "minibatches": 1}
     spec = cell_runs(task, "ppo_batch", list(split.eval_layouts[:1]), "uav_steps", (100,), params,

@@ -62,7 +62,7 @@ def _summary(iqm: float, runs: int = 3) -> dict:
 
 
 def _page(tmp_path: Path) -> tuple[Path, dict]:
-    paper, standard = get_task("paper-1level"), get_task("generalize")
+    paper, standard = get_task("paper-1level"), get_task("paper-voice")
     summaries = {
         paper.id: {"mec_hover": _summary(0.7), "random_walk": _summary(0.05), "planner": _summary(1.0)},
         standard.id: {"mec_hover": _summary(0.4), "ppo": _summary(0.55), "planner": _summary(1.0)},

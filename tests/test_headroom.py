@@ -153,12 +153,14 @@ def test_the_headroom_verdict_applies_each_part_of_the_rule() -> None:
 
 
 def test_every_task_on_the_standard_track_meets_the_headroom_rule() -> None:
-    """The committed table (``uavrl headroom``) says so for every standard-track task, and the
-    paper-track ones are those it finds below the rule or a newer version supersedes."""
+    """The committed table (``uavrl headroom``) says so for every standard-track task, on its own
+    evaluation layouts and on its standard split's held-out ones (``--split standard``), and the
+    paper-track ones are those it finds below the rule on either or a newer version supersedes."""
     from uavrl.tasks.registry import SUPERSEDED
 
     table = _table()
     static = {r["task"]: r for r in table["static"]}
+    on_split = hr.measured_verdicts(TABLE, split="standard")
     for tid, task in tasks().items():
         if is_dynamic(task):
             verdict = table["dynamic"][tid]["verdict"]
@@ -170,7 +172,10 @@ def test_every_task_on_the_standard_track_meets_the_headroom_rule() -> None:
         if tid in SUPERSEDED:
             assert task.track == "paper", tid
             continue
-        assert verdict["ranked"] == (task.track == "standard"), (tid, verdict)
+        if task.track == "standard":
+            assert tid in on_split, f"{tid} not measured: `uavrl headroom --split standard --tasks {tid}`"
+        ranked = verdict["ranked"] and on_split.get(tid, (True, []))[0]
+        assert ranked == (task.track == "standard"), (tid, verdict, on_split.get(tid))
 
 
 def test_the_static_table_states_the_certified_bound() -> None:
@@ -235,7 +240,7 @@ def test_the_standard_split_section_is_measured_on_the_layouts_the_standard_trac
     cache's reference of that layout; a dynamic row's held reference is its best policy."""
     from uavrl.experiments.board.references import reference_key
 
-    from uavrl.tasks.registry import standard_split
+    from uavrl.tasks.registry import held_out_split
 
     section = _table()["standard"]
     cache = read_references(DOCS / "leaderboard" / "references.json")
@@ -245,14 +250,16 @@ def test_the_standard_split_section_is_measured_on_the_layouts_the_standard_trac
     assert len(section["static"]) >= 10 and len(section["dynamic"]) >= 3
     for r in section["static"]:
         task = get_task(r["task"])
-        assert task.track == "standard" and r["rows"]
-        split = set(standard_split(task).eval_layouts)
+        # a task measured there is on the standard track, or was moved off it by that measurement
+        assert r["rows"] and (task.track == "standard") == r["verdict"]["ranked"], task.id
+        split = set(held_out_split(task).eval_layouts)
         for row in r["rows"]:
             assert row["layout"] in split, (task.id, row["layout"])
             assert row["planner"] == cache[reference_key(task, row["layout"])]["planner"]
         assert r["verdict"] == hr.verdict(task, r["rows"])
     for tid, h in section["dynamic"].items():
-        split = set(standard_split(get_task(tid)).eval_layouts)
+        assert (get_task(tid).track == "standard") == h["verdict"]["ranked"], tid
+        split = set(held_out_split(get_task(tid)).eval_layouts)
         for row in h["rows"]:
             names = [*NON_LEARNING, *(["lookahead"] if "lookahead" in row else [])]
             assert row["layout"] in split and row["held"] == max(row[n] for n in names)

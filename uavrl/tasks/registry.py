@@ -256,7 +256,9 @@ _TASKS: dict[str, TaskSpec] = {}
 BELOW_THE_RULE = (
     "suburban-voice-v1",
     "highrise-urban-voice-v1",
+    "generalize-v1",
     "aftershock-v1",
+    "mobile-v1",
     "disaster-v1",
     "disaster-v2",
     "disaster-v4",
@@ -266,9 +268,12 @@ only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverag
 ``highrise-urban-voice-v1`` (planner - hover 0.10: nearly empty), and the dynamic tasks whose held
 reference (the look-ahead reference, :mod:`uavrl.tasks.lookahead`, among its policies) is less than
 0.10 above the best non-learning baseline, means over their 12 evaluation layouts: ``aftershock-v1``
-0.092, ``disaster-v1`` 0.0995, ``disaster-v2`` 0.079. ``mobile-v1`` (0.105), ``energy-v2`` (0.121),
-``aftershock-v2`` (0.159) and ``disaster-v3`` (0.190) meet it; ``energy-v1``'s 0.168 comes from
-moving back and forth, charged as steady flight (superseded). ``disaster-v4`` (v3 with the
+0.092, ``disaster-v1`` 0.0995, ``disaster-v2`` 0.079. ``energy-v1``'s 0.168 comes from moving back
+and forth, charged as steady flight (superseded). Measured on the 12 held-out layouts of the
+standard split the standard track scores on (``uavrl headroom --split standard --all``, the
+look-ahead reference on every layout): ``generalize-v1`` planner - best baseline 0.098 (0.102 on 3
+of its own layouts) and ``mobile-v1`` held - best baseline 0.098 (0.105 on its own 12 layouts);
+``energy-v2`` (0.121) and ``aftershock-v2`` (0.144) meet it there. ``disaster-v4`` (v3 with the
 aftershocks drawn per layout and agent seed) measured 0.196 above hovering (below 0.20) and 0.108
 above the best baseline, with the look-ahead reference on 5 of its 12 layouts (where it raised the
 held reference by 0-0.11): on the paper's track until the look-ahead is measured on all 12."""
@@ -380,6 +385,7 @@ def _builtin() -> None:
             train_layouts=EIGHT_UAV_TRAIN_LAYOUTS,
             eval_layouts=EIGHT_UAV_EVAL_LAYOUTS,
             protocol="per-episode",
+            track=track_of_task("generalize-v1"),
         )
     )
     register_task(
