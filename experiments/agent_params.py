@@ -10,6 +10,7 @@ the agent itself (its defaults' keys and its ``param_checks``) before anything r
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -92,6 +93,25 @@ def parse_agent(text: str, where: str = "--agents") -> AgentEntry:
     path, params = read_param_file(file, where)
     check_schema(name, params, str(path))
     return AgentEntry(name, f"{name}@{path.stem}", params, str(path))
+
+
+def params_with_overrides(
+    entry: AgentEntry, given: list[str], example: str = "learning_rate=0.0003"
+) -> dict[str, Any]:
+    """``entry``'s parameters (its file's), then each ``-p KEY=VALUE`` of ``given`` (the value read
+    as JSON: numbers, true/false, lists; anything else is a string), checked by the agent's own
+    checks before anything trains. A malformed one is refused in one line (``example`` shows the form)."""
+    params = dict(entry.params)
+    for kv in given:
+        key, sep, value = kv.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError("--param", kv, f"KEY=VALUE, e.g. {example}")
+        try:
+            params[key] = json.loads(value)
+        except json.JSONDecodeError:
+            params[key] = value
+    check_schema(entry.name, params)
+    return params
 
 
 def parse_agent_param(text: str) -> tuple[str, str, Any]:

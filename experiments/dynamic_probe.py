@@ -36,13 +36,13 @@ from uavrl.agents import registry
 from uavrl.agents.base import handed
 from uavrl.agents.baselines import MECHoverAgent
 from uavrl.experiments.board.references import load_references, reference, single_layout_sim, stats_metric
-from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
+from uavrl.experiments.commands.common import Parser, check_report_files, int_at_least, path_arg
 from uavrl.experiments.learner_results import train_simulator
 from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
 
 from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_write_text, check_output_file
+from uavrl.core.io import atomic_write_text
 from uavrl.tasks.registry import TaskSpec, get_task, held_out_split
 from uavrl.world.grid import HOVER, towards
 
@@ -205,24 +205,6 @@ def _shifts(text: str) -> list[float]:
     return shifts
 
 
-def _params(entry: Any, given: list[str]) -> dict[str, Any]:
-    """The agent's parameters: its file's, then ``-p KEY=VALUE`` (the value read as JSON, else a
-    string), checked by the agent's own checks before anything trains."""
-    from uavrl.experiments.agent_params import check_schema
-
-    params = dict(entry.params)
-    for kv in given:
-        key, sep, value = kv.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError("--param", kv, "KEY=VALUE, e.g. learning_rate=0.0003")
-        try:  # numbers, true/false as JSON; anything else is a string
-            params[key] = json.loads(value)
-        except json.JSONDecodeError:
-            params[key] = value
-    check_schema(entry.name, params)
-    return params
-
-
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
     ap = Parser(prog="python -m uavrl.experiments.dynamic_probe", description=__doc__)
@@ -254,17 +236,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.param and not args.agent:
         raise ConfigError("--param", args.param, "given with --agent (the learner's overrides)")
     # the outputs are checked before anything trains or plays, not when they are written
-    check_output_file("--out", args.out)
-    if args.md is not None:
-        check_output_file("--md", args.md)
-        if args.md.resolve() == args.out.resolve():
-            raise ConfigError("--md", str(args.md), "a file other than --out")
+    check_report_files(args.out, args.md)
     agent = None
     if args.agent:
-        from uavrl.experiments.agent_params import parse_agent
+        from uavrl.experiments.agent_params import params_with_overrides, parse_agent
 
         entry = parse_agent(args.agent, "--agent")
-        params = _params(entry, args.param)
+        params = params_with_overrides(entry, args.param)
         world = functools.partial(train_simulator, task, args.seed, "standard")
         agent = registry.make_barred(entry.name, world, params, args.seed)  # a learner: on its env view
         agent.plan(args.episodes)

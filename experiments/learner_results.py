@@ -42,6 +42,7 @@ import functools
 import json
 import os
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +59,7 @@ from uavrl.experiments.board.references import (
     stats_metric,
 )
 from uavrl.experiments.board.scores import normalised
-from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
+from uavrl.experiments.commands.common import Parser, check_report_files, int_at_least, path_arg
 from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.seed_files import (
@@ -72,7 +73,7 @@ from uavrl.experiments.seed_files import (
 from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
 
 from uavrl.core.errors import ConfigError
-from uavrl.core.io import atomic_write_text, check_output_dir, check_output_file, strict_json
+from uavrl.core.io import atomic_write_text, check_output_dir, strict_json
 from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.tasks.registry import TaskSpec, get_task, held_out_split, make_simulator
 
@@ -100,6 +101,19 @@ def train_simulator(task: TaskSpec, seed: int, split: str = "task") -> Any:
     if task.protocol == "per-episode":
         return make_simulator(task, seed=seed)
     return make_simulator(task, layout=task.train_layouts[0], seed=seed)
+
+
+def evaluations(
+    agent: Any, task: TaskSpec, sims: dict[int, Any], episodes: int, every: int
+) -> Iterator[dict[int, float]]:
+    """Train ``agent`` up to ``episodes`` training episodes, ``every`` at a time, and after each
+    share yield its greedy scores on the layouts ``sims`` (:func:`score`): the seed loop of the
+    learner studies."""
+    target = 0
+    while agent.episode < episodes:
+        target = min(target + every, episodes)
+        agent.learn(target)
+        yield score(agent, task, sims)
 
 
 def run_seed(
@@ -135,11 +149,7 @@ def run_seed(
     agent = registry.make_barred(agent_name, world, params, seed)  # a learner trains on its env view
     agent.plan(episodes)
     curve = []
-    target = 0
-    while agent.episode < episodes:
-        target = min(target + every, episodes)
-        agent.learn(target)
-        scores = score(agent, task, sims)
+    for scores in evaluations(agent, task, sims, episodes, every):
         curve.append(
             {
                 "episodes": agent.episode,
@@ -444,19 +454,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     task = get_task(args.task)
-    from uavrl.experiments.agent_params import check_schema, parse_agent
+    from uavrl.experiments.agent_params import params_with_overrides, parse_agent
 
     entry = parse_agent(args.agent, "--agent")  # NAME or NAME@FILE (agents/configs/ by stem)
-    params = dict(entry.params)
-    for kv in args.param:
-        key, sep, value = kv.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError("--param", kv, "KEY=VALUE, e.g. learning_rate=0.0003")
-        try:  # numbers, true/false, lists as JSON; anything else is a string
-            params[key] = json.loads(value)
-        except json.JSONDecodeError:
-            params[key] = value
-    check_schema(entry.name, params)  # a bad -p fails now, not when the first seed's agent is built
+    params = params_with_overrides(entry, args.param)  # a bad -p fails now, not at the first seed
     pool = held_out_split(task).eval_layouts if args.split == "standard" else task.eval_layouts
     if args.layouts is not None and not 1 <= args.layouts <= len(pool):
         raise ConfigError("--layouts", args.layouts, f"an integer in [1, {len(pool)}]")
@@ -471,11 +472,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError("--layout-ids", bad, f"evaluation layouts of {task.id}: {list(pool)}")
     if args.save is not None:  # before any training: a file in its place fails now, not at the end
         args.save = check_output_dir("--save", args.save)
-    check_output_file("--out", args.out)  # so are the report's files: hours of training are not lost
-    if args.md is not None:
-        check_output_file("--md", args.md)
-        if args.md.resolve() == args.out.resolve():
-            raise ConfigError("--md", str(args.md), "a file other than --out")
+    check_report_files(args.out, args.md)  # so are the report's: hours of training are not lost
     if args.save is not None and args.save.resolve() in {p.resolve() for p in (args.out, args.md) if p}:
         raise ConfigError("--save", str(args.save), "a folder other than the --out and --md files")
     if args.split == "standard" and args.per_layout:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 from uavrl.experiments.board.references import single_layout_sim
-from uavrl.experiments.learner_results import score, score_circle
+from uavrl.experiments.learner_results import evaluations, score_circle
 
 from uavrl.core.errors import ConfigError
 from uavrl.tasks.layouts import LayoutPerEpisode
@@ -53,11 +53,7 @@ def run(
     agent.plan(episodes)
     out: dict[str, Any] = {"task": task_id, "agent": agent_name, "params": params, "seed": seed}
     out.update(train=train, validation=val, circle=float(np.mean(list(circle.values()))), curve=[])
-    target = 0
-    while agent.episode < episodes:
-        target = min(target + every, episodes)
-        agent.learn(target)
-        got = score(agent, task, sims)
+    for got in evaluations(agent, task, sims, episodes, every):
         row = {
             "episodes": agent.episode,
             "uav_transitions": int(agent.env_steps * agent.simulator.n_uavs),
@@ -123,7 +119,7 @@ def _render(path: Any, task_id: str) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ablation; exit 0."""
-    from uavrl.experiments.agent_params import check_schema, parse_agent
+    from uavrl.experiments.agent_params import params_with_overrides, parse_agent
     from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
 
     from uavrl.core.io import atomic_write_text, check_output_file
@@ -156,16 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_text(args.md, "\n".join(page(out, command)) + "\n")
         return 0
     entry = parse_agent(args.agent, "--agent")  # NAME or NAME@FILE (agents/configs/ by stem)
-    params = dict(entry.params)
-    for kv in args.param:
-        key, sep, value = kv.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError("--param", kv, "KEY=VALUE, e.g. observation=ego_fine")
-        try:  # numbers, true/false, lists as JSON; anything else is a string
-            params[key] = json.loads(value)
-        except json.JSONDecodeError:
-            params[key] = value
-    check_schema(entry.name, params)
+    params = params_with_overrides(entry, args.param, "observation=ego_fine")
     out = run(args.task, entry.name, params, args.episodes, args.eval_every, args.validation, args.seed)
     out["command"] = "python -m uavrl.experiments.pool_ablation " + " ".join(
         sys.argv[1:] if argv is None else argv

@@ -25,11 +25,11 @@ import numpy as np
 from uavrl.agents import registry
 from uavrl.experiments.bench import load_now, load_sentence
 from uavrl.experiments.board.references import single_layout_sim
-from uavrl.experiments.commands.common import Parser, int_at_least, path_arg
+from uavrl.experiments.commands.common import Parser, check_report_files, int_at_least, path_arg
 from uavrl.experiments.learner_results import score, score_circle
 
 from uavrl.core.errors import ConfigError, UavrlError
-from uavrl.core.io import atomic_write_text, check_output_file, strict_json
+from uavrl.core.io import atomic_write_text, strict_json
 from uavrl.tasks.registry import TaskSpec, get_task, make_simulator
 
 
@@ -156,11 +156,7 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> int:
     for name in agents:
         registry.get(name)  # an unknown name fails here, before anything trains
     # the outputs are checked before hours of training, not when they are written
-    check_output_file("--out", args.out)
-    if args.md is not None:
-        check_output_file("--md", args.md)
-        if args.md.resolve() == args.out.resolve():
-            raise ConfigError("--md", str(args.md), "a file other than --out")
+    check_report_files(args.out, args.md)
     warm_up(task, layouts[0], agents[0])
     load_start = load_now()
     rows = [

@@ -70,6 +70,18 @@ def path_arg(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text!r:.80}; allowed: {exc.allowed}") from None
 
 
+def check_report_files(out: Path, md: Path | None) -> None:
+    """A study's ``--out`` and ``--md`` files checked before anything trains or plays (not when
+    they are written, after hours): each writable, and not the same file."""
+    from uavrl.core.io import check_output_file
+
+    check_output_file("--out", out)
+    if md is not None:
+        check_output_file("--md", md)
+        if Path(md).resolve() == Path(out).resolve():
+            raise ConfigError("--md", str(md), "a file other than --out")
+
+
 def agent_param(text: str) -> tuple[str, str, Any]:
     """An argparse type: ``AGENT.KEY=VALUE`` as (agent, key, value), the value read as YAML."""
     from uavrl.experiments.agent_params import parse_agent_param
