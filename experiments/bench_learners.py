@@ -16,6 +16,11 @@ the ratios are what to read):
 - ``ppo_batch`` and ``mappo_batch`` with the shipped ``agents/configs/ppo_batch_fast.yaml``
   (bfloat16 matrix products: the fastest configuration measured to learn as well as the
   defaults, ``docs/learners/batched-ppo.md``), with the same shares;
+- ``ppo_batch`` with its defaults and the pipelined rollout (``pipeline: true``: the next rollout on
+  a second thread beside the update), and ``ppo_batch`` and ``mappo_batch`` with the shipped
+  ``agents/configs/ppo_batch_throughput.yaml`` (the throughput configuration: the pipelined rollout
+  and one epoch of 4 minibatches in bfloat16), with the shares of each thread;
+- the CPU time (every thread of the process) per UAV transition of every row;
 - the earlier MAPPO (:mod:`uavrl.agents.mappo`, position observations, one epoch) and SB3 PPO
   on the batched VecEnv (n_epochs = 1, batch 256), as in ``uavrl bench --batched``;
 - the arithmetic floor: the matrix products' rate measured at the update's shapes in float32
@@ -55,6 +60,14 @@ paper-voice-v1 layouts, below them at 320 (docs/learners/batched-ppo.md)."""
 FAST_FILE = "ppo_batch_fast"
 """The shipped parameter file (``agents/configs/``) of the fastest ``ppo_batch`` measured to learn
 as well as its defaults on paper-voice-v1 (``docs/learners/batched-ppo.md``)."""
+THROUGHPUT_FILE = "ppo_batch_throughput"
+"""The shipped parameter file (``agents/configs/``) of the throughput configuration: the update cut
+to the issue's 400,000 transitions/s floor and the pipelined rollout (its learning against the
+defaults: ``docs/learners/batched-ppo.md``)."""
+FLOOR = 400_000
+"""The issue's floor: end-to-end UAV transitions/s at paper scale on 2 cores, the update included."""
+COMMAND = "uavrl bench --learners --out docs/benchmarks-learners.md"
+"""The command that writes the page (printed on it)."""
 LEARNERS = (
     "ppo_batch",
     "mappo_batch",
@@ -64,14 +77,19 @@ LEARNERS = (
     "vdn_batch",
     "ppo_batch_fast",
     "mappo_batch_fast",
+    "ppo_batch_pipelined",
+    "ppo_batch_throughput",
+    "mappo_batch_throughput",
 )
+PIPELINED = ("ppo_batch_pipelined", "ppo_batch_throughput", "mappo_batch_throughput")
+"""The rows whose rollout runs on a second thread beside the update (their shares overlap)."""
 
 
-def fast_params() -> dict[str, Any]:
-    """The hyperparameters of ``agents/configs/ppo_batch_fast.yaml``."""
+def fast_params(name: str = FAST_FILE) -> dict[str, Any]:
+    """The hyperparameters of ``agents/configs/<name>.yaml`` (default ``ppo_batch_fast``)."""
     from uavrl.agents.variants import read_params, shipped_file
 
-    return read_params(shipped_file(FAST_FILE, "uavrl bench --learners"), "parameter file")
+    return read_params(shipped_file(name, "uavrl bench --learners"), "parameter file")
 
 
 def ppo_flops(params: dict[str, Any], features: int, actions: int) -> dict[str, float]:
@@ -123,7 +141,7 @@ def gemm_rates(rows: int = 4096, features: int = 71, hidden: int = 64, repeats: 
     return out
 
 
-UPDATE_ALONE = ("ppo_batch", "ppo_batch_fast", "mappo_batch", "mappo_batch_fast")
+UPDATE_ALONE = ("ppo_batch", "ppo_batch_fast", "mappo_batch", "mappo_batch_fast", "ppo_batch_throughput")
 """The learners whose PPO update is also timed alone (:func:`update_alone_us`)."""
 
 
@@ -139,38 +157,46 @@ def update_alone_us(agent: Any) -> float:
     return 1e6 * cpu / agent.buf["actions"].numel()
 
 
-def bench_simulator(batch: BatchedSimulator, actions: np.ndarray, observe: bool) -> float:
-    """UAV-steps/s of ``len(actions)`` batched steps (with the ``ego`` observation when ``observe``)."""
-    t0 = time.perf_counter()
+def bench_simulator(
+    batch: BatchedSimulator, actions: np.ndarray, observe: bool, cpu: dict[str, float] | None = None
+) -> float:
+    """UAV-steps/s of ``len(actions)`` batched steps (with the ``ego`` observation when ``observe``);
+    ``cpu["us"]``, where given, is set to the process's CPU time (every thread) per UAV-step in us."""
+    c0, t0 = time.process_time(), time.perf_counter()
     for a in actions:
         batch.step(a)
         if observe:
             batch.observations("ego")
-    return len(actions) * int(batch.n_uavs_each.sum()) / (time.perf_counter() - t0)
+    wall, steps = time.perf_counter() - t0, len(actions) * int(batch.n_uavs_each.sum())
+    if cpu is not None:
+        cpu["us"] = 1e6 * (time.process_time() - c0) / steps
+    return steps / wall
 
 
 def bench_learner(agent: Any, joint_steps: int) -> dict[str, float]:
     """Transitions/s of a batched learner's collect steps (PPO: a rollout of ``rollout_steps``
     joint steps and its update; DQN: one joint step and its gradient step) over at least
-    ``joint_steps`` joint steps of the batch, and its time shares. The finished episodes are not
-    recorded (only the learner's work is timed)."""
+    ``joint_steps`` joint steps of the batch, its time shares and ``cpu_us``, the process's CPU
+    time (every thread) per UAV transition. The finished episodes are not recorded (only the
+    learner's work is timed)."""
     before = dict(agent.timing)
     per_collect = int(agent.params.get("rollout_steps", 1))
     done = 0
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     while done < joint_steps:
         agent.collect()
         done += per_collect
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     transitions = done * int(agent.batch.n_uavs_each.sum())
-    out = {"transitions_per_s": transitions / wall, "wall_s": wall}
+    out = {"transitions_per_s": transitions / wall, "wall_s": wall, "cpu_us": 1e6 * cpu / transitions}
     for key, value in agent.timing.items():
         out[f"share_{key}"] = (value - before[key]) / wall
     return out
 
 
-def bench_sb3_batched(n_envs: int, timesteps: int) -> float:
-    """SB3 PPO transitions/s on the batched VecEnv (n_epochs = 1, batch 256, position observations)."""
+def bench_sb3_batched(n_envs: int, timesteps: int, cpu: dict[str, float] | None = None) -> float:
+    """SB3 PPO transitions/s on the batched VecEnv (n_epochs = 1, batch 256, position observations);
+    ``cpu["us"]``, where given, is set to the process's CPU time per transition in us."""
     from stable_baselines3 import PPO
 
     from uavrl.envs.sb3_vecenv import UAVVecEnv
@@ -179,9 +205,12 @@ def bench_sb3_batched(n_envs: int, timesteps: int) -> float:
     n_steps = max(timesteps // venv.num_envs, 16)
     model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=n_steps * venv.num_envs)  # warm-up
-    before, t0 = model.num_timesteps, time.perf_counter()
+    before, c0, t0 = model.num_timesteps, time.process_time(), time.perf_counter()
     model.learn(total_timesteps=n_steps * venv.num_envs, reset_num_timesteps=False)
-    return (model.num_timesteps - before) / (time.perf_counter() - t0)
+    wall, done = time.perf_counter() - t0, model.num_timesteps - before
+    if cpu is not None:
+        cpu["us"] = 1e6 * (time.process_time() - c0) / done
+    return done / wall
 
 
 def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
@@ -200,6 +229,7 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
     actions = np.random.default_rng(0).integers(0, 7, (60 if quick else 300, n_envs, batch.n_uavs))
     world = functools.partial(Simulator, cfg, 0, record_trajectory=False)  # each learner on its env view
     make = registry.make_barred
+    throughput = fast_params(THROUGHPUT_FILE)
     agents = {
         "ppo_batch": make("ppo_batch", world, {"n_envs": n_envs}, 0),
         "mappo_batch": make("mappo_batch", world, {"n_envs": n_envs}, 0),
@@ -209,22 +239,30 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         "vdn_batch": make("vdn_batch", world, {"n_envs": n_envs}, 0),
         "ppo_batch_fast": make("ppo_batch", world, {**fast_params(), "n_envs": n_envs}, 0),
         "mappo_batch_fast": make("mappo_batch", world, {**fast_params(), "n_envs": n_envs}, 0),
+        "ppo_batch_pipelined": make("ppo_batch", world, {"n_envs": n_envs, "pipeline": True}, 0),
+        "ppo_batch_throughput": make("ppo_batch", world, {**throughput, "n_envs": n_envs}, 0),
+        "mappo_batch_throughput": make("mappo_batch", world, {**throughput, "n_envs": n_envs}, 0),
     }
     for agent in agents.values():
         agent.plan(10**6)  # the annealing and exploration schedules' horizon
         agent.learn(1)  # builds the batch, compiles and fills DQN's ring past learning_starts
     bench_simulator(batch, actions[:5], True)
-    keys = ("sim", "sim_ego", *LEARNERS, "mappo", "sb3", "gemm", "update_alone")
+    keys = ("sim", "sim_ego", *LEARNERS, "mappo", "sb3", "gemm", "update_alone", "cpu")
     rows: dict[str, list[Any]] = {k: [] for k in keys}
     load_start = load_now()
     for r in range(rounds):
         print(f"round {r + 1}/{rounds} ...", flush=True)
-        rows["sim"].append(bench_simulator(batch, actions, False))
-        rows["sim_ego"].append(bench_simulator(batch, actions, True))
+        sim_cpu: dict[str, float] = {}
+        ego_cpu: dict[str, float] = {}
+        rows["sim"].append(bench_simulator(batch, actions, False, sim_cpu))
+        rows["sim_ego"].append(bench_simulator(batch, actions, True, ego_cpu))
+        rows["cpu"].append({"sim": sim_cpu["us"], "sim_ego": ego_cpu["us"]})
         for name, agent in agents.items():
             rows[name].append(bench_learner(agent, joint_steps))
         rows["mappo"].append(bench_mappo(n_envs, 1)["transitions_per_s"])
-        rows["sb3"].append(bench_sb3_batched(n_envs, 2_048 if quick else 16_384))
+        sb3_cpu: dict[str, float] = {}
+        rows["sb3"].append(bench_sb3_batched(n_envs, 2_048 if quick else 16_384, sb3_cpu))
+        rows["cpu"][-1]["sb3"] = sb3_cpu["us"]
         rows["gemm"].append(gemm_rates(repeats=5 if quick else 50))
         rows["update_alone"].append({name: update_alone_us(agents[name]) for name in UPDATE_ALONE})
     params = {
@@ -232,6 +270,7 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         "dqn_batch": agents["dqn_batch"].params,
         "ppo_batch_fast": agents["ppo_batch_fast"].params,
         "mappo_batch_fast": agents["mappo_batch_fast"].params,
+        "ppo_batch_throughput": agents["ppo_batch_throughput"].params,
     }
     text = "\n".join(report(rows, n_envs, quick, params, MAPPO_PARAMS, load_start))
     print(text)
@@ -266,7 +305,8 @@ def report(
     lines = [
         "# Benchmarks: the batched learners beside the simulator alone",
         "",
-        f"Written by `uavrl bench --learners{' --quick' if quick else ''}` on {time.strftime('%Y-%m-%d')}. "
+        f"Written by `{COMMAND if not quick else 'uavrl bench --learners --quick'}` on "
+        f"{time.strftime('%Y-%m-%d')}. "
         f"Machine: {machine()}; numba threading layer {numba.threading_layer()}, "
         f"{numba.get_num_threads()} numba threads.",
         f"Paper scale: the `paper` preset, B = {n_envs} batched copies of 8 UAVs and 200 targets. "
@@ -276,10 +316,15 @@ def report(
         f"`ppo_batch` and `mappo_batch` (`agents/ppo_batch.py`): `{shown}`, `ego` observations; "
         f"`dqn_batch` and `vdn_batch` (`agents/dqn_batch.py`): `{shown_dqn}`; "
         f"MAPPO (`agents/mappo.py`): `{mappo_params}`; SB3 PPO: n_epochs = 1, batch 256, the "
-        "batched VecEnv, position observations.",
+        "batched VecEnv, position observations. "
+        f"`{THROUGHPUT_FILE}.yaml`: `{_shown(params, THROUGHPUT_FILE)}`.",
         "",
-        "| what | UAV transitions/s | vs the simulator alone |",
-        "|---|---|---|",
+        "CPU us per transition: the process's CPU time (every thread: numba's, torch's and the "
+        "pipelined rollout's) per UAV transition; on 2 cores a rate of R transitions/s needs at "
+        f"most 2e6 / R of it ({FLOOR:,}/s: {2e6 / FLOOR:.1f} us).",
+        "",
+        "| what | UAV transitions/s | vs the simulator alone | CPU us per transition |",
+        "|---|---|---|---|",
     ]
     names = {
         "sim": "batched simulator alone (random actions)",
@@ -292,11 +337,16 @@ def report(
         "vdn_batch": "`vdn_batch` training (summed joint value)",
         "ppo_batch_fast": f"`ppo_batch@{FAST_FILE}.yaml` training",
         "mappo_batch_fast": f"`mappo_batch@{FAST_FILE}.yaml` training",
+        "ppo_batch_pipelined": "`ppo_batch` with `{'pipeline': True}` (the rollout beside the update)",
+        "ppo_batch_throughput": f"`ppo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
+        "mappo_batch_throughput": f"`mappo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
         "mappo": "MAPPO (`agents/mappo.py`) training",
         "sb3": "SB3 PPO on the batched VecEnv",
     }
+    cpu = _cpu_us(rows)
     for key, label in names.items():
-        lines.append(f"| {label} | {rate[key]:,.0f} | {rate[key] / sim:.3f} |")
+        us = f"{cpu[key]:.2f}" if key in cpu else "not measured"
+        lines.append(f"| {label} | {rate[key]:,.0f} | {rate[key] / sim:.3f} | {us} |")
     lines += [
         "",
         f"`ppo_batch` against MAPPO: {rate['ppo_batch'] / rate['mappo']:.2f}x; against SB3 PPO on the "
@@ -304,14 +354,23 @@ def report(
         f"{rate['ppo_batch_1x16'] / rate['ppo_batch']:.2f}x its rate; with `{FAST_FILE}.yaml` "
         f"({_fast_shown(params)}): {rate['ppo_batch_fast'] / rate['ppo_batch']:.2f}x its rate, "
         f"`mappo_batch` {rate['mappo_batch_fast'] / rate['mappo_batch']:.2f}x; against SB3 PPO "
-        f"{rate['ppo_batch_fast'] / rate['sb3']:.2f}x.",
+        f"{rate['ppo_batch_fast'] / rate['sb3']:.2f}x. "
+        f"The pipelined rollout alone: {rate['ppo_batch_pipelined'] / rate['ppo_batch']:.2f}x "
+        f"`ppo_batch`'s rate. `{THROUGHPUT_FILE}.yaml`: "
+        f"{rate['ppo_batch_throughput'] / rate['ppo_batch']:.2f}x "
+        f"`ppo_batch`'s rate, {rate['ppo_batch_throughput'] / rate['sb3']:.2f}x SB3 PPO's, "
+        f"{rate['ppo_batch_throughput'] / sim:.3f} of the simulator alone; `mappo_batch` with it "
+        f"{rate['mappo_batch_throughput'] / rate['mappo_batch']:.2f}x its rate.",
+        "",
+        f"**The floor ({FLOOR:,} UAV transitions/s end to end, the update included):** "
+        + _floor_sentence(rate),
         "",
         "## Where a batched learner's wall-clock goes (median share over the rounds)",
         "",
         "| learner | simulator step | `ego` observation | rollout inference | update | rest |",
         "|---|---|---|---|---|---|",
     ]
-    for name in LEARNERS:
+    for name in (n for n in LEARNERS if n not in PIPELINED):
         shares = {k: _median([x[k] for x in rows[name]]) for k in rows[name][0] if k.startswith("share_")}
         parts = [shares[f"share_{k}"] for k in ("simulator", "observation", "inference", "update")]
         lines.append(
@@ -319,8 +378,8 @@ def report(
             + " | ".join(f"{v:.0%}" for v in parts)
             + f" | {max(1 - sum(parts), 0):.0%} |"
         )
+    lines += [""] + pipelined_lines(rows, names)
     lines += [
-        "",
         "The learner's share of a training run is everything but the simulator step: "
         + ", ".join(
             f"{names[n]} {1 - _median([x['share_simulator'] for x in rows[n]]):.0%}" for n in LEARNERS
@@ -331,6 +390,63 @@ def report(
     if rows.get("gemm"):
         lines += floor_lines(rows, rate, params)
     return lines
+
+
+def _cpu_us(rows: dict[str, list[Any]]) -> dict[str, float]:
+    """The median CPU us per transition of every row that measured it."""
+    out: dict[str, float] = {}
+    for key in ("sim", "sim_ego", "sb3"):
+        got = [x[key] for x in rows.get("cpu") or [] if key in x]
+        if got:
+            out[key] = _median(got)
+    for name in LEARNERS:
+        got = [x["cpu_us"] for x in rows.get(name) or [] if "cpu_us" in x]
+        if got:
+            out[name] = _median(got)
+    return out
+
+
+def _floor_sentence(rate: dict[str, float]) -> str:
+    """Which rows reach the floor, and how far the throughput configuration is from it."""
+    best = max(LEARNERS, key=lambda n: rate[n])
+    over = [n for n in LEARNERS if rate[n] >= FLOOR]
+    return (
+        f"`ppo_batch@{THROUGHPUT_FILE}.yaml` {rate['ppo_batch_throughput']:,.0f} "
+        f"({rate['ppo_batch_throughput'] / FLOOR:.2f} of it), `mappo_batch` with it "
+        f"{rate['mappo_batch_throughput']:,.0f} ({rate['mappo_batch_throughput'] / FLOOR:.2f}); "
+        f"the fastest batched learner in this run: {best} at {rate[best]:,.0f}. "
+        + (f"At or above it: {', '.join(over)}." if over else "No learner reached it in this run.")
+    )
+
+
+def pipelined_lines(rows: dict[str, list[Any]], names: dict[str, str]) -> list[str]:
+    """The pipelined learners' shares: the rollout's thread and the update's thread overlap, so
+    each thread's parts are its own share of the wall-clock."""
+    lines = [
+        "The pipelined learners (the rollout on a second thread beside the update): each thread's "
+        "parts as shares of the wall-clock; the two threads overlap, so the row does not sum to 100%. "
+        "`waiting` is the update's thread waiting for the rollout after its update (0%: the update "
+        "bounds the run; the rollout's share near 100%: the rollout does).",
+        "",
+        "| learner | rollout: simulator step | `ego` observation | inference | update | waiting |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in PIPELINED:
+        if not rows.get(name):
+            continue
+        shares = {
+            k: _median([x.get(f"share_{k}", 0.0) for x in rows[name]])
+            for k in ("simulator", "observation", "inference", "update", "wait")
+        }
+        lines.append(f"| {names[name]} | " + " | ".join(f"{v:.0%}" for v in shares.values()) + " |")
+    lines.append("")
+    return lines
+
+
+def _shown(params: dict[str, dict[str, Any]], name: str) -> str:
+    """A configuration's parameters that differ from ``ppo_batch``'s defaults as timed."""
+    got, default = params.get(name, {}), params["ppo_batch"]
+    return str({k: v for k, v in got.items() if default.get(k) != v and k != "n_envs"})
 
 
 def _fast_shown(params: dict[str, dict[str, Any]]) -> str:
@@ -363,6 +479,7 @@ def floor_lines(
         "mappo_batch": {**base, "critic": "central"},
         "ppo_batch_fast": params.get("ppo_batch_fast"),
         "mappo_batch_fast": params.get("mappo_batch_fast"),
+        "ppo_batch_throughput": params.get("ppo_batch_throughput"),
     }
     for name, p in cases.items():
         if not p:

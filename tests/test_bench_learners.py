@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from uavrl.experiments.bench_learners import LEARNERS, report
+from uavrl.experiments.bench_learners import LEARNERS, PIPELINED, report
 
 
 def test_the_page_has_a_row_and_shares_per_learner_and_the_ratios_of_one_run(monkeypatch):
@@ -20,7 +20,34 @@ def test_the_page_has_a_row_and_shares_per_learner_and_the_ratios_of_one_run(mon
     # ppo_batch 100 against MAPPO 100 and SB3 50; ppo_batch_1x16 at 300
     assert "against MAPPO: 1.00x; against SB3 PPO on the batched VecEnv: 2.00x" in text
     assert "minibatches': 16}`: 3.00x its rate" in text
-    assert text.count("| 25% | 25% | 10% | 30% | 10% |") == len(LEARNERS)
+    assert text.count("| 25% | 25% | 10% | 30% | 10% |") == len(LEARNERS) - len(PIPELINED)
+    assert "uavrl bench --learners --out docs/benchmarks-learners.md" in text  # the command, on the page
+
+
+def test_the_page_states_cpu_per_transition_the_floor_and_the_pipelined_threads_shares(monkeypatch):
+    import numba
+
+    monkeypatch.setattr(numba, "threading_layer", lambda: "tbb")
+    shares = {"share_simulator": 0.3, "share_observation": 0.3, "share_inference": 0.2, "share_update": 0.6}
+    rows = {"sim": [2e6] * 3, "sim_ego": [8e5] * 3, "mappo": [1e5] * 3, "sb3": [1e5] * 3}
+    for name in LEARNERS:
+        rows[name] = [{"transitions_per_s": 1e5, "cpu_us": 9.0, **shares}] * 3
+    rows["ppo_batch_throughput"] = [
+        {"transitions_per_s": r, "cpu_us": 5.0, **shares, "share_wait": 0.4} for r in (3e5, 5e5, 4e5)
+    ]
+    rows["cpu"] = [{"sim": 0.5, "sim_ego": 1.0, "sb3": 12.0}] * 3
+    params = {"ppo_batch": {"n_envs": 64, "critic": "local"}, "dqn_batch": {"n_envs": 64, "mixer": "none"}}
+    text = "\n".join(report(rows, 64, False, params, {}, 1.0))
+    assert "| batched simulator alone (random actions) | 2,000,000 | 1.000 | 0.50 |" in text
+    assert "| SB3 PPO on the batched VecEnv | 100,000 | 0.050 | 12.00 |" in text
+    assert "| MAPPO (`agents/mappo.py`) training | 100,000 | 0.050 | not measured |" in text
+    assert "| `ppo_batch@ppo_batch_throughput.yaml` training (pipelined) | 400,000 | 0.200 | 5.00 |" in text
+    assert "`ppo_batch@ppo_batch_throughput.yaml` 400,000 (1.00 of it)" in text  # the median round
+    assert "At or above it: ppo_batch_throughput." in text
+    # the pipelined row: the rollout's parts and the update's overlap, the wait beside them
+    assert (
+        "| `ppo_batch@ppo_batch_throughput.yaml` training (pipelined) | 30% | 30% | 20% | 60% | 40% |" in text
+    )
 
 
 def test_the_update_flops_are_what_torch_counts_in_a_forward_and_backward():
