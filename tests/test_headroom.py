@@ -174,7 +174,8 @@ def test_every_task_on_the_standard_track_meets_the_headroom_rule() -> None:
             continue
         if task.track == "standard":
             assert tid in on_split, f"{tid} not measured: `uavrl headroom --split standard --tasks {tid}`"
-        ranked = verdict["ranked"] and on_split.get(tid, (True, []))[0]
+        # standard: meets the rule on both; a task not measured on the split yet stays on the paper's
+        ranked = verdict["ranked"] and on_split.get(tid, (False, []))[0]
         assert ranked == (task.track == "standard"), (tid, verdict, on_split.get(tid))
 
 
@@ -285,3 +286,20 @@ def test_the_two_sections_merge_apart(tmp_path) -> None:
     page = cmd.render(merged)
     assert page.count("| paper-voice-v1 |") == 2 and cmd.STANDARD_TITLE in page
     assert hr.measured_verdicts(path, split="standard")["generalize-v1"][0] is False
+
+
+def test_a_named_paper_track_task_is_measured_on_the_layouts_the_standard_track_would_score() -> None:
+    """``--split standard --tasks T`` on a paper-track task measures its held-out split (how a move
+    to the standard track is decided); a standard-track task's layouts are its standard split's."""
+    from uavrl.experiments.commands.headroom import split_layouts
+
+    from uavrl.tasks.registry import held_out_split
+
+    paper = get_task("disaster-v4")
+    assert paper.track == "paper"
+    with pytest.raises(ConfigError):
+        standard_split(paper)
+    assert split_layouts(paper, "standard") == list(held_out_split(paper).eval_layouts)
+    assert split_layouts(paper, "eval") == list(paper.eval_layouts)
+    ranked = get_task("paper-voice-v1")
+    assert split_layouts(ranked, "standard") == list(standard_split(ranked).eval_layouts)

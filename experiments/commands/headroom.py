@@ -60,7 +60,8 @@ def add_parser(sub: Any) -> None:
         default="eval",
         help="the layouts measured: each task's own evaluation layouts (eval, the default), or the"
         " held-out evaluation layouts of the standard split the standard leaderboard scores on"
-        " (standard: standard-track tasks only, written to their own section of the tables)",
+        " (standard: written to their own section of the tables; without --tasks, the"
+        " standard-track tasks only)",
     )
     p.add_argument(
         "--docs", type=path_arg, default="docs", help="the docs folder holding the plan cache (default docs)"
@@ -124,11 +125,14 @@ def run(args: argparse.Namespace) -> int:
         )
     bounds = read_bounds(bounds_path(docs))
     chosen = [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values())
-    if args.split == "standard":
+    if args.split == "standard" and not args.tasks:
+        # every task: the standard track's; a paper-track task is measured there only when named
+        # (the measurement that decides whether it moves to the standard track)
         off = [t.id for t in chosen if t.track != "standard"]
         if off:
             print(
-                f"headroom: --split standard measures standard-track tasks only; left out: {', '.join(off)}"
+                "headroom: --split standard without --tasks measures standard-track tasks only; "
+                f"left out: {', '.join(off)}"
             )
         chosen = [t for t in chosen if t.track == "standard"]
     results, held = [], {}
@@ -168,10 +172,12 @@ def run(args: argparse.Namespace) -> int:
 
 def split_layouts(task: Any, split: str) -> list[int]:
     """The layouts ``split`` measures on ``task``: its own evaluation layouts (``eval``) or the
-    held-out evaluation layouts of its standard split (``standard``, the standard leaderboard's)."""
-    from uavrl.tasks.registry import standard_split
+    held-out evaluation layouts of its standard split (``standard``, the standard leaderboard's;
+    for a paper-track task the same protocol's, :func:`uavrl.tasks.registry.held_out_split`, so
+    that a move between the tracks rests on the layouts the standard track would score)."""
+    from uavrl.tasks.registry import held_out_split
 
-    return list(task.eval_layouts if split == "eval" else standard_split(task).eval_layouts)
+    return list(task.eval_layouts if split == "eval" else held_out_split(task).eval_layouts)
 
 
 STANDARD_SECTION = "standard"

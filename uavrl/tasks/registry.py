@@ -274,9 +274,10 @@ standard split the standard track scores on (``uavrl headroom --split standard -
 look-ahead reference on every layout): ``generalize-v1`` planner - best baseline 0.098 (0.102 on 3
 of its own layouts) and ``mobile-v1`` held - best baseline 0.098 (0.105 on its own 12 layouts);
 ``energy-v2`` (0.121) and ``aftershock-v2`` (0.144) meet it there. ``disaster-v4`` (v3 with the
-aftershocks drawn per layout and agent seed) measured 0.196 above hovering (below 0.20) and 0.108
-above the best baseline, with the look-ahead reference on 5 of its 12 layouts (where it raised the
-held reference by 0-0.11): on the paper's track until the look-ahead is measured on all 12."""
+aftershocks drawn per layout and agent seed), the look-ahead reference on all 12 of its evaluation
+layouts: held - hover 0.203, held - best baseline 0.115 (0.196 and 0.108 with it on 5): it meets
+the rule there by 0.003, and is on the paper's track until it is measured on its standard split's
+held-out layouts (``uavrl headroom --split standard --tasks disaster-v4 --all --lookahead``)."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v4",
