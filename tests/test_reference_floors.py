@@ -157,3 +157,53 @@ def test_a_plan_computed_later_is_raised_to_a_stored_placement(tmp_path: Path, m
     sim = single_layout_sim(task, 1001)
     assert got["planner"] == max(incumbents.rescored(sim, p) for p in stored)
     assert references.reference(task, 1001, {}, stored=None)["planner"] < got["planner"]
+
+
+def _dynamic_tasks() -> list:
+    return [t for t in tasks().values() if references.is_dynamic(t)]
+
+
+def test_every_dynamic_held_reference_meets_its_floor_and_is_the_tables() -> None:
+    """Every evaluation layout of every dynamic task has a floor on its held reference, the plan
+    cache meets it, and the held reference read from the cache alone is the table's
+    (``docs/headroom.json``: the best of the shipped non-learning policies played there)."""
+    from uavrl.experiments.board.held_reference import cached_held, held_floor_key, held_floor_violations
+
+    cache = references.load_references(DOCS)
+    floors = incumbents.read_floors(DOCS)
+    table = json.loads((DOCS / "headroom.json").read_text())["dynamic"]
+    checked = 0
+    for task in _dynamic_tasks():
+        for row in table[task.id]["rows"]:
+            key = held_floor_key(task, row["layout"], row["seed"])
+            assert key in floors, (task.id, row["layout"])
+            assert cached_held(task, row["layout"], row["seed"], cache) == row["held"]
+            checked += 1
+    assert checked >= 12 * 9
+    assert held_floor_violations(_dynamic_tasks(), cache, floors) == []
+    assert all(incumbents.STATIC_FLOOR_KEY.match(k) or "-held/" in k for k in floors)
+
+
+def test_a_lost_look_ahead_entry_lowers_a_held_reference_and_is_caught() -> None:
+    """Where the look-ahead reference is a layout's best policy, dropping its cache entry (what
+    an overwritten cache would do) leaves a held reference below the floor; dropping another
+    policy's entry leaves a policy missing."""
+    from uavrl.experiments.board.held_reference import (
+        LOOKAHEAD,
+        NON_LEARNING,
+        held_floor_violations,
+        played_key,
+    )
+
+    cache = references.load_references(DOCS)
+    floors = incumbents.read_floors(DOCS)
+    task = get_task("aftershock-v2")
+    rows = json.loads((DOCS / "headroom.json").read_text())["dynamic"][task.id]["rows"]
+    row = next(r for r in rows if r[LOOKAHEAD] > max(r[n] for n in NON_LEARNING) + 1e-9)
+    lost = dict(cache)
+    del lost[played_key(task, LOOKAHEAD, row["layout"], 0)]
+    got = held_floor_violations([task], lost, floors)
+    assert len(got) == 1 and f"{task.id} {row['layout']}" in got[0] and "below its floor" in got[0]
+    lost = dict(cache)
+    del lost[played_key(task, "greedy", row["layout"], 0)]
+    assert "missing" in held_floor_violations([task], lost, floors)[0]

@@ -242,3 +242,96 @@ def dynamic_verdict(rows: Sequence[dict[str, Any]], rule: dict[str, float]) -> d
         fails.append("held - best baseline")
     out["fails"], out["ranked"] = fails, not fails
     return out
+
+
+HELD_FLOOR = "held"
+"""The floors-file tag of a dynamic layout's held reference (:func:`held_floor_key`)."""
+
+
+def held_floor_key(task: TaskSpec, layout: int, seed: int) -> str:
+    """The floors-file key of a dynamic task's held reference on one (layout, seed): config hash,
+    the planner's and re-planner's versions, layout, seed and evaluation episodes (a policy whose
+    version changes may score otherwise, so its floor is another key)."""
+    from uavrl.tasks.replan import REPLAN_VERSION
+
+    return (
+        f"{config_hash(task)}/planner{PLANNER_VERSION}-replan{REPLAN_VERSION}-{HELD_FLOOR}/"
+        f"{int(layout)}/seed{int(seed)}/eval{task.eval_episodes}"
+    )
+
+
+def cached_held(task: TaskSpec, layout: int, seed: int, cache: dict[str, Any]) -> float | None:
+    """The held reference of one (layout, seed) read from the plan cache alone: the best of every
+    policy of :data:`NON_LEARNING` (and ``lookahead`` where cached), nothing computed; None when
+    one of :data:`NON_LEARNING` is not cached."""
+    from uavrl.experiments.board.references import dynamic_reference_key
+
+    dyn = cache.get(dynamic_reference_key(task, layout, seed))
+    if not isinstance(dyn, dict):
+        return None
+    values = [float(dyn[name]) for name in ("planner", "planner_static", "hover")]
+    played_as = {
+        "circle": "mec_hover",
+        "greedy": "greedy",
+        "random_walk": "random_walk",
+        "hindsight": "hindsight",
+    }
+    for agent in played_as.values():
+        entry = cache.get(played_key(task, agent, layout, seed))
+        if not isinstance(entry, dict):
+            return None
+        values.append(float(entry["value"]))
+    entry = cache.get(played_key(task, LOOKAHEAD, layout, seed))
+    if isinstance(entry, dict):
+        values.append(float(entry["value"]))
+    return max(values)
+
+
+def held_floors(
+    tasks: Sequence[TaskSpec], cache: dict[str, Any], seeds: Sequence[int] = (0,)
+) -> dict[str, float]:
+    """floor key -> the held reference read from ``cache`` (:func:`cached_held`), for every
+    evaluation layout and held-out standard-split layout of the dynamic ``tasks`` where it is cached."""
+    from uavrl.experiments.board.references import is_dynamic
+
+    from uavrl.tasks.registry import held_out_split
+
+    out: dict[str, float] = {}
+    for task in tasks:
+        if not is_dynamic(task):
+            continue
+        layouts = dict.fromkeys([*task.eval_layouts, *held_out_split(task).eval_layouts])
+        for layout in layouts:
+            for seed in seeds:
+                held = cached_held(task, layout, seed, cache)
+                if held is not None:
+                    out[held_floor_key(task, layout, seed)] = held
+    return out
+
+
+def held_floor_violations(
+    tasks: Sequence[TaskSpec], cache: dict[str, Any], floors: dict[str, float]
+) -> list[str]:
+    """One line per held floor of the dynamic ``tasks`` (evaluation layouts and standard-split
+    layouts, seed 0) that ``cache`` no longer meets: a policy's value missing, or the best of them
+    below the floor (a lost look-ahead entry, a re-run that scored less); empty when all hold."""
+    from uavrl.experiments.board.references import is_dynamic
+
+    from uavrl.tasks.registry import held_out_split
+
+    out = []
+    for task in tasks:
+        if not is_dynamic(task):
+            continue
+        for layout in dict.fromkeys([*task.eval_layouts, *held_out_split(task).eval_layouts]):
+            key = held_floor_key(task, layout, 0)
+            if key not in floors:
+                continue
+            held = cached_held(task, layout, 0, cache)
+            if held is None:
+                out.append(
+                    f"{task.id} {layout}: a policy of the held reference is missing (floor {floors[key]:.4f})"
+                )
+            elif held < floors[key] - 1e-12:
+                out.append(f"{task.id} {layout}: held reference {held:.4f} below its floor {floors[key]:.4f}")
+    return out

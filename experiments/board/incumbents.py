@@ -18,7 +18,10 @@ computed later
 (:func:`uavrl.experiments.board.references.reference`) is raised the same way when it is made.
 
 The floors (``<docs>/leaderboard/reference_floors.json``): per static plan key, the coverage its
-reference has reached (:func:`update_floors`, never lowered by it). A test checks that every
+reference has reached (:func:`update_floors`, never lowered by it); and per (dynamic task, layout,
+seed), the held reference it has reached (the best shipped non-learning policy's value, the
+look-ahead reference included where it was played), so a lost or lowered cache entry of a
+dynamic layout is caught too. A test checks that every
 floor's entry is still in the plan cache and at least its floor, so a plan recomputed below the
 best known placement, or an entry lost when the cache is overwritten, is caught.
 """
@@ -44,6 +47,10 @@ BOUNDS_FILE = Path("leaderboard") / "bounds.json"
 FLOORS_FILE = Path("leaderboard") / "reference_floors.json"
 """The references' floors under a docs folder."""
 _BOUND_KEY = re.compile(r"^([0-9a-f]{16})/bound\d+/(\d+)$")
+STATIC_FLOOR_KEY = re.compile(r"^[0-9a-f]{16}/planner\d+/\d+$")
+"""A static plan's floor key (the plan cache's key); the floors file also holds the dynamic tasks'
+held references (:func:`uavrl.experiments.board.held_reference.held_floor_key`), checked by
+:func:`uavrl.experiments.board.held_reference.held_floor_violations`."""
 
 
 def read_placements(docs: Path) -> dict[tuple[str, int], list[list[list[int]]]]:
@@ -173,6 +180,8 @@ def floor_violations(docs: Path) -> list[str]:
     cache = plan_cache.read_cache(Path(docs) / "leaderboard" / "references.json")
     out = []
     for key, floor in sorted(floors.items()):
+        if not STATIC_FLOOR_KEY.match(key):  # a dynamic task's held reference: its own check
+            continue
         if key not in cache:
             out.append(f"{key}: missing from the plan cache (its floor is {floor:.4f})")
         elif float(cache[key]["planner"]) < floor - 1e-12:

@@ -46,7 +46,8 @@ def add_parser(sub: Any) -> None:
         action="store_true",
         help="only raise every cached plan of the static tasks to the best placement a search stored"
         " for its layout in <docs>/leaderboard/bounds.json (re-scored by the simulator), print the"
-        " raised layouts and update <docs>/leaderboard/reference_floors.json; no table is written",
+        " raised layouts and update <docs>/leaderboard/reference_floors.json (the dynamic tasks' held"
+        " references too, read from the plan cache); no table is written",
     )
     p.add_argument(
         "--lookahead",
@@ -97,9 +98,11 @@ def run(args: argparse.Namespace) -> int:
         check_cache_path(docs_cache_path(docs))
         check_cache_path(floors_path(docs), "reference floors")
     else:
+        from uavrl.experiments.board.incumbents import floors_path
         from uavrl.experiments.plan_cache import check_cache_path
 
         check_cache_path(docs_cache_path(docs))
+        check_cache_path(floors_path(docs), "reference floors")
         for name in ("headroom.md", "headroom.json"):
             check_output_file("--out", out / name)
     if args.bounds_only or args.raise_references:
@@ -112,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
         raised = raise_references(chosen_tasks, docs, report=lambda row: print(json.dumps({"raised": row})))
         if args.raise_references:
             print(json.dumps({"references_raised": len(raised)}))
+            _record_held_floors(docs, chosen_tasks, read_references(docs_cache_path(docs)))
         return 0
     cache = read_references(docs_cache_path(docs))
     if not cache and not args.all and not args.first:  # else a table of tasks "not measured"
@@ -156,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
             results.append(r)
             print(task.id, json.dumps({k: v for k, v in r["verdict"].items()}))
     write_references(docs_cache_path(docs), cache)  # the plans and rollouts computed on the way
+    _record_held_floors(docs, [t for t in chosen if is_dynamic(t)], cache)
     write_bounds(bounds_path(docs), bounds)  # and the certified bounds
     command = COMMAND + (" --split standard" if args.split == "standard" else "")
     command += f" --tasks {' '.join(args.tasks)}" if args.tasks else ""
@@ -168,6 +173,17 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_text(out / "headroom.json", json.dumps(merged, indent=1))
     print(f"wrote {out / 'headroom.md'} and {out / 'headroom.json'}")
     return 0
+
+
+def _record_held_floors(docs: Path, chosen: list[Any], cache: dict[str, Any]) -> None:
+    """Raise the floors of the dynamic tasks' held references to what ``cache`` holds now
+    (:func:`uavrl.experiments.board.held_reference.held_floors`; a floor is never lowered)."""
+    from uavrl.experiments.board.held_reference import held_floors
+    from uavrl.experiments.board.incumbents import update_floors
+
+    floors = held_floors(chosen, cache)
+    if floors:
+        update_floors(docs, floors)
 
 
 def split_layouts(task: Any, split: str) -> list[int]:
