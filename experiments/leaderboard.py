@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 from uavrl.agents import registry
+from uavrl.experiments import plan_cache
 from uavrl.experiments.agent_params import AgentEntry, check_params, parse_agent, with_params
 from uavrl.experiments.board import sweep
 from uavrl.experiments.board.export import marl_eval_export, page_command
@@ -51,6 +52,7 @@ from uavrl.experiments.board.references import (
     planner_score,
     read_references,
     reference,
+    reference_key,
     single_layout_sim,
     write_references,
 )
@@ -70,6 +72,7 @@ from uavrl.experiments.board.scores import (
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import check_output_dir, strict_json
 from uavrl.tasks.registry import TaskSpec, get_task, latest, standard_split
+from uavrl.world.grid import FlightGrid
 
 CORE_TASKS = ("paper", "paper-1500", "paper-rate", "paper-voice", "urban-voice", "generalize")
 _BUILTIN_TASKS = (
@@ -210,6 +213,23 @@ def task_references(
     for p in pairs:  # score 1: the best shipped non-learning policy there (the held reference)
         best[p], held_by[p] = held_reference(layout_values(task, p[0], p[1], cache))
     return TaskRefs(layouts, refs, hover, best, dyn, held_by)
+
+
+def fresh_best(task: TaskSpec, cache: dict[str, Any]) -> Any:
+    """A fresh layout's score 1 read from the plan cache (the reference planner's plan, keyed by
+    the layout as the published layouts' are; ``python -m uavrl.experiments.board.fresh_refs``
+    computes them), None where it holds none or the task is dynamic (its score 1 is rolled out in
+    the changing world): the page then shows that cell raw. Nothing is computed here."""
+    grid = FlightGrid.from_config(task.config(0))
+    dynamic = is_dynamic(task)
+
+    def best(layout: int) -> float | None:
+        entry = cache.get(reference_key(task, layout))
+        if dynamic or entry is None or not plan_cache.fits(entry, grid):
+            return None
+        return planner_score(task, layout, entry)
+
+    return best
 
 
 def _when_changed(cache: dict[str, Any], save: Any) -> Any:
@@ -440,7 +460,9 @@ def run_leaderboard(
         rows = run_rows(spec, d["result"], tr.best, tr.hover, d["manifest"])
         all_results[spec.task].setdefault(spec.label, []).extend(rows)
         if "fresh" in d["result"]:
-            fresh_rows[spec.task].setdefault(spec.label, []).extend(fresh_run_rows(spec, d["result"]))
+            fresh_rows[spec.task].setdefault(spec.label, []).extend(
+                fresh_run_rows(spec, d["result"], fresh_best(get_task(spec.task), cache))
+            )
         unit = "episodes" if spec.unit == "episodes" else "UAV transitions"
         budgets.setdefault(spec.label, set()).add("/".join(f"{b:g}" for b in spec.budget) + f" {unit}")
     for task in task_specs:

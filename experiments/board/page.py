@@ -487,7 +487,8 @@ def _fresh(
     summaries: dict[str, dict[str, dict[str, float]]],
     fresh: dict[str, dict[str, dict[str, Any]]],
 ) -> list[str]:
-    """The fresh split beside the published one: the metric's IQM (raw) on each."""
+    """The fresh split beside the published one: the metric's IQM (raw) on each, and the
+    normalised score where every fresh layout of the cell has its reference plan (else "raw")."""
     cells = [(t, a, v) for t in task_specs for a, v in fresh.get(t.id, {}).items()]
     if not cells:
         return []
@@ -498,20 +499,46 @@ def _fresh(
         "Each run evaluated again, after its last budget point, on layouts drawn at run time from a "
         "seed chosen where the evaluation runs (the evaluation worker for a learning-track agent) and "
         "recorded in the run's result, none of them a training or published layout. The metric's IQM "
-        "[95% CI] over runs x fresh layouts, raw (the planner is not run on these layouts, so no "
-        "normalised score), beside the same agent's on the published held-out split; an agent tuned "
-        "to the published layouts shows a gap.",
+        "[95% CI] over runs x fresh layouts (raw), beside the same agent's on the published held-out "
+        "split; an agent tuned to the published layouts shows a gap. The normalised score (0 = "
+        "hovering, 1 = the reference planner on that fresh layout, as on the published split) is "
+        "shown only for a cell whose every fresh layout has its plan in the plan cache (`python -m "
+        "uavrl.experiments.board.fresh_refs` plans them; never for a dynamic task, whose score 1 is "
+        "rolled out in the changing world); a cell with any layout unplanned says `raw` and how many "
+        "of its layouts are planned, never a score over some of them.",
         "",
         "| task | agent | published split (IQM) | fresh split (IQM [95% CI]) | published - fresh "
-        "| hovering on the fresh layouts (mean) | runs x layouts | split seeds |",
-        "|---|---|---|---|---|---|---|---|",
+        "| hovering on the fresh layouts (mean) | runs x layouts | split seeds "
+        "| published score (IQM) | fresh score (IQM [95% CI]) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    normalised: dict[str, int] = {}
     for t, a, v in cells:
-        pub = (summaries.get(t.id, {}).get(a) or {}).get("coverage_iqm", float("nan"))
+        summary = summaries.get(t.id, {}).get(a) or {}
+        pub = summary.get("coverage_iqm", float("nan"))
         gap = pub - v["iqm"] if np.isfinite(pub) and np.isfinite(v["iqm"]) else float("nan")
         ci = f" [{_fmt(v['low'], 3)}, {_fmt(v['high'], 3)}]" if np.isfinite(v["low"]) else ""
+        if v.get("normalised"):
+            normalised[t.id] = normalised.get(t.id, 0) + 1
+            low, high = v["score_low"], v["score_high"]
+            score = _fmt(v["score_iqm"]) + (f" [{_fmt(low)}, {_fmt(high)}]" if np.isfinite(low) else "")
+        else:
+            score = f"raw ({v.get('planned', 0)} of {v['runs']} layouts planned)"
         out.append(
             f"| `{t.id}` | {a} | {_fmt(pub, 3)} | {_fmt(v['iqm'], 3)}{ci} | {_fmt(gap, 3)} | "
-            f"{_fmt(v['hover_mean'], 3)} | {v['runs']} | {len(v['split_seeds'])} |"
+            f"{_fmt(v['hover_mean'], 3)} | {v['runs']} | {len(v['split_seeds'])} | "
+            f"{_fmt(summary.get('iqm', float('nan')))} | {score} |"
         )
+    n_cells = {t.id: sum(1 for c in cells if c[0].id == t.id) for t in task_specs}
+    full = [t for t in n_cells if n_cells[t] and normalised.get(t) == n_cells[t]]
+    part = [t for t in n_cells if 0 < normalised.get(t, 0) < n_cells[t]]
+    if not normalised:
+        return [*out, "", f"Normalised fresh cells: 0 of {len(cells)}: every cell is raw coverage only."]
+    out += [
+        "",
+        f"Normalised fresh cells: {sum(normalised.values())} of {len(cells)}"
+        + (f"; every cell of {', '.join(f'`{t}`' for t in full)}" if full else "")
+        + (f"; some cells of {', '.join(f'`{t}`' for t in part)}" if part else "")
+        + ". Every other cell is raw coverage only.",
+    ]
     return out

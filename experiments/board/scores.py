@@ -4,6 +4,7 @@ improvement, optimality gap) and tuned-against-untuned comparisons paired by lay
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -200,27 +201,38 @@ def absolute_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, floa
     return out
 
 
-def fresh_run_rows(spec: Any, result: dict[str, Any]) -> list[dict[str, Any]]:
+def fresh_run_rows(
+    spec: Any, result: dict[str, Any], best: Callable[[int], float | None] | None = None
+) -> list[dict[str, Any]]:
     """One row per fresh layout of a run (the standard track's fresh split): the mean metric over
-    its evaluation episodes, hovering's there, the split's seed."""
+    its evaluation episodes, hovering's there, the split's seed; with ``best`` (a layout's score 1,
+    None where it is not known: :func:`fresh_best`), its ``planner`` and normalised ``score`` (NaN
+    where unknown)."""
     fresh = result.get("fresh") or {}
     rows = []
     for key, values in (fresh.get("layouts") or {}).items():
+        cov = float(np.mean(values)) if values else math.nan
+        hover = float((fresh.get("hover") or {}).get(key, math.nan))
+        top = best(int(key)) if best is not None else None
         rows.append(
             {
                 "layout": int(key),
                 "seed": spec.seed,
-                "coverage": float(np.mean(values)) if values else math.nan,
-                "hover": float((fresh.get("hover") or {}).get(key, math.nan)),
+                "coverage": cov,
+                "hover": hover,
                 "split_seed": fresh.get("split_seed"),
+                "planner": math.nan if top is None else float(top),
+                "score": math.nan if top is None else normalised(cov, hover, float(top)),
             }
         )
     return rows
 
 
 def fresh_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
-    """Per agent: IQM [95% CI] of the metric on the fresh layouts (raw, not normalised: the planner
-    is not run on layouts drawn at run time), hovering's mean there, the layouts and split seeds."""
+    """Per agent: IQM [95% CI] of the metric on the fresh layouts (raw), hovering's mean there, the
+    layouts and split seeds; and, only where every fresh layout of the cell has its score 1 (the
+    reference planner's plan in the plan cache), the normalised score's IQM [95% CI]
+    (``normalised`` True; a cell is never normalised on some of its layouts and raw on others)."""
     from uavrl.experiments import stats
 
     out = {}
@@ -229,12 +241,19 @@ def fresh_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
             continue
         cov = np.array([r["coverage"] for r in rows], dtype=float)
         point, low, high = stats.iqm_ci([cov])
-        out[agent] = {
+        planned = sum(1 for r in rows if math.isfinite(r.get("planner", math.nan)))
+        cell = {
             "iqm": point,
             "low": low,
             "high": high,
             "hover_mean": float(np.mean([r["hover"] for r in rows])),
             "runs": len(rows),
             "split_seeds": sorted({int(r["split_seed"]) for r in rows if r.get("split_seed") is not None}),
+            "planned": planned,
+            "normalised": planned == len(rows),
         }
+        if cell["normalised"]:
+            s_point, s_low, s_high = stats.iqm_ci([np.array([r["score"] for r in rows], dtype=float)])
+            cell.update({"score_iqm": s_point, "score_low": s_low, "score_high": s_high})
+        out[agent] = cell
     return out
