@@ -44,3 +44,24 @@ def test_the_committed_page_re_renders_byte_identical_from_the_committed_runs(tm
     got, want = _tree(tmp_path / "docs"), _tree(DOCS)
     assert sorted(got) == sorted(want)
     assert [name for name in want if got[name] != want[name]] == []
+
+
+def test_the_committed_page_files_are_one_set_made_from_the_committed_runs() -> None:
+    """Every page file is the one its page manifest lists (written as one set: a kill between two
+    files cannot leave them from different runs unnoticed), and the manifest's runs digest is the
+    one the page states and the committed runs give."""
+    from uavrl.experiments.board.manifest import runs_digest
+    from uavrl.experiments.board.page_files import PAGE_MANIFEST, check_page
+
+    assert check_page(DOCS) == []
+    manifest = json.loads((DOCS / PAGE_MANIFEST).read_text())
+    assert set(PAGES) <= set(manifest["files"])
+    provenance = json.loads((DOCS / "leaderboard" / "scores.json").read_text())["provenance"]
+    assert manifest["runs_digest"] == provenance["runs_digest"]
+    command = json.loads((DOCS / "leaderboard" / "scores.json").read_text())["command"].split()
+    tasks = command[command.index("--tasks") + 1].split(",")  # the run folder keeps older tasks too
+    results = [
+        json.loads(p.read_text()) for t in tasks for p in sorted((RUNS / "runs" / t).rglob("manifest.json"))
+    ]
+    digest = runs_digest(m["result_sha256"] for m in results)
+    assert digest == manifest["runs_digest"] and f"`{digest}`" in (DOCS / "leaderboard.md").read_text()
