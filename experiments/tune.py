@@ -52,7 +52,7 @@ from uavrl.experiments.tune_spaces import (  # noqa: F401  (the search spaces, i
 )
 
 from uavrl.core.errors import ConfigError, FileError, UavrlError
-from uavrl.core.io import atomic_write_text, check_output_dir, check_output_file
+from uavrl.core.io import append_line, atomic_write_text, check_output_dir, check_output_file
 
 MAX_SEED = 2**32 - 1
 """The largest run seed (numpy's and torch's generators take 32 bits)."""
@@ -524,8 +524,7 @@ def run_tune(args: argparse.Namespace) -> int:
                 )
     given = list(getattr(args, "argv", sys.argv[1:]))
     argv = given[given.index("tune") + 1 :] if "tune" in given else []
-    with open(study_dir / "command.txt", "a") as fh:
-        fh.write(_recorded(["uavrl", "tune", *argv]) + "\n")
+    append_line(study_dir / "command.txt", _recorded(["uavrl", "tune", *argv]))  # a kill keeps the old lines
     study.pruner = optuna.pruners.MedianPruner(n_startup_trials=args.startup_trials, n_warmup_steps=0)
     fixed = {**fixed_params(entry.name), **user_params}
     sample = search_space(entry.name)

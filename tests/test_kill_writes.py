@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 from uavrl.experiments.board import incumbents
 
+from uavrl.core.io import append_line
 from uavrl.tasks import uav_counts
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="no fork on Windows")
@@ -148,3 +149,28 @@ def test_city_los_figure_interrupted_mid_write_keeps_the_old_figure(tmp_path: Pa
         city_los._figure(curves, path)
     assert path.read_bytes() == old
     _no_temporaries(tmp_path)
+
+
+def _old_log(tmp_path: Path) -> tuple[Callable[[], object], Path, bytes]:
+    path = tmp_path / "command.txt"
+    old = b"uavrl tune --agent ppo --trials 4\n" * 20
+    path.write_bytes(old)
+    return lambda: append_line(path, "uavrl tune --agent ppo --trials 8"), path, old
+
+
+def test_a_line_appended_to_a_command_log_killed_mid_write_keeps_the_old_lines(tmp_path, monkeypatch) -> None:
+    """``tune``'s command.txt: appended by an atomic rewrite, so a kill leaves no half line."""
+    writer, path, old = _old_log(tmp_path)
+    _killed_mid_write(monkeypatch, writer)
+    assert path.read_bytes() == old
+
+
+def test_a_line_appended_to_a_command_log_interrupted_mid_write_keeps_the_old_lines(
+    tmp_path, monkeypatch
+) -> None:
+    writer, path, old = _old_log(tmp_path)
+    _interrupted_mid_write(monkeypatch, writer)
+    assert path.read_bytes() == old
+    _no_temporaries(tmp_path)
+    writer()
+    assert path.read_bytes() == old + b"uavrl tune --agent ppo --trials 8\n"
