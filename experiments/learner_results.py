@@ -104,11 +104,13 @@ def train_simulator(task: TaskSpec, seed: int, split: str = "task") -> Any:
 
 
 def evaluations(
-    agent: Any, task: TaskSpec, sims: dict[int, Any], episodes: int, every: int
+    agent: Any, task: TaskSpec, sims: dict[int, Any], episodes: int, every: int, untrained: bool = False
 ) -> Iterator[dict[int, float]]:
     """Train ``agent`` up to ``episodes`` training episodes, ``every`` at a time, and after each
     share yield its greedy scores on the layouts ``sims`` (:func:`score`): the seed loop of the
-    learner studies."""
+    learner studies. ``untrained``: yield the scores of the policy before any training first."""
+    if untrained:
+        yield score(agent, task, sims)
     target = 0
     while agent.episode < episodes:
         target = min(target + every, episodes)
@@ -129,8 +131,12 @@ def run_seed(
     baseline: str = "circle",
     cache: dict[str, Any] | None = None,
     save: Path | None = None,
+    untrained: bool = False,
 ) -> dict[str, Any]:
     """Train one seed, evaluating every ``every`` episodes; the curve and the final per-layout scores.
+
+    ``untrained``: evaluate the policy once before any training too (the curve's first row, at 0
+    episodes): what a warm-started policy (``centre_prior``) scores before it learns.
 
     ``save``: a folder the trained agent is saved in at the end (``seed<S>`` + its file suffix, with
     ``-layout<L>`` for a per-layout run), for a look at the policy afterwards.
@@ -149,7 +155,7 @@ def run_seed(
     agent = registry.make_barred(agent_name, world, params, seed)  # a learner trains on its env view
     agent.plan(episodes)
     curve = []
-    for scores in evaluations(agent, task, sims, episodes, every):
+    for scores in evaluations(agent, task, sims, episodes, every, untrained):
         curve.append(
             {
                 "episodes": agent.episode,
@@ -405,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--task", required=True)
     ap.add_argument("--agent", default="ppo_batch", help="NAME or NAME@FILE (hyperparameters; -p overrides)")
     ap.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--episodes", type=int_at_least(1, "--episodes"), default=1920)
+    ap.add_argument("--episodes", type=int_at_least(0, "--episodes"), default=1920)
     ap.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=320)
     ap.add_argument("--seeds", default="0")
     ap.add_argument(
@@ -447,12 +453,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
     ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown report here")
     ap.add_argument(
+        "--untrained",
+        action="store_true",
+        help="also evaluate each seed's policy before any training (a curve row at 0 episodes; "
+        "with --episodes 0 that policy alone)",
+    )
+    ap.add_argument(
         "--resume",
         action="store_true",
         help="keep the seeds an interrupted run of the same command finished (each is written to "
         "<out>.seeds/ as it ends) and train only the others",
     )
     args = ap.parse_args(argv)
+    if args.episodes == 0 and not args.untrained:
+        allowed = "an integer >= 1 (0 only with --untrained: the untrained policy alone)"
+        raise ConfigError("--episodes", 0, allowed)
     task = get_task(args.task)
     from uavrl.experiments.agent_params import params_with_overrides, parse_agent
 
@@ -507,6 +522,7 @@ def main(argv: list[str] | None = None) -> int:
         layouts=layouts,
         split=args.split,
         baseline=args.baseline,
+        **({"untrained": True} if args.untrained else {}),  # the specs of earlier runs unchanged
     )
     jobs = (
         [(s, layout) for layout in layouts for s in seeds] if args.per_layout else [(s, None) for s in seeds]
@@ -533,6 +549,7 @@ def main(argv: list[str] | None = None) -> int:
                 baseline=args.baseline,
                 cache=cache,
                 save=args.save,
+                untrained=args.untrained,
             )
             write_finished(path, spec, run)  # atomically, before the next seed starts
         runs.append(run)
