@@ -363,7 +363,7 @@ def report(
         f"{rate['mappo_batch_throughput'] / rate['mappo_batch']:.2f}x its rate.",
         "",
         f"**The floor ({FLOOR:,} UAV transitions/s end to end, the update included):** "
-        + _floor_sentence(rate),
+        + _floor_sentence(rate, names),
         "",
         "## Where a batched learner's wall-clock goes (median share over the rounds)",
         "",
@@ -406,7 +406,7 @@ def _cpu_us(rows: dict[str, list[Any]]) -> dict[str, float]:
     return out
 
 
-def _floor_sentence(rate: dict[str, float]) -> str:
+def _floor_sentence(rate: dict[str, float], names: dict[str, str]) -> str:
     """Which rows reach the floor, and how far the throughput configuration is from it."""
     best = max(LEARNERS, key=lambda n: rate[n])
     over = [n for n in LEARNERS if rate[n] >= FLOOR]
@@ -414,8 +414,12 @@ def _floor_sentence(rate: dict[str, float]) -> str:
         f"`ppo_batch@{THROUGHPUT_FILE}.yaml` {rate['ppo_batch_throughput']:,.0f} "
         f"({rate['ppo_batch_throughput'] / FLOOR:.2f} of it), `mappo_batch` with it "
         f"{rate['mappo_batch_throughput']:,.0f} ({rate['mappo_batch_throughput'] / FLOOR:.2f}); "
-        f"the fastest batched learner in this run: {best} at {rate[best]:,.0f}. "
-        + (f"At or above it: {', '.join(over)}." if over else "No learner reached it in this run.")
+        f"the fastest batched learner in this run: {names[best]} at {rate[best]:,.0f}. "
+        + (
+            f"At or above it: {', '.join(names[n] for n in over)}."
+            if over
+            else "No learner reached it in this run."
+        )
     )
 
 
