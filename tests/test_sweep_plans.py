@@ -134,14 +134,34 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
-def test_a_resume_of_a_sweep_refuses_what_is_not_its_plan(tmp_path, capsys, name):
-    exp, out = _experiment(tmp_path)
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory) -> tuple[Path, Path, Path]:
+    """One finished sweep for the refusal cases, and a pristine copy of its output directory."""
+    tmp = tmp_path_factory.mktemp("sweep")
+    exp, out = _experiment(tmp)
     assert main(["run", str(exp), "--no-summary"]) == 0
+    pristine = tmp_path_factory.mktemp("pristine") / "out"
+    shutil.copytree(out, pristine, symlinks=True)
+    return tmp, out, pristine
+
+
+@pytest.fixture
+def sweep(finished_sweep):
+    """The finished sweep (its folder and output directory), put back as it was after the test:
+    each case damages the same sweep, which is run once, not once per case."""
+    tmp, out, pristine = finished_sweep
+    yield tmp, out
+    shutil.rmtree(out)
+    shutil.copytree(pristine, out, symlinks=True)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_a_resume_of_a_sweep_refuses_what_is_not_its_plan(sweep, capsys, name):
+    tmp, out = sweep
     change, words = CASES[name]
     change(out)
     capsys.readouterr()
-    refused(capsys, ["run", "--resume", str(out), "--no-summary"], *words, root=tmp_path)
+    refused(capsys, ["run", "--resume", str(out), "--no-summary"], *words, root=tmp)
 
 
 def test_the_no_plan_advice_works_once_and_ends_the_loop(tmp_path, capsys):
