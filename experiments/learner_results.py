@@ -30,9 +30,10 @@ the circle centres are still reported beside it.
 
 Each finished seed (of a ``--per-layout`` study: each seed on each layout) is written atomically
 to ``<out>.seeds/`` as it ends; a study killed part-way keeps them, and the same command with
-``--resume`` reads them back and trains only the others (settings that differ are refused). The
-folder is removed once ``--out`` is written; without ``--resume`` a study refuses to start beside
-one, so no finished seed is overwritten.
+``--resume`` reads them back and trains only the others (settings that differ, and a damaged or
+foreign file, are refused before any seed trains). The command's files are removed once ``--out``
+is written (the folder too when nothing else is in it); without ``--resume`` a study refuses to
+start beside one, so no finished seed is overwritten.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.seed_files import (
     read_finished,
-    remove_folder,
+    remove_finished,
     seed_file,
     seeds_folder,
     study_spec,
@@ -530,9 +531,14 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     load_start = os.getloadavg()[0]
     runs, resumed = [], []
-    for s, train_on in jobs:
-        path = seed_file(folder, s, train_on)
-        run = read_finished(path, spec) if args.resume else None
+    paths = [seed_file(folder, s, train_on) for s, train_on in jobs]
+    kept = [  # every finished seed read and checked before any trains: a bad file fails now
+        read_finished(path, spec, s, train_on, layouts if train_on is None else [train_on])
+        if args.resume
+        else None
+        for path, (s, train_on) in zip(paths, jobs, strict=True)
+    ]
+    for path, run, (s, train_on) in zip(paths, kept, jobs, strict=True):
         if run is not None:  # finished before the kill: kept, not trained again
             resumed.append(path.name)
         else:
@@ -570,7 +576,7 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_text(args.out, strict_json(record, indent=1) + "\n")  # an undefined CI is null
     if args.md is not None:
         atomic_write_text(args.md, page(task, args, record, text) + "\n")
-    remove_folder(folder)  # every seed is in --out now
+    remove_finished(paths)  # every seed is in --out now (another --seeds list's stay)
     return 0
 
 

@@ -3,13 +3,16 @@
 ``learner_results`` writes every finished run (one seed, or one seed on one layout) atomically to
 ``<out>.seeds/seed<S>[-layout<L>].json`` beside its ``--out`` file, with the study's settings
 (:func:`study_spec`); ``--resume`` reads back those whose settings equal the command's and trains
-only the others. The folder is removed once ``--out`` is written.
+only the others (every file is read and checked before the first seed trains, so a damaged or
+foreign one is refused at once, not after hours). Once ``--out`` is written the command's own
+files are removed, and the folder with them when nothing else is left in it (a finished seed of
+another ``--seeds`` list stays).
 """
 
 from __future__ import annotations
 
 import json
-import shutil
+import math
 from pathlib import Path
 from typing import Any
 
@@ -46,10 +49,16 @@ def write_finished(path: Path, spec: dict[str, Any], run: dict[str, Any]) -> Non
     atomic_write_text(path, strict_json({"spec": spec, "run": run}) + "\n")
 
 
-def read_finished(path: Path, spec: dict[str, Any]) -> dict[str, Any] | None:
+def read_finished(
+    path: Path,
+    spec: dict[str, Any],
+    seed: int | None = None,
+    trained_on: int | None = None,
+    layouts: list[int] | None = None,
+) -> dict[str, Any] | None:
     """The run stored at ``path`` (None when there is none); refused in one line when the file is
-    unreadable (a FileError) or was written by a study of other settings (naming the first that
-    differs)."""
+    unreadable (a FileError), was written by a study of other settings (naming the first that
+    differs), or does not hold the run of ``seed`` (and ``trained_on``) scored on ``layouts``."""
     if not Path(path).exists():
         return None
     data = parse_json(read_bytes(path, "finished seed", MAX_SEED_FILE_BYTES), path, "finished seed", dict)
@@ -64,12 +73,58 @@ def read_finished(path: Path, spec: dict[str, Any]) -> dict[str, Any] | None:
                 f"a finished seed of this command (it has {key}={stored.get(key)!r}, "
                 f"the command {spec.get(key)!r}; remove {Path(path).parent} to start afresh)",
             )
+    _check_run(path, run, seed, trained_on, layouts)
     for field in BY_LAYOUT:
-        if isinstance(run.get(field), dict):
-            run[field] = {int(k): v for k, v in run[field].items()}
+        run[field] = {int(k): v for k, v in run[field].items()}
     return run
 
 
-def remove_folder(folder: Path) -> None:
-    """Remove the finished seeds once the study's result is written (absent: nothing to do)."""
-    shutil.rmtree(folder, ignore_errors=True)
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_run(
+    path: Path, run: dict[str, Any], seed: int | None, trained_on: int | None, layouts: list[int] | None
+) -> None:
+    """Refuse (one line naming the file and the field) a stored run that is not the one this
+    command would have trained: its seed, its training layout, its per-layout scores (finite
+    numbers on exactly ``layouts``) and its curve (evaluations with finite means)."""
+
+    def bad(field: str, allowed: str) -> ConfigError:
+        return ConfigError("--resume", str(path), f"a finished seed of this study ({field}: {allowed})")
+
+    if seed is not None and run.get("seed") != seed:
+        raise bad("seed", f"{seed}, the file has {run.get('seed')!r}")
+    if seed is not None and run.get("trained_on") != trained_on:
+        raise bad("trained_on", f"{trained_on}, the file has {run.get('trained_on')!r}")
+    want = None if layouts is None else sorted(str(int(x)) for x in layouts)
+    for field in BY_LAYOUT:
+        scores = run.get(field)
+        if not isinstance(scores, dict) or not all(
+            isinstance(k, str) and k.lstrip("-").isdigit() and _is_number(v) for k, v in scores.items()
+        ):
+            raise bad(field, "finite scores keyed by layout")
+        if want is not None and sorted(str(int(k)) for k in scores) != want:
+            raise bad(field, f"scores on the layouts {want}, the file has {sorted(scores)}")
+    curve = run.get("curve")
+    if not isinstance(curve, list) or not curve:
+        raise bad("curve", "a non-empty list of evaluations")
+    for c in curve:
+        if not isinstance(c, dict) or not all(
+            _is_number(c.get(k)) for k in ("episodes", "uav_transitions", "train_seconds", "mean")
+        ):
+            raise bad("curve", "evaluations with finite episodes, uav_transitions, train_seconds, mean")
+
+
+def remove_finished(paths: list[Path]) -> None:
+    """Remove the study's finished-seed files once its result is written, and their folder when
+    nothing else is left in it (a finished seed of another ``--seeds`` list stays)."""
+    folders = set()
+    for path in paths:
+        Path(path).unlink(missing_ok=True)
+        folders.add(Path(path).parent)
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:  # absent, or it holds other files
+            pass

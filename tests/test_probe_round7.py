@@ -1,0 +1,132 @@
+"""Hostile inputs to this round's new surfaces, by category.
+
+``learner_results --resume``: every finished-seed file in ``<out>.seeds/`` damaged (empty,
+truncated, binary, a folder), foreign (another study's settings, another seed, other layouts,
+scores that are not numbers, no curve) is refused in one line naming the file, before any seed
+trains, and nothing in the folder changes; a ``--resume`` with fewer seeds keeps the others'
+files.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from refusals import snapshot
+from test_learner_resume import fake_run
+from uavrl.experiments import learner_results as lr
+from uavrl.experiments.seed_files import seeds_folder
+
+from uavrl.core.errors import run_module
+
+ARGV = ["--task", "paper-voice-v1", "--layouts", "2", "--episodes", "4", "--eval-every", "2"]
+
+
+@pytest.fixture
+def trained(monkeypatch) -> list:
+    """The training replaced by :func:`fake_run`; the (seed, trained_on) of every run trained."""
+    calls: list = []
+
+    def run_seed(task, name, params, seed, episodes, every, layouts, train_on=None, **kwargs):
+        calls.append((seed, train_on))
+        return fake_run(task, name, params, seed, episodes, every, layouts, train_on, **kwargs)
+
+    monkeypatch.setattr(lr, "run_seed", run_seed)
+    return calls
+
+
+def _finished_seed(tmp_path: Path, trained: list) -> dict:
+    """A real finished seed 1 file of ``ARGV --seeds 1`` (a study killed after it)."""
+    out = tmp_path / "one.json"
+    folder = seeds_folder(out)
+    keep = {}
+    real = lr.write_finished
+
+    def write(path, spec, run):
+        real(path, spec, run)
+        keep.update(json.loads(Path(path).read_text()))
+
+    try:
+        lr.write_finished = write
+        assert lr.main([*ARGV, "--seeds", "1", "--out", str(out)]) == 0
+    finally:
+        lr.write_finished = real
+    assert not folder.exists()
+    trained.clear()
+    return keep
+
+
+def _run(field: str, value) -> callable:
+    def change(good: dict) -> bytes:
+        run = dict(good["run"])
+        if value is None:
+            run.pop(field)
+        else:
+            run[field] = value
+        return json.dumps({"spec": good["spec"], "run": run}).encode()
+
+    return change
+
+
+DAMAGED = {
+    "empty": lambda g: b"",
+    "truncated": lambda g: json.dumps(g).encode()[:60],
+    "binary": lambda g: b"\xff\xfe\x00\x01",
+    "a list": lambda g: b"[]",
+    "NaN": lambda g: b'{"spec": NaN, "run": {}}',
+    "no spec": lambda g: json.dumps({"run": g["run"]}).encode(),
+    "other settings": lambda g: json.dumps({"spec": {**g["spec"], "episodes": 9}, "run": g["run"]}).encode(),
+    "layout keys not integers": _run("agent", {"x": 0.5, "y": 0.5}),
+    "scores a list": _run("circle", [0.1, 0.2]),
+    "scores text": _run("agent", {"1000": "high", "1001": "low"}),
+    "scores on other layouts": _run("agent", {"1000": 0.5}),
+    "no curve": _run("curve", None),
+    "empty curve": _run("curve", []),
+    "curve of text": _run("curve", ["x"]),
+    "another seed's run": _run("seed", 7),
+    "a per-layout run": _run("trained_on", 1000),
+    "no baseline": _run("baseline", None),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGED))
+def test_resume_refuses_a_damaged_or_foreign_seed_file_before_training(
+    case, tmp_path, trained, capsys
+) -> None:
+    good = _finished_seed(tmp_path, trained)
+    out = tmp_path / "r.json"
+    folder = seeds_folder(out)
+    folder.mkdir()
+    (folder / "seed1.json").write_bytes(DAMAGED[case](good))
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        run_module(lambda: lr.main([*ARGV, "--seeds", "0,1", "--out", str(out), "--resume"]))
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "seed1.json" in err, err
+    assert trained == []  # refused before seed 0 trained, not after it
+    assert snapshot(tmp_path) == before
+
+
+def test_resume_reads_back_a_good_seed_file(tmp_path, trained) -> None:
+    good = _finished_seed(tmp_path, trained)
+    out = tmp_path / "r.json"
+    folder = seeds_folder(out)
+    folder.mkdir()
+    (folder / "seed1.json").write_text(json.dumps(good))
+    assert lr.main([*ARGV, "--seeds", "0,1", "--out", str(out), "--resume"]) == 0
+    assert trained == [(0, None)]
+    assert json.loads(out.read_text())["resumed"] == ["seed1.json"]
+    assert not folder.exists()
+
+
+def test_resume_with_fewer_seeds_keeps_the_other_seeds_files(tmp_path, trained) -> None:
+    good = _finished_seed(tmp_path, trained)
+    out = tmp_path / "r.json"
+    folder = seeds_folder(out)
+    folder.mkdir()
+    (folder / "seed1.json").write_text(json.dumps(good))
+    assert lr.main([*ARGV, "--seeds", "0", "--out", str(out), "--resume"]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["seed1.json"]  # not this command's: kept
