@@ -11,6 +11,7 @@ another ``--seeds`` list stays).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -124,7 +125,5 @@ def remove_finished(paths: list[Path]) -> None:
         Path(path).unlink(missing_ok=True)
         folders.add(Path(path).parent)
     for folder in folders:
-        try:
+        with contextlib.suppress(OSError):  # absent, or it holds other files
             folder.rmdir()
-        except OSError:  # absent, or it holds other files
-            pass
