@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from uavrl.experiments.cli import main
 from uavrl.experiments.lock import holder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,11 +64,29 @@ def commit(run: Path) -> dict:
     return json.loads((run / "checkpoint" / "commit.json").read_text())
 
 
-def one_line_error(proc: subprocess.CompletedProcess) -> str:
+def one_line_error(proc: subprocess.CompletedProcess | str) -> str:
     """The one error line (progress lines, written to stderr off a terminal, are not errors)."""
-    lines = [x for x in proc.stderr.strip().splitlines() if ": error: " in x]
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    err = proc if isinstance(proc, str) else proc.stderr
+    lines = [x for x in err.strip().splitlines() if ": error: " in x]
+    assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
+
+
+def in_process(capsys, *args: str) -> tuple[int, str]:
+    """``uavrl ARGS`` in this process (no fault hook): its exit status and stderr. The faults
+    need real processes; the refusals and resumes after them do not."""
+    capsys.readouterr()
+    try:
+        code = main(list(args))
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+TRAIN_ARGS = (
+    "train", "--agent", "tabular", "--episodes", "300", "--checkpoint-every", "100",
+    "--eval-every", "100", "--eval-episodes", "2", *EXTRA,
+)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +97,7 @@ def whole(tmp_path_factory) -> Path:
 
 
 @pytest.mark.parametrize("gap", [200, 300])
-def test_a_kill_in_the_checkpoint_gap_resumes_with_every_episode_once(tmp_path, whole, gap):
+def test_a_kill_in_the_checkpoint_gap_resumes_with_every_episode_once(tmp_path, capsys, whole, gap):
     run = tmp_path / "run"
     proc = train(run, fault=f"kill-in-checkpoint-gap:{gap}")
     assert proc.returncode == -signal.SIGKILL
@@ -89,14 +108,13 @@ def test_a_kill_in_the_checkpoint_gap_resumes_with_every_episode_once(tmp_path, 
     assert len(rows(run / "episodes.csv")) == gap  # rows written after the commit: dropped on resume
     # a resume that changes a parameter is refused, naming the field, and changes nothing
     before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
-    refused = train(run, "--resume", "-p", "gamma=0.5")
-    assert refused.returncode == 2
-    assert "agents.tabular.gamma = 0.5" in one_line_error(refused)
-    refused = cli("train", "--resume", str(run), "--seed", "3")
-    assert refused.returncode == 2 and "seed = 3" in one_line_error(refused)
+    code, err = in_process(capsys, *TRAIN_ARGS, "--out", str(run), "--resume", "-p", "gamma=0.5")
+    assert code == 2 and "agents.tabular.gamma = 0.5" in one_line_error(err)
+    code, err = in_process(capsys, "train", "--resume", str(run), "--seed", "3")
+    assert code == 2 and "seed = 3" in one_line_error(err)
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
     # the resume reads everything from the run's own spec
-    cli("train", "--resume", str(run), check=True)
+    assert in_process(capsys, "train", "--resume", str(run))[0] == 0
     assert status(run)["status"] == "finished" and commit(run)["finished"]
     assert rows(run / "episodes.csv") == rows(whole / "episodes.csv")
     assert [int(r["episode"]) for r in rows(run / "episodes.csv")] == list(range(1, 301))
@@ -105,7 +123,7 @@ def test_a_kill_in_the_checkpoint_gap_resumes_with_every_episode_once(tmp_path, 
     assert sorted(p.name for p in (run / "checkpoint").iterdir()) == ["000000300", "commit.json"]
 
 
-def test_a_write_failure_stops_the_run_with_status_1_never_finished(tmp_path, whole):
+def test_a_write_failure_stops_the_run_with_status_1_never_finished(tmp_path, capsys, whole):
     run = tmp_path / "run"
     proc = train(run, fault="fail-write:200")
     assert proc.returncode == 1
@@ -113,9 +131,9 @@ def test_a_write_failure_stops_the_run_with_status_1_never_finished(tmp_path, wh
     assert "stopped" in line and "No space left on device" in line and "--resume" in line
     assert status(run)["status"] == "failed"
     assert commit(run)["episodes"] == 100 and not commit(run)["finished"]
-    again = train(run)  # without --resume: refused, the failed run is kept
-    assert again.returncode == 2 and "--resume" in one_line_error(again)
-    train(run, "--resume", check=True)
+    code, err = in_process(capsys, *TRAIN_ARGS, "--out", str(run))  # without --resume: refused, kept
+    assert code == 2 and "--resume" in one_line_error(err)
+    assert in_process(capsys, *TRAIN_ARGS, "--out", str(run), "--resume")[0] == 0
     assert status(run)["status"] == "finished"
     assert rows(run / "episodes.csv") == rows(whole / "episodes.csv")
 
