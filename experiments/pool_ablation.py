@@ -144,9 +144,13 @@ def main(argv: list[str] | None = None) -> int:
     for flag, path in (("--out", args.out), ("--md", args.md)):
         if path is not None:  # before the training, not after it
             check_output_file(flag, path)
+    if args.out is not None and args.md is not None and args.md.resolve() == args.out.resolve():
+        raise ConfigError("--md", str(args.md), "a file other than --out")  # the page would replace it
     if args.render is not None:
         if args.md is None or args.out is not None:
             raise ConfigError("--render", str(args.render), "with --md PAGE and without --out")
+        if args.md.resolve() == args.render.resolve():
+            raise ConfigError("--md", str(args.md), "a file other than --render (the page would replace it)")
         out = _render(args.render, args.task)
         command = out.get("command", "python -m uavrl.experiments.pool_ablation (command not recorded)")
         atomic_write_text(args.md, "\n".join(page(out, command)) + "\n")

@@ -130,3 +130,44 @@ def test_resume_with_fewer_seeds_keeps_the_other_seeds_files(tmp_path, trained) 
     (folder / "seed1.json").write_text(json.dumps(good))
     assert lr.main([*ARGV, "--seeds", "0", "--out", str(out), "--resume"]) == 0
     assert sorted(p.name for p in folder.iterdir()) == ["seed1.json"]  # not this command's: kept
+
+
+ABLATION = {
+    "task": "paper-voice-v1",
+    "agent": "mappo_batch",
+    "params": {},
+    "seed": 0,
+    "train": [1],
+    "validation": [2],
+    "circle": 0.5,
+    "curve": [{"episodes": 1, "uav_transitions": 2, "train_s": 1.0, "mean": 0.4, "minus_circle": -0.1}],
+}
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--render", "a.json", "--md", "a.json"],
+        ["--render", "a.json", "--md", "./sub/../a.json"],
+        ["--out", "x.json", "--md", "x.json"],
+        ["--out", "x.json", "--md", "./x.json"],
+        ["--render", "a.json", "--md", "p.md", "--out", "x.json"],
+        ["--render", "a.json"],
+    ],
+)
+def test_pool_ablation_never_writes_its_page_over_a_json_file(argv, tmp_path, monkeypatch, capsys) -> None:
+    from uavrl.experiments import pool_ablation
+
+    monkeypatch.setattr(pool_ablation, "run", lambda *a, **k: pytest.fail("trained before refusing"))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "a.json").write_text(json.dumps(ABLATION))
+    (tmp_path / "x.json").write_text("an earlier result\n")
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        run_module(lambda: pool_ablation.main(["--task", "paper-voice-v1", *argv]))
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "--md" in err or "--render" in err, err
+    assert snapshot(tmp_path) == before
