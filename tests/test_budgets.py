@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -58,10 +59,18 @@ def test_an_integer_flag_out_of_its_range_is_refused_before_any_work(
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.fixture()
-def run(tmp_path) -> Path:
-    out = tmp_path / "run"
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("trained") / "run"
     assert main([*TRAIN, "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture()
+def run(trained, tmp_path) -> Path:
+    """A copy of one trained run (trained once per module; each test extends its own copy)."""
+    out = tmp_path / "run"
+    shutil.copytree(trained, out, symlinks=True)
     return out
 
 
