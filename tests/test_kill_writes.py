@@ -18,6 +18,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 from uavrl.experiments.board import incumbents
 
@@ -144,7 +145,10 @@ def test_city_los_figure_interrupted_mid_write_keeps_the_old_figure(tmp_path: Pa
         raise KeyboardInterrupt("interrupted mid-write")
 
     monkeypatch.setattr(Figure, "savefig", torn_savefig)
-    _lines, curves = city_los.city_los_table(100, 1)
+    from uavrl.radio import city
+
+    edges = np.linspace(5.0, 85.0, 9)  # any curves: the figure is what is written, not what it shows
+    curves = {name: (edges, edges / 90, 100, 5.0, 0.3, edges / 90) for name in city.ENVIRONMENTS}
     with pytest.raises(KeyboardInterrupt):
         city_los._figure(curves, path)
     assert path.read_bytes() == old
