@@ -171,3 +171,55 @@ def test_pool_ablation_never_writes_its_page_over_a_json_file(argv, tmp_path, mo
     assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert "--md" in err or "--render" in err, err
     assert snapshot(tmp_path) == before
+
+
+def _dead_pid() -> int:
+    """The PID of a process that has ended (reaped)."""
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_a_page_write_leaves_another_running_writers_staged_set_alone(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    from uavrl.experiments.board.page_files import PAGE_MANIFEST, STAGING_PREFIX, check_page, write_page
+
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        staging = tmp_path / f"{STAGING_PREFIX}{other.pid}"  # staging, its manifest not yet written
+        (staging / "leaderboard").mkdir(parents=True)
+        (staging / "leaderboard.md").write_text("half of the other set\n")
+        dead = tmp_path / f"{STAGING_PREFIX}{_dead_pid()}"  # killed while staging: removed
+        dead.mkdir()
+        (dead / "leaderboard.md").write_text("stale\n")
+        write_page(tmp_path, {"leaderboard.md": "mine\n"}, "d")
+        assert (staging / "leaderboard.md").read_text() == "half of the other set\n"
+        assert not dead.exists()
+        assert check_page(tmp_path) == [] and (tmp_path / "leaderboard.md").read_text() == "mine\n"
+        assert not (tmp_path / PAGE_MANIFEST).read_text().count("half")
+    finally:
+        other.kill()
+        other.wait()
+
+
+@pytest.mark.parametrize("rel", ["../outside.md", "/etc/hostname", "leaderboard/../../outside.md", ""])
+def test_a_staged_manifest_naming_a_path_outside_the_page_folder_is_never_renamed(rel, tmp_path) -> None:
+    from uavrl.experiments.board.page_files import PAGE_MANIFEST, STAGING_PREFIX, check_page, finish_staged
+
+    page = tmp_path / "docs"
+    staging = page / f"{STAGING_PREFIX}{_dead_pid()}"
+    (staging / "leaderboard").mkdir(parents=True)
+    (staging / PAGE_MANIFEST).write_text(json.dumps({"runs_digest": "x", "files": {rel: "0" * 64}}))
+    (tmp_path / "outside.md").write_text("not the page's\n")
+    inode = (tmp_path / "outside.md").stat().st_ino
+    assert finish_staged(page) == 0 and not staging.exists()  # the damaged staged set removed
+    assert (tmp_path / "outside.md").stat().st_ino == inode  # and nothing moved
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["docs", "outside.md"]
+    (page / "leaderboard").mkdir()
+    (page / PAGE_MANIFEST).write_text(json.dumps({"runs_digest": "x", "files": {rel: "0" * 64}}))
+    assert check_page(page) == [f"{rel}: not a path below the page folder"]

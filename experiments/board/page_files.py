@@ -7,8 +7,10 @@ written into a staging folder beside them (``.leaderboard-staging-PID/``), then 
 (:data:`PAGE_MANIFEST`: the runs digest the set was rendered from and the SHA-256 of every file),
 which marks the staged set complete; only then are the files renamed into place one by one, the
 manifest last. A kill before the manifest is staged leaves the old set untouched (the staging
-folder is removed by the next write); a kill during the renames leaves a complete staged set,
-which :func:`finish_staged` (called before every write) renames into place, so the set is never
+folder is removed by the next write, unless the process named in its name still runs: two
+invocations writing one page folder never remove each other's set); a kill during the renames
+leaves a complete staged set, which :func:`finish_staged` (called before every write) renames into
+place, so the set is never
 mixed after the next invocation starts, and :func:`check_page` names any file that is not the one
 the manifest lists.
 """
@@ -76,18 +78,42 @@ def finish_staged(page_dir: Path) -> int:
     Returns the number of sets completed."""
     done = 0
     for staging in sorted(Path(page_dir).glob(f"{STAGING_PREFIX}*")):
+        if _writing(staging):  # another invocation is writing it now: neither removed nor renamed
+            continue
         manifest = staging / PAGE_MANIFEST
         if not manifest.is_file():
             shutil.rmtree(staging, ignore_errors=True)
             continue
         try:
-            listed = json.loads(manifest.read_text())["files"]
+            listed = [str(rel) for rel in json.loads(manifest.read_text())["files"]]
         except (OSError, ValueError, KeyError, TypeError):
+            listed = None
+        if listed is None or not all(_inside(rel) for rel in listed):  # damaged: never renamed
             shutil.rmtree(staging, ignore_errors=True)
             continue
-        _swap(staging, Path(page_dir), [str(rel) for rel in listed])
+        _swap(staging, Path(page_dir), listed)
         done += 1
     return done
+
+
+def _writing(staging: Path) -> bool:
+    """Whether the staging folder belongs to another process still running (its PID is in its name)."""
+    pid = staging.name[len(STAGING_PREFIX) :]
+    if not pid.isdigit() or int(pid) == os.getpid():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # alive, another user's
+        return True
+    return True
+
+
+def _inside(rel: str) -> bool:
+    """A manifest's file path that stays below the page folder (relative, no ``..``)."""
+    parts = Path(rel).parts
+    return bool(parts) and not Path(rel).is_absolute() and ".." not in parts
 
 
 def check_page(page_dir: Path) -> list[str]:
@@ -102,6 +128,9 @@ def check_page(page_dir: Path) -> list[str]:
         return [f"{PAGE_MANIFEST}: missing or unreadable"]
     problems = []
     for rel, sha in sorted(listed.items()):
+        if not _inside(str(rel)):
+            problems.append(f"{rel}: not a path below the page folder")
+            continue
         target = page_dir / rel
         if not target.is_file():
             problems.append(f"{rel}: missing")
