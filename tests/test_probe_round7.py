@@ -223,3 +223,35 @@ def test_a_staged_manifest_naming_a_path_outside_the_page_folder_is_never_rename
     (page / "leaderboard").mkdir()
     (page / PAGE_MANIFEST).write_text(json.dumps({"runs_digest": "x", "files": {rel: "0" * 64}}))
     assert check_page(page) == [f"{rel}: not a path below the page folder"]
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        '{"fresh": {"layouts": {"x": [0.5]}}}',
+        '{"fresh": {"layouts": {"1e9": [0.5]}}}',
+        '{"fresh": {"layouts": {"-5": [0.5]}}}',
+        '{"fresh": {"layouts": {"\\u0661": [0.5]}}}',
+        '{"fresh": {"layouts": [1.5]}}',
+        '{"fresh": "abc"}',
+        "[1]",
+    ],
+)
+def test_fresh_refs_refuses_a_foreign_run_result_before_planning(body, tmp_path, monkeypatch, capsys) -> None:
+    from uavrl.experiments.board import fresh_refs
+
+    monkeypatch.setattr(fresh_refs, "reference", lambda *a, **k: pytest.fail("planned before refusing"))
+    (tmp_path / "docs" / "leaderboard").mkdir(parents=True)
+    (tmp_path / "docs" / "leaderboard" / "references.json").write_text("{}\n")
+    run = tmp_path / "out" / "runs" / "paper-voice-v1" / "a" / "b"
+    run.mkdir(parents=True)
+    (run / "result.json").write_text(body)
+    argv = ["--out", str(tmp_path / "out"), "--tasks", "paper-voice-v1", "--docs", str(tmp_path / "docs")]
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        run_module(lambda: fresh_refs.main(argv))
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "result.json" in err and "fresh.layouts" in err, err
+    assert snapshot(tmp_path) == before

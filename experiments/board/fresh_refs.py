@@ -38,14 +38,24 @@ from uavrl.tasks.registry import TaskSpec, get_task
 
 
 def fresh_layouts(out: Path, task: TaskSpec) -> list[int]:
-    """The fresh layouts of every stored run of ``task`` under ``out`` (sorted, each once)."""
+    """The fresh layouts of every stored run of ``task`` under ``out`` (sorted, each once). An
+    unreadable result is skipped (the run is redone by the board); one whose ``fresh.layouts`` is
+    not keyed by layout ids (integers >= 0) is refused in one line naming the file."""
     found: set[int] = set()
     for path in sorted((Path(out) / RUNS_DIR / task.id).glob(f"*/*/{RESULT_FILE}")):
         try:
             result = json.loads(path.read_text())
         except (OSError, ValueError):
             continue
-        found.update(int(k) for k in ((result.get("fresh") or {}).get("layouts") or {}))
+        fresh = result.get("fresh") if isinstance(result, dict) else "not a dict"
+        layouts = (fresh or {}).get("layouts") if isinstance(fresh, dict | None) else "not a dict"
+        if not isinstance(layouts, dict | None) or not all(
+            isinstance(k, str) and k.isascii() and k.isdigit() for k in layouts or ()
+        ):
+            raise ConfigError(
+                "--out", str(path), "a leaderboard run result (fresh.layouts keyed by layout ids >= 0)"
+            )
+        found.update(int(k) for k in layouts or ())
     return sorted(found)
 
 
