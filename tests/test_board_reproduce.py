@@ -101,6 +101,7 @@ def test_a_check_stopped_part_way_keeps_the_runs_it_finished(tmp_path, monkeypat
         return done
 
     monkeypatch.setattr(rp, "reproduce", fake)
+    monkeypatch.setattr(rp, "load_run", lambda run_dir, points: None)  # the stub runs hold no spec
     with pytest.raises(KeyboardInterrupt):
         rp.main(["--out", str(tmp_path), "--runs", "t-v1/a/seed0,t-v1/a/seed1", "--record"])
     assert rp.read_record(tmp_path) == [done]

@@ -255,3 +255,102 @@ def test_fresh_refs_refuses_a_foreign_run_result_before_planning(body, tmp_path,
     assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert "result.json" in err and "fresh.layouts" in err, err
     assert snapshot(tmp_path) == before
+
+
+@pytest.fixture(scope="module")
+def stored_run(tmp_path_factory):
+    """One finished tabular leaderboard run (two budget points) under ``<root>/runs/``."""
+    from uavrl.experiments.board.runs import cell_runs, execute
+    from uavrl.experiments.board.sweep import RUNS_DIR
+
+    from uavrl.tasks.registry import get_task
+
+    root = tmp_path_factory.mktemp("board")
+    task = get_task("paper-1level")
+    spec = cell_runs(task, "tabular", [task.eval_layouts[0]], "episodes", (1, 2))[0]
+    execute(spec, root / RUNS_DIR)
+    return root, str(spec.directory(root / RUNS_DIR).relative_to(root / RUNS_DIR))
+
+
+def _copy_board(stored_run, tmp_path) -> tuple[Path, str]:
+    import shutil
+
+    root, name = stored_run
+    shutil.copytree(root, tmp_path / "board")
+    other = str(Path(name).with_name("copy"))
+    shutil.copytree(tmp_path / "board" / "runs" / name, tmp_path / "board" / "runs" / other)
+    return tmp_path / "board", other
+
+
+def _damage_result(run: Path, text: str) -> None:
+    (run / "result.json").write_text(text)
+
+
+def _damage_manifest(run: Path, text: str) -> None:
+    (run / "manifest.json").write_text(text)
+
+
+REPRODUCE_DAMAGE = {
+    "result without points": (_damage_result, '{"rows": []}', ["--runs", "result.json holds no points"]),
+    "result points text": (_damage_result, '{"points": "abc"}', ["--runs"]),
+    "result not JSON": (_damage_result, '{"points": [', ["result"]),
+    "manifest without spec": (_damage_manifest, '{"code": {}}', ["--runs", "no run spec"]),
+    "manifest spec a number": (_damage_manifest, '{"spec": 5}', ["--runs", "no run spec"]),
+    "manifest spec foreign": (_damage_manifest, '{"spec": {"task": "paper-1level"}}', ["--runs"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REPRODUCE_DAMAGE))
+def test_reproduce_checks_every_run_before_re_running_the_first(
+    case, stored_run, tmp_path, monkeypatch, capsys
+) -> None:
+    from uavrl.experiments.board import reproduce as rp
+
+    monkeypatch.setattr(rp, "_train_and_evaluate", lambda *a, **k: pytest.fail("re-ran before refusing"))
+    board, other = _copy_board(stored_run, tmp_path)
+    damage, text, words = REPRODUCE_DAMAGE[case]
+    damage(board / "runs" / other, text)
+    before = snapshot(board)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        argv = ["--out", str(board), "--runs", f"{stored_run[1]},{other}", "--record"]
+        run_module(lambda: rp.main(argv))
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w in err, err
+    assert snapshot(board) == before
+
+
+@pytest.mark.parametrize("record", ['{"checks": 5}', '{"checks": "abc"}', "[]", "{", ""])
+def test_reproduce_record_refuses_a_damaged_record_before_any_run(
+    record, stored_run, tmp_path, monkeypatch, capsys
+) -> None:
+    from uavrl.experiments.board import reproduce as rp
+
+    monkeypatch.setattr(rp, "_train_and_evaluate", lambda *a, **k: pytest.fail("re-ran before refusing"))
+    board, _ = _copy_board(stored_run, tmp_path)
+    (board / rp.RECORD_FILE).write_text(record)
+    before = snapshot(board)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        run_module(lambda: rp.main(["--out", str(board), "--runs", stored_run[1], "--record"]))
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert rp.RECORD_FILE in err, err
+    assert snapshot(board) == before
+
+
+def test_reproduce_refuses_points_beyond_any_runs_budget_before_re_running(
+    stored_run, tmp_path, monkeypatch, capsys
+) -> None:
+    from uavrl.experiments.board import reproduce as rp
+
+    monkeypatch.setattr(rp, "_train_and_evaluate", lambda *a, **k: pytest.fail("re-ran before refusing"))
+    board, other = _copy_board(stored_run, tmp_path)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        argv = ["--out", str(board), "--runs", f"{stored_run[1]},{other}", "--points", "3"]
+        run_module(lambda: rp.main(argv))
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "--points" in err and "1 to 2" in err, err

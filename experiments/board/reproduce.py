@@ -59,19 +59,35 @@ def point_differences(stored: Sequence[dict[str, Any]], now: Sequence[dict[str, 
     return out
 
 
-def reproduce(run_dir: Path, points: int = 1) -> dict[str, Any]:
-    """Re-run the stored run in ``run_dir`` to its first ``points`` budget points with the current
-    code; returns the outcome (the run, the commits that wrote and re-ran it, ``identical`` and
-    the differences, wall-clock in s and load)."""
+def load_run(run_dir: Path, points: int = 1) -> tuple[dict[str, Any], dict[str, Any], BoardRun, Any]:
+    """The stored run in ``run_dir`` (its manifest, result, spec and task), refused in one line
+    when it cannot be re-run to ``points`` budget points: unreadable or foreign files, too few
+    points, a task changed since (checked for every run before the first is re-run)."""
     run_dir = Path(run_dir)
     meta = read_json(run_dir / MANIFEST_FILE, "run manifest", dict)
     stored = read_json(run_dir / RESULT_FILE, "run result", dict)
-    spec = BoardRun.from_dict(meta["spec"])
+    try:
+        spec = BoardRun.from_dict(meta["spec"])
+        spec.key()
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise ConfigError(
+            "--runs", str(run_dir), "a finished run (its manifest.json holds no run spec)"
+        ) from None
+    if not isinstance(stored.get("points"), list) or not all(isinstance(x, dict) for x in stored["points"]):
+        raise ConfigError("--runs", str(run_dir), "a finished run (its result.json holds no points)")
     if not 1 <= int(points) <= len(spec.budget):
         raise ConfigError("--points", points, f"1 to {len(spec.budget)} (the run's budget points)")
     task = get_task(spec.task)
     if task.spec_hash() != spec.task_hash:
         raise ConfigError(f"task {spec.task} hash", spec.task_hash, f"{task.spec_hash()} (this code's)")
+    return meta, stored, spec, task
+
+
+def reproduce(run_dir: Path, points: int = 1) -> dict[str, Any]:
+    """Re-run the stored run in ``run_dir`` to its first ``points`` budget points with the current
+    code; returns the outcome (the run, the commits that wrote and re-ran it, ``identical`` and
+    the differences, wall-clock in s and load)."""
+    meta, stored, spec, task = load_run(run_dir, points)
     _one_torch_thread()
     load_start = mf.load_average()
     t0 = time.perf_counter()
@@ -113,7 +129,10 @@ def read_record(out: Path) -> list[dict[str, Any]]:
     if not path.exists():
         return []
     data = read_json(path, "reproduction record", dict)
-    return [e for e in data.get("checks", []) if isinstance(e, dict)]
+    checks = data.get("checks", [])
+    if not isinstance(checks, list):
+        raise ConfigError("--record", str(path), "a reproduction record (its checks a list)")
+    return [e for e in checks if isinstance(e, dict)]
 
 
 def record_sentence(entries: Sequence[dict[str, Any]]) -> str:
@@ -161,6 +180,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for d in dirs:  # refused before anything runs
         if not (d / MANIFEST_FILE).is_file():
             raise ConfigError("--runs", str(d), "a finished run directory (with its manifest.json)")
+        load_run(d, args.points)
+    if args.record:
+        read_record(args.out)  # a damaged record fails now, not after the first run
     entries = []
     for d in dirs:
         e = reproduce(d, args.points)
