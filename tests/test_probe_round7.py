@@ -354,3 +354,29 @@ def test_reproduce_refuses_points_beyond_any_runs_budget_before_re_running(
         run_module(lambda: rp.main(argv))
     err = capsys.readouterr().err
     assert stop.value.code == 2 and "--points" in err and "1 to 2" in err, err
+
+
+@pytest.mark.parametrize("kind", ["not UTF-8", "a folder"])
+def test_append_line_refuses_a_file_it_cannot_read_and_keeps_it(kind, tmp_path) -> None:
+    from uavrl.core.errors import FileError
+    from uavrl.core.io import append_line
+
+    path = tmp_path / "command.txt"
+    if kind == "a folder":
+        path.mkdir()
+    else:
+        path.write_bytes(b"\xff\xfe uavrl tune\n")
+    before = snapshot(tmp_path)
+    with pytest.raises(FileError, match="command.txt"):
+        append_line(path, "uavrl tune --trials 2")
+    assert snapshot(tmp_path) == before
+
+
+def test_append_line_keeps_the_old_lines_and_ends_each_with_a_newline(tmp_path) -> None:
+    from uavrl.core.io import append_line
+
+    path = tmp_path / "command.txt"
+    append_line(path, "a")
+    path.write_text(path.read_text() + "b")  # a line without its newline
+    append_line(path, "c")
+    assert path.read_text() == "a\nb\nc\n"

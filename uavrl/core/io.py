@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import IO
 
 from uavrl.core.errors import ConfigError
-from uavrl.core.loaders import file_kind
+from uavrl.core.loaders import file_kind, read_text
 
 
 def _umask() -> int:
@@ -188,10 +188,8 @@ def append_line(path: str | Path, line: str) -> None:
     """Add ``line`` and a newline at the end of the text file ``path`` (created when absent) by an
     atomic rewrite, so a kill mid-write leaves the old lines whole, never half a line."""
     path = Path(path)
-    try:
-        old = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        old = ""
+    # a folder, device or non-UTF-8 file in its place is a one-line FileError, and is kept
+    old = read_text(path, path.name) if os.path.lexists(path) else ""
     if old and not old.endswith("\n"):
         old += "\n"
     atomic_write_text(path, old + line + "\n")
