@@ -303,3 +303,27 @@ def test_a_named_paper_track_task_is_measured_on_the_layouts_the_standard_track_
     assert split_layouts(paper, "eval") == list(paper.eval_layouts)
     ranked = get_task("paper-voice-v1")
     assert split_layouts(ranked, "standard") == list(standard_split(ranked).eval_layouts)
+
+
+def test_the_bound_table_takes_the_standard_split_layouts(tmp_path) -> None:
+    """``uavrl headroom --bounds-only --split standard`` bounds the split's held-out layouts: the
+    table's row is over exactly the layouts handed, each its tightest cached entry (nothing is
+    searched for where every one is cached)."""
+    import shutil
+
+    from uavrl.experiments.board.certified import bound_table, read_bounds, tightest_entry
+
+    (tmp_path / "leaderboard").mkdir()
+    for name in ("references.json", "bounds.json"):
+        shutil.copy(DOCS / "leaderboard" / name, tmp_path / "leaderboard" / name)
+    task = get_task("dense-urban-voice-v1")
+    bounds = read_bounds(tmp_path / "leaderboard" / "bounds.json")
+    beyond = [L for L in standard_split(task).eval_layouts if L not in task.eval_layouts]
+    chosen = [L for L in beyond if tightest_entry(task, L, bounds)][:3]
+    assert len(chosen) == 3, (
+        "no bound on the split's own layouts: uavrl headroom --bounds-only --split standard"
+    )
+    (row,) = bound_table([task], tmp_path, report=lambda r: None, layouts_of=lambda t: chosen)
+    assert row["layouts"] == 3
+    expected = np.mean([tightest_entry(task, L, bounds)["coverage"] for L in chosen])
+    assert row["bound"] == pytest.approx(expected, abs=1e-12)

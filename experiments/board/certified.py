@@ -234,11 +234,14 @@ SHADOWED = (
 )
 
 
-def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[dict[str, Any]]:
+def bound_table(
+    tasks: list[TaskSpec], docs: Path, report: Any = print, layouts_of: Any = None
+) -> list[dict[str, Any]]:
     """The certified bound of every evaluation layout of every static task in ``tasks`` (the
     current version computed where it is not cached under ``docs``; saved after each layout), its
     tightest entry beside the planner's coverage where its plan is cached; one row per task (means
-    over its layouts), each handed to ``report`` as it is done."""
+    over its layouts), each handed to ``report`` as it is done. ``layouts_of(task)``: the layouts
+    to bound instead of the task's evaluation layouts (the standard split's held-out ones)."""
     import numpy as np
     from uavrl.experiments.board.references import is_dynamic, load_references
 
@@ -253,7 +256,7 @@ def bound_table(tasks: list[TaskSpec], docs: Path, report: Any = print) -> list[
             report({"task": task.id, "skipped": SHADOWED})
             continue
         entries = {}
-        for L in task.eval_layouts:
+        for L in task.eval_layouts if layouts_of is None else layouts_of(task):
             entries[L] = bound_entry(task, L, cache, plans, refine=True)
             key = bound_key(task, L)
             if key in cache:

@@ -39,7 +39,8 @@ def add_parser(sub: Any) -> None:
         "--bounds-only",
         action="store_true",
         help="only the certified bound of every evaluation layout of the static tasks (cached in"
-        " <docs>/leaderboard/bounds.json), printed beside the planner; no table is written",
+        " <docs>/leaderboard/bounds.json; with --split standard, of every held-out layout of the"
+        " standard split), printed beside the planner; no table is written",
     )
     p.add_argument(
         "--raise-references",
@@ -110,7 +111,9 @@ def run(args: argparse.Namespace) -> int:
 
         chosen_tasks = [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values())
         if args.bounds_only:
-            bound_table(chosen_tasks, docs, report=lambda row: print(json.dumps(row)))
+            # --split standard: the standard split's held-out layouts (the standard page's column)
+            layouts_of = (lambda t: split_layouts(t, "standard")) if args.split == "standard" else None
+            bound_table(chosen_tasks, docs, report=lambda row: print(json.dumps(row)), layouts_of=layouts_of)
         # a placement the search found above a cached plan raises that layout's reference
         raised = raise_references(chosen_tasks, docs, report=lambda row: print(json.dumps({"raised": row})))
         if args.raise_references:
