@@ -380,3 +380,21 @@ def test_append_line_keeps_the_old_lines_and_ends_each_with_a_newline(tmp_path) 
     path.write_text(path.read_text() + "b")  # a line without its newline
     append_line(path, "c")
     assert path.read_text() == "a\nb\nc\n"
+
+
+@pytest.mark.parametrize(
+    "tasks, words",
+    [
+        (["nope"], ["'nope'", "paper-voice-v1"]),
+        (["paper-voic-v1"], ["did you mean 'paper-voice-v1'"]),
+        (["paper-voice-v1", "paper-voice-v1"], ["--tasks", "each once"]),
+    ],
+)
+@pytest.mark.parametrize("mode", [[], ["--all"], ["--first", "2"], ["--bounds-only"]])
+def test_headroom_names_a_bad_task_before_anything_else(
+    tasks, words, mode, tmp_path, monkeypatch, capsys
+) -> None:
+    from refusals import refused
+
+    monkeypatch.chdir(tmp_path)  # no docs folder here: the task is still the error named
+    refused(capsys, ["headroom", "--tasks", *tasks, *mode], *words, root=tmp_path)

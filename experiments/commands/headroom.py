@@ -89,6 +89,15 @@ def run(args: argparse.Namespace) -> int:
     from uavrl.core.io import atomic_write_text, check_output_dir, check_output_file
     from uavrl.tasks.registry import get_task, tasks
 
+    if args.tasks:  # named first: an unknown or repeated id is the error, not the folders
+        from uavrl.core.errors import ConfigError
+
+        if len(set(args.tasks)) != len(args.tasks):
+            raise ConfigError(
+                "--tasks", " ".join(args.tasks), "task ids, each once (a repeat is measured twice)"
+            )
+        for t in args.tasks:
+            get_task(t)
     docs = check_output_dir("--docs", Path(args.docs))
     out = check_output_dir("--out", Path(args.out)) if args.out else docs
     check_bounds_path(bounds_path(docs))  # before any bound is searched for
