@@ -39,6 +39,7 @@ start beside one, so no finished seed is overwritten.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import os
@@ -61,6 +62,7 @@ from uavrl.experiments.board.references import (
 )
 from uavrl.experiments.board.scores import normalised
 from uavrl.experiments.commands.common import Parser, check_report_files, int_at_least, path_arg
+from uavrl.experiments.lock import RunLock
 from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.seed_files import (
@@ -507,76 +509,89 @@ def main(argv: list[str] | None = None) -> int:
             )
         cache = load_references(committed_docs())
     folder = check_output_dir("--out", seeds_folder(args.out))  # each finished seed goes there
-    if not args.resume and any(folder.glob("seed*.json")):
-        raise ConfigError(
-            "--out",
-            str(args.out),
-            f"a study without finished seeds of an earlier run beside it ({folder} has some: give "
-            "--resume to keep them, or remove the folder)",
-        )
-    spec = study_spec(
-        task=task.id,
-        agent=entry.name,
-        params=params,
-        episodes=args.episodes,
-        eval_every=args.eval_every,
-        layouts=layouts,
-        split=args.split,
-        baseline=args.baseline,
-        **({"untrained": True} if args.untrained else {}),  # the specs of earlier runs unchanged
-    )
-    jobs = (
-        [(s, layout) for layout in layouts for s in seeds] if args.per_layout else [(s, None) for s in seeds]
-    )
-    t0 = time.perf_counter()
-    load_start = os.getloadavg()[0]
-    runs, resumed = [], []
-    paths = [seed_file(folder, s, train_on) for s, train_on in jobs]
-    kept = [  # every finished seed read and checked before any trains: a bad file fails now
-        read_finished(path, spec, s, train_on, layouts if train_on is None else [train_on])
-        if args.resume
-        else None
-        for path, (s, train_on) in zip(paths, jobs, strict=True)
-    ]
-    for path, run, (s, train_on) in zip(paths, kept, jobs, strict=True):
-        if run is not None:  # finished before the kill: kept, not trained again
-            resumed.append(path.name)
-        else:
-            run = run_seed(
-                task,
-                entry.name,
-                params,
-                s,
-                args.episodes,
-                args.eval_every,
-                layouts if train_on is None else [train_on],
-                train_on,
-                split=args.split,
-                baseline=args.baseline,
-                cache=cache,
-                save=args.save,
-                untrained=args.untrained,
+    try:  # one study per --out at a time: a second beside it would overwrite its seeds
+        lock = RunLock(folder).acquire()
+    except ConfigError as err:
+        raise ConfigError("--out", str(args.out), f"a study no other process runs ({err.allowed})") from None
+    try:
+        if not args.resume and any(folder.glob("seed*.json")):
+            raise ConfigError(
+                "--out",
+                str(args.out),
+                f"a study without finished seeds of an earlier run beside it ({folder} has some: give "
+                "--resume to keep them, or remove the folder)",
             )
-            write_finished(path, spec, run)  # atomically, before the next seed starts
-        runs.append(run)
-    summary = summarise(task, runs)
-    body = lines(task, entry.label, runs, summary, args.baseline)
-    if args.normalise:
-        summary["normalised"] = normalise(task, runs, load_references(committed_docs()))
-        body += normalised_lines(summary["normalised"])
-    text = "\n".join(body)
-    print(text)
-    command = "python -m uavrl.experiments.learner_results " + " ".join(argv or __import__("sys").argv[1:])
-    record = {"task": task.id, "agent": entry.label, "params": params, "command": command, "runs": runs}
-    record.update(split=args.split, baseline=args.baseline, layouts=layouts, seeds=seeds)
-    record["machine"] = {"cpus": os.cpu_count(), "load_start": load_start, "load_end": os.getloadavg()[0]}
-    record.update(summary=summary, wall_seconds=time.perf_counter() - t0)
-    if resumed:
-        record["resumed"] = resumed  # their training time is in their curves, not in wall_seconds
-    atomic_write_text(args.out, strict_json(record, indent=1) + "\n")  # an undefined CI is null
-    if args.md is not None:
-        atomic_write_text(args.md, page(task, args, record, text) + "\n")
-    remove_finished(paths)  # every seed is in --out now (another --seeds list's stay)
+        spec = study_spec(
+            task=task.id,
+            agent=entry.name,
+            params=params,
+            episodes=args.episodes,
+            eval_every=args.eval_every,
+            layouts=layouts,
+            split=args.split,
+            baseline=args.baseline,
+            **({"untrained": True} if args.untrained else {}),  # the specs of earlier runs unchanged
+        )
+        jobs = (
+            [(s, layout) for layout in layouts for s in seeds]
+            if args.per_layout
+            else [(s, None) for s in seeds]
+        )
+        t0 = time.perf_counter()
+        load_start = os.getloadavg()[0]
+        runs, resumed = [], []
+        paths = [seed_file(folder, s, train_on) for s, train_on in jobs]
+        kept = [  # every finished seed read and checked before any trains: a bad file fails now
+            read_finished(path, spec, s, train_on, layouts if train_on is None else [train_on])
+            if args.resume
+            else None
+            for path, (s, train_on) in zip(paths, jobs, strict=True)
+        ]
+        for path, run, (s, train_on) in zip(paths, kept, jobs, strict=True):
+            if run is not None:  # finished before the kill: kept, not trained again
+                resumed.append(path.name)
+            else:
+                run = run_seed(
+                    task,
+                    entry.name,
+                    params,
+                    s,
+                    args.episodes,
+                    args.eval_every,
+                    layouts if train_on is None else [train_on],
+                    train_on,
+                    split=args.split,
+                    baseline=args.baseline,
+                    cache=cache,
+                    save=args.save,
+                    untrained=args.untrained,
+                )
+                write_finished(path, spec, run)  # atomically, before the next seed starts
+            runs.append(run)
+        summary = summarise(task, runs)
+        body = lines(task, entry.label, runs, summary, args.baseline)
+        if args.normalise:
+            summary["normalised"] = normalise(task, runs, load_references(committed_docs()))
+            body += normalised_lines(summary["normalised"])
+        text = "\n".join(body)
+        print(text)
+        command = "python -m uavrl.experiments.learner_results " + " ".join(
+            argv or __import__("sys").argv[1:]
+        )
+        record = {"task": task.id, "agent": entry.label, "params": params, "command": command, "runs": runs}
+        record.update(split=args.split, baseline=args.baseline, layouts=layouts, seeds=seeds)
+        record["machine"] = {"cpus": os.cpu_count(), "load_start": load_start, "load_end": os.getloadavg()[0]}
+        record.update(summary=summary, wall_seconds=time.perf_counter() - t0)
+        if resumed:
+            record["resumed"] = resumed  # their training time is in their curves, not in wall_seconds
+        atomic_write_text(args.out, strict_json(record, indent=1) + "\n")  # an undefined CI is null
+        if args.md is not None:
+            atomic_write_text(args.md, page(task, args, record, text) + "\n")
+        remove_finished(paths)  # every seed is in --out now (another --seeds list's stay)
+    finally:
+        lock.release(remove=True)
+        with contextlib.suppress(OSError):  # removed when no finished seed is left in it
+            folder.rmdir()
     return 0
 
 

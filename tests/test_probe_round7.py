@@ -398,3 +398,36 @@ def test_headroom_names_a_bad_task_before_anything_else(
 
     monkeypatch.chdir(tmp_path)  # no docs folder here: the task is still the error named
     refused(capsys, ["headroom", "--tasks", *tasks, *mode], *words, root=tmp_path)
+
+
+def test_a_second_study_with_the_same_out_is_refused_while_the_first_runs(tmp_path, trained, capsys) -> None:
+    import subprocess
+    import sys
+
+    from uavrl.experiments.lock import RunLock
+
+    out = tmp_path / "r.json"
+    folder = seeds_folder(out)
+    holder = subprocess.Popen(  # another study holding the seeds folder's lock
+        [
+            sys.executable,
+            "-c",
+            f"from uavrl.experiments.lock import RunLock; import sys, time; "
+            f"RunLock({str(folder)!r}).acquire(); print('held', flush=True); time.sleep(60)",
+        ],
+        stdout=subprocess.PIPE,
+    )
+    try:
+        assert holder.stdout.readline().strip() == b"held"
+        before = snapshot(tmp_path)
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as stop:
+            run_module(lambda: lr.main([*ARGV, "--seeds", "0", "--out", str(out), "--resume"]))
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and "--out" in err and str(holder.pid) in err, err
+        assert trained == [] and snapshot(tmp_path) == before
+    finally:
+        holder.kill()
+        holder.wait()
+    assert lr.main([*ARGV, "--seeds", "0", "--out", str(out)]) == 0  # the lock died with its holder
+    assert not folder.exists() and RunLock  # the folder and its lock file removed at the end
