@@ -9,7 +9,7 @@ trained on one layout acts on any other, with any number of UAVs.
   ``per-episode`` task copy b on the pool's layout b mod P, or a new layout per episode when
   the pool is larger than B), each restarting by itself when its
   episode ends. Every step is one actor call for all B x N UAVs and one compiled observation call
-  (:func:`uavrl.engine.ego.ego_batch`); the buffers (steps, B, N, ...) are allocated once and reused.
+  (:func:`uavrl.engine.ego_batches.ego_batch`); the buffers (steps, B, N, ...) are allocated once and reused.
 - **Advantages**: one done-masked GAE(lambda) over (steps, B, N). An episode's end is terminal
   for success and for a spent battery alike: the battery left (and the time since the world last
   changed) is in the observation, so a battery-out is a state of the problem, not a time limit.
