@@ -148,13 +148,16 @@ def test_ppo_batch_is_deterministic_per_seed(critic):
     assert runs[0][1:] == runs[1][1:] and runs[0][2] > 0
 
 
-def test_ppo_batch_resume_equals_an_uninterrupted_run(tmp_path):
-    whole = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
+@pytest.mark.parametrize("pipeline", [False, True])
+def test_ppo_batch_resume_equals_an_uninterrupted_run(tmp_path, pipeline):
+    """Pipelined too: its checkpoint carries the rollout collected beside the last update."""
+    params = {**FAST, "pipeline": pipeline}
+    whole = registry.make_direct("mappo_batch", small_sim(steps=7), params, 2)
     whole.learn(6)
-    part = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
+    part = registry.make_direct("mappo_batch", small_sim(steps=7), params, 2)
     part.learn(3)
     part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
+    resumed = registry.make_direct("mappo_batch", small_sim(steps=7), params, 2)
     resumed.restore(tmp_path / "ckpt")
     resumed.learn(6)
     assert (resumed.episode, resumed.env_steps, resumed.updates) == (

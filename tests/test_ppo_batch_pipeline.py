@@ -1,8 +1,8 @@
 """ppo_batch's pipelined rollout (``pipeline: true``): the rollout of the next iteration on a second
 thread beside the update. Checked: the data it collects carries the log-probabilities and values of
 the weights it acted with (the weights before the update beside it), so the PPO ratio is exact;
-a run is deterministic for a seed and resumes exactly; an error on the rollout's thread reaches the
-caller; and it learns on a small task."""
+a run is deterministic for a seed (its exact resume is the pipelined case of test_ppo_batch.py's
+resume test); an error on the rollout's thread reaches the caller; and it learns on a small task."""
 
 from __future__ import annotations
 
@@ -64,22 +64,6 @@ def test_the_rollout_beside_an_update_carries_the_log_probabilities_of_the_weigh
     torch.testing.assert_close(pending["logp"], want_logp, atol=1e-6, rtol=0)
     torch.testing.assert_close(pending["values"], want_values, atol=1e-6, rtol=0)
     assert any(not torch.equal(q, w) for q, w in zip(agent.actor.parameters(), before_actor, strict=True))
-
-
-def test_a_pipelined_resume_equals_an_uninterrupted_run(tmp_path):
-    whole = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
-    whole.learn(6)
-    part = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
-    part.learn(3)
-    part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make_direct("mappo_batch", small_sim(steps=7), FAST, 2)
-    resumed.restore(tmp_path / "ckpt")
-    resumed.learn(6)
-    counts = [(a.episode, a.env_steps, a.updates) for a in (whole, resumed)]
-    assert counts[0] == counts[1]
-    for a, b in zip(_weights(whole), _weights(resumed), strict=True):
-        np.testing.assert_array_equal(a, b)
-    torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)  # tensors only
 
 
 def test_an_error_on_the_rollouts_thread_reaches_the_caller():
