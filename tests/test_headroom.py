@@ -327,3 +327,37 @@ def test_the_bound_table_takes_the_standard_split_layouts(tmp_path) -> None:
     assert row["layouts"] == 3
     expected = np.mean([tightest_entry(task, L, bounds)["coverage"] for L in chosen])
     assert row["bound"] == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_run_stopped_after_its_first_task_keeps_what_that_task_computed(tmp_path, monkeypatch) -> None:
+    """``uavrl headroom`` saves the plan cache after every task: a run stopped in its second task
+    (a look-ahead takes minutes a layout) keeps the first task's new entries; the tables, written
+    at the end, are not written, and nothing already cached is lost."""
+    import shutil
+
+    from uavrl.experiments.cli import main
+
+    (tmp_path / "leaderboard").mkdir()
+    for name in ("references.json", "bounds.json"):
+        shutil.copy(DOCS / "leaderboard" / name, tmp_path / "leaderboard" / name)
+    before = read_references(tmp_path / "leaderboard" / "references.json")
+    old_key = next(iter(before))
+    new_key = "f" * 16 + old_key[16:]  # an entry no cache holds, shaped as the old one
+    assert new_key not in before
+    calls: list[str] = []
+
+    def one_task_then_stopped(task, cache, layouts, **_kwargs):
+        calls.append(task.id)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # the user's Ctrl-C in the second task
+        cache[new_key] = dict(before[old_key])
+        return {"task": task.id, "verdict": {}}
+
+    monkeypatch.setattr(hr, "task_headroom", one_task_then_stopped)
+    code = main(["headroom", "--docs", str(tmp_path), "--tasks", "paper-voice-v1", "urban-voice-v1"])
+    assert code != 0  # "uavrl headroom: interrupted"
+    assert calls == ["paper-voice-v1", "urban-voice-v1"]
+    after = read_references(tmp_path / "leaderboard" / "references.json")
+    assert after[new_key] == before[old_key]
+    assert all(after[k] == v for k, v in before.items())
+    assert not (tmp_path / "headroom.md").exists()

@@ -171,9 +171,12 @@ def run(args: argparse.Namespace) -> int:
             r = task_headroom(task, cache, layouts, bounds=bounds, compute_bounds=args.split == "eval")
             results.append(r)
             print(task.id, json.dumps({k: v for k, v in r["verdict"].items()}))
-    write_references(docs_cache_path(docs), cache)  # the plans and rollouts computed on the way
-    _record_held_floors(docs, [t for t in chosen if is_dynamic(t)], cache)
-    write_bounds(bounds_path(docs), bounds)  # and the certified bounds
+        # after every task, not once at the end: a run stopped part-way (a look-ahead takes minutes
+        # a layout) keeps the plans, rollouts and bounds of the tasks it finished
+        write_references(docs_cache_path(docs), cache)
+        if is_dynamic(task):  # its floors after the entries they are floors of
+            _record_held_floors(docs, [task], cache)
+        write_bounds(bounds_path(docs), bounds)
     command = COMMAND + (" --split standard" if args.split == "standard" else "")
     command += f" --tasks {' '.join(args.tasks)}" if args.tasks else ""
     command += (" --all" if args.all else "") + (f" --first {args.first}" if args.first else "")
