@@ -110,12 +110,18 @@ def test_resume_refuses_a_damaged_or_foreign_seed_file_before_training(
     assert snapshot(tmp_path) == before
 
 
-def test_resume_reads_back_a_good_seed_file(tmp_path, trained) -> None:
-    good = _finished_seed(tmp_path, trained)
+def _seed1_finished(tmp_path, trained) -> tuple[Path, Path]:
+    """The study's --out and its seeds folder holding a finished seed 1 of the same settings."""
     out = tmp_path / "r.json"
     folder = seeds_folder(out)
+    good = _finished_seed(tmp_path, trained)
     folder.mkdir()
     (folder / "seed1.json").write_text(json.dumps(good))
+    return out, folder
+
+
+def test_resume_reads_back_a_good_seed_file(tmp_path, trained) -> None:
+    out, folder = _seed1_finished(tmp_path, trained)
     assert lr.main([*ARGV, "--seeds", "0,1", "--out", str(out), "--resume"]) == 0
     assert trained == [(0, None)]
     assert json.loads(out.read_text())["resumed"] == ["seed1.json"]
@@ -123,11 +129,7 @@ def test_resume_reads_back_a_good_seed_file(tmp_path, trained) -> None:
 
 
 def test_resume_with_fewer_seeds_keeps_the_other_seeds_files(tmp_path, trained) -> None:
-    good = _finished_seed(tmp_path, trained)
-    out = tmp_path / "r.json"
-    folder = seeds_folder(out)
-    folder.mkdir()
-    (folder / "seed1.json").write_text(json.dumps(good))
+    out, folder = _seed1_finished(tmp_path, trained)
     assert lr.main([*ARGV, "--seeds", "0", "--out", str(out), "--resume"]) == 0
     assert sorted(p.name for p in folder.iterdir()) == ["seed1.json"]  # not this command's: kept
 
