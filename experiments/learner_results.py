@@ -107,18 +107,53 @@ def train_simulator(task: TaskSpec, seed: int, split: str = "task") -> Any:
 
 
 def evaluations(
-    agent: Any, task: TaskSpec, sims: dict[int, Any], episodes: int, every: int, untrained: bool = False
+    agent: Any,
+    task: TaskSpec,
+    sims: dict[int, Any],
+    episodes: int,
+    every: int | tuple[int, ...],
+    untrained: bool = False,
 ) -> Iterator[dict[int, float]]:
     """Train ``agent`` up to ``episodes`` training episodes, ``every`` at a time, and after each
     share yield its greedy scores on the layouts ``sims`` (:func:`score`): the seed loop of the
-    learner studies. ``untrained``: yield the scores of the policy before any training first."""
+    learner studies. ``every`` a tuple of episode counts: evaluate after each of those instead
+    (:func:`eval_points`; e.g. on a log scale), and at ``episodes``. ``untrained``: yield the
+    scores of the policy before any training first."""
     if untrained:
         yield score(agent, task, sims)
+    if isinstance(every, tuple | list):
+        for target in eval_points(every, episodes):
+            if agent.episode < target:
+                agent.learn(target)
+                yield score(agent, task, sims)
+        return
     target = 0
     while agent.episode < episodes:
         target = min(target + every, episodes)
         agent.learn(target)
         yield score(agent, task, sims)
+
+
+def eval_points(at: tuple[int, ...] | list[int], episodes: int) -> list[int]:
+    """The training-episode counts a study evaluates at: ``at`` (increasing, each in
+    [1, ``episodes``]) with ``episodes`` appended when it is not the last."""
+    points = [int(x) for x in at]
+    return points if points and points[-1] == episodes else [*points, episodes]
+
+
+def parse_eval_at(text: str, episodes: int) -> tuple[int, ...]:
+    """``--eval-at``: comma-separated training-episode counts, strictly increasing, each in
+    [1, ``episodes``]; refused in one line naming the field."""
+    allowed = f"comma-separated integers, strictly increasing, each in [1, {episodes}] (--episodes)"
+    try:
+        values = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError("--eval-at", text, allowed) from None
+    if any(b <= a for a, b in zip(values, values[1:], strict=False)) or not all(
+        1 <= v <= episodes for v in values
+    ):
+        raise ConfigError("--eval-at", text, allowed)
+    return tuple(values)
 
 
 def run_seed(
@@ -127,7 +162,7 @@ def run_seed(
     params: dict,
     seed: int,
     episodes: int,
-    every: int,
+    every: int | tuple[int, ...],
     layouts: list[int],
     train_on: int | None = None,
     split: str = "task",
@@ -136,7 +171,8 @@ def run_seed(
     save: Path | None = None,
     untrained: bool = False,
 ) -> dict[str, Any]:
-    """Train one seed, evaluating every ``every`` episodes; the curve and the final per-layout scores.
+    """Train one seed, evaluating every ``every`` episodes (a tuple: at those episode counts,
+    :func:`evaluations`); the curve and the final per-layout scores.
 
     ``untrained``: evaluate the policy once before any training too (the curve's first row, at 0
     episodes): what a warm-started policy (``centre_prior``) scores before it learns.
@@ -415,7 +451,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--agent", default="ppo_batch", help="NAME or NAME@FILE (hyperparameters; -p overrides)")
     ap.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--episodes", type=int_at_least(0, "--episodes"), default=1920)
-    ap.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=320)
+    ap.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=None, help="(default 320)")
+    ap.add_argument(
+        "--eval-at",
+        default=None,
+        metavar="E1,E2,...",
+        help="evaluate after these training-episode counts (strictly increasing, e.g. on a log "
+        "scale) and at --episodes, instead of every --eval-every",
+    )
     ap.add_argument("--seeds", default="0")
     ap.add_argument(
         "--layouts",
@@ -471,6 +514,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes == 0 and not args.untrained:
         allowed = "an integer >= 1 (0 only with --untrained: the untrained policy alone)"
         raise ConfigError("--episodes", 0, allowed)
+    if args.eval_at is not None and args.eval_every is not None:
+        raise ConfigError("--eval-at", args.eval_at, "either --eval-at or --eval-every, not both")
+    every: int | tuple[int, ...] = 320 if args.eval_every is None else args.eval_every
+    if args.eval_at is not None:
+        every = parse_eval_at(args.eval_at, args.episodes)
     task = get_task(args.task)
     from uavrl.experiments.agent_params import params_with_overrides, parse_agent
 
@@ -526,11 +574,12 @@ def main(argv: list[str] | None = None) -> int:
             agent=entry.name,
             params=params,
             episodes=args.episodes,
-            eval_every=args.eval_every,
+            eval_every=every if isinstance(every, int) else None,
             layouts=layouts,
             split=args.split,
             baseline=args.baseline,
             **({"untrained": True} if args.untrained else {}),  # the specs of earlier runs unchanged
+            **({"eval_at": list(every)} if isinstance(every, tuple) else {}),
         )
         jobs = (
             [(s, layout) for layout in layouts for s in seeds]
@@ -557,7 +606,7 @@ def main(argv: list[str] | None = None) -> int:
                     params,
                     s,
                     args.episodes,
-                    args.eval_every,
+                    every,
                     layouts if train_on is None else [train_on],
                     train_on,
                     split=args.split,
