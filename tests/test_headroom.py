@@ -361,3 +361,155 @@ def test_a_run_stopped_after_its_first_task_keeps_what_that_task_computed(tmp_pa
     assert after[new_key] == before[old_key]
     assert all(after[k] == v for k, v in before.items())
     assert not (tmp_path / "headroom.md").exists()
+
+
+_STOPPABLE_RUN = '''
+import json, sys, time
+from pathlib import Path
+from uavrl.experiments.board import headroom as hr
+from uavrl.experiments.board.references import reference_key
+from uavrl.experiments.cli import main
+
+log, template, hang = Path(sys.argv[1]), json.loads(Path(sys.argv[2]).read_text()), sys.argv[3] == "hang"
+
+
+def computed_or_read(task, layout, cache, bounds=None, compute_bounds=True):
+    """The contract of the real layout_headroom at no cost: a cached plan is read, a missing one is
+    computed (logged) and put into the cache; the second computed layout of a hanging run never ends."""
+    key = reference_key(task, layout)
+    if key not in cache:
+        done = log.read_text().split() if log.exists() else []
+        with log.open("a") as f:
+            f.write(f"{layout}\\n")
+        if hang and len(done) == 1:
+            while True:  # killed here, inside the task, after its first layout
+                time.sleep(0.05)
+        cache[key] = dict(template)
+    row = {k: 0.5 for k in ("planner", "hover", "circle", "greedy", "random_walk", "best_baseline")}
+    row.update(task=task.id, layout=int(layout), targets=200, circle_at_threshold=0.5, circle_at_1bps=0.5)
+    return row
+
+
+hr.layout_headroom = computed_or_read
+sys.exit(main(["headroom", *sys.argv[4:]]))
+'''
+
+
+def test_a_run_killed_inside_a_task_keeps_every_layout_it_finished(tmp_path) -> None:
+    """``uavrl headroom`` merges the plan cache after every layout: a run SIGKILLed in its second
+    new layout of one task keeps the first (never computed again by the rerun) and every entry the
+    cache held; the rerun computes only the layouts still missing."""
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from uavrl.experiments.board.references import reference_key
+
+    from uavrl.tasks.registry import held_out_split
+
+    task = get_task("paper-voice-v1")
+    split = list(held_out_split(task).eval_layouts)
+    (tmp_path / "leaderboard").mkdir()
+    for name in ("references.json", "bounds.json"):
+        shutil.copy(DOCS / "leaderboard" / name, tmp_path / "leaderboard" / name)
+    path = tmp_path / "leaderboard" / "references.json"
+    cache = json.loads(path.read_text())
+    cached = [L for L in split if reference_key(task, L) in cache]
+    missing = cached[-3:]
+    assert len(missing) == 3
+    template = cache[reference_key(task, cached[0])]
+    for L in missing:  # three layouts of the task to plan again
+        del cache[reference_key(task, L)]
+    path.write_text(json.dumps(cache))
+    before = read_references(path)
+    (tmp_path / "template.json").write_text(json.dumps(template))
+    script = tmp_path / "run.py"
+    script.write_text(_STOPPABLE_RUN)
+    log = tmp_path / "computed.txt"
+    args = [
+        "--docs",
+        str(tmp_path),
+        "--split",
+        "standard",
+        "--tasks",
+        task.id,
+        "--layouts",
+        *map(str, missing),
+    ]
+    cmd = [sys.executable, str(script), str(log), str(tmp_path / "template.json")]
+    proc = subprocess.Popen([*cmd, "hang", *args], start_new_session=True)
+    try:
+        while proc.poll() is None and len(log.read_text().split() if log.exists() else []) < 2:
+            time.sleep(0.05)  # until the second new layout has started
+        assert proc.poll() is None, "the run ended before it was killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait()
+    first, second = (int(x) for x in log.read_text().split())
+    assert [first, second] == missing[:2]  # the split's order
+    kept = read_references(path)
+    assert kept[reference_key(task, first)] == template  # the finished layout survived the kill
+    assert reference_key(task, second) not in kept
+    assert all(kept[k] == v for k, v in before.items())  # nothing cached before is lost
+    assert not (tmp_path / "headroom.md").exists()
+
+    log.write_text("")
+    rerun = subprocess.run([*cmd, "finish", *args], capture_output=True, text=True)
+    assert rerun.returncode == 0, rerun.stderr
+    assert [int(x) for x in log.read_text().split()] == missing[1:]  # the killed layout and the last only
+    after = read_references(path)
+    assert all(after[reference_key(task, L)] == template for L in missing)
+    assert all(after[k] == v for k, v in before.items())
+    table = json.loads((tmp_path / "headroom.json").read_text())["standard"]["static"]
+    assert [r["layout"] for r in table[0]["rows"]] == [L for L in split if reference_key(task, L) in after]
+
+
+def test_first_past_the_layout_count_and_an_unknown_layout_are_refused(tmp_path, capsys) -> None:
+    """``--first K`` beyond the layouts a chosen task has, and a ``--layouts`` entry of none of
+    them, are refused in one line naming the argument, its value and the allowed range, before
+    anything is measured or written."""
+    from uavrl.experiments.cli import main
+
+    from uavrl.tasks.registry import held_out_split
+
+    task = get_task("paper-voice-v1")
+    n_eval, n_split = len(task.eval_layouts), len(held_out_split(task).eval_layouts)
+    for argv, field, value, allowed in [
+        (["--first", str(n_eval + 1)], "--first", n_eval + 1, f"0 to {n_eval} "),
+        (["--split", "standard", "--first", str(n_split + 1)], "--first", n_split + 1, f"0 to {n_split} "),
+        (["--layouts", "999999"], "--layouts", 999999, "an evaluation layout of the eval split"),
+    ]:
+        code = main(["headroom", "--docs", str(tmp_path), "--tasks", task.id, *argv])
+        err = capsys.readouterr().err.strip()
+        assert code != 0
+        assert len(err.splitlines()) == 1, err
+        assert f"{field} = {value}" in err and allowed in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_held_reference_table_hands_each_layout_to_its_caller_as_it_is_done(monkeypatch) -> None:
+    """``reference_table(after_layout=...)`` is called after each layout's rows (where ``uavrl
+    headroom`` merges the plan cache), with the layout's entries already in the cache."""
+    from uavrl.experiments.board import held_reference as held
+
+    task = get_task("aftershock-v2")
+    names = (*NON_LEARNING, "hindsight_lead")
+    seen: list[tuple[int, bool]] = []
+
+    def values(task, layout, seed, cache, with_lookahead=False):
+        cache[f"k{layout}"] = {"value": 0.5}
+        return {n: 0.1 * (i + 1) for i, n in enumerate(names)}
+
+    monkeypatch.setattr(held, "layout_values", values)
+    cache: dict = {}
+    rows = held.reference_table(
+        task, cache, [5, 3, 9], after_layout=lambda L: seen.append((L, f"k{L}" in cache))
+    )
+    assert seen == [(5, True), (3, True), (9, True)]
+    assert [r["layout"] for r in rows] == [5, 3, 9]

@@ -22,7 +22,7 @@ for a task whose description says the radio binds, circle_at_1bps - circle_at_th
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -104,13 +104,20 @@ def task_headroom(
     cached_only: bool = False,
     bounds: dict[str, Any] | None = None,
     compute_bounds: bool = True,
+    after_layout: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """The task's rows and their means; ``cached_only``: only the layouts whose plan is cached;
-    ``bounds``, ``compute_bounds``: the certified-bound cache (see :func:`layout_headroom`)."""
+    ``bounds``, ``compute_bounds``: the certified-bound cache (see :func:`layout_headroom`);
+    ``after_layout(layout)``: called after each layout's row (a caller saves the caches there, so
+    a run stopped inside a task keeps the layouts it finished)."""
     chosen = list(layouts if layouts is not None else task.eval_layouts)
     if cached_only:
         chosen = [L for L in chosen if reference_key(task, L) in cache]
-    rows = [layout_headroom(task, L, cache, bounds, compute_bounds) for L in chosen]
+    rows = []
+    for L in chosen:
+        rows.append(layout_headroom(task, L, cache, bounds, compute_bounds))
+        if after_layout is not None:
+            after_layout(int(L))
     keys = ("planner", "hover", "best_baseline", "circle", "greedy", "circle_at_threshold", "circle_at_1bps")
     keys += tuple(k for k in ("bound", "interference_free") if rows and all(k in r for r in rows))
     mean = {k: float(np.mean([r[k] for r in rows])) for k in keys} if rows else {}

@@ -179,8 +179,12 @@ def reference_table(
     layouts: Sequence[int] | None = None,
     seeds: Sequence[int] = (0,),
     with_lookahead: bool = False,
+    after_layout: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """One row per (layout, seed): every policy's value, the held reference and the margins."""
+    """One row per (layout, seed): every policy's value, the held reference and the margins;
+    ``after_layout(layout)``: called after each layout's rows (a caller saves the plan cache there,
+    so a run stopped inside a task keeps the layouts it finished: a look-ahead takes minutes a
+    layout)."""
     rows = []
     for layout in layouts if layouts is not None else task.eval_layouts:
         for seed in seeds:
@@ -208,6 +212,8 @@ def reference_table(
                     "held_over_circle": held - values["circle"],
                 }
             )
+        if after_layout is not None:
+            after_layout(int(layout))
     return rows
 
 

@@ -33,7 +33,17 @@ def add_parser(sub: Any) -> None:
         "--first",
         type=int_at_least(0, "--first"),
         default=0,
-        help="also measure the first K evaluation layouts, cached or not",
+        help="also measure the first K evaluation layouts, cached or not (K at most the layouts"
+        " a chosen task has)",
+    )
+    p.add_argument(
+        "--layouts",
+        nargs="+",
+        type=int_at_least(0, "--layouts", 2**31 - 1),
+        default=None,
+        metavar="L",
+        help="also measure these evaluation layouts (of the --split measured), cached or not;"
+        " with --bounds-only, bound only these",
     )
     p.add_argument(
         "--bounds-only",
@@ -98,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
             )
         for t in args.tasks:
             get_task(t)
+    _check_layout_choice(args, [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values()))
     docs = check_output_dir("--docs", Path(args.docs))
     out = check_output_dir("--out", Path(args.out)) if args.out else docs
     check_bounds_path(bounds_path(docs))  # before any bound is searched for
@@ -122,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
         if args.bounds_only:
             # --split standard: the standard split's held-out layouts (the standard page's column)
             layouts_of = (lambda t: split_layouts(t, "standard")) if args.split == "standard" else None
+            if args.layouts:  # only the named ones, in the split's order
+                layouts_of = lambda t: [L for L in split_layouts(t, args.split) if L in args.layouts]  # noqa: E731
             bound_table(chosen_tasks, docs, report=lambda row: print(json.dumps(row)), layouts_of=layouts_of)
         # a placement the search found above a cached plan raises that layout's reference
         raised = raise_references(chosen_tasks, docs, report=lambda row: print(json.dumps({"raised": row})))
@@ -153,11 +166,21 @@ def run(args: argparse.Namespace) -> int:
         chosen = [t for t in chosen if t.track == "standard"]
     results, held = [], {}
     for task in chosen:
+
+        def save(layout: int | None = None, task: Any = task) -> None:
+            # after every layout, not once at the end: a run stopped part-way (a look-ahead takes
+            # minutes a layout) keeps every plan, rollout and bound it finished (merged under the
+            # caches' locks, so another writer's entries are kept)
+            write_references(docs_cache_path(docs), cache)
+            if is_dynamic(task):  # its floors after the entries they are floors of
+                _record_held_floors(docs, [task], cache)
+            write_bounds(bounds_path(docs), bounds)
+
         if is_dynamic(task):
             layouts = [
                 L for i, L in enumerate(split_layouts(task, args.split)) if _chosen(args, task, cache, i, L)
             ]
-            rows = reference_table(task, cache, layouts, with_lookahead=args.lookahead)
+            rows = reference_table(task, cache, layouts, with_lookahead=args.lookahead, after_layout=save)
             held[task.id] = {"rows": rows, "min": minimum_margins(rows) if rows else {}}
             if rows:
                 held[task.id]["verdict"] = dynamic_verdict(rows, RULE)
@@ -168,18 +191,16 @@ def run(args: argparse.Namespace) -> int:
             ]
             # the standard split's layouts beyond a task's own have no certified bound yet: read
             # where cached, never searched for here (60-200 s a layout)
-            r = task_headroom(task, cache, layouts, bounds=bounds, compute_bounds=args.split == "eval")
+            r = task_headroom(
+                task, cache, layouts, bounds=bounds, compute_bounds=args.split == "eval", after_layout=save
+            )
             results.append(r)
             print(task.id, json.dumps({k: v for k, v in r["verdict"].items()}))
-        # after every task, not once at the end: a run stopped part-way (a look-ahead takes minutes
-        # a layout) keeps the plans, rollouts and bounds of the tasks it finished
-        write_references(docs_cache_path(docs), cache)
-        if is_dynamic(task):  # its floors after the entries they are floors of
-            _record_held_floors(docs, [task], cache)
-        write_bounds(bounds_path(docs), bounds)
+        save()  # and after the task (what it computed outside a layout's row, if anything)
     command = COMMAND + (" --split standard" if args.split == "standard" else "")
     command += f" --tasks {' '.join(args.tasks)}" if args.tasks else ""
     command += (" --all" if args.all else "") + (f" --first {args.first}" if args.first else "")
+    command += f" --layouts {' '.join(map(str, args.layouts))}" if args.layouts else ""
     command += " --lookahead" if args.lookahead else ""
     merged = _merge(out / "headroom.json", results, held, args.split, command)
     page = render(merged)
@@ -249,7 +270,42 @@ def _said(commands: Any) -> str | None:
 def _chosen(args: argparse.Namespace, task: Any, cache: dict[str, Any], index: int, layout: int) -> bool:
     from uavrl.experiments.board.references import reference_key
 
-    return bool(args.all or index < args.first or reference_key(task, layout) in cache)
+    named = layout in (getattr(args, "layouts", None) or ())
+    return bool(args.all or index < args.first or named or reference_key(task, layout) in cache)
+
+
+def _check_layout_choice(args: argparse.Namespace, chosen: list[Any]) -> None:
+    """Refuse, in one line and before anything is measured, a ``--first`` past the most layouts a
+    chosen task has on the split measured, and a ``--layouts`` entry that is a layout of none of
+    them (either would silently measure less than asked)."""
+    from uavrl.core.errors import ConfigError
+
+    if args.split == "standard" and not args.tasks:
+        chosen = [t for t in chosen if t.track == "standard"]
+    if not chosen:
+        return
+    counts = {t.id: len(split_layouts(t, args.split)) for t in chosen}
+    most = max(counts.values())
+    if args.first > most:
+        top = max(counts, key=lambda t: counts[t])
+        raise ConfigError(
+            "--first",
+            args.first,
+            f"0 to {most} (the evaluation layouts {top} has on the {args.split} split, the most of"
+            " the chosen tasks)",
+        )
+    if args.layouts:
+        known = sorted({L for t in chosen for L in split_layouts(t, args.split)})
+        for L in args.layouts:
+            if L not in known:
+                shown = ", ".join(map(str, known[:40])) + (" ..." if len(known) > 40 else "")
+                raise ConfigError(
+                    "--layouts",
+                    L,
+                    f"an evaluation layout of the {args.split} split of a chosen task: {shown}",
+                )
+        if len(set(args.layouts)) != len(args.layouts):
+            raise ConfigError("--layouts", " ".join(map(str, args.layouts)), "layout ids, each once")
 
 
 def _merge(
