@@ -53,6 +53,13 @@ about 0.01) flies every UAV to its area's centre, descends and hovers there, and
 network leaves that rule only where it learns a margin above c. It reads nothing but the
 observation (learning track).
 
+**prior_kl** beta >= 0 (default 0: off; only with ``centre_prior``): the update's loss adds
+beta x KL(pi || pi_0), the mean over the minibatch of the actor's divergence from the rules'
+own policy pi_0 (:meth:`ActorRules.rules_alone`: the actor's output with the network's logits all
+0, with ``centre_prior`` c alone e^c / (e^c + 6) on the rule's action), so the fine-tuning keeps the
+residual near the rule except where the advantages pay for leaving it (the KL anchor of a
+fine-tuned policy to its reference). At 0 the term is not computed: every number is as before.
+
 **hover_bias** b >= 0 (default 0: off): the actor's output layer starts with b added to its
 hovering logit (a learnable bias like any other, so training can take it back), so the untrained
 greedy policy hovers wherever the network acts. With ``centre_radius`` r the untrained greedy
@@ -138,6 +145,7 @@ from uavrl.agents.torch_files import (
 
 from uavrl.core.checks import Flag
 from uavrl.core.config import Choice, Number
+from uavrl.core.errors import ConfigError
 from uavrl.engine.observation import FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
 from uavrl.world.grid import BACK, DOWN, FRONT, HOVER, LEFT, RIGHT, UP
@@ -174,6 +182,13 @@ def centre_rule(obs: torch.Tensor, single_level: bool = False) -> torch.Tensor:
     else:
         settled = torch.where(obs[..., 2] > -1.0 + 1e-6, DOWN, HOVER)
     return torch.where(near, settled, towards_centre(obs))
+
+
+def prior_kl(logp: torch.Tensor, prior_logp: torch.Tensor) -> torch.Tensor:
+    """(...,) KL(pi || pi_0) = sum_a pi(a) (log pi(a) - log pi_0(a)) in nats, from the two
+    policies' log-probabilities over the last axis; an action neither can take (both at
+    ``-FORCED_LOGIT`` or below) adds 0."""
+    return (logp.exp() * (logp - prior_logp)).sum(dim=-1)
 
 
 def mlp_forward(net: nn.Sequential, x: torch.Tensor, bf16: bool = False) -> torch.Tensor:
@@ -223,7 +238,16 @@ class ActorRules(nn.Sequential):
         self.single_level = bool(single_level)
 
     def forward(self, obs: torch.Tensor, bf16: bool = False) -> torch.Tensor:  # noqa: D102 (nn.Module's)
-        logits = mlp_forward(self, obs, bf16)
+        return self.rules(mlp_forward(self, obs, bf16), obs)
+
+    def rules_alone(self, obs: torch.Tensor) -> torch.Tensor:
+        """(..., A) the log-probabilities of the rules with the network's logits all 0: the policy
+        ``prior_kl`` anchors the actor to (with ``centre_prior`` c alone: c on the rule's action,
+        log-probability c - log(e^c + A - 1) there and -log(e^c + A - 1) elsewhere)."""
+        return self.rules(torch.zeros((*obs.shape[:-1], self[-1].out_features), dtype=obs.dtype), obs)
+
+    def rules(self, logits: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """(..., A) the log-probabilities of the network's ``logits`` with the rules applied."""
         if self.prior > 0:  # the residual on the circle centres' rule (``centre_prior``)
             rule = nn.functional.one_hot(centre_rule(obs, self.single_level), logits.shape[-1])
             rule = rule.to(logits.dtype)
@@ -328,6 +352,7 @@ class PPOBatchAgent(Agent):
         "centre_radius": 0.0,
         "hover_bias": 0.0,
         "centre_prior": 0.0,
+        "prior_kl": 0.0,
         "hold": "hover",
         "precision": "fp32",
         "torch_threads": 1,
@@ -345,6 +370,7 @@ class PPOBatchAgent(Agent):
         "centre_radius": Number(0.0, float(np.sqrt(2.0))),
         "hover_bias": Number(0.0, 50.0),
         "centre_prior": Number(0.0, 50.0),
+        "prior_kl": Number(0.0, 100.0),
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
         "pipeline": Flag(),
@@ -365,6 +391,9 @@ class PPOBatchAgent(Agent):
             with torch.no_grad():
                 self.actor[-1].bias[HOVER] += float(p["hover_bias"])
         prior = float(p["centre_prior"])
+        self.prior_kl = float(p["prior_kl"])
+        if self.prior_kl > 0 and prior <= 0:  # the anchor is the rule's policy: there must be one
+            raise ConfigError(f"agents.{self.name}.prior_kl", self.prior_kl, "0 unless centre_prior > 0")
         if float(p["centre_radius"]) > 0 or p["hold"] == "move" or prior > 0:
             single = simulator.grid.n_levels == 1  # the task's grid: no vertical move ever goes
             move = p["hold"] == "move"
@@ -630,6 +659,8 @@ class PPOBatchAgent(Agent):
                 v_clipped = old_values + (value - old_values).clamp(-clip, clip)
                 value_loss = 0.5 * torch.max((value - ret) ** 2, (v_clipped - ret) ** 2).mean()
                 loss = policy_loss - float(p["ent_coef"]) * entropy + float(p["vf_coef"]) * value_loss
+                if self.prior_kl > 0:  # the anchor to the rules' own policy (skipped at 0: bit for bit)
+                    loss = loss + self.prior_kl * prior_kl(logp_all, self.actor.rules_alone(obs_mb)).mean()
                 for q in self.params_list:  # zero_grad's set_to_none, without its profiling wrapper
                     q.grad = None
                 loss.backward()

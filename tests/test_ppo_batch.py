@@ -538,3 +538,56 @@ def test_the_centre_rule_on_observations_written_by_hand():
     )
     assert centre_rule(obs).tolist() == [LEFT, FRONT, BACK, RIGHT, DOWN, HOVER]
     assert centre_rule(obs, single_level=True).tolist() == [LEFT, FRONT, BACK, RIGHT, HOVER, HOVER]
+
+
+def test_prior_kl_is_the_divergence_from_the_rules_policy_computed_by_hand():
+    """``prior_kl``'s term: KL(pi || pi_0) for an actor whose network outputs a known logit vector
+    z (zero weights, bias z), pi = softmax(z + c e_rule), pi_0 = softmax(c e_rule), summed by hand."""
+    import math
+
+    from uavrl.agents.ppo_batch import prior_kl
+
+    from uavrl.world.grid import HOVER, LEFT
+
+    c = 2.0
+    agent = registry.make_direct("ppo_batch", small_sim(), {**FAST, "centre_prior": c, "prior_kl": 1.0}, 0)
+    z = [0.3, -0.2, 0.5, 0.0, 1.1, -0.7, 0.2]
+    with torch.no_grad():
+        agent.actor[-1].weight.zero_()
+        agent.actor[-1].bias.copy_(torch.tensor(z))
+    obs = torch.zeros((2, agent.n_features))
+    obs[0, :3] = torch.tensor([0.5, 0.1, 0.0])  # the rule: LEFT (x first, centre to the left)
+    obs[1, :3] = torch.tensor([0.01, 0.0, -1.0])  # within the tolerance, on the floor: HOVER
+    with torch.no_grad():
+        got = prior_kl(agent.actor(obs), agent.actor.rules_alone(obs))
+    for row, rule in enumerate((LEFT, HOVER)):
+        logits = [z[a] + (c if a == rule else 0.0) for a in range(7)]
+        norm = sum(math.exp(v) for v in logits)
+        pi = [math.exp(v) / norm for v in logits]
+        pi0 = [(math.exp(c) if a == rule else 1.0) / (math.exp(c) + 6) for a in range(7)]
+        want = sum(p * math.log(p / q) for p, q in zip(pi, pi0, strict=True))
+        assert float(got[row]) == pytest.approx(want, rel=1e-5)
+    alone = agent.actor.rules_alone(obs)[0]
+    assert float(alone[LEFT]) == pytest.approx(c - math.log(math.exp(c) + 6), rel=1e-6)
+    with torch.no_grad():
+        agent.actor[-1].bias.zero_()
+        assert float(prior_kl(agent.actor(obs), agent.actor.rules_alone(obs)).abs().max()) < 1e-6
+
+
+def test_prior_kl_keeps_the_trained_actor_nearer_the_rule_and_needs_a_prior():
+    params = {**FAST, "centre_prior": 2.0, "learning_rate": 0.01}
+    kls = []
+    for beta in (0.0, 20.0):
+        agent = registry.make_direct("ppo_batch", small_sim(), {**params, "prior_kl": beta}, 0)
+        agent.learn(6)
+        obs = agent.buf["obs"].reshape(-1, agent.n_features)
+        with torch.no_grad():
+            kls.append(
+                float(
+                    agent.actor(obs).exp().mul(agent.actor(obs) - agent.actor.rules_alone(obs)).sum(-1).mean()
+                )
+            )
+    assert kls[1] < kls[0], kls
+    with pytest.raises(ConfigError, match="agents.ppo_batch.prior_kl") as err:
+        registry.make_direct("ppo_batch", small_sim(), {**FAST, "prior_kl": 1.0}, 0)
+    assert "\n" not in str(err.value)
