@@ -53,6 +53,14 @@ about 0.01) flies every UAV to its area's centre, descends and hovers there, and
 network leaves that rule only where it learns a margin above c. It reads nothing but the
 observation (learning track).
 
+**centre_settle** s in [0, 1] (default 1: off; only with ``centre_prior``): where a UAV is within
+``CENTRE_TOL`` of its area's centre (where the rule descends to the floor and hovers) the prior on
+the rule's action is s x c instead of c: the flight to the centre keeps the strong prior, the
+choice made there (the altitude: the circle centres put a UAV above the floor where the coordinate
+ascent pays, e.g. level 9 of 21 on a ``generalize-v1`` pool layout, which the observation-only
+rule cannot know) is left mostly to the network. The untrained greedy policy is still the rule
+for any s x c above the network's initial logits (about 0.01).
+
 **prior_kl** beta >= 0 (default 0: off; only with ``centre_prior``): the update's loss adds
 beta x KL(pi || pi_0), the mean over the minibatch of the actor's divergence from the rules'
 own policy pi_0 (:meth:`ActorRules.rules_alone`: the actor's output with the network's logits all
@@ -169,6 +177,12 @@ def towards_centre(obs: torch.Tensor) -> torch.Tensor:
     return torch.where(ox.abs() >= oy.abs(), move_x, move_y)
 
 
+def at_centre(obs: torch.Tensor) -> torch.Tensor:
+    """(...,) whether both offsets to the area's centre (features 0-1) are within ``CENTRE_TOL``
+    area radii: where :func:`centre_rule` descends and hovers."""
+    return torch.maximum(obs[..., 0].abs(), obs[..., 1].abs()) <= CENTRE_TOL
+
+
 def centre_rule(obs: torch.Tensor, single_level: bool = False) -> torch.Tensor:
     """(...,) the circle centres' action read from the observation: :func:`towards_centre` until
     both offsets to the area's centre are within ``CENTRE_TOL`` area radii, then DOWN to the
@@ -176,7 +190,7 @@ def centre_rule(obs: torch.Tensor, single_level: bool = False) -> torch.Tensor:
     then HOVER. The lowest level is where ``mec_hover``'s coordinate ascent put 7 of the 8 UAVs
     of a ``paper`` 8-UAV layout (generalize-v1 pool layout 47, the other one level up); a UAV is
     deployed at any level."""
-    near = torch.maximum(obs[..., 0].abs(), obs[..., 1].abs()) <= CENTRE_TOL
+    near = at_centre(obs)
     if single_level:
         settled = torch.full_like(near, HOVER, dtype=torch.int64)
     else:
@@ -210,7 +224,7 @@ class ActorRules(nn.Sequential):
     parameters (and file keys) as the network alone. Its output is log-probabilities.
 
     - ``prior`` > 0 (``centre_prior``): ``prior`` is added to the logit of :func:`centre_rule`'s
-      action before anything else;
+      action before anything else (``prior`` x ``settle`` where the UAV is :func:`at_centre`);
     - ``radius`` > 0 (``centre_radius``): a UAV farther than ``radius`` x its area's radius from
       the area's centre flies towards it (:func:`towards_centre`), with probability 1;
     - ``keep_moving`` (``hold: move``): the actions that leave a UAV where it is (hovering, and a
@@ -230,9 +244,11 @@ class ActorRules(nn.Sequential):
         keep_moving: bool = False,
         single_level: bool = False,
         prior: float = 0.0,
+        settle: float = 1.0,
     ) -> None:
         super().__init__(*net)
         self.prior = float(prior)
+        self.settle = float(settle)
         self.radius = float(radius)
         self.keep_moving = bool(keep_moving)
         self.single_level = bool(single_level)
@@ -251,7 +267,11 @@ class ActorRules(nn.Sequential):
         if self.prior > 0:  # the residual on the circle centres' rule (``centre_prior``)
             rule = nn.functional.one_hot(centre_rule(obs, self.single_level), logits.shape[-1])
             rule = rule.to(logits.dtype)
-            logits = logits + self.prior * rule
+            if self.settle != 1.0:  # ``centre_settle``: a weaker prior where the rule settles
+                weight = torch.where(at_centre(obs), self.prior * self.settle, self.prior)
+                logits = logits + weight[..., None].to(logits.dtype) * rule
+            else:
+                logits = logits + self.prior * rule
         logp = torch.log_softmax(logits, dim=-1)
         move = towards_centre(obs)
         target = nn.functional.one_hot(move, logp.shape[-1]).bool()
@@ -353,6 +373,7 @@ class PPOBatchAgent(Agent):
         "hover_bias": 0.0,
         "centre_prior": 0.0,
         "prior_kl": 0.0,
+        "centre_settle": 1.0,
         "hold": "hover",
         "precision": "fp32",
         "torch_threads": 1,
@@ -371,6 +392,7 @@ class PPOBatchAgent(Agent):
         "hover_bias": Number(0.0, 50.0),
         "centre_prior": Number(0.0, 50.0),
         "prior_kl": Number(0.0, 100.0),
+        "centre_settle": Number(0.0, 1.0),
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
         "pipeline": Flag(),
@@ -394,10 +416,13 @@ class PPOBatchAgent(Agent):
         self.prior_kl = float(p["prior_kl"])
         if self.prior_kl > 0 and prior <= 0:  # the anchor is the rule's policy: there must be one
             raise ConfigError(f"agents.{self.name}.prior_kl", self.prior_kl, "0 unless centre_prior > 0")
+        settle = float(p["centre_settle"])
+        if settle != 1.0 and prior <= 0:
+            raise ConfigError(f"agents.{self.name}.centre_settle", settle, "1 unless centre_prior > 0")
         if float(p["centre_radius"]) > 0 or p["hold"] == "move" or prior > 0:
             single = simulator.grid.n_levels == 1  # the task's grid: no vertical move ever goes
             move = p["hold"] == "move"
-            self.actor = ActorRules(self.actor, float(p["centre_radius"]), move, single, prior)
+            self.actor = ActorRules(self.actor, float(p["centre_radius"]), move, single, prior, settle)
         self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0, activation=FastTanh)
         self.params_list = [*self.actor.parameters(), *self.critic.parameters()]
         # fused: one kernel for every parameter's Adam step instead of a dozen small ops each
@@ -680,6 +705,8 @@ class PPOBatchAgent(Agent):
             meta["hold"] = "move"
         if float(self.params["centre_prior"]) > 0:
             meta["centre_prior"] = float(self.params["centre_prior"])
+        if float(self.params["centre_settle"]) != 1.0:
+            meta["centre_settle"] = float(self.params["centre_settle"])
         return meta
 
     def save(self, path: str | Path) -> None:

@@ -591,3 +591,37 @@ def test_prior_kl_keeps_the_trained_actor_nearer_the_rule_and_needs_a_prior():
     with pytest.raises(ConfigError, match="agents.ppo_batch.prior_kl") as err:
         registry.make_direct("ppo_batch", small_sim(), {**FAST, "prior_kl": 1.0}, 0)
     assert "\n" not in str(err.value)
+
+
+def test_centre_settle_weakens_the_prior_only_within_the_centre_tolerance(tmp_path):
+    """``centre_settle`` s: with the network's logits at 0 the rule's action has log-probability
+    s c - log(e^(s c) + 6) at the centre and c - log(e^c + 6) on the way there (closed forms); the
+    greedy untrained policy is still the rule; the file keeps s; s without a prior is refused."""
+    import math
+
+    from uavrl.world.grid import DOWN, HOVER, LEFT
+
+    c, s = 3.0, 0.25
+    params = {**FAST, "centre_prior": c, "centre_settle": s}
+    agent = registry.make_direct("ppo_batch", small_sim(), params, 0)
+    obs = torch.zeros((3, agent.n_features))
+    obs[0, :3] = torch.tensor([0.5, 0.1, 0.0])  # on the way: LEFT, the full prior
+    obs[1, :3] = torch.tensor([0.01, -0.015, 0.3])  # at the centre, above the floor: DOWN, s x c
+    obs[2, :3] = torch.tensor([0.019, 0.0, -1.0])  # at the centre, on the floor: HOVER, s x c
+    with torch.no_grad():
+        alone = agent.actor.rules_alone(obs)
+        greedy = agent.actor(obs).argmax(-1)
+    assert float(alone[0, LEFT]) == pytest.approx(c - math.log(math.exp(c) + 6), rel=1e-6)
+    for row, rule in ((1, DOWN), (2, HOVER)):
+        assert float(alone[row, rule]) == pytest.approx(s * c - math.log(math.exp(s * c) + 6), rel=1e-6)
+        assert float(alone[row, LEFT if rule != LEFT else HOVER]) == pytest.approx(
+            -math.log(math.exp(s * c) + 6), rel=1e-6
+        )
+    assert greedy.tolist() == [LEFT, DOWN, HOVER]
+    agent.save(tmp_path / "agent.pt")
+    other = registry.make_direct("ppo_batch", small_sim(), {**params, "centre_settle": 1.0}, 0)
+    with pytest.raises(ConfigError, match="agent file"):
+        other.load(tmp_path / "agent.pt")
+    with pytest.raises(ConfigError, match="agents.ppo_batch.centre_settle") as err:
+        registry.make_direct("ppo_batch", small_sim(), {**FAST, "centre_settle": 0.5}, 0)
+    assert "\n" not in str(err.value)
