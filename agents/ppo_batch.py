@@ -55,7 +55,9 @@ observation (learning track).
 
 **centre_settle** s in [0, 1] (default 1: off; only with ``centre_prior``): where a UAV is within
 ``CENTRE_TOL`` of its area's centre (where the rule descends to the floor and hovers) the prior on
-the rule's action is s x c instead of c: the flight to the centre keeps the strong prior, the
+the rule's action is s x c instead of c (**settle_radius** w, default ``CENTRE_TOL``: within w area
+radii on both axes instead, so a UAV may settle anywhere in that square around the centre,
+a residual over the hover point): the flight to the centre keeps the strong prior, the
 choice made there (the altitude: the circle centres put a UAV above the floor where the coordinate
 ascent pays, e.g. level 9 of 21 on a ``generalize-v1`` pool layout, which the observation-only
 rule cannot know) is left mostly to the network. The untrained greedy policy is still the rule
@@ -177,10 +179,10 @@ def towards_centre(obs: torch.Tensor) -> torch.Tensor:
     return torch.where(ox.abs() >= oy.abs(), move_x, move_y)
 
 
-def at_centre(obs: torch.Tensor) -> torch.Tensor:
-    """(...,) whether both offsets to the area's centre (features 0-1) are within ``CENTRE_TOL``
-    area radii: where :func:`centre_rule` descends and hovers."""
-    return torch.maximum(obs[..., 0].abs(), obs[..., 1].abs()) <= CENTRE_TOL
+def at_centre(obs: torch.Tensor, tol: float = CENTRE_TOL) -> torch.Tensor:
+    """(...,) whether both offsets to the area's centre (features 0-1) are within ``tol`` area
+    radii (default ``CENTRE_TOL``: where :func:`centre_rule` descends and hovers)."""
+    return torch.maximum(obs[..., 0].abs(), obs[..., 1].abs()) <= tol
 
 
 def centre_rule(obs: torch.Tensor, single_level: bool = False) -> torch.Tensor:
@@ -245,10 +247,12 @@ class ActorRules(nn.Sequential):
         single_level: bool = False,
         prior: float = 0.0,
         settle: float = 1.0,
+        settle_radius: float = CENTRE_TOL,
     ) -> None:
         super().__init__(*net)
         self.prior = float(prior)
         self.settle = float(settle)
+        self.settle_radius = float(settle_radius)
         self.radius = float(radius)
         self.keep_moving = bool(keep_moving)
         self.single_level = bool(single_level)
@@ -268,7 +272,8 @@ class ActorRules(nn.Sequential):
             rule = nn.functional.one_hot(centre_rule(obs, self.single_level), logits.shape[-1])
             rule = rule.to(logits.dtype)
             if self.settle != 1.0:  # ``centre_settle``: a weaker prior where the rule settles
-                weight = torch.where(at_centre(obs), self.prior * self.settle, self.prior)
+                near = at_centre(obs, self.settle_radius)
+                weight = torch.where(near, self.prior * self.settle, self.prior)
                 logits = logits + weight[..., None].to(logits.dtype) * rule
             else:
                 logits = logits + self.prior * rule
@@ -374,6 +379,7 @@ class PPOBatchAgent(Agent):
         "centre_prior": 0.0,
         "prior_kl": 0.0,
         "centre_settle": 1.0,
+        "settle_radius": CENTRE_TOL,
         "hold": "hover",
         "precision": "fp32",
         "torch_threads": 1,
@@ -393,6 +399,7 @@ class PPOBatchAgent(Agent):
         "centre_prior": Number(0.0, 50.0),
         "prior_kl": Number(0.0, 100.0),
         "centre_settle": Number(0.0, 1.0),
+        "settle_radius": Number(0.0, 1.0),
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
         "pipeline": Flag(),
@@ -419,10 +426,17 @@ class PPOBatchAgent(Agent):
         settle = float(p["centre_settle"])
         if settle != 1.0 and prior <= 0:
             raise ConfigError(f"agents.{self.name}.centre_settle", settle, "1 unless centre_prior > 0")
+        settle_radius = float(p["settle_radius"])
+        if settle_radius != CENTRE_TOL and settle == 1.0:  # it would change nothing
+            raise ConfigError(
+                f"agents.{self.name}.settle_radius", settle_radius, f"{CENTRE_TOL} unless centre_settle < 1"
+            )
         if float(p["centre_radius"]) > 0 or p["hold"] == "move" or prior > 0:
             single = simulator.grid.n_levels == 1  # the task's grid: no vertical move ever goes
             move = p["hold"] == "move"
-            self.actor = ActorRules(self.actor, float(p["centre_radius"]), move, single, prior, settle)
+            self.actor = ActorRules(
+                self.actor, float(p["centre_radius"]), move, single, prior, settle, settle_radius
+            )
         self.critic = mlp(2 * f if self.central else f, hidden, 1, out_std=1.0, activation=FastTanh)
         self.params_list = [*self.actor.parameters(), *self.critic.parameters()]
         # fused: one kernel for every parameter's Adam step instead of a dozen small ops each
@@ -707,6 +721,8 @@ class PPOBatchAgent(Agent):
             meta["centre_prior"] = float(self.params["centre_prior"])
         if float(self.params["centre_settle"]) != 1.0:
             meta["centre_settle"] = float(self.params["centre_settle"])
+        if float(self.params["settle_radius"]) != CENTRE_TOL:
+            meta["settle_radius"] = float(self.params["settle_radius"])
         return meta
 
     def save(self, path: str | Path) -> None:

@@ -618,6 +618,12 @@ def test_centre_settle_weakens_the_prior_only_within_the_centre_tolerance(tmp_pa
             -math.log(math.exp(s * c) + 6), rel=1e-6
         )
     assert greedy.tolist() == [LEFT, DOWN, HOVER]
+    wide = registry.make_direct("ppo_batch", small_sim(), {**params, "settle_radius": 0.6}, 0)
+    with torch.no_grad():
+        wide_alone = wide.actor.rules_alone(obs)  # row 0 (0.5 radii out) is now in the square too
+    assert float(wide_alone[0, LEFT]) == pytest.approx(s * c - math.log(math.exp(s * c) + 6), rel=1e-6)
+    with pytest.raises(ConfigError, match="agents.ppo_batch.settle_radius"):
+        registry.make_direct("ppo_batch", small_sim(), {**FAST, "centre_prior": c, "settle_radius": 0.6}, 0)
     agent.save(tmp_path / "agent.pt")
     other = registry.make_direct("ppo_batch", small_sim(), {**params, "centre_settle": 1.0}, 0)
     with pytest.raises(ConfigError, match="agent file"):
