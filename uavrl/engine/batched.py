@@ -93,7 +93,7 @@ def step_one(k, models, rows, states, worlds, actions, bufs):
     """One joint step of kernel copy k (batch row ``rows[k]``) with its auto-reset (the arguments
     are :func:`step_batch`'s)."""
     starts, battery_steps, kernel_reset, scale, rewards, final_positions, final_returns = bufs[:7]
-    final_counts, obs, out, now, active, m_total_now, world_mode = bufs[7:]
+    final_counts, obs, out, now, active, m_total_now, world_mode, kept_ok, kept = bufs[7:]
     b = rows[k]
     if not active[b]:
         return
@@ -103,7 +103,12 @@ def step_one(k, models, rows, states, worlds, actions, bufs):
     mode = world_mode[b]  # (a static copy never touches its world tuple)
     if mode != 0:  # the world changes before the UAVs move (uavrl.engine.batch_world)
         world_before(worlds[k], b, fl, n, m_total_now)
-    r_sys = episode_step_at(model, pos, actions[b, :n], counts, fl)
+    keep = kept[k]
+    fits = keep.shape[1] == model.targets_xy.shape[0]  # (a world that swapped its targets: not kept)
+    if fits:
+        r_sys = episode_step_at(model, pos, actions[b, :n], counts, fl, keep)
+    else:
+        r_sys = episode_step_at(model, pos, actions[b, :n], counts, fl)
     acc = fl[2 * n :]
     if mode & batch_world.ENERGY:  # the world's price of the step, after it
         episode.spend(acc, batch_world.step_cost(worlds[k], actions[b, :n], counts[0]))
@@ -122,7 +127,11 @@ def step_one(k, models, rows, states, worlds, actions, bufs):
                 for j in range(3):
                     pos[i, j] = starts[b, i, j]
             episode.begin(acc, fl[n : 2 * n], battery_steps[b], 1.0)
-            episode_place_at(model, pos, counts, fl)
+            if fits:
+                episode_place_at(model, pos, counts, fl, keep)
+            else:
+                episode_place_at(model, pos, counts, fl)
+    kept_ok[b] = fits  # kept[k]: the per-target service of the state the step leaves
     for i in range(n):
         for j in range(3):
             obs[b, i, j] = pos[i, j] * scale[b, j]
@@ -192,7 +201,11 @@ def step_batch(models, rows, states, worlds, actions, bufs, n_chunks):
     (B, 2 + 2 N_max) battery, coverage, M_n and loads after it (see :func:`write_now`).
     ``active`` (B,) bool: rows to step (the others are left alone); ``m_total_now`` (B, N_max)
     max(M_total_n, 1) of the walking copies, written; ``world_mode`` (B,) int64: the compiled
-    world's mode bits (0: the copy's world tuple is not read). ``worlds`` (typed list): copy k's compiled
+    world's mode bits (0: the copy's world tuple is not read); ``kept_ok`` (B,) bool, set for each
+    row stepped, and ``kept`` (typed list, entry k (2, T_k) int64): the per-target service of the
+    state the step leaves copy k in (:func:`uavrl.engine.fast.evaluate_at`'s ``kept``: after the
+    auto-reset, the new episode's first state), which the ``ego`` observations of that state read
+    instead of evaluating it again. ``worlds`` (typed list): copy k's compiled
     world (:func:`uavrl.engine.batch_world.world_arrays`; mode 0: none).
 
     The copies are cut into ``n_chunks`` contiguous shares (numba's thread count: one parallel
@@ -402,6 +415,12 @@ class BatchedSimulator:
         self.layout_mode = "one" if all(s.one_layout for s in simulators) else "per_episode"
         self._ego_args: tuple | None = None  # the ego observation's per-copy inputs, built when asked
         self._ego_dirty = np.zeros(b_count, dtype=np.bool_)
+        # the per-target service (serving UAV, SINR passed) of each compiled copy's state as the
+        # kernel's evaluation left it, and whether that is still the copy's state (row b): set by
+        # the kernel, cleared by whatever changes a copy outside it (a restart, a restored
+        # snapshot, a world change); the ego observations evaluate only the copies without it
+        self._kept_ok = np.zeros(b_count, dtype=np.bool_)
+        self._kept = List()
         # one model record per compiled copy, its arrays views of the (possibly shared) model: the
         # kernel takes a new reference to every array of copy k's model, and on a shared record the
         # threads' atomic reference counts contend for one cache line (uavrl bench --batched times
@@ -417,6 +436,7 @@ class BatchedSimulator:
             self._models.append(own_references(simulators[b].backend.model))
             st = simulators[b].backend.state
             self._states.append((st.positions, st.ints, st.floats))
+            self._kept.append(kept_buffer(simulators[b].backend.model))
             self._model_src.append(simulators[b].backend.model)
             self._world_py.append(self._world_of(b))
             self._worlds.append(self._world_py[-1])
@@ -438,6 +458,8 @@ class BatchedSimulator:
             self._active,
             self._m_total,
             self._world_mode,
+            self._kept_ok,
+            self._kept,
         )
         self._step_parallel = self._step_serial = None
         if rows:
@@ -575,6 +597,7 @@ class BatchedSimulator:
             self._refresh_model(b)
             st = sim.backend.state
             self._states[k] = (st.positions, st.ints, st.floats)
+        self._kept_ok[b] = False
         self._scale[b] = np.asarray(sim.grid.unit_scale, dtype=np.float64)
         self._capacity[b] = sim.battery_capacity
         self._battery[b] = sim.battery_capacity
@@ -644,6 +667,9 @@ class BatchedSimulator:
             self._model_src[k] = model
             self._m_total[b, : self.n_uavs_each[b]] = np.maximum(self.simulators[b].m_total, 1.0)
             self._ego_dirty[b] = True
+            if self._kept[k].shape[1] != model.targets_xy.shape[0]:  # another layout's targets
+                self._kept[k] = kept_buffer(model)
+        self._kept_ok[b] = False
 
     def _write_row(self, b: int, r_sys: float) -> None:
         """Row b of the outcome buffers from copy b's simulator (what the kernel writes for its copies)."""
@@ -933,6 +959,7 @@ class BatchedSimulator:
             if name in arrays:  # ("ended": not in the snapshots of static batches before it)
                 getattr(self, f"_{name}")[...] = np.asarray(arrays[name])
         self._stale[self._kernel_reset] = True  # their rows predate the states put back
+        self._kept_ok[:] = False  # so does what the kernel kept of them
 
     def _replay(self, b: int, actions: NDArray, rng_state: dict, seed: int) -> None:
         """Copy b's episode again: its reset from ``rng_state`` (or ``seed``), then ``actions``
@@ -994,7 +1021,14 @@ class BatchedSimulator:
         for b in self._walking:  # the step of the world's last change, kept by the compiled walk
             statics[b][7] = float(self._world_py[self._k_of[b]][0][batch_world.F_CHANGED])
         ego_batch(
-            self._models, self._states, *self._ego_args, out, numba.get_num_threads(), mode == "ego_fine"
+            self._models,
+            self._states,
+            *self._ego_args,
+            out,
+            numba.get_num_threads(),
+            mode == "ego_fine",
+            self._kept,
+            self._kept_ok,
         )
         return out
 
@@ -1128,6 +1162,11 @@ def training_batches(simulator: Simulator) -> list[dict[str, Any]]:
 def restarts_in_kernel(sim: Simulator) -> bool:
     """Whether copy ``sim`` may restart inside the compiled call: a static world, one layout."""
     return sim.world.static and sim.one_layout
+
+
+def kept_buffer(model: FastModel) -> NDArray[np.int64]:
+    """(2, T) the kernel's per-target service of a copy on ``model`` (see :func:`step_batch`)."""
+    return np.zeros((2, model.targets_xy.shape[0]), dtype=np.int64)
 
 
 def own_references(model: FastModel) -> FastModel:

@@ -125,8 +125,13 @@ def targets_sinr(model, power, dist2, out_owner, out_sinr):
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate_at(model, pos, served, associated, rewards):
+def evaluate_at(model, pos, served, associated, rewards, kept=None):
     """:func:`evaluate` straight from the UAVs' nodes ``pos`` (N, 3), without power rows; returns r_sys.
+
+    ``kept`` (2, T) int64, where given: each target's serving UAV (row 0, -1 for none in range)
+    and whether its SINR passes its UAV's threshold (row 1, 1/0; the backhaul condition is the
+    UAV's and not in it), so an observation of the same state need not evaluate it again
+    (:func:`uavrl.engine.ego_batches.ego_batch`). Omitted, nothing else is done.
 
     The same expressions in the same order as :func:`power_row` and :func:`evaluate` on fresh
     rows, so M_n, the loads and the rewards are bit-identical. What it saves: the batched step's
@@ -184,6 +189,9 @@ def evaluate_at(model, pos, served, associated, rewards):
             dy = xy[t, 1] - uy[o]
             if dx * dx + dy * dy + dz2s[o] > coverage2:
                 o = -1
+        if kept is not None:
+            kept[0, t] = o
+            kept[1, t] = 0
         if o >= 0:
             associated[o] += 1
             which[m] = t
@@ -235,6 +243,8 @@ def evaluate_at(model, pos, served, associated, rewards):
         o = owner[j]
         if signal[j] / (interference[j] + noise) >= gamma[o]:
             served[o] += 1
+            if kept is not None:
+                kept[1, which[j]] = 1
     cut_backhaul(model, pos, served)
     return service.paper_rewards(served, model.m_total, rewards)
 
@@ -283,26 +293,28 @@ def episode_place(model, pos, power, dist2, ints, floats):
 
 
 @numba.njit(cache=True, nogil=True)
-def episode_step_at(model, pos, actions, ints, floats):
+def episode_step_at(model, pos, actions, ints, floats, kept=None):
     """:func:`episode_step` with :func:`evaluate_at`: the same outcome, no power rows kept.
 
     For the batched step, whose cost is the rows' table gathers; after it the state's rows are
     stale (:func:`refresh_rows` brings them back for diagnostics). Actions must be valid.
+    ``kept``: :func:`evaluate_at`'s per-target service of the state after the step.
     """
     moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
     apply_moves(model, pos, actions, moved)
-    r_sys = evaluate_at(model, pos, served, associated, rewards)
+    r_sys = evaluate_at(model, pos, served, associated, rewards, kept)
     episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, True)
     return r_sys
 
 
 @numba.njit(cache=True, nogil=True)
-def episode_place_at(model, pos, ints, floats):
-    """:func:`episode_place` with :func:`evaluate_at` (the rows are not refreshed); returns r_sys."""
+def episode_place_at(model, pos, ints, floats, kept=None):
+    """:func:`episode_place` with :func:`evaluate_at` (the rows are not refreshed); returns r_sys.
+    ``kept``: :func:`evaluate_at`'s per-target service at ``pos``."""
     moved, served, associated, rewards, uav_returns, acc = unpack(ints, floats)
     for n in range(pos.shape[0]):
         moved[n] = 1
-    r_sys = evaluate_at(model, pos, served, associated, rewards)
+    r_sys = evaluate_at(model, pos, served, associated, rewards, kept)
     episode.record(model.targets_xy.shape[0], served, rewards, r_sys, acc, uav_returns, False)
     return r_sys
 
