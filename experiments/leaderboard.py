@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,7 @@ from uavrl.experiments.board.page import (
     render_markdown,
     task_track,
 )
-from uavrl.experiments.board.page_files import write_page
+from uavrl.experiments.board.page_files import page_lock, write_page
 from uavrl.experiments.board.references import (
     docs_cache_path,
     dynamic_reference,
@@ -68,6 +69,7 @@ from uavrl.experiments.board.scores import (
     summarize_task,
     tuned_pairs,
 )
+from uavrl.experiments.board.train_layouts import cell_layouts
 
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import check_output_dir, strict_json
@@ -103,13 +105,16 @@ def _committed_out(out: Path, docs: Path | None) -> str | None:
 def clear_stale_writes(page_dir: Path) -> int:
     """Remove the temporary files a killed write of the report left (``.NAME.*.tmp`` beside the
     report's files; every file is written atomically, so each is old or new, never half
-    written); the number removed."""
+    written); the number removed. Only while no live writer of the page holds its lock
+    (:func:`uavrl.experiments.board.page_files.page_lock`; 0 and nothing removed when one does):
+    a writer's temporaries are its own until it ends."""
     removed = 0
-    for folder in (page_dir, page_dir / "leaderboard"):
-        for p in folder.glob(".*.tmp") if folder.is_dir() else []:
-            if p.name.startswith((".leaderboard", ".marl_eval", ".scores", ".standard", ".paper")):
-                p.unlink(missing_ok=True)
-                removed += 1
+    with page_lock(page_dir, wait=False) as held:
+        for folder in (page_dir, page_dir / "leaderboard") if held else ():
+            for p in folder.glob(".*.tmp") if folder.is_dir() else []:
+                if p.name.startswith((".leaderboard", ".marl_eval", ".scores", ".standard", ".paper")):
+                    p.unlink(missing_ok=True)
+                    removed += 1
     return removed
 
 
@@ -182,15 +187,21 @@ class TaskRefs:
 
 
 def task_references(
-    task: TaskSpec, layouts: list[int], cache: dict[str, Any], save: Any, seeds: Sequence[int] | None = None
+    task: TaskSpec,
+    layouts: list[int],
+    cache: dict[str, Any],
+    save: Any,
+    seeds: Sequence[int] | None = None,
+    stored: Path | None = plan_cache.COMMITTED_DOCS,
 ) -> TaskRefs:
     """The references of ``task`` on ``layouts`` and ``seeds`` (default: the task's; computed where
-    the cache lacks them; ``save`` is called after each one computed so a killed sweep keeps them,
-    never for one read back)."""
+    the cache lacks them, a new plan raised from the bound cache under the docs folder ``stored``,
+    :func:`uavrl.experiments.board.references.reference`; ``save`` is called after each one
+    computed so a killed sweep keeps them, never for one read back)."""
     save = _when_changed(cache, save)
     refs = {}
     for layout in layouts:
-        refs[layout] = reference(task, layout, cache)
+        refs[layout] = reference(task, layout, cache, stored=stored)
         save()
         print(f"{task.id} layout {layout}: planner {refs[layout]['planner']:.3f}", flush=True)
     pairs = [(L, s) for L in layouts for s in dict.fromkeys(seeds or task.seeds)]
@@ -254,35 +265,31 @@ def reference_rows(task: TaskSpec, tr: TaskRefs) -> dict[str, list[dict[str, Any
     if tr.dyn is not None:
         for ref in DYNAMIC_REFERENCE_ROWS:
             out[ref] = [
-                {
-                    "layout": L,
-                    "seed": s,
-                    "coverage": tr.dyn[(L, s)][ref],
-                    "episodes": tr.dyn[(L, s)]["episodes"][ref],
-                    "planner": tr.best[(L, s)],
-                    "hover": tr.hover[(L, s)],
-                    "score": normalised(tr.dyn[(L, s)][ref], tr.hover[(L, s)], tr.best[(L, s)]),
-                }
-                for L, s in pairs
+                _row(tr, L, s, tr.dyn[(L, s)][ref], tr.dyn[(L, s)]["episodes"][ref]) for L, s in pairs
             ]
         return out
     for ref in REFERENCE_ROWS if task.metric != "service_time" else ("planner",):
         rows = []
         for L, s in pairs:
             value = planner_score(task, L, tr.refs[L]) if ref == "planner" else tr.refs[L][ref]
-            rows.append(
-                {
-                    "layout": L,
-                    "seed": s,
-                    "coverage": value,
-                    "episodes": [value],
-                    "planner": tr.best[(L, s)],
-                    "hover": tr.hover[(L, s)],
-                    "score": normalised(value, tr.hover[(L, s)], tr.best[(L, s)]),
-                }
-            )
+            rows.append(_row(tr, L, s, value, [value]))
         out[ref] = rows
     return out
+
+
+def _row(tr: TaskRefs, layout: int, seed: int, value: float, episodes: list[float]) -> dict[str, Any]:
+    """A reference's row on (layout, seed) in the units of an agent's: its metric, per episode,
+    and its normalised score."""
+    best, hover = tr.best[(layout, seed)], tr.hover[(layout, seed)]
+    return {
+        "layout": layout,
+        "seed": seed,
+        "coverage": value,
+        "episodes": episodes,
+        "planner": best,
+        "hover": hover,
+        "score": normalised(value, hover, best),
+    }
 
 
 def certified_rows(task: TaskSpec, tr: TaskRefs, docs: Path | None) -> list[dict[str, Any]]:
@@ -298,21 +305,8 @@ def certified_rows(task: TaskSpec, tr: TaskRefs, docs: Path | None) -> list[dict
     held = {L: tightest_entry(task, L, cache) for L in tr.layouts}
     if any(e is None for e in held.values()):
         return []
-    rows = []
-    for L, s in tr.hover:
-        value = float(held[L]["coverage"])  # type: ignore[index]
-        rows.append(
-            {
-                "layout": L,
-                "seed": s,
-                "coverage": value,
-                "episodes": [value],
-                "planner": tr.best[(L, s)],
-                "hover": tr.hover[(L, s)],
-                "score": normalised(value, tr.hover[(L, s)], tr.best[(L, s)]),
-            }
-        )
-    return rows
+    values = {L: float(held[L]["coverage"]) for L in tr.layouts}  # type: ignore[index]
+    return [_row(tr, L, s, values[L], [values[L]]) for L, s in tr.hover]
 
 
 def _budget(
@@ -422,30 +416,35 @@ def run_leaderboard(
     cache, cache_path = open_plan_cache(out, docs)
     refs_of: dict[str, TaskRefs] = {}
     specs = []
-    cells: dict[str, tuple[int, int]] = {}
+    scored: dict[str, tuple[list[int], Sequence[int]]] = {}  # per task: (evaluation layouts, seeds)
     for task in task_specs:
         split = splits.get(task.id)
         pool = split.eval_layouts if split else task.eval_layouts
-        chosen = list(pool[: layouts or len(pool)])
-        seeds = split.seeds if split else task.seeds
-        cells[task.id] = (len(chosen), len(set(seeds)))
+        scored[task.id] = (list(pool[: layouts or len(pool)]), split.seeds if split else task.seeds)
         for e in entries:
             if (split or task.protocol == "per-episode") and layout_bound(e.name):
                 print(f"{task.id}: {e.label} skipped (its state is tied to one deployment)", flush=True)
                 continue
             unit, points = _budget(task, e, agent_episodes, budget_steps)
-            specs += cell_runs(task, e.name, chosen, unit, points, e.params, e.label, split, fresh)
+            specs += cell_runs(
+                task, e.name, scored[task.id][0], unit, points, e.params, e.label, split, fresh
+            )
+    cells = {t: (len(chosen), len(set(seeds))) for t, (chosen, seeds) in scored.items()}
     if read_only:  # refused before the planner's references are computed or saved
         sweep.refuse_unfinished(specs, out)
+    stored = docs if docs is not None else plan_cache.COMMITTED_DOCS  # the bound cache raising a new plan
     for task in task_specs:
-        split = splits.get(task.id)
-        pool = split.eval_layouts if split else task.eval_layouts
-        chosen = list(pool[: layouts or len(pool)])
-        seeds = split.seeds if split else task.seeds
+        chosen, seeds = scored[task.id]
         refs_of[task.id] = task_references(
-            task, chosen, cache, lambda: save_plan_cache(cache_path, cache), seeds
+            task, chosen, cache, lambda: save_plan_cache(cache_path, cache), seeds, stored
         )
-    to_run = 0 if read_only else sweep.unfinished(specs, out) if resume else len(dict.fromkeys(specs))
+    if read_only:
+        to_run_by_task: dict[str, int] = {}
+    elif resume:
+        to_run_by_task = sweep.unfinished_by_task(specs, out)
+    else:
+        to_run_by_task = dict(Counter(s.task for s in dict.fromkeys(specs)))
+    to_run = sum(to_run_by_task.values())
     load_start = load_average()
     done = sweep.run(specs, out, jobs, launcher, address, cluster, resume, read_only=read_only)
     all_results: dict[str, dict[str, list[dict]]] = {t.id: {} for t in task_specs}
@@ -482,6 +481,7 @@ def run_leaderboard(
             {
                 "tasks": [t.id for t in task_specs],
                 "runs_run": to_run,
+                "runs_by_task": to_run_by_task,
                 "wall_time_s": round(wall, 1),
                 "load_start": load_start,
                 "load_end": load_average(),
@@ -495,6 +495,7 @@ def run_leaderboard(
     tuned = {t: tuned_pairs(r) for t, r in all_results.items()}
     fresh_of = {t: fresh_summary(r) for t, r in fresh_rows.items()}
     certified = certified_bounds(task_specs, refs_of, docs)
+    seen = cell_layouts(done)
     manifests = [d["manifest"] for d in done]
     digest = runs_digest(d["manifest"].get("result_sha256", "") for d in done)
     command = page_command(
@@ -514,7 +515,7 @@ def run_leaderboard(
     provenance = {
         "wall_time_s": None if read_only else wall,
         "read_only": read_only,
-        "invocations": sweep.invocations_sentence(sweep.read_invocations(out)),
+        "invocations": sweep.invocations_sentence(sweep.read_invocations(out), [t.id for t in task_specs]),
         "machine": machine_sentence(manifests),
         "runs": len(done),
         "runs_digest": digest,
@@ -542,6 +543,7 @@ def run_leaderboard(
         cells=cells,
         fresh=fresh_of,
         certified=certified,
+        seen=seen,
     )
     page_dir = docs if docs is not None else out / REPORT_DIR
     (page_dir / "leaderboard").mkdir(parents=True, exist_ok=True)
@@ -565,10 +567,11 @@ def run_leaderboard(
             cells=cells,
             fresh=fresh_of,
             certified=certified,
+            seen=seen,
         )
         files[f"leaderboard/{track}.md"] = track_md
     files["leaderboard.html"] = render_html(
-        task_specs, agent_names, summaries, absolute, curves, command, provenance
+        task_specs, agent_names, summaries, absolute, curves, command, provenance, seen=seen
     )
     files["leaderboard/marl_eval.json"] = strict_json(marl_eval_export(all_results), indent=1)
     files["leaderboard/scores.json"] = strict_json(
@@ -579,6 +582,7 @@ def run_leaderboard(
             "tuned_vs_untuned": tuned,
             "fresh_split": fresh_of,
             "certified_bound": certified,
+            "training_layouts": seen,
             "cells": {t: {"layouts": n, "seeds": k} for t, (n, k) in cells.items()},
             "provenance": provenance,
             "command": command,

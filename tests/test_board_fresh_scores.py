@@ -101,3 +101,29 @@ def test_fresh_refs_plans_the_stored_runs_fresh_layouts_once(tmp_path, capsys) -
     assert 0.0 <= entry["circle"] <= entry["planner"] <= 1.0 and np.isfinite(entry["seconds"])
     assert f"fresh layout {layout}" in capsys.readouterr().out
     assert fresh_refs.plan_fresh(tmp_path / "out", docs, [task]) == {}  # cached: nothing planned again
+
+
+def test_fresh_refs_names_an_unreadable_run_result_it_skips(tmp_path, capsys) -> None:
+    """A run result that cannot be read is skipped (the board redoes that run on new layouts), in
+    one line on stderr naming the file; the readable runs' layouts are still planned."""
+    task = get_task("paper-1level-v1")
+    layout = 4243  # a layout of no split
+    good = tmp_path / "out" / "runs" / task.id / "a" / "seed0"
+    bad = tmp_path / "out" / "runs" / task.id / "a" / "seed1"
+    good.mkdir(parents=True)
+    bad.mkdir(parents=True)
+    (good / "result.json").write_text(json.dumps(_result({layout: [0.5]}, {layout: 0.1})))
+    (bad / "result.json").write_text('{"fresh": {"layouts": {"4244"')  # cut short by a kill
+    docs = tmp_path / "docs"
+    (docs / "leaderboard").mkdir(parents=True)
+    write_references(docs / "leaderboard" / "references.json", {})
+    skipped: list = []
+    assert fresh_refs.fresh_layouts(tmp_path / "out", task, skipped) == [layout]
+    assert skipped == [bad / "result.json"]
+    assert fresh_refs.main(["--out", str(tmp_path / "out"), "--docs", str(docs), "--tasks", task.id]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"{bad / 'result.json'}: unreadable run result, skipped (its fresh layouts are not planned)"
+    ]
+    cache = json.loads((docs / "leaderboard" / "references.json").read_text())
+    assert reference_key(task, layout) in cache and reference_key(task, 4244) not in cache

@@ -72,3 +72,24 @@ def test_a_kill_while_staging_leaves_the_old_set_whole(tmp_path) -> None:
     (staged / "leaderboard.md").write_text("half of another set\n")
     assert finish_staged(tmp_path) == 0 and not staged.exists()
     assert check_page(tmp_path) == [] and _texts(tmp_path) == _files("a")
+
+
+def test_a_live_writers_temporaries_are_kept_and_a_dead_writers_removed(tmp_path) -> None:
+    """The report's stale temporaries (``.NAME.*.tmp``) are removed only while no live writer holds
+    the page: during a write (checked from inside it, after its first file is renamed) a temporary
+    beside the page is left alone; once the writer has ended it is removed."""
+    from uavrl.experiments.leaderboard import clear_stale_writes
+
+    page = tmp_path / "report"
+    (page / "leaderboard").mkdir(parents=True)
+    temporary = page / ".leaderboard.md.k2j4x9.tmp"
+    temporary.write_text("half of a page")
+    during = []
+
+    def peek(written) -> None:
+        during.append((clear_stale_writes(page), temporary.exists()))
+
+    write_page(page, _files("a"), "digest-a", fault=peek)
+    assert during and all(seen == (0, True) for seen in during)
+    assert clear_stale_writes(page) == 1 and not temporary.exists()
+    assert check_page(page) == []

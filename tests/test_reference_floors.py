@@ -159,6 +159,21 @@ def test_a_plan_computed_later_is_raised_to_a_stored_placement(tmp_path: Path, m
     assert references.reference(task, 1001, {}, stored=None)["planner"] < got["planner"]
 
 
+def test_a_plan_computed_elsewhere_is_raised_from_the_repositorys_bound_cache(tmp_path, monkeypatch) -> None:
+    """Run from a folder without ``docs/`` (or with another ``docs/``), a cache miss reads the
+    repository's bound cache, not the current folder's: the plan is raised exactly as it is from
+    the repository's root."""
+    repo_docs = Path(__file__).resolve().parents[1] / "docs"
+    task = get_task("paper-v1")
+    monkeypatch.setattr(references, "plan_entry", lambda sim, restarts=3: _circle_entry(sim))
+    want = references.reference(task, 1001, {}, stored=repo_docs)["planner"]
+    assert want > references.reference(task, 1001, {}, stored=None)["planner"]
+    (tmp_path / "docs" / "leaderboard").mkdir(parents=True)
+    (tmp_path / "docs" / "leaderboard" / "bounds.json").write_text("{}")  # a folder's own, empty
+    monkeypatch.chdir(tmp_path)
+    assert references.reference(task, 1001, {})["planner"] == want
+
+
 def _dynamic_tasks() -> list:
     return [t for t in tasks().values() if references.is_dynamic(t)]
 

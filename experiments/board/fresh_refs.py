@@ -15,8 +15,10 @@ wall-clock is printed and kept in its entry (``seconds``).
 
 from __future__ import annotations
 
+import functools
 import json
 import statistics
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -37,15 +39,18 @@ from uavrl.core.errors import ConfigError, run_module
 from uavrl.tasks.registry import TaskSpec, get_task
 
 
-def fresh_layouts(out: Path, task: TaskSpec) -> list[int]:
+def fresh_layouts(out: Path, task: TaskSpec, skipped: list[Path] | None = None) -> list[int]:
     """The fresh layouts of every stored run of ``task`` under ``out`` (sorted, each once). An
-    unreadable result is skipped (the run is redone by the board); one whose ``fresh.layouts`` is
-    not keyed by layout ids (integers >= 0) is refused in one line naming the file."""
+    unreadable result is skipped (the run is redone by the board, on layouts drawn anew) and
+    appended to ``skipped``; one whose ``fresh.layouts`` is not keyed by layout ids (integers >= 0)
+    is refused in one line naming the file."""
     found: set[int] = set()
     for path in sorted((Path(out) / RUNS_DIR / task.id).glob(f"*/*/{RESULT_FILE}")):
         try:
             result = json.loads(path.read_text())
         except (OSError, ValueError):
+            if skipped is not None:
+                skipped.append(path)
             continue
         fresh = result.get("fresh") if isinstance(result, dict) else "not a dict"
         layouts = (fresh or {}).get("layouts") if isinstance(fresh, dict | None) else "not a dict"
@@ -60,10 +65,19 @@ def fresh_layouts(out: Path, task: TaskSpec) -> list[int]:
 
 
 def plan_fresh(
-    out: Path, docs: Path, tasks: Sequence[TaskSpec], limit: int | None = None, say: Any = print
+    out: Path,
+    docs: Path,
+    tasks: Sequence[TaskSpec],
+    limit: int | None = None,
+    say: Any = None,
+    warn: Any = None,
 ) -> dict[str, list[float]]:
     """Plan the uncached fresh layouts of ``tasks`` (at most ``limit`` in all); per task the
-    wall-clock of each plan made (s)."""
+    wall-clock of each plan made (s). ``say`` (default: a line on stdout, flushed) is told of
+    each plan; ``warn`` (default: a line on stderr) of every unreadable run result skipped,
+    naming the file (its run's fresh layouts stay unplanned)."""
+    say = say or functools.partial(print, flush=True)
+    warn = warn or functools.partial(print, file=sys.stderr, flush=True)
     path = docs_cache_path(docs)
     cache = read_references(path)
     made: dict[str, list[float]] = {}
@@ -72,7 +86,10 @@ def plan_fresh(
         if is_dynamic(task):
             say(f"{task.id}: dynamic, skipped (its fresh cells stay raw)")
             continue
-        todo = [L for L in fresh_layouts(out, task) if reference_key(task, L) not in cache]
+        skipped: list[Path] = []
+        todo = [L for L in fresh_layouts(out, task, skipped) if reference_key(task, L) not in cache]
+        for bad in skipped:
+            warn(f"{bad}: unreadable run result, skipped (its fresh layouts are not planned)")
         say(f"{task.id}: {len(todo)} fresh layouts to plan")
         for layout in todo:
             if left is not None and left <= 0:

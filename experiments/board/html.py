@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from uavrl.experiments.board.page import agent_track, task_track
+from uavrl.experiments.board.train_layouts import seen_text
 
 from uavrl.tasks.registry import TaskSpec
 
@@ -54,20 +55,31 @@ def _cell(s: dict[str, float] | None) -> str:
 
 
 def track_table(
-    track: str, rows: Sequence[tuple[TaskSpec, str, dict[str, float] | None, dict | None]]
+    track: str,
+    rows: Sequence[tuple[TaskSpec, str, dict[str, float] | None, dict | None]],
+    seen: dict[str, dict[str, dict[str, Any]]] | None = None,
 ) -> str:
-    """One sortable table: a row per (task, agent) with its score, absolute score and runs."""
+    """One sortable table: a row per (task, agent) with its score, absolute score, runs, track and
+    the training layouts its runs saw (``seen``: :func:`.train_layouts.cell_layouts`; that cell's
+    ``data-value`` is the most a run saw; the next column says whether any was a scored layout,
+    its ``data-value`` how many were)."""
     out = [
         f'<table class="board" data-track="{html.escape(track)}" data-sorted="">',
         "<thead><tr><th>task</th><th>agent</th><th>score (IQM [95% CI])</th>"
-        "<th>absolute score</th><th>runs</th><th>agent track</th></tr></thead><tbody>",
+        "<th>absolute score</th><th>runs</th><th>agent track</th><th>training layouts seen</th>"
+        "<th>trained on a scored layout</th></tr></thead><tbody>",
     ]
     for task, agent, s, a in rows:
         runs = (s or {}).get("runs", 0)
+        cell = (seen or {}).get(task.id, {}).get(agent)
+        trained, scored = seen_text(cell)
+        most, overlap = (cell["seen_max"], len(cell["evaluated"])) if cell else ("", "")
         out.append(
             f'<tr data-task="{html.escape(task.id)}" data-agent="{html.escape(agent)}">'
             f"<td>{html.escape(task.id)}</td><td>{html.escape(agent)}</td>{_cell(s)}{_cell(a)}"
-            f'<td class="num" data-value="{runs}">{runs}</td><td>{html.escape(agent_track(agent))}</td></tr>'
+            f'<td class="num" data-value="{runs}">{runs}</td><td>{html.escape(agent_track(agent))}</td>'
+            f'<td data-value="{most}">{html.escape(trained)}</td>'
+            f'<td data-value="{overlap}">{html.escape(scored)}</td></tr>'
         )
     out.append("</tbody></table>")
     return "\n".join(out)
@@ -146,8 +158,9 @@ def render_html(
     command: str,
     provenance: dict[str, Any],
     references: Sequence[str] = ("planner", "bound", "certified", "planner_static"),
+    seen: dict[str, dict[str, dict[str, Any]]] | None = None,
 ) -> str:
-    """The whole page."""
+    """The whole page (``seen``: per task and agent, the training layouts its runs saw)."""
     tracks: dict[str, list] = {}
     for t in task_specs:
         for a in [*agent_names, *references]:
@@ -167,7 +180,7 @@ def render_html(
         "95% stratified-bootstrap CI. Click a column header to sort.</p>",
     ]
     for track, rows in tracks.items():
-        body += [f"<h2>Track: {html.escape(track)}</h2>", track_table(track, rows)]
+        body += [f"<h2>Track: {html.escape(track)}</h2>", track_table(track, rows, seen)]
     svgs = [curve_svg(t.id, curves.get(t.id, {})) for t in task_specs]
     if any(svgs):
         body += ["<h2>Sample efficiency</h2>", "<div>", *[s for s in svgs if s], "</div>"]

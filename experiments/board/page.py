@@ -12,6 +12,7 @@ from uavrl.agents import registry
 from uavrl.agents.tracks import track_of
 from uavrl.experiments.board.runs import learns
 from uavrl.experiments.board.scores import BASELINE
+from uavrl.experiments.board.train_layouts import seen_text
 
 from uavrl.tasks.registry import TaskSpec
 
@@ -182,13 +183,15 @@ def render_markdown(
     cells: dict[str, tuple[int, int]] | None = None,
     fresh: dict[str, dict[str, dict[str, Any]]] | None = None,
     certified: dict[str, float] | None = None,
+    seen: dict[str, dict[str, dict[str, Any]]] | None = None,
 ) -> str:
     """The leaderboard page. Everything above ``## Provenance`` depends on the runs' results
     alone (the same for any launcher and after any resume; a fresh split is drawn at run time, so
     its section is the same after a resume, not after a new run); wall-clock and machine are below
     it. ``cells``: per task, (evaluation layouts, seeds) of a cell (default: the task's);
     ``fresh``: per task and agent, the fresh split's summary (:func:`.scores.fresh_summary`);
-    ``certified``: per task, the mean certified bound over the page's layouts (NaN: not computed)."""
+    ``certified``: per task, the mean certified bound over the page's layouts (NaN: not computed);
+    ``seen``: per task and agent, the training layouts its runs saw (:func:`.train_layouts.cell_layouts`)."""
     prov = provenance or {}
     cell_sizes = dict(cells or {})
     budget_text = "; ".join(f"{a} {', '.join(sorted(b))}" for a, b in sorted((budgets or {}).items()))
@@ -279,11 +282,17 @@ def render_markdown(
         "optimality gap (rliable's: mean of max(0, 1 - score)), the mean coverage gap to the "
         f"planner, and P(agent > `{BASELINE}`) on the normalised score with its 95% CI; the agent's "
         "declared track (`learning`: handed observations only, its evaluation worlds in a worker "
-        "process; `planning`: handed the simulator).",
+        "process; `planning`: handed the simulator). `training layouts seen`: how many layouts a "
+        "run's training played (the range over the cell's runs, of its training pool), from each "
+        "run's stored result (`train_layouts_seen`, and where it came from: `batch copies`, what a "
+        "batched learner trained on, or `lone view`; older runs recorded the lone view's layouts "
+        "only, which a batched learner never trains on, and the cell says so); `trained on a "
+        "scored layout`: any of them among the layouts the run was scored on (its manifest's "
+        "held-out layouts and its fresh layouts).",
         "",
         "| task | agent | track | coverage (IQM) | optimality gap | coverage gap to planner | "
-        "P(> mec_hover) | runs |",
-        "|---|---|---|---|---|---|---|---|",
+        "P(> mec_hover) | runs | training layouts seen | trained on a scored layout |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for t in task_specs:
         for a in cols:
@@ -292,16 +301,18 @@ def render_markdown(
                 refs = (*REFERENCE_ROWS, CERTIFIED_ROW, "planner_static")
                 why = "not a reference of this task" if a in refs else ""
                 why = "its runs failed, see above" if a in failed.get(t.id, {}) else why
-                lines.append(f"| `{t.id}` | {a} | | n/a ({why or 'cannot run this task'}) | | | | 0 |")
+                lines.append(f"| `{t.id}` | {a} | | n/a ({why or 'cannot run this task'}) | | | | 0 | | |")
                 continue
             poi = (
                 f"{_fmt(s['poi'])} [{_fmt(s['poi_low'])}, {_fmt(s['poi_high'])}]"
                 if np.isfinite(s["poi"])
                 else ""
             )
+            trained, scored = seen_text((seen or {}).get(t.id, {}).get(a))
             lines.append(
                 f"| `{t.id}` | {a} | {agent_track(a)} | {_fmt(s['coverage_iqm'], 3)} | "
-                f"{_fmt(s['optimality_gap'])} | {_fmt(s['coverage_gap'], 3)} | {poi} | {s['runs']} |"
+                f"{_fmt(s['optimality_gap'])} | {_fmt(s['coverage_gap'], 3)} | {poi} | {s['runs']} | "
+                f"{trained} | {scored} |"
             )
     lines += _tuned(task_specs, tuned or {})
     lines += [

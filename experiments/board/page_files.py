@@ -12,16 +12,20 @@ invocations writing one page folder never remove each other's set); a kill durin
 leaves a complete staged set, which :func:`finish_staged` (called before every write) renames into
 place, so the set is never
 mixed after the next invocation starts, and :func:`check_page` names any file that is not the one
-the manifest lists.
+the manifest lists. A writer holds :func:`page_lock` for the whole write, so two invocations writing
+one page folder take turns, and the temporary files a killed writer left beside the page are
+removed only while no live writer holds it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import shutil
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +36,26 @@ PAGE_MANIFEST = "leaderboard/page.json"
 STAGING_PREFIX = ".leaderboard-staging-"
 
 
+@contextlib.contextmanager
+def page_lock(page_dir: Path, wait: bool = True) -> Iterator[bool]:
+    """An exclusive ``fcntl`` lock on the page folder's ``leaderboard/`` directory itself (no lock
+    file is left beside the page) while the block runs: yields True once held; with
+    ``wait=False`` yields False at once where a live writer holds it. The kernel releases it when
+    its holder dies, a SIGKILL included, so a killed writer never leaves the page locked."""
+    folder = Path(page_dir) / Path(PAGE_MANIFEST).parent
+    folder.mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)  # releases the lock
+
+
 def _sha(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
@@ -39,22 +63,23 @@ def _sha(data: bytes) -> str:
 def write_page(page_dir: Path, files: Mapping[str, str], runs_digest: str, fault: Any = None) -> Path:
     """Write ``files`` (path relative to ``page_dir`` -> text) as one set with the page manifest;
     ``fault``: called with each file's path after it is renamed into place (the kill tests' hook).
-    Returns the manifest's path."""
+    Returns the manifest's path. Holds :func:`page_lock` throughout (a second writer waits)."""
     page_dir = Path(page_dir)
-    finish_staged(page_dir)
-    staging = page_dir / f"{STAGING_PREFIX}{os.getpid()}"
-    if staging.exists():
-        shutil.rmtree(staging)
-    staging.mkdir(parents=True)
-    manifest = {"runs_digest": runs_digest, "files": {}}
-    for rel, text in files.items():
-        (staging / rel).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(staging / rel, text)
-        manifest["files"][rel] = _sha(text.encode())
-    (staging / PAGE_MANIFEST).parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(staging / PAGE_MANIFEST, strict_json(manifest, indent=1, sort_keys=True) + "\n")
-    fsync_dir(staging)
-    _swap(staging, page_dir, list(files), fault)
+    with page_lock(page_dir):
+        finish_staged(page_dir)
+        staging = page_dir / f"{STAGING_PREFIX}{os.getpid()}"
+        if staging.exists():
+            shutil.rmtree(staging)
+        staging.mkdir(parents=True)
+        manifest = {"runs_digest": runs_digest, "files": {}}
+        for rel, text in files.items():
+            (staging / rel).parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(staging / rel, text)
+            manifest["files"][rel] = _sha(text.encode())
+        (staging / PAGE_MANIFEST).parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(staging / PAGE_MANIFEST, strict_json(manifest, indent=1, sort_keys=True) + "\n")
+        fsync_dir(staging)
+        _swap(staging, page_dir, list(files), fault)
     return page_dir / PAGE_MANIFEST
 
 

@@ -125,12 +125,17 @@ def plan_key(config_digest: str, layout: int) -> str:
 
 
 def reference(
-    task: TaskSpec, layout: int, cache: dict[str, Any], restarts: int = 3, stored: Path | None = Path("docs")
+    task: TaskSpec,
+    layout: int,
+    cache: dict[str, Any],
+    restarts: int = 3,
+    stored: Path | None = plan_cache.COMMITTED_DOCS,
 ) -> dict[str, Any]:
     """The reference of one layout of a static task (cached): the planner's plan, the circle
     centres' coverage and the interference-free bound; a plan computed here is raised to the best
-    placement a search stored for the layout in the bound cache under ``stored`` (a docs folder;
-    None: none), re-scored by the simulator (:func:`uavrl.experiments.board.incumbents.raised_entry`),
+    placement a search stored for the layout in the bound cache under ``stored`` (a docs folder,
+    by default the repository's, found from the package and not from the current folder; None:
+    none), re-scored by the simulator (:func:`uavrl.experiments.board.incumbents.raised_entry`),
     so score 1 is never below a placement the project has found."""
     from uavrl.world.grid import FlightGrid
 

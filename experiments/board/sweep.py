@@ -102,13 +102,23 @@ def run(
 
 def unfinished(specs: Sequence[BoardRun], out: Path) -> int:
     """How many of ``specs`` have no finished run under ``out``."""
+    return sum(unfinished_by_task(specs, out).values())
+
+
+def unfinished_by_task(specs: Sequence[BoardRun], out: Path) -> dict[str, int]:
+    """Per task, how many of its ``specs`` have no finished run under ``out`` (tasks with none left)."""
     root = Path(out) / RUNS_DIR
-    return sum(finished(s, root) is None for s in dict.fromkeys(specs))
+    counts: dict[str, int] = {}
+    for s in dict.fromkeys(specs):
+        if finished(s, root) is None:
+            counts[s.task] = counts.get(s.task, 0) + 1
+    return counts
 
 
 def record_invocation(out: Path, entry: dict[str, Any]) -> None:
-    """Append ``entry`` (an invocation that ran runs: its tasks, runs run, wall-clock in s, load
-    averages at its start and end) to ``<out>/invocations.json``."""
+    """Append ``entry`` (an invocation that ran runs: its tasks, runs run in all and per task
+    (``runs_by_task``), wall-clock in s, load averages at its start and end) to
+    ``<out>/invocations.json``."""
     entries = read_invocations(out)
     entries.append(entry)
     atomic_write_text(Path(out) / INVOCATIONS_FILE, strict_json({"invocations": entries}, indent=1) + "\n")
@@ -126,17 +136,76 @@ def read_invocations(out: Path) -> list[dict[str, Any]]:
     return [e for e in data.get("invocations", []) if isinstance(e, dict)]
 
 
-def invocations_sentence(entries: Sequence[dict[str, Any]]) -> str:
-    """What the recorded invocations cost end to end (their wall-clock summed, the load range)."""
+def runs_by_task(entries: Sequence[dict[str, Any]]) -> list[tuple[dict[str, int], bool]]:
+    """Per recorded invocation, the runs it ran per task and whether that is inferred.
+
+    An entry with ``runs_by_task`` says so itself. An older entry records only its task list and
+    its runs in all: a ``--resume`` invocation runs only what is not finished, so its runs are
+    those of the tasks it named first (no earlier entry named them), shared evenly among them;
+    an older entry that named no new task is attributed to none (``{}``)."""
+    seen: set[str] = set()
+    out: list[tuple[dict[str, int], bool]] = []
+    for e in entries:
+        tasks = [str(t) for t in e.get("tasks") or [] if isinstance(t, str)]
+        given = e.get("runs_by_task")
+        if isinstance(given, dict):
+            out.append(({str(t): int(n) for t, n in given.items() if isinstance(n, int)}, False))
+        else:
+            new = [t for t in dict.fromkeys(tasks) if t not in seen]
+            runs = int(e.get("runs_run", 0) or 0)
+            share = {t: runs // len(new) + (k < runs % len(new)) for k, t in enumerate(new)} if new else {}
+            out.append((share, True))
+        seen.update(tasks)
+    return out
+
+
+def invocations_sentence(entries: Sequence[dict[str, Any]], tasks: Sequence[str] | None = None) -> str:
+    """What the recorded invocations cost end to end (their wall-clock summed, the load range).
+
+    ``tasks``: the page's tasks; then only the invocations that ran runs of them are counted, and
+    only those runs (:func:`runs_by_task`); an invocation that also ran runs of other tasks is
+    counted whole in the wall-clock and said to be, and those that ran only other tasks' runs
+    are named apart."""
     if not entries:
         return ""
-    wall = sum(float(e.get("wall_time_s", 0.0)) for e in entries)
-    runs = sum(int(e.get("runs_run", 0)) for e in entries)
-    loads = [float(e[k][0]) for e in entries for k in ("load_start", "load_end") if e.get(k)]
+    if tasks is None:
+        kept, mixed, other = list(entries), [], []
+        runs = sum(int(e.get("runs_run", 0)) for e in entries)
+        inferred = False
+    else:
+        page = set(tasks)
+        attributed = runs_by_task(entries)
+        kept = [e for e, (by, _) in zip(entries, attributed) if any(t in page for t in by)]
+        other = [e for e, (by, _) in zip(entries, attributed) if not any(t in page for t in by)]
+        mixed = [
+            e for e, (by, _) in zip(entries, attributed) if any(t in page for t in by) and set(by) - page
+        ]
+        runs = sum(n for by, _ in attributed for t, n in by.items() if t in page)
+        inferred = any(inf for e, (by, inf) in zip(entries, attributed) if any(t in page for t in by))
+    if not kept:
+        return ""
+    wall = sum(float(e.get("wall_time_s", 0.0)) for e in kept)
+    loads = [float(e[k][0]) for e in kept for k in ("load_start", "load_end") if e.get(k)]
     text = (
-        f"The {len(entries)} invocation(s) that ran these runs (`{INVOCATIONS_FILE}` in the run "
+        f"The {len(kept)} invocation(s) that ran these runs (`{INVOCATIONS_FILE}` in the run "
         f"directory) took {wall / 60:.1f} min end to end for {runs} runs"
+        + (" of this page's tasks" if tasks is not None else "")
     )
     if loads:
         text += f", 1-minute load average {min(loads):.1f} to {max(loads):.1f} at their starts and ends"
-    return text + "."
+    if mixed:
+        text += f" ({len(mixed)} of them also ran runs of tasks not on this page, in that wall-clock)"
+    text += "."
+    if inferred:
+        text += (
+            " Older invocations record no runs per task; theirs are counted as the runs of the tasks "
+            "each named first (a `--resume` invocation runs only what is not finished)."
+        )
+    if other:
+        wall_other = sum(float(e.get("wall_time_s", 0.0)) for e in other)
+        runs_other = sum(int(e.get("runs_run", 0)) for e in other)
+        text += (
+            f" {len(other)} other invocation(s) recorded there ran {runs_other} runs of tasks not on "
+            f"this page ({wall_other / 60:.1f} min), not counted here."
+        )
+    return text
