@@ -10,6 +10,9 @@ trained on one layout acts on any other, with any number of UAVs.
   the pool is larger than B), each restarting by itself when its
   episode ends. Every step is one actor call for all B x N UAVs and one compiled observation call
   (:func:`uavrl.engine.ego_batches.ego_batch`); the buffers (steps, B, N, ...) are allocated once and reused.
+  The critic's values of the rollout are one call over all its (steps, B, N) observations after
+  it, on the update's side (the per-step calls' values bit for bit at the studies' batch of
+  32 x 8 UAVs; at a few dozen rows a step float32's last bit may differ).
 - **Advantages**: one done-masked GAE(lambda) over (steps, B, N). An episode's end is terminal
   for success and for a spent battery alike: the battery left (and the time since the world last
   changed) is in the observation, so a battery-out is a state of the problem, not a time limit.
@@ -98,9 +101,11 @@ so torch keeps one thread and the batch keeps both cores.
 the update of iteration k runs (the simulator's and the observation's compiled kernels and torch's
 operators release the GIL, so the two overlap on two cores). The rollout acts with a copy of the
 networks taken before the update (the behaviour policy, one update stale) and stores that copy's
-log-probabilities, values and bootstrap value, so the PPO ratio pi_new / pi_behaviour is exact for
-the data collected, and the clipped value loss is anchored at the values the data was collected
-with. Two rollout buffers alternate (one filled while the other trains); the rollout draws its
+log-probabilities; that copy's critic (kept as ``collector`` once the behaviour copies move on)
+gives the rollout's values and bootstrap value in one call on the update's thread, beside the next
+rollout, so the PPO ratio pi_new / pi_behaviour is exact for the data collected, and the clipped
+value loss is anchored at the values of the critic the data was collected with. Two rollout
+buffers alternate (one filled while the other trains); the rollout draws its
 random numbers from its own ``torch.Generator`` (seeded from the agent's seed), the update from
 the agent's, so a pipelined run is deterministic for a seed whatever the threads' interleaving.
 The first call collects one rollout before its update starts; each call returns the episodes of
@@ -453,10 +458,18 @@ class PPOBatchAgent(Agent):
         self.pipeline = bool(p["pipeline"])
         if self.pipeline:  # the behaviour networks and the rollout's own random numbers
             self.behaviour = (copy.deepcopy(self.actor), copy.deepcopy(self.critic))
-            for q in (*self.behaviour[0].parameters(), *self.behaviour[1].parameters()):
+            # the critic that collected the rollout being trained (the behaviour copies have moved
+            # on to the next one): its values are computed beside the next rollout
+            self.collector = copy.deepcopy(self.critic)
+            for q in (
+                *self.behaviour[0].parameters(),
+                *self.behaviour[1].parameters(),
+                *self.collector.parameters(),
+            ):
                 q.requires_grad_(False)
             self.rollout_generator = torch.Generator().manual_seed(self.seed + PIPELINE_SEED_OFFSET)
         self._pending: int | None = None  # pipeline: the buffer whose rollout waits for its update
+        self._values_due = False  # pipeline: the pending rollout's values are not computed yet
 
     def _policy(self, obs: torch.Tensor, actor: nn.Sequential | None = None) -> torch.Tensor:
         """The actor's output in training (``precision: bf16``: its hidden layers in bfloat16);
@@ -490,6 +503,7 @@ class PPOBatchAgent(Agent):
             self.buffers = (self.buf, self._buffers(t, b, n, f))
             for one in self.buffers:
                 one["next_value"] = torch.zeros((b, n))  # the behaviour critic's bootstrap value
+            self._last_obs = (torch.zeros((b, n, f)), torch.zeros((b, n, f)))  # each one's next observation
         if self._obs is None:  # a restored checkpoint has set the batch's state and observation
             seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
             self.batch.reset(seed=seed)
@@ -529,18 +543,40 @@ class PPOBatchAgent(Agent):
             return [Finished(stats, loss) for stats, loss in self._collect_pipelined()]
         finished = self._rollout()
         t0 = time.perf_counter()
+        self._fill_values(self.buf)
         self._update(*self._advantages())
         self.timing["update"] += time.perf_counter() - t0
         self.updates += 1
         return [Finished(stats, loss) for stats, loss in finished]
 
-    def _behaviour_rollout(self, buf: dict[str, torch.Tensor]) -> list[tuple[EpisodeStats, float]]:
-        """One rollout into ``buf`` acting with the behaviour networks, and its bootstrap value."""
-        actor, critic = self.behaviour
-        finished = self._rollout(buf, actor, critic, self.rollout_generator)
+    def _fill_values(
+        self,
+        buf: dict[str, torch.Tensor],
+        critic: nn.Sequential | None = None,
+        last: torch.Tensor | None = None,
+    ) -> None:
+        """The critic's values of a rollout's observations, in one call over (steps, B, N), out of
+        the rollout (the same numbers as one call per step, row for row); with ``last`` (the
+        observation after the rollout's last step) also its bootstrap value ``next_value``.
+        ``critic``: the copy that collected the rollout (default the agent's)."""
         with torch.inference_mode():
-            buf["next_value"][...] = self._value(self._critic_input(self._obs), critic).squeeze(-1)
+            buf["values"][...] = self._value(self._critic_input(buf["obs"]), critic).squeeze(-1)
+            if last is not None:
+                buf["next_value"][...] = self._value(self._critic_input(last), critic).squeeze(-1)
+
+    def _behaviour_rollout(self, buf: dict[str, torch.Tensor]) -> list[tuple[EpisodeStats, float]]:
+        """One rollout into ``buf`` acting with the behaviour actor; the observation after its
+        last step is kept beside it (the critic's values are computed on the update's thread)."""
+        finished = self._rollout(buf, self.behaviour[0], self.rollout_generator)
+        self._last_obs[0 if buf is self.buffers[0] else 1].copy_(self._obs)
         return finished
+
+    def _pending_values(self, critic: nn.Sequential) -> None:
+        """The values and bootstrap value of the pending rollout by ``critic`` (the one that
+        collected it), where they are not computed yet."""
+        if self._pending is not None and self._values_due:
+            self._fill_values(self.buffers[self._pending], critic, self._last_obs[self._pending])
+            self._values_due = False
 
     def _sync_behaviour(self) -> None:
         """The behaviour networks := the networks now (before the update that runs beside the rollout)."""
@@ -557,12 +593,17 @@ class PPOBatchAgent(Agent):
             self._sync_behaviour()
             finished += self._behaviour_rollout(self.buffers[0])
             self._pending = 0
+            self._values_due = True
         data = self._pending
         self.buf = self.buffers[data]
+        with torch.no_grad():  # the critic that collected it, kept while the behaviour copies move on
+            for q, w in zip(self.collector.parameters(), self.behaviour[1].parameters(), strict=True):
+                q.copy_(w)
         self._sync_behaviour()
         job = Background(self._behaviour_rollout, self.buffers[1 - data], int(self.params["torch_threads"]))
         t0 = time.perf_counter()
         try:
+            self._pending_values(self.collector)  # beside the next rollout, on this thread
             self._update(*self._advantages())
         finally:
             t1 = time.perf_counter()
@@ -570,6 +611,7 @@ class PPOBatchAgent(Agent):
             self.timing["update"] += t1 - t0
             self.timing["wait"] += time.perf_counter() - t1
         self._pending = 1 - data
+        self._values_due = True
         self.updates += 1
         return finished
 
@@ -577,16 +619,15 @@ class PPOBatchAgent(Agent):
         self,
         buf: dict[str, torch.Tensor] | None = None,
         actor: nn.Sequential | None = None,
-        critic: nn.Sequential | None = None,
         gen: torch.Generator | None = None,
     ) -> list[tuple[EpisodeStats, float]]:
         """``rollout_steps`` joint steps of the B deployments into the buffers; the episodes that ended.
 
-        Each step is one actor and one critic call over all B x N UAVs (no autograd graph); the
-        simulator's rewards, dones and next observation are written straight into the
-        preallocated buffers (numpy views of them), so no tensor is made per step but the
-        networks' outputs. ``buf``, ``actor``, ``critic``, ``gen``: the pipeline's (default: the
-        agent's own)."""
+        Each step is one actor call over all B x N UAVs (no autograd graph; the critic's values
+        come after, in one call over the whole rollout: :meth:`_fill_values`); the simulator's
+        rewards, dones and next observation are written straight into the preallocated buffers
+        (numpy views of them), so no tensor is made per step but the networks' outputs. ``buf``,
+        ``actor``, ``gen``: the pipeline's (default: the agent's own)."""
         batch = self.batch
         buf = self.buf if buf is None else buf
         gen = self.generator if gen is None else gen
@@ -606,7 +647,6 @@ class PPOBatchAgent(Agent):
                 logp_all = torch.log_softmax(logits, dim=-1)
                 gumbel = -torch.log(-torch.log(torch.rand(logits.shape, generator=gen).clamp_(1e-12, 1.0)))
                 action = (logp_all + gumbel).argmax(dim=-1)  # a sample of the softmax (Gumbel-max)
-                buf["values"][t] = self._value(self._critic_input(obs), critic).squeeze(-1)
                 buf["actions"][t] = action
                 buf["logp"][t] = logp_all.gather(-1, action[..., None]).squeeze(-1)
             t1 = clock()
@@ -749,6 +789,7 @@ class PPOBatchAgent(Agent):
             counters["batch_rng"] = rng_states
         if self.pipeline:  # the rollout collected for the next update, and its generator
             state["rollout_generator"] = self.rollout_generator.get_state()
+            self._pending_values(self.behaviour[1])  # by its collector, still the behaviour copy
             if self._pending is not None:
                 state["pending"] = {k: v.clone() for k, v in self.buffers[self._pending].items()}
         write_checkpoint(path, state, counters)
@@ -783,3 +824,4 @@ class PPOBatchAgent(Agent):
             for key, tensor in self.buffers[0].items():
                 tensor[...] = checked_tensor(pending, key, tuple(tensor.shape), where, tensor.dtype)
             self._pending = 0
+            self._values_due = False  # a checkpoint holds them

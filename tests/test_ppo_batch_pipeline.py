@@ -6,6 +6,8 @@ resume test); an error on the rollout's thread reaches the caller; and it learns
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -42,9 +44,10 @@ def test_a_pipelined_run_is_deterministic_per_seed(extra):
 @pytest.mark.parametrize("critic", ["local", "central"])
 def test_the_rollout_beside_an_update_carries_the_log_probabilities_of_the_weights_before_it(critic):
     """The rollout collected during a collect step acted with the weights from before that step's
-    update: its stored log-probabilities and values are those networks' on its own observations and
-    actions (recomputed here in one call on a copy of the old weights), and the update changed the
-    live weights."""
+    update: its stored log-probabilities are those networks' on its own observations and actions
+    (recomputed here in one call on a copy of the old weights), and the update changed the live
+    weights. Its values and bootstrap value, computed at the next step on the update's thread, are
+    the old critic's, equal to one call per step (as the rollout once made them)."""
     agent = registry.make_direct("ppo_batch", small_sim(), {**FAST, "critic": critic}, 3)
     agent.plan(100)
     agent.collect()  # the first rollout, its update and the second rollout
@@ -60,10 +63,70 @@ def test_the_rollout_beside_an_update_carries_the_log_probabilities_of_the_weigh
             q.copy_(w)
         logp = torch.log_softmax(agent._policy(pending["obs"], actor), dim=-1)
         want_logp = logp.gather(-1, pending["actions"][..., None]).squeeze(-1)
-        want_values = agent._value(agent._critic_input(pending["obs"]), critic_net).squeeze(-1)
     torch.testing.assert_close(pending["logp"], want_logp, atol=1e-6, rtol=0)
-    torch.testing.assert_close(pending["values"], want_values, atol=1e-6, rtol=0)
     assert any(not torch.equal(q, w) for q, w in zip(agent.actor.parameters(), before_actor, strict=True))
+    # its values come on the update's thread at the next step, from the critic that collected it
+    # (the old weights, not the live ones): one step at a time, as the rollout once computed them
+    last = agent._last_obs[agent._pending].clone()
+    obs = pending["obs"].clone()
+    old_critic = copy.deepcopy(critic_net)  # the old weights (the behaviour copy moves on)
+    data = agent._pending
+    agent.collect()  # its update, with its values computed beside the fourth rollout
+    assert agent._pending != data
+    trained = agent.buffers[data]
+    with torch.no_grad():
+        per_step = torch.stack(
+            [agent._value(agent._critic_input(o), old_critic).squeeze(-1) for o in trained["obs"]]
+        )
+        bootstrap = agent._value(agent._critic_input(last), old_critic).squeeze(-1)
+    assert torch.equal(trained["obs"], obs)
+    # (one call over 5 x 3 x 7 rows against 3 x 7 a step: at so few rows a step the matrix
+    # products' kernels may round differently, by float32's last bit)
+    torch.testing.assert_close(trained["values"], per_step, atol=1e-6, rtol=0)
+    torch.testing.assert_close(trained["next_value"], bootstrap, atol=1e-6, rtol=0)
+    assert torch.equal(agent.buffers[1 - data]["obs"][0], last)  # where the next rollout began
+    with torch.no_grad():
+        live = agent._value(agent._critic_input(trained["obs"])).squeeze(-1)
+    assert not torch.equal(trained["values"], live)  # (the live critic has been updated since)
+
+
+@pytest.mark.parametrize(
+    "extra", [{"pipeline": False}, {"pipeline": False, "critic": "central", "precision": "bf16"}]
+)
+def test_the_values_computed_after_the_rollout_equal_one_critic_call_per_step(extra):
+    """Without the pipeline the critic's values of a rollout come in one call after it, before the
+    update: the values of one call per step on the critic that collected it."""
+    agent = registry.make_direct("ppo_batch", small_sim(), {**FAST, **extra}, 5)
+    agent.plan(100)
+    agent.collect()
+    critic = copy.deepcopy(agent.critic)  # the weights the next rollout acts and is valued with
+    agent._rollout()
+    with torch.no_grad():
+        want = torch.stack(
+            [agent._value(agent._critic_input(o), critic).squeeze(-1) for o in agent.buf["obs"]]
+        )
+    agent._fill_values(agent.buf)
+    torch.testing.assert_close(agent.buf["values"], want, atol=1e-6, rtol=0)
+    assert want.abs().sum() > 0
+
+
+@pytest.mark.parametrize("extra", [{}, {"critic": "central"}, {"precision": "bf16"}])
+def test_at_the_studies_batch_one_value_call_is_bit_identical_to_one_a_step(extra):
+    """At the batch the studies train with (32 copies of 8 UAVs, 32 steps, 64 hidden units), the one
+    call over the rollout gives the per-step calls' values bit for bit, so moving the critic out of
+    the rollout changed no training run's numbers there."""
+    sim = Simulator(preset("paper").with_overrides({"uav.battery_steps": 12}), 0, record_trajectory=False)
+    agent = registry.make_direct("ppo_batch", sim, {"n_envs": 32, **extra}, 0)
+    agent.plan(100)
+    agent._start()
+    gen = torch.Generator().manual_seed(1)
+    buf = agent.buf
+    buf["obs"][...] = torch.rand(buf["obs"].shape, generator=gen) * 2 - 1
+    assert buf["obs"].shape[:3] == (32, 32, 8)
+    with torch.no_grad():
+        want = torch.stack([agent._value(agent._critic_input(o)).squeeze(-1) for o in buf["obs"]])
+    agent._fill_values(buf)
+    assert torch.equal(buf["values"], want)
 
 
 def test_an_error_on_the_rollouts_thread_reaches_the_caller():
