@@ -13,6 +13,12 @@
 # -0.022 at 2,304,000 UAV transitions (-0.005 to -0.025 along the way); ent_coef 0 with
 # learning_rate 3e-4 -0.010 at 1,152,000 (the greedy policy unchanged); ent_coef 0 with
 # reward_mix 0.5 -0.008 at 1,152,000: this file. None was above the circle centres there.
+# Later probes against this file on the same pool split, 480 episodes, minus the circle centres at
+# 384,000 / 768,000 / 1,152,000 UAV transitions (pages pool-ablation-generalize-v1-mappo_batch_centre-*.md):
+# this file -0.010 / -0.010 / -0.0075; centre_prior 2 -0.019 / -0.016 / -0.019; centre_prior 1
+# -0.026 / -0.052 / -0.006; prior_kl 1 and prior_kl 0.1 -0.010 at every point (the untrained
+# rule's score); centre_settle 0.25 -0.035 / -0.014 / -0.014, with settle_radius 0.1
+# -0.061 / -0.016 / -0.015. This file had the best mean over the three points, so it stayed.
 variant:
   agent: ppo_batch
   summary: "`mappo_batch_fine` as a residual policy on the circle centres' move rule (`centre_prior: 3`)."
