@@ -18,8 +18,9 @@ the ratios are what to read):
   defaults, ``docs/learners/batched-ppo.md``), with the same shares;
 - ``ppo_batch`` with its defaults and the pipelined rollout (``pipeline: true``: the next rollout on
   a second thread beside the update), and ``ppo_batch`` and ``mappo_batch`` with the shipped
-  ``agents/configs/ppo_batch_throughput.yaml`` (the throughput configuration: the pipelined rollout
-  and one epoch of 4 minibatches in bfloat16), with the shares of each thread;
+  ``agents/configs/ppo_batch_throughput.yaml`` (the throughput configuration: the pipelined rollout,
+  one epoch of 4 minibatches in bfloat16, 64 copies x 16 steps a rollout: the file's own
+  ``n_envs``, the bench's B), with the shares of each thread;
 - the CPU time (every thread of the process) per UAV transition of every row;
 - the earlier MAPPO (:mod:`uavrl.agents.mappo`, position observations, one epoch) and SB3 PPO
   on the batched VecEnv (n_epochs = 1, batch 256), as in ``uavrl bench --batched``;
