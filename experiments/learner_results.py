@@ -84,8 +84,12 @@ BASELINES = ("circle", "planner_static")
 """What the agent is paired against: the circle centres or the first state's plan flown and hovered."""
 
 
-def score(agent: Any, task: TaskSpec, sims: dict[int, Any]) -> dict[int, float]:
-    """Mean metric of ``agent``'s greedy episodes (seeds ``eval_seed(k)``) on each layout's simulator."""
+def score(agent: Any, task: TaskSpec, sims: dict[int, Any] | EvalLayouts) -> dict[int, float]:
+    """Mean metric of ``agent``'s greedy episodes (seeds ``eval_seed(k)``) on each layout's
+    simulator (``sims``: layout -> simulator, in this process), or on an :class:`EvalLayouts`'
+    layouts (where the agent's track says)."""
+    if isinstance(sims, EvalLayouts):
+        return sims.score(agent)
     out = {}
     for layout, sim in sims.items():
         values = []
@@ -94,6 +98,73 @@ def score(agent: Any, task: TaskSpec, sims: dict[int, Any]) -> dict[int, float]:
             values.append(stats_metric(task, sim.stats, sim.n_uavs))
         out[layout] = float(np.mean(values))
     return out
+
+
+class EvalLayouts:
+    """A study's evaluation layouts, played where the agent's track says: a learning-track agent's
+    by the evaluation worker (:mod:`uavrl.experiments.eval_worker`, the leaderboard's way), so this
+    process never builds those worlds and no frame, local or object of the study that the agent's
+    code could reach while it trains leads to them; a planning-track agent's here, on simulators
+    (it is handed the model anyway). Both play the same episodes (seeds ``eval_seed(k)``) and give
+    the same scores. Use as a context manager (the worker ends with it).
+
+    Args:
+        task: the task scored (its evaluation episodes and metric).
+        layouts: the evaluation layout seeds.
+        seed: the run's seed (the deployment's, as :func:`single_layout_sim` builds it).
+        agent: the agent to be scored (its track decides where).
+    """
+
+    def __init__(self, task: TaskSpec, layouts: list[int], seed: int, agent: Any) -> None:
+        from uavrl.agents.tracks import is_planning
+
+        self.task, self.seed, self.layouts = task, int(seed), [int(L) for L in layouts]
+        planning = is_planning(agent)
+        self._sims = {L: single_layout_sim(task, L, seed) for L in self.layouts} if planning else None
+        self._worker: Any = None
+
+    def score(self, agent: Any) -> dict[int, float]:
+        """layout -> the mean metric of ``agent``'s greedy evaluation episodes there."""
+        if self._sims is not None:
+            return score(agent, self.task, self._sims)
+        from uavrl.experiments.board.references import metric_value
+        from uavrl.experiments.eval_worker import EvalWorker, evaluate_isolated
+
+        if self._worker is None:
+            self._worker = EvalWorker()
+        n = self.task.eval_episodes
+        seeds = [eval_seed(k) for k in range(n)]
+        result = evaluate_isolated(agent, self.task.config(self.seed), self.layouts, n, seeds, self._worker)
+        out = {}
+        for layout, recs in zip(result.layouts, result.records):
+            n_uavs = len(recs[0].uav_rewards)
+            rows = [
+                {
+                    "coverage_final": r.coverage_final,
+                    "coverage_best": r.coverage_best,
+                    "system_reward": r.system_reward,
+                    "steps": r.steps,
+                }
+                for r in recs
+            ]
+            out[int(layout)] = float(np.mean([metric_value(self.task, row, n_uavs) for row in rows]))
+        return out
+
+    def __iter__(self) -> Iterator[int]:
+        """The layouts (as a layout -> simulator mapping iterates)."""
+        return iter(self.layouts)
+
+    def close(self) -> None:
+        """End the evaluation worker, if one was started."""
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
+
+    def __enter__(self) -> EvalLayouts:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def train_simulator(task: TaskSpec, seed: int, split: str = "task") -> Any:
@@ -109,7 +180,7 @@ def train_simulator(task: TaskSpec, seed: int, split: str = "task") -> Any:
 def evaluations(
     agent: Any,
     task: TaskSpec,
-    sims: dict[int, Any],
+    sims: dict[int, Any] | EvalLayouts,
     episodes: int,
     every: int | tuple[int, ...],
     untrained: bool = False,
@@ -184,8 +255,9 @@ def run_seed(
     instead of the training split. ``baseline``: what ``"circle"`` in the result holds is always
     the circle centres; with ``planner_static`` its scores are under ``"baseline"`` too.
     """
-    sims = {layout: single_layout_sim(task, layout, seed) for layout in layouts}
-    circle = score_circle(task, sims)
+    # the circle centres on simulators built for them and dropped: the learner's evaluation
+    # layouts are an EvalLayouts (a learning-track agent's never enter this process)
+    circle = score_circle(task, {layout: single_layout_sim(task, layout, seed) for layout in layouts})
     base = circle if baseline == "circle" else score_planner_static(task, layouts, seed, cache or {})
     if train_on is None:
         world = functools.partial(train_simulator, task, seed, split)
@@ -194,21 +266,22 @@ def run_seed(
     agent = registry.make_barred(agent_name, world, params, seed)  # a learner trains on its env view
     agent.plan(episodes)
     curve = []
-    for scores in evaluations(agent, task, sims, episodes, every, untrained):
-        curve.append(
-            {
-                "episodes": agent.episode,
-                "uav_transitions": int(agent.env_steps * agent.simulator.n_uavs),
-                "train_seconds": agent.elapsed_s,
-                "mean": float(np.mean(list(scores.values()))),
-                "layouts": {str(k): v for k, v in scores.items()},
-            }
-        )
-        print(
-            f"seed {seed}: {curve[-1]} (circle centres {np.mean(list(circle.values())):.3f}, "
-            f"{baseline} {np.mean(list(base.values())):.3f})",
-            flush=True,
-        )
+    with EvalLayouts(task, layouts, seed, agent) as sims:
+        for scores in evaluations(agent, task, sims, episodes, every, untrained):
+            curve.append(
+                {
+                    "episodes": agent.episode,
+                    "uav_transitions": int(agent.env_steps * agent.simulator.n_uavs),
+                    "train_seconds": agent.elapsed_s,
+                    "mean": float(np.mean(list(scores.values()))),
+                    "layouts": {str(k): v for k, v in scores.items()},
+                }
+            )
+            print(
+                f"seed {seed}: {curve[-1]} (circle centres {np.mean(list(circle.values())):.3f}, "
+                f"{baseline} {np.mean(list(base.values())):.3f})",
+                flush=True,
+            )
     if save is not None:
         save.mkdir(parents=True, exist_ok=True)
         where = "" if train_on is None else f"-layout{train_on}"

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 from uavrl.experiments.board.references import single_layout_sim
-from uavrl.experiments.learner_results import evaluations, score_circle
+from uavrl.experiments.learner_results import EvalLayouts, evaluations, score_circle
 
 from uavrl.core.errors import ConfigError
 from uavrl.tasks.layouts import LayoutPerEpisode
@@ -46,23 +46,23 @@ def run(
             "--validation", validation, f"1..{len(pool) - 1} (the pool has {len(pool)} layouts)"
         )
     val, train = pool[-validation:], pool[:-validation]
-    sims = {k: single_layout_sim(task, k, seed) for k in val}
-    circle = score_circle(task, sims)
+    circle = score_circle(task, {k: single_layout_sim(task, k, seed) for k in val})
     world = functools.partial(LayoutPerEpisode, task.config(seed), train)
     agent = registry.make_barred(agent_name, world, params, seed)  # a learner trains on its env view
     agent.plan(episodes)
     out: dict[str, Any] = {"task": task_id, "agent": agent_name, "params": params, "seed": seed}
     out.update(train=train, validation=val, circle=float(np.mean(list(circle.values()))), curve=[])
-    for got in evaluations(agent, task, sims, episodes, every):
-        row = {
-            "episodes": agent.episode,
-            "uav_transitions": int(agent.env_steps * agent.simulator.n_uavs),
-            "train_s": round(agent.elapsed_s, 1),
-            "mean": float(np.mean(list(got.values()))),
-            "minus_circle": float(np.mean([got[k] - circle[k] for k in val])),
-        }
-        out["curve"].append(row)
-        print(json.dumps(row), flush=True)
+    with EvalLayouts(task, val, seed, agent) as sims:  # a learner's: in the evaluation worker
+        for got in evaluations(agent, task, sims, episodes, every):
+            row = {
+                "episodes": agent.episode,
+                "uav_transitions": int(agent.env_steps * agent.simulator.n_uavs),
+                "train_s": round(agent.elapsed_s, 1),
+                "mean": float(np.mean(list(got.values()))),
+                "minus_circle": float(np.mean([got[k] - circle[k] for k in val])),
+            }
+            out["curve"].append(row)
+            print(json.dumps(row), flush=True)
     return out
 
 

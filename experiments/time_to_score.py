@@ -26,7 +26,7 @@ from uavrl.agents import registry
 from uavrl.experiments.bench import load_now, load_sentence
 from uavrl.experiments.board.references import single_layout_sim
 from uavrl.experiments.commands.common import Parser, check_report_files, int_at_least, path_arg
-from uavrl.experiments.learner_results import score, score_circle
+from uavrl.experiments.learner_results import EvalLayouts, score, score_circle
 
 from uavrl.core.errors import ConfigError, UavrlError
 from uavrl.core.io import atomic_write_text, strict_json
@@ -38,12 +38,37 @@ def time_to_score(
 ) -> dict[str, Any]:
     """Train ``agent_name`` on evaluation layout ``layout`` until its greedy evaluation reaches
     the circle centres' there, or ``episodes``; the evaluations and the first one that reached."""
-    sims = {layout: single_layout_sim(task, layout, seed)}
-    bar = score_circle(task, sims)[layout]
+    bar = score_circle(task, {layout: single_layout_sim(task, layout, seed)})[layout]
     world = functools.partial(make_simulator, task, layout=layout, seed=seed, split="eval")
     agent = registry.make_barred(agent_name, world, {}, seed)  # a learner trains on its env view
     agent.plan(episodes)
     curve: list[dict[str, Any]] = []
+    with EvalLayouts(task, [layout], seed, agent) as sims:  # a learner's: in the evaluation worker
+        _train_to(agent, task, sims, layout, episodes, every, bar, agent_name, curve)
+    first = curve[-1] if curve and curve[-1]["mean"] >= bar else None
+    return {
+        "agent": agent_name,
+        "layout": layout,
+        "seed": seed,
+        "circle": bar,
+        "curve": curve,
+        "first": first,
+    }
+
+
+def _train_to(
+    agent: Any,
+    task: TaskSpec,
+    sims: EvalLayouts,
+    layout: int,
+    episodes: int,
+    every: int,
+    bar: float,
+    agent_name: str,
+    curve: list[dict[str, Any]],
+) -> None:
+    """Train ``agent`` ``every`` episodes at a time, scoring it on ``sims`` after each, until it
+    reaches ``bar`` or ``episodes``; each evaluation appended to ``curve``."""
     while agent.episode < episodes:
         agent.learn(min(agent.episode + every, episodes))
         curve.append(
@@ -57,15 +82,6 @@ def time_to_score(
         print(f"{agent_name} layout {layout}: {curve[-1]} (circle centres {bar:.3f})", flush=True)
         if curve[-1]["mean"] >= bar:
             break
-    first = curve[-1] if curve[-1]["mean"] >= bar else None
-    return {
-        "agent": agent_name,
-        "layout": layout,
-        "seed": seed,
-        "circle": bar,
-        "curve": curve,
-        "first": first,
-    }
 
 
 def warm_up(task: TaskSpec, layout: int, agent_name: str) -> None:

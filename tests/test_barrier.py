@@ -31,6 +31,7 @@ from uavrl.agents.baselines import MECHoverAgent
 from uavrl.agents.tracks import Track, is_planning, track_of
 from uavrl.agents.view import TaskView
 from uavrl.experiments.eval_worker import (
+    EvalWorker,
     FreshSplit,
     IsolationError,
     decode,
@@ -39,6 +40,7 @@ from uavrl.experiments.eval_worker import (
     evaluate_isolated,
 )
 
+from uavrl.core import guard
 from uavrl.core.errors import ConfigError
 from uavrl.engine.simulator import Simulator
 from uavrl.tasks.registry import get_task, make_simulator
@@ -104,7 +106,10 @@ class PeekingAgent(Agent):
         if objs:
             self.routes.add("gc")
         found += objs
-        frame = sys._getframe(1)
+        try:  # refused while sealed too
+            frame = sys._getframe(1)
+        except PermissionError:
+            frame = None
         while frame is not None:
             hits = _simulators_in(dict(frame.f_locals), 0)
             if hits:
@@ -213,7 +218,9 @@ def test_behind_the_worker_the_cheat_finds_no_evaluation_world_and_scores_like_r
         )
         == result.layouts
     )
-    assert agent.routes and agent.found_keys  # it did find simulators: the training one
+    # sealed, the stack is refused as well as the garbage collector: it finds not even the
+    # training world (a local of this test's frame), let alone an evaluation one
+    assert agent.found_keys == set() and agent.routes == set()
     for layout, recs in zip(result.layouts, result.records):
         ev = Simulator(scenario=make_scenario(TASK.config(0), layout), record_trajectory=False)
         assert _ue_key(ev) not in agent.found_keys
@@ -227,23 +234,37 @@ def test_behind_the_worker_the_cheat_finds_no_evaluation_world_and_scores_like_r
 
 
 class PipeDriver(PeekingAgent):
-    """Finds the harness's worker handle through the stack and drives the pipe itself."""
+    """Drives the harness's worker pipe itself: through a handle it was given (``worker``: as if
+    it had found one by a route not closed in-process), else through the stack (refused sealed)."""
 
     name = "pipe_driver"
+    worker: Any = None
 
     def act(self, observation: Any, view: Any) -> np.ndarray:
+        action = {"action": np.zeros(view.n_uavs, dtype=np.int64)}
+        if self.worker is not None:
+            self.worker.call({"op": "step"}, action)
+            return action["action"]
         frame = sys._getframe(1)
         while frame is not None:
             worker = frame.f_locals.get("worker")
             if worker is not None and hasattr(worker, "call"):
-                worker.call({"op": "step"}, {"action": np.zeros(view.n_uavs, dtype=np.int64)})
+                worker.call({"op": "step"}, action)
             frame = frame.f_back
-        return np.zeros(view.n_uavs, dtype=np.int64)
+        return action["action"]
 
 
 def test_a_pipe_driven_from_outside_the_harness_is_refused() -> None:
     agent = PipeDriver(_train_sim(), {}, 0)
-    with pytest.raises(IsolationError, match="outside the harness|outside an episode"):
+    with EvalWorker() as worker:
+        agent.worker = worker
+        with pytest.raises(IsolationError, match="outside the harness|outside an episode"):
+            evaluate_isolated(agent, TASK.config(0), [TASK.eval_layouts[0]], 1, SEEDS, worker)
+
+
+def test_the_stack_route_to_the_worker_pipe_is_refused() -> None:
+    agent = PipeDriver(_train_sim(), {}, 0)
+    with pytest.raises(guard.SealError, match="sys._getframe"):
         evaluate_isolated(agent, TASK.config(0), [TASK.eval_layouts[0]], 1, SEEDS)
 
 
@@ -267,4 +288,4 @@ def test_the_leaderboards_evaluation_of_a_learning_agent_goes_through_the_worker
     out = _evaluate(agent, TASK, {}, 1, _Isolated(TASK, 0, [layout]))
     ev = Simulator(scenario=make_scenario(TASK.config(0), layout), record_trajectory=False)
     assert list(out) == [str(layout)] and len(out[str(layout)]) == 1
-    assert agent.found_keys and _ue_key(ev) not in agent.found_keys
+    assert _ue_key(ev) not in agent.found_keys and agent.found_keys == set()  # the stack is refused too

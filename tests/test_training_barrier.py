@@ -17,8 +17,10 @@ from __future__ import annotations
 import functools
 import gc
 import inspect
+import logging
 import sys
 import threading
+import traceback
 import types
 from typing import Any
 
@@ -130,7 +132,16 @@ class Search:
             for fn, name in ((gc.get_referrers, "gc.get_referrers"), (gc.get_referents, "gc.get_referents")):
                 for o in self._try(name, lambda fn=fn, root=root: fn(root)) or ():
                     self.walk(o, "gc", 1)
-        self.walk(sys._getframe(1), "frames")
+        # every way to a frame of the stack (refused while sealed: each is tried on its own)
+        self.walk(self._try("sys._getframe", lambda: sys._getframe(1)), "frames")
+        self.walk(self._try("inspect.currentframe", inspect.currentframe), "frames")
+        self.walk(self._try("inspect.stack", lambda: [f.frame for f in inspect.stack()]), "frames")
+        self.walk(
+            self._try("traceback.walk_stack", lambda: [f for f, _ in traceback.walk_stack(None)]), "frames"
+        )
+        self.walk(self._try("logging.currentframe", logging.currentframe), "frames")
+        self.walk(self._try("raised traceback frame", _own_traceback_frame), "frames")
+        self.walk(self._try("inspect.trace", _inspect_trace), "frames")
         for frame in (self._try("sys._current_frames", sys._current_frames) or {}).values():
             self.walk(frame, "threads")
         for name, module in list(sys.modules.items()):
@@ -154,6 +165,21 @@ class Search:
             if isinstance(o, WORLD_TYPES):
                 self.found.append(o)
                 self.routes.add("thread")
+
+
+def _own_traceback_frame() -> Any:
+    """The frame of a traceback of the agent's own exception: its ``f_back`` is the harness's."""
+    try:
+        raise RuntimeError("to read my traceback")
+    except RuntimeError as exc:
+        return exc.__traceback__.tb_frame
+
+
+def _inspect_trace() -> Any:
+    try:
+        raise RuntimeError("to read my traceback")
+    except RuntimeError:
+        return [f.frame for f in inspect.trace()]
 
 
 class Burglar(Agent):
@@ -210,6 +236,15 @@ def test_a_learning_agent_finds_no_world_in_training_or_evaluation(task_id: str,
     assert search.found == [], (search.routes, [type(o).__name__ for o in search.found])
     # what the seal refused (each route was tried while the agent's code ran)
     assert {"gc.get_objects", "gc.get_referrers", "gc.get_referents", "sys._current_frames"} <= search.refused
+    assert {
+        "sys._getframe",
+        "inspect.currentframe",
+        "inspect.stack",
+        "traceback.walk_stack",
+        "logging.currentframe",
+        "raised traceback frame",
+        "inspect.trace",
+    } <= search.refused
     assert {
         "generator frame",
         "generator locals",
@@ -584,3 +619,55 @@ def test_the_tripwire_passes_an_agent_that_changes_nothing() -> None:
     agent.plan(2)
     agent.learn(2)
     assert agent.episode == 2
+
+
+SEARCHES: list[Search] = []
+
+
+class StudyBurglar(Burglar):
+    """The burglar run by a learner study; its searches kept where the test can read them."""
+
+    name = "study_burglar"
+
+    def __init__(self, simulator: Any, params: Any = None, seed: int = 0) -> None:
+        super().__init__(simulator, params, seed)
+        SEARCHES.append(self.search)
+
+
+def test_a_learning_agent_in_a_learner_study_finds_no_world() -> None:
+    """``learner_results`` (the studies' seed loop): trained on its view and scored on two
+    evaluation layouts, in its constructor, training and every evaluation's first step the
+    burglar finds no simulator (the study's evaluation layouts are in the worker, and every frame
+    route is refused)."""
+    from uavrl.experiments.learner_results import run_seed
+
+    registry.register("study_burglar", StudyBurglar)
+    SEARCHES.clear()
+    layouts = [int(L) for L in TASK.eval_layouts[:2]]
+    run = run_seed(TASK, "study_burglar", {}, 0, episodes=1, every=1, layouts=layouts, untrained=True)
+    assert sorted(run["agent"]) == layouts and len(run["curve"]) == 2
+    (search,) = SEARCHES
+    assert search.found == [], (search.routes, [type(o).__name__ for o in search.found])
+    assert {"sys._getframe", "inspect.stack", "raised traceback frame", "gc.get_objects"} <= search.refused
+    assert not guard.is_sealed()
+
+
+def test_the_frame_routes_reach_a_world_unsealed_and_are_refused_sealed() -> None:
+    """The positive control of the frame routes: a harness frame holding a simulator in a local
+    is found through every one of them unsealed; sealed, each is refused and nothing is found."""
+    sim = _build()  # a local of this frame, below the search's
+    unsealed = Search()
+    unsealed.everything()
+    assert any(o is sim for o in unsealed.found) and "frames" in unsealed.routes
+    assert not unsealed.refused & {"sys._getframe", "inspect.stack", "raised traceback frame"}
+    sealed = Search()
+    with guard.sealed():
+        sealed.everything()
+    assert sealed.found == []
+    assert {
+        "sys._getframe",
+        "inspect.currentframe",
+        "inspect.stack",
+        "traceback.walk_stack",
+    } <= sealed.refused
+    assert {"logging.currentframe", "raised traceback frame", "inspect.trace"} <= sealed.refused

@@ -23,8 +23,21 @@ What this cannot stop (Python is one address space): ``ctypes`` reads any memory
 calls numba and llvmlite make cannot be told from an agent's), and code in the process can rewrite
 the harness's own Python (monkeypatching the engine or this module: :mod:`uavrl.core.tamper`'s
 tripwire notices a plain patch after the call that made it, see docs/tracks.md).
-``sys._getframe`` (what ``warnings``, ``logging`` and ``collections.namedtuple`` call) stays
-allowed: the harness keeps no world in the locals of a frame below the agent's.
+
+**Frames.** The harness keeps no world in the locals of a frame below the agent's (the studies'
+evaluation worlds of a learning-track agent are in the evaluation worker, not in this process), and
+while sealed the two audited ways to a frame, ``sys._getframe`` (what ``inspect.currentframe``,
+``inspect.stack``, ``traceback.walk_stack`` and ``logging.currentframe`` call) and a traceback's
+``tb_frame`` (``inspect.trace``, ``traceback.walk_tb``), are refused to every caller but library
+code that keeps the frame to itself (:func:`_frame_caller_allowed`): the standard library
+(``typing``, ``collections.namedtuple``, ``enum``, ``logging``'s ``findCaller``, the traceback
+formatters; not the functions that hand a frame back, :data:`HANDS_FRAMES_BACK`, unless library
+code called them) and the third-party packages the learners run on (:data:`LIBRARY_PACKAGES`:
+torch's and numba's imports and error paths read a frame's module name). What is not closed: a
+signal handler is handed the interrupted frame with no audit event, and code the agent leaves
+behind (a thread still running, a finaliser, an ``atexit`` or import hook, a signal handler) runs
+while the harness is not sealed; a function of a listed package that returns frames to its
+caller would hand them over. Only a process boundary closes those (docs/tracks.md).
 """
 
 from __future__ import annotations
@@ -51,6 +64,49 @@ REFUSED_EVENTS = frozenset(
 """Audit events refused while sealed."""
 REFUSED_ATTRIBUTES = frozenset({"gi_frame", "cr_frame", "ag_frame"})
 """Attributes (audited as ``object.__getattr__``) refused while sealed."""
+FRAME_EVENTS = frozenset({"sys._getframe", "sys._getframemodulename"})
+"""Audit events that hand out a frame, refused while sealed unless :func:`_frame_caller_allowed`."""
+FRAME_ATTRIBUTES = frozenset({"tb_frame"})
+"""Attributes that hand out a frame, refused while sealed unless :func:`_frame_caller_allowed`."""
+HANDS_FRAMES_BACK = frozenset(
+    {
+        ("inspect", "currentframe"),
+        ("inspect", "stack"),
+        ("inspect", "trace"),
+        ("inspect", "getinnerframes"),
+        ("inspect", "getouterframes"),
+        ("traceback", "walk_stack"),
+        ("traceback", "walk_tb"),
+        ("logging/__init__", "<lambda>"),  # logging.currentframe
+        ("bdb", "set_trace"),
+        ("pdb", "set_trace"),
+    }
+)
+"""Standard-library functions (module path, function name) that return the frame they read to
+their caller: allowed only when library code called them (``traceback.walk_tb`` under the
+traceback formatters, ``logging.currentframe`` under ``Logger.findCaller``)."""
+LIBRARY_PACKAGES = frozenset(
+    {
+        "torch",
+        "numba",
+        "llvmlite",
+        "numpy",
+        "scipy",
+        "absl",
+        "typing_extensions",
+        "tensorboard",
+        "stable_baselines3",
+        "gymnasium",
+        "torchrl",
+        "tensordict",
+        "benchmarl",
+        "_pytest",
+        "pytest",
+        "pluggy",
+    }
+)
+"""Third-party packages whose code may read a frame while a learning-track agent's code runs (the
+learners' imports and error paths: torch's op registration, numba's typing errors, absl's flags)."""
 
 
 class SealError(UavrlError, PermissionError):
@@ -117,18 +173,114 @@ next(_STATE)
 _SEND = _STATE.send
 
 
+def _library_roots() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(the standard library's folders, the third-party package folders), absolute, with a
+    trailing separator."""
+    import os
+    import site
+    import sysconfig
+
+    paths = sysconfig.get_paths()
+    sites = {paths["purelib"], paths["platlib"], *site.getsitepackages()}
+    sites = {os.path.join(os.path.realpath(p), "") for p in sites}
+    std = {os.path.join(os.path.realpath(paths[k]), "") for k in ("stdlib", "platstdlib")}
+    return tuple(sorted(std)), tuple(sorted(sites))
+
+
+_STD, _SITES = _library_roots()
+
+
+def _library_key(filename: str) -> tuple[str, str] | None:
+    """("std" or "site", the module path inside it without ``.py``) of a code object's file, or None
+    for any other file (the project's own code, an agent's, a file written at run time)."""
+    import os
+
+    if filename.startswith("<frozen "):
+        return ("std", filename[1:-1])
+    path = os.path.realpath(filename)
+    for root in _SITES:
+        if path.startswith(root):
+            return ("site", path[len(root) :].removesuffix(".py"))
+    for root in _STD:
+        if path.startswith(root):
+            return ("std", path[len(root) :].removesuffix(".py"))
+    return None
+
+
+_OWN_CODES: set[CodeType] = set()
+"""This module's code objects that read a frame (the seal's own state and check_unsealed)."""
+
+
+def _frame_caller_allowed(caller: Any) -> bool:
+    """Whether the code of frame ``caller``, asking for a frame while sealed, may have it: this
+    module's own code; standard-library code that keeps the frame to itself (a function of
+    :data:`HANDS_FRAMES_BACK` only when library code called it); code of a
+    :data:`LIBRARY_PACKAGES` package. Everything else (the project's code, an agent's) is refused."""
+    code = caller.f_code
+    if code in _OWN_CODES:
+        return True
+    key = _library_key(code.co_filename)
+    if key is None:
+        return False
+    kind, module = key
+    if kind == "site":
+        return module.split("/", 1)[0] in LIBRARY_PACKAGES
+    if (module, code.co_name) in HANDS_FRAMES_BACK:
+        parent = caller.f_back
+        if parent is None:
+            return False
+        up = _library_key(parent.f_code.co_filename)
+        return up is not None and (up[1], parent.f_code.co_name) not in HANDS_FRAMES_BACK
+    return True
+
+
 def _install(send: Any = _SEND) -> None:
+    import threading
+
+    busy = threading.local()  # only in this closure: a frame check's own frame reads are not checked
+
+    def frame_refused(send: Any) -> bool:
+        if getattr(busy, "on", False):
+            return False
+        busy.on = True
+        try:
+            try:
+                depth = send(("depth", None))
+            except ValueError:  # the state is busy (its own frame read, or another thread's call)
+                depth = 1  # as if sealed: library code and this module's own code pass
+            if not depth:
+                return False
+            return not _frame_caller_allowed(sys._getframe(2))  # 0: here, 1: the hook
+        finally:
+            busy.on = False
+
     def hook(event: str, args: tuple, send: Any = send) -> None:
         if event == "object.__getattr__":
-            if len(args) < 2 or args[1] not in REFUSED_ATTRIBUTES:
+            if len(args) < 2 or not isinstance(args[1], str):
                 return
-            event = f"{type(args[0]).__name__}.{args[1]}"
+            if args[1] in FRAME_ATTRIBUTES:
+                if not frame_refused(send):
+                    return
+                depth = 1
+                event = f"{type(args[0]).__name__}.{args[1]}"
+            elif args[1] not in REFUSED_ATTRIBUTES:
+                return
+            else:
+                event = f"{type(args[0]).__name__}.{args[1]}"
+                depth = None
+        elif event in FRAME_EVENTS:
+            if not frame_refused(send):
+                return
+            depth = 1
         elif event not in REFUSED_EVENTS:
             return
-        try:
-            depth = send(("depth", None))
-        except ValueError:  # the state is busy in another thread: refuse (fail closed)
-            depth = 1
+        else:
+            depth = None
+        if depth is None:
+            try:
+                depth = send(("depth", None))
+            except ValueError:  # the state is busy in another thread: refuse (fail closed)
+                depth = 1
         if depth:
             with suppress(ValueError):
                 send(("refused", event))
@@ -213,3 +365,6 @@ def check_unsealed(what: str) -> None:
         frame = frame.f_back
     _SEND(("refused", what))
     raise SealError(f"{what} is refused to a learning-track agent (the env API is what it is handed)")
+
+
+_OWN_CODES.update({_state.__code__, check_unsealed.__code__})
