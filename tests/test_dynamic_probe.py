@@ -88,12 +88,12 @@ def test_drift_runs_where_an_aftershock_adds_targets():
 
 def test_a_paper_track_task_is_probed_on_its_held_out_training_pool(tmp_path, monkeypatch):
     """A probe is a study, not a ranking: like learner_results it takes a task of either track
-    (disaster-v4 is on the paper track) and plays the first layouts of its held-out training pool."""
+    (mobile-v1 is on the paper track) and plays the first layouts of its held-out training pool."""
     from uavrl.experiments import dynamic_probe
 
     from uavrl.tasks.registry import held_out_split
 
-    task = get_task("disaster-v4")
+    task = get_task("mobile-v1")
     assert task.track == "paper"
     seen = []
 
@@ -108,6 +108,6 @@ def test_a_paper_track_task_is_probed_on_its_held_out_training_pool(tmp_path, mo
 
     monkeypatch.setattr(dynamic_probe, "probe_layout", fake_probe)
     out = tmp_path / "probe.json"
-    assert dynamic_probe.main(["--task", "disaster-v4", "--layouts", "2", "--out", str(out)]) == 0
+    assert dynamic_probe.main(["--task", "mobile-v1", "--layouts", "2", "--out", str(out)]) == 0
     assert seen == list(held_out_split(task).train_pool[:2])
     assert json.loads(out.read_text())["layouts"] == seen

@@ -295,7 +295,7 @@ def test_a_named_paper_track_task_is_measured_on_the_layouts_the_standard_track_
 
     from uavrl.tasks.registry import held_out_split
 
-    paper = get_task("disaster-v4")
+    paper = get_task("mobile-v1")
     assert paper.track == "paper"
     with pytest.raises(ConfigError):
         standard_split(paper)

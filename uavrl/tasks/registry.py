@@ -261,7 +261,6 @@ BELOW_THE_RULE = (
     "mobile-v1",
     "disaster-v1",
     "disaster-v2",
-    "disaster-v4",
 )
 """Tasks below the headroom rule (``uavrl headroom``, docs/headroom.md), ranked on the paper's track
 only: ``suburban-voice-v1`` (its threshold costs the circle centres 0.03 coverage),
@@ -275,9 +274,10 @@ look-ahead reference on every layout): ``generalize-v1`` planner - best baseline
 of its own layouts) and ``mobile-v1`` held - best baseline 0.098 (0.105 on its own 12 layouts);
 ``energy-v2`` (0.121) and ``aftershock-v2`` (0.144) meet it there. ``disaster-v4`` (v3 with the
 aftershocks drawn per layout and agent seed), the look-ahead reference on all 12 of its evaluation
-layouts: held - hover 0.203, held - best baseline 0.115 (0.196 and 0.108 with it on 5): it meets
-the rule there by 0.003, and is on the paper's track until it is measured on its standard split's
-held-out layouts (``uavrl headroom --split standard --tasks disaster-v4 --all --lookahead``)."""
+layouts: held - hover 0.203, held - best baseline 0.115, and on its standard split's 12 held-out
+layouts (``uavrl headroom --split standard --tasks disaster-v4 --all --lookahead``, the look-ahead
+on all 12) 0.206 and 0.131: it meets the rule on both, by 0.003 and 0.006 over hovering (one
+seed, no confidence interval), and is on the standard track."""
 SUPERSEDED = {
     "energy-v1": "energy-v2",
     "disaster-v1": "disaster-v4",
