@@ -32,7 +32,7 @@ import numpy as np
 from uavrl.agents import registry
 from uavrl.experiments import plan_cache
 from uavrl.experiments.agent_params import AgentEntry, check_params, parse_agent, with_params
-from uavrl.experiments.board import sweep
+from uavrl.experiments.board import regen, sweep
 from uavrl.experiments.board.export import marl_eval_export, page_command
 from uavrl.experiments.board.held_reference import held_reference, layout_values
 from uavrl.experiments.board.html import render_html
@@ -528,6 +528,9 @@ def run_leaderboard(
         provenance["failed"] = failed
     if read_record(out):  # the stored runs re-run on later code (uavrl.experiments.board.reproduce)
         provenance["reproduced"] = record_sentence(read_record(out))
+    if timings := regen.read_record(out):  # a task's row set regenerated from scratch, timed
+        own = sum(float((d["manifest"].get("timing") or {}).get("wall_time_s", 0.0)) for d in done)
+        provenance["regenerated"] = regen.record_sentence(timings, own, len(done))
     md = render_markdown(
         task_specs,
         agent_names,

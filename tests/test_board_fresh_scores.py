@@ -127,3 +127,19 @@ def test_fresh_refs_names_an_unreadable_run_result_it_skips(tmp_path, capsys) ->
     ]
     cache = json.loads((docs / "leaderboard" / "references.json").read_text())
     assert reference_key(task, layout) in cache and reference_key(task, 4244) not in cache
+
+
+def test_fresh_refs_plans_the_cells_with_fewest_layouts_left_first(tmp_path) -> None:
+    """Cell by cell, the cell with the fewest unplanned layouts first: a stopped call leaves the most
+    cells whole (each is normalised only when all its layouts are planned), not a part of each."""
+    task = get_task("paper-1level-v1")
+    for agent, seed, layouts in (("a", 0, [90, 10]), ("a", 1, [50, 10]), ("b", 0, [20, 95])):
+        run = tmp_path / "runs" / task.id / agent / f"seed{seed}"
+        run.mkdir(parents=True)
+        body = _result({k: [0.5] for k in layouts}, {k: 0.1 for k in layouts})
+        (run / "result.json").write_text(json.dumps(body))
+    cells = fresh_refs.cell_layouts(tmp_path, task)
+    assert cells == {"a": [10, 50, 90], "b": [20, 95]}
+    assert fresh_refs.fresh_layouts(tmp_path, task) == [10, 50, 90, 20, 95]
+    assert fresh_refs.planning_order(cells, lambda k: False) == [20, 95, 10, 50, 90]
+    assert fresh_refs.planning_order(cells, lambda k: k in (10, 50)) == [90, 20, 95]  # a: 1 left

@@ -40,11 +40,17 @@ from uavrl.tasks.registry import TaskSpec, get_task
 
 
 def fresh_layouts(out: Path, task: TaskSpec, skipped: list[Path] | None = None) -> list[int]:
-    """The fresh layouts of every stored run of ``task`` under ``out`` (sorted, each once). An
-    unreadable result is skipped (the run is redone by the board, on layouts drawn anew) and
-    appended to ``skipped``; one whose ``fresh.layouts`` is not keyed by layout ids (integers >= 0)
-    is refused in one line naming the file."""
-    found: set[int] = set()
+    """The fresh layouts of every stored run of ``task`` under ``out``, each once, cell by cell
+    (:func:`cell_layouts`, agents in name order)."""
+    return list(dict.fromkeys(k for ks in cell_layouts(out, task, skipped).values() for k in ks))
+
+
+def cell_layouts(out: Path, task: TaskSpec, skipped: list[Path] | None = None) -> dict[str, list[int]]:
+    """Per cell (the agent's folder), the fresh layouts of its stored runs of ``task`` under
+    ``out`` (sorted, each once). An unreadable result is skipped (the run is redone by the board,
+    on layouts drawn anew) and appended to ``skipped``; one whose ``fresh.layouts`` is not keyed
+    by layout ids (integers >= 0) is refused in one line naming the file."""
+    found: dict[str, set[int]] = {}
     for path in sorted((Path(out) / RUNS_DIR / task.id).glob(f"*/*/{RESULT_FILE}")):
         try:
             result = json.loads(path.read_text())
@@ -60,8 +66,19 @@ def fresh_layouts(out: Path, task: TaskSpec, skipped: list[Path] | None = None) 
             raise ConfigError(
                 "--out", str(path), "a leaderboard run result (fresh.layouts keyed by layout ids >= 0)"
             )
-        found.update(int(k) for k in layouts or ())
-    return sorted(found)
+        found.setdefault(path.parent.parent.name, set()).update(int(k) for k in layouts or ())
+    return {cell: sorted(ks) for cell, ks in found.items()}
+
+
+def planning_order(cells: dict[str, list[int]], planned: Any) -> list[int]:
+    """The unplanned layouts (``planned(layout)``: whether one is cached), cell by cell, the cells
+    with the fewest left first: a call stopped part-way leaves the most cells whole (the page
+    normalises a cell only when every one of its layouts is planned), not a part of every cell."""
+    left = {cell: [k for k in ks if not planned(k)] for cell, ks in cells.items()}
+    order: dict[int, None] = {}
+    for cell in sorted(left, key=lambda c: (len(left[c]), c)):
+        order.update(dict.fromkeys(left[cell]))
+    return list(order)
 
 
 def plan_fresh(
@@ -87,7 +104,8 @@ def plan_fresh(
             say(f"{task.id}: dynamic, skipped (its fresh cells stay raw)")
             continue
         skipped: list[Path] = []
-        todo = [L for L in fresh_layouts(out, task, skipped) if reference_key(task, L) not in cache]
+        cells = cell_layouts(out, task, skipped)
+        todo = planning_order(cells, lambda L, task=task: reference_key(task, L) in cache)
         for bad in skipped:
             warn(f"{bad}: unreadable run result, skipped (its fresh layouts are not planned)")
         say(f"{task.id}: {len(todo)} fresh layouts to plan")

@@ -188,6 +188,7 @@ def render_html(
         "<h2>Provenance</h2>",
         f"<p>{_wall(provenance)}; runs measured on "
         f"{html.escape(str(provenance.get('machine', 'unknown')))}.</p>",
+        *([f"<p>{html.escape(str(provenance['regenerated']))}</p>"] if provenance.get("regenerated") else []),
         f"<script>{_SCRIPT}</script>",
         "</body></html>",
     ]

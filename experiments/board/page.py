@@ -374,7 +374,8 @@ def render_markdown(
         )
         + ". "
         + _regeneration(task_specs, agent_names, summaries, refs_of)
-        + (f" {prov['reproduced']}" if prov.get("reproduced") else ""),
+        + (f" {prov['reproduced']}" if prov.get("reproduced") else "")
+        + (f" {prov['regenerated']}" if prov.get("regenerated") else ""),
         "",
     ]
     return "\n".join(lines)
