@@ -65,6 +65,9 @@ THROUGHPUT_FILE = "ppo_batch_throughput"
 """The shipped parameter file (``agents/configs/``) of the throughput configuration: the update cut
 to the issue's 400,000 transitions/s floor and the pipelined rollout (its learning against the
 defaults: ``docs/learners/batched-ppo.md``)."""
+THROUGHPUT_1X8_FILE = "ppo_batch_throughput_1x8"
+"""The second throughput configuration (``agents/configs/``): one epoch of 8 minibatches at 4e-3,
+pipelined in bfloat16 (its learning against the defaults: its header)."""
 FLOOR = 400_000
 """The issue's floor: end-to-end UAV transitions/s at paper scale on 2 cores, the update included."""
 COMMAND = "uavrl bench --learners --out docs/benchmarks-learners.md"
@@ -81,8 +84,14 @@ LEARNERS = (
     "ppo_batch_pipelined",
     "ppo_batch_throughput",
     "mappo_batch_throughput",
+    "ppo_batch_throughput_1x8",
 )
-PIPELINED = ("ppo_batch_pipelined", "ppo_batch_throughput", "mappo_batch_throughput")
+PIPELINED = (
+    "ppo_batch_pipelined",
+    "ppo_batch_throughput",
+    "mappo_batch_throughput",
+    "ppo_batch_throughput_1x8",
+)
 """The rows whose rollout runs on a second thread beside the update (their shares overlap)."""
 
 
@@ -142,7 +151,14 @@ def gemm_rates(rows: int = 4096, features: int = 71, hidden: int = 64, repeats: 
     return out
 
 
-UPDATE_ALONE = ("ppo_batch", "ppo_batch_fast", "mappo_batch", "mappo_batch_fast", "ppo_batch_throughput")
+UPDATE_ALONE = (
+    "ppo_batch",
+    "ppo_batch_fast",
+    "mappo_batch",
+    "mappo_batch_fast",
+    "ppo_batch_throughput",
+    "ppo_batch_throughput_1x8",
+)
 """The learners whose PPO update is also timed alone (:func:`update_alone_us`)."""
 
 
@@ -243,6 +259,9 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         "ppo_batch_pipelined": make("ppo_batch", world, {"n_envs": n_envs, "pipeline": True}, 0),
         "ppo_batch_throughput": make("ppo_batch", world, {**throughput, "n_envs": n_envs}, 0),
         "mappo_batch_throughput": make("mappo_batch", world, {**throughput, "n_envs": n_envs}, 0),
+        "ppo_batch_throughput_1x8": make(
+            "ppo_batch", world, {**fast_params(THROUGHPUT_1X8_FILE), "n_envs": n_envs}, 0
+        ),
     }
     for agent in agents.values():
         agent.plan(10**6)  # the annealing and exploration schedules' horizon
@@ -272,6 +291,7 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         "ppo_batch_fast": agents["ppo_batch_fast"].params,
         "mappo_batch_fast": agents["mappo_batch_fast"].params,
         "ppo_batch_throughput": agents["ppo_batch_throughput"].params,
+        "ppo_batch_throughput_1x8": agents["ppo_batch_throughput_1x8"].params,
     }
     text = "\n".join(report(rows, n_envs, quick, params, MAPPO_PARAMS, load_start))
     print(text)
@@ -341,6 +361,7 @@ def report(
         "ppo_batch_pipelined": "`ppo_batch` with `{'pipeline': True}` (the rollout beside the update)",
         "ppo_batch_throughput": f"`ppo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
         "mappo_batch_throughput": f"`mappo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
+        "ppo_batch_throughput_1x8": f"`ppo_batch@{THROUGHPUT_1X8_FILE}.yaml` training (pipelined)",
         "mappo": "MAPPO (`agents/mappo.py`) training",
         "sb3": "SB3 PPO on the batched VecEnv",
     }
@@ -415,6 +436,8 @@ def _floor_sentence(rate: dict[str, float], names: dict[str, str]) -> str:
         f"`ppo_batch@{THROUGHPUT_FILE}.yaml` {rate['ppo_batch_throughput']:,.0f} "
         f"({rate['ppo_batch_throughput'] / FLOOR:.2f} of it), `mappo_batch` with it "
         f"{rate['mappo_batch_throughput']:,.0f} ({rate['mappo_batch_throughput'] / FLOOR:.2f}); "
+        f"`ppo_batch@{THROUGHPUT_1X8_FILE}.yaml` {rate['ppo_batch_throughput_1x8']:,.0f} "
+        f"({rate['ppo_batch_throughput_1x8'] / FLOOR:.2f}); "
         f"the fastest batched learner in this run: {names[best]} at {rate[best]:,.0f}. "
         + (
             f"At or above it: {', '.join(names[n] for n in over)}."
@@ -485,6 +508,7 @@ def floor_lines(
         "ppo_batch_fast": params.get("ppo_batch_fast"),
         "mappo_batch_fast": params.get("mappo_batch_fast"),
         "ppo_batch_throughput": params.get("ppo_batch_throughput"),
+        "ppo_batch_throughput_1x8": params.get("ppo_batch_throughput_1x8"),
     }
     for name, p in cases.items():
         if not p:

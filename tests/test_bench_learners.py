@@ -44,6 +44,11 @@ def test_the_page_states_cpu_per_transition_the_floor_and_the_pipelined_threads_
     assert "| `ppo_batch@ppo_batch_throughput.yaml` training (pipelined) | 400,000 | 0.200 | 5.00 |" in text
     assert "`ppo_batch@ppo_batch_throughput.yaml` 400,000 (1.00 of it)" in text  # the median round
     assert "At or above it: `ppo_batch@ppo_batch_throughput.yaml` training (pipelined)." in text
+    # the second throughput file: its own row, its place in the floor sentence
+    assert (
+        "| `ppo_batch@ppo_batch_throughput_1x8.yaml` training (pipelined) | 100,000 | 0.050 | 9.00 |" in text
+    )
+    assert "`ppo_batch@ppo_batch_throughput_1x8.yaml` 100,000 (0.25);" in text
     # the pipelined row: the rollout's parts and the update's overlap, the wait beside them
     assert (
         "| `ppo_batch@ppo_batch_throughput.yaml` training (pipelined) | 30% | 30% | 20% | 60% | 40% |" in text

@@ -11,6 +11,7 @@
 # ahead on 0 of 36: it learns far worse than the defaults, though better than this file's previous
 # content (1 x 4 bfloat16 at 1e-3, 64 x 32: 0.365, -0.237). It plateaus after 160 episodes
 # (0.43 / 0.45 / 0.49), where the defaults go on to 0.60 (docs/learners/batched-ppo.md).
+# The closer second candidate, chosen after this result: ppo_batch_throughput_1x8.yaml (-0.027).
 # `uavrl bench --learners` times it beside the defaults, the simulator alone and SB3 PPO.
 pipeline: true
 precision: bf16
