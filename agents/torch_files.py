@@ -11,7 +11,7 @@ from typing import Any
 import torch
 
 from uavrl.core.errors import ConfigError, FileError, short_repr
-from uavrl.core.io import atomic_path, atomic_write_text
+from uavrl.core.io import atomic_dir, atomic_path
 from uavrl.core.loaders import check_count, read_torch
 
 
@@ -34,12 +34,12 @@ def load_network(path: str | Path, key: str, meta: dict[str, Any], what: str) ->
 
 
 def write_checkpoint(path: str | Path, state: dict[str, Any], counters: dict[str, Any]) -> None:
-    """``state`` (tensors) to ``path/state.pt`` and ``counters`` (JSON) to ``path/counters.json``."""
-    path = Path(path)
-    path.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path / "state.pt") as tmp:
-        torch.save(state, tmp)
-    atomic_write_text(path / "counters.json", json.dumps(counters))
+    """``state`` (tensors) to ``path/state.pt`` and ``counters`` (JSON) to ``path/counters.json``,
+    as one unit (:func:`~uavrl.core.io.atomic_dir`): a kill while they are written leaves the
+    folder's old pair, never a new ``state.pt`` beside old counters or the reverse."""
+    with atomic_dir(path) as tmp:
+        torch.save(state, tmp / "state.pt")
+        (tmp / "counters.json").write_text(json.dumps(counters), encoding="utf-8")
 
 
 def read_checkpoint(

@@ -178,3 +178,40 @@ def test_a_line_appended_to_a_command_log_interrupted_mid_write_keeps_the_old_li
     _no_temporaries(tmp_path)
     writer()
     assert path.read_bytes() == old + b"uavrl tune --agent ppo --trials 8\n"
+
+
+def _old_checkpoint(tmp_path: Path) -> tuple[Callable[[], object], Path]:
+    """A batched learner's checkpoint folder holding an old pair, and a writer of a new pair."""
+    import torch
+    from uavrl.agents.torch_files import write_checkpoint
+
+    path = tmp_path / "agent"
+    write_checkpoint(path, {"w": torch.zeros(3)}, {"updates": 1, "meta": {"k": 1}})
+    return lambda: write_checkpoint(path, {"w": torch.ones(3)}, {"updates": 2, "meta": {"k": 1}}), path
+
+
+def _read_pair(path: Path) -> tuple[float, int]:
+    from uavrl.agents.torch_files import read_checkpoint
+
+    state, counters = read_checkpoint(path, {"k": 1}, "a test checkpoint")
+    return float(state["w"].sum()), int(counters["updates"])
+
+
+def test_a_checkpoint_killed_between_its_two_files_keeps_the_old_pair(tmp_path: Path, monkeypatch):
+    """``state.pt`` and ``counters.json`` (the batched learners' and the pipelined rollout's
+    checkpoint) are one unit: a kill while the second is written leaves the old pair whole, never
+    the new tensors beside the old counters."""
+    writer, path = _old_checkpoint(tmp_path)
+    _killed_mid_write(monkeypatch, writer)  # torch.save is whole; counters.json is torn, then killed
+    assert _read_pair(path) == (0.0, 1)
+
+
+def test_a_checkpoint_interrupted_between_its_two_files_keeps_the_old_pair(tmp_path: Path, monkeypatch):
+    writer, path = _old_checkpoint(tmp_path)
+    _interrupted_mid_write(monkeypatch, writer)
+    assert _read_pair(path) == (0.0, 1)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["agent"]  # no temporary folder left
+    writer()  # left alone, the same writer replaces the pair (so the cuts above cut a real write)
+    assert _read_pair(path) == (3.0, 2)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["agent"]
+    assert sorted(p.name for p in path.iterdir()) == ["counters.json", "state.pt"]

@@ -17,6 +17,7 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import stat
 import tempfile
 from collections.abc import Callable, Iterator
@@ -176,6 +177,45 @@ def fsync_dir(directory: str | Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | Path) -> Iterator[Path]:
+    """Yield a new temporary folder beside ``path``; on success its files are fsynced and the
+    folder takes ``path``'s place, so the files written into it appear together or not at all.
+
+    ``path`` absent (or an empty folder): one rename. ``path`` a folder with files: it is renamed
+    aside, the new folder renamed in and the old one removed; a kill between those two renames
+    leaves no ``path`` and the old files in ``.NAME.*.old`` beside it, never a mix of old and new
+    files. On an exception the temporary folder is removed and ``path`` is left as it was. Raises
+    ConfigError, before writing, when ``path`` is something other than a folder or a new name.
+    """
+    path = Path(path)
+    if os.path.lexists(path) and (path.is_symlink() or not path.is_dir()):
+        raise ConfigError("output folder", str(path), "a folder or a new name")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        yield tmp
+        for f in tmp.iterdir():
+            if f.is_file():
+                with open(f, "rb+") as fh:
+                    os.fsync(fh.fileno())
+                os.chmod(f, 0o666 & ~_umask())
+        os.chmod(tmp, 0o777 & ~_umask())
+        fsync_dir(tmp)
+        if os.path.lexists(path) and any(path.iterdir()):
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+            os.replace(path, old)  # onto the empty folder just made
+            os.replace(tmp, path)
+            fsync_dir(path.parent)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)  # a new name, or onto an empty folder
+            fsync_dir(path.parent)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
