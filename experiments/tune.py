@@ -52,7 +52,13 @@ from uavrl.experiments.tune_spaces import (  # noqa: F401  (the search spaces, i
 )
 
 from uavrl.core.errors import ConfigError, FileError, UavrlError
-from uavrl.core.io import append_line, atomic_write_text, check_output_dir, check_output_file
+from uavrl.core.io import (
+    append_line,
+    atomic_write_text,
+    check_output_dir,
+    check_output_file,
+    readable_log,
+)
 
 MAX_SEED = 2**32 - 1
 """The largest run seed (numpy's and torch's generators take 32 bits)."""
@@ -468,6 +474,7 @@ def run_tune(args: argparse.Namespace) -> int:
     if getattr(args, "md", None) is not None:
         check_output_file("--md", args.md)
     check_storage(args.storage)
+    readable_log(study_dir / "command.txt")  # refused here, not after the study is stored
     budget = study_budget(args, target, layouts, pool)
     budget["agent"], budget["params"] = entry.label, user_params  # ppo@FILE: the file's stem
     name = f"{entry.label}-{target}"

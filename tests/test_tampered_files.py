@@ -376,6 +376,25 @@ def test_a_tampered_study_is_one_line(study, tmp_path, capsys, name):
     assert not (tmp_path / "best.yaml").exists()
 
 
+@pytest.mark.parametrize("kind", ["a folder", "not UTF-8"])
+def test_a_command_log_tune_cannot_append_to_refuses_before_the_study_is_stored(tmp_path, capsys, kind):
+    """A ``command.txt`` that ``append_line`` would refuse is refused before ``study.db`` is made:
+    the study directory holds afterwards exactly what it held."""
+    d = tmp_path / "s"
+    d.mkdir()
+    log = d / "command.txt"
+    if kind == "a folder":
+        log.mkdir()
+    else:
+        log.write_bytes(b"\xff\xfe uavrl tune\n")
+    before = sorted(p.name for p in d.rglob("*"))
+    code = main([*TUNE, "--trials", "1", "--study-dir", str(d)])
+    err = capsys.readouterr().err
+    assert code == 2 and "command.txt" in err and "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert sorted(p.name for p in d.rglob("*")) == before  # no study.db left behind
+
+
 def test_a_storage_password_is_masked_on_stderr(tmp_path, capsys):
     code = main(
         [*TUNE, "--trials", "1", "--study-dir", str(tmp_path / "s"), "--storage", "sqlite://u:hunter2@/x"]

@@ -224,12 +224,19 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
+def readable_log(path: str | Path) -> str:
+    """The lines of the text log ``path`` so far ("" when absent); a folder, device or non-UTF-8
+    file in its place is a one-line FileError (and is kept): a command calls it before it writes
+    anything else, so a log :func:`append_line` would refuse refuses the command first."""
+    path = Path(path)
+    return read_text(path, path.name) if os.path.lexists(path) else ""
+
+
 def append_line(path: str | Path, line: str) -> None:
     """Add ``line`` and a newline at the end of the text file ``path`` (created when absent) by an
     atomic rewrite, so a kill mid-write leaves the old lines whole, never half a line."""
     path = Path(path)
-    # a folder, device or non-UTF-8 file in its place is a one-line FileError, and is kept
-    old = read_text(path, path.name) if os.path.lexists(path) else ""
+    old = readable_log(path)
     if old and not old.endswith("\n"):
         old += "\n"
     atomic_write_text(path, old + line + "\n")
