@@ -66,6 +66,7 @@ from uavrl.experiments.lock import RunLock
 from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
 from uavrl.experiments.seed_files import (
+    finish_removal,
     read_finished,
     remove_finished,
     seed_file,
@@ -635,6 +636,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         raise ConfigError("--out", str(args.out), f"a study no other process runs ({err.allowed})") from None
     try:
+        finish_removal(folder)  # the seeds of a study whose result was written, if a kill cut it short
         if not args.resume and any(folder.glob("seed*.json")):
             raise ConfigError(
                 "--out",

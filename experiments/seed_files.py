@@ -5,8 +5,8 @@
 (:func:`study_spec`); ``--resume`` reads back those whose settings equal the command's and trains
 only the others (every file is read and checked before the first seed trains, so a damaged or
 foreign one is refused at once, not after hours). Once ``--out`` is written the command's own
-files are removed, and the folder with them when nothing else is left in it (a finished seed of
-another ``--seeds`` list stays).
+files are removed as one unit (:func:`remove_finished`), and the folder with them when nothing else
+is left in it (a finished seed of another ``--seeds`` list stays).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,9 @@ from uavrl.core.loaders import parse_json, read_bytes
 
 MAX_SEED_FILE_BYTES = 64 * 1024 * 1024
 """The largest per-seed file read back (bytes; a run of 100 evaluations on 50 layouts is ~0.5 MB)."""
+
+SEED_NAME = re.compile(r"seed\d+(-layout-?\d+)?\.json")
+"""The name of a finished-seed file (:func:`seed_file`)."""
 
 BY_LAYOUT = ("agent", "circle", "baseline")
 """The run's fields keyed by layout (integers in memory, strings in JSON)."""
@@ -117,13 +121,41 @@ def _check_run(
             raise bad("curve", "evaluations with finite episodes, uav_transitions, train_seconds, mean")
 
 
+REMOVING = "removing.json"
+"""The list of a finished study's seed files, written (atomically) before any is removed."""
+
+
 def remove_finished(paths: list[Path]) -> None:
     """Remove the study's finished-seed files once its result is written, and their folder when
-    nothing else is left in it (a finished seed of another ``--seeds`` list stays)."""
-    folders = set()
+    nothing else is left in it (a finished seed of another ``--seeds`` list stays).
+
+    One unit: the names are first written to :data:`REMOVING` in the folder, then the files and it
+    are removed; a study killed part-way leaves that list, and the next study in the folder ends
+    the removal (:func:`finish_removal`) before it looks for finished seeds, so a part of a
+    reported study's seeds is never taken for the finished seeds of an interrupted one."""
+    by_folder: dict[Path, list[str]] = {}
     for path in paths:
-        Path(path).unlink(missing_ok=True)
-        folders.add(Path(path).parent)
-    for folder in folders:
-        with contextlib.suppress(OSError):  # absent, or it holds other files
-            folder.rmdir()
+        by_folder.setdefault(Path(path).parent, []).append(Path(path).name)
+    for folder, names in by_folder.items():
+        if folder.is_dir():
+            atomic_write_text(folder / REMOVING, json.dumps(sorted(names)) + "\n")
+            finish_removal(folder)
+
+
+def finish_removal(folder: Path) -> None:
+    """End a removal :func:`remove_finished` began in ``folder`` (nothing when it began none): the
+    seed files its list names, the list, and the folder when nothing else is left in it. A list
+    that is not one of seed file names is refused in one line, and nothing is removed."""
+    folder = Path(folder)
+    marker = folder / REMOVING
+    if not marker.exists():
+        return
+    what = "seed removal list"
+    names = parse_json(read_bytes(marker, what, MAX_SEED_FILE_BYTES), marker, what, list)
+    if not all(isinstance(n, str) and SEED_NAME.fullmatch(n) for n in names):
+        raise ConfigError("--out", str(marker), "a list of seed file names (seed<S>[-layout<L>].json)")
+    for name in names:
+        (folder / name).unlink(missing_ok=True)
+    marker.unlink()
+    with contextlib.suppress(OSError):  # absent, or it holds other files
+        folder.rmdir()

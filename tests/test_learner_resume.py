@@ -148,3 +148,47 @@ def test_a_per_layout_study_resumes_by_seed_and_layout(tmp_path, monkeypatch) ->
     assert lr.main([*argv, "--resume"]) == 0
     assert calls == [(3, second)]
     assert [r["trained_on"] for r in json.loads(out.read_text())["runs"]] == [first, second]
+
+
+def test_a_study_killed_while_it_removes_its_seeds_leaves_none_taken_for_finished(tmp_path, monkeypatch):
+    """The result is written, then the seed files are removed: a kill between two removals left a
+    part of them, which the next run of the command took for an interrupted study's (refused
+    without --resume, retrained the removed ones with it). The removal is one unit: the next run
+    ends it and starts the study as after a complete removal."""
+    out = tmp_path / "r.json"
+    argv = [*ARGV, "--seeds", "0,1,2", "--out", str(out)]
+    folder = seeds_folder(out)
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        try:
+            os.close(read_end)
+            _stub(monkeypatch, [])
+            real_unlink = Path.unlink
+
+            def unlink_then_wait(self: Path, missing_ok: bool = False) -> None:
+                real_unlink(self, missing_ok=missing_ok)
+                if self.name == "seed0.json":  # one seed file removed, two left
+                    os.write(write_end, b"removing\n")
+                    signal.pause()
+
+            monkeypatch.setattr(Path, "unlink", unlink_then_wait)
+            lr.main(argv)
+            os.write(write_end, b"finished\n")
+        finally:
+            os._exit(0)
+    os.close(write_end)
+    with os.fdopen(read_end, "rb") as pipe:
+        line = pipe.readline().strip()
+    os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    assert line == b"removing", line
+    assert out.exists() and "seed0.json" not in _finished(folder) and "seed1.json" in _finished(folder)
+    reported = _record(out)
+
+    calls: list = []
+    _stub(monkeypatch, calls)
+    assert lr.main(argv) == 0  # not refused: the seeds left are the reported study's
+    assert calls == [(0, None), (1, None), (2, None)]
+    assert not folder.exists()
+    assert _record(out) == reported
