@@ -112,6 +112,10 @@ def _render(path: Any, task_id: str) -> dict[str, Any]:
         raise FileError(
             "--render", path, f"not an ablation (missing {missing or 'numbers'})", "a JSON file of --out"
         )
+    curve = out["curve"]
+    if not isinstance(curve, list) or not curve:  # run() writes a row per evaluation, one at least
+        held = "an empty curve" if not curve else f"a curve of {type(curve).__name__}"
+        raise FileError("--render", path, f"not an ablation ({held})", "a JSON file of --out")
     if out.get("task") != task_id:
         raise ConfigError("--task", task_id, f"the task of {path}: {out.get('task')}")
     return out

@@ -80,7 +80,8 @@ def test_render_refuses_another_task_a_foreign_file_and_a_missing_page(tmp_path)
         main(["--task", "paper-voice-v1", "--render", str(src), "--md", str(md)])
     with pytest.raises(ConfigError, match="--render"):
         main(["--task", "generalize-v1", "--render", str(src)])
-    for text in ("{", json.dumps({**ABLATION, "curve": [{"episodes": "x"}]}), "[1, 2]"):
+    foreign = [{"episodes": "x"}], [], {}  # a row without numbers, no row (an empty table), not a list
+    for text in ("{", *(json.dumps({**ABLATION, "curve": c}) for c in foreign), "[1, 2]"):
         src.write_text(text)
         with pytest.raises(FileError, match="--render"):
             main(["--task", "generalize-v1", "--render", str(src), "--md", str(md)])
