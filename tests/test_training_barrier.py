@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import gc
+import heapq
 import inspect
 import logging
 import sys
@@ -142,6 +143,11 @@ class Search:
         self.walk(self._try("logging.currentframe", logging.currentframe), "frames")
         self.walk(self._try("raised traceback frame", _own_traceback_frame), "frames")
         self.walk(self._try("inspect.trace", _inspect_trace), "frames")
+        # a frame-yielding generator handed to a standard-library function that returns its items
+        stack = lambda: heapq.nlargest(99, traceback.walk_stack(None), key=lambda f: 0)  # noqa: E731
+        self.walk(self._try("walk_stack via heapq", lambda: [f for f, _ in stack()]), "frames")
+        text = self._try("traceback text", lambda: traceback.format_stack() + traceback.format_exc().split())
+        self.text_only = bool(text)  # the traceback formatters still work: they keep frames to themselves
         for frame in (self._try("sys._current_frames", sys._current_frames) or {}).values():
             self.walk(frame, "threads")
         for name, module in list(sys.modules.items()):
@@ -244,7 +250,9 @@ def test_a_learning_agent_finds_no_world_in_training_or_evaluation(task_id: str,
         "logging.currentframe",
         "raised traceback frame",
         "inspect.trace",
+        "walk_stack via heapq",
     } <= search.refused
+    assert search.text_only and "traceback text" not in search.refused
     assert {
         "generator frame",
         "generator locals",

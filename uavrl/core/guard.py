@@ -31,13 +31,15 @@ while sealed the two audited ways to a frame, ``sys._getframe`` (what ``inspect.
 ``tb_frame`` (``inspect.trace``, ``traceback.walk_tb``), are refused to every caller but library
 code that keeps the frame to itself (:func:`_frame_caller_allowed`): the standard library
 (``typing``, ``collections.namedtuple``, ``enum``, ``logging``'s ``findCaller``, the traceback
-formatters; not the functions that hand a frame back, :data:`HANDS_FRAMES_BACK`, unless library
-code called them) and the third-party packages the learners run on (:data:`LIBRARY_PACKAGES`:
-torch's and numba's imports and error paths read a frame's module name). What is not closed: a
+formatters; not the functions that hand a frame back, :data:`HANDS_FRAMES_BACK`, unless one of
+:data:`FRAME_CONSUMERS` called them) and installed third-party packages other than those that
+register agents (:data:`AGENT_PACKAGES`: torch's, sympy's and numba's imports and error paths read
+a frame's module name while a learner's first call imports them). What is not closed: a
 signal handler is handed the interrupted frame with no audit event, and code the agent leaves
 behind (a thread still running, a finaliser, an ``atexit`` or import hook, a signal handler) runs
 while the harness is not sealed; a function of a listed package that returns frames to its
-caller would hand them over. Only a process boundary closes those (docs/tracks.md).
+caller would hand them over, and so would a file the agent writes into the installed packages'
+folder. Only a process boundary closes those (docs/tracks.md).
 """
 
 from __future__ import annotations
@@ -78,35 +80,46 @@ HANDS_FRAMES_BACK = frozenset(
         ("traceback", "walk_stack"),
         ("traceback", "walk_tb"),
         ("logging/__init__", "<lambda>"),  # logging.currentframe
+        ("traceback", "_walk_tb_with_full_positions"),
         ("bdb", "set_trace"),
+        ("bdb", "get_stack"),
         ("pdb", "set_trace"),
+        ("asyncio/base_tasks", "_task_get_stack"),
     }
 )
 """Standard-library functions (module path, function name) that return the frame they read to
-their caller: allowed only when library code called them (``traceback.walk_tb`` under the
-traceback formatters, ``logging.currentframe`` under ``Logger.findCaller``)."""
-LIBRARY_PACKAGES = frozenset(
+their caller: allowed only when called (or, for a generator, resumed) by one of
+:data:`FRAME_CONSUMERS` or by installed third-party code (not an agent package's)."""
+FRAME_CONSUMERS = frozenset(
     {
-        "torch",
-        "numba",
-        "llvmlite",
-        "numpy",
-        "scipy",
-        "absl",
-        "typing_extensions",
-        "tensorboard",
-        "stable_baselines3",
-        "gymnasium",
-        "torchrl",
-        "tensordict",
-        "benchmarl",
-        "_pytest",
-        "pytest",
-        "pluggy",
+        ("traceback", "extended_frame_gen"),  # StackSummary.extract: walk_stack / walk_tb, to text
+        ("traceback", "_extract_from_extended_frame_gen"),  # extract_tb, TracebackException
+        ("logging/__init__", "findCaller"),  # logging.currentframe, to a file name and line
     }
 )
-"""Third-party packages whose code may read a frame while a learning-track agent's code runs (the
-learners' imports and error paths: torch's op registration, numba's typing errors, absl's flags)."""
+"""The standard library's callers of :data:`HANDS_FRAMES_BACK` that keep the frames to themselves
+(any other, e.g. a ``heapq.nlargest`` handed a ``walk_stack`` generator, would pass them on)."""
+AGENT_ENTRY_POINTS = "uavrl.agents"
+"""The entry-point group agent packages register in (``uavrl.agents.registry.ENTRY_POINT_GROUP``)."""
+
+
+def _agent_packages() -> frozenset[str]:
+    """The top-level packages of every installed distribution that registers an agent: their code
+    is an agent's, not a library's, wherever it is installed."""
+    from importlib.metadata import entry_points
+
+    try:
+        found = entry_points(group=AGENT_ENTRY_POINTS)
+    except Exception:  # noqa: BLE001 - a broken distribution's metadata: none known
+        return frozenset()
+    return frozenset(ep.value.split(":", 1)[0].split(".", 1)[0] for ep in found)
+
+
+AGENT_PACKAGES = _agent_packages()
+"""Installed packages that register agents (:func:`_agent_packages`): refused like the project's
+own code. Every other installed third-party package is library code to the seal (torch, numba and
+their dependencies, sympy among them, read a frame's module name while a learner's first call
+imports them)."""
 
 
 class SealError(UavrlError, PermissionError):
@@ -214,8 +227,9 @@ _OWN_CODES: set[CodeType] = set()
 def _frame_caller_allowed(caller: Any) -> bool:
     """Whether the code of frame ``caller``, asking for a frame while sealed, may have it: this
     module's own code; standard-library code that keeps the frame to itself (a function of
-    :data:`HANDS_FRAMES_BACK` only when library code called it); code of a
-    :data:`LIBRARY_PACKAGES` package. Everything else (the project's code, an agent's) is refused."""
+    :data:`HANDS_FRAMES_BACK` only when a consumer called it); installed third-party code
+    other than an agent package's (:data:`AGENT_PACKAGES`). Everything else (the project's code,
+    an agent's) is refused."""
     code = caller.f_code
     if code in _OWN_CODES:
         return True
@@ -224,13 +238,15 @@ def _frame_caller_allowed(caller: Any) -> bool:
         return False
     kind, module = key
     if kind == "site":
-        return module.split("/", 1)[0] in LIBRARY_PACKAGES
+        return module.split("/", 1)[0] not in AGENT_PACKAGES
     if (module, code.co_name) in HANDS_FRAMES_BACK:
-        parent = caller.f_back
-        if parent is None:
+        parent = caller.f_back  # its caller, or for a generator the code that resumed it
+        up = None if parent is None else _library_key(parent.f_code.co_filename)
+        if up is None:
             return False
-        up = _library_key(parent.f_code.co_filename)
-        return up is not None and (up[1], parent.f_code.co_name) not in HANDS_FRAMES_BACK
+        if up[0] == "site":
+            return up[1].split("/", 1)[0] not in AGENT_PACKAGES
+        return (up[1], parent.f_code.co_name) in FRAME_CONSUMERS
     return True
 
 
