@@ -37,10 +37,64 @@ def read_study(path: Path) -> dict[str, Any]:
         record = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ConfigError("study", str(path), f"a readable learner_results JSON file ({err})") from None
-    norm = record.get("summary", {}).get("normalised") if isinstance(record, dict) else None
+    summary = record.get("summary") if isinstance(record, dict) else None
+    norm = summary.get("normalised") if isinstance(summary, dict) else None
     if not isinstance(norm, dict) or not {"planner", "hover"} <= set(norm) or "runs" not in record:
         raise ConfigError("study", str(path), "a learner_results JSON file written with --normalise")
+    problem = _study_problem(record)
+    if problem:
+        raise ConfigError(
+            "study", str(path), f"a learner_results JSON file written with --normalise ({problem})"
+        )
     return record
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _study_problem(record: dict[str, Any]) -> str:
+    """What makes ``record`` unreadable as a study (its first problem), or "" when nothing does:
+    every field the table reads, with finite numbers, and a hovering and reference value for
+    every (layout, seed) pair it scores."""
+    norm = record["summary"]["normalised"]
+    hover, planner = norm.get("hover"), norm.get("planner")
+    if not isinstance(hover, dict) or not isinstance(planner, dict):
+        return "summary.normalised.hover and .planner: values by layout"
+    if not isinstance(record.get("task"), str) or not isinstance(record.get("agent"), str):
+        return "task and agent: names"
+    if "wall_seconds" in record and not _finite(record["wall_seconds"]):
+        return f"wall_seconds: a finite number, the file has {record['wall_seconds']!r}"
+    runs = record["runs"]
+    if not isinstance(runs, list) or not runs or not all(isinstance(r, dict) for r in runs):
+        return "runs: a non-empty list of runs"
+    for r in runs:
+        seed, curve = r.get("seed"), r.get("curve")
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            return f"runs[].seed: an integer, the file has {seed!r}"
+        if not isinstance(curve, list) or not curve:
+            return f"seed {seed}'s curve: a non-empty list of evaluations"
+        scored = [r.get("circle")]
+        for c in curve:
+            if not isinstance(c, dict) or not all(
+                _finite(c.get(k)) for k in ("episodes", "uav_transitions", "train_seconds")
+            ):
+                return (
+                    f"seed {seed}'s curve: evaluations with finite episodes, uav_transitions, train_seconds"
+                )
+            scored.append(c.get("layouts"))
+        for values in scored:
+            if not isinstance(values, dict) or not values:
+                return f"seed {seed}: scores by layout in its curve and circle"
+            for key, v in values.items():
+                if not (isinstance(key, str) and key.lstrip("-").isdigit()) or not _finite(v):
+                    return f"seed {seed}: finite scores by layout, the file has {key!r}: {v!r}"
+                h, ref = hover.get(f"{int(key)}/{seed}"), planner.get(str(int(key)))
+                if not (_finite(h) and _finite(ref)):
+                    return (
+                        f"summary.normalised: finite hover and planner values for layout {key}, seed {seed}"
+                    )
+    return ""
 
 
 def pair_scores(record: dict[str, Any], values_of: Any) -> list[float]:

@@ -79,3 +79,41 @@ def test_bad_budgets_are_refused(text):
     with pytest.raises(ConfigError) as err:
         lt._budgets(text)
     assert "--budgets" in str(err.value)
+
+
+def _bad(record):
+    r = record["runs"][0]
+    return {
+        "no runs": lambda: record.__setitem__("runs", []),
+        "runs not a list": lambda: record.__setitem__("runs", 5),
+        "a run not an object": lambda: record.__setitem__("runs", [1]),
+        "empty curve": lambda: r.__setitem__("curve", []),
+        "no seed": lambda: r.pop("seed"),
+        "transitions a string": lambda: r["curve"][1].__setitem__("uav_transitions", "a"),
+        "transitions missing": lambda: r["curve"][1].pop("uav_transitions"),
+        "score NaN": lambda: r["curve"][2]["layouts"].__setitem__("1", float("nan")),
+        "no layouts": lambda: r["curve"][2].pop("layouts"),
+        "no circle": lambda: r.pop("circle"),
+        "hover of a pair missing": lambda: record["summary"]["normalised"]["hover"].pop("3/0"),
+        "reference of a layout missing": lambda: record["summary"]["normalised"]["planner"].pop("2"),
+        "hover a string": lambda: record["summary"]["normalised"]["hover"].__setitem__("1/0", "x"),
+        "summary a list": lambda: record.__setitem__("summary", [1]),
+        "wall_seconds a string": lambda: record.__setitem__("wall_seconds", "abc"),
+        "no task": lambda: record.pop("task"),
+    }
+
+
+@pytest.mark.parametrize("case", list(_bad({"runs": [{"curve": [{}, {}, {"layouts": {}}]}], "summary": {}})))
+def test_a_damaged_study_is_refused_in_one_line_and_nothing_written(tmp_path, case):
+    """Every field the table reads, damaged: one line naming the file (no traceback), and the
+    page already written is kept."""
+    path = study(tmp_path)
+    record = json.loads(path.read_text())
+    _bad(record)[case]()
+    path.write_text(json.dumps(record))
+    page = tmp_path / "t.md"
+    page.write_text("kept")
+    with pytest.raises(ConfigError) as err:
+        lt.main([str(path), "--md", str(page)])
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+    assert page.read_text() == "kept"
