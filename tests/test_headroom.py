@@ -513,3 +513,48 @@ def test_the_held_reference_table_hands_each_layout_to_its_caller_as_it_is_done(
     )
     assert seen == [(5, True), (3, True), (9, True)]
     assert [r["layout"] for r in rows] == [5, 3, 9]
+
+
+def test_no_bounds_searches_for_no_bound_on_the_own_layouts(tmp_path, monkeypatch) -> None:
+    """``--no-bounds`` hands the table ``compute_bounds=False`` on the own layouts (the default
+    searches there), records itself in the command, and is refused beside ``--bounds-only``."""
+    import shutil
+
+    from uavrl.experiments.cli import main
+
+    (tmp_path / "leaderboard").mkdir()
+    for name in ("references.json", "bounds.json"):
+        shutil.copy(DOCS / "leaderboard" / name, tmp_path / "leaderboard" / name)
+    seen: list[bool] = []
+    row = {
+        "task": "paper-voice-v1",
+        "layout": 1000,
+        "planner": 0.75,
+        "hover": 0.4,
+        "circle": 0.6,
+        "greedy": 0.5,
+        "random_walk": 0.4,
+        "best_baseline": 0.6,
+        "targets": 200,
+        "circle_at_threshold": 0.6,
+        "circle_at_1bps": 0.8,
+    }
+
+    def table(task, cache, layouts, **kwargs):
+        seen.append(kwargs["compute_bounds"])
+        return {
+            "task": task.id,
+            "layouts": [1000],
+            "rows": [row],
+            "mean": row,
+            "verdict": hr.verdict(task, [row]),
+        }
+
+    monkeypatch.setattr(hr, "task_headroom", table)
+    base = ["headroom", "--docs", str(tmp_path), "--tasks", "paper-voice-v1", "--out", str(tmp_path / "out")]
+    assert main(base) == 0
+    assert main([*base, "--no-bounds"]) == 0
+    assert seen == [True, False]
+    assert "--no-bounds" in (tmp_path / "out" / "headroom.json").read_text()
+    assert main([*base, "--no-bounds", "--bounds-only"]) != 0
+    assert seen == [True, False]

@@ -53,6 +53,12 @@ def add_parser(sub: Any) -> None:
         " standard split), printed beside the planner; no table is written",
     )
     p.add_argument(
+        "--no-bounds",
+        action="store_true",
+        help="search for no certified bound (60-200 s a layout with a core to itself): read each"
+        " layout's where cached, as --split standard always does; the rule needs none",
+    )
+    p.add_argument(
         "--raise-references",
         action="store_true",
         help="only raise every cached plan of the static tasks to the best placement a search stored"
@@ -108,6 +114,12 @@ def run(args: argparse.Namespace) -> int:
             )
         for t in args.tasks:
             get_task(t)
+    if args.no_bounds and args.bounds_only:
+        from uavrl.core.errors import ConfigError
+
+        raise ConfigError(
+            "--no-bounds", "with --bounds-only", "one of the two (--bounds-only searches bounds)"
+        )
     _check_layout_choice(args, [get_task(t) for t in args.tasks] if args.tasks else list(tasks().values()))
     docs = check_output_dir("--docs", Path(args.docs))
     out = check_output_dir("--out", Path(args.out)) if args.out else docs
@@ -192,7 +204,12 @@ def run(args: argparse.Namespace) -> int:
             # the standard split's layouts beyond a task's own have no certified bound yet: read
             # where cached, never searched for here (60-200 s a layout)
             r = task_headroom(
-                task, cache, layouts, bounds=bounds, compute_bounds=args.split == "eval", after_layout=save
+                task,
+                cache,
+                layouts,
+                bounds=bounds,
+                compute_bounds=args.split == "eval" and not args.no_bounds,
+                after_layout=save,
             )
             results.append(r)
             print(task.id, json.dumps({k: v for k, v in r["verdict"].items()}))
@@ -202,6 +219,7 @@ def run(args: argparse.Namespace) -> int:
     command += (" --all" if args.all else "") + (f" --first {args.first}" if args.first else "")
     command += f" --layouts {' '.join(map(str, args.layouts))}" if args.layouts else ""
     command += " --lookahead" if args.lookahead else ""
+    command += " --no-bounds" if args.no_bounds else ""
     merged = _merge(out / "headroom.json", results, held, args.split, command)
     page = render(merged)
     out.mkdir(parents=True, exist_ok=True)
