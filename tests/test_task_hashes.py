@@ -36,6 +36,8 @@ PUBLISHED = {
     "disaster-v2": "e59af9d239bc55c1",
     "aftershock-v2": "aa3dd040e898d774",
     "disaster-v3": "eba4aa8e9be4d089",
+    # generalize-v2 as registered (its headroom was measured under it)
+    "generalize-v2": "d0939668f852572e",
 }
 
 

@@ -105,10 +105,27 @@ def test_training_never_sees_an_evaluation_layout():
 
 
 def test_generalize_pools_give_eight_uavs():
-    g = get_task("generalize")
+    g = get_task("generalize-v1")
     sim = tasks.make_simulator(g, split="eval")
     for layout in g.eval_layouts[:3] + g.train_layouts[:1]:
         assert sim.deployment_of(layout).n_uavs == 8
+
+
+def test_generalize_v2_shares_every_layout_among_six_uavs_fewer_than_birch_finds():
+    from uavrl.world.deployment import plan_deployment
+    from uavrl.world.scenario import make_scenario
+
+    g = get_task("generalize-v2")
+    assert get_task("generalize") is g  # the name's newest version
+    sim = tasks.make_simulator(g, split="eval")
+    for layout in g.eval_layouts[:2] + g.train_layouts[:2]:
+        assert sim.deployment_of(layout).n_uavs == 6
+    # the same layouts without the fixed count: BIRCH's own clustering gives more clusters than 6
+    free = get_task("paper-voice-v1").config(0)
+    assert g.config(0).with_overrides({"clustering.n_uavs": None}) == free
+    layouts = g.eval_layouts[:3] + g.train_layouts[:3]
+    found = [plan_deployment(make_scenario(free, k)).n_uavs for k in layouts]
+    assert min(found) >= 6 and sum(found) > 6 * len(layouts), found
 
 
 def test_gym_make_and_the_experiment_spec_accept_a_task():

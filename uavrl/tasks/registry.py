@@ -246,6 +246,11 @@ def check_task(task: TaskSpec) -> None:
 EIGHT_UAV_TRAIN_LAYOUTS = (0, 4, 11, 13, 14, 22, 23, 26, 27, 28, 29, 34, 39, 45, 46, 47, 48, 54, 56)
 EIGHT_UAV_EVAL_LAYOUTS = (1002, 1006, 1010, 1013, 1015, 1018, 1020, 1021, 1022, 1023, 1025, 1027)
 
+GENERALIZE_V2_UAVS = 6
+"""UAVs of ``generalize-v2``: as many as or fewer than the clusters BIRCH finds on its own on the
+paper-voice layouts (6-9 on the 12 evaluation layouts, 7.6 on average; ``generalize-v1`` keeps
+only the layouts where it finds 8), so a UAV's cluster is often wider than its circle centre
+serves and the planner's placement gains more over it (``uavrl headroom``, docs/headroom.md)."""
 _ONE_LEVEL = {"uav.altitude_max_m": 100.0}
 _R1500 = {"uav.coverage_m": 1500.0, "clustering.threshold_m": 1200.0}
 _NO_CAP = {"uav.coverage_m": 100_000.0, "clustering.threshold_m": 1200.0}
@@ -387,6 +392,19 @@ def _builtin() -> None:
             eval_layouts=EIGHT_UAV_EVAL_LAYOUTS,
             protocol="per-episode",
             track=track_of_task("generalize-v1"),
+        )
+    )
+    register_task(
+        TaskSpec(
+            "generalize",
+            2,
+            "paper-voice with a new layout every episode and 6 UAVs (BIRCH's final clustering to 6; "
+            "alone it finds 6-9 clusters, 7.6 on average): a cluster's circle centre leaves more of "
+            "it unserved; scored on never-trained layouts",
+            overrides={**_VOICE, "clustering.n_uavs": GENERALIZE_V2_UAVS},
+            train_layouts=tuple(range(100)),
+            protocol="per-episode",
+            track=track_of_task("generalize-v2"),
         )
     )
     register_task(
