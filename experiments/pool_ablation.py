@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import sys
 from typing import Any
 
@@ -100,7 +101,7 @@ def _render(path: Any, task_id: str) -> dict[str, Any]:
         out = json.loads(path.read_text())
         missing = [k for k in keys if k not in out]
         rows_ok = all(
-            isinstance(row[k], int | float)
+            isinstance(row[k], int | float) and math.isfinite(row[k])  # a NaN row is no score
             for row in out["curve"]
             for k in ("episodes", "uav_transitions", "train_s", "mean", "minus_circle")
         )
@@ -108,7 +109,8 @@ def _render(path: Any, task_id: str) -> dict[str, Any]:
         raise FileError(
             "--render", path, f"not readable ({type(exc).__name__})", "a JSON file of --out"
         ) from None
-    if missing or not rows_ok or not isinstance(out.get("circle"), int | float):
+    circle = out.get("circle")
+    if missing or not rows_ok or not isinstance(circle, int | float) or not math.isfinite(circle):
         raise FileError(
             "--render", path, f"not an ablation (missing {missing or 'numbers'})", "a JSON file of --out"
         )

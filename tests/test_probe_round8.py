@@ -1,0 +1,45 @@
+"""Hostile inputs to this round's study pages: damaged files refused in one line, nothing written."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from uavrl.experiments.pool_ablation import main as ablation_main
+
+from uavrl.core.errors import UavrlError
+
+ABLATION = {
+    "task": "generalize-v1",
+    "agent": "ppo_batch",
+    "params": {"centre_prior": 3.0},
+    "seed": 0,
+    "train": [0, 4],
+    "validation": [47, 48],
+    "circle": 0.7,
+    "curve": [{"episodes": 160, "uav_transitions": 384000, "train_s": 80.4, "mean": 0.69, "minus_circle": 0}],
+}
+
+
+def _row(**change):
+    return {**ABLATION, "curve": [{**ABLATION["curve"][0], **change}]}
+
+
+@pytest.mark.parametrize(
+    "record",
+    [
+        _row(mean=float("nan")),
+        _row(minus_circle=float("inf")),
+        _row(uav_transitions=float("nan")),
+        {**ABLATION, "circle": float("nan")},
+        {**ABLATION, "circle": "0.7"},
+    ],
+    ids=["mean NaN", "minus_circle inf", "transitions NaN", "circle NaN", "circle text"],
+)
+def test_pool_ablation_render_refuses_a_non_finite_number_and_keeps_the_page(tmp_path, record):
+    src, md = tmp_path / "a.json", tmp_path / "a.md"
+    src.write_text(json.dumps(record))  # Python's json writes NaN and Infinity, and reads them back
+    md.write_text("kept")
+    with pytest.raises(UavrlError, match="--render"):
+        ablation_main(["--task", "generalize-v1", "--render", str(src), "--md", str(md)])
+    assert md.read_text() == "kept"
