@@ -39,7 +39,9 @@ signal handler is handed the interrupted frame with no audit event, and code the
 behind (a thread still running, a finaliser, an ``atexit`` or import hook, a signal handler) runs
 while the harness is not sealed; a function of a listed package that returns frames to its
 caller would hand them over, and so would a file the agent writes into the installed packages'
-folder. Only a process boundary closes those (docs/tracks.md).
+folder, or code it compiles under such a file's name (or ``<frozen ...>``, or renames with
+``_imp._fix_co_filename``): the check reads a code object's ``co_filename``, which its author
+sets. Only a process boundary closes those (docs/tracks.md).
 """
 
 from __future__ import annotations
