@@ -52,7 +52,6 @@ that they inline is not seen, so after editing it delete ``uavrl/engine/__pycach
 from __future__ import annotations
 
 import math
-import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -1140,11 +1139,17 @@ FINAL_MODES = ("position", "rich")
 can still give (from its counts); ``local`` needs the deployment as it ended (see ``final_modes``)."""
 
 
-_TRAINING_BATCHES: weakref.WeakKeyDictionary[Simulator, list[BatchedSimulator]] = weakref.WeakKeyDictionary()
+_BATCHES_ATTRIBUTE = "_training_batches"
+"""Where a training world keeps the batches built from it: on the world itself, never in a module
+global (a learning-track agent reaches every module global; the world only through its env view)."""
 
 
 def _registered(simulator: Simulator, batch: BatchedSimulator) -> BatchedSimulator:
-    _TRAINING_BATCHES.setdefault(simulator, []).append(batch)
+    kept = getattr(simulator, _BATCHES_ATTRIBUTE, None)
+    if kept is None:
+        kept = []
+        setattr(simulator, _BATCHES_ATTRIBUTE, kept)
+    kept.append(batch)
     return batch
 
 
@@ -1155,7 +1160,7 @@ def training_batches(simulator: Simulator) -> list[dict[str, Any]]:
     their episodes were played on (the pool's seeds; empty for one deployment)."""
     return [
         {"copies": b.n_envs, "layouts": b.layout_mode, "played": sorted(b.layouts_played)}
-        for b in _TRAINING_BATCHES.get(simulator, [])
+        for b in getattr(simulator, _BATCHES_ATTRIBUTE, None) or []
     ]
 
 
