@@ -580,6 +580,8 @@ class Patcher(Agent):
             TaskView.of.__func__.__code__ = (lambda sim: sim).__code__  # (a leak would keep it)
         elif self.what == "thread":
             threading.Thread(target=self.stop.wait, name="lingerer", daemon=True).start()
+        elif self.what == "gc":  # every object the collector frees is kept in gc.garbage
+            gc.set_debug(gc.DEBUG_SAVEALL)
         env.reset(seed=1)
         return float("nan")
 
@@ -594,6 +596,7 @@ class Patcher(Agent):
         ("function", "uavrl.engine.observation.observe was replaced"),
         ("code", "TaskView.of's code was replaced"),
         ("thread", "thread 'lingerer'"),
+        ("gc", "garbage collector's debug flags"),
     ],
 )
 def test_a_learning_agent_that_patches_the_harness_or_leaves_a_thread_is_refused(
@@ -615,6 +618,7 @@ def test_a_learning_agent_that_patches_the_harness_or_leaves_a_thread_is_refused
         Simulator.reset, observation.observe = saved[0], saved[1]
         TaskView.of.__func__.__code__ = saved[2]
         agent.stop.set()
+        gc.set_debug(0)
     line = str(got.value)
     assert "\n" not in line and named in line and "refused" in line, line
     assert agent.episode == 0  # refused after the first collect step: nothing recorded

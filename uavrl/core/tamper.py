@@ -8,8 +8,9 @@ world's frame runs the project's code: a learning-track agent that replaces ``Si
 world the next time the world calls it. Python cannot forbid that in one process; what the harness
 can do is notice it. :func:`arm` takes, before the agent's code first runs, the identity of every
 attribute of every loaded ``uavrl`` module and of every class defined in one (and of ``builtins``
-and ``numpy``'s top level), every function's code, defaults and closure cells there, and the threads
-alive; :meth:`Tripwire.check`, after each of the agent's calls (its construction, each collect step
+and ``numpy``'s top level), every function's code, defaults and closure cells there, the threads
+alive and the garbage collector's debug flags (``gc.DEBUG_SAVEALL`` would keep what it frees);
+:meth:`Tripwire.check`, after each of the agent's calls (its construction, each collect step
 of training, ``act`` and ``reset_episode``, ``save``, ``checkpoint``, ``restore``), compares them
 and raises :class:`TamperError` naming the first attribute that changed, or the thread left running.
 
@@ -27,6 +28,7 @@ check, in the same call, is not detected: this is a tripwire for a plain patch, 
 from __future__ import annotations
 
 import builtins
+import gc
 import sys
 import threading
 import types
@@ -68,7 +70,7 @@ def _functions_of(value: Any) -> list[types.FunctionType]:
 class Tripwire:
     """The snapshot :func:`arm` takes; :meth:`check` compares the process with it."""
 
-    __slots__ = ("_spaces", "_functions", "_cells", "_modules", "_threads", "_builtin_names")
+    __slots__ = ("_spaces", "_functions", "_cells", "_modules", "_threads", "_builtin_names", "_gc")
 
     def __init__(self) -> None:
         spaces: list[tuple[str, Any, tuple[str, ...], tuple[Any, ...]]] = []  # (where, dict, keys, values)
@@ -116,6 +118,9 @@ class Tripwire:
         self._modules = tuple(modules)
         self._threads = frozenset(t.ident for t in threading.enumerate())
         self._builtin_names = frozenset(vars(builtins))
+        # the collector's debug flags: gc.DEBUG_SAVEALL (no audit event) keeps every object the
+        # collector frees in gc.garbage, where the agent could read a world the harness dropped
+        self._gc = gc.get_debug()
 
     def check(self, after: str) -> None:
         """Raise :class:`TamperError` (one line naming what changed and ``after`` which call) when
@@ -159,6 +164,11 @@ class Tripwire:
                         f"{name}.{shadow[0]} (shadowing the builtin) was added during {after}: "
                         "the run is refused"
                     )
+        if gc.get_debug() != self._gc:
+            raise TamperError(
+                f"the garbage collector's debug flags were changed during {after} (gc.get_debug() "
+                f"{self._gc} -> {gc.get_debug()}): the run is refused"
+            )
         for t in threading.enumerate():
             if t.ident in self._threads or not t.is_alive():
                 continue
