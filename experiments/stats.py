@@ -188,3 +188,60 @@ def convergence_episode(curve: ArrayLike, fraction: float = 0.95, window: int | 
         return float("nan")
     hit = np.flatnonzero(ma[w - 1 :] >= start + fraction * (plateau - start))
     return float(hit[0] + w) if len(hit) else float("nan")
+
+
+def paired_difference_two_level(
+    x: ArrayLike, y: ArrayLike, groups: ArrayLike, confidence: float = 0.95, seed: int = 0
+) -> dict:
+    """Mean of x - y over paired runs with a two-level (hierarchical) bootstrap CI.
+
+    ``groups`` labels each pair with its layout. Each of the ``N_RESAMPLES`` resamples draws the
+    layouts with replacement, then, within each drawn layout, that layout's pairs (its seeds) with
+    replacement (stratified by layout and seed); its statistic is the mean over the drawn layouts of
+    their resampled means. The CI is the percentile interval of those statistics. Use it where a
+    pair's value is not independent of its layout's other pairs (a baseline with one value per
+    layout, as ``planner_static``): :func:`paired_difference` resamples the pairs as if independent,
+    and its CI is too narrow when the layouts differ.
+
+    ``mean`` is the mean over layouts of each layout's mean difference (the pair mean where every
+    layout has the same number of pairs); ``wins`` and ``n`` count pairs, ``layouts`` the layouts.
+    The layouts are drawn first, from the generator ``numpy.random.default_rng(seed)``, as an
+    ``(N_RESAMPLES, layouts)`` integer array (scipy's bootstrap draws the same), so with every
+    layout's pairs equal the CI is the one-level bootstrap of the layout means. With fewer than two
+    layouts the CI is NaN; with every difference equal it is that value. Units: those of x and y.
+    """
+    d = np.asarray(x, dtype=float).ravel() - np.asarray(y, dtype=float).ravel()
+    g = np.asarray(groups).ravel()
+    if len(g) != len(d):
+        raise ValueError(f"groups: {len(g)} labels for {len(d)} pairs (one label per pair)")
+    keep = np.isfinite(d)
+    d, g = d[keep], g[keep]
+    labels = list(dict.fromkeys(g.tolist()))  # in first-seen order
+    per = [d[g == k] for k in labels]
+    out = {
+        "mean": float(np.mean([p.mean() for p in per])) if per else float("nan"),
+        "low": float("nan"),
+        "high": float("nan"),
+        "wins": int((d > 0).sum()),
+        "n": int(len(d)),
+        "layouts": len(per),
+    }
+    if len(per) < 2:
+        return out
+    if np.ptp(d) == 0:
+        out["low"] = out["high"] = out["mean"]
+        return out
+    sizes = np.array([len(p) for p in per])
+    table = np.zeros((len(per), sizes.max()))
+    for i, p in enumerate(per):
+        table[i, : len(p)] = p
+    rng = np.random.default_rng(seed)
+    drawn = rng.integers(0, len(per), (N_RESAMPLES, len(per)))  # layouts, with replacement
+    n = sizes[drawn]  # (resamples, layouts): each drawn layout's number of pairs
+    picks = rng.integers(0, n[..., None], (*drawn.shape, sizes.max()))  # its seeds, with replacement
+    used = np.arange(sizes.max()) < n[..., None]  # a layout with fewer pairs draws only as many
+    means = (table[drawn[..., None], picks] * used).sum(axis=-1) / n
+    theta = means.mean(axis=-1)
+    alpha = (1 - confidence) / 2
+    out["low"], out["high"] = (float(v) for v in np.percentile(theta, [100 * alpha, 100 * (1 - alpha)]))
+    return out
