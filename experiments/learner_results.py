@@ -74,7 +74,7 @@ from uavrl.experiments.seed_files import (
     study_spec,
     write_finished,
 )
-from uavrl.experiments.stats import iqm, iqm_ci, paired_difference
+from uavrl.experiments.stats import iqm, iqm_ci, paired_difference, paired_difference_two_level
 
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_write_text, check_output_dir, strict_json
@@ -82,6 +82,9 @@ from uavrl.tasks.layouts import LayoutPerEpisode
 from uavrl.tasks.registry import TaskSpec, get_task, held_out_split, make_simulator
 
 BASELINES = ("circle", "planner_static")
+STUDY_ONLY = ("task", "agent", "param", "episodes", "eval_every", "eval_at", "seeds", "layouts", "layout_ids")
+STUDY_ONLY += ("per_layout", "split", "baseline", "normalise", "save", "untrained", "resume")
+"""The options of a study, refused beside ``--render`` (which trains and plays nothing)."""
 """What the agent is paired against: the circle centres or the first state's plan flown and hovered."""
 
 
@@ -331,8 +334,14 @@ def score_circle(task: TaskSpec, sims: dict[int, Any]) -> dict[int, float]:
 
 def summarise(task: TaskSpec, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Paired difference over (layout, seed) pairs against the run's baseline (the circle centres
-    unless another was asked for) and each seed's time-to-score (first evaluation at its mean)."""
+    unless another was asked for) and each seed's time-to-score (first evaluation at its mean).
+
+    ``paired`` / ``paired_circle``: the pairs resampled as if independent
+    (:func:`paired_difference`); ``paired_two_level`` / ``paired_circle_two_level``: the layouts
+    resampled, then the seeds within each (:func:`paired_difference_two_level`), the CI to read
+    where a baseline has one value per layout."""
     agent = [r["agent"][k] for r in runs for k in sorted(r["agent"])]
+    layout = [int(k) for r in runs for k in sorted(r["agent"])]
     circle = [r["circle"][k] for r in runs for k in sorted(r["circle"])]
     base = [r.get("baseline", r["circle"])[k] for r in runs for k in sorted(r["circle"])]
     reached = []
@@ -348,6 +357,8 @@ def summarise(task: TaskSpec, runs: list[dict[str, Any]]) -> dict[str, Any]:
         "baseline_mean": float(np.mean(base)),
         "paired": paired_difference(agent, base),
         "paired_circle": paired_difference(agent, circle),
+        "paired_two_level": paired_difference_two_level(agent, base, layout),
+        "paired_circle_two_level": paired_difference_two_level(agent, circle, layout),
         "time_to_score": reached,
     }
 
@@ -441,6 +452,7 @@ def lines(
         f"Mean over {p['n']} (layout, seed) pairs: agent {summary['agent_mean']:.3f}, {name} "
         f"{summary.get('baseline_mean', summary['circle_mean']):.3f}; paired difference {p['mean']:+.3f} "
         f"[95% CI {p['low']:+.3f}, {p['high']:+.3f}], agent ahead on {p['wins']} of {p['n']}.",
+        two_level_line(summary["paired_two_level"]),
     ]
     if baseline != "circle":
         c = summary["paired_circle"]
@@ -448,6 +460,7 @@ def lines(
             f"Against the circle centres ({summary['circle_mean']:.3f}): {c['mean']:+.3f} "
             f"[95% CI {c['low']:+.3f}, {c['high']:+.3f}], agent ahead on {c['wins']} of {c['n']}."
         )
+        out.append(two_level_line(summary["paired_circle_two_level"]))
     out += [
         "",
         "| trained on | seed | evaluation | training episodes | UAV transitions | training s | mean |",
@@ -472,6 +485,15 @@ def lines(
         where = "" if t.get("trained_on") is None else f"layout {t['trained_on']}, "
         out.append(f"- {where}seed {t['seed']} ({name} {t['circle_mean']:.3f}): {got}")
     return out
+
+
+def two_level_line(t: dict[str, Any]) -> str:
+    """The two-level bootstrap's CI of a paired difference, said as such (see :func:`summarise`)."""
+    return (
+        f"Two-level bootstrap (the {t['layouts']} layouts resampled, then the seeds within each; the "
+        f"CI to read where a pair is not independent of its layout's others): {t['mean']:+.3f} "
+        f"[95% CI {t['low']:+.3f}, {t['high']:+.3f}]."
+    )
 
 
 def head_rule(head: str) -> str:
@@ -507,6 +529,41 @@ def page(task: TaskSpec, args: argparse.Namespace, record: dict[str, Any], text:
     )
 
 
+def render(source: Path, out: Path, md: Path | None, argv: list[str]) -> int:
+    """``--render``: a study's page re-written from its stored JSON, no training and no play.
+
+    The statistics (:func:`summarise`: the paired differences, both CIs) are computed again from the
+    stored ``runs``; ``out`` gets the record with that summary (its runs, command and machine as
+    they were), ``md`` the page, which says it was re-rendered. A file that is not such a record is
+    refused in one line, before anything is written."""
+    try:
+        record = json.loads(Path(source).read_text())
+        runs = record["runs"]
+        task = get_task(record["task"])
+        episodes = runs[0]["curve"][-1]["episodes"]
+    except (OSError, ValueError, KeyError, IndexError, TypeError) as err:
+        raise ConfigError("--render", str(source), f"a learner_results JSON file ({err!r})") from None
+    except ConfigError as err:
+        raise ConfigError("--render", str(source), f"a record of a known task ({err.allowed})") from None
+    check_report_files(out, md)
+    baseline = record.get("baseline") or "circle"
+    summary = summarise(task, runs)
+    body = lines(task, record["agent"], runs, summary, baseline)
+    if "normalised" in record.get("summary", {}):  # planned with the cache of its run: kept as it was
+        summary["normalised"] = record["summary"]["normalised"]
+        body += normalised_lines(summary["normalised"])
+    text = "\n".join(body)
+    print(text)
+    record["summary"] = summary
+    atomic_write_text(out, strict_json(record, indent=1) + "\n")
+    if md is not None:
+        args = argparse.Namespace(split=record.get("split") or "task", baseline=baseline, episodes=episodes)
+        again = "python -m uavrl.experiments.learner_results " + " ".join(argv)
+        note = f"Re-rendered from its JSON by `{again}` (no training; the statistics recomputed).\n\n"
+        atomic_write_text(md, page(task, args, record, note + text) + "\n")
+    return 0
+
+
 def _int_list(field: str, text: str) -> list[int]:
     """Comma-separated integers (seeds, layout ids), refused in one line naming ``field``."""
     try:
@@ -521,7 +578,7 @@ def _int_list(field: str, text: str) -> list[int]:
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module's docstring)."""
     ap = Parser(prog="python -m uavrl.experiments.learner_results", description=__doc__)
-    ap.add_argument("--task", required=True)
+    ap.add_argument("--task", default=None, help="the task (required unless --render)")
     ap.add_argument("--agent", default="ppo_batch", help="NAME or NAME@FILE (hyperparameters; -p overrides)")
     ap.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--episodes", type=int_at_least(0, "--episodes"), default=1920)
@@ -570,7 +627,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--save", type=path_arg, default=None, help="save each seed's trained agent in this folder"
     )
-    ap.add_argument("--out", type=path_arg, required=True, help="the JSON file to write")
+    ap.add_argument("--out", type=path_arg, default=None, help="the JSON file to write (required)")
+    ap.add_argument(
+        "--render",
+        type=path_arg,
+        default=None,
+        metavar="JSON",
+        help="no study: re-write the report of this stored result (its statistics recomputed) to "
+        "--out, and its page to --md",
+    )
     ap.add_argument("--md", type=path_arg, default=None, help="also write the Markdown report here")
     ap.add_argument(
         "--untrained",
@@ -585,6 +650,25 @@ def main(argv: list[str] | None = None) -> int:
         "<out>.seeds/ as it ends) and train only the others",
     )
     args = ap.parse_args(argv)
+    if args.out is None:
+        raise ConfigError("--out", None, "the JSON file to write (required)")
+    if args.render is not None:
+        given = [
+            f"--{k.replace('_', '-')}"
+            for k, v in vars(args).items()
+            if k in STUDY_ONLY and v != ap.get_default(k)
+        ]
+        if given:
+            raise ConfigError(
+                given[0],
+                getattr(args, given[0][2:].replace("-", "_")),
+                "not with --render (it re-writes a stored result)",
+            )
+        return render(
+            args.render, args.out, args.md, list(argv if argv is not None else __import__("sys").argv[1:])
+        )
+    if args.task is None:
+        raise ConfigError("--task", None, "a task id (required unless --render)")
     if args.episodes == 0 and not args.untrained:
         allowed = "an integer >= 1 (0 only with --untrained: the untrained policy alone)"
         raise ConfigError("--episodes", 0, allowed)
