@@ -43,3 +43,28 @@ def test_pool_ablation_render_refuses_a_non_finite_number_and_keeps_the_page(tmp
     with pytest.raises(UavrlError, match="--render"):
         ablation_main(["--task", "generalize-v1", "--render", str(src), "--md", str(md)])
     assert md.read_text() == "kept"
+
+
+@pytest.mark.parametrize(
+    "damaged",
+    [
+        b'{"static": [{"task": "paper-voice-v1", "rows": [',
+        b"<<<<<<< HEAD\n{}\n=======\n{}\n>>>>>>> x\n",
+        b"\xff\xfe",
+    ],
+    ids=["torn", "merge conflict", "not UTF-8"],
+)
+def test_headroom_refuses_a_damaged_table_before_measuring_and_keeps_it(tmp_path, capsys, damaged):
+    """A run merges its tasks into ``<out>/headroom.json``; a file there it cannot read would have
+    been replaced by this run's rows alone (every other task's dropped): one line, exit 2, the
+    file and the page untouched, nothing measured."""
+    from uavrl.experiments import cli
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "headroom.json").write_bytes(damaged)
+    (out / "headroom.md").write_text("kept")
+    code = cli.main(["headroom", "--tasks", "paper-voice-v1", "--layouts", "1000", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "headroom.json" in err and len(err.strip().splitlines()) == 1, err
+    assert (out / "headroom.json").read_bytes() == damaged and (out / "headroom.md").read_text() == "kept"

@@ -138,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         check_cache_path(floors_path(docs), "reference floors")
         for name in ("headroom.md", "headroom.json"):
             check_output_file("--out", out / name)
+        _read_tables(out / "headroom.json")  # a damaged table is refused before anything is measured
     if args.bounds_only or args.raise_references:
         from uavrl.experiments.board.certified import bound_table, raise_references
 
@@ -335,13 +336,9 @@ def _merge(
 ) -> dict[str, Any]:
     """The tables already in ``path`` with this run's tasks replaced in the section of ``split``
     (a run of some tasks keeps the others' rows, and the other section whole), ``command`` added to
-    the section's commands; a missing or unreadable file starts empty."""
-    try:
-        old = json.loads(path.read_text())
-        if not isinstance(old, dict):
-            raise TypeError
-    except (OSError, ValueError, TypeError):
-        old = {}
+    the section's commands; a missing file starts empty, an unreadable one is refused
+    (:func:`_read_tables`: replacing it would drop every other task's rows)."""
+    old = _read_tables(path)
     top = _section(old)
     std = _section(old.get(STANDARD_SECTION) if isinstance(old.get(STANDARD_SECTION), dict) else {})
     _update(std if split == "standard" else top, results, held, path, command)
@@ -357,6 +354,29 @@ def _merge(
             "commands": std["commands"],
         }
     return merged
+
+
+def _read_tables(path: Path) -> dict[str, Any]:
+    """The tables a ``headroom.json`` holds ({} when there is none, or when it is JSON but not an
+    object: no rows to keep); a file that is not JSON (torn, a merge conflict's markers, not UTF-8)
+    is refused in one line naming it, so the run does not replace the rows it may still hold (every
+    other task's) with its own alone."""
+    from uavrl.core.errors import ConfigError
+
+    if not path.exists():
+        return {}
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        why = type(exc).__name__
+    else:
+        return old if isinstance(old, dict) else {}
+    raise ConfigError(
+        "--out",
+        str(path),
+        f"a headroom.json written by {COMMAND} (this one is not readable: {why}; the run would drop"
+        " every other task's rows: repair it, or move it aside to start the tables afresh)",
+    )
 
 
 def _section(old: dict[str, Any]) -> dict[str, Any]:
