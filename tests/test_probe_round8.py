@@ -68,3 +68,18 @@ def test_headroom_refuses_a_damaged_table_before_measuring_and_keeps_it(tmp_path
     err = capsys.readouterr().err
     assert code == 2 and "headroom.json" in err and len(err.strip().splitlines()) == 1, err
     assert (out / "headroom.json").read_bytes() == damaged and (out / "headroom.md").read_text() == "kept"
+
+
+def test_a_damaged_invocation_log_is_kept_aside_not_replaced_by_the_new_entry(tmp_path, capsys):
+    """The page's provenance (every invocation that ran its runs) is appended to; an unreadable
+    log was read as empty and overwritten by the new entry alone."""
+    from uavrl.experiments.board import sweep
+
+    log = tmp_path / sweep.INVOCATIONS_FILE
+    log.parent.mkdir(parents=True, exist_ok=True)
+    damaged = b'{"invocations": [{"tasks": ["paper-voice-v1"], "runs": 30}'  # cut short
+    log.write_bytes(damaged)
+    sweep.record_invocation(tmp_path, {"tasks": ["urban-voice-v1"], "runs": 1})
+    assert (tmp_path / f"{sweep.INVOCATIONS_FILE}.damaged").read_bytes() == damaged
+    assert [e["tasks"] for e in sweep.read_invocations(tmp_path)] == [["urban-voice-v1"]]
+    assert "invocations" in capsys.readouterr().err

@@ -18,6 +18,7 @@ from typing import Any
 
 from uavrl.experiments.board.runs import BoardRun, clear_partial, execute, finished, read_manifest
 from uavrl.experiments.launch import map_runs
+from uavrl.experiments.plan_cache import set_aside_unreadable
 
 from uavrl.core.errors import ConfigError, RunError, UavrlError
 from uavrl.core.io import atomic_write_text, strict_json
@@ -118,7 +119,9 @@ def unfinished_by_task(specs: Sequence[BoardRun], out: Path) -> dict[str, int]:
 def record_invocation(out: Path, entry: dict[str, Any]) -> None:
     """Append ``entry`` (an invocation that ran runs: its tasks, runs run in all and per task
     (``runs_by_task``), wall-clock in s, load averages at its start and end) to
-    ``<out>/invocations.json``."""
+    ``<out>/invocations.json``. A file there that does not read is kept beside it
+    (``invocations.json.damaged``, said on stderr), not replaced by this entry alone."""
+    set_aside_unreadable(Path(out) / INVOCATIONS_FILE, "leaderboard invocations")
     entries = read_invocations(out)
     entries.append(entry)
     atomic_write_text(Path(out) / INVOCATIONS_FILE, strict_json({"invocations": entries}, indent=1) + "\n")
