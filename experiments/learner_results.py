@@ -15,7 +15,13 @@ Reported (JSON, and a Markdown table on stdout):
   (evaluations excluded) and the mean metric over the layouts;
 - time-to-score: the first evaluation whose mean reaches the circle centres' mean;
 - at the end: the paired difference agent - circle centres over (layout, seed) pairs with its
-  95% bootstrap CI (:func:`uavrl.experiments.stats.paired_difference`).
+  95% bootstrap CI (:func:`uavrl.experiments.stats.paired_difference`: the pairs resampled as if
+  independent), and beside it the two-level CI (the layouts resampled, then the seeds within each:
+  :func:`uavrl.experiments.stats.paired_difference_two_level`), the one to read where the baseline
+  has one value per layout.
+
+``--render JSON --out JSON --md PAGE``: no study; a stored result's statistics computed again from
+its runs and its page written again (no training, no play).
 
 ``--split standard``: the standard track's protocol (:func:`uavrl.tasks.registry.held_out_split`: a
 training pool of one UAV count, a new pool layout every episode, and >= 10 held-out evaluation
