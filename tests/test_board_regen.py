@@ -46,7 +46,11 @@ def test_the_runs_are_compared_field_by_field_and_the_timing_comes_from_the_one_
     text = regen.record_sentence([entry], page_own_wall_s=7200.0, page_runs=30)
     # 90 s measured for 120 s of stored own wall-clock: ratio 0.75; 0.75 x 7200 s = 1.5 h
     assert "took 1.5 min end to end at 1-minute load 4.0 to 6.0" in text
-    assert "identical in every field but `fresh` (1), `train_layouts_seen` (1)" in text
+    assert (
+        "identical in every field but `fresh` (1: its layouts are drawn at run time), "
+        "`train_layouts_seen` (1: " in text
+    )
+    assert "the fields the scores are computed from (`points`, `absolute`) identical in every run" in text
     assert (
         "Extrapolated, not measured: the page's 30 runs" in text and "(0.75) would take about 1.5 h" in text
     )

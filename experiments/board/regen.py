@@ -34,6 +34,15 @@ from uavrl.tasks.registry import get_task
 
 RECORD_FILE = "regenerated.json"
 """The record, in the run directory, of the timed from-scratch regenerations (see :func:`record`)."""
+WHY = {
+    "fresh": "its layouts are drawn at run time",
+    "train_layouts_seen": "now the batch copies' layouts",
+    "train_layouts_from": "a field added since",
+    "train_batches": "a field added since",
+}
+"""Why a result field is expected to differ from a run stored earlier (the page says so beside it)."""
+SCORED = ("points", "absolute")
+"""The result fields the page's scores are computed from."""
 
 
 def _runs(root: Path, task: str) -> dict[str, Path]:
@@ -145,8 +154,16 @@ def record_sentence(entries: Sequence[dict[str, Any]], page_own_wall_s: float, p
     for e in entries:
         load = [x[0] for x in (e.get("load_start"), e.get("load_end")) if x]
         same = e["identical"] == e["runs"]
-        fields = ", ".join(f"`{k}` ({n})" for k, n in sorted(e.get("differing", {}).items()))
+        differing = e.get("differing", {})
+        fields = ", ".join(
+            f"`{k}` ({n}{': ' + WHY[k] if k in WHY else ''})" for k, n in sorted(differing.items())
+        )
+        scored = [f"`{k}`" for k in SCORED if k not in differing]
         verdict = "identical in every field" if same else f"identical in every field but {fields}"
+        if scored and not same:
+            verdict += (
+                f"; the fields the scores are computed from ({', '.join(scored)}) identical in every run"
+            )
         text = (
             f"`{e['task']}`'s {e['runs']} runs regenerated from scratch by `{e['command']}` "
             f"({e.get('jobs', 1)} job(s), the committed plan cache, code `{str(e['commit'])[:12]}`) took "
