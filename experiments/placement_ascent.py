@@ -126,8 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     pool = list(held_out_split(task).train_pool)
     if args.layouts > len(pool):
         raise ConfigError("--layouts", args.layouts, f"an integer in [1, {len(pool)}] (its pool)")
-    if args.out is not None or args.md is not None:
-        check_report_files(args.out or args.md, args.md if args.out else None)
+    check_report_files(args.out, args.md)  # each named by its own flag
     rows = []
     for layout in pool[: args.layouts]:
         rows.append(layout_row(task, layout, windows))

@@ -83,3 +83,15 @@ def test_a_damaged_invocation_log_is_kept_aside_not_replaced_by_the_new_entry(tm
     assert (tmp_path / f"{sweep.INVOCATIONS_FILE}.damaged").read_bytes() == damaged
     assert [e["tasks"] for e in sweep.read_invocations(tmp_path)] == [["urban-voice-v1"]]
     assert "invocations" in capsys.readouterr().err
+
+
+def test_placement_ascent_names_md_when_md_alone_is_not_writable(tmp_path):
+    """``--md`` given without ``--out``: a page path that is a directory is refused naming
+    ``--md`` (it was named ``--out``, a flag the command was not given), before any ascent."""
+    from uavrl.experiments.placement_ascent import main
+
+    from uavrl.core.errors import ConfigError
+
+    with pytest.raises(ConfigError) as err:
+        main(["--task", "paper-voice-v1", "--layouts", "1", "--md", str(tmp_path)])
+    assert err.value.field == "--md"

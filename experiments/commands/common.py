@@ -70,15 +70,16 @@ def path_arg(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text!r:.80}; allowed: {exc.allowed}") from None
 
 
-def check_report_files(out: Path, md: Path | None) -> None:
-    """A study's ``--out`` and ``--md`` files checked before anything trains or plays (not when
-    they are written, after hours): each writable, and not the same file."""
+def check_report_files(out: Path | None, md: Path | None) -> None:
+    """A study's ``--out`` and ``--md`` files (either None when not given) checked before anything
+    trains or plays (not when they are written, after hours): each writable, and not the same file."""
     from uavrl.core.io import check_output_file
 
-    check_output_file("--out", out)
+    if out is not None:
+        check_output_file("--out", out)
     if md is not None:
         check_output_file("--md", md)
-        if Path(md).resolve() == Path(out).resolve():
+        if out is not None and Path(md).resolve() == Path(out).resolve():
             raise ConfigError("--md", str(md), "a file other than --out")
 
 
