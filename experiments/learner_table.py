@@ -130,12 +130,19 @@ def at_budget(record: dict[str, Any], budget: float) -> dict[str, Any] | None:
     }
 
 
+def params_label(params: dict[str, Any]) -> str:
+    """`` (k=v, ...)``: the parameters the study ran with (a file's and its ``-p`` overrides)."""
+    if not params:
+        return ""
+    return " (" + ", ".join(f"{k}={v}" for k, v in sorted(params.items())) + ")"
+
+
 def row(record: dict[str, Any], budgets: list[float]) -> dict[str, Any]:
     """One study's numbers (:func:`at_budget` at each budget, the circle centres, wall-clock)."""
     last = max(r["curve"][-1]["uav_transitions"] for r in record["runs"])
     return {
         "task": record["task"],
-        "agent": record["agent"],
+        "agent": record["agent"] + params_label(record.get("params") or {}),
         "seeds": [r["seed"] for r in record["runs"]],
         "budgets": {f"{b:g}": at_budget(record, b) for b in budgets},
         "circle": iqm(pair_scores(record, lambda r: r["circle"])),

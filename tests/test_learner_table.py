@@ -50,6 +50,9 @@ def test_each_budget_takes_the_last_evaluation_within_it(tmp_path):
     assert r["budgets"]["1000"] is None  # only the untrained row fits: not a trained score
     assert r["circle"] == pytest.approx(0.5)  # IQM of 0.75, 0.5, 0.5, 0.5
     assert r["train_seconds"] == 95.0 and r["last_transitions"] == 900_000
+    assert r["agent"] == "ppo_batch"  # no parameters: the bare name
+    named = lt.row(lt.read_study(study(tmp_path, "b.json", params={"prior_kl": 1, "centre_prior": 3})), [1e6])
+    assert named["agent"] == "ppo_batch (centre_prior=3, prior_kl=1)"
 
 
 def test_the_page_has_one_row_a_cell_per_budget_and_the_command(tmp_path):
