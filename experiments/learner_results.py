@@ -551,6 +551,9 @@ def render(source: Path, out: Path, md: Path | None, argv: list[str]) -> int:
         raise ConfigError("--render", str(source), f"a learner_results JSON file ({err!r})") from None
     except ConfigError as err:
         raise ConfigError("--render", str(source), f"a record of a known task ({err.allowed})") from None
+    problem = _render_problem(record, Path(source), page=md is not None)
+    if problem:  # before anything is written: a page that fails half-way would leave --out changed
+        raise ConfigError("--render", str(source), f"a learner_results JSON file ({problem})")
     check_report_files(out, md)
     baseline = record.get("baseline") or "circle"
     summary = summarise(task, runs)
@@ -568,6 +571,52 @@ def render(source: Path, out: Path, md: Path | None, argv: list[str]) -> int:
         note = f"Re-rendered from its JSON by `{again}` (no training; the statistics recomputed).\n\n"
         atomic_write_text(md, page(task, args, record, note + text) + "\n")
     return 0
+
+
+def _render_problem(record: dict[str, Any], source: Path, page: bool = True) -> str:
+    """What keeps ``record`` from being rendered (its first problem), or "" when nothing does:
+    the fields the page reads (agent, command, params, wall-clock, machine) and
+    every run a finished seed's (:func:`uavrl.experiments.seed_files.read_finished`'s checks:
+    finite scores by layout for the agent, the circle centres and the baseline, a curve of finite
+    evaluations), all on the same layouts (a per-layout run on its own); with ``page`` (``--md``)
+    also the wall-clock and the machine. A study stored before a field existed (``baseline``,
+    ``machine``) is refused, not half-rendered."""
+    import math
+
+    from uavrl.experiments.seed_files import _check_run
+
+    def finite(x: Any) -> bool:
+        return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+    for key, kind in (("agent", str), ("command", str), ("params", dict)):
+        if not isinstance(record.get(key), kind):
+            return f"{key}: a {kind.__name__}, the file has {record.get(key)!r}"
+    if page and not finite(record.get("wall_seconds")):
+        return f"wall_seconds: a finite number, the file has {record.get('wall_seconds')!r}"
+    machine = record.get("machine")
+    if page and not (
+        isinstance(machine, dict) and all(finite(machine.get(k)) for k in ("cpus", "load_start", "load_end"))
+    ):
+        return "machine: cpus, load_start and load_end (a study stored before they were recorded)"
+    runs = record["runs"]
+    if not isinstance(runs, list) or not all(isinstance(r, dict) for r in runs):
+        return "runs: a list of runs"
+    layouts = None
+    for r in runs:
+        if not isinstance(r.get("seed"), int) or isinstance(r.get("seed"), bool):
+            return f"runs[].seed: an integer, the file has {r.get('seed')!r}"
+        own = r.get("trained_on")  # a per-layout run is scored on its own layout
+        try:
+            _check_run(source, r, None, None, [own] if isinstance(own, int) else layouts)
+        except ConfigError as err:
+            return f"seed {r['seed']}'s run: {err.allowed}"
+        if not all(
+            finite(c.get(k)) for c in r["curve"] for k in ("episodes", "uav_transitions", "train_seconds")
+        ):
+            return f"seed {r['seed']}'s curve: finite episodes, UAV transitions and training seconds"
+        if not isinstance(own, int):
+            layouts = layouts if layouts is not None else [int(k) for k in r["agent"]]
+    return ""
 
 
 def _int_list(field: str, text: str) -> list[int]:

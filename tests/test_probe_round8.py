@@ -95,3 +95,54 @@ def test_placement_ascent_names_md_when_md_alone_is_not_writable(tmp_path):
     with pytest.raises(ConfigError) as err:
         main(["--task", "paper-voice-v1", "--layouts", "1", "--md", str(tmp_path)])
     assert err.value.field == "--md"
+
+
+STUDY = "docs/learners/energy-v2-ppo_batch_fine_battery.json"
+
+
+def _pop(*path):
+    def change(record):
+        obj = record
+        for key in path[:-1]:
+            obj = obj[key]
+        obj.pop(path[-1])
+
+    return change
+
+
+RENDER_DAMAGE = {
+    "a run without agent scores": _pop("runs", 0, "agent"),
+    "a run without circle scores": _pop("runs", 0, "circle"),
+    "a run without baseline scores (an older study)": _pop("runs", 0, "baseline"),
+    "a NaN score": lambda r: r["runs"][0]["agent"].__setitem__(
+        next(iter(r["runs"][0]["agent"])), float("nan")
+    ),
+    "a curve point without its mean": _pop("runs", 0, "curve", -1, "mean"),
+    "a run without its seed": _pop("runs", 0, "seed"),
+    "seeds on different layouts": lambda r: r["runs"][1]["agent"].popitem(),
+    "no machine (an older study)": _pop("machine"),
+    "no agent name": _pop("agent"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(RENDER_DAMAGE))
+def test_learner_results_render_refuses_a_damaged_study_before_writing(tmp_path, case):
+    """``--render`` re-writes a page from a stored study: a damaged or older record was a
+    traceback (one after ``--out`` had been rewritten); now one line naming the file, and
+    neither output is touched."""
+    from pathlib import Path
+
+    from uavrl.experiments import learner_results as lr
+
+    from uavrl.core.errors import ConfigError
+
+    record = json.loads(Path(STUDY).read_text())
+    RENDER_DAMAGE[case](record)
+    src, out, md = tmp_path / "s.json", tmp_path / "o.json", tmp_path / "o.md"
+    src.write_text(json.dumps(record))
+    out.write_text("kept")
+    md.write_text("kept")
+    with pytest.raises(ConfigError) as err:
+        lr.main(["--render", str(src), "--out", str(out), "--md", str(md)])
+    assert err.value.field == "--render" and str(src) in str(err.value)
+    assert out.read_text() == "kept" and md.read_text() == "kept"
