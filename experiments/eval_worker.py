@@ -50,6 +50,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import signal
 import struct
 import subprocess
 import sys
@@ -618,7 +619,12 @@ def serve(inp: IO[bytes], out: IO[bytes]) -> None:
 
 
 def main() -> None:
-    """Serve on the original stdin/stdout; anything else printed goes to stderr."""
+    """Serve on the original stdin/stdout; anything else printed goes to stderr.
+
+    Ctrl-C is the harness's to handle: a terminal sends SIGINT to the whole process group, and the
+    worker (idle between a run's evaluations, or inside one) ignores it; it ends when its pipe
+    closes, as the harness's process ends or closes it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     proto_out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)
     serve(sys.stdin.buffer, proto_out)

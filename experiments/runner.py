@@ -36,7 +36,7 @@ import shutil
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +45,7 @@ from uavrl.agents.base import Agent, EpisodeRecord, agent_seal, run_episode
 from uavrl.agents.devices import agent_params, apply_torch
 from uavrl.agents.tracks import is_planning
 from uavrl.experiments import records
+from uavrl.experiments.eval_worker import EvalWorker, evaluate_isolated
 from uavrl.experiments.lock import LOCK_FILE, RunLock, holder
 from uavrl.experiments.progress import Progress, RunningMean
 from uavrl.experiments.spec import RunSpec, compare_runs, spec_from_json
@@ -237,37 +238,54 @@ def evaluate(agent: Agent, sim: Simulator, episodes: int, train_episode: int) ->
 
 
 def evaluate_learning(
-    agent: Agent, config: Any, layout: int, episodes: int, train_episode: int
+    agent: Agent,
+    config: Any,
+    layout: int,
+    episodes: int,
+    train_episode: int,
+    worker: EvalWorker | None = None,
 ) -> list[dict[str, Any]]:
     """The same episodes as :func:`evaluate` for a learning-track agent, with the evaluation world
     in a worker process (:mod:`uavrl.experiments.eval_worker`): the agent is handed observations
-    and TaskViews only."""
-    from uavrl.experiments.eval_worker import evaluate_isolated
-
+    and TaskViews only. ``worker``: one kept open by the caller (None: one for this call)."""
     seeds = [eval_seed(k) for k in range(episodes)]
-    result = evaluate_isolated(agent, config, [layout], episodes, seeds)
+    result = evaluate_isolated(agent, config, [layout], episodes, seeds, worker)
     return [records.eval_row(train_episode, k, seeds[k], rec) for k, rec in enumerate(result.records[0])]
 
 
-Evaluator = Callable[[Agent, int, int], list[dict[str, Any]]]
-"""(agent, episodes, train_episode) -> evaluation rows."""
+class Evaluator:
+    """A run's evaluation, ``(agent, episodes, train_episode) -> evaluation rows``, in this process
+    (the planning track) or in one evaluation worker for the whole run (the learning track: started
+    at the first evaluation, so its interpreter, imports and evaluation world are built once a run,
+    not once an evaluation, and ended by :meth:`close`)."""
+
+    def __init__(self, agent: Agent, spec: RunSpec, cfg: Any, train_sim: Any) -> None:
+        self._eval_sim: Simulator | None = None
+        if is_planning(agent):
+            self._eval_sim = Simulator(
+                scenario=train_sim.scenario, deployment=train_sim.deployment, record_trajectory=False
+            )
+        self._cfg = cfg
+        self._layout = spec.scenario.scenario_seed
+        self._worker: EvalWorker | None = None
+
+    def __call__(self, agent: Agent, episodes: int, train_episode: int) -> list[dict[str, Any]]:
+        if self._eval_sim is not None:
+            return evaluate(agent, self._eval_sim, episodes, train_episode)
+        if self._worker is None:
+            self._worker = EvalWorker()
+        return evaluate_learning(agent, self._cfg, self._layout, episodes, train_episode, self._worker)
+
+    def close(self) -> None:
+        """End the run's evaluation worker, if one was started."""
+        if self._worker is not None:
+            worker, self._worker = self._worker, None
+            worker.close()
 
 
 def training_world(cfg: Any, layout: int) -> Simulator:
     """The training simulator of a run: ``cfg``'s scenario of UE layout ``layout``."""
     return Simulator(scenario=make_scenario(cfg, layout), record_trajectory=False)
-
-
-def evaluator_for(agent: Agent, spec: RunSpec, cfg: Any, train_sim: Any) -> Evaluator:
-    """The run's evaluation by the agent's track: in a worker process for the learning track (no
-    evaluation simulator is built in this process), in-process for the planning track."""
-    if is_planning(agent):
-        eval_sim = Simulator(
-            scenario=train_sim.scenario, deployment=train_sim.deployment, record_trajectory=False
-        )
-        return lambda a, episodes, done: evaluate(a, eval_sim, episodes, done)
-    layout = spec.scenario.scenario_seed
-    return lambda a, episodes, done: evaluate_learning(a, cfg, layout, episodes, done)
 
 
 def _due(episode: int, every: int) -> bool:
@@ -323,7 +341,7 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     del build
     with agent_seal(agent):
         agent.plan(spec.episodes)
-    run_eval = evaluator_for(agent, spec, cfg, train_sim)
+    run_eval = Evaluator(agent, spec, cfg, train_sim)
     created = not run_dir.exists()
     lock = RunLock(run_dir).acquire()  # refused (naming the holder's PID) while another writes
     try:
@@ -356,6 +374,7 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
                 shutil.rmtree(run_dir)
         raise
     finally:
+        run_eval.close()
         lock.release(remove=True)
 
 

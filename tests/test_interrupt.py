@@ -131,3 +131,22 @@ def test_a_lock_file_removed_after_it_was_opened_is_not_trusted(tmp_path, monkey
             raise AssertionError("a third writer got the lock beside the second")
     finally:
         second.release(remove=True)
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_the_process_group_between_evaluations_leaves_no_worker_traceback(tmp_path):
+    """A run keeps one evaluation worker between its evaluations; a terminal's Ctrl-C reaches it
+    too (the whole process group), and it must leave the interrupt to the harness: no traceback,
+    the run interrupted and resumable as when no worker is open."""
+    run = tmp_path / "run"
+    argv = ["train", "--agent", "tabular", "--episodes", "100000", "-o", "uav.battery_steps=10"]
+    argv += ["--eval-every", "2", "--eval-episodes", "1", "--checkpoint-every", "0", "--no-summary"]
+    proc = _start([*argv, "--out", str(run)], start_new_session=True)
+    _wait_for_episodes(proc, 5)  # two evaluations played: the worker is open, waiting for the next
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().splitlines()[-1].startswith("uavrl train: interrupted: run ")
+    assert json.loads((run / "run.json").read_text())["status"] == "interrupted"
+    assert len((run / "eval.csv").read_text().splitlines()) >= 3  # a header and two evaluations
