@@ -44,7 +44,7 @@ lint: $(VENV)/.uavrl-extras-dev
 	$(BIN)/ruff format --check .
 
 test: lint
-	$(BIN)/python -m pytest -q -n 2 --durations=25
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=25
 
 reproduce: $(VENV)/.uavrl-extras-run
 	$(BIN)/uavrl reproduce --mode quick --jobs $(JOBS) $(REPRODUCE_FLAGS)

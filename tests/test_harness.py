@@ -196,12 +196,22 @@ def test_tensorboard_tags_are_the_same_for_every_agent(tmp_path):
     assert sb3.Tags()["scalars"]
 
 
-def test_results_do_not_depend_on_jobs(tmp_path):
+@pytest.fixture(scope="module")
+def pool_runs(tmp_path_factory):
+    """The runs of :func:`spec_dict` (tabular and random_walk, seeds 0 and 1) on the process pool
+    with 2 jobs, launched once a module: what every other launcher and ``--jobs 1`` must give."""
+    runs = parse_experiment(spec_dict(tmp_path_factory.mktemp("pool"))).runs()
+    launch(runs, jobs=2, show_progress=False)
+    return runs
+
+
+@pytest.mark.xdist_group("pool-runs")  # one worker launches the pool's runs for all three
+def test_results_do_not_depend_on_jobs(tmp_path, pool_runs):
     a = parse_experiment(spec_dict(tmp_path / "a", agents=["tabular"], seeds=[0, 1])).runs()
-    b = parse_experiment(spec_dict(tmp_path / "b", agents=["tabular"], seeds=[0, 1])).runs()
+    b = [r for r in pool_runs if r.agent.name == "tabular"]
+    assert [(r.agent.name, r.seed) for r in b] == [("tabular", 0), ("tabular", 1)]
     launch(a, jobs=1, show_progress=False)
-    launch(b, jobs=2, show_progress=False)
-    for ra, rb in zip(a, b):
+    for ra, rb in zip(a, b, strict=True):
         assert without_time(read_rows(ra.run_dir / "episodes.csv")) == without_time(
             read_rows(rb.run_dir / "episodes.csv")
         )
@@ -209,28 +219,28 @@ def test_results_do_not_depend_on_jobs(tmp_path):
 
 
 @pytest.mark.ray
-def test_ray_launcher_gives_the_process_pool_results(tmp_path):
+@pytest.mark.xdist_group("pool-runs")
+def test_ray_launcher_gives_the_process_pool_results(tmp_path, pool_runs):
     pytest.importorskip("ray")
-    a = parse_experiment(spec_dict(tmp_path / "pool", agents=["tabular", "random_walk"])).runs()
+    a = pool_runs
     b = parse_experiment(spec_dict(tmp_path / "ray", agents=["tabular", "random_walk"])).runs()
-    launch(a, jobs=2, show_progress=False)
     launch(b, jobs=2, launcher="ray")
-    for ra, rb in zip(a, b):
+    for ra, rb in zip(a, b, strict=True):
         assert without_time(read_rows(ra.run_dir / "episodes.csv")) == without_time(
             read_rows(rb.run_dir / "episodes.csv")
         )
         assert read_rows(ra.run_dir / "eval.csv") == read_rows(rb.run_dir / "eval.csv")
 
 
-def test_submitit_launcher_gives_the_process_pool_results(tmp_path):
+@pytest.mark.xdist_group("pool-runs")
+def test_submitit_launcher_gives_the_process_pool_results(tmp_path, pool_runs):
     """``uavrl run --launcher submitit`` goes through submitit (here its in-process executor)."""
     pytest.importorskip("submitit")
-    a = parse_experiment(spec_dict(tmp_path / "pool", agents=["tabular", "random_walk"])).runs()
+    a = pool_runs
     b = parse_experiment(spec_dict(tmp_path / "submitit", agents=["tabular", "random_walk"])).runs()
-    launch(a, jobs=1, show_progress=False)
     launch(b, jobs=2, launcher="submitit", cluster="debug")
     assert list((tmp_path / "submitit" / "submitit").iterdir())  # submitit's own job folder
-    for ra, rb in zip(a, b):
+    for ra, rb in zip(a, b, strict=True):
         assert without_time(read_rows(ra.run_dir / "episodes.csv")) == without_time(
             read_rows(rb.run_dir / "episodes.csv")
         )

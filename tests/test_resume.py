@@ -71,11 +71,22 @@ def kill_after(cmd: list[str], run_dir: Path, episodes_done: int, timeout: float
             proc.kill()
 
 
+TABULAR = ("-o", "uav.battery_steps=100")
+
+
+@pytest.fixture(scope="module")
+def tabular_whole(tmp_path_factory) -> Path:
+    """The uninterrupted tabular run both kill points are compared with (trained once a module)."""
+    whole = tmp_path_factory.mktemp("tabular") / "whole"
+    cmd = train_cmd(whole, "tabular", 800, 100, *TABULAR)
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
+    return whole
+
+
+@pytest.mark.xdist_group("tabular-resume")  # one worker trains the uninterrupted run for both
 @pytest.mark.parametrize("kill_at", [200, 500])
-def test_tabular_killed_and_resumed_equals_uninterrupted(tmp_path, kill_at):
-    extra = ("-o", "uav.battery_steps=100")
-    whole = tmp_path / "whole"
-    subprocess.run(train_cmd(whole, "tabular", 800, 100, *extra), cwd=ROOT, check=True, capture_output=True)
+def test_tabular_killed_and_resumed_equals_uninterrupted(tmp_path, tabular_whole, kill_at):
+    extra, whole = TABULAR, tabular_whole
     broken = tmp_path / "broken"
     kill_after(train_cmd(broken, "tabular", 800, 100, *extra), broken, kill_at)
     assert json.loads((broken / "run.json").read_text())["status"] == "running"
