@@ -65,24 +65,29 @@ def _stub(monkeypatch, calls: list, stop_at: tuple | None = None, pipe: int | No
     monkeypatch.setattr(lr, "run_seed", run_seed)
 
 
-def _killed_while_training(monkeypatch, argv: list[str], at: tuple) -> None:
-    """Run the study in a forked child and SIGKILL it while it trains ``at`` (seed, trained_on)."""
+def _killed_in_child(argv: list[str], prepare, said: bytes) -> None:
+    """Run the study in a forked child after ``prepare(pipe)``; SIGKILL it once it writes ``said``."""
     read_end, write_end = os.pipe()
     pid = os.fork()
     if pid == 0:  # the child: never returns into pytest
         try:
             os.close(read_end)
-            _stub(monkeypatch, [], stop_at=at, pipe=write_end)
+            prepare(write_end)
             lr.main(argv)
             os.write(write_end, b"finished\n")
         finally:
             os._exit(0)
     os.close(write_end)
     with os.fdopen(read_end, "rb") as pipe:
-        line = pipe.readline().strip()  # blocks until the child trains ``at`` (or ends)
+        line = pipe.readline().strip()  # blocks until the child says it is there (or ends)
     os.kill(pid, signal.SIGKILL)
     os.waitpid(pid, 0)
-    assert line == b"training", line
+    assert line == said, line
+
+
+def _killed_while_training(monkeypatch, argv: list[str], at: tuple) -> None:
+    """Run the study in a forked child and SIGKILL it while it trains ``at`` (seed, trained_on)."""
+    _killed_in_child(argv, lambda pipe: _stub(monkeypatch, [], stop_at=at, pipe=pipe), b"training")
 
 
 def _finished(folder: Path) -> list[str]:
@@ -158,31 +163,20 @@ def test_a_study_killed_while_it_removes_its_seeds_leaves_none_taken_for_finishe
     out = tmp_path / "r.json"
     argv = [*ARGV, "--seeds", "0,1,2", "--out", str(out)]
     folder = seeds_folder(out)
-    read_end, write_end = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: never returns into pytest
-        try:
-            os.close(read_end)
-            _stub(monkeypatch, [])
-            real_unlink = Path.unlink
 
-            def unlink_then_wait(self: Path, missing_ok: bool = False) -> None:
-                real_unlink(self, missing_ok=missing_ok)
-                if self.name == "seed0.json":  # one seed file removed, two left
-                    os.write(write_end, b"removing\n")
-                    signal.pause()
+    def stub_and_stop_in_the_removal(pipe: int) -> None:
+        _stub(monkeypatch, [])
+        real_unlink = Path.unlink
 
-            monkeypatch.setattr(Path, "unlink", unlink_then_wait)
-            lr.main(argv)
-            os.write(write_end, b"finished\n")
-        finally:
-            os._exit(0)
-    os.close(write_end)
-    with os.fdopen(read_end, "rb") as pipe:
-        line = pipe.readline().strip()
-    os.kill(pid, signal.SIGKILL)
-    os.waitpid(pid, 0)
-    assert line == b"removing", line
+        def unlink_then_wait(self: Path, missing_ok: bool = False) -> None:
+            real_unlink(self, missing_ok=missing_ok)
+            if self.name == "seed0.json":  # one seed file removed, two left
+                os.write(pipe, b"removing\n")
+                signal.pause()
+
+        monkeypatch.setattr(Path, "unlink", unlink_then_wait)
+
+    _killed_in_child(argv, stub_and_stop_in_the_removal, b"removing")
     assert out.exists() and "seed0.json" not in _finished(folder) and "seed1.json" in _finished(folder)
     reported = _record(out)
 
