@@ -15,23 +15,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.test_batched import WORLDS
 from uavrl.core.config import preset
 from uavrl.engine.batched import BatchedSimulator
 from uavrl.engine.ego import served_targets_at
 
 _QUICK = {"users.n_users": 120, "uav.battery_steps": 9, "uav.start_mode": "random"}
-_STEP = {"world.step_duration_s": 4.0, "channel.rate_threshold_bps": 4750.0}
-CASES = {
-    "static": {},
-    "mobile": {**_STEP, "mobility.user_model": "random_waypoint"},
-    "aftershock": {
-        **_STEP,
-        "aftershock.aftershock_mode": "schedule",
-        "aftershock.schedule_s": [8.0, 20.0],
-        "aftershock.schedule_tbs": [1, 2],
-    },
-    "energy": {**_STEP, "energy.battery_model": "rotary_wing", "energy.battery_j": 7_000.0},
-}
+CASES = {"static": {}, **{name: WORLDS[name] for name in ("mobile", "aftershock", "energy")}}
 
 
 def fresh(batch: BatchedSimulator, mode: str) -> np.ndarray:

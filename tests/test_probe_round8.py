@@ -7,16 +7,11 @@ import json
 import pytest
 from uavrl.experiments.pool_ablation import main as ablation_main
 
+from tests.test_pool_ablation import ABLATION as POOL_ABLATION
 from uavrl.core.errors import UavrlError
 
 ABLATION = {
-    "task": "generalize-v1",
-    "agent": "ppo_batch",
-    "params": {"centre_prior": 3.0},
-    "seed": 0,
-    "train": [0, 4],
-    "validation": [47, 48],
-    "circle": 0.7,
+    **{k: v for k, v in POOL_ABLATION.items() if k != "command"},
     "curve": [{"episodes": 160, "uav_transitions": 384000, "train_s": 80.4, "mean": 0.69, "minus_circle": 0}],
 }
 
