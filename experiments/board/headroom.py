@@ -18,6 +18,8 @@ discovered UEs served at the end of the episode):
 The rule a ranked task meets (:func:`verdict`), on the mean over its measured layouts:
 planner - hover >= 0.20, planner - best baseline >= 0.10, >= 100 targets on every layout, and,
 for a task whose description says the radio binds, circle_at_1bps - circle_at_threshold >= 0.10.
+Beside it, each margin's 95% bootstrap CI over the layouts and whether the rule still holds at the
+CI's lower bounds (:mod:`uavrl.experiments.board.rule_ci`; reported, it moves no task).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from uavrl.experiments.board.references import (
     single_layout_sim,
     static_score,
 )
+from uavrl.experiments.board.rule_ci import fmt_ci, static_margins_ci
 
 from uavrl.tasks.registry import TaskSpec
 
@@ -125,7 +128,8 @@ def task_headroom(
 
 
 def verdict(task: TaskSpec, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Which parts of the rule the task meets on ``rows`` (means over the layouts)."""
+    """Which parts of the rule the task meets on ``rows`` (means over the layouts; this decides the
+    track), with each margin's 95% CI over the layouts and the rule's CI form (:func:`_add_ci`)."""
     if not rows:
         return {"ranked": False, "why": "no layout measured"}
     m = {k: float(np.mean([r[k] for r in rows])) for k in ("planner", "hover", "best_baseline")}
@@ -147,7 +151,22 @@ def verdict(task: TaskSpec, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         fails.append("radio does not bind")
     out["fails"] = fails
     out["ranked"] = not fails
+    _add_ci(out, static_margins_ci(rows), radio=out["radio_said_to_bind"], other_fails="targets" in fails)
     return out
+
+
+def _add_ci(out: dict[str, Any], ci: dict[str, Any], radio: bool = False, other_fails: bool = False) -> None:
+    """Add to a verdict the 95% CI of each margin (``ci``), the rule's CI form (``at_ci``,
+    :func:`uavrl.experiments.board.rule_ci.ci_label`) and the margins whose CI holds their
+    threshold (``within_ci``). The track is still decided by ``ranked`` (the means)."""
+    from uavrl.experiments.board.rule_ci import ci_label
+
+    keys = [k for k in ci if k != "radio_gap"]  # the two margins, in the rule's order
+    thresholds = dict(zip(keys, (RULE["planner_minus_hover"], RULE["planner_minus_best_baseline"])))
+    if radio:
+        thresholds["radio_gap"] = RULE["radio_binds"]
+    out["ci"] = ci
+    out["at_ci"], out["within_ci"] = ci_label(ci, thresholds, out["ranked"], other_fails)
 
 
 def measured_verdicts(path: Path, split: str = "eval") -> dict[str, tuple[bool, list[str]]]:
@@ -178,6 +197,36 @@ def measured_verdicts(path: Path, split: str = "eval") -> dict[str, tuple[bool, 
     return out
 
 
+CI_TEXT = (
+    "`[95% CI]`: each margin's 95% percentile bootstrap CI over the layouts (2,000 resamples of the"
+    " layouts, then of each drawn layout's seeds: one seed per layout here;"
+    " `uavrl.experiments.board.rule_ci`). `at the 95% CI`: `meets` where the rule holds by the means"
+    " and every lower bound clears its threshold; `meets (mean), within CI` where it holds by the means"
+    " but a lower bound does not (the margins named); `fails (mean), within CI` where it fails by the"
+    " means but every failing margin's upper bound reaches its threshold; else `fails`. The track is"
+    " decided by the means (`meets the rule`), as the rule is written; the CI form moves no task and"
+    " says how firmly the measured layouts place it."
+)
+"""The paragraph under each headroom table saying what its CI columns are."""
+
+
+def at_ci(verdict: dict[str, Any]) -> str:
+    """A verdict's CI form for a table cell, with the margins whose CI holds their threshold."""
+    label = verdict.get("at_ci")
+    if not label:
+        return ""
+    within = verdict.get("within_ci") or []
+    names = {
+        "planner_minus_hover": "planner - hover",
+        "planner_minus_best_baseline": "planner - best",
+        "held_minus_hover": "held - hover",
+        "held_minus_best_baseline": "held - best",
+        "radio_gap": "radio gap",
+    }
+    shown = within if "within" in label else []  # a plain fail: some margin is below at its upper bound
+    return label + (f" ({', '.join(names.get(k, k) for k in shown)})" if shown else "")
+
+
 def markdown(
     results: Sequence[dict[str, Any]],
     command: str,
@@ -204,16 +253,17 @@ def markdown(
         " coverage bound'; every evaluation layout: `uavrl headroom --bounds-only`); `bound / planner`:"
         " the ratio of the means, 1 where the planner is proved optimal; `interference-free`: the"
         " looser bound of each UAV alone.",
+        CI_TEXT,
         "",
         "| task | layouts | planner | bound | bound / planner | interference-free | hover | best baseline |"
-        " planner - hover | planner - best | min targets | circle @ th | circle @ 1 bit/s | meets the rule |"
-        " fails |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " planner - hover | [95% CI] | planner - best | [95% CI] | min targets | circle @ th |"
+        " circle @ 1 bit/s | meets the rule | fails | at the 95% CI |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         v, m = r["verdict"], r["mean"]
         if not r["rows"]:
-            lines.append(f"| {r['task']} | 0 | | | | | | | | | | | | no | not measured |")
+            lines.append(f"| {r['task']} | 0 | | | | | | | | | | | | | | no | not measured | |")
             continue
         cells = [r["task"], str(len(r["rows"])), f"{m['planner']:.3f}"]
         bound, free = m.get("bound"), m.get("interference_free")
@@ -221,8 +271,9 @@ def markdown(
         cells.append(f"{bound / m['planner']:.3f}" if bound is not None and m["planner"] > 0 else "")
         cells.append(f"{free:.3f}" if free is not None else "")
         cells += [f"{m[k]:.3f}" for k in ("hover", "best_baseline")]
-        cells += [f"{v[k]:.3f}" for k in ("planner_minus_hover", "planner_minus_best_baseline")]
+        for k in ("planner_minus_hover", "planner_minus_best_baseline"):
+            cells += [f"{v[k]:.3f}", fmt_ci((v.get("ci") or {}).get(k))]
         cells += [str(v["min_targets"]), f"{m['circle_at_threshold']:.3f}", f"{m['circle_at_1bps']:.3f}"]
-        cells += ["yes" if v["ranked"] else "no", ", ".join(v["fails"])]
+        cells += ["yes" if v["ranked"] else "no", ", ".join(v["fails"]), at_ci(v)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

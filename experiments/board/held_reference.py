@@ -40,6 +40,7 @@ from uavrl.experiments.board.references import (
     single_layout_sim,
     stats_metric,
 )
+from uavrl.experiments.board.rule_ci import ci_label, dynamic_margins_ci
 
 from uavrl.tasks.registry import TaskSpec
 
@@ -236,7 +237,9 @@ BASELINES = ("circle", "greedy", "random_walk")
 def dynamic_verdict(rows: Sequence[dict[str, Any]], rule: dict[str, float]) -> dict[str, Any]:
     """The headroom rule on a dynamic task's table (means over its rows, the task's metric):
     held - hover >= rule["planner_minus_hover"] and
-    held - best baseline >= rule["planner_minus_best_baseline"]."""
+    held - best baseline >= rule["planner_minus_best_baseline"]; with each margin's 95% CI over the
+    layouts (``ci``) and the rule's CI form (``at_ci``, ``within_ci``:
+    :mod:`uavrl.experiments.board.rule_ci`)."""
     held = float(np.mean([r["held"] for r in rows]))
     hover = float(np.mean([r["hover"] for r in rows]))
     best = float(np.mean([max(r[b] for b in BASELINES) for r in rows]))
@@ -247,6 +250,12 @@ def dynamic_verdict(rows: Sequence[dict[str, Any]], rule: dict[str, float]) -> d
     if out["held_minus_best_baseline"] < rule["planner_minus_best_baseline"]:
         fails.append("held - best baseline")
     out["fails"], out["ranked"] = fails, not fails
+    out["ci"] = dynamic_margins_ci(rows, BASELINES)  # 95% CIs; the track is decided by the means
+    thresholds = {
+        "held_minus_hover": rule["planner_minus_hover"],
+        "held_minus_best_baseline": rule["planner_minus_best_baseline"],
+    }
+    out["at_ci"], out["within_ci"] = ci_label(out["ci"], thresholds, out["ranked"])
     return out
 
 

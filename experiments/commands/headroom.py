@@ -67,6 +67,12 @@ def add_parser(sub: Any) -> None:
         " references too, read from the plan cache); no table is written",
     )
     p.add_argument(
+        "--tables-only",
+        action="store_true",
+        help="measure nothing: recompute every verdict of <out>/headroom.json from its stored rows"
+        " (the margins' CIs with it) and write headroom.md and headroom.json again",
+    )
+    p.add_argument(
         "--lookahead",
         action="store_true",
         help="also play the look-ahead reference on the dynamic tasks (uavrl.tasks.lookahead; "
@@ -114,6 +120,17 @@ def run(args: argparse.Namespace) -> int:
             )
         for t in args.tasks:
             get_task(t)
+    if args.tables_only:
+        for flag in ("bounds_only", "raise_references", "all", "lookahead", "layouts", "first", "tasks"):
+            if getattr(args, flag):
+                from uavrl.core.errors import ConfigError
+
+                raise ConfigError(
+                    "--tables-only",
+                    f"with --{flag.replace('_', '-')}",
+                    "--tables-only alone (with --docs / --out): it measures nothing",
+                )
+        return _rewrite_tables(Path(args.out) if args.out else Path(args.docs))
     if args.no_bounds and args.bounds_only:
         from uavrl.core.errors import ConfigError
 
@@ -230,6 +247,40 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rewrite_tables(out: Path) -> int:
+    """``--tables-only``: every verdict of ``out/headroom.json`` recomputed from its rows (the
+    rule's means and the margins' CIs), and both files written again; nothing is measured. A table
+    of a task no longer registered keeps the verdict it has."""
+    from uavrl.experiments.board.headroom import RULE, verdict
+    from uavrl.experiments.board.held_reference import dynamic_verdict
+
+    from uavrl.core.errors import ConfigError
+    from uavrl.core.io import atomic_write_text, check_output_dir, check_output_file
+    from uavrl.tasks.registry import get_task
+
+    check_output_dir("--out", out)
+    for name in ("headroom.md", "headroom.json"):
+        check_output_file("--out", out / name)
+    path = out / "headroom.json"
+    if not path.exists():
+        raise ConfigError("--out", str(out), "a folder holding a headroom.json to rewrite (none there)")
+    merged = _merge(path, [], {})  # read, the damaged rows dropped as a measuring run would
+    for sec in (merged, merged.get(STANDARD_SECTION) or {}):
+        for r in sec.get("static", []):
+            try:
+                task = get_task(r["task"])
+            except ConfigError:
+                continue
+            r["verdict"] = verdict(task, r["rows"]) if r["rows"] else r["verdict"]
+        for h in (sec.get("dynamic") or {}).values():
+            if h.get("rows"):
+                h["verdict"] = dynamic_verdict(h["rows"], RULE)
+    atomic_write_text(out / "headroom.md", render(merged))
+    atomic_write_text(path, json.dumps(merged, indent=1))
+    print(f"wrote {out / 'headroom.md'} and {path} (from their stored rows)")
+    return 0
+
+
 def _record_held_floors(docs: Path, chosen: list[Any], cache: dict[str, Any]) -> None:
     """Raise the floors of the dynamic tasks' held references to what ``cache`` holds now
     (:func:`uavrl.experiments.board.held_reference.held_floors`; a floor is never lowered)."""
@@ -275,7 +326,56 @@ def render(merged: dict[str, Any]) -> str:
             " scores on, `uavrl.tasks.registry.standard_split`)",
         )
         page += held_markdown(std.get("dynamic", {}), title="### Dynamic tasks on the standard split")
-    return page
+    return page + ci_summary(merged)
+
+
+def ci_summary(merged: dict[str, Any]) -> str:
+    """The page's closing section: per section, the standard-track tasks whose verdict by the means
+    is not firm at the 95% CI (``meets (mean), within CI``) and the paper-track tasks that fall short
+    by the means but whose CI reaches the thresholds; each track as registered, unchanged."""
+    from uavrl.experiments.board.headroom import at_ci
+    from uavrl.experiments.board.rule_ci import FAILS_WITHIN, MEETS_WITHIN
+
+    from uavrl.core.errors import ConfigError
+    from uavrl.tasks.registry import get_task
+
+    def track(tid: str) -> str | None:
+        try:
+            return get_task(tid).track
+        except ConfigError:
+            return None
+
+    lines = ["", "## The rule at the 95% CI", ""]
+    lines.append(
+        "The track is decided by the means (`meets the rule`); no task was moved by its CI. Where the"
+        " two forms disagree:"
+    )
+    lines.append("")
+    std = merged.get(STANDARD_SECTION) or {}
+    for name, sec in (("own evaluation layouts", merged), ("standard split", std)):
+        verdicts = [
+            (r["task"], r.get("verdict") or {}, len(r.get("rows") or [])) for r in sec.get("static", [])
+        ]
+        verdicts += [
+            (t, h.get("verdict") or {}, len(h.get("rows") or []))
+            for t, h in (sec.get("dynamic") or {}).items()
+        ]
+        soft = [
+            f"`{t}` ({n} layout{'s' if n != 1 else ''}: {at_ci(v)})"
+            for t, v, n in verdicts
+            if v.get("at_ci") == MEETS_WITHIN and track(t) == "standard"
+        ]
+        near = [
+            f"`{t}` ({n} layout{'s' if n != 1 else ''}: {at_ci(v)})"
+            for t, v, n in verdicts
+            if v.get("at_ci") == FAILS_WITHIN and track(t) == "paper"
+        ]
+        lines.append(
+            f"- {name}: standard-track tasks that meet the rule by the means but not at every lower"
+            f" 95% bound: {', '.join(soft) or 'none'}; paper-track tasks short of it by the means whose"
+            f" CI reaches the thresholds: {', '.join(near) or 'none'}."
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _said(commands: Any) -> str | None:
@@ -445,8 +545,9 @@ def _renders(render: Any, *args: Any) -> bool:
 
 def held_markdown(held: dict[str, Any], title: str = "## Dynamic tasks: the held reference") -> str:
     """The dynamic tasks' table: the smallest margins of the re-planner and of the held reference."""
-    from uavrl.experiments.board.headroom import RULE
+    from uavrl.experiments.board.headroom import CI_TEXT, RULE, at_ci
     from uavrl.experiments.board.held_reference import dynamic_verdict
+    from uavrl.experiments.board.rule_ci import fmt_ci
 
     if not held:
         return ""
@@ -461,13 +562,13 @@ def held_markdown(held: dict[str, Any], title: str = "## Dynamic tasks: the held
         " unless a rollout in a copy of the world finds a placement for the world to come, or a"
         " hold of the battery, that scores more, so never below `planner_static` or `circle` by"
         " construction); the held reference is the best of them. Smallest margins over the"
-        " measured layouts, in the task's metric:",
+        " measured layouts, in the task's metric. " + CI_TEXT,
         "",
         "| task | layouts | re-planner - planner_static | re-planner - circle | look-ahead layouts |"
         " look-ahead - planner_static | look-ahead - circle | held - planner_static |"
-        " held - circle | layouts where the re-planner is not the best | held - hover (mean) |"
-        " held - best baseline (mean) | meets the rule | fails |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " held - circle | layouts where the re-planner is not the best | held - hover (mean) | [95% CI] |"
+        " held - best baseline (mean) | [95% CI] | meets the rule | fails | at the 95% CI |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for tid, h in held.items():
         m = h["min"]
@@ -482,7 +583,9 @@ def held_markdown(held: dict[str, Any], title: str = "## Dynamic tasks: the held
         cells += [f"{m[k]:.3f}" for k in ("held_over_static", "held_over_circle")]
         cells.append(str(m["replanner_beaten_on"] or "none"))
         v = h.get("verdict") or dynamic_verdict(h["rows"], RULE)
-        cells += [f"{v['held_minus_hover']:.3f}", f"{v['held_minus_best_baseline']:.3f}"]
-        cells += ["yes" if v["ranked"] else "no", ", ".join(v["fails"])]
+        ci = v.get("ci") or {}
+        cells += [f"{v['held_minus_hover']:.3f}", fmt_ci(ci.get("held_minus_hover"))]
+        cells += [f"{v['held_minus_best_baseline']:.3f}", fmt_ci(ci.get("held_minus_best_baseline"))]
+        cells += ["yes" if v["ranked"] else "no", ", ".join(v["fails"]), at_ci(v)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
