@@ -36,7 +36,7 @@ from uavrl.agents import registry
 from uavrl.agents.base import handed
 from uavrl.agents.baselines import MECHoverAgent
 from uavrl.experiments.board.references import load_references, reference, single_layout_sim, stats_metric
-from uavrl.experiments.commands.common import Parser, check_report_files, int_at_least, path_arg
+from uavrl.experiments.commands.common import Parser, check_report_files, int_at_least, number_list, path_arg
 from uavrl.experiments.learner_results import train_simulator
 from uavrl.experiments.plan_cache import committed_docs
 from uavrl.experiments.runner import eval_seed
@@ -195,14 +195,12 @@ def summary_lines(task: TaskSpec, record: dict[str, Any], command: str) -> list[
 
 def _shifts(text: str) -> list[float]:
     """``--shift``: comma-separated fractions in (0, 1], each once (0 is always played)."""
-    allowed = "comma-separated fractions in (0, 1], each once, e.g. 0.2,0.4"
-    try:
-        shifts = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise ConfigError("--shift", text, allowed) from None
-    if not all(0.0 < f <= 1.0 for f in shifts) or len(set(shifts)) != len(shifts):  # NaN fails too
-        raise ConfigError("--shift", text, allowed)
-    return shifts
+    return number_list(
+        "--shift",
+        text,
+        "comma-separated fractions in (0, 1], each once, e.g. 0.2,0.4",
+        lambda v: all(0.0 < f <= 1.0 for f in v) and len(set(v)) == len(v),  # NaN fails too
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

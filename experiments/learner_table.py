@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 from uavrl.experiments.board.scores import normalised
-from uavrl.experiments.commands.common import Parser, path_arg
+from uavrl.experiments.commands.common import Parser, number_list, path_arg
 from uavrl.experiments.stats import iqm, iqm_ci
 
 from uavrl.core.errors import ConfigError
@@ -186,14 +186,12 @@ def lines(rows: list[dict[str, Any]], budgets: list[float]) -> list[str]:
 
 def _budgets(text: str) -> list[float]:
     """``--budgets``: comma-separated positive numbers (UAV transitions), increasing."""
-    allowed = "comma-separated UAV transition counts > 0, increasing, e.g. 1e5,1e6,1e7"
-    try:
-        values = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise ConfigError("--budgets", text, allowed) from None
-    if not all(math.isfinite(v) and v > 0 for v in values) or values != sorted(set(values)):
-        raise ConfigError("--budgets", text, allowed)
-    return values
+    return number_list(
+        "--budgets",
+        text,
+        "comma-separated UAV transition counts > 0, increasing, e.g. 1e5,1e6,1e7",
+        lambda v: all(math.isfinite(x) and x > 0 for x in v) and v == sorted(set(v)),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -76,3 +76,37 @@ class SmallUrban:
 def small_urban() -> SmallUrban:
     """The small urban world's builder (:class:`SmallUrban`)."""
     return SmallUrban()
+
+
+class SeedRuns:
+    """What :func:`seed_runs` saw: ``calls``, the ``every`` and keyword arguments of each
+    ``learner_results.run_seed`` call, and ``specs``, each spec ``write_finished`` stored."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[Any, dict[str, Any]]] = []
+        self.specs: list[dict[str, Any]] = []
+
+
+@pytest.fixture
+def seed_runs(monkeypatch) -> SeedRuns:
+    """``learner_results`` with each seed's run faked (``test_learner_resume.fake_run``: no
+    training, a curve row every 2 episodes whatever the study asked) and the specs it stores
+    recorded."""
+    from uavrl.experiments import learner_results as lr
+
+    from tests.test_learner_resume import fake_run
+
+    seen = SeedRuns()
+    real_write = lr.write_finished
+
+    def run_seed(task, name, params, seed, episodes, every, layouts, train_on=None, **kwargs):
+        seen.calls.append((every, kwargs))
+        return fake_run(task, name, params, seed, episodes, 2, layouts, train_on)
+
+    def write_finished(path, spec, run):
+        seen.specs.append(spec)
+        real_write(path, spec, run)
+
+    monkeypatch.setattr(lr, "run_seed", run_seed)
+    monkeypatch.setattr(lr, "write_finished", write_finished)
+    return seen

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from uavrl.experiments.dynamic_probe import shifted_targets, summary_lines
 
 from uavrl.tasks.registry import get_task, standard_split
@@ -111,3 +112,20 @@ def test_a_paper_track_task_is_probed_on_its_held_out_training_pool(tmp_path, mo
     assert dynamic_probe.main(["--task", "mobile-v1", "--layouts", "2", "--out", str(out)]) == 0
     assert seen == list(held_out_split(task).train_pool[:2])
     assert json.loads(out.read_text())["layouts"] == seen
+
+
+@pytest.mark.parametrize("text", ["0.2,0.2", "0", "1.5", "x", "0.2,", "nan", "-0.1"])
+def test_bad_shifts_are_refused_naming_the_flag_and_the_text(text):
+    from uavrl.experiments.dynamic_probe import _shifts
+
+    from uavrl.core.errors import ConfigError
+
+    with pytest.raises(ConfigError) as err:
+        _shifts(text)
+    assert "--shift" in str(err.value) and repr(text)[1:-1] in str(err.value)
+
+
+def test_good_shifts_are_read_in_order():
+    from uavrl.experiments.dynamic_probe import _shifts
+
+    assert _shifts("0.4,0.2,1") == [0.4, 0.2, 1.0]

@@ -37,28 +37,13 @@ def test_bad_lists_are_refused_naming_the_field(text):
     assert "--eval-at" in str(err.value) and "[1, 100]" in str(err.value)
 
 
-def test_the_points_reach_each_seed_and_only_then_its_stored_settings(tmp_path, monkeypatch):
-    from tests.test_learner_resume import fake_run
-
-    seen, specs = [], []
-
-    def run_seed(task, name, params, seed, episodes, every, layouts, train_on=None, **kwargs):
-        seen.append(every)
-        return fake_run(task, name, params, seed, episodes, 2, layouts, train_on)
-
-    real_write = lr.write_finished
-
-    def write_finished(path, spec, run):
-        specs.append(spec)
-        real_write(path, spec, run)
-
-    monkeypatch.setattr(lr, "run_seed", run_seed)
-    monkeypatch.setattr(lr, "write_finished", write_finished)
+def test_the_points_reach_each_seed_and_only_then_its_stored_settings(tmp_path, seed_runs):
     argv = ["--task", "paper-voice-v1", "--layouts", "2", "--episodes", "4"]
     assert lr.main([*argv, "--eval-at", "1,3", "--out", str(tmp_path / "a.json")]) == 0
     assert lr.main([*argv, "--eval-every", "2", "--out", str(tmp_path / "b.json")]) == 0
     assert lr.main([*argv, "--out", str(tmp_path / "c.json")]) == 0
-    assert seen == [(1, 3), 2, 320]
+    specs = seed_runs.specs
+    assert [every for every, _ in seed_runs.calls] == [(1, 3), 2, 320]
     assert specs[0]["eval_at"] == [1, 3] and specs[0]["eval_every"] is None
     assert "eval_at" not in specs[1] and specs[1]["eval_every"] == 2
     assert specs[2]["eval_every"] == 320

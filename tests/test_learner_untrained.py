@@ -34,27 +34,12 @@ def test_the_untrained_row_comes_first_and_the_training_is_unchanged(scored):
     assert first.learned == plain.learned == [2, 4, 5]
 
 
-def test_the_flag_reaches_each_seed_and_its_stored_settings(tmp_path, monkeypatch):
-    from tests.test_learner_resume import fake_run
-
-    seen, specs = [], []
-
-    def run_seed(task, name, params, seed, episodes, every, layouts, train_on=None, **kwargs):
-        seen.append(kwargs.get("untrained"))
-        return fake_run(task, name, params, seed, episodes, every, layouts, train_on)
-
-    real_write = lr.write_finished
-
-    def write_finished(path, spec, run):
-        specs.append(spec)
-        real_write(path, spec, run)
-
-    monkeypatch.setattr(lr, "run_seed", run_seed)
-    monkeypatch.setattr(lr, "write_finished", write_finished)
+def test_the_flag_reaches_each_seed_and_its_stored_settings(tmp_path, seed_runs):
     argv = ["--task", "paper-voice-v1", "--layouts", "2", "--episodes", "4", "--eval-every", "2"]
     assert lr.main([*argv, "--out", str(tmp_path / "a.json"), "--untrained"]) == 0
     assert lr.main([*argv, "--out", str(tmp_path / "b.json")]) == 0
-    assert seen == [True, False]
+    specs = seed_runs.specs
+    assert [kwargs.get("untrained") for _, kwargs in seed_runs.calls] == [True, False]
     # a seed stored by one is never resumed by the other; a study without the flag keeps the
     # settings its seed files had before the flag existed
     assert specs[0]["untrained"] is True and "untrained" not in specs[1]

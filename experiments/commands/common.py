@@ -83,6 +83,19 @@ def check_report_files(out: Path | None, md: Path | None) -> None:
             raise ConfigError("--md", str(md), "a file other than --out")
 
 
+def number_list(flag: str, text: str, allowed: str, accept: Callable[[list[float]], bool]) -> list[float]:
+    """A flag's comma-separated numbers (``--shift 0.2,0.4``, ``--budgets 1e5,1e6``), kept only when
+    ``accept(values)``: otherwise, or when an item is not a number, one ConfigError naming ``flag``,
+    the text and ``allowed``. The units are the flag's own."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError(flag, text, allowed) from None
+    if not accept(values):
+        raise ConfigError(flag, text, allowed)
+    return values
+
+
 def agent_param(text: str) -> tuple[str, str, Any]:
     """An argparse type: ``AGENT.KEY=VALUE`` as (agent, key, value), the value read as YAML."""
     from uavrl.experiments.agent_params import parse_agent_param
