@@ -123,10 +123,12 @@ def certified_bounds(
 ) -> dict[str, float]:
     """Per task, the mean certified bound over the page's evaluation layouts, read from the bound
     cache (``<docs>/leaderboard/bounds.json``, the committed one without ``docs``; never computed
-    here: ``uavrl headroom --bounds-only`` fills it); NaN where a layout has none."""
+    here: ``uavrl headroom --bounds-only`` fills it); NaN where a layout has none. Without ``docs``
+    the committed cache is the repository's (:data:`uavrl.experiments.plan_cache.COMMITTED_DOCS`,
+    found from the package), never the current folder's."""
     from uavrl.experiments.board.certified import mean_certified_bound
 
-    where = docs if docs is not None else Path("docs")
+    where = docs if docs is not None else plan_cache.COMMITTED_DOCS
     return {t.id: mean_certified_bound(t, list(refs_of[t.id].layouts), where) for t in task_specs}
 
 
@@ -134,14 +136,15 @@ def open_plan_cache(out: Path, docs: Path | None) -> tuple[dict[str, Any], Path]
     """The plan cache to use and where to save it.
 
     With ``docs``: the committed cache under it. Without: the run directory's own cache, started
-    from the committed one of the current folder where there is one (plans are deterministic, so
-    reading it saves the planner's time; it is never written).
+    from the repository's committed one (:data:`uavrl.experiments.plan_cache.COMMITTED_DOCS`,
+    found from the package, never the current folder's; plans are deterministic, so reading it
+    saves the planner's time; it is never written).
     """
     if docs is not None:
         path = docs_cache_path(docs)
         return read_references(path), path
     path = out / RUN_CACHE
-    committed = read_references(docs_cache_path(Path("docs")))
+    committed = read_references(docs_cache_path(plan_cache.COMMITTED_DOCS))
     return {**committed, **read_references(path)}, path
 
 
@@ -294,14 +297,16 @@ def _row(tr: TaskRefs, layout: int, seed: int, value: float, episodes: list[floa
 
 def certified_rows(task: TaskSpec, tr: TaskRefs, docs: Path | None) -> list[dict[str, Any]]:
     """The certified bound's rows (interference included; each layout's tightest sound entry of
-    the bound cache, ``<docs>/leaderboard/bounds.json``, the committed one without ``docs``; never
-    computed here), one per (layout, seed) in the units of :func:`reference_rows`; [] on a dynamic
-    or ``service_time`` task, or unless every layout of the cell has an entry."""
+    the bound cache, ``<docs>/leaderboard/bounds.json``, without ``docs`` the repository's
+    committed one (:data:`uavrl.experiments.plan_cache.COMMITTED_DOCS`, never the current
+    folder's); never computed here), one per (layout, seed) in the units of
+    :func:`reference_rows`; [] on a dynamic or ``service_time`` task, or unless every layout of
+    the cell has an entry."""
     from uavrl.experiments.board.certified import bounds_path, read_bounds, tightest_entry
 
     if tr.dyn is not None or task.metric == "service_time":
         return []
-    cache = read_bounds(bounds_path(docs if docs is not None else Path("docs")), warn=False)
+    cache = read_bounds(bounds_path(docs if docs is not None else plan_cache.COMMITTED_DOCS), warn=False)
     held = {L: tightest_entry(task, L, cache) for L in tr.layouts}
     if any(e is None for e in held.values()):
         return []

@@ -313,6 +313,7 @@ def test_the_leaderboard_without_docs_leaves_the_committed_pages_alone(tmp_path,
     import shutil
     import subprocess
 
+    from uavrl.experiments import plan_cache
     from uavrl.experiments.cli import main
 
     git = shutil.which("git")
@@ -341,6 +342,8 @@ def test_the_leaderboard_without_docs_leaves_the_committed_pages_alone(tmp_path,
     subprocess.run([git, "add", ".gitignore"], cwd=repo, check=True)
     subprocess.run([git, "commit", "-qm", "ignore runs"], cwd=repo, check=True)
     monkeypatch.chdir(repo)
+    # the clone is the repository: its (empty) committed caches are the ones read without --docs
+    monkeypatch.setattr(plan_cache, "COMMITTED_DOCS", repo / "docs")
     argv = ["leaderboard", "--tasks", "paper-1level", "--agents", "mec_hover", "--layouts", "1"]
     assert main([*argv, "--no-sensitivity"]) == 0
     assert status_of(repo) == ""
