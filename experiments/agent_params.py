@@ -95,6 +95,32 @@ def parse_agent(text: str, where: str = "--agents") -> AgentEntry:
     return AgentEntry(name, f"{name}@{path.stem}", params, str(path))
 
 
+def command_name(entry: AgentEntry) -> str:
+    """How ``entry`` is named on a command line that must find its file again: its label
+    (``name@stem``) for a plain agent or a file shipped in ``agents/configs/``, else
+    ``name@PATH`` with the path as it was given (the stem alone names no file elsewhere)."""
+    if entry.source is None:
+        return entry.label
+    path = Path(entry.source)
+    shipped = shipped_dir() / f"{path.stem}.yaml"
+    if shipped.is_file() and path.resolve() == shipped.resolve():
+        return entry.label
+    return f"{entry.name}@{entry.source}"
+
+
+def check_distinct_labels(entries: list[AgentEntry], where: str = "--agents") -> None:
+    """Refuse two entries whose rows would carry the same label (two files of one stem for one
+    agent, or one agent named twice in two ways): their runs would be pooled into one row."""
+    seen: dict[str, str] = {}
+    for e in entries:
+        given = command_name(e)
+        if e.label in seen and seen[e.label] != given:
+            raise ConfigError(
+                where, f"{seen[e.label]} and {given}", f"agents whose labels differ (both are {e.label})"
+            )
+        seen[e.label] = given
+
+
 def params_with_overrides(
     entry: AgentEntry, given: list[str], example: str = "learning_rate=0.0003"
 ) -> dict[str, Any]:

@@ -31,7 +31,14 @@ from typing import Any
 import numpy as np
 from uavrl.agents import registry
 from uavrl.experiments import plan_cache
-from uavrl.experiments.agent_params import AgentEntry, check_params, parse_agent, with_params
+from uavrl.experiments.agent_params import (
+    AgentEntry,
+    check_distinct_labels,
+    check_params,
+    command_name,
+    parse_agent,
+    with_params,
+)
 from uavrl.experiments.board import regen, sweep
 from uavrl.experiments.board.export import marl_eval_export, page_command
 from uavrl.experiments.board.held_reference import held_reference, layout_values
@@ -406,6 +413,7 @@ def run_leaderboard(
             except ConfigError as err:  # name the argument, keep the list of tasks
                 raise ConfigError("--sensitivity-tasks", name, err.allowed) from None
     entries = [parse_agent(a) for a in dict.fromkeys(agents or _default_agents())]
+    check_distinct_labels(entries)
     agent_params = dict(agent_params or {})
     entries = with_params(entries, agent_params)
     agent_names = [e.label for e in entries]
@@ -505,7 +513,7 @@ def run_leaderboard(
     digest = runs_digest(d["manifest"].get("result_sha256", "") for d in done)
     command = page_command(
         task_specs,
-        agent_names,
+        [command_name(e) for e in entries],  # a file not shipped by its path, so it is found again
         layouts,
         sensitivity,
         agent_episodes,
