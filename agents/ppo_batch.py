@@ -92,6 +92,18 @@ bound by its float32 matrix products (MKL's, about 56 GFLOP/s a core on the AMD 
 measured on, where oneDNN's bfloat16 kernels ran the same shapes at about 225 GFLOP/s); its
 learning is measured beside float32's in ``docs/learners/batched-ppo.md``.
 
+**macro_stride** k (default 0: off; 2 to 64): the action set gains a stride-k twin of each of the 6
+one-node moves (13 actions, :mod:`uavrl.agents.macro_moves`). A stride-k action flies its one-node
+move for k engine steps (the simulator's own steps: speed, travel time, energy and each step's
+service unchanged; every engine step's UAV transitions count in the budget), the UAV taking no
+decision meanwhile; only the free steps are PPO samples, and the advantage is GAE with lambda 1
+across a commitment (the option's discounted reward, then the value where the next decision is
+taken). Why both strides rather than repeating every action k times: the placements the circle
+centres leave are 10-32 nodes from the reference one, and the one-node steps between them serve no
+more UEs, but the last node or level still matters, so the policy keeps both. Greedy acting keeps
+the commitments between steps (``pure_act`` is off with the option; reset at each episode). At 0
+nothing of it exists: every default number is as before (hashed in ``tests/test_macro_moves.py``).
+
 Threads: the simulator's B axis and the observations run on numba's threads (the machine's cores);
 the networks on ``torch_threads`` (default 1). On 2 cores, 2 torch threads beside numba's 2 made
 one actor call over 64 x 8 UAVs 48 ms instead of 0.7 ms (the two pools oversubscribe the cores),
@@ -148,6 +160,7 @@ import torch
 from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.env_view import training_batch
+from uavrl.agents.macro_moves import N_MACRO_ACTIONS, Commitments, macro_gae
 from uavrl.agents.mappo import PPO_UPDATE_CHECKS, FastTanh, mlp  # one CleanRL PPO for both
 from uavrl.agents.torch_files import (
     checked_counts,
@@ -389,6 +402,7 @@ class PPOBatchAgent(Agent):
         "precision": "fp32",
         "torch_threads": 1,
         "pipeline": False,
+        "macro_stride": 0,
     }
     param_checks: ClassVar[dict[str, Any]] = {
         **PPO_UPDATE_CHECKS,
@@ -408,6 +422,7 @@ class PPOBatchAgent(Agent):
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
         "pipeline": Flag(),
+        "macro_stride": Number(0, 64, integer=True),
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
@@ -420,7 +435,15 @@ class PPOBatchAgent(Agent):
         hidden, f = int(p["hidden"]), self.n_features
         self.central = p["critic"] == "central"
         self.bf16 = p["precision"] == "bf16"
-        self.actor = mlp(f, hidden, N_ACTIONS, out_std=0.01, activation=FastTanh)
+        self.macro_stride = int(p["macro_stride"])
+        if self.macro_stride == 1:  # a stride of one node is the one-node move itself
+            raise ConfigError(f"agents.{self.name}.macro_stride", 1, "0 (off) or 2 to 64")
+        n_actions = N_MACRO_ACTIONS if self.macro_stride else N_ACTIONS
+        self.commit: Commitments | None = None  # training's commitments (macro_stride), per copy and UAV
+        self._act_commit: Commitments | None = None  # greedy acting's, cleared at each reset
+        if self.macro_stride:  # act keeps the commitments between steps: not a pure function
+            self.pure_act = False
+        self.actor = mlp(f, hidden, n_actions, out_std=0.01, activation=FastTanh)
         if float(p["hover_bias"]) > 0:  # after the weights' draws: the default's weights unchanged
             with torch.no_grad():
                 self.actor[-1].bias[HOVER] += float(p["hover_bias"])
@@ -488,7 +511,16 @@ class PPOBatchAgent(Agent):
         """The greedy joint action: each UAV's most probable action (any number of UAVs)."""
         with torch.inference_mode():
             logits = self.actor(torch.tensor(observation, dtype=torch.float32))
-        return logits.argmax(dim=1).numpy().astype(np.int64)
+        greedy = logits.argmax(dim=1)
+        if self.macro_stride:  # the stride-k moves: the committed UAVs fly on
+            if self._act_commit is None or self._act_commit.left.shape != greedy.shape:
+                self._act_commit = Commitments(self.macro_stride, tuple(greedy.shape))
+            greedy, _ = self._act_commit.step(greedy)
+        return greedy.numpy().astype(np.int64)
+
+    def reset_episode(self, simulator: Any) -> None:
+        """A new episode: no UAV is committed to a stride-k move (``macro_stride``)."""
+        self._act_commit = None
 
     # -- the batch ------------------------------------------------------------------------------
     def _start(self) -> None:
@@ -504,6 +536,11 @@ class PPOBatchAgent(Agent):
             for one in self.buffers:
                 one["next_value"] = torch.zeros((b, n))  # the behaviour critic's bootstrap value
             self._last_obs = (torch.zeros((b, n, f)), torch.zeros((b, n, f)))  # each one's next observation
+        if self.macro_stride:  # which steps were decisions, and whether the one after the rollout is
+            self.commit = Commitments(self.macro_stride, (b, n))
+            for one in self.buffers if self.pipeline else (self.buf,):
+                one["free"] = torch.zeros((t, b, n))
+                one["next_free"] = torch.ones((b, n))
         if self._obs is None:  # a restored checkpoint has set the batch's state and observation
             seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
             self.batch.reset(seed=seed)
@@ -650,7 +687,13 @@ class PPOBatchAgent(Agent):
                 buf["actions"][t] = action
                 buf["logp"][t] = logp_all.gather(-1, action[..., None]).squeeze(-1)
             t1 = clock()
-            res = batch.step(action.numpy())
+            if self.commit is not None:  # macro_stride: committed UAVs fly their stride-k move on
+                executed, free = self.commit.step(action)
+                buf["free"][t] = free.to(buf["free"].dtype)
+                res = batch.step(executed.numpy())
+                self.commit.clear(torch.as_tensor(res.done, dtype=torch.bool))
+            else:
+                res = batch.step(action.numpy())
             t2 = clock()
             if kind == "own":
                 rewards[t] = res.rewards
@@ -672,6 +715,8 @@ class PPOBatchAgent(Agent):
             timing["inference"] += t1 - t0
             timing["simulator"] += t2 - t1
             timing["observation"] += clock() - t3
+        if self.commit is not None:
+            buf["next_free"][...] = self.commit.free().to(buf["next_free"].dtype)
         return finished
 
     def _finished(self, res: Any, b: int) -> tuple[EpisodeStats, float]:
@@ -697,6 +742,18 @@ class PPOBatchAgent(Agent):
         else:
             with torch.no_grad():
                 next_value = self._value(self._critic_input(self._obs)).squeeze(-1)
+        if self.macro_stride:  # only the free steps are decisions (agents.macro_moves)
+            advantages = macro_gae(
+                buf["rewards"],
+                buf["values"],
+                next_value,
+                buf["dones"],
+                buf["free"],
+                buf["next_free"],
+                float(p["gamma"]),
+                float(p["gae_lambda"]),
+            )
+            return advantages, advantages + buf["values"]
         advantages = masked_gae(
             buf["rewards"], buf["values"], next_value, buf["dones"], float(p["gamma"]), float(p["gae_lambda"])
         )
@@ -708,9 +765,13 @@ class PPOBatchAgent(Agent):
         obs = buf["obs"].reshape(-1, self.n_features)
         critic_in = self._critic_input(buf["obs"]).reshape(obs.shape[0], -1) if self.central else None
         flat = [x.reshape(-1) for x in (buf["actions"], buf["logp"], advantages, returns, buf["values"])]
-        if not bool(self.mask.all()):  # padding rows: the real UAVs' rows, by index_select (one copy
+        keep = None if bool(self.mask.all()) else self.mask.expand(buf["actions"].shape)
+        if self.macro_stride:  # the committed steps are no decisions: not samples of the policy
+            free = buf["free"].bool()
+            keep = free if keep is None else keep & free
+        if keep is not None:  # padding rows: the real UAVs' rows, by index_select (one copy
             # each, a third of boolean indexing's time); with every UAV real, the rows as they are
-            real = self.mask.expand(buf["actions"].shape).reshape(-1).nonzero().squeeze(1)
+            real = keep.reshape(-1).nonzero().squeeze(1)
             flat = [x.index_select(0, real) for x in flat]
             obs = obs.index_select(0, real)
             critic_in = critic_in.index_select(0, real) if critic_in is not None else None
@@ -763,6 +824,8 @@ class PPOBatchAgent(Agent):
             meta["centre_settle"] = float(self.params["centre_settle"])
         if float(self.params["settle_radius"]) != CENTRE_TOL:
             meta["settle_radius"] = float(self.params["settle_radius"])
+        if self.macro_stride:  # 13 actions, and what a stride-k action flies
+            meta["macro_stride"] = self.macro_stride
         return meta
 
     def save(self, path: str | Path) -> None:
@@ -787,6 +850,8 @@ class PPOBatchAgent(Agent):
             state["batch"] = {k: torch.as_tensor(v) for k, v in arrays.items()}
             state["batch_obs"] = self._obs.clone()
             counters["batch_rng"] = rng_states
+            if self.commit is not None:
+                state["commit"] = self.commit.state()
         if self.pipeline:  # the rollout collected for the next update, and its generator
             state["rollout_generator"] = self.rollout_generator.get_state()
             self._pending_values(self.behaviour[1])  # by its collector, still the behaviour copy
@@ -819,6 +884,15 @@ class PPOBatchAgent(Agent):
         self._obs = checked_tensor(state, "batch_obs", shape, where, bounds=(-1.0, 1.0)).clone()
         arrays = {k: v.numpy() for k, v in state["batch"].items()}
         self.batch.restore_snapshot(arrays, counters["batch_rng"])
+        if self.commit is not None:
+            commit = state["commit"] if isinstance(state.get("commit"), dict) else {}
+            top = {"left": self.macro_stride - 1, "move": N_ACTIONS - 2}  # a move, never HOVER
+            self.commit.load(
+                {
+                    k: checked_tensor(commit, k, shape[:2], where, torch.int64, bounds=(0, top[k]))
+                    for k in ("left", "move")
+                }
+            )
         if self.pipeline and "pending" in state:
             pending = state["pending"] if isinstance(state["pending"], dict) else {}
             for key, tensor in self.buffers[0].items():
