@@ -73,6 +73,13 @@ own policy pi_0 (:meth:`ActorRules.rules_alone`: the actor's output with the net
 residual near the rule except where the advantages pay for leaving it (the KL anchor of a
 fine-tuned policy to its reference). At 0 the term is not computed: every number is as before.
 
+**shaping** k >= 0 (default 0: off): potential-based shaping read from the observation alone
+(:mod:`uavrl.agents.shaping`): each step's reward gains k x (gamma Phi(o') - Phi(o)), Phi minus
+the distance-weighted mass of the UAV's own cluster's unserved UEs in its ``ego`` map, 0 at an
+episode's end, so the optimal policy is unchanged (Ng et al. 1999) and a UAV is paid for moving
+towards its unserved UEs before any of them is served. Added after ``reward_mix`` and
+``reward_offset``; the rollout buffers' rewards hold it, the episodes' recorded returns do not.
+
 **hover_bias** b >= 0 (default 0: off): the actor's output layer starts with b added to its
 hovering logit (a learnable bias like any other, so training can take it back), so the untrained
 greedy policy hovers wherever the network acts. With ``centre_radius`` r the untrained greedy
@@ -162,6 +169,7 @@ from uavrl.agents.base import Agent, Finished
 from uavrl.agents.env_view import training_batch
 from uavrl.agents.macro_moves import N_MACRO_ACTIONS, Commitments, macro_gae
 from uavrl.agents.mappo import PPO_UPDATE_CHECKS, FastTanh, mlp  # one CleanRL PPO for both
+from uavrl.agents.shaping import shaping_term
 from uavrl.agents.torch_files import (
     checked_counts,
     checked_tensor,
@@ -396,6 +404,7 @@ class PPOBatchAgent(Agent):
         "hover_bias": 0.0,
         "centre_prior": 0.0,
         "prior_kl": 0.0,
+        "shaping": 0.0,
         "centre_settle": 1.0,
         "settle_radius": CENTRE_TOL,
         "hold": "hover",
@@ -417,6 +426,7 @@ class PPOBatchAgent(Agent):
         "hover_bias": Number(0.0, 50.0),
         "centre_prior": Number(0.0, 50.0),
         "prior_kl": Number(0.0, 100.0),
+        "shaping": Number(0.0, 100.0),
         "centre_settle": Number(0.0, 1.0),
         "settle_radius": Number(0.0, 1.0),
         "hold": Choice(("hover", "move")),
@@ -672,6 +682,7 @@ class PPOBatchAgent(Agent):
         mix = float(self.params["reward_mix"])
         steps = int(self.params["rollout_steps"])
         offset = float(self.params["reward_offset"])
+        shaping, gamma = float(self.params["shaping"]), float(self.params["gamma"])
         finished = []
         obs_buf, rewards, dones = buf["obs"], buf["rewards"].numpy(), buf["dones"].numpy()
         obs_buf[0] = self._obs
@@ -712,6 +723,8 @@ class PPOBatchAgent(Agent):
             t3 = clock()
             following = obs_buf[t + 1] if t + 1 < steps else self._obs
             following.numpy()[...] = batch.observations(self.observation_mode)  # a copy (lent read-only)
+            if shaping:  # the potential-based shaping (skipped at 0: every number as before)
+                rewards[t] += shaping_term(obs, following, buf["dones"][t], gamma, shaping).numpy()
             timing["inference"] += t1 - t0
             timing["simulator"] += t2 - t1
             timing["observation"] += clock() - t3
