@@ -80,7 +80,13 @@ from uavrl.experiments.seed_files import (
     study_spec,
     write_finished,
 )
-from uavrl.experiments.stats import iqm, iqm_ci, paired_difference, paired_difference_two_level
+from uavrl.experiments.stats import (
+    iqm,
+    iqm_ci,
+    iqm_ci_two_level,
+    paired_difference,
+    paired_difference_two_level,
+)
 
 from uavrl.core.errors import ConfigError
 from uavrl.core.io import atomic_write_text, check_output_dir, strict_json
@@ -406,11 +412,21 @@ def normalise(task: TaskSpec, runs: list[dict[str, Any]], cache: dict[str, Any])
             }
         )
     final = [v for r in runs for v in scores(r, r["agent"])]
+    final_layouts = [int(k) for r in runs for k in sorted(r["agent"], key=int)]  # as ``scores`` orders
     circle = [v for r in runs for v in scores(r, r["circle"])]
     point, low, high = iqm_ci([final])
+    _, low2, high2 = iqm_ci_two_level([final], [final_layouts])  # layouts, then their seeds
     return {
         "curve": curve,
-        "final": {"iqm": point, "low": low, "high": high, "mean": float(np.mean(final)), "n": len(final)},
+        "final": {
+            "iqm": point,
+            "low": low,
+            "high": high,
+            "low_two_level": low2,
+            "high_two_level": high2,
+            "mean": float(np.mean(final)),
+            "n": len(final),
+        },
         "circle": {"iqm": iqm(circle), "mean": float(np.mean(circle))},
         "planner": {str(k): best[k] for k in layouts},
         "hover": {f"{k}/{s}": v for (k, s), v in hover.items()},
@@ -423,8 +439,15 @@ def normalised_lines(norm: dict[str, Any]) -> list[str]:
     out = [
         "",
         "Normalised score (0 = the UAVs hovering where deployed, 1 = the reference planner, per "
-        f"(layout, seed)): final IQM {f['iqm']:.3f} [95% CI {f['low']:.3f}, {f['high']:.3f}], mean "
-        f"{f['mean']:.3f} over {f['n']} pairs; the circle centres IQM {c['iqm']:.3f}, mean {c['mean']:.3f}.",
+        f"(layout, seed)): final IQM {f['iqm']:.3f} [95% CI {f['low']:.3f}, {f['high']:.3f}]"
+        + (
+            f" (pairs resampled; two-level, layouts then their seeds: [{f['low_two_level']:.3f},"
+            f" {f['high_two_level']:.3f}])"
+            if "low_two_level" in f
+            else ""
+        )
+        + f", mean {f['mean']:.3f} over {f['n']} pairs; the circle centres IQM {c['iqm']:.3f}, mean"
+        f" {c['mean']:.3f}.",
         "",
         "| evaluation | training episodes | UAV transitions | training s | normalised IQM | "
         "normalised mean |",

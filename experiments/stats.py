@@ -245,3 +245,66 @@ def paired_difference_two_level(
     alpha = (1 - confidence) / 2
     out["low"], out["high"] = (float(v) for v in np.percentile(theta, [100 * alpha, 100 * (1 - alpha)]))
     return out
+
+
+def iqm_ci_two_level(
+    tasks: Sequence[ArrayLike], groups: Sequence[ArrayLike], confidence: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """(IQM, low, high) over the runs of several tasks, with a two-level bootstrap stratified by task.
+
+    ``tasks``: per task, its runs' scores; ``groups``: per task, each run's layout. Each of the
+    ``N_RESAMPLES`` resamples draws, within every task on its own, the task's layouts with
+    replacement, then each drawn layout's runs (its seeds) with replacement, and takes the IQM of
+    all the tasks' drawn runs together; the CI is the percentile interval of those IQMs. Use it
+    where runs of one layout are not independent (a baseline with one value per layout; seeds that
+    share a layout's UEs): :func:`iqm_ci` resamples the runs as if independent, and its CI is too
+    narrow when the layouts differ. The point is :func:`iqm` of every run, as :func:`iqm_ci`'s.
+
+    The draws come from ``numpy.random.default_rng(seed)``, task by task: that task's layouts as an
+    ``(N_RESAMPLES, layouts)`` integer array (as scipy's bootstrap draws them), then its runs
+    within them. Non-finite scores are dropped first. With fewer than two runs in every task the
+    interval is NaN; with identical scores it is that value. Units: those of the scores."""
+    samples, labels = [], []
+    for x, g in zip(tasks, groups, strict=True):
+        x = np.asarray(x, dtype=float).ravel()
+        g = np.asarray(g).ravel()
+        if len(g) != len(x):
+            raise ValueError(f"groups: {len(g)} labels for {len(x)} runs (one label per run)")
+        keep = np.isfinite(x)
+        if keep.any():
+            samples.append(x[keep])
+            labels.append(g[keep])
+    if not samples:
+        return float("nan"), float("nan"), float("nan")
+    every = np.concatenate(samples)
+    point = iqm(every)
+    if all(len(s) < 2 for s in samples):
+        return point, float("nan"), float("nan")
+    if np.ptp(every) == 0:
+        return point, point, point
+    rng = np.random.default_rng(seed)
+    drawn_runs = []
+    for x, g in zip(samples, labels):
+        keys = list(dict.fromkeys(g.tolist()))  # in first-seen order
+        per = [x[g == k] for k in keys]
+        sizes = np.array([len(p) for p in per])
+        table = np.zeros((len(per), sizes.max()))
+        for i, p in enumerate(per):
+            table[i, : len(p)] = p
+        drawn = rng.integers(0, len(per), (N_RESAMPLES, len(per)))  # layouts, with replacement
+        n = sizes[drawn]
+        picks = rng.integers(0, n[..., None], (*drawn.shape, sizes.max()))  # its runs, with replacement
+        values = table[drawn[..., None], picks]
+        if (sizes == sizes[0]).all():  # every layout with as many runs: one array of resamples
+            drawn_runs.append(values.reshape(N_RESAMPLES, -1))
+        else:  # a layout with fewer runs draws only as many: a ragged resample, NaN-padded
+            used = np.arange(sizes.max()) < n[..., None]
+            drawn_runs.append(np.where(used, values, np.nan).reshape(N_RESAMPLES, -1))
+    runs = np.concatenate(drawn_runs, axis=1)
+    if np.isnan(runs).any():
+        theta = np.array([stats.trim_mean(r[np.isfinite(r)], 0.25) for r in runs])
+    else:
+        theta = stats.trim_mean(runs, 0.25, axis=1)
+    alpha = (1 - confidence) / 2
+    low, high = np.percentile(theta, [100 * alpha, 100 * (1 - alpha)])
+    return point, float(low), float(high)

@@ -177,7 +177,8 @@ def render_html(
         f"runs (runs digest <code>{html.escape(str(provenance.get('runs_digest', '')))}</code>). Score: "
         "0 = hovering at the deployment, 1 = the best placement known (the reference planner's, "
         "raised to any stored search placement that covers more); IQM over layouts x seeds with a "
-        "95% stratified-bootstrap CI. Click a column header to sort.</p>",
+        "95% two-level bootstrap CI (the layouts resampled, then each drawn layout's seeds). Click a "
+        "column header to sort.</p>",
     ]
     for track, rows in tracks.items():
         body += [f"<h2>Track: {html.escape(track)}</h2>", track_table(track, rows, seen)]

@@ -20,8 +20,20 @@ def normalised(coverage: float, hover: float, best: float) -> float:
     return (coverage - hover) / span if span > 1e-12 else float("nan")
 
 
+def layout_iqm_ci(rows: list[dict], values: Any) -> tuple[float, float, float]:
+    """(IQM, low, high) of ``values`` (one per row of ``rows``) with the two-level bootstrap: the
+    layouts resampled, then each drawn layout's runs (its seeds) (``stats.iqm_ci_two_level``, one
+    task), as a baseline's runs of one layout are not independent of each other."""
+    from uavrl.experiments import stats
+
+    layouts = [r.get("layout", -1 - i) for i, r in enumerate(rows)]  # a row without one: its own
+    return stats.iqm_ci_two_level([values], [layouts])
+
+
 def summarize_task(results: dict[str, list[dict]]) -> dict[str, dict[str, float]]:
-    """Per agent: IQM [CI] of the normalised score, P(improvement over mec_hover), gaps."""
+    """Per agent: IQM [CI] of the normalised score (the CI two-level, :func:`layout_iqm_ci`;
+    ``low_runs``/``high_runs``: the runs resampled as if independent), P(improvement over
+    mec_hover), gaps."""
     from uavrl.experiments import stats
 
     base = [r["score"] for r in results.get(BASELINE, [])]
@@ -30,13 +42,16 @@ def summarize_task(results: dict[str, list[dict]]) -> dict[str, dict[str, float]
         scores = np.array([r["score"] for r in rows], dtype=float)
         cov = np.array([r["coverage"] for r in rows], dtype=float)
         gap_cov = np.array([r["planner"] - r["coverage"] for r in rows], dtype=float)
-        point, low, high = stats.iqm_ci([scores])
+        point, low, high = layout_iqm_ci(rows, scores)
+        _, low_runs, high_runs = stats.iqm_ci([scores])
         poi = stats.poi_ci([scores], [base]) if base and agent != BASELINE else (math.nan,) * 3
         finite = scores[np.isfinite(scores)]
         out[agent] = {
             "iqm": point,
             "low": low,
             "high": high,
+            "low_runs": low_runs,
+            "high_runs": high_runs,
             "coverage_iqm": stats.iqm(cov),
             "optimality_gap": float(np.mean(np.maximum(0.0, 1.0 - finite))) if len(finite) else math.nan,
             "coverage_gap": float(np.mean(gap_cov)) if len(gap_cov) else math.nan,
@@ -155,9 +170,9 @@ def run_rows(
 
 
 def curve_summary(results: dict[str, list[dict]]) -> dict[str, list[dict[str, Any]]]:
-    """Per agent with a curve: at each budget point, the IQM and 95% stratified-bootstrap CI of
-    the normalised score over its runs, and the mean UAV transitions and joint steps they used."""
-    from uavrl.experiments import stats
+    """Per agent with a curve: at each budget point, the IQM and 95% two-level bootstrap CI
+    (:func:`layout_iqm_ci`) of the normalised score over its runs, and the mean UAV transitions
+    and joint steps they used."""
 
     out = {}
     for agent, rows in results.items():
@@ -166,10 +181,10 @@ def curve_summary(results: dict[str, list[dict]]) -> dict[str, list[dict[str, An
         by_point: dict[int, list[dict]] = {}
         for r in rows:
             for p in r["curve"]:
-                by_point.setdefault(int(p["budget"]), []).append(p)
+                by_point.setdefault(int(p["budget"]), []).append({**p, "layout": r["layout"]})
         points = []
         for budget, ps in sorted(by_point.items()):
-            point, low, high = stats.iqm_ci([np.array([p["score"] for p in ps], dtype=float)])
+            point, low, high = layout_iqm_ci(ps, np.array([p["score"] for p in ps], dtype=float))
             points.append(
                 {
                     "budget": budget,
@@ -187,15 +202,15 @@ def curve_summary(results: dict[str, list[dict]]) -> dict[str, list[dict[str, An
 
 
 def absolute_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, float]]:
-    """Per agent with runs: IQM [95% CI] of the absolute metric's normalised score."""
-    from uavrl.experiments import stats
+    """Per agent with runs: IQM [95% CI] of the absolute metric's normalised score (the CI
+    two-level, :func:`layout_iqm_ci`)."""
 
     out = {}
     for agent, rows in results.items():
         if not rows or "absolute" not in rows[0]:
             continue
         scores = np.array([r["absolute"]["score"] for r in rows], dtype=float)
-        point, low, high = stats.iqm_ci([scores])
+        point, low, high = layout_iqm_ci(rows, scores)
         episodes = len(rows[0]["absolute"]["values"])
         out[agent] = {"iqm": point, "low": low, "high": high, "runs": len(rows), "episodes": episodes}
     return out
@@ -229,18 +244,18 @@ def fresh_run_rows(
 
 
 def fresh_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
-    """Per agent: IQM [95% CI] of the metric on the fresh layouts (raw), hovering's mean there, the
+    """Per agent: IQM [95% CI] (two-level, :func:`layout_iqm_ci`) of the metric on the fresh
+    layouts (raw), hovering's mean there, the
     layouts and split seeds; and, only where every fresh layout of the cell has its score 1 (the
     reference planner's plan in the plan cache), the normalised score's IQM [95% CI]
     (``normalised`` True; a cell is never normalised on some of its layouts and raw on others)."""
-    from uavrl.experiments import stats
 
     out = {}
     for agent, rows in results.items():
         if not rows:
             continue
         cov = np.array([r["coverage"] for r in rows], dtype=float)
-        point, low, high = stats.iqm_ci([cov])
+        point, low, high = layout_iqm_ci(rows, cov)
         planned = sum(1 for r in rows if math.isfinite(r.get("planner", math.nan)))
         cell = {
             "iqm": point,
@@ -253,7 +268,7 @@ def fresh_summary(results: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
             "normalised": planned == len(rows),
         }
         if cell["normalised"]:
-            s_point, s_low, s_high = stats.iqm_ci([np.array([r["score"] for r in rows], dtype=float)])
+            s_point, s_low, s_high = layout_iqm_ci(rows, np.array([r["score"] for r in rows], dtype=float))
             cell.update({"score_iqm": s_point, "score_low": s_low, "score_high": s_high})
         out[agent] = cell
     return out
