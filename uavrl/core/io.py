@@ -179,15 +179,42 @@ def fsync_dir(directory: str | Path) -> None:
         os.close(fd)
 
 
+def exchange_dirs(a: str | Path, b: str | Path) -> bool:
+    """Swap the names of the folders ``a`` and ``b`` in one system call (Linux ``renameat2`` with
+    ``RENAME_EXCHANGE``), so that no moment exists when either name is missing; True when swapped,
+    False (nothing changed) where the system or the file system cannot do it."""
+    import ctypes
+    import errno
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):  # a C library without it (glibc < 2.28, musl)
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOTSUP):
+        return False  # the kernel or the file system has no exchange
+    raise OSError(err, os.strerror(err), str(b))
+
+
 @contextlib.contextmanager
 def atomic_dir(path: str | Path) -> Iterator[Path]:
     """Yield a new temporary folder beside ``path``; on success its files are fsynced and the
     folder takes ``path``'s place, so the files written into it appear together or not at all.
 
-    ``path`` absent (or an empty folder): one rename. ``path`` a folder with files: it is renamed
-    aside, the new folder renamed in and the old one removed; a kill between those two renames
-    leaves no ``path`` and the old files in ``.NAME.*.old`` beside it, never a mix of old and new
-    files. On an exception the temporary folder is removed and ``path`` is left as it was. Raises
+    ``path`` absent (or an empty folder): one rename. ``path`` a folder with files: the two folders
+    swap names in one call (:func:`exchange_dirs`), then the old files are removed, so a kill at
+    any moment leaves ``path`` holding the whole old set or the whole new one. Where the system
+    cannot swap two names (not Linux, or a file system without ``RENAME_EXCHANGE``) the old folder
+    is renamed aside and the new one renamed in: a kill between those two renames leaves no
+    ``path`` and the old files in ``.NAME.*.old`` beside it, never a mix of old and new files. On
+    an exception the temporary folder is removed and ``path`` is left as it was. Raises
     ConfigError, before writing, when ``path`` is something other than a folder or a new name.
     """
     path = Path(path)
@@ -205,6 +232,10 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
         os.chmod(tmp, 0o777 & ~_umask())
         fsync_dir(tmp)
         if os.path.lexists(path) and any(path.iterdir()):
+            if exchange_dirs(tmp, path):  # path: the new files; tmp: the old ones
+                fsync_dir(path.parent)
+                shutil.rmtree(tmp, ignore_errors=True)
+                return
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.replace(path, old)  # onto the empty folder just made
             os.replace(tmp, path)
