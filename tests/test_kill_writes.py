@@ -45,8 +45,13 @@ def _tear_writes(monkeypatch: pytest.MonkeyPatch, then: Callable[[], None]) -> N
     monkeypatch.setattr(Path, "write_bytes", torn)
 
 
-def _killed_mid_write(monkeypatch: pytest.MonkeyPatch, writer: Callable[[], object]) -> None:
-    """Run ``writer`` in a forked child, SIGKILL it once half of a write is on disk."""
+def _killed_mid_write(
+    monkeypatch: pytest.MonkeyPatch,
+    writer: Callable[[], object],
+    cut: Callable[[pytest.MonkeyPatch, Callable[[], None]], None] | None = None,
+) -> None:
+    """Run ``writer`` in a forked child, SIGKILL it once half of a write is on disk (or wherever
+    ``cut(monkeypatch, then)`` makes it call ``then``)."""
     read_end, write_end = os.pipe()
     pid = os.fork()
     if pid == 0:  # the child: never returns into pytest
@@ -57,7 +62,7 @@ def _killed_mid_write(monkeypatch: pytest.MonkeyPatch, writer: Callable[[], obje
                 os.write(write_end, b"torn\n")
                 signal.pause()
 
-            _tear_writes(monkeypatch, report_and_wait)
+            (cut or _tear_writes)(monkeypatch, report_and_wait)
             writer()
             os.write(write_end, b"finished\n")
         finally:
@@ -215,3 +220,64 @@ def test_a_checkpoint_interrupted_between_its_two_files_keeps_the_old_pair(tmp_p
     assert _read_pair(path) == (3.0, 2)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["agent"]
     assert sorted(p.name for p in path.iterdir()) == ["counters.json", "state.pt"]
+
+
+def _fresh_refs_merging(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """``fresh_refs``' loop over two fresh layouts of a task (the planner faked: no numeric work),
+    merging each plan into a plan cache that already holds five entries; the writer, the cache
+    and its old entries."""
+    from test_plan_cache import STATIC
+    from uavrl.experiments import plan_cache
+    from uavrl.experiments.board import fresh_refs
+
+    from uavrl.tasks.registry import get_task
+
+    task = get_task("paper-v1")
+    docs = tmp_path / "docs"
+    path = fresh_refs.docs_cache_path(docs)
+    path.parent.mkdir(parents=True)
+    old = {fresh_refs.reference_key(task, k): {**STATIC, "planner": 0.5 + k / 100} for k in range(5)}
+    plan_cache.save_cache(path, old)
+    monkeypatch.setattr(fresh_refs, "cell_layouts", lambda out, task, skipped=None: {"cell": [4242, 4243]})
+    monkeypatch.setattr(fresh_refs, "reference", lambda task, layout, cache, stored=None: dict(STATIC))
+    new = {fresh_refs.reference_key(task, k) for k in (4242, 4243)}
+
+    def writer() -> None:
+        fresh_refs.plan_fresh(tmp_path / "out", docs, [task], say=lambda line: None)
+
+    return writer, path, old, new
+
+
+def _cut_at_second_rename(monkeypatch: pytest.MonkeyPatch, then: Callable[[], None]) -> None:
+    """Call ``then`` just before the second ``os.replace``: the first plan's merge is in place and
+    the second's temporary file is whole, not yet renamed onto the cache."""
+    real, calls = os.replace, []
+
+    def replace(*args: object, **kwargs: object) -> None:
+        calls.append(args)
+        if len(calls) == 2:
+            then()
+        real(*args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", replace)
+
+
+@pytest.mark.parametrize("moment", ["torn mid-write", "before the second rename"])
+def test_fresh_refs_killed_in_its_plan_cache_merge_loses_no_entry(tmp_path: Path, monkeypatch, moment):
+    """``fresh_refs`` merges each plan into the plan cache under its lock as it is made: a kill in
+    the middle of a merge leaves the cache readable with every entry it held (and the plans merged
+    before); the lock dies with the writer, and the next call merges the rest and leaves no
+    temporary file."""
+    from uavrl.experiments import plan_cache
+
+    writer, path, old, new = _fresh_refs_merging(tmp_path, monkeypatch)
+    cut = _cut_at_second_rename if moment == "before the second rename" else None
+    _killed_mid_write(monkeypatch, writer, cut)
+    data = json.loads(path.read_text())  # whole JSON, never half a file
+    assert {k: data[k] for k in old} == old  # every entry it held
+    assert len(set(data) - set(old)) == (1 if cut else 0)  # and the plan merged before the kill
+    assert plan_cache.read_cache(path) == data  # every entry sound
+    assert list(path.parent.glob(".*.tmp"))  # the dead writer's temporary file
+    writer()  # the next call: not blocked by the dead writer's lock
+    assert set(plan_cache.read_cache(path)) == set(old) | new
+    assert not list(path.parent.glob(".*.tmp"))  # cleared under the lock
