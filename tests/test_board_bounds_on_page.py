@@ -60,6 +60,19 @@ def test_the_measured_headroom_is_read_from_the_split_the_page_scores(tmp_path) 
     assert page._measured(on_standard["a-v1"]) == "0.300, 0.120 (meets the rule)"
     assert page._measured(on_standard["b-v1"]) == "0.250, 0.060 (fails: held - best baseline)"
     assert page.measured_headroom(tmp_path / "absent.json", split="standard") == {}
+    with_ci = {
+        **static["verdict"],
+        "ci": {
+            "planner_minus_hover": {"low": 0.25, "high": 0.35},
+            "planner_minus_best_baseline": {"low": 0.09, "high": 0.15},
+        },
+        "at_ci": "meets (mean), within CI",
+        "within_ci": ["planner_minus_best_baseline"],
+    }  # fmt: skip
+    assert page._measured(with_ci) == (
+        "0.300 [0.250, 0.350], 0.120 [0.090, 0.150] (meets the rule; at the 95% CI: meets (mean), within CI"
+        " (planner - best))"
+    )
 
 
 def test_certified_minus_planner_is_over_the_same_layouts() -> None:

@@ -78,7 +78,7 @@ def test_one_layout_has_no_interval_and_is_never_meets() -> None:
     v = hr.verdict(get_task("paper-voice-v1"), row)
     assert v["ranked"]
     assert v["ci"]["planner_minus_best_baseline"]["low"] is None
-    assert v["at_ci"] == rule_ci.MEETS_WITHIN
+    assert v["at_ci"] == rule_ci.MEETS_FEW
     json.dumps(v, allow_nan=False)  # no NaN written to headroom.json
 
 
@@ -93,18 +93,26 @@ def test_one_layout_has_no_interval_and_is_never_meets() -> None:
     ],
 )
 def test_ci_label_reads_each_bound_against_its_threshold(low, high, ranked, label, within) -> None:
-    ci = {"a": {"low": 0.25, "high": 0.4}, "b": {"low": low, "high": high}}
+    ci = {"a": {"low": 0.25, "high": 0.4, "layouts": 12}, "b": {"low": low, "high": high, "layouts": 12}}
     assert rule_ci.ci_label(ci, {"a": 0.2, "b": 0.1}, ranked) == (label, within)
 
 
 def test_a_failing_part_without_a_ci_is_a_plain_fail() -> None:
-    ci = {"a": {"low": 0.25, "high": 0.4}}
+    ci = {"a": {"low": 0.25, "high": 0.4, "layouts": 3}}
     assert rule_ci.ci_label(ci, {"a": 0.2}, False, other_fails=True)[0] == rule_ci.FAILS
 
 
+@pytest.mark.parametrize(("ranked", "label"), [(True, rule_ci.MEETS_FEW), (False, rule_ci.FAILS_FEW)])
+def test_fewer_than_five_layouts_are_too_few_to_read_a_ci(ranked, label) -> None:
+    ci = {"a": {"low": 0.25, "high": 0.4, "layouts": 4}}
+    assert rule_ci.ci_label(ci, {"a": 0.2}, ranked)[0] == label
+    if not ranked:  # below its threshold at the upper bound: a plain fail, however few the layouts
+        assert rule_ci.ci_label(ci, {"a": 0.5}, ranked)[0] == rule_ci.FAILS
+
+
 def test_the_static_verdict_carries_the_cis_and_keeps_the_means_decision() -> None:
-    # margins over the best baseline 0.14, 0.06 on 4 layouts: mean 0.10 meets, the CI does not
-    rows = _static_rows([0.14, 0.06, 0.14, 0.06])
+    # margins over the best baseline 0.14, 0.06 on 8 layouts: mean 0.10 meets, the CI does not
+    rows = _static_rows([0.14, 0.06] * 4)
     v = hr.verdict(get_task("paper-voice-v1"), rows)
     assert v["ranked"] and v["planner_minus_best_baseline"] == pytest.approx(0.10)
     c = v["ci"]["planner_minus_best_baseline"]
@@ -150,7 +158,7 @@ def test_tables_only_rewrites_from_the_rows_and_refuses_a_measuring_flag(tmp_pat
     from uavrl.experiments.cli import main
 
     task = get_task("paper-voice-v1")
-    rows = _static_rows([0.14, 0.06, 0.14, 0.06])
+    rows = _static_rows([0.14, 0.06] * 4)
     v = hr.verdict(task, rows)
     stale = {k: v[k] for k in v if k not in ("ci", "at_ci", "within_ci")}  # as written before
     table = {"static": [{"task": task.id, "layouts": [], "rows": rows, "mean": {}, "verdict": stale}]}

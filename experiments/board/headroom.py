@@ -203,7 +203,9 @@ CI_TEXT = (
     " `uavrl.experiments.board.rule_ci`). `at the 95% CI`: `meets` where the rule holds by the means"
     " and every lower bound clears its threshold; `meets (mean), within CI` where it holds by the means"
     " but a lower bound does not (the margins named); `fails (mean), within CI` where it fails by the"
-    " means but every failing margin's upper bound reaches its threshold; else `fails`. The track is"
+    " means but every failing margin's upper bound reaches its threshold; else `fails`; on fewer than"
+    " 5 layouts `< 5 layouts for a CI` (a percentile bootstrap of so few covers well under 95%). The"
+    " track is"
     " decided by the means (`meets the rule`), as the rule is written; the CI form moves no task and"
     " says how firmly the measured layouts place it."
 )

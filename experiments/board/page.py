@@ -128,10 +128,20 @@ def _measured(verdict: dict[str, Any] | None) -> str:
     if not verdict:
         return "not measured"
     # a dynamic task's score 1 is its held reference
-    head = verdict.get("planner_minus_hover", verdict.get("held_minus_hover"))
-    base = verdict.get("planner_minus_best_baseline", verdict.get("held_minus_best_baseline"))
+    from uavrl.experiments.board.headroom import at_ci
+    from uavrl.experiments.board.rule_ci import fmt_ci
+
+    keys = [k for k in ("planner_minus_hover", "held_minus_hover") if k in verdict][:1]
+    keys += [k for k in ("planner_minus_best_baseline", "held_minus_best_baseline") if k in verdict][:1]
+    ci = verdict.get("ci") if isinstance(verdict.get("ci"), dict) else {}
     ranked = "meets the rule" if verdict.get("ranked") else "fails: " + ", ".join(verdict.get("fails") or [])
-    nums = ", ".join(_fmt(v, 3) for v in (head, base) if isinstance(v, (int, float)))
+    if verdict.get("at_ci"):  # the rule's 95% CI form (docs/headroom.md), beside the means' verdict
+        ranked += f"; at the 95% CI: {at_ci(verdict)}"
+    nums = ", ".join(
+        _fmt(verdict[k], 3) + (f" {fmt_ci(ci.get(k))}" if fmt_ci(ci.get(k)) else "")
+        for k in keys
+        if isinstance(verdict[k], (int, float))
+    )
     return f"{nums} ({ranked})" if nums else ranked
 
 
@@ -342,7 +352,8 @@ def render_markdown(
         "",
         "| task | spec hash | track | task's protocol | planner - hover | planner - best baseline "
         "| interference-free bound | certified bound | certified - planner "
-        "| measured by `uavrl headroom` (planner - hover, planner - best) | altitude | description |",
+        "| measured by `uavrl headroom` (planner - hover, planner - best [95% CI]) | altitude "
+        "| description |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     measured = measured_headroom(split="standard" if prov.get("standard") else "eval")

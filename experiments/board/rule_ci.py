@@ -18,7 +18,9 @@ track; this does not move a task):
   threshold (the layouts measured cannot tell it from a task that falls short);
 - ``fails (mean), within CI``: falls short by the means, but every failing margin's upper bound
   reaches its threshold;
-- ``fails``: a failing margin's upper bound is below its threshold, or the targets fail.
+- ``fails``: a failing margin's upper bound is below its threshold, or the targets fail;
+- with fewer than :data:`MIN_LAYOUTS` layouts (and no plain fail), ``meets (mean), < 5 layouts for
+  a CI`` or ``fails (mean), < 5 layouts for a CI``: too few for the interval to be read.
 """
 
 from __future__ import annotations
@@ -28,6 +30,12 @@ from typing import Any
 
 import numpy as np
 
+MIN_LAYOUTS = 5
+"""Fewest layouts the CI form is read on: with fewer, a percentile bootstrap's interval covers well
+under 95% (it is narrower than the t interval and takes few distinct values), so the form says so
+instead (:data:`MEETS_FEW`, :data:`FAILS_FEW`)."""
+MEETS_FEW = f"meets (mean), < {MIN_LAYOUTS} layouts for a CI"
+FAILS_FEW = f"fails (mean), < {MIN_LAYOUTS} layouts for a CI"
 MEETS = "meets"
 MEETS_WITHIN = "meets (mean), within CI"
 FAILS_WITHIN = "fails (mean), within CI"
@@ -94,8 +102,8 @@ def ci_label(
     """The rule's CI form (see the module docstring) and the margins whose CI holds their threshold
     (lower bound below it, upper bound at or above it). ``thresholds``: margin key -> threshold, the
     margins the rule checks; ``ranked``: the verdict by the means; ``other_fails``: a part of the rule
-    with no CI fails (the targets). A margin with no CI (one layout: NaN) counts as holding its
-    threshold (None bounds: one layout), so a one-layout table is never ``meets``."""
+    with no CI fails (the targets). A margin with no CI (None bounds: one layout) counts as holding
+    its threshold; a table of fewer than :data:`MIN_LAYOUTS` layouts is never ``meets``."""
     straddle, below = [], []
     for key, th in thresholds.items():
         c = ci[key]
@@ -106,6 +114,9 @@ def ci_label(
             below.append(key)
         elif low < th:
             straddle.append(key)
+    layouts = min((int(c.get("layouts", 0)) for c in ci.values()), default=0)
+    if layouts < MIN_LAYOUTS and not other_fails and not below:
+        return (MEETS_FEW if ranked else FAILS_FEW), straddle
     if ranked:
         return (MEETS if not straddle else MEETS_WITHIN), straddle
     if other_fails or below:

@@ -334,7 +334,7 @@ def ci_summary(merged: dict[str, Any]) -> str:
     is not firm at the 95% CI (``meets (mean), within CI``) and the paper-track tasks that fall short
     by the means but whose CI reaches the thresholds; each track as registered, unchanged."""
     from uavrl.experiments.board.headroom import at_ci
-    from uavrl.experiments.board.rule_ci import FAILS_WITHIN, MEETS_WITHIN
+    from uavrl.experiments.board.rule_ci import FAILS_FEW, FAILS_WITHIN, MEETS_FEW, MEETS_WITHIN
 
     from uavrl.core.errors import ConfigError
     from uavrl.tasks.registry import get_task
@@ -363,17 +363,18 @@ def ci_summary(merged: dict[str, Any]) -> str:
         soft = [
             f"`{t}` ({n} layout{'s' if n != 1 else ''}: {at_ci(v)})"
             for t, v, n in verdicts
-            if v.get("at_ci") == MEETS_WITHIN and track(t) == "standard"
+            if v.get("at_ci") in (MEETS_WITHIN, MEETS_FEW) and track(t) == "standard"
         ]
         near = [
             f"`{t}` ({n} layout{'s' if n != 1 else ''}: {at_ci(v)})"
             for t, v, n in verdicts
-            if v.get("at_ci") == FAILS_WITHIN and track(t) == "paper"
+            if v.get("at_ci") in (FAILS_WITHIN, FAILS_FEW) and track(t) == "paper"
         ]
         lines.append(
             f"- {name}: standard-track tasks that meet the rule by the means but not at every lower"
-            f" 95% bound: {', '.join(soft) or 'none'}; paper-track tasks short of it by the means whose"
-            f" CI reaches the thresholds: {', '.join(near) or 'none'}."
+            f" 95% bound, or on too few layouts to tell: {', '.join(soft) or 'none'}; paper-track tasks"
+            f" short of it by the means whose CI reaches the thresholds (or too few layouts to tell):"
+            f" {', '.join(near) or 'none'}."
         )
     return "\n".join(lines) + "\n"
 
