@@ -48,9 +48,12 @@ def test_ego_stays_in_its_space_and_equals_numpy_over_a_whole_episode(task):
     assert step == sim.stats.steps > 0
 
 
-def test_the_ego_map_counts_by_a_loop_over_the_ues():
-    """Cell (i, j) of channel 0 counts the UAV's own unserved UEs, channel 1 UEs others serve."""
-    sim = small_sim(steps=40)
+@pytest.mark.parametrize("method", ["birch", "region"])
+def test_the_ego_map_counts_by_a_loop_over_the_ues(method):
+    """Cell (i, j) of channel 0 counts the UAV's own unserved UEs (every unserved UE with
+    ``nearest`` association, the ``region`` ablation's), channel 1 UEs others serve."""
+    sim = small_sim(steps=40, **{"clustering.method": method})
+    assert sim.deployment.association == ("cluster" if method == "birch" else "nearest")
     sim.reset(seed=0)
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -67,7 +70,7 @@ def test_the_ego_map_counts_by_a_loop_over_the_ues():
             j = min(max(int(np.floor((ty - y + half) / cell)), 0), EGO_K - 1)
             if served[t] and owner[t] != a:
                 want[1, i, j] += 1
-            elif not served[t] and dep.target_owner[t] == a:
+            elif not served[t] and (dep.association == "nearest" or dep.target_owner[t] == a):
                 want[0, i, j] += 1
         want = np.minimum(want / max(dep.m_total[a], 1.0), 1.0)
         got = obs[a, EGO_HEAD:].reshape(2, EGO_K, EGO_K)

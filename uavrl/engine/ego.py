@@ -205,7 +205,6 @@ def ego_rows(model, pos, acc, areas, static, out, owner, served):
     (:func:`served_targets_at`); writes ``out[a, :EGO_FEATURES]`` and zeros the rest of the row."""
     n = pos.shape[0]
     n_t = model.targets_xy.shape[0]
-    k_map = EGO_K
     p = model.params
     cell = p.cell_m
     half = static[0]
@@ -218,12 +217,11 @@ def ego_rows(model, pos, acc, areas, static, out, owner, served):
     for t in range(n_t):
         if owner[t] >= 0:
             m_assoc[owner[t]] += 1
-            if served[t]:
-                m_served[owner[t]] += 1
+            m_served[owner[t]] += served[t]  # no branch on the (random) flag
     battery = acc[episode.ACC_BATTERY] / static[4]
     coverage = acc[episode.ACC_COVERAGE]
     since = min((acc[episode.ACC_STEPS] - static[7]) / static[3], 1.0)
-    map_cell = 2.0 * half / k_map
+    taken = np.empty(n, dtype=np.bool_)
     for a in range(n):
         row = out[a]
         row[:] = 0.0
@@ -240,7 +238,7 @@ def ego_rows(model, pos, acc, areas, static, out, owner, served):
         row[6] = coverage
         row[7] = _clip(since)
         # the nearest other UAVs, nearest first (ties: the lower index, as a stable sort)
-        taken = np.zeros(n, dtype=np.bool_)
+        taken[:] = False
         taken[a] = True
         for j in range(min(EGO_NEIGHBOURS, n - 1)):
             best, pick = np.inf, -1
@@ -272,24 +270,86 @@ def ego_rows(model, pos, acc, areas, static, out, owner, served):
             if pick >= 0:
                 row[17 + 2 * state] = _clip((static[8 + 3 * pick] - x) / tbs_scale)
                 row[18 + 2 * state] = _clip((static[8 + 3 * pick + 1] - y) / tbs_scale)
-        # the map
-        for t in range(n_t):
-            mine = (model.target_owner[t] == a) if cluster else True
-            if served[t]:
-                if owner[t] == a:
-                    continue
-                ch = 1
-            elif mine:
-                ch = 0
-            else:
-                continue
-            i = int(np.floor((model.targets_xy[t, 0] - x + half) / map_cell))
-            j = int(np.floor((model.targets_xy[t, 1] - y + half) / map_cell))
-            i = min(max(i, 0), k_map - 1)
-            j = min(max(j, 0), k_map - 1)
-            row[EGO_HEAD + (ch * k_map + i) * k_map + j] += 1.0
-        for c in range(EGO_HEAD, EGO_HEAD + 2 * k_map * k_map):
-            row[c] = min(row[c] / m_tot, 1.0)
+    ego_maps(model, pos, half, cluster, out, owner, served)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _map_index(tx, ty, x, y, half, map_cell):
+    """The egocentric map's cell (i k + j, x-major) of a UE at (tx, ty) for a UAV at (x, y), in
+    metres; a UE beyond the map lands on the border cell in its direction."""
+    top = EGO_K - 1.0
+    i = np.floor((tx - x + half) / map_cell)
+    i = 0.0 if i < 0.0 else i
+    i = top if i > top else i
+    j = np.floor((ty - y + half) / map_cell)
+    j = 0.0 if j < 0.0 else j
+    j = top if j > top else j
+    return int(i) * EGO_K + int(j)
+
+
+@numba.njit(cache=True, nogil=True)
+def _map_cells(xs, ys, m, x, y, half, map_cell, idx):
+    """``idx[s]`` := :func:`_map_index` of the first ``m`` UEs (a loop without branches: the
+    compiler runs it on vector registers)."""
+    for s in range(m):
+        idx[s] = _map_index(xs[s], ys[s], x, y, half, map_cell)
+
+
+@numba.njit(cache=True, nogil=True)
+def ego_maps(model, pos, half, cluster, out, owner, served):
+    """The egocentric maps of every UAV a (``out[a, EGO_HEAD:EGO_FEATURES]``; the rest of the row is
+    left as it is) from each target's serving UAV ``owner`` and ``served`` flag.
+
+    Channel 0 counts the UEs not served (with ``cluster`` association only those of a's own
+    cluster), channel 1 those another UAV serves; per cell over max(M_total_a, 1), clipped to 1.
+    The same counts as a loop over every (UAV, UE) pair with the tests inside it, faster: the
+    served and the unserved UEs are first split into two lists (without a branch, the flags are
+    random), so the (UAV, UE) loops hold no test that a branch predictor would miss; a UE
+    unserved in its cluster is counted once, on its cluster's UAV; and each UAV's counts go into
+    4 interleaved histograms, so that neighbouring UEs in one cell do not wait on each other's
+    add. Counts are whole numbers, so the order of the adds changes nothing."""
+    n = pos.shape[0]
+    n_t = model.targets_xy.shape[0]
+    kk = EGO_K * EGO_K
+    cell = model.params.cell_m
+    map_cell = 2.0 * half / EGO_K
+    xy = model.targets_xy
+    sx, sy, so = np.empty(n_t), np.empty(n_t), np.empty(n_t, dtype=np.int64)
+    ux, uy, uo = np.empty(n_t), np.empty(n_t), np.empty(n_t, dtype=np.int64)
+    ns = 0
+    nu = 0
+    for t in range(n_t):  # both lists written, one advanced: no branch on the flag
+        s = served[t]
+        sx[ns], sy[ns], so[ns] = xy[t, 0], xy[t, 1], owner[t]
+        ux[nu], uy[nu], uo[nu] = xy[t, 0], xy[t, 1], model.target_owner[t]
+        ns += s
+        nu += 1 - s
+    idx = np.empty(n_t, dtype=np.int64)
+    hist = np.empty((4, 2 * kk), dtype=np.int64)
+    counts = np.zeros((n, 2 * kk), dtype=np.int64)
+    for a in range(n):
+        x = pos[a, 0] * cell
+        y = pos[a, 1] * cell
+        hist[:, :] = 0
+        _map_cells(sx, sy, ns, x, y, half, map_cell, idx)
+        for s in range(ns):
+            hist[s & 3, kk + idx[s]] += so[s] != a
+        if not cluster:
+            _map_cells(ux, uy, nu, x, y, half, map_cell, idx)
+            for s in range(nu):
+                hist[s & 3, idx[s]] += 1
+        for c in range(2 * kk):
+            counts[a, c] = hist[0, c] + hist[1, c] + hist[2, c] + hist[3, c]
+    if cluster:
+        for s in range(nu):
+            a = uo[s]
+            if 0 <= a < n:
+                counts[a, _map_index(ux[s], uy[s], pos[a, 0] * cell, pos[a, 1] * cell, half, map_cell)] += 1
+    for a in range(n):
+        m_tot = max(model.m_total[a], 1.0)
+        row = out[a]
+        for c in range(2 * kk):
+            row[EGO_HEAD + c] = min(counts[a, c] / m_tot, 1.0)
 
 
 def observe_with(sim: Any, kernel: Any, n_features: int) -> NDArray[np.float32]:
