@@ -29,6 +29,20 @@ policy trained on one layout acts on any other, with any number of UAVs.
 Threads: as :mod:`uavrl.agents.ppo_batch` (numba's threads for the batch, ``torch_threads`` for
 the networks, default 1).
 
+**pipeline: true** (default ``false``): the joint step of collect call k (the Q call that picks
+its actions, the simulator's step, the next observation) runs on a second thread while the
+gradient step of call k runs (the simulator's and the observation's compiled kernels and torch's
+operators release the GIL, so the two overlap on two cores), as ``ppo_batch``'s ``pipeline``
+does with its rollout. The step acts with a copy of the Q-network taken before that gradient
+step (the behaviour network, one gradient step stale) and draws its exploration from its own
+``torch.Generator`` (seeded from the agent's seed); the gradient step's samples are drawn and
+gathered from the ring before the step starts (the transitions of the calls before k, not k's
+own), on the agent's generator, so a pipelined run is deterministic for a seed whatever the
+threads' interleaving. The gradient steps fall on the same calls as without the pipeline
+(``learning_starts``, ``train_freq``); every call joins its step, so a checkpoint between two
+calls holds no half-done work (the acting generator's state is saved beside the other). With
+``pipeline: false`` nothing of this exists and every number is the same as before the option.
+
 Reproducibility: every random number (the batch's episode seeds, the exploration draws, the
 replay samples) comes from one ``torch.Generator`` seeded by the agent's seed. A checkpoint
 holds the networks, the optimiser, the generator, the replay ring, the B deployments
@@ -52,6 +66,7 @@ from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.env_view import training_batch
 from uavrl.agents.mappo import layer_init
+from uavrl.agents.ppo_batch import PIPELINE_SEED_OFFSET, Background
 from uavrl.agents.torch_files import (
     checked_counts,
     checked_tensor,
@@ -61,6 +76,7 @@ from uavrl.agents.torch_files import (
     write_checkpoint,
 )
 
+from uavrl.core.checks import Flag
 from uavrl.core.config import Choice, Number
 from uavrl.engine.ego import EGO_FEATURES
 from uavrl.engine.simulator import N_ACTIONS, EpisodeStats, Simulator
@@ -116,6 +132,7 @@ class DQNBatchAgent(Agent):
         "max_grad_norm": 10.0,
         "mixer": "none",
         "torch_threads": 1,
+        "pipeline": False,
     }
     param_checks: ClassVar[dict[str, Any]] = {
         "n_envs": Number(1, 4096, integer=True),
@@ -133,6 +150,7 @@ class DQNBatchAgent(Agent):
         "max_grad_norm": Number(0.0, 1e6, low_open=True),
         "mixer": Choice(("none", "vdn")),
         "torch_threads": Number(1, 256, integer=True),
+        "pipeline": Flag(),
     }
 
     def __init__(self, simulator: Simulator, params: dict[str, Any] | None = None, seed: int = 0):
@@ -154,6 +172,12 @@ class DQNBatchAgent(Agent):
         self._restored: dict[str, Any] | None = None
         # wall-clock (s) of each part of training, for uavrl bench --learners' shares
         self.timing = {"simulator": 0.0, "observation": 0.0, "inference": 0.0, "update": 0.0}
+        self.pipeline = bool(p["pipeline"])
+        if self.pipeline:  # the behaviour network and the step's own random numbers
+            self.q_act = q_network(EGO_FEATURES, int(p["hidden"]))
+            self.q_act.requires_grad_(False)
+            self.act_generator = torch.Generator().manual_seed(self.seed + PIPELINE_SEED_OFFSET)
+            self.timing["wait"] = 0.0  # the gradient step's thread waiting for the step after it
 
     # -- acting ---------------------------------------------------------------------------------
     def act(self, observation: np.ndarray, simulator: Simulator) -> np.ndarray:
@@ -213,8 +237,10 @@ class DQNBatchAgent(Agent):
         episodes the step finished (the base class records them and owns the budget)."""
         if self.batch is None:
             self._start()
+        if self.pipeline:
+            return [Finished(stats, loss, eps) for stats, loss, eps in self._collect_pipelined()]
         p = self.params
-        finished = self._step()
+        finished = self._step(self.q, self.generator, self.epsilon())
         due = self.steps * int(self.batch.n_uavs_each.sum()) >= int(p["learning_starts"])
         if due and self.steps % int(p["train_freq"]) == 0:
             t0 = time.perf_counter()
@@ -223,14 +249,45 @@ class DQNBatchAgent(Agent):
         epsilon = self.epsilon()
         return [Finished(stats, loss, epsilon) for stats, loss in finished]
 
-    def _step(self) -> list[tuple[EpisodeStats, float]]:
-        """One epsilon-greedy joint step of the B deployments into the ring; the episodes that ended."""
-        batch, ring, gen, clock = self.batch, self.ring, self.generator, time.perf_counter
+    def _collect_pipelined(self) -> list[tuple[EpisodeStats, float, float]]:
+        """:meth:`collect` with the joint step on a second thread beside the gradient step: the
+        step acts with the Q-network before this gradient step, whose samples are gathered from
+        the ring before the step writes into it."""
+        p = self.params
+        taken = self.steps + 1  # the joint steps taken once this call's step is
+        due = taken * int(self.batch.n_uavs_each.sum()) >= int(p["learning_starts"])
+        sample = self._sample() if due and taken % int(p["train_freq"]) == 0 and self.filled > 0 else None
+        with torch.no_grad():
+            for q, w in zip(self.q_act.parameters(), self.q.parameters(), strict=True):
+                q.copy_(w)
+        epsilon = self.epsilon()
+        job = Background(
+            lambda args: self._step(*args),
+            (self.q_act, self.act_generator, epsilon),
+            int(p["torch_threads"]),
+        )
+        t0 = time.perf_counter()
+        try:
+            if sample is not None:
+                self._learn(*sample)
+        finally:
+            t1 = time.perf_counter()
+            finished = job.result()  # always joined: the ring is then the step's
+            self.timing["update"] += t1 - t0
+            self.timing["wait"] += time.perf_counter() - t1
+        epsilon = self.epsilon()
+        return [(stats, loss, epsilon) for stats, loss in finished]
+
+    def _step(self, q: nn.Module, gen: torch.Generator, epsilon: float) -> list[tuple[EpisodeStats, float]]:
+        """One epsilon-greedy joint step of the B deployments into the ring, acting with ``q``
+        and drawing from ``gen`` (the pipeline's: the behaviour network and its generator);
+        the episodes that ended."""
+        batch, ring, clock = self.batch, self.ring, time.perf_counter
         slots = ring["obs"].shape[0]
         t0 = clock()
         with torch.inference_mode():
-            greedy = self.q(ring["obs"][self.pos]).argmax(dim=-1)  # (B, N): every UAV in one call
-            explore = torch.rand(greedy.shape, generator=gen) < self.epsilon()
+            greedy = q(ring["obs"][self.pos]).argmax(dim=-1)  # (B, N): every UAV in one call
+            explore = torch.rand(greedy.shape, generator=gen) < epsilon
             random = torch.randint(0, N_ACTIONS, greedy.shape, generator=gen)
             action = torch.where(explore, random, greedy)
             ring["actions"][self.pos] = action
@@ -275,8 +332,13 @@ class DQNBatchAgent(Agent):
 
     def _update(self) -> None:
         """One gradient step of the Huber TD loss (per UAV, or per deployment's sum with VDN)."""
-        p, ring = self.params, self.ring
-        k, gamma = int(p["batch_size"]), float(p["gamma"])
+        self._learn(*self._sample())
+
+    def _sample(self) -> tuple[torch.Tensor, ...]:
+        """``batch_size`` transitions drawn from the ring and gathered (copies): observations,
+        next observations, actions, rewards, dones and (VDN) the real-UAV mask."""
+        ring = self.ring
+        k = int(self.params["batch_size"])
         slot, after = self._sample_slots(k)
         if self.vdn:  # (k, N, ...) joint transitions of one deployment each, summed over its UAVs
             b = torch.randint(0, ring["obs"].shape[1], (k,), generator=self.generator)
@@ -284,26 +346,41 @@ class DQNBatchAgent(Agent):
             actions, mask = ring["actions"][slot, b], self.mask[b].to(torch.float32)
             rewards = ring["team"][slot, b] / self.n_real[b]
             dones = ring["dones"][slot, b]
-        else:  # (k, ...) single UAV transitions of real UAVs
-            n = ring["obs"].shape[2]
-            flat = self.real[torch.randint(0, len(self.real), (k,), generator=self.generator)]
-            b, u = flat // n, flat % n
-            obs, nxt = ring["obs"][slot, b, u], ring["obs"][after, b, u]
-            actions, rewards, dones = (
-                ring["actions"][slot, b, u],
-                ring["rewards"][slot, b, u],
-                ring["dones"][slot, b],
-            )
+            return obs, nxt, actions, rewards, dones, mask
+        # (k, ...) single UAV transitions of real UAVs
+        n = ring["obs"].shape[2]
+        flat = self.real[torch.randint(0, len(self.real), (k,), generator=self.generator)]
+        b, u = flat // n, flat % n
+        obs, nxt = ring["obs"][slot, b, u], ring["obs"][after, b, u]
+        actions, rewards, dones = (
+            ring["actions"][slot, b, u],
+            ring["rewards"][slot, b, u],
+            ring["dones"][slot, b],
+        )
+        return obs, nxt, actions, rewards, dones, None
+
+    def _learn(
+        self,
+        obs: torch.Tensor,
+        nxt: torch.Tensor,
+        actions: torch.Tensor,
+        rewards: torch.Tensor,
+        dones: torch.Tensor,
+        mask: torch.Tensor | None,
+    ) -> None:
+        """One gradient step on the transitions :meth:`_sample` gathered."""
+        p = self.params
+        gamma = float(p["gamma"])
         with torch.no_grad():
             online, target = self.q(nxt), self.q_target(nxt)
-            if self.vdn:  # sum over the real UAVs of each UAV's double-DQN value
+            if mask is not None:  # VDN: sum over the real UAVs of each UAV's double-DQN value
                 best = online.argmax(dim=-1, keepdim=True)
                 next_q = (target.gather(-1, best).squeeze(-1) * mask).sum(dim=1)
                 y = rewards + gamma * (1.0 - dones) * next_q
             else:
                 y = td_targets(rewards, dones, online, target, gamma)
         q = self.q(obs).gather(-1, actions[..., None]).squeeze(-1)
-        if self.vdn:
+        if mask is not None:
             q = (q * mask).sum(dim=1)
         loss = nn.functional.smooth_l1_loss(q, y)
         self.optimizer.zero_grad()
@@ -334,6 +411,8 @@ class DQNBatchAgent(Agent):
             "optimizer": self.optimizer.state_dict(),
             "generator": self.generator.get_state(),
         }
+        if self.pipeline:
+            state["act_generator"] = self.act_generator.get_state()
         counters: dict[str, Any] = {
             **self.counters(),
             "pos": self.pos,
@@ -356,6 +435,8 @@ class DQNBatchAgent(Agent):
         self.q_target.load_state_dict(state["q_target"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
+        if self.pipeline and "act_generator" in state:
+            self.act_generator.set_state(state["act_generator"])
         self.restore_counters(counters)
         keys = ("pos", "filled", "steps", "gradient_steps")
         for key, value in checked_counts(counters, keys, Path(path) / "counters.json").items():

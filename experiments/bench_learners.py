@@ -85,14 +85,17 @@ LEARNERS = (
     "ppo_batch_throughput",
     "mappo_batch_throughput",
     "ppo_batch_throughput_1x8",
+    "dqn_batch_pipelined",
 )
 PIPELINED = (
     "ppo_batch_pipelined",
     "ppo_batch_throughput",
     "mappo_batch_throughput",
     "ppo_batch_throughput_1x8",
+    "dqn_batch_pipelined",
 )
-"""The rows whose rollout runs on a second thread beside the update (their shares overlap)."""
+"""The rows whose rollout (DQN: joint step) runs on a second thread beside the update (their
+shares overlap)."""
 
 
 def fast_params(name: str = FAST_FILE) -> dict[str, Any]:
@@ -262,6 +265,7 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         "ppo_batch_throughput_1x8": make(
             "ppo_batch", world, {**fast_params(THROUGHPUT_1X8_FILE), "n_envs": n_envs}, 0
         ),
+        "dqn_batch_pipelined": make("dqn_batch", world, {"n_envs": n_envs, "pipeline": True}, 0),
     }
     for agent in agents.values():
         agent.plan(10**6)  # the annealing and exploration schedules' horizon
@@ -362,6 +366,7 @@ def report(
         "ppo_batch_throughput": f"`ppo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
         "mappo_batch_throughput": f"`mappo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
         "ppo_batch_throughput_1x8": f"`ppo_batch@{THROUGHPUT_1X8_FILE}.yaml` training (pipelined)",
+        "dqn_batch_pipelined": "`dqn_batch` with `{'pipeline': True}` (the joint step beside the update)",
         "mappo": "MAPPO (`agents/mappo.py`) training",
         "sb3": "SB3 PPO on the batched VecEnv",
     }
@@ -382,7 +387,8 @@ def report(
         f"{rate['ppo_batch_throughput'] / rate['ppo_batch']:.2f}x "
         f"`ppo_batch`'s rate, {rate['ppo_batch_throughput'] / rate['sb3']:.2f}x SB3 PPO's, "
         f"{rate['ppo_batch_throughput'] / sim:.3f} of the simulator alone; `mappo_batch` with it "
-        f"{rate['mappo_batch_throughput'] / rate['mappo_batch']:.2f}x its rate.",
+        f"{rate['mappo_batch_throughput'] / rate['mappo_batch']:.2f}x its rate. `dqn_batch` with "
+        f"its pipeline: {rate['dqn_batch_pipelined'] / rate['dqn_batch']:.2f}x its rate.",
         "",
         f"**The floor ({FLOOR:,} UAV transitions/s end to end, the update included):** "
         + _floor_sentence(rate, names),
@@ -451,7 +457,8 @@ def pipelined_lines(rows: dict[str, list[Any]], names: dict[str, str]) -> list[s
     """The pipelined learners' shares: the rollout's thread and the update's thread overlap, so
     each thread's parts are its own share of the wall-clock."""
     lines = [
-        "The pipelined learners (the rollout on a second thread beside the update): each thread's "
+        "The pipelined learners (the rollout, or DQN's joint step, on a second thread beside the "
+        "update): each thread's "
         "parts as shares of the wall-clock; the two threads overlap, so the row does not sum to 100%. "
         "`waiting` is the update's thread waiting for the rollout after its update (0%: the update "
         "bounds the run; the rollout's share near 100%: the rollout does).",

@@ -49,6 +49,9 @@ def test_the_page_states_cpu_per_transition_the_floor_and_the_pipelined_threads_
         "| `ppo_batch@ppo_batch_throughput_1x8.yaml` training (pipelined) | 100,000 | 0.050 | 9.00 |" in text
     )
     assert "`ppo_batch@ppo_batch_throughput_1x8.yaml` 100,000 (0.25);" in text
+    # dqn_batch's pipeline: its row and its ratio to the unpipelined dqn_batch
+    assert "| `dqn_batch` with `{'pipeline': True}` (the joint step beside the update) | 100,000 |" in text
+    assert "`dqn_batch` with its pipeline: 1.00x its rate." in text
     # the pipelined row: the rollout's parts and the update's overlap, the wait beside them
     assert (
         "| `ppo_batch@ppo_batch_throughput.yaml` training (pipelined) | 30% | 30% | 20% | 60% | 40% |" in text
