@@ -75,7 +75,13 @@ def test_the_payload_follows_the_transmit_power_under_earth_pico():
 
 @pytest.mark.parametrize(
     ("task", "n"),
-    [("urban-3gpp-generalize", 6), ("city-urban-generalize", 8), ("urban-3gpp-v2", 6), ("generalize-v2", 6)],
+    [
+        ("urban-3gpp-generalize", 6),
+        ("city-urban-generalize", 8),
+        ("urban-3gpp-v2", 6),
+        ("generalize-v2", 6),
+        ("mobile-v2", 7),
+    ],
 )
 def test_the_standard_track_tasks_have_one_uav_count_on_every_layout(task, n):
     from uavrl.tasks.registry import get_task

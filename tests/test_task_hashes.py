@@ -38,6 +38,8 @@ PUBLISHED = {
     "disaster-v3": "eba4aa8e9be4d089",
     # generalize-v2 as registered (its headroom was measured under it)
     "generalize-v2": "d0939668f852572e",
+    # mobile-v2 as registered (its headroom was measured under its config hash, the same)
+    "mobile-v2": "41ffe7dbaf31bab0",
 }
 
 

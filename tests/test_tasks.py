@@ -166,3 +166,41 @@ def test_train_with_a_task_records_its_hash(tmp_path):
     assert status["task"] == "paper-1level-v1"
     assert status["task_hash"] == get_task("paper-1level").spec_hash()
     assert status["layout"] == get_task("paper-1level").train_layouts[0]
+
+
+def test_mobile_v2_is_mobile_v1_with_survivor_groups_walking_to_their_nearest_shelter():
+    from uavrl.experiments.board.references import config_hash
+
+    from uavrl.tasks.dynamic import STEP_S
+    from uavrl.world.deployment import plan_deployment
+    from uavrl.world.mobility import make_mobility
+    from uavrl.world.scenario import make_scenario
+
+    v1, v2 = get_task("mobile-v1"), get_task("mobile-v2")
+    assert get_task("mobile") is v2
+    cfg = v2.config(0)
+    assert (cfg.mobility.user_model, cfg.mobility.team_fraction) == ("group", 0.0)
+    back = {"mobility.user_model": "random_waypoint", "mobility.team_fraction": 0.25}
+    assert cfg.with_overrides(back) == v1.config(0)  # only the walk differs
+    assert config_hash(v1, first_state=True) == config_hash(v2, first_state=True)  # one plan for both
+    # its own layouts are mobile-v1's standard split (7 UAVs), so its split is its own layouts
+    split = tasks.held_out_split(v1)
+    assert (v2.train_layouts, v2.eval_layouts) == (split.train_pool, split.eval_layouts)
+    assert tasks.held_out_split(v2) == split
+    # the walk of one episode (300 steps of 4 s): every group's reference point (its members'
+    # centroid at the start) walks straight at its speed to the nearest assembly point and stays
+    dep = plan_deployment(make_scenario(cfg, v2.train_layouts[2]))
+    rng = np.random.default_rng(7)
+    model = make_mobility(cfg, dep.targets_xy_m, np.flatnonzero(~dep.scenario.tbs_working), rng)
+    assert not model.team.any()  # nobody patrols
+    groups = np.unique(model.group)
+    start = np.array([dep.targets_xy_m[model.group == g].mean(axis=0) for g in groups])
+    d = np.hypot(*(start[:, None, :] - model.shelters_m[None, :, :]).transpose(2, 0, 1))
+    goal = model.shelters_m[np.argmin(d, axis=1)]
+    gap = np.hypot(*(goal - start).T)
+    walked = np.minimum(gap, model.speed_mps[groups] * 300 * STEP_S)
+    for _ in range(300):
+        model.step(STEP_S, rng)
+    expected = start + (goal - start) * (walked / np.maximum(gap, 1e-300))[:, None]
+    assert np.allclose(model.ref_m[groups], expected, atol=1e-6)
+    assert walked.mean() > 500.0  # the crowd moves by more than a UAV's reach

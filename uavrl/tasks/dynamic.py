@@ -14,6 +14,9 @@ the battery to bind. On these a fixed placement cannot be the answer:
 - ``disaster``: all of them, with group mobility (survivor groups walking to shelters, rescue
   teams patrolling between them) and Poisson aftershocks (one per 10 minutes on average).
 
+Version 2 of ``mobile`` (:data:`MOBILE_V2`): the survivors walk in groups to the nearest assembly
+point and stay (an evacuation), on ``mobile-v1``'s standard split's layouts.
+
 Version 2 of ``energy`` and ``disaster`` (:data:`V2`): the battery also pays the kinetic energy of
 every change of velocity (``rotary_wing_accel``, :mod:`uavrl.energy`), so holding a position by
 moving back and forth costs more than hovering instead of less, and the UAVs have one speed:
@@ -79,7 +82,31 @@ acceleration term and one speed; for ``aftershock`` the two failures come early 
 steps 15 and 60, instead of 300 s and 700 s) and the survivors walk (random waypoint, as in
 ``mobile``), so a placement fixed at the start serves a world that has moved twice. With the early
 failures alone the held reference was 0.099 above the best baseline (just below the rule's 0.10)."""
+MOBILE_V2 = {"mobility.user_model": "group", "mobility.team_fraction": 0.0}
+"""``mobile-v2``'s walk (an evacuation): the survivors walk in groups (reference point group
+mobility, Hong et al. 1999; groups by k-means of their positions, :mod:`uavrl.world.mobility`) to
+the nearest of the assembly points (``mobility.n_shelters`` = 4 uniform in every crashed TBS cell)
+and stay there; no group is a patrolling rescue team (``team_fraction`` 0). A group walks at a speed
+uniform in [0.5, 1.5] m/s (the pedestrian range of ``mobile-v1``, Knoblauch et al. 1996; groups of
+1-4 walk at 1.26 - 0.04 k m/s at low density, Moussaid et al., PLoS ONE 5(4) e10047, 2010, Fig. 2:
+0.92-1.22 m/s, inside it), so in 20 minutes a group moves up to 1.8 km, as one crowd: the
+survivors end where their groups walked, a drift a UAV can follow by watching them. On
+``mobile-v1`` each random-waypoint walker goes its own way in its cell, so the crowd keeps its
+spread and a fixed placement lost little (the look-ahead reference, which knows the walks, was
+0.098 above the best baseline on its standard split, under the headroom rule's 0.10)."""
+V2["mobile"] = MOBILE_V2
+V2_LAYOUTS: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = {
+    "mobile": (
+        (2, 3, 5, 6, 7, 9, 10, 18, 19, 20),
+        (1000, 1005, 1009, 1011, 1012, 1014, 1017, 1032, 1033, 1034, 1035, 1048),
+    )
+}
+"""name -> (training layouts, evaluation layouts) of version 2 where they are not version 1's:
+``mobile-v2``'s are the standard split of ``mobile-v1`` (the layouts of 7 UAVs, the count of
+layout 1000), so its own evaluation layouts are the held-out layouts its standard split scores on
+and the headroom rule's two sections rest on the same 12."""
 V2_DESCRIPTIONS = {
+    "mobile": "paper-voice, 4 s steps, survivors walk in groups to the nearest assembly point (evacuation)",
     "energy": "; velocity changes cost their kinetic energy, one speed (5 m/s)",
     "disaster": "; velocity changes cost their kinetic energy, one speed (5 m/s)",
     "aftershock": "; the failures come early, at 60 s and 240 s, and the survivors walk",

@@ -51,6 +51,7 @@ from uavrl.tasks.dynamic import (
     DYNAMIC_TASKS,
     V2,
     V2_DESCRIPTIONS,
+    V2_LAYOUTS,
     V3,
     V3_DESCRIPTIONS,
     V4,
@@ -312,6 +313,15 @@ def register_task(task: TaskSpec) -> TaskSpec:
     return task
 
 
+def _v2_layouts(name: str) -> dict[str, tuple[int, ...]]:
+    """The training and evaluation layouts of a version-2 dynamic task where they are its own
+    (:data:`uavrl.tasks.dynamic.V2_LAYOUTS`), else none (the defaults)."""
+    if name not in V2_LAYOUTS:
+        return {}
+    train, evals = V2_LAYOUTS[name]
+    return {"train_layouts": train, "eval_layouts": evals}
+
+
 def _builtin() -> None:
     register_task(
         TaskSpec(
@@ -496,10 +506,13 @@ def _builtin() -> None:
                     2,
                     description.split(", TBS 1")[0] + V2_DESCRIPTIONS[name]
                     if name == "aftershock"
+                    else V2_DESCRIPTIONS[name]
+                    if name == "mobile"  # a new walk, not an addition to v1's
                     else description + V2_DESCRIPTIONS[name],
                     overrides={**dynamic_overrides(name), **V2[name]},
                     metric=metric if metric in METRICS else "coverage_final",
                     track=track_of_task(f"{name}-v2"),
+                    **_v2_layouts(name),
                 )
             )
         if name in V3:
