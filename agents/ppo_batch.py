@@ -131,6 +131,13 @@ The first call collects one rollout before its update starts; each call returns 
 the rollouts that ended in it. With ``pipeline: false`` nothing of this exists and every number is
 the same as before the option.
 
+**rollout_threads** k >= 0 (default 0: numba's own count, the machine's cores; only with
+``pipeline``): the pipelined rollout's thread runs the batch's compiled step and observation on
+k of numba's threads. Beside the update's thread, numba's two threads on 2 cores make three busy
+threads on two cores, and a parallel step waits for whichever of its shares was descheduled; with
+k = 1 the rollout keeps one core and the update the other. The copies are the same whatever
+share of the threads steps them, so every number is the same for any k.
+
 Reproducibility: every random number (the batch's episode seeds, the action samples, the
 minibatch orders) comes from one ``torch.Generator`` seeded by the agent's seed. A checkpoint
 holds the networks, the optimiser, the generator, the B deployments mid-episode and the last
@@ -162,6 +169,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numba
 import numpy as np
 import torch
 from torch import nn
@@ -325,15 +333,19 @@ class ActorRules(nn.Sequential):
 class Background:
     """``fn(*args)`` on a thread of its own, started at once; :meth:`result` joins it and returns
     its value or raises its exception. The thread runs torch on ``torch_threads`` threads (torch's
-    thread count is per thread under OpenMP: a new thread would otherwise take every core)."""
+    thread count is per thread under OpenMP: a new thread would otherwise take every core) and,
+    where ``numba_threads`` > 0, the compiled batch on that many of numba's threads (numba's count
+    is per thread too; 0: numba's own count)."""
 
-    def __init__(self, fn: Callable[..., Any], arg: Any, torch_threads: int) -> None:
+    def __init__(self, fn: Callable[..., Any], arg: Any, torch_threads: int, numba_threads: int = 0) -> None:
         self._value: Any = None
         self._error: BaseException | None = None
 
         def run() -> None:
             try:
                 torch.set_num_threads(torch_threads)
+                if numba_threads > 0:
+                    numba.set_num_threads(min(numba_threads, numba.config.NUMBA_NUM_THREADS))
                 self._value = fn(arg)
             except BaseException as exc:  # noqa: BLE001 - raised again by result()
                 self._error = exc
@@ -411,6 +423,7 @@ class PPOBatchAgent(Agent):
         "precision": "fp32",
         "torch_threads": 1,
         "pipeline": False,
+        "rollout_threads": 0,
         "macro_stride": 0,
     }
     param_checks: ClassVar[dict[str, Any]] = {
@@ -432,6 +445,7 @@ class PPOBatchAgent(Agent):
         "hold": Choice(("hover", "move")),
         "precision": Choice(("fp32", "bf16")),
         "pipeline": Flag(),
+        "rollout_threads": Number(0, 256, integer=True),
         "macro_stride": Number(0, 64, integer=True),
     }
 
@@ -647,7 +661,12 @@ class PPOBatchAgent(Agent):
             for q, w in zip(self.collector.parameters(), self.behaviour[1].parameters(), strict=True):
                 q.copy_(w)
         self._sync_behaviour()
-        job = Background(self._behaviour_rollout, self.buffers[1 - data], int(self.params["torch_threads"]))
+        job = Background(
+            self._behaviour_rollout,
+            self.buffers[1 - data],
+            int(self.params["torch_threads"]),
+            int(self.params["rollout_threads"]),
+        )
         t0 = time.perf_counter()
         try:
             self._pending_values(self.collector)  # beside the next rollout, on this thread

@@ -68,6 +68,8 @@ defaults: ``docs/learners/batched-ppo.md``)."""
 THROUGHPUT_1X8_FILE = "ppo_batch_throughput_1x8"
 """The second throughput configuration (``agents/configs/``): one epoch of 8 minibatches at 4e-3,
 pipelined in bfloat16 (its learning against the defaults: its header)."""
+ONE_ROLLOUT_THREAD = {"rollout_threads": 1}
+"""The pipelined rollout on one of numba's threads (the update's thread keeps the other core)."""
 FLOOR = 400_000
 """The issue's floor: end-to-end UAV transitions/s at paper scale on 2 cores, the update included."""
 COMMAND = "uavrl bench --learners --out docs/benchmarks-learners.md"
@@ -85,6 +87,7 @@ LEARNERS = (
     "ppo_batch_throughput",
     "mappo_batch_throughput",
     "ppo_batch_throughput_1x8",
+    "ppo_batch_throughput_1t",
     "dqn_batch_pipelined",
 )
 PIPELINED = (
@@ -92,6 +95,7 @@ PIPELINED = (
     "ppo_batch_throughput",
     "mappo_batch_throughput",
     "ppo_batch_throughput_1x8",
+    "ppo_batch_throughput_1t",
     "dqn_batch_pipelined",
 )
 """The rows whose rollout (DQN: joint step) runs on a second thread beside the update (their
@@ -265,6 +269,9 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
         "ppo_batch_throughput_1x8": make(
             "ppo_batch", world, {**fast_params(THROUGHPUT_1X8_FILE), "n_envs": n_envs}, 0
         ),
+        "ppo_batch_throughput_1t": make(
+            "ppo_batch", world, {**throughput, "n_envs": n_envs, "rollout_threads": 1}, 0
+        ),
         "dqn_batch_pipelined": make("dqn_batch", world, {"n_envs": n_envs, "pipeline": True}, 0),
     }
     for agent in agents.values():
@@ -366,6 +373,7 @@ def report(
         "ppo_batch_throughput": f"`ppo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
         "mappo_batch_throughput": f"`mappo_batch@{THROUGHPUT_FILE}.yaml` training (pipelined)",
         "ppo_batch_throughput_1x8": f"`ppo_batch@{THROUGHPUT_1X8_FILE}.yaml` training (pipelined)",
+        "ppo_batch_throughput_1t": f"`ppo_batch@{THROUGHPUT_FILE}.yaml` with `{ONE_ROLLOUT_THREAD}`",
         "dqn_batch_pipelined": "`dqn_batch` with `{'pipeline': True}` (the joint step beside the update)",
         "mappo": "MAPPO (`agents/mappo.py`) training",
         "sb3": "SB3 PPO on the batched VecEnv",
@@ -387,7 +395,9 @@ def report(
         f"{rate['ppo_batch_throughput'] / rate['ppo_batch']:.2f}x "
         f"`ppo_batch`'s rate, {rate['ppo_batch_throughput'] / rate['sb3']:.2f}x SB3 PPO's, "
         f"{rate['ppo_batch_throughput'] / sim:.3f} of the simulator alone; `mappo_batch` with it "
-        f"{rate['mappo_batch_throughput'] / rate['mappo_batch']:.2f}x its rate. `dqn_batch` with "
+        f"{rate['mappo_batch_throughput'] / rate['mappo_batch']:.2f}x its rate; with "
+        f"`{ONE_ROLLOUT_THREAD}` (its rollout on one numba thread) "
+        f"{rate['ppo_batch_throughput_1t'] / rate['ppo_batch_throughput']:.2f}x its rate. `dqn_batch` with "
         f"its pipeline: {rate['dqn_batch_pipelined'] / rate['dqn_batch']:.2f}x its rate.",
         "",
         f"**The floor ({FLOOR:,} UAV transitions/s end to end, the update included):** "

@@ -52,6 +52,9 @@ def test_the_page_states_cpu_per_transition_the_floor_and_the_pipelined_threads_
     # dqn_batch's pipeline: its row and its ratio to the unpipelined dqn_batch
     assert "| `dqn_batch` with `{'pipeline': True}` (the joint step beside the update) | 100,000 |" in text
     assert "`dqn_batch` with its pipeline: 1.00x its rate." in text
+    # the throughput file with its rollout on one numba thread, beside the file as it is
+    assert "| `ppo_batch@ppo_batch_throughput.yaml` with `{'rollout_threads': 1}` | 100,000 |" in text
+    assert "with `{'rollout_threads': 1}` (its rollout on one numba thread) 0.25x its rate." in text
     # the pipelined row: the rollout's parts and the update's overlap, the wait beside them
     assert (
         "| `ppo_batch@ppo_batch_throughput.yaml` training (pipelined) | 30% | 30% | 20% | 60% | 40% |" in text

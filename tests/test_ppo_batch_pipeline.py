@@ -155,3 +155,30 @@ def test_a_pipelined_run_learns_on_a_small_task():
     quarter = len(returns) // 4
     first, last = returns[:quarter].mean(), returns[-quarter:].mean()
     assert last > first + 2.0, (first, last)
+
+
+def test_rollout_threads_sets_the_rollouts_numba_threads_and_changes_no_number():
+    """``rollout_threads: 1``: the pipelined rollout's thread runs numba on 1 thread (the caller's
+    count unchanged), and the run's weights and episodes equal the default's bit for bit."""
+    import numba
+
+    runs = []
+    for k in (0, 1):
+        agent = registry.make_direct("ppo_batch", small_sim(), {**FAST, "rollout_threads": k}, 5)
+        seen = []
+        rollout = agent._rollout
+
+        def counted(*args, _rollout=rollout, _seen=seen, **kwargs):
+            _seen.append(numba.get_num_threads())
+            return _rollout(*args, **kwargs)
+
+        agent._rollout = counted
+        records = []
+        before = numba.get_num_threads()
+        agent.learn(6, records.append)
+        assert numba.get_num_threads() == before
+        assert len(seen) > 2 and set(seen[1:]) == ({1} if k == 1 else {before})
+        runs.append((_weights(agent), [r.system_reward for r in records], agent.env_steps))
+    for a, b in zip(runs[0][0], runs[1][0], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert runs[0][1:] == runs[1][1:]
