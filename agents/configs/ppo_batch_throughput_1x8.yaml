@@ -13,6 +13,9 @@
 # them on the loaded machine (0.575 after 39-46 s at load 12-13; the defaults, at load 9-10, 0.40
 # after 30-38 s and 0.56-0.60 after 61-73 s). `uavrl bench --learners` times it beside the
 # defaults and ppo_batch_throughput.yaml.
+# Scored once more, unchanged, on seeds 3-5 of the same split (a clean test: no choice saw them):
+# 0.581 against the defaults' 0.607, -0.025 [two-level 95% CI -0.041, -0.009], ahead on 8 of 36;
+# so below the defaults per transition on fresh seeds too (docs/learners/batched-ppo.md).
 pipeline: true
 precision: bf16
 n_envs: 64
