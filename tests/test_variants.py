@@ -27,6 +27,7 @@ SHIPPED = {
     "mappo_batch": "ppo_batch",
     "mappo_batch_fine": "ppo_batch",
     "mappo_batch_centre": "ppo_batch",
+    "mappo_batch_centre_macro3": "ppo_batch",
     "vdn_batch": "dqn_batch",
     "mappo_batch_tuned_voice": "mappo_batch",
 }
@@ -93,6 +94,7 @@ def test_the_configurations_keep_what_their_classes_said():
         "mappo_batch": (None, None),
         "mappo_batch_fine": (None, "paper-voice-v1"),
         "mappo_batch_centre": (None, "generalize-v1"),
+        "mappo_batch_centre_macro3": (None, "generalize-v2"),
         "vdn_batch": (None, None),
         "mappo_batch_tuned_voice": ("mappo_batch", "paper-voice-v1"),
     }
