@@ -53,6 +53,7 @@ def run(
     agent.plan(episodes)
     out: dict[str, Any] = {"task": task_id, "agent": agent_name, "params": params, "seed": seed}
     out.update(train=train, validation=val, circle=float(np.mean(list(circle.values()))), curve=[])
+    out["circle_layouts"] = {str(k): float(circle[k]) for k in val}
     with EvalLayouts(task, val, seed, agent) as sims:  # a learner's: in the evaluation worker
         for got in evaluations(agent, task, sims, episodes, every):
             row = {
@@ -61,10 +62,32 @@ def run(
                 "train_s": round(agent.elapsed_s, 1),
                 "mean": float(np.mean(list(got.values()))),
                 "minus_circle": float(np.mean([got[k] - circle[k] for k in val])),
+                "layouts": {str(k): float(got[k]) for k in val},
             }
             out["curve"].append(row)
             print(json.dumps(row), flush=True)
     return out
+
+
+def difference_cis(row: dict[str, Any], circle: dict[str, float]) -> tuple[dict, dict] | None:
+    """A curve row's difference to the circle centres over the held-back layouts (metric units),
+    with two 95% bootstrap CIs: the pairs resampled (:func:`~uavrl.experiments.stats.paired_difference`)
+    and the two-level one, layouts then each layout's seeds
+    (:func:`~uavrl.experiments.stats.paired_difference_two_level`), the one to read where the
+    baseline has one value per layout. None for a row written before the per-layout values were
+    kept (its page shows the mean alone)."""
+    from uavrl.experiments.stats import paired_difference, paired_difference_two_level
+
+    layouts = row.get("layouts")
+    if not isinstance(layouts, dict) or not layouts or set(layouts) - set(circle):
+        return None
+    keys = list(layouts)
+    x, y = [layouts[k] for k in keys], [circle[k] for k in keys]
+    return paired_difference(x, y), paired_difference_two_level(x, y, keys)
+
+
+def _ci(d: dict) -> str:
+    return "n/a" if not math.isfinite(d["low"]) else f"[{d['low']:+.3f}, {d['high']:+.3f}]"
 
 
 def page(out: dict[str, Any], command: str) -> list[str]:
@@ -80,13 +103,35 @@ def page(out: dict[str, Any], command: str) -> list[str]:
         f"held-back pool layouts {out['validation']} beside the circle centres "
         f"(mean {out['circle']:.3f}). The task's evaluation layouts are never touched.",
         "",
-        "| training episodes | UAV transitions | training s | mean | minus the circle centres |",
-        "|---|---|---|---|---|",
     ]
-    for row in out["curve"]:
+    circle = out.get("circle_layouts") if isinstance(out.get("circle_layouts"), dict) else {}
+    cis = [difference_cis(row, circle) for row in out["curve"]]
+    if any(c is None for c in cis):  # written before the per-layout values were kept
+        lines += [
+            "| training episodes | UAV transitions | training s | mean | minus the circle centres |",
+            "|---|---|---|---|---|",
+        ]
+        for row in out["curve"]:
+            lines.append(
+                f"| {row['episodes']} | {row['uav_transitions']:,} | {row['train_s']:.0f} | "
+                f"{row['mean']:.3f} | {row['minus_circle']:+.3f} |"
+            )
+        return lines
+    lines[-1:-1] = [
+        "- The difference's 95% bootstrap CIs: the (layout, seed) pairs resampled, and two-level "
+        "(the layouts drawn with replacement, then each drawn layout's seeds), the one to read: "
+        "the circle centres have one value per layout. Wins: held-back layouts above the circle centres.",
+    ]
+    lines += [
+        "| training episodes | UAV transitions | training s | mean | minus the circle centres "
+        "| CI (pairs) | CI (two-level) | wins |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row, (pairs, two) in zip(out["curve"], cis, strict=True):
         lines.append(
             f"| {row['episodes']} | {row['uav_transitions']:,} | {row['train_s']:.0f} | "
-            f"{row['mean']:.3f} | {row['minus_circle']:+.3f} |"
+            f"{row['mean']:.3f} | {row['minus_circle']:+.3f} | {_ci(pairs)} | {_ci(two)} | "
+            f"{two['wins']}/{two['n']} |"
         )
     return lines
 

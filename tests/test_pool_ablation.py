@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
 from uavrl.experiments.pool_ablation import run
 
 from uavrl.tasks.registry import get_task, held_out_split
@@ -86,3 +87,32 @@ def test_render_refuses_another_task_a_foreign_file_and_a_missing_page(tmp_path)
         with pytest.raises(FileError, match="--render"):
             main(["--task", "generalize-v1", "--render", str(src), "--md", str(md)])
     assert not md.exists()
+
+
+def test_the_difference_to_the_circle_centres_has_both_cis_on_a_hand_computed_case(tmp_path):
+    """Three held-back layouts, one seed: differences 0, +0.03, +0.06. Each CI resamples three
+    values with replacement; all three draws fall on one layout with probability 1/27 (3.7%,
+    above 2.5%), so both 95% percentile intervals are exactly [min, max] = [0, +0.06]; the mean is
+    +0.03 and two of the three layouts are above the circle centres."""
+    import json
+
+    from uavrl.experiments.pool_ablation import difference_cis, main
+
+    circle = {"47": 0.70, "48": 0.60, "49": 0.50}
+    row = {**ABLATION["curve"][1], "layouts": {"47": 0.70, "48": 0.63, "49": 0.56}}
+    pairs, two = difference_cis(row, circle)
+    for d in (pairs, two):
+        assert d["mean"] == pytest.approx(0.03)
+        assert (d["low"], d["high"]) == (pytest.approx(0.0, abs=1e-12), pytest.approx(0.06))
+        assert (d["wins"], d["n"]) == (2, 3)
+    assert two["layouts"] == 3
+    # a record written before the per-layout values were kept has no CI, and its page is as before
+    assert difference_cis(ABLATION["curve"][1], circle) is None
+    record = {**ABLATION, "validation": [47, 48, 49], "circle_layouts": circle, "curve": [row]}
+    src, md = tmp_path / "a.json", tmp_path / "a.md"
+    src.write_text(json.dumps(record))
+    assert main(["--task", "generalize-v1", "--render", str(src), "--md", str(md)]) == 0
+    assert (
+        "| 320 | 768,000 | 160 | 0.710 | +0.010 | [+0.000, +0.060] | [+0.000, +0.060] | 2/3 |"
+        in md.read_text()
+    )
