@@ -1,4 +1,8 @@
-"""Leaderboard sweeps: one spec, one run, any launcher; manifests; kill and resume."""
+"""Leaderboard sweeps: one spec, one run, any launcher; manifests; kill and resume.
+
+Each launcher (the pool, Ray, submitit) is checked through its kills: its resumed sweep must give
+the uninterrupted in-process sweep's results and manifests. (That Ray and submitit give the pool's
+results for seeded random moves is test_harness's launcher tests, through the same ``map_runs``.)"""
 
 from __future__ import annotations
 
@@ -37,6 +41,16 @@ def _specs() -> list[BoardRun]:
 
 def _result_files(root: Path) -> dict[str, bytes]:
     return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob(RESULT_FILE))}
+
+
+def _untimed_manifests(root: Path) -> dict[str, dict]:
+    """Each run's manifest less what was measured (wall-clock, the machine's load)."""
+    out = {}
+    for p in sorted(root.rglob(MANIFEST_FILE)):
+        meta = json.loads(p.read_text())
+        assert meta["timing"]["wall_time_s"] > 0 and meta["hardware"]["cores"] >= 1
+        out[str(p.relative_to(root))] = {k: v for k, v in meta.items() if k not in ("timing", "hardware")}
+    return out
 
 
 def test_a_spec_round_trips_and_names_its_directory(tmp_path):
@@ -98,31 +112,6 @@ def test_a_read_only_sweep_runs_nothing_and_refuses_one_not_finished(tmp_path):
     rows = sweep.run(specs, tmp_path, read_only=True, show_progress=False)
     assert [r["spec"] for r in rows] == specs
     assert [r["result"] for r in rows] == [finished(s, tmp_path / sweep.RUNS_DIR) for s in specs]
-
-
-@pytest.mark.slow
-@pytest.mark.ray
-def test_the_pool_ray_and_submitit_give_the_same_results(tmp_path):
-    pytest.importorskip("ray")
-    pytest.importorskip("submitit")
-    specs = [_specs()[1], _specs()[3]]  # a mec_hover run, a random_walk run (seeded random moves)
-    got, untimed = {}, {}
-    for name, launcher in (("pool", "local"), ("ray", "ray"), ("submitit", "submitit")):
-        t0 = time.perf_counter()
-        out = tmp_path / name
-        jobs = 2 if name == "pool" else 1  # the pool's two workers; one job each for the others
-        runs = sweep.run(specs, out, jobs=jobs, launcher=launcher, cluster="local", show_progress=False)
-        print(f"{name}: {time.perf_counter() - t0:.1f} s")
-        assert [r["spec"] for r in runs] == specs
-        got[name] = _result_files(out / sweep.RUNS_DIR)
-        manifests = [r["manifest"] for r in runs]
-        assert all(m["result_sha256"] for m in manifests)
-        # the manifests too, but for what was measured (wall-clock, the machine's load)
-        untimed[name] = [{k: v for k, v in m.items() if k not in ("timing", "hardware")} for m in manifests]
-        assert all(m["timing"]["wall_time_s"] > 0 and m["hardware"]["cores"] >= 1 for m in manifests)
-    assert len(got["pool"]) == len(specs)
-    assert got["pool"] == got["ray"] == got["submitit"]
-    assert untimed["pool"] == untimed["ray"] == untimed["submitit"]
 
 
 LAUNCH = {
@@ -232,6 +221,8 @@ def test_a_sweep_killed_in_a_worker_and_in_the_driver_resumes_to_the_same_page(t
     assert done == sorted(p.parent.relative_to(whole) for p in (whole / "runs").rglob(MANIFEST_FILE))
     assert len(done) == 2 and not list(runs.rglob(".*.partial-*"))
     assert _result_files(runs) == _result_files(whole / "runs")
+    # the manifests too (each launcher's, through the kills), but for what was measured
+    assert _untimed_manifests(runs) == _untimed_manifests(whole / "runs")
     assert _body(broken / "report" / "leaderboard.md") == _body(whole / "report" / "leaderboard.md")
     assert not list((broken / "report").rglob("*.tmp"))
     data = json.loads((broken / "report" / "leaderboard" / "marl_eval.json").read_text())
