@@ -103,10 +103,13 @@ def test_a_symlink_inside_the_run_is_never_followed_out_of_it(made, tmp_path, ca
     assert sorted(str(p.relative_to(outside)) for p in outside.rglob("*")) == before
 
 
-def test_resuming_an_sb3_run_says_it_is_not_exact_and_a_tabular_run_says_nothing(tmp_path, capsys):
+def test_resuming_an_sb3_run_says_it_is_not_exact_and_a_tabular_run_says_nothing(made, tmp_path, capsys):
     for agent, exact in (("ppo", False), ("tabular", True)):
         run = tmp_path / agent
-        assert main([*TRAIN, "--agent", agent, "--out", str(run)]) == 0
+        if agent == "tabular":  # the module's run (the same TRAIN), copied
+            shutil.copytree(made / agent, run)
+        else:
+            assert main([*TRAIN, "--agent", agent, "--out", str(run)]) == 0
         capsys.readouterr()
         assert main(["train", "--resume", str(run), "--extend", "3"]) == 0
         out = capsys.readouterr().out

@@ -71,27 +71,29 @@ def kill_after(cmd: list[str], run_dir: Path, episodes_done: int, timeout: float
             proc.kill()
 
 
-TABULAR = ("-o", "uav.battery_steps=100")
+TABULAR = ("-o", "uav.battery_steps=100", "-o", "users.n_users=120")
+"""100-step episodes on the paper layout with 120 UEs (a tabular step costs little more with 400;
+the kill and resume do not depend on the count)."""
 
 
 @pytest.fixture(scope="module")
 def tabular_whole(tmp_path_factory) -> Path:
     """The uninterrupted tabular run both kill points are compared with (trained once a module)."""
     whole = tmp_path_factory.mktemp("tabular") / "whole"
-    cmd = train_cmd(whole, "tabular", 800, 100, *TABULAR)
+    cmd = train_cmd(whole, "tabular", 400, 100, *TABULAR)
     subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
     return whole
 
 
 @pytest.mark.xdist_group("tabular-resume")  # one worker trains the uninterrupted run for both
-@pytest.mark.parametrize("kill_at", [200, 500])
+@pytest.mark.parametrize("kill_at", [100, 300])  # after the first of 4 checkpoints, and the third
 def test_tabular_killed_and_resumed_equals_uninterrupted(tmp_path, tabular_whole, kill_at):
     extra, whole = TABULAR, tabular_whole
     broken = tmp_path / "broken"
-    kill_after(train_cmd(broken, "tabular", 800, 100, *extra), broken, kill_at)
+    kill_after(train_cmd(broken, "tabular", 400, 100, *extra), broken, kill_at)
     assert json.loads((broken / "run.json").read_text())["status"] == "running"
     subprocess.run(
-        train_cmd(broken, "tabular", 800, 100, *extra, "--resume"), cwd=ROOT, check=True, capture_output=True
+        train_cmd(broken, "tabular", 400, 100, *extra, "--resume"), cwd=ROOT, check=True, capture_output=True
     )
     assert json.loads((broken / "run.json").read_text())["status"] == "finished"
     assert rows(broken / "episodes.csv") == rows(whole / "episodes.csv")
