@@ -339,6 +339,12 @@ def _result(meta: dict[str, Any], arrays: dict[str, NDArray[Any]], episodes: int
     return IsolatedResult(layouts, grouped, meta.get("split_seed"), int(meta["n_uavs"]))
 
 
+MAX_BUILT = 32
+"""Past this many simulators built, a worker starting an evaluation drops those of every other
+configuration (a worker serves every run of a ``uavrl run --jobs 1``, each configuration and
+layout its own world; an evaluation's own worlds are never dropped while it plays)."""
+
+
 class EvalWorker:
     """The worker process and its pipe (the harness's handle; not an agent's): one
     :func:`evaluate_isolated` after another through it, then :meth:`close` (also a context
@@ -392,6 +398,9 @@ class _Evaluation:
         self.config = from_dict(start["config"])
         self._config_key = json.dumps(start["config"], sort_keys=True)
         self._built: dict[tuple[str, int], Any] = {} if sims is None else sims
+        if len(self._built) > MAX_BUILT:  # a worker serving many runs: keep this config's worlds
+            for key in [k for k in self._built if k[0] != self._config_key]:
+                del self._built[key]
         self.lockstep = bool(start.get("lockstep", False))
         self.round = -1  # lockstep: the episode index being played
         self.live: list[bool] = []
@@ -416,7 +425,8 @@ class _Evaluation:
         self._still: dict[int, dict[str, NDArray[Any]]] = {}  # each world's STILL arrays last sent
 
     def _build(self, layout: int) -> Any:
-        """Layout ``layout``'s simulator, built once per worker and configuration."""
+        """Layout ``layout``'s simulator, built once per worker and configuration (see
+        :data:`MAX_BUILT`)."""
         from uavrl.engine.simulator import Simulator
         from uavrl.world.scenario import make_scenario
 

@@ -28,7 +28,7 @@ from typing import Any
 
 from uavrl.agents import registry
 from uavrl.experiments.progress import Progress
-from uavrl.experiments.runner import STOP, check_run_dir, fault, run_one
+from uavrl.experiments.runner import STOP, SharedWorker, check_run_dir, fault, run_one
 from uavrl.experiments.spec import RunSpec
 
 from uavrl.core.errors import ConfigError, RunError, UavrlError
@@ -128,11 +128,12 @@ def run_local(
     )
     if jobs == 1:
         results = []
-        for r, w in zip(runs, work):
-            results.append(run_one(r, show_progress=show_progress) if fn is run_one else fn(r))
-            bar.update(1, work=w, seconds=_seconds(results[-1]))
-            if not bar.tty:
-                bar.log(only_if_changed=True)
+        with SharedWorker() as shared:  # one evaluation worker for all the runs done here
+            for r, w in zip(runs, work):
+                results.append(run_one(r, show_progress, shared) if fn is run_one else fn(r))
+                bar.update(1, work=w, seconds=_seconds(results[-1]))
+                if not bar.tty:
+                    bar.log(only_if_changed=True)
         bar.close()
         return results
     ctx = multiprocessing.get_context("spawn")

@@ -253,13 +253,47 @@ def evaluate_learning(
     return [records.eval_row(train_episode, k, seeds[k], rec) for k, rec in enumerate(result.records[0])]
 
 
+class SharedWorker:
+    """One evaluation worker for the runs one process does one after another (``uavrl run --jobs
+    1``): started at the first learning-track evaluation of any of them, so its interpreter and
+    imports are paid once, not once a run; :meth:`close` ends it. A run that ends with an error
+    :meth:`discard` s it (it may be left inside an evaluation); the next run starts a new one."""
+
+    def __init__(self) -> None:
+        self._worker: EvalWorker | None = None
+
+    def get(self) -> EvalWorker:
+        """The worker, started when there is none."""
+        if self._worker is None:
+            self._worker = EvalWorker()
+        return self._worker
+
+    def discard(self) -> None:
+        """End the worker now, if one was started."""
+        if self._worker is not None:
+            worker, self._worker = self._worker, None
+            worker.close()
+
+    close = discard
+
+    def __enter__(self) -> SharedWorker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 class Evaluator:
     """A run's evaluation, ``(agent, episodes, train_episode) -> evaluation rows``, in this process
     (the planning track) or in one evaluation worker for the whole run (the learning track: started
     at the first evaluation, so its interpreter, imports and evaluation world are built once a run,
-    not once an evaluation, and ended by :meth:`close`)."""
+    not once an evaluation, and ended by :meth:`close`). With a ``shared`` worker the run uses that
+    one (started by whichever run needs it first) and leaves it running for the next run; one
+    that ends with an error (``close(failed=True)``) discards it."""
 
-    def __init__(self, agent: Agent, spec: RunSpec, cfg: Any, train_sim: Any) -> None:
+    def __init__(
+        self, agent: Agent, spec: RunSpec, cfg: Any, train_sim: Any, shared: SharedWorker | None = None
+    ) -> None:
         self._eval_sim: Simulator | None = None
         if is_planning(agent):
             self._eval_sim = Simulator(
@@ -267,20 +301,20 @@ class Evaluator:
             )
         self._cfg = cfg
         self._layout = spec.scenario.scenario_seed
-        self._worker: EvalWorker | None = None
+        self._own = SharedWorker() if shared is None else None
+        self._slot = self._own or shared
 
     def __call__(self, agent: Agent, episodes: int, train_episode: int) -> list[dict[str, Any]]:
         if self._eval_sim is not None:
             return evaluate(agent, self._eval_sim, episodes, train_episode)
-        if self._worker is None:
-            self._worker = EvalWorker()
-        return evaluate_learning(agent, self._cfg, self._layout, episodes, train_episode, self._worker)
+        worker = self._slot.get()
+        return evaluate_learning(agent, self._cfg, self._layout, episodes, train_episode, worker)
 
-    def close(self) -> None:
-        """End the run's evaluation worker, if one was started."""
-        if self._worker is not None:
-            worker, self._worker = self._worker, None
-            worker.close()
+    def close(self, failed: bool = False) -> None:
+        """End the run's own evaluation worker, if one was started (a shared one: only when the run
+        ``failed``)."""
+        if self._own is not None or failed:
+            self._slot.discard()
 
 
 def training_world(cfg: Any, layout: int) -> Simulator:
@@ -316,8 +350,9 @@ def _clear(run_dir: Path) -> None:
             p.unlink()
 
 
-def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
-    """Do one run (or resume it); returns its final status.
+def run_one(spec: RunSpec, show_progress: bool = False, shared: SharedWorker | None = None) -> dict[str, Any]:
+    """Do one run (or resume it); returns its final status. ``shared``: the evaluation worker of
+    the runs this process does one after another (:class:`SharedWorker`; default: the run's own).
 
     Raises ConfigError (bad input, nothing written), FileError (a corrupt run directory) or
     RunError (a write failed while running; the last commit is intact).
@@ -341,7 +376,8 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
     del build
     with agent_seal(agent):
         agent.plan(spec.episodes)
-    run_eval = Evaluator(agent, spec, cfg, train_sim)
+    run_eval = Evaluator(agent, spec, cfg, train_sim, shared)
+    failed = True
     created = not run_dir.exists()
     lock = RunLock(run_dir).acquire()  # refused (naming the holder's PID) while another writes
     try:
@@ -356,9 +392,12 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
                     "wall_time_s": commit["wall_time_s"],
                 }
                 records.write_status(run_dir, **fields)
+            failed = False
             return records.read_status(run_dir)
         with STOP.armed() as stop:
-            return _train(spec, action, cfg, train_sim, run_eval, agent, show_progress, torch_meta, stop)
+            status = _train(spec, action, cfg, train_sim, run_eval, agent, show_progress, torch_meta, stop)
+        failed = False
+        return status
     except KeyboardInterrupt:  # a second Ctrl-C, or one outside the episodes: keep the last commit
         with _suppress_os():
             records.write_status(run_dir, status="interrupted")
@@ -374,7 +413,7 @@ def run_one(spec: RunSpec, show_progress: bool = False) -> dict[str, Any]:
                 shutil.rmtree(run_dir)
         raise
     finally:
-        run_eval.close()
+        run_eval.close(failed)
         lock.release(remove=True)
 
 

@@ -216,6 +216,10 @@ def test_results_do_not_depend_on_jobs(tmp_path, pool_runs):
             read_rows(rb.run_dir / "episodes.csv")
         )
         assert np.array_equal(np.load(ra.run_dir / "agent.npz")["q"], np.load(rb.run_dir / "agent.npz")["q"])
+        # jobs 1: one evaluation worker for both runs; the pool's: each run its own
+        assert without_time(read_rows(ra.run_dir / "eval.csv")) == without_time(
+            read_rows(rb.run_dir / "eval.csv")
+        )
 
 
 @pytest.mark.ray
