@@ -158,7 +158,11 @@ def probe_layout(
 
 def summary_lines(task: TaskSpec, record: dict[str, Any], command: str) -> list[str]:
     """A Markdown page of the probe's ``record``: each policy's mean, its difference to
-    ``planner_static``, on how many layouts it is ahead, its mean coverage over time; the walk."""
+    ``planner_static`` with two 95% bootstrap CIs (the pairs resampled, and the two-level one:
+    layouts, then each layout's seeds, the one to read since the baseline has one value per
+    layout), on how many layouts it is ahead, its mean coverage over time; the walk."""
+    from uavrl.experiments.stats import paired_difference, paired_difference_two_level
+
     rows = record["rows"]
     base = np.array([r["metric"]["planner_static"] for r in rows])
     overrides = "".join(f" -p {kv}" for kv in record["params"])
@@ -170,16 +174,21 @@ def summary_lines(task: TaskSpec, record: dict[str, Any], command: str) -> list[
         + (agent if record["agent"] else "")
         + ".",
         "",
-        f"| policy ({task.metric}) | mean | - planner_static | ahead | coverage at steps "
-        f"{', '.join(map(str, SAMPLE_STEPS))} and the last |",
-        "|---|---|---|---|---|",
+        f"| policy ({task.metric}) | mean | - planner_static | CI (pairs) | CI (two-level) | ahead "
+        f"| coverage at steps {', '.join(map(str, SAMPLE_STEPS))} and the last |",
+        "|---|---|---|---|---|---|---|",
     ]
+    layouts = [int(k) for k in record["layouts"]]
     for name in rows[0]["metric"]:
         v = np.array([r["metric"][name] for r in rows])
         cov = np.mean([r["coverage"][name] for r in rows], axis=0)
+        cis = [paired_difference(v, base), paired_difference_two_level(v, base, layouts)]
+        ci = " | ".join(
+            "n/a" if not np.isfinite(c["low"]) else f"[{c['low']:+.3f}, {c['high']:+.3f}]" for c in cis
+        )
         out.append(
-            f"| {name} | {v.mean():.3f} | {np.mean(v - base):+.3f} | {int((v > base).sum())} of {len(v)} | "
-            f"{', '.join(f'{c:.3f}' for c in cov)} |"
+            f"| {name} | {v.mean():.3f} | {np.mean(v - base):+.3f} | {ci} | "
+            f"{int((v > base).sum())} of {len(v)} | {', '.join(f'{c:.3f}' for c in cov)} |"
         )
     d = [x for r in rows for x in r["drift"]]
     if d:

@@ -49,9 +49,13 @@ def test_summary_lines_report_each_policys_mean_difference_and_wins_against_plan
     record = {"layouts": [2, 3], "seed": 0, "agent": None, "params": [], "episodes": 0, "rows": rows}
     text = "\n".join(summary_lines(get_task("mobile-v1"), record, "cmd"))
     # circle: mean (0.6 + 0.6) / 2 = 0.600; minus planner_static (0.6 - 0.5 + 0.6 - 0.7) / 2 = +0.000;
-    # ahead on 1 of 2; its coverage (0.2 + 0.4) / 2 = 0.300
-    assert "| circle | 0.600 | +0.000 | 1 of 2 | 0.300 |" in text
-    assert "| planner_static | 0.600 | +0.000 | 0 of 2 | 0.500 |" in text
+    # ahead on 1 of 2; its coverage (0.2 + 0.4) / 2 = 0.300. Its CIs: two layouts' differences
+    # +0.1 and -0.1, each resample's mean -0.1, 0 or +0.1 with probability 1/4, 1/2, 1/4, so both
+    # 95% percentile intervals are [min, max] = [-0.1, +0.1]; planner_static's differences are all 0
+    assert "| circle | 0.600 | +0.000 | [-0.100, +0.100] | [-0.100, +0.100] | 1 of 2 | 0.300 |" in text
+    assert (
+        "| planner_static | 0.600 | +0.000 | [+0.000, +0.000] | [+0.000, +0.000] | 0 of 2 | 0.500 |" in text
+    )
     # the walk: (100 + 300) / 2 = 200 m, (0.5 + 0.1) / 2 = 0.30 closed
     assert "moved 200 m" in text and "closing 0.30" in text
 
