@@ -125,6 +125,34 @@ def page(task: TaskSpec, rows: list[dict[str, Any]], command: str, budget: int, 
                 f"(best {best:.3f}) | {last['episodes']} | {last['uav_transitions']:,} | "
                 f"{last['train_seconds']:.0f} |"
             )
+    return out + ["", *best_lines(rows)]
+
+
+def best_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """Per learner, its best evaluation minus the circle centres on each layout (the metric's
+    units), averaged over the layouts, with two 95% bootstrap CIs: the (layout, seed) pairs
+    resampled (:func:`~uavrl.experiments.stats.paired_difference`) and the two-level one, layouts
+    then each layout's seeds (:func:`~uavrl.experiments.stats.paired_difference_two_level`), the
+    one to read since the circle centres have one value per layout."""
+    from uavrl.experiments.stats import paired_difference, paired_difference_two_level
+
+    def ci(d: dict[str, Any]) -> str:
+        return "n/a" if not np.isfinite(d["low"]) else f"[{d['low']:+.3f}, {d['high']:+.3f}]"
+
+    out = [
+        "Best evaluation minus the circle centres, mean over the layouts [95% CI, pairs resampled; "
+        "two-level, layouts then seeds: the one to read, the circle centres having one value per layout]:",
+        "",
+        "| learner | layouts | best - circle centres | CI (pairs) | CI (two-level) |",
+        "|---|---|---|---|---|",
+    ]
+    for name in dict.fromkeys(r["agent"] for r in rows):
+        mine = [r for r in rows if r["agent"] == name]
+        best = [max(c["mean"] for c in r["curve"]) for r in mine]
+        bar = [r["circle"] for r in mine]
+        pairs = paired_difference(best, bar)
+        two = paired_difference_two_level(best, bar, [r["layout"] for r in mine])
+        out.append(f"| `{name}` | {len(mine)} | {pairs['mean']:+.3f} | {ci(pairs)} | {ci(two)} |")
     return out
 
 

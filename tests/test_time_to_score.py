@@ -28,7 +28,28 @@ def test_training_stops_at_the_first_evaluation_at_the_circle_centres(monkeypatc
     missed = tts.time_to_score(task, "random_walk", task.eval_layouts[0], 0, episodes=4, every=2)
     assert missed["first"] is None and len(missed["curve"]) == 2
     lines = tts.page(task, [row, missed], "python -m uavrl.experiments.time_to_score ...", 4, "load")
-    assert "| 6 |" in lines[-2] and "not within 4 episodes (best 0.200)" in lines[-1]
+    table = [line for line in lines if line.startswith("| `random_walk` |")]
+    assert "| 6 |" in table[0] and "not within 4 episodes (best 0.200)" in table[1]
+
+
+def test_the_best_minus_the_circle_centres_has_both_cis_on_a_hand_computed_case():
+    """Three layouts, best evaluations minus the circle centres 0, +0.03 and +0.06 (one seed):
+    each CI draws three values with replacement, all three on one layout with probability 1/27
+    (3.7%, above 2.5%), so both 95% percentile intervals are [min, max] = [+0.000, +0.060] around
+    the mean +0.030. A learner on one layout has no CI."""
+
+    def row(agent, layout, best, circle):
+        return {
+            "agent": agent,
+            "layout": layout,
+            "circle": circle,
+            "curve": [{"mean": best - 0.1}, {"mean": best}],
+        }
+
+    rows = [row("a", 1001, 0.70, 0.70), row("a", 1002, 0.63, 0.60), row("a", 1003, 0.56, 0.50)]
+    lines = tts.best_lines([*rows, row("b", 1001, 0.5, 0.6)])
+    assert "| `a` | 3 | +0.030 | [+0.000, +0.060] | [+0.000, +0.060] |" in lines
+    assert "| `b` | 1 | -0.100 | n/a | n/a |" in lines
 
 
 def _bad_out_kinds(tmp: Path) -> dict[str, Path]:
