@@ -66,7 +66,7 @@ from torch import nn
 from uavrl.agents.base import Agent, Finished
 from uavrl.agents.env_view import training_batch
 from uavrl.agents.mappo import layer_init
-from uavrl.agents.ppo_batch import PIPELINE_SEED_OFFSET, Background
+from uavrl.agents.ppo_batch import PIPELINE_SEED_OFFSET, Background, observe_into
 from uavrl.agents.torch_files import (
     checked_counts,
     checked_tensor,
@@ -300,7 +300,7 @@ class DQNBatchAgent(Agent):
         finished = [self._finished(res, int(b)) for b in np.flatnonzero(res.done)]
         t3 = clock()
         self.pos = (self.pos + 1) % slots
-        ring["obs"][self.pos].numpy()[...] = batch.observations("ego")  # a copy: the batch lends it
+        observe_into(batch, "ego", ring["obs"][self.pos])
         self.filled = min(self.filled + 1, slots - 1)
         self.steps += 1
         self.timing["inference"] += t1 - t0

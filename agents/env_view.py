@@ -352,6 +352,7 @@ _BATCH_OPS: Mapping[str, Callable[..., Any]] = MappingProxyType(
         "reset": lambda b, seed: b.reset(seed=seed),
         "step": lambda b, a: b.step(a),  # a BatchStep of fresh arrays
         "observations": lambda b, mode: b.observations(mode),  # lent read-only
+        "observations_into": lambda b, mode, out: b.observations_into(mode, out),  # the agent's array
         "global_states": lambda b: np.array(b.global_states(), dtype=np.float32),
         "final_global_states": lambda b, res: np.array(b.final_global_states(res), dtype=np.float32),
         "difference_rewards": lambda b, res: np.array(b.difference_rewards(res), dtype=np.float64),
@@ -418,6 +419,14 @@ class BatchEnvView:
     def observations(self, mode: str = "position") -> NDArray[np.float32]:
         """(B, N_max, F) every copy's observation (read-only)."""
         return self._call("observations", str(mode))
+
+    def observations_into(self, mode: str, out: NDArray[np.float32]) -> None:
+        """Write every copy's observation into ``out``, the agent's own (B, N_max, F) float32
+        array (its rollout buffer); the world writes into it and keeps nothing of it, and the
+        agent is lent nothing of the world's."""
+        if type(out) is not np.ndarray:  # a subclass could run the agent's code inside the world's call
+            raise ValueError(f"out = a {type(out).__name__} is not allowed; allowed: a numpy.ndarray")
+        self._call("observations_into", str(mode), out)
 
     def global_states(self) -> NDArray[np.float32]:
         return self._call("global_states")

@@ -330,6 +330,18 @@ class ActorRules(nn.Sequential):
         return logp
 
 
+def observe_into(batch: Any, mode: str, dst: torch.Tensor) -> None:
+    """The batch's observations now (``mode``) written into ``dst``, a (B, N, F) float32 buffer of
+    the agent's: by the batch's own compiled call where it offers one (``observations_into``: the
+    world writes into the agent's array and keeps nothing of it), else a copy of what it lends."""
+    into = getattr(batch, "observations_into", None)
+    out = dst.numpy()
+    if into is not None and out.flags.c_contiguous:
+        into(mode, out)
+    else:
+        out[...] = batch.observations(mode)  # a copy (lent read-only)
+
+
 class Background:
     """``fn(*args)`` on a thread of its own, started at once; :meth:`result` joins it and returns
     its value or raises its exception. The thread runs torch on ``torch_threads`` threads (torch's
@@ -741,7 +753,7 @@ class PPOBatchAgent(Agent):
                 finished.append(self._finished(res, int(b)))
             t3 = clock()
             following = obs_buf[t + 1] if t + 1 < steps else self._obs
-            following.numpy()[...] = batch.observations(self.observation_mode)  # a copy (lent read-only)
+            observe_into(batch, self.observation_mode, following)
             if shaping:  # the potential-based shaping (skipped at 0: every number as before)
                 rewards[t] += shaping_term(obs, following, buf["dones"][t], gamma, shaping).numpy()
             timing["inference"] += t1 - t0

@@ -998,10 +998,35 @@ class BatchedSimulator:
             obs[b, : sim.n_uavs] = observe(sim, mode)
         return obs
 
-    def _ego_observations(self, mode: str = "ego") -> NDArray[np.float32]:
+    def observations_into(self, mode: str, out: NDArray[np.float32]) -> None:
+        """Write :meth:`observations` ``(mode)`` into ``out``, the caller's (B, N_max, F) float32
+        C-contiguous array (a learner's rollout buffer: no array is made and copied per step);
+        nothing of ``out`` is kept. The ``ego`` modes are written by their compiled call itself."""
+        shape = (self.n_envs, self.n_uavs, FEATURES[check_mode(mode)])
+        if not (
+            type(out) is np.ndarray
+            and out.dtype == np.float32
+            and out.shape == shape
+            and out.flags.c_contiguous
+            and out.flags.writeable
+        ):
+            got = f"{type(out).__name__} {getattr(out, 'dtype', '?')} {getattr(out, 'shape', '?')}"
+            raise ValueError(
+                f"out = {got} is not allowed; allowed: a writeable C-contiguous float32 {shape} array"
+            )
+        if mode in ("ego", "ego_fine") and not self._python_rows:
+            self._ego_observations(mode, out)
+        else:
+            out[...] = self.observations(mode)
+
+    def _ego_observations(
+        self, mode: str = "ego", out: NDArray[np.float32] | None = None
+    ) -> NDArray[np.float32]:
         """(B, N_max, F) the ``ego`` (or ``ego_fine``) observations of every copy, one compiled
-        call (every copy on the fast backend; otherwise copy by copy)."""
-        out = np.zeros((self.n_envs, self.n_uavs, FEATURES[mode]), dtype=np.float32)
+        call (every copy on the fast backend; otherwise copy by copy); into ``out`` where given
+        (a compiled call only)."""
+        if out is None:
+            out = np.zeros((self.n_envs, self.n_uavs, FEATURES[mode]), dtype=np.float32)
         if self._python_rows:
             self.sync_worlds()
             for b, sim in enumerate(self.simulators):

@@ -62,5 +62,6 @@ def ego_batch(models, states, areas, statics, out, n_chunks, fine, kept, kept_ok
             else:
                 served_targets_at(model, pos, owner, served)
             ego_rows(model, pos, fl[2 * n :], areas[b], statics[b], out[b], owner, served)
+            out[b, n:] = 0.0  # padding rows (``out`` may be the caller's reused buffer)
             if fine:
                 ego_fine_rows(model, pos, statics[b], out[b], owner, served)
