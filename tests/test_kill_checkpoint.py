@@ -1,17 +1,18 @@
 """A pipelined batched PPO checkpoint written over an older one, SIGKILLed at each moment of its
 write: half-way through ``state.pt``, with both files written but the folder not yet renamed into
 place, and just after the rename. What is left under the checkpoint's name is always a whole pair,
-the old one or the new one, never a torn file, a mix, or nothing; a fresh agent restores it and its
-training then ends where an uninterrupted run does.
+the old one or the new one (every tensor and counter equal to it), never a torn file, a mix, or
+nothing; a fresh agent restores it, at that pair's episode and update counts.
 
-One fresh interpreter (one torch thread) trains the learner and writes the old pair; for each
-moment it forks a writer that kills itself there (the fork only serialises tensors, with one
-thread: no thread pool is forked), so each moment is exact, not a race.
+One fresh interpreter (one torch thread, one numba thread) trains the learner and writes the old
+pair; for each moment it forks a writer that kills itself there (the fork only serialises
+tensors: no thread pool is forked), so each moment is exact, not a race.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -118,6 +119,7 @@ def test_a_pipelined_checkpoint_killed_mid_write_leaves_a_whole_pair_that_resume
         capture_output=True,
         text=True,
         check=False,
+        env={**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"},  # no pool to fork
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout) == dict.fromkeys(KEPT, True)  # every writer died at its moment
