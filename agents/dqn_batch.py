@@ -34,11 +34,13 @@ its actions, the simulator's step, the next observation) runs on a second thread
 gradient step of call k runs (the simulator's and the observation's compiled kernels and torch's
 operators release the GIL, so the two overlap on two cores), as ``ppo_batch``'s ``pipeline``
 does with its rollout. The step acts with a copy of the Q-network taken before that gradient
-step (the behaviour network, one gradient step stale) and draws its exploration from its own
-``torch.Generator`` (seeded from the agent's seed); the gradient step's samples are drawn and
-gathered from the ring before the step starts (the transitions of the calls before k, not k's
-own), on the agent's generator, so a pipelined run is deterministic for a seed whatever the
-threads' interleaving. The gradient steps fall on the same calls as without the pipeline
+step: the weights the step acts with without the pipeline too (there a call's gradient step
+comes after its step). It draws its exploration from its own ``torch.Generator`` (seeded from the
+agent's seed); the gradient step's samples are drawn and gathered from the ring before the step
+starts (the transitions of the calls before k, not k's own: the one difference from the
+unpipelined order besides the random draws), on the agent's generator, so a pipelined run is
+deterministic for a seed whatever the threads' interleaving (it equals the same order run on one
+thread bit for bit). The gradient steps fall on the same calls as without the pipeline
 (``learning_starts``, ``train_freq``); every call joins its step, so a checkpoint between two
 calls holds no half-done work (the acting generator's state is saved beside the other). With
 ``pipeline: false`` nothing of this exists and every number is the same as before the option.

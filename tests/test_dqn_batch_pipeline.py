@@ -120,6 +120,31 @@ def test_a_pipelined_resume_equals_an_uninterrupted_run(tmp_path, name):
     torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)  # tensors only
 
 
+def test_the_second_thread_changes_no_number(monkeypatch):
+    """The pipelined run equals the same order run on one thread (the step run to its end before
+    the gradient step starts) bit for bit: the threads share nothing that either writes."""
+    import uavrl.agents.dqn_batch as dqn_batch
+
+    class OneThread:
+        def __init__(self, fn, arg, *_threads):
+            self.value = fn(arg)
+
+        def result(self):
+            return self.value
+
+    runs = []
+    for background in (dqn_batch.Background, OneThread):
+        monkeypatch.setattr(dqn_batch, "Background", background)
+        agent = registry.make_direct("dqn_batch", small_sim(), {**PIPE, "learning_starts": 0}, 4)
+        agent.learn(5)
+        assert agent.gradient_steps > 20
+        runs.append((_weights(agent), {k: v.clone() for k, v in agent.ring.items()}))
+    for a, b in zip(runs[0][0], runs[1][0], strict=True):
+        np.testing.assert_array_equal(a, b)
+    for key in runs[0][1]:
+        assert torch.equal(runs[0][1][key], runs[1][1][key])
+
+
 def test_an_error_on_the_steps_thread_reaches_the_caller():
     agent = registry.make_direct("dqn_batch", small_sim(), PIPE, 0)
     agent.plan(100)
@@ -138,7 +163,11 @@ def test_a_pipelined_dqn_batch_learns_above_a_random_walk():
     """As test_dqn_batch's unpipelined test (240 episodes of 60 steps on a 160-UE layout), with a
     smaller margin: measured, the pipelined run's greedy policy covers 0.538 and returns -185.5,
     the random walk 0.502 and -194.5 (the unpipelined run's margin of 0.05 and 10 is not met at
-    this seed; one seed, so this says it learns, not how well beside the unpipelined run)."""
+    this seed). The same test at seeds 0-4, pipelined against unpipelined coverage: 0.538 / 0.625,
+    0.638 / 0.688, 0.563 / 0.650, 0.575 / 0.613, 0.613 / 0.588 (a mean of -0.047 on 6 evaluation
+    episodes a seed): it learns, and on this small test somewhat less well per transition, though
+    it acts with the same weights; only the random draws and the newest transition's place in the
+    gradient step's sample differ."""
     walk = _greedy(registry.make_direct("random_walk", small_sim(steps=60), {}, 0))
     params = {"n_envs": 16, "learning_starts": 1000, "exploration_fraction": 0.3, "pipeline": True}
     agent = registry.make_direct("dqn_batch", small_sim(steps=60), params, 0)
