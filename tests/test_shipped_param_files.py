@@ -45,6 +45,8 @@ def learner_pages() -> list[Path]:
         data = json.loads(path.read_text())
         if not isinstance(data, dict) or not isinstance(data.get("agent"), str) or "params" not in data:
             continue
+        if not isinstance(data["params"], dict):  # a dynamic_probe record: its -p overrides, a list
+            continue
         command = data.get("command", "")
         if "@" in data["agent"] and " -p " not in command and " --param " not in command:
             out.append(path)
