@@ -24,8 +24,8 @@ does not copy already (its step results are fresh arrays; its observations are l
 
 from __future__ import annotations
 
+import importlib
 import json
-import sys
 from collections.abc import Callable, Iterator, Mapping
 from types import MappingProxyType
 from typing import Any
@@ -167,17 +167,17 @@ def _sim_batch(sim: Any, n_envs: int, field: str, layout_per_episode: bool, kwar
 
 def _sim_q_learning_episode(
     sim: Any, rng: np.random.Generator, q: Any, qbox: Any, hp: Any, epsilon: float
-) -> tuple[float, dict[str, Any]]:
+) -> tuple[float, dict[str, Any], Any]:
     """One episode of the tabular learner's compiled Q-learning in a static world: the start and
     the uniforms drawn from ``rng`` as :meth:`TabularQAgent.train_episode` draws them, the
     project's kernel (:func:`uavrl.agents.tabular.q_learning_episode`, its table updated in
-    place); the exploration rate after it and ``rng``'s state."""
-    # the project's kernel, never one an agent hands in (its module is loaded: it is the caller)
-    q_learning_episode = sys.modules["uavrl.agents.tabular"].q_learning_episode
+    place); the exploration rate after it, ``rng``'s state and the table."""
+    # the project's kernel, never one an agent hands in (imported here in a world's own process)
+    q_learning_episode = importlib.import_module("uavrl.agents.tabular").q_learning_episode
     state = sim.start_compiled_episode(sim.episode_start(rng))
     uniforms = rng.random((sim.config.uav.battery_steps, sim.n_uavs, 3))
     _, eps = q_learning_episode(state, q, qbox, uniforms, hp, float(epsilon))
-    return float(eps), rng.bit_generator.state
+    return float(eps), rng.bit_generator.state, q
 
 
 # read-only: an agent that could add an entry would be handed the world by it
@@ -216,6 +216,11 @@ class EnvView:
 
     def __init__(self, build: Callable[[], Any]) -> None:
         self._call = _Handle(build, _SIM_OPS)
+        self._published()
+
+    def _published(self) -> None:
+        """Read the task's published description from the world (also a process view's,
+        :mod:`uavrl.agents.env_process`)."""
         published = self._call("published")
         self.n_uavs: int = published["n_uavs"]
         self.config: Any = published["config"]  # the task's config: public
@@ -253,7 +258,9 @@ class EnvView:
         arrays = (q, qbox, hp)
         if not all(type(a) is np.ndarray and a.dtype != object for a in arrays):
             raise TypeError("the Q-table, its layout and the hyperparameters are plain numpy arrays")
-        eps, state = self._call("q_learning_episode", _fresh_rng(rng), q, qbox, hp, float(epsilon))
+        eps, state, q_after = self._call("q_learning_episode", _fresh_rng(rng), q, qbox, hp, float(epsilon))
+        if q_after is not q:  # updated in another process (uavrl.agents.env_process): copy it back
+            q[...] = q_after
         rng.bit_generator.state = state
         return eps
 
@@ -397,6 +404,9 @@ class BatchEnvView:
 
     def __init__(self, build: Callable[[], Any]) -> None:
         self._call = _Handle(build, _BATCH_OPS)
+        self._published()
+
+    def _published(self) -> None:
         published = self._call("published")
         self.auto_reset: bool = published["auto_reset"]
         self.final_modes: tuple[str, ...] = published["final_modes"]

@@ -13,6 +13,7 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from uavrl.agents import variants
+from uavrl.agents.env_process import make_view
 from uavrl.agents.env_view import EnvView
 from uavrl.agents.tracks import declares_track, is_planning, reads_the_simulator, reads_the_simulator_error
 
@@ -118,15 +119,23 @@ def make_direct(name: str, simulator: Any, params: dict[str, Any] | None = None,
 
 
 def make_barred(
-    name: str, world: Callable[[], Any], params: dict[str, Any] | None = None, seed: int = 0
+    name: str,
+    world: Callable[[], Any],
+    params: dict[str, Any] | None = None,
+    seed: int = 0,
+    isolation: str = "frame",
 ) -> Any:
     """Agent ``name`` built by its track on the training world ``world()`` makes
     (:func:`make_for_training`, without what it was handed): the studies' and benches' way."""
-    return make_for_training(name, world, params, seed)[0]
+    return make_for_training(name, world, params, seed, isolation)[0]
 
 
 def make_for_training(
-    name: str, build: Callable[[], Any], params: dict[str, Any] | None = None, seed: int = 0
+    name: str,
+    build: Callable[[], Any],
+    params: dict[str, Any] | None = None,
+    seed: int = 0,
+    isolation: str = "frame",
 ) -> tuple[Any, Any]:
     """Build agent ``name`` on the training world ``build()`` makes, by its track; (agent, what it
     was handed).
@@ -139,12 +148,17 @@ def make_for_training(
     one line naming it, its track and what to declare. The harness's code is snapshotted before
     the constructor runs (:func:`uavrl.core.tamper.arm`) and checked after it and after each of
     the agent's calls (:func:`uavrl.core.guard.check`): a patch of it refuses the run.
+
+    ``isolation`` (the harness's choice, :data:`uavrl.agents.env_process.ISOLATIONS`): where a
+    learning-track agent's world lives, ``frame`` (in this process, in the view's generator frame)
+    or ``process`` (in a child process, :mod:`uavrl.agents.env_process`: ``build`` must pickle);
+    the same episodes either way. A planning-track agent is handed its simulator whatever it says.
     """
     factory = get(name)
     if is_planning(factory):
         sim = build()
         return factory(sim, params or {}, seed), sim
-    env = EnvView(build)
+    env = make_view(build, isolation)
     wire = tamper.arm()  # the harness's code and threads before the agent's code first runs
     try:
         with sealed():

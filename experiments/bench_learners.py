@@ -89,6 +89,8 @@ LEARNERS = (
     "ppo_batch_throughput_1x8",
     "ppo_batch_throughput_1t",
     "dqn_batch_pipelined",
+    "ppo_batch_isolated",
+    "ppo_batch_throughput_isolated",
 )
 PIPELINED = (
     "ppo_batch_pipelined",
@@ -97,6 +99,7 @@ PIPELINED = (
     "ppo_batch_throughput_1x8",
     "ppo_batch_throughput_1t",
     "dqn_batch_pipelined",
+    "ppo_batch_throughput_isolated",
 )
 """The rows whose rollout (DQN: joint step) runs on a second thread beside the update (their
 shares overlap)."""
@@ -273,6 +276,11 @@ def run_learner_bench(quick: bool = False, out: Path | None = None) -> str:
             "ppo_batch", world, {**throughput, "n_envs": n_envs, "rollout_threads": 1}, 0
         ),
         "dqn_batch_pipelined": make("dqn_batch", world, {"n_envs": n_envs, "pipeline": True}, 0),
+        # the same learners with their world in a child process (uavrl.agents.env_process)
+        "ppo_batch_isolated": make("ppo_batch", world, {"n_envs": n_envs}, 0, "process"),
+        "ppo_batch_throughput_isolated": make(
+            "ppo_batch", world, {**throughput, "n_envs": n_envs}, 0, "process"
+        ),
     }
     for agent in agents.values():
         agent.plan(10**6)  # the annealing and exploration schedules' horizon
@@ -375,6 +383,10 @@ def report(
         "ppo_batch_throughput_1x8": f"`ppo_batch@{THROUGHPUT_1X8_FILE}.yaml` training (pipelined)",
         "ppo_batch_throughput_1t": f"`ppo_batch@{THROUGHPUT_FILE}.yaml` with `{ONE_ROLLOUT_THREAD}`",
         "dqn_batch_pipelined": "`dqn_batch` with `{'pipeline': True}` (the joint step beside the update)",
+        "ppo_batch_isolated": "`ppo_batch` training, its world in a child process (`--isolation process`; "
+        "CPU: the learner's process only)",
+        "ppo_batch_throughput_isolated": f"`ppo_batch@{THROUGHPUT_FILE}.yaml`, its world in a child "
+        "process (CPU: the learner's process only)",
         "mappo": "MAPPO (`agents/mappo.py`) training",
         "sb3": "SB3 PPO on the batched VecEnv",
     }

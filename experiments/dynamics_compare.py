@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 from uavrl.agents import registry
-from uavrl.agents.base import run_episode
+from uavrl.agents.env_process import close, process_view, run_view_episode
 from uavrl.experiments.stats import paired_difference
 
 from uavrl.core.config import Config, preset
@@ -107,17 +107,25 @@ def evaluate_learner(
     t0 = time.perf_counter()
     learner.learn(train_episodes)
     spent = time.perf_counter() - t0
-    sim = world()  # the training layout again (its deployment is planned the same way)
+    # the training layout again (its deployment is planned the same way), in a child process: no
+    # frame of this process below the learner's holds it (uavrl.agents.env_process)
+    env = process_view(world)
     rows = []
-    for k in range(episodes):
-        run_episode(learner, sim, seed=EVAL_SEED_BASE + k)
-        rows.append(
-            {
-                "coverage_final": sim.stats.coverage,
-                "service_time": service_time(sim),
-                "steps": sim.stats.steps,
-            }
-        )
+    try:
+        for k in range(episodes):
+            run_view_episode(learner, env, seed=EVAL_SEED_BASE + k)
+            st = env.stats
+            rows.append(
+                {
+                    "coverage_final": st.coverage,
+                    "service_time": episode_service_time(
+                        st.system_return, st.steps, env.n_uavs, env.config.uav.battery_steps
+                    ),
+                    "steps": st.steps,
+                }
+            )
+    finally:
+        close(env)
     return rows, spent
 
 

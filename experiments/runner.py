@@ -40,7 +40,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from uavrl.agents import registry
+from uavrl.agents import env_process, registry
 from uavrl.agents.base import Agent, EpisodeRecord, agent_seal, run_episode
 from uavrl.agents.devices import agent_params, apply_torch
 from uavrl.agents.tracks import is_planning
@@ -372,7 +372,7 @@ def run_one(spec: RunSpec, show_progress: bool = False, shared: SharedWorker | N
     # the training world: handed to a planning-track agent; a learning-track agent gets its env
     # view, the world built inside it (no frame of the harness holds it)
     build = functools.partial(training_world, cfg, spec.scenario.scenario_seed)
-    agent, train_sim = registry.make_for_training(spec.agent.name, build, params, spec.seed)
+    agent, train_sim = registry.make_for_training(spec.agent.name, build, params, spec.seed, spec.isolation)
     del build
     with agent_seal(agent):
         agent.plan(spec.episodes)
@@ -414,6 +414,7 @@ def run_one(spec: RunSpec, show_progress: bool = False, shared: SharedWorker | N
         raise
     finally:
         run_eval.close(failed)
+        env_process.close(train_sim)  # a process view's child (nothing for the others)
         lock.release(remove=True)
 
 
@@ -608,6 +609,7 @@ def _identity(spec: RunSpec, sim: Simulator, torch_meta: dict[str, Any]) -> dict
         "task_hash": spec.scenario.task_hash,
         "layout": spec.scenario.scenario_seed,
         **torch_meta,
+        **({"isolation": spec.isolation} if spec.isolation != "frame" else {}),
     }
 
 

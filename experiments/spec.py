@@ -102,6 +102,7 @@ class RunSpec:
     device: str = "cpu"  # torch device of the agent: cpu, cuda, cuda:K or auto (experiments/devices.py)
     torch_threads: int | None = None  # torch.set_num_threads before the agent is built; None: as is
     extend: bool = False  # --extend: a resume may raise the episode budget of a finished run
+    isolation: str = "frame"  # a learning-track agent's training world: its view's frame, or a child process
 
     @property
     def episodes(self) -> int:

@@ -241,6 +241,18 @@ def torch_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def isolation_args(p: argparse.ArgumentParser) -> None:
+    """``--isolation``: where a learning-track agent's training world lives."""
+    p.add_argument(
+        "--isolation",
+        choices=["frame", "process"],
+        default="frame",
+        help="a learning-track agent's training world: in its env view's frame in this process "
+        "(default), or in a child process, so the agent's process holds no world (the same "
+        "episodes, one pipe round trip per call; docs/tracks.md; recorded in run.json)",
+    )
+
+
 def check_device(device: str) -> None:
     """Refuse --device cuda where torch sees no GPU, before anything is written."""
     from uavrl.agents.devices import resolve_device

@@ -12,6 +12,7 @@ from uavrl.experiments.commands.common import (
     check_device,
     dir_args,
     int_at_least,
+    isolation_args,
     missing,
     names,
     path_arg,
@@ -56,6 +57,7 @@ def add_parser(sub: Any) -> None:
         "--dry-run", action="store_true", help="list the runs and what would happen to each; run nothing"
     )
     torch_args(p)
+    isolation_args(p)
     p.add_argument(
         "--launcher",
         choices=["local", "ray", "submitit"],
@@ -192,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
         if before != after:
             print(f"{key} {before} -> {after} for --episodes {args.episodes} (the file's points kept)")
     runs = [
-        dataclasses.replace(r, device=args.device, torch_threads=args.torch_threads)
+        dataclasses.replace(r, device=args.device, torch_threads=args.torch_threads, isolation=args.isolation)
         for r in exp.runs(resume=bool(args.resume), overwrite=args.overwrite)
     ]
     if args.launcher == "local":

@@ -15,6 +15,7 @@ from uavrl.experiments.commands.common import (
     check_device,
     dir_args,
     int_at_least,
+    isolation_args,
     key_value,
     missing,
     path_arg,
@@ -62,6 +63,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", type=path_arg, help="the run directory (a new or empty directory)")
     budget_args(p, defaults=False)
     torch_args(p)
+    isolation_args(p)
     dir_args(p, "run")
     p.add_argument(
         "--no-summary",
@@ -197,7 +199,9 @@ def run(args: argparse.Namespace) -> int:
     from uavrl.experiments.runner import run_one
 
     spec = train_spec(args)
-    spec = dataclasses.replace(spec, device=args.device, torch_threads=args.torch_threads)
+    spec = dataclasses.replace(
+        spec, device=args.device, torch_threads=args.torch_threads, isolation=args.isolation
+    )
     check_device(args.device)
     args.resume_command = f"uavrl train --resume {shlex.quote(str(spec.run_dir))}"
     if spec.resume:
