@@ -436,7 +436,10 @@ class BatchEnvView:
         agent is lent nothing of the world's."""
         if type(out) is not np.ndarray:  # a subclass could run the agent's code inside the world's call
             raise ValueError(f"out = a {type(out).__name__} is not allowed; allowed: a numpy.ndarray")
-        self._call("observations_into", str(mode), out)
+        if type(self._call) is _Handle:  # the world in this process writes into the agent's array
+            self._call("observations_into", str(mode), out)
+        else:  # a world in another process would write into its own copy of the array
+            out[...] = self._call("observations", str(mode))
 
     def global_states(self) -> NDArray[np.float32]:
         return self._call("global_states")

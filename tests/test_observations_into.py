@@ -10,6 +10,7 @@ import functools
 
 import numpy as np
 import pytest
+from uavrl.agents import registry
 from uavrl.agents.env_view import BatchEnvView
 
 from tests.test_ppo_batch import small_sim
@@ -85,3 +86,22 @@ def test_through_the_barrier_the_agents_array_is_written_and_a_subclass_refused(
 
     with pytest.raises(ValueError, match=r"^out = a Spy is not allowed; allowed: a numpy.ndarray$"):
         view.observations_into("ego", np.zeros_like(out).view(Spy))
+
+
+def test_a_world_in_another_process_fills_the_agents_array_too():
+    """With ``isolation: process`` the world lives in a child: writing into its own copy of the
+    agent's array would leave the agent's buffer stale, so the view copies what the child lends."""
+    from uavrl.agents import env_process
+
+    from tests.test_env_process import _one_layout
+
+    agent, env = registry.make_for_training("ppo_batch", _one_layout(), {"n_envs": 2}, 0, "process")
+    try:
+        batch = env.batch(2)
+        batch.reset(seed=3)
+        batch.step(np.zeros((batch.n_envs, batch.n_uavs), dtype=np.int64))
+        out = np.full((batch.n_envs, batch.n_uavs, FEATURES["ego"]), 9.0, dtype=np.float32)
+        batch.observations_into("ego", out)
+        np.testing.assert_array_equal(out, batch.observations("ego"))
+    finally:
+        env_process.close(env)
