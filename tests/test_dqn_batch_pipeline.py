@@ -163,9 +163,9 @@ def test_a_pipelined_dqn_batch_learns_above_a_random_walk():
     """As test_dqn_batch's unpipelined test (240 episodes of 60 steps on a 160-UE layout), with a
     smaller margin: measured, the pipelined run's greedy policy covers 0.538 and returns -185.5,
     the random walk 0.502 and -194.5 (the unpipelined run's margin of 0.05 and 10 is not met at
-    this seed). The same test at seeds 0-4, pipelined against unpipelined coverage: 0.538 / 0.625,
-    0.638 / 0.688, 0.563 / 0.650, 0.575 / 0.613, 0.613 / 0.588 (a mean of -0.047 on 6 evaluation
-    episodes a seed): it learns, and on this small test somewhat less well per transition, though
+    this seed). The same test at seeds 0-5, pipelined against unpipelined coverage: 0.538 / 0.625,
+    0.638 / 0.688, 0.563 / 0.650, 0.575 / 0.613, 0.613 / 0.588, 0.575 / 0.600 (a mean of -0.044 on 6
+    evaluation episodes a seed): it learns, and on this small test somewhat less well, though
     it acts with the same weights; only the random draws and the newest transition's place in the
     gradient step's sample differ."""
     walk = _greedy(registry.make_direct("random_walk", small_sim(steps=60), {}, 0))
