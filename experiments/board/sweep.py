@@ -72,13 +72,15 @@ def run(
 ) -> list[dict[str, Any]]:
     """Run every spec (with ``resume``, only those not finished) and return each one's result
     and manifest, read back from disk, in the order of ``specs``. ``read_only``: run nothing,
-    refuse (before writing anything) a sweep with a run not finished."""
+    refuse (before writing anything) a sweep with a run not finished, and leave the staging
+    folders of runs under way alone (another sweep may be running in ``out``)."""
     specs = list(dict.fromkeys(specs))
     root = Path(out) / RUNS_DIR
     if read_only:
         refuse_unfinished(specs, out)
     plan(specs, out)
-    clear_partial(root)
+    if not read_only:  # a read-only re-render runs nothing, so it cannot tell a killed run from a live one
+        clear_partial(root)
     todo = [s for s in specs if not ((resume or read_only) and finished(s, root) is not None)]
     if todo:
         fn = functools.partial(execute, root=root, resume=resume)
