@@ -97,6 +97,16 @@ RUN_CACHE = "references.json"
 """The plan cache of a run directory (used unless ``docs`` is given)."""
 
 
+def cpu_seconds() -> float:
+    """CPU time (user + system, s) used so far by this process and by its child processes that
+    have ended and been waited for (the local pool's workers and their evaluation workers; runs
+    on Ray or Slurm are not counted)."""
+    import resource
+
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def _committed_out(out: Path, docs: Path | None) -> str | None:
     """``out`` as the page's command names it when the runs are committed beside the page (a
     relative run directory inside ``docs``): a clone then re-renders the page from them."""
@@ -390,7 +400,7 @@ def run_leaderboard(
     this many layouts drawn at run time (the fresh split; its seed is recorded in the result).
     ``read_only``: write the page from the stored runs only (refused when one is not finished).
     """
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), cpu_seconds()
     if not str(out) or (docs is not None and not str(docs)):
         raise ConfigError("--out" if not str(out) else "--docs", "", "a directory path")
     out = check_output_dir("--out", out)
@@ -496,6 +506,8 @@ def run_leaderboard(
                 "runs_run": to_run,
                 "runs_by_task": to_run_by_task,
                 "wall_time_s": round(wall, 1),
+                "cpu_s": round(cpu_seconds() - cpu_start, 1),
+                "cpu_counts": "local" if launcher == "local" else "driver only",
                 "load_start": load_start,
                 "load_end": load_average(),
                 "launcher": launcher,
