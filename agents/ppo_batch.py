@@ -474,6 +474,10 @@ class PPOBatchAgent(Agent):
         self.macro_stride = int(p["macro_stride"])
         if self.macro_stride == 1:  # a stride of one node is the one-node move itself
             raise ConfigError(f"agents.{self.name}.macro_stride", 1, "0 (off) or 2 to 64")
+        if int(p["rollout_threads"]) and not p["pipeline"]:  # only the pipelined rollout reads it
+            raise ConfigError(
+                f"agents.{self.name}.rollout_threads", p["rollout_threads"], "0 unless pipeline: true"
+            )
         n_actions = N_MACRO_ACTIONS if self.macro_stride else N_ACTIONS
         self.commit: Commitments | None = None  # training's commitments (macro_stride), per copy and UAV
         self._act_commit: Commitments | None = None  # greedy acting's, cleared at each reset

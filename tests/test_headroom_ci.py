@@ -182,3 +182,43 @@ def test_tables_only_rewrites_from_the_rows_and_refuses_a_measuring_flag(tmp_pat
     assert main(["headroom", "--tables-only", "--tasks", task.id, "--out", str(tmp_path)]) != 0
     assert "--tables-only" in capsys.readouterr().err
     assert (tmp_path / "headroom.json").read_bytes() == before
+
+
+@pytest.mark.parametrize("flags", [["--no-bounds"], ["--split", "standard"]])
+def test_tables_only_refuses_a_flag_it_would_ignore(tmp_path, capsys, flags) -> None:
+    """``--no-bounds`` and ``--split standard`` change nothing a rewrite does (it rewrites both
+    sections and searches no bound): refused in one line, the file untouched."""
+    from uavrl.experiments.cli import main
+
+    (tmp_path / "headroom.json").write_text(json.dumps({"static": [], "dynamic": {}}))
+    before = (tmp_path / "headroom.json").read_bytes()
+    assert main(["headroom", "--tables-only", *flags, "--out", str(tmp_path)]) == 2
+    assert f"with {flags[0]}" in capsys.readouterr().err
+    assert (tmp_path / "headroom.json").read_bytes() == before
+
+
+@pytest.mark.parametrize("damage", ["static_junk", "static_str", "standard_junk", "dynamic_junk"])
+def test_tables_only_refuses_rows_the_rule_cannot_read_and_writes_nothing(tmp_path, capsys, damage) -> None:
+    """A stored table whose rows render but lack a score the rule reads (or are not rows at all):
+    one line naming the table, no traceback, and neither headroom.json nor headroom.md rewritten."""
+    from uavrl.experiments.cli import main
+
+    task = get_task("paper-voice-v1")
+    good = {"task": task.id, "layouts": [], "rows": _static_rows([0.14, 0.06] * 4), "mean": {}, "verdict": {}}
+    table: dict = {"static": [dict(good)], "dynamic": {}}
+    if damage == "static_junk":
+        table["static"][0]["rows"] = [{"x": 1}]
+    elif damage == "static_str":
+        table["static"][0]["rows"] = "abc"
+    elif damage == "standard_junk":
+        table["standard"] = {"static": [{**good, "rows": [{}]}], "dynamic": {}, "commands": []}
+    else:
+        table["dynamic"] = {"mobile-v2": {"rows": [{"x": 1}], "min": {}, "verdict": {}}}
+    (tmp_path / "headroom.json").write_text(json.dumps(table))
+    (tmp_path / "headroom.md").write_text("the page as it was\n")
+    before = (tmp_path / "headroom.json").read_bytes()
+    assert main(["headroom", "--tables-only", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "nothing written" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "headroom.json").read_bytes() == before
+    assert (tmp_path / "headroom.md").read_text() == "the page as it was\n"

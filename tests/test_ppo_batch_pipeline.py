@@ -182,3 +182,13 @@ def test_rollout_threads_sets_the_rollouts_numba_threads_and_changes_no_number()
     for a, b in zip(runs[0][0], runs[1][0], strict=True):
         np.testing.assert_array_equal(a, b)
     assert runs[0][1:] == runs[1][1:]
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_rollout_threads_without_the_pipeline_is_refused_in_one_line(k):
+    """Only the pipelined rollout reads ``rollout_threads``: a count without ``pipeline: true``
+    would change nothing, so it is refused naming the field, the value and what is allowed."""
+    from uavrl.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"rollout_threads = {k} .*0 unless pipeline: true"):
+        registry.make_direct("ppo_batch", small_sim(), {**FAST, "pipeline": False, "rollout_threads": k}, 0)

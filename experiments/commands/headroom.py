@@ -130,6 +130,15 @@ def run(args: argparse.Namespace) -> int:
                     f"with --{flag.replace('_', '-')}",
                     "--tables-only alone (with --docs / --out): it measures nothing",
                 )
+        for flag, given in (("no-bounds", args.no_bounds), ("split", args.split != "eval")):
+            if given:  # it would change nothing: both sections are rewritten, no bound is searched
+                from uavrl.core.errors import ConfigError
+
+                raise ConfigError(
+                    "--tables-only",
+                    f"with --{flag}",
+                    "--tables-only alone (with --docs / --out): it rewrites both sections, searches nothing",
+                )
         return _rewrite_tables(Path(args.out) if args.out else Path(args.docs))
     if args.no_bounds and args.bounds_only:
         from uavrl.core.errors import ConfigError
@@ -250,7 +259,9 @@ def run(args: argparse.Namespace) -> int:
 def _rewrite_tables(out: Path) -> int:
     """``--tables-only``: every verdict of ``out/headroom.json`` recomputed from its rows (the
     rule's means and the margins' CIs), and both files written again; nothing is measured. A table
-    of a task no longer registered keeps the verdict it has."""
+    of a task no longer registered keeps the verdict it has; a table that does not render, or whose
+    rows give no verdict, is refused in one line and nothing is written (a rewrite that dropped it
+    would lose it: only a measuring run replaces a table)."""
     from uavrl.experiments.board.headroom import RULE, verdict
     from uavrl.experiments.board.held_reference import dynamic_verdict
 
@@ -264,21 +275,46 @@ def _rewrite_tables(out: Path) -> int:
     path = out / "headroom.json"
     if not path.exists():
         raise ConfigError("--out", str(out), "a folder holding a headroom.json to rewrite (none there)")
-    merged = _merge(path, [], {})  # read, the damaged rows dropped as a measuring run would
-    for sec in (merged, merged.get(STANDARD_SECTION) or {}):
+    old = _read_tables(path)
+    std = old.get(STANDARD_SECTION)
+    for where, sec in (("", old), (f"{STANDARD_SECTION}.", std if isinstance(std, dict) else {})):
+        bad = _damaged(_section(sec))
+        if bad:  # a measuring run drops them for its new rows; a rewrite would only lose them
+            raise _unreadable_rows(path, f"{where}{', '.join(sorted(bad))}", "it does not render")
+    merged = _merge(path, [], {})
+    for where, sec in (("", merged), (f"{STANDARD_SECTION}.", merged.get(STANDARD_SECTION) or {})):
         for r in sec.get("static", []):
             try:
                 task = get_task(r["task"])
             except ConfigError:
                 continue
-            r["verdict"] = verdict(task, r["rows"]) if r["rows"] else r["verdict"]
-        for h in (sec.get("dynamic") or {}).values():
+            try:
+                r["verdict"] = verdict(task, r["rows"]) if r["rows"] else r["verdict"]
+            except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+                raise _unreadable_rows(path, f"{where}{r['task']}", f"{type(exc).__name__} {exc}") from None
+        for t, h in (sec.get("dynamic") or {}).items():
             if h.get("rows"):
-                h["verdict"] = dynamic_verdict(h["rows"], RULE)
+                try:
+                    h["verdict"] = dynamic_verdict(h["rows"], RULE)
+                except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+                    raise _unreadable_rows(path, f"{where}{t}", f"{type(exc).__name__} {exc}") from None
     atomic_write_text(out / "headroom.md", render(merged))
     atomic_write_text(path, json.dumps(merged, indent=1))
     print(f"wrote {out / 'headroom.md'} and {path} (from their stored rows)")
     return 0
+
+
+def _unreadable_rows(path: Path, table: str, why: str) -> Exception:
+    """The one-line refusal of ``--tables-only`` when a stored table's rows give no verdict (a row
+    without a score the rule reads): nothing is written, so no table is lost."""
+    from uavrl.core.errors import ConfigError
+
+    return ConfigError(
+        "--out",
+        str(path),
+        f"a headroom.json whose tables render and give a verdict ({table}: {why}; nothing"
+        " written: repair or re-measure that table)",
+    )
 
 
 def _record_held_floors(docs: Path, chosen: list[Any], cache: dict[str, Any]) -> None:
@@ -508,12 +544,9 @@ def _update(
     command: str | None,
 ) -> None:
     """Replace the section's rows of this run's tasks, drop the damaged ones, add ``command``."""
-    from uavrl.experiments.board.headroom import markdown
-
     static, dynamic = section["static"], section["dynamic"]
     # a row of the old file is kept only where it renders (a damaged one is dropped, not a traceback)
-    bad = [t for t, r in static.items() if not _renders(markdown, [r], COMMAND)]
-    bad += [t for t, h in dynamic.items() if not _renders(held_markdown, {t: h})]
+    bad = _damaged(section)
     for t in bad:
         static.pop(t, None)
         dynamic.pop(t, None)
@@ -534,6 +567,14 @@ def _update(
                 section["commands"] += f"; `{command}` (seed 0)"
         else:
             section["commands"] = list(dict.fromkeys([*(section["commands"] or []), command]))
+
+
+def _damaged(section: dict[str, Any]) -> list[str]:
+    """The tasks of a section read back (:func:`_section`) whose stored table does not render."""
+    from uavrl.experiments.board.headroom import markdown
+
+    bad = [t for t, r in section["static"].items() if not _renders(markdown, [r], COMMAND)]
+    return bad + [t for t, h in section["dynamic"].items() if not _renders(held_markdown, {t: h})]
 
 
 def _renders(render: Any, *args: Any) -> bool:
