@@ -40,7 +40,14 @@ def spec_dict(out, agents=("tabular", "random_walk"), seeds=(0, 1), episodes=6, 
             "checkpoint_every": 3,
             **budget,
         },
-        "scenarios": [{"name": "p", "overrides": {"uav.battery_steps": 20}}],
+        # 60 UEs on a 100 m grid (a tabular Q table of 13k states, not the paper grid's 1.4M): no
+        # check here depends on the world's size, and each seed still plays a different world
+        "scenarios": [
+            {
+                "name": "p",
+                "overrides": {"uav.battery_steps": 20, "users.n_users": 60, "uav.grid_cell_m": 100.0},
+            }
+        ],
         "agents": list(agents),
     }
 
