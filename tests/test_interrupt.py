@@ -16,6 +16,10 @@ from uavrl.experiments.cli import main
 from uavrl.experiments.lock import LOCK_FILE, RunLock, holder
 from uavrl.experiments.runner import read_commit
 
+# 60 UEs on a 100 m grid: the tabular Q table has 13k states, not the paper grid's 1.4M, so each
+# checkpoint is small; nothing here depends on the world's size
+SMALL = ["-o", "users.n_users=60", "-o", "uav.grid_cell_m=100"]
+
 
 def _start(argv: list[str], **kw) -> subprocess.Popen:
     env = {**os.environ, "UAVRL_PROGRESS_EVERY_S": "0"}  # a progress line per episode
@@ -43,6 +47,7 @@ def _wait_for_episodes(proc: subprocess.Popen, episodes: int) -> list[str]:
 def test_ctrl_c_checkpoints_the_run_and_says_how_to_resume(tmp_path):
     run = tmp_path / "run"
     argv = ["train", "--agent", "tabular", "--episodes", "100000", "-o", "uav.battery_steps=10"]
+    argv += SMALL
     proc = _start([*argv, "--checkpoint-every", "0", "--no-summary", "--out", str(run)])
     _wait_for_episodes(proc, 3)
     proc.send_signal(signal.SIGINT)
@@ -68,7 +73,8 @@ def test_ctrl_c_of_an_experiment_on_two_workers_keeps_every_run_resumable(tmp_pa
     exp.write_text(
         "name: x\noutput: " + str(tmp_path / "out") + "\nseeds: [0, 1, 2]\n"
         "budget: {episodes: 100000, eval_episodes: 1, eval_every: 0, checkpoint_every: 2}\n"
-        "scenarios: [{name: a, preset: paper, overrides: {uav.battery_steps: 10}}]\n"
+        "scenarios: [{name: a, preset: paper, overrides: {uav.battery_steps: 10, users.n_users: 60,"
+        " uav.grid_cell_m: 100}}]\n"
         "agents: [{name: tabular}]\n"
     )
     proc = _start(["run", str(exp), "--jobs", "2", "--no-summary"], start_new_session=True)
@@ -140,6 +146,7 @@ def test_ctrl_c_to_the_process_group_between_evaluations_leaves_no_worker_traceb
     the run interrupted and resumable as when no worker is open."""
     run = tmp_path / "run"
     argv = ["train", "--agent", "tabular", "--episodes", "100000", "-o", "uav.battery_steps=10"]
+    argv += SMALL
     argv += ["--eval-every", "2", "--eval-episodes", "1", "--checkpoint-every", "0", "--no-summary"]
     proc = _start([*argv, "--out", str(run)], start_new_session=True)
     _wait_for_episodes(proc, 5)  # two evaluations played: the worker is open, waiting for the next
