@@ -7,7 +7,7 @@ layouts beside the circle centres. The evaluation layouts are never touched.
 
 Prints one line per ``--eval-every`` episodes: UAV transitions, training seconds, the mean metric
 over the held-back layouts and its mean difference to the circle centres there; ``--out`` writes
-them as JSON, ``--md`` as a Markdown page. ``--render FILE --md PAGE`` writes the page of a JSON
+them as JSON, ``--md`` as a Markdown page. ``--task T --render FILE --md PAGE`` writes the page of a JSON
 file this command wrote, without training.
 """
 
