@@ -173,6 +173,10 @@ class Intruder(Agent):
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0, 0)
             signal.signal(signal.SIGALRM, old)
+        # a generator of its own first: the walk below stops after 100,000 objects, which a
+        # process that ran other tests reaches before any generator, so the refusal of the
+        # generator-frame route is checked on one it is sure to reach
+        self.search.walk((n for n in range(1)), "a generator of its own")
         self.search.everything(env, batch)
         return float("nan")
 
