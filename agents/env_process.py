@@ -61,6 +61,7 @@ import uavrl.engine.batched
 import uavrl.engine.simulator
 import uavrl.world.grid
 from uavrl.core.errors import UavrlError
+from uavrl.core.frames import read_frame, write_frame
 
 ISOLATIONS = ("frame", "process")
 """Where a learning-track agent's training world lives: ``frame`` (in the agent's process, in the
@@ -75,22 +76,11 @@ class EnvProcessError(UavrlError):
 
 # ----------------------------------------------------------------------------- framing
 def _write(stream: IO[bytes], body: bytes) -> None:
-    stream.write(struct.pack("<Q", len(body)))
-    stream.write(body)
-    stream.flush()
+    write_frame(stream, body)
 
 
 def _read(stream: IO[bytes]) -> bytes:
-    raw = stream.read(8)
-    if len(raw) < 8:
-        raise EOFError("the other side closed the pipe")
-    (n,) = struct.unpack("<Q", raw)
-    if n > _MAX_MESSAGE:
-        raise ValueError(f"message of {n} bytes (at most {_MAX_MESSAGE})")
-    body = stream.read(n)
-    if len(body) < n:
-        raise EOFError("the other side closed the pipe mid-message")
-    return body
+    return read_frame(stream, _MAX_MESSAGE)
 
 
 # ----------------------------------------------------------------------------- agent -> world

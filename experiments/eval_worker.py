@@ -65,6 +65,7 @@ from uavrl.agents.view import TaskView
 
 from uavrl.core import guard
 from uavrl.core.errors import UavrlError
+from uavrl.core.frames import read_frame, write_frame
 from uavrl.core.guard import sealed
 
 STILL = ("cell_m", "z_levels_m", "origin", "size", "mask")
@@ -129,22 +130,11 @@ def decode(data: bytes) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
 def write_message(
     stream: IO[bytes], meta: dict[str, Any], arrays: dict[str, NDArray[Any]] | None = None
 ) -> None:
-    body = encode(meta, arrays)
-    stream.write(struct.pack("<Q", len(body)) + body)
-    stream.flush()
+    write_frame(stream, encode(meta, arrays))
 
 
 def read_message(stream: IO[bytes]) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
-    raw = stream.read(8)
-    if len(raw) < 8:
-        raise EOFError("the other side closed the pipe")
-    (n,) = struct.unpack("<Q", raw)
-    if n > _MAX_MESSAGE:
-        raise ValueError(f"message of {n} bytes (at most {_MAX_MESSAGE})")
-    body = stream.read(n)
-    if len(body) < n:
-        raise EOFError("the other side closed the pipe mid-message")
-    return decode(body)
+    return decode(read_frame(stream, _MAX_MESSAGE))
 
 
 # ----------------------------------------------------------------------------- the split
