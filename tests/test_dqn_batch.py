@@ -96,14 +96,20 @@ def test_dqn_batch_is_deterministic_per_seed(mixer):
 @pytest.mark.parametrize("name", ["dqn_batch", "vdn_batch"])
 def test_dqn_batch_resume_equals_an_uninterrupted_run(tmp_path, name):
     """Split at 4 of 8 planned episodes (epsilon decays over the plan, as the harness gives it)."""
-    whole = registry.make_direct(name, small_sim(steps=7), FAST, 2)
+    check_resume_equals_uninterrupted(tmp_path, name, FAST)
+
+
+def check_resume_equals_uninterrupted(tmp_path, name: str, params: dict) -> None:
+    """Learn 8 episodes in one go, and 4, a checkpoint, a fresh agent restored from it, then 8:
+    the counters, the weights and the replay ring must be the same (the pipeline's test reuses it)."""
+    whole = registry.make_direct(name, small_sim(steps=7), params, 2)
     whole.plan(8)
     whole.learn(8)
-    part = registry.make_direct(name, small_sim(steps=7), FAST, 2)
+    part = registry.make_direct(name, small_sim(steps=7), params, 2)
     part.plan(8)
     part.learn(4)
     part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make_direct(name, small_sim(steps=7), FAST, 2)
+    resumed = registry.make_direct(name, small_sim(steps=7), params, 2)
     resumed.plan(8)
     resumed.restore(tmp_path / "ckpt")
     resumed.learn(8)

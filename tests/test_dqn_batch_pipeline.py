@@ -14,7 +14,7 @@ import pytest
 import torch
 from uavrl.agents import registry
 
-from tests.test_dqn_batch import FAST, _greedy, _weights, small_sim
+from tests.test_dqn_batch import FAST, _greedy, _weights, check_resume_equals_uninterrupted, small_sim
 
 PIPE = {**FAST, "pipeline": True}
 
@@ -97,27 +97,7 @@ def test_the_gradient_steps_fall_on_the_same_calls_as_without_the_pipeline(extra
 
 @pytest.mark.parametrize("name", ["dqn_batch", "vdn_batch"])
 def test_a_pipelined_resume_equals_an_uninterrupted_run(tmp_path, name):
-    whole = registry.make_direct(name, small_sim(steps=7), PIPE, 2)
-    whole.plan(8)
-    whole.learn(8)
-    part = registry.make_direct(name, small_sim(steps=7), PIPE, 2)
-    part.plan(8)
-    part.learn(4)
-    part.checkpoint(tmp_path / "ckpt")
-    resumed = registry.make_direct(name, small_sim(steps=7), PIPE, 2)
-    resumed.plan(8)
-    resumed.restore(tmp_path / "ckpt")
-    resumed.learn(8)
-    assert (resumed.episode, resumed.env_steps, resumed.gradient_steps) == (
-        whole.episode,
-        whole.env_steps,
-        whole.gradient_steps,
-    )
-    for a, b in zip(_weights(whole), _weights(resumed), strict=True):
-        np.testing.assert_array_equal(a, b)
-    for key in whole.ring:
-        torch.testing.assert_close(whole.ring[key], resumed.ring[key], rtol=0, atol=0)
-    torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)  # tensors only
+    check_resume_equals_uninterrupted(tmp_path, name, PIPE)
 
 
 def test_the_second_thread_changes_no_number(monkeypatch):
