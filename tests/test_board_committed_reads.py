@@ -15,23 +15,11 @@ import pytest
 from uavrl.experiments import leaderboard, plan_cache
 from uavrl.experiments.board.certified import bound_key
 
+from tests.test_board_bounds_on_page import _entry, _refs
 from uavrl.tasks.registry import get_task
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUTS = [1000, 1005]
-
-
-def _entry(served: int, targets: int = 200) -> dict:
-    return {
-        "complete": True, "coverage": served / targets, "found": 0, "interference_free": targets,
-        "known": 0, "propagations": 0, "seconds": 1.0, "served": served, "splits": 0, "targets": targets,
-    }  # fmt: skip
-
-
-def _refs(layouts: list[int]) -> leaderboard.TaskRefs:
-    pairs = [(L, s) for L in layouts for s in (0, 1)]
-    refs = {L: {"planner": 0.6} for L in layouts}
-    return leaderboard.TaskRefs(layouts, refs, {p: 0.4 for p in pairs}, {p: 0.6 for p in pairs}, None)
 
 
 def _write_bounds(docs: Path, served: dict[int, int]) -> None:
