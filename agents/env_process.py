@@ -40,9 +40,7 @@ import builtins
 import contextlib
 import io
 import json
-import os
 import pickle
-import signal
 import struct
 import subprocess
 import sys
@@ -61,7 +59,7 @@ import uavrl.engine.batched
 import uavrl.engine.simulator
 import uavrl.world.grid
 from uavrl.core.errors import UavrlError
-from uavrl.core.frames import read_frame, write_frame
+from uavrl.core.frames import read_frame, serve_stdio, write_frame
 
 ISOLATIONS = ("frame", "process")
 """Where a learning-track agent's training world lives: ``frame`` (in the agent's process, in the
@@ -425,10 +423,7 @@ def _bare(exc: BaseException) -> BaseException:
 def main() -> None:
     """Serve on the original stdin/stdout (anything printed goes to stderr); Ctrl-C is the
     harness's to handle (the child ends when its pipe closes)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    proto_out = os.fdopen(os.dup(1), "wb")
-    os.dup2(2, 1)
-    serve(sys.stdin.buffer, proto_out)
+    serve_stdio(serve)
 
 
 if __name__ == "__main__":

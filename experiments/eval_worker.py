@@ -48,9 +48,7 @@ protocol (bytes over a pipe) allows that, the shipped harness does not do it.
 from __future__ import annotations
 
 import json
-import os
 import secrets
-import signal
 import struct
 import subprocess
 import sys
@@ -65,7 +63,7 @@ from uavrl.agents.view import TaskView
 
 from uavrl.core import guard
 from uavrl.core.errors import UavrlError
-from uavrl.core.frames import read_frame, write_frame
+from uavrl.core.frames import read_frame, serve_stdio, write_frame
 from uavrl.core.guard import sealed
 
 STILL = ("cell_m", "z_levels_m", "origin", "size", "mask")
@@ -624,10 +622,7 @@ def main() -> None:
     Ctrl-C is the harness's to handle: a terminal sends SIGINT to the whole process group, and the
     worker (idle between a run's evaluations, or inside one) ignores it; it ends when its pipe
     closes, as the harness's process ends or closes it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    proto_out = os.fdopen(os.dup(1), "wb")
-    os.dup2(2, 1)
-    serve(sys.stdin.buffer, proto_out)
+    serve_stdio(serve)
 
 
 if __name__ == "__main__":

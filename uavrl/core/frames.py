@@ -6,7 +6,11 @@ A frame is an 8-byte little-endian length followed by that many bytes.
 
 from __future__ import annotations
 
+import os
+import signal
 import struct
+import sys
+from collections.abc import Callable
 from typing import IO
 
 
@@ -32,3 +36,13 @@ def read_frame(stream: IO[bytes], limit: int) -> bytes:
     if len(body) < n:
         raise EOFError("the other side closed the pipe mid-message")
     return body
+
+
+def serve_stdio(serve: Callable[[IO[bytes], IO[bytes]], None]) -> None:
+    """Run ``serve(inp, out)`` on the process's original stdin/stdout, with anything else printed
+    sent to stderr, and SIGINT ignored: Ctrl-C is the harness's to handle (a terminal sends it to
+    the whole process group), and the served process ends when its pipe closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    proto_out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    serve(sys.stdin.buffer, proto_out)
