@@ -81,9 +81,15 @@ def _weights(agent) -> list[np.ndarray]:
 
 @pytest.mark.parametrize("mixer", ["none", "vdn"])
 def test_dqn_batch_is_deterministic_per_seed(mixer):
+    check_deterministic_per_seed({**FAST, "mixer": mixer})
+
+
+def check_deterministic_per_seed(params: dict) -> None:
+    """Two runs of one seed give the same weights, rewards and step counts (the pipeline's test
+    reuses it)."""
     runs = []
     for _ in range(2):
-        agent = registry.make_direct("dqn_batch", small_sim(), {**FAST, "mixer": mixer}, 7)
+        agent = registry.make_direct("dqn_batch", small_sim(), params, 7)
         records = []
         agent.learn(5, records.append)
         assert agent.gradient_steps > 0

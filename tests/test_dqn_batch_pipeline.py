@@ -14,23 +14,21 @@ import pytest
 import torch
 from uavrl.agents import registry
 
-from tests.test_dqn_batch import FAST, _greedy, _weights, check_resume_equals_uninterrupted, small_sim
+from tests.test_dqn_batch import (
+    FAST,
+    _greedy,
+    _weights,
+    check_deterministic_per_seed,
+    check_resume_equals_uninterrupted,
+    small_sim,
+)
 
 PIPE = {**FAST, "pipeline": True}
 
 
 @pytest.mark.parametrize("mixer", ["none", "vdn"])
 def test_a_pipelined_run_is_deterministic_per_seed(mixer):
-    runs = []
-    for _ in range(2):
-        agent = registry.make_direct("dqn_batch", small_sim(), {**PIPE, "mixer": mixer}, 7)
-        records = []
-        agent.learn(5, records.append)
-        assert agent.gradient_steps > 0
-        runs.append((_weights(agent), [r.system_reward for r in records], agent.env_steps))
-    for a, b in zip(runs[0][0], runs[1][0], strict=True):
-        np.testing.assert_array_equal(a, b)
-    assert runs[0][1:] == runs[1][1:] and runs[0][2] > 0
+    check_deterministic_per_seed({**PIPE, "mixer": mixer})
 
 
 def test_the_step_beside_a_gradient_step_acts_with_the_weights_before_it():
